@@ -1,0 +1,137 @@
+//! Small file-system helpers shared by every stage: atomic writes and readable errors.
+
+use std::fs::{self, File};
+use std::io::{self, Write};
+use std::path::{Path, PathBuf};
+
+/// An I/O failure on a named file.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {action}: {source}", path.display())]
+pub struct FileError {
+    pub path: PathBuf,
+    pub action: &'static str,
+    #[source]
+    pub source: io::Error,
+}
+
+impl FileError {
+    pub fn new(path: &Path, action: &'static str, source: io::Error) -> Self {
+        Self {
+            path: path.to_path_buf(),
+            action,
+            source,
+        }
+    }
+}
+
+/// Reads a whole file as UTF-8 text, dropping a leading byte-order mark.
+pub fn read_text(path: &Path) -> Result<String, FileError> {
+    let bytes = fs::read(path).map_err(|e| FileError::new(path, "cannot read", e))?;
+    let text = String::from_utf8(bytes).map_err(|e| {
+        let at = e.utf8_error().valid_up_to();
+        FileError::new(
+            path,
+            "not UTF-8 text",
+            io::Error::new(
+                io::ErrorKind::InvalidData,
+                format!("invalid byte at offset {at}"),
+            ),
+        )
+    })?;
+    Ok(match text.strip_prefix('\u{feff}') {
+        Some(rest) => rest.to_string(),
+        None => text,
+    })
+}
+
+/// Options for [`write_atomic`].
+#[derive(Debug, Clone, Copy, Default)]
+pub struct AtomicOptions {
+    /// Keep the file being replaced as `<name>.bak`.
+    pub keep_backup: bool,
+}
+
+/// Writes `contents` to `path` so that readers see either the old or the new file, never a
+/// torn one: a temporary file in the same folder is written, flushed to disk and renamed over
+/// the target, and the folder is synced so the rename itself survives a crash.
+pub fn write_atomic(path: &Path, contents: &[u8], options: AtomicOptions) -> Result<(), FileError> {
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let file_name = path
+        .file_name()
+        .ok_or_else(|| {
+            FileError::new(
+                path,
+                "cannot write",
+                io::Error::new(io::ErrorKind::InvalidInput, "not a file path"),
+            )
+        })?
+        .to_string_lossy()
+        .into_owned();
+    let mut tmp = tempfile::Builder::new()
+        .prefix(&format!(".{file_name}."))
+        .suffix(".tmp")
+        .tempfile_in(&dir)
+        .map_err(|e| FileError::new(path, "cannot create a temporary file beside", e))?;
+    tmp.write_all(contents)
+        .and_then(|()| tmp.as_file().sync_all())
+        .map_err(|e| FileError::new(path, "cannot write", e))?;
+    if options.keep_backup && path.exists() {
+        let backup = backup_path(path);
+        fs::copy(path, &backup)
+            .and_then(|_| File::open(&backup)?.sync_all())
+            .map_err(|e| FileError::new(&backup, "cannot write the backup", e))?;
+    }
+    tmp.persist(path)
+        .map_err(|e| FileError::new(path, "cannot replace", e.error))?;
+    // Sync the folder so the rename is durable; not every platform allows opening a folder.
+    if let Ok(d) = File::open(&dir) {
+        let _ = d.sync_all();
+    }
+    Ok(())
+}
+
+/// The backup kept beside `path` by [`write_atomic`]: `lesson.json` -> `lesson.json.bak`.
+pub fn backup_path(path: &Path) -> PathBuf {
+    let mut name = path.as_os_str().to_owned();
+    name.push(".bak");
+    PathBuf::from(name)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn atomic_write_replaces_and_keeps_backup() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.json");
+        write_atomic(&path, b"one", AtomicOptions { keep_backup: true }).unwrap();
+        assert!(!backup_path(&path).exists());
+        write_atomic(&path, b"two", AtomicOptions { keep_backup: true }).unwrap();
+        assert_eq!(fs::read(&path).unwrap(), b"two");
+        assert_eq!(fs::read(backup_path(&path)).unwrap(), b"one");
+        // No temporary files are left behind.
+        let names: Vec<_> = fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        assert_eq!(names.len(), 2, "{names:?}");
+    }
+
+    #[test]
+    fn read_text_strips_bom_and_rejects_binary() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.txt");
+        fs::write(&path, "\u{feff}hello").unwrap();
+        assert_eq!(read_text(&path).unwrap(), "hello");
+        fs::write(&path, [0x66, 0xff, 0xfe]).unwrap();
+        let err = read_text(&path).unwrap_err().to_string();
+        assert!(err.contains("t.txt") && err.contains("UTF-8"), "{err}");
+        let missing = dir.path().join("missing.txt");
+        let err = read_text(&missing).unwrap_err().to_string();
+        assert!(err.contains("missing.txt"), "{err}");
+    }
+}

@@ -1,0 +1,3 @@
+//! Media: subtitles now; video and audio decoding join here.
+
+pub mod subtitles;

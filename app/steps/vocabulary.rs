@@ -1,0 +1,525 @@
+//! The verb and noun classes: the EPIC-KITCHENS-100 class lists or the built-in kitchen list.
+
+use std::collections::{BTreeMap, HashMap};
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::py_literal::parse_str_list;
+use crate::fsutil::{FileError, read_text};
+
+/// File names of the official class lists inside an EPIC-KITCHENS-100 annotations folder.
+pub const EPIC_VERB_FILE: &str = "EPIC_100_verb_classes.csv";
+pub const EPIC_NOUN_FILE: &str = "EPIC_100_noun_classes.csv";
+
+const BUILTIN_VERBS: &str = include_str!("../../assets/vocabulary/verbs.csv");
+const BUILTIN_NOUNS: &str = include_str!("../../assets/vocabulary/nouns.csv");
+
+/// Whether a word is a verb or a noun.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum WordKind {
+    Verb,
+    Noun,
+}
+
+impl fmt::Display for WordKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            WordKind::Verb => "verb",
+            WordKind::Noun => "noun",
+        })
+    }
+}
+
+/// One verb or noun class: `0,take,"['take', 'pick-up', ...]",retrieve`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VocabClass {
+    pub id: u32,
+    pub key: String,
+    pub instances: Vec<String>,
+    pub category: String,
+}
+
+/// How a word was found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MatchVia {
+    Key,
+    Id,
+    Instance,
+}
+
+/// A word resolved to its class.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WordMatch<'a> {
+    pub kind: WordKind,
+    pub class: &'a VocabClass,
+    pub via: MatchVia,
+}
+
+/// A word that is not in the vocabulary, with the nearest class keys.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("unknown {kind_text} '{word}'{}", suggestion_text(.suggestions))]
+pub struct UnknownWord {
+    pub word: String,
+    pub kind: Option<WordKind>,
+    pub suggestions: Vec<String>,
+    kind_text: String,
+}
+
+fn suggestion_text(suggestions: &[String]) -> String {
+    if suggestions.is_empty() {
+        String::new()
+    } else {
+        format!(" (did you mean {}?)", suggestions.join(", "))
+    }
+}
+
+/// A failure to load a vocabulary file.
+#[derive(Debug, thiserror::Error)]
+pub enum VocabError {
+    #[error(transparent)]
+    File(#[from] FileError),
+    #[error("{}: line {line}: {message}", path.display())]
+    Parse {
+        path: PathBuf,
+        line: u64,
+        message: String,
+    },
+}
+
+/// The classes of one kind, indexed by id and by every word that names them.
+#[derive(Debug, Clone)]
+pub struct ClassList {
+    kind: WordKind,
+    classes: Vec<VocabClass>,
+    by_id: HashMap<u32, usize>,
+    by_key: HashMap<String, usize>,
+    by_instance: HashMap<String, usize>,
+}
+
+impl ClassList {
+    fn new(kind: WordKind, classes: Vec<VocabClass>) -> Self {
+        let mut by_id = HashMap::new();
+        let mut by_key = HashMap::new();
+        let mut by_instance = HashMap::new();
+        for (index, class) in classes.iter().enumerate() {
+            by_id.insert(class.id, index);
+            by_key.insert(class.key.to_lowercase(), index);
+            for instance in &class.instances {
+                // The first class that lists a synonym owns it (EPIC repeats a few).
+                by_instance.entry(instance.to_lowercase()).or_insert(index);
+            }
+        }
+        Self {
+            kind,
+            classes,
+            by_id,
+            by_key,
+            by_instance,
+        }
+    }
+
+    /// Parses a class list in the EPIC CSV layout `id,key,instances,category`.
+    pub fn from_csv(kind: WordKind, path: &Path, text: &str) -> Result<Self, VocabError> {
+        let parse_err = |line: u64, message: String| VocabError::Parse {
+            path: path.to_path_buf(),
+            line,
+            message,
+        };
+        let mut reader = csv::ReaderBuilder::new()
+            .has_headers(true)
+            .from_reader(text.as_bytes());
+        let headers = reader
+            .headers()
+            .map_err(|e| parse_err(1, e.to_string()))?
+            .clone();
+        let column = |name: &str| {
+            headers
+                .iter()
+                .position(|h| h.trim() == name)
+                .ok_or_else(|| parse_err(1, format!("missing column '{name}' in the header")))
+        };
+        let (id_col, key_col, inst_col, cat_col) = (
+            column("id")?,
+            column("key")?,
+            column("instances")?,
+            column("category")?,
+        );
+        let mut classes: Vec<VocabClass> = Vec::new();
+        let mut seen_ids = HashMap::new();
+        let mut seen_keys = HashMap::new();
+        for record in reader.records() {
+            let record = record.map_err(|e| {
+                let line = e.position().map_or(0, |p| p.line());
+                parse_err(line, e.to_string())
+            })?;
+            let line = record.position().map_or(0, |p| p.line());
+            let field = |col: usize, name: &str| {
+                record
+                    .get(col)
+                    .map(str::trim)
+                    .ok_or_else(|| parse_err(line, format!("missing field '{name}'")))
+            };
+            let id_text = field(id_col, "id")?;
+            let id: u32 = id_text
+                .parse()
+                .map_err(|_| parse_err(line, format!("id {id_text:?} is not a whole number")))?;
+            let key = field(key_col, "key")?.to_string();
+            if key.is_empty() || key.contains(char::is_whitespace) || key.contains(',') {
+                return Err(parse_err(
+                    line,
+                    format!("key {key:?} must be one word without spaces or commas"),
+                ));
+            }
+            let instances = parse_str_list(field(inst_col, "instances")?)
+                .map_err(|m| parse_err(line, format!("instances: {m}")))?;
+            let category = field(cat_col, "category")?.to_string();
+            if let Some(first) = seen_ids.insert(id, line) {
+                return Err(parse_err(
+                    line,
+                    format!("{kind} id {id} is already used on line {first}"),
+                ));
+            }
+            if let Some(first) = seen_keys.insert(key.to_lowercase(), line) {
+                return Err(parse_err(
+                    line,
+                    format!("{kind} key '{key}' is already used on line {first}"),
+                ));
+            }
+            classes.push(VocabClass {
+                id,
+                key,
+                instances,
+                category,
+            });
+        }
+        if classes.is_empty() {
+            return Err(parse_err(1, format!("no {kind} classes in the file")));
+        }
+        Ok(Self::new(kind, classes))
+    }
+
+    pub fn kind(&self) -> WordKind {
+        self.kind
+    }
+
+    /// The classes in file order.
+    pub fn classes(&self) -> &[VocabClass] {
+        &self.classes
+    }
+
+    pub fn len(&self) -> usize {
+        self.classes.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.classes.is_empty()
+    }
+
+    pub fn by_id(&self, id: u32) -> Option<&VocabClass> {
+        self.by_id.get(&id).map(|&i| &self.classes[i])
+    }
+
+    pub fn by_key(&self, key: &str) -> Option<&VocabClass> {
+        self.by_key
+            .get(&key.to_lowercase())
+            .map(|&i| &self.classes[i])
+    }
+
+    /// Finds a class by key or by any of its instance synonyms.
+    pub fn find(&self, word: &str) -> Option<WordMatch<'_>> {
+        let lower = word.trim().to_lowercase();
+        if let Some(&i) = self.by_key.get(&lower) {
+            return Some(self.matched(i, MatchVia::Key));
+        }
+        self.by_instance
+            .get(&lower)
+            .map(|&i| self.matched(i, MatchVia::Instance))
+    }
+
+    fn matched(&self, index: usize, via: MatchVia) -> WordMatch<'_> {
+        WordMatch {
+            kind: self.kind,
+            class: &self.classes[index],
+            via,
+        }
+    }
+
+    /// The keys nearest to `word` by edit distance over keys and synonyms, best first.
+    pub fn nearest_keys(&self, word: &str, count: usize) -> Vec<(usize, String)> {
+        let lower = word.to_lowercase();
+        let mut best: HashMap<usize, usize> = HashMap::new();
+        let names = self
+            .by_key
+            .iter()
+            .chain(self.by_instance.iter())
+            .map(|(name, &i)| (name, i));
+        for (name, index) in names {
+            let d = strsim::levenshtein(&lower, name);
+            best.entry(index)
+                .and_modify(|old| *old = (*old).min(d))
+                .or_insert(d);
+        }
+        let mut ranked: Vec<(usize, String)> = best
+            .into_iter()
+            .map(|(i, d)| (d, self.classes[i].key.clone()))
+            .collect();
+        ranked.sort();
+        ranked.truncate(count);
+        ranked
+    }
+
+    /// Counts of classes per category, sorted by category name.
+    pub fn category_counts(&self) -> BTreeMap<String, usize> {
+        let mut counts = BTreeMap::new();
+        for class in &self.classes {
+            *counts.entry(class.category.clone()).or_default() += 1;
+        }
+        counts
+    }
+
+    /// The number of instance synonyms over all classes.
+    pub fn instance_count(&self) -> usize {
+        self.classes.iter().map(|c| c.instances.len()).sum()
+    }
+}
+
+/// Where a vocabulary came from.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase", tag = "kind", content = "path")]
+pub enum VocabSource {
+    /// The kitchen vocabulary compiled into sous.
+    Builtin,
+    /// The EPIC-KITCHENS-100 class CSVs in a folder.
+    Epic(PathBuf),
+}
+
+impl fmt::Display for VocabSource {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            VocabSource::Builtin => f.write_str("built-in"),
+            VocabSource::Epic(dir) => write!(f, "{}", dir.display()),
+        }
+    }
+}
+
+/// Verb and noun classes, looked up by key, id or synonym.
+#[derive(Debug, Clone)]
+pub struct Vocabulary {
+    source: VocabSource,
+    verbs: ClassList,
+    nouns: ClassList,
+}
+
+impl Vocabulary {
+    /// The kitchen vocabulary sous ships: the verbs and nouns of its skills and sample lessons,
+    /// with EPIC-KITCHENS-100 class ids and keys so that data and checkpoints line up.
+    pub fn builtin() -> Self {
+        let parse = |kind, name: &str, text| {
+            ClassList::from_csv(kind, Path::new(name), text)
+                .unwrap_or_else(|e| panic!("the built-in vocabulary is malformed: {e}"))
+        };
+        Self {
+            source: VocabSource::Builtin,
+            verbs: parse(WordKind::Verb, "assets/vocabulary/verbs.csv", BUILTIN_VERBS),
+            nouns: parse(WordKind::Noun, "assets/vocabulary/nouns.csv", BUILTIN_NOUNS),
+        }
+    }
+
+    /// Loads `EPIC_100_verb_classes.csv` and `EPIC_100_noun_classes.csv` from a folder.
+    pub fn load_epic(dir: &Path) -> Result<Self, VocabError> {
+        let load = |kind, name: &str| -> Result<ClassList, VocabError> {
+            let path = dir.join(name);
+            let text = read_text(&path)?;
+            ClassList::from_csv(kind, &path, &text)
+        };
+        Ok(Self {
+            source: VocabSource::Epic(dir.to_path_buf()),
+            verbs: load(WordKind::Verb, EPIC_VERB_FILE)?,
+            nouns: load(WordKind::Noun, EPIC_NOUN_FILE)?,
+        })
+    }
+
+    /// The EPIC folder if one is given, else the built-in vocabulary.
+    pub fn load_or_builtin(epic_dir: Option<&Path>) -> Result<Self, VocabError> {
+        match epic_dir {
+            Some(dir) => Self::load_epic(dir),
+            None => Ok(Self::builtin()),
+        }
+    }
+
+    pub fn source(&self) -> &VocabSource {
+        &self.source
+    }
+
+    pub fn verbs(&self) -> &ClassList {
+        &self.verbs
+    }
+
+    pub fn nouns(&self) -> &ClassList {
+        &self.nouns
+    }
+
+    pub fn classes(&self, kind: WordKind) -> &ClassList {
+        match kind {
+            WordKind::Verb => &self.verbs,
+            WordKind::Noun => &self.nouns,
+        }
+    }
+
+    /// Resolves a verb by key or synonym.
+    pub fn verb(&self, word: &str) -> Result<&VocabClass, UnknownWord> {
+        self.word(WordKind::Verb, word).map(|m| m.class)
+    }
+
+    /// Resolves a noun by key or synonym.
+    pub fn noun(&self, word: &str) -> Result<&VocabClass, UnknownWord> {
+        self.word(WordKind::Noun, word).map(|m| m.class)
+    }
+
+    /// Resolves a word of one kind by key or synonym.
+    pub fn word(&self, kind: WordKind, word: &str) -> Result<WordMatch<'_>, UnknownWord> {
+        let list = self.classes(kind);
+        list.find(word)
+            .ok_or_else(|| self.unknown(word, Some(kind), list.nearest_keys(word, 3)))
+    }
+
+    /// Looks a word up as a verb and as a noun, by key, numeric id or synonym; verbs first.
+    /// `kind` restricts the search to one kind.
+    pub fn lookup(
+        &self,
+        word: &str,
+        kind: Option<WordKind>,
+    ) -> Result<Vec<WordMatch<'_>>, UnknownWord> {
+        let kinds: &[WordKind] = match kind {
+            Some(WordKind::Verb) => &[WordKind::Verb],
+            Some(WordKind::Noun) => &[WordKind::Noun],
+            None => &[WordKind::Verb, WordKind::Noun],
+        };
+        let trimmed = word.trim();
+        let mut found = Vec::new();
+        for &k in kinds {
+            let list = self.classes(k);
+            if let Ok(id) = trimmed.parse::<u32>() {
+                if let Some(class) = list.by_id(id) {
+                    found.push(WordMatch {
+                        kind: k,
+                        class,
+                        via: MatchVia::Id,
+                    });
+                }
+            } else if let Some(m) = list.find(trimmed) {
+                found.push(m);
+            }
+        }
+        if found.is_empty() {
+            let mut suggestions: Vec<(usize, String)> = kinds
+                .iter()
+                .flat_map(|&k| self.classes(k).nearest_keys(trimmed, 3))
+                .collect();
+            suggestions.sort();
+            suggestions.dedup_by(|a, b| a.1 == b.1);
+            suggestions.truncate(3);
+            return Err(self.unknown(trimmed, kind, suggestions));
+        }
+        Ok(found)
+    }
+
+    fn unknown(
+        &self,
+        word: &str,
+        kind: Option<WordKind>,
+        suggestions: Vec<(usize, String)>,
+    ) -> UnknownWord {
+        let kind_text = match kind {
+            Some(k) => k.to_string(),
+            None => "word".to_string(),
+        };
+        let kind_text = match &self.source {
+            VocabSource::Builtin => format!("{kind_text} (built-in vocabulary)"),
+            VocabSource::Epic(_) => kind_text,
+        };
+        UnknownWord {
+            word: word.to_string(),
+            kind,
+            suggestions: suggestions.into_iter().map(|(_, key)| key).collect(),
+            kind_text,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn builtin_resolves_keys_ids_and_synonyms() {
+        let v = Vocabulary::builtin();
+        assert_eq!(v.verb("pick-up").unwrap().key, "take");
+        assert_eq!(v.verb("TAKE").unwrap().id, 0);
+        assert_eq!(v.noun("saucer").unwrap().key, "plate");
+        assert_eq!(v.noun("spoon:wooden").unwrap().key, "spoon");
+        let by_id = v.lookup("7", Some(WordKind::Noun)).unwrap();
+        assert_eq!(by_id[0].class.key, "bowl");
+        assert_eq!(by_id[0].via, MatchVia::Id);
+    }
+
+    #[test]
+    fn builtin_ids_agree_with_epic_where_both_name_a_class() {
+        let epic = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/epic100");
+        let epic = Vocabulary::load_epic(&epic).expect("the EPIC class lists in ../shared");
+        let builtin = Vocabulary::builtin();
+        for kind in [WordKind::Verb, WordKind::Noun] {
+            for class in builtin.classes(kind).classes() {
+                let official = epic.classes(kind).by_id(class.id).unwrap();
+                assert_eq!(official.key, class.key, "{kind} id {}", class.id);
+                assert_eq!(official.category, class.category, "{kind} {}", class.key);
+            }
+        }
+    }
+
+    #[test]
+    fn unknown_words_suggest_nearest_keys() {
+        let v = Vocabulary::builtin();
+        let err = v.noun("bowel").unwrap_err();
+        assert_eq!(err.suggestions[0], "bowl");
+        assert!(err.to_string().contains("did you mean bowl"), "{err}");
+        let err = v.lookup("tak", None).unwrap_err();
+        assert_eq!(err.suggestions[0], "take");
+    }
+
+    #[test]
+    fn malformed_csv_names_file_and_line() {
+        let path = Path::new("verbs.csv");
+        let cases = [
+            (
+                "id,key,category\n0,take,retrieve\n",
+                "missing column 'instances'",
+            ),
+            (
+                "id,key,instances,category\nx,take,\"['take']\",r\n",
+                "line 2",
+            ),
+            (
+                "id,key,instances,category\n0,take,\"['take'\",r\n",
+                "not closed",
+            ),
+            (
+                "id,key,instances,category\n0,take,\"['a']\",r\n0,put,\"['b']\",r\n",
+                "already used on line 2",
+            ),
+            ("id,key,instances,category\n", "no verb classes"),
+            ("id,key,instances,category\n0,take,\"['a']\"\n", "line 2"),
+        ];
+        for (text, expected) in cases {
+            let err = ClassList::from_csv(WordKind::Verb, path, text)
+                .unwrap_err()
+                .to_string();
+            assert!(err.starts_with("verbs.csv"), "{err}");
+            assert!(err.contains(expected), "{err} should contain {expected}");
+        }
+    }
+}
