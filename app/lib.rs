@@ -5,3 +5,5 @@
 pub mod fsutil;
 pub mod media;
 pub mod steps;
+pub mod lesson;
+pub mod data;

@@ -1,0 +1,222 @@
+//! EPIC-KITCHENS-100 action annotations (`EPIC_100_train.csv`, `EPIC_100_validation.csv`)
+//! turned into clips of K consecutive steps per video.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use super::manifest::{Clip, DataError};
+use crate::fsutil::read_text;
+use crate::steps::Vocabulary;
+use crate::steps::py_literal::parse_int_list;
+
+/// How annotation rows become clips.
+#[derive(Debug, Clone)]
+pub struct EpicOptions {
+    /// Consecutive steps per clip (the last clip of a video may hold fewer).
+    pub clip_steps: usize,
+    /// The split written on every clip; by default taken from the file name.
+    pub split: Option<String>,
+}
+
+struct Row {
+    line: u64,
+    start_frame: u64,
+    stop_frame: u64,
+    start_secs: f64,
+    stop_secs: f64,
+    narration: String,
+    action: String,
+}
+
+/// Parses `HH:MM:SS.ff` (EPIC timestamps) into seconds.
+fn parse_epic_time(text: &str) -> Result<f64, String> {
+    let parts: Vec<&str> = text.trim().split(':').collect();
+    let bad = || format!("bad timestamp '{text}' (expected HH:MM:SS.ff)");
+    let [h, m, s] = parts.as_slice() else {
+        return Err(bad());
+    };
+    let h: u64 = h.parse().map_err(|_| bad())?;
+    let m: u64 = m.parse().map_err(|_| bad())?;
+    let s: f64 = s.parse().map_err(|_| bad())?;
+    if m >= 60 || !(0.0..60.0).contains(&s) {
+        return Err(bad());
+    }
+    Ok((h * 3600 + m * 60) as f64 + s)
+}
+
+fn split_from_file_name(path: &Path) -> Option<String> {
+    let name = path.file_name()?.to_string_lossy().to_lowercase();
+    ["train", "validation", "test"]
+        .into_iter()
+        .find(|s| name.contains(s))
+        .map(str::to_string)
+}
+
+/// Reads an EPIC-100 annotation CSV (15 columns) and returns clips of `clip_steps` steps.
+/// Rows are ordered by start frame within each video (narration ids do not sort in time).
+pub fn epic_clips(path: &Path, vocab: &Vocabulary, options: &EpicOptions) -> Result<Vec<Clip>, DataError> {
+    if options.clip_steps == 0 {
+        return Err(DataError::Invalid {
+            path: path.to_path_buf(),
+            message: "clip steps must be at least 1".into(),
+        });
+    }
+    let text = read_text(path)?;
+    let mut reader = csv::ReaderBuilder::new().from_reader(text.as_bytes());
+    let headers = reader
+        .headers()
+        .map_err(|e| DataError::line(path, 1, e.to_string()))?
+        .clone();
+    let column = |name: &str| {
+        headers.iter().position(|h| h.trim() == name).ok_or_else(|| {
+            DataError::line(path, 1, format!("missing column '{name}' (is this an EPIC-100 train or validation CSV?)"))
+        })
+    };
+    let video_col = column("video_id")?;
+    let start_ts_col = column("start_timestamp")?;
+    let stop_ts_col = column("stop_timestamp")?;
+    let start_frame_col = column("start_frame")?;
+    let stop_frame_col = column("stop_frame")?;
+    let narration_col = column("narration")?;
+    let verb_col = column("verb_class")?;
+    let nouns_col = column("all_noun_classes")?;
+
+    let mut videos: BTreeMap<String, Vec<Row>> = BTreeMap::new();
+    for record in reader.records() {
+        let record = record.map_err(|e| {
+            let line = e.position().map_or(0, |p| p.line());
+            DataError::line(path, line, e.to_string())
+        })?;
+        let line = record.position().map_or(0, |p| p.line());
+        let field = |col: usize| record.get(col).unwrap_or("").trim();
+        let err = |m: String| DataError::line(path, line, m);
+        let number = |col: usize, name: &str| -> Result<u64, DataError> {
+            field(col)
+                .parse()
+                .map_err(|_| err(format!("{name} '{}' is not a whole number", field(col))))
+        };
+        let video_id = field(video_col).to_string();
+        if video_id.is_empty() {
+            return Err(err("video_id is empty".into()));
+        }
+        let start_frame = number(start_frame_col, "start_frame")?;
+        let stop_frame = number(stop_frame_col, "stop_frame")?;
+        if stop_frame < start_frame {
+            return Err(err(format!("stop_frame {stop_frame} is before start_frame {start_frame}")));
+        }
+        let start_secs = parse_epic_time(field(start_ts_col)).map_err(|m| err(format!("start_timestamp: {m}")))?;
+        let stop_secs = parse_epic_time(field(stop_ts_col)).map_err(|m| err(format!("stop_timestamp: {m}")))?;
+        let verb_id: u32 = field(verb_col)
+            .parse()
+            .map_err(|_| err(format!("verb_class '{}' is not a class id", field(verb_col))))?;
+        let verb = vocab
+            .verbs()
+            .by_id(verb_id)
+            .ok_or_else(|| err(format!("verb_class {verb_id} is not in the vocabulary ({})", vocab.source())))?;
+        let noun_ids = parse_int_list(field(nouns_col)).map_err(|m| err(format!("all_noun_classes: {m}")))?;
+        if noun_ids.is_empty() {
+            return Err(err("all_noun_classes is empty".into()));
+        }
+        let mut action = verb.key.clone();
+        for id in noun_ids {
+            let noun = u32::try_from(id)
+                .ok()
+                .and_then(|id| vocab.nouns().by_id(id))
+                .ok_or_else(|| err(format!("noun class {id} is not in the vocabulary ({})", vocab.source())))?;
+            action.push(' ');
+            action.push_str(&noun.key);
+        }
+        videos.entry(video_id).or_default().push(Row {
+            line,
+            start_frame,
+            stop_frame,
+            start_secs,
+            stop_secs,
+            narration: field(narration_col).to_string(),
+            action,
+        });
+    }
+
+    let split = options.split.clone().or_else(|| split_from_file_name(path));
+    let mut clips = Vec::new();
+    for (video_id, mut rows) in videos {
+        rows.sort_by_key(|r| (r.start_frame, r.stop_frame, r.line));
+        for (n, chunk) in rows.chunks(options.clip_steps).enumerate() {
+            let start_secs = chunk.iter().map(|r| r.start_secs).fold(f64::INFINITY, f64::min);
+            let end_secs = chunk.iter().map(|r| r.stop_secs).fold(0.0, f64::max);
+            let join = |f: fn(&Row) -> &str| chunk.iter().map(f).collect::<Vec<_>>().join(", ");
+            clips.push(Clip {
+                id: format!("{video_id}_c{n:04}"),
+                video_id: video_id.clone(),
+                start_secs,
+                end_secs: end_secs.max(start_secs),
+                features: None,
+                subtitle: Some(join(|r| r.narration.as_str())),
+                actions: Some(join(|r| r.action.as_str())),
+                caption: None,
+                split: split.clone(),
+                domain: "epic".into(),
+            });
+        }
+    }
+    Ok(clips)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const HEADER: &str = "narration_id,participant_id,video_id,narration_timestamp,start_timestamp,stop_timestamp,start_frame,stop_frame,narration,verb,verb_class,noun,noun_class,all_nouns,all_noun_classes\n";
+
+    fn write(dir: &Path, rows: &str) -> std::path::PathBuf {
+        let path = dir.join("EPIC_100_validation.csv");
+        std::fs::write(&path, format!("{HEADER}{rows}")).unwrap();
+        path
+    }
+
+    #[test]
+    fn sorts_by_start_frame_and_chunks_per_video() {
+        let dir = tempfile::tempdir().unwrap();
+        // P01_1_10 sorts before P01_1_2 by id but comes later in time.
+        let rows = "P01_1_10,P01,P01_1,00:00:09.00,00:00:09.00,00:00:10.00,540,600,wash plate,wash,2,plate,2,['plate'],[2]\n\
+                    P01_1_2,P01,P01_1,00:00:01.00,00:00:01.00,00:00:02.00,60,120,pick up plate,pick-up,0,plate,2,['plate'],[2]\n\
+                    P01_1_3,P01,P01_1,00:00:03.00,00:00:03.00,00:00:04.50,180,270,pour milk in bowl,pour,9,milk,64,\"['milk', 'bowl']\",\"[64, 7]\"\n\
+                    P02_1_0,P02,P02_1,00:00:00.50,00:00:00.50,00:00:01.00,30,60,open tap,open,3,tap,0,['tap'],[0]\n";
+        let path = write(dir.path(), rows);
+        let clips = epic_clips(&path, &Vocabulary::builtin(), &EpicOptions { clip_steps: 2, split: None }).unwrap();
+        assert_eq!(clips.len(), 3);
+        assert_eq!(clips[0].id, "P01_1_c0000");
+        assert_eq!(clips[0].actions.as_deref(), Some("take plate, pour milk bowl"));
+        assert_eq!(clips[0].subtitle.as_deref(), Some("pick up plate, pour milk in bowl"));
+        assert_eq!((clips[0].start_secs, clips[0].end_secs), (1.0, 4.5));
+        assert_eq!(clips[1].actions.as_deref(), Some("wash plate"));
+        assert_eq!(clips[2].video_id, "P02_1");
+        assert_eq!(clips[2].split.as_deref(), Some("validation"));
+    }
+
+    #[test]
+    fn bad_rows_name_the_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let good = "P01_1_2,P01,P01_1,00:00:01.00,00:00:01.00,00:00:02.00,60,120,take plate,take,0,plate,2,['plate'],[2]\n";
+        let cases = [
+            (good.replace("60,120", "x,120"), "line 3: start_frame 'x'"),
+            (good.replace(",0,plate", ",500,plate"), "line 3: verb_class 500 is not in the vocabulary"),
+            (good.replace("[2]\n", "[2\n"), "line 3: all_noun_classes"),
+            (good.replace("[2]\n", "[999]\n"), "line 3: noun class 999"),
+            (good.replace("00:00:01.00,00:00:02", "00:00:01.00,00:0x:02"), "line 3: stop_timestamp"),
+            (good.replace("60,120", "160,120"), "line 3: stop_frame 120 is before"),
+            (good.replace(",['plate'],[2]", ""), "line 3"),
+        ];
+        for (row, expected) in cases {
+            let path = write(dir.path(), &format!("{good}{row}"));
+            let err = epic_clips(&path, &Vocabulary::builtin(), &EpicOptions { clip_steps: 5, split: None })
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains("EPIC_100_validation.csv") && err.contains(expected), "{err} should contain {expected}");
+        }
+        let path = dir.path().join("test.csv");
+        std::fs::write(&path, "narration_id,video_id\nx,y\n").unwrap();
+        let err = epic_clips(&path, &Vocabulary::builtin(), &EpicOptions { clip_steps: 5, split: None }).unwrap_err();
+        assert!(err.to_string().contains("missing column 'start_timestamp'"), "{err}");
+    }
+}

@@ -1,0 +1,86 @@
+//! Lessons as in-house clips: each segment with its corrected steps and caption.
+
+use std::path::{Path, PathBuf};
+
+use super::manifest::{Clip, DataError};
+use crate::lesson::{LESSON_FILE, LoadedLesson};
+use crate::steps::{Vocabulary, format_class_steps};
+
+/// The lesson files under `root`: `root` itself when it is a lesson (file or folder), else
+/// every `lesson.json` below it, sorted by path.
+pub fn find_lessons(root: &Path) -> Result<Vec<PathBuf>, DataError> {
+    if root.is_file() || root.join(LESSON_FILE).is_file() {
+        return Ok(vec![crate::lesson::resolve_lesson_path(root)?]);
+    }
+    if !root.is_dir() {
+        return Err(DataError::Invalid {
+            path: root.to_path_buf(),
+            message: "no such lesson file or folder".into(),
+        });
+    }
+    let mut found = Vec::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(dir) = stack.pop() {
+        let entries = std::fs::read_dir(&dir)
+            .map_err(|e| crate::fsutil::FileError::new(&dir, "cannot list the folder", e))?;
+        for entry in entries {
+            let path = entry
+                .map_err(|e| crate::fsutil::FileError::new(&dir, "cannot list the folder", e))?
+                .path();
+            if path.is_dir() {
+                stack.push(path);
+            } else if path.file_name().is_some_and(|n| n == LESSON_FILE) {
+                found.push(path);
+            }
+        }
+    }
+    found.sort();
+    if found.is_empty() {
+        return Err(DataError::Invalid {
+            path: root.to_path_buf(),
+            message: format!("no {LESSON_FILE} in the folder or below it"),
+        });
+    }
+    Ok(found)
+}
+
+/// The clips of one lesson: one per segment that has steps or a caption.
+pub fn lesson_clips(lesson: &LoadedLesson, vocab: &Vocabulary) -> Result<Vec<Clip>, DataError> {
+    let steps = lesson.check_steps(vocab)?;
+    let subtitles = lesson.segment_subtitles()?;
+    let name = lesson.name();
+    let video_id = lesson
+        .lesson
+        .video
+        .as_deref()
+        .and_then(|v| Path::new(v).file_stem())
+        .map_or_else(|| name.clone(), |s| s.to_string_lossy().into_owned());
+    let split = lesson
+        .lesson
+        .metadata
+        .extra
+        .get("split")
+        .and_then(|v| v.as_str())
+        .map(str::to_string);
+    Ok(lesson
+        .lesson
+        .segments
+        .iter()
+        .zip(steps)
+        .zip(subtitles)
+        .enumerate()
+        .filter(|(_, ((seg, steps), _))| !steps.is_empty() || seg.caption.is_some())
+        .map(|(i, ((seg, steps), subtitle))| Clip {
+            id: format!("{name}_s{i:03}"),
+            video_id: video_id.clone(),
+            start_secs: seg.start_secs,
+            end_secs: seg.end_secs,
+            features: None,
+            subtitle,
+            actions: (!steps.is_empty()).then(|| format_class_steps(&steps)),
+            caption: seg.caption.clone(),
+            split: split.clone(),
+            domain: "lesson".into(),
+        })
+        .collect())
+}

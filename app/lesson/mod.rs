@@ -1,0 +1,10 @@
+//! Lesson files (`sous.lesson/1`): a video with its segments and their steps.
+//!
+//! The format is documented in docs/lesson-format.md.
+
+mod format;
+
+pub use format::{
+    LESSON_FILE, LESSON_FORMAT, Lesson, LessonError, LoadedLesson, Metadata, Provenance, Segment,
+    StepEntry, resolve_lesson_path,
+};
