@@ -7,3 +7,5 @@ pub mod media;
 pub mod steps;
 pub mod lesson;
 pub mod data;
+pub mod metrics;
+pub mod cli;

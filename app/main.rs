@@ -1,1 +1,5 @@
-fn main() {}
+//! The `sous` command line.
+
+fn main() -> std::process::ExitCode {
+    sous::cli::run()
+}

@@ -1,0 +1,119 @@
+use std::collections::BTreeSet;
+use std::path::PathBuf;
+
+use clap::Subcommand;
+use serde::Serialize;
+
+use super::print_json;
+use super::vocab::VocabArgs;
+use crate::data::{self, Clip, EpicOptions};
+use crate::lesson::LoadedLesson;
+
+#[derive(Debug, Subcommand)]
+pub enum DataCommand {
+    /// EPIC-KITCHENS-100 action annotations -> clips of K consecutive steps per video.
+    #[command(after_help = "Example:\n  sous data epic --csv EPIC_100_validation.csv --epic-dir EPIC-KITCHENS/annotations \\\n    --clip-steps 5 --jsonl clips.jsonl")]
+    Epic {
+        /// An EPIC_100_train.csv or EPIC_100_validation.csv.
+        #[arg(long)]
+        csv: PathBuf,
+        #[command(flatten)]
+        vocab: VocabArgs,
+        /// Consecutive steps per clip.
+        #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..))]
+        clip_steps: u32,
+        /// The split written on each clip (default: from the file name).
+        #[arg(long)]
+        split: Option<String>,
+        /// The manifest to write.
+        #[arg(long)]
+        jsonl: PathBuf,
+        /// Print a JSON summary.
+        #[arg(long)]
+        json: bool,
+    },
+    /// YouCookII annotations -> caption-only clips.
+    #[command(after_help = "Example:\n  sous data youcook --json youcookii_annotations_trainval.json --subset validation --jsonl yc.jsonl")]
+    Youcook {
+        /// youcookii_annotations_trainval.json (`database -> video -> annotations`).
+        #[arg(long = "json", value_name = "FILE")]
+        annotations: PathBuf,
+        /// Keep one subset only (`training`, `validation`).
+        #[arg(long)]
+        subset: Option<String>,
+        /// The manifest to write.
+        #[arg(long)]
+        jsonl: PathBuf,
+        /// Print a JSON summary.
+        #[arg(long = "summary-json")]
+        summary_json: bool,
+    },
+    /// Lessons (one, or every lesson.json under a folder) -> in-house clips.
+    #[command(after_help = "Example:\n  sous data lessons assets/lessons --jsonl lessons.jsonl")]
+    Lessons {
+        /// A lesson file, a lesson folder, or a folder of lessons.
+        dir: PathBuf,
+        #[command(flatten)]
+        vocab: VocabArgs,
+        /// The manifest to write.
+        #[arg(long)]
+        jsonl: PathBuf,
+        /// Print a JSON summary.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Serialize)]
+struct Summary {
+    clips: usize,
+    videos: usize,
+    with_actions: usize,
+    with_captions: usize,
+    out: PathBuf,
+}
+
+fn finish(clips: &[Clip], out: PathBuf, json: bool) -> anyhow::Result<()> {
+    data::write_manifest(&out, clips)?;
+    let summary = Summary {
+        clips: clips.len(),
+        videos: clips.iter().map(|c| &c.video_id).collect::<BTreeSet<_>>().len(),
+        with_actions: clips.iter().filter(|c| c.actions.is_some()).count(),
+        with_captions: clips.iter().filter(|c| c.caption.is_some()).count(),
+        out,
+    };
+    if json {
+        return print_json(&summary);
+    }
+    println!(
+        "wrote {} clips of {} videos to {}",
+        summary.clips,
+        summary.videos,
+        summary.out.display()
+    );
+    Ok(())
+}
+
+pub fn run(cmd: DataCommand) -> anyhow::Result<()> {
+    match cmd {
+        DataCommand::Epic { csv, vocab, clip_steps, split, jsonl, json } => {
+            let vocab = vocab.load()?;
+            let options = EpicOptions { clip_steps: clip_steps as usize, split };
+            let clips = data::epic_clips(&csv, &vocab, &options)?;
+            finish(&clips, jsonl, json)
+        }
+        DataCommand::Youcook { annotations, subset, jsonl, summary_json } => {
+            let clips = data::youcook_clips(&annotations, subset.as_deref())?;
+            finish(&clips, jsonl, summary_json)
+        }
+        DataCommand::Lessons { dir, vocab, jsonl, json } => {
+            let vocab = vocab.load()?;
+            let mut clips = Vec::new();
+            for path in data::find_lessons(&dir)? {
+                let lesson = LoadedLesson::load(&path)?;
+                clips.extend(data::lesson_clips(&lesson, &vocab)?);
+            }
+            finish(&clips, jsonl, json)
+        }
+    }
+}

@@ -1,0 +1,94 @@
+//! The command line: argument parsing (clap), logging, exit codes and output.
+//!
+//! Exit codes: 0 ok, 1 bad data or a failed job, 2 usage error.
+
+mod data;
+mod lesson;
+mod metrics;
+mod subtitles;
+mod vocab;
+
+use std::io::Write;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use serde::Serialize;
+
+/// sous turns cooking instruction videos into robot action sequences.
+#[derive(Debug, Parser)]
+#[command(name = "sous", version, about, long_about = None, propagate_version = true)]
+pub struct Cli {
+    /// More log output (-v info, -vv debug, -vvv trace); RUST_LOG overrides.
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    verbose: u8,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Inspect the verb and noun vocabulary (EPIC-KITCHENS-100 or the built-in one).
+    #[command(subcommand)]
+    Vocab(vocab::VocabCommand),
+    /// Check a lesson and summarise it.
+    #[command(subcommand)]
+    Lesson(lesson::LessonCommand),
+    /// List the cues of an SRT or WebVTT file, or convert between the two.
+    Subtitles(subtitles::SubtitlesArgs),
+    /// Build clip manifests (JSONL) from annotations and lessons.
+    #[command(subcommand)]
+    Data(data::DataCommand),
+    /// Score hypotheses against references: BLEU-1/2, METEOR, WER, action error, task success.
+    Metrics(metrics::MetricsArgs),
+}
+
+/// Parses the arguments, runs the command and maps the outcome to an exit code.
+pub fn run() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(err) => {
+            let _ = err.print();
+            return if err.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
+        }
+    };
+    init_logging(cli.verbose);
+    let result = match cli.command {
+        Command::Vocab(cmd) => vocab::run(cmd),
+        Command::Lesson(cmd) => lesson::run(cmd),
+        Command::Subtitles(args) => subtitles::run(args),
+        Command::Data(cmd) => data::run(cmd),
+        Command::Metrics(args) => metrics::run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            tracing::debug!("{err:?}");
+            eprintln!("error: {err}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn init_logging(verbose: u8) {
+    let default = match verbose {
+        0 => "warn",
+        1 => "info",
+        2 => "debug",
+        _ => "trace",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .try_init();
+}
+
+/// Prints a value as pretty JSON on stdout.
+fn print_json<T: Serialize>(value: &T) -> anyhow::Result<()> {
+    let mut out = std::io::stdout().lock();
+    serde_json::to_writer_pretty(&mut out, value)?;
+    writeln!(out)?;
+    Ok(())
+}

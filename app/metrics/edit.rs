@@ -1,0 +1,74 @@
+//! Edit distance over symbol sequences: word error rate (a symbol is a token) and action
+//! error rate (a symbol is a whole step).
+
+/// Levenshtein distance between two sequences (substitution, insertion, deletion cost 1).
+pub fn edit_distance<T: PartialEq>(hyp: &[T], reference: &[T]) -> usize {
+    let mut prev: Vec<usize> = (0..=reference.len()).collect();
+    let mut cur = vec![0; reference.len() + 1];
+    for (i, h) in hyp.iter().enumerate() {
+        cur[0] = i + 1;
+        for (j, r) in reference.iter().enumerate() {
+            let sub = prev[j] + usize::from(h != r);
+            cur[j + 1] = sub.min(prev[j + 1] + 1).min(cur[j] + 1);
+        }
+        std::mem::swap(&mut prev, &mut cur);
+    }
+    prev[reference.len()]
+}
+
+/// Summed errors over a corpus: for each line, the reference with the fewest edits (ties to
+/// the shorter reference) gives the edits and the reference length.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ErrorStats {
+    pub edits: usize,
+    pub ref_len: usize,
+}
+
+impl ErrorStats {
+    pub fn add<T: PartialEq>(&mut self, hyp: &[T], refs: &[Vec<T>]) {
+        if let Some((edits, len)) = refs
+            .iter()
+            .map(|r| (edit_distance(hyp, r), r.len()))
+            .min()
+        {
+            self.edits += edits;
+            self.ref_len += len;
+        }
+    }
+
+    /// Edits per reference symbol (0 for an empty reference corpus with no edits).
+    pub fn rate(&self) -> f64 {
+        if self.ref_len == 0 {
+            if self.edits == 0 { 0.0 } else { 1.0 }
+        } else {
+            self.edits as f64 / self.ref_len as f64
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn distances() {
+        fn s(t: &str) -> Vec<&str> {
+            t.split(' ').collect()
+        }
+        assert_eq!(edit_distance(&s("a b c"), &s("a b c")), 0);
+        assert_eq!(edit_distance(&s("a x c"), &s("a b c")), 1);
+        assert_eq!(edit_distance(&s("a c"), &s("a b c")), 1);
+        assert_eq!(edit_distance(&s("a b c d"), &s("a b c")), 1);
+        assert_eq!(edit_distance(&s("c b a"), &s("a b c")), 2);
+        assert_eq!(edit_distance::<&str>(&[], &s("a b")), 2);
+    }
+
+    #[test]
+    fn best_reference_per_line() {
+        let s = |t: &str| t.split(' ').map(str::to_string).collect::<Vec<_>>();
+        let mut stats = ErrorStats::default();
+        stats.add(&s("a b"), &[s("x y z w"), s("a b c")]);
+        assert_eq!(stats, ErrorStats { edits: 1, ref_len: 3 });
+        assert!((stats.rate() - 1.0 / 3.0).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,109 @@
+//! `sous metrics` against coco-caption (pycocoevalcap 1.2: Stanford PTBTokenizer, BLEU,
+//! METEOR 1.5 jar) on generated action-sequence corpora over the EPIC-100 keys.
+//! Needs the reference tools that scripts/setup installs (Java and target/pyref).
+
+mod common;
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde_json::{Value, json};
+use sous::metrics::{Meteor, score_corpus, tokenize_line};
+use sous::steps::Vocabulary;
+
+use common::corpus::{Noise, corpus};
+
+fn reference_python() -> PathBuf {
+    if let Ok(p) = std::env::var("SOUS_PYREF_PYTHON") {
+        return PathBuf::from(p);
+    }
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/pyref/bin/python");
+    assert!(p.exists(), "{} is missing: run scripts/setup to install the reference tools", p.display());
+    p
+}
+
+fn epic_keys() -> (Vec<String>, Vec<String>) {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/epic100");
+    let vocab = Vocabulary::load_epic(&dir).expect("the EPIC-100 class lists in ../shared");
+    let keys = |list: &sous::steps::ClassList| list.classes().iter().map(|c| c.key.clone()).collect();
+    (keys(vocab.verbs()), keys(vocab.nouns()))
+}
+
+struct Case {
+    name: String,
+    hyps: Vec<String>,
+    refs: Vec<Vec<String>>,
+}
+
+fn cases() -> Vec<Case> {
+    let (verbs, nouns) = epic_keys();
+    let mut rng = ChaCha8Rng::seed_from_u64(2023);
+    let mut out = Vec::new();
+    for (i, (p, refs, lines)) in [
+        (0.0, 1, 50),
+        (0.05, 1, 300),
+        (0.15, 1, 300),
+        (0.3, 2, 300),
+        (0.5, 3, 300),
+        (0.8, 1, 200),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let (hyps, refs) = corpus(&mut rng, &verbs, &nouns, lines, refs, Noise::uniform(p));
+        out.push(Case { name: format!("noise{p}-refs{}-{i}", refs[0].len()), hyps, refs });
+    }
+    // Reordering only: every step right, in the wrong order.
+    let (hyps, refs) = corpus(&mut rng, &verbs, &nouns, 300, 1, Noise { substitute: 0.0, delete: 0.0, insert: 0.0, swap: 0.5 });
+    out.push(Case { name: "reorder".into(), hyps, refs });
+    out
+}
+
+fn run_reference(cases: &[Case]) -> Vec<Value> {
+    let request = json!({
+        "corpora": cases.iter().map(|c| json!({"name": c.name, "hyps": c.hyps, "refs": c.refs})).collect::<Vec<_>>()
+    });
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/reference/coco_metrics.py");
+    let mut child = Command::new(reference_python())
+        .arg(script)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("start the reference python");
+    child.stdin.take().unwrap().write_all(request.to_string().as_bytes()).unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "the reference script failed");
+    let v: Value = serde_json::from_slice(&out.stdout).expect("reference JSON");
+    v["results"].as_array().unwrap().clone()
+}
+
+#[test]
+fn bleu_and_meteor_agree_with_coco_caption() {
+    let cases = cases();
+    let reference = run_reference(&cases);
+    let meteor = Meteor::english();
+    let mut report = Vec::new();
+    for (case, expected) in cases.iter().zip(&reference) {
+        // The tokeniser agrees with Stanford's PTBTokenizer line by line.
+        for (h, tok) in case.hyps.iter().zip(expected["hyps_tok"].as_array().unwrap()) {
+            assert_eq!(tokenize_line(h), tok.as_str().unwrap(), "{}: tokenising {h:?}", case.name);
+        }
+        let ours = score_corpus(&meteor, &case.hyps, &case.refs);
+        let (b1, b2, m) = (
+            expected["bleu1"].as_f64().unwrap(),
+            expected["bleu2"].as_f64().unwrap(),
+            expected["meteor"].as_f64().unwrap(),
+        );
+        report.push(format!(
+            "{:<22} bleu1 {:.6}/{:.6} bleu2 {:.6}/{:.6} meteor {:.6}/{:.6}",
+            case.name, ours.bleu1, b1, ours.bleu2, b2, ours.meteor, m
+        ));
+        assert!((ours.bleu1 - b1).abs() < 1e-6, "{}: BLEU-1 {} vs coco {}", case.name, ours.bleu1, b1);
+        assert!((ours.bleu2 - b2).abs() < 1e-6, "{}: BLEU-2 {} vs coco {}", case.name, ours.bleu2, b2);
+        assert!((ours.meteor - m).abs() < 0.005, "{}: METEOR {} vs jar {}\n{}", case.name, ours.meteor, m, report.join("\n"));
+    }
+    println!("{}", report.join("\n"));
+}
