@@ -2,10 +2,10 @@
 //!
 //! The stages follow the data flow of ARCHITECTURE.md; each is usable headless.
 
-pub mod fsutil;
-pub mod media;
-pub mod steps;
-pub mod lesson;
-pub mod data;
-pub mod metrics;
 pub mod cli;
+pub mod data;
+pub mod fsutil;
+pub mod lesson;
+pub mod media;
+pub mod metrics;
+pub mod steps;

@@ -21,14 +21,19 @@ fn reference_python() -> PathBuf {
         return PathBuf::from(p);
     }
     let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/pyref/bin/python");
-    assert!(p.exists(), "{} is missing: run scripts/setup to install the reference tools", p.display());
+    assert!(
+        p.exists(),
+        "{} is missing: run scripts/setup to install the reference tools",
+        p.display()
+    );
     p
 }
 
 fn epic_keys() -> (Vec<String>, Vec<String>) {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/epic100");
     let vocab = Vocabulary::load_epic(&dir).expect("the EPIC-100 class lists in ../shared");
-    let keys = |list: &sous::steps::ClassList| list.classes().iter().map(|c| c.key.clone()).collect();
+    let keys =
+        |list: &sous::steps::ClassList| list.classes().iter().map(|c| c.key.clone()).collect();
     (keys(vocab.verbs()), keys(vocab.nouns()))
 }
 
@@ -54,11 +59,31 @@ fn cases() -> Vec<Case> {
     .enumerate()
     {
         let (hyps, refs) = corpus(&mut rng, &verbs, &nouns, lines, refs, Noise::uniform(p));
-        out.push(Case { name: format!("noise{p}-refs{}-{i}", refs[0].len()), hyps, refs });
+        out.push(Case {
+            name: format!("noise{p}-refs{}-{i}", refs[0].len()),
+            hyps,
+            refs,
+        });
     }
     // Reordering only: every step right, in the wrong order.
-    let (hyps, refs) = corpus(&mut rng, &verbs, &nouns, 300, 1, Noise { substitute: 0.0, delete: 0.0, insert: 0.0, swap: 0.5 });
-    out.push(Case { name: "reorder".into(), hyps, refs });
+    let (hyps, refs) = corpus(
+        &mut rng,
+        &verbs,
+        &nouns,
+        300,
+        1,
+        Noise {
+            substitute: 0.0,
+            delete: 0.0,
+            insert: 0.0,
+            swap: 0.5,
+        },
+    );
+    out.push(Case {
+        name: "reorder".into(),
+        hyps,
+        refs,
+    });
     out
 }
 
@@ -73,7 +98,12 @@ fn run_reference(cases: &[Case]) -> Vec<Value> {
         .stdout(Stdio::piped())
         .spawn()
         .expect("start the reference python");
-    child.stdin.take().unwrap().write_all(request.to_string().as_bytes()).unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(request.to_string().as_bytes())
+        .unwrap();
     let out = child.wait_with_output().unwrap();
     assert!(out.status.success(), "the reference script failed");
     let v: Value = serde_json::from_slice(&out.stdout).expect("reference JSON");
@@ -88,8 +118,17 @@ fn bleu_and_meteor_agree_with_coco_caption() {
     let mut report = Vec::new();
     for (case, expected) in cases.iter().zip(&reference) {
         // The tokeniser agrees with Stanford's PTBTokenizer line by line.
-        for (h, tok) in case.hyps.iter().zip(expected["hyps_tok"].as_array().unwrap()) {
-            assert_eq!(tokenize_line(h), tok.as_str().unwrap(), "{}: tokenising {h:?}", case.name);
+        for (h, tok) in case
+            .hyps
+            .iter()
+            .zip(expected["hyps_tok"].as_array().unwrap())
+        {
+            assert_eq!(
+                tokenize_line(h),
+                tok.as_str().unwrap(),
+                "{}: tokenising {h:?}",
+                case.name
+            );
         }
         let ours = score_corpus(&meteor, &case.hyps, &case.refs);
         let (b1, b2, m) = (
@@ -101,9 +140,28 @@ fn bleu_and_meteor_agree_with_coco_caption() {
             "{:<22} bleu1 {:.6}/{:.6} bleu2 {:.6}/{:.6} meteor {:.6}/{:.6}",
             case.name, ours.bleu1, b1, ours.bleu2, b2, ours.meteor, m
         ));
-        assert!((ours.bleu1 - b1).abs() < 1e-6, "{}: BLEU-1 {} vs coco {}", case.name, ours.bleu1, b1);
-        assert!((ours.bleu2 - b2).abs() < 1e-6, "{}: BLEU-2 {} vs coco {}", case.name, ours.bleu2, b2);
-        assert!((ours.meteor - m).abs() < 0.005, "{}: METEOR {} vs jar {}\n{}", case.name, ours.meteor, m, report.join("\n"));
+        assert!(
+            (ours.bleu1 - b1).abs() < 1e-6,
+            "{}: BLEU-1 {} vs coco {}",
+            case.name,
+            ours.bleu1,
+            b1
+        );
+        assert!(
+            (ours.bleu2 - b2).abs() < 1e-6,
+            "{}: BLEU-2 {} vs coco {}",
+            case.name,
+            ours.bleu2,
+            b2
+        );
+        assert!(
+            (ours.meteor - m).abs() < 0.005,
+            "{}: METEOR {} vs jar {}\n{}",
+            case.name,
+            ours.meteor,
+            m,
+            report.join("\n")
+        );
     }
     println!("{}", report.join("\n"));
 }

@@ -12,7 +12,9 @@ use crate::lesson::LoadedLesson;
 #[derive(Debug, Subcommand)]
 pub enum DataCommand {
     /// EPIC-KITCHENS-100 action annotations -> clips of K consecutive steps per video.
-    #[command(after_help = "Example:\n  sous data epic --csv EPIC_100_validation.csv --epic-dir EPIC-KITCHENS/annotations \\\n    --clip-steps 5 --jsonl clips.jsonl")]
+    #[command(
+        after_help = "Example:\n  sous data epic --csv EPIC_100_validation.csv --epic-dir EPIC-KITCHENS/annotations \\\n    --clip-steps 5 --jsonl clips.jsonl"
+    )]
     Epic {
         /// An EPIC_100_train.csv or EPIC_100_validation.csv.
         #[arg(long)]
@@ -33,7 +35,9 @@ pub enum DataCommand {
         json: bool,
     },
     /// YouCookII annotations -> caption-only clips.
-    #[command(after_help = "Example:\n  sous data youcook --json youcookii_annotations_trainval.json --subset validation --jsonl yc.jsonl")]
+    #[command(
+        after_help = "Example:\n  sous data youcook --json youcookii_annotations_trainval.json --subset validation --jsonl yc.jsonl"
+    )]
     Youcook {
         /// youcookii_annotations_trainval.json (`database -> video -> annotations`).
         #[arg(long = "json", value_name = "FILE")]
@@ -77,7 +81,11 @@ fn finish(clips: &[Clip], out: PathBuf, json: bool) -> anyhow::Result<()> {
     data::write_manifest(&out, clips)?;
     let summary = Summary {
         clips: clips.len(),
-        videos: clips.iter().map(|c| &c.video_id).collect::<BTreeSet<_>>().len(),
+        videos: clips
+            .iter()
+            .map(|c| &c.video_id)
+            .collect::<BTreeSet<_>>()
+            .len(),
         with_actions: clips.iter().filter(|c| c.actions.is_some()).count(),
         with_captions: clips.iter().filter(|c| c.caption.is_some()).count(),
         out,
@@ -96,17 +104,37 @@ fn finish(clips: &[Clip], out: PathBuf, json: bool) -> anyhow::Result<()> {
 
 pub fn run(cmd: DataCommand) -> anyhow::Result<()> {
     match cmd {
-        DataCommand::Epic { csv, vocab, clip_steps, split, jsonl, json } => {
+        DataCommand::Epic {
+            csv,
+            vocab,
+            clip_steps,
+            split,
+            jsonl,
+            json,
+        } => {
             let vocab = vocab.load()?;
-            let options = EpicOptions { clip_steps: clip_steps as usize, split };
+            let options = EpicOptions {
+                clip_steps: clip_steps as usize,
+                split,
+            };
             let clips = data::epic_clips(&csv, &vocab, &options)?;
             finish(&clips, jsonl, json)
         }
-        DataCommand::Youcook { annotations, subset, jsonl, summary_json } => {
+        DataCommand::Youcook {
+            annotations,
+            subset,
+            jsonl,
+            summary_json,
+        } => {
             let clips = data::youcook_clips(&annotations, subset.as_deref())?;
             finish(&clips, jsonl, summary_json)
         }
-        DataCommand::Lessons { dir, vocab, jsonl, json } => {
+        DataCommand::Lessons {
+            dir,
+            vocab,
+            jsonl,
+            json,
+        } => {
             let vocab = vocab.load()?;
             let mut clips = Vec::new();
             for path in data::find_lessons(&dir)? {

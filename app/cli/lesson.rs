@@ -51,7 +51,11 @@ struct LessonOut {
 
 pub fn run(cmd: LessonCommand) -> anyhow::Result<()> {
     match cmd {
-        LessonCommand::Info { lesson, vocab, json } => {
+        LessonCommand::Info {
+            lesson,
+            vocab,
+            json,
+        } => {
             let vocab = vocab.load()?;
             let loaded = LoadedLesson::load(&lesson)?;
             let steps = loaded.check_steps(&vocab)?;
@@ -63,7 +67,8 @@ pub fn run(cmd: LessonCommand) -> anyhow::Result<()> {
                 .zip(&steps)
                 .zip(subtitles)
                 .map(|((seg, steps), subtitle)| {
-                    let count = |p: Provenance| seg.steps.iter().filter(|s| s.provenance == p).count();
+                    let count =
+                        |p: Provenance| seg.steps.iter().filter(|s| s.provenance == p).count();
                     SegmentOut {
                         start_secs: seg.start_secs,
                         end_secs: seg.end_secs,
@@ -99,7 +104,10 @@ pub fn run(cmd: LessonCommand) -> anyhow::Result<()> {
                 out.steps
             );
             for (i, seg) in out.segments.iter().enumerate() {
-                println!("  [{i}] {:>7.2}-{:<7.2} {}", seg.start_secs, seg.end_secs, seg.steps);
+                println!(
+                    "  [{i}] {:>7.2}-{:<7.2} {}",
+                    seg.start_secs, seg.end_secs, seg.steps
+                );
                 if let Some(sub) = &seg.subtitle {
                     println!("      \"{sub}\"");
                 }

@@ -8,11 +8,13 @@ use crate::metrics::jar::MeteorJar;
 use crate::metrics::{Meteor, read_corpus, score_corpus, tokenize_line};
 
 #[derive(Debug, Args)]
-#[command(after_help = "Files hold one sequence per line; line i of every file belongs together.\n\
+#[command(
+    after_help = "Files hold one sequence per line; line i of every file belongs together.\n\
 By default lines are action sequences (`take bowl, pour milk bowl`) checked against the\n\
 vocabulary and scored with class keys; --captions scores free text.\n\n\
 Examples:\n  sous metrics --hyp hyp.txt --ref ref.txt --epic-dir EPIC-KITCHENS/annotations --json\n  \
-sous metrics --hyp captions.txt --ref ref1.txt --ref ref2.txt --captions")]
+sous metrics --hyp captions.txt --ref ref1.txt --ref ref2.txt --captions"
+)]
 pub struct MetricsArgs {
     /// The hypotheses, one per line.
     #[arg(long)]
@@ -35,14 +37,20 @@ pub struct MetricsArgs {
 }
 
 pub fn run(args: MetricsArgs) -> anyhow::Result<()> {
-    let vocab = if args.captions { None } else { Some(args.vocab.load()?) };
+    let vocab = if args.captions {
+        None
+    } else {
+        Some(args.vocab.load()?)
+    };
     let (hyps, refs) = read_corpus(&args.hyp, &args.refs, vocab.as_ref())?;
     let meteor = Meteor::english();
     let mut scores = score_corpus(&meteor, &hyps, &refs);
     if let Some(jar) = &args.meteor_jar {
         let tok_hyps: Vec<String> = hyps.iter().map(|h| tokenize_line(h)).collect();
-        let tok_refs: Vec<Vec<String>> =
-            refs.iter().map(|rs| rs.iter().map(|r| tokenize_line(r)).collect()).collect();
+        let tok_refs: Vec<Vec<String>> = refs
+            .iter()
+            .map(|rs| rs.iter().map(|r| tokenize_line(r)).collect())
+            .collect();
         let (corpus, _) = MeteorJar::start(jar)?.score(&tok_hyps, &tok_refs)?;
         scores.meteor = corpus;
     }
@@ -52,7 +60,15 @@ pub fn run(args: MetricsArgs) -> anyhow::Result<()> {
     println!("n            {}", scores.n);
     println!("BLEU-1       {:.4}", scores.bleu1);
     println!("BLEU-2       {:.4}", scores.bleu2);
-    println!("METEOR       {:.4}{}", scores.meteor, if args.meteor_jar.is_some() { " (official jar)" } else { "" });
+    println!(
+        "METEOR       {:.4}{}",
+        scores.meteor,
+        if args.meteor_jar.is_some() {
+            " (official jar)"
+        } else {
+            ""
+        }
+    );
     println!("WER          {:.4}", scores.wer);
     println!("action error {:.4}", scores.action_error);
     println!("task success {:.4}", scores.task_success);

@@ -8,7 +8,9 @@ use crate::fsutil::{AtomicOptions, write_atomic};
 use crate::media::subtitles::{self, Cue, SubtitleFormat};
 
 #[derive(Debug, Args)]
-#[command(after_help = "Examples:\n  sous subtitles lesson/cereal.srt --json\n  sous subtitles lesson/cereal.srt --to vtt --out lesson/cereal.vtt")]
+#[command(
+    after_help = "Examples:\n  sous subtitles lesson/cereal.srt --json\n  sous subtitles lesson/cereal.srt --to vtt --out lesson/cereal.vtt"
+)]
 pub struct SubtitlesArgs {
     /// An SRT or WebVTT file.
     file: PathBuf,
@@ -31,7 +33,11 @@ struct CueList<'a> {
 pub fn run(args: SubtitlesArgs) -> anyhow::Result<()> {
     let track = subtitles::read(&args.file)?;
     if let (Some(format), Some(out)) = (args.to, &args.out) {
-        write_atomic(out, subtitles::write_string(&track, format).as_bytes(), AtomicOptions::default())?;
+        write_atomic(
+            out,
+            subtitles::write_string(&track, format).as_bytes(),
+            AtomicOptions::default(),
+        )?;
         if args.json {
             return print_json(&serde_json::json!({"cues": track.cues().len(), "out": out}));
         }
@@ -42,7 +48,12 @@ pub fn run(args: SubtitlesArgs) -> anyhow::Result<()> {
         return print_json(&CueList { cues: track.cues() });
     }
     for cue in track.cues() {
-        println!("{:>9.3} {:>9.3}  {}", cue.start_secs, cue.end_secs, cue.text.replace('\n', " / "));
+        println!(
+            "{:>9.3} {:>9.3}  {}",
+            cue.start_secs,
+            cue.end_secs,
+            cue.text.replace('\n', " / ")
+        );
     }
     Ok(())
 }

@@ -10,7 +10,9 @@ use crate::steps::{MatchVia, Vocabulary, WordKind};
 #[derive(Debug, Subcommand)]
 pub enum VocabCommand {
     /// Count the verb and noun classes, synonyms and categories.
-    #[command(after_help = "Example:\n  sous vocab stats --epic-dir EPIC-KITCHENS/annotations --json")]
+    #[command(
+        after_help = "Example:\n  sous vocab stats --epic-dir EPIC-KITCHENS/annotations --json"
+    )]
     Stats {
         #[command(flatten)]
         source: VocabArgs,
@@ -19,7 +21,9 @@ pub enum VocabCommand {
         json: bool,
     },
     /// Find the class of a word: a class key, an id or any synonym (`pick-up` -> take).
-    #[command(after_help = "Examples:\n  sous vocab lookup pick-up\n  sous vocab lookup 12 --kind noun --epic-dir EPIC-KITCHENS/annotations --json")]
+    #[command(
+        after_help = "Examples:\n  sous vocab lookup pick-up\n  sous vocab lookup 12 --kind noun --epic-dir EPIC-KITCHENS/annotations --json"
+    )]
     Lookup {
         /// The word, key or numeric id.
         word: String,
@@ -104,17 +108,28 @@ pub fn run(cmd: VocabCommand) -> anyhow::Result<()> {
                 return print_json(&stats);
             }
             println!("vocabulary: {}", stats.source);
-            println!("verbs: {} classes, {} synonyms", stats.verbs, stats.verb_instances);
+            println!(
+                "verbs: {} classes, {} synonyms",
+                stats.verbs, stats.verb_instances
+            );
             for (cat, n) in &stats.verb_categories {
                 println!("  {cat}: {n}");
             }
-            println!("nouns: {} classes, {} synonyms", stats.nouns, stats.noun_instances);
+            println!(
+                "nouns: {} classes, {} synonyms",
+                stats.nouns, stats.noun_instances
+            );
             for (cat, n) in &stats.noun_categories {
                 println!("  {cat}: {n}");
             }
             Ok(())
         }
-        VocabCommand::Lookup { word, kind, source, json } => {
+        VocabCommand::Lookup {
+            word,
+            kind,
+            source,
+            json,
+        } => {
             let vocab = source.load()?;
             let found = vocab.lookup(&word, kind.map(Into::into))?;
             let mut outs = found.iter().map(|m| LookupOut {

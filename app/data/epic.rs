@@ -54,7 +54,11 @@ fn split_from_file_name(path: &Path) -> Option<String> {
 
 /// Reads an EPIC-100 annotation CSV (15 columns) and returns clips of `clip_steps` steps.
 /// Rows are ordered by start frame within each video (narration ids do not sort in time).
-pub fn epic_clips(path: &Path, vocab: &Vocabulary, options: &EpicOptions) -> Result<Vec<Clip>, DataError> {
+pub fn epic_clips(
+    path: &Path,
+    vocab: &Vocabulary,
+    options: &EpicOptions,
+) -> Result<Vec<Clip>, DataError> {
     if options.clip_steps == 0 {
         return Err(DataError::Invalid {
             path: path.to_path_buf(),
@@ -68,9 +72,18 @@ pub fn epic_clips(path: &Path, vocab: &Vocabulary, options: &EpicOptions) -> Res
         .map_err(|e| DataError::line(path, 1, e.to_string()))?
         .clone();
     let column = |name: &str| {
-        headers.iter().position(|h| h.trim() == name).ok_or_else(|| {
-            DataError::line(path, 1, format!("missing column '{name}' (is this an EPIC-100 train or validation CSV?)"))
-        })
+        headers
+            .iter()
+            .position(|h| h.trim() == name)
+            .ok_or_else(|| {
+                DataError::line(
+                    path,
+                    1,
+                    format!(
+                        "missing column '{name}' (is this an EPIC-100 train or validation CSV?)"
+                    ),
+                )
+            })
     };
     let video_col = column("video_id")?;
     let start_ts_col = column("start_timestamp")?;
@@ -102,18 +115,28 @@ pub fn epic_clips(path: &Path, vocab: &Vocabulary, options: &EpicOptions) -> Res
         let start_frame = number(start_frame_col, "start_frame")?;
         let stop_frame = number(stop_frame_col, "stop_frame")?;
         if stop_frame < start_frame {
-            return Err(err(format!("stop_frame {stop_frame} is before start_frame {start_frame}")));
+            return Err(err(format!(
+                "stop_frame {stop_frame} is before start_frame {start_frame}"
+            )));
         }
-        let start_secs = parse_epic_time(field(start_ts_col)).map_err(|m| err(format!("start_timestamp: {m}")))?;
-        let stop_secs = parse_epic_time(field(stop_ts_col)).map_err(|m| err(format!("stop_timestamp: {m}")))?;
-        let verb_id: u32 = field(verb_col)
-            .parse()
-            .map_err(|_| err(format!("verb_class '{}' is not a class id", field(verb_col))))?;
-        let verb = vocab
-            .verbs()
-            .by_id(verb_id)
-            .ok_or_else(|| err(format!("verb_class {verb_id} is not in the vocabulary ({})", vocab.source())))?;
-        let noun_ids = parse_int_list(field(nouns_col)).map_err(|m| err(format!("all_noun_classes: {m}")))?;
+        let start_secs = parse_epic_time(field(start_ts_col))
+            .map_err(|m| err(format!("start_timestamp: {m}")))?;
+        let stop_secs =
+            parse_epic_time(field(stop_ts_col)).map_err(|m| err(format!("stop_timestamp: {m}")))?;
+        let verb_id: u32 = field(verb_col).parse().map_err(|_| {
+            err(format!(
+                "verb_class '{}' is not a class id",
+                field(verb_col)
+            ))
+        })?;
+        let verb = vocab.verbs().by_id(verb_id).ok_or_else(|| {
+            err(format!(
+                "verb_class {verb_id} is not in the vocabulary ({})",
+                vocab.source()
+            ))
+        })?;
+        let noun_ids =
+            parse_int_list(field(nouns_col)).map_err(|m| err(format!("all_noun_classes: {m}")))?;
         if noun_ids.is_empty() {
             return Err(err("all_noun_classes is empty".into()));
         }
@@ -122,7 +145,12 @@ pub fn epic_clips(path: &Path, vocab: &Vocabulary, options: &EpicOptions) -> Res
             let noun = u32::try_from(id)
                 .ok()
                 .and_then(|id| vocab.nouns().by_id(id))
-                .ok_or_else(|| err(format!("noun class {id} is not in the vocabulary ({})", vocab.source())))?;
+                .ok_or_else(|| {
+                    err(format!(
+                        "noun class {id} is not in the vocabulary ({})",
+                        vocab.source()
+                    ))
+                })?;
             action.push(' ');
             action.push_str(&noun.key);
         }
@@ -142,7 +170,10 @@ pub fn epic_clips(path: &Path, vocab: &Vocabulary, options: &EpicOptions) -> Res
     for (video_id, mut rows) in videos {
         rows.sort_by_key(|r| (r.start_frame, r.stop_frame, r.line));
         for (n, chunk) in rows.chunks(options.clip_steps).enumerate() {
-            let start_secs = chunk.iter().map(|r| r.start_secs).fold(f64::INFINITY, f64::min);
+            let start_secs = chunk
+                .iter()
+                .map(|r| r.start_secs)
+                .fold(f64::INFINITY, f64::min);
             let end_secs = chunk.iter().map(|r| r.stop_secs).fold(0.0, f64::max);
             let join = |f: fn(&Row) -> &str| chunk.iter().map(f).collect::<Vec<_>>().join(", ");
             clips.push(Clip {
@@ -183,11 +214,25 @@ mod tests {
                     P01_1_3,P01,P01_1,00:00:03.00,00:00:03.00,00:00:04.50,180,270,pour milk in bowl,pour,9,milk,64,\"['milk', 'bowl']\",\"[64, 7]\"\n\
                     P02_1_0,P02,P02_1,00:00:00.50,00:00:00.50,00:00:01.00,30,60,open tap,open,3,tap,0,['tap'],[0]\n";
         let path = write(dir.path(), rows);
-        let clips = epic_clips(&path, &Vocabulary::builtin(), &EpicOptions { clip_steps: 2, split: None }).unwrap();
+        let clips = epic_clips(
+            &path,
+            &Vocabulary::builtin(),
+            &EpicOptions {
+                clip_steps: 2,
+                split: None,
+            },
+        )
+        .unwrap();
         assert_eq!(clips.len(), 3);
         assert_eq!(clips[0].id, "P01_1_c0000");
-        assert_eq!(clips[0].actions.as_deref(), Some("take plate, pour milk bowl"));
-        assert_eq!(clips[0].subtitle.as_deref(), Some("pick up plate, pour milk in bowl"));
+        assert_eq!(
+            clips[0].actions.as_deref(),
+            Some("take plate, pour milk bowl")
+        );
+        assert_eq!(
+            clips[0].subtitle.as_deref(),
+            Some("pick up plate, pour milk in bowl")
+        );
         assert_eq!((clips[0].start_secs, clips[0].end_secs), (1.0, 4.5));
         assert_eq!(clips[1].actions.as_deref(), Some("wash plate"));
         assert_eq!(clips[2].video_id, "P02_1");
@@ -200,23 +245,53 @@ mod tests {
         let good = "P01_1_2,P01,P01_1,00:00:01.00,00:00:01.00,00:00:02.00,60,120,take plate,take,0,plate,2,['plate'],[2]\n";
         let cases = [
             (good.replace("60,120", "x,120"), "line 3: start_frame 'x'"),
-            (good.replace(",0,plate", ",500,plate"), "line 3: verb_class 500 is not in the vocabulary"),
+            (
+                good.replace(",0,plate", ",500,plate"),
+                "line 3: verb_class 500 is not in the vocabulary",
+            ),
             (good.replace("[2]\n", "[2\n"), "line 3: all_noun_classes"),
             (good.replace("[2]\n", "[999]\n"), "line 3: noun class 999"),
-            (good.replace("00:00:01.00,00:00:02", "00:00:01.00,00:0x:02"), "line 3: stop_timestamp"),
-            (good.replace("60,120", "160,120"), "line 3: stop_frame 120 is before"),
+            (
+                good.replace("00:00:01.00,00:00:02", "00:00:01.00,00:0x:02"),
+                "line 3: stop_timestamp",
+            ),
+            (
+                good.replace("60,120", "160,120"),
+                "line 3: stop_frame 120 is before",
+            ),
             (good.replace(",['plate'],[2]", ""), "line 3"),
         ];
         for (row, expected) in cases {
             let path = write(dir.path(), &format!("{good}{row}"));
-            let err = epic_clips(&path, &Vocabulary::builtin(), &EpicOptions { clip_steps: 5, split: None })
-                .unwrap_err()
-                .to_string();
-            assert!(err.contains("EPIC_100_validation.csv") && err.contains(expected), "{err} should contain {expected}");
+            let err = epic_clips(
+                &path,
+                &Vocabulary::builtin(),
+                &EpicOptions {
+                    clip_steps: 5,
+                    split: None,
+                },
+            )
+            .unwrap_err()
+            .to_string();
+            assert!(
+                err.contains("EPIC_100_validation.csv") && err.contains(expected),
+                "{err} should contain {expected}"
+            );
         }
         let path = dir.path().join("test.csv");
         std::fs::write(&path, "narration_id,video_id\nx,y\n").unwrap();
-        let err = epic_clips(&path, &Vocabulary::builtin(), &EpicOptions { clip_steps: 5, split: None }).unwrap_err();
-        assert!(err.to_string().contains("missing column 'start_timestamp'"), "{err}");
+        let err = epic_clips(
+            &path,
+            &Vocabulary::builtin(),
+            &EpicOptions {
+                clip_steps: 5,
+                split: None,
+            },
+        )
+        .unwrap_err();
+        assert!(
+            err.to_string().contains("missing column 'start_timestamp'"),
+            "{err}"
+        );
     }
 }

@@ -84,7 +84,10 @@ impl Clip {
             ));
         }
         if self.actions.is_none() && self.caption.is_none() {
-            return Err(format!("clip '{}' has neither actions nor a caption", self.id));
+            return Err(format!(
+                "clip '{}' has neither actions nor a caption",
+                self.id
+            ));
         }
         Ok(())
     }
@@ -104,12 +107,20 @@ pub fn read_manifest(path: &Path) -> Result<Vec<Clip>, DataError> {
         let clip: Clip = serde_path_to_error::deserialize(&mut de).map_err(|e| {
             let field = e.path().to_string();
             let inner = e.into_inner();
-            let message = if field == "." { inner.to_string() } else { format!("{field}: {inner}") };
+            let message = if field == "." {
+                inner.to_string()
+            } else {
+                format!("{field}: {inner}")
+            };
             DataError::line(path, n, message)
         })?;
         clip.check().map_err(|m| DataError::line(path, n, m))?;
         if let Some(first) = ids.insert(clip.id.clone(), n) {
-            return Err(DataError::line(path, n, format!("clip id '{}' is already used on line {first}", clip.id)));
+            return Err(DataError::line(
+                path,
+                n,
+                format!("clip id '{}' is already used on line {first}", clip.id),
+            ));
         }
         clips.push(clip);
     }
@@ -158,17 +169,38 @@ mod tests {
         assert_eq!(read_manifest(&path).unwrap(), vec![clip("a"), clip("b")]);
         let good = serde_json::to_string(&clip("a")).unwrap();
         let cases = [
-            (format!("{good}\n{good}\n"), "line 2: clip id 'a' is already used on line 1"),
-            (format!("{good}\n{{\"id\": 3}}\n"), "line 2: id: invalid type"),
-            (format!("\n{}\n", good.replace("\"start_secs\":1.0", "\"start_secs\":-1.0")), "line 2: start_secs"),
-            (good.replace(",\"actions\":\"take plate\"", ""), "neither actions nor a caption"),
+            (
+                format!("{good}\n{good}\n"),
+                "line 2: clip id 'a' is already used on line 1",
+            ),
+            (
+                format!("{good}\n{{\"id\": 3}}\n"),
+                "line 2: id: invalid type",
+            ),
+            (
+                format!(
+                    "\n{}\n",
+                    good.replace("\"start_secs\":1.0", "\"start_secs\":-1.0")
+                ),
+                "line 2: start_secs",
+            ),
+            (
+                good.replace(",\"actions\":\"take plate\"", ""),
+                "neither actions nor a caption",
+            ),
             (format!("{good}\nnot json\n"), "line 2: expected"),
-            (good.replace("\"domain\"", "\"domian\""), "unknown field `domian`"),
+            (
+                good.replace("\"domain\"", "\"domian\""),
+                "unknown field `domian`",
+            ),
         ];
         for (text, expected) in cases {
             std::fs::write(&path, text).unwrap();
             let err = read_manifest(&path).unwrap_err().to_string();
-            assert!(err.contains("clips.jsonl") && err.contains(expected), "{err} should contain {expected}");
+            assert!(
+                err.contains("clips.jsonl") && err.contains(expected),
+                "{err} should contain {expected}"
+            );
         }
     }
 }

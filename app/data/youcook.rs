@@ -33,10 +33,11 @@ struct YouCookSegment {
 pub fn youcook_clips(path: &Path, subset: Option<&str>) -> Result<Vec<Clip>, DataError> {
     let text = read_text(path)?;
     let mut de = serde_json::Deserializer::from_str(&text);
-    let file: YouCookFile = serde_path_to_error::deserialize(&mut de).map_err(|e| DataError::Invalid {
-        path: path.to_path_buf(),
-        message: format!("{}: {}", e.path(), e.inner()),
-    })?;
+    let file: YouCookFile =
+        serde_path_to_error::deserialize(&mut de).map_err(|e| DataError::Invalid {
+            path: path.to_path_buf(),
+            message: format!("{}: {}", e.path(), e.inner()),
+        })?;
     let mut clips = Vec::new();
     for (video_id, video) in file.database {
         if subset.is_some_and(|s| video.subset.as_deref() != Some(s)) {
@@ -44,10 +45,16 @@ pub fn youcook_clips(path: &Path, subset: Option<&str>) -> Result<Vec<Clip>, Dat
         }
         for (n, ann) in video.annotations.iter().enumerate() {
             let [start_secs, end_secs] = ann.segment;
-            if !(start_secs.is_finite() && end_secs.is_finite() && 0.0 <= start_secs && start_secs <= end_secs) {
+            if !(start_secs.is_finite()
+                && end_secs.is_finite()
+                && 0.0 <= start_secs
+                && start_secs <= end_secs)
+            {
                 return Err(DataError::Invalid {
                     path: path.to_path_buf(),
-                    message: format!("database.{video_id}.annotations[{n}].segment: [{start_secs}, {end_secs}] is not a time span"),
+                    message: format!(
+                        "database.{video_id}.annotations[{n}].segment: [{start_secs}, {end_secs}] is not a time span"
+                    ),
                 });
             }
             let caption = ann.sentence.trim().to_string();
@@ -94,7 +101,10 @@ mod tests {
         let all = youcook_clips(&path, None).unwrap();
         assert_eq!(all.len(), 3);
         assert_eq!(all[0].id, "GLd3aX16zBg_0");
-        assert_eq!(all[1].caption.as_deref(), Some("place a slice of cheese on the bread"));
+        assert_eq!(
+            all[1].caption.as_deref(),
+            Some("place a slice of cheese on the bread")
+        );
         assert_eq!(all[1].start_secs, 114.0);
         let val = youcook_clips(&path, Some("validation")).unwrap();
         assert_eq!(val.len(), 1);
@@ -106,16 +116,31 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("yc.json");
         let cases = [
-            (SAMPLE.replace("[90, 102]", "[90]"), "database.GLd3aX16zBg.annotations[0].segment"),
-            (SAMPLE.replace("[90, 102]", "[102, 90]"), "is not a time span"),
-            (SAMPLE.replace("\"database\"", "\"db\""), "missing field `database`"),
-            (SAMPLE.replace("crack eggs into a bowl", " "), "sentence is empty"),
+            (
+                SAMPLE.replace("[90, 102]", "[90]"),
+                "database.GLd3aX16zBg.annotations[0].segment",
+            ),
+            (
+                SAMPLE.replace("[90, 102]", "[102, 90]"),
+                "is not a time span",
+            ),
+            (
+                SAMPLE.replace("\"database\"", "\"db\""),
+                "missing field `database`",
+            ),
+            (
+                SAMPLE.replace("crack eggs into a bowl", " "),
+                "sentence is empty",
+            ),
             (SAMPLE[..50].to_string(), "yc.json"),
         ];
         for (text, expected) in cases {
             std::fs::write(&path, text).unwrap();
             let err = youcook_clips(&path, None).unwrap_err().to_string();
-            assert!(err.contains("yc.json") && err.contains(expected), "{err} should contain {expected}");
+            assert!(
+                err.contains("yc.json") && err.contains(expected),
+                "{err} should contain {expected}"
+            );
         }
     }
 }

@@ -226,16 +226,23 @@ impl Lesson {
         for (i, seg) in self.segments.iter().enumerate() {
             let p = |field: &str| format!("segments[{i}].{field}");
             if !seg.start_secs.is_finite() || seg.start_secs < 0.0 {
-                return Err(invalid(p("start_secs"), format!("must be a time >= 0, got {}", seg.start_secs)));
+                return Err(invalid(
+                    p("start_secs"),
+                    format!("must be a time >= 0, got {}", seg.start_secs),
+                ));
             }
             if !seg.end_secs.is_finite() || seg.end_secs <= seg.start_secs {
                 return Err(invalid(
                     p("end_secs"),
-                    format!("must be after start_secs ({}), got {}", seg.start_secs, seg.end_secs),
+                    format!(
+                        "must be after start_secs ({}), got {}",
+                        seg.start_secs, seg.end_secs
+                    ),
                 ));
             }
             for (j, entry) in seg.steps.iter().enumerate() {
-                let needs_model = matches!(entry.provenance, Provenance::Generated | Provenance::Edited);
+                let needs_model =
+                    matches!(entry.provenance, Provenance::Generated | Provenance::Edited);
                 if needs_model && entry.model.as_deref().is_none_or(|m| m.trim().is_empty()) {
                     return Err(invalid(
                         format!("segments[{i}].steps[{j}].model"),
@@ -312,9 +319,10 @@ impl LoadedLesson {
             .flatten()
             .and_then(|d| d.file_name().map(|n| n.to_string_lossy().into_owned()));
         from_dir.unwrap_or_else(|| {
-            self.path
-                .file_stem()
-                .map_or_else(|| "lesson".to_string(), |s| s.to_string_lossy().into_owned())
+            self.path.file_stem().map_or_else(
+                || "lesson".to_string(),
+                |s| s.to_string_lossy().into_owned(),
+            )
         })
     }
 
@@ -345,11 +353,12 @@ impl LoadedLesson {
             .iter()
             .enumerate()
             .map(|(j, entry)| {
-                let mut steps = parse_steps(&entry.step, vocab).map_err(|source| LessonError::Step {
-                    path: self.path.clone(),
-                    json_path: format!("segments[{index}].steps[{j}].step"),
-                    source,
-                })?;
+                let mut steps =
+                    parse_steps(&entry.step, vocab).map_err(|source| LessonError::Step {
+                        path: self.path.clone(),
+                        json_path: format!("segments[{index}].steps[{j}].step"),
+                        source,
+                    })?;
                 if steps.len() != 1 {
                     return Err(LessonError::Invalid {
                         path: self.path.clone(),
@@ -431,7 +440,10 @@ mod tests {
     fn reads_and_round_trips() {
         let lesson = load(GOOD).unwrap();
         assert_eq!(lesson.segments.len(), 2);
-        assert_eq!(lesson.segments[0].steps[1].provenance, Provenance::Generated);
+        assert_eq!(
+            lesson.segments[0].steps[1].provenance,
+            Provenance::Generated
+        );
         assert_eq!(lesson.metadata.extra["rating"], 5);
         assert_eq!(load(&lesson.to_json()).unwrap(), lesson);
     }
@@ -439,13 +451,37 @@ mod tests {
     #[test]
     fn errors_name_the_file_and_json_path() {
         let cases = [
-            (GOOD.replace("\"end_secs\": 2.0", "\"end_secs\": \"2\""), "segments[0].end_secs"),
-            (GOOD.replace("sous.lesson/1", "sous.lesson/9"), "format: unsupported"),
-            (GOOD.replace("\"end_secs\": 4.5", "\"end_secs\": 1.0"), "segments[1].end_secs: must be after"),
-            (GOOD.replace("\"provenance\": \"generated\"", "\"provenance\": \"guessed\""), "segments[0].steps[1].provenance"),
-            (GOOD.replace(", \"model\": \"m1\"}]}", "}]}"), "segments[1].steps[0].model"),
-            (GOOD.replace("\"caption\"", "\"captoin\""), "segments[0].captoin: unknown field"),
-            (GOOD.replace("\"subs.srt\"", "\"\""), "subtitles: the path is empty"),
+            (
+                GOOD.replace("\"end_secs\": 2.0", "\"end_secs\": \"2\""),
+                "segments[0].end_secs",
+            ),
+            (
+                GOOD.replace("sous.lesson/1", "sous.lesson/9"),
+                "format: unsupported",
+            ),
+            (
+                GOOD.replace("\"end_secs\": 4.5", "\"end_secs\": 1.0"),
+                "segments[1].end_secs: must be after",
+            ),
+            (
+                GOOD.replace(
+                    "\"provenance\": \"generated\"",
+                    "\"provenance\": \"guessed\"",
+                ),
+                "segments[0].steps[1].provenance",
+            ),
+            (
+                GOOD.replace(", \"model\": \"m1\"}]}", "}]}"),
+                "segments[1].steps[0].model",
+            ),
+            (
+                GOOD.replace("\"caption\"", "\"captoin\""),
+                "segments[0].captoin: unknown field",
+            ),
+            (
+                GOOD.replace("\"subs.srt\"", "\"\""),
+                "subtitles: the path is empty",
+            ),
             (GOOD[..40].to_string(), "EOF"),
             (format!("{GOOD} x"), "trailing"),
             ("{\"segments\": []}".to_string(), "missing field `format`"),
@@ -468,7 +504,10 @@ mod tests {
         assert_eq!(steps[1][0].to_string(), "pour milk bowl");
         loaded.lesson.segments[1].steps[0].step = "pour milk bowel".into();
         let err = loaded.check_steps(&vocab).unwrap_err().to_string();
-        assert!(err.starts_with("x/lesson.json: segments[1].steps[0].step: step 1"), "{err}");
+        assert!(
+            err.starts_with("x/lesson.json: segments[1].steps[0].step: step 1"),
+            "{err}"
+        );
         assert!(err.contains("did you mean bowl"), "{err}");
         loaded.lesson.segments[1].steps[0].step = "take bowl, put bowl".into();
         let err = loaded.check_steps(&vocab).unwrap_err().to_string();
@@ -493,7 +532,12 @@ mod tests {
         loaded.lesson.segments[0].end_secs = -1.0;
         assert!(loaded.save().is_err());
         assert_eq!(LoadedLesson::load(dir.path()).unwrap(), again);
-        let err = LoadedLesson::load(&dir.path().join("nope")).unwrap_err().to_string();
-        assert!(err.contains("nope") && err.contains("no such lesson"), "{err}");
+        let err = LoadedLesson::load(&dir.path().join("nope"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("nope") && err.contains("no such lesson"),
+            "{err}"
+        );
     }
 }

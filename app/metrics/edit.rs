@@ -26,11 +26,7 @@ pub struct ErrorStats {
 
 impl ErrorStats {
     pub fn add<T: PartialEq>(&mut self, hyp: &[T], refs: &[Vec<T>]) {
-        if let Some((edits, len)) = refs
-            .iter()
-            .map(|r| (edit_distance(hyp, r), r.len()))
-            .min()
-        {
+        if let Some((edits, len)) = refs.iter().map(|r| (edit_distance(hyp, r), r.len())).min() {
             self.edits += edits;
             self.ref_len += len;
         }
@@ -68,7 +64,13 @@ mod tests {
         let s = |t: &str| t.split(' ').map(str::to_string).collect::<Vec<_>>();
         let mut stats = ErrorStats::default();
         stats.add(&s("a b"), &[s("x y z w"), s("a b c")]);
-        assert_eq!(stats, ErrorStats { edits: 1, ref_len: 3 });
+        assert_eq!(
+            stats,
+            ErrorStats {
+                edits: 1,
+                ref_len: 3
+            }
+        );
         assert!((stats.rate() - 1.0 / 3.0).abs() < 1e-12);
     }
 }

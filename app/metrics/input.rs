@@ -34,7 +34,9 @@ fn read_lines(path: &Path, vocab: Option<&Vocabulary>) -> Result<Vec<String>, Me
     let text = read_text(path)?;
     let lines: Vec<&str> = text.lines().collect();
     if lines.is_empty() {
-        return Err(MetricsInputError::Empty { path: path.to_path_buf() });
+        return Err(MetricsInputError::Empty {
+            path: path.to_path_buf(),
+        });
     }
     lines
         .iter()
@@ -42,13 +44,20 @@ fn read_lines(path: &Path, vocab: Option<&Vocabulary>) -> Result<Vec<String>, Me
         .map(|(i, line)| {
             let line_no = i + 1;
             if line.trim().is_empty() {
-                return Err(MetricsInputError::EmptyLine { path: path.to_path_buf(), line: line_no });
+                return Err(MetricsInputError::EmptyLine {
+                    path: path.to_path_buf(),
+                    line: line_no,
+                });
             }
             match vocab {
                 None => Ok(line.trim().to_string()),
                 Some(vocab) => parse_steps(line, vocab)
                     .map(|steps| format_class_steps(&steps))
-                    .map_err(|source| MetricsInputError::Step { path: path.to_path_buf(), line: line_no, source }),
+                    .map_err(|source| MetricsInputError::Step {
+                        path: path.to_path_buf(),
+                        line: line_no,
+                        source,
+                    }),
             }
         })
         .collect()
@@ -101,13 +110,21 @@ mod tests {
         assert_eq!(refs[1], vec!["take cup".to_string()]);
         let cases = [
             (write("r1.txt", "take bowl\n"), "r1.txt: has 1 lines but"),
-            (write("r2.txt", "take bowl\n\n"), "r2.txt: line 2: empty line"),
-            (write("r3.txt", "take bowl\ntake bowel\n"), "r3.txt: line 2: step 1 'take bowel': unknown noun"),
+            (
+                write("r2.txt", "take bowl\n\n"),
+                "r2.txt: line 2: empty line",
+            ),
+            (
+                write("r3.txt", "take bowl\ntake bowel\n"),
+                "r3.txt: line 2: step 1 'take bowel': unknown noun",
+            ),
             (write("r4.txt", ""), "r4.txt: the file has no lines"),
             (dir.path().join("missing.txt"), "missing.txt: cannot read"),
         ];
         for (path, expected) in cases {
-            let err = read_corpus(&hyp, &[good.clone(), path], Some(&vocab)).unwrap_err().to_string();
+            let err = read_corpus(&hyp, &[good.clone(), path], Some(&vocab))
+                .unwrap_err()
+                .to_string();
             assert!(err.contains(expected), "{err} should contain {expected}");
         }
         // Free text is not checked against the vocabulary.

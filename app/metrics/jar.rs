@@ -36,8 +36,14 @@ impl MeteorJar {
                 source: std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
             });
         }
-        let dir = jar.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-        let jar_name = jar.file_name().map(PathBuf::from).unwrap_or_else(|| jar.to_path_buf());
+        let dir = jar
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        let jar_name = jar
+            .file_name()
+            .map(PathBuf::from)
+            .unwrap_or_else(|| jar.to_path_buf());
         let mut child = Command::new("java")
             .args(["-Xmx2G", "-jar"])
             .arg(&jar_name)
@@ -47,7 +53,10 @@ impl MeteorJar {
             .stdout(Stdio::piped())
             .stderr(Stdio::null())
             .spawn()
-            .map_err(|source| JarError::Start { jar: jar.to_path_buf(), source })?;
+            .map_err(|source| JarError::Start {
+                jar: jar.to_path_buf(),
+                source,
+            })?;
         let stdin = child.stdin.take().ok_or_else(|| JarError::Protocol {
             jar: jar.to_path_buf(),
             message: "no stdin".into(),
@@ -56,11 +65,19 @@ impl MeteorJar {
             jar: jar.to_path_buf(),
             message: "no stdout".into(),
         })?);
-        Ok(Self { jar: jar.to_path_buf(), child, stdin, stdout })
+        Ok(Self {
+            jar: jar.to_path_buf(),
+            child,
+            stdin,
+            stdout,
+        })
     }
 
     fn protocol(&self, message: impl Into<String>) -> JarError {
-        JarError::Protocol { jar: self.jar.clone(), message: message.into() }
+        JarError::Protocol {
+            jar: self.jar.clone(),
+            message: message.into(),
+        }
     }
 
     fn send(&mut self, line: &str) -> Result<(), JarError> {
@@ -85,12 +102,20 @@ impl MeteorJar {
     pub fn stats(&mut self, hyp: &str, refs: &[&str]) -> Result<String, JarError> {
         let clean = |s: &str| s.replace("|||", "").replace("  ", " ");
         let refs: Vec<String> = refs.iter().map(|r| clean(r)).collect();
-        self.send(&format!("SCORE ||| {} ||| {}", refs.join(" ||| "), clean(hyp)))?;
+        self.send(&format!(
+            "SCORE ||| {} ||| {}",
+            refs.join(" ||| "),
+            clean(hyp)
+        ))?;
         self.receive()
     }
 
     /// Scores a corpus as coco-caption does: per-segment scores and the pooled corpus score.
-    pub fn score(&mut self, hyps: &[String], refs: &[Vec<String>]) -> Result<(f64, Vec<f64>), JarError> {
+    pub fn score(
+        &mut self,
+        hyps: &[String],
+        refs: &[Vec<String>],
+    ) -> Result<(f64, Vec<f64>), JarError> {
         let mut eval = String::from("EVAL");
         for (hyp, refs) in hyps.iter().zip(refs) {
             let refs: Vec<&str> = refs.iter().map(String::as_str).collect();
@@ -101,7 +126,8 @@ impl MeteorJar {
         self.send(&eval)?;
         let parse = |this: &mut Self| -> Result<f64, JarError> {
             let line = this.receive()?;
-            line.parse::<f64>().map_err(|_| this.protocol(format!("expected a score, got '{line}'")))
+            line.parse::<f64>()
+                .map_err(|_| this.protocol(format!("expected a score, got '{line}'")))
         };
         let mut segments = Vec::with_capacity(hyps.len());
         for _ in 0..hyps.len() {

@@ -23,9 +23,19 @@ impl Meteor {
         let h: Vec<&str> = hyp.split_whitespace().collect();
         let r: Vec<&str> = refs[0].split_whitespace().collect();
         let m = h.iter().filter(|w| r.contains(w)).count() as f64;
-        MeteorStats { matches: m, test_len: h.len() as f64, ref_len: r.len() as f64 }
+        MeteorStats {
+            matches: m,
+            test_len: h.len() as f64,
+            ref_len: r.len() as f64,
+        }
     }
     pub fn score(&self, s: &MeteorStats) -> f64 {
-        if s.matches == 0.0 { 0.0 } else { let p = s.matches / s.test_len; let r = s.matches / s.ref_len; p * r / (0.85 * p + 0.15 * r) }
+        if s.matches == 0.0 {
+            0.0
+        } else {
+            let p = s.matches / s.test_len;
+            let r = s.matches / s.ref_len;
+            p * r / (0.85 * p + 0.15 * r)
+        }
     }
 }

@@ -75,7 +75,10 @@ impl Prepared {
     fn words(&self) -> (Vec<&str>, Vec<Vec<&str>>) {
         (
             self.hyp_tokens.split_whitespace().collect(),
-            self.ref_tokens.iter().map(|r| r.split_whitespace().collect()).collect(),
+            self.ref_tokens
+                .iter()
+                .map(|r| r.split_whitespace().collect())
+                .collect(),
         )
     }
 
@@ -108,13 +111,21 @@ pub fn score_corpus(meteor: &Meteor, hyps: &[String], refs: &[Vec<String>]) -> S
         meteor: meteor.score(&meteor_stats),
         wer: words.rate(),
         action_error: actions.rate(),
-        task_success: if n == 0 { 0.0 } else { successes as f64 / n as f64 },
+        task_success: if n == 0 {
+            0.0
+        } else {
+            successes as f64 / n as f64
+        },
         n,
     }
 }
 
 /// Scores each hypothesis on its own (BLEU per sentence as coco-caption reports it).
-pub fn score_sentences(meteor: &Meteor, hyps: &[String], refs: &[Vec<String>]) -> Vec<SentenceScores> {
+pub fn score_sentences(
+    meteor: &Meteor,
+    hyps: &[String],
+    refs: &[Vec<String>],
+) -> Vec<SentenceScores> {
     hyps.iter()
         .zip(refs)
         .map(|(hyp, refs)| {
@@ -156,7 +167,15 @@ mod tests {
         assert!((scores.bleu1 - 1.0).abs() < 1e-9);
         assert!((scores.bleu2 - 1.0).abs() < 1e-9);
         assert!((scores.meteor - 1.0).abs() < 1e-9, "{}", scores.meteor);
-        assert_eq!((scores.wer, scores.action_error, scores.task_success, scores.n), (0.0, 0.0, 1.0, 2));
+        assert_eq!(
+            (
+                scores.wer,
+                scores.action_error,
+                scores.task_success,
+                scores.n
+            ),
+            (0.0, 0.0, 1.0, 2)
+        );
     }
 
     #[test]

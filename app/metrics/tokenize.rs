@@ -4,13 +4,14 @@
 /// The tokens coco-caption removes after PTB tokenisation. Its list is upper case, so the
 /// lower-cased bracket tokens (`-lrb-`, `-rrb-`) survive, as they do there.
 const PUNCTUATION: &[&str] = &[
-    "''", "'", "``", "`", "-LRB-", "-RRB-", "-LCB-", "-RCB-", ".", "?", "!", ",", ":", "-", "--", "...", ";",
+    "''", "'", "``", "`", "-LRB-", "-RRB-", "-LCB-", "-RCB-", ".", "?", "!", ",", ":", "-", "--",
+    "...", ";",
 ];
 
 /// Abbreviations whose final period belongs to the word.
 const ABBREVIATIONS: &[&str] = &[
-    "mr.", "mrs.", "ms.", "dr.", "st.", "jr.", "sr.", "vs.", "etc.", "approx.", "no.", "tbsp.", "tsp.", "oz.",
-    "lb.", "lbs.", "min.", "mins.", "pt.", "qt.", "doz.",
+    "mr.", "mrs.", "ms.", "dr.", "st.", "jr.", "sr.", "vs.", "etc.", "approx.", "no.", "tbsp.",
+    "tsp.", "oz.", "lb.", "lbs.", "min.", "mins.", "pt.", "qt.", "doz.",
 ];
 
 /// Contraction endings split off as their own tokens, longest first.
@@ -23,7 +24,9 @@ pub fn tokenize(line: &str) -> Vec<String> {
     for word in lower.split_whitespace() {
         split_word(word, &mut raw);
     }
-    raw.into_iter().filter(|t| !PUNCTUATION.contains(&t.as_str())).collect()
+    raw.into_iter()
+        .filter(|t| !PUNCTUATION.contains(&t.as_str()))
+        .collect()
 }
 
 /// Tokenises and joins with single spaces: the form coco-caption hands to BLEU and METEOR.
@@ -61,8 +64,17 @@ fn split_word(word: &str, out: &mut Vec<String>) {
             out.push(b.to_string());
         } else if c == '"' {
             flush(&mut current, out);
-            out.push(if current.is_empty() && out.is_empty() { "``" } else { "''" }.to_string());
-        } else if matches!(c, ';' | '&' | '%' | '$' | '`') || (matches!(c, ',' | ':') && !(prev_digit && next_digit)) {
+            out.push(
+                if current.is_empty() && out.is_empty() {
+                    "``"
+                } else {
+                    "''"
+                }
+                .to_string(),
+            );
+        } else if matches!(c, ';' | '&' | '%' | '$' | '`')
+            || (matches!(c, ',' | ':') && !(prev_digit && next_digit))
+        {
             flush(&mut current, out);
             out.push(c.to_string());
         } else if c == '-' && chars.get(i + 1) == Some(&'-') {
@@ -110,11 +122,17 @@ fn finish_word(word: String, out: &mut Vec<String>) {
             break;
         }
     }
-    if let Some(rest) = word.strip_prefix('\'').filter(|r| !r.is_empty() && !is_contraction(&word)) {
+    if let Some(rest) = word
+        .strip_prefix('\'')
+        .filter(|r| !r.is_empty() && !is_contraction(&word))
+    {
         out.push("`".to_string());
         word = rest.to_string();
     }
-    if let Some(ending) = CONTRACTIONS.iter().find(|e| word.len() > e.len() && word.ends_with(*e)) {
+    if let Some(ending) = CONTRACTIONS
+        .iter()
+        .find(|e| word.len() > e.len() && word.ends_with(*e))
+    {
         let stem = word[..word.len() - ending.len()].to_string();
         out.push(stem);
         out.push(ending.to_string());
@@ -134,7 +152,10 @@ mod tests {
 
     #[test]
     fn matches_ptb_on_action_sequences() {
-        assert_eq!(tokenize_line("Turn-on tap, take celery, pour celery pan"), "turn-on tap take celery pour celery pan");
+        assert_eq!(
+            tokenize_line("Turn-on tap, take celery, pour celery pan"),
+            "turn-on tap take celery pour celery pan"
+        );
         assert_eq!(tokenize_line("take board:chopping"), "take board chopping");
     }
 
@@ -146,9 +167,14 @@ mod tests {
             "take the bowl then pour milk juice orange and turn-on tap"
         );
         assert_eq!(
-            tokenize_line("I don't like it's (hot) food... \"quoted\" -- dash e.g. Mr. Smith went home. Then 3.5 kg"),
+            tokenize_line(
+                "I don't like it's (hot) food... \"quoted\" -- dash e.g. Mr. Smith went home. Then 3.5 kg"
+            ),
             "i do n't like it 's -lrb- hot -rrb- food quoted dash e.g. mr. smith went home then 3.5 kg"
         );
-        assert_eq!(tokenize_line("A,B;C!D?E a/b x&y 100% $5"), "a b c!d?e a/b x & y 100 % $ 5");
+        assert_eq!(
+            tokenize_line("A,B;C!D?E a/b x&y 100% $5"),
+            "a b c!d?e a/b x & y 100 % $ 5"
+        );
     }
 }

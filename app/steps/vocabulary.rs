@@ -61,12 +61,16 @@ pub struct WordMatch<'a> {
 
 /// A word that is not in the vocabulary, with the nearest class keys.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("unknown {kind_text} '{word}'{}", suggestion_text(.suggestions))]
+#[error("unknown {} '{word}'{scope}{}", kind_text(.kind), suggestion_text(.suggestions))]
 pub struct UnknownWord {
     pub word: String,
     pub kind: Option<WordKind>,
     pub suggestions: Vec<String>,
-    kind_text: String,
+    scope: &'static str,
+}
+
+fn kind_text(kind: &Option<WordKind>) -> String {
+    kind.map_or_else(|| "word".to_string(), |k| k.to_string())
 }
 
 fn suggestion_text(suggestions: &[String]) -> String {
@@ -434,19 +438,14 @@ impl Vocabulary {
         kind: Option<WordKind>,
         suggestions: Vec<(usize, String)>,
     ) -> UnknownWord {
-        let kind_text = match kind {
-            Some(k) => k.to_string(),
-            None => "word".to_string(),
-        };
-        let kind_text = match &self.source {
-            VocabSource::Builtin => format!("{kind_text} (built-in vocabulary)"),
-            VocabSource::Epic(_) => kind_text,
-        };
         UnknownWord {
             word: word.to_string(),
             kind,
             suggestions: suggestions.into_iter().map(|(_, key)| key).collect(),
-            kind_text,
+            scope: match self.source {
+                VocabSource::Builtin => " in the built-in vocabulary",
+                VocabSource::Epic(_) => "",
+            },
         }
     }
 }

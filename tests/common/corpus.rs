@@ -15,7 +15,12 @@ pub struct Noise {
 
 impl Noise {
     pub fn uniform(p: f64) -> Self {
-        Self { substitute: p, delete: p / 2.0, insert: p / 2.0, swap: p / 2.0 }
+        Self {
+            substitute: p,
+            delete: p / 2.0,
+            insert: p / 2.0,
+            swap: p / 2.0,
+        }
     }
 }
 
@@ -28,7 +33,13 @@ fn random_step<R: Rng>(rng: &mut R, verbs: &[String], nouns: &[String]) -> Vec<S
     step
 }
 
-fn perturb<R: Rng>(rng: &mut R, steps: &[Vec<String>], noise: Noise, verbs: &[String], nouns: &[String]) -> Vec<Vec<String>> {
+fn perturb<R: Rng>(
+    rng: &mut R,
+    steps: &[Vec<String>],
+    noise: Noise,
+    verbs: &[String],
+    nouns: &[String],
+) -> Vec<Vec<String>> {
     let mut out: Vec<Vec<String>> = Vec::new();
     for step in steps {
         if rng.random_bool(noise.delete) {
@@ -60,7 +71,11 @@ fn perturb<R: Rng>(rng: &mut R, steps: &[Vec<String>], noise: Noise, verbs: &[St
 }
 
 fn line(steps: &[Vec<String>]) -> String {
-    steps.iter().map(|s| s.join(" ")).collect::<Vec<_>>().join(", ")
+    steps
+        .iter()
+        .map(|s| s.join(" "))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// `lines` hypotheses, each with `refs` references (the first is the one perturbed; the
@@ -80,7 +95,13 @@ pub fn corpus<R: Rng>(
         let base: Vec<Vec<String>> = (0..len).map(|_| random_step(rng, verbs, nouns)).collect();
         let mut line_refs = vec![line(&base)];
         for _ in 1..refs {
-            line_refs.push(line(&perturb(rng, &base, Noise::uniform(0.1), verbs, nouns)));
+            line_refs.push(line(&perturb(
+                rng,
+                &base,
+                Noise::uniform(0.1),
+                verbs,
+                nouns,
+            )));
         }
         hyps.push(line(&perturb(rng, &base, noise, verbs, nouns)));
         all_refs.push(line_refs);

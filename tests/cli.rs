@@ -1,0 +1,276 @@
+//! The command line on real and bundled data.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use assert_cmd::Command;
+use serde_json::Value;
+
+fn sous() -> Command {
+    Command::cargo_bin("sous").unwrap()
+}
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn epic_dir() -> PathBuf {
+    root().join("../shared/data/epic100")
+}
+
+fn json(args: &[&str]) -> Value {
+    let out = sous().args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{args:?}: {e}"))
+}
+
+#[test]
+fn help_lists_commands_and_every_command_has_an_example() {
+    let out = sous().arg("--help").output().unwrap();
+    let help = String::from_utf8(out.stdout).unwrap();
+    for cmd in ["vocab", "lesson", "subtitles", "data", "metrics"] {
+        assert!(help.contains(cmd), "{cmd} missing from --help");
+    }
+    for cmd in [
+        vec!["vocab", "stats"],
+        vec!["vocab", "lookup"],
+        vec!["lesson", "info"],
+        vec!["subtitles"],
+        vec!["data", "epic"],
+        vec!["data", "youcook"],
+        vec!["data", "lessons"],
+        vec!["metrics"],
+    ] {
+        let out = sous().args(&cmd).arg("--help").output().unwrap();
+        assert!(out.status.success());
+        let text = String::from_utf8(out.stdout).unwrap();
+        assert!(text.contains("Example"), "{cmd:?} --help has no example");
+    }
+    assert_eq!(
+        sous().arg("nonsense").output().unwrap().status.code(),
+        Some(2)
+    );
+}
+
+#[test]
+fn vocab_on_the_official_epic_lists() {
+    let epic = epic_dir();
+    let e = epic.to_str().unwrap();
+    let stats = json(&["vocab", "stats", "--epic-dir", e, "--json"]);
+    assert_eq!(stats["verbs"], 97);
+    assert_eq!(stats["nouns"], 300);
+    assert_eq!(
+        stats["verb_categories"]
+            .as_object()
+            .unwrap()
+            .values()
+            .map(|v| v.as_u64().unwrap())
+            .sum::<u64>(),
+        97
+    );
+    let take = json(&["vocab", "lookup", "pick-up", "--epic-dir", e, "--json"]);
+    assert_eq!(
+        (
+            take["kind"].as_str(),
+            take["key"].as_str(),
+            take["id"].as_u64()
+        ),
+        (Some("verb"), Some("take"), Some(0))
+    );
+    let spoon = json(&["vocab", "lookup", "spoon:wooden", "--epic-dir", e, "--json"]);
+    assert_eq!(spoon["key"], "spoon");
+    let plate = json(&["vocab", "lookup", "saucer", "--epic-dir", e, "--json"]);
+    assert_eq!(
+        (plate["kind"].as_str(), plate["key"].as_str()),
+        (Some("noun"), Some("plate"))
+    );
+    let by_id = json(&[
+        "vocab",
+        "lookup",
+        "7",
+        "--kind",
+        "noun",
+        "--epic-dir",
+        e,
+        "--json",
+    ]);
+    assert_eq!(by_id["key"], "bowl");
+    let out = sous()
+        .args(["vocab", "lookup", "pick-upp", "--epic-dir", e])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("did you mean take"));
+}
+
+#[test]
+fn epic_validation_becomes_clips_of_all_138_videos() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("clips.jsonl");
+    let epic = epic_dir();
+    let summary = json(&[
+        "data",
+        "epic",
+        "--csv",
+        epic.join("EPIC_100_validation.csv").to_str().unwrap(),
+        "--epic-dir",
+        epic.to_str().unwrap(),
+        "--clip-steps",
+        "5",
+        "--jsonl",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(summary["videos"], 138);
+    let clips = sous::data::read_manifest(&out).unwrap();
+    assert_eq!(clips.len(), summary["clips"].as_u64().unwrap() as usize);
+    let videos: BTreeSet<_> = clips.iter().map(|c| c.video_id.as_str()).collect();
+    assert_eq!(videos.len(), 138);
+    // 9668 annotated actions in chunks of five per video.
+    let steps: usize = clips
+        .iter()
+        .map(|c| c.actions.as_ref().unwrap().split(", ").count())
+        .sum();
+    assert_eq!(steps, 9668);
+    assert!(
+        clips
+            .iter()
+            .all(|c| c.split.as_deref() == Some("validation") && c.end_secs >= c.start_secs)
+    );
+    // Clips follow the video's time line, not narration ids.
+    let p01_11: Vec<_> = clips.iter().filter(|c| c.video_id == "P01_11").collect();
+    assert!(
+        p01_11
+            .windows(2)
+            .all(|w| w[0].start_secs <= w[1].start_secs)
+    );
+    assert!(
+        p01_11[0]
+            .actions
+            .as_deref()
+            .unwrap()
+            .starts_with("take plate, put plate")
+    );
+}
+
+#[test]
+fn sample_lessons_check_and_become_clips() {
+    let lessons = root().join("assets/lessons");
+    for name in ["cereal", "coffee", "drinks"] {
+        let info = json(&[
+            "lesson",
+            "info",
+            lessons.join(name).to_str().unwrap(),
+            "--json",
+        ]);
+        assert!(info["segments"].as_array().unwrap().len() >= 3, "{name}");
+        assert!(
+            info["segments"][0]["subtitle"].is_string(),
+            "{name}: subtitles are joined to segments"
+        );
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("lessons.jsonl");
+    let summary = json(&[
+        "data",
+        "lessons",
+        lessons.to_str().unwrap(),
+        "--jsonl",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(summary["videos"], 3);
+    let clips = sous::data::read_manifest(&out).unwrap();
+    assert_eq!(clips.len(), 9);
+    let drinks = clips.iter().find(|c| c.id == "drinks_s001").unwrap();
+    // Instance names become class keys in training data.
+    assert_eq!(
+        drinks.actions.as_deref(),
+        Some("take juice, pour juice glass, put juice")
+    );
+    assert!(
+        clips
+            .iter()
+            .all(|c| c.caption.is_some() && c.domain == "lesson")
+    );
+}
+
+#[test]
+fn subtitles_list_and_convert() {
+    let dir = tempfile::tempdir().unwrap();
+    let vtt = root().join("assets/lessons/coffee/subtitles.vtt");
+    let listed = json(&["subtitles", vtt.to_str().unwrap(), "--json"]);
+    let cues = listed["cues"].as_array().unwrap();
+    assert_eq!(cues.len(), 3);
+    assert_eq!(cues[0]["start_secs"], 0.5);
+    let srt = dir.path().join("c.srt");
+    sous()
+        .args([
+            "subtitles",
+            vtt.to_str().unwrap(),
+            "--to",
+            "srt",
+            "--out",
+            srt.to_str().unwrap(),
+        ])
+        .assert()
+        .success();
+    let again = json(&["subtitles", srt.to_str().unwrap(), "--json"]);
+    assert_eq!(again["cues"], listed["cues"]);
+}
+
+#[test]
+fn youcook_annotations_become_caption_clips() {
+    let dir = tempfile::tempdir().unwrap();
+    let ann = dir.path().join("yc.json");
+    std::fs::write(&ann, r#"{"database": {"a1": {"subset": "training", "annotations": [
+        {"segment": [3, 9], "id": 0, "sentence": "add oil to a pan"}, {"segment": [10, 20], "id": 1, "sentence": "fry the onions"}]},
+        "b2": {"subset": "validation", "annotations": [{"segment": [1, 2], "id": 0, "sentence": "boil water"}]}}}"#).unwrap();
+    let out = dir.path().join("yc.jsonl");
+    let summary = json(&[
+        "data",
+        "youcook",
+        "--json",
+        ann.to_str().unwrap(),
+        "--subset",
+        "training",
+        "--jsonl",
+        out.to_str().unwrap(),
+        "--summary-json",
+    ]);
+    assert_eq!(
+        (summary["clips"].as_u64(), summary["with_captions"].as_u64()),
+        (Some(2), Some(2))
+    );
+}
+
+#[test]
+fn metrics_on_the_bundled_examples() {
+    let ex = root().join("assets/examples");
+    let scores = json(&[
+        "metrics",
+        "--hyp",
+        ex.join("generated.txt").to_str().unwrap(),
+        "--ref",
+        ex.join("corrected.txt").to_str().unwrap(),
+        "--json",
+    ]);
+    for key in [
+        "bleu1",
+        "bleu2",
+        "meteor",
+        "wer",
+        "action_error",
+        "task_success",
+    ] {
+        let v = scores[key].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&v), "{key} = {v}");
+    }
+    assert_eq!(scores["n"], 7);
+    // Four of the seven generated lines equal their corrected line.
+    assert!((scores["task_success"].as_f64().unwrap() - 4.0 / 7.0).abs() < 1e-12);
+}
