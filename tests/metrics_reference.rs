@@ -11,6 +11,7 @@ use std::process::{Command, Stdio};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::{Value, json};
+use sous::metrics::jar::MeteorJar;
 use sous::metrics::{Meteor, score_corpus, tokenize_line};
 use sous::steps::Vocabulary;
 
@@ -27,6 +28,23 @@ fn reference_python() -> PathBuf {
         p.display()
     );
     p
+}
+
+/// The METEOR 1.5 jar that pycocoevalcap ships.
+fn meteor_jar() -> PathBuf {
+    let out = Command::new(reference_python())
+        .args([
+            "-c",
+            "import os, pycocoevalcap.meteor.meteor as m; print(os.path.dirname(m.__file__))",
+        ])
+        .output()
+        .expect("run the reference python");
+    assert!(
+        out.status.success(),
+        "pycocoevalcap is not installed: run scripts/setup"
+    );
+    let dir = String::from_utf8(out.stdout).unwrap();
+    Path::new(dir.trim()).join("meteor-1.5.jar")
 }
 
 fn epic_keys() -> (Vec<String>, Vec<String>) {
@@ -164,4 +182,37 @@ fn bleu_and_meteor_agree_with_coco_caption() {
         );
     }
     println!("{}", report.join("\n"));
+}
+
+/// With the same modules (`-m "exact stem synonym"`), the statistics of every segment are the
+/// jar's, number for number, and so are the pooled scores.
+#[test]
+fn meteor_statistics_equal_the_jar_with_the_same_modules() {
+    let meteor = Meteor::english();
+    let mut jar = MeteorJar::start_with_args(&meteor_jar(), &["-m", "exact stem synonym"])
+        .expect("start the METEOR jar");
+    for case in cases() {
+        let hyps: Vec<String> = case.hyps.iter().map(|h| tokenize_line(h)).collect();
+        let refs: Vec<Vec<String>> = case
+            .refs
+            .iter()
+            .map(|r| r.iter().map(|x| tokenize_line(x)).collect())
+            .collect();
+        for (h, r) in hyps.iter().zip(&refs) {
+            let r: Vec<&str> = r.iter().map(String::as_str).collect();
+            assert_eq!(
+                meteor.best_stats(h, &r).to_string(),
+                jar.stats(h, &r).unwrap(),
+                "{}: {h:?} vs {r:?}",
+                case.name
+            );
+        }
+        let (pooled, _) = jar.score(&hyps, &refs).unwrap();
+        let ours = score_corpus(&meteor, &case.hyps, &case.refs).meteor;
+        assert!(
+            (ours - pooled).abs() < 1e-12,
+            "{}: {ours} vs {pooled}",
+            case.name
+        );
+    }
 }

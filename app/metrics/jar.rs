@@ -30,6 +30,11 @@ impl MeteorJar {
     /// Starts `java -Xmx2G -jar JAR - - -stdio -l en -norm` in the jar's folder (where it
     /// finds `data/paraphrase-en.gz`).
     pub fn start(jar: &Path) -> Result<Self, JarError> {
+        Self::start_with_args(jar, &[])
+    }
+
+    /// Starts the jar with extra arguments after coco-caption's, e.g. `["-m", "exact stem"]`.
+    pub fn start_with_args(jar: &Path, extra: &[&str]) -> Result<Self, JarError> {
         if !jar.is_file() {
             return Err(JarError::Start {
                 jar: jar.to_path_buf(),
@@ -48,6 +53,7 @@ impl MeteorJar {
             .args(["-Xmx2G", "-jar"])
             .arg(&jar_name)
             .args(["-", "-", "-stdio", "-l", "en", "-norm"])
+            .args(extra)
             .current_dir(dir)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())

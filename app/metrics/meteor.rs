@@ -1,41 +1,777 @@
-//! METEOR placeholder API (replaced below by the full scorer).
+//! METEOR as METEOR 1.5 scores it with `-l en -norm` (the coco-caption setting), with the
+//! exact, stem and synonym modules.
+//!
+//! This follows the jar step by step so that, with the same modules (`-m "exact stem
+//! synonym"`), its statistics lines are the jar's: the `-norm` normaliser, equality
+//! by Java's `String.hashCode`, the candidate order, "definite" matches, the beam search (40
+//! paths, integer-truncated search weights, a stable sort on (matched words, chunks,
+//! distance), including the way the jar accumulates distance on the parent path), chunks,
+//! function-word weighting, the best reference by strictly greater score, and the pooled
+//! corpus score (a perfect segment's single chunk is left out of the pooled chunks).
+//! The paraphrase module (a 62 MB phrase table) is not included: see docs/metrics.md.
+
+use std::collections::{HashMap, HashSet};
+use std::fmt;
 use std::ops::AddAssign;
 
-#[derive(Debug, Clone, Default, PartialEq)]
+use regex::Regex;
+use rust_stemmers::{Algorithm, Stemmer};
+
+use super::synonyms::{SynonymDictionary, share_any};
+
+/// METEOR 1.5's English function words (`function/english.words` in the jar).
+const FUNCTION_WORDS: &str = include_str!("data/function-words-en.txt");
+
+/// The English nonbreaking prefixes of the normaliser; `#` marks "only before a number".
+const NONBREAKING_PREFIXES: &[&str] = &[
+    "A", "B", "C", "D", "E", "F", "G", "H", "I", "J", "K", "L", "M", "N", "O", "P", "Q", "R", "S",
+    "T", "U", "V", "W", "X", "Y", "Z", "Adj", "Adm", "Adv", "Asst", "Bart", "Bldg", "Brig", "Bros",
+    "Capt", "Cmdr", "Col", "Comdr", "Con", "Corp", "Cpl", "DR", "Dr", "Drs", "Ens", "Gen", "Gov",
+    "Hon", "Hr", "Hosp", "Insp", "Lt", "MM", "MR", "MRS", "MS", "Maj", "Messrs", "Mlle", "Mme",
+    "Mr", "Mrs", "Ms", "Msgr", "Op", "Ord", "Pfc", "Ph", "Prof", "Pvt", "Rep", "Reps", "Res",
+    "Rev", "Rt", "Sen", "Sens", "Sfc", "Sgt", "Sr", "St", "Supt", "Surg", "v", "vs", "i.e", "rev",
+    "e.g", "#No", "Nos", "#Art", "Nr", "#pp",
+];
+
+/// The number of module stages in a statistics line (exact, stem, synonym, paraphrase).
+pub const STAGES: usize = 4;
+const EXACT: usize = 0;
+const STEM: usize = 1;
+const SYNONYM: usize = 2;
+const BEAM: usize = 40;
+
+/// METEOR's parameters: alpha, beta, gamma, delta and the scoring weight of each module.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeteorParams {
+    pub alpha: f64,
+    pub beta: f64,
+    pub gamma: f64,
+    pub delta: f64,
+    /// Scoring weights of the exact, stem and synonym modules.
+    pub weights: [f64; 3],
+}
+
+impl MeteorParams {
+    /// The `rank` task parameters for English, METEOR 1.5's default.
+    pub fn english_rank() -> Self {
+        Self {
+            alpha: 0.85,
+            beta: 0.2,
+            gamma: 0.6,
+            delta: 0.75,
+            weights: [1.0, 0.6, 0.8],
+        }
+    }
+}
+
+/// The statistics of one aligned segment, or their sum over a corpus; the fields and their
+/// order are those of METEOR 1.5's statistics line.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct MeteorStats {
-    pub matches: f64,
     pub test_len: f64,
     pub ref_len: f64,
+    pub test_function_words: f64,
+    pub ref_function_words: f64,
+    /// Per module: test content, reference content, test function, reference function words
+    /// matched.
+    pub stages: [[f64; 4]; STAGES],
+    pub chunks: f64,
+    pub test_word_matches: f64,
+    pub ref_word_matches: f64,
 }
+
+impl MeteorStats {
+    fn test_total_matches(&self) -> f64 {
+        self.stages.iter().map(|s| s[0] + s[2]).sum()
+    }
+
+    fn ref_total_matches(&self) -> f64 {
+        self.stages.iter().map(|s| s[1] + s[3]).sum()
+    }
+
+    /// Every word aligned, in one chunk.
+    fn is_perfect(&self) -> bool {
+        self.test_total_matches() == self.test_len
+            && self.ref_total_matches() == self.ref_len
+            && self.chunks == 1.0
+    }
+
+    /// Parses the jar's statistics line (23 numbers).
+    pub fn parse(line: &str) -> Result<Self, String> {
+        let v: Vec<f64> = line
+            .split_whitespace()
+            .map(|x| {
+                x.parse::<f64>()
+                    .map_err(|_| format!("'{x}' is not a number"))
+            })
+            .collect::<Result<_, _>>()?;
+        if v.len() != 7 + 4 * STAGES {
+            return Err(format!(
+                "expected {} numbers, found {}",
+                7 + 4 * STAGES,
+                v.len()
+            ));
+        }
+        let mut stages = [[0.0; 4]; STAGES];
+        for (k, stage) in stages.iter_mut().enumerate() {
+            stage.copy_from_slice(&v[4 + 4 * k..8 + 4 * k]);
+        }
+        Ok(Self {
+            test_len: v[0],
+            ref_len: v[1],
+            test_function_words: v[2],
+            ref_function_words: v[3],
+            stages,
+            chunks: v[20],
+            test_word_matches: v[21],
+            ref_word_matches: v[22],
+        })
+    }
+}
+
+/// The jar's statistics line, numbers as Java prints whole doubles (`7.0`).
+impl fmt::Display for MeteorStats {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let mut values = vec![
+            self.test_len,
+            self.ref_len,
+            self.test_function_words,
+            self.ref_function_words,
+        ];
+        values.extend(self.stages.iter().flatten());
+        values.extend([self.chunks, self.test_word_matches, self.ref_word_matches]);
+        let text: Vec<String> = values.iter().map(|v| format!("{v:?}")).collect();
+        f.write_str(&text.join(" "))
+    }
+}
+
+/// Pools statistics as the jar's EVAL does.
 impl AddAssign for MeteorStats {
-    fn add_assign(&mut self, o: Self) {
-        self.matches += o.matches;
-        self.test_len += o.test_len;
-        self.ref_len += o.ref_len;
+    fn add_assign(&mut self, s: Self) {
+        self.test_len += s.test_len;
+        self.ref_len += s.ref_len;
+        self.test_function_words += s.test_function_words;
+        self.ref_function_words += s.ref_function_words;
+        for (a, b) in self.stages.iter_mut().zip(s.stages) {
+            for (x, y) in a.iter_mut().zip(b) {
+                *x += y;
+            }
+        }
+        if !s.is_perfect() {
+            self.chunks += s.chunks;
+        }
+        self.test_word_matches += s.test_word_matches;
+        self.ref_word_matches += s.ref_word_matches;
     }
 }
-pub struct Meteor;
-impl Meteor {
-    pub fn english() -> Self {
-        Meteor
+
+/// A candidate match: reference words `start..start+length` with test words
+/// `match_start..match_start+match_length`, found by `module`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Match {
+    start: usize,
+    length: usize,
+    match_start: usize,
+    match_length: usize,
+    module: usize,
+}
+
+/// A path of the beam search over reference positions.
+#[derive(Debug, Clone)]
+struct Partial {
+    matches: Vec<Option<Match>>,
+    /// Weighted matched words, test side plus reference side (integers, as in the jar).
+    weighted: i64,
+    chunks: i64,
+    idx: usize,
+    last_match_end: Option<usize>,
+    distance: i64,
+    used_test: Vec<bool>,
+    used_ref: Vec<bool>,
+}
+
+impl Partial {
+    fn is_used(&self, m: &Match) -> bool {
+        self.used_ref[m.start..m.start + m.length]
+            .iter()
+            .any(|&u| u)
+            || self.used_test[m.match_start..m.match_start + m.match_length]
+                .iter()
+                .any(|&u| u)
     }
-    pub fn best_stats(&self, hyp: &str, refs: &[&str]) -> MeteorStats {
-        let h: Vec<&str> = hyp.split_whitespace().collect();
-        let r: Vec<&str> = refs[0].split_whitespace().collect();
-        let m = h.iter().filter(|w| r.contains(w)).count() as f64;
-        MeteorStats {
-            matches: m,
-            test_len: h.len() as f64,
-            ref_len: r.len() as f64,
+
+    fn mark(&mut self, m: &Match) {
+        self.used_ref[m.start..m.start + m.length].fill(true);
+        self.used_test[m.match_start..m.match_start + m.match_length].fill(true);
+    }
+
+    /// Takes `m` as the next match: weights, chunk boundary, position.
+    fn extend(&mut self, m: &Match, search_weights: &[f64]) {
+        let w = search_weights[m.module];
+        self.weighted += (m.match_length as f64 * w) as i64 + (m.length as f64 * w) as i64;
+        if self.last_match_end.is_some_and(|end| end != m.match_start) {
+            self.chunks += 1;
+        }
+        self.idx = m.start + m.length;
+        self.last_match_end = Some(m.match_start + m.match_length);
+    }
+
+    fn key(&self) -> (i64, i64, i64) {
+        (-self.weighted, self.chunks, self.distance)
+    }
+}
+
+/// Java's `String.hashCode`: METEOR compares words by it.
+fn java_hash(s: &str) -> i32 {
+    s.encode_utf16()
+        .fold(0i32, |h, u| h.wrapping_mul(31).wrapping_add(i32::from(u)))
+}
+
+/// METEOR 1.5's `-norm` tokeniser for English (before lower-casing).
+struct Normalizer {
+    rules: Vec<(Regex, &'static str)>,
+    rules_after_dashes: Vec<(Regex, &'static str)>,
+    multi_dot: Regex,
+    multi_dot_loop: Regex,
+    alpha: Regex,
+    whitespace: Regex,
+    prefixes: HashMap<&'static str, u8>,
+}
+
+const ALPHA: &str = r"A-Za-z\x{0160}\x{017d}\x{0161}\x{017e}\x{0178}\x{00c0}-\x{00d6}\x{00d8}-\x{00f6}\x{00f8}-\x{017e}\x{0400}-\x{04ff}\x{0500}-\x{0527}\x{a640}-\x{a66e}\x{a67e}-\x{a697}\x{1d00}-\x{1d7f}";
+const JAVA_WS: &str = r" \t\n\x0B\x0C\r";
+
+impl Normalizer {
+    fn new() -> Self {
+        let re =
+            |p: String| Regex::new(&p).unwrap_or_else(|e| panic!("normaliser pattern {p}: {e}"));
+        let alnum = format!("0-9{ALPHA}");
+        Self {
+            rules: vec![(
+                re(format!(r"([^{alnum}{JAVA_WS}\.'`,\-\x{{2018}}\x{{2019}}])")),
+                " ${1} ",
+            )],
+            multi_dot: re(r"\.([\.]+)".into()),
+            multi_dot_loop: re(r"DOTMULTI\.([^\.])".into()),
+            rules_after_dashes: vec![
+                (re(format!("([{alnum}\\.])[\\-]([{alnum}])")), "${1} ${2}"),
+                (re(format!("([^{ALPHA}])[']([^{ALPHA}])")), "${1} ' ${2}"),
+                (re(format!("([^{ALPHA}0-9])[']([{ALPHA}])")), "${1} ' ${2}"),
+                (re(format!("([{ALPHA}])[']([^{ALPHA}])")), "${1} ' ${2}"),
+                (re(format!("([{ALPHA}])[']([{ALPHA}])")), "${1} '${2}"),
+                (re("([0-9])[']([s])".into()), "${1} '${2}"),
+            ],
+            alpha: re(format!("[{ALPHA}]")),
+            whitespace: re(r"[ \x{2000}-\x{200a}\x{202f}\x{205f}\x{3000}\x{00a0}]+".into()),
+            prefixes: NONBREAKING_PREFIXES
+                .iter()
+                .map(|p| match p.strip_prefix('#') {
+                    Some(numeric_only) => (numeric_only, 2),
+                    None => (*p, 1),
+                })
+                .collect(),
         }
     }
+
+    fn replace_all(re: &Regex, s: String, with: &str) -> String {
+        match re.replace_all(&s, with) {
+            std::borrow::Cow::Borrowed(_) => s,
+            std::borrow::Cow::Owned(o) => o,
+        }
+    }
+
+    fn normalize(&self, line: &str) -> String {
+        let mut s = format!(" {line} ");
+        for (re, with) in &self.rules {
+            s = Self::replace_all(re, s, with);
+        }
+        s = Self::replace_all(&self.multi_dot, s, " DOTMULTI${1}");
+        while s.contains("DOTMULTI.") {
+            s = Self::replace_all(&self.multi_dot_loop, s, "DOTDOTMULTI ${1}");
+            s = s.replace("DOTMULTI.", "DOTDOTMULTI");
+        }
+        s = comma_rules(&s);
+        s = s.replace(['`', '\u{2018}', '\u{2019}'], "'");
+        s = s
+            .replace(['\u{201c}', '\u{201d}'], " \" ")
+            .replace("''", " \" ");
+        s = s.replace('\u{2013}', "-").replace("--", "-");
+        for (re, with) in &self.rules_after_dashes {
+            s = Self::replace_all(re, s, with);
+        }
+        let words: Vec<&str> = java_tokens(&s).collect();
+        let mut out = String::with_capacity(s.len() + 8);
+        for (j, tok) in words.iter().enumerate() {
+            let next = words.get(j + 1);
+            match tok.strip_suffix('.').filter(|_| tok.chars().count() > 1) {
+                Some(pre) => {
+                    let kind = self.prefixes.get(pre).copied();
+                    if pre.contains('.') && self.alpha.is_match(pre) {
+                        out.push_str(&tok.replace('.', ""));
+                    } else if kind == Some(1)
+                        || next.is_some_and(|n| n.starts_with(|c: char| c.is_ascii_lowercase()))
+                    {
+                        out.push_str(tok);
+                    } else if kind == Some(2)
+                        && next.is_some_and(|n| n.starts_with(|c: char| c.is_ascii_digit()))
+                    {
+                        out.push_str(tok);
+                    } else {
+                        out.push_str(pre);
+                        out.push_str(" .");
+                    }
+                }
+                None => out.push_str(tok),
+            }
+            out.push(' ');
+        }
+        while out.contains("DOTDOTMULTI") {
+            out = out.replace("DOTDOTMULTI", "DOTMULTI.");
+        }
+        out = out.replace("DOTMULTI", ".");
+        let out = Self::replace_all(&self.whitespace, out, " ");
+        out.trim_matches(|c: char| c <= '\u{20}').to_string()
+    }
+}
+
+/// The three comma rules of the normaliser: a comma gets spaces unless digits are on both
+/// sides. Each rule is one non-overlapping left-to-right pass, as Java's `replaceAll` does.
+fn comma_rules(s: &str) -> String {
+    let digit = |c: char| c.is_ascii_digit();
+    let passes: [fn(bool, bool) -> bool; 3] = [|a, b| !a && !b, |a, b| a && !b, |a, b| !a && b];
+    let mut s = s.to_string();
+    for applies in passes {
+        let chars: Vec<char> = s.chars().collect();
+        let mut out = String::with_capacity(s.len() + 8);
+        let mut i = 0;
+        while i < chars.len() {
+            if i + 2 < chars.len()
+                && chars[i + 1] == ','
+                && applies(digit(chars[i]), digit(chars[i + 2]))
+            {
+                out.push(chars[i]);
+                out.push_str(" , ");
+                out.push(chars[i + 2]);
+                i += 3;
+            } else {
+                out.push(chars[i]);
+                i += 1;
+            }
+        }
+        s = out;
+    }
+    s
+}
+
+/// `java.util.StringTokenizer` with its default delimiters.
+fn java_tokens(s: &str) -> impl Iterator<Item = &str> {
+    s.split([' ', '\t', '\n', '\r', '\x0C'])
+        .filter(|t| !t.is_empty())
+}
+
+/// Which matching modules a scorer uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MeteorModules {
+    /// Exact and stem (the jar's `-m "exact stem"`).
+    ExactStem,
+    /// Exact, stem and WordNet synonyms (the jar's `-m "exact stem synonym"`).
+    ExactStemSynonym,
+}
+
+/// A METEOR scorer: parameters, function words, stemmer, synonyms and normaliser, built once.
+pub struct Meteor {
+    params: MeteorParams,
+    search_weights: [f64; 3],
+    synonyms: Option<&'static SynonymDictionary>,
+    function_words: HashSet<&'static str>,
+    stemmer: Stemmer,
+    normalizer: Normalizer,
+}
+
+impl Meteor {
+    /// METEOR 1.5 for English as coco-caption runs it (`-l en -norm`), with the exact, stem
+    /// and synonym modules.
+    pub fn english() -> Self {
+        Self::english_with(MeteorModules::ExactStemSynonym)
+    }
+
+    /// METEOR 1.5 for English with a chosen set of modules.
+    pub fn english_with(modules: MeteorModules) -> Self {
+        Self {
+            params: MeteorParams::english_rank(),
+            search_weights: [1.0, 0.5, 0.5],
+            synonyms: match modules {
+                MeteorModules::ExactStem => None,
+                MeteorModules::ExactStemSynonym => Some(SynonymDictionary::english()),
+            },
+            function_words: FUNCTION_WORDS.lines().collect(),
+            stemmer: Stemmer::create(Algorithm::English),
+            normalizer: Normalizer::new(),
+        }
+    }
+
+    pub fn params(&self) -> &MeteorParams {
+        &self.params
+    }
+
+    fn module_count(&self) -> usize {
+        if self.synonyms.is_some() { 3 } else { 2 }
+    }
+
+    /// The tokens METEOR scores: normalised (`-norm`), then lower-cased.
+    pub fn tokens(&self, text: &str) -> Vec<String> {
+        java_tokens(&self.normalizer.normalize(text).to_lowercase())
+            .map(str::to_string)
+            .collect()
+    }
+
+    /// The statistics of the best reference for a hypothesis (by score; the first wins ties).
+    pub fn best_stats(&self, hyp: &str, refs: &[&str]) -> MeteorStats {
+        let test = self.tokens(hyp);
+        let mut best: Option<(f64, MeteorStats)> = None;
+        for r in refs {
+            let stats = self.align(&test, &self.tokens(r));
+            let score = self.score(&stats);
+            if best.as_ref().is_none_or(|(s, _)| score > *s) {
+                best = Some((score, stats));
+            }
+        }
+        best.map(|(_, s)| s).unwrap_or_default()
+    }
+
+    /// The score of one segment's statistics or of pooled corpus statistics.
     pub fn score(&self, s: &MeteorStats) -> f64 {
-        if s.matches == 0.0 {
+        let MeteorParams {
+            alpha,
+            beta,
+            gamma,
+            delta,
+            ref weights,
+        } = self.params;
+        let weights = &weights[..self.module_count()];
+        let test_weighted_len =
+            delta * (s.test_len - s.test_function_words) + (1.0 - delta) * s.test_function_words;
+        let ref_weighted_len =
+            delta * (s.ref_len - s.ref_function_words) + (1.0 - delta) * s.ref_function_words;
+        let (mut test_matches, mut ref_matches) = (0.0, 0.0);
+        for (k, w) in weights.iter().enumerate() {
+            test_matches += s.stages[k][0] * w * delta;
+        }
+        for (k, w) in weights.iter().enumerate() {
+            ref_matches += s.stages[k][1] * w * delta;
+        }
+        for (k, w) in weights.iter().enumerate() {
+            test_matches += s.stages[k][2] * w * (1.0 - delta);
+        }
+        for (k, w) in weights.iter().enumerate() {
+            ref_matches += s.stages[k][3] * w * (1.0 - delta);
+        }
+        let precision = test_matches / test_weighted_len;
+        let recall = ref_matches / ref_weighted_len;
+        let fmean = 1.0 / ((1.0 - alpha) / precision + alpha / recall);
+        let frag = if s.is_perfect() {
             0.0
         } else {
-            let p = s.matches / s.test_len;
-            let r = s.matches / s.ref_len;
-            p * r / (0.85 * p + 0.15 * r)
+            s.chunks / ((s.test_word_matches + s.ref_word_matches) / 2.0)
+        };
+        let score = fmean * (1.0 - gamma * frag.powf(beta));
+        if score.is_nan() { 0.0 } else { score.max(0.0) }
+    }
+
+    /// Aligns test (hypothesis) and reference tokens and counts the statistics.
+    fn align(&self, test: &[String], reference: &[String]) -> MeteorStats {
+        let h_test: Vec<i32> = test.iter().map(|w| java_hash(w)).collect();
+        let h_ref: Vec<i32> = reference.iter().map(|w| java_hash(w)).collect();
+        let mut candidates: Vec<Vec<Match>> = vec![Vec::new(); reference.len()];
+        let mut cover_test = vec![0u32; test.len()];
+        let mut cover_ref = vec![0u32; reference.len()];
+        let mut add = |j: usize, i: usize, module: usize, candidates: &mut Vec<Vec<Match>>| {
+            candidates[j].push(Match {
+                start: j,
+                length: 1,
+                match_start: i,
+                match_length: 1,
+                module,
+            });
+            cover_test[i] += 1;
+            cover_ref[j] += 1;
+        };
+        for j in 0..reference.len() {
+            for i in 0..test.len() {
+                if h_test[i] == h_ref[j] {
+                    add(j, i, EXACT, &mut candidates);
+                }
+            }
         }
+        // Identical sentences are aligned by the exact module alone.
+        if h_test != h_ref {
+            let stem_hash = |w: &String| java_hash(&self.stemmer.stem(w));
+            let s_test: Vec<i32> = test.iter().map(stem_hash).collect();
+            let s_ref: Vec<i32> = reference.iter().map(stem_hash).collect();
+            for j in 0..reference.len() {
+                for i in 0..test.len() {
+                    if s_test[i] == s_ref[j] && h_test[i] != h_ref[j] {
+                        add(j, i, STEM, &mut candidates);
+                    }
+                }
+            }
+            if let Some(dict) = self.synonyms {
+                let y_test: Vec<Vec<u32>> = test.iter().map(|w| dict.synsets_of(w)).collect();
+                let y_ref: Vec<Vec<u32>> = reference.iter().map(|w| dict.synsets_of(w)).collect();
+                for j in 0..reference.len() {
+                    for i in 0..test.len() {
+                        if h_test[i] != h_ref[j] && share_any(&y_test[i], &y_ref[j]) {
+                            add(j, i, SYNONYM, &mut candidates);
+                        }
+                    }
+                }
+            }
+        }
+        let matches = self.resolve(
+            &candidates,
+            &cover_test,
+            &cover_ref,
+            test.len(),
+            reference.len(),
+        );
+        self.count(test, reference, &matches)
+    }
+
+    /// The beam search over reference positions, as the jar's `Aligner.resolve`.
+    fn resolve(
+        &self,
+        candidates: &[Vec<Match>],
+        cover_test: &[u32],
+        cover_ref: &[u32],
+        test_len: usize,
+        ref_len: usize,
+    ) -> Vec<Option<Match>> {
+        let mut init = Partial {
+            matches: vec![None; ref_len],
+            weighted: 0,
+            chunks: 0,
+            idx: 0,
+            last_match_end: None,
+            distance: 0,
+            used_test: vec![false; test_len],
+            used_ref: vec![false; ref_len],
+        };
+        // A match that is the only candidate of all its words is fixed before the search.
+        for (j, cands) in candidates.iter().enumerate() {
+            if let [m] = cands.as_slice() {
+                let alone = cover_ref[j..j + m.length].iter().all(|&c| c == 1)
+                    && cover_test[m.match_start..m.match_start + m.match_length]
+                        .iter()
+                        .all(|&c| c == 1);
+                if alone {
+                    init.matches[j] = Some(*m);
+                    init.mark(m);
+                }
+            }
+        }
+        let mut next = vec![init];
+        for cur in 0..=ref_len {
+            let mut paths = std::mem::take(&mut next);
+            paths.sort_by_key(Partial::key);
+            let first = paths[0].clone();
+            for mut p in paths.into_iter().take(BEAM) {
+                if cur == ref_len {
+                    if p.last_match_end.is_some() {
+                        p.chunks += 1;
+                    }
+                    next.push(p);
+                    continue;
+                }
+                if p.used_ref[cur] {
+                    if cur < p.idx {
+                        next.push(p);
+                    } else if let Some(m) = p.matches.get(p.idx).copied().flatten() {
+                        p.extend(&m, &self.search_weights);
+                        p.distance += (m.start as i64 - m.match_start as i64).abs();
+                        next.push(p);
+                    }
+                    continue;
+                }
+                for m in &candidates[cur] {
+                    if p.is_used(m) {
+                        continue;
+                    }
+                    let mut q = p.clone();
+                    q.mark(m);
+                    q.matches[cur] = Some(*m);
+                    q.extend(m, &self.search_weights);
+                    // The jar adds the distance to the parent path, not to the new one.
+                    p.distance += (m.start as i64 - m.match_start as i64).abs();
+                    next.push(q);
+                }
+                if p.last_match_end.take().is_some() {
+                    p.chunks += 1;
+                }
+                p.idx += 1;
+                next.push(p);
+            }
+            if next.is_empty() {
+                next.push(first);
+            }
+        }
+        next.sort_by_key(Partial::key);
+        next.swap_remove(0).matches
+    }
+
+    /// Counts matched content and function words per module, and chunks.
+    fn count(
+        &self,
+        test: &[String],
+        reference: &[String],
+        matches: &[Option<Match>],
+    ) -> MeteorStats {
+        let fw_test: Vec<bool> = test
+            .iter()
+            .map(|w| self.function_words.contains(w.as_str()))
+            .collect();
+        let fw_ref: Vec<bool> = reference
+            .iter()
+            .map(|w| self.function_words.contains(w.as_str()))
+            .collect();
+        let mut s = MeteorStats {
+            test_len: test.len() as f64,
+            ref_len: reference.len() as f64,
+            test_function_words: fw_test.iter().filter(|&&f| f).count() as f64,
+            ref_function_words: fw_ref.iter().filter(|&&f| f).count() as f64,
+            ..MeteorStats::default()
+        };
+        for m in matches.iter().flatten() {
+            for &fw in &fw_test[m.match_start..m.match_start + m.match_length] {
+                s.stages[m.module][if fw { 2 } else { 0 }] += 1.0;
+                s.test_word_matches += 1.0;
+            }
+            for &fw in &fw_ref[m.start..m.start + m.length] {
+                s.stages[m.module][if fw { 3 } else { 1 }] += 1.0;
+                s.ref_word_matches += 1.0;
+            }
+        }
+        // Chunks: runs of matches adjacent in the reference whose test spans follow each other.
+        let (mut chunks, mut idx, mut last) = (0.0, 0, None::<usize>);
+        while idx < reference.len() {
+            match matches[idx] {
+                None => {
+                    if last.take().is_some() {
+                        chunks += 1.0;
+                    }
+                    idx += 1;
+                }
+                Some(m) => {
+                    if last.is_some_and(|l| l != m.match_start) {
+                        chunks += 1.0;
+                    }
+                    idx = m.start + m.length;
+                    last = Some(m.match_start + m.match_length);
+                }
+            }
+        }
+        if last.is_some() {
+            chunks += 1.0;
+        }
+        s.chunks = chunks;
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn stats(m: &Meteor, hyp: &str, refs: &[&str]) -> MeteorStats {
+        m.best_stats(hyp, refs)
+    }
+
+    #[test]
+    fn java_hash_matches_string_hashcode() {
+        assert_eq!(java_hash(""), 0);
+        assert_eq!(java_hash("an"), 3117);
+        assert_eq!(java_hash("c0"), 3117);
+        assert_eq!(java_hash("hello"), 99162322);
+        assert_eq!(java_hash("the quick brown fox"), 1_302_335_171);
+    }
+
+    #[test]
+    fn normaliser_matches_the_jar() {
+        // Outputs of `java -cp meteor-1.5.jar edu.cmu.meteor.util.Normalizer en true`, lower-cased.
+        let m = Meteor::english();
+        let n = |s: &str| m.tokens(s).join(" ");
+        assert_eq!(n("a,b,c 1,000 x,1 1,x"), "a , b,c 1,000 x , 1 1 , x");
+        assert_eq!(
+            n("well-known a-b-c a--b a---b"),
+            "well known a b-c a b a--b"
+        );
+        assert_eq!(
+            n("Mr. Smith D.C. Jan. 5. U.S. e.g. No. 5 and No. The end."),
+            "mr. smith dc jan . 5 . us eg no. 5 and no . the end ."
+        );
+        assert_eq!(
+            n("wait... ok.... $5.00 50% a/b #tag"),
+            "wait ... ok .... $ 5.00 50 % a / b # tag"
+        );
+        assert_eq!(
+            n("A. B. end. a. lowercase next. Dr. who?"),
+            "a. b. end. a. lowercase next . dr. who ?"
+        );
+        assert_eq!(
+            n("turn-on tap board:chopping"),
+            "turn on tap board : chopping"
+        );
+    }
+
+    #[test]
+    fn scores_of_the_jar() {
+        let m = Meteor::english();
+        // The jar: `a cat sat on the mat` against `the cats sat on a mat`.
+        let s = stats(&m, "a cat sat on the mat", &["the cats sat on a mat"]);
+        assert_eq!(
+            s.to_string(),
+            "6.0 6.0 3.0 3.0 2.0 2.0 3.0 3.0 1.0 1.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 4.0 6.0 6.0"
+        );
+        assert!((m.score(&s) - 0.40206172779986704).abs() < 1e-15);
+        assert_eq!(m.score(&stats(&m, "take bowl", &["take bowl"])), 1.0);
+        assert_eq!(m.score(&stats(&m, "wash plate", &["take bowl"])), 0.0);
+        assert_eq!(m.score(&stats(&m, "", &["take bowl"])), 0.0);
+        // An isolated inflection is a stem match with exact and stem only; with synonyms it
+        // has two candidates and the jar's search drops it.
+        let es = Meteor::english_with(MeteorModules::ExactStem);
+        assert!((es.score(&stats(&es, "dogs", &["dog"])) - 0.6).abs() < 1e-12);
+        assert_eq!(m.score(&stats(&m, "dogs", &["dog"])), 0.0);
+        // Synonyms: take ~ remove, put ~ place.
+        assert!((m.score(&stats(&m, "remove", &["take"])) - 0.8).abs() < 1e-12);
+        assert_eq!(stats(&m, "put pan", &["place pot"]).stages[SYNONYM][0], 1.0);
+    }
+
+    #[test]
+    fn pooling_leaves_out_perfect_segments_chunks() {
+        // The jar's EVAL over four segments: 1.0, 0.409431138876279, 0.0, 0.4; pooled 0.3682265327704949.
+        let m = Meteor::english();
+        let segments = [
+            ("the cat", "The Cat"),
+            ("a cat sat", "the cat sat"),
+            ("", "a man"),
+            ("sat cat the", "the cat sat"),
+        ];
+        let mut pooled = MeteorStats::default();
+        let expected = [1.0, 0.409431138876279, 0.0, 0.4];
+        for ((hyp, r), want) in segments.iter().zip(expected) {
+            let s = stats(&m, hyp, &[r]);
+            assert!((m.score(&s) - want).abs() < 1e-12, "{hyp}: {}", m.score(&s));
+            pooled += s;
+        }
+        assert_eq!(pooled.chunks, 4.0);
+        assert!((m.score(&pooled) - 0.3682265327704949).abs() < 1e-12);
+    }
+
+    #[test]
+    fn best_reference_wins_and_stats_lines_round_trip() {
+        let m = Meteor::english();
+        let s = stats(&m, "take bowl", &["wash plate", "take bowl"]);
+        assert_eq!(m.score(&s), 1.0);
+        assert_eq!(MeteorStats::parse(&s.to_string()).unwrap(), s);
+        assert!(MeteorStats::parse("1 2 3").is_err());
     }
 }

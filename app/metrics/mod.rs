@@ -9,6 +9,7 @@ mod edit;
 mod input;
 pub mod jar;
 pub mod meteor;
+mod synonyms;
 mod tokenize;
 
 use serde::Serialize;
@@ -16,7 +17,7 @@ use serde::Serialize;
 pub use bleu::BleuStats;
 pub use edit::{ErrorStats, edit_distance};
 pub use input::{MetricsInputError, read_corpus};
-pub use meteor::{Meteor, MeteorStats};
+pub use meteor::{Meteor, MeteorModules, MeteorStats};
 pub use tokenize::{tokenize, tokenize_line};
 
 /// Corpus scores; every value is a fraction in [0, 1] (error rates may exceed 1).
