@@ -119,7 +119,7 @@ pub enum LessonError {
         path: PathBuf,
         json_path: String,
         #[source]
-        source: StepError,
+        source: Box<StepError>,
     },
     #[error("{}: subtitles: {source}", path.display())]
     Subtitles {
@@ -357,7 +357,7 @@ impl LoadedLesson {
                     parse_steps(&entry.step, vocab).map_err(|source| LessonError::Step {
                         path: self.path.clone(),
                         json_path: format!("segments[{index}].steps[{j}].step"),
-                        source,
+                        source: Box::new(source),
                     })?;
                 if steps.len() != 1 {
                     return Err(LessonError::Invalid {

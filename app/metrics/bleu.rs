@@ -63,9 +63,9 @@ impl<const N: usize> BleuStats<N> {
     pub fn scores(&self) -> [f64; N] {
         let mut out = [0.0; N];
         let mut product = 1.0;
-        for k in 0..N {
+        for (k, score) in out.iter_mut().enumerate() {
             product *= (self.correct[k] as f64 + TINY) / (self.guess[k] as f64 + SMALL);
-            out[k] = product.powf(1.0 / (k as f64 + 1.0));
+            *score = product.powf(1.0 / (k as f64 + 1.0));
         }
         let ratio = (self.test_len as f64 + TINY) / (self.ref_len as f64 + SMALL);
         if ratio < 1.0 {

@@ -17,7 +17,7 @@ pub enum MetricsInputError {
         path: PathBuf,
         line: usize,
         #[source]
-        source: StepError,
+        source: Box<StepError>,
     },
     #[error("{}: has {found} lines but {} has {expected}; line i of every file must belong together", path.display(), hyp.display())]
     LineCount {
@@ -56,7 +56,7 @@ fn read_lines(path: &Path, vocab: Option<&Vocabulary>) -> Result<Vec<String>, Me
                     .map_err(|source| MetricsInputError::Step {
                         path: path.to_path_buf(),
                         line: line_no,
-                        source,
+                        source: Box::new(source),
                     }),
             }
         })

@@ -310,10 +310,8 @@ impl Normalizer {
                         out.push_str(&tok.replace('.', ""));
                     } else if kind == Some(1)
                         || next.is_some_and(|n| n.starts_with(|c: char| c.is_ascii_lowercase()))
-                    {
-                        out.push_str(tok);
-                    } else if kind == Some(2)
-                        && next.is_some_and(|n| n.starts_with(|c: char| c.is_ascii_digit()))
+                        || (kind == Some(2)
+                            && next.is_some_and(|n| n.starts_with(|c: char| c.is_ascii_digit())))
                     {
                         out.push_str(tok);
                     } else {
@@ -485,46 +483,37 @@ impl Meteor {
         let mut candidates: Vec<Vec<Match>> = vec![Vec::new(); reference.len()];
         let mut cover_test = vec![0u32; test.len()];
         let mut cover_ref = vec![0u32; reference.len()];
-        let mut add = |j: usize, i: usize, module: usize, candidates: &mut Vec<Vec<Match>>| {
-            candidates[j].push(Match {
-                start: j,
-                length: 1,
-                match_start: i,
-                match_length: 1,
-                module,
-            });
-            cover_test[i] += 1;
-            cover_ref[j] += 1;
-        };
-        for j in 0..reference.len() {
-            for i in 0..test.len() {
-                if h_test[i] == h_ref[j] {
-                    add(j, i, EXACT, &mut candidates);
+        // Candidates of one module, in the jar's order: reference position, then test position.
+        let mut add_module = |module: usize, pair_matches: &dyn Fn(usize, usize) -> bool| {
+            for (j, (cands, cov_r)) in candidates.iter_mut().zip(cover_ref.iter_mut()).enumerate() {
+                for (i, cov_t) in cover_test.iter_mut().enumerate() {
+                    if pair_matches(i, j) {
+                        cands.push(Match {
+                            start: j,
+                            length: 1,
+                            match_start: i,
+                            match_length: 1,
+                            module,
+                        });
+                        *cov_t += 1;
+                        *cov_r += 1;
+                    }
                 }
             }
-        }
+        };
+        add_module(EXACT, &|i, j| h_test[i] == h_ref[j]);
         // Identical sentences are aligned by the exact module alone.
         if h_test != h_ref {
             let stem_hash = |w: &String| java_hash(&self.stemmer.stem(w));
             let s_test: Vec<i32> = test.iter().map(stem_hash).collect();
             let s_ref: Vec<i32> = reference.iter().map(stem_hash).collect();
-            for j in 0..reference.len() {
-                for i in 0..test.len() {
-                    if s_test[i] == s_ref[j] && h_test[i] != h_ref[j] {
-                        add(j, i, STEM, &mut candidates);
-                    }
-                }
-            }
+            add_module(STEM, &|i, j| s_test[i] == s_ref[j] && h_test[i] != h_ref[j]);
             if let Some(dict) = self.synonyms {
                 let y_test: Vec<Vec<u32>> = test.iter().map(|w| dict.synsets_of(w)).collect();
                 let y_ref: Vec<Vec<u32>> = reference.iter().map(|w| dict.synsets_of(w)).collect();
-                for j in 0..reference.len() {
-                    for i in 0..test.len() {
-                        if h_test[i] != h_ref[j] && share_any(&y_test[i], &y_ref[j]) {
-                            add(j, i, SYNONYM, &mut candidates);
-                        }
-                    }
-                }
+                add_module(SYNONYM, &|i, j| {
+                    h_test[i] != h_ref[j] && share_any(&y_test[i], &y_ref[j])
+                });
             }
         }
         let matches = self.resolve(
@@ -592,7 +581,7 @@ impl Meteor {
                     }
                     continue;
                 }
-                for m in &candidates[cur] {
+                for m in candidates.get(cur).map_or(&[][..], Vec::as_slice) {
                     if p.is_used(m) {
                         continue;
                     }

@@ -84,7 +84,7 @@ impl Prepared {
     }
 
     fn success(&self) -> bool {
-        self.ref_steps.iter().any(|r| *r == self.hyp_steps)
+        self.ref_steps.contains(&self.hyp_steps)
     }
 }
 

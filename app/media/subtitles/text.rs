@@ -98,12 +98,12 @@ pub fn strip_styling(text: &str) -> String {
                 rest = &rest[end + 1..];
                 continue;
             }
-        } else if c == '&' {
-            if let Some((decoded, len)) = decode_entity(rest) {
-                out.push(decoded);
-                rest = &rest[len..];
-                continue;
-            }
+        } else if c == '&'
+            && let Some((decoded, len)) = decode_entity(rest)
+        {
+            out.push(decoded);
+            rest = &rest[len..];
+            continue;
         }
         out.push(c);
         rest = &rest[c.len_utf8()..];
