@@ -2,7 +2,7 @@
 //! over the corpus, the closest reference length (ties to the shorter), brevity penalty
 //! exp(1 - r/c), and its smoothing constants.
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap;
 
 const SMALL: f64 = 1e-9;
 const TINY: f64 = 1e-15;
@@ -31,12 +31,14 @@ impl<const N: usize> BleuStats<N> {
     /// Adds one hypothesis with its references (all already tokenised, space-separated).
     pub fn add(&mut self, hyp: &str, refs: &[&str]) {
         let hyp_words: Vec<&str> = hyp.split_whitespace().collect();
-        let mut max_ref_counts: HashMap<Vec<&str>, usize> = HashMap::new();
-        let mut ref_lens = Vec::with_capacity(refs.len());
-        for r in refs {
-            let words: Vec<&str> = r.split_whitespace().collect();
-            ref_lens.push(words.len());
-            for (gram, count) in counts(&words, N) {
+        let mut max_ref_counts: FxHashMap<&[&str], usize> = FxHashMap::default();
+        let ref_words: Vec<Vec<&str>> = refs
+            .iter()
+            .map(|r| r.split_whitespace().collect())
+            .collect();
+        let ref_lens: Vec<usize> = ref_words.iter().map(Vec::len).collect();
+        for words in &ref_words {
+            for (gram, count) in counts(words, N) {
                 let entry = max_ref_counts.entry(gram).or_default();
                 *entry = (*entry).max(count);
             }
@@ -59,6 +61,16 @@ impl<const N: usize> BleuStats<N> {
         }
     }
 
+    /// Adds the statistics of another part of the corpus.
+    pub fn merge(&mut self, other: &Self) {
+        self.test_len += other.test_len;
+        self.ref_len += other.ref_len;
+        for k in 0..N {
+            self.guess[k] += other.guess[k];
+            self.correct[k] += other.correct[k];
+        }
+    }
+
     /// Cumulative BLEU-1 .. BLEU-N.
     pub fn scores(&self) -> [f64; N] {
         let mut out = [0.0; N];
@@ -78,11 +90,12 @@ impl<const N: usize> BleuStats<N> {
     }
 }
 
-fn counts<'a>(words: &[&'a str], n: usize) -> HashMap<Vec<&'a str>, usize> {
-    let mut map = HashMap::new();
+/// The n-grams of orders 1..=n with their counts; keys borrow from `words`.
+fn counts<'w, 'a>(words: &'w [&'a str], n: usize) -> FxHashMap<&'w [&'a str], usize> {
+    let mut map = FxHashMap::with_capacity_and_hasher(words.len() * n, Default::default());
     for k in 1..=n {
         for gram in words.windows(k) {
-            *map.entry(gram.to_vec()).or_default() += 1;
+            *map.entry(gram).or_default() += 1;
         }
     }
     map

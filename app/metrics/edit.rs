@@ -32,6 +32,12 @@ impl ErrorStats {
         }
     }
 
+    /// Adds the statistics of another part of the corpus.
+    pub fn merge(&mut self, other: &Self) {
+        self.edits += other.edits;
+        self.ref_len += other.ref_len;
+    }
+
     /// Edits per reference symbol (0 for an empty reference corpus with no edits).
     pub fn rate(&self) -> f64 {
         if self.ref_len == 0 {

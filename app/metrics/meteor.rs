@@ -10,12 +10,14 @@
 //! corpus score (a perfect segment's single chunk is left out of the pooled chunks).
 //! The paraphrase module (a 62 MB phrase table) is not included: see docs/metrics.md.
 
+use std::cell::RefCell;
 use std::collections::{HashMap, HashSet};
 use std::fmt;
 use std::ops::AddAssign;
 
 use regex::Regex;
 use rust_stemmers::{Algorithm, Stemmer};
+use rustc_hash::FxHashMap;
 
 use super::synonyms::{SynonymDictionary, share_any};
 
@@ -145,23 +147,33 @@ impl fmt::Display for MeteorStats {
     }
 }
 
-/// Pools statistics as the jar's EVAL does.
-impl AddAssign for MeteorStats {
-    fn add_assign(&mut self, s: Self) {
-        self.test_len += s.test_len;
-        self.ref_len += s.ref_len;
-        self.test_function_words += s.test_function_words;
-        self.ref_function_words += s.ref_function_words;
-        for (a, b) in self.stages.iter_mut().zip(s.stages) {
+impl MeteorStats {
+    /// Adds another pool of statistics (all fields, chunks included).
+    pub fn merge(&mut self, other: &MeteorStats) {
+        self.test_len += other.test_len;
+        self.ref_len += other.ref_len;
+        self.test_function_words += other.test_function_words;
+        self.ref_function_words += other.ref_function_words;
+        for (a, b) in self.stages.iter_mut().zip(other.stages) {
             for (x, y) in a.iter_mut().zip(b) {
                 *x += y;
             }
         }
-        if !s.is_perfect() {
-            self.chunks += s.chunks;
+        self.chunks += other.chunks;
+        self.test_word_matches += other.test_word_matches;
+        self.ref_word_matches += other.ref_word_matches;
+    }
+}
+
+/// Adds one segment to a pool as the jar's EVAL does: a perfectly matched segment's single
+/// chunk is left out.
+impl AddAssign for MeteorStats {
+    fn add_assign(&mut self, segment: Self) {
+        let chunks = self.chunks;
+        self.merge(&segment);
+        if segment.is_perfect() {
+            self.chunks = chunks;
         }
-        self.test_word_matches += s.test_word_matches;
-        self.ref_word_matches += s.ref_word_matches;
     }
 }
 
@@ -176,33 +188,73 @@ struct Match {
     module: usize,
 }
 
-/// A path of the beam search over reference positions.
+/// A bit set over word positions: a single `u128` for sentences of up to 128 words.
+#[derive(Debug, Clone)]
+enum Bits {
+    Small(u128),
+    Large(Vec<u64>),
+}
+
+impl Bits {
+    fn new(len: usize) -> Self {
+        if len <= 128 {
+            Bits::Small(0)
+        } else {
+            Bits::Large(vec![0; len.div_ceil(64)])
+        }
+    }
+
+    fn get(&self, i: usize) -> bool {
+        match self {
+            Bits::Small(b) => b & (1 << i) != 0,
+            Bits::Large(v) => v[i / 64] & (1 << (i % 64)) != 0,
+        }
+    }
+
+    fn set(&mut self, i: usize) {
+        match self {
+            Bits::Small(b) => *b |= 1 << i,
+            Bits::Large(v) => v[i / 64] |= 1 << (i % 64),
+        }
+    }
+
+    fn any_in(&self, start: usize, len: usize) -> bool {
+        (start..start + len).any(|i| self.get(i))
+    }
+
+    fn set_range(&mut self, start: usize, len: usize) {
+        (start..start + len).for_each(|i| self.set(i));
+    }
+}
+
+/// No earlier match on a path.
+const NO_MATCH: u32 = u32::MAX;
+
+/// A path of the beam search over reference positions. The matches a path chose live in a
+/// shared arena (`Search::chosen`) as a linked list, so copying a path is cheap.
 #[derive(Debug, Clone)]
 struct Partial {
-    matches: Vec<Option<Match>>,
+    /// The last match this path chose, an index into the arena.
+    tail: u32,
     /// Weighted matched words, test side plus reference side (integers, as in the jar).
     weighted: i64,
     chunks: i64,
     idx: usize,
     last_match_end: Option<usize>,
     distance: i64,
-    used_test: Vec<bool>,
-    used_ref: Vec<bool>,
+    used_test: Bits,
+    used_ref: Bits,
 }
 
 impl Partial {
     fn is_used(&self, m: &Match) -> bool {
-        self.used_ref[m.start..m.start + m.length]
-            .iter()
-            .any(|&u| u)
-            || self.used_test[m.match_start..m.match_start + m.match_length]
-                .iter()
-                .any(|&u| u)
+        self.used_ref.any_in(m.start, m.length)
+            || self.used_test.any_in(m.match_start, m.match_length)
     }
 
     fn mark(&mut self, m: &Match) {
-        self.used_ref[m.start..m.start + m.length].fill(true);
-        self.used_test[m.match_start..m.match_start + m.match_length].fill(true);
+        self.used_ref.set_range(m.start, m.length);
+        self.used_test.set_range(m.match_start, m.match_length);
     }
 
     /// Takes `m` as the next match: weights, chunk boundary, position.
@@ -216,9 +268,39 @@ impl Partial {
         self.last_match_end = Some(m.match_start + m.match_length);
     }
 
-    fn key(&self) -> (i64, i64, i64) {
-        (-self.weighted, self.chunks, self.distance)
+    /// The jar's order (more weighted matches, then fewer chunks, then less distance), with the
+    /// path's position as the last key so that an unstable sort keeps equal paths in order.
+    fn key(&self, position: usize) -> u128 {
+        let field = |v: i64| u128::from(u32::try_from(v.max(0)).unwrap_or(u32::MAX));
+        ((u128::from(u32::MAX) - field(self.weighted)) << 96)
+            | (field(self.chunks) << 64)
+            | (field(self.distance) << 32)
+            | field(position as i64)
     }
+}
+
+/// The paths a beam keeps, best first, as a stable sort followed by taking `BEAM` would.
+fn beam(paths: &[Partial]) -> Vec<usize> {
+    let mut keys: Vec<u128> = paths.iter().enumerate().map(|(i, p)| p.key(i)).collect();
+    if keys.len() > BEAM {
+        keys.select_nth_unstable(BEAM - 1);
+        keys.truncate(BEAM);
+    }
+    keys.sort_unstable();
+    keys.iter()
+        .map(|k| (k & u128::from(u32::MAX)) as usize)
+        .collect()
+}
+
+/// What the aligner needs of a token, computed once per distinct word.
+#[derive(Debug, Clone, Copy)]
+struct Word {
+    /// A number unique to the word's text within the cache; also its synsets' index there.
+    id: u32,
+    hash: i32,
+    stem_hash: i32,
+    has_synsets: bool,
+    function: bool,
 }
 
 /// Java's `String.hashCode`: METEOR compares words by it.
@@ -280,7 +362,46 @@ impl Normalizer {
         }
     }
 
+    /// The normalised text: tokens separated by whitespace.
     fn normalize(&self, line: &str) -> String {
+        let simple = line
+            .bytes()
+            .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b' ' || b == b'-');
+        if simple {
+            Self::normalize_simple(line)
+        } else {
+            self.normalize_full(line)
+        }
+    }
+
+    /// The normaliser on text of lower-case ASCII letters, digits, spaces and hyphens (what
+    /// tokenised action sequences are): of all its rules only the dash rules change such text.
+    fn normalize_simple(line: &str) -> String {
+        let s: std::borrow::Cow<str> = if line.contains("--") {
+            line.replace("--", "-").into()
+        } else {
+            line.into()
+        };
+        // `([ALNUM.])-([ALNUM])` -> "$1 $2", one non-overlapping pass.
+        let b = s.as_bytes();
+        let alnum = |c: u8| c.is_ascii_alphanumeric();
+        let mut out = String::with_capacity(s.len());
+        let mut i = 0;
+        while i < b.len() {
+            if i + 2 < b.len() && alnum(b[i]) && b[i + 1] == b'-' && alnum(b[i + 2]) {
+                out.push(b[i] as char);
+                out.push(' ');
+                out.push(b[i + 2] as char);
+                i += 3;
+            } else {
+                out.push(b[i] as char);
+                i += 1;
+            }
+        }
+        out
+    }
+
+    fn normalize_full(&self, line: &str) -> String {
         let mut s = format!(" {line} ");
         for (re, with) in &self.rules {
             s = Self::replace_all(re, s, with);
@@ -384,7 +505,23 @@ pub struct Meteor {
     function_words: HashSet<&'static str>,
     stemmer: Stemmer,
     normalizer: Normalizer,
+    /// Per-word facts (hashes, stem, synsets), shared by every call.
+    /// One per thread, so that scoring in parallel does not contend.
+    cache: thread_local::ThreadLocal<RefCell<WordCache>>,
 }
+
+/// Facts about words and word pairs, kept across calls (corpora repeat their words).
+#[derive(Default)]
+struct WordCache {
+    words: FxHashMap<String, Word>,
+    /// The synsets of each word, by word id.
+    synsets: Vec<Box<[u32]>>,
+    /// Whether two words (by id) share a WordNet synset.
+    synonym_pairs: FxHashMap<(u32, u32), bool>,
+}
+
+/// Past this many distinct words the word cache starts afresh.
+const WORD_CACHE_LIMIT: usize = 200_000;
 
 impl Meteor {
     /// METEOR 1.5 for English as coco-caption runs it (`-l en -norm`), with the exact, stem
@@ -405,6 +542,7 @@ impl Meteor {
             function_words: FUNCTION_WORDS.lines().collect(),
             stemmer: Stemmer::create(Algorithm::English),
             normalizer: Normalizer::new(),
+            cache: thread_local::ThreadLocal::new(),
         }
     }
 
@@ -423,12 +561,47 @@ impl Meteor {
             .collect()
     }
 
+    /// The aligner's view of a text's tokens.
+    fn words(&self, text: &str, cache: &mut WordCache) -> Vec<Word> {
+        let mut normalized = self.normalizer.normalize(text);
+        if normalized
+            .bytes()
+            .any(|b| !b.is_ascii() || b.is_ascii_uppercase())
+        {
+            normalized = normalized.to_lowercase();
+        }
+        java_tokens(&normalized)
+            .map(|t| {
+                if let Some(w) = cache.words.get(t) {
+                    return *w;
+                }
+                let synsets = self.synonyms.map_or_else(Vec::new, |d| d.synsets_of(t));
+                let word = Word {
+                    id: cache.synsets.len() as u32,
+                    hash: java_hash(t),
+                    stem_hash: java_hash(&self.stemmer.stem(t)),
+                    has_synsets: !synsets.is_empty(),
+                    function: self.function_words.contains(t),
+                };
+                cache.synsets.push(synsets.into_boxed_slice());
+                cache.words.insert(t.to_string(), word);
+                word
+            })
+            .collect()
+    }
+
     /// The statistics of the best reference for a hypothesis (by score; the first wins ties).
     pub fn best_stats(&self, hyp: &str, refs: &[&str]) -> MeteorStats {
-        let test = self.tokens(hyp);
+        let mut cache = self.cache.get_or_default().borrow_mut();
+        if cache.words.len() > WORD_CACHE_LIMIT || cache.synonym_pairs.len() > WORD_CACHE_LIMIT * 4
+        {
+            *cache = WordCache::default();
+        }
+        let test = self.words(hyp, &mut cache);
         let mut best: Option<(f64, MeteorStats)> = None;
         for r in refs {
-            let stats = self.align(&test, &self.tokens(r));
+            let reference = self.words(r, &mut cache);
+            let stats = self.align(&test, &reference, &mut cache);
             let score = self.score(&stats);
             if best.as_ref().is_none_or(|(s, _)| score > *s) {
                 best = Some((score, stats));
@@ -476,19 +649,41 @@ impl Meteor {
         if score.is_nan() { 0.0 } else { score.max(0.0) }
     }
 
-    /// Aligns test (hypothesis) and reference tokens and counts the statistics.
-    fn align(&self, test: &[String], reference: &[String]) -> MeteorStats {
-        let h_test: Vec<i32> = test.iter().map(|w| java_hash(w)).collect();
-        let h_ref: Vec<i32> = reference.iter().map(|w| java_hash(w)).collect();
-        let mut candidates: Vec<Vec<Match>> = vec![Vec::new(); reference.len()];
+    /// Aligns test (hypothesis) and reference words and counts the statistics.
+    fn align(&self, test: &[Word], reference: &[Word], cache: &mut WordCache) -> MeteorStats {
+        // Candidates of each reference word, in the jar's order: module, then test position.
+        let mut candidates: Vec<Match> = Vec::with_capacity(reference.len() * 2);
+        let mut starts: Vec<usize> = Vec::with_capacity(reference.len() + 1);
         let mut cover_test = vec![0u32; test.len()];
         let mut cover_ref = vec![0u32; reference.len()];
-        // Candidates of one module, in the jar's order: reference position, then test position.
-        let mut add_module = |module: usize, pair_matches: &dyn Fn(usize, usize) -> bool| {
-            for (j, (cands, cov_r)) in candidates.iter_mut().zip(cover_ref.iter_mut()).enumerate() {
-                for (i, cov_t) in cover_test.iter_mut().enumerate() {
-                    if pair_matches(i, j) {
-                        cands.push(Match {
+        // Identical sentences are aligned by the exact module alone.
+        let identical = test.len() == reference.len()
+            && test.iter().zip(reference).all(|(t, r)| t.hash == r.hash);
+        let modules = if identical { 1 } else { self.module_count() };
+        let WordCache {
+            synsets,
+            synonym_pairs,
+            ..
+        } = cache;
+        for (j, (r, cov_r)) in reference.iter().zip(cover_ref.iter_mut()).enumerate() {
+            starts.push(candidates.len());
+            for module in 0..modules {
+                for (i, (t, cov_t)) in test.iter().zip(cover_test.iter_mut()).enumerate() {
+                    let matched = match module {
+                        EXACT => t.hash == r.hash,
+                        STEM => t.stem_hash == r.stem_hash && t.hash != r.hash,
+                        SYNONYM => {
+                            t.hash != r.hash
+                                && t.has_synsets
+                                && r.has_synsets
+                                && *synonym_pairs.entry((t.id, r.id)).or_insert_with(|| {
+                                    share_any(&synsets[t.id as usize], &synsets[r.id as usize])
+                                })
+                        }
+                        _ => false,
+                    };
+                    if matched {
+                        candidates.push(Match {
                             start: j,
                             length: 1,
                             match_start: i,
@@ -500,22 +695,10 @@ impl Meteor {
                     }
                 }
             }
-        };
-        add_module(EXACT, &|i, j| h_test[i] == h_ref[j]);
-        // Identical sentences are aligned by the exact module alone.
-        if h_test != h_ref {
-            let stem_hash = |w: &String| java_hash(&self.stemmer.stem(w));
-            let s_test: Vec<i32> = test.iter().map(stem_hash).collect();
-            let s_ref: Vec<i32> = reference.iter().map(stem_hash).collect();
-            add_module(STEM, &|i, j| s_test[i] == s_ref[j] && h_test[i] != h_ref[j]);
-            if let Some(dict) = self.synonyms {
-                let y_test: Vec<Vec<u32>> = test.iter().map(|w| dict.synsets_of(w)).collect();
-                let y_ref: Vec<Vec<u32>> = reference.iter().map(|w| dict.synsets_of(w)).collect();
-                add_module(SYNONYM, &|i, j| {
-                    h_test[i] != h_ref[j] && share_any(&y_test[i], &y_ref[j])
-                });
-            }
         }
+        starts.push(candidates.len());
+        let candidates: Vec<&[Match]> =
+            starts.windows(2).map(|w| &candidates[w[0]..w[1]]).collect();
         let matches = self.resolve(
             &candidates,
             &cover_test,
@@ -529,41 +712,44 @@ impl Meteor {
     /// The beam search over reference positions, as the jar's `Aligner.resolve`.
     fn resolve(
         &self,
-        candidates: &[Vec<Match>],
+        candidates: &[&[Match]],
         cover_test: &[u32],
         cover_ref: &[u32],
         test_len: usize,
         ref_len: usize,
     ) -> Vec<Option<Match>> {
         let mut init = Partial {
-            matches: vec![None; ref_len],
+            tail: NO_MATCH,
             weighted: 0,
             chunks: 0,
             idx: 0,
             last_match_end: None,
             distance: 0,
-            used_test: vec![false; test_len],
-            used_ref: vec![false; ref_len],
+            used_test: Bits::new(test_len),
+            used_ref: Bits::new(ref_len),
         };
         // A match that is the only candidate of all its words is fixed before the search.
+        let mut definite: Vec<Option<Match>> = vec![None; ref_len];
         for (j, cands) in candidates.iter().enumerate() {
-            if let [m] = cands.as_slice() {
+            if let [m] = cands {
                 let alone = cover_ref[j..j + m.length].iter().all(|&c| c == 1)
                     && cover_test[m.match_start..m.match_start + m.match_length]
                         .iter()
                         .all(|&c| c == 1);
                 if alone {
-                    init.matches[j] = Some(*m);
+                    definite[j] = Some(*m);
                     init.mark(m);
                 }
             }
         }
+        // Matches chosen by some path: (match, the path's previous choice).
+        let mut chosen: Vec<(Match, u32)> = Vec::new();
         let mut next = vec![init];
         for cur in 0..=ref_len {
-            let mut paths = std::mem::take(&mut next);
-            paths.sort_by_key(Partial::key);
-            let first = paths[0].clone();
-            for mut p in paths.into_iter().take(BEAM) {
+            let paths = std::mem::take(&mut next);
+            let order = beam(&paths);
+            let first = paths[order[0]].clone();
+            for mut p in order.into_iter().map(|i| paths[i].clone()) {
                 if cur == ref_len {
                     if p.last_match_end.is_some() {
                         p.chunks += 1;
@@ -571,23 +757,24 @@ impl Meteor {
                     next.push(p);
                     continue;
                 }
-                if p.used_ref[cur] {
+                if p.used_ref.get(cur) {
                     if cur < p.idx {
                         next.push(p);
-                    } else if let Some(m) = p.matches.get(p.idx).copied().flatten() {
+                    } else if let Some(m) = definite.get(p.idx).copied().flatten() {
                         p.extend(&m, &self.search_weights);
                         p.distance += (m.start as i64 - m.match_start as i64).abs();
                         next.push(p);
                     }
                     continue;
                 }
-                for m in candidates.get(cur).map_or(&[][..], Vec::as_slice) {
+                for m in candidates.get(cur).copied().unwrap_or_default() {
                     if p.is_used(m) {
                         continue;
                     }
                     let mut q = p.clone();
                     q.mark(m);
-                    q.matches[cur] = Some(*m);
+                    chosen.push((*m, q.tail));
+                    q.tail = (chosen.len() - 1) as u32;
                     q.extend(m, &self.search_weights);
                     // The jar adds the distance to the parent path, not to the new one.
                     p.distance += (m.start as i64 - m.match_start as i64).abs();
@@ -603,25 +790,20 @@ impl Meteor {
                 next.push(first);
             }
         }
-        next.sort_by_key(Partial::key);
-        next.swap_remove(0).matches
+        let mut matches = definite;
+        let mut at = next[beam(&next)[0]].tail;
+        while at != NO_MATCH {
+            let (m, prev) = chosen[at as usize];
+            matches[m.start] = Some(m);
+            at = prev;
+        }
+        matches
     }
 
     /// Counts matched content and function words per module, and chunks.
-    fn count(
-        &self,
-        test: &[String],
-        reference: &[String],
-        matches: &[Option<Match>],
-    ) -> MeteorStats {
-        let fw_test: Vec<bool> = test
-            .iter()
-            .map(|w| self.function_words.contains(w.as_str()))
-            .collect();
-        let fw_ref: Vec<bool> = reference
-            .iter()
-            .map(|w| self.function_words.contains(w.as_str()))
-            .collect();
+    fn count(&self, test: &[Word], reference: &[Word], matches: &[Option<Match>]) -> MeteorStats {
+        let fw_test: Vec<bool> = test.iter().map(|w| w.function).collect();
+        let fw_ref: Vec<bool> = reference.iter().map(|w| w.function).collect();
         let mut s = MeteorStats {
             test_len: test.len() as f64,
             ref_len: reference.len() as f64,
@@ -709,6 +891,26 @@ mod tests {
             n("turn-on tap board:chopping"),
             "turn on tap board : chopping"
         );
+    }
+
+    #[test]
+    fn simple_normaliser_path_equals_the_full_one() {
+        use rand::{Rng, SeedableRng};
+        let n = Normalizer::new();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let alphabet = b"ab1 -";
+        for _ in 0..20_000 {
+            let len = rng.random_range(0..12);
+            let text: String = (0..len)
+                .map(|_| alphabet[rng.random_range(0..alphabet.len())] as char)
+                .collect();
+            let simple = Normalizer::normalize_simple(&text);
+            assert_eq!(
+                java_tokens(&simple).collect::<Vec<_>>().join(" "),
+                n.normalize_full(&text),
+                "{text:?}"
+            );
+        }
     }
 
     #[test]

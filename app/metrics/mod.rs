@@ -88,36 +88,67 @@ impl Prepared {
     }
 }
 
-/// Scores a corpus: `refs[i]` holds the references of `hyps[i]` (at least one each).
-pub fn score_corpus(meteor: &Meteor, hyps: &[String], refs: &[Vec<String>]) -> Scores {
-    let mut bleu = BleuStats::<2>::default();
-    let mut meteor_stats = MeteorStats::default();
-    let mut words = ErrorStats::default();
-    let mut actions = ErrorStats::default();
-    let mut successes = 0;
-    for (hyp, refs) in hyps.iter().zip(refs) {
+/// Corpus statistics of every metric, summed line by line.
+#[derive(Default)]
+struct Totals {
+    bleu: BleuStats<2>,
+    meteor: MeteorStats,
+    words: ErrorStats,
+    actions: ErrorStats,
+    successes: usize,
+    n: usize,
+}
+
+impl Totals {
+    fn add_line(mut self, meteor: &Meteor, hyp: &str, refs: &[String]) -> Self {
         let p = Prepared::new(hyp, refs);
-        bleu.add(&p.hyp_tokens, &p.ref_token_refs());
-        meteor_stats += meteor.best_stats(&p.hyp_tokens, &p.ref_token_refs());
+        self.bleu.add(&p.hyp_tokens, &p.ref_token_refs());
+        self.meteor += meteor.best_stats(&p.hyp_tokens, &p.ref_token_refs());
         let (hyp_words, ref_words) = p.words();
-        words.add(&hyp_words, &ref_words);
-        actions.add(&p.hyp_steps, &p.ref_steps);
-        successes += usize::from(p.success());
+        self.words.add(&hyp_words, &ref_words);
+        self.actions.add(&p.hyp_steps, &p.ref_steps);
+        self.successes += usize::from(p.success());
+        self.n += 1;
+        self
     }
-    let n = hyps.len().min(refs.len());
-    let [bleu1, bleu2] = bleu.scores();
+
+    /// Every statistic is a sum of whole numbers, so the order of merging does not change it.
+    fn merge(mut self, other: Self) -> Self {
+        self.bleu.merge(&other.bleu);
+        self.meteor.merge(&other.meteor);
+        self.words.merge(&other.words);
+        self.actions.merge(&other.actions);
+        self.successes += other.successes;
+        self.n += other.n;
+        self
+    }
+}
+
+/// Scores a corpus: `refs[i]` holds the references of `hyps[i]` (at least one each). Lines
+/// are scored in parallel; the result does not depend on the number of threads.
+pub fn score_corpus(meteor: &Meteor, hyps: &[String], refs: &[Vec<String>]) -> Scores {
+    use rayon::prelude::*;
+    let t = hyps
+        .par_iter()
+        .zip(refs)
+        .with_min_len(64)
+        .fold(Totals::default, |t, (hyp, refs)| {
+            t.add_line(meteor, hyp, refs)
+        })
+        .reduce(Totals::default, Totals::merge);
+    let [bleu1, bleu2] = t.bleu.scores();
     Scores {
         bleu1,
         bleu2,
-        meteor: meteor.score(&meteor_stats),
-        wer: words.rate(),
-        action_error: actions.rate(),
-        task_success: if n == 0 {
+        meteor: meteor.score(&t.meteor),
+        wer: t.words.rate(),
+        action_error: t.actions.rate(),
+        task_success: if t.n == 0 {
             0.0
         } else {
-            successes as f64 / n as f64
+            t.successes as f64 / t.n as f64
         },
-        n,
+        n: t.n,
     }
 }
 
@@ -177,6 +208,30 @@ mod tests {
             ),
             (0.0, 0.0, 1.0, 2)
         );
+    }
+
+    #[test]
+    fn parallel_scores_equal_sequential_ones() {
+        let m = Meteor::english();
+        let hyps: Vec<String> = (0..500)
+            .map(|i| {
+                format!(
+                    "take bowl, pour milk {}, put cup",
+                    ["bowl", "cup", "glass"][i % 3]
+                )
+            })
+            .collect();
+        let refs: Vec<Vec<String>> = (0..500)
+            .map(|i| vec![format!("take {}, pour milk bowl", ["bowl", "cup"][i % 2])])
+            .collect();
+        let parallel = score_corpus(&m, &hyps, &refs);
+        let sequential = hyps
+            .iter()
+            .zip(&refs)
+            .fold(Totals::default(), |t, (h, r)| t.add_line(&m, h, r));
+        assert_eq!(parallel.meteor, m.score(&sequential.meteor));
+        assert_eq!([parallel.bleu1, parallel.bleu2], sequential.bleu.scores());
+        assert_eq!(parallel.wer, sequential.words.rate());
     }
 
     #[test]

@@ -19,19 +19,48 @@ const CONTRACTIONS: &[&str] = &["n't", "'ll", "'re", "'ve", "'s", "'d", "'m"];
 
 /// Tokenises one line into lower-case PTB tokens without punctuation.
 pub fn tokenize(line: &str) -> Vec<String> {
-    let lower = line.to_lowercase();
-    let mut raw = Vec::new();
+    let lower: std::borrow::Cow<str> = if line
+        .bytes()
+        .any(|b| !b.is_ascii() || b.is_ascii_uppercase())
+    {
+        line.to_lowercase().into()
+    } else {
+        line.into()
+    };
+    let mut tokens = Vec::new();
     for word in lower.split_whitespace() {
-        split_word(word, &mut raw);
+        split_word(word, &mut tokens);
     }
-    raw.into_iter()
-        .filter(|t| !PUNCTUATION.contains(&t.as_str()))
-        .collect()
+    tokens.retain(|t| !PUNCTUATION.contains(&t.as_str()));
+    tokens
 }
 
 /// Tokenises and joins with single spaces: the form coco-caption hands to BLEU and METEOR.
 pub fn tokenize_line(line: &str) -> String {
-    tokenize(line).join(" ")
+    simple_line(line).unwrap_or_else(|| tokenize(line).join(" "))
+}
+
+/// The tokens of a line of lower-case letters, spaces, commas and single hyphens (what action
+/// sequences are), where tokenising only drops the commas and lone hyphens.
+fn simple_line(line: &str) -> Option<String> {
+    if !line
+        .bytes()
+        .all(|b| b.is_ascii_lowercase() || matches!(b, b' ' | b',' | b'-'))
+        || line.contains("--")
+    {
+        return None;
+    }
+    let mut out = String::with_capacity(line.len());
+    for token in line
+        .split([' ', ','])
+        .filter(|t| !t.is_empty() && *t != "-")
+    {
+        if !out.is_empty() {
+            out.push(' ');
+        }
+        out.push_str(token);
+    }
+    Some(out)
 }
 
 fn bracket(c: char) -> Option<&'static str> {
@@ -47,6 +76,11 @@ fn bracket(c: char) -> Option<&'static str> {
 }
 
 fn split_word(word: &str, out: &mut Vec<String>) {
+    // Plain words (letters, digits, single hyphens) are tokens as they are.
+    if word.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-') && !word.contains("--") {
+        out.push(word.to_string());
+        return;
+    }
     let chars: Vec<char> = word.chars().collect();
     let mut current = String::new();
     let flush = |current: &mut String, out: &mut Vec<String>| {
@@ -157,6 +191,24 @@ mod tests {
             "turn-on tap take celery pour celery pan"
         );
         assert_eq!(tokenize_line("take board:chopping"), "take board chopping");
+    }
+
+    #[test]
+    fn simple_lines_take_the_short_path_to_the_same_tokens() {
+        for line in [
+            "take bowl, pour milk bowl",
+            "a - b,c ,, -x y- ",
+            "turn-on tap,wash celery",
+            "",
+        ] {
+            assert_eq!(
+                simple_line(line).unwrap(),
+                tokenize(line).join(" "),
+                "{line:?}"
+            );
+        }
+        assert!(simple_line("Take bowl").is_none());
+        assert!(simple_line("a -- b").is_none());
     }
 
     #[test]
