@@ -16,7 +16,7 @@ use serde::Serialize;
 
 /// sous turns cooking instruction videos into robot action sequences.
 #[derive(Debug, Parser)]
-#[command(name = "sous", version, about, long_about = None, propagate_version = true)]
+#[command(name = "sous", version, about, long_about = None, propagate_version = true, arg_required_else_help = true)]
 pub struct Cli {
     /// More log output (-v info, -vv debug, -vvv trace); RUST_LOG overrides.
     #[arg(short, long, action = clap::ArgAction::Count, global = true)]

@@ -24,10 +24,12 @@ pub fn find_lessons(root: &Path) -> Result<Vec<PathBuf>, DataError> {
         let entries = std::fs::read_dir(&dir)
             .map_err(|e| crate::fsutil::FileError::new(&dir, "cannot list the folder", e))?;
         for entry in entries {
-            let path = entry
-                .map_err(|e| crate::fsutil::FileError::new(&dir, "cannot list the folder", e))?
-                .path();
-            if path.is_dir() {
+            let entry = entry
+                .map_err(|e| crate::fsutil::FileError::new(&dir, "cannot list the folder", e))?;
+            let path = entry.path();
+            // Symbolic links to folders are not followed, so a link cycle cannot loop.
+            let is_dir = entry.file_type().is_ok_and(|t| t.is_dir());
+            if is_dir {
                 stack.push(path);
             } else if path.file_name().is_some_and(|n| n == LESSON_FILE) {
                 found.push(path);

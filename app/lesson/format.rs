@@ -255,10 +255,10 @@ impl Lesson {
     }
 
     /// The JSON text of the lesson, as saved.
-    pub fn to_json(&self) -> String {
-        let mut text = serde_json::to_string_pretty(self).unwrap_or_default();
+    pub fn to_json(&self) -> serde_json::Result<String> {
+        let mut text = serde_json::to_string_pretty(self)?;
         text.push('\n');
-        text
+        Ok(text)
     }
 }
 
@@ -288,9 +288,14 @@ impl LoadedLesson {
     /// Saves atomically (temp file, fsync, rename), keeping the previous file as `.bak`.
     pub fn save(&self) -> Result<(), LessonError> {
         self.lesson.check_structure(&self.path)?;
+        let text = self.lesson.to_json().map_err(|e| LessonError::Invalid {
+            path: self.path.clone(),
+            json_path: String::new(),
+            message: format!("cannot be written as JSON: {e}"),
+        })?;
         write_atomic(
             &self.path,
-            self.lesson.to_json().as_bytes(),
+            text.as_bytes(),
             AtomicOptions { keep_backup: true },
         )?;
         Ok(())
@@ -445,7 +450,7 @@ mod tests {
             Provenance::Generated
         );
         assert_eq!(lesson.metadata.extra["rating"], 5);
-        assert_eq!(load(&lesson.to_json()).unwrap(), lesson);
+        assert_eq!(load(&lesson.to_json().unwrap()).unwrap(), lesson);
     }
 
     #[test]
