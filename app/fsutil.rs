@@ -44,6 +44,33 @@ pub fn read_text(path: &Path) -> Result<String, FileError> {
     })
 }
 
+/// A JSON document that does not parse into the expected type, with the JSON path of the
+/// problem (`segments[2].end_secs`; empty at the top level).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{}{message}", if json_path.is_empty() { String::new() } else { format!("{json_path}: ") })]
+pub struct JsonError {
+    pub json_path: String,
+    pub message: String,
+}
+
+/// Parses a whole JSON document (nothing may follow it) into `T`.
+pub fn parse_json<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, JsonError> {
+    let mut de = serde_json::Deserializer::from_str(text);
+    let value: T = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let path = e.path().to_string();
+        JsonError {
+            json_path: if path == "." { String::new() } else { path },
+            // serde_json's message ends with " at line L column C", which is kept.
+            message: e.into_inner().to_string(),
+        }
+    })?;
+    de.end().map_err(|e| JsonError {
+        json_path: String::new(),
+        message: format!("trailing characters after the JSON value: {e}"),
+    })?;
+    Ok(value)
+}
+
 /// Options for [`write_atomic`].
 #[derive(Debug, Clone, Copy, Default)]
 pub struct AtomicOptions {
@@ -119,6 +146,24 @@ mod tests {
             .map(|e| e.unwrap().file_name().into_string().unwrap())
             .collect();
         assert_eq!(names.len(), 2, "{names:?}");
+    }
+
+    #[test]
+    fn json_errors_carry_the_path() {
+        #[derive(Debug, serde::Deserialize)]
+        #[allow(dead_code)]
+        struct Doc {
+            items: Vec<u32>,
+        }
+        let err = parse_json::<Doc>(r#"{"items": [1, "x"]}"#).unwrap_err();
+        assert_eq!(err.json_path, "items[1]");
+        assert!(
+            err.to_string().starts_with("items[1]: invalid type"),
+            "{err}"
+        );
+        let err = parse_json::<Doc>(r#"{"items": []} {}"#).unwrap_err();
+        assert!(err.message.contains("trailing characters"), "{err}");
+        assert!(parse_json::<Doc>(r#"{"items": [3]}"#).is_ok());
     }
 
     #[test]

@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::fsutil::{AtomicOptions, FileError, read_text, write_atomic};
+use crate::fsutil::{AtomicOptions, FileError, parse_json, read_text, write_atomic};
 
 /// Precomputed feature files of a clip (`.npy`), relative to the manifest.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -103,17 +103,7 @@ pub fn read_manifest(path: &Path) -> Result<Vec<Clip>, DataError> {
         if line.trim().is_empty() {
             continue;
         }
-        let mut de = serde_json::Deserializer::from_str(line);
-        let clip: Clip = serde_path_to_error::deserialize(&mut de).map_err(|e| {
-            let field = e.path().to_string();
-            let inner = e.into_inner();
-            let message = if field == "." {
-                inner.to_string()
-            } else {
-                format!("{field}: {inner}")
-            };
-            DataError::line(path, n, message)
-        })?;
+        let clip: Clip = parse_json(line).map_err(|e| DataError::line(path, n, e.to_string()))?;
         clip.check().map_err(|m| DataError::line(path, n, m))?;
         if let Some(first) = ids.insert(clip.id.clone(), n) {
             return Err(DataError::line(

@@ -6,7 +6,7 @@ use std::path::Path;
 use serde::Deserialize;
 
 use super::manifest::{Clip, DataError};
-use crate::fsutil::read_text;
+use crate::fsutil::{parse_json, read_text};
 
 #[derive(Deserialize)]
 struct YouCookFile {
@@ -32,12 +32,10 @@ struct YouCookSegment {
 /// `subset` keeps only one subset (`training`, `validation`).
 pub fn youcook_clips(path: &Path, subset: Option<&str>) -> Result<Vec<Clip>, DataError> {
     let text = read_text(path)?;
-    let mut de = serde_json::Deserializer::from_str(&text);
-    let file: YouCookFile =
-        serde_path_to_error::deserialize(&mut de).map_err(|e| DataError::Invalid {
-            path: path.to_path_buf(),
-            message: format!("{}: {}", e.path(), e.inner()),
-        })?;
+    let file: YouCookFile = parse_json(&text).map_err(|e| DataError::Invalid {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
     let mut clips = Vec::new();
     for (video_id, video) in file.database {
         if subset.is_some_and(|s| video.subset.as_deref() != Some(s)) {

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::fsutil::{AtomicOptions, FileError, read_text, write_atomic};
+use crate::fsutil::{AtomicOptions, FileError, parse_json, read_text, write_atomic};
 use crate::media::subtitles::{self, SubtitleError, SubtitleTrack};
 use crate::steps::{Step, StepError, Vocabulary, format_steps, parse_steps};
 
@@ -180,20 +180,7 @@ impl Lesson {
             json_path,
             message,
         };
-        let mut de = serde_json::Deserializer::from_str(text);
-        let lesson: Lesson = serde_path_to_error::deserialize(&mut de).map_err(|e| {
-            let json_path = e.path().to_string();
-            let inner = e.into_inner();
-            let message = if inner.is_syntax() || inner.is_eof() {
-                format!("{inner}")
-            } else {
-                // serde_json appends " at line L column C", which is useful to keep.
-                inner.to_string()
-            };
-            invalid(json_path, message)
-        })?;
-        de.end()
-            .map_err(|e| invalid(String::new(), format!("trailing characters: {e}")))?;
+        let lesson: Lesson = parse_json(text).map_err(|e| invalid(e.json_path, e.message))?;
         lesson.check_structure(path)?;
         Ok(lesson)
     }
