@@ -8,4 +8,5 @@ pub mod fsutil;
 pub mod lesson;
 pub mod media;
 pub mod metrics;
+pub mod motion;
 pub mod steps;

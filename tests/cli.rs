@@ -44,6 +44,8 @@ fn help_lists_commands_and_every_command_has_an_example() {
         vec!["data", "youcook"],
         vec!["data", "lessons"],
         vec!["metrics"],
+        vec!["dmp", "fit"],
+        vec!["dmp", "rollout"],
     ] {
         let out = sous().args(&cmd).arg("--help").output().unwrap();
         assert!(out.status.success());
@@ -273,4 +275,65 @@ fn metrics_on_the_bundled_examples() {
     assert_eq!(scores["n"], 7);
     // Four of the seven generated lines equal their corrected line.
     assert!((scores["task_success"].as_f64().unwrap() - 4.0 / 7.0).abs() < 1e-12);
+}
+
+#[test]
+fn dmp_fit_and_rollout_from_csv() {
+    let dir = tempfile::tempdir().unwrap();
+    let demo = dir.path().join("demo.csv");
+    let mut text = String::from("t,x,y,z\n");
+    for i in 0..=50 {
+        let t = i as f64 * 0.02;
+        text.push_str(&format!("{t},{},{},{}\n", t * t, (3.0 * t).sin(), 1.0 - t));
+    }
+    std::fs::write(&demo, text).unwrap();
+    let dmp = dir.path().join("dmp.json");
+    let fit = json(&[
+        "dmp",
+        "fit",
+        "--demo",
+        demo.to_str().unwrap(),
+        "--weights",
+        "15",
+        "--out",
+        dmp.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(fit["dims"], 3);
+    let traj = dir.path().join("traj.csv");
+    let roll = json(&[
+        "dmp",
+        "rollout",
+        "--dmp",
+        dmp.to_str().unwrap(),
+        "--goal",
+        "2,-0.5,0",
+        "--time",
+        "2",
+        "--dt",
+        "0.01",
+        "--out",
+        traj.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(roll["rows"], 201);
+    let out = sous::motion::dmp::Trajectory::read_csv(&traj).unwrap();
+    assert_eq!(out.names, vec!["x", "y", "z"]);
+    assert_eq!(out.times[100], 1.0);
+    let end = out.rows.last().unwrap();
+    assert!(
+        (end[0] - 2.0).abs() < 0.05 && (end[1] + 0.5).abs() < 0.05 && end[2].abs() < 0.05,
+        "{end:?}"
+    );
+    // Defaults: the demonstration's start, goal and duration.
+    let roll = json(&[
+        "dmp",
+        "rollout",
+        "--dmp",
+        dmp.to_str().unwrap(),
+        "--out",
+        traj.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(roll["rows"], 101);
 }

@@ -558,6 +558,105 @@ fn cases(root: &Path) -> Vec<Case> {
         1,
     );
 
+    // DMP demonstrations and files.
+    let out_json = s(&root.join("dmp.json"));
+    let demo_nan = write(root, "demo_nan.csv", "t,x\n0,0\n0.5,NaN\n1,1\n");
+    add(
+        "dmp demo NaN",
+        vec![
+            "dmp".into(),
+            "fit".into(),
+            "--demo".into(),
+            s(&demo_nan),
+            "--weights".into(),
+            "5".into(),
+            "--out".into(),
+            out_json.clone(),
+        ],
+        &["demo_nan.csv", "line 3", "not a finite number"],
+        1,
+    );
+    let demo_time = write(root, "demo_time.csv", "t,x\n0,0\n0.5,1\n0.5,2\n");
+    add(
+        "dmp demo time",
+        vec![
+            "dmp".into(),
+            "fit".into(),
+            "--demo".into(),
+            s(&demo_time),
+            "--weights".into(),
+            "5".into(),
+            "--out".into(),
+            out_json.clone(),
+        ],
+        &["demo_time.csv", "line 4", "increase strictly"],
+        1,
+    );
+    let demo_short = write(root, "demo_short.csv", "t,x\n0,0\n1,1\n");
+    add(
+        "dmp demo too short",
+        vec![
+            "dmp".into(),
+            "fit".into(),
+            "--demo".into(),
+            s(&demo_short),
+            "--weights".into(),
+            "5".into(),
+            "--out".into(),
+            out_json.clone(),
+        ],
+        &["demo_short.csv", "at least 3 samples"],
+        1,
+    );
+    let demo_ok = write(root, "demo_ok.csv", "t,x,y\n0,0,0\n0.5,0.5,1\n1,1,0\n");
+    add(
+        "dmp one weight",
+        vec![
+            "dmp".into(),
+            "fit".into(),
+            "--demo".into(),
+            s(&demo_ok),
+            "--weights".into(),
+            "1".into(),
+            "--out".into(),
+            out_json.clone(),
+        ],
+        &["--weights"],
+        2,
+    );
+    let bad_dmp = write(
+        root,
+        "bad_dmp.json",
+        r#"{"format": "sous.dmp/1", "names": ["x"], "execution_time": 1.0, "params": {"alpha_y": 25, "beta_y": 6.25, "alpha_z": 4.6, "overlap": 0.8}, "weights": [[1, 2], [3, 4]], "start": [0], "goal": [1]}"#,
+    );
+    add(
+        "dmp file inconsistent",
+        vec![
+            "dmp".into(),
+            "rollout".into(),
+            "--dmp".into(),
+            s(&bad_dmp),
+            "--out".into(),
+            s(&root.join("t.csv")),
+        ],
+        &["bad_dmp.json", "dimensions"],
+        1,
+    );
+    let not_dmp = write(root, "not_dmp.json", r#"{"format": "sous.dmp/1"}"#);
+    add(
+        "dmp file incomplete",
+        vec![
+            "dmp".into(),
+            "rollout".into(),
+            "--dmp".into(),
+            s(&not_dmp),
+            "--out".into(),
+            s(&root.join("t.csv")),
+        ],
+        &["not_dmp.json", "missing field"],
+        1,
+    );
+
     // Lesson datasets.
     let no_lessons = root.join("no-lessons");
     fs::create_dir_all(no_lessons.join("sub")).unwrap();
@@ -580,6 +679,41 @@ fn cases(root: &Path) -> Vec<Case> {
 fn bad_input_gives_one_clear_line_and_no_panic() {
     let dir = tempfile::tempdir().unwrap();
     let cases = cases(dir.path());
+    // A good demonstration fitted, then rolled out with a goal of the wrong size.
+    let demo = write(
+        dir.path(),
+        "demo_good.csv",
+        "t,x,y\n0,0,0\n0.5,0.5,1\n1,1,0\n",
+    );
+    let dmp = dir.path().join("good.json");
+    sous()
+        .args([
+            "dmp",
+            "fit",
+            "--demo",
+            &s(&demo),
+            "--weights",
+            "4",
+            "--out",
+            &s(&dmp),
+        ])
+        .assert()
+        .success();
+    let out = sous()
+        .args([
+            "dmp",
+            "rollout",
+            "--dmp",
+            &s(&dmp),
+            "--goal",
+            "1,2,3",
+            "--out",
+            &s(&dir.path().join("t.csv")),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("start and goal need 2 values"));
     assert!(cases.len() >= 30, "{} cases", cases.len());
     for case in &cases {
         let out = sous().args(&case.args).output().unwrap();

@@ -4,9 +4,8 @@
 
 mod common;
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Command;
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -17,18 +16,7 @@ use sous::steps::Vocabulary;
 
 use common::corpus::{Noise, corpus};
 
-fn reference_python() -> PathBuf {
-    if let Ok(p) = std::env::var("SOUS_PYREF_PYTHON") {
-        return PathBuf::from(p);
-    }
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/pyref/bin/python");
-    assert!(
-        p.exists(),
-        "{} is missing: run scripts/setup to install the reference tools",
-        p.display()
-    );
-    p
-}
+use common::python::{reference_python, run_reference};
 
 /// The METEOR 1.5 jar that pycocoevalcap ships.
 fn meteor_jar() -> PathBuf {
@@ -105,33 +93,20 @@ fn cases() -> Vec<Case> {
     out
 }
 
-fn run_reference(cases: &[Case]) -> Vec<Value> {
+fn coco_reference(cases: &[Case]) -> Vec<Value> {
     let request = json!({
         "corpora": cases.iter().map(|c| json!({"name": c.name, "hyps": c.hyps, "refs": c.refs})).collect::<Vec<_>>()
     });
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/reference/coco_metrics.py");
-    let mut child = Command::new(reference_python())
-        .arg(script)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("start the reference python");
-    child
-        .stdin
-        .take()
+    run_reference("coco_metrics.py", &request)["results"]
+        .as_array()
         .unwrap()
-        .write_all(request.to_string().as_bytes())
-        .unwrap();
-    let out = child.wait_with_output().unwrap();
-    assert!(out.status.success(), "the reference script failed");
-    let v: Value = serde_json::from_slice(&out.stdout).expect("reference JSON");
-    v["results"].as_array().unwrap().clone()
+        .clone()
 }
 
 #[test]
 fn bleu_and_meteor_agree_with_coco_caption() {
     let cases = cases();
-    let reference = run_reference(&cases);
+    let reference = coco_reference(&cases);
     let meteor = Meteor::english();
     let mut report = Vec::new();
     for (case, expected) in cases.iter().zip(&reference) {

@@ -3,6 +3,7 @@
 //! Exit codes: 0 ok, 1 bad data or a failed job, 2 usage error.
 
 mod data;
+mod dmp;
 mod lesson;
 mod metrics;
 mod subtitles;
@@ -40,6 +41,9 @@ enum Command {
     Data(data::DataCommand),
     /// Score hypotheses against references: BLEU-1/2, METEOR, WER, action error, task success.
     Metrics(metrics::MetricsArgs),
+    /// Learn Dynamic Movement Primitives from demonstrations and run them.
+    #[command(subcommand)]
+    Dmp(dmp::DmpCommand),
 }
 
 /// Parses the arguments, runs the command and maps the outcome to an exit code.
@@ -62,6 +66,7 @@ pub fn run() -> ExitCode {
         Command::Subtitles(args) => subtitles::run(args),
         Command::Data(cmd) => data::run(cmd),
         Command::Metrics(args) => metrics::run(args),
+        Command::Dmp(cmd) => dmp::run(cmd),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

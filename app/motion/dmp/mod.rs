@@ -1,0 +1,10 @@
+//! Dynamic Movement Primitives: discrete DMPs over any number of dimensions and Cartesian
+//! DMPs for end-effector poses, learned from demonstrations.
+
+mod demo;
+mod discrete;
+mod forcing;
+
+pub use demo::{DmpError, MIN_DEMO_ROWS, Trajectory};
+pub use discrete::{DMP_FORMAT, Dmp, DmpParams, FitOptions};
+pub use forcing::{Basis, canonical_alpha, phase};

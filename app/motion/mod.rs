@@ -1,0 +1,3 @@
+//! Motion: Dynamic Movement Primitives now; the robot, skills and the planner join here.
+
+pub mod dmp;
