@@ -337,3 +337,75 @@ fn dmp_fit_and_rollout_from_csv() {
     ]);
     assert_eq!(roll["rows"], 101);
 }
+
+#[test]
+fn cartesian_dmp_fit_and_rollout_from_csv() {
+    let dir = tempfile::tempdir().unwrap();
+    let demo = dir.path().join("pose.csv");
+    let mut text = String::from("t,x,y,z,qw,qx,qy,qz\n");
+    for i in 0..=40 {
+        let t = i as f64 * 0.025;
+        let (s, c) = (0.4 * t).sin_cos();
+        text.push_str(&format!(
+            "{t},{},{},{},{c},0,0,{s}\n",
+            0.3 + 0.2 * t,
+            0.1 * t,
+            0.5 - 0.1 * t
+        ));
+    }
+    std::fs::write(&demo, text).unwrap();
+    let dmp = dir.path().join("pose.json");
+    json(&[
+        "dmp",
+        "fit",
+        "--demo",
+        demo.to_str().unwrap(),
+        "--weights",
+        "10",
+        "--cartesian",
+        "--out",
+        dmp.to_str().unwrap(),
+        "--json",
+    ]);
+    let traj = dir.path().join("traj.csv");
+    let roll = json(&[
+        "dmp",
+        "rollout",
+        "--dmp",
+        dmp.to_str().unwrap(),
+        "--goal",
+        "0.6,0.2,0.3,0.7071068,0,0,0.7071068",
+        "--out",
+        traj.to_str().unwrap(),
+        "--json",
+    ]);
+    let end: Vec<f64> = serde_json::from_value(roll["end"].clone()).unwrap();
+    assert!(
+        (end[0] - 0.6).abs() < 0.02
+            && (end[3] - 0.7071068).abs() < 0.02
+            && (end[6] - 0.7071068).abs() < 0.02,
+        "{end:?}"
+    );
+    // A pose demonstration must have 7 columns.
+    let bad = dir.path().join("bad.csv");
+    std::fs::write(&bad, "t,x,y\n0,0,0\n0.5,1,1\n1,2,2\n").unwrap();
+    let out = sous()
+        .args([
+            "dmp",
+            "fit",
+            "--demo",
+            bad.to_str().unwrap(),
+            "--weights",
+            "5",
+            "--cartesian",
+            "--out",
+            dmp.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        String::from_utf8_lossy(&out.stderr)
+            .contains("bad.csv: a Cartesian demonstration has 7 columns")
+    );
+}

@@ -6,9 +6,10 @@ mod common;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
-use sous::motion::dmp::{Dmp, FitOptions, Trajectory};
+use sous::motion::dmp::{CartesianDmp, Dmp, FitOptions, Trajectory, quat_exp, quat_mul};
 
 struct Case {
+    cartesian: bool,
     demo: Trajectory,
     weights: usize,
     start: Vec<f64>,
@@ -81,6 +82,68 @@ fn cases() -> Vec<Case> {
             .map(|v| v + rng.random_range(-0.5..0.5))
             .collect();
         out.push(Case {
+            cartesian: false,
+            demo,
+            weights,
+            start,
+            goal,
+            time,
+            dt,
+        });
+    }
+    // Cartesian: a position path and a turning orientation, to new poses.
+    for (weights, samples, time, dt, turn) in [
+        (10, 101, 1.0, 0.01, 1.5),
+        (25, 240, 2.0, 0.01, 2.8),
+        (6, 50, 0.8, 0.02, 0.7),
+    ] {
+        let duration: f64 = rng.random_range(0.8..2.5);
+        let axis: [f64; 3] = [
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(0.2..1.0),
+        ];
+        let norm = axis.iter().map(|a| a * a).sum::<f64>().sqrt();
+        let q0 = quat_exp(&[0.3, -0.2, 0.1]);
+        let times: Vec<f64> = (0..samples)
+            .map(|i| duration * i as f64 / (samples - 1) as f64)
+            .collect();
+        let rows: Vec<Vec<f64>> = times
+            .iter()
+            .map(|&t| {
+                let s = t / duration;
+                let a = turn * s * s * (3.0 - 2.0 * s);
+                let q = quat_mul(
+                    &quat_exp(&[axis[0] / norm * a, axis[1] / norm * a, axis[2] / norm * a]),
+                    &q0,
+                );
+                vec![
+                    0.4 + 0.2 * s,
+                    0.1 * (4.0 * s).sin(),
+                    0.3 + 0.15 * s * s,
+                    q[0],
+                    q[1],
+                    q[2],
+                    q[3],
+                ]
+            })
+            .collect();
+        let names = ["x", "y", "z", "qw", "qx", "qy", "qz"]
+            .map(String::from)
+            .to_vec();
+        let demo = Trajectory { names, times, rows };
+        let end = demo.rows.last().unwrap().clone();
+        let mut start = demo.rows[0].clone();
+        start[0] += 0.05;
+        let qg = quat_mul(
+            &quat_exp(&[0.2, 0.1, -0.3]),
+            &[end[3], end[4], end[5], end[6]],
+        );
+        let mut goal = end;
+        goal[1] -= 0.1;
+        goal[3..].copy_from_slice(&qg);
+        out.push(Case {
+            cartesian: true,
             demo,
             weights,
             start,
@@ -97,7 +160,7 @@ fn rollouts_equal_movement_primitives() {
     let cases = cases();
     let request = json!({"cases": cases.iter().map(|c| json!({
         "times": c.demo.times, "rows": c.demo.rows, "weights": c.weights,
-        "start": c.start, "goal": c.goal, "time": c.time, "dt": c.dt,
+        "start": c.start, "goal": c.goal, "time": c.time, "dt": c.dt, "cartesian": c.cartesian,
     })).collect::<Vec<_>>()});
     let reference = common::python::run_reference("dmp_rollout.py", &request);
     for (i, (case, expected)) in cases
@@ -105,10 +168,16 @@ fn rollouts_equal_movement_primitives() {
         .zip(reference["results"].as_array().unwrap())
         .enumerate()
     {
-        let dmp = Dmp::fit(&case.demo, case.weights, &FitOptions::default()).unwrap();
-        let ours = dmp
-            .rollout(&case.start, &case.goal, case.time, case.dt)
-            .unwrap();
+        let options = FitOptions::default();
+        let ours = if case.cartesian {
+            let dmp = CartesianDmp::fit(&case.demo, case.weights, &options).unwrap();
+            dmp.rollout(&case.start, &case.goal, case.time, case.dt)
+                .unwrap()
+        } else {
+            let dmp = Dmp::fit(&case.demo, case.weights, &options).unwrap();
+            dmp.rollout(&case.start, &case.goal, case.time, case.dt)
+                .unwrap()
+        };
         let times: Vec<f64> = serde_json::from_value(expected["times"].clone()).unwrap();
         let rows: Vec<Vec<f64>> = serde_json::from_value(expected["rows"].clone()).unwrap();
         assert_eq!(ours.times.len(), times.len(), "case {i}: row count");
@@ -123,7 +192,8 @@ fn rollouts_equal_movement_primitives() {
         }
         assert!(worst < 1e-6, "case {i}: max abs difference {worst}");
         println!(
-            "case {i}: {} dims, {} weights, {} rows, max abs difference {worst:.2e}",
+            "case {i} (cartesian {}): {} dims, {} weights, {} rows, max abs difference {worst:.2e}",
+            case.cartesian,
             case.demo.dims(),
             case.weights,
             rows.len()

@@ -5,12 +5,22 @@ use serde::Serialize;
 
 use super::print_json;
 use crate::fsutil::{AtomicOptions, parse_json, read_text, write_atomic};
-use crate::motion::dmp::{Dmp, DmpError, FitOptions, Trajectory};
+use crate::motion::dmp::{
+    CARTESIAN_DMP_FORMAT, CartesianDmp, Dmp, DmpError, FitOptions, Trajectory,
+};
+
+/// A DMP file of either kind.
+enum AnyDmp {
+    Discrete(Dmp),
+    Cartesian(CartesianDmp),
+}
 
 #[derive(Debug, Subcommand)]
 pub enum DmpCommand {
     /// Learn a DMP from a demonstration CSV (`t,<dimension names>`, strictly increasing times).
-    #[command(after_help = "Example:\n  sous dmp fit --demo demo.csv --weights 20 --out pick.json")]
+    #[command(
+        after_help = "Examples:\n  sous dmp fit --demo demo.csv --weights 20 --out pick.json\n  sous dmp fit --demo pose_demo.csv --weights 20 --cartesian --out pick_pose.json"
+    )]
     Fit {
         /// The demonstration: header `t,<names>`, then one row per sample.
         #[arg(long)]
@@ -18,6 +28,9 @@ pub enum DmpCommand {
         /// Basis functions per dimension.
         #[arg(long, value_parser = clap::value_parser!(u32).range(2..))]
         weights: u32,
+        /// An end-effector pose demonstration (x, y, z, qw, qx, qy, qz): a Cartesian DMP.
+        #[arg(long, conflicts_with = "amplitude_scaling")]
+        cartesian: bool,
         /// Scale the forcing term by (g - y0), so new goals stretch or mirror the shape.
         #[arg(long)]
         amplitude_scaling: bool,
@@ -77,16 +90,22 @@ struct RolloutOut<'a> {
     out: &'a PathBuf,
 }
 
-fn load_dmp(path: &Path) -> Result<Dmp, DmpError> {
-    let text = read_text(path)?;
-    let dmp: Dmp = parse_json(&text).map_err(|e| DmpError::Invalid {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })?;
-    dmp.validate().map_err(|message| DmpError::Invalid {
+fn load_dmp(path: &Path) -> Result<AnyDmp, DmpError> {
+    let invalid = |message: String| DmpError::Invalid {
         path: path.to_path_buf(),
         message,
-    })?;
+    };
+    let text = read_text(path)?;
+    let value: serde_json::Value = parse_json(&text).map_err(|e| invalid(e.to_string()))?;
+    let dmp = if value.get("format").and_then(|f| f.as_str()) == Some(CARTESIAN_DMP_FORMAT) {
+        let dmp: CartesianDmp = parse_json(&text).map_err(|e| invalid(e.to_string()))?;
+        dmp.validate().map_err(invalid)?;
+        AnyDmp::Cartesian(dmp)
+    } else {
+        let dmp: Dmp = parse_json(&text).map_err(|e| invalid(e.to_string()))?;
+        dmp.validate().map_err(invalid)?;
+        AnyDmp::Discrete(dmp)
+    };
     Ok(dmp)
 }
 
@@ -95,6 +114,7 @@ pub fn run(cmd: DmpCommand) -> anyhow::Result<()> {
         DmpCommand::Fit {
             demo,
             weights,
+            cartesian,
             amplitude_scaling,
             regularization,
             out,
@@ -106,16 +126,32 @@ pub fn run(cmd: DmpCommand) -> anyhow::Result<()> {
                 regularization,
                 ..FitOptions::default()
             };
-            let dmp = Dmp::fit(&trajectory, weights as usize, &options)
-                .map_err(|e| anyhow::anyhow!("{}: {e}", demo.display()))?;
-            let text = serde_json::to_string_pretty(&dmp)? + "\n";
-            write_atomic(&out, text.as_bytes(), AtomicOptions::default())?;
+            let in_demo = |e: DmpError| anyhow::anyhow!("{}: {e}", demo.display());
+            let (text, execution_time, start, goal) = if cartesian {
+                let dmp =
+                    CartesianDmp::fit(&trajectory, weights as usize, &options).map_err(in_demo)?;
+                (
+                    serde_json::to_string_pretty(&dmp)?,
+                    dmp.execution_time,
+                    dmp.start,
+                    dmp.goal,
+                )
+            } else {
+                let dmp = Dmp::fit(&trajectory, weights as usize, &options).map_err(in_demo)?;
+                (
+                    serde_json::to_string_pretty(&dmp)?,
+                    dmp.execution_time,
+                    dmp.start,
+                    dmp.goal,
+                )
+            };
+            write_atomic(&out, (text + "\n").as_bytes(), AtomicOptions::default())?;
             let summary = FitOut {
-                dims: dmp.dims(),
+                dims: trajectory.dims(),
                 weights_per_dim: weights,
-                execution_time: dmp.execution_time,
-                start: &dmp.start,
-                goal: &dmp.goal,
+                execution_time,
+                start: &start,
+                goal: &goal,
                 out: &out,
             };
             if json {
@@ -138,11 +174,20 @@ pub fn run(cmd: DmpCommand) -> anyhow::Result<()> {
             out,
             json,
         } => {
-            let model = load_dmp(&dmp)?;
-            let start = start.unwrap_or_else(|| model.start.clone());
-            let goal = goal.unwrap_or_else(|| model.goal.clone());
-            let trajectory =
-                model.rollout(&start, &goal, time.unwrap_or(model.execution_time), dt)?;
+            let trajectory = match load_dmp(&dmp)? {
+                AnyDmp::Discrete(m) => m.rollout(
+                    start.as_deref().unwrap_or(&m.start),
+                    goal.as_deref().unwrap_or(&m.goal),
+                    time.unwrap_or(m.execution_time),
+                    dt,
+                )?,
+                AnyDmp::Cartesian(m) => m.rollout(
+                    start.as_deref().unwrap_or(&m.start),
+                    goal.as_deref().unwrap_or(&m.goal),
+                    time.unwrap_or(m.execution_time),
+                    dt,
+                )?,
+            };
             trajectory.write_csv(&out)?;
             let summary = RolloutOut {
                 rows: trajectory.times.len(),

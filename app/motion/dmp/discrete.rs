@@ -62,7 +62,7 @@ pub struct FitOptions {
 }
 
 /// `np.gradient` with unit spacing: central differences inside, one-sided at the ends.
-pub(crate) fn gradient(v: &[f64]) -> Vec<f64> {
+pub(super) fn gradient(v: &[f64]) -> Vec<f64> {
     let n = v.len();
     (0..n)
         .map(|i| match i {
@@ -78,7 +78,7 @@ const MIN_AMPLITUDE: f64 = 1e-10;
 
 /// Least-squares weights `pinv(X X^T + lambda I) X F` (X: weights x samples, F: samples x dims),
 /// one row per dimension.
-pub(crate) fn ridge(x: &DMatrix<f64>, f: &DMatrix<f64>, lambda: f64) -> Vec<Vec<f64>> {
+pub(super) fn ridge(x: &DMatrix<f64>, f: &DMatrix<f64>, lambda: f64) -> Vec<Vec<f64>> {
     let n = x.nrows();
     let gram = x * x.transpose() + DMatrix::identity(n, n) * lambda;
     let svd = gram.svd(true, true);
@@ -93,7 +93,7 @@ pub(crate) fn ridge(x: &DMatrix<f64>, f: &DMatrix<f64>, lambda: f64) -> Vec<Vec<
 }
 
 /// The design matrix `z psi(z)` over the demonstration times.
-pub(crate) fn design_matrix(times: &[f64], n_weights: usize, params: &DmpParams) -> DMatrix<f64> {
+pub(super) fn design_matrix(times: &[f64], n_weights: usize, params: &DmpParams) -> DMatrix<f64> {
     let (t0, t1) = (times[0], times[times.len() - 1]);
     let basis = Basis::new(n_weights, t1, t0, params.overlap, params.alpha_z);
     let mut x = DMatrix::zeros(n_weights, times.len());
@@ -109,7 +109,7 @@ pub(crate) fn design_matrix(times: &[f64], n_weights: usize, params: &DmpParams)
 }
 
 /// Checks a demonstration for fitting with `n_weights` basis functions.
-pub(crate) fn check_demo(demo: &Trajectory, n_weights: usize) -> Result<(), DmpError> {
+pub(super) fn check_demo(demo: &Trajectory, n_weights: usize) -> Result<(), DmpError> {
     if n_weights < 2 {
         return Err(DmpError::Argument(format!(
             "a DMP needs at least 2 weights per dimension, got {n_weights}"
