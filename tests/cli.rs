@@ -382,8 +382,8 @@ fn cartesian_dmp_fit_and_rollout_from_csv() {
     let end: Vec<f64> = serde_json::from_value(roll["end"].clone()).unwrap();
     assert!(
         (end[0] - 0.6).abs() < 0.02
-            && (end[3] - 0.7071068).abs() < 0.02
-            && (end[6] - 0.7071068).abs() < 0.02,
+            && (end[3] - std::f64::consts::FRAC_1_SQRT_2).abs() < 0.02
+            && (end[6] - std::f64::consts::FRAC_1_SQRT_2).abs() < 0.02,
         "{end:?}"
     );
     // A pose demonstration must have 7 columns.
