@@ -1,0 +1,509 @@
+//! The kinematic model of a robot, read from URDF (through urdf-rs): links, joints (revolute,
+//! continuous, prismatic, fixed, with mimic joints), and the visuals of every link.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+use serde::Serialize;
+
+use crate::fsutil::{FileError, read_text};
+
+/// A URDF that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum RobotError {
+    #[error(transparent)]
+    File(#[from] FileError),
+    #[error("{}: not a valid URDF: {message}", path.display())]
+    Urdf { path: PathBuf, message: String },
+    #[error("{}: {element}: {message}", path.display())]
+    Invalid {
+        path: PathBuf,
+        element: String,
+        message: String,
+    },
+    #[error("{0}")]
+    Argument(String),
+}
+
+/// How a joint moves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum JointKind {
+    Revolute,
+    Continuous,
+    Prismatic,
+    Fixed,
+}
+
+/// A joint that copies another: `q = multiplier * q_master + offset`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Mimic {
+    pub master: usize,
+    pub multiplier: f64,
+    pub offset: f64,
+}
+
+/// One joint of the tree.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Joint {
+    pub name: String,
+    pub kind: JointKind,
+    pub parent: usize,
+    pub child: usize,
+    /// The joint frame in the parent link's frame.
+    pub origin: Isometry3<f64>,
+    /// The axis in the joint frame (unit length).
+    pub axis: Unit<Vector3<f64>>,
+    /// Position limits (lower, upper); none for continuous joints.
+    pub limits: Option<(f64, f64)>,
+    pub velocity_limit: Option<f64>,
+    pub mimic: Option<Mimic>,
+}
+
+impl Joint {
+    /// The joint's motion for value `q` (a rotation about or a shift along its axis).
+    pub fn motion(&self, q: f64) -> Isometry3<f64> {
+        match self.kind {
+            JointKind::Revolute | JointKind::Continuous => Isometry3::from_parts(
+                Translation3::identity(),
+                UnitQuaternion::from_axis_angle(&self.axis, q),
+            ),
+            JointKind::Prismatic => Isometry3::from_parts(
+                Translation3::from(self.axis.into_inner() * q),
+                UnitQuaternion::identity(),
+            ),
+            JointKind::Fixed => Isometry3::identity(),
+        }
+    }
+}
+
+/// The shape of a visual.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Shape {
+    Box {
+        size: [f64; 3],
+    },
+    Cylinder {
+        radius: f64,
+        length: f64,
+    },
+    Capsule {
+        radius: f64,
+        length: f64,
+    },
+    Sphere {
+        radius: f64,
+    },
+    /// A mesh file: `path` is resolved against the URDF folder and the package paths; `None`
+    /// when it could not be found.
+    Mesh {
+        filename: String,
+        path: Option<PathBuf>,
+        scale: [f64; 3],
+    },
+}
+
+/// A visual of a link, in the link's frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Visual {
+    pub origin: Isometry3<f64>,
+    pub shape: Shape,
+    pub rgba: Option<[f64; 4]>,
+}
+
+/// One link of the tree.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Link {
+    pub name: String,
+    /// The joint whose child this link is (none for the root).
+    pub parent_joint: Option<usize>,
+    pub visuals: Vec<Visual>,
+}
+
+/// A robot: a tree of links joined by joints, rooted at one link (the world frame).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Robot {
+    pub name: String,
+    pub links: Vec<Link>,
+    pub joints: Vec<Joint>,
+    pub root: usize,
+    /// Joints ordered parents first.
+    order: Vec<usize>,
+    /// The joints that are moved directly (not fixed, not mimic), in URDF order.
+    active: Vec<usize>,
+    link_index: HashMap<String, usize>,
+    joint_index: HashMap<String, usize>,
+}
+
+/// Builds a pose from URDF `xyz` and `rpy` (roll about x, then pitch about y, then yaw about
+/// z, in the fixed frame).
+pub fn pose_from_xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(xyz[0], xyz[1], xyz[2]),
+        UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2]),
+    )
+}
+
+/// Resolves a mesh file name: `package://pkg/rest` against the package paths (`P/pkg/rest`,
+/// or `P/rest` when P itself is the package), `file://` and plain paths against the URDF folder.
+pub fn resolve_mesh(filename: &str, urdf_dir: &Path, package_paths: &[PathBuf]) -> Option<PathBuf> {
+    if let Some(rest) = filename.strip_prefix("package://") {
+        let (pkg, path) = rest.split_once('/').unwrap_or((rest, ""));
+        for base in package_paths {
+            let candidates = [base.join(pkg).join(path), base.join(path)];
+            let is_pkg = base.file_name().is_some_and(|n| n == pkg);
+            for (i, c) in candidates.into_iter().enumerate() {
+                if (i == 0 || is_pkg) && c.is_file() {
+                    return Some(c);
+                }
+            }
+        }
+        return None;
+    }
+    let plain = filename.strip_prefix("file://").unwrap_or(filename);
+    let p = Path::new(plain);
+    let full = if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        urdf_dir.join(p)
+    };
+    full.is_file().then_some(full)
+}
+
+impl Robot {
+    /// Reads a URDF file; meshes are looked up beside it and under `package_paths`.
+    pub fn load(path: &Path, package_paths: &[PathBuf]) -> Result<Self, RobotError> {
+        let text = read_text(path)?;
+        let dir = path
+            .parent()
+            .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+        Self::from_urdf_str(&text, path, &dir, package_paths)
+    }
+
+    /// Parses URDF text; `path` names it in errors, `dir` is where relative meshes live.
+    pub fn from_urdf_str(
+        text: &str,
+        path: &Path,
+        dir: &Path,
+        package_paths: &[PathBuf],
+    ) -> Result<Self, RobotError> {
+        let urdf = urdf_rs::read_from_string(text).map_err(|e| RobotError::Urdf {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        let invalid = |element: String, message: String| RobotError::Invalid {
+            path: path.to_path_buf(),
+            element,
+            message,
+        };
+        let mut link_index = HashMap::new();
+        let mut links = Vec::with_capacity(urdf.links.len());
+        for l in &urdf.links {
+            if link_index.insert(l.name.clone(), links.len()).is_some() {
+                return Err(invalid(
+                    format!("link '{}'", l.name),
+                    "the name is used twice".into(),
+                ));
+            }
+            let visuals = l
+                .visual
+                .iter()
+                .map(|v| {
+                    let shape = match &v.geometry {
+                        urdf_rs::Geometry::Box { size } => Shape::Box { size: size.0 },
+                        urdf_rs::Geometry::Cylinder { radius, length } => Shape::Cylinder {
+                            radius: *radius,
+                            length: *length,
+                        },
+                        urdf_rs::Geometry::Capsule { radius, length } => Shape::Capsule {
+                            radius: *radius,
+                            length: *length,
+                        },
+                        urdf_rs::Geometry::Sphere { radius } => Shape::Sphere { radius: *radius },
+                        urdf_rs::Geometry::Mesh { filename, scale } => Shape::Mesh {
+                            filename: filename.clone(),
+                            path: resolve_mesh(filename, dir, package_paths),
+                            scale: scale.as_ref().map_or([1.0; 3], |s| s.0),
+                        },
+                    };
+                    Visual {
+                        origin: pose_from_xyz_rpy(v.origin.xyz.0, v.origin.rpy.0),
+                        shape,
+                        rgba: v
+                            .material
+                            .as_ref()
+                            .and_then(|m| m.color.as_ref())
+                            .map(|c| c.rgba.0),
+                    }
+                })
+                .collect();
+            links.push(Link {
+                name: l.name.clone(),
+                parent_joint: None,
+                visuals,
+            });
+        }
+        if links.is_empty() {
+            return Err(invalid("robot".into(), "the URDF has no links".into()));
+        }
+        let mut joint_index = HashMap::new();
+        let mut joints = Vec::with_capacity(urdf.joints.len());
+        for j in &urdf.joints {
+            let element = format!("joint '{}'", j.name);
+            if joint_index.insert(j.name.clone(), joints.len()).is_some() {
+                return Err(invalid(element, "the name is used twice".into()));
+            }
+            let link = |name: &str, role: &str| {
+                link_index.get(name).copied().ok_or_else(|| {
+                    invalid(
+                        element.clone(),
+                        format!("its {role} link '{name}' does not exist"),
+                    )
+                })
+            };
+            let parent = link(&j.parent.link, "parent")?;
+            let child = link(&j.child.link, "child")?;
+            let kind = match &j.joint_type {
+                urdf_rs::JointType::Revolute => JointKind::Revolute,
+                urdf_rs::JointType::Continuous => JointKind::Continuous,
+                urdf_rs::JointType::Prismatic => JointKind::Prismatic,
+                urdf_rs::JointType::Fixed => JointKind::Fixed,
+                other => {
+                    return Err(invalid(
+                        element,
+                        format!(
+                            "joint type {other:?} is not supported (revolute, continuous, prismatic, fixed)"
+                        ),
+                    ));
+                }
+            };
+            let axis = Vector3::from(j.axis.xyz.0);
+            let axis = Unit::try_new(axis, 1e-12)
+                .ok_or_else(|| invalid(element.clone(), "the axis is zero".into()))?;
+            let (lower, upper) = (j.limit.lower, j.limit.upper);
+            let limits = match kind {
+                JointKind::Revolute | JointKind::Prismatic if lower < upper => Some((lower, upper)),
+                _ => None,
+            };
+            if !(lower.is_finite() && upper.is_finite()) {
+                return Err(invalid(element, "the limits must be finite".into()));
+            }
+            if links[child].parent_joint.is_some() {
+                return Err(invalid(
+                    element,
+                    format!(
+                        "link '{}' already has a parent joint: the links do not form a tree",
+                        j.child.link
+                    ),
+                ));
+            }
+            links[child].parent_joint = Some(joints.len());
+            joints.push(Joint {
+                name: j.name.clone(),
+                kind,
+                parent,
+                child,
+                origin: pose_from_xyz_rpy(j.origin.xyz.0, j.origin.rpy.0),
+                axis,
+                limits,
+                velocity_limit: (j.limit.velocity > 0.0).then_some(j.limit.velocity),
+                mimic: None,
+            });
+        }
+        for (i, j) in urdf.joints.iter().enumerate() {
+            if let Some(m) = &j.mimic {
+                let master = joint_index.get(&m.joint).copied().ok_or_else(|| {
+                    invalid(
+                        format!("joint '{}'", j.name),
+                        format!("it mimics '{}', which does not exist", m.joint),
+                    )
+                })?;
+                if urdf.joints[master].mimic.is_some() || master == i {
+                    return Err(invalid(
+                        format!("joint '{}'", j.name),
+                        format!("it mimics '{}', which is itself a mimic joint", m.joint),
+                    ));
+                }
+                joints[i].mimic = Some(Mimic {
+                    master,
+                    multiplier: m.multiplier.unwrap_or(1.0),
+                    offset: m.offset.unwrap_or(0.0),
+                });
+            }
+        }
+        let roots: Vec<usize> = (0..links.len())
+            .filter(|&l| links[l].parent_joint.is_none())
+            .collect();
+        let root = match roots.as_slice() {
+            [r] => *r,
+            [] => {
+                return Err(invalid(
+                    "robot".into(),
+                    "every link has a parent joint: the joints form a cycle".into(),
+                ));
+            }
+            many => {
+                let names: Vec<&str> = many.iter().map(|&l| links[l].name.as_str()).collect();
+                return Err(invalid(
+                    "robot".into(),
+                    format!(
+                        "more than one root link ({}); the links must form one tree",
+                        names.join(", ")
+                    ),
+                ));
+            }
+        };
+        // Order joints parents first; links that cannot be reached from the root sit on a cycle.
+        let mut children: Vec<Vec<usize>> = vec![Vec::new(); links.len()];
+        for (i, j) in joints.iter().enumerate() {
+            children[j.parent].push(i);
+        }
+        let mut order = Vec::with_capacity(joints.len());
+        let mut stack = vec![root];
+        while let Some(l) = stack.pop() {
+            for &j in children[l].iter().rev() {
+                order.push(j);
+                stack.push(joints[j].child);
+            }
+        }
+        if order.len() != joints.len() {
+            let stuck = joints
+                .iter()
+                .enumerate()
+                .find(|(i, _)| !order.contains(i))
+                .map_or("", |(_, j)| j.name.as_str());
+            return Err(invalid(
+                format!("joint '{stuck}'"),
+                "it is on a cycle, not reachable from the root".into(),
+            ));
+        }
+        let active = (0..joints.len())
+            .filter(|&i| joints[i].kind != JointKind::Fixed && joints[i].mimic.is_none())
+            .collect();
+        Ok(Self {
+            name: urdf.name,
+            links,
+            joints,
+            root,
+            order,
+            active,
+            link_index,
+            joint_index,
+        })
+    }
+
+    /// The joints moved directly, in URDF order: a configuration has one value for each.
+    pub fn active_joints(&self) -> &[usize] {
+        &self.active
+    }
+
+    pub fn dof(&self) -> usize {
+        self.active.len()
+    }
+
+    pub fn link(&self, name: &str) -> Option<usize> {
+        self.link_index.get(name).copied()
+    }
+
+    pub fn joint(&self, name: &str) -> Option<usize> {
+        self.joint_index.get(name).copied()
+    }
+
+    /// The joints from the root to a link, root first.
+    pub fn chain(&self, link: usize) -> Vec<usize> {
+        let mut chain = Vec::new();
+        let mut at = link;
+        while let Some(j) = self.links[at].parent_joint {
+            chain.push(j);
+            at = self.joints[j].parent;
+        }
+        chain.reverse();
+        chain
+    }
+
+    /// Every joint's value for a configuration of the active joints (mimic joints follow
+    /// their master, fixed joints are 0).
+    pub fn joint_values(&self, q: &[f64]) -> Vec<f64> {
+        let mut all = vec![0.0; self.joints.len()];
+        for (&j, &v) in self.active.iter().zip(q) {
+            all[j] = v;
+        }
+        for (j, joint) in self.joints.iter().enumerate() {
+            if let Some(m) = joint.mimic {
+                all[j] = m.multiplier * all[m.master] + m.offset;
+            }
+        }
+        all
+    }
+
+    /// Forward kinematics: the pose of every link in the root link's frame.
+    pub fn forward(&self, q: &[f64]) -> Vec<Isometry3<f64>> {
+        let values = self.joint_values(q);
+        let mut poses = vec![Isometry3::identity(); self.links.len()];
+        for &j in &self.order {
+            let joint = &self.joints[j];
+            poses[joint.child] = poses[joint.parent] * joint.origin * joint.motion(values[j]);
+        }
+        poses
+    }
+
+    /// Parses `name=value,...` into a configuration; joints not named stay at 0.
+    pub fn configuration(&self, text: &str) -> Result<Vec<f64>, RobotError> {
+        let mut q = vec![0.0; self.dof()];
+        for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+            let (name, value) = part
+                .split_once('=')
+                .ok_or_else(|| RobotError::Argument(format!("'{part}' is not name=value")))?;
+            let j = self.joint(name.trim()).ok_or_else(|| {
+                let names: Vec<&str> = self
+                    .active
+                    .iter()
+                    .map(|&j| self.joints[j].name.as_str())
+                    .collect();
+                RobotError::Argument(format!(
+                    "no joint '{}' (joints: {})",
+                    name.trim(),
+                    names.join(", ")
+                ))
+            })?;
+            let slot = self.active.iter().position(|&a| a == j).ok_or_else(|| {
+                RobotError::Argument(format!(
+                    "joint '{}' is fixed or a mimic joint and cannot be set",
+                    name.trim()
+                ))
+            })?;
+            let v: f64 = value
+                .trim()
+                .parse()
+                .ok()
+                .filter(|v: &f64| v.is_finite())
+                .ok_or_else(|| {
+                    RobotError::Argument(format!(
+                        "'{}' is not a number for joint '{}'",
+                        value.trim(),
+                        name.trim()
+                    ))
+                })?;
+            q[slot] = v;
+        }
+        Ok(q)
+    }
+
+    /// Visual meshes that could not be found, as (link, file name).
+    pub fn missing_meshes(&self) -> Vec<(&str, &str)> {
+        self.links
+            .iter()
+            .flat_map(|l| {
+                l.visuals.iter().filter_map(move |v| match &v.shape {
+                    Shape::Mesh {
+                        filename,
+                        path: None,
+                        ..
+                    } => Some((l.name.as_str(), filename.as_str())),
+                    _ => None,
+                })
+            })
+            .collect()
+    }
+}
