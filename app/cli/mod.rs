@@ -6,6 +6,7 @@ mod data;
 mod dmp;
 mod lesson;
 mod metrics;
+mod robot;
 mod subtitles;
 mod vocab;
 
@@ -44,6 +45,9 @@ enum Command {
     /// Learn Dynamic Movement Primitives from demonstrations and run them.
     #[command(subcommand)]
     Dmp(dmp::DmpCommand),
+    /// Inspect a robot (URDF): joints and links, forward and inverse kinematics.
+    #[command(subcommand)]
+    Robot(robot::RobotCommand),
 }
 
 /// Parses the arguments, runs the command and maps the outcome to an exit code.
@@ -67,6 +71,7 @@ pub fn run() -> ExitCode {
         Command::Data(cmd) => data::run(cmd),
         Command::Metrics(args) => metrics::run(args),
         Command::Dmp(cmd) => dmp::run(cmd),
+        Command::Robot(cmd) => robot::run(cmd),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -63,12 +63,12 @@ pub struct IkOptions {
 impl Default for IkOptions {
     fn default() -> Self {
         Self {
-            max_iterations: 300,
+            max_iterations: 100,
             position_tolerance: 1e-4,
             orientation_tolerance: 1e-3,
-            damping: 0.02,
+            damping: 0.01,
             null_space: true,
-            restarts: 10,
+            restarts: 20,
             rng_seed: 7,
         }
     }
@@ -104,6 +104,23 @@ impl Robot {
             .collect()
     }
 
+    /// Which active joints move `link`: those on its chain (or mastering a mimic joint there).
+    /// The others keep their seed values during IK.
+    fn moving_joints(&self, link: usize) -> Vec<bool> {
+        let chain = self.chain(link);
+        self.active_joints()
+            .iter()
+            .map(|a| {
+                chain
+                    .iter()
+                    .any(|&j| j == *a || self.joints[j].mimic.is_some_and(|m| m.master == *a))
+            })
+            .collect()
+    }
+
+    /// One Levenberg-Marquardt descent with error-dependent damping (Sugihara 2011):
+    /// `dq = (J^T J + (E + bias) I)^-1 J^T e`, steps halved until the error falls, joints
+    /// clamped to their limits.
     fn solve_from(
         &self,
         link: usize,
@@ -120,49 +137,93 @@ impl Robot {
             .map(|(v, (lo, hi))| v.clamp(*lo, *hi))
             .collect();
         let tool = Isometry3::translation(point.x, point.y, point.z);
+        let moving = self.moving_joints(link);
+        let error_at = |q: &[f64]| pose_error(&(self.forward(q)[link] * tool), target);
+        let mut e = error_at(&q);
         let mut iterations = 0;
         loop {
-            let pose = self.forward(&q)[link] * tool;
-            let e = pose_error(&pose, target);
             let (pe, oe) = (e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm());
-            if (pe < o.position_tolerance && oe < o.orientation_tolerance)
-                || iterations >= o.max_iterations
-            {
+            let converged = pe < o.position_tolerance && oe < o.orientation_tolerance;
+            if converged || iterations >= o.max_iterations {
                 return IkSolution {
                     q,
                     position_error: pe,
                     orientation_error: oe,
-                    converged: pe < o.position_tolerance && oe < o.orientation_tolerance,
+                    converged,
                     iterations,
                 };
             }
             iterations += 1;
-            let j = self.jacobian(&q, link, point);
-            let jjt = &j * j.transpose() + DMatrix::identity(6, 6) * (o.damping * o.damping);
-            let Some(inv) = jjt.try_inverse() else {
-                continue;
-            };
-            let pinv = j.transpose() * inv;
+            let mut j = self.jacobian(&q, link, point);
+            for (c, m) in moving.iter().enumerate() {
+                if !m {
+                    j.column_mut(c).fill(0.0);
+                }
+            }
             let err = DVector::from_column_slice(e.as_slice());
-            let mut dq = &pinv * err;
-            if o.null_space && n > 6 {
-                let mid = DVector::from_iterator(
+            let energy = 0.5 * e.norm_squared();
+            let mut h =
+                j.transpose() * &j + DMatrix::identity(n, n) * (energy + o.damping * o.damping);
+            let mut g = j.transpose() * err;
+            for (c, m) in moving.iter().enumerate() {
+                if !m {
+                    h[(c, c)] = 1.0;
+                    g[c] = 0.0;
+                }
+            }
+            let Some(mut dq) = h.cholesky().map(|ch| ch.solve(&g)) else {
+                return IkSolution {
+                    q,
+                    position_error: pe,
+                    orientation_error: oe,
+                    converged: false,
+                    iterations,
+                };
+            };
+            if o.null_space && moving.iter().filter(|&&m| m).count() > 6 {
+                // Spend the spare degree of freedom on moving towards the middle of the limits:
+                // a pull projected onto the null space of the Jacobian.
+                let pull = DVector::from_iterator(
                     n,
                     limits
                         .iter()
                         .zip(&q)
-                        .map(|((lo, hi), v)| 0.5 * (lo + hi) - v),
+                        .zip(&moving)
+                        .map(|(((lo, hi), v), m)| if *m { 0.5 * (lo + hi) - v } else { 0.0 }),
                 );
-                let projector = DMatrix::identity(n, n) - &pinv * &j;
-                dq += projector * mid * 0.1;
+                if let Ok(pinv) = j.clone().pseudo_inverse(1e-9) {
+                    let projector = DMatrix::identity(n, n) - &pinv * &j;
+                    dq += projector * pull * 0.05;
+                }
             }
-            // Keep steps small so the linearisation holds.
-            let norm = dq.norm();
-            if norm > 0.3 {
-                dq *= 0.3 / norm;
+            let mut scale = 1.0;
+            let mut improved = false;
+            for _ in 0..6 {
+                let trial: Vec<f64> = q
+                    .iter()
+                    .zip(dq.iter())
+                    .zip(&limits)
+                    .map(|((v, d), (lo, hi))| (v + scale * d).clamp(*lo, *hi))
+                    .collect();
+                let te = error_at(&trial);
+                if te.norm_squared() < e.norm_squared() {
+                    q = trial;
+                    e = te;
+                    improved = true;
+                    break;
+                }
+                scale *= 0.5;
             }
-            for (i, v) in q.iter_mut().enumerate() {
-                *v = (*v + dq[i]).clamp(limits[i].0, limits[i].1);
+            if !improved {
+                // A local minimum (often at a joint limit): give up on this start.
+                let (pe, oe) = (e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm());
+                return IkSolution {
+                    q,
+                    position_error: pe,
+                    orientation_error: oe,
+                    converged: false,
+                    iterations,
+                };
             }
         }
     }
@@ -181,13 +242,16 @@ impl Robot {
         let mut best = self.solve_from(link, point, target, seed, options);
         let limits = self.active_limits();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(options.rng_seed);
+        let moving = self.moving_joints(link);
         for _ in 0..options.restarts {
             if best.converged {
                 break;
             }
             let start: Vec<f64> = limits
                 .iter()
-                .map(|(lo, hi)| rng.random_range(*lo..=*hi))
+                .zip(seed)
+                .zip(&moving)
+                .map(|(((lo, hi), s), m)| if *m { rng.random_range(*lo..=*hi) } else { *s })
                 .collect();
             let attempt = self.solve_from(link, point, target, &start, options);
             let score = |s: &IkSolution| s.position_error + 0.1 * s.orientation_error;
