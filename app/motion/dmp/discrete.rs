@@ -266,19 +266,36 @@ impl Dmp {
         let acc = |y: f64, v: f64, g: f64, f: f64| {
             (p.alpha_y * (p.beta_y * (g - y) - exec * v) + f) / (exec * exec)
         };
+        // The forcing term at the end of one step is the one at the start of the next (their
+        // times differ at most in the last bits, as i dt and (i - 1) dt + dt may).
+        let mut carried: Option<(f64, Vec<f64>)> = None;
         for w in times.windows(2) {
             let (last_t, t) = (w[0], w[1]);
             let step = t - last_t;
             let half = 0.5 * step;
             // As movement_primitives does, the phase is taken at t, t + dt/2 and t + dt.
-            for (f, at) in forces.iter_mut().zip([t, t + half, t + step]) {
+            for (k, at) in [t, t + half, t + step].into_iter().enumerate() {
+                if k == 0
+                    && let Some((carried_t, f)) = &carried
+                    && (*carried_t - at).abs() <= 1e-12 * at.abs().max(1.0)
+                {
+                    forces[0].copy_from_slice(f);
+                    continue;
+                }
                 basis.forcing(
                     phase(at, p.alpha_z, exec, 0.0),
                     &self.weights,
                     &mut scratch,
-                    f,
+                    &mut forces[k],
                 );
-                f.iter_mut().zip(&scale).for_each(|(v, s)| *v *= s);
+                forces[k].iter_mut().zip(&scale).for_each(|(v, s)| *v *= s);
+            }
+            match &mut carried {
+                Some((ct, f)) => {
+                    *ct = t + step;
+                    f.copy_from_slice(&forces[2]);
+                }
+                None => carried = Some((t + step, forces[2].clone())),
             }
             for d in 0..dims {
                 let c0 = yd[d];

@@ -37,17 +37,35 @@ impl Basis {
         Self { centers, widths }
     }
 
-    /// Normalised activations at phase `z`, written into `out`.
-    pub fn activations(&self, z: f64, out: &mut [f64]) {
+    /// Normalised activations at phase `z`, written into `out`. Basis functions further than
+    /// `exp(-40)` (4e-18) from their peak count as 0: the nearest one is always near 1, so this
+    /// changes no result beyond the last bits, and it saves most of the `exp` calls.
+    /// Returns the range of the basis functions that are not 0.
+    pub fn activations(&self, z: f64, out: &mut [f64]) -> std::ops::Range<usize> {
         let mut sum = 0.0;
-        for ((a, c), h) in out.iter_mut().zip(&self.centers).zip(&self.widths) {
+        let (mut first, mut end) = (usize::MAX, 0);
+        for (i, ((a, c), h)) in out
+            .iter_mut()
+            .zip(&self.centers)
+            .zip(&self.widths)
+            .enumerate()
+        {
             let d = z - c;
-            *a = (-h * (d * d)).exp();
-            sum += *a;
+            let x = h * (d * d);
+            if x > 40.0 {
+                *a = 0.0;
+            } else {
+                *a = (-x).exp();
+                sum += *a;
+                first = first.min(i);
+                end = i + 1;
+            }
         }
-        for a in out.iter_mut() {
+        let first = first.min(end);
+        for a in &mut out[first..end] {
             *a /= sum;
         }
+        first..end
     }
 
     /// `z * W psi(z)` for each dimension (`weights[d]` holds one row per dimension).
