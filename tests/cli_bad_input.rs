@@ -657,6 +657,95 @@ fn cases(root: &Path) -> Vec<Case> {
         1,
     );
 
+    // URDFs.
+    let arm = format!("{}/assets/robots/sous_arm.urdf", env!("CARGO_MANIFEST_DIR"));
+    let broken = write(root, "broken.urdf", "<robot name=\"r\"><link name=\"a\">");
+    add(
+        "urdf malformed",
+        vec!["robot".into(), "info".into(), "--urdf".into(), s(&broken)],
+        &["broken.urdf", "not a valid URDF"],
+        1,
+    );
+    let orphan = write(
+        root,
+        "orphan.urdf",
+        "<robot name=\"r\"><link name=\"a\"/><joint name=\"j\" type=\"fixed\"><parent link=\"a\"/><child link=\"zz\"/></joint></robot>",
+    );
+    add(
+        "urdf missing link",
+        vec!["robot".into(), "info".into(), "--urdf".into(), s(&orphan)],
+        &["orphan.urdf", "joint 'j'", "'zz' does not exist"],
+        1,
+    );
+    add(
+        "urdf missing file",
+        vec![
+            "robot".into(),
+            "info".into(),
+            "--urdf".into(),
+            s(&root.join("none.urdf")),
+        ],
+        &["none.urdf", "cannot read"],
+        1,
+    );
+    add(
+        "fk unknown joint",
+        vec![
+            "robot".into(),
+            "fk".into(),
+            "--urdf".into(),
+            arm.clone(),
+            "--joints".into(),
+            "elbow=1".into(),
+        ],
+        &["no joint 'elbow'"],
+        1,
+    );
+    add(
+        "fk unknown link",
+        vec![
+            "robot".into(),
+            "fk".into(),
+            "--urdf".into(),
+            arm.clone(),
+            "--link".into(),
+            "hnad".into(),
+        ],
+        &["sous_arm.urdf", "no link 'hnad'"],
+        1,
+    );
+    add(
+        "ik short pose",
+        vec![
+            "robot".into(),
+            "ik".into(),
+            "--urdf".into(),
+            arm.clone(),
+            "--link".into(),
+            "grasp".into(),
+            "--pose".into(),
+            "0.5,0,0.3".into(),
+        ],
+        &["7 finite numbers"],
+        1,
+    );
+    add(
+        "ik unreachable strict",
+        vec![
+            "robot".into(),
+            "ik".into(),
+            "--urdf".into(),
+            arm.clone(),
+            "--link".into(),
+            "grasp".into(),
+            "--pose".into(),
+            "3,0,0.3,0,1,0,0".into(),
+            "--strict".into(),
+        ],
+        &["not reachable", "best effort"],
+        1,
+    );
+
     // Lesson datasets.
     let no_lessons = root.join("no-lessons");
     fs::create_dir_all(no_lessons.join("sub")).unwrap();

@@ -1,9 +1,11 @@
 //! Robots: URDF models, forward kinematics, the Jacobian and inverse kinematics.
 
 mod ik;
+mod mesh;
 mod model;
 
 pub use ik::{IkOptions, IkSolution};
+pub use mesh::{TriangleMesh, load_mesh};
 pub use model::{
     Joint, JointKind, Link, Mimic, Robot, RobotError, Shape, Visual, pose_from_xyz_rpy,
     resolve_mesh,
