@@ -9,4 +9,5 @@ pub mod lesson;
 pub mod media;
 pub mod metrics;
 pub mod motion;
+pub mod scene;
 pub mod steps;

@@ -46,6 +46,10 @@ fn help_lists_commands_and_every_command_has_an_example() {
         vec!["metrics"],
         vec!["dmp", "fit"],
         vec!["dmp", "rollout"],
+        vec!["robot", "info"],
+        vec!["robot", "fk"],
+        vec!["robot", "ik"],
+        vec!["scene", "info"],
     ] {
         let out = sous().args(&cmd).arg("--help").output().unwrap();
         assert!(out.status.success());
@@ -407,5 +411,62 @@ fn cartesian_dmp_fit_and_rollout_from_csv() {
     assert!(
         String::from_utf8_lossy(&out.stderr)
             .contains("bad.csv: a Cartesian demonstration has 7 columns")
+    );
+}
+
+#[test]
+fn robot_and_scene_commands_on_the_bundled_assets() {
+    let urdf = root().join("assets/robots/sous_arm.urdf");
+    let u = urdf.to_str().unwrap();
+    let info = json(&["robot", "info", "--urdf", u, "--json"]);
+    assert_eq!(info["dof"], 8);
+    assert_eq!(info["root"], "base");
+    let fk = json(&["robot", "fk", "--urdf", u, "--link", "flange", "--json"]);
+    let m = &fk["links"]["flange"];
+    assert!(
+        (m[0][3].as_f64().unwrap() - 0.088).abs() < 1e-9
+            && (m[2][3].as_f64().unwrap() - 0.926).abs() < 1e-9
+    );
+    let ik = json(&[
+        "robot",
+        "ik",
+        "--urdf",
+        u,
+        "--link",
+        "grasp",
+        "--pose",
+        "0.5,0,0.3,0,1,0,0",
+        "--json",
+    ]);
+    assert_eq!(ik["converged"], true);
+    let joints = ik["joints"]
+        .as_object()
+        .unwrap()
+        .iter()
+        .map(|(k, v)| format!("{k}={}", v.as_f64().unwrap()))
+        .collect::<Vec<_>>()
+        .join(",");
+    let back = json(&[
+        "robot", "fk", "--urdf", u, "--joints", &joints, "--link", "grasp", "--json",
+    ]);
+    let g = &back["links"]["grasp"];
+    assert!(
+        (g[0][3].as_f64().unwrap() - 0.5).abs() < 1e-3
+            && (g[2][3].as_f64().unwrap() - 0.3).abs() < 1e-3,
+        "{g}"
+    );
+    let scene = json(&[
+        "scene",
+        "info",
+        root().join("assets/scenes/kitchen.json").to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(scene["tasks"].as_array().unwrap().len(), 3);
+    assert!(
+        scene["objects"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|o| o["name"] == "juice:orange")
     );
 }

@@ -746,6 +746,31 @@ fn cases(root: &Path) -> Vec<Case> {
         1,
     );
 
+    // Scenes.
+    let kitchen = std::fs::read_to_string(format!(
+        "{}/assets/scenes/kitchen.json",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap();
+    let bad_scene = write(
+        root,
+        "scene_bad.json",
+        &kitchen.replace("\"class\": \"cup\"", "\"class\": \"cpu\""),
+    );
+    add(
+        "scene unknown class",
+        vec!["scene".into(), "info".into(), s(&bad_scene)],
+        &["scene_bad.json", "objects[3].class", "unknown noun 'cpu'"],
+        1,
+    );
+    let trunc_scene = write(root, "scene_trunc.json", &kitchen[..200]);
+    add(
+        "scene truncated",
+        vec!["scene".into(), "info".into(), s(&trunc_scene)],
+        &["scene_trunc.json", "EOF"],
+        1,
+    );
+
     // Lesson datasets.
     let no_lessons = root.join("no-lessons");
     fs::create_dir_all(no_lessons.join("sub")).unwrap();

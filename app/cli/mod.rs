@@ -7,6 +7,7 @@ mod dmp;
 mod lesson;
 mod metrics;
 mod robot;
+mod scene;
 mod subtitles;
 mod vocab;
 
@@ -48,6 +49,9 @@ enum Command {
     /// Inspect a robot (URDF): joints and links, forward and inverse kinematics.
     #[command(subcommand)]
     Robot(robot::RobotCommand),
+    /// Check and list a workbench scene: objects, regions, the robot and the tasks.
+    #[command(subcommand)]
+    Scene(scene::SceneCommand),
 }
 
 /// Parses the arguments, runs the command and maps the outcome to an exit code.
@@ -72,6 +76,7 @@ pub fn run() -> ExitCode {
         Command::Metrics(args) => metrics::run(args),
         Command::Dmp(cmd) => dmp::run(cmd),
         Command::Robot(cmd) => robot::run(cmd),
+        Command::Scene(cmd) => scene::run(cmd),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

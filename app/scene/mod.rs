@@ -1,0 +1,456 @@
+//! Scenes (`sous.scene/1`): the workbench a lesson is planned, simulated and rendered in: the
+//! table and its regions, the objects on it (EPIC noun class, instance name, pose, size, how
+//! they are grasped, what they hold), the robot and its base pose, and the tasks with their
+//! goal conditions. Lengths in metres, world frame on the table top, z up.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::fsutil::{FileError, parse_json, read_text};
+use crate::steps::Vocabulary;
+
+/// The `format` of scene files.
+pub const SCENE_FORMAT: &str = "sous.scene/1";
+
+/// A position and an orientation (roll, pitch, yaw in radians, as in URDF).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Pose {
+    pub xyz: [f64; 3],
+    #[serde(default)]
+    pub rpy: [f64; 3],
+}
+
+/// An axis-aligned box: its centre and full size.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Region3 {
+    pub center: [f64; 3],
+    pub size: [f64; 3],
+}
+
+impl Region3 {
+    /// Whether a point lies inside the box.
+    pub fn contains(&self, p: [f64; 3]) -> bool {
+        (0..3).all(|i| (p[i] - self.center[i]).abs() <= 0.5 * self.size[i])
+    }
+}
+
+/// A named area of the table, where things are put.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Region {
+    pub name: String,
+    pub center: [f64; 3],
+    pub size: [f64; 3],
+}
+
+impl Region {
+    /// The region as a box.
+    pub fn area(&self) -> Region3 {
+        Region3 {
+            center: self.center,
+            size: self.size,
+        }
+    }
+}
+
+/// The robot: its URDF (relative to the scene file; `builtin` for the bundled arm), where its
+/// base stands, the frame that grasps, and its resting configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotPlacement {
+    pub urdf: String,
+    pub base: Pose,
+    pub grasp_frame: String,
+    /// Joint values of the resting pose, `name -> value` (joints not named are 0).
+    #[serde(default)]
+    pub home: std::collections::BTreeMap<String, f64>,
+}
+
+/// The rough shape of an object, for grasping, simulation and rendering.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ObjectShape {
+    Box,
+    Cylinder,
+    Sphere,
+}
+
+/// How the robot takes an object.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GraspStyle {
+    /// From above (bowls, cups).
+    Top,
+    /// From the side (bottles, cartons).
+    Side,
+}
+
+/// What an object holds and pours: particles of a noun class.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Contents {
+    /// The EPIC noun class of the contents (`cereal`, `milk`).
+    pub class: String,
+    /// How many particles stand for it in the simulator.
+    pub particles: u32,
+}
+
+/// One object on the workbench.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneObject {
+    /// The EPIC noun class (`bowl`, `juice`).
+    pub class: String,
+    /// A name that tells objects of one class apart (`juice:orange`); steps may use it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub instance: Option<String>,
+    pub pose: Pose,
+    pub shape: ObjectShape,
+    /// Full size along x, y, z (a cylinder's diameter is x).
+    pub size: [f64; 3],
+    #[serde(default = "default_mass")]
+    pub mass_kg: f64,
+    #[serde(default)]
+    pub graspable: bool,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grasp: Option<GraspStyle>,
+    /// Open on top: things can be poured or put into it.
+    #[serde(default)]
+    pub container: bool,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub contents: Option<Contents>,
+    /// Where `put <this>` places it when the step names no place.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub place_region: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rgba: Option<[f64; 4]>,
+}
+
+fn default_mass() -> f64 {
+    0.2
+}
+
+impl SceneObject {
+    /// The name steps use: the instance name, else the class.
+    pub fn name(&self) -> &str {
+        self.instance.as_deref().unwrap_or(&self.class)
+    }
+}
+
+/// A condition a task must meet at its end.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Goal {
+    /// The object rests inside the region.
+    InRegion { object: String, region: String },
+    /// The object rests on top of another (`put juice tray`).
+    On { object: String, support: String },
+    /// At least `min_share` of the contents of `from` ended up inside `into`.
+    Poured {
+        from: String,
+        into: String,
+        min_share: f64,
+    },
+}
+
+/// A task of the scene: its correct steps and what success means.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Task {
+    pub name: String,
+    /// The correct steps, `put bowl, pour cereal bowl, pour milk bowl`.
+    pub steps: String,
+    pub goals: Vec<Goal>,
+}
+
+/// A whole scene file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    pub format: String,
+    pub name: String,
+    pub table: Region3,
+    #[serde(default)]
+    pub regions: Vec<Region>,
+    pub robot: RobotPlacement,
+    pub objects: Vec<SceneObject>,
+    #[serde(default)]
+    pub tasks: Vec<Task>,
+}
+
+/// A scene file that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    #[error(transparent)]
+    File(#[from] FileError),
+    #[error("{}: {}{message}", path.display(), if json_path.is_empty() { String::new() } else { format!("{json_path}: ") })]
+    Invalid {
+        path: PathBuf,
+        json_path: String,
+        message: String,
+    },
+}
+
+impl Scene {
+    /// Reads and checks a scene file against the vocabulary (object classes are nouns).
+    pub fn load(path: &Path, vocab: &Vocabulary) -> Result<Self, SceneError> {
+        let text = read_text(path)?;
+        Self::from_json(&text, path, vocab)
+    }
+
+    /// Parses scene JSON; `path` names it in errors.
+    pub fn from_json(text: &str, path: &Path, vocab: &Vocabulary) -> Result<Self, SceneError> {
+        let scene: Scene = parse_json(text).map_err(|e| SceneError::Invalid {
+            path: path.to_path_buf(),
+            json_path: e.json_path,
+            message: e.message,
+        })?;
+        scene
+            .check(vocab)
+            .map_err(|(json_path, message)| SceneError::Invalid {
+                path: path.to_path_buf(),
+                json_path,
+                message,
+            })?;
+        Ok(scene)
+    }
+
+    /// The object a step names: by instance name, else by class (the first of that class).
+    pub fn object(&self, name: &str) -> Option<&SceneObject> {
+        self.objects
+            .iter()
+            .find(|o| o.instance.as_deref() == Some(name))
+            .or_else(|| self.objects.iter().find(|o| o.class == name))
+    }
+
+    pub fn region(&self, name: &str) -> Option<&Region> {
+        self.regions.iter().find(|r| r.name == name)
+    }
+
+    pub fn task(&self, name: &str) -> Option<&Task> {
+        self.tasks.iter().find(|t| t.name == name)
+    }
+
+    /// The URDF path of the robot, resolved against the scene's folder (`None` for `builtin`).
+    pub fn robot_urdf(&self, scene_path: &Path) -> Option<PathBuf> {
+        (self.robot.urdf != "builtin").then(|| {
+            scene_path
+                .parent()
+                .unwrap_or(Path::new("."))
+                .join(&self.robot.urdf)
+        })
+    }
+
+    fn check(&self, vocab: &Vocabulary) -> Result<(), (String, String)> {
+        let err = |p: String, m: String| Err((p, m));
+        if self.format != SCENE_FORMAT {
+            return err(
+                "format".into(),
+                format!(
+                    "unsupported scene format '{}' (this version of sous reads '{SCENE_FORMAT}')",
+                    self.format
+                ),
+            );
+        }
+        let positive = |v: &[f64; 3]| v.iter().all(|x| x.is_finite() && *x > 0.0);
+        let finite = |v: &[f64; 3]| v.iter().all(|x| x.is_finite());
+        if !positive(&self.table.size) || !finite(&self.table.center) {
+            return err(
+                "table".into(),
+                "the size must be positive and every number finite".into(),
+            );
+        }
+        for (i, r) in self.regions.iter().enumerate() {
+            if !positive(&r.size) || !finite(&r.center) {
+                return err(
+                    format!("regions[{i}]"),
+                    "the size must be positive and every number finite".into(),
+                );
+            }
+            if self.regions[..i].iter().any(|o| o.name == r.name) {
+                return err(
+                    format!("regions[{i}].name"),
+                    format!("region '{}' is defined twice", r.name),
+                );
+            }
+        }
+        if !finite(&self.robot.base.xyz) || !finite(&self.robot.base.rpy) {
+            return err("robot.base".into(), "every number must be finite".into());
+        }
+        let mut names = std::collections::HashSet::new();
+        for (i, o) in self.objects.iter().enumerate() {
+            let at = |f: &str| format!("objects[{i}].{f}");
+            if let Err(e) = vocab.noun(&o.class) {
+                return err(at("class"), e.to_string());
+            }
+            if vocab.noun(&o.class).is_ok_and(|c| c.key != o.class) {
+                return err(
+                    at("class"),
+                    format!(
+                        "write the class key '{}', not '{}'",
+                        vocab.noun(&o.class).map(|c| c.key.as_str()).unwrap_or(""),
+                        o.class
+                    ),
+                );
+            }
+            if o.instance
+                .as_deref()
+                .is_some_and(|n| n.trim().is_empty() || n.contains(char::is_whitespace))
+            {
+                return err(
+                    at("instance"),
+                    "an instance name is one word, like juice:orange".into(),
+                );
+            }
+            if !names.insert(o.name().to_string()) && o.instance.is_some() {
+                return err(
+                    at("instance"),
+                    format!("two objects are named '{}'", o.name()),
+                );
+            }
+            if !positive(&o.size)
+                || !finite(&o.pose.xyz)
+                || !finite(&o.pose.rpy)
+                || !(o.mass_kg.is_finite() && o.mass_kg > 0.0)
+            {
+                return err(
+                    format!("objects[{i}]"),
+                    "size and mass must be positive and every number finite".into(),
+                );
+            }
+            if o.graspable && o.grasp.is_none() {
+                return err(
+                    at("grasp"),
+                    "a graspable object says how it is grasped: \"top\" or \"side\"".into(),
+                );
+            }
+            if let Some(c) = &o.contents {
+                if let Err(e) = vocab.noun(&c.class) {
+                    return err(at("contents.class"), e.to_string());
+                }
+                if c.particles == 0 {
+                    return err(at("contents.particles"), "at least one particle".into());
+                }
+            }
+            if let Some(r) = &o.place_region
+                && self.region(r).is_none()
+            {
+                return err(at("place_region"), format!("no region '{r}'"));
+            }
+        }
+        for (i, t) in self.tasks.iter().enumerate() {
+            if let Err(e) = crate::steps::parse_steps(&t.steps, vocab) {
+                return err(format!("tasks[{i}].steps"), e.to_string());
+            }
+            for (k, g) in t.goals.iter().enumerate() {
+                let at = format!("tasks[{i}].goals[{k}]");
+                let need = |name: &str| {
+                    self.object(name)
+                        .map(|_| ())
+                        .ok_or_else(|| (at.clone(), format!("no object '{name}' in the scene")))
+                };
+                match g {
+                    Goal::InRegion { object, region } => {
+                        need(object)?;
+                        if self.region(region).is_none() {
+                            return err(at, format!("no region '{region}'"));
+                        }
+                    }
+                    Goal::On { object, support } => {
+                        need(object)?;
+                        need(support)?;
+                    }
+                    Goal::Poured {
+                        from,
+                        into,
+                        min_share,
+                    } => {
+                        need(from)?;
+                        need(into)?;
+                        if !(0.0..=1.0).contains(min_share) {
+                            return err(
+                                at,
+                                format!("min_share must be between 0 and 1, got {min_share}"),
+                            );
+                        }
+                        if self.object(from).is_some_and(|o| o.contents.is_none()) {
+                            return err(at, format!("'{from}' holds nothing to pour"));
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn kitchen() -> String {
+        std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenes/kitchen.json"),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn the_bundled_kitchen_holds_the_three_tasks() {
+        let path = Path::new("assets/scenes/kitchen.json");
+        for vocab in [
+            Vocabulary::builtin(),
+            Vocabulary::load_epic(
+                &Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/epic100"),
+            )
+            .unwrap(),
+        ] {
+            let scene = Scene::from_json(&kitchen(), path, &vocab).unwrap();
+            for task in ["cereal", "coffee", "drinks"] {
+                assert!(scene.task(task).is_some(), "{task}");
+            }
+            assert_eq!(scene.object("juice:apple").unwrap().pose.xyz[1], 0.18);
+            assert_eq!(scene.object("juice").unwrap().name(), "juice:orange");
+            assert!(
+                scene
+                    .region("workbench")
+                    .unwrap()
+                    .area()
+                    .contains(scene.object("bowl").unwrap().pose.xyz)
+            );
+            assert_eq!(
+                scene.robot_urdf(path),
+                Some(PathBuf::from("assets/scenes/../robots/sous_arm.urdf"))
+            );
+        }
+    }
+
+    #[test]
+    fn bad_scenes_name_the_field() {
+        let vocab = Vocabulary::builtin();
+        let good = kitchen();
+        let cases = [
+            (good.replace("\"class\": \"bowl\"", "\"class\": \"bowel\""), "objects[0].class: unknown noun 'bowel'"),
+            (good.replace("\"place_region\": \"workbench\", \"rgba\": [0.9", "\"place_region\": \"nowhere\", \"rgba\": [0.9"), "objects[1].place_region: no region 'nowhere'"),
+            (good.replace("\"support\": \"tray\" },", "\"support\": \"plate\" },"), "tasks[2].goals[0]: no object 'plate'"),
+            (good.replace("\"min_share\": 0.5 },\n        { \"type\": \"poured\", \"from\": \"milk\", \"into\": \"bowl\"", "\"min_share\": 5 },\n        { \"type\": \"poured\", \"from\": \"milk\", \"into\": \"bowl\""), "tasks[0].goals[1]: min_share"),
+            (good.replace("sous.scene/1", "sous.scene/2"), "format: unsupported"),
+            (good.replace("\"grasp\": \"top\", \"container\": true, \"place_region\": \"workbench\",\n      \"rgba\": [0.85", "\"container\": true, \"place_region\": \"workbench\",\n      \"rgba\": [0.85"), "objects[0].grasp"),
+            (good.replace("\"steps\": \"pour coffee cup, pour milk cup\"", "\"steps\": \"pour\""), "tasks[1].steps"),
+            (good.replace("\"shape\": \"cylinder\", \"size\": [0.14", "\"shape\": \"cone\", \"size\": [0.14"), "objects[0].shape"),
+        ];
+        for (text, expected) in cases {
+            assert_ne!(text, good, "the case for {expected} changed nothing");
+            let err = Scene::from_json(&text, Path::new("k.json"), &vocab)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.starts_with("k.json: ") && err.contains(expected),
+                "{err} should contain {expected}"
+            );
+        }
+    }
+}
