@@ -311,11 +311,12 @@ impl Scene {
                     format!("two objects are named '{}'", o.name()),
                 );
             }
-            if !positive(&o.size)
-                || !finite(&o.pose.xyz)
-                || !finite(&o.pose.rpy)
-                || !(o.mass_kg.is_finite() && o.mass_kg > 0.0)
-            {
+            let valid = positive(&o.size)
+                && finite(&o.pose.xyz)
+                && finite(&o.pose.rpy)
+                && o.mass_kg.is_finite()
+                && o.mass_kg > 0.0;
+            if !valid {
                 return err(
                     format!("objects[{i}]"),
                     "size and mass must be positive and every number finite".into(),
