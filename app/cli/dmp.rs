@@ -29,7 +29,7 @@ pub enum DmpCommand {
         #[arg(long, value_parser = clap::value_parser!(u32).range(2..))]
         weights: u32,
         /// An end-effector pose demonstration (x, y, z, qw, qx, qy, qz): a Cartesian DMP.
-        #[arg(long, conflicts_with = "amplitude_scaling")]
+        #[arg(long)]
         cartesian: bool,
         /// Scale the forcing term by (g - y0), so new goals stretch or mirror the shape.
         #[arg(long)]

@@ -1,4 +1,6 @@
-//! Motion: Dynamic Movement Primitives now; the robot, skills and the planner join here.
+//! Motion: Dynamic Movement Primitives, the robot, and the skill library; the step planner
+//! joins here.
 
 pub mod dmp;
 pub mod robot;
+pub mod skills;

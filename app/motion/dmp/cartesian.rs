@@ -91,6 +91,9 @@ pub struct CartesianDmp {
     pub execution_time: f64,
     pub params: DmpParams,
     pub position_weights: Vec<Vec<f64>>,
+    /// With amplitude scaling, the demonstration's position `g - y0` (see [`Dmp::amplitude`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub position_amplitude: Option<Vec<f64>>,
     pub rotation_weights: Vec<Vec<f64>>,
     /// The start pose, x y z qw qx qy qz.
     pub start: Vec<f64>,
@@ -104,7 +107,7 @@ fn quat_of(pose: &[f64]) -> Quat {
 
 impl CartesianDmp {
     /// Learns a Cartesian DMP from a pose demonstration (7 columns: position, then a unit
-    /// quaternion w, x, y, z).
+    /// quaternion w, x, y, z). Amplitude scaling, when asked for, applies to the position.
     pub fn fit(
         demo: &Trajectory,
         n_weights: usize,
@@ -122,14 +125,7 @@ impl CartesianDmp {
             times: demo.times.clone(),
             rows: demo.rows.iter().map(|r| r[..3].to_vec()).collect(),
         };
-        let pos = Dmp::fit(
-            &position,
-            n_weights,
-            &FitOptions {
-                amplitude_scaling: false,
-                ..*options
-            },
-        )?;
+        let pos = Dmp::fit(&position, n_weights, options)?;
         let p = options.params;
         let t0 = demo.times[0];
         let times: Vec<f64> = demo.times.iter().map(|t| t - t0).collect();
@@ -173,6 +169,7 @@ impl CartesianDmp {
             execution_time: exec,
             params: p,
             position_weights: pos.weights,
+            position_amplitude: pos.amplitude,
             rotation_weights: ridge(&x, &f, options.regularization),
             start,
             goal: goal_pose,
@@ -217,7 +214,7 @@ impl CartesianDmp {
             weights: self.position_weights.clone(),
             start: self.start[..3.min(self.start.len())].to_vec(),
             goal: self.goal[..3.min(self.goal.len())].to_vec(),
-            amplitude: None,
+            amplitude: self.position_amplitude.clone(),
         }
     }
 

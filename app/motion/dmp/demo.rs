@@ -37,6 +37,11 @@ impl Trajectory {
     /// must be a finite number.
     pub fn read_csv(path: &Path) -> Result<Self, DmpError> {
         let text = read_text(path)?;
+        Self::parse_csv(&text, path)
+    }
+
+    /// Parses CSV text; `path` names it in errors.
+    pub fn parse_csv(text: &str, path: &Path) -> Result<Self, DmpError> {
         let err = |line: usize, message: String| DmpError::Line {
             path: path.to_path_buf(),
             line,

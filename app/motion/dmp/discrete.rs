@@ -46,7 +46,8 @@ pub struct Dmp {
     pub start: Vec<f64>,
     pub goal: Vec<f64>,
     /// With amplitude scaling, the demonstration's `g - y0` per dimension; the forcing term is
-    /// scaled by `(g - y0) / (g_demo - y0_demo)` (by 1 where the demonstration did not move).
+    /// scaled by `(g - y0) / (g_demo - y0_demo)`, and left as learned where the demonstration
+    /// did not move (a bump over a still dimension stays a bump).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub amplitude: Option<Vec<f64>>,
 }
@@ -241,8 +242,16 @@ impl Dmp {
         let n_w = self.weights[0].len();
         let basis = Basis::new(n_w, execution_time, 0.0, p.overlap, p.alpha_z);
         let scale: Vec<f64> = match &self.amplitude {
+            // The weights were learned per unit of movement; a dimension the demonstration did
+            // not move keeps its shape as it was shown.
             Some(demo) => (0..dims)
-                .map(|d| (goal[d] - start[d]) / amplitude_divisor(demo[d]))
+                .map(|d| {
+                    if demo[d].abs() < MIN_AMPLITUDE {
+                        1.0
+                    } else {
+                        goal[d] - start[d]
+                    }
+                })
                 .collect(),
             None => vec![1.0; dims],
         };
@@ -385,6 +394,36 @@ mod tests {
             ..FitOptions::default()
         };
         let dmp = Dmp::fit(&d, 20, &options).unwrap();
+        // To the demonstration's own goal it runs as the unscaled DMP does.
+        let plain = Dmp::fit(&d, 20, &FitOptions::default()).unwrap();
+        let scaled_run = dmp.rollout(&dmp.start, &dmp.goal, 1.0, 0.01).unwrap();
+        let plain_run = plain.rollout(&plain.start, &plain.goal, 1.0, 0.01).unwrap();
+        for (x, y) in scaled_run
+            .rows
+            .iter()
+            .flatten()
+            .zip(plain_run.rows.iter().flatten())
+        {
+            assert!((x - y).abs() < 1e-9, "{x} vs {y}");
+        }
+        // Half the movement: half the deviation from the start, everywhere.
+        let half: Vec<f64> = dmp
+            .start
+            .iter()
+            .zip(&dmp.goal)
+            .map(|(s, g)| s + 0.5 * (g - s))
+            .collect();
+        let half_run = dmp.rollout(&dmp.start, &half, 1.0, 0.01).unwrap();
+        for (a, b) in half_run.rows.iter().zip(&plain_run.rows) {
+            for dim in 0..3 {
+                let expected = dmp.start[dim] + 0.5 * (b[dim] - dmp.start[dim]);
+                assert!(
+                    (a[dim] - expected).abs() < 1e-9,
+                    "dim {dim}: {} vs {expected}",
+                    a[dim]
+                );
+            }
+        }
         // Goal mirrored about the start: the shape mirrors too.
         let goal: Vec<f64> = dmp
             .start

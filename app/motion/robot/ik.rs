@@ -171,7 +171,7 @@ impl Robot {
                     g[c] = 0.0;
                 }
             }
-            let Some(mut dq) = h.cholesky().map(|ch| ch.solve(&g)) else {
+            let Some(mut dq) = h.clone().cholesky().map(|ch| ch.solve(&g)) else {
                 return IkSolution {
                     q,
                     position_error: pe,
@@ -194,6 +194,26 @@ impl Robot {
                 if let Ok(pinv) = j.clone().pseudo_inverse(1e-9) {
                     let projector = DMatrix::identity(n, n) - &pinv * &j;
                     dq += projector * pull * 0.05;
+                }
+            }
+            // Joints at a limit that the step pushes further out are held still, and the step
+            // is solved again for the others.
+            let blocked: Vec<bool> = (0..n)
+                .map(|c| {
+                    moving[c]
+                        && ((q[c] <= limits[c].0 + 1e-12 && dq[c] < 0.0)
+                            || (q[c] >= limits[c].1 - 1e-12 && dq[c] > 0.0))
+                })
+                .collect();
+            if blocked.iter().any(|&b| b) {
+                for c in (0..n).filter(|&c| blocked[c]) {
+                    h.row_mut(c).fill(0.0);
+                    h.column_mut(c).fill(0.0);
+                    h[(c, c)] = 1.0;
+                    g[c] = 0.0;
+                }
+                if let Some(free) = h.cholesky().map(|ch| ch.solve(&g)) {
+                    dq = free;
                 }
             }
             let mut scale = 1.0;
