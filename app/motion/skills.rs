@@ -66,9 +66,23 @@ pub enum GripperEvent {
     Close,
 }
 
+/// How a move phase is carried out.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+enum Space {
+    /// The grasp frame follows a Cartesian DMP (IK at every sample).
+    #[default]
+    Cartesian,
+    /// The joints move on a minimum-jerk path to the target's IK solution: for transports
+    /// between skills, where a straight Cartesian path may cross joint limits.
+    Joint,
+}
+
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct PhaseFile {
+    #[serde(default)]
+    space: Space,
     #[serde(default)]
     demo: Option<String>,
     #[serde(default)]
@@ -121,6 +135,8 @@ pub enum Action {
 /// One phase of a skill.
 #[derive(Debug, Clone)]
 pub enum Phase {
+    /// Move the joints on a minimum-jerk path to the IK solution of `target`.
+    Transport { target: Target, duration_secs: f64 },
     /// Move the grasp frame to `target` along the DMP's shape in `duration_secs`.
     Move {
         dmp: Box<CartesianDmp>,
@@ -237,8 +253,8 @@ impl SkillLibrary {
                         format!("{at}: duration_secs must be > 0"),
                     ));
                 }
-                let phase = match (&p.demo, p.to, p.gripper) {
-                    (Some(demo), Some(target), None) => {
+                let phase = match (p.space, &p.demo, p.to, p.gripper) {
+                    (Space::Cartesian, Some(demo), Some(target), None) => {
                         let dmp = fitted.get(&(demo.clone(), p.reverse)).ok_or_else(|| {
                             invalid(&skills_path, format!("{at}: no demonstration '{demo}'"))
                         })?;
@@ -248,7 +264,11 @@ impl SkillLibrary {
                             duration_secs: p.duration_secs,
                         }
                     }
-                    (None, None, Some(event)) => Phase::Gripper {
+                    (Space::Joint, None, Some(target), None) => Phase::Transport {
+                        target,
+                        duration_secs: p.duration_secs,
+                    },
+                    (Space::Cartesian, None, None, Some(event)) => Phase::Gripper {
                         event,
                         duration_secs: p.duration_secs,
                     },
@@ -256,7 +276,7 @@ impl SkillLibrary {
                         return Err(invalid(
                             &skills_path,
                             format!(
-                                "{at}: a phase is either a demo with a target or a gripper event"
+                                "{at}: a phase is a demo with a target, a joint-space move to a target, or a gripper event"
                             ),
                         ));
                     }
