@@ -202,7 +202,7 @@ impl Dmp {
             .chain(&self.start)
             .chain(&self.goal);
         if !(self.execution_time > 0.0 && self.execution_time.is_finite())
-            || numbers.clone().any(|v| !v.is_finite())
+            || numbers.into_iter().any(|v| !v.is_finite())
         {
             return Err("execution_time must be > 0 and every number finite".into());
         }
