@@ -10,7 +10,11 @@ use std::time::Duration;
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::Vector3;
 use sous::motion::dmp::{CartesianDmp, Dmp, FitOptions, Trajectory, quat_exp};
+use sous::motion::planner::{PlanOptions, plan_text};
 use sous::motion::robot::{GRASP_FRAME, IkOptions, Robot};
+use sous::motion::skills::SkillLibrary;
+use sous::scene::Scene;
+use sous::steps::Vocabulary;
 
 fn demo_7d() -> Trajectory {
     let times: Vec<f64> = (0..=100).map(|i| i as f64 / 100.0).collect();
@@ -134,5 +138,30 @@ fn bench(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench);
+fn bench_planning(c: &mut Criterion) {
+    let vocab = Vocabulary::builtin();
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenes/kitchen.json");
+    let scene = Scene::load(&path, &vocab).unwrap();
+    let robot = Robot::load(&scene.robot_urdf(&path).unwrap(), &[]).unwrap();
+    let skills = SkillLibrary::bundled().unwrap();
+    let steps = scene.task("cereal").unwrap().steps.clone();
+    let mut g = c.benchmark_group("planner");
+    g.sample_size(10);
+    g.bench_function("plan_cereal_task", |b| {
+        b.iter(|| {
+            plan_text(
+                &robot,
+                &scene,
+                &skills,
+                &vocab,
+                &steps,
+                PlanOptions::default(),
+            )
+            .unwrap()
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench, bench_planning);
 criterion_main!(benches);

@@ -50,6 +50,7 @@ fn help_lists_commands_and_every_command_has_an_example() {
         vec!["robot", "fk"],
         vec!["robot", "ik"],
         vec!["scene", "info"],
+        vec!["plan"],
     ] {
         let out = sous().args(&cmd).arg("--help").output().unwrap();
         assert!(out.status.success());
@@ -468,5 +469,67 @@ fn robot_and_scene_commands_on_the_bundled_assets() {
             .unwrap()
             .iter()
             .any(|o| o["name"] == "juice:orange")
+    );
+}
+
+#[test]
+fn plan_the_cereal_task_and_report_what_cannot_be_done() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = root().join("assets/scenes/kitchen.json");
+    let out = dir.path().join("plan.json");
+    let csv = dir.path().join("cereal.csv");
+    let summary = json(&[
+        "plan",
+        "--scene",
+        scene.to_str().unwrap(),
+        "--task",
+        "cereal",
+        "--out",
+        out.to_str().unwrap(),
+        "--csv",
+        csv.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(summary["success"], true);
+    assert!(summary["skill_calls"].as_array().unwrap().len() >= 5);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert!(
+        text.starts_with(
+            "t,joint1,joint2,joint3,joint4,joint5,joint6,joint7,finger_joint1,gripper\n"
+        )
+    );
+    assert_eq!(
+        text.lines().count(),
+        summary["samples"].as_u64().unwrap() as usize + 1
+    );
+    let plan: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(
+        plan["trajectory"].as_array().unwrap().len(),
+        summary["samples"].as_u64().unwrap() as usize
+    );
+    // A step it cannot do fails the command, with the step's index and reason in the plan.
+    let out2 = dir.path().join("bad.json");
+    let run = sous()
+        .args([
+            "plan",
+            "--scene",
+            scene.to_str().unwrap(),
+            "--steps",
+            "take cup, wash cup",
+            "--out",
+            out2.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(run.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&run.stderr).contains("1 'wash cup'"));
+    let plan: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out2).unwrap()).unwrap();
+    assert!(
+        plan["steps"][1]["reason"]
+            .as_str()
+            .unwrap()
+            .contains("no skill for the verb 'wash'")
     );
 }

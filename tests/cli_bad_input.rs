@@ -771,6 +771,51 @@ fn cases(root: &Path) -> Vec<Case> {
         1,
     );
 
+    // Plans.
+    let kitchen_path = format!("{}/assets/scenes/kitchen.json", env!("CARGO_MANIFEST_DIR"));
+    add(
+        "plan unknown task",
+        vec![
+            "plan".into(),
+            "--scene".into(),
+            kitchen_path.clone(),
+            "--task".into(),
+            "tea".into(),
+            "--out".into(),
+            s(&root.join("p.json")),
+        ],
+        &["kitchen.json", "no task 'tea'", "cereal"],
+        1,
+    );
+    add(
+        "plan unknown word",
+        vec![
+            "plan".into(),
+            "--scene".into(),
+            kitchen_path.clone(),
+            "--steps".into(),
+            "take bowel".into(),
+            "--out".into(),
+            s(&root.join("p.json")),
+        ],
+        &["unknown noun 'bowel'"],
+        1,
+    );
+    add(
+        "plan missing scene",
+        vec![
+            "plan".into(),
+            "--scene".into(),
+            s(&root.join("none.json")),
+            "--task".into(),
+            "cereal".into(),
+            "--out".into(),
+            s(&root.join("p.json")),
+        ],
+        &["none.json", "cannot read"],
+        1,
+    );
+
     // Lesson datasets.
     let no_lessons = root.join("no-lessons");
     fs::create_dir_all(no_lessons.join("sub")).unwrap();

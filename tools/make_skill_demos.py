@@ -55,12 +55,12 @@ def main():
         m = minjerk(s)
         rows.append([s * 1.5, 0.4 * m, 0.0, 0.08 * math.sin(math.pi * m)] + DOWN)
     write("transport.csv", rows)
-    # Tilt: turn 1.9 rad about the gripper's x axis, hold, and turn back.
+    # Tilt: roll 1.9 rad about the gripper's approach (z) axis, hold, and roll back.
     rows = []
     for i in range(n):
         s = i / (n - 1)
         a = 1.9 * (minjerk(min(1.0, s / 0.4)) if s < 0.6 else 1 - minjerk((s - 0.6) / 0.4))
-        rows.append([s * 3.0, 0.0, 0.0, 0.0] + qmul(DOWN, quat_about([1, 0, 0], a)))
+        rows.append([s * 3.0, 0.0, 0.0, 0.0] + qmul(DOWN, quat_about([0, 0, 1], a)))
     write("tilt.csv", rows)
 
 

@@ -6,6 +6,7 @@ mod data;
 mod dmp;
 mod lesson;
 mod metrics;
+mod plan;
 mod robot;
 mod scene;
 mod subtitles;
@@ -52,6 +53,8 @@ enum Command {
     /// Check and list a workbench scene: objects, regions, the robot and the tasks.
     #[command(subcommand)]
     Scene(scene::SceneCommand),
+    /// Plan steps in a scene: skill calls and a joint trajectory for the robot.
+    Plan(plan::PlanArgs),
 }
 
 /// Parses the arguments, runs the command and maps the outcome to an exit code.
@@ -77,6 +80,7 @@ pub fn run() -> ExitCode {
         Command::Dmp(cmd) => dmp::run(cmd),
         Command::Robot(cmd) => robot::run(cmd),
         Command::Scene(cmd) => scene::run(cmd),
+        Command::Plan(args) => plan::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

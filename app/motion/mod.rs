@@ -2,5 +2,6 @@
 //! joins here.
 
 pub mod dmp;
+pub mod planner;
 pub mod robot;
 pub mod skills;

@@ -78,11 +78,25 @@ enum Space {
     Joint,
 }
 
+/// The frame a Cartesian phase's demonstration is replayed in.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+enum Frame {
+    /// The DMP runs from the current pose to the target in the world frame.
+    #[default]
+    World,
+    /// The demonstrated motion relative to its own start is replayed relative to the
+    /// gripper's current pose (a tilt or roll that returns where it began).
+    Gripper,
+}
+
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct PhaseFile {
     #[serde(default)]
     space: Space,
+    #[serde(default)]
+    frame: Frame,
     #[serde(default)]
     demo: Option<String>,
     #[serde(default)]
@@ -137,11 +151,13 @@ pub enum Action {
 pub enum Phase {
     /// Move the joints on a minimum-jerk path to the IK solution of `target`.
     Transport { target: Target, duration_secs: f64 },
-    /// Move the grasp frame to `target` along the DMP's shape in `duration_secs`.
+    /// Move the grasp frame to `target` along the DMP's shape in `duration_secs`; with
+    /// `relative`, replay the demonstrated motion relative to the gripper's current pose.
     Move {
         dmp: Box<CartesianDmp>,
         target: Target,
         duration_secs: f64,
+        relative: bool,
     },
     /// Open or close the gripper in place.
     Gripper {
@@ -262,6 +278,7 @@ impl SkillLibrary {
                             dmp: Box::new(dmp.clone()),
                             target,
                             duration_secs: p.duration_secs,
+                            relative: p.frame == Frame::Gripper,
                         }
                     }
                     (Space::Joint, None, Some(target), None) => Phase::Transport {

@@ -1,0 +1,138 @@
+use std::path::PathBuf;
+
+use clap::Args;
+
+use super::print_json;
+use super::vocab::VocabArgs;
+use crate::fsutil::{AtomicOptions, write_atomic};
+use crate::motion::planner::{PlanOptions, plan_text};
+use crate::motion::robot::Robot;
+use crate::motion::skills::SkillLibrary;
+use crate::scene::Scene;
+
+#[derive(Debug, Args)]
+#[command(
+    after_help = "Examples:\n  sous plan --scene assets/scenes/kitchen.json --task cereal --out plan.json --csv cereal.csv\n  \
+sous plan --scene assets/scenes/kitchen.json --steps \"take cup, put cup tray\" --out plan.json --json"
+)]
+pub struct PlanArgs {
+    /// The scene (sous.scene/1).
+    #[arg(long)]
+    scene: PathBuf,
+    /// The steps, `take bowl, pour milk bowl`.
+    #[arg(long, required_unless_present = "task", conflicts_with = "task")]
+    steps: Option<String>,
+    /// Plan the correct steps of one of the scene's tasks.
+    #[arg(long)]
+    task: Option<String>,
+    /// A skill library folder (skills.json, verbs.json, demonstrations); default: the bundled one.
+    #[arg(long)]
+    skills: Option<PathBuf>,
+    #[command(flatten)]
+    vocab: VocabArgs,
+    /// Sample period of the trajectory in seconds.
+    #[arg(long, default_value_t = 0.02)]
+    dt: f64,
+    /// Where to write the plan (JSON: steps, skill calls, trajectory, warnings).
+    #[arg(long)]
+    out: PathBuf,
+    /// Also write the joint trajectory as CSV (t, one column per joint, gripper).
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    /// Print the plan's summary as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(args: PlanArgs) -> anyhow::Result<()> {
+    if !(args.dt > 0.0 && args.dt <= 0.1) {
+        anyhow::bail!("--dt must be in (0, 0.1] seconds, got {}", args.dt);
+    }
+    let vocab = args.vocab.load()?;
+    let scene = Scene::load(&args.scene, &vocab)?;
+    let robot = match scene.robot_urdf(&args.scene) {
+        Some(urdf) => Robot::load(&urdf, &[])?,
+        None => Robot::bundled_arm(),
+    };
+    let skills = match &args.skills {
+        Some(dir) => SkillLibrary::load(dir)?,
+        None => SkillLibrary::bundled()?,
+    };
+    let steps = match (&args.steps, &args.task) {
+        (Some(s), _) => s.clone(),
+        (None, Some(task)) => {
+            let names: Vec<&str> = scene.tasks.iter().map(|t| t.name.as_str()).collect();
+            scene
+                .task(task)
+                .ok_or_else(|| {
+                    anyhow::anyhow!(
+                        "{}: no task '{task}' (tasks: {})",
+                        args.scene.display(),
+                        names.join(", ")
+                    )
+                })?
+                .steps
+                .clone()
+        }
+        (None, None) => anyhow::bail!("give --steps or --task"),
+    };
+    let plan = plan_text(
+        &robot,
+        &scene,
+        &skills,
+        &vocab,
+        &steps,
+        PlanOptions { dt: args.dt },
+    )
+    .map_err(|e| anyhow::anyhow!("{}: {e}", args.scene.display()))?;
+    write_atomic(
+        &args.out,
+        (serde_json::to_string_pretty(&plan)? + "\n").as_bytes(),
+        AtomicOptions::default(),
+    )?;
+    if let Some(csv) = &args.csv {
+        write_atomic(csv, plan.to_csv().as_bytes(), AtomicOptions::default())?;
+    }
+    let duration = plan.trajectory.last().map_or(0.0, |s| s.t);
+    if args.json {
+        print_json(&serde_json::json!({
+            "success": plan.success,
+            "steps": plan.steps,
+            "skill_calls": plan.skill_calls,
+            "samples": plan.trajectory.len(),
+            "duration_secs": duration,
+            "warnings": plan.warnings,
+            "out": args.out,
+        }))?;
+    } else {
+        for s in &plan.steps {
+            match &s.reason {
+                None => println!("  [{}] {}: ok", s.index, s.step),
+                Some(r) => println!("  [{}] {}: {r}", s.index, s.step),
+            }
+        }
+        for w in &plan.warnings {
+            println!("  warning: {w}");
+        }
+        println!(
+            "{} samples over {duration:.1} s; wrote {}",
+            plan.trajectory.len(),
+            args.out.display()
+        );
+    }
+    if !plan.success {
+        let failed: Vec<String> = plan
+            .steps
+            .iter()
+            .filter(|s| !s.ok)
+            .map(|s| format!("{} '{}'", s.index, s.step))
+            .collect();
+        anyhow::bail!(
+            "{}: steps the robot cannot do: {} (see {})",
+            args.scene.display(),
+            failed.join(", "),
+            args.out.display()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,954 @@
+//! The step planner: EPIC verb/noun steps and a scene become skill calls and one continuous
+//! joint trajectory (IK per sample, seeded by the previous one). A step the robot cannot do is
+//! reported with its index and reason, never dropped.
+
+use std::collections::BTreeMap;
+
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use serde::Serialize;
+
+use super::robot::{IkOptions, Robot};
+use super::skills::{Action, GripperEvent, Phase, SkillLibrary, Target};
+use crate::scene::{GraspStyle, Scene, SceneObject};
+use crate::steps::{Step, Vocabulary, parse_steps};
+
+/// The finger opening of a free gripper (metres per finger).
+const OPEN_FINGER: f64 = 0.04;
+/// The largest change of one joint between samples of a continuous path (radians).
+const MAX_JOINT_STEP: f64 = 0.15;
+/// How far below horizontal a side grasp approaches (radians).
+const SIDE_TILT: f64 = 0.6;
+
+/// One sample of the planned motion.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Sample {
+    pub t: f64,
+    /// Values of the robot's active joints (see `Plan::joints`).
+    pub q: Vec<f64>,
+    /// Finger opening in metres (0 closed).
+    pub gripper: f64,
+}
+
+/// A skill the plan runs.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SkillCall {
+    pub step_index: usize,
+    pub skill: String,
+    pub object: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub target: Option<String>,
+    pub start_secs: f64,
+    pub end_secs: f64,
+}
+
+/// What became of one step.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StepReport {
+    pub index: usize,
+    pub step: String,
+    pub ok: bool,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+}
+
+/// A planned lesson segment or task.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Plan {
+    pub success: bool,
+    pub steps: Vec<StepReport>,
+    pub skill_calls: Vec<SkillCall>,
+    pub joints: Vec<String>,
+    pub trajectory: Vec<Sample>,
+    pub warnings: Vec<String>,
+}
+
+impl Plan {
+    /// The joint trajectory as CSV: `t,<joints>,gripper`.
+    pub fn to_csv(&self) -> String {
+        let mut out = String::from("t");
+        for j in &self.joints {
+            out.push(',');
+            out.push_str(j);
+        }
+        out.push_str(",gripper\n");
+        for s in &self.trajectory {
+            out.push_str(&format!("{:.4}", s.t));
+            for v in &s.q {
+                out.push_str(&format!(",{v:.6}"));
+            }
+            out.push_str(&format!(",{:.4}\n", s.gripper));
+        }
+        out
+    }
+}
+
+/// Planner settings.
+#[derive(Debug, Clone, Copy)]
+pub struct PlanOptions {
+    /// Sample period of the trajectory.
+    pub dt: f64,
+}
+
+impl Default for PlanOptions {
+    fn default() -> Self {
+        Self { dt: 0.02 }
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Held {
+    object: usize,
+    /// The grasp point relative to the object's centre, in the world frame.
+    offset: Vector3<f64>,
+    rotation: UnitQuaternion<f64>,
+    style: GraspStyle,
+    /// The object's centre where it was picked up.
+    picked_at: Point3<f64>,
+}
+
+struct State {
+    q: Vec<f64>,
+    gripper: f64,
+    t: f64,
+    held: Option<Held>,
+    /// Current centre of every object (world).
+    centers: Vec<Point3<f64>>,
+    used: Vec<bool>,
+    samples: Vec<Sample>,
+    calls: Vec<SkillCall>,
+}
+
+/// Plans steps in a scene with a robot and a skill library.
+pub struct Planner<'a> {
+    pub robot: &'a Robot,
+    pub scene: &'a Scene,
+    pub skills: &'a SkillLibrary,
+    pub options: PlanOptions,
+    grasp_link: usize,
+    base: Isometry3<f64>,
+    finger: Option<usize>,
+}
+
+fn iso(p: Point3<f64>, r: UnitQuaternion<f64>) -> Isometry3<f64> {
+    Isometry3::from_parts(Translation3::from(p.coords), r)
+}
+
+/// The world poses (after the first) of a Cartesian phase starting at `start`.
+fn phase_path(
+    dmp: &super::dmp::CartesianDmp,
+    start: &Isometry3<f64>,
+    goal: &Isometry3<f64>,
+    relative: bool,
+    duration_secs: f64,
+    dt: f64,
+) -> Result<(Vec<f64>, Vec<Isometry3<f64>>), String> {
+    let path = if relative {
+        dmp.rollout(&dmp.start, &dmp.goal, duration_secs, dt)
+    } else {
+        dmp.rollout(&pose7(start), &pose7(goal), duration_secs, dt)
+    }
+    .map_err(|e| e.to_string())?;
+    let first = pose_of(&path.rows[0]).inverse();
+    let poses = path
+        .rows
+        .iter()
+        .skip(1)
+        .map(|r| {
+            if relative {
+                start * (first * pose_of(r))
+            } else {
+                pose_of(r)
+            }
+        })
+        .collect();
+    Ok((path.times[1..].to_vec(), poses))
+}
+
+fn pose_of(row: &[f64]) -> Isometry3<f64> {
+    let rotation =
+        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(row[3], row[4], row[5], row[6]));
+    iso(Point3::new(row[0], row[1], row[2]), rotation)
+}
+
+fn pose7(p: &Isometry3<f64>) -> Vec<f64> {
+    let q = p.rotation.quaternion();
+    vec![
+        p.translation.x,
+        p.translation.y,
+        p.translation.z,
+        q.w,
+        q.i,
+        q.j,
+        q.k,
+    ]
+}
+
+impl<'a> Planner<'a> {
+    /// A planner for the scene's robot; fails when the grasp frame is not one of its links.
+    pub fn new(
+        robot: &'a Robot,
+        scene: &'a Scene,
+        skills: &'a SkillLibrary,
+        options: PlanOptions,
+    ) -> Result<Self, String> {
+        let grasp_link = robot
+            .link(&scene.robot.grasp_frame)
+            .ok_or_else(|| format!("the robot has no grasp frame '{}'", scene.robot.grasp_frame))?;
+        let b = &scene.robot.base;
+        let base = super::robot::pose_from_xyz_rpy(b.xyz, b.rpy);
+        let finger = robot.active_joints().iter().position(|&j| {
+            !robot.chain(grasp_link).contains(&j)
+                && robot.joints[j].kind == super::robot::JointKind::Prismatic
+        });
+        Ok(Self {
+            robot,
+            scene,
+            skills,
+            options,
+            grasp_link,
+            base,
+            finger,
+        })
+    }
+
+    fn home(&self) -> Result<Vec<f64>, String> {
+        let mut q = vec![0.0; self.robot.dof()];
+        for (name, v) in &self.scene.robot.home {
+            let j = self.robot.joint(name).ok_or_else(|| {
+                format!("robot.home names joint '{name}', which the robot does not have")
+            })?;
+            let slot = self
+                .robot
+                .active_joints()
+                .iter()
+                .position(|&a| a == j)
+                .ok_or_else(|| format!("robot.home sets '{name}', which cannot move"))?;
+            q[slot] = *v;
+        }
+        Ok(q)
+    }
+
+    /// The grasp frame's pose in the world.
+    fn grasp_pose(&self, q: &[f64]) -> Isometry3<f64> {
+        self.base * self.robot.forward(q)[self.grasp_link]
+    }
+
+    fn table_top(&self) -> f64 {
+        self.scene.table.center[2] + 0.5 * self.scene.table.size[2]
+    }
+
+    /// Gripper orientations: pointing down, or pointing horizontally away from the base.
+    fn grasp_rotation(
+        &self,
+        style: GraspStyle,
+        at: &Point3<f64>,
+    ) -> (UnitQuaternion<f64>, Vector3<f64>) {
+        // Both styles keep the fingers across the direction from the base to the object, so
+        // turning from one to the other is a pure pitch of the wrist.
+        let base = self.base.translation.vector;
+        let d = Vector3::new(at.x - base.x, at.y - base.y, 0.0);
+        let d = if d.norm() < 1e-6 {
+            Vector3::x()
+        } else {
+            d.normalize()
+        };
+        let y = Vector3::new(d.y, -d.x, 0.0);
+        let z = match style {
+            GraspStyle::Top => -Vector3::z(),
+            // From the side, tilted down a little: a horizontal hand is at the edge of the
+            // arm's reach above the table.
+            GraspStyle::Side => (d * SIDE_TILT.cos() - Vector3::z() * SIDE_TILT.sin()).normalize(),
+        };
+        let x = y.cross(&z);
+        let r = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
+        (UnitQuaternion::from_rotation_matrix(&r), z)
+    }
+
+    /// Resolves a noun: the instance name, else the class; `fresh` prefers objects not yet
+    /// handled, nearest to the gripper.
+    fn resolve(&self, state: &State, name: &str, class: &str, fresh: bool) -> Option<usize> {
+        let objects = &self.scene.objects;
+        if let Some(i) = objects
+            .iter()
+            .position(|o| o.instance.as_deref() == Some(name))
+        {
+            return Some(i);
+        }
+        let gripper = self.grasp_pose(&state.q).translation.vector;
+        let mut candidates: Vec<usize> = (0..objects.len())
+            .filter(|&i| objects[i].class == class)
+            .collect();
+        if fresh && candidates.iter().any(|&i| !state.used[i]) {
+            candidates.retain(|&i| !state.used[i]);
+        }
+        candidates.into_iter().min_by(|&a, &b| {
+            let da = (state.centers[a].coords - gripper).norm();
+            let db = (state.centers[b].coords - gripper).norm();
+            da.total_cmp(&db)
+        })
+    }
+
+    /// Plans a sequence of steps from the robot's home configuration.
+    pub fn plan(&self, steps: &[Step]) -> Result<Plan, String> {
+        let q = self.home()?;
+        let mut state = State {
+            gripper: self.finger.map_or(OPEN_FINGER, |f| q[f]),
+            q,
+            t: 0.0,
+            held: None,
+            centers: self
+                .scene
+                .objects
+                .iter()
+                .map(|o| Point3::from(o.pose.xyz))
+                .collect(),
+            used: vec![false; self.scene.objects.len()],
+            samples: Vec::new(),
+            calls: Vec::new(),
+        };
+        state.samples.push(Sample {
+            t: 0.0,
+            q: state.q.clone(),
+            gripper: state.gripper,
+        });
+        let mut reports = Vec::new();
+        for (index, step) in steps.iter().enumerate() {
+            let saved = (
+                state.q.clone(),
+                state.gripper,
+                state.t,
+                state.held.clone(),
+                state.centers.clone(),
+                state.used.clone(),
+            );
+            let (n_samples, n_calls) = (state.samples.len(), state.calls.len());
+            let outcome = self.plan_step(&mut state, index, step);
+            if let Err(reason) = &outcome {
+                // Leave the world as it was before the step.
+                (
+                    state.q,
+                    state.gripper,
+                    state.t,
+                    state.held,
+                    state.centers,
+                    state.used,
+                ) = saved;
+                state.samples.truncate(n_samples);
+                state.calls.truncate(n_calls);
+                tracing::info!("step {index} '{step}': {reason}");
+            }
+            reports.push(StepReport {
+                index,
+                step: step.to_string(),
+                ok: outcome.is_ok(),
+                reason: outcome.err(),
+            });
+        }
+        let warnings = self.check_velocities(&state.samples);
+        Ok(Plan {
+            success: reports.iter().all(|r| r.ok),
+            steps: reports,
+            skill_calls: state.calls,
+            joints: self
+                .robot
+                .active_joints()
+                .iter()
+                .map(|&j| self.robot.joints[j].name.clone())
+                .collect(),
+            trajectory: state.samples,
+            warnings,
+        })
+    }
+
+    fn object(&self, i: usize) -> &SceneObject {
+        &self.scene.objects[i]
+    }
+
+    fn plan_step(&self, state: &mut State, index: usize, step: &Step) -> Result<(), String> {
+        let action = self
+            .skills
+            .verbs
+            .get(&step.verb.key)
+            .copied()
+            .ok_or_else(|| format!("no skill for the verb '{}'", step.verb.key))?;
+        let first = &step.nouns[0];
+        let fresh = state
+            .held
+            .as_ref()
+            .is_none_or(|h| self.object(h.object).name() != first.name());
+        let object = match &state.held {
+            Some(h) if self.object(h.object).class == first.key && first.instance.is_none() => {
+                h.object
+            }
+            _ => self
+                .resolve(state, first.name(), &first.key, fresh)
+                .ok_or_else(|| format!("no {} in the scene", first.name()))?,
+        };
+        let obj = self.object(object);
+        match action {
+            Action::Pick => self.ensure_held(state, index, object),
+            Action::Place => {
+                let (center, skill, target) = match step.nouns.get(1) {
+                    Some(support) => {
+                        let s = self
+                            .resolve(state, support.name(), &support.key, false)
+                            .ok_or_else(|| {
+                                format!(
+                                    "no {} in the scene to put the {} on",
+                                    support.name(),
+                                    obj.name()
+                                )
+                            })?;
+                        if s == object {
+                            return Err(format!("cannot put the {} on itself", obj.name()));
+                        }
+                        let top = state.centers[s].z + 0.5 * self.object(s).size[2];
+                        let c = state.centers[s];
+                        (
+                            Point3::new(c.x, c.y, top + 0.5 * obj.size[2]),
+                            "place_on".to_string(),
+                            Some(self.object(s).name().to_string()),
+                        )
+                    }
+                    None => {
+                        let region_name = obj
+                            .place_region
+                            .as_ref()
+                            .ok_or_else(|| format!("the step names no place for the {} and the scene gives it no place_region", obj.name()))?;
+                        let region = self
+                            .scene
+                            .region(region_name)
+                            .ok_or_else(|| format!("no region '{region_name}'"))?;
+                        let z = self.table_top() + 0.5 * obj.size[2];
+                        let skill = match obj.grasp {
+                            Some(GraspStyle::Side) => "side_place",
+                            _ => "top_place",
+                        };
+                        (
+                            Point3::new(region.center[0], region.center[1], z),
+                            skill.to_string(),
+                            Some(region_name.clone()),
+                        )
+                    }
+                };
+                self.ensure_held(state, index, object)?;
+                self.place(state, index, &skill, object, center, target)
+            }
+            Action::Pour => {
+                let into = step.nouns.get(1).ok_or_else(|| {
+                    format!("pour needs a container: 'pour {} <container>'", obj.name())
+                })?;
+                let container = self
+                    .resolve(state, into.name(), &into.key, false)
+                    .ok_or_else(|| format!("no {} in the scene to pour into", into.name()))?;
+                if !self.object(container).container {
+                    return Err(format!(
+                        "the {} is not a container",
+                        self.object(container).name()
+                    ));
+                }
+                if obj.contents.is_none() {
+                    return Err(format!("the {} holds nothing to pour", obj.name()));
+                }
+                self.pour(state, index, object, container)
+            }
+        }
+    }
+
+    /// Picks the object unless it is already held.
+    fn ensure_held(&self, state: &mut State, index: usize, object: usize) -> Result<(), String> {
+        if let Some(h) = &state.held {
+            if h.object == object {
+                return Ok(());
+            }
+            return Err(format!(
+                "the gripper holds the {}; put it down first",
+                self.object(h.object).name()
+            ));
+        }
+        let obj = self.object(object);
+        if !obj.graspable {
+            return Err(format!("the {} cannot be grasped", obj.name()));
+        }
+        let style = obj.grasp.unwrap_or(GraspStyle::Top);
+        let c = state.centers[object];
+        let grasp_point = match style {
+            GraspStyle::Top => Point3::new(
+                c.x,
+                c.y,
+                c.z + 0.5 * obj.size[2] - (0.25 * obj.size[2]).min(0.02),
+            ),
+            // Bottles and cartons are held in their upper half.
+            GraspStyle::Side => Point3::new(c.x, c.y, c.z + 0.25 * obj.size[2]),
+        };
+        let (rotation, approach) = self.grasp_rotation(style, &grasp_point);
+        let mut targets = BTreeMap::new();
+        let pregrasp = match style {
+            GraspStyle::Top => grasp_point + Vector3::new(0.0, 0.0, 0.25),
+            GraspStyle::Side => grasp_point - approach * 0.12 + Vector3::new(0.0, 0.0, 0.08),
+        };
+        targets.insert(Target::Pregrasp, iso(pregrasp, rotation));
+        targets.insert(Target::Grasp, iso(grasp_point, rotation));
+        targets.insert(
+            Target::Lift,
+            iso(grasp_point + Vector3::new(0.0, 0.0, 0.15), rotation),
+        );
+        let skill = match style {
+            GraspStyle::Top => "top_pick",
+            GraspStyle::Side => "side_pick",
+        };
+        let width = (0.5 * obj.size[0].min(obj.size[1])).min(OPEN_FINGER);
+        self.run_skill(state, index, skill, object, None, &targets, width, |_| true)?;
+        state.held = Some(Held {
+            object,
+            offset: grasp_point - c,
+            rotation,
+            style,
+            picked_at: c,
+        });
+        state.used[object] = true;
+        state.centers[object] += Vector3::new(0.0, 0.0, 0.15);
+        Ok(())
+    }
+
+    fn place_targets(
+        &self,
+        held: &Held,
+        center: Point3<f64>,
+        targets: &mut BTreeMap<Target, Isometry3<f64>>,
+    ) {
+        let place = center + held.offset;
+        targets.insert(
+            Target::Preplace,
+            iso(place + Vector3::new(0.0, 0.0, 0.2), held.rotation),
+        );
+        targets.insert(Target::Place, iso(place, held.rotation));
+        let retreat = match held.style {
+            GraspStyle::Top => place + Vector3::new(0.0, 0.0, 0.15),
+            GraspStyle::Side => {
+                place - (held.rotation * Vector3::z()) * 0.1 + Vector3::new(0.0, 0.0, 0.1)
+            }
+        };
+        targets.insert(Target::Retreat, iso(retreat, held.rotation));
+    }
+
+    fn place(
+        &self,
+        state: &mut State,
+        index: usize,
+        skill: &str,
+        object: usize,
+        center: Point3<f64>,
+        target: Option<String>,
+    ) -> Result<(), String> {
+        let held = state.held.clone().ok_or("nothing is held")?;
+        let mut targets = BTreeMap::new();
+        self.place_targets(&held, center, &mut targets);
+        self.run_skill(
+            state,
+            index,
+            skill,
+            object,
+            target,
+            &targets,
+            OPEN_FINGER,
+            |_| true,
+        )?;
+        state.held = None;
+        state.centers[object] = center;
+        Ok(())
+    }
+
+    fn pour(
+        &self,
+        state: &mut State,
+        index: usize,
+        object: usize,
+        container: usize,
+    ) -> Result<(), String> {
+        let already_held = state.held.as_ref().is_some_and(|h| h.object == object);
+        if !already_held {
+            self.ensure_held(state, index, object)?;
+            // ensure_held ran the pick; the pour below continues from the lift.
+        }
+        let held = state.held.clone().ok_or("nothing is held")?;
+        let obj = self.object(object);
+        // After pouring, the object goes back where it was picked up.
+        let back = held.picked_at;
+        let c = state.centers[container];
+        let rim = c.z + 0.5 * self.object(container).size[2];
+        let over = Point3::new(c.x, c.y + 0.06, rim + 0.5 * obj.size[2] + 0.05);
+        let mut targets = BTreeMap::new();
+        targets.insert(Target::Pour, iso(over + held.offset, held.rotation));
+        self.place_targets(&held, back, &mut targets);
+        // The pick phases already ran: continue from the move to the pour pose.
+        let skip_pick =
+            |t: Option<Target>| !matches!(t, Some(Target::Pregrasp | Target::Grasp | Target::Lift));
+        self.run_skill(
+            state,
+            index,
+            "pick_and_pour",
+            object,
+            Some(self.object(container).name().to_string()),
+            &targets,
+            OPEN_FINGER,
+            skip_pick,
+        )?;
+        state.held = None;
+        state.centers[object] = back;
+        Ok(())
+    }
+
+    /// Runs the phases of a skill that `keep` selects (by target; gripper events have none and
+    /// run after a kept phase).
+    #[allow(clippy::too_many_arguments)]
+    fn run_skill(
+        &self,
+        state: &mut State,
+        index: usize,
+        name: &str,
+        object: usize,
+        target: Option<String>,
+        targets: &BTreeMap<Target, Isometry3<f64>>,
+        gripper_width: f64,
+        keep: impl Fn(Option<Target>) -> bool,
+    ) -> Result<(), String> {
+        let skill = self
+            .skills
+            .skill(name)
+            .ok_or_else(|| format!("the skill library has no '{name}'"))?;
+        let start = state.t;
+        let mut kept_any = false;
+        let mut skipping_close = false;
+        for (phase_index, phase) in skill.phases.iter().enumerate() {
+            match phase {
+                Phase::Transport {
+                    target: goal,
+                    duration_secs,
+                } => {
+                    if !keep(Some(*goal)) {
+                        skipping_close = true;
+                        continue;
+                    }
+                    skipping_close = false;
+                    kept_any = true;
+                    let goal_pose = targets
+                        .get(goal)
+                        .ok_or_else(|| format!("skill '{name}' needs a {goal:?} pose"))?;
+                    let in_root = self.base.inverse() * goal_pose;
+                    // Of the arm's ways to reach the target, take the first from which the
+                    // Cartesian phases that follow can be carried out.
+                    let candidates = self.candidates(&state.q, &in_root);
+                    let ahead =
+                        self.lookahead(&skill.phases, phase_index, goal_pose, targets, &keep);
+                    let q_goal = candidates
+                        .iter()
+                        .find(|c| self.follow((*c).clone(), &ahead).is_some())
+                        .or(candidates.first())
+                        .cloned()
+                        .ok_or_else(|| {
+                            let p = goal_pose.translation.vector;
+                            format!("unreachable: the {name} skill cannot reach its {goal:?} pose ({:.3}, {:.3}, {:.3}) for the {}", p.x, p.y, p.z, self.object(object).name())
+                        })?;
+                    let q0 = state.q.clone();
+                    // Long enough that no joint passes 80 % of its velocity limit (a minimum-jerk
+                    // path peaks at 1.875 times its mean speed).
+                    let needed = self
+                        .robot
+                        .active_joints()
+                        .iter()
+                        .zip(q0.iter().zip(&q_goal))
+                        .filter_map(|(&j, (a, b))| {
+                            self.robot.joints[j]
+                                .velocity_limit
+                                .map(|v| 1.875 * (b - a).abs() / (0.8 * v))
+                        })
+                        .fold(*duration_secs, f64::max);
+                    let duration = (needed / self.options.dt).ceil() * self.options.dt;
+                    let n = (duration / self.options.dt).round().max(1.0) as usize;
+                    for i in 1..=n {
+                        let s = i as f64 / n as f64;
+                        let m = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
+                        state.q = q0
+                            .iter()
+                            .zip(&q_goal)
+                            .map(|(a, b)| a + (b - a) * m)
+                            .collect();
+                        state.samples.push(Sample {
+                            t: state.t + s * duration,
+                            q: state.q.clone(),
+                            gripper: state.gripper,
+                        });
+                    }
+                    state.t += duration;
+                }
+                Phase::Move {
+                    dmp,
+                    target: goal,
+                    duration_secs,
+                    relative,
+                } => {
+                    if !keep(Some(*goal)) {
+                        skipping_close = true;
+                        continue;
+                    }
+                    skipping_close = false;
+                    kept_any = true;
+                    let goal_pose = targets
+                        .get(goal)
+                        .ok_or_else(|| format!("skill '{name}' needs a {goal:?} pose"))?;
+                    let start_pose = self.grasp_pose(&state.q);
+                    let (times, poses) = phase_path(
+                        dmp,
+                        &start_pose,
+                        goal_pose,
+                        *relative,
+                        *duration_secs,
+                        self.options.dt,
+                    )?;
+                    for (t, world) in times.iter().zip(&poses) {
+                        let q = self.solve_near(&state.q, &(self.base.inverse() * world)).ok_or_else(|| {
+                            let p = world.translation.vector;
+                            format!(
+                                "unreachable: the {name} skill cannot bring the gripper to ({:.3}, {:.3}, {:.3}) for the {}",
+                                p.x,
+                                p.y,
+                                p.z,
+                                self.object(object).name()
+                            )
+                        })?;
+                        state.q = q;
+                        state.samples.push(Sample {
+                            t: state.t + t,
+                            q: state.q.clone(),
+                            gripper: state.gripper,
+                        });
+                    }
+                    state.t += times.last().copied().unwrap_or(0.0);
+                }
+                Phase::Gripper {
+                    event,
+                    duration_secs,
+                } => {
+                    if skipping_close {
+                        continue;
+                    }
+                    let to = match event {
+                        GripperEvent::Open => OPEN_FINGER,
+                        GripperEvent::Close => gripper_width,
+                    };
+                    let from = state.gripper;
+                    let n = (duration_secs / self.options.dt).round().max(1.0) as usize;
+                    for i in 1..=n {
+                        let s = i as f64 / n as f64;
+                        state.gripper = from + (to - from) * s;
+                        if let Some(f) = self.finger {
+                            state.q[f] = state.gripper;
+                        }
+                        state.samples.push(Sample {
+                            t: state.t + s * duration_secs,
+                            q: state.q.clone(),
+                            gripper: state.gripper,
+                        });
+                    }
+                    state.t += duration_secs;
+                }
+            }
+        }
+        if kept_any {
+            state.calls.push(SkillCall {
+                step_index: index,
+                skill: name.to_string(),
+                object: self.object(object).name().to_string(),
+                target,
+                start_secs: start,
+                end_secs: state.t,
+            });
+        }
+        Ok(())
+    }
+
+    /// IK seeded with the previous sample; random restarts only when that fails, and then
+    /// only a solution close to the seed keeps the trajectory continuous.
+    fn solve(&self, seed: &[f64], target: &Isometry3<f64>) -> Option<Vec<f64>> {
+        let near = IkOptions {
+            restarts: 0,
+            max_iterations: 300,
+            ..IkOptions::default()
+        };
+        let s = self
+            .robot
+            .inverse(self.grasp_link, &Vector3::zeros(), target, seed, &near);
+        if s.converged {
+            return Some(s.q);
+        }
+        let s = self.robot.inverse(
+            self.grasp_link,
+            &Vector3::zeros(),
+            target,
+            seed,
+            &IkOptions::default(),
+        );
+        s.converged.then_some(s.q)
+    }
+
+    /// Several IK solutions (from the seed and from random starts near it), furthest from
+    /// the joint limits first.
+    fn candidates(&self, seed: &[f64], target: &Isometry3<f64>) -> Vec<Vec<f64>> {
+        use rand::{Rng, SeedableRng};
+        let limits: Vec<(f64, f64)> = self
+            .robot
+            .active_joints()
+            .iter()
+            .map(|&j| {
+                self.robot.joints[j]
+                    .limits
+                    .unwrap_or((-std::f64::consts::TAU, std::f64::consts::TAU))
+            })
+            .collect();
+        let margin = |q: &[f64]| {
+            q.iter()
+                .zip(&limits)
+                .map(|(v, (lo, hi))| ((v - lo).min(hi - v) / (hi - lo)).max(0.0))
+                .fold(f64::INFINITY, f64::min)
+        };
+        let mut found: Vec<(f64, Vec<f64>)> = Vec::new();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
+        for attempt in 0..16 {
+            let mut start: Vec<f64> = if attempt == 0 {
+                seed.to_vec()
+            } else {
+                limits
+                    .iter()
+                    .map(|(lo, hi)| rng.random_range(*lo..=*hi))
+                    .collect()
+            };
+            // The fingers are not part of the arm's solution.
+            if let Some(f) = self.finger {
+                start[f] = seed[f];
+            }
+            let options = IkOptions {
+                restarts: 0,
+                max_iterations: 200,
+                ..IkOptions::default()
+            };
+            let s =
+                self.robot
+                    .inverse(self.grasp_link, &Vector3::zeros(), target, &start, &options);
+            let distinct = found
+                .iter()
+                .all(|(_, q)| q.iter().zip(&s.q).any(|(a, b)| (a - b).abs() > 0.05));
+            if s.converged && distinct {
+                found.push((margin(&s.q), s.q));
+            }
+        }
+        found.sort_by(|a, b| b.0.total_cmp(&a.0));
+        found.into_iter().map(|(_, q)| q).collect()
+    }
+
+    /// Follows Cartesian paths from `q` by IK at every sample; the configurations, or `None`
+    /// where the path leaves the arm's reach or would jump.
+    fn follow(&self, mut q: Vec<f64>, paths: &[Vec<Isometry3<f64>>]) -> Option<Vec<Vec<f64>>> {
+        let mut out = Vec::new();
+        for path in paths {
+            for pose in path {
+                q = self.solve_near(&q, &(self.base.inverse() * pose))?;
+                out.push(q.clone());
+            }
+        }
+        Some(out)
+    }
+
+    /// The DMP paths of the Cartesian phases after phase `from` up to the next transport.
+    fn lookahead(
+        &self,
+        phases: &[Phase],
+        from: usize,
+        start: &Isometry3<f64>,
+        targets: &BTreeMap<Target, Isometry3<f64>>,
+        keep: &impl Fn(Option<Target>) -> bool,
+    ) -> Vec<Vec<Isometry3<f64>>> {
+        let mut pose = *start;
+        let mut paths = Vec::new();
+        for phase in &phases[from + 1..] {
+            match phase {
+                Phase::Transport { .. } => break,
+                Phase::Gripper { .. } => {}
+                Phase::Move {
+                    dmp,
+                    target,
+                    duration_secs,
+                    relative,
+                } => {
+                    if !keep(Some(*target)) {
+                        continue;
+                    }
+                    let Some(goal) = targets.get(target) else {
+                        break;
+                    };
+                    let Ok((_, path)) =
+                        phase_path(dmp, &pose, goal, *relative, *duration_secs, self.options.dt)
+                    else {
+                        break;
+                    };
+                    pose = if *relative {
+                        path.last().copied().unwrap_or(pose)
+                    } else {
+                        *goal
+                    };
+                    paths.push(path);
+                }
+            }
+        }
+        paths
+    }
+
+    /// Like [`Self::solve`], for a sample of a continuous path: the answer must be near the
+    /// previous sample.
+    fn solve_near(&self, seed: &[f64], target: &Isometry3<f64>) -> Option<Vec<f64>> {
+        let q = self.solve(seed, target)?;
+        let jump = q
+            .iter()
+            .zip(seed)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        (jump <= MAX_JOINT_STEP).then_some(q)
+    }
+
+    /// Warnings where a joint would move faster than its velocity limit.
+    fn check_velocities(&self, samples: &[Sample]) -> Vec<String> {
+        let mut warnings = Vec::new();
+        for (c, &j) in self.robot.active_joints().iter().enumerate() {
+            let Some(limit) = self.robot.joints[j].velocity_limit else {
+                continue;
+            };
+            let worst = samples
+                .windows(2)
+                .filter(|w| w[1].t > w[0].t)
+                .map(|w| ((w[1].q[c] - w[0].q[c]).abs() / (w[1].t - w[0].t), w[1].t))
+                .max_by(|a, b| a.0.total_cmp(&b.0));
+            if let Some((speed, at)) = worst
+                && speed > limit
+            {
+                warnings.push(format!(
+                    "joint {} moves at {speed:.2} (limit {limit}) near t = {at:.2} s",
+                    self.robot.joints[j].name
+                ));
+            }
+        }
+        warnings
+    }
+}
+
+/// Parses steps and plans them: the CLI's and the studio's entry point.
+pub fn plan_text(
+    robot: &Robot,
+    scene: &Scene,
+    skills: &SkillLibrary,
+    vocab: &Vocabulary,
+    steps: &str,
+    options: PlanOptions,
+) -> Result<Plan, String> {
+    let steps = parse_steps(steps, vocab).map_err(|e| e.to_string())?;
+    Planner::new(robot, scene, skills, options)?.plan(&steps)
+}
