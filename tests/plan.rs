@@ -59,6 +59,11 @@ fn the_three_paper_tasks_plan() {
         .unwrap();
         assert!(plan.success, "{task}: {:?}", plan.steps);
         check_trajectory(&robot, &plan);
+        assert!(
+            plan.warnings.is_empty(),
+            "{task}: the retimed trajectory keeps every velocity limit: {:?}",
+            plan.warnings
+        );
         println!(
             "{task}: {} skill calls, {:.1} s, {} samples, warnings {:?}",
             plan.skill_calls.len(),

@@ -344,6 +344,7 @@ impl<'a> Planner<'a> {
                 reason: outcome.err(),
             });
         }
+        self.retime(&mut state.samples, &mut state.calls);
         let warnings = self.check_velocities(&state.samples);
         Ok(Plan {
             success: reports.iter().all(|r| r.ok),
@@ -913,6 +914,46 @@ impl<'a> Planner<'a> {
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
         (jump <= MAX_JOINT_STEP).then_some(q)
+    }
+
+    /// Slows the trajectory where a joint would pass 90 % of its velocity limit: each sample
+    /// interval is stretched as needed (the path stays the same), and skill call times follow.
+    fn retime(&self, samples: &mut [Sample], calls: &mut [SkillCall]) {
+        let limits: Vec<Option<f64>> = self
+            .robot
+            .active_joints()
+            .iter()
+            .map(|&j| self.robot.joints[j].velocity_limit)
+            .collect();
+        let old: Vec<f64> = samples.iter().map(|s| s.t).collect();
+        let mut t = old.first().copied().unwrap_or(0.0);
+        for i in 1..samples.len() {
+            let dt = old[i] - old[i - 1];
+            let needed = samples[i]
+                .q
+                .iter()
+                .zip(&samples[i - 1].q)
+                .zip(&limits)
+                .filter_map(|((a, b), v)| v.map(|v| (a - b).abs() / (0.9 * v)))
+                .fold(dt, f64::max);
+            t += needed;
+            samples[i].t = t;
+        }
+        // Old time -> new time, piecewise linear through the samples.
+        let map = |x: f64| {
+            let k = old.partition_point(|&o| o < x).min(old.len() - 1);
+            if k == 0 || old[k] == old[k - 1] {
+                return samples[k].t;
+            }
+            let f = (x - old[k - 1]) / (old[k] - old[k - 1]);
+            samples[k - 1].t + f * (samples[k].t - samples[k - 1].t)
+        };
+        if !old.is_empty() {
+            for c in calls.iter_mut() {
+                c.start_secs = map(c.start_secs);
+                c.end_secs = map(c.end_secs);
+            }
+        }
     }
 
     /// Warnings where a joint would move faster than its velocity limit.
