@@ -622,20 +622,29 @@ impl<'a> Planner<'a> {
         let mut kept_any = false;
         let mut skipping_close = false;
         for (phase_index, phase) in skill.phases.iter().enumerate() {
+            // A move phase the caller skips also skips the gripper event that follows it.
+            let goal_pose = match phase.target() {
+                Some(goal) if !keep(Some(goal)) => {
+                    skipping_close = true;
+                    continue;
+                }
+                Some(goal) => {
+                    skipping_close = false;
+                    kept_any = true;
+                    Some(
+                        targets
+                            .get(&goal)
+                            .ok_or_else(|| format!("skill '{name}' needs a {goal:?} pose"))?,
+                    )
+                }
+                None => None,
+            };
             match phase {
                 Phase::Transport {
                     target: goal,
                     duration_secs,
                 } => {
-                    if !keep(Some(*goal)) {
-                        skipping_close = true;
-                        continue;
-                    }
-                    skipping_close = false;
-                    kept_any = true;
-                    let goal_pose = targets
-                        .get(goal)
-                        .ok_or_else(|| format!("skill '{name}' needs a {goal:?} pose"))?;
+                    let Some(goal_pose) = goal_pose else { continue };
                     let in_root = self.base.inverse() * goal_pose;
                     // Of the arm's ways to reach the target, take the first from which the
                     // Cartesian phases that follow can be carried out.
@@ -685,19 +694,11 @@ impl<'a> Planner<'a> {
                 }
                 Phase::Move {
                     dmp,
-                    target: goal,
                     duration_secs,
                     relative,
+                    ..
                 } => {
-                    if !keep(Some(*goal)) {
-                        skipping_close = true;
-                        continue;
-                    }
-                    skipping_close = false;
-                    kept_any = true;
-                    let goal_pose = targets
-                        .get(goal)
-                        .ok_or_else(|| format!("skill '{name}' needs a {goal:?} pose"))?;
+                    let Some(goal_pose) = goal_pose else { continue };
                     let start_pose = self.grasp_pose(&state.q);
                     let (times, poses) = phase_path(
                         dmp,
@@ -797,16 +798,7 @@ impl<'a> Planner<'a> {
     /// the joint limits first.
     fn candidates(&self, seed: &[f64], target: &Isometry3<f64>) -> Vec<Vec<f64>> {
         use rand::{Rng, SeedableRng};
-        let limits: Vec<(f64, f64)> = self
-            .robot
-            .active_joints()
-            .iter()
-            .map(|&j| {
-                self.robot.joints[j]
-                    .limits
-                    .unwrap_or((-std::f64::consts::TAU, std::f64::consts::TAU))
-            })
-            .collect();
+        let limits = self.robot.active_limits();
         let margin = |q: &[f64]| {
             q.iter()
                 .zip(&limits)

@@ -166,6 +166,16 @@ pub enum Phase {
     },
 }
 
+impl Phase {
+    /// Where the phase moves the gripper (none for a gripper event).
+    pub fn target(&self) -> Option<Target> {
+        match self {
+            Phase::Transport { target, .. } | Phase::Move { target, .. } => Some(*target),
+            Phase::Gripper { .. } => None,
+        }
+    }
+}
+
 /// A named skill.
 #[derive(Debug, Clone)]
 pub struct Skill {

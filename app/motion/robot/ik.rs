@@ -92,8 +92,8 @@ fn pose_error(current: &Isometry3<f64>, target: &Isometry3<f64>) -> Vector6<f64>
 }
 
 impl Robot {
-    /// Limits of an active joint, or a wide range for continuous joints.
-    fn active_limits(&self) -> Vec<(f64, f64)> {
+    /// The limits of every active joint; continuous joints get one turn either way.
+    pub fn active_limits(&self) -> Vec<(f64, f64)> {
         self.active_joints()
             .iter()
             .map(|&j| {
