@@ -10,4 +10,5 @@ pub mod media;
 pub mod metrics;
 pub mod motion;
 pub mod scene;
+pub mod sim;
 pub mod steps;
