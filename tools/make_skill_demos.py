@@ -55,12 +55,19 @@ def main():
         m = minjerk(s)
         rows.append([s * 1.5, 0.4 * m, 0.0, 0.08 * math.sin(math.pi * m)] + DOWN)
     write("transport.csv", rows)
-    # Tilt: roll 1.9 rad about the gripper's approach (z) axis, hold, and roll back.
+    # Tilt: roll 2.2 rad about the gripper's approach (z) axis, hold while it pours, and
+    # roll back. The planner levels the approach of a side grasp before pouring, so the
+    # roll turns the object's opening about 30 degrees below the horizontal.
     rows = []
     for i in range(n):
         s = i / (n - 1)
-        a = 1.9 * (minjerk(min(1.0, s / 0.4)) if s < 0.6 else 1 - minjerk((s - 0.6) / 0.4))
-        rows.append([s * 3.0, 0.0, 0.0, 0.0] + qmul(DOWN, quat_about([0, 0, 1], a)))
+        if s < 0.3:
+            a = 2.2 * minjerk(s / 0.3)
+        elif s < 0.7:
+            a = 2.2
+        else:
+            a = 2.2 * (1 - minjerk((s - 0.7) / 0.3))
+        rows.append([s * 4.0, 0.0, 0.0, 0.0] + qmul(DOWN, quat_about([0, 0, 1], a)))
     write("tilt.csv", rows)
 
 

@@ -9,6 +9,7 @@ mod metrics;
 mod plan;
 mod robot;
 mod scene;
+mod simulate;
 mod subtitles;
 mod vocab;
 
@@ -55,6 +56,8 @@ enum Command {
     Scene(scene::SceneCommand),
     /// Plan steps in a scene: skill calls and a joint trajectory for the robot.
     Plan(plan::PlanArgs),
+    /// Play a plan in the physics simulator and check whether its steps and task succeed.
+    Simulate(simulate::SimulateArgs),
 }
 
 /// Parses the arguments, runs the command and maps the outcome to an exit code.
@@ -81,6 +84,7 @@ pub fn run() -> ExitCode {
         Command::Robot(cmd) => robot::run(cmd),
         Command::Scene(cmd) => scene::run(cmd),
         Command::Plan(args) => plan::run(args),
+        Command::Simulate(args) => simulate::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::robot::{IkOptions, Robot};
 use super::skills::{Action, GripperEvent, Phase, SkillLibrary, Target};
@@ -18,9 +18,13 @@ const OPEN_FINGER: f64 = 0.04;
 const MAX_JOINT_STEP: f64 = 0.15;
 /// How far below horizontal a side grasp approaches (radians).
 const SIDE_TILT: f64 = 0.6;
+/// How much of that the hand raises before it rolls to pour (radians): rolling about an
+/// approach pitched `SIDE_TILT - POUR_LEVEL` down turns the opening well below the horizontal,
+/// while a level hand would be at the edge of the arm's reach.
+const POUR_LEVEL: f64 = 0.35;
 
 /// One sample of the planned motion.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Sample {
     pub t: f64,
     /// Values of the robot's active joints (see `Plan::joints`).
@@ -30,7 +34,7 @@ pub struct Sample {
 }
 
 /// A skill the plan runs.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SkillCall {
     pub step_index: usize,
     pub skill: String,
@@ -42,7 +46,7 @@ pub struct SkillCall {
 }
 
 /// What became of one step.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StepReport {
     pub index: usize,
     pub step: String,
@@ -52,7 +56,7 @@ pub struct StepReport {
 }
 
 /// A planned lesson segment or task.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Plan {
     pub success: bool,
     pub steps: Vec<StepReport>,
@@ -62,7 +66,97 @@ pub struct Plan {
     pub warnings: Vec<String>,
 }
 
+/// A plan file that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum PlanFileError {
+    #[error(transparent)]
+    File(#[from] crate::fsutil::FileError),
+    #[error("{}: not a plan: {source}", path.display())]
+    Json {
+        path: std::path::PathBuf,
+        source: crate::fsutil::JsonError,
+    },
+    #[error("{}: {message}", path.display())]
+    Invalid {
+        path: std::path::PathBuf,
+        message: String,
+    },
+}
+
 impl Plan {
+    /// Reads a plan written by `sous plan --out` and checks that its trajectory can be played:
+    /// at least one sample, one value per joint, finite numbers, time running forward.
+    pub fn load(path: &std::path::Path) -> Result<Self, PlanFileError> {
+        let text = crate::fsutil::read_text(path)?;
+        let plan: Plan =
+            crate::fsutil::parse_json(&text).map_err(|source| PlanFileError::Json {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        let invalid = |message: String| PlanFileError::Invalid {
+            path: path.to_path_buf(),
+            message,
+        };
+        if plan.trajectory.is_empty() {
+            return Err(invalid("the trajectory has no samples".into()));
+        }
+        let mut last = f64::NEG_INFINITY;
+        for (i, s) in plan.trajectory.iter().enumerate() {
+            if s.q.len() != plan.joints.len() {
+                return Err(invalid(format!(
+                    "trajectory[{i}]: {} joint values for {} joints",
+                    s.q.len(),
+                    plan.joints.len()
+                )));
+            }
+            if !s.t.is_finite() || !s.gripper.is_finite() || s.q.iter().any(|v| !v.is_finite()) {
+                return Err(invalid(format!(
+                    "trajectory[{i}]: a value is not a finite number"
+                )));
+            }
+            if s.t < last {
+                return Err(invalid(format!(
+                    "trajectory[{i}]: time {} runs backwards (after {last})",
+                    s.t
+                )));
+            }
+            last = s.t;
+        }
+        for (i, c) in plan.skill_calls.iter().enumerate() {
+            if !(c.start_secs.is_finite() && c.end_secs.is_finite() && c.start_secs <= c.end_secs) {
+                return Err(invalid(format!("skill_calls[{i}]: bad start or end time")));
+            }
+        }
+        Ok(plan)
+    }
+
+    /// The plan's length in seconds.
+    pub fn duration_secs(&self) -> f64 {
+        self.trajectory.last().map_or(0.0, |s| s.t)
+    }
+
+    /// The joint values and finger opening at time `t`, linearly interpolated between samples
+    /// (held at the ends).
+    pub fn sample_at(&self, t: f64) -> (Vec<f64>, f64) {
+        let traj = &self.trajectory;
+        let Some(first) = traj.first() else {
+            return (Vec::new(), 0.0);
+        };
+        if t <= first.t {
+            return (first.q.clone(), first.gripper);
+        }
+        let k = traj.partition_point(|s| s.t <= t);
+        if k >= traj.len() {
+            let last = &traj[traj.len() - 1];
+            return (last.q.clone(), last.gripper);
+        }
+        let (a, b) = (&traj[k - 1], &traj[k]);
+        let span = b.t - a.t;
+        let w = if span > 0.0 { (t - a.t) / span } else { 1.0 };
+        let q = a.q.iter().zip(&b.q).map(|(x, y)| x + w * (y - x)).collect();
+        (q, a.gripper + w * (b.gripper - a.gripper))
+    }
+
     /// The joint trajectory as CSV: `t,<joints>,gripper`.
     pub fn to_csv(&self) -> String {
         let mut out = String::from("t");
@@ -473,7 +567,19 @@ impl<'a> Planner<'a> {
         }
         let style = obj.grasp.unwrap_or(GraspStyle::Top);
         let c = state.centers[object];
+        // A container wider than the open gripper is taken by its rim, at the side where
+        // the fingers (which spread across the direction from the base) straddle the wall.
+        let rim_grasp = style == GraspStyle::Top
+            && obj.container
+            && 0.5 * obj.size[0].min(obj.size[1]) > OPEN_FINGER;
         let grasp_point = match style {
+            GraspStyle::Top if rim_grasp => {
+                let (rotation, _) = self.grasp_rotation(style, &c);
+                let across = rotation * Vector3::y();
+                let wall = obj.wall_m();
+                c + across * (0.5 * obj.size[1] - 0.5 * wall)
+                    + Vector3::new(0.0, 0.0, 0.5 * obj.size[2] - (0.25 * obj.size[2]).min(0.02))
+            }
             GraspStyle::Top => Point3::new(
                 c.x,
                 c.y,
@@ -498,7 +604,11 @@ impl<'a> Planner<'a> {
             GraspStyle::Top => "top_pick",
             GraspStyle::Side => "side_pick",
         };
-        let width = (0.5 * obj.size[0].min(obj.size[1])).min(OPEN_FINGER);
+        let width = if rim_grasp {
+            0.5 * obj.wall_m()
+        } else {
+            (0.5 * obj.size[0].min(obj.size[1])).min(OPEN_FINGER)
+        };
         self.run_skill(state, index, skill, object, None, &targets, width, |_| true)?;
         state.held = Some(Held {
             object,
@@ -578,9 +688,35 @@ impl<'a> Planner<'a> {
         let back = held.picked_at;
         let c = state.centers[container];
         let rim = c.z + 0.5 * self.object(container).size[2];
-        let over = Point3::new(c.x, c.y + 0.06, rim + 0.5 * obj.size[2] + 0.05);
+        // Where the grasp goes so that, at the steepest point of the tilt, the object's
+        // opening is over the container's middle, a little above its rim.
+        let tilt = self.steepest_tilt("pick_and_pour")?;
+        // A side grasp approaches pitched down; the hand raises its approach before the
+        // roll (POUR_LEVEL).
+        let pour_rotation = match held.style {
+            GraspStyle::Side => {
+                held.rotation * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), POUR_LEVEL)
+            }
+            GraspStyle::Top => held.rotation,
+        };
+        let opening = Vector3::new(0.0, 0.0, 0.5 * obj.size[2]) - held.offset;
+        let in_grasp = held.rotation.inverse() * opening;
+        let swung = pour_rotation * (tilt.rotation * in_grasp + tilt.translation.vector);
+        let above = Point3::new(c.x, c.y, rim + 0.04 + 0.25 * obj.size[0].max(obj.size[1]));
+        let mut pour_at = above - swung;
+        // Before it tilts, the object hangs upright over the container: its bottom must
+        // clear the rim; the opening then pours from higher up.
+        let lean = pour_rotation * held.rotation.inverse();
+        let bottom_center = Vector3::new(0.0, 0.0, -0.5 * obj.size[2]) - held.offset;
+        let radius = 0.5 * obj.size[0].max(obj.size[1]);
+        let tilt_from_upright = (lean * Vector3::z()).z.clamp(-1.0, 1.0).acos();
+        let bottom = pour_at.z + (lean * bottom_center).z - radius * tilt_from_upright.sin();
+        let clear = rim.max(self.table_top()) + 0.03;
+        if bottom < clear {
+            pour_at.z += clear - bottom;
+        }
         let mut targets = BTreeMap::new();
-        targets.insert(Target::Pour, iso(over + held.offset, held.rotation));
+        targets.insert(Target::Pour, iso(pour_at, pour_rotation));
         self.place_targets(&held, back, &mut targets);
         // The pick phases already ran: continue from the move to the pour pose.
         let skip_pick =
@@ -598,6 +734,36 @@ impl<'a> Planner<'a> {
         state.held = None;
         state.centers[object] = back;
         Ok(())
+    }
+
+    /// The gripper's motion (relative to where it starts) at the steepest sample of the
+    /// skill's relative move to the pour pose: the tilt.
+    fn steepest_tilt(&self, skill: &str) -> Result<Isometry3<f64>, String> {
+        let skill = self
+            .skills
+            .skill(skill)
+            .ok_or_else(|| format!("the skill library has no '{skill}'"))?;
+        let Some((dmp, duration)) = skill.phases.iter().find_map(|p| match p {
+            Phase::Move {
+                dmp,
+                target: Target::Pour,
+                duration_secs,
+                relative: true,
+            } => Some((dmp, *duration_secs)),
+            _ => None,
+        }) else {
+            return Ok(Isometry3::identity());
+        };
+        let path = dmp
+            .rollout(&dmp.start, &dmp.goal, duration, self.options.dt)
+            .map_err(|e| e.to_string())?;
+        let first = pose_of(&path.rows[0]).inverse();
+        Ok(path
+            .rows
+            .iter()
+            .map(|r| first * pose_of(r))
+            .max_by(|a, b| a.rotation.angle().total_cmp(&b.rotation.angle()))
+            .unwrap_or_else(Isometry3::identity))
     }
 
     /// Runs the phases of a skill that `keep` selects (by target; gripper events have none and
@@ -661,36 +827,25 @@ impl<'a> Planner<'a> {
                             format!("unreachable: the {name} skill cannot reach its {goal:?} pose ({:.3}, {:.3}, {:.3}) for the {}", p.x, p.y, p.z, self.object(object).name())
                         })?;
                     let q0 = state.q.clone();
-                    // Long enough that no joint passes 80 % of its velocity limit (a minimum-jerk
-                    // path peaks at 1.875 times its mean speed).
-                    let needed = self
-                        .robot
-                        .active_joints()
-                        .iter()
-                        .zip(q0.iter().zip(&q_goal))
-                        .filter_map(|(&j, (a, b))| {
-                            self.robot.joints[j]
-                                .velocity_limit
-                                .map(|v| 1.875 * (b - a).abs() / (0.8 * v))
-                        })
-                        .fold(*duration_secs, f64::max);
-                    let duration = (needed / self.options.dt).ceil() * self.options.dt;
-                    let n = (duration / self.options.dt).round().max(1.0) as usize;
-                    for i in 1..=n {
-                        let s = i as f64 / n as f64;
-                        let m = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
-                        state.q = q0
-                            .iter()
-                            .zip(&q_goal)
-                            .map(|(a, b)| a + (b - a) * m)
-                            .collect();
-                        state.samples.push(Sample {
-                            t: state.t + s * duration,
-                            q: state.q.clone(),
-                            gripper: state.gripper,
-                        });
+                    let legs = self.transport_legs(&q0, &q_goal, 3);
+                    let share = *duration_secs / legs.len() as f64;
+                    let mut from = q0;
+                    for to in legs {
+                        let duration = self.transport_duration(&from, &to, share);
+                        let n = (duration / self.options.dt).round().max(1.0) as usize;
+                        for i in 1..=n {
+                            let s = i as f64 / n as f64;
+                            let m = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
+                            state.q = from.iter().zip(&to).map(|(a, b)| a + (b - a) * m).collect();
+                            state.samples.push(Sample {
+                                t: state.t + s * duration,
+                                q: state.q.clone(),
+                                gripper: state.gripper,
+                            });
+                        }
+                        state.t += duration;
+                        from = to;
                     }
-                    state.t += duration;
                 }
                 Phase::Move {
                     dmp,
@@ -898,6 +1053,56 @@ impl<'a> Planner<'a> {
 
     /// Like [`Self::solve`], for a sample of a continuous path: the answer must be near the
     /// previous sample.
+    /// How long a minimum-jerk joint move takes: at least `duration`, and long enough that no
+    /// joint passes 80 % of its velocity limit (the path peaks at 1.875 times its mean speed).
+    fn transport_duration(&self, q0: &[f64], q1: &[f64], duration: f64) -> f64 {
+        let needed = self
+            .robot
+            .active_joints()
+            .iter()
+            .zip(q0.iter().zip(q1))
+            .filter_map(|(&j, (a, b))| {
+                self.robot.joints[j]
+                    .velocity_limit
+                    .map(|v| 1.875 * (b - a).abs() / (0.8 * v))
+            })
+            .fold(duration, f64::max);
+        (needed / self.options.dt).ceil() * self.options.dt
+    }
+
+    /// The legs of a joint-space transport, each a goal configuration (every leg gets the
+    /// same share of the time). A straight joint-space path can sag well below both of its
+    /// ends (into the table, through a container); then it goes through a via point above
+    /// the middle of the two ends, and so on for each half (three levels at most).
+    fn transport_legs(&self, q0: &[f64], q1: &[f64], depth: usize) -> Vec<Vec<f64>> {
+        let start = self.grasp_pose(q0);
+        let goal = self.grasp_pose(q1);
+        let floor = start.translation.z.min(goal.translation.z) - 0.03;
+        let sags = (1..40).any(|i| {
+            let s = i as f64 / 40.0;
+            let q: Vec<f64> = q0.iter().zip(q1).map(|(a, b)| a + (b - a) * s).collect();
+            self.grasp_pose(&q).translation.z < floor
+        });
+        if !sags || depth == 0 {
+            return vec![q1.to_vec()];
+        }
+        let high = start.translation.z.max(goal.translation.z) + 0.05;
+        let mid = start.translation.vector.lerp(&goal.translation.vector, 0.5);
+        let via = iso(
+            Point3::new(mid.x, mid.y, high),
+            start.rotation.slerp(&goal.rotation, 0.5),
+        );
+        let seed: Vec<f64> = q0.iter().zip(q1).map(|(a, b)| 0.5 * (a + b)).collect();
+        match self.solve(&seed, &(self.base.inverse() * via)) {
+            Some(q_via) => {
+                let mut legs = self.transport_legs(q0, &q_via, depth - 1);
+                legs.extend(self.transport_legs(&q_via, q1, depth - 1));
+                legs
+            }
+            None => vec![q1.to_vec()],
+        }
+    }
+
     fn solve_near(&self, seed: &[f64], target: &Isometry3<f64>) -> Option<Vec<f64>> {
         let q = self.solve(seed, target)?;
         let jump = q

@@ -22,6 +22,13 @@ pub struct Pose {
     pub rpy: [f64; 3],
 }
 
+impl Pose {
+    /// The pose as an isometry (world from object).
+    pub fn isometry(&self) -> nalgebra::Isometry3<f64> {
+        crate::motion::robot::pose_from_xyz_rpy(self.xyz, self.rpy)
+    }
+}
+
 /// An axis-aligned box: its centre and full size.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -127,6 +134,17 @@ pub struct SceneObject {
     pub place_region: Option<String>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rgba: Option<[f64; 4]>,
+}
+
+impl SceneObject {
+    /// The wall and bottom thickness of a hollow object (a container, or one that holds
+    /// something): 8 mm, thinner for small objects. The simulator builds it so; the planner
+    /// grasps a wide container by this wall.
+    pub fn wall_m(&self) -> f64 {
+        0.008_f64
+            .min(0.2 * self.size[0].min(self.size[1]))
+            .min(0.4 * self.size[2])
+    }
 }
 
 fn default_mass() -> f64 {
@@ -242,6 +260,76 @@ impl Scene {
                 .unwrap_or(Path::new("."))
                 .join(&self.robot.urdf)
         })
+    }
+
+    /// Problems that do not stop a scene from loading but make a task unlikely to work:
+    /// objects that overlap (physics pushes them apart) and objects beyond the arm's reach.
+    pub fn warnings(&self, robot: &crate::motion::robot::Robot) -> Vec<String> {
+        let mut out = Vec::new();
+        let boxes: Vec<([f64; 3], [f64; 3])> = self
+            .objects
+            .iter()
+            .map(|o| {
+                let iso = o.pose.isometry();
+                let r = iso.rotation.to_rotation_matrix();
+                let half = nalgebra::Vector3::from(o.size) * 0.5;
+                let ext: Vec<f64> = (0..3)
+                    .map(|i| (0..3).map(|j| r[(i, j)].abs() * half[j]).sum())
+                    .collect();
+                let c = iso.translation.vector;
+                ([c.x, c.y, c.z], [ext[0], ext[1], ext[2]])
+            })
+            .collect();
+        for i in 0..self.objects.len() {
+            for j in i + 1..self.objects.len() {
+                let (a, b) = (&boxes[i], &boxes[j]);
+                let depth = (0..3)
+                    .map(|k| a.1[k] + b.1[k] - (a.0[k] - b.0[k]).abs())
+                    .fold(f64::INFINITY, f64::min);
+                // Something standing inside a container overlaps its box by design.
+                let nested = |outer: usize, inner: usize| {
+                    let (o, n) = (&self.objects[outer], &boxes[inner]);
+                    o.container
+                        && n.0[2] - n.1[2] >= boxes[outer].0[2] - boxes[outer].1[2] - 1e-6
+                        && (0..2).all(|k| {
+                            (n.0[k] - boxes[outer].0[k]).abs() + n.1[k] <= boxes[outer].1[k] + 1e-6
+                        })
+                };
+                if depth > 0.002 && !nested(i, j) && !nested(j, i) {
+                    out.push(format!(
+                        "objects '{}' and '{}' overlap by {:.1} cm",
+                        self.objects[i].name(),
+                        self.objects[j].name(),
+                        100.0 * depth
+                    ));
+                }
+            }
+        }
+        let base = self.robot.base.isometry();
+        if let Some(grasp) = robot.link(&self.robot.grasp_frame) {
+            // An upper bound of the reach: the lengths of the chain's links laid end to end.
+            let chain = robot.chain(grasp);
+            let reach: f64 = chain
+                .iter()
+                .skip(1)
+                .map(|&j| robot.joints[j].origin.translation.vector.norm())
+                .sum::<f64>()
+                .max(1e-9);
+            let first = chain
+                .first()
+                .map(|&j| base * robot.joints[j].origin.translation.vector)
+                .unwrap_or_else(|| base.translation.vector);
+            for o in &self.objects {
+                let d = (nalgebra::Vector3::from(o.pose.xyz) - first).norm();
+                if d > reach {
+                    out.push(format!(
+                        "object '{}' is {d:.2} m from the arm's shoulder, beyond its reach ({reach:.2} m)",
+                        o.name()
+                    ));
+                }
+            }
+        }
+        out
     }
 
     fn check(&self, vocab: &Vocabulary) -> Result<(), (String, String)> {

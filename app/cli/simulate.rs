@@ -1,0 +1,155 @@
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+
+use super::print_json;
+use super::vocab::VocabArgs;
+use crate::motion::planner::Plan;
+use crate::motion::robot::Robot;
+use crate::scene::Scene;
+use crate::sim::{SimOptions, simulate};
+
+#[derive(Debug, Args)]
+#[command(
+    after_help = "Examples:\n  sous plan --scene assets/scenes/kitchen.json --task cereal --out plan.json\n  \
+sous simulate --scene assets/scenes/kitchen.json --plan plan.json --task cereal --record states.jsonl"
+)]
+pub struct SimulateArgs {
+    /// The scene (sous.scene/1).
+    #[arg(long)]
+    scene: PathBuf,
+    /// The plan to play (written by `sous plan --out`).
+    #[arg(long)]
+    plan: PathBuf,
+    /// Judge success by this task's goals (default: every step must succeed).
+    #[arg(long)]
+    task: Option<String>,
+    #[command(flatten)]
+    vocab: VocabArgs,
+    /// Physics steps per second.
+    #[arg(long, default_value_t = 240.0)]
+    hz: f64,
+    /// Seed of the particles' start positions.
+    #[arg(long, default_value_t = 7)]
+    seed: u64,
+    /// Particles in every object that holds something (default: the scene's counts).
+    #[arg(long)]
+    particles: Option<u32>,
+    /// Write the states (JSON lines: a header, then one state per frame) for `sous render --sim`.
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// Frames per second of the record.
+    #[arg(long, default_value_t = 30.0)]
+    record_fps: f64,
+    /// Print the report as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
+    if !(args.record_fps.is_finite() && args.record_fps > 0.0 && args.record_fps <= 240.0) {
+        anyhow::bail!("--record-fps must be in (0, 240], got {}", args.record_fps);
+    }
+    if args.particles == Some(0) {
+        anyhow::bail!("--particles must be at least 1");
+    }
+    let vocab = args.vocab.load()?;
+    let scene = Scene::load(&args.scene, &vocab)?;
+    let robot = match scene.robot_urdf(&args.scene) {
+        Some(urdf) => Robot::load(&urdf, &[])?,
+        None => Robot::bundled_arm(),
+    };
+    let plan = Plan::load(&args.plan)?;
+    let options = SimOptions {
+        hz: args.hz,
+        seed: args.seed,
+        particles: args.particles,
+        record_hz: args.record_fps,
+        ..SimOptions::default()
+    };
+    let mut record = match &args.record {
+        Some(path) => {
+            let dir = path
+                .parent()
+                .filter(|p| !p.as_os_str().is_empty())
+                .unwrap_or(std::path::Path::new("."));
+            let file = tempfile::NamedTempFile::new_in(dir)
+                .with_context(|| format!("{}: cannot create the record", path.display()))?;
+            Some(BufWriter::new(file))
+        }
+        None => None,
+    };
+    let report = simulate(
+        &scene,
+        &robot,
+        &plan,
+        args.task.as_deref(),
+        &options,
+        record.as_mut().map(|w| w as &mut dyn Write),
+    )
+    .map_err(|e| anyhow::anyhow!("{}: {e}", args.scene.display()))?;
+    if let (Some(writer), Some(path)) = (record, &args.record) {
+        let file = writer.into_inner().map_err(|e| {
+            anyhow::anyhow!("{}: cannot write the record: {}", path.display(), e.error())
+        })?;
+        file.as_file()
+            .sync_all()
+            .with_context(|| format!("{}: cannot write the record", path.display()))?;
+        file.persist(path).map_err(|e| {
+            anyhow::anyhow!("{}: cannot write the record: {}", path.display(), e.error)
+        })?;
+    }
+    for w in &report.warnings {
+        tracing::warn!("{w}");
+    }
+    if args.json {
+        print_json(&report)?;
+    } else {
+        for s in &report.steps {
+            match &s.reason {
+                None => println!("  [{}] {}: ok", s.index, s.step),
+                Some(r) => println!("  [{}] {}: {r}", s.index, s.step),
+            }
+        }
+        for g in &report.goals {
+            match &g.reason {
+                None => println!("  goal {}: ok", g.goal),
+                Some(r) => println!("  goal {}: {r}", g.goal),
+            }
+        }
+        for w in &report.warnings {
+            println!("  warning: {w}");
+        }
+        println!(
+            "{}: {} physics steps over {:.1} s",
+            if report.success { "success" } else { "failure" },
+            report.physics_steps,
+            report.duration_secs
+        );
+    }
+    if !report.success {
+        let what = match &report.task {
+            Some(t) => format!("the task '{t}' failed"),
+            None => "a step failed".into(),
+        };
+        let reasons: Vec<String> = report
+            .steps
+            .iter()
+            .filter_map(|s| {
+                s.reason
+                    .as_ref()
+                    .map(|r| format!("step {} '{}': {r}", s.index, s.step))
+            })
+            .chain(
+                report
+                    .goals
+                    .iter()
+                    .filter_map(|g| g.reason.as_ref().map(|r| format!("goal {}: {r}", g.goal))),
+            )
+            .collect();
+        anyhow::bail!("{}: {what}: {}", args.plan.display(), reasons.join("; "));
+    }
+    Ok(())
+}
