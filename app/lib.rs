@@ -9,6 +9,7 @@ pub mod lesson;
 pub mod media;
 pub mod metrics;
 pub mod motion;
+pub mod render;
 pub mod scene;
 pub mod sim;
 pub mod steps;
