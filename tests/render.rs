@@ -10,7 +10,7 @@ use std::sync::{Mutex, MutexGuard, OnceLock};
 
 use image::RgbaImage;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
-use sous::motion::robot::Robot;
+use sous::motion::robot::{Robot, TriangleMesh};
 use sous::render::{
     Camera, CameraPreset, DrawItem, FrameDesc, ItemShape, RenderError, Renderer, RobotVisuals,
     VideoError, VideoWriter, frame_for, initial_state, visual_centre,
@@ -284,6 +284,22 @@ fn bad_sizes_and_poses_are_errors() {
     });
     let err = r.render_rgba(&bad, 32, 32).unwrap_err().to_string();
     assert!(err.contains("object ghost"), "{err}");
+    let mut bad = frame.clone();
+    bad.items.push(DrawItem {
+        label: "link broken".into(),
+        shape: ItemShape::Mesh(std::sync::Arc::new(TriangleMesh {
+            vertices: vec![[0.0; 3]; 3],
+            normals: Vec::new(),
+            triangles: vec![[0, 1, 7]],
+        })),
+        world_from_local: Isometry3::identity(),
+        rgba: [1.0; 4],
+    });
+    let err = r.render_rgba(&bad, 32, 32).unwrap_err().to_string();
+    assert!(
+        err.contains("link broken") && err.contains("vertex"),
+        "{err}"
+    );
     // The renderer still works after refusing a frame.
     r.render_rgba(&frame, 32, 32).unwrap();
 }
@@ -389,4 +405,89 @@ fn meshes_are_uploaded_once() {
     let n = r.cached_meshes();
     r.render_rgba(&frame, 32, 32).unwrap();
     assert_eq!(r.cached_meshes(), n);
+}
+
+/// What an embedding UI does: its own device, its own pass, `prepare` then `paint`.
+#[test]
+fn paints_into_a_callers_render_pass() {
+    let instance = wgpu::Instance::new({
+        let mut d = wgpu::InstanceDescriptor::new_without_display_handle();
+        d.backends = wgpu::Backends::VULKAN;
+        d
+    });
+    let Ok(adapter) = pollster::block_on(instance.request_adapter(&Default::default())) else {
+        // The headless tests above already report a missing adapter.
+        return;
+    };
+    let (device, queue) = pollster::block_on(adapter.request_device(&Default::default())).unwrap();
+    // A non-sRGB target, as UI swapchains often are: the shader encodes sRGB itself.
+    let format = wgpu::TextureFormat::Rgba8Unorm;
+    let mut r = Renderer::new(device.clone(), queue.clone(), format).unwrap();
+    let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+    let texture = |format, usage| {
+        device.create_texture(&wgpu::TextureDescriptor {
+            label: None,
+            size: wgpu::Extent3d {
+                width: 64,
+                height: 48,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format,
+            usage,
+            view_formats: &[],
+        })
+    };
+    let colour =
+        texture(format, wgpu::TextureUsages::RENDER_ATTACHMENT).create_view(&Default::default());
+    let depth = texture(
+        sous::render::DEPTH_FORMAT,
+        wgpu::TextureUsages::RENDER_ATTACHMENT,
+    )
+    .create_view(&Default::default());
+    let frame = home_frame(CameraPreset::Front.camera(&kitchen().scene));
+    let mut encoder = device.create_command_encoder(&Default::default());
+    r.prepare(&mut encoder, &frame, 64, 48).unwrap();
+    {
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: None,
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: &colour,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(r.clear_color(&frame)),
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &depth,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(1.0),
+                    store: wgpu::StoreOp::Store,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        r.paint(&mut pass);
+    }
+    queue.submit([encoder.finish()]);
+    assert!(pollster::block_on(scope.pop()).is_none());
+    // The same renderer also reads back Rgba8Unorm frames; they match the sRGB-target ones.
+    let own = r.render_rgba(&frame, 64, 48).unwrap();
+    let headless = renderer().render_rgba(&frame, 64, 48).unwrap();
+    // Edges differ (4x MSAA against none); elsewhere the in-shader sRGB encoding must
+    // match the sRGB target's.
+    let close = own
+        .pixels()
+        .zip(headless.pixels())
+        .filter(|(a, b)| (0..3).all(|c| a[c].abs_diff(b[c]) <= 3))
+        .count();
+    let n = 64 * 48;
+    assert!(10 * close > 8 * n, "only {close} of {n} pixels agree");
 }

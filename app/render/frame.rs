@@ -92,7 +92,8 @@ pub struct DrawItem {
     pub label: String,
     pub shape: ItemShape,
     pub world_from_local: Isometry3<f64>,
-    /// sRGB colour; alpha below 1 blends the item over what is behind it.
+    /// sRGB colour; alpha below 1 blends the item over what is behind it (and such an item
+    /// casts no shadow).
     pub rgba: [f32; 4],
 }
 
@@ -132,7 +133,7 @@ impl FrameDesc {
     }
 
     /// Checks the camera and that every pose, size and colour is finite (and sizes positive),
-    /// naming the first item that is not.
+    /// naming the first item that is not. (Mesh contents are checked when first uploaded.)
     pub fn validate(&self) -> Result<(), RenderError> {
         self.camera.validate()?;
         if !self.grid_z.is_finite() || !self.background.iter().all(|c| c.is_finite()) {
@@ -155,17 +156,6 @@ impl FrameDesc {
             let params = item.shape.params();
             if params.iter().any(|x| !x.is_finite() || *x <= 0.0) {
                 return Err(bad("every size must be a positive finite number"));
-            }
-            if let ItemShape::Mesh(m) = &item.shape {
-                let n = m.vertices.len();
-                if m.vertices.iter().flatten().any(|x| !x.is_finite()) {
-                    return Err(bad("a mesh vertex is not finite"));
-                }
-                if m.triangles.iter().flatten().any(|&i| i as usize >= n) {
-                    return Err(bad(
-                        "a mesh triangle refers to a vertex that does not exist",
-                    ));
-                }
             }
             if !item.rgba.iter().all(|c| c.is_finite()) {
                 return Err(bad("the colour is not finite"));

@@ -127,6 +127,8 @@ fn gpu_error(during: &str, e: impl std::fmt::Display) -> RenderError {
 /// Catches the validation and out-of-memory errors of the work between `new` and `finish`
 /// on this thread.
 struct Scopes {
+    // Fields drop in declaration order, so an unfinished `Scopes` pops the inner scope
+    // (pushed last) first, as wgpu requires.
     oom: wgpu::ErrorScopeGuard,
     validation: wgpu::ErrorScopeGuard,
 }
@@ -210,7 +212,12 @@ impl Renderer {
 
     /// A renderer on a caller's device, for drawing into the caller's render passes: `paint`
     /// needs a pass with one colour attachment of `target_format` (single-sampled) and a
-    /// `Depth32Float` depth attachment.
+    /// `DEPTH_FORMAT` depth attachment. In an `egui_wgpu::CallbackTrait`, `prepare` goes in
+    /// the callback's `prepare` (with egui's encoder) and `paint` in its `paint`; the egui
+    /// pass then needs a depth buffer (eframe's `depth_buffer: 32`).
+    ///
+    /// Errors the device reports outside error scopes go to the device's own handler (wgpu
+    /// panics by default); `new_headless` captures them instead.
     pub fn new(
         device: wgpu::Device,
         queue: wgpu::Queue,
@@ -464,14 +471,14 @@ impl Renderer {
     fn upload(
         &mut self,
         key: &MeshKey,
-        make: impl FnOnce() -> (MeshData, Option<Arc<TriangleMesh>>),
-    ) {
+        make: impl FnOnce() -> Result<(MeshData, Option<Arc<TriangleMesh>>), RenderError>,
+    ) -> Result<(), RenderError> {
         let frame = self.frame_number;
         if let Some(m) = self.meshes.get_mut(key) {
             m.last_used = frame;
-            return;
+            return Ok(());
         }
-        let (data, source) = make();
+        let (data, source) = make()?;
         let vertices = self
             .device
             .create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -512,6 +519,7 @@ impl Renderer {
                 _source: source,
             },
         );
+        Ok(())
     }
 
     /// Uploads what `frame` needs and records its shadow pass into `encoder`; `paint` then
@@ -535,14 +543,20 @@ impl Renderer {
         let mut bounds = Bounds::default();
         for item in &frame.items {
             let key = mesh_key(&item.shape);
-            let shape = item.shape.clone();
             self.upload(&key, || {
-                let source = match &shape {
-                    ItemShape::Mesh(m) => Some(m.clone()),
+                // Mesh contents are checked once, when they are uploaded, not every frame.
+                let source = match &item.shape {
+                    ItemShape::Mesh(m) => {
+                        check_mesh(m).map_err(|message| RenderError::InvalidItem {
+                            item: item.label.clone(),
+                            message,
+                        })?;
+                        Some(m.clone())
+                    }
                     _ => None,
                 };
-                (mesh::tessellate(&shape), source)
-            });
+                Ok((mesh::tessellate(&item.shape), source))
+            })?;
             let m = item.world_from_local.to_homogeneous();
             let inst = Instance {
                 model: to_cols(&m),
@@ -562,7 +576,7 @@ impl Renderer {
             }
         }
         if !frame.particles.is_empty() {
-            self.upload(&MeshKey::Particle, || (mesh::sphere(1.0, 10, 5), None));
+            self.upload(&MeshKey::Particle, || Ok((mesh::sphere(1.0, 10, 5), None)))?;
             let insts = frame
                 .particles
                 .iter()
@@ -586,7 +600,7 @@ impl Renderer {
         }
         let caster_groups = groups.len();
         if frame.grid {
-            self.upload(&MeshKey::Floor, || (mesh::floor_quad(FLOOR_HALF), None));
+            self.upload(&MeshKey::Floor, || Ok((mesh::floor_quad(FLOOR_HALF), None)))?;
             let z = frame.grid_z as f32;
             groups.push((
                 MeshKey::Floor,
@@ -814,6 +828,25 @@ impl Renderer {
         });
     }
 
+    /// The frame's background as the clear colour of a pass on this renderer's target: linear
+    /// for sRGB formats (the hardware encodes it), sRGB values as they are otherwise.
+    pub fn clear_color(&self, frame: &FrameDesc) -> wgpu::Color {
+        let bg = frame.background;
+        let c = |v: f32| {
+            if self.target_format.is_srgb() {
+                srgb_to_linear(v) as f64
+            } else {
+                v.clamp(0.0, 1.0) as f64
+            }
+        };
+        wgpu::Color {
+            r: c(bg[0]),
+            g: c(bg[1]),
+            b: c(bg[2]),
+            a: bg[3].clamp(0.0, 1.0) as f64,
+        }
+    }
+
     /// Draws `frame` offscreen and reads it back as an RGBA image (sRGB, top row first).
     pub fn render_rgba(
         &mut self,
@@ -822,7 +855,6 @@ impl Renderer {
         height: u32,
     ) -> Result<image::RgbaImage, RenderError> {
         check_size(width, height)?;
-        frame.validate()?;
         if self.target_format != IMAGE_FORMAT
             && self.target_format != wgpu::TextureFormat::Rgba8Unorm
         {
@@ -833,6 +865,25 @@ impl Renderer {
         }
         let scopes = Scopes::new(&self.device);
         self.ensure_targets(width, height);
+        let result = self.draw_and_read(frame, width, height);
+        let gpu = scopes
+            .finish("drawing the frame")
+            .and_then(|()| self.take_uncaptured());
+        // After a GPU error the targets may be left mid-map or invalid: make new ones next time.
+        if gpu.is_err() || result.is_err() {
+            self.targets = None;
+        }
+        // A GPU error explains a failed readback better than the readback error does.
+        gpu?;
+        result
+    }
+
+    fn draw_and_read(
+        &mut self,
+        frame: &FrameDesc,
+        width: u32,
+        height: u32,
+    ) -> Result<image::RgbaImage, RenderError> {
         let mut encoder = self
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
@@ -842,13 +893,7 @@ impl Renderer {
         let Some(t) = &self.targets else {
             return Err(RenderError::Readback("no render target".into()));
         };
-        let bg = frame.background;
-        let clear = wgpu::Color {
-            r: srgb_to_linear(bg[0]) as f64,
-            g: srgb_to_linear(bg[1]) as f64,
-            b: srgb_to_linear(bg[2]) as f64,
-            a: bg[3].clamp(0.0, 1.0) as f64,
-        };
+        let clear = self.clear_color(frame);
         {
             let (view, resolve_target) = match &t.msaa {
                 Some(m) => (m, Some(&t.resolve_view)),
@@ -920,23 +965,17 @@ impl Renderer {
         let mapped = rx
             .recv()
             .map_err(|_| RenderError::Readback("the map callback never ran".into()))?;
-        // Report GPU errors before the mapping result: a failed frame explains a failed map.
-        scopes.finish("drawing the frame")?;
-        self.take_uncaptured()?;
         mapped.map_err(|e| RenderError::Readback(e.to_string()))?;
         let row = 4 * width as usize;
         let mut pixels = Vec::with_capacity(row * height as usize);
-        {
-            let view = t
-                .readback
-                .get_mapped_range(..)
-                .map_err(|e| RenderError::Readback(e.to_string()))?;
+        let copied = t.readback.get_mapped_range(..).map(|view| {
             for r in 0..height as usize {
                 let start = r * t.padded_row as usize;
                 pixels.extend_from_slice(&view[start..start + row]);
             }
-        }
+        });
         t.readback.unmap();
+        copied.map_err(|e| RenderError::Readback(e.to_string()))?;
         image::RgbaImage::from_raw(width, height, pixels)
             .ok_or_else(|| RenderError::Readback("the pixel buffer has the wrong size".into()))
     }
@@ -952,6 +991,20 @@ impl Renderer {
         }
         Ok(())
     }
+}
+
+fn check_mesh(m: &TriangleMesh) -> Result<(), String> {
+    let n = m.vertices.len();
+    if m.vertices.iter().flatten().any(|x| !x.is_finite()) {
+        return Err("a mesh vertex is not finite".into());
+    }
+    if m.triangles.iter().flatten().any(|&i| i as usize >= n) {
+        return Err("a mesh triangle refers to a vertex that does not exist".into());
+    }
+    if !m.normals.is_empty() && m.normals.iter().flatten().any(|x| !x.is_finite()) {
+        return Err("a mesh normal is not finite".into());
+    }
+    Ok(())
 }
 
 fn check_size(width: u32, height: u32) -> Result<(), RenderError> {

@@ -18,7 +18,7 @@ pub mod video;
 
 pub use camera::{Camera, CameraPreset};
 pub use frame::{DrawItem, FrameDesc, ItemShape, ParticleInstance};
-pub use gpu::Renderer;
+pub use gpu::{DEPTH_FORMAT, Renderer};
 pub use scene_frame::{RobotVisuals, frame_for, home_configuration, initial_state, visual_centre};
 pub use video::{VideoError, VideoWriter};
 
