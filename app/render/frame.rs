@@ -91,6 +91,7 @@ pub struct DrawItem {
     /// What errors call the item (`object bowl`, `link hand`).
     pub label: String,
     pub shape: ItemShape,
+    /// Where the shape's local frame lies in the world (z up, metres).
     pub world_from_local: Isometry3<f64>,
     /// sRGB colour; alpha below 1 blends the item over what is behind it (and such an item
     /// casts no shadow).
@@ -100,7 +101,9 @@ pub struct DrawItem {
 /// One particle, drawn as a small sphere.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ParticleInstance {
+    /// Centre in the world frame (metres).
     pub position: [f32; 3],
+    /// Radius (metres).
     pub radius: f32,
     /// sRGB colour (opaque).
     pub rgba: [f32; 4],
@@ -110,7 +113,9 @@ pub struct ParticleInstance {
 #[derive(Debug, Clone, PartialEq)]
 pub struct FrameDesc {
     pub camera: Camera,
+    /// Solid items; translucent ones are drawn after the opaque ones, far to near.
     pub items: Vec<DrawItem>,
+    /// Particles, drawn as instanced low-polygon spheres.
     pub particles: Vec<ParticleInstance>,
     /// Draw a floor with a grid (1 m and 0.25 m lines) at height `grid_z`.
     pub grid: bool,

@@ -21,6 +21,7 @@ pub struct Vertex {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct MeshData {
     pub vertices: Vec<Vertex>,
+    /// Three vertex indices per triangle.
     pub indices: Vec<u32>,
 }
 
@@ -251,12 +252,20 @@ pub fn open_cylinder(radius: f64, length: f64, wall: f64) -> MeshData {
 }
 
 /// A mesh read from a file; vertex normals are made (area-weighted) when the file has none.
+/// Triangles that refer to missing vertices are left out.
 pub fn from_triangle_mesh(t: &TriangleMesh) -> MeshData {
+    let n = t.vertices.len();
+    let valid: Vec<[u32; 3]> = t
+        .triangles
+        .iter()
+        .filter(|tri| tri.iter().all(|&i| (i as usize) < n))
+        .copied()
+        .collect();
     let normals = if t.normals.len() == t.vertices.len() {
         t.normals.iter().map(|n| n.map(f64::from)).collect()
     } else {
-        let mut acc = vec![[0.0f64; 3]; t.vertices.len()];
-        for tri in &t.triangles {
+        let mut acc = vec![[0.0f64; 3]; n];
+        for tri in &valid {
             let [a, b, c] = tri.map(|i| t.vertices[i as usize].map(f64::from));
             let (u, v) = (sub(b, a), sub(c, a));
             let n = [
@@ -283,7 +292,7 @@ pub fn from_triangle_mesh(t: &TriangleMesh) -> MeshData {
         };
         m.vertex(p.map(f64::from), n);
     }
-    m.indices = t.triangles.iter().flatten().copied().collect();
+    m.indices = valid.into_iter().flatten().collect();
     m
 }
 
@@ -374,10 +383,11 @@ mod tests {
         let t = TriangleMesh {
             vertices: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
             normals: Vec::new(),
-            triangles: vec![[0, 1, 2]],
+            triangles: vec![[0, 1, 2], [0, 1, 9]],
         };
         let m = from_triangle_mesh(&t);
         check(&m);
+        assert_eq!(m.indices.len(), 3, "the broken triangle is dropped");
         assert_eq!(m.vertices[0].normal, [0.0, 0.0, 1.0]);
     }
 }
