@@ -14,6 +14,8 @@ use crate::steps::{Step, Vocabulary, parse_steps};
 
 /// The finger opening of a free gripper (metres per finger).
 const OPEN_FINGER: f64 = 0.04;
+/// How far past an object's surface the fingers close (metres per finger).
+const SQUEEZE: f64 = 0.002;
 /// The largest change of one joint between samples of a continuous path (radians).
 const MAX_JOINT_STEP: f64 = 0.15;
 /// How far below horizontal a side grasp approaches (radians).
@@ -604,10 +606,20 @@ impl<'a> Planner<'a> {
             GraspStyle::Top => "top_pick",
             GraspStyle::Side => "side_pick",
         };
+        let across = obj.size[0].min(obj.size[1]);
+        if !rim_grasp && across >= 2.0 * OPEN_FINGER {
+            return Err(format!(
+                "the {} is {:.1} cm across; the gripper opens to {:.1} cm",
+                obj.name(),
+                100.0 * across,
+                200.0 * OPEN_FINGER
+            ));
+        }
+        // The fingers close a little past the surface: they press on what they hold.
         let width = if rim_grasp {
             0.5 * obj.wall_m()
         } else {
-            (0.5 * obj.size[0].min(obj.size[1])).min(OPEN_FINGER)
+            (0.5 * across - SQUEEZE).max(0.0)
         };
         self.run_skill(state, index, skill, object, None, &targets, width, |_| true)?;
         state.held = Some(Held {
@@ -827,25 +839,17 @@ impl<'a> Planner<'a> {
                             format!("unreachable: the {name} skill cannot reach its {goal:?} pose ({:.3}, {:.3}, {:.3}) for the {}", p.x, p.y, p.z, self.object(object).name())
                         })?;
                     let q0 = state.q.clone();
-                    let legs = self.transport_legs(&q0, &q_goal, 3);
-                    let share = *duration_secs / legs.len() as f64;
-                    let mut from = q0;
-                    for to in legs {
-                        let duration = self.transport_duration(&from, &to, share);
-                        let n = (duration / self.options.dt).round().max(1.0) as usize;
-                        for i in 1..=n {
-                            let s = i as f64 / n as f64;
-                            let m = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
-                            state.q = from.iter().zip(&to).map(|(a, b)| a + (b - a) * m).collect();
-                            state.samples.push(Sample {
-                                t: state.t + s * duration,
-                                q: state.q.clone(),
-                                gripper: state.gripper,
-                            });
-                        }
-                        state.t += duration;
-                        from = to;
+                    let path = self.transport_path(&q0, &q_goal, *duration_secs, 3);
+                    let elapsed = path.last().map_or(0.0, |(t, _)| *t);
+                    for (t, q) in path {
+                        state.samples.push(Sample {
+                            t: state.t + t,
+                            q: q.clone(),
+                            gripper: state.gripper,
+                        });
+                        state.q = q;
                     }
+                    state.t += elapsed;
                 }
                 Phase::Move {
                     dmp,
@@ -1070,37 +1074,86 @@ impl<'a> Planner<'a> {
         (needed / self.options.dt).ceil() * self.options.dt
     }
 
-    /// The legs of a joint-space transport, each a goal configuration (every leg gets the
-    /// same share of the time). A straight joint-space path can sag well below both of its
-    /// ends (into the table, through a container); then it goes through a via point above
-    /// the middle of the two ends, and so on for each half (three levels at most).
-    fn transport_legs(&self, q0: &[f64], q1: &[f64], depth: usize) -> Vec<Vec<f64>> {
+    /// The samples (after the first) of a transport from `q0` to `q1` lasting at least
+    /// `duration`: a minimum-jerk path in joint space, unless that path sags below both of
+    /// its ends (into the table or through a container on the way); then the gripper follows
+    /// a Cartesian arc a little above the straight line between the two poses, by IK from
+    /// sample to sample. When the arc cannot be followed either, the transport goes through a
+    /// via point above the middle, each half planned the same way (`depth` levels at most).
+    fn transport_path(
+        &self,
+        q0: &[f64],
+        q1: &[f64],
+        duration: f64,
+        depth: usize,
+    ) -> Vec<(f64, Vec<f64>)> {
+        let min_jerk = |s: f64| s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
+        let duration = self.transport_duration(q0, q1, duration);
+        let n = (duration / self.options.dt).round().max(1.0) as usize;
+        let joint: Vec<(f64, Vec<f64>)> = (1..=n)
+            .map(|i| {
+                let s = i as f64 / n as f64;
+                let m = min_jerk(s);
+                (
+                    s * duration,
+                    q0.iter().zip(q1).map(|(a, b)| a + (b - a) * m).collect(),
+                )
+            })
+            .collect();
         let start = self.grasp_pose(q0);
         let goal = self.grasp_pose(q1);
-        let floor = start.translation.z.min(goal.translation.z) - 0.03;
-        let sags = (1..40).any(|i| {
-            let s = i as f64 / 40.0;
-            let q: Vec<f64> = q0.iter().zip(q1).map(|(a, b)| a + (b - a) * s).collect();
-            self.grasp_pose(&q).translation.z < floor
-        });
-        if !sags || depth == 0 {
-            return vec![q1.to_vec()];
+        let floor = start.translation.z.min(goal.translation.z) - 0.01;
+        if joint
+            .iter()
+            .all(|(_, q)| self.grasp_pose(q).translation.z >= floor)
+        {
+            return joint;
         }
-        let high = start.translation.z.max(goal.translation.z) + 0.05;
+        let mut q = q0.to_vec();
+        let mut arc = Vec::with_capacity(n);
+        for i in 1..=n {
+            let s = i as f64 / n as f64;
+            let m = min_jerk(s);
+            let p = start.translation.vector.lerp(&goal.translation.vector, m)
+                + Vector3::new(0.0, 0.0, 0.05 * (std::f64::consts::PI * m).sin());
+            let pose = iso(Point3::from(p), start.rotation.slerp(&goal.rotation, m));
+            match self.solve_near(&q, &(self.base.inverse() * pose)) {
+                Some(next) => q = next,
+                None => return self.via_path(q0, q1, duration, depth).unwrap_or(joint),
+            }
+            arc.push((s * duration, q.clone()));
+        }
+        arc
+    }
+
+    /// A transport in two halves through a via point above the middle of its ends.
+    fn via_path(
+        &self,
+        q0: &[f64],
+        q1: &[f64],
+        duration: f64,
+        depth: usize,
+    ) -> Option<Vec<(f64, Vec<f64>)>> {
+        if depth == 0 {
+            return None;
+        }
+        let (start, goal) = (self.grasp_pose(q0), self.grasp_pose(q1));
         let mid = start.translation.vector.lerp(&goal.translation.vector, 0.5);
+        let high = start.translation.z.max(goal.translation.z) + 0.05;
         let via = iso(
             Point3::new(mid.x, mid.y, high),
             start.rotation.slerp(&goal.rotation, 0.5),
         );
         let seed: Vec<f64> = q0.iter().zip(q1).map(|(a, b)| 0.5 * (a + b)).collect();
-        match self.solve(&seed, &(self.base.inverse() * via)) {
-            Some(q_via) => {
-                let mut legs = self.transport_legs(q0, &q_via, depth - 1);
-                legs.extend(self.transport_legs(&q_via, q1, depth - 1));
-                legs
-            }
-            None => vec![q1.to_vec()],
-        }
+        let q_via = self.solve(&seed, &(self.base.inverse() * via))?;
+        let mut path = self.transport_path(q0, &q_via, 0.5 * duration, depth - 1);
+        let offset = path.last().map_or(0.0, |(t, _)| *t);
+        path.extend(
+            self.transport_path(&q_via, q1, 0.5 * duration, depth - 1)
+                .into_iter()
+                .map(|(t, q)| (t + offset, q)),
+        );
+        Some(path)
     }
 
     fn solve_near(&self, seed: &[f64], target: &Isometry3<f64>) -> Option<Vec<f64>> {

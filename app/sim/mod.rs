@@ -38,7 +38,7 @@ pub struct SimOptions {
     pub seed: u64,
     /// Particles per object that holds something (`None`: the scene's counts).
     pub particles: Option<u32>,
-    /// Time simulated before the plan starts (the heaps settle) and after it ends.
+    /// Time simulated before the plan starts, for the heaps of particles to settle.
     pub settle_secs: f64,
     /// States per second written to the record.
     pub record_hz: f64,
@@ -149,6 +149,11 @@ pub struct RecordHeader {
     pub hz: f64,
 }
 
+/// How long after its last skill a step is checked.
+const STEP_SETTLE_SECS: f64 = 0.5;
+/// How long the world runs on after the plan before the task's goals are checked.
+const END_SETTLE_SECS: f64 = 1.5;
+
 /// The format tag of state records.
 pub const RECORD_FORMAT: &str = "sous.states/1";
 
@@ -245,6 +250,7 @@ pub fn simulate(
     let dt = 1.0 / options.hz;
     let settle_steps = (options.settle_secs / dt).round() as i64;
     let plan_steps = (plan.duration_secs() / dt).ceil() as i64;
+    let end_steps = (END_SETTLE_SECS.max(options.settle_secs) / dt).round() as i64;
     let mut grasp: Option<Grasp> = None;
     let mut prev_gripper = plan.sample_at(0.0).1;
     let mut step_results: Vec<Option<StepOutcome>> = vec![None; plan.steps.len()];
@@ -256,7 +262,7 @@ pub fn simulate(
     checks.sort_by(|a, b| a.0.total_cmp(&b.0));
     let mut next_check = 0;
 
-    for k in -settle_steps..(plan_steps + settle_steps) {
+    for k in -settle_steps..(plan_steps + end_steps) {
         let t = k as f64 * dt;
         let t_next = t + dt;
         let (q, g) = plan.sample_at(t_next.max(0.0));
@@ -559,7 +565,8 @@ fn expectations(
                 None => Expect::OnTable(object),
             },
         };
-        let at = calls.iter().map(|c| c.end_secs).fold(0.0, f64::max);
+        // Checked a moment after the skill ends, so what was let go has come to rest.
+        let at = calls.iter().map(|c| c.end_secs).fold(0.0, f64::max) + STEP_SETTLE_SECS;
         out.insert(i, (at, expect));
     }
     out
