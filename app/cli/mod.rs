@@ -7,6 +7,7 @@ mod dmp;
 mod lesson;
 mod metrics;
 mod plan;
+mod render;
 mod robot;
 mod scene;
 mod simulate;
@@ -56,6 +57,8 @@ enum Command {
     Scene(scene::SceneCommand),
     /// Plan steps in a scene: skill calls and a joint trajectory for the robot.
     Plan(plan::PlanArgs),
+    /// Draw the kitchen (robot, objects, particles) to a PNG or an MP4, headless.
+    Render(render::RenderArgs),
     /// Play a plan in the physics simulator and check whether its steps and task succeed.
     Simulate(simulate::SimulateArgs),
 }
@@ -85,6 +88,7 @@ pub fn run() -> ExitCode {
         Command::Scene(cmd) => scene::run(cmd),
         Command::Plan(args) => plan::run(args),
         Command::Simulate(args) => simulate::run(args),
+        Command::Render(args) => render::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -157,26 +157,31 @@ impl Renderer {
     pub fn new_headless() -> Result<Self, RenderError> {
         // Vulkan alone first: setting up GL probes the display server (EGL), which has
         // nothing to offer headless and complains on stderr when there is none.
-        let adapter = [
-            wgpu::Backends::VULKAN,
-            wgpu::Backends::VULKAN | wgpu::Backends::GL,
-        ]
-        .into_iter()
-        .find_map(|backends| {
-            let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
-            desc.backends = backends;
-            let instance = wgpu::Instance::new(desc);
-            [false, true].into_iter().find_map(|fallback| {
-                pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
-                    power_preference: wgpu::PowerPreference::HighPerformance,
-                    force_fallback_adapter: fallback,
-                    compatible_surface: None,
-                    apply_limit_buckets: false,
-                }))
-                .ok()
+        // WGPU_BACKEND (wgpu's own variable: vulkan, gl, ...) picks the backends by hand.
+        let choices = match wgpu::Backends::from_env() {
+            Some(chosen) => vec![chosen],
+            None => vec![
+                wgpu::Backends::VULKAN,
+                wgpu::Backends::VULKAN | wgpu::Backends::GL,
+            ],
+        };
+        let adapter = choices
+            .into_iter()
+            .find_map(|backends| {
+                let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+                desc.backends = backends;
+                let instance = wgpu::Instance::new(desc);
+                [false, true].into_iter().find_map(|fallback| {
+                    pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+                        power_preference: wgpu::PowerPreference::HighPerformance,
+                        force_fallback_adapter: fallback,
+                        compatible_surface: None,
+                        apply_limit_buckets: false,
+                    }))
+                    .ok()
+                })
             })
-        })
-        .ok_or(RenderError::NoAdapter)?;
+            .ok_or(RenderError::NoAdapter)?;
         let info = adapter_description(&adapter.get_info());
         // The adapter's own limits: frames up to MAX_FRAME_SIZE need more than the
         // downlevel defaults' 2048-pixel textures.

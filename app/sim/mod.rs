@@ -23,7 +23,9 @@ use serde::Serialize;
 
 pub use checks::Outcome;
 use checks::{ObjectReading, Snapshot};
-pub use state::{ObjectState, ParticleGroup, WorldState};
+pub use state::{
+    ObjectState, ParticleGroup, RECORD_FORMAT, RecordError, RecordHeader, StateRecord, WorldState,
+};
 
 use crate::motion::planner::Plan;
 use crate::motion::robot::Robot;
@@ -140,22 +142,10 @@ struct Grasp {
     joint: ImpulseJointHandle,
 }
 
-/// The first line of a state record.
-#[derive(Debug, Clone, Serialize, serde::Deserialize)]
-pub struct RecordHeader {
-    pub format: String,
-    pub scene: String,
-    pub joints: Vec<String>,
-    pub hz: f64,
-}
-
 /// How long after its last skill a step is checked.
 const STEP_SETTLE_SECS: f64 = 0.5;
 /// How long the world runs on after the plan before the task's goals are checked.
 const END_SETTLE_SECS: f64 = 1.5;
-
-/// The format tag of state records.
-pub const RECORD_FORMAT: &str = "sous.states/1";
 
 /// Simulates a plan in a scene. `task` names the scene task whose goals decide success;
 /// without it, success means every step succeeded. States are written to `record` (JSON

@@ -57,3 +57,115 @@ impl ObjectState {
         }
     }
 }
+
+/// The format tag of state records.
+pub const RECORD_FORMAT: &str = "sous.states/1";
+
+/// The first line of a state record.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RecordHeader {
+    pub format: String,
+    pub scene: String,
+    pub joints: Vec<String>,
+    /// States per second.
+    pub hz: f64,
+}
+
+/// A state record that cannot be read.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    #[error(transparent)]
+    File(#[from] crate::fsutil::FileError),
+    #[error("{}:{line}: {message}", path.display())]
+    Line {
+        path: std::path::PathBuf,
+        line: usize,
+        message: String,
+    },
+}
+
+/// A recorded simulation (`sous simulate --record`): JSON lines, a header and then one
+/// `WorldState` per line, in time order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StateRecord {
+    pub header: RecordHeader,
+    pub states: Vec<WorldState>,
+}
+
+impl StateRecord {
+    /// Reads a record; an error names the file and the line.
+    pub fn load(path: &std::path::Path) -> Result<Self, RecordError> {
+        let text = crate::fsutil::read_text(path)?;
+        let fail = |line: usize, message: String| RecordError::Line {
+            path: path.to_path_buf(),
+            line,
+            message,
+        };
+        let mut lines = text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| !l.trim().is_empty());
+        let Some((_, first)) = lines.next() else {
+            return Err(fail(1, "the record is empty".into()));
+        };
+        let header: RecordHeader = crate::fsutil::parse_json(first)
+            .map_err(|e| fail(1, format!("not a state record header: {e}")))?;
+        if header.format != RECORD_FORMAT {
+            return Err(fail(
+                1,
+                format!(
+                    "unsupported record format '{}' (this version of sous reads '{RECORD_FORMAT}')",
+                    header.format
+                ),
+            ));
+        }
+        let mut states: Vec<WorldState> = Vec::new();
+        for (i, line) in lines {
+            let state: WorldState =
+                crate::fsutil::parse_json(line).map_err(|e| fail(i + 1, e.to_string()))?;
+            if state.q.len() != header.joints.len() {
+                return Err(fail(
+                    i + 1,
+                    format!(
+                        "{} joint values for {} joints",
+                        state.q.len(),
+                        header.joints.len()
+                    ),
+                ));
+            }
+            let finite = state.t.is_finite()
+                && state.q.iter().all(|v| v.is_finite())
+                && state
+                    .objects
+                    .iter()
+                    .all(|o| o.xyz.iter().chain(&o.quat).all(|v| v.is_finite()));
+            if !finite {
+                return Err(fail(i + 1, "a value is not a finite number".into()));
+            }
+            if states.last().is_some_and(|s| s.t > state.t) {
+                return Err(fail(i + 1, format!("time {} runs backwards", state.t)));
+            }
+            states.push(state);
+        }
+        if states.is_empty() {
+            return Err(fail(1, "the record has a header but no states".into()));
+        }
+        Ok(Self { header, states })
+    }
+
+    /// The recorded state nearest to time `t`.
+    pub fn at(&self, t: f64) -> &WorldState {
+        let k = self.states.partition_point(|s| s.t < t);
+        match (k.checked_sub(1), self.states.get(k)) {
+            (Some(a), Some(b)) if (t - self.states[a].t) < (b.t - t) => &self.states[a],
+            (_, Some(b)) => b,
+            (Some(a), None) => &self.states[a],
+            (None, None) => &self.states[0],
+        }
+    }
+
+    /// The time of the last state.
+    pub fn duration_secs(&self) -> f64 {
+        self.states.last().map_or(0.0, |s| s.t)
+    }
+}
