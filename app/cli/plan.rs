@@ -54,6 +54,9 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
         Some(urdf) => Robot::load(&urdf, &[])?,
         None => Robot::bundled_arm(),
     };
+    for w in scene.warnings(&robot) {
+        eprintln!("warning: {}: {w}", args.scene.display());
+    }
     let skills = match &args.skills {
         Some(dir) => SkillLibrary::load(dir)?,
         None => SkillLibrary::bundled()?,

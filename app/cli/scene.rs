@@ -42,6 +42,7 @@ struct TaskOut {
 
 #[derive(Serialize)]
 struct SceneOut {
+    warnings: Vec<String>,
     name: String,
     robot: String,
     regions: Vec<String>,
@@ -54,7 +55,16 @@ pub fn run(cmd: SceneCommand) -> anyhow::Result<()> {
         SceneCommand::Info { scene, vocab, json } => {
             let vocab = vocab.load()?;
             let s = Scene::load(&scene, &vocab)?;
+            let robot = match s.robot_urdf(&scene) {
+                Some(urdf) => crate::motion::robot::Robot::load(&urdf, &[])?,
+                None => crate::motion::robot::Robot::bundled_arm(),
+            };
+            let warnings = s.warnings(&robot);
+            for w in &warnings {
+                eprintln!("warning: {}: {w}", scene.display());
+            }
             let out = SceneOut {
+                warnings,
                 name: s.name.clone(),
                 robot: s
                     .robot_urdf(&scene)

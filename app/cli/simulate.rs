@@ -101,9 +101,6 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
             anyhow::anyhow!("{}: cannot write the record: {}", path.display(), e.error)
         })?;
     }
-    for w in &report.warnings {
-        tracing::warn!("{w}");
-    }
     if args.json {
         print_json(&report)?;
     } else {
