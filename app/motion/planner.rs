@@ -501,8 +501,18 @@ impl<'a> Planner<'a> {
                         }
                         let top = state.centers[s].z + 0.5 * self.object(s).size[2];
                         let c = state.centers[s];
+                        let half = [0.5 * self.object(s).size[0], 0.5 * self.object(s).size[1]];
+                        let (x, y) = self
+                            .free_spot(state, object, Some(s), [c.x, c.y], half)
+                            .ok_or_else(|| {
+                                format!(
+                                    "no room for the {} on the {}",
+                                    obj.name(),
+                                    self.object(s).name()
+                                )
+                            })?;
                         (
-                            Point3::new(c.x, c.y, top + 0.5 * obj.size[2]),
+                            Point3::new(x, y, top + 0.5 * obj.size[2]),
                             "place_on".to_string(),
                             Some(self.object(s).name().to_string()),
                         )
@@ -517,12 +527,26 @@ impl<'a> Planner<'a> {
                             .region(region_name)
                             .ok_or_else(|| format!("no region '{region_name}'"))?;
                         let z = self.table_top() + 0.5 * obj.size[2];
+                        let (x, y) = self
+                            .free_spot(
+                                state,
+                                object,
+                                None,
+                                [region.center[0], region.center[1]],
+                                [0.5 * region.size[0], 0.5 * region.size[1]],
+                            )
+                            .ok_or_else(|| {
+                                format!(
+                                    "no room for the {} in the region '{region_name}'",
+                                    obj.name()
+                                )
+                            })?;
                         let skill = match obj.grasp {
                             Some(GraspStyle::Side) => "side_place",
                             _ => "top_place",
                         };
                         (
-                            Point3::new(region.center[0], region.center[1], z),
+                            Point3::new(x, y, z),
                             skill.to_string(),
                             Some(region_name.clone()),
                         )
@@ -573,7 +597,7 @@ impl<'a> Planner<'a> {
         // the fingers (which spread across the direction from the base) straddle the wall.
         let rim_grasp = style == GraspStyle::Top
             && obj.container
-            && 0.5 * obj.size[0].min(obj.size[1]) > OPEN_FINGER;
+            && 0.5 * obj.size[0].min(obj.size[1]) > OPEN_FINGER - SQUEEZE;
         let grasp_point = match style {
             GraspStyle::Top if rim_grasp => {
                 let (rotation, _) = self.grasp_rotation(style, &c);
@@ -607,7 +631,7 @@ impl<'a> Planner<'a> {
             GraspStyle::Side => "side_pick",
         };
         let across = obj.size[0].min(obj.size[1]);
-        if !rim_grasp && across >= 2.0 * OPEN_FINGER {
+        if !rim_grasp && across > 2.0 * (OPEN_FINGER - SQUEEZE) {
             return Err(format!(
                 "the {} is {:.1} cm across; the gripper opens to {:.1} cm",
                 obj.name(),
@@ -746,6 +770,59 @@ impl<'a> Planner<'a> {
         state.held = None;
         state.centers[object] = back;
         Ok(())
+    }
+
+    /// Where on an area (centre, half extents; a support object's top or a region of the
+    /// table) the object can stand without touching what already stands there: the free
+    /// spot nearest the centre, on a 1 cm grid, or `None` when there is no room.
+    fn free_spot(
+        &self,
+        state: &State,
+        object: usize,
+        support: Option<usize>,
+        center: [f64; 2],
+        half: [f64; 2],
+    ) -> Option<(f64, f64)> {
+        let footprint = |i: usize| 0.5 * self.object(i).size[0].max(self.object(i).size[1]);
+        let r = footprint(object);
+        let (hx, hy) = (half[0] - r, half[1] - r);
+        if hx < -1e-9 || hy < -1e-9 {
+            // Smaller than the object: only its middle will do.
+            return self
+                .spot_is_free(state, object, support, center, r)
+                .then_some((center[0], center[1]));
+        }
+        let step = 0.01;
+        let (nx, ny) = ((hx / step).floor() as i64, (hy / step).floor() as i64);
+        let mut spots: Vec<(f64, f64)> = (-nx..=nx)
+            .flat_map(|i| (-ny..=ny).map(move |j| (i as f64 * step, j as f64 * step)))
+            .collect();
+        spots.sort_by(|a, b| (a.0.hypot(a.1)).total_cmp(&b.0.hypot(b.1)));
+        spots
+            .into_iter()
+            .map(|(dx, dy)| [center[0] + dx, center[1] + dy])
+            .find(|p| self.spot_is_free(state, object, support, *p, r))
+            .map(|p| (p[0], p[1]))
+    }
+
+    fn spot_is_free(
+        &self,
+        state: &State,
+        object: usize,
+        support: Option<usize>,
+        at: [f64; 2],
+        radius: f64,
+    ) -> bool {
+        (0..self.scene.objects.len())
+            .filter(|&i| i != object && Some(i) != support)
+            .all(|i| {
+                let o = self.object(i);
+                let c = state.centers[i];
+                // Only what stands on the table or the support gets in the way.
+                let low = c.z - 0.5 * o.size[2] < self.table_top() + 0.1;
+                let other = 0.5 * o.size[0].max(o.size[1]);
+                !low || (c.x - at[0]).hypot(c.y - at[1]) >= radius + other + 0.01
+            })
     }
 
     /// The gripper's motion (relative to where it starts) at the steepest sample of the

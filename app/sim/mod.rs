@@ -199,17 +199,7 @@ pub fn simulate(
     let base = scene.robot.base.isometry();
     let mut warnings = scene.warnings(robot);
     let (q0, _) = plan.sample_at(0.0);
-    let mut w = world::build(
-        scene,
-        robot,
-        &base,
-        &q0,
-        options.hz,
-        options.seed,
-        options.particles,
-        &mut warnings,
-    )
-    .map_err(setup)?;
+    let mut w = world::build(scene, robot, &base, &q0, options, &mut warnings).map_err(setup)?;
     let hand_link = {
         let mut link = grasp_link;
         loop {

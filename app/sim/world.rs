@@ -74,22 +74,26 @@ pub fn is_hollow(o: &SceneObject) -> bool {
     o.container || o.contents.is_some()
 }
 
-/// Builds the world of a scene. `particles` overrides the particle count of every object that
-/// holds something. Warnings (a missing mesh, ...) are pushed to `warnings`.
+/// Builds the world of a scene: the arm at `q0`, the particle counts of `options.particles`
+/// (when given) in every object that holds something. Warnings (a missing mesh, ...) are
+/// pushed to `warnings`.
 pub(crate) fn build(
     scene: &Scene,
     robot: &Robot,
     base: &Isometry3<f64>,
     q0: &[f64],
-    hz: f64,
-    seed: u64,
-    particles: Option<u32>,
+    options: &super::SimOptions,
     warnings: &mut Vec<String>,
 ) -> Result<World, String> {
+    let (hz, seed, particles) = (options.hz, options.seed, options.particles);
     let mut physics = PhysicsWorld::new();
     physics.gravity = Vector::new(0.0, 0.0, -9.81);
     physics.integration_parameters.dt = (1.0 / hz) as Real;
     physics.integration_parameters.num_solver_iterations = 8;
+    // Rapier's tolerances scale with the typical object size (default 1 m). Kitchen things
+    // are about 10 cm and particles 1 cm: at 1 m every particle would keep contact pairs
+    // with everything within 2 cm.
+    physics.integration_parameters.length_unit = 0.1;
 
     // The table, and a floor that catches whatever falls off it.
     let t = &scene.table;
@@ -169,7 +173,7 @@ pub(crate) fn build(
                     // sliding down a frictionless chute the length of the container.
                     .linear_damping(if liquid { 8.0 } else { 6.0 })
                     .angular_damping(2.0)
-                    .soft_ccd_prediction((4.0 * PARTICLE_RADIUS_M) as Real),
+                    .soft_ccd_prediction((1.5 * PARTICLE_RADIUS_M) as Real),
             );
             physics.insert_collider(
                 ColliderBuilder::ball(PARTICLE_RADIUS_M as Real)
