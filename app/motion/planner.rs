@@ -1225,8 +1225,11 @@ impl<'a> Planner<'a> {
         let q_via = self.solve(&seed, &(self.base.inverse() * via))?;
         let mut path = self.transport_path(q0, &q_via, 0.5 * duration, depth - 1);
         let offset = path.last().map_or(0.0, |(t, _)| *t);
+        // An arc ends at the via pose, not always in the via configuration: go on from
+        // where the first half really ended.
+        let reached = path.last().map_or(q_via, |(_, q)| q.clone());
         path.extend(
-            self.transport_path(&q_via, q1, 0.5 * duration, depth - 1)
+            self.transport_path(&reached, q1, 0.5 * duration, depth - 1)
                 .into_iter()
                 .map(|(t, q)| (t + offset, q)),
         );

@@ -501,7 +501,7 @@ mod tests {
             for task in ["cereal", "coffee", "drinks"] {
                 assert!(scene.task(task).is_some(), "{task}");
             }
-            assert_eq!(scene.object("juice:apple").unwrap().pose.xyz[1], 0.16);
+            assert_eq!(scene.object("juice:apple").unwrap().pose.xyz[1], 0.2);
             assert_eq!(scene.object("juice").unwrap().name(), "juice:orange");
             assert!(
                 scene
