@@ -34,6 +34,19 @@ mod tests {
     use std::f64::consts::PI;
 
     #[test]
+    fn named_materials_give_their_colour() {
+        let robot = Robot::bundled_arm();
+        let colour = |link: &str| robot.links[robot.link(link).unwrap()].visuals[0].rgba;
+        assert_eq!(colour("base"), Some([0.35, 0.36, 0.38, 1.0]));
+        assert_eq!(colour("link7"), Some([0.15, 0.15, 0.16, 1.0]));
+        let inline = r#"<robot name="r"><link name="a"><visual><geometry><box size="1 1 1"/></geometry>
+            <material name="m"><color rgba="0.1 0.2 0.3 1"/></material></visual></link></robot>"#;
+        let here = std::path::Path::new(".");
+        let r = Robot::from_urdf_str(inline, &here.join("r.urdf"), here, &[]).unwrap();
+        assert_eq!(r.links[0].visuals[0].rgba, Some([0.1, 0.2, 0.3, 1.0]));
+    }
+
+    #[test]
     fn bundled_arm_matches_the_published_kinematics() {
         let arm = Robot::bundled_arm();
         assert_eq!(arm.dof(), 8, "seven arm joints and the finger");

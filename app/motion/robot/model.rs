@@ -230,11 +230,17 @@ impl Robot {
                     Visual {
                         origin: pose_from_xyz_rpy(v.origin.xyz.0, v.origin.rpy.0),
                         shape,
-                        rgba: v
-                            .material
-                            .as_ref()
-                            .and_then(|m| m.color.as_ref())
-                            .map(|c| c.rgba.0),
+                        // A visual's material gives its colour inline or names one of the
+                        // robot's top-level materials.
+                        rgba: v.material.as_ref().and_then(|m| {
+                            m.color.as_ref().map(|c| c.rgba.0).or_else(|| {
+                                urdf.materials
+                                    .iter()
+                                    .find(|n| n.name == m.name)
+                                    .and_then(|n| n.color.as_ref())
+                                    .map(|c| c.rgba.0)
+                            })
+                        }),
                     }
                 })
                 .collect();
