@@ -315,3 +315,61 @@ fn bad_input_to_simulate_and_render_is_a_clear_error() {
     );
     assert!(!d.join("f.png").exists(), "no image is written on error");
 }
+
+#[test]
+fn scenes_with_overlapping_or_unreachable_objects_warn_and_name_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(kitchen()).unwrap();
+    let bad = text
+        .replace(
+            "\"class\": \"milk\", \"pose\": { \"xyz\": [0.46, 0.275, 0.1] }",
+            "\"class\": \"milk\", \"pose\": { \"xyz\": [0.36, 0.14, 0.1] }",
+        )
+        .replace(
+            "\"instance\": \"juice:apple\", \"pose\": { \"xyz\": [0.68, 0.2, 0.1] }",
+            "\"instance\": \"juice:apple\", \"pose\": { \"xyz\": [1.6, 0.2, 0.1] }",
+        )
+        .replace("\"../robots/sous_arm.urdf\"", "\"builtin\"");
+    assert_ne!(bad, text);
+    let path = dir.path().join("crowded.json");
+    std::fs::write(&path, bad).unwrap();
+    let out = sous()
+        .args(["scene", "info", &s(&path), "--json"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let warnings: Vec<&str> = report["warnings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| w.as_str().unwrap())
+        .collect();
+    assert_eq!(warnings.len(), 2, "{warnings:?}");
+    assert!(
+        warnings[0].starts_with("objects 'milk' and 'cup' overlap by"),
+        "{warnings:?}"
+    );
+    assert!(
+        warnings[1].starts_with("object 'juice:apple' is")
+            && warnings[1].contains("beyond its reach"),
+        "{warnings:?}"
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("crowded.json: objects 'milk' and 'cup' overlap"),
+        "{stderr}"
+    );
+    // An unknown class is an error that names the object.
+    let unknown = dir.path().join("unknown.json");
+    std::fs::write(
+        &unknown,
+        text.replace("\"class\": \"tray\"", "\"class\": \"trey\""),
+    )
+    .unwrap();
+    fails_with(
+        &["scene", "info", &s(&unknown)],
+        &[],
+        &["unknown.json", "objects[5].class", "unknown noun 'trey'"],
+    );
+}

@@ -288,12 +288,11 @@ impl Scene {
                     .fold(f64::INFINITY, f64::min);
                 // Something standing inside a container overlaps its box by design.
                 let nested = |outer: usize, inner: usize| {
-                    let (o, n) = (&self.objects[outer], &boxes[inner]);
+                    let (o, n, b) = (&self.objects[outer], &boxes[inner], &boxes[outer]);
+                    let wall = o.wall_m();
                     o.container
-                        && n.0[2] - n.1[2] >= boxes[outer].0[2] - boxes[outer].1[2] - 1e-6
-                        && (0..2).all(|k| {
-                            (n.0[k] - boxes[outer].0[k]).abs() + n.1[k] <= boxes[outer].1[k] + 1e-6
-                        })
+                        && n.0[2] - n.1[2] >= b.0[2] - b.1[2] + wall - 1e-3
+                        && (0..2).all(|k| (n.0[k] - b.0[k]).abs() + n.1[k] <= b.1[k] - wall + 1e-6)
                 };
                 if depth > 0.002 && !nested(i, j) && !nested(j, i) {
                     out.push(format!(

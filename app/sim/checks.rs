@@ -223,3 +223,83 @@ impl Snapshot<'_> {
         Outcome::ok()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::steps::Vocabulary;
+    use nalgebra::{Translation3, UnitQuaternion};
+
+    fn kitchen() -> Scene {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenes/kitchen.json");
+        Scene::load(&path, &Vocabulary::builtin()).unwrap()
+    }
+
+    fn at_rest(pose: Isometry3<f64>) -> ObjectReading {
+        ObjectReading {
+            pose,
+            linvel: Vector3::zeros(),
+            angvel: Vector3::zeros(),
+            held: false,
+        }
+    }
+
+    #[test]
+    fn fallen_and_toppled_objects_are_mishaps_and_places_are_checked() {
+        let scene = kitchen();
+        let start: Vec<Isometry3<f64>> = scene.objects.iter().map(|o| o.pose.isometry()).collect();
+        let mut objects: Vec<ObjectReading> = start.iter().cloned().map(at_rest).collect();
+        let snap = |objects: &[ObjectReading]| Snapshot {
+            scene: &scene,
+            objects: objects.to_vec(),
+            particles: Vec::new(),
+            start: &start,
+        };
+        assert!(snap(&objects).mishaps().is_empty());
+        let bowl = scene
+            .objects
+            .iter()
+            .position(|o| o.class == "bowl")
+            .unwrap();
+        let cup = scene.objects.iter().position(|o| o.class == "cup").unwrap();
+        let tray = scene
+            .objects
+            .iter()
+            .position(|o| o.class == "tray")
+            .unwrap();
+        // The bowl on the floor, the cup on its side.
+        objects[bowl].pose = Isometry3::translation(1.2, 0.0, -0.7);
+        objects[cup].pose.rotation = UnitQuaternion::from_euler_angles(1.5, 0.0, 0.0);
+        let s = snap(&objects);
+        assert_eq!(
+            s.mishaps(),
+            vec![
+                "the bowl fell off the table".to_string(),
+                "the cup was knocked over".to_string()
+            ]
+        );
+        let workbench = scene.region("workbench").unwrap().area();
+        let out = s.check_in_region(bowl, "workbench", &workbench);
+        assert!(
+            !out.success
+                && out
+                    .reason
+                    .unwrap()
+                    .contains("outside the region 'workbench'")
+        );
+        // The cup standing in the tray, still moving, then at rest.
+        let t = scene.objects[tray].pose.xyz;
+        let lying = t[2] - 0.5 * scene.objects[tray].size[2] + scene.objects[tray].wall_m();
+        objects[cup] = at_rest(Isometry3::from_parts(
+            Translation3::new(t[0] + 0.05, t[1], lying + 0.5 * scene.objects[cup].size[2]),
+            UnitQuaternion::identity(),
+        ));
+        objects[cup].linvel = Vector3::new(0.2, 0.0, 0.0);
+        let moving = snap(&objects).check_on(cup, tray);
+        assert!(moving.reason.unwrap().contains("still moving"));
+        objects[cup].linvel = Vector3::zeros();
+        assert!(snap(&objects).check_on(cup, tray).success);
+        assert!(!snap(&objects).check_on(cup, bowl).success);
+    }
+}
