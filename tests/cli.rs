@@ -51,6 +51,8 @@ fn help_lists_commands_and_every_command_has_an_example() {
         vec!["robot", "ik"],
         vec!["scene", "info"],
         vec!["plan"],
+        vec!["simulate"],
+        vec!["render"],
     ] {
         let out = sous().args(&cmd).arg("--help").output().unwrap();
         assert!(out.status.success());
