@@ -52,6 +52,9 @@ fn help_lists_commands_and_every_command_has_an_example() {
         vec!["scene", "info"],
         vec!["plan"],
         vec!["simulate"],
+        vec!["media", "probe"],
+        vec!["media", "frame"],
+        vec!["media", "audio"],
         vec!["render"],
     ] {
         let out = sous().args(&cmd).arg("--help").output().unwrap();

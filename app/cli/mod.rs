@@ -5,6 +5,7 @@
 mod data;
 mod dmp;
 mod lesson;
+mod media;
 mod metrics;
 mod plan;
 mod render;
@@ -39,6 +40,9 @@ enum Command {
     /// Check a lesson and summarise it.
     #[command(subcommand)]
     Lesson(lesson::LessonCommand),
+    /// Probe video files, and take frames and audio out of them.
+    #[command(subcommand)]
+    Media(media::MediaCommand),
     /// List the cues of an SRT or WebVTT file, or convert between the two.
     Subtitles(subtitles::SubtitlesArgs),
     /// Build clip manifests (JSONL) from annotations and lessons.
@@ -81,6 +85,7 @@ pub fn run() -> ExitCode {
         Command::Vocab(cmd) => vocab::run(cmd),
         Command::Lesson(cmd) => lesson::run(cmd),
         Command::Subtitles(args) => subtitles::run(args),
+        Command::Media(cmd) => media::run(cmd),
         Command::Data(cmd) => data::run(cmd),
         Command::Metrics(args) => metrics::run(args),
         Command::Dmp(cmd) => dmp::run(cmd),

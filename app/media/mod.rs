@@ -1,3 +1,4 @@
-//! Media: subtitles now; video and audio decoding join here.
+//! Media: subtitles, and video and audio decoding.
 
 pub mod subtitles;
+pub mod video;

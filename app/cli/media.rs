@@ -1,0 +1,143 @@
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Subcommand;
+
+use super::print_json;
+use crate::fsutil::{AtomicOptions, write_atomic};
+use crate::media::video;
+
+#[derive(Debug, Subcommand)]
+pub enum MediaCommand {
+    /// Duration, size, frame rate and count, codecs and audio of a video file.
+    #[command(after_help = "Example:\n  sous media probe lesson.mp4 --json")]
+    Probe {
+        file: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write the frame shown at a time as a PNG (the last frame whose timestamp is <= SECS).
+    #[command(after_help = "Example:\n  sous media frame lesson.mp4 --at 12.5 --out frame.png")]
+    Frame {
+        file: PathBuf,
+        #[arg(long)]
+        at: f64,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write the audio track as a WAV file (32-bit float) at a chosen rate and channel count.
+    #[command(
+        after_help = "Example:\n  sous media audio lesson.mp4 --rate 16000 --channels 1 --out audio.wav"
+    )]
+    Audio {
+        file: PathBuf,
+        #[arg(long, default_value_t = 16000)]
+        rate: u32,
+        #[arg(long, default_value_t = 1)]
+        channels: u16,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+pub fn run(cmd: MediaCommand) -> anyhow::Result<()> {
+    match cmd {
+        MediaCommand::Probe { file, json } => {
+            let p = video::probe(&file)?;
+            if json {
+                return print_json(&p);
+            }
+            println!(
+                "{}: {}x{}, {:.3} fps, {} frames, {:.3} s, {}",
+                file.display(),
+                p.width,
+                p.height,
+                p.fps,
+                p.frames,
+                p.duration_secs,
+                p.video_codec
+            );
+            match &p.audio {
+                Some(a) => println!(
+                    "  audio: {} Hz, {} channels, {}",
+                    a.sample_rate, a.channels, a.codec
+                ),
+                None => println!("  no audio"),
+            }
+            Ok(())
+        }
+        MediaCommand::Frame {
+            file,
+            at,
+            out,
+            json,
+        } => {
+            let frame = video::frame_at(&file, at)?;
+            let mut png = Vec::new();
+            frame
+                .image
+                .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+                .with_context(|| format!("{}: cannot encode the PNG", out.display()))?;
+            write_atomic(&out, &png, AtomicOptions::default())?;
+            if json {
+                print_json(&serde_json::json!({
+                    "out": out, "time_secs": frame.time_secs,
+                    "width": frame.image.width(), "height": frame.image.height(),
+                }))
+            } else {
+                println!(
+                    "wrote {} (the frame at {:.3} s)",
+                    out.display(),
+                    frame.time_secs
+                );
+                Ok(())
+            }
+        }
+        MediaCommand::Audio {
+            file,
+            rate,
+            channels,
+            out,
+            json,
+        } => {
+            let pcm = video::audio(&file, rate, channels)?;
+            let spec = hound::WavSpec {
+                channels,
+                sample_rate: rate,
+                bits_per_sample: 32,
+                sample_format: hound::SampleFormat::Float,
+            };
+            let mut bytes = std::io::Cursor::new(Vec::new());
+            {
+                let mut writer = hound::WavWriter::new(&mut bytes, spec)
+                    .with_context(|| format!("{}: cannot write the WAV", out.display()))?;
+                for s in &pcm {
+                    writer
+                        .write_sample(*s)
+                        .with_context(|| format!("{}: cannot write the WAV", out.display()))?;
+                }
+                writer
+                    .finalize()
+                    .with_context(|| format!("{}: cannot write the WAV", out.display()))?;
+            }
+            write_atomic(&out, bytes.get_ref(), AtomicOptions::default())?;
+            let secs = pcm.len() as f64 / (rate as f64 * channels as f64);
+            if json {
+                print_json(&serde_json::json!({
+                    "out": out, "sample_rate": rate, "channels": channels,
+                    "samples": pcm.len() / channels as usize, "duration_secs": secs,
+                }))
+            } else {
+                println!(
+                    "wrote {} ({secs:.3} s at {rate} Hz, {channels} channels)",
+                    out.display()
+                );
+                Ok(())
+            }
+        }
+    }
+}

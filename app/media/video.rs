@@ -1,0 +1,383 @@
+//! Video and audio files decoded through FFmpeg's libraries (ffmpeg-next against the system's
+//! FFmpeg, Debian's 5.1): every container and codec FFmpeg reads, frame-exact timestamps,
+//! swscale for RGB and swresample for PCM, in-process (no pipe to a child process per frame).
+
+use std::path::{Path, PathBuf};
+use std::sync::Once;
+
+use ffmpeg::format::{Pixel, Sample, sample};
+use ffmpeg::media::Type;
+use ffmpeg::software::{resampling, scaling};
+use ffmpeg::util::channel_layout::ChannelLayout;
+use ffmpeg_next as ffmpeg;
+use serde::Serialize;
+
+/// A media file that cannot be read as asked.
+#[derive(Debug, thiserror::Error)]
+pub enum MediaError {
+    #[error("{}: cannot open as a media file: {message}", path.display())]
+    Open { path: PathBuf, message: String },
+    #[error("{}: has no video stream", path.display())]
+    NoVideo { path: PathBuf },
+    #[error("{}: has no audio stream", path.display())]
+    NoAudio { path: PathBuf },
+    #[error("{}: {message}", path.display())]
+    Decode { path: PathBuf, message: String },
+    #[error("{0}")]
+    Argument(String),
+}
+
+/// The audio stream of a file.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AudioInfo {
+    pub sample_rate: u32,
+    pub channels: u16,
+    pub codec: String,
+}
+
+/// What `sous media probe` reports.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Probe {
+    pub duration_secs: f64,
+    pub width: u32,
+    pub height: u32,
+    /// The average frame rate (a variable-rate video's mean).
+    pub fps: f64,
+    pub frames: u64,
+    pub video_codec: String,
+    pub audio: Option<AudioInfo>,
+}
+
+/// A decoded video frame as RGB, with its presentation time.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    pub time_secs: f64,
+    pub image: image::RgbImage,
+}
+
+fn init() {
+    static INIT: Once = Once::new();
+    INIT.call_once(|| {
+        let _ = ffmpeg::init();
+        // Errors come back as values; FFmpeg's own log would repeat them on stderr.
+        ffmpeg::log::set_level(ffmpeg::log::Level::Quiet);
+    });
+}
+
+fn open(path: &Path) -> Result<ffmpeg::format::context::Input, MediaError> {
+    init();
+    if let Err(e) = std::fs::metadata(path) {
+        return Err(MediaError::Open {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        });
+    }
+    ffmpeg::format::input(path).map_err(|e| MediaError::Open {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })
+}
+
+fn decode_error(path: &Path) -> impl Fn(ffmpeg::Error) -> MediaError + '_ {
+    move |e| MediaError::Decode {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+fn seconds(ts: i64, base: ffmpeg::Rational) -> f64 {
+    ts as f64 * f64::from(base)
+}
+
+/// Reads a file's streams: size, rate, frame count, codecs, audio.
+pub fn probe(path: &Path) -> Result<Probe, MediaError> {
+    let mut input = open(path)?;
+    let fail = decode_error(path);
+    let (index, width, height, fps, codec, mut frames) = {
+        let stream = input
+            .streams()
+            .best(Type::Video)
+            .ok_or_else(|| MediaError::NoVideo {
+                path: path.to_path_buf(),
+            })?;
+        let context =
+            ffmpeg::codec::context::Context::from_parameters(stream.parameters()).map_err(&fail)?;
+        let decoder = context.decoder().video().map_err(&fail)?;
+        let rate = stream.avg_frame_rate();
+        let fps = if rate.denominator() != 0 {
+            f64::from(rate)
+        } else {
+            0.0
+        };
+        let codec = decoder.codec().map_or_else(
+            || format!("{:?}", stream.parameters().id()),
+            |c| c.name().to_string(),
+        );
+        (
+            stream.index(),
+            decoder.width(),
+            decoder.height(),
+            fps,
+            codec,
+            stream.frames().max(0) as u64,
+        )
+    };
+    let audio = match input.streams().best(Type::Audio) {
+        Some(stream) => {
+            let context = ffmpeg::codec::context::Context::from_parameters(stream.parameters())
+                .map_err(&fail)?;
+            let decoder = context.decoder().audio().map_err(&fail)?;
+            Some(AudioInfo {
+                sample_rate: decoder.rate(),
+                channels: decoder.channels(),
+                codec: decoder.codec().map_or_else(
+                    || format!("{:?}", stream.parameters().id()),
+                    |c| c.name().to_string(),
+                ),
+            })
+        }
+        None => None,
+    };
+    if frames == 0 {
+        // Containers without a frame count (WebM, some AVIs): count the video packets.
+        frames = input.packets().filter(|(s, _)| s.index() == index).count() as u64;
+    }
+    let duration_secs = if input.duration() > 0 {
+        input.duration() as f64 / f64::from(ffmpeg::ffi::AV_TIME_BASE)
+    } else {
+        0.0
+    };
+    Ok(Probe {
+        duration_secs,
+        width,
+        height,
+        fps,
+        frames,
+        video_codec: codec,
+        audio,
+    })
+}
+
+/// The frame shown at `t`: the last frame whose presentation time is at or before `t` (the
+/// first frame for a time before it, the last one for a time after the end).
+pub fn frame_at(path: &Path, t: f64) -> Result<Frame, MediaError> {
+    if !t.is_finite() || t < 0.0 {
+        return Err(MediaError::Argument(format!(
+            "the time must be a number of seconds >= 0, got {t}"
+        )));
+    }
+    let mut input = open(path)?;
+    let fail = decode_error(path);
+    let (index, base) = {
+        let stream = input
+            .streams()
+            .best(Type::Video)
+            .ok_or_else(|| MediaError::NoVideo {
+                path: path.to_path_buf(),
+            })?;
+        (stream.index(), stream.time_base())
+    };
+    let parameters =
+        input
+            .stream(index)
+            .map(|s| s.parameters())
+            .ok_or_else(|| MediaError::NoVideo {
+                path: path.to_path_buf(),
+            })?;
+    let mut decoder = ffmpeg::codec::context::Context::from_parameters(parameters)
+        .map_err(&fail)?
+        .decoder()
+        .video()
+        .map_err(&fail)?;
+    // Seek to the key frame at or before t; decoding forward from there reaches t.
+    let target = (t * f64::from(ffmpeg::ffi::AV_TIME_BASE)) as i64;
+    if input.seek(target, ..target).is_err() {
+        input.seek(0, ..1).map_err(&fail)?;
+    }
+    let mut scaler: Option<scaling::Context> = None;
+    let mut best: Option<Frame> = None;
+    let mut decoded = ffmpeg::frame::Video::empty();
+    let mut to_rgb = |frame: &ffmpeg::frame::Video| -> Result<image::RgbImage, MediaError> {
+        let s = match &mut scaler {
+            Some(s) => s,
+            None => scaler.insert(
+                scaling::Context::get(
+                    frame.format(),
+                    frame.width(),
+                    frame.height(),
+                    Pixel::RGB24,
+                    frame.width(),
+                    frame.height(),
+                    scaling::Flags::BILINEAR
+                        | scaling::Flags::ACCURATE_RND
+                        | scaling::Flags::FULL_CHR_H_INT,
+                )
+                .map_err(decode_error(path))?,
+            ),
+        };
+        let mut rgb = ffmpeg::frame::Video::empty();
+        s.run(frame, &mut rgb).map_err(decode_error(path))?;
+        let (w, h) = (rgb.width() as usize, rgb.height() as usize);
+        let stride = rgb.stride(0);
+        let data = rgb.data(0);
+        let mut out = Vec::with_capacity(w * h * 3);
+        for row in 0..h {
+            out.extend_from_slice(&data[row * stride..row * stride + 3 * w]);
+        }
+        image::RgbImage::from_raw(w as u32, h as u32, out).ok_or_else(|| MediaError::Decode {
+            path: path.to_path_buf(),
+            message: "a decoded frame has the wrong size".into(),
+        })
+    };
+    let mut done = false;
+    let mut consider =
+        |decoded: &ffmpeg::frame::Video, best: &mut Option<Frame>| -> Result<bool, MediaError> {
+            let pts = decoded.timestamp().or(decoded.pts()).unwrap_or(0);
+            let time = seconds(pts, base);
+            if time <= t + 1e-9 || best.is_none() {
+                *best = Some(Frame {
+                    time_secs: time,
+                    image: to_rgb(decoded)?,
+                });
+            }
+            Ok(time > t + 1e-9)
+        };
+    for (stream, packet) in input.packets() {
+        if stream.index() != index {
+            continue;
+        }
+        if decoder.send_packet(&packet).is_err() {
+            continue; // a damaged packet: the decoder skips to what it can use
+        }
+        while decoder.receive_frame(&mut decoded).is_ok() {
+            if consider(&decoded, &mut best)? {
+                done = true;
+                break;
+            }
+        }
+        if done {
+            break;
+        }
+    }
+    if !done {
+        let _ = decoder.send_eof();
+        while decoder.receive_frame(&mut decoded).is_ok() {
+            if consider(&decoded, &mut best)? {
+                break;
+            }
+        }
+    }
+    best.ok_or_else(|| MediaError::Decode {
+        path: path.to_path_buf(),
+        message: "no video frame could be decoded".into(),
+    })
+}
+
+/// The whole audio track as interleaved f32 PCM at `rate` with `channels` (1 or 2).
+pub fn audio(path: &Path, rate: u32, channels: u16) -> Result<Vec<f32>, MediaError> {
+    if !(8_000..=192_000).contains(&rate) {
+        return Err(MediaError::Argument(format!(
+            "the sample rate must be 8000 to 192000 Hz, got {rate}"
+        )));
+    }
+    let layout = match channels {
+        1 => ChannelLayout::MONO,
+        2 => ChannelLayout::STEREO,
+        _ => {
+            return Err(MediaError::Argument(format!(
+                "1 or 2 channels, got {channels}"
+            )));
+        }
+    };
+    let mut input = open(path)?;
+    let fail = decode_error(path);
+    let index = input
+        .streams()
+        .best(Type::Audio)
+        .map(|s| s.index())
+        .ok_or_else(|| MediaError::NoAudio {
+            path: path.to_path_buf(),
+        })?;
+    let parameters =
+        input
+            .stream(index)
+            .map(|s| s.parameters())
+            .ok_or_else(|| MediaError::NoAudio {
+                path: path.to_path_buf(),
+            })?;
+    let mut decoder = ffmpeg::codec::context::Context::from_parameters(parameters)
+        .map_err(&fail)?
+        .decoder()
+        .audio()
+        .map_err(&fail)?;
+    let mut resampler: Option<resampling::Context> = None;
+    let mut out = Vec::new();
+    let mut decoded = ffmpeg::frame::Audio::empty();
+    let target = Sample::F32(sample::Type::Packed);
+    let mut take =
+        |frame: &mut ffmpeg::frame::Audio, out: &mut Vec<f32>| -> Result<(), MediaError> {
+            if frame.channel_layout().is_empty() {
+                frame.set_channel_layout(ChannelLayout::default(frame.channels() as i32));
+            }
+            let r = match &mut resampler {
+                Some(r) => r,
+                None => resampler.insert(
+                    resampling::Context::get(
+                        frame.format(),
+                        frame.channel_layout(),
+                        frame.rate(),
+                        target,
+                        layout,
+                        rate,
+                    )
+                    .map_err(decode_error(path))?,
+                ),
+            };
+            // Room for all the input gives at the new rate: ffmpeg-next would allocate only
+            // as many samples as came in, and an upsampler would fall behind.
+            let room = frame.samples() * rate as usize / frame.rate().max(1) as usize + 64;
+            let mut converted = ffmpeg::frame::Audio::new(target, room, layout);
+            r.run(frame, &mut converted).map_err(decode_error(path))?;
+            push_samples(&converted, channels, out);
+            Ok(())
+        };
+    for (stream, packet) in input.packets() {
+        if stream.index() != index || decoder.send_packet(&packet).is_err() {
+            continue;
+        }
+        while decoder.receive_frame(&mut decoded).is_ok() {
+            take(&mut decoded, &mut out)?;
+        }
+    }
+    let _ = decoder.send_eof();
+    while decoder.receive_frame(&mut decoded).is_ok() {
+        take(&mut decoded, &mut out)?;
+    }
+    // What the resampler still holds.
+    if let Some(r) = &mut resampler {
+        for _ in 0..64 {
+            let mut converted = ffmpeg::frame::Audio::new(target, 4096, layout);
+            if r.flush(&mut converted).is_err() || converted.samples() == 0 {
+                break;
+            }
+            push_samples(&converted, channels, &mut out);
+        }
+    }
+    if out.iter().any(|v| !v.is_finite()) {
+        return Err(MediaError::Decode {
+            path: path.to_path_buf(),
+            message: "the audio decodes to samples that are not finite numbers".into(),
+        });
+    }
+    Ok(out)
+}
+
+fn push_samples(frame: &ffmpeg::frame::Audio, channels: u16, out: &mut Vec<f32>) {
+    let n = frame.samples() * channels as usize;
+    let bytes = &frame.data(0)[..n * 4];
+    out.extend(
+        bytes
+            .chunks_exact(4)
+            .map(|b| f32::from_ne_bytes([b[0], b[1], b[2], b[3]])),
+    );
+}
