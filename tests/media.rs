@@ -228,6 +228,20 @@ fn probe_frames_and_audio_of_several_codecs() {
         assert!(psnr(frame.image.as_raw(), &ffmpeg_frame(&c.vfr, n)) >= 40.0);
     }
 
+    // Sequential decoding: every frame once, in time order; a seek lands at or before.
+    let mut reader = video::VideoReader::open(&c.vfr).unwrap();
+    let mut times = Vec::new();
+    while let Some(f) = reader.next_frame().unwrap() {
+        assert_eq!(f.image.dimensions(), (160, 120));
+        times.push(f.time_secs);
+    }
+    assert_eq!(times.len(), 25, "10 frames in the first second, 15 in the next half");
+    assert!(times.windows(2).all(|w| w[1] > w[0]), "{times:?}");
+    reader.seek(1.2).unwrap();
+    let next = reader.next_frame().unwrap().unwrap();
+    assert!(next.time_secs <= 1.2 + 1e-9, "{}", next.time_secs);
+    assert!((reader.frame_at(0.35).unwrap().time_secs - 0.3).abs() < 1e-6);
+
     // Audio: 2 s of a 440 Hz sine, resampled to 16 kHz mono and 48 kHz stereo.
     let mono = video::audio(&c.h264, 16_000, 1).unwrap();
     assert!(

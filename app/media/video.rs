@@ -158,65 +158,155 @@ pub fn probe(path: &Path) -> Result<Probe, MediaError> {
     })
 }
 
-/// The frame shown at `t`: the last frame whose presentation time is at or before `t` (the
-/// first frame for a time before it, the last one for a time after the end).
-pub fn frame_at(path: &Path, t: f64) -> Result<Frame, MediaError> {
-    if !t.is_finite() || t < 0.0 {
-        return Err(MediaError::Argument(format!(
-            "the time must be a number of seconds >= 0, got {t}"
-        )));
-    }
-    let mut input = open(path)?;
-    let fail = decode_error(path);
-    let (index, base) = {
+/// Sequential decoding of a file's video stream, frame by frame in presentation order, with
+/// seeking. Damaged packets are skipped; the work per frame is bounded by the file's size.
+pub struct VideoReader {
+    path: PathBuf,
+    input: ffmpeg::format::context::Input,
+    index: usize,
+    base: ffmpeg::Rational,
+    decoder: ffmpeg::decoder::Video,
+    scaler: Option<scaling::Context>,
+    eof: bool,
+}
+
+impl VideoReader {
+    /// Opens the best video stream of a file.
+    pub fn open(path: &Path) -> Result<Self, MediaError> {
+        let input = open(path)?;
+        let fail = decode_error(path);
         let stream = input
             .streams()
             .best(Type::Video)
             .ok_or_else(|| MediaError::NoVideo {
                 path: path.to_path_buf(),
             })?;
-        (stream.index(), stream.time_base())
-    };
-    let parameters =
-        input
-            .stream(index)
-            .map(|s| s.parameters())
-            .ok_or_else(|| MediaError::NoVideo {
-                path: path.to_path_buf(),
-            })?;
-    let mut decoder = ffmpeg::codec::context::Context::from_parameters(parameters)
-        .map_err(&fail)?
-        .decoder()
-        .video()
-        .map_err(&fail)?;
-    // Seek to the key frame at or before t; decoding forward from there reaches t.
-    let target = (t * f64::from(ffmpeg::ffi::AV_TIME_BASE)) as i64;
-    if input.seek(target, ..target).is_err() {
-        input.seek(0, ..1).map_err(&fail)?;
+        let (index, base) = (stream.index(), stream.time_base());
+        let decoder = ffmpeg::codec::context::Context::from_parameters(stream.parameters())
+            .map_err(&fail)?
+            .decoder()
+            .video()
+            .map_err(&fail)?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            input,
+            index,
+            base,
+            decoder,
+            scaler: None,
+            eof: false,
+        })
     }
-    let mut scaler: Option<scaling::Context> = None;
-    let mut best: Option<Frame> = None;
-    let mut decoded = ffmpeg::frame::Video::empty();
-    let mut to_rgb = |frame: &ffmpeg::frame::Video| -> Result<image::RgbImage, MediaError> {
-        let s = match &mut scaler {
-            Some(s) => s,
-            None => scaler.insert(
+
+    /// Moves to the key frame at or before `t` (the start when there is none); the next
+    /// frames decoded follow from there.
+    pub fn seek(&mut self, t: f64) -> Result<(), MediaError> {
+        let target = (t.max(0.0) * f64::from(ffmpeg::ffi::AV_TIME_BASE)) as i64;
+        if self.input.seek(target, ..target).is_err() {
+            self.input.seek(0, ..1).map_err(decode_error(&self.path))?;
+        }
+        self.decoder.flush();
+        self.eof = false;
+        Ok(())
+    }
+
+    /// The next decoded frame (in FFmpeg's pixel format) and its time, or `None` at the end.
+    fn next_raw(&mut self) -> Option<(f64, ffmpeg::frame::Video)> {
+        let mut decoded = ffmpeg::frame::Video::empty();
+        loop {
+            if self.decoder.receive_frame(&mut decoded).is_ok() {
+                let pts = decoded.timestamp().or(decoded.pts()).unwrap_or(0);
+                return Some((seconds(pts, self.base), decoded));
+            }
+            if self.eof {
+                return None;
+            }
+            match self.input.packets().next() {
+                Some((stream, packet)) => {
+                    // A damaged packet is skipped: the decoder resumes at what it can use.
+                    if stream.index() == self.index {
+                        let _ = self.decoder.send_packet(&packet);
+                    }
+                }
+                None => {
+                    let _ = self.decoder.send_eof();
+                    self.eof = true;
+                }
+            }
+        }
+    }
+
+    /// The next frame as RGB, or `None` at the end of the stream.
+    pub fn next_frame(&mut self) -> Result<Option<Frame>, MediaError> {
+        match self.next_raw() {
+            Some((time_secs, raw)) => Ok(Some(Frame {
+                time_secs,
+                image: self.convert_rgb(&raw)?,
+            })),
+            None => Ok(None),
+        }
+    }
+
+    /// The frame shown at `t`: the last frame whose presentation time is at or before `t`
+    /// (the first frame for a time before it, the last one for a time after the end).
+    pub fn frame_at(&mut self, t: f64) -> Result<Frame, MediaError> {
+        if !t.is_finite() || t < 0.0 {
+            return Err(MediaError::Argument(format!(
+                "the time must be a number of seconds >= 0, got {t}"
+            )));
+        }
+        self.seek(t)?;
+        let mut shown: Option<(f64, ffmpeg::frame::Video)> = None;
+        while let Some((time, raw)) = self.next_raw() {
+            if time > t + 1e-9 && shown.is_some() {
+                break;
+            }
+            let past = time > t + 1e-9;
+            shown = Some((time, raw));
+            if past {
+                break;
+            }
+        }
+        let (time_secs, raw) = shown.ok_or_else(|| MediaError::Decode {
+            path: self.path.clone(),
+            message: "no video frame could be decoded".into(),
+        })?;
+        Ok(Frame {
+            time_secs,
+            image: self.convert_rgb(&raw)?,
+        })
+    }
+
+    fn convert_rgb(&mut self, frame: &ffmpeg::frame::Video) -> Result<image::RgbImage, MediaError> {
+        let fail = decode_error(&self.path);
+        let (w, h) = (frame.width(), frame.height());
+        let stale = self.scaler.as_ref().is_some_and(|s| {
+            s.input().format != frame.format() || s.input().width != w || s.input().height != h
+        });
+        if self.scaler.is_none() || stale {
+            self.scaler = Some(
                 scaling::Context::get(
                     frame.format(),
-                    frame.width(),
-                    frame.height(),
+                    w,
+                    h,
                     Pixel::RGB24,
-                    frame.width(),
-                    frame.height(),
+                    w,
+                    h,
                     scaling::Flags::BILINEAR
                         | scaling::Flags::ACCURATE_RND
                         | scaling::Flags::FULL_CHR_H_INT,
                 )
-                .map_err(decode_error(path))?,
-            ),
+                .map_err(&fail)?,
+            );
+        }
+        let Some(scaler) = self.scaler.as_mut() else {
+            return Err(MediaError::Decode {
+                path: self.path.clone(),
+                message: "no scaler".into(),
+            });
         };
         let mut rgb = ffmpeg::frame::Video::empty();
-        s.run(frame, &mut rgb).map_err(decode_error(path))?;
+        scaler.run(frame, &mut rgb).map_err(&fail)?;
         let (w, h) = (rgb.width() as usize, rgb.height() as usize);
         let stride = rgb.stride(0);
         let data = rgb.data(0);
@@ -225,52 +315,20 @@ pub fn frame_at(path: &Path, t: f64) -> Result<Frame, MediaError> {
             out.extend_from_slice(&data[row * stride..row * stride + 3 * w]);
         }
         image::RgbImage::from_raw(w as u32, h as u32, out).ok_or_else(|| MediaError::Decode {
-            path: path.to_path_buf(),
+            path: self.path.clone(),
             message: "a decoded frame has the wrong size".into(),
         })
-    };
-    let mut done = false;
-    let mut consider =
-        |decoded: &ffmpeg::frame::Video, best: &mut Option<Frame>| -> Result<bool, MediaError> {
-            let pts = decoded.timestamp().or(decoded.pts()).unwrap_or(0);
-            let time = seconds(pts, base);
-            if time <= t + 1e-9 || best.is_none() {
-                *best = Some(Frame {
-                    time_secs: time,
-                    image: to_rgb(decoded)?,
-                });
-            }
-            Ok(time > t + 1e-9)
-        };
-    for (stream, packet) in input.packets() {
-        if stream.index() != index {
-            continue;
-        }
-        if decoder.send_packet(&packet).is_err() {
-            continue; // a damaged packet: the decoder skips to what it can use
-        }
-        while decoder.receive_frame(&mut decoded).is_ok() {
-            if consider(&decoded, &mut best)? {
-                done = true;
-                break;
-            }
-        }
-        if done {
-            break;
-        }
     }
-    if !done {
-        let _ = decoder.send_eof();
-        while decoder.receive_frame(&mut decoded).is_ok() {
-            if consider(&decoded, &mut best)? {
-                break;
-            }
-        }
+}
+
+/// The frame shown at `t` in a file (see [`VideoReader::frame_at`]).
+pub fn frame_at(path: &Path, t: f64) -> Result<Frame, MediaError> {
+    if !t.is_finite() || t < 0.0 {
+        return Err(MediaError::Argument(format!(
+            "the time must be a number of seconds >= 0, got {t}"
+        )));
     }
-    best.ok_or_else(|| MediaError::Decode {
-        path: path.to_path_buf(),
-        message: "no video frame could be decoded".into(),
-    })
+    VideoReader::open(path)?.frame_at(t)
 }
 
 /// The whole audio track as interleaved f32 PCM at `rate` with `channels` (1 or 2).
