@@ -140,7 +140,7 @@ fn ffmpeg_frame(path: &Path, n: usize) -> Vec<u8> {
             "-frames:v",
             "1",
             "-sws_flags",
-            "bilinear+accurate_rnd+full_chroma_int",
+            "bilinear",
             "-f",
             "rawvideo",
             "-pix_fmt",
@@ -235,7 +235,11 @@ fn probe_frames_and_audio_of_several_codecs() {
         assert_eq!(f.image.dimensions(), (160, 120));
         times.push(f.time_secs);
     }
-    assert_eq!(times.len(), 25, "10 frames in the first second, 15 in the next half");
+    assert_eq!(
+        times.len(),
+        25,
+        "10 frames in the first second, 15 in the next half"
+    );
     assert!(times.windows(2).all(|w| w[1] > w[0]), "{times:?}");
     reader.seek(1.2).unwrap();
     let next = reader.next_frame().unwrap().unwrap();

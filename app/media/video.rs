@@ -292,9 +292,7 @@ impl VideoReader {
                     Pixel::RGB24,
                     w,
                     h,
-                    scaling::Flags::BILINEAR
-                        | scaling::Flags::ACCURATE_RND
-                        | scaling::Flags::FULL_CHR_H_INT,
+                    scaling::Flags::BILINEAR,
                 )
                 .map_err(&fail)?,
             );
