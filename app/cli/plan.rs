@@ -6,7 +6,6 @@ use super::print_json;
 use super::vocab::VocabArgs;
 use crate::fsutil::{AtomicOptions, write_atomic};
 use crate::motion::planner::{PlanOptions, plan_text};
-use crate::motion::robot::Robot;
 use crate::motion::skills::SkillLibrary;
 use crate::scene::Scene;
 
@@ -50,10 +49,7 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
     }
     let vocab = args.vocab.load()?;
     let scene = Scene::load(&args.scene, &vocab)?;
-    let robot = match scene.robot_urdf(&args.scene) {
-        Some(urdf) => Robot::load(&urdf, &[])?,
-        None => Robot::bundled_arm(),
-    };
+    let robot = scene.load_robot(&args.scene)?;
     for w in scene.warnings(&robot) {
         eprintln!("warning: {}: {w}", args.scene.display());
     }

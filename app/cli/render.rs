@@ -7,7 +7,6 @@ use super::print_json;
 use super::vocab::VocabArgs;
 use crate::fsutil::{AtomicOptions, write_atomic};
 use crate::motion::planner::Plan;
-use crate::motion::robot::Robot;
 use crate::render::{Camera, Renderer, RobotVisuals, VideoWriter, frame_for, initial_state};
 use crate::scene::Scene;
 use crate::sim::{StateRecord, WorldState, replay};
@@ -81,10 +80,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let (width, height) = parse_size(&args.size)?;
     let vocab = args.vocab.load()?;
     let scene = Scene::load(&args.scene, &vocab)?;
-    let robot = match scene.robot_urdf(&args.scene) {
-        Some(urdf) => Robot::load(&urdf, &[])?,
-        None => Robot::bundled_arm(),
-    };
+    let robot = scene.load_robot(&args.scene)?;
     let camera = Camera::parse(&args.camera, &scene)?;
     let source = match (&args.plan, &args.sim) {
         (Some(p), _) => Source::Plan(Box::new(Plan::load(p)?)),

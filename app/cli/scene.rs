@@ -55,10 +55,7 @@ pub fn run(cmd: SceneCommand) -> anyhow::Result<()> {
         SceneCommand::Info { scene, vocab, json } => {
             let vocab = vocab.load()?;
             let s = Scene::load(&scene, &vocab)?;
-            let robot = match s.robot_urdf(&scene) {
-                Some(urdf) => crate::motion::robot::Robot::load(&urdf, &[])?,
-                None => crate::motion::robot::Robot::bundled_arm(),
-            };
+            let robot = s.load_robot(&scene)?;
             let warnings = s.warnings(&robot);
             for w in &warnings {
                 eprintln!("warning: {}: {w}", scene.display());

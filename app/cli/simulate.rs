@@ -7,7 +7,6 @@ use clap::Args;
 use super::print_json;
 use super::vocab::VocabArgs;
 use crate::motion::planner::Plan;
-use crate::motion::robot::Robot;
 use crate::scene::Scene;
 use crate::sim::{SimOptions, simulate};
 
@@ -57,10 +56,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
     }
     let vocab = args.vocab.load()?;
     let scene = Scene::load(&args.scene, &vocab)?;
-    let robot = match scene.robot_urdf(&args.scene) {
-        Some(urdf) => Robot::load(&urdf, &[])?,
-        None => Robot::bundled_arm(),
-    };
+    let robot = scene.load_robot(&args.scene)?;
     let plan = Plan::load(&args.plan)?;
     let options = SimOptions {
         hz: args.hz,

@@ -307,30 +307,13 @@ impl<'a> Planner<'a> {
         })
     }
 
-    fn home(&self) -> Result<Vec<f64>, String> {
-        let mut q = vec![0.0; self.robot.dof()];
-        for (name, v) in &self.scene.robot.home {
-            let j = self.robot.joint(name).ok_or_else(|| {
-                format!("robot.home names joint '{name}', which the robot does not have")
-            })?;
-            let slot = self
-                .robot
-                .active_joints()
-                .iter()
-                .position(|&a| a == j)
-                .ok_or_else(|| format!("robot.home sets '{name}', which cannot move"))?;
-            q[slot] = *v;
-        }
-        Ok(q)
-    }
-
     /// The grasp frame's pose in the world.
     fn grasp_pose(&self, q: &[f64]) -> Isometry3<f64> {
         self.base * self.robot.forward(q)[self.grasp_link]
     }
 
     fn table_top(&self) -> f64 {
-        self.scene.table.center[2] + 0.5 * self.scene.table.size[2]
+        self.scene.table_top()
     }
 
     /// Gripper orientations: pointing down, or pointing horizontally away from the base.
@@ -386,7 +369,7 @@ impl<'a> Planner<'a> {
 
     /// Plans a sequence of steps from the robot's home configuration.
     pub fn plan(&self, steps: &[Step]) -> Result<Plan, String> {
-        let q = self.home()?;
+        let q = self.scene.home_configuration(self.robot)?;
         let mut state = State {
             gripper: self.finger.map_or(OPEN_FINGER, |f| q[f]),
             q,

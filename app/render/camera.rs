@@ -92,7 +92,7 @@ impl CameraPreset {
                 // in the usual ready pose) fills the view, so the eye sits over the base's
                 // left shoulder, as a demonstrator standing beside the robot would look.
                 let base = scene.robot.base.xyz;
-                let top = table_top(scene);
+                let top = scene.table_top();
                 let eye = [base[0] - 0.3, base[1] + 0.3, top + 1.0];
                 let table = scene.table.center;
                 // A wider lens than the orbit views, as head cameras have.
@@ -100,11 +100,6 @@ impl CameraPreset {
             }
         }
     }
-}
-
-/// The height of the table top.
-pub(crate) fn table_top(scene: &Scene) -> f64 {
-    scene.table.center[2] + 0.5 * scene.table.size[2]
 }
 
 /// The centre of the table-top area that holds the objects: the middle of their footprint,
@@ -125,7 +120,7 @@ pub fn default_target(scene: &Scene) -> [f64; 3] {
             xy[i] = (0.5 * (lo[i] + hi[i])).clamp(a.min(b), b.max(a));
         }
     }
-    [xy[0], xy[1], table_top(scene) + 0.15]
+    [xy[0], xy[1], scene.table_top() + 0.15]
 }
 
 impl Camera {

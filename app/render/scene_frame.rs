@@ -9,7 +9,7 @@ use std::sync::Arc;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 use super::RenderError;
-use super::camera::{Camera, table_top};
+use super::camera::Camera;
 use super::frame::{DrawItem, FrameDesc, ItemShape, ParticleInstance};
 use crate::motion::robot::{JointKind, Robot, Shape, TriangleMesh, load_mesh, pose_from_xyz_rpy};
 use crate::scene::{ObjectShape, Scene, SceneObject};
@@ -132,23 +132,7 @@ impl RobotVisuals {
 /// The robot's resting configuration from `scene.robot.home`, in the order of
 /// `robot.active_joints()` (joints not named are 0).
 pub fn home_configuration(scene: &Scene, robot: &Robot) -> Result<Vec<f64>, RenderError> {
-    let mut q = vec![0.0; robot.dof()];
-    for (name, v) in &scene.robot.home {
-        let j = robot.joint(name).ok_or_else(|| {
-            RenderError::Scene(format!(
-                "robot.home names joint '{name}', which the robot does not have"
-            ))
-        })?;
-        let slot = robot
-            .active_joints()
-            .iter()
-            .position(|&a| a == j)
-            .ok_or_else(|| {
-                RenderError::Scene(format!("robot.home sets '{name}', which cannot move"))
-            })?;
-        q[slot] = *v;
-    }
-    Ok(q)
+    scene.home_configuration(robot).map_err(RenderError::Scene)
 }
 
 /// The world before anything moved: the robot at home, the objects at their scene poses,
@@ -250,7 +234,7 @@ pub fn frame_for(
     let mut warnings = Vec::new();
     let mut frame = FrameDesc::new(camera);
     frame.background = BACKGROUND;
-    let top = table_top(scene);
+    let top = scene.table_top();
     frame.grid = true;
     frame.grid_z = top - TABLE_HEIGHT_M;
 

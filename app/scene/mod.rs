@@ -238,10 +238,53 @@ impl Scene {
 
     /// The object a step names: by instance name, else by class (the first of that class).
     pub fn object(&self, name: &str) -> Option<&SceneObject> {
+        self.object_index(name).map(|i| &self.objects[i])
+    }
+
+    /// The index of the object a name means: an instance name, else the first of a class.
+    pub fn object_index(&self, name: &str) -> Option<usize> {
         self.objects
             .iter()
-            .find(|o| o.instance.as_deref() == Some(name))
-            .or_else(|| self.objects.iter().find(|o| o.class == name))
+            .position(|o| o.instance.as_deref() == Some(name))
+            .or_else(|| self.objects.iter().position(|o| o.class == name))
+    }
+
+    /// The height of the table top (world z).
+    pub fn table_top(&self) -> f64 {
+        self.table.center[2] + 0.5 * self.table.size[2]
+    }
+
+    /// The robot's resting configuration (`robot.home`) as values of its active joints;
+    /// joints not named are 0.
+    pub fn home_configuration(
+        &self,
+        robot: &crate::motion::robot::Robot,
+    ) -> Result<Vec<f64>, String> {
+        let mut q = vec![0.0; robot.dof()];
+        for (name, v) in &self.robot.home {
+            let j = robot.joint(name).ok_or_else(|| {
+                format!("robot.home names joint '{name}', which the robot does not have")
+            })?;
+            let slot = robot
+                .active_joints()
+                .iter()
+                .position(|&a| a == j)
+                .ok_or_else(|| format!("robot.home sets '{name}', which cannot move"))?;
+            q[slot] = *v;
+        }
+        Ok(q)
+    }
+
+    /// The scene's robot: its URDF resolved against the scene file's folder, or the bundled
+    /// arm for `builtin`.
+    pub fn load_robot(
+        &self,
+        scene_path: &Path,
+    ) -> Result<crate::motion::robot::Robot, crate::motion::robot::RobotError> {
+        match self.robot_urdf(scene_path) {
+            Some(urdf) => crate::motion::robot::Robot::load(&urdf, &[]),
+            None => Ok(crate::motion::robot::Robot::bundled_arm()),
+        }
     }
 
     pub fn region(&self, name: &str) -> Option<&Region> {

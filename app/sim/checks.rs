@@ -66,10 +66,6 @@ impl Outcome {
 }
 
 impl Snapshot<'_> {
-    fn table_top(&self) -> f64 {
-        self.scene.table.center[2] + 0.5 * self.scene.table.size[2]
-    }
-
     /// Objects that fell off the table or were knocked over (not held).
     pub fn mishaps(&self) -> Vec<String> {
         let t = &self.scene.table;
@@ -81,7 +77,7 @@ impl Snapshot<'_> {
             let c = r.pose.translation.vector;
             let over_table = (c.x - t.center[0]).abs() <= 0.5 * t.size[0]
                 && (c.y - t.center[1]).abs() <= 0.5 * t.size[1];
-            if !over_table || c.z < self.table_top() - 0.02 {
+            if !over_table || c.z < self.scene.table_top() - 0.02 {
                 out.push(format!("the {} fell off the table", o.name()));
             } else if r.pose.rotation.angle_to(&self.start[i].rotation) > TOPPLED {
                 out.push(format!("the {} was knocked over", o.name()));
@@ -185,7 +181,7 @@ impl Snapshot<'_> {
         let o = &self.scene.objects[object];
         let c = self.objects[object].pose.translation.vector;
         let bottom = c.z - 0.5 * o.size[2];
-        if (bottom - self.table_top()).abs() > 0.03 {
+        if (bottom - self.scene.table_top()).abs() > 0.03 {
             return Outcome::fail(format!(
                 "the {} is not standing on the table (its bottom is at z = {bottom:.3})",
                 o.name()

@@ -284,7 +284,7 @@ pub fn simulate(
             .skill_calls
             .iter()
             .filter(|c| c.start_secs <= t && t <= c.end_secs)
-            .filter_map(|c| scene.objects.iter().position(|o| o.name() == c.object))
+            .filter_map(|c| named(scene, &c.object))
             .chain(grasp.as_ref().map(|g| g.object))
             .collect();
         for (i, body) in w.objects.iter().enumerate() {
@@ -387,6 +387,11 @@ pub fn simulate(
         hz: options.hz,
         warnings,
     })
+}
+
+/// The object a skill call names (exactly its `SceneObject::name`).
+fn named(scene: &Scene, name: &str) -> Option<usize> {
+    scene.objects.iter().position(|o| o.name() == name)
 }
 
 /// The graspable object whose body holds the point (within 1.5 cm), nearest first.
@@ -496,7 +501,9 @@ fn expectations(
     plan: &Plan,
     task: Option<&crate::scene::Task>,
 ) -> BTreeMap<usize, (f64, Expect)> {
-    let index_of = |name: &str| scene.objects.iter().position(|o| o.name() == name);
+    // Skill calls name objects exactly (`SceneObject::name`); goals as the scene file does.
+    let index_of = |name: &str| named(scene, name);
+    let goal_index = |name: &str| scene.object_index(name);
     let mut out = BTreeMap::new();
     for (i, step) in plan.steps.iter().enumerate() {
         if !step.ok {
@@ -526,7 +533,9 @@ fn expectations(
                                 from,
                                 into: to,
                                 min_share,
-                            } if index_of(from) == Some(object) && index_of(to) == Some(into) => {
+                            } if goal_index(from) == Some(object)
+                                && goal_index(to) == Some(into) =>
+                            {
                                 Some(*min_share)
                             }
                             _ => None,
@@ -579,7 +588,7 @@ fn check_step(plan: &Plan, index: usize, expect: &Expect, snap: &Snapshot, at: f
 }
 
 fn check_goal(scene: &Scene, goal: &Goal, snap: &Snapshot) -> Outcome {
-    let index_of = |name: &str| scene.objects.iter().position(|o| o.name() == name);
+    let index_of = |name: &str| scene.object_index(name);
     match goal {
         Goal::InRegion { object, region } => match (index_of(object), scene.region(region)) {
             (Some(o), Some(r)) => snap.check_in_region(o, region, &r.area()),

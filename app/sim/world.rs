@@ -100,7 +100,7 @@ pub(crate) fn build(
     let static_groups =
         InteractionGroups::new(G_STATIC, G_OBJECT | G_PARTICLE, InteractionTestMode::And);
     let table_pose = Isometry3::translation(t.center[0], t.center[1], t.center[2]);
-    let table_top = t.center[2] + 0.5 * t.size[2];
+    let table_top = scene.table_top();
     let floor_z = table_top - 0.75;
     let fixed = physics.insert_body(RigidBodyBuilder::fixed());
     for (pose, half) in [
