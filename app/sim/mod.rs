@@ -195,16 +195,16 @@ pub fn simulate(
             scene.robot.grasp_frame
         ))
     })?;
-    // The hand: the nearest link at or above the grasp frame that has a body.
     let base = scene.robot.base.isometry();
     let mut warnings = scene.warnings(robot);
     let (q0, _) = plan.sample_at(0.0);
     let mut w = world::build(scene, robot, &base, &q0, options, &mut warnings).map_err(setup)?;
-    let hand_link = {
+    // The hand: the nearest link at or above the grasp frame that has a body.
+    let (hand_link, hand_body) = {
         let mut link = grasp_link;
         loop {
-            if w.links[link].is_some() {
-                break Some(link);
+            if let Some(body) = w.links[link] {
+                break Some((link, body));
             }
             match robot.links[link].parent_joint {
                 Some(j) => link = robot.joints[j].parent,
@@ -213,6 +213,12 @@ pub fn simulate(
         }
     }
     .ok_or_else(|| setup("no link at or above the grasp frame has a shape to hold with".into()))?;
+    // The object of each skill call, looked up once.
+    let call_objects: Vec<(f64, f64, Option<usize>)> = plan
+        .skill_calls
+        .iter()
+        .map(|c| (c.start_secs, c.end_secs, named(scene, &c.object)))
+        .collect();
     let start: Vec<Isometry3<f64>> = scene.objects.iter().map(|o| o.pose.isometry()).collect();
     let expectations = expectations(scene, plan, task);
 
@@ -246,23 +252,24 @@ pub fn simulate(
         let t = k as f64 * dt;
         let t_next = t + dt;
         let (q, g) = plan.sample_at(t_next.max(0.0));
+        let poses = robot.forward(&q);
         // Gripper events: closing on an object creates the grasp, opening releases it.
         if t >= 0.0 {
             if grasp.is_none() && g < prev_gripper - 1e-6 {
-                let hand = base * robot.forward(&q)[grasp_link];
-                if let Some(object) =
-                    graspable_at(scene, &w, &Point3::from(hand.translation.vector))
-                {
-                    let hand_pose = base * robot.forward(&q)[hand_link];
-                    let obj_pose =
-                        convert::isometry(w.physics.bodies[w.objects[object].handle].position());
+                let grasp_point = Point3::from((base * poses[grasp_link]).translation.vector);
+                let object_poses: Vec<Isometry3<f64>> = w
+                    .objects
+                    .iter()
+                    .map(|b| convert::isometry(w.physics.bodies[b.handle].position()))
+                    .collect();
+                if let Some(object) = graspable_at(scene, &object_poses, &grasp_point) {
+                    let hand_pose = base * poses[hand_link];
                     let joint = FixedJointBuilder::new()
-                        .local_frame1(convert::pose(&(hand_pose.inverse() * obj_pose)))
+                        .local_frame1(convert::pose(&(hand_pose.inverse() * object_poses[object])))
                         .local_frame2(Pose::IDENTITY)
                         .contacts_enabled(false);
-                    let link_body = w.links[hand_link].expect("hand link has a body");
                     let handle = w.physics.impulse_joints.insert(
-                        link_body,
+                        hand_body,
                         w.objects[object].handle,
                         joint,
                         true,
@@ -280,11 +287,10 @@ pub fn simulate(
             prev_gripper = g;
         }
         // The arm does not touch the object of the skill it runs, nor the one it holds.
-        let busy: Vec<usize> = plan
-            .skill_calls
+        let busy: Vec<usize> = call_objects
             .iter()
-            .filter(|c| c.start_secs <= t && t <= c.end_secs)
-            .filter_map(|c| named(scene, &c.object))
+            .filter(|(start, end, _)| *start <= t && t <= *end)
+            .filter_map(|(_, _, object)| *object)
             .chain(grasp.as_ref().map(|g| g.object))
             .collect();
         for (i, body) in w.objects.iter().enumerate() {
@@ -295,7 +301,6 @@ pub fn simulate(
                 }
             }
         }
-        let poses = robot.forward(&q);
         for (i, body) in w.links.iter().enumerate() {
             if let Some(h) = body {
                 w.physics.bodies[*h].set_next_kinematic_position(convert::pose(&(base * poses[i])));
@@ -394,16 +399,21 @@ fn named(scene: &Scene, name: &str) -> Option<usize> {
     scene.objects.iter().position(|o| o.name() == name)
 }
 
-/// The graspable object whose body holds the point (within 1.5 cm), nearest first.
-fn graspable_at(scene: &Scene, w: &world::World, p: &Point3<f64>) -> Option<usize> {
+/// The graspable object whose body (at `poses`, scene order) holds the point, within 1.5 cm,
+/// nearest first: what the fingers close on. The replay of a plan uses the same test.
+pub(crate) fn graspable_at(
+    scene: &Scene,
+    poses: &[Isometry3<f64>],
+    p: &Point3<f64>,
+) -> Option<usize> {
     let tol = 0.015;
     scene
         .objects
         .iter()
+        .zip(poses)
         .enumerate()
-        .filter(|(_, o)| o.graspable)
-        .filter_map(|(i, o)| {
-            let pose = convert::isometry(w.physics.bodies[w.objects[i].handle].position());
+        .filter(|(_, (o, _))| o.graspable)
+        .filter_map(|(i, (o, pose))| {
             let local = pose.inverse() * p;
             let [sx, sy, sz] = o.size;
             let within = match o.shape {

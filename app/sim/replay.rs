@@ -36,17 +36,7 @@ pub fn state_at(
         }
         if held.is_none() && s.gripper < prev - 1e-6 {
             let p = Point3::from(hand.translation.vector);
-            held = scene
-                .objects
-                .iter()
-                .enumerate()
-                .filter(|(_, o)| o.graspable)
-                .map(|(i, _)| (i, (poses[i].translation.vector - p.coords).norm()))
-                .filter(|(i, d)| {
-                    *d <= 0.5 * scene.objects[*i].size.iter().cloned().fold(0.0, f64::max) + 0.015
-                })
-                .min_by(|a, b| a.1.total_cmp(&b.1))
-                .map(|(i, _)| (i, hand.inverse() * poses[i]));
+            held = super::graspable_at(scene, &poses, &p).map(|i| (i, hand.inverse() * poses[i]));
         } else if s.gripper > prev + 1e-6 {
             held = None;
         }
