@@ -82,42 +82,79 @@ pub struct AtomicOptions {
 /// torn one: a temporary file in the same folder is written, flushed to disk and renamed over
 /// the target, and the folder is synced so the rename itself survives a crash.
 pub fn write_atomic(path: &Path, contents: &[u8], options: AtomicOptions) -> Result<(), FileError> {
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let file_name = path
-        .file_name()
-        .ok_or_else(|| {
-            FileError::new(
-                path,
-                "cannot write",
-                io::Error::new(io::ErrorKind::InvalidInput, "not a file path"),
-            )
-        })?
-        .to_string_lossy()
-        .into_owned();
-    let mut tmp = tempfile::Builder::new()
-        .prefix(&format!(".{file_name}."))
-        .suffix(".tmp")
-        .tempfile_in(&dir)
-        .map_err(|e| FileError::new(path, "cannot create a temporary file beside", e))?;
-    tmp.write_all(contents)
-        .and_then(|()| tmp.as_file().sync_all())
+    let mut file = AtomicFile::create(path)?;
+    file.file()
+        .write_all(contents)
         .map_err(|e| FileError::new(path, "cannot write", e))?;
-    if options.keep_backup && path.exists() {
-        let backup = backup_path(path);
-        fs::copy(path, &backup)
-            .and_then(|_| File::open(&backup)?.sync_all())
-            .map_err(|e| FileError::new(&backup, "cannot write the backup", e))?;
+    file.commit(options)
+}
+
+/// A file written in pieces that appears at its path only when complete, as
+/// [`write_atomic`] writes one: write through [`AtomicFile::file`], then
+/// [`AtomicFile::commit`]. Dropped without a commit, it leaves the path as it was.
+pub struct AtomicFile {
+    path: PathBuf,
+    dir: PathBuf,
+    tmp: tempfile::NamedTempFile,
+}
+
+impl AtomicFile {
+    /// Starts the temporary file beside `path`.
+    pub fn create(path: &Path) -> Result<Self, FileError> {
+        let dir = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        let file_name = path
+            .file_name()
+            .ok_or_else(|| {
+                FileError::new(
+                    path,
+                    "cannot write",
+                    io::Error::new(io::ErrorKind::InvalidInput, "not a file path"),
+                )
+            })?
+            .to_string_lossy()
+            .into_owned();
+        let tmp = tempfile::Builder::new()
+            .prefix(&format!(".{file_name}."))
+            .suffix(".tmp")
+            .tempfile_in(&dir)
+            .map_err(|e| FileError::new(path, "cannot create a temporary file beside", e))?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            dir,
+            tmp,
+        })
     }
-    tmp.persist(path)
-        .map_err(|e| FileError::new(path, "cannot replace", e.error))?;
-    // Sync the folder so the rename is durable; not every platform allows opening a folder.
-    if let Ok(d) = File::open(&dir) {
-        let _ = d.sync_all();
+
+    /// The temporary file, to write to.
+    pub fn file(&mut self) -> &mut File {
+        self.tmp.as_file_mut()
     }
-    Ok(())
+
+    /// Flushes the file to disk and renames it over the path (keeping a `.bak` if asked).
+    pub fn commit(self, options: AtomicOptions) -> Result<(), FileError> {
+        let path = &self.path;
+        self.tmp
+            .as_file()
+            .sync_all()
+            .map_err(|e| FileError::new(path, "cannot write", e))?;
+        if options.keep_backup && path.exists() {
+            let backup = backup_path(path);
+            fs::copy(path, &backup)
+                .and_then(|_| File::open(&backup)?.sync_all())
+                .map_err(|e| FileError::new(&backup, "cannot write the backup", e))?;
+        }
+        self.tmp
+            .persist(path)
+            .map_err(|e| FileError::new(path, "cannot replace", e.error))?;
+        // Sync the folder so the rename is durable; not every platform allows opening a folder.
+        if let Ok(d) = File::open(&self.dir) {
+            let _ = d.sync_all();
+        }
+        Ok(())
+    }
 }
 
 /// The backup kept beside `path` by [`write_atomic`]: `lesson.json` -> `lesson.json.bak`.

@@ -77,12 +77,7 @@ pub fn run(cmd: MediaCommand) -> anyhow::Result<()> {
             json,
         } => {
             let frame = video::frame_at(&file, at)?;
-            let mut png = Vec::new();
-            frame
-                .image
-                .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-                .with_context(|| format!("{}: cannot encode the PNG", out.display()))?;
-            write_atomic(&out, &png, AtomicOptions::default())?;
+            super::write_png(&out, &frame.image)?;
             if json {
                 print_json(&serde_json::json!({
                     "out": out, "time_secs": frame.time_secs,

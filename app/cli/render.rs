@@ -1,11 +1,9 @@
 use std::path::PathBuf;
 
-use anyhow::Context;
 use clap::Args;
 
 use super::print_json;
 use super::vocab::VocabArgs;
-use crate::fsutil::{AtomicOptions, write_atomic};
 use crate::motion::planner::Plan;
 use crate::render::{Camera, Renderer, RobotVisuals, VideoWriter, frame_for, initial_state};
 use crate::scene::Scene;
@@ -108,11 +106,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
             eprintln!("warning: {w}");
         }
         let image = renderer.render_rgba(&frame, width, height)?;
-        let mut png = Vec::new();
-        image
-            .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-            .with_context(|| format!("{}: cannot encode the PNG", out.display()))?;
-        write_atomic(out, &png, AtomicOptions::default())?;
+        super::write_png(out, &image)?;
         if args.json {
             print_json(&serde_json::json!({
                 "out": out, "width": width, "height": height, "at_secs": args.at,

@@ -65,37 +65,28 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
         record_hz: args.record_fps,
         ..SimOptions::default()
     };
-    let mut record = match &args.record {
-        Some(path) => {
-            let dir = path
-                .parent()
-                .filter(|p| !p.as_os_str().is_empty())
-                .unwrap_or(std::path::Path::new("."));
-            let file = tempfile::NamedTempFile::new_in(dir)
-                .with_context(|| format!("{}: cannot create the record", path.display()))?;
-            Some(BufWriter::new(file))
-        }
-        None => None,
-    };
+    let mut record = args
+        .record
+        .as_deref()
+        .map(crate::fsutil::AtomicFile::create)
+        .transpose()?;
+    let mut writer = record.as_mut().map(|f| BufWriter::new(f.file()));
     let report = simulate(
         &scene,
         &robot,
         &plan,
         args.task.as_deref(),
         &options,
-        record.as_mut().map(|w| w as &mut dyn Write),
+        writer.as_mut().map(|w| w as &mut dyn Write),
     )
     .map_err(|e| anyhow::anyhow!("{}: {e}", args.scene.display()))?;
-    if let (Some(writer), Some(path)) = (record, &args.record) {
-        let file = writer.into_inner().map_err(|e| {
-            anyhow::anyhow!("{}: cannot write the record: {}", path.display(), e.error())
-        })?;
-        file.as_file()
-            .sync_all()
+    if let (Some(mut writer), Some(path)) = (writer, &args.record) {
+        writer
+            .flush()
             .with_context(|| format!("{}: cannot write the record", path.display()))?;
-        file.persist(path).map_err(|e| {
-            anyhow::anyhow!("{}: cannot write the record: {}", path.display(), e.error)
-        })?;
+    }
+    if let Some(file) = record {
+        file.commit(crate::fsutil::AtomicOptions::default())?;
     }
     if args.json {
         print_json(&report)?;

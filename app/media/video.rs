@@ -321,11 +321,6 @@ impl VideoReader {
 
 /// The frame shown at `t` in a file (see [`VideoReader::frame_at`]).
 pub fn frame_at(path: &Path, t: f64) -> Result<Frame, MediaError> {
-    if !t.is_finite() || t < 0.0 {
-        return Err(MediaError::Argument(format!(
-            "the time must be a number of seconds >= 0, got {t}"
-        )));
-    }
     VideoReader::open(path)?.frame_at(t)
 }
 
