@@ -4,6 +4,7 @@
 
 pub mod cli;
 pub mod data;
+pub mod features;
 pub mod fsutil;
 pub mod lesson;
 pub mod media;

@@ -4,6 +4,7 @@
 
 mod data;
 mod dmp;
+mod features;
 mod lesson;
 mod media;
 mod metrics;
@@ -43,6 +44,9 @@ enum Command {
     /// Probe video files, and take frames and audio out of them.
     #[command(subcommand)]
     Media(media::MediaCommand),
+    /// Extract the model's visual, audio and text features from videos and lessons.
+    #[command(subcommand)]
+    Features(features::FeaturesCommand),
     /// List the cues of an SRT or WebVTT file, or convert between the two.
     Subtitles(subtitles::SubtitlesArgs),
     /// Build clip manifests (JSONL) from annotations and lessons.
@@ -86,6 +90,7 @@ pub fn run() -> ExitCode {
         Command::Lesson(cmd) => lesson::run(cmd),
         Command::Subtitles(args) => subtitles::run(args),
         Command::Media(cmd) => media::run(cmd),
+        Command::Features(cmd) => features::run(cmd),
         Command::Data(cmd) => data::run(cmd),
         Command::Metrics(args) => metrics::run(args),
         Command::Dmp(cmd) => dmp::run(cmd),

@@ -2,3 +2,5 @@
 
 pub mod subtitles;
 pub mod video;
+
+pub use video::{AudioInfo, Frame, MediaError, Probe, VideoReader, audio, frame_at, probe};

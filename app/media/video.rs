@@ -166,9 +166,12 @@ pub struct VideoReader {
     index: usize,
     base: ffmpeg::Rational,
     decoder: ffmpeg::decoder::Video,
-    scaler: Option<scaling::Context>,
+    /// Scalers by (input format, input size, output size): sampling may ask for two sizes.
+    scalers: Vec<(ScalerKey, scaling::Context)>,
     eof: bool,
 }
+
+type ScalerKey = (Pixel, u32, u32, u32, u32);
 
 impl VideoReader {
     /// Opens the best video stream of a file.
@@ -193,7 +196,7 @@ impl VideoReader {
             index,
             base,
             decoder,
-            scaler: None,
+            scalers: Vec::new(),
             eof: false,
         })
     }
@@ -241,7 +244,7 @@ impl VideoReader {
         match self.next_raw() {
             Some((time_secs, raw)) => Ok(Some(Frame {
                 time_secs,
-                image: self.convert_rgb(&raw)?,
+                image: self.convert_rgb(&raw, None)?,
             })),
             None => Ok(None),
         }
@@ -273,36 +276,77 @@ impl VideoReader {
         })?;
         Ok(Frame {
             time_secs,
-            image: self.convert_rgb(&raw)?,
+            image: self.convert_rgb(&raw, None)?,
         })
     }
 
-    fn convert_rgb(&mut self, frame: &ffmpeg::frame::Video) -> Result<image::RgbImage, MediaError> {
+    /// Decodes the stream once, from where the reader stands, and hands `visit` the frame
+    /// shown at each of `times` (ascending; see [`Self::frame_at`]) as one RGB image per
+    /// entry of `sizes` (`None`: the stored size). Only the frames asked for are converted.
+    pub fn sample<E: From<MediaError>>(
+        &mut self,
+        times: &[f64],
+        sizes: &[Option<(u32, u32)>],
+        mut visit: impl FnMut(usize, Vec<image::RgbImage>) -> Result<(), E>,
+    ) -> Result<(), E> {
+        let mut current: Option<(f64, ffmpeg::frame::Video)> = None;
+        let mut pending = self.next_raw();
+        for (i, &t) in times.iter().enumerate() {
+            while let Some((time, _)) = &pending {
+                if *time <= t + 1e-9 || current.is_none() {
+                    current = pending.take();
+                    pending = self.next_raw();
+                } else {
+                    break;
+                }
+            }
+            let Some((_, raw)) = &current else {
+                return Err(MediaError::Decode {
+                    path: self.path.clone(),
+                    message: "no video frame could be decoded".into(),
+                }
+                .into());
+            };
+            let images = sizes
+                .iter()
+                .map(|&size| self.convert_rgb(raw, size))
+                .collect::<Result<Vec<_>, _>>()?;
+            visit(i, images)?;
+        }
+        Ok(())
+    }
+
+    fn convert_rgb(
+        &mut self,
+        frame: &ffmpeg::frame::Video,
+        size: Option<(u32, u32)>,
+    ) -> Result<image::RgbImage, MediaError> {
         let fail = decode_error(&self.path);
         let (w, h) = (frame.width(), frame.height());
-        let stale = self.scaler.as_ref().is_some_and(|s| {
-            s.input().format != frame.format() || s.input().width != w || s.input().height != h
-        });
-        if self.scaler.is_none() || stale {
-            self.scaler = Some(
-                scaling::Context::get(
+        let (out_w, out_h) = size.unwrap_or((w, h));
+        let key = (frame.format(), w, h, out_w, out_h);
+        let slot = match self.scalers.iter().position(|(k, _)| *k == key) {
+            Some(slot) => slot,
+            None => {
+                let context = scaling::Context::get(
                     frame.format(),
                     w,
                     h,
                     Pixel::RGB24,
-                    w,
-                    h,
+                    out_w,
+                    out_h,
                     scaling::Flags::BILINEAR,
                 )
-                .map_err(&fail)?,
-            );
-        }
-        let Some(scaler) = self.scaler.as_mut() else {
-            return Err(MediaError::Decode {
-                path: self.path.clone(),
-                message: "no scaler".into(),
-            });
+                .map_err(&fail)?;
+                // A stream that changes size mid-way keeps the list short.
+                if self.scalers.len() >= 4 {
+                    self.scalers.remove(0);
+                }
+                self.scalers.push((key, context));
+                self.scalers.len() - 1
+            }
         };
+        let scaler = &mut self.scalers[slot].1;
         let mut rgb = ffmpeg::frame::Video::empty();
         scaler.run(frame, &mut rgb).map_err(&fail)?;
         let (w, h) = (rgb.width() as usize, rgb.height() as usize);
