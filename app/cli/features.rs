@@ -8,7 +8,9 @@ use serde::Serialize;
 use super::print_json;
 use crate::features::clip::ClipImageEncoder;
 use crate::features::text::{GloveTable, HASH_DIM, HashEmbedder, TextEmbedder, tokenize};
-use crate::features::{DEFAULT_RATE_HZ, Extractor, MANIFEST_FILE, Manifest, SegmentSpec, write_folder};
+use crate::features::{
+    DEFAULT_RATE_HZ, Extractor, MANIFEST_FILE, Manifest, SegmentSpec, write_folder,
+};
 use crate::lesson::LoadedLesson;
 use crate::media::subtitles;
 
@@ -79,9 +81,12 @@ pub fn run(cmd: FeaturesCommand) -> anyhow::Result<()> {
 }
 
 fn parse_shard(text: &str) -> anyhow::Result<(usize, usize)> {
-    let parsed = text
-        .split_once('/')
-        .and_then(|(i, n)| Some((i.trim().parse::<usize>().ok()?, n.trim().parse::<usize>().ok()?)));
+    let parsed = text.split_once('/').and_then(|(i, n)| {
+        Some((
+            i.trim().parse::<usize>().ok()?,
+            n.trim().parse::<usize>().ok()?,
+        ))
+    });
     match parsed {
         Some((i, n)) if n > 0 && i < n => Ok((i, n)),
         _ => bail!("--shard must be I/N with 0 <= I < N (e.g. 0/4), got '{text}'"),
@@ -138,7 +143,8 @@ impl Written {
 fn text_embedder(glove: Option<&Path>, texts: &[Option<String>]) -> anyhow::Result<TextEmbedder> {
     match glove {
         Some(path) => {
-            let mut keep: HashSet<String> = texts.iter().flatten().flat_map(|t| tokenize(t)).collect();
+            let mut keep: HashSet<String> =
+                texts.iter().flatten().flat_map(|t| tokenize(t)).collect();
             keep.insert(crate::features::text::UNK.to_string());
             Ok(TextEmbedder::Glove(GloveTable::load(path, Some(&keep))?))
         }
@@ -148,7 +154,10 @@ fn text_embedder(glove: Option<&Path>, texts: &[Option<String>]) -> anyhow::Resu
 
 fn extractor(args: &ExtractArgs, texts: &[Option<String>]) -> anyhow::Result<Extractor> {
     if !(args.rate.is_finite() && args.rate > 0.0 && args.rate <= 100.0) {
-        bail!("--rate must be a number of rows per second in (0, 100], got {}", args.rate);
+        bail!(
+            "--rate must be a number of rows per second in (0, 100], got {}",
+            args.rate
+        );
     }
     let mut extractor = Extractor::new(args.rate, text_embedder(args.glove.as_deref(), texts)?);
     if let Some(weights) = &args.clip_weights {
@@ -169,7 +178,14 @@ fn extract(args: ExtractArgs) -> anyhow::Result<()> {
         let text = args.subtitles.as_deref().map(subtitle_text).transpose()?;
         let extractor = extractor(&args, std::slice::from_ref(&text))?;
         let features = extractor.video(video)?;
-        let m = write_folder(&args.out, &video.display().to_string(), &features, &extractor, text.as_deref(), &[])?;
+        let m = write_folder(
+            &args.out,
+            &video.display().to_string(),
+            &features,
+            &extractor,
+            text.as_deref(),
+            &[],
+        )?;
         vec![Written::new(&args.out, &m, false)]
     } else if let Some(lesson) = &args.lesson {
         vec![extract_lesson(&args, lesson)?]
@@ -211,7 +227,14 @@ fn extract_lesson(args: &ExtractArgs, path: &Path) -> anyhow::Result<Written> {
             subtitle,
         })
         .collect();
-    let m = write_folder(&args.out, &source, &features, &extractor, whole.as_deref(), &segments)?;
+    let m = write_folder(
+        &args.out,
+        &source,
+        &features,
+        &extractor,
+        whole.as_deref(),
+        &segments,
+    )?;
     Ok(Written::new(&args.out, &m, false))
 }
 
@@ -242,7 +265,13 @@ fn folder_names(videos: &[PathBuf]) -> Vec<String> {
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_else(|| "video".into())
                 .chars()
-                .map(|c| if c.is_alphanumeric() || "-_.".contains(c) { c } else { '_' })
+                .map(|c| {
+                    if c.is_alphanumeric() || "-_.".contains(c) {
+                        c
+                    } else {
+                        '_'
+                    }
+                })
                 .collect();
             let n = seen.entry(stem.clone()).or_insert(0);
             *n += 1;
@@ -265,7 +294,12 @@ struct Failure {
 }
 
 fn extract_list(args: &ExtractArgs, list: &Path) -> anyhow::Result<()> {
-    let (shard, shards) = args.shard.as_deref().map(parse_shard).transpose()?.unwrap_or((0, 1));
+    let (shard, shards) = args
+        .shard
+        .as_deref()
+        .map(parse_shard)
+        .transpose()?
+        .unwrap_or((0, 1));
     let videos = read_list(list)?;
     let names = folder_names(&videos);
     let mine: Vec<(PathBuf, String)> = videos
@@ -279,16 +313,21 @@ fn extract_list(args: &ExtractArgs, list: &Path) -> anyhow::Result<()> {
     let mut texts = Vec::with_capacity(mine.len());
     let mut failures = Vec::new();
     for (video, _) in &mine {
-        texts.push(match sidecar_subtitles(video).map(|p| subtitle_text(&p)).transpose() {
-            Ok(text) => text,
-            Err(e) => {
-                failures.push(Failure {
-                    source: video.display().to_string(),
-                    error: format!("{e:#}"),
-                });
-                None
-            }
-        });
+        texts.push(
+            match sidecar_subtitles(video)
+                .map(|p| subtitle_text(&p))
+                .transpose()
+            {
+                Ok(text) => text,
+                Err(e) => {
+                    failures.push(Failure {
+                        source: video.display().to_string(),
+                        error: format!("{e:#}"),
+                    });
+                    None
+                }
+            },
+        );
     }
     let extractor = extractor(args, &texts)?;
     let mut written = Vec::new();
@@ -316,8 +355,16 @@ fn extract_list(args: &ExtractArgs, list: &Path) -> anyhow::Result<()> {
         match extractor
             .video(video)
             .map_err(anyhow::Error::from)
-            .and_then(|f| Ok(write_folder(&out, &source, &f, &extractor, text.as_deref(), &[])?))
-        {
+            .and_then(|f| {
+                Ok(write_folder(
+                    &out,
+                    &source,
+                    &f,
+                    &extractor,
+                    text.as_deref(),
+                    &[],
+                )?)
+            }) {
             Ok(m) => written.push(Written::new(&out, &m, false)),
             Err(e) => failures.push(Failure {
                 source,

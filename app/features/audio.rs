@@ -26,7 +26,8 @@ pub const AST_STD: f32 = 4.568_997_4;
 /// The width of a pooled audio feature row: the mean, then the deviation, of each bin.
 pub const AUDIO_DIM: usize = 2 * MEL_BINS;
 /// What features.json calls this extractor.
-pub const AUDIO_EXTRACTOR: &str = "sous-fbank/1 (kaldi fbank 128, 25 ms / 10 ms, AST norm; mean+std per step)";
+pub const AUDIO_EXTRACTOR: &str =
+    "sous-fbank/1 (kaldi fbank 128, 25 ms / 10 ms, AST norm; mean+std per step)";
 
 /// A filterbank computer (window, mel weights and FFT plan made once).
 pub struct Fbank {
@@ -34,6 +35,28 @@ pub struct Fbank {
     /// Per mel bin: the first FFT bin it weights, and the weights from there.
     banks: Vec<(usize, Vec<f32>)>,
     fft: Arc<dyn RealToComplex<f32>>,
+}
+
+/// Log-mel frames, `bins` values each, frame after frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frames {
+    pub bins: usize,
+    pub values: Vec<f32>,
+}
+
+impl Frames {
+    pub fn len(&self) -> usize {
+        self.values.len() / self.bins.max(1)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.values.is_empty()
+    }
+
+    /// Frame `i`.
+    pub fn frame(&self, i: usize) -> &[f32] {
+        &self.values[i * self.bins..(i + 1) * self.bins]
+    }
 }
 
 impl Default for Fbank {
@@ -47,12 +70,17 @@ fn mel(hz: f32) -> f32 {
 }
 
 impl Fbank {
+    /// AST's filterbank: [`MEL_BINS`] bins.
     pub fn new() -> Self {
+        Self::with_bins(MEL_BINS)
+    }
+
+    /// A filterbank with `bins` mel bins (at least 1).
+    pub fn with_bins(bins: usize) -> Self {
+        let bins = bins.max(1);
         let n = FRAME_LENGTH;
         let window = (0..n)
-            .map(|i| {
-                0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / (n - 1) as f64).cos()
-            })
+            .map(|i| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / (n - 1) as f64).cos())
             .map(|w| w as f32)
             .collect();
         // Kaldi's triangular filters, equally spaced on its mel scale from 20 Hz to Nyquist;
@@ -60,8 +88,8 @@ impl Fbank {
         let fft_bins = FFT_SIZE / 2;
         let bin_hz = SAMPLE_RATE as f32 / FFT_SIZE as f32;
         let (mel_low, mel_high) = (mel(LOW_FREQ_HZ), mel(SAMPLE_RATE as f32 / 2.0));
-        let delta = (mel_high - mel_low) / (MEL_BINS + 1) as f32;
-        let banks = (0..MEL_BINS)
+        let delta = (mel_high - mel_low) / (bins + 1) as f32;
+        let banks = (0..bins)
             .map(|b| {
                 let left = mel_low + b as f32 * delta;
                 let centre = left + delta;
@@ -87,11 +115,16 @@ impl Fbank {
         Self { window, banks, fft }
     }
 
-    /// Log-mel frames (`MEL_BINS` each, not normalised) of 16 kHz mono samples. Frames lie
-    /// wholly inside the signal (Kaldi's `snip_edges`), so there are `1 + (n - 400) / 160`.
-    pub fn frames(&self, samples: &[f32]) -> Vec<[f32; MEL_BINS]> {
+    /// Log-mel frames (not normalised) of 16 kHz mono samples. Frames lie wholly inside the
+    /// signal (Kaldi's `snip_edges`), so there are `1 + (n - 400) / 160`. A filter that
+    /// covers no FFT bin gives the log floor, as torchaudio's does.
+    pub fn frames(&self, samples: &[f32]) -> Frames {
+        let bins = self.banks.len();
         if samples.len() < FRAME_LENGTH {
-            return Vec::new();
+            return Frames {
+                bins,
+                values: Vec::new(),
+            };
         }
         let count = 1 + (samples.len() - FRAME_LENGTH) / FRAME_SHIFT;
         let mut input = self.fft.make_input_vec();
@@ -99,7 +132,7 @@ impl Fbank {
         let mut scratch = self.fft.make_scratch_vec();
         let mut power = vec![0.0f32; FFT_SIZE / 2 + 1];
         let mut frame = [0.0f32; FRAME_LENGTH];
-        let mut out = Vec::with_capacity(count);
+        let mut out = Vec::with_capacity(count * bins);
         for f in 0..count {
             frame.copy_from_slice(&samples[f * FRAME_SHIFT..f * FRAME_SHIFT + FRAME_LENGTH]);
             let mean = frame.iter().sum::<f32>() / FRAME_LENGTH as f32;
@@ -121,18 +154,16 @@ impl Fbank {
             for (p, c) in power.iter_mut().zip(&spectrum) {
                 *p = c.norm_sqr();
             }
-            let mut energies = [0.0f32; MEL_BINS];
-            for (e, (first, weights)) in energies.iter_mut().zip(&self.banks) {
+            for (first, weights) in &self.banks {
                 let sum: f32 = weights
                     .iter()
                     .zip(&power[*first..])
                     .map(|(w, p)| w * p)
                     .sum();
-                *e = sum.max(f32::EPSILON).ln();
+                out.push(sum.max(f32::EPSILON).ln());
             }
-            out.push(energies);
         }
-        out
+        Frames { bins, values: out }
     }
 }
 
@@ -141,25 +172,27 @@ pub fn ast_normalise(v: f32) -> f32 {
     (v - AST_MEAN) / (AST_STD * 2.0)
 }
 
-/// Audio features of 16 kHz mono samples: `steps` rows of `AUDIO_DIM`, one per `step_secs`.
+/// Audio features of 16 kHz mono samples: `steps` rows of twice the filterbank's bins (the
+/// [`AUDIO_DIM`] of AST's), one per `step_secs`.
 /// Row k pools the frames whose centre lies in `[k, k+1) * step_secs`; a step with no frame
 /// (past the end of the audio) holds silence.
 pub fn pooled_features(fbank: &Fbank, samples: &[f32], step_secs: f64, steps: usize) -> Matrix {
     let mean = samples.iter().map(|&s| f64::from(s)).sum::<f64>() / samples.len().max(1) as f64;
     let centred: Vec<f32> = samples.iter().map(|&s| s - mean as f32).collect();
     let frames = fbank.frames(&centred);
+    let bins = frames.bins;
     let silence = ast_normalise(f32::EPSILON.ln());
-    let mut out = Matrix::zeros(steps, AUDIO_DIM);
+    let mut out = Matrix::zeros(steps, 2 * bins);
     let frame_secs = FRAME_SHIFT as f64 / f64::from(SAMPLE_RATE);
     let half_secs = FRAME_LENGTH as f64 / f64::from(SAMPLE_RATE) / 2.0;
     let mut f = 0;
     for k in 0..steps {
         let end = (k + 1) as f64 * step_secs;
-        let mut sum = [0.0f64; MEL_BINS];
-        let mut sq = [0.0f64; MEL_BINS];
+        let mut sum = vec![0.0f64; bins];
+        let mut sq = vec![0.0f64; bins];
         let mut n = 0usize;
         while f < frames.len() && f as f64 * frame_secs + half_secs < end {
-            for (b, &v) in frames[f].iter().enumerate() {
+            for (b, &v) in frames.frame(f).iter().enumerate() {
                 let v = f64::from(ast_normalise(v));
                 sum[b] += v;
                 sq[b] += v * v;
@@ -167,15 +200,15 @@ pub fn pooled_features(fbank: &Fbank, samples: &[f32], step_secs: f64, steps: us
             n += 1;
             f += 1;
         }
-        let row = &mut out.data[k * AUDIO_DIM..(k + 1) * AUDIO_DIM];
-        for b in 0..MEL_BINS {
+        let row = &mut out.data[k * 2 * bins..(k + 1) * 2 * bins];
+        for b in 0..bins {
             if n == 0 {
                 row[b] = silence;
-                row[MEL_BINS + b] = 0.0;
+                row[bins + b] = 0.0;
             } else {
                 let m = sum[b] / n as f64;
                 row[b] = m as f32;
-                row[MEL_BINS + b] = (sq[b] / n as f64 - m * m).max(0.0).sqrt() as f32;
+                row[bins + b] = (sq[b] / n as f64 - m * m).max(0.0).sqrt() as f32;
             }
         }
     }
@@ -194,7 +227,8 @@ mod tests {
             .collect();
         let frames = fbank.frames(&samples);
         assert_eq!(frames.len(), 1 + (16_000 - 400) / 160);
-        let loudest = frames[10]
+        let loudest = frames
+            .frame(10)
             .iter()
             .enumerate()
             .max_by(|a, b| a.1.total_cmp(b.1))
@@ -202,7 +236,10 @@ mod tests {
             .unwrap();
         // 1 kHz on Kaldi's mel scale between 20 Hz and 8 kHz.
         let expected = ((mel(1000.0) - mel(20.0)) / ((mel(8000.0) - mel(20.0)) / 129.0)) - 1.0;
-        assert!((loudest as f32 - expected).abs() <= 1.0, "{loudest} vs {expected}");
+        assert!(
+            (loudest as f32 - expected).abs() <= 1.0,
+            "{loudest} vs {expected}"
+        );
     }
 
     #[test]

@@ -15,7 +15,7 @@ use candle_transformers::models::clip::vision_model::{ClipVisionConfig, ClipVisi
 use image::RgbImage;
 
 const MEAN: [f32; 3] = [0.481_454_66, 0.457_827_5, 0.408_210_73];
-const STD: [f32; 3] = [0.268_629_54, 0.261_302_58, 0.275_777_11];
+const STD: [f32; 3] = [0.268_629_54, 0.261_302_6, 0.275_777_1];
 
 /// CLIP weights that cannot be used.
 #[derive(Debug, thiserror::Error)]
@@ -69,11 +69,17 @@ fn from_openai_layout(
     );
     for (from, to) in [("ln_pre", "pre_layrnorm"), ("ln_post", "post_layernorm")] {
         for p in ["weight", "bias"] {
-            out.insert(format!("{v}.{to}.{p}"), take(t, &format!("visual.{from}.{p}"), path)?);
+            out.insert(
+                format!("{v}.{to}.{p}"),
+                take(t, &format!("visual.{from}.{p}"), path)?,
+            );
         }
     }
     let proj = take(t, "visual.proj", path)?;
-    out.insert("visual_projection.weight".into(), proj.t().map_err(fail)?.contiguous().map_err(fail)?);
+    out.insert(
+        "visual_projection.weight".into(),
+        proj.t().map_err(fail)?.contiguous().map_err(fail)?,
+    );
     let mut layer = 0;
     while t.contains_key(&format!("visual.transformer.resblocks.{layer}.ln_1.weight")) {
         let from = format!("visual.transformer.resblocks.{layer}");
@@ -86,7 +92,10 @@ fn from_openai_layout(
             ("mlp.c_proj", "mlp.fc2"),
         ] {
             for p in ["weight", "bias"] {
-                out.insert(format!("{to}.{b}.{p}"), take(t, &format!("{from}.{a}.{p}"), path)?);
+                out.insert(
+                    format!("{to}.{b}.{p}"),
+                    take(t, &format!("{from}.{a}.{p}"), path)?,
+                );
             }
         }
         let w = take(t, &format!("{from}.attn.in_proj_weight"), path)?;
@@ -95,11 +104,17 @@ fn from_openai_layout(
         for (i, name) in ["q_proj", "k_proj", "v_proj"].iter().enumerate() {
             out.insert(
                 format!("{to}.self_attn.{name}.weight"),
-                w.narrow(0, i * width, width).map_err(fail)?.contiguous().map_err(fail)?,
+                w.narrow(0, i * width, width)
+                    .map_err(fail)?
+                    .contiguous()
+                    .map_err(fail)?,
             );
             out.insert(
                 format!("{to}.self_attn.{name}.bias"),
-                b.narrow(0, i * width, width).map_err(fail)?.contiguous().map_err(fail)?,
+                b.narrow(0, i * width, width)
+                    .map_err(fail)?
+                    .contiguous()
+                    .map_err(fail)?,
             );
         }
         layer += 1;
@@ -112,7 +127,10 @@ fn heads_from_config(path: &Path) -> Option<usize> {
     let text = std::fs::read_to_string(config).ok()?;
     let json: serde_json::Value = serde_json::from_str(&text).ok()?;
     let vision = json.get("vision_config").unwrap_or(&json);
-    vision.get("num_attention_heads")?.as_u64().map(|h| h as usize)
+    vision
+        .get("num_attention_heads")?
+        .as_u64()
+        .map(|h| h as usize)
 }
 
 impl ClipImageEncoder {
@@ -142,7 +160,9 @@ impl ClipImageEncoder {
                 .and_then(|f| f.to_vec1::<f32>())
                 .map_err(|e| fail(format!("tensor '{name}': {e}")))?;
             if values.iter().any(|v| !v.is_finite()) {
-                return Err(fail(format!("tensor '{name}' holds NaN or infinite values")));
+                return Err(fail(format!(
+                    "tensor '{name}' holds NaN or infinite values"
+                )));
             }
             *t = as_f32;
         }
@@ -154,10 +174,23 @@ impl ClipImageEncoder {
         let positions = dims("vision_model.embeddings.position_embedding.weight")?;
         let projection = dims("visual_projection.weight")?;
         let fc1 = dims("vision_model.encoder.layers.0.mlp.fc1.weight")?;
-        let (&[embed_dim], &[_, channels, patch_size, _], &[num_positions, _], &[projection_dim, _], &[intermediate_size, _]) =
-            (&class[..], &patch[..], &positions[..], &projection[..], &fc1[..])
+        let (
+            &[embed_dim],
+            &[_, channels, patch_size, _],
+            &[num_positions, _],
+            &[projection_dim, _],
+            &[intermediate_size, _],
+        ) = (
+            &class[..],
+            &patch[..],
+            &positions[..],
+            &projection[..],
+            &fc1[..],
+        )
         else {
-            return Err(fail("tensor shapes do not fit a CLIP vision transformer".into()));
+            return Err(fail(
+                "tensor shapes do not fit a CLIP vision transformer".into(),
+            ));
         };
         let side = ((num_positions.saturating_sub(1)) as f64).sqrt().round() as usize;
         if side * side + 1 != num_positions || channels != 3 || patch_size == 0 {
@@ -190,11 +223,14 @@ impl ClipImageEncoder {
         let vb = VarBuilder::from_tensors(tensors, DType::F32, &device);
         let model = ClipVisionTransformer::new(vb.pp("vision_model"), &config)
             .map_err(|e| fail(format!("the vision weights do not fit: {e}")))?;
-        let projection = candle_nn::linear_no_bias(embed_dim, projection_dim, vb.pp("visual_projection"))
-            .map_err(|e| fail(format!("the projection does not fit: {e}")))?;
+        let projection =
+            candle_nn::linear_no_bias(embed_dim, projection_dim, vb.pp("visual_projection"))
+                .map_err(|e| fail(format!("the projection does not fit: {e}")))?;
         let id = format!(
             "clip ({}, {}px/{} {} layers, {} d)",
-            path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+            path.file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default(),
             config.image_size,
             patch_size,
             num_hidden_layers,
@@ -226,7 +262,8 @@ impl ClipImageEncoder {
             ((w as f32 * scale).round() as u32).max(size),
             ((h as f32 * scale).round() as u32).max(size),
         );
-        let resized = image::imageops::resize(image, sw, sh, image::imageops::FilterType::CatmullRom);
+        let resized =
+            image::imageops::resize(image, sw, sh, image::imageops::FilterType::CatmullRom);
         let (x0, y0) = ((sw - size) / 2, (sh - size) / 2);
         let n = (size * size) as usize;
         let mut chw = vec![0.0f32; 3 * n];
@@ -253,7 +290,8 @@ impl ClipImageEncoder {
         };
         let size = self.config.image_size;
         let pixels: Vec<f32> = images.iter().flat_map(|i| self.preprocess(i)).collect();
-        let input = Tensor::from_vec(pixels, (images.len(), 3, size, size), &self.device).map_err(fail)?;
+        let input =
+            Tensor::from_vec(pixels, (images.len(), 3, size, size), &self.device).map_err(fail)?;
         let pooled = self.model.forward(&input).map_err(fail)?;
         let embeds = self.projection.forward(&pooled).map_err(fail)?;
         let norm = embeds

@@ -51,7 +51,12 @@ pub struct VideoFeatures {
 /// The rows of a segment in a feature matrix of a whole video, as BMT cuts them
 /// (`crop_a_segment`): the rows in proportion to the segment's place in the video, and at
 /// least one row.
-pub fn segment_rows(rows: usize, duration_secs: f64, start_secs: f64, end_secs: f64) -> Range<usize> {
+pub fn segment_rows(
+    rows: usize,
+    duration_secs: f64,
+    start_secs: f64,
+    end_secs: f64,
+) -> Range<usize> {
     if rows == 0 || duration_secs <= 0.0 {
         return 0..0;
     }
@@ -157,12 +162,19 @@ impl Extractor {
         })
     }
 
-    fn visual(&self, path: &Path, duration_secs: f64, steps: usize) -> Result<StreamFeatures, FeatureError> {
+    fn visual(
+        &self,
+        path: &Path,
+        duration_secs: f64,
+        steps: usize,
+    ) -> Result<StreamFeatures, FeatureError> {
         if let Some(npy_path) = &self.visual_npy {
             return precomputed(npy_path, duration_secs);
         }
         let step_secs = self.step_secs();
-        let times: Vec<f64> = (0..steps).flat_map(|k| visual::sample_times(k, step_secs)).collect();
+        let times: Vec<f64> = (0..steps)
+            .flat_map(|k| visual::sample_times(k, step_secs))
+            .collect();
         let mut sizes = vec![Some((visual::DESCRIPTOR_WIDTH, visual::DESCRIPTOR_HEIGHT))];
         if self.clip.is_some() {
             sizes.push(None);
@@ -220,8 +232,14 @@ impl Extractor {
         let (samples, note) = if has_audio {
             (media::audio(path, audio::SAMPLE_RATE, 1)?, None)
         } else {
-            tracing::warn!("{}: no audio stream; its audio features are silence", path.display());
-            (Vec::new(), Some("the video has no audio stream: these rows are silence".to_string()))
+            tracing::warn!(
+                "{}: no audio stream; its audio features are silence",
+                path.display()
+            );
+            (
+                Vec::new(),
+                Some("the video has no audio stream: these rows are silence".to_string()),
+            )
         };
         Ok(StreamFeatures {
             matrix: audio::pooled_features(&self.fbank, &samples, self.step_secs(), steps),
@@ -245,7 +263,9 @@ fn precomputed(path: &Path, duration_secs: f64) -> Result<StreamFeatures, Featur
         rate_hz: matrix.rows as f64 / duration_secs,
         extractor: format!(
             "precomputed ({})",
-            path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
+            path.file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default()
         ),
         matrix,
         note: None,

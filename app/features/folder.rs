@@ -60,7 +60,8 @@ pub fn write_folder(
         let name = format!("segments/{index:03}");
         let seg_dir = dir.join(&name);
         create_dir(&seg_dir)?;
-        let cut = |m: &Matrix| m.slice_rows(segment_rows(m.rows, duration, seg.start_secs, seg.end_secs));
+        let cut =
+            |m: &Matrix| m.slice_rows(segment_rows(m.rows, duration, seg.start_secs, seg.end_secs));
         let visual_cut = features.visual.as_ref().map(|v| cut(&v.matrix));
         if let Some(v) = &visual_cut {
             write(&seg_dir.join("visual.npy"), v)?;

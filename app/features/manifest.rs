@@ -78,11 +78,10 @@ impl Manifest {
     pub fn load(dir: &Path) -> Result<Self, FeatureError> {
         let path = dir.join(MANIFEST_FILE);
         let text = fsutil::read_text(&path)?;
-        let manifest: Manifest =
-            fsutil::parse_json(&text).map_err(|e| FeatureError::Invalid {
-                path: path.clone(),
-                message: e.to_string(),
-            })?;
+        let manifest: Manifest = fsutil::parse_json(&text).map_err(|e| FeatureError::Invalid {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
         if manifest.format != FEATURES_FORMAT {
             return Err(FeatureError::Invalid {
                 path,
@@ -102,7 +101,11 @@ impl Manifest {
             message: e.to_string(),
         })?;
         json.push('\n');
-        fsutil::write_atomic(&dir.join(MANIFEST_FILE), json.as_bytes(), AtomicOptions::default())?;
+        fsutil::write_atomic(
+            &dir.join(MANIFEST_FILE),
+            json.as_bytes(),
+            AtomicOptions::default(),
+        )?;
         Ok(())
     }
 }

@@ -110,7 +110,8 @@ pub fn read_matrix(path: &Path) -> Result<Matrix, NpyError> {
     let (rows, cols) = (rows as usize, cols as usize);
     let fortran = npy.order() == npyz::Order::Fortran;
     let descr = npy.dtype().descr();
-    let read_error = |e: std::io::Error| format_error(path, format!("truncated or damaged data: {e}"));
+    let read_error =
+        |e: std::io::Error| format_error(path, format!("truncated or damaged data: {e}"));
     let values: Vec<f32> = match npy.try_data::<f32>() {
         Ok(data) => data.collect::<std::io::Result<_>>().map_err(read_error)?,
         Err(npy) => match npy.try_data::<half::f16>() {
@@ -129,10 +130,7 @@ pub fn read_matrix(path: &Path) -> Result<Matrix, NpyError> {
     if values.len() != rows * cols {
         return Err(format_error(
             path,
-            format!(
-                "holds {} values for shape ({rows}, {cols})",
-                values.len()
-            ),
+            format!("holds {} values for shape ({rows}, {cols})", values.len()),
         ));
     }
     let data = if fortran {

@@ -21,7 +21,9 @@ pub const HASH_DIM: usize = 300;
 /// (`don't` -> `do n't`, `chef's` -> `chef 's`) and punctuation dropped.
 pub fn tokenize(text: &str) -> Vec<String> {
     let mut tokens = Vec::new();
-    for raw in text.split(|c: char| !(c.is_alphanumeric() || c == '\'' || c == '’' || c == '.' || c == '-')) {
+    for raw in text
+        .split(|c: char| !(c.is_alphanumeric() || c == '\'' || c == '’' || c == '.' || c == '-'))
+    {
         let word = raw
             .replace('’', "'")
             .trim_matches(|c| c == '\'' || c == '.' || c == '-')
@@ -94,12 +96,11 @@ impl GloveTable {
     /// those words are kept in memory.
     pub fn load(path: &Path, keep: Option<&HashSet<String>>) -> Result<Self, TextError> {
         if path.is_dir() {
-            let npy = find_in(path, |name| name.ends_with(".npy"))?.ok_or_else(|| {
-                TextError::Format {
+            let npy =
+                find_in(path, |name| name.ends_with(".npy"))?.ok_or_else(|| TextError::Format {
                     path: path.to_path_buf(),
                     message: "holds no .npy matrix of word vectors".into(),
-                }
-            })?;
+                })?;
             return Self::load_npy(&npy, keep);
         }
         if path.extension().is_some_and(|e| e == "npy") {
@@ -133,7 +134,11 @@ impl GloveTable {
             // the end of the line.
             let fields: Vec<&str> = line.split(' ').filter(|f| !f.is_empty()).collect();
             if dim == 0 {
-                dim = fields.iter().rev().take_while(|f| f.parse::<f32>().is_ok()).count();
+                dim = fields
+                    .iter()
+                    .rev()
+                    .take_while(|f| f.parse::<f32>().is_ok())
+                    .count();
                 if dim == fields.len() {
                     dim -= 1;
                 }
@@ -144,7 +149,10 @@ impl GloveTable {
             if fields.len() < dim + 1 {
                 return Err(line_error(
                     n,
-                    format!("has {} values, expected a word and {dim} numbers", fields.len()),
+                    format!(
+                        "has {} values, expected a word and {dim} numbers",
+                        fields.len()
+                    ),
                 ));
             }
             let split = fields.len() - dim;
@@ -189,7 +197,10 @@ impl GloveTable {
     /// in the same folder.
     pub fn load_npy(path: &Path, keep: Option<&HashSet<String>>) -> Result<Self, TextError> {
         let dir = path.parent().unwrap_or(Path::new("."));
-        let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        let stem = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
         let vocab_txt = [dir.join(format!("{stem}.vocab.txt")), dir.join("vocab.txt")]
             .into_iter()
             .find(|p| p.is_file());
@@ -277,7 +288,10 @@ fn find_in(dir: &Path, wanted: impl Fn(&str) -> bool) -> Result<Option<PathBuf>,
 
 fn read_word_list(path: &Path) -> Result<Vec<String>, TextError> {
     let text = crate::fsutil::read_text(path)?;
-    Ok(text.lines().map(|l| l.trim_end_matches('\r').to_string()).collect())
+    Ok(text
+        .lines()
+        .map(|l| l.trim_end_matches('\r').to_string())
+        .collect())
 }
 
 fn read_parquet_words(path: &Path) -> Result<Vec<String>, TextError> {
@@ -290,7 +304,11 @@ fn read_parquet_words(path: &Path) -> Result<Vec<String>, TextError> {
     let file = std::fs::File::open(path).map_err(|e| FileError::new(path, "cannot read", e))?;
     let reader = SerializedFileReader::new(file)
         .map_err(|e| fail(format!("not a readable parquet file: {e}")))?;
-    let columns = reader.metadata().file_metadata().schema_descr().num_columns();
+    let columns = reader
+        .metadata()
+        .file_metadata()
+        .schema_descr()
+        .num_columns();
     if columns != 1 {
         return Err(fail(format!(
             "expected one column of words, found {columns} columns"
@@ -408,7 +426,18 @@ mod tests {
     fn tokens_follow_glove_conventions() {
         assert_eq!(
             tokenize("Don't forget: the chef's knife, 1.5 cups. Pour-over!"),
-            ["do", "n't", "forget", "the", "chef", "'s", "knife", "1.5", "cups", "pour-over"]
+            [
+                "do",
+                "n't",
+                "forget",
+                "the",
+                "chef",
+                "'s",
+                "knife",
+                "1.5",
+                "cups",
+                "pour-over"
+            ]
         );
         assert!(tokenize(" ... !!").is_empty());
     }
@@ -443,8 +472,14 @@ mod tests {
 
         for (text, wanted) in [
             ("the 0.1 0.2 0.3\ncoffee 1 2\n", "line 2: has 3 values"),
-            ("the 0.1 0.2 0.3\ncoffee 1 x 3\n", "line 2: value 2 of 'coffee'"),
-            ("the 0.1 0.2 0.3\nthe 1 2 3\n", "line 2: 'the' appears twice"),
+            (
+                "the 0.1 0.2 0.3\ncoffee 1 x 3\n",
+                "line 2: value 2 of 'coffee'",
+            ),
+            (
+                "the 0.1 0.2 0.3\nthe 1 2 3\n",
+                "line 2: 'the' appears twice",
+            ),
             ("the 0.1 nan 0.3\n", "line 1"),
             ("", "holds no word vectors"),
         ] {

@@ -192,20 +192,34 @@ mod tests {
     use super::*;
 
     fn image(f: impl Fn(u32, u32) -> [u8; 3]) -> RgbImage {
-        RgbImage::from_fn(DESCRIPTOR_WIDTH, DESCRIPTOR_HEIGHT, |x, y| image::Rgb(f(x, y)))
+        RgbImage::from_fn(DESCRIPTOR_WIDTH, DESCRIPTOR_HEIGHT, |x, y| {
+            image::Rgb(f(x, y))
+        })
     }
 
     #[test]
     fn colour_edges_and_motion_are_seen() {
         let red = describe(&image(|_, _| [220, 20, 20]));
         let blue = describe(&image(|_, _| [20, 20, 220]));
-        assert_ne!(red.appearance[..COLOUR_BINS], blue.appearance[..COLOUR_BINS]);
+        assert_ne!(
+            red.appearance[..COLOUR_BINS],
+            blue.appearance[..COLOUR_BINS]
+        );
         // A flat frame has no gradients; a vertical edge has horizontal gradients only.
-        assert!(red.appearance[COLOUR_BINS..COLOUR_BINS + GRADIENT_BINS].iter().all(|&g| g == 0.0));
-        let edge = describe(&image(|x, _| if x < 80 { [0, 0, 0] } else { [255, 255, 255] }));
+        assert!(
+            red.appearance[COLOUR_BINS..COLOUR_BINS + GRADIENT_BINS]
+                .iter()
+                .all(|&g| g == 0.0)
+        );
+        let edge = describe(&image(
+            |x, _| if x < 80 { [0, 0, 0] } else { [255, 255, 255] },
+        ));
         let grads = &edge.appearance[COLOUR_BINS..COLOUR_BINS + GRADIENT_BINS];
         let horizontal: f32 = grads.chunks(ORIENTATIONS).map(|c| c[0]).sum();
-        let others: f32 = grads.chunks(ORIENTATIONS).map(|c| c[1..].iter().sum::<f32>()).sum();
+        let others: f32 = grads
+            .chunks(ORIENTATIONS)
+            .map(|c| c[1..].iter().sum::<f32>())
+            .sum();
         assert!(horizontal > 1.0 && others < 1e-3, "{horizontal} {others}");
         assert!(motion(&red, &red).iter().all(|&m| m == 0.0));
         assert!(motion(&red, &blue).iter().all(|&m| m > 0.1));
