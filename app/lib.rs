@@ -9,6 +9,7 @@ pub mod fsutil;
 pub mod lesson;
 pub mod media;
 pub mod metrics;
+pub mod model;
 pub mod motion;
 pub mod render;
 pub mod scene;

@@ -6,10 +6,14 @@ use serde::{Deserialize, Serialize};
 
 use crate::fsutil::{AtomicOptions, FileError, parse_json, read_text, write_atomic};
 
-/// Precomputed feature files of a clip (`.npy`), relative to the manifest.
+/// Precomputed feature files of a clip, relative to the manifest: `.npy` matrices of the
+/// clip itself, or `dir`, a feature folder of its whole video (`sous features extract`) that
+/// the clip's rows are cut from by its times. A named file wins over the folder's.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FeaturePaths {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dir: Option<String>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub visual: Option<String>,
     #[serde(default, skip_serializing_if = "Option::is_none")]

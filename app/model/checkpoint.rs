@@ -1,0 +1,151 @@
+//! Checkpoints: a folder with `model.safetensors` (every parameter by name), `config.json`
+//! and `vocab.json`. Loading checks the shapes against the configuration and refuses NaN or
+//! infinite weights.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use candle_core::{Device, Tensor};
+use serde::{Deserialize, Serialize};
+
+use super::layers::all_finite;
+use super::{Model, ModelConfig, Vocabularies};
+use crate::fsutil::{self, AtomicOptions, FileError};
+
+pub const WEIGHTS_FILE: &str = "model.safetensors";
+pub const CONFIG_FILE: &str = "config.json";
+pub const VOCAB_FILE: &str = "vocab.json";
+
+/// A checkpoint that cannot be written or used.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error(transparent)]
+    File(#[from] FileError),
+    #[error("{}: {message}", path.display())]
+    Invalid { path: PathBuf, message: String },
+}
+
+fn invalid(path: &Path, message: impl Into<String>) -> CheckpointError {
+    CheckpointError::Invalid {
+        path: path.to_path_buf(),
+        message: message.into(),
+    }
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ConfigFile {
+    format: String,
+    id: String,
+    #[serde(default)]
+    classifier_trained: bool,
+    config: ModelConfig,
+}
+
+const FORMAT: &str = "sous.model/1";
+
+/// Writes the model to `dir` (each file atomically).
+pub fn save(model: &Model, dir: &Path) -> Result<(), CheckpointError> {
+    std::fs::create_dir_all(dir).map_err(|e| FileError::new(dir, "cannot create the folder", e))?;
+    let tensors: std::collections::HashMap<String, Tensor> = model
+        .params
+        .named()
+        .into_iter()
+        .map(|(k, v)| (k, v.as_tensor().clone()))
+        .collect();
+    let weights = dir.join(WEIGHTS_FILE);
+    let bytes = safetensors::serialize(tensors.iter().map(|(k, t)| (k.as_str(), t)), None)
+        .map_err(|e| invalid(&weights, format!("cannot serialise the weights: {e}")))?;
+    fsutil::write_atomic(&weights, &bytes, AtomicOptions::default())?;
+    let config = ConfigFile {
+        format: FORMAT.into(),
+        id: model.id.clone(),
+        classifier_trained: model.classifier_trained,
+        config: model.config.clone(),
+    };
+    let json = |v: &dyn erased::Json| v.to_json();
+    fsutil::write_atomic(
+        &dir.join(CONFIG_FILE),
+        json(&config).as_bytes(),
+        AtomicOptions::default(),
+    )?;
+    fsutil::write_atomic(
+        &dir.join(VOCAB_FILE),
+        json(&model.vocab).as_bytes(),
+        AtomicOptions::default(),
+    )?;
+    Ok(())
+}
+
+mod erased {
+    pub trait Json {
+        fn to_json(&self) -> String;
+    }
+    impl<T: serde::Serialize> Json for T {
+        fn to_json(&self) -> String {
+            let mut s = serde_json::to_string_pretty(self).unwrap_or_default();
+            s.push('\n');
+            s
+        }
+    }
+}
+
+/// Loads a checkpoint folder onto `device`.
+pub fn load(dir: &Path, device: &Device) -> Result<Model, CheckpointError> {
+    let config_path = dir.join(CONFIG_FILE);
+    let text = fsutil::read_text(&config_path)?;
+    let file: ConfigFile =
+        fsutil::parse_json(&text).map_err(|e| invalid(&config_path, e.to_string()))?;
+    if file.format != FORMAT {
+        return Err(invalid(
+            &config_path,
+            format!("format is '{}', this sous reads '{FORMAT}'", file.format),
+        ));
+    }
+    file.config.check().map_err(|e| invalid(&config_path, e))?;
+    let vocab_path = dir.join(VOCAB_FILE);
+    let text = fsutil::read_text(&vocab_path)?;
+    let vocab: Vocabularies = fsutil::parse_json::<Vocabularies>(&text)
+        .map_err(|e| invalid(&vocab_path, e.to_string()))?
+        .reindex();
+    let c = &file.config;
+    if vocab.actions.len() != c.v_act || vocab.captions.len() != c.v_cap {
+        return Err(invalid(
+            &vocab_path,
+            format!(
+                "has {} action and {} caption tokens, the configuration says {} and {}",
+                vocab.actions.len(),
+                vocab.captions.len(),
+                c.v_act,
+                c.v_cap
+            ),
+        ));
+    }
+    let weights = dir.join(WEIGHTS_FILE);
+    if !weights.is_file() {
+        return Err(invalid(&weights, "no such file"));
+    }
+    let raw = candle_core::safetensors::load(&weights, device)
+        .map_err(|e| invalid(&weights, format!("not a readable safetensors file: {e}")))?;
+    let mut tensors = BTreeMap::new();
+    for (name, t) in raw {
+        let finite =
+            all_finite(&t).map_err(|e| invalid(&weights, format!("tensor '{name}': {e}")))?;
+        if !finite {
+            return Err(invalid(
+                &weights,
+                format!("tensor '{name}' holds NaN or infinite values"),
+            ));
+        }
+        tensors.insert(name, t);
+    }
+    let mut model = Model::new(file.config, vocab, 0, device)
+        .map_err(|e| invalid(&config_path, format!("cannot build the model: {e}")))?;
+    model
+        .params
+        .load(&tensors)
+        .map_err(|e| invalid(&weights, e))?;
+    model.id = file.id;
+    model.classifier_trained = file.classifier_trained;
+    Ok(model)
+}

@@ -1,0 +1,106 @@
+//! Model configurations: the paper's widths and the small and tiny ones (model-spec.md).
+
+use serde::{Deserialize, Serialize};
+
+/// Every width of the model, and its vocabulary sizes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    /// `paper`, `small`, `tiny` or a user's name.
+    pub name: String,
+    /// The audio and visual stream width (d_A = d_V).
+    pub d_av: usize,
+    /// The inner width of every attention in E and in the decoders.
+    pub d_att: usize,
+    pub d_ff_av: usize,
+    /// The text stream width; its self-attention's inner width too.
+    pub d_t: usize,
+    pub d_ff_t: usize,
+    /// The decoders' width.
+    pub d_c: usize,
+    pub d_ff_c: usize,
+    /// The semantic classifier's embedding and hidden widths.
+    pub d_s: usize,
+    pub h_s: usize,
+    pub heads: usize,
+    pub layers: usize,
+    pub dropout: f32,
+    /// Raw feature widths; a stream is projected when its width differs from the model's.
+    pub visual_in: usize,
+    pub audio_in: usize,
+    /// The width of precomputed text vectors, or `None` for a learned table over `v_txt` words.
+    pub text_in: Option<usize>,
+    pub v_act: usize,
+    pub v_cap: usize,
+    pub v_txt: usize,
+    /// The most tokens a decoder writes.
+    pub max_len: usize,
+    /// Label smoothing of the cross-entropy (BMT's 0.7).
+    pub label_smoothing: f32,
+}
+
+impl ModelConfig {
+    /// A preset by name, for given input widths and vocabulary sizes.
+    pub fn preset(name: &str) -> Option<Self> {
+        let (d_av, d_att, d_ff_av, d_t, d_ff_t, d_c, d_ff_c, d_s) = match name {
+            "paper" => (768, 768, 3072, 300, 1200, 300, 1200, 300),
+            "small" => (256, 256, 1024, 128, 512, 128, 512, 128),
+            "tiny" => (64, 64, 256, 32, 128, 32, 128, 32),
+            _ => return None,
+        };
+        Some(Self {
+            name: name.into(),
+            d_av,
+            d_att,
+            d_ff_av,
+            d_t,
+            d_ff_t,
+            d_c,
+            d_ff_c,
+            d_s,
+            h_s: d_s,
+            heads: 4,
+            layers: 2,
+            dropout: 0.1,
+            visual_in: 1024,
+            audio_in: 768,
+            text_in: Some(300),
+            v_act: 402,
+            v_cap: 5000,
+            v_txt: 5000,
+            max_len: 30,
+            label_smoothing: 0.7,
+        })
+    }
+
+    /// Checks that the widths fit together.
+    pub fn check(&self) -> Result<(), String> {
+        for (what, v) in [
+            ("d_av", self.d_av),
+            ("d_att", self.d_att),
+            ("d_t", self.d_t),
+            ("d_c", self.d_c),
+            ("heads", self.heads),
+            ("layers", self.layers),
+            ("visual_in", self.visual_in),
+            ("audio_in", self.audio_in),
+            ("v_act", self.v_act),
+            ("v_cap", self.v_cap),
+            ("max_len", self.max_len),
+        ] {
+            if v == 0 {
+                return Err(format!("{what} must be at least 1"));
+            }
+        }
+        if !self.d_att.is_multiple_of(self.heads) || !self.d_t.is_multiple_of(self.heads) {
+            return Err(format!(
+                "d_att ({}) and d_t ({}) must divide into {} heads",
+                self.d_att, self.d_t, self.heads
+            ));
+        }
+        if !(0.0..1.0).contains(&self.dropout) || !(0.0..1.0).contains(&self.label_smoothing) {
+            return Err("dropout and label_smoothing must be in [0, 1)".into());
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,317 @@
+//! Training and evaluation examples from a clip manifest: features loaded and cut, targets
+//! tokenised, and batches as network inputs.
+
+use std::collections::HashSet;
+use std::path::{Path, PathBuf};
+
+use candle_core::{Device, Result as CandleResult, Tensor};
+
+use super::Vocabularies;
+use super::config::ModelConfig;
+use super::layers::{pad_batch, pad_tokens};
+use super::net::{Inputs, Stream, TextInput};
+use super::vocab::{ActionVocab, PAD, UNK};
+use crate::data::{Clip, DataError, read_manifest};
+use crate::features::npy::{self, Matrix};
+use crate::features::{FeatureError, LoadedFeatures, segment_rows};
+use crate::steps::Vocabulary;
+
+/// A clip's inputs and targets.
+#[derive(Debug, Clone)]
+pub struct Example {
+    pub id: String,
+    pub visual: Option<Matrix>,
+    pub audio: Option<Matrix>,
+    /// Precomputed subtitle vectors.
+    pub text_vectors: Option<Matrix>,
+    pub subtitle: Option<String>,
+    /// Action tokens ending in `</s>`.
+    pub actions: Option<Vec<u32>>,
+    /// The actions as class keys, for scoring.
+    pub action_text: Option<String>,
+    pub caption: Option<String>,
+}
+
+/// A stream that can be left out (ablations).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Modality {
+    Audio,
+    Video,
+    Subtitle,
+}
+
+impl Modality {
+    /// Parses `audio,video,subtitle`.
+    pub fn parse_list(text: &str) -> std::result::Result<HashSet<Modality>, String> {
+        text.split(',')
+            .map(str::trim)
+            .filter(|s| !s.is_empty())
+            .map(|s| match s {
+                "audio" => Ok(Modality::Audio),
+                "video" | "visual" => Ok(Modality::Video),
+                "subtitle" | "subtitles" | "text" => Ok(Modality::Subtitle),
+                other => Err(format!(
+                    "unknown stream '{other}': use audio, video or subtitle"
+                )),
+            })
+            .collect()
+    }
+}
+
+/// Why a dataset cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ExampleError {
+    #[error(transparent)]
+    Data(#[from] DataError),
+    #[error(transparent)]
+    Features(#[from] FeatureError),
+    #[error(transparent)]
+    Npy(#[from] npy::NpyError),
+    #[error("{}: clip '{clip}': {message}", path.display())]
+    Clip {
+        path: PathBuf,
+        clip: String,
+        message: String,
+    },
+    #[error("{}: {message}", path.display())]
+    Invalid { path: PathBuf, message: String },
+}
+
+fn cut(m: &Matrix, duration: f64, clip: &Clip) -> Matrix {
+    m.slice_rows(segment_rows(
+        m.rows,
+        duration,
+        clip.start_secs,
+        clip.end_secs,
+    ))
+}
+
+/// Reads a manifest into examples, loading each clip's features.
+pub fn load_examples(
+    path: &Path,
+    vocab: &Vocabulary,
+    actions: &ActionVocab,
+) -> Result<Vec<Example>, ExampleError> {
+    let clips = read_manifest(path)?;
+    if clips.is_empty() {
+        return Err(ExampleError::Invalid {
+            path: path.to_path_buf(),
+            message: "holds no clips".into(),
+        });
+    }
+    let base = path.parent().unwrap_or(Path::new("."));
+    let mut folders: std::collections::HashMap<PathBuf, (f64, LoadedFeatures)> = Default::default();
+    let mut out = Vec::with_capacity(clips.len());
+    for clip in clips {
+        let clip_error = |message: String| ExampleError::Clip {
+            path: path.to_path_buf(),
+            clip: clip.id.clone(),
+            message,
+        };
+        let (mut visual, mut audio, mut text_vectors) = (None, None, None);
+        if let Some(f) = &clip.features {
+            if let Some(dir) = &f.dir {
+                let dir = base.join(dir);
+                if !folders.contains_key(&dir) {
+                    let (manifest, loaded) = LoadedFeatures::load(&dir)?;
+                    folders.insert(dir.clone(), (manifest.duration_secs, loaded));
+                }
+                let (duration, loaded) = &folders[&dir];
+                visual = loaded.visual.as_ref().map(|m| cut(m, *duration, &clip));
+                audio = Some(cut(&loaded.audio, *duration, &clip));
+            }
+            if let Some(v) = &f.visual {
+                visual = Some(npy::read_matrix(&base.join(v))?);
+            }
+            if let Some(a) = &f.audio {
+                audio = Some(npy::read_matrix(&base.join(a))?);
+            }
+            if let Some(t) = &f.text {
+                text_vectors = Some(npy::read_matrix(&base.join(t))?);
+            }
+        }
+        let (action_tokens, action_text) = match &clip.actions {
+            Some(text) => {
+                let tokens = actions.encode_text(text, vocab).map_err(&clip_error)?;
+                if tokens.contains(&UNK) {
+                    return Err(clip_error(format!(
+                        "'{text}' uses a class the model's action vocabulary lacks"
+                    )));
+                }
+                (
+                    Some(tokens),
+                    Some(ActionVocab::normalise(text, vocab).map_err(&clip_error)?),
+                )
+            }
+            None => (None, None),
+        };
+        out.push(Example {
+            id: clip.id.clone(),
+            visual,
+            audio,
+            text_vectors,
+            subtitle: clip.subtitle.clone(),
+            actions: action_tokens,
+            action_text,
+            caption: clip.caption.clone().filter(|c| !c.trim().is_empty()),
+        });
+    }
+    Ok(out)
+}
+
+/// The widths the examples' streams have (all examples must agree), as
+/// `(visual, audio, text vectors)`.
+pub fn input_widths(examples: &[Example], path: &Path) -> Result<[Option<usize>; 3], ExampleError> {
+    let mut widths = [None; 3];
+    for e in examples {
+        for (slot, m, what) in [
+            (0, &e.visual, "visual"),
+            (1, &e.audio, "audio"),
+            (2, &e.text_vectors, "text"),
+        ] {
+            if let Some(m) = m {
+                match widths[slot] {
+                    None => widths[slot] = Some(m.cols),
+                    Some(w) if w != m.cols => {
+                        return Err(ExampleError::Clip {
+                            path: path.to_path_buf(),
+                            clip: e.id.clone(),
+                            message: format!(
+                                "its {what} features are {} wide, earlier clips' {w}",
+                                m.cols
+                            ),
+                        });
+                    }
+                    _ => {}
+                }
+            }
+        }
+    }
+    Ok(widths)
+}
+
+/// Checks that examples fit a model's input widths.
+pub fn check_widths(
+    examples: &[Example],
+    config: &ModelConfig,
+    path: &Path,
+) -> Result<(), ExampleError> {
+    let w = input_widths(examples, path)?;
+    let wanted = [
+        Some(config.visual_in),
+        Some(config.audio_in),
+        config.text_in,
+    ];
+    for (i, what) in ["visual", "audio", "text"].iter().enumerate() {
+        if let (Some(have), Some(want)) = (w[i], wanted[i])
+            && have != want
+        {
+            return Err(ExampleError::Invalid {
+                path: path.to_path_buf(),
+                message: format!("its {what} features are {have} wide; the model takes {want}"),
+            });
+        }
+        if i == 2 && w[2].is_some() && config.text_in.is_none() {
+            return Err(ExampleError::Invalid {
+                path: path.to_path_buf(),
+                message: "has text feature files, but the model learns its own word table".into(),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Builds network inputs for a batch. A stream is used when some example has it (and it is
+/// not dropped); examples without it get one zero row.
+pub fn batch_inputs(
+    examples: &[&Example],
+    config: &ModelConfig,
+    vocab: &Vocabularies,
+    drop: &HashSet<Modality>,
+    device: &Device,
+) -> CandleResult<Inputs> {
+    let stream =
+        |get: &dyn Fn(&Example) -> Option<&Matrix>, width: usize| -> CandleResult<Option<Stream>> {
+            if !examples.iter().any(|e| get(e).is_some()) {
+                return Ok(None);
+            }
+            let zero = Matrix::zeros(1, width);
+            let rows: Vec<&Matrix> = examples
+                .iter()
+                .map(|e| get(e).filter(|m| m.rows > 0).unwrap_or(&zero))
+                .collect();
+            let (x, lens) = pad_batch(&rows, device)?;
+            Ok(Some(Stream { x, lens }))
+        };
+    let visual = if drop.contains(&Modality::Video) {
+        None
+    } else {
+        stream(&|e| e.visual.as_ref(), config.visual_in)?
+    };
+    let audio = if drop.contains(&Modality::Audio) {
+        None
+    } else {
+        stream(&|e| e.audio.as_ref(), config.audio_in)?
+    };
+    let text = if drop.contains(&Modality::Subtitle) {
+        None
+    } else {
+        match config.text_in {
+            Some(width) => stream(&|e| e.text_vectors.as_ref(), width)?.map(TextInput::Vectors),
+            None => {
+                let ids: Vec<Vec<u32>> = examples
+                    .iter()
+                    .map(|e| {
+                        let mut ids = e
+                            .subtitle
+                            .as_deref()
+                            .map(|s| vocab.subtitles.encode(s, false))
+                            .unwrap_or_default();
+                        if ids.is_empty() {
+                            ids.push(UNK);
+                        }
+                        ids
+                    })
+                    .collect();
+                let lens = ids.iter().map(Vec::len).collect();
+                Some(TextInput::Tokens {
+                    ids: pad_tokens(&ids, PAD, device)?,
+                    lens,
+                })
+            }
+        }
+    };
+    Ok(Inputs {
+        visual,
+        audio,
+        text,
+    })
+}
+
+/// A teacher-forced decoder batch.
+pub struct TeacherForcing {
+    /// `(B, L)` padded input ids.
+    pub ids: Tensor,
+    /// The unpadded input rows (for the mask).
+    pub inputs: Vec<Vec<u32>>,
+    pub labels: Vec<Vec<u32>>,
+}
+
+/// Decoder inputs and labels for targets: `<s> y1 .. yn` and `y1 .. yn </s>` (targets end in
+/// `</s>` already), padded.
+pub fn teacher_forcing(targets: &[Vec<u32>], device: &Device) -> CandleResult<TeacherForcing> {
+    let inputs: Vec<Vec<u32>> = targets
+        .iter()
+        .map(|t| {
+            let mut v = vec![super::vocab::BOS];
+            v.extend_from_slice(&t[..t.len().saturating_sub(1)]);
+            v
+        })
+        .collect();
+    let ids = pad_tokens(&inputs, PAD, device)?;
+    Ok(TeacherForcing {
+        ids,
+        inputs,
+        labels: targets.to_vec(),
+    })
+}

@@ -1,0 +1,273 @@
+//! The action-sequence model (Hori et al. 2023 on BMT; ../shared/model-spec.md): the network,
+//! its losses, decoding (greedy or beam, with a KV cache, a step grammar and task-knowledge
+//! masks), checkpoints, training and evaluation.
+
+pub mod checkpoint;
+pub mod config;
+pub mod data;
+pub mod layers;
+pub mod net;
+mod plot;
+pub mod train;
+pub mod vocab;
+
+use std::collections::HashSet;
+
+use candle_core::{D, Device, Result, Tensor};
+use serde::{Deserialize, Serialize};
+
+pub use config::ModelConfig;
+use layers::{Ctx, ParamStore};
+use net::{Inputs, Memories, Network};
+use vocab::{ActionToken, ActionVocab, BOS, EOS, PAD, SEP, WordVocab};
+
+/// The vocabularies a model was trained with.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Vocabularies {
+    pub actions: ActionVocab,
+    pub captions: WordVocab,
+    /// Subtitle words of the learned text table (empty with precomputed text vectors).
+    pub subtitles: WordVocab,
+}
+
+impl Vocabularies {
+    pub fn reindex(self) -> Self {
+        Self {
+            actions: self.actions,
+            captions: self.captions.reindex(),
+            subtitles: self.subtitles.reindex(),
+        }
+    }
+}
+
+/// A model: configuration, parameters, network and vocabularies.
+#[derive(Clone)]
+pub struct Model {
+    pub config: ModelConfig,
+    pub params: ParamStore,
+    pub net: Network,
+    pub vocab: Vocabularies,
+    /// A name for provenance (`sous-tiny`).
+    pub id: String,
+    /// Whether the semantic classifier has been trained (`sous train-classifier`).
+    pub classifier_trained: bool,
+}
+
+/// Decoding settings.
+#[derive(Debug, Clone, Default)]
+pub struct DecodeOptions {
+    /// 1 = greedy.
+    pub beam: usize,
+    /// Tokens at most (the config's `max_len` when 0).
+    pub max_len: usize,
+    /// Task knowledge: only these noun classes (indices into the action vocabulary's nouns).
+    pub allowed_nouns: Option<HashSet<usize>>,
+}
+
+/// BMT's label-smoothed cross-entropy: `s/(V-2)` on every class but the target and the pad
+/// column, `1-s` on the target, pad rows left out, the sum over the non-pad tokens.
+pub fn smoothed_ce(logp: &Tensor, labels: &[Vec<u32>], smoothing: f32) -> Result<Tensor> {
+    let (b, l, v) = logp.dims3()?;
+    let flat = logp.reshape((b * l, v))?;
+    let mut targets = Vec::with_capacity(b * l);
+    let mut keep = Vec::with_capacity(b * l);
+    for row in labels {
+        for j in 0..l {
+            let t = row.get(j).copied().unwrap_or(PAD);
+            targets.push(t);
+            keep.push(if t == PAD { 0f32 } else { 1.0 });
+        }
+    }
+    let n = keep.iter().sum::<f32>().max(1.0);
+    let dev = logp.device();
+    let targets = Tensor::from_vec(targets, (b * l, 1), dev)?;
+    let keep = Tensor::from_vec(keep, b * l, dev)?;
+    let target_logp = flat.gather(&targets, 1)?.squeeze(1)?;
+    let pad_logp = flat.narrow(1, PAD as usize, 1)?.squeeze(1)?;
+    let total = flat.sum(D::Minus1)?;
+    let s = f64::from(smoothing);
+    let rest = ((total - &pad_logp)? - &target_logp)?;
+    let per_row = ((rest * (s / (v as f64 - 2.0)))? + (target_logp * (1.0 - s))?)?;
+    (per_row * keep)?.sum_all()?.neg()? / f64::from(n)
+}
+
+/// What may follow the tokens so far in an action sequence: a verb first and after `<sep>`,
+/// then at least one noun, then nouns, `<sep>` or `</s>`; nouns outside the task knowledge
+/// never.
+pub fn grammar_mask(
+    vocab: &ActionVocab,
+    previous: u32,
+    allowed: Option<&HashSet<usize>>,
+    out: &mut [f32],
+) {
+    let v = vocab.len();
+    for (t, slot) in out.iter_mut().enumerate().take(v) {
+        let ok = match (vocab.kind(previous), vocab.kind(t as u32)) {
+            (ActionToken::Special(BOS) | ActionToken::Special(SEP), ActionToken::Verb(_)) => true,
+            (ActionToken::Verb(_), ActionToken::Noun(n)) => allowed.is_none_or(|a| a.contains(&n)),
+            (ActionToken::Noun(_), ActionToken::Noun(n)) => allowed.is_none_or(|a| a.contains(&n)),
+            (ActionToken::Noun(_), ActionToken::Special(SEP) | ActionToken::Special(EOS)) => true,
+            _ => false,
+        };
+        *slot = if ok { 0.0 } else { f32::NEG_INFINITY };
+    }
+}
+
+impl Model {
+    /// A new model with parameters drawn from `seed`.
+    pub fn new(
+        config: ModelConfig,
+        vocab: Vocabularies,
+        seed: u64,
+        device: &Device,
+    ) -> Result<Self> {
+        let params = ParamStore::new(seed, device);
+        let net = Network::new(&config, &params)?;
+        let id = format!("sous-{}", config.name);
+        Ok(Self {
+            config,
+            params,
+            net,
+            vocab,
+            id,
+            classifier_trained: false,
+        })
+    }
+
+    pub fn classifier_trained(&self) -> bool {
+        self.classifier_trained
+    }
+
+    pub fn set_classifier_trained(&mut self) {
+        self.classifier_trained = true;
+    }
+
+    pub fn device(&self) -> &Device {
+        self.params.device()
+    }
+
+    /// Encodes the inputs of one clip (batch 1) without dropout.
+    pub fn encode(&self, inputs: &Inputs) -> Result<Memories> {
+        self.net.encode(inputs, &Ctx::eval())
+    }
+
+    /// The action tokens (without `<s>` and `</s>`) for one encoded clip.
+    pub fn decode_actions(&self, memories: &Memories, opts: &DecodeOptions) -> Result<Vec<u32>> {
+        let max_len = if opts.max_len == 0 {
+            self.config.max_len
+        } else {
+            opts.max_len
+        };
+        let beam = opts.beam.max(1);
+        let decoder = &self.net.actions;
+        let ctx = Ctx::eval();
+        let v = self.vocab.actions.len();
+        let dev = self.device().clone();
+        let mut mask = vec![0f32; v];
+        if beam == 1 {
+            let mut cache = decoder.start(memories)?;
+            let mut out = Vec::new();
+            let mut previous = BOS;
+            for _ in 0..max_len {
+                let ids = Tensor::from_vec(vec![previous], (1, 1), &dev)?;
+                let logp = decoder
+                    .step(&ids, &mut cache, memories, &ctx)?
+                    .squeeze(0)?
+                    .to_vec1::<f32>()?;
+                grammar_mask(
+                    &self.vocab.actions,
+                    previous,
+                    opts.allowed_nouns.as_ref(),
+                    &mut mask,
+                );
+                let best = logp
+                    .iter()
+                    .zip(&mask)
+                    .enumerate()
+                    .map(|(i, (l, m))| (i, l + m))
+                    .filter(|(_, s)| s.is_finite())
+                    .max_by(|a, b| a.1.total_cmp(&b.1))
+                    .map(|(i, _)| i as u32);
+                let Some(token) = best else { break };
+                if token == EOS {
+                    break;
+                }
+                out.push(token);
+                previous = token;
+            }
+            return Ok(out);
+        }
+        // Beam search: rows of the batch are the live hypotheses.
+        let memories = memories.repeat(beam)?;
+        let mut cache = decoder.start(&memories)?;
+        let mut hyps: Vec<(Vec<u32>, f32)> = vec![(Vec::new(), 0.0)];
+        let mut finished: Vec<(Vec<u32>, f32)> = Vec::new();
+        for _ in 0..max_len {
+            let rows = hyps.len();
+            let last: Vec<u32> = hyps
+                .iter()
+                .map(|(h, _)| *h.last().unwrap_or(&BOS))
+                .collect();
+            let mut padded = last.clone();
+            padded.resize(beam, BOS);
+            let ids = Tensor::from_vec(padded, (beam, 1), &dev)?;
+            let logp = decoder
+                .step(&ids, &mut cache, &memories, &ctx)?
+                .to_vec2::<f32>()?;
+            let mut candidates: Vec<(usize, u32, f32)> = Vec::new();
+            for (r, (hyp, score)) in hyps.iter().enumerate().take(rows) {
+                grammar_mask(
+                    &self.vocab.actions,
+                    last[r],
+                    opts.allowed_nouns.as_ref(),
+                    &mut mask,
+                );
+                let _ = hyp;
+                for (t, (l, m)) in logp[r].iter().zip(&mask).enumerate() {
+                    let s = score + l + m;
+                    if s.is_finite() {
+                        candidates.push((r, t as u32, s));
+                    }
+                }
+            }
+            candidates.sort_by(|a, b| b.2.total_cmp(&a.2));
+            let mut next: Vec<(Vec<u32>, f32)> = Vec::new();
+            let mut parents: Vec<u32> = Vec::new();
+            for (r, t, s) in candidates {
+                if next.len() == beam {
+                    break;
+                }
+                let mut h = hyps[r].0.clone();
+                if t == EOS {
+                    finished.push((h, s));
+                    continue;
+                }
+                h.push(t);
+                next.push((h, s));
+                parents.push(r as u32);
+            }
+            if next.is_empty() || finished.len() >= beam {
+                break;
+            }
+            let mut index = parents.clone();
+            index.resize(beam, parents[0]);
+            Decoder::reorder(&mut cache, &Tensor::from_vec(index, beam, &dev)?)?;
+            hyps = next;
+        }
+        finished.extend(hyps);
+        // Length-normalised: the best mean log-probability per token (</s> included).
+        let best = finished.into_iter().max_by(|a, b| {
+            (a.1 / (a.0.len() + 1) as f32).total_cmp(&(b.1 / (b.0.len() + 1) as f32))
+        });
+        Ok(best.map(|(h, _)| h).unwrap_or_default())
+    }
+
+    /// Generates the steps of one clip as text (`take cup, pour milk cup`).
+    pub fn generate(&self, inputs: &Inputs, opts: &DecodeOptions) -> Result<String> {
+        let memories = self.encode(inputs)?;
+        let tokens = self.decode_actions(&memories, opts)?;
+        Ok(self.vocab.actions.decode(&tokens))
+    }
+}
+
+use net::Decoder;

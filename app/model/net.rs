@@ -1,0 +1,691 @@
+//! The network (model-spec.md): input embedders, the bi-modal audio-visual encoder E, the
+//! text encoder T, the action decoder D' and the caption decoder D (each over the three
+//! memories, bridged), and the semantic classifier S.
+
+use candle_core::{D, Device, IndexOp, Result, Tensor};
+
+use super::config::ModelConfig;
+use super::layers::{
+    Ctx, Embedding, FeedForward, KvCache, LayerNorm, Linear, Mha, ParamStore, causal_mask,
+    positional,
+};
+use super::vocab::PAD;
+
+/// The most positions a stream or a decoder may have.
+pub const MAX_POSITIONS: usize = 2048;
+
+/// A stream of a batch: `(B, T, d)` and the real length of each row.
+#[derive(Clone)]
+pub struct Stream {
+    pub x: Tensor,
+    pub lens: Vec<usize>,
+}
+
+impl Stream {
+    /// The additive key mask `(B, 1, 1, T)`, or none when no row is padded.
+    fn mask(&self) -> Result<Option<Tensor>> {
+        let t = self.x.dim(1)?;
+        if self.lens.iter().all(|&n| n == t) {
+            return Ok(None);
+        }
+        super::layers::padding_mask(&self.lens, t, self.x.device()).map(Some)
+    }
+
+    /// Rows `index` of the batch.
+    pub fn select(&self, index: &[usize]) -> Result<Self> {
+        let ids = Tensor::from_vec(
+            index.iter().map(|&i| i as u32).collect::<Vec<_>>(),
+            index.len(),
+            self.x.device(),
+        )?;
+        Ok(Self {
+            x: self.x.index_select(&ids, 0)?,
+            lens: index.iter().map(|&i| self.lens[i]).collect(),
+        })
+    }
+}
+
+/// The subtitle input: precomputed vectors, or word ids for the learned table.
+#[derive(Clone)]
+pub enum TextInput {
+    Vectors(Stream),
+    Tokens { ids: Tensor, lens: Vec<usize> },
+}
+
+/// The inputs of a batch; any stream may be absent.
+#[derive(Clone, Default)]
+pub struct Inputs {
+    pub visual: Option<Stream>,
+    pub audio: Option<Stream>,
+    pub text: Option<TextInput>,
+}
+
+/// An encoded memory and its key mask.
+#[derive(Clone)]
+pub struct Memory {
+    pub x: Tensor,
+    pub mask: Option<Tensor>,
+    lens: Vec<usize>,
+}
+
+impl Memory {
+    /// The same memory cut off from the graph (no gradient flows back through it).
+    pub fn detached(&self) -> Self {
+        Self {
+            x: self.x.detach(),
+            ..self.clone()
+        }
+    }
+
+    fn select(&self, index: &[usize]) -> Result<Self> {
+        let s = Stream {
+            x: self.x.clone(),
+            lens: self.lens.clone(),
+        }
+        .select(index)?;
+        let mask = s.mask()?;
+        Ok(Self {
+            x: s.x,
+            mask,
+            lens: s.lens,
+        })
+    }
+
+    /// Repeats batch row 0 `k` times (beam search).
+    fn repeat(&self, k: usize) -> Result<Self> {
+        self.select(&vec![0; k])
+    }
+}
+
+/// The encoded streams: audio (attended to video), video (attended to audio), text.
+#[derive(Clone, Default)]
+pub struct Memories {
+    pub audio: Option<Memory>,
+    pub visual: Option<Memory>,
+    pub text: Option<Memory>,
+}
+
+impl Memories {
+    pub fn select(&self, index: &[usize]) -> Result<Self> {
+        let f = |m: &Option<Memory>| m.as_ref().map(|m| m.select(index)).transpose();
+        Ok(Self {
+            audio: f(&self.audio)?,
+            visual: f(&self.visual)?,
+            text: f(&self.text)?,
+        })
+    }
+
+    /// Every memory detached from the graph.
+    pub fn detached(&self) -> Self {
+        let f = |m: &Option<Memory>| m.as_ref().map(Memory::detached);
+        Self {
+            audio: f(&self.audio),
+            visual: f(&self.visual),
+            text: f(&self.text),
+        }
+    }
+
+    pub fn repeat(&self, k: usize) -> Result<Self> {
+        let f = |m: &Option<Memory>| m.as_ref().map(|m| m.repeat(k)).transpose();
+        Ok(Self {
+            audio: f(&self.audio)?,
+            visual: f(&self.visual)?,
+            text: f(&self.text)?,
+        })
+    }
+
+    fn all(&self) -> [Option<&Memory>; 3] {
+        [
+            self.audio.as_ref(),
+            self.visual.as_ref(),
+            self.text.as_ref(),
+        ]
+    }
+}
+
+/// `x + dropout(sublayer(LN(x)))` with its own layer norm.
+#[derive(Clone)]
+struct Residual {
+    norm: LayerNorm,
+}
+
+impl Residual {
+    fn new(p: &ParamStore, name: &str, d: usize) -> Result<Self> {
+        Ok(Self {
+            norm: LayerNorm::new(p, name, d)?,
+        })
+    }
+}
+
+#[derive(Clone)]
+struct EncoderLayer {
+    self_a: Mha,
+    self_v: Mha,
+    cross_a: Mha,
+    cross_v: Mha,
+    ff_a: FeedForward,
+    ff_v: FeedForward,
+    norms: [Residual; 6],
+}
+
+impl EncoderLayer {
+    fn new(p: &ParamStore, name: &str, c: &ModelConfig) -> Result<Self> {
+        let d = c.d_av;
+        let n = |s: &str| Residual::new(p, &format!("{name}.{s}"), d);
+        Ok(Self {
+            self_a: Mha::new(p, &format!("{name}.self_a"), d, d, c.d_att, c.heads)?,
+            self_v: Mha::new(p, &format!("{name}.self_v"), d, d, c.d_att, c.heads)?,
+            cross_a: Mha::new(p, &format!("{name}.cross_a"), d, d, c.d_att, c.heads)?,
+            cross_v: Mha::new(p, &format!("{name}.cross_v"), d, d, c.d_att, c.heads)?,
+            ff_a: FeedForward::new(p, &format!("{name}.ff_a"), d, c.d_ff_av)?,
+            ff_v: FeedForward::new(p, &format!("{name}.ff_v"), d, c.d_ff_av)?,
+            norms: [
+                n("ln_self_a")?,
+                n("ln_self_v")?,
+                n("ln_cross_a")?,
+                n("ln_cross_v")?,
+                n("ln_ff_a")?,
+                n("ln_ff_v")?,
+            ],
+        })
+    }
+
+    fn forward(
+        &self,
+        a: Option<(&Tensor, Option<&Tensor>)>,
+        v: Option<(&Tensor, Option<&Tensor>)>,
+        ctx: &Ctx,
+    ) -> Result<(Option<Tensor>, Option<Tensor>)> {
+        let self_att =
+            |x: &Tensor, mask: Option<&Tensor>, mha: &Mha, r: &Residual| -> Result<Tensor> {
+                let h = r.norm.forward(x)?;
+                x + ctx.dropout(&mha.forward(&h, &h, mask, ctx)?)?
+            };
+        let a1 = a
+            .map(|(x, m)| self_att(x, m, &self.self_a, &self.norms[0]))
+            .transpose()?;
+        let v1 = v
+            .map(|(x, m)| self_att(x, m, &self.self_v, &self.norms[1]))
+            .transpose()?;
+        let (am, vm) = (a.and_then(|a| a.1), v.and_then(|v| v.1));
+        // Each stream queries the other's post-self-attention (un-normalised) values.
+        let (av, va) = match (&a1, &v1) {
+            (Some(a1), Some(v1)) => {
+                let av = (a1
+                    + ctx.dropout(&self.cross_a.forward(
+                        &self.norms[2].norm.forward(a1)?,
+                        v1,
+                        vm,
+                        ctx,
+                    )?)?)?;
+                let va = (v1
+                    + ctx.dropout(&self.cross_v.forward(
+                        &self.norms[3].norm.forward(v1)?,
+                        a1,
+                        am,
+                        ctx,
+                    )?)?)?;
+                (Some(av), Some(va))
+            }
+            _ => (a1, v1),
+        };
+        let ff = |x: Tensor, f: &FeedForward, r: &Residual| -> Result<Tensor> {
+            let h = r.norm.forward(&x)?;
+            &x + ctx.dropout(&f.forward(&h, ctx)?)?
+        };
+        Ok((
+            av.map(|x| ff(x, &self.ff_a, &self.norms[4])).transpose()?,
+            va.map(|x| ff(x, &self.ff_v, &self.norms[5])).transpose()?,
+        ))
+    }
+}
+
+#[derive(Clone)]
+struct TextLayer {
+    att: Mha,
+    ff: FeedForward,
+    ln_att: LayerNorm,
+    ln_ff: LayerNorm,
+}
+
+impl TextLayer {
+    fn new(p: &ParamStore, name: &str, c: &ModelConfig) -> Result<Self> {
+        Ok(Self {
+            att: Mha::new(p, &format!("{name}.self"), c.d_t, c.d_t, c.d_t, c.heads)?,
+            ff: FeedForward::new(p, &format!("{name}.ff"), c.d_t, c.d_ff_t)?,
+            ln_att: LayerNorm::new(p, &format!("{name}.ln_self"), c.d_t)?,
+            ln_ff: LayerNorm::new(p, &format!("{name}.ln_ff"), c.d_t)?,
+        })
+    }
+
+    fn forward(&self, x: &Tensor, mask: Option<&Tensor>, ctx: &Ctx) -> Result<Tensor> {
+        let h = self.ln_att.forward(x)?;
+        let x = (x + ctx.dropout(&self.att.forward(&h, &h, mask, ctx)?)?)?;
+        let h = self.ln_ff.forward(&x)?;
+        &x + ctx.dropout(&self.ff.forward(&h, ctx)?)?
+    }
+}
+
+/// Per-layer decoding state: the self-attention cache and the memories' keys and values.
+#[derive(Clone, Default)]
+pub struct DecoderCache {
+    self_kv: Vec<KvCache>,
+    memory_kv: Vec<[Option<(Tensor, Tensor)>; 3]>,
+    pub position: usize,
+}
+
+#[derive(Clone)]
+struct DecoderLayer {
+    self_att: Mha,
+    ln_self: LayerNorm,
+    cross: [Mha; 3],
+    ln_cross: [LayerNorm; 3],
+    bridge: Linear,
+    ln_bridge: LayerNorm,
+    ff: FeedForward,
+    ln_ff: LayerNorm,
+}
+
+impl DecoderLayer {
+    fn new(p: &ParamStore, name: &str, c: &ModelConfig) -> Result<Self> {
+        let widths = [c.d_av, c.d_av, c.d_t];
+        let parts = ["a", "v", "t"];
+        let m = |i: usize| {
+            Mha::new(
+                p,
+                &format!("{name}.cross_{}", parts[i]),
+                c.d_c,
+                widths[i],
+                c.d_att,
+                c.heads,
+            )
+        };
+        let cross = [m(0)?, m(1)?, m(2)?];
+        let n = |i: usize| LayerNorm::new(p, &format!("{name}.ln_cross_{}", parts[i]), c.d_c);
+        let ln_cross = [n(0)?, n(1)?, n(2)?];
+        Ok(Self {
+            self_att: Mha::new(p, &format!("{name}.self"), c.d_c, c.d_c, c.d_att, c.heads)?,
+            ln_self: LayerNorm::new(p, &format!("{name}.ln_self"), c.d_c)?,
+            cross,
+            ln_cross,
+            bridge: Linear::new(p, &format!("{name}.bridge"), 3 * c.d_c, c.d_c)?,
+            ln_bridge: LayerNorm::new(p, &format!("{name}.ln_bridge"), 3 * c.d_c)?,
+            ff: FeedForward::new(p, &format!("{name}.ff"), c.d_c, c.d_ff_c)?,
+            ln_ff: LayerNorm::new(p, &format!("{name}.ln_ff"), c.d_c)?,
+        })
+    }
+
+    fn after_self(
+        &self,
+        c: Tensor,
+        memories: &Memories,
+        memory_kv: Option<&[Option<(Tensor, Tensor)>; 3]>,
+        ctx: &Ctx,
+    ) -> Result<Tensor> {
+        let mut branches = Vec::with_capacity(3);
+        for (i, m) in memories.all().iter().enumerate() {
+            branches.push(match m {
+                Some(m) => {
+                    let q = self.ln_cross[i].forward(&c)?;
+                    let att = match memory_kv.and_then(|kv| kv[i].as_ref()) {
+                        Some((k, v)) => self.cross[i].attend(&q, k, v, m.mask.as_ref(), ctx)?,
+                        None => self.cross[i].forward(&q, &m.x, m.mask.as_ref(), ctx)?,
+                    };
+                    (&c + ctx.dropout(&att)?)?
+                }
+                // A missing stream contributes the query itself.
+                None => c.clone(),
+            });
+        }
+        let joined = Tensor::cat(&branches, D::Minus1)?;
+        let c = ctx
+            .dropout(&self.bridge.forward(&self.ln_bridge.forward(&joined)?)?)?
+            .relu()?;
+        let h = self.ln_ff.forward(&c)?;
+        &c + ctx.dropout(&self.ff.forward(&h, ctx)?)?
+    }
+
+    fn forward(&self, c: &Tensor, mask: &Tensor, memories: &Memories, ctx: &Ctx) -> Result<Tensor> {
+        let h = self.ln_self.forward(c)?;
+        let c = (c + ctx.dropout(&self.self_att.forward(&h, &h, Some(mask), ctx)?)?)?;
+        self.after_self(c, memories, None, ctx)
+    }
+
+    fn step(
+        &self,
+        c: &Tensor,
+        cache: &mut KvCache,
+        memories: &Memories,
+        memory_kv: &[Option<(Tensor, Tensor)>; 3],
+        ctx: &Ctx,
+    ) -> Result<Tensor> {
+        let h = self.ln_self.forward(c)?;
+        let c = (c + ctx.dropout(&self.self_att.forward_cached(&h, cache, ctx)?)?)?;
+        self.after_self(c, memories, Some(memory_kv), ctx)
+    }
+}
+
+/// A decoder: token embedding, layers, generator.
+#[derive(Clone)]
+pub struct Decoder {
+    embed: Embedding,
+    layers: Vec<DecoderLayer>,
+    generator: Linear,
+    d: usize,
+    pe: Tensor,
+}
+
+impl Decoder {
+    fn new(p: &ParamStore, name: &str, c: &ModelConfig, vocab: usize) -> Result<Self> {
+        Ok(Self {
+            embed: Embedding::new(p, &format!("{name}.embed"), vocab, c.d_c)?,
+            layers: (0..c.layers)
+                .map(|i| DecoderLayer::new(p, &format!("{name}.layer{i}"), c))
+                .collect::<Result<_>>()?,
+            generator: Linear::new(p, &format!("{name}.generator"), c.d_c, vocab)?,
+            d: c.d_c,
+            pe: positional(MAX_POSITIONS, c.d_c, p.device())?,
+        })
+    }
+
+    fn embed_at(&self, ids: &Tensor, start: usize, ctx: &Ctx) -> Result<Tensor> {
+        let l = ids.dim(1)?;
+        let x = (self.embed.forward(ids)? * (self.d as f64).sqrt())?;
+        ctx.dropout(&x.broadcast_add(&self.pe.narrow(0, start, l)?)?)
+    }
+
+    /// Teacher-forced log-probabilities `(B, L, V)` of the inputs `ids` `(B, L)`.
+    pub fn forward(
+        &self,
+        ids: &Tensor,
+        rows: &[Vec<u32>],
+        memories: &Memories,
+        ctx: &Ctx,
+    ) -> Result<Tensor> {
+        let l = ids.dim(1)?;
+        let mask = causal_mask(rows, l, PAD, ids.device())?;
+        let mut x = self.embed_at(ids, 0, ctx)?;
+        for layer in &self.layers {
+            x = layer.forward(&x, &mask, memories, ctx)?;
+        }
+        candle_nn::ops::log_softmax(&self.generator.forward(&x)?, D::Minus1)
+    }
+
+    /// A fresh decoding state with the memories' keys and values computed once.
+    pub fn start(&self, memories: &Memories) -> Result<DecoderCache> {
+        let mut memory_kv = Vec::with_capacity(self.layers.len());
+        for layer in &self.layers {
+            let mut kv: [Option<(Tensor, Tensor)>; 3] = [None, None, None];
+            for (i, m) in memories.all().iter().enumerate() {
+                if let Some(m) = m {
+                    kv[i] = Some(layer.cross[i].keys_values(&m.x)?);
+                }
+            }
+            memory_kv.push(kv);
+        }
+        Ok(DecoderCache {
+            self_kv: vec![KvCache::default(); self.layers.len()],
+            memory_kv,
+            position: 0,
+        })
+    }
+
+    /// Log-probabilities `(B, V)` of the next token after `ids` `(B, 1)`.
+    pub fn step(
+        &self,
+        ids: &Tensor,
+        cache: &mut DecoderCache,
+        memories: &Memories,
+        ctx: &Ctx,
+    ) -> Result<Tensor> {
+        let mut x = self.embed_at(ids, cache.position, ctx)?;
+        for (i, layer) in self.layers.iter().enumerate() {
+            x = layer.step(
+                &x,
+                &mut cache.self_kv[i],
+                memories,
+                &cache.memory_kv[i],
+                ctx,
+            )?;
+        }
+        cache.position += 1;
+        let logits = self.generator.forward(&x.i((.., 0, ..))?.contiguous()?)?;
+        candle_nn::ops::log_softmax(&logits, D::Minus1)
+    }
+
+    /// Reorders a beam's caches to the rows `index`.
+    pub fn reorder(cache: &mut DecoderCache, index: &Tensor) -> Result<()> {
+        for kv in &mut cache.self_kv {
+            if let (Some(k), Some(v)) = (&kv.k, &kv.v) {
+                kv.k = Some(k.index_select(index, 0)?);
+                kv.v = Some(v.index_select(index, 0)?);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The semantic classifier S: does this action sequence go with this caption?
+#[derive(Clone)]
+pub struct Classifier {
+    pub act: Embedding,
+    cap: Embedding,
+    fc1: Linear,
+    fc2: Linear,
+}
+
+impl Classifier {
+    fn new(p: &ParamStore, c: &ModelConfig) -> Result<Self> {
+        Ok(Self {
+            act: Embedding::new(p, "S.act", c.v_act, c.d_s)?,
+            cap: Embedding::new(p, "S.cap", c.v_cap, c.d_s)?,
+            fc1: Linear::new(p, "S.fc1", 2 * c.d_s, c.h_s)?,
+            fc2: Linear::new(p, "S.fc2", c.h_s, 1)?,
+        })
+    }
+
+    fn pooled(embedded: &Tensor, ids: &Tensor) -> Result<Tensor> {
+        let keep = ids.ne(PAD)?.to_dtype(embedded.dtype())?;
+        let n = keep.sum_keepdim(1)?.clamp(1.0, f64::MAX)?;
+        embedded
+            .broadcast_mul(&keep.unsqueeze(2)?)?
+            .sum(1)?
+            .broadcast_div(&n)
+    }
+
+    fn score(&self, act: Tensor, caption: &Tensor) -> Result<Tensor> {
+        let cap = Self::pooled(&self.cap.forward(caption)?, caption)?;
+        let x = Tensor::cat(&[act, cap], 1)?;
+        self.fc2.forward(&self.fc1.forward(&x)?.relu()?)?.squeeze(1)
+    }
+
+    /// Logits `(B)` for action ids `(B, L)` and caption ids `(B, L')`.
+    pub fn logits(&self, actions: &Tensor, caption: &Tensor) -> Result<Tensor> {
+        let act = Self::pooled(&self.act.forward(actions)?, actions)?;
+        self.score(act, caption)
+    }
+
+    /// Logits for soft one-hot actions `(B, L, V)`, averaged over all L positions.
+    pub fn logits_soft(&self, y: &Tensor, caption: &Tensor) -> Result<Tensor> {
+        let act = self.act.soft(y)?.mean(1)?;
+        self.score(act, caption)
+    }
+}
+
+/// How the subtitle stream enters.
+#[derive(Clone)]
+enum TextEmbed {
+    Vectors(Option<Linear>),
+    Table(Embedding),
+}
+
+/// The whole model.
+#[derive(Clone)]
+pub struct Network {
+    pub config: ModelConfig,
+    visual_embed: Option<Linear>,
+    audio_embed: Option<Linear>,
+    text_embed: TextEmbed,
+    encoder: Vec<EncoderLayer>,
+    text_encoder: Vec<TextLayer>,
+    pub actions: Decoder,
+    pub captions: Decoder,
+    pub classifier: Classifier,
+    pe_av: Tensor,
+    pe_t: Tensor,
+}
+
+fn projection(p: &ParamStore, name: &str, d_in: usize, d: usize) -> Result<Option<Linear>> {
+    (d_in != d)
+        .then(|| Linear::new(p, name, d_in, d))
+        .transpose()
+}
+
+impl Network {
+    /// Builds the network, creating its parameters in `params` in a fixed order.
+    pub fn new(config: &ModelConfig, params: &ParamStore) -> Result<Self> {
+        let c = config;
+        let dev = params.device();
+        let text_embed = match c.text_in {
+            Some(d_in) => TextEmbed::Vectors(projection(params, "T.embed", d_in, c.d_t)?),
+            None => TextEmbed::Table(Embedding::new(params, "T.table", c.v_txt, c.d_t)?),
+        };
+        Ok(Self {
+            config: c.clone(),
+            visual_embed: projection(params, "E.embed_v", c.visual_in, c.d_av)?,
+            audio_embed: projection(params, "E.embed_a", c.audio_in, c.d_av)?,
+            text_embed,
+            encoder: (0..c.layers)
+                .map(|i| EncoderLayer::new(params, &format!("E.layer{i}"), c))
+                .collect::<Result<_>>()?,
+            text_encoder: (0..c.layers)
+                .map(|i| TextLayer::new(params, &format!("T.layer{i}"), c))
+                .collect::<Result<_>>()?,
+            actions: Decoder::new(params, "Dact", c, c.v_act)?,
+            captions: Decoder::new(params, "Dcap", c, c.v_cap)?,
+            classifier: Classifier::new(params, c)?,
+            pe_av: positional(MAX_POSITIONS, c.d_av, dev)?,
+            pe_t: positional(MAX_POSITIONS, c.d_t, dev)?,
+        })
+    }
+
+    fn embed_stream(
+        &self,
+        s: &Stream,
+        proj: Option<&Linear>,
+        d: usize,
+        pe: &Tensor,
+        ctx: &Ctx,
+    ) -> Result<Tensor> {
+        let x = match proj {
+            Some(l) => (l.forward(&s.x)? * (d as f64).sqrt())?.relu()?,
+            None => s.x.clone(),
+        };
+        let t = x.dim(1)?;
+        ctx.dropout(&x.broadcast_add(&pe.narrow(0, 0, t)?)?)
+    }
+
+    /// Encodes the streams that are present.
+    pub fn encode(&self, inputs: &Inputs, ctx: &Ctx) -> Result<Memories> {
+        let c = &self.config;
+        let mut a = inputs
+            .audio
+            .as_ref()
+            .map(|s| {
+                Ok::<_, candle_core::Error>((
+                    self.embed_stream(s, self.audio_embed.as_ref(), c.d_av, &self.pe_av, ctx)?,
+                    s.mask()?,
+                    s.lens.clone(),
+                ))
+            })
+            .transpose()?;
+        let mut v = inputs
+            .visual
+            .as_ref()
+            .map(|s| {
+                Ok::<_, candle_core::Error>((
+                    self.embed_stream(s, self.visual_embed.as_ref(), c.d_av, &self.pe_av, ctx)?,
+                    s.mask()?,
+                    s.lens.clone(),
+                ))
+            })
+            .transpose()?;
+        for layer in &self.encoder {
+            let (na, nv) = layer.forward(
+                a.as_ref().map(|(x, m, _)| (x, m.as_ref())),
+                v.as_ref().map(|(x, m, _)| (x, m.as_ref())),
+                ctx,
+            )?;
+            if let (Some(slot), Some(x)) = (a.as_mut(), na) {
+                slot.0 = x;
+            }
+            if let (Some(slot), Some(x)) = (v.as_mut(), nv) {
+                slot.0 = x;
+            }
+        }
+        let text = match &inputs.text {
+            Some(input) => {
+                let (x, lens) = match (input, &self.text_embed) {
+                    (TextInput::Vectors(s), TextEmbed::Vectors(proj)) => (
+                        self.embed_stream(s, proj.as_ref(), c.d_t, &self.pe_t, ctx)?,
+                        s.lens.clone(),
+                    ),
+                    (TextInput::Tokens { ids, lens }, TextEmbed::Table(table)) => {
+                        let x = (table.forward(ids)? * (c.d_t as f64).sqrt())?;
+                        let t = x.dim(1)?;
+                        (
+                            ctx.dropout(&x.broadcast_add(&self.pe_t.narrow(0, 0, t)?)?)?,
+                            lens.clone(),
+                        )
+                    }
+                    _ => {
+                        return Err(candle_core::Error::Msg(
+                            "the subtitle input does not match the model's text stream (vectors vs learned table)".into(),
+                        ));
+                    }
+                };
+                let s = Stream { x, lens };
+                let mask = s.mask()?;
+                let mut x = s.x;
+                for layer in &self.text_encoder {
+                    x = layer.forward(&x, mask.as_ref(), ctx)?;
+                }
+                Some(Memory {
+                    x,
+                    mask,
+                    lens: s.lens,
+                })
+            }
+            None => None,
+        };
+        let memory = |s: Option<(Tensor, Option<Tensor>, Vec<usize>)>| {
+            s.map(|(x, mask, lens)| Memory { x, mask, lens })
+        };
+        Ok(Memories {
+            audio: memory(a),
+            visual: memory(v),
+            text,
+        })
+    }
+}
+
+/// The device a model runs on.
+pub fn device(name: &str) -> std::result::Result<Device, String> {
+    match name {
+        "cpu" => Ok(Device::Cpu),
+        "cuda" => {
+            #[cfg(feature = "cuda")]
+            {
+                Device::new_cuda(0).map_err(|e| format!("cannot open CUDA device 0: {e}"))
+            }
+            #[cfg(not(feature = "cuda"))]
+            {
+                Err(
+                    "this build of sous has no CUDA support: build it with `--features cuda`"
+                        .into(),
+                )
+            }
+        }
+        other => Err(format!("unknown device '{other}': use cpu or cuda")),
+    }
+}

@@ -1,0 +1,549 @@
+//! Training (baseline, multi-task, weakly supervised; the semantic classifier) and
+//! evaluation.
+
+use std::collections::HashSet;
+use std::path::{Path, PathBuf};
+
+use candle_core::{D, Result as CandleResult, Tensor, Var};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use super::data::{Example, Modality, batch_inputs, teacher_forcing};
+use super::layers::Ctx;
+use super::net::Memories;
+use super::vocab::{BOS, PAD};
+use super::{DecodeOptions, Model, checkpoint, smoothed_ce};
+use crate::fsutil::{self, AtomicOptions};
+use crate::metrics::{Meteor, Scores, score_corpus};
+
+/// What is trained.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// The action decoder alone, on clips with actions.
+    Baseline,
+    /// Actions and captions (L_mt) on every clip that has either.
+    Multitask,
+    /// L_mt plus L_weak through the frozen semantic classifier.
+    Weak,
+}
+
+/// Training settings.
+#[derive(Debug, Clone)]
+pub struct TrainOptions {
+    pub mode: Mode,
+    pub epochs: usize,
+    pub batch_size: usize,
+    pub lr: f64,
+    pub seed: u64,
+    pub drop: HashSet<Modality>,
+    /// Where the best checkpoint, train.jsonl and loss.png go.
+    pub out: PathBuf,
+    pub progress: bool,
+}
+
+/// One epoch's record in train.jsonl.
+#[derive(Debug, Clone, Serialize)]
+pub struct EpochLog {
+    pub epoch: usize,
+    pub mode: Mode,
+    pub loss: f64,
+    pub loss_actions: f64,
+    pub loss_captions: f64,
+    pub loss_weak: f64,
+    pub val: Option<Scores>,
+    pub best: bool,
+}
+
+/// Why training stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error("the model: {0}")]
+    Candle(#[from] candle_core::Error),
+    #[error(transparent)]
+    Checkpoint(#[from] checkpoint::CheckpointError),
+    #[error(transparent)]
+    File(#[from] crate::fsutil::FileError),
+    #[error("{0}")]
+    Data(String),
+    #[error(
+        "the loss became {value} at epoch {epoch}, batch {batch}; training stopped (the last good checkpoint in {} is kept)",
+        out.display()
+    )]
+    NonFinite {
+        value: f64,
+        epoch: usize,
+        batch: usize,
+        out: PathBuf,
+    },
+}
+
+fn optimizer(vars: Vec<Var>, lr: f64) -> CandleResult<AdamW> {
+    AdamW::new(
+        vars,
+        ParamsAdamW {
+            lr,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            weight_decay: 0.0,
+        },
+    )
+}
+
+fn bce_with_logits_ones(logits: &Tensor) -> CandleResult<Tensor> {
+    // -log(sigmoid(x)) = softplus(-x) = relu(-x) + log(1 + exp(-|x|)).
+    let neg = logits.neg()?;
+    let soft = (neg.relu()? + (logits.abs()?.neg()?.exp()? + 1.0)?.log()?)?;
+    soft.mean_all()
+}
+
+fn bce_with_logits(logits: &Tensor, targets: &Tensor) -> CandleResult<Tensor> {
+    // max(x,0) - x*t + log(1 + exp(-|x|))
+    let a = logits.relu()?;
+    let b = (logits * targets)?;
+    let c = (logits.abs()?.neg()?.exp()? + 1.0)?.log()?;
+    ((a - b)? + c)?.mean_all()
+}
+
+/// The losses of one batch.
+struct BatchLoss {
+    total: Tensor,
+    actions: f64,
+    captions: f64,
+    weak: f64,
+}
+
+fn caption_targets(model: &Model, examples: &[&Example], index: &[usize]) -> Vec<Vec<u32>> {
+    index
+        .iter()
+        .map(|&i| {
+            let mut t = model
+                .vocab
+                .captions
+                .encode(examples[i].caption.as_deref().unwrap_or(""), true);
+            t.truncate(model.config.max_len.max(1) * 2);
+            if t.last() != Some(&super::vocab::EOS) {
+                t.push(super::vocab::EOS);
+            }
+            t
+        })
+        .collect()
+}
+
+fn decoder_loss(
+    model: &Model,
+    decoder: &super::net::Decoder,
+    memories: &Memories,
+    index: &[usize],
+    targets: Vec<Vec<u32>>,
+    ctx: &Ctx,
+) -> CandleResult<Tensor> {
+    let dev = model.device();
+    let memories = memories.select(index)?;
+    let tf = teacher_forcing(&targets, dev)?;
+    let logp = decoder.forward(&tf.ids, &tf.inputs, &memories, ctx)?;
+    smoothed_ce(&logp, &tf.labels, model.config.label_smoothing)
+}
+
+/// L_weak for the examples `index` (captions without actions): Gumbel-max samples of the
+/// action decoder, re-scored with grad as Gumbel-softmax, judged by the frozen classifier.
+fn weak_loss(
+    model: &Model,
+    memories: &Memories,
+    captions: Vec<Vec<u32>>,
+    index: &[usize],
+    ctx: &Ctx,
+    rng: &mut ChaCha8Rng,
+) -> CandleResult<Tensor> {
+    let dev = model.device();
+    let memories = memories.select(index)?;
+    let b = index.len();
+    let l = model.config.max_len;
+    let v = model.config.v_act;
+    let gumbel: Vec<f32> = (0..b * l * v)
+        .map(|_| {
+            let u: f32 = rng.random_range(1e-10f32..1.0);
+            -(-u.ln()).ln()
+        })
+        .collect();
+    let g = Tensor::from_vec(gumbel, (b, l, v), dev)?;
+    // Sampling: no grad, no dropout, cached.
+    let frozen = memories.detached();
+    let eval = Ctx::eval();
+    let mut cache = model.net.actions.start(&frozen)?;
+    let mut previous = Tensor::from_vec(vec![BOS; b], (b, 1), dev)?;
+    let mut sampled: Vec<Vec<u32>> = vec![Vec::with_capacity(l); b];
+    for t in 0..l {
+        let logp = model
+            .net
+            .actions
+            .step(&previous, &mut cache, &frozen, &eval)?;
+        let noisy = (logp + g.narrow(1, t, 1)?.squeeze(1)?)?;
+        let next = noisy.argmax(D::Minus1)?.to_vec1::<u32>()?;
+        for (s, &n) in sampled.iter_mut().zip(&next) {
+            s.push(n);
+        }
+        previous = Tensor::from_vec(next, (b, 1), dev)?;
+    }
+    // Teacher-forced pass over <s> y1..y(L-1) with grad.
+    let inputs: Vec<Vec<u32>> = sampled
+        .iter()
+        .map(|s| {
+            std::iter::once(BOS)
+                .chain(s[..l - 1].iter().copied())
+                .collect()
+        })
+        .collect();
+    let ids = super::layers::pad_tokens(&inputs, PAD, dev)?;
+    // The sampled sequences hold no padding: the mask is purely causal.
+    let logp = model.net.actions.forward(&ids, &inputs, &memories, ctx)?;
+    let y_soft = candle_nn::ops::softmax(&(logp + &g)?, D::Minus1)?;
+    let caption_ids = super::layers::pad_tokens(&captions, PAD, dev)?;
+    let logits = model.net.classifier.logits_soft(&y_soft, &caption_ids)?;
+    bce_with_logits_ones(&logits)
+}
+
+fn batch_loss(
+    model: &Model,
+    batch: &[&Example],
+    mode: Mode,
+    drop: &HashSet<Modality>,
+    ctx: &Ctx,
+    rng: &mut ChaCha8Rng,
+) -> CandleResult<Option<BatchLoss>> {
+    let inputs = batch_inputs(batch, &model.config, &model.vocab, drop, model.device())?;
+    let memories = model.net.encode(&inputs, ctx)?;
+    let with_actions: Vec<usize> = (0..batch.len())
+        .filter(|&i| batch[i].actions.is_some())
+        .collect();
+    let with_captions: Vec<usize> = (0..batch.len())
+        .filter(|&i| batch[i].caption.is_some())
+        .collect();
+    let mut terms = Vec::new();
+    let (mut la, mut lc, mut lw) = (0.0, 0.0, 0.0);
+    if !with_actions.is_empty() {
+        let targets = with_actions
+            .iter()
+            .map(|&i| batch[i].actions.clone().unwrap_or_default())
+            .collect();
+        let loss = decoder_loss(
+            model,
+            &model.net.actions,
+            &memories,
+            &with_actions,
+            targets,
+            ctx,
+        )?;
+        la = loss.to_scalar::<f32>()? as f64;
+        terms.push(loss);
+    }
+    if mode != Mode::Baseline && !with_captions.is_empty() {
+        let targets = caption_targets(model, batch, &with_captions);
+        let loss = decoder_loss(
+            model,
+            &model.net.captions,
+            &memories,
+            &with_captions,
+            targets,
+            ctx,
+        )?;
+        lc = loss.to_scalar::<f32>()? as f64;
+        terms.push(loss);
+    }
+    if mode == Mode::Weak {
+        let weak: Vec<usize> = with_captions
+            .iter()
+            .copied()
+            .filter(|&i| batch[i].actions.is_none())
+            .collect();
+        if !weak.is_empty() {
+            let captions = caption_targets(model, batch, &weak);
+            let loss = weak_loss(model, &memories, captions, &weak, ctx, rng)?;
+            lw = loss.to_scalar::<f32>()? as f64;
+            terms.push(loss);
+        }
+    }
+    let Some(first) = terms.first().cloned() else {
+        return Ok(None);
+    };
+    let total = terms[1..].iter().try_fold(first, |acc, t| acc + t)?;
+    Ok(Some(BatchLoss {
+        total,
+        actions: la,
+        captions: lc,
+        weak: lw,
+    }))
+}
+
+/// The summed loss of one batch in a mode (for tests of the gradients).
+#[doc(hidden)]
+pub fn batch_loss_for_tests(
+    model: &Model,
+    batch: &[&Example],
+    mode: Mode,
+    ctx: &Ctx,
+    rng: &mut ChaCha8Rng,
+) -> CandleResult<Tensor> {
+    batch_loss(model, batch, mode, &HashSet::new(), ctx, rng)?
+        .map(|l| l.total)
+        .ok_or_else(|| candle_core::Error::Msg("the batch has no target".into()))
+}
+
+/// L_weak of examples with captions (for the finite-difference test).
+#[doc(hidden)]
+pub fn weak_loss_for_tests(
+    model: &Model,
+    batch: &[&Example],
+    ctx: &Ctx,
+    rng: &mut ChaCha8Rng,
+) -> CandleResult<Tensor> {
+    let inputs = batch_inputs(
+        batch,
+        &model.config,
+        &model.vocab,
+        &HashSet::new(),
+        model.device(),
+    )?;
+    let memories = model.net.encode(&inputs, ctx)?;
+    let index: Vec<usize> = (0..batch.len()).collect();
+    let captions = caption_targets(model, batch, &index);
+    weak_loss(model, &memories, captions, &index, ctx, rng)
+}
+
+/// One evaluated clip.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ClipResult {
+    pub id: String,
+    pub hypothesis: String,
+    pub reference: String,
+}
+
+/// Greedy action decoding and scoring of examples with actions.
+pub fn evaluate(
+    model: &Model,
+    examples: &[Example],
+    drop: &HashSet<Modality>,
+    opts: &DecodeOptions,
+    meteor: &Meteor,
+) -> CandleResult<(Scores, Vec<ClipResult>)> {
+    let mut hyps = Vec::new();
+    let mut refs = Vec::new();
+    let mut rows = Vec::new();
+    for e in examples.iter().filter(|e| e.action_text.is_some()) {
+        let inputs = batch_inputs(&[e], &model.config, &model.vocab, drop, model.device())?;
+        let hyp = model.generate(&inputs, opts)?;
+        let reference = e.action_text.clone().unwrap_or_default();
+        rows.push(ClipResult {
+            id: e.id.clone(),
+            hypothesis: hyp.clone(),
+            reference: reference.clone(),
+        });
+        hyps.push(hyp);
+        refs.push(vec![reference]);
+    }
+    Ok((score_corpus(meteor, &hyps, &refs), rows))
+}
+
+fn write_log(path: &Path, logs: &[EpochLog]) -> Result<(), TrainError> {
+    let mut text = String::new();
+    for l in logs {
+        text.push_str(&serde_json::to_string(l).unwrap_or_default());
+        text.push('\n');
+    }
+    fsutil::write_atomic(path, text.as_bytes(), AtomicOptions::default())?;
+    Ok(())
+}
+
+/// Trains `model` in place; the best epoch (by validation METEOR, else the last) is saved to
+/// `opts.out`, with train.jsonl and loss.png beside it.
+pub fn train(
+    model: &mut Model,
+    train_set: &[Example],
+    val: Option<&[Example]>,
+    opts: &TrainOptions,
+) -> Result<Vec<EpochLog>, TrainError> {
+    let usable: Vec<&Example> = train_set
+        .iter()
+        .filter(|e| match opts.mode {
+            Mode::Baseline => e.actions.is_some(),
+            _ => e.actions.is_some() || e.caption.is_some(),
+        })
+        .collect();
+    if usable.is_empty() {
+        return Err(TrainError::Data(match opts.mode {
+            Mode::Baseline => {
+                "no training clip has actions, which the baseline mode learns from".into()
+            }
+            _ => "no training clip has actions or a caption".into(),
+        }));
+    }
+    if opts.mode == Mode::Weak && !model.classifier_trained() {
+        return Err(TrainError::Data(
+            "the weak mode needs a semantic classifier: start from a model that `sous train-classifier` wrote (--init)".into(),
+        ));
+    }
+    let prefixes: &[&str] = match opts.mode {
+        Mode::Baseline => &["E.", "T.", "Dact."],
+        Mode::Multitask | Mode::Weak => &["E.", "T.", "Dact.", "Dcap."],
+    };
+    let mut adam = optimizer(model.params.vars(prefixes), opts.lr)?;
+    let meteor = Meteor::english();
+    let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
+    let mut logs: Vec<EpochLog> = Vec::new();
+    let mut best: Option<f64> = None;
+    let batches_per_epoch = usable.len().div_ceil(opts.batch_size.max(1));
+    let bar = indicatif::ProgressBar::new((opts.epochs * batches_per_epoch) as u64);
+    if opts.progress {
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} epoch {msg} [{bar:30}] {pos}/{len} ETA {eta}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+        );
+    } else {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    std::fs::create_dir_all(&opts.out)
+        .map_err(|e| crate::fsutil::FileError::new(&opts.out, "cannot create the folder", e))?;
+    for epoch in 1..=opts.epochs {
+        let mut order = usable.clone();
+        order.shuffle(&mut rng);
+        let (mut sum, mut sa, mut sc, mut sw, mut n) = (0.0, 0.0, 0.0, 0.0, 0usize);
+        for (b, chunk) in order.chunks(opts.batch_size.max(1)).enumerate() {
+            let ctx = Ctx::train(model.config.dropout, rng.random());
+            let Some(loss) = batch_loss(model, chunk, opts.mode, &opts.drop, &ctx, &mut rng)?
+            else {
+                continue;
+            };
+            let value = loss.total.to_scalar::<f32>()? as f64;
+            if !value.is_finite() {
+                return Err(TrainError::NonFinite {
+                    value,
+                    epoch,
+                    batch: b + 1,
+                    out: opts.out.clone(),
+                });
+            }
+            adam.backward_step(&loss.total)?;
+            sum += value;
+            sa += loss.actions;
+            sc += loss.captions;
+            sw += loss.weak;
+            n += 1;
+            bar.set_message(format!(
+                "{epoch}/{} loss {:.4}",
+                opts.epochs,
+                sum / n as f64
+            ));
+            bar.inc(1);
+        }
+        let n = n.max(1) as f64;
+        let scores = match val {
+            Some(v) if v.iter().any(|e| e.action_text.is_some()) => {
+                Some(evaluate(model, v, &opts.drop, &DecodeOptions::default(), &meteor)?.0)
+            }
+            _ => None,
+        };
+        let key = scores.as_ref().map_or(-(sum / n), |s| s.meteor);
+        let is_best = best.is_none_or(|b| key > b);
+        if is_best {
+            best = Some(key);
+            checkpoint::save(model, &opts.out)?;
+        }
+        logs.push(EpochLog {
+            epoch,
+            mode: opts.mode,
+            loss: sum / n,
+            loss_actions: sa / n,
+            loss_captions: sc / n,
+            loss_weak: sw / n,
+            val: scores,
+            best: is_best,
+        });
+        write_log(&opts.out.join("train.jsonl"), &logs)?;
+        super::plot::loss_curve(&opts.out.join("loss.png"), &logs)?;
+    }
+    bar.finish_and_clear();
+    Ok(logs)
+}
+
+/// Trains the semantic classifier S (everything else frozen) on clips with actions and a
+/// caption: each clip's caption as a positive, another clip's as a negative.
+pub fn train_classifier(
+    model: &mut Model,
+    examples: &[Example],
+    epochs: usize,
+    batch_size: usize,
+    lr: f64,
+    seed: u64,
+) -> Result<Vec<f64>, TrainError> {
+    let pairs: Vec<&Example> = examples
+        .iter()
+        .filter(|e| e.actions.is_some() && e.caption.is_some())
+        .collect();
+    if pairs.len() < 2 {
+        return Err(TrainError::Data(
+            "the classifier needs at least two clips with both actions and a caption".into(),
+        ));
+    }
+    let mut adam = optimizer(model.params.vars(&["S."]), lr)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let dev = model.device().clone();
+    let mut losses = Vec::new();
+    for _ in 0..epochs {
+        let mut order = pairs.clone();
+        order.shuffle(&mut rng);
+        let (mut sum, mut n) = (0.0, 0);
+        for chunk in order.chunks(batch_size.max(1)) {
+            let mut actions = Vec::new();
+            let mut captions = Vec::new();
+            let mut labels = Vec::new();
+            for e in chunk {
+                let a = e.actions.clone().unwrap_or_default();
+                let negative = loop {
+                    let other = pairs[rng.random_range(0..pairs.len())];
+                    if other.id != e.id && other.caption != e.caption {
+                        break Some(other);
+                    }
+                    if pairs.iter().all(|p| p.caption == e.caption) {
+                        break None;
+                    }
+                };
+                for (cap, label) in [(Some(*e), 1f32), (negative, 0.0)] {
+                    if let Some(c) = cap {
+                        actions.push(a.clone());
+                        captions.push(
+                            model
+                                .vocab
+                                .captions
+                                .encode(c.caption.as_deref().unwrap_or(""), true),
+                        );
+                        labels.push(label);
+                    }
+                }
+            }
+            let act = super::layers::pad_tokens(&actions, PAD, &dev)?;
+            let cap = super::layers::pad_tokens(&captions, PAD, &dev)?;
+            let targets = Tensor::from_vec(labels, actions.len(), &dev)?;
+            let logits = model.net.classifier.logits(&act, &cap)?;
+            let loss = bce_with_logits(&logits, &targets)?;
+            let value = loss.to_scalar::<f32>()? as f64;
+            if !value.is_finite() {
+                return Err(TrainError::Data(format!(
+                    "the classifier loss became {value}; training stopped"
+                )));
+            }
+            adam.backward_step(&loss)?;
+            sum += value;
+            n += 1;
+        }
+        losses.push(sum / n.max(1) as f64);
+    }
+    model.set_classifier_trained();
+    Ok(losses)
+}

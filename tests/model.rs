@@ -1,0 +1,414 @@
+//! The action-sequence model: sizes as model-spec.md counts them, gradients in every mode, a
+//! tiny model overfitting a tiny dataset, the Gumbel-softmax path against finite differences,
+//! task-knowledge masking, the KV cache against teacher forcing, checkpoints and
+//! reproducibility.
+
+use std::collections::HashSet;
+
+use candle_core::{Device, Tensor};
+use rand::{Rng, SeedableRng};
+use sous::features::npy::Matrix;
+use sous::metrics::Meteor;
+use sous::model::data::{Example, batch_inputs};
+use sous::model::layers::Ctx;
+use sous::model::train::{Mode, TrainOptions, evaluate, train, train_classifier};
+use sous::model::vocab::{ActionVocab, BOS, WordVocab};
+use sous::model::{DecodeOptions, Model, ModelConfig, Vocabularies, checkpoint, smoothed_ce};
+use sous::steps::Vocabulary;
+
+fn params(name: &str) -> usize {
+    let mut c = ModelConfig::preset(name).unwrap();
+    if name != "paper" {
+        c.text_in = Some(300);
+    }
+    let vocab = Vocabularies {
+        actions: ActionVocab {
+            verbs: (0..97).map(|i| format!("v{i}")).collect(),
+            nouns: (0..300).map(|i| format!("n{i}")).collect(),
+        },
+        captions: WordVocab::from_words((0..5000).map(|i| format!("w{i}")).collect()),
+        subtitles: WordVocab::from_words(vec![]),
+    };
+    Model::new(c, vocab, 0, &Device::Cpu)
+        .unwrap()
+        .params
+        .count()
+}
+
+#[test]
+fn parameter_counts_follow_the_specification() {
+    assert_eq!(params("paper"), 70_334_355);
+    assert_eq!(params("small"), 10_588_827);
+    assert_eq!(params("tiny"), 1_158_267);
+}
+
+fn random_matrix(rng: &mut impl Rng, rows: usize, cols: usize) -> Matrix {
+    Matrix {
+        rows,
+        cols,
+        data: (0..rows * cols)
+            .map(|_| rng.random_range(-1.0f32..1.0))
+            .collect(),
+    }
+}
+
+/// Six clips whose features tell their actions apart; two have captions only.
+fn dataset(vocab: &Vocabulary, actions: &ActionVocab) -> Vec<Example> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let texts = [
+        ("take cup", "take the cup", "the cup"),
+        ("pour milk cup", "pour milk in the cup", "milk now"),
+        ("take bowl, put bowl", "move the bowl", "the bowl"),
+        ("wash plate", "wash the plate", "the plate"),
+        ("", "pour the coffee", "coffee"),
+        ("", "cut the bread", "bread"),
+    ];
+    texts
+        .iter()
+        .enumerate()
+        .map(|(i, (act, cap, sub))| {
+            let mut visual = random_matrix(&mut rng, 3 + i % 2, 12);
+            visual.data[0] = i as f32 * 2.0;
+            Example {
+                id: format!("clip{i}"),
+                visual: Some(visual),
+                audio: Some(random_matrix(&mut rng, 4, 8)),
+                text_vectors: None,
+                subtitle: Some(sub.to_string()),
+                actions: (!act.is_empty()).then(|| actions.encode_text(act, vocab).unwrap()),
+                action_text: (!act.is_empty()).then(|| act.to_string()),
+                caption: Some(cap.to_string()),
+            }
+        })
+        .collect()
+}
+
+fn tiny_model(seed: u64) -> (Model, Vec<Example>, Vocabulary) {
+    let vocab = Vocabulary::builtin();
+    let actions = ActionVocab::from_vocabulary(&vocab);
+    let examples = dataset(&vocab, &actions);
+    let captions = WordVocab::build(examples.iter().filter_map(|e| e.caption.as_deref()), 64);
+    let subtitles = WordVocab::build(examples.iter().filter_map(|e| e.subtitle.as_deref()), 64);
+    let mut c = ModelConfig::preset("tiny").unwrap();
+    c.visual_in = 12;
+    c.audio_in = 8;
+    c.text_in = None;
+    c.v_act = actions.len();
+    c.v_cap = captions.len();
+    c.v_txt = subtitles.len();
+    c.max_len = 12;
+    let v = Vocabularies {
+        actions,
+        captions,
+        subtitles,
+    };
+    (
+        Model::new(c, v, seed, &Device::Cpu).unwrap(),
+        examples,
+        vocab,
+    )
+}
+
+fn options(mode: Mode, epochs: usize, out: &std::path::Path) -> TrainOptions {
+    TrainOptions {
+        mode,
+        epochs,
+        batch_size: 3,
+        lr: 1e-3,
+        seed: 5,
+        drop: HashSet::new(),
+        out: out.to_path_buf(),
+        progress: false,
+    }
+}
+
+#[test]
+fn every_parameter_gets_a_gradient_in_each_mode() {
+    let (mut model, examples, _) = tiny_model(1);
+    let dir = tempfile::tempdir().unwrap();
+    train_classifier(&mut model, &examples, 1, 6, 1e-3, 3).unwrap();
+    for (mode, prefixes) in [
+        (Mode::Baseline, vec!["E.", "T.", "Dact."]),
+        (Mode::Multitask, vec!["E.", "T.", "Dact.", "Dcap."]),
+        (Mode::Weak, vec!["E.", "T.", "Dact.", "Dcap."]),
+    ] {
+        let batch: Vec<&Example> = examples.iter().collect();
+        let ctx = Ctx::train(0.0, 1);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        let loss =
+            sous::model::train::batch_loss_for_tests(&model, &batch, mode, &ctx, &mut rng).unwrap();
+        let grads = loss.backward().unwrap();
+        for (name, var) in model.params.named() {
+            // A key bias adds the same amount to every score of a query, which softmax
+            // ignores: its gradient is zero by construction (in BMT as well).
+            if !prefixes.iter().any(|p| name.starts_with(p)) || name.ends_with(".k.bias") {
+                continue;
+            }
+            let g = grads
+                .get(var.as_tensor())
+                .unwrap_or_else(|| panic!("{mode:?}: no gradient for {name}"));
+            let norm = g
+                .sqr()
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap();
+            assert!(norm > 0.0, "{mode:?}: zero gradient for {name}");
+        }
+    }
+    drop(dir);
+}
+
+#[test]
+fn the_classifier_gets_gradients_and_learns() {
+    let (mut model, examples, _) = tiny_model(2);
+    let losses = train_classifier(&mut model, &examples, 60, 4, 1e-2, 1).unwrap();
+    assert!(losses.last().unwrap() < &(losses[0] * 0.7), "{losses:?}");
+}
+
+#[test]
+fn a_tiny_model_overfits_a_tiny_dataset_and_reloads_identically() {
+    let (mut model, examples, _) = tiny_model(3);
+    let dir = tempfile::tempdir().unwrap();
+    let mut opts = options(Mode::Multitask, 150, dir.path());
+    opts.lr = 1e-3;
+    opts.batch_size = 6;
+    model.config.dropout = 0.0;
+    model.config.label_smoothing = 0.0;
+    let logs = train(&mut model, &examples, None, &opts).unwrap();
+    assert!(logs.last().unwrap().loss < 0.05, "{:?}", logs.last());
+    let meteor = Meteor::english();
+    let (scores, rows) = evaluate(
+        &model,
+        &examples,
+        &HashSet::new(),
+        &DecodeOptions::default(),
+        &meteor,
+    )
+    .unwrap();
+    for r in &rows {
+        assert_eq!(r.hypothesis, r.reference, "{}", r.id);
+    }
+    assert_eq!(scores.task_success, 1.0);
+    assert!(dir.path().join("train.jsonl").is_file() && dir.path().join("loss.png").is_file());
+
+    // Save -> load gives the same outputs (the checkpoint holds the last, best epoch).
+    let saved = dir.path().join("again");
+    checkpoint::save(&model, &saved).unwrap();
+    let loaded = checkpoint::load(&saved, &Device::Cpu).unwrap();
+    for e in &examples {
+        let inputs = batch_inputs(
+            &[e],
+            &model.config,
+            &model.vocab,
+            &HashSet::new(),
+            &Device::Cpu,
+        )
+        .unwrap();
+        let a = model.net.encode(&inputs, &Ctx::eval()).unwrap();
+        let b = loaded.net.encode(&inputs, &Ctx::eval()).unwrap();
+        let diff = (a.visual.unwrap().x - b.visual.unwrap().x)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap();
+        assert_eq!(diff.to_scalar::<f32>().unwrap(), 0.0);
+        let opts = DecodeOptions {
+            beam: 3,
+            ..Default::default()
+        };
+        assert_eq!(
+            model.generate(&inputs, &opts).unwrap(),
+            loaded.generate(&inputs, &opts).unwrap()
+        );
+    }
+}
+
+#[test]
+fn training_is_reproducible_for_a_seed() {
+    let run = || {
+        let (mut model, examples, _) = tiny_model(4);
+        let dir = tempfile::tempdir().unwrap();
+        let logs = train(
+            &mut model,
+            &examples,
+            None,
+            &options(Mode::Multitask, 3, dir.path()),
+        )
+        .unwrap();
+        let w = model
+            .params
+            .named()
+            .into_iter()
+            .map(|(_, v)| v.flatten_all().unwrap().to_vec1::<f32>().unwrap())
+            .collect::<Vec<_>>();
+        (logs.iter().map(|l| l.loss).collect::<Vec<_>>(), w)
+    };
+    assert_eq!(run(), run());
+}
+
+#[test]
+fn the_kv_cache_decodes_what_teacher_forcing_scores() {
+    let (model, examples, _) = tiny_model(5);
+    let inputs = batch_inputs(
+        &[&examples[1]],
+        &model.config,
+        &model.vocab,
+        &HashSet::new(),
+        &Device::Cpu,
+    )
+    .unwrap();
+    let ctx = Ctx::eval();
+    let memories = model.net.encode(&inputs, &ctx).unwrap();
+    let tokens = vec![BOS, 7, 30, 4, 9, 31];
+    let ids = Tensor::from_vec(tokens.clone(), (1, tokens.len()), &Device::Cpu).unwrap();
+    let full = model
+        .net
+        .actions
+        .forward(&ids, std::slice::from_ref(&tokens), &memories, &ctx)
+        .unwrap();
+    let mut cache = model.net.actions.start(&memories).unwrap();
+    for (i, &t) in tokens.iter().enumerate() {
+        let step = model
+            .net
+            .actions
+            .step(
+                &Tensor::from_vec(vec![t], (1, 1), &Device::Cpu).unwrap(),
+                &mut cache,
+                &memories,
+                &ctx,
+            )
+            .unwrap();
+        let want = full.get(0).unwrap().get(i).unwrap();
+        let diff = (step.squeeze(0).unwrap() - want)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
+        assert!(diff < 1e-4, "position {i}: {diff}");
+    }
+}
+
+#[test]
+fn task_knowledge_never_lets_a_masked_noun_through() {
+    let (model, examples, _) = tiny_model(6);
+    let allowed: HashSet<usize> = [
+        model
+            .vocab
+            .actions
+            .nouns
+            .iter()
+            .position(|n| n == "cup")
+            .unwrap(),
+        3,
+    ]
+    .into();
+    let allowed_names: HashSet<&str> = allowed
+        .iter()
+        .map(|&i| model.vocab.actions.nouns[i].as_str())
+        .collect();
+    for e in &examples {
+        for beam in [1, 4] {
+            let inputs = batch_inputs(
+                &[e],
+                &model.config,
+                &model.vocab,
+                &HashSet::new(),
+                &Device::Cpu,
+            )
+            .unwrap();
+            let opts = DecodeOptions {
+                beam,
+                max_len: 12,
+                allowed_nouns: Some(allowed.clone()),
+            };
+            let text = model.generate(&inputs, &opts).unwrap();
+            for step in text.split(", ").filter(|s| !s.is_empty()) {
+                for noun in step.split(' ').skip(1) {
+                    assert!(allowed_names.contains(noun), "'{noun}' in '{text}'");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn the_gumbel_softmax_path_matches_finite_differences() {
+    let (mut model, examples, _) = tiny_model(7);
+    train_classifier(&mut model, &examples, 5, 6, 1e-3, 3).unwrap();
+    let weak: Vec<&Example> = examples.iter().filter(|e| e.actions.is_none()).collect();
+    let loss_at = |model: &Model| {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        sous::model::train::weak_loss_for_tests(model, &weak, &Ctx::eval(), &mut rng).unwrap()
+    };
+    let loss = loss_at(&model);
+    let grads = loss.backward().unwrap();
+    // A generator bias of the action decoder: the loss reaches it only through y_soft and S.
+    let (_, var) = model
+        .params
+        .named()
+        .into_iter()
+        .find(|(n, _)| n == "Dact.generator.bias")
+        .unwrap();
+    let analytic = grads
+        .get(var.as_tensor())
+        .unwrap()
+        .to_vec1::<f32>()
+        .unwrap();
+    let base = var.as_tensor().to_vec1::<f32>().unwrap();
+    let eps = 1e-2f32;
+    let mut checked = 0;
+    for i in (5..base.len()).step_by(7).take(6) {
+        let mut plus = base.clone();
+        plus[i] += eps;
+        var.set(&Tensor::from_vec(plus, base.len(), &Device::Cpu).unwrap())
+            .unwrap();
+        let up = loss_at(&model).to_scalar::<f32>().unwrap();
+        let mut minus = base.clone();
+        minus[i] -= eps;
+        var.set(&Tensor::from_vec(minus, base.len(), &Device::Cpu).unwrap())
+            .unwrap();
+        let down = loss_at(&model).to_scalar::<f32>().unwrap();
+        var.set(&Tensor::from_vec(base.clone(), base.len(), &Device::Cpu).unwrap())
+            .unwrap();
+        let numeric = (up - down) / (2.0 * eps);
+        let tolerance = 0.05 * analytic[i].abs().max(numeric.abs()) + 1e-4;
+        assert!(
+            (numeric - analytic[i]).abs() <= tolerance,
+            "bias {i}: numeric {numeric}, analytic {}",
+            analytic[i]
+        );
+        checked += 1;
+    }
+    assert!(checked >= 5);
+    assert!(analytic.iter().any(|g| g.abs() > 1e-6));
+}
+
+#[test]
+fn smoothed_cross_entropy_without_smoothing_is_the_nll() {
+    let logp = candle_nn::ops::log_softmax(
+        &Tensor::from_vec(
+            (0..2 * 3 * 6)
+                .map(|i| (i as f32 * 0.37).sin())
+                .collect::<Vec<_>>(),
+            (2, 3, 6),
+            &Device::Cpu,
+        )
+        .unwrap(),
+        candle_core::D::Minus1,
+    )
+    .unwrap();
+    let labels = vec![vec![2, 5, 1], vec![4, 1, 1]];
+    let loss = smoothed_ce(&logp, &labels, 0.0)
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap();
+    let v = logp.to_vec3::<f32>().unwrap();
+    let nll = -(v[0][0][2] + v[0][1][5] + v[1][0][4]) / 3.0;
+    assert!((loss - nll).abs() < 1e-6, "{loss} vs {nll}");
+}
