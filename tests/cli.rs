@@ -56,6 +56,11 @@ fn help_lists_commands_and_every_command_has_an_example() {
         vec!["media", "frame"],
         vec!["media", "audio"],
         vec!["render"],
+        vec!["features", "extract"],
+        vec!["train"],
+        vec!["train-classifier"],
+        vec!["eval"],
+        vec!["generate"],
     ] {
         let out = sous().args(&cmd).arg("--help").output().unwrap();
         assert!(out.status.success());

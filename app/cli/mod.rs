@@ -8,6 +8,7 @@ mod features;
 mod lesson;
 mod media;
 mod metrics;
+mod model;
 mod plan;
 mod render;
 mod robot;
@@ -54,6 +55,14 @@ enum Command {
     Data(data::DataCommand),
     /// Score hypotheses against references: BLEU-1/2, METEOR, WER, action error, task success.
     Metrics(metrics::MetricsArgs),
+    /// Train the action-sequence model (baseline, multitask or weak supervision).
+    Train(model::TrainArgs),
+    /// Train a model's semantic classifier (for the weak mode).
+    TrainClassifier(model::TrainClassifierArgs),
+    /// Score a model on clips: BLEU-1/2, METEOR, WER, action error, task success.
+    Eval(model::EvalArgs),
+    /// Generate the steps of a lesson's segments with a model.
+    Generate(model::GenerateArgs),
     /// Learn Dynamic Movement Primitives from demonstrations and run them.
     #[command(subcommand)]
     Dmp(dmp::DmpCommand),
@@ -93,6 +102,10 @@ pub fn run() -> ExitCode {
         Command::Features(cmd) => features::run(cmd),
         Command::Data(cmd) => data::run(cmd),
         Command::Metrics(args) => metrics::run(args),
+        Command::Train(args) => model::run_train(args),
+        Command::TrainClassifier(args) => model::run_train_classifier(args),
+        Command::Eval(args) => model::run_eval(args),
+        Command::Generate(args) => model::run_generate(args),
         Command::Dmp(cmd) => dmp::run(cmd),
         Command::Robot(cmd) => robot::run(cmd),
         Command::Scene(cmd) => scene::run(cmd),

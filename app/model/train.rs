@@ -70,14 +70,15 @@ pub enum TrainError {
     #[error("{0}")]
     Data(String),
     #[error(
-        "the loss became {value} at epoch {epoch}, batch {batch}; training stopped (the last good checkpoint in {} is kept)",
-        out.display()
+        "the loss became {value} at epoch {epoch}, batch {batch}; training stopped ({})",
+        if *saved { format!("the last good checkpoint in {} is kept", out.display()) } else { "before any checkpoint was written; try a lower --lr".to_string() }
     )]
     NonFinite {
         value: f64,
         epoch: usize,
         batch: usize,
         out: PathBuf,
+        saved: bool,
     },
 }
 
@@ -427,6 +428,7 @@ pub fn train(
                     epoch,
                     batch: b + 1,
                     out: opts.out.clone(),
+                    saved: best.is_some(),
                 });
             }
             adam.backward_step(&loss.total)?;

@@ -1,0 +1,712 @@
+use std::collections::HashSet;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use clap::Args;
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use serde::Serialize;
+
+use super::print_json;
+use crate::features::text::TextEmbedder;
+use crate::features::{Extractor, LoadedFeatures, Manifest};
+use crate::lesson::{LoadedLesson, Provenance, StepEntry};
+use crate::metrics::{Meteor, Scores};
+use crate::model::data::{
+    Example, Modality, batch_inputs, check_widths, input_widths, load_examples,
+};
+use crate::model::train::{ClipResult, Mode, TrainOptions, evaluate, train, train_classifier};
+use crate::model::vocab::{ActionVocab, WordVocab};
+use crate::model::{DecodeOptions, Model, ModelConfig, Vocabularies, checkpoint, net};
+use crate::steps::Vocabulary;
+
+/// Options shared by the commands that run a model.
+#[derive(Debug, Args)]
+pub struct DeviceArgs {
+    /// cpu, or cuda (a build with `--features cuda`).
+    #[arg(long, default_value = "cpu")]
+    device: String,
+}
+
+impl DeviceArgs {
+    fn device(&self) -> anyhow::Result<candle_core::Device> {
+        net::device(&self.device).map_err(anyhow::Error::msg)
+    }
+}
+
+#[derive(Debug, Args)]
+#[command(after_help = "Examples:
+  sous train --data clips.jsonl --val val.jsonl --mode multitask --config small --out models/mt
+  sous train-classifier --data clips.jsonl --model models/mt --out models/mt-s
+  sous train --data clips.jsonl --mode weak --init models/mt-s --out models/weak
+  sous train --data clips.jsonl --mode multitask --config tiny --folds 3 --out models/cv
+
+Writes DIR/model.safetensors, config.json and vocab.json (the best epoch by validation METEOR,
+else the last), DIR/train.jsonl (one line per epoch: losses, validation metrics) and
+DIR/loss.png (training loss in blue, validation METEOR in orange).")]
+pub struct TrainArgs {
+    /// The training clips (JSONL, `sous data ...`).
+    #[arg(long)]
+    data: PathBuf,
+    /// Validation clips: the best epoch is the one with the highest METEOR on them.
+    #[arg(long)]
+    val: Option<PathBuf>,
+    #[arg(long, value_enum, default_value = "multitask")]
+    mode: Mode,
+    /// paper, small, tiny, or a configuration JSON file.
+    #[arg(long, default_value = "small")]
+    config: String,
+    /// Start from this checkpoint (its configuration and vocabularies).
+    #[arg(long)]
+    init: Option<PathBuf>,
+    /// Continue from the checkpoint already in --out.
+    #[arg(long, conflicts_with = "init")]
+    resume: bool,
+    /// The EPIC-100 class lists; default the built-in vocabulary.
+    #[arg(long)]
+    epic_dir: Option<PathBuf>,
+    #[arg(long, default_value_t = 30)]
+    epochs: usize,
+    #[arg(long, default_value_t = 32)]
+    batch_size: usize,
+    #[arg(long, default_value_t = 5e-5)]
+    lr: f64,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Leave streams out: audio, video, subtitle (comma-separated).
+    #[arg(long, default_value = "")]
+    drop: String,
+    /// k-fold cross-validation over --data (the paper's in-house protocol): report the mean.
+    #[arg(long, conflicts_with = "val")]
+    folds: Option<usize>,
+    #[arg(long)]
+    out: PathBuf,
+    #[command(flatten)]
+    device: DeviceArgs,
+    #[arg(long)]
+    json: bool,
+}
+
+fn load_config(name: &str) -> anyhow::Result<ModelConfig> {
+    if let Some(c) = ModelConfig::preset(name) {
+        return Ok(c);
+    }
+    let path = Path::new(name);
+    if !path.is_file() {
+        bail!("--config: '{name}' is neither paper, small, tiny nor a configuration file");
+    }
+    let text = crate::fsutil::read_text(path)?;
+    let c: ModelConfig =
+        crate::fsutil::parse_json(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    c.check()
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    Ok(c)
+}
+
+fn new_model(
+    args: &TrainArgs,
+    vocab: &Vocabulary,
+    train_set: &[Example],
+    device: &candle_core::Device,
+) -> anyhow::Result<Model> {
+    let mut config = load_config(&args.config)?;
+    let actions = ActionVocab::from_vocabulary(vocab);
+    let captions = WordVocab::build(
+        train_set.iter().filter_map(|e| e.caption.as_deref()),
+        config.v_cap,
+    );
+    let subtitles = WordVocab::build(
+        train_set.iter().filter_map(|e| e.subtitle.as_deref()),
+        config.v_txt,
+    );
+    let [visual, audio, text] = input_widths(train_set, &args.data)?;
+    config.visual_in = visual.unwrap_or(config.visual_in);
+    config.audio_in = audio.unwrap_or(config.audio_in);
+    config.text_in = text;
+    config.v_act = actions.len();
+    config.v_cap = captions.len();
+    config.v_txt = subtitles.len();
+    let vocab = Vocabularies {
+        actions,
+        captions,
+        subtitles,
+    };
+    let mut model = Model::new(config, vocab, args.seed, device)?;
+    model.id = format!("sous-{}-{}", model.config.name, args.mode_name());
+    Ok(model)
+}
+
+impl TrainArgs {
+    fn mode_name(&self) -> &'static str {
+        match self.mode {
+            Mode::Baseline => "baseline",
+            Mode::Multitask => "multitask",
+            Mode::Weak => "weak",
+        }
+    }
+}
+
+#[derive(Debug, Serialize)]
+struct TrainReport {
+    out: PathBuf,
+    mode: Mode,
+    epochs: usize,
+    best_epoch: Option<usize>,
+    final_loss: Option<f64>,
+    val: Option<Scores>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    folds: Vec<Option<Scores>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    mean: Option<Scores>,
+}
+
+fn mean_scores(all: &[Scores]) -> Option<Scores> {
+    if all.is_empty() {
+        return None;
+    }
+    let n = all.len() as f64;
+    let avg = |f: fn(&Scores) -> f64| all.iter().map(f).sum::<f64>() / n;
+    Some(Scores {
+        bleu1: avg(|s| s.bleu1),
+        bleu2: avg(|s| s.bleu2),
+        meteor: avg(|s| s.meteor),
+        wer: avg(|s| s.wer),
+        action_error: avg(|s| s.action_error),
+        task_success: avg(|s| s.task_success),
+        n: all.iter().map(|s| s.n).sum(),
+    })
+}
+
+pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
+    let vocab = Vocabulary::load_or_builtin(args.epic_dir.as_deref())?;
+    let device = args.device.device()?;
+    let actions = ActionVocab::from_vocabulary(&vocab);
+    let train_set = load_examples(&args.data, &vocab, &actions)?;
+    let val = args
+        .val
+        .as_ref()
+        .map(|p| load_examples(p, &vocab, &actions))
+        .transpose()?;
+    let drop = Modality::parse_list(&args.drop).map_err(|e| anyhow::anyhow!("--drop: {e}"))?;
+    if args.epochs == 0 || args.batch_size == 0 || !(args.lr.is_finite() && args.lr > 0.0) {
+        bail!("--epochs and --batch-size must be at least 1 and --lr a positive number");
+    }
+    let init_dir = args
+        .init
+        .clone()
+        .or_else(|| args.resume.then(|| args.out.clone()));
+    let start = |train_set: &[Example]| -> anyhow::Result<Model> {
+        match &init_dir {
+            Some(dir) => {
+                let model = checkpoint::load(dir, &device)?;
+                if model.vocab.actions != actions {
+                    bail!(
+                        "{}: the model's action vocabulary differs from this one (--epic-dir?)",
+                        dir.display()
+                    );
+                }
+                check_widths(train_set, &model.config, &args.data)?;
+                Ok(model)
+            }
+            None => new_model(&args, &vocab, train_set, &device),
+        }
+    };
+    let options = |out: PathBuf| TrainOptions {
+        mode: args.mode,
+        epochs: args.epochs,
+        batch_size: args.batch_size,
+        lr: args.lr,
+        seed: args.seed,
+        drop: drop.clone(),
+        out,
+        progress: !args.json && std::io::IsTerminal::is_terminal(&std::io::stderr()),
+    };
+    let report = if let Some(k) = args.folds {
+        if k < 2 || k > train_set.len() {
+            bail!(
+                "--folds must be between 2 and the number of clips ({})",
+                train_set.len()
+            );
+        }
+        let mut order: Vec<usize> = (0..train_set.len()).collect();
+        order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(args.seed));
+        let mut folds = Vec::new();
+        let mut scores = Vec::new();
+        for f in 0..k {
+            let held: HashSet<usize> = order
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| i % k == f)
+                .map(|(_, &c)| c)
+                .collect();
+            let (train_part, val_part): (Vec<Example>, Vec<Example>) = {
+                let mut t = Vec::new();
+                let mut v = Vec::new();
+                for (i, e) in train_set.iter().enumerate() {
+                    if held.contains(&i) {
+                        v.push(e.clone())
+                    } else {
+                        t.push(e.clone())
+                    }
+                }
+                (t, v)
+            };
+            let mut model = start(&train_part)?;
+            let out = args.out.join(format!("fold-{f}"));
+            let logs = train(&mut model, &train_part, Some(&val_part), &options(out))?;
+            let best = logs.iter().rfind(|l| l.best).and_then(|l| l.val);
+            if let Some(s) = &best {
+                scores.push(*s);
+            }
+            folds.push(best);
+        }
+        TrainReport {
+            out: args.out.clone(),
+            mode: args.mode,
+            epochs: args.epochs,
+            best_epoch: None,
+            final_loss: None,
+            val: None,
+            folds,
+            mean: mean_scores(&scores),
+        }
+    } else {
+        let mut model = start(&train_set)?;
+        let logs = train(
+            &mut model,
+            &train_set,
+            val.as_deref(),
+            &options(args.out.clone()),
+        )?;
+        let best = logs.iter().rfind(|l| l.best);
+        TrainReport {
+            out: args.out.clone(),
+            mode: args.mode,
+            epochs: logs.len(),
+            best_epoch: best.map(|l| l.epoch),
+            final_loss: logs.last().map(|l| l.loss),
+            val: best.and_then(|l| l.val),
+            folds: Vec::new(),
+            mean: None,
+        }
+    };
+    if args.json {
+        return print_json(&report);
+    }
+    match (&report.mean, &report.val) {
+        (Some(m), _) => println!(
+            "{}-fold cross-validation: mean METEOR {:.4}, BLEU-1 {:.4}, action error {:.4} (folds in {})",
+            report.folds.len(),
+            m.meteor,
+            m.bleu1,
+            m.action_error,
+            report.out.display()
+        ),
+        (None, Some(v)) => println!(
+            "wrote {} (best epoch {} of {}: validation METEOR {:.4}, BLEU-1 {:.4}, action error {:.4})",
+            report.out.display(),
+            report.best_epoch.unwrap_or(0),
+            report.epochs,
+            v.meteor,
+            v.bleu1,
+            v.action_error
+        ),
+        (None, None) => println!(
+            "wrote {} ({} epochs, final loss {:.4})",
+            report.out.display(),
+            report.epochs,
+            report.final_loss.unwrap_or(f64::NAN)
+        ),
+    }
+    Ok(())
+}
+
+#[derive(Debug, Args)]
+#[command(
+    after_help = "Example:\n  sous train-classifier --data clips.jsonl --model models/mt --out models/mt-s"
+)]
+pub struct TrainClassifierArgs {
+    /// Clips with both actions and a caption (the positives; negatives are other clips' captions).
+    #[arg(long)]
+    data: PathBuf,
+    /// The model whose semantic classifier is trained (everything else stays as it is).
+    #[arg(long)]
+    model: PathBuf,
+    #[arg(long)]
+    epic_dir: Option<PathBuf>,
+    #[arg(long, default_value_t = 20)]
+    epochs: usize,
+    #[arg(long, default_value_t = 32)]
+    batch_size: usize,
+    #[arg(long, default_value_t = 1e-3)]
+    lr: f64,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    #[arg(long)]
+    out: PathBuf,
+    #[command(flatten)]
+    device: DeviceArgs,
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run_train_classifier(args: TrainClassifierArgs) -> anyhow::Result<()> {
+    let vocab = Vocabulary::load_or_builtin(args.epic_dir.as_deref())?;
+    let device = args.device.device()?;
+    let mut model = checkpoint::load(&args.model, &device)?;
+    let examples = load_examples(&args.data, &vocab, &model.vocab.actions)?;
+    let losses = train_classifier(
+        &mut model,
+        &examples,
+        args.epochs.max(1),
+        args.batch_size,
+        args.lr,
+        args.seed,
+    )?;
+    checkpoint::save(&model, &args.out)?;
+    if args.json {
+        return print_json(&serde_json::json!({"out": args.out, "losses": losses}));
+    }
+    println!(
+        "wrote {} (classifier loss {:.4} -> {:.4} over {} epochs)",
+        args.out.display(),
+        losses.first().copied().unwrap_or(f64::NAN),
+        losses.last().copied().unwrap_or(f64::NAN),
+        losses.len()
+    );
+    Ok(())
+}
+
+/// Task knowledge: the noun classes of a scene's objects, or a list of nouns.
+fn task_knowledge(
+    path: &Path,
+    vocab: &Vocabulary,
+    actions: &ActionVocab,
+) -> anyhow::Result<HashSet<usize>> {
+    let classes: Vec<String> = if path.extension().is_some_and(|e| e == "json") {
+        let scene = crate::scene::Scene::load(path, vocab)?;
+        scene.objects.iter().map(|o| o.class.clone()).collect()
+    } else {
+        let text = crate::fsutil::read_text(path)?;
+        let mut out = Vec::new();
+        for (i, word) in text
+            .split([',', '\n'])
+            .map(str::trim)
+            .filter(|w| !w.is_empty())
+            .enumerate()
+        {
+            let class = vocab
+                .noun(word)
+                .map_err(|e| anyhow::anyhow!("{}: noun {}: {e}", path.display(), i + 1))?;
+            out.push(class.key.clone());
+        }
+        out
+    };
+    let allowed: HashSet<usize> = classes
+        .iter()
+        .filter_map(|c| actions.nouns.iter().position(|n| n == c))
+        .collect();
+    if allowed.is_empty() {
+        bail!(
+            "{}: names no noun of the model's vocabulary",
+            path.display()
+        );
+    }
+    Ok(allowed)
+}
+
+#[derive(Debug, Args)]
+#[command(
+    after_help = "Example:\n  sous eval --model models/mt --data test.jsonl --task-knowledge assets/scenes/kitchen.json --json"
+)]
+pub struct EvalArgs {
+    #[arg(long)]
+    model: PathBuf,
+    #[arg(long)]
+    data: PathBuf,
+    /// Mask nouns of objects that are not on the workbench: a scene file, or a list of nouns.
+    #[arg(long)]
+    task_knowledge: Option<PathBuf>,
+    /// Leave streams out: audio, video, subtitle (comma-separated).
+    #[arg(long, default_value = "")]
+    drop: String,
+    /// Beam width (1 = greedy).
+    #[arg(long, default_value_t = 1)]
+    beam: usize,
+    #[arg(long)]
+    max_len: Option<usize>,
+    #[arg(long)]
+    epic_dir: Option<PathBuf>,
+    #[command(flatten)]
+    device: DeviceArgs,
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct EvalReport {
+    model: String,
+    metrics: Scores,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    metrics_without_task_knowledge: Option<Scores>,
+    clips: Vec<ClipResult>,
+}
+
+pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
+    let vocab = Vocabulary::load_or_builtin(args.epic_dir.as_deref())?;
+    let device = args.device.device()?;
+    let model = checkpoint::load(&args.model, &device)?;
+    let examples = load_examples(&args.data, &vocab, &model.vocab.actions)?;
+    check_widths(&examples, &model.config, &args.data)?;
+    if !examples.iter().any(|e| e.action_text.is_some()) {
+        bail!(
+            "{}: no clip has actions to score against",
+            args.data.display()
+        );
+    }
+    let drop = Modality::parse_list(&args.drop).map_err(|e| anyhow::anyhow!("--drop: {e}"))?;
+    let meteor = Meteor::english();
+    let plain = DecodeOptions {
+        beam: args.beam.max(1),
+        max_len: args.max_len.unwrap_or(0),
+        allowed_nouns: None,
+    };
+    let (without, clips_without) = evaluate(&model, &examples, &drop, &plain, &meteor)?;
+    let report = match &args.task_knowledge {
+        Some(path) => {
+            let opts = DecodeOptions {
+                allowed_nouns: Some(task_knowledge(path, &vocab, &model.vocab.actions)?),
+                ..plain
+            };
+            let (with, clips) = evaluate(&model, &examples, &drop, &opts, &meteor)?;
+            EvalReport {
+                model: model.id.clone(),
+                metrics: with,
+                metrics_without_task_knowledge: Some(without),
+                clips,
+            }
+        }
+        None => EvalReport {
+            model: model.id.clone(),
+            metrics: without,
+            metrics_without_task_knowledge: None,
+            clips: clips_without,
+        },
+    };
+    if args.json {
+        return print_json(&report);
+    }
+    let line = |name: &str, s: &Scores| {
+        println!(
+            "{name}: BLEU-1 {:.4}  BLEU-2 {:.4}  METEOR {:.4}  WER {:.4}  action error {:.4}  task success {:.4}  ({} clips)",
+            s.bleu1, s.bleu2, s.meteor, s.wer, s.action_error, s.task_success, s.n
+        )
+    };
+    match &report.metrics_without_task_knowledge {
+        Some(w) => {
+            line("without task knowledge", w);
+            line("with task knowledge   ", &report.metrics);
+        }
+        None => line("scores", &report.metrics),
+    }
+    Ok(())
+}
+
+#[derive(Debug, Args)]
+#[command(
+    after_help = "Example:\n  sous generate --model models/mt --lesson assets/lessons/cereal --features feats/cereal
+
+Segments whose steps a person wrote or edited are kept unless --overwrite. Task knowledge
+comes from the lesson's scene unless --task-knowledge names another or --no-task-knowledge."
+)]
+pub struct GenerateArgs {
+    #[arg(long)]
+    model: PathBuf,
+    #[arg(long)]
+    lesson: PathBuf,
+    /// The lesson's features (`sous features extract --lesson`); else they are extracted now
+    /// with the built-in extractors.
+    #[arg(long)]
+    features: Option<PathBuf>,
+    #[arg(long)]
+    task_knowledge: Option<PathBuf>,
+    #[arg(long, conflicts_with = "task_knowledge")]
+    no_task_knowledge: bool,
+    #[arg(long, default_value_t = 1)]
+    beam: usize,
+    /// Replace steps a person wrote or edited too.
+    #[arg(long)]
+    overwrite: bool,
+    #[arg(long)]
+    epic_dir: Option<PathBuf>,
+    #[command(flatten)]
+    device: DeviceArgs,
+    #[arg(long)]
+    json: bool,
+}
+
+fn lesson_features(
+    lesson: &LoadedLesson,
+    model: &Model,
+    features: Option<&Path>,
+) -> anyhow::Result<Vec<LoadedFeatures>> {
+    let dir = match features {
+        Some(dir) => dir.to_path_buf(),
+        None => {
+            let source = lesson
+                .lesson
+                .video
+                .as_ref()
+                .or(lesson.lesson.audio.as_ref());
+            if source.is_none() && model.config.text_in.is_none() {
+                // Subtitles alone: no feature folder is needed.
+                return Ok(Vec::new());
+            }
+            let Some(source) = source else {
+                bail!(
+                    "{}: the lesson has no video or audio for the model's streams; pass --features",
+                    lesson.path.display()
+                );
+            };
+            let tmp = tempfile::tempdir().context("a temporary folder for the features")?;
+            let extractor = Extractor::new(
+                crate::features::DEFAULT_RATE_HZ,
+                TextEmbedder::Hash(crate::features::text::HashEmbedder {
+                    dim: crate::features::text::HASH_DIM,
+                }),
+            );
+            let path = lesson.resolve(source);
+            let f = if lesson.lesson.video.is_some() {
+                extractor.video(&path)?
+            } else {
+                extractor.audio_file(&path)?
+            };
+            let texts = lesson.segment_subtitles()?;
+            let segments: Vec<_> = lesson
+                .lesson
+                .segments
+                .iter()
+                .zip(texts)
+                .map(|(s, subtitle)| crate::features::SegmentSpec {
+                    start_secs: s.start_secs,
+                    end_secs: s.end_secs,
+                    subtitle,
+                })
+                .collect();
+            crate::features::write_folder(tmp.path(), source, &f, &extractor, None, &segments)?;
+            let out = load_segments(tmp.path())?;
+            return Ok(out);
+        }
+    };
+    load_segments(&dir)
+}
+
+fn load_segments(dir: &Path) -> anyhow::Result<Vec<LoadedFeatures>> {
+    let manifest = Manifest::load(dir)?;
+    manifest
+        .segments
+        .iter()
+        .map(|s| LoadedFeatures::load_segment(dir, s).map_err(anyhow::Error::from))
+        .collect()
+}
+
+pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
+    let vocab = Vocabulary::load_or_builtin(args.epic_dir.as_deref())?;
+    let device = args.device.device()?;
+    let model = checkpoint::load(&args.model, &device)?;
+    let mut lesson = LoadedLesson::load(&args.lesson)?;
+    let subtitles = lesson.segment_subtitles()?;
+    let features = lesson_features(&lesson, &model, args.features.as_deref())?;
+    if !features.is_empty() && features.len() != lesson.lesson.segments.len() {
+        bail!(
+            "the features hold {} segments but the lesson has {}: extract them again with --lesson",
+            features.len(),
+            lesson.lesson.segments.len()
+        );
+    }
+    let tk_path = match (
+        &args.task_knowledge,
+        args.no_task_knowledge,
+        &lesson.lesson.scene,
+    ) {
+        (Some(p), _, _) => Some(p.clone()),
+        (None, false, Some(scene)) => Some(lesson.resolve(scene)),
+        _ => None,
+    };
+    let allowed = tk_path
+        .as_deref()
+        .map(|p| task_knowledge(p, &vocab, &model.vocab.actions))
+        .transpose()?;
+    let opts = DecodeOptions {
+        beam: args.beam.max(1),
+        max_len: 0,
+        allowed_nouns: allowed,
+    };
+    let mut report = Vec::new();
+    for (i, subtitle) in subtitles.iter().enumerate() {
+        let person = lesson.lesson.segments[i]
+            .steps
+            .iter()
+            .any(|s| s.provenance != Provenance::Generated);
+        if person && !args.overwrite {
+            report.push(serde_json::json!({"segment": i, "kept": true, "steps": lesson.lesson.segments[i].steps.iter().map(|s| s.step.clone()).collect::<Vec<_>>()}));
+            continue;
+        }
+        let f = features.get(i);
+        let example = Example {
+            id: format!("segment-{i}"),
+            visual: f.and_then(|f| f.visual.clone()),
+            audio: f.map(|f| f.audio.clone()),
+            text_vectors: f
+                .filter(|_| model.config.text_in.is_some())
+                .map(|f| f.text.clone()),
+            subtitle: subtitle.clone(),
+            actions: None,
+            action_text: None,
+            caption: None,
+        };
+        check_widths(
+            std::slice::from_ref(&example),
+            &model.config,
+            &args.features.clone().unwrap_or_else(|| lesson.path.clone()),
+        )?;
+        let inputs = batch_inputs(
+            &[&example],
+            &model.config,
+            &model.vocab,
+            &HashSet::new(),
+            &device,
+        )?;
+        let text = model.generate(&inputs, &opts)?;
+        let steps = crate::steps::parse_steps(&text, &vocab)?;
+        lesson.lesson.segments[i].steps = steps
+            .iter()
+            .map(|s| StepEntry {
+                step: s.to_string(),
+                provenance: Provenance::Generated,
+                model: Some(model.id.clone()),
+            })
+            .collect();
+        report.push(serde_json::json!({"segment": i, "kept": false, "steps": steps.iter().map(|s| s.to_string()).collect::<Vec<_>>()}));
+    }
+    lesson.save()?;
+    if args.json {
+        return print_json(
+            &serde_json::json!({"lesson": lesson.path, "model": model.id, "segments": report}),
+        );
+    }
+    for r in &report {
+        let steps: Vec<&str> = r["steps"]
+            .as_array()
+            .map(|a| a.iter().filter_map(|s| s.as_str()).collect())
+            .unwrap_or_default();
+        let how = if r["kept"] == true {
+            "kept"
+        } else {
+            "generated"
+        };
+        println!("segment {}: {how}: {}", r["segment"], steps.join(", "));
+    }
+    println!("saved {}", lesson.path.display());
+    Ok(())
+}

@@ -1,0 +1,492 @@
+//! The model from the command line: EPIC-100 narrations as text-only clips through `sous data
+//! epic`, training in all three modes, evaluation with and without task knowledge, generating
+//! a lesson's steps, cross-validation, and bad input.
+
+use std::path::{Path, PathBuf};
+
+use assert_cmd::cargo::cargo_bin_cmd;
+use predicates::str::contains;
+use serde_json::{Value, json};
+
+fn epic_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/epic100")
+}
+
+fn s(p: &Path) -> String {
+    p.display().to_string()
+}
+
+fn sous() -> assert_cmd::Command {
+    cargo_bin_cmd!("sous")
+}
+
+fn json_of(out: &[u8]) -> Value {
+    serde_json::from_slice(out).expect("a JSON report")
+}
+
+#[test]
+fn epic_narrations_train_evaluate_and_cross_validate_as_text_only_clips() {
+    let dir = tempfile::tempdir().unwrap();
+    let epic = epic_dir();
+    let all = dir.path().join("all.jsonl");
+    sous()
+        .args([
+            "data",
+            "epic",
+            "--csv",
+            &s(&epic.join("EPIC_100_validation.csv")),
+        ])
+        .args([
+            "--epic-dir",
+            &s(&epic),
+            "--clip-steps",
+            "2",
+            "--jsonl",
+            &s(&all),
+        ])
+        .assert()
+        .success();
+    let text = std::fs::read_to_string(&all).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let train = dir.path().join("train.jsonl");
+    let val = dir.path().join("val.jsonl");
+    std::fs::write(&train, lines[..48].join("\n")).unwrap();
+    std::fs::write(&val, lines[48..60].join("\n")).unwrap();
+    let out = dir.path().join("model");
+    let report = json_of(
+        &sous()
+            .args([
+                "train",
+                "--data",
+                &s(&train),
+                "--val",
+                &s(&val),
+                "--mode",
+                "baseline",
+            ])
+            .args([
+                "--config",
+                "tiny",
+                "--epochs",
+                "3",
+                "--batch-size",
+                "8",
+                "--lr",
+                "1e-3",
+            ])
+            .args(["--epic-dir", &s(&epic), "--out", &s(&out), "--json"])
+            .assert()
+            .success()
+            .get_output()
+            .stdout,
+    );
+    assert_eq!(report["epochs"], 3);
+    assert!(report["val"]["meteor"].as_f64().unwrap() >= 0.0);
+    for f in [
+        "model.safetensors",
+        "config.json",
+        "vocab.json",
+        "train.jsonl",
+        "loss.png",
+    ] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    assert_eq!(
+        std::fs::read_to_string(out.join("train.jsonl"))
+            .unwrap()
+            .lines()
+            .count(),
+        3
+    );
+
+    // Evaluation, with task knowledge from a noun list: both sets of metrics.
+    let nouns = dir.path().join("nouns.txt");
+    std::fs::write(&nouns, "plate\ncup\nknife, tap\n").unwrap();
+    let eval = json_of(
+        &sous()
+            .args([
+                "eval",
+                "--model",
+                &s(&out),
+                "--data",
+                &s(&val),
+                "--epic-dir",
+                &s(&epic),
+            ])
+            .args(["--task-knowledge", &s(&nouns), "--beam", "2", "--json"])
+            .assert()
+            .success()
+            .get_output()
+            .stdout,
+    );
+    assert_eq!(eval["metrics"]["n"], 12);
+    assert!(eval["metrics_without_task_knowledge"]["bleu1"].is_number());
+    for clip in eval["clips"].as_array().unwrap() {
+        for step in clip["hypothesis"]
+            .as_str()
+            .unwrap()
+            .split(", ")
+            .filter(|s| !s.is_empty())
+        {
+            for noun in step.split(' ').skip(1) {
+                assert!(["plate", "cup", "knife", "tap"].contains(&noun), "{step}");
+            }
+        }
+    }
+    // Dropping the only stream the clips have leaves nothing to decode from, but still runs.
+    sous()
+        .args([
+            "eval",
+            "--model",
+            &s(&out),
+            "--data",
+            &s(&val),
+            "--epic-dir",
+            &s(&epic),
+        ])
+        .args(["--drop", "audio,video"])
+        .assert()
+        .success()
+        .stdout(contains("METEOR"));
+
+    let cv = json_of(
+        &sous()
+            .args([
+                "train",
+                "--data",
+                &s(&train),
+                "--mode",
+                "multitask",
+                "--config",
+                "tiny",
+            ])
+            .args([
+                "--epochs",
+                "1",
+                "--batch-size",
+                "16",
+                "--lr",
+                "1e-3",
+                "--folds",
+                "3",
+            ])
+            .args([
+                "--epic-dir",
+                &s(&epic),
+                "--out",
+                &s(&dir.path().join("cv")),
+                "--json",
+            ])
+            .assert()
+            .success()
+            .get_output()
+            .stdout,
+    );
+    assert_eq!(cv["folds"].as_array().unwrap().len(), 3);
+    assert!(cv["mean"]["meteor"].is_number());
+    assert!(dir.path().join("cv/fold-2/model.safetensors").is_file());
+}
+
+fn clip(id: &str, actions: Option<&str>, caption: Option<&str>, subtitle: &str) -> String {
+    let mut v = json!({"id": id, "video_id": "v", "start_secs": 0.0, "end_secs": 2.0, "subtitle": subtitle, "domain": "lesson"});
+    if let Some(a) = actions {
+        v["actions"] = json!(a);
+    }
+    if let Some(c) = caption {
+        v["caption"] = json!(c);
+    }
+    v.to_string()
+}
+
+#[test]
+fn the_weak_mode_fine_tunes_through_a_trained_classifier_and_generate_fills_a_lesson() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("clips.jsonl");
+    let lines = [
+        clip(
+            "a",
+            Some("take cup, pour milk cup"),
+            Some("pour milk into the cup"),
+            "now the milk",
+        ),
+        clip(
+            "b",
+            Some("take bowl, put bowl"),
+            Some("put the bowl down"),
+            "the bowl",
+        ),
+        clip(
+            "c",
+            Some("pour cereal bowl"),
+            Some("pour cereal in the bowl"),
+            "cereal time",
+        ),
+        clip(
+            "d",
+            Some("wash plate"),
+            Some("wash the plate"),
+            "a dirty plate",
+        ),
+        clip("e", None, Some("pour the coffee into the cup"), "coffee"),
+        clip("f", None, Some("take the bowl"), "bowl please"),
+    ];
+    std::fs::write(&data, lines.join("\n")).unwrap();
+    let mt = dir.path().join("mt");
+    sous()
+        .args([
+            "train",
+            "--data",
+            &s(&data),
+            "--mode",
+            "multitask",
+            "--config",
+            "tiny",
+        ])
+        .args([
+            "--epochs",
+            "2",
+            "--batch-size",
+            "3",
+            "--lr",
+            "1e-3",
+            "--out",
+            &s(&mt),
+        ])
+        .assert()
+        .success();
+    // The weak mode refuses a model whose classifier was never trained.
+    sous()
+        .args([
+            "train",
+            "--data",
+            &s(&data),
+            "--mode",
+            "weak",
+            "--init",
+            &s(&mt),
+            "--epochs",
+            "1",
+        ])
+        .args(["--out", &s(&dir.path().join("nope"))])
+        .assert()
+        .failure()
+        .stderr(contains("train-classifier"));
+    let with_s = dir.path().join("mt-s");
+    sous()
+        .args([
+            "train-classifier",
+            "--data",
+            &s(&data),
+            "--model",
+            &s(&mt),
+            "--epochs",
+            "3",
+            "--out",
+            &s(&with_s),
+        ])
+        .assert()
+        .success();
+    let weak = dir.path().join("weak");
+    let report = json_of(
+        &sous()
+            .args([
+                "train",
+                "--data",
+                &s(&data),
+                "--mode",
+                "weak",
+                "--init",
+                &s(&with_s),
+            ])
+            .args([
+                "--epochs",
+                "2",
+                "--batch-size",
+                "6",
+                "--lr",
+                "1e-3",
+                "--out",
+                &s(&weak),
+                "--json",
+            ])
+            .assert()
+            .success()
+            .get_output()
+            .stdout,
+    );
+    assert_eq!(report["mode"], "weak");
+    let log = std::fs::read_to_string(weak.join("train.jsonl")).unwrap();
+    let first: Value = serde_json::from_str(log.lines().next().unwrap()).unwrap();
+    assert!(first["loss_weak"].as_f64().unwrap() > 0.0, "{first}");
+
+    // Generate: segments with a person's steps are kept, the rest are filled in.
+    let lesson = dir.path().join("lesson");
+    std::fs::create_dir(&lesson).unwrap();
+    std::fs::write(
+        lesson.join("lesson.json"),
+        json!({"format": "sous.lesson/1", "segments": [
+            {"start_secs": 0.0, "end_secs": 2.0, "steps": [{"step": "take cup"}], "subtitle": "now the milk"},
+            {"start_secs": 2.0, "end_secs": 4.0, "steps": [], "subtitle": "the bowl"}
+        ]})
+        .to_string(),
+    )
+    .unwrap();
+    let out = json_of(
+        &sous()
+            .args([
+                "generate",
+                "--model",
+                &s(&weak),
+                "--lesson",
+                &s(&lesson),
+                "--json",
+            ])
+            .assert()
+            .success()
+            .get_output()
+            .stdout,
+    );
+    assert_eq!(out["segments"][0]["kept"], true);
+    assert_eq!(out["segments"][1]["kept"], false);
+    let saved: Value =
+        serde_json::from_str(&std::fs::read_to_string(lesson.join("lesson.json")).unwrap())
+            .unwrap();
+    assert_eq!(saved["segments"][0]["steps"][0]["step"], "take cup");
+    for step in saved["segments"][1]["steps"].as_array().unwrap() {
+        assert_eq!(step["provenance"], "generated");
+        assert_eq!(step["model"], "sous-tiny-multitask");
+    }
+    assert!(lesson.join("lesson.json.bak").is_file());
+}
+
+#[test]
+fn bad_model_input_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = s(&dir.path().join("m"));
+    let empty = dir.path().join("empty.jsonl");
+    std::fs::write(&empty, "\n").unwrap();
+    let missing_features = dir.path().join("missing.jsonl");
+    std::fs::write(&missing_features, r#"{"id":"a","video_id":"v","start_secs":0,"end_secs":1,"actions":"take cup","domain":"x","features":{"visual":"nowhere.npy"}}"#).unwrap();
+    let unknown = dir.path().join("unknown.jsonl");
+    std::fs::write(&unknown, r#"{"id":"a","video_id":"v","start_secs":0,"end_secs":1,"actions":"levitate cup","domain":"x"}"#).unwrap();
+    let captions_only = dir.path().join("captions.jsonl");
+    std::fs::write(
+        &captions_only,
+        r#"{"id":"a","video_id":"v","start_secs":0,"end_secs":1,"caption":"a cup","domain":"x"}"#,
+    )
+    .unwrap();
+    let wide = dir.path().join("wide.npy");
+    let narrow = dir.path().join("narrow.npy");
+    sous::features::npy::write_matrix(&wide, &sous::features::npy::Matrix::zeros(3, 5)).unwrap();
+    sous::features::npy::write_matrix(&narrow, &sous::features::npy::Matrix::zeros(3, 4)).unwrap();
+    let mismatch = dir.path().join("mismatch.jsonl");
+    std::fs::write(
+        &mismatch,
+        format!(
+            "{}\n{}\n",
+            r#"{"id":"a","video_id":"v","start_secs":0,"end_secs":1,"actions":"take cup","domain":"x","features":{"visual":"wide.npy"}}"#,
+            r#"{"id":"b","video_id":"v","start_secs":0,"end_secs":1,"actions":"take cup","domain":"x","features":{"visual":"narrow.npy"}}"#
+        ),
+    )
+    .unwrap();
+    let train = |data: &Path, extra: &[&str]| {
+        let a = sous()
+            .args([
+                "train",
+                "--data",
+                &s(data),
+                "--config",
+                "tiny",
+                "--epochs",
+                "1",
+                "--out",
+                &out,
+            ])
+            .args(extra)
+            .assert()
+            .failure();
+        String::from_utf8_lossy(&a.get_output().stderr).into_owned()
+    };
+    assert!(train(&empty, &[]).contains("empty.jsonl: holds no clips"));
+    assert!(train(&missing_features, &[]).contains("nowhere.npy"));
+    assert!(train(&unknown, &[]).contains("levitate"));
+    assert!(
+        train(&captions_only, &["--mode", "baseline"]).contains("no training clip has actions")
+    );
+    assert!(train(&mismatch, &[]).contains("clip 'b'"));
+    assert!(train(&captions_only, &["--config", "huge"]).contains("--config"));
+    assert!(train(&captions_only, &["--drop", "smell"]).contains("unknown stream 'smell'"));
+    // A diverging run stops at the first non-finite loss and keeps the last good epoch.
+    let diverged = sous()
+        .args([
+            "train",
+            "--data",
+            &s(&captions_only),
+            "--config",
+            "tiny",
+            "--epochs",
+            "4",
+            "--lr",
+            "1e12",
+            "--out",
+            &out,
+        ])
+        .assert()
+        .failure();
+    let stderr = String::from_utf8_lossy(&diverged.get_output().stderr).into_owned();
+    assert!(
+        stderr.contains("the loss became") && stderr.contains("last good checkpoint"),
+        "{stderr}"
+    );
+    assert!(Path::new(&out).join("model.safetensors").is_file());
+
+    // Checkpoints: missing, corrupt, NaN weights, a wrong shape.
+    let good = dir.path().join("good");
+    sous()
+        .args([
+            "train",
+            "--data",
+            &s(&captions_only),
+            "--config",
+            "tiny",
+            "--epochs",
+            "1",
+            "--out",
+            &s(&good),
+        ])
+        .assert()
+        .success();
+    let eval = |model: &Path| {
+        let a = sous()
+            .args(["eval", "--model", &s(model), "--data", &s(&captions_only)])
+            .assert()
+            .failure();
+        String::from_utf8_lossy(&a.get_output().stderr).into_owned()
+    };
+    assert!(eval(&dir.path().join("none")).contains("config.json"));
+    assert!(eval(&good).contains("no clip has actions"));
+    let weights = good.join("model.safetensors");
+    let bytes = std::fs::read(&weights).unwrap();
+    std::fs::write(&weights, &bytes[..bytes.len() / 2]).unwrap();
+    assert!(eval(&good).contains("model.safetensors: not a readable safetensors file"));
+    let mut tensors =
+        candle_core::safetensors::load_buffer(&bytes, &candle_core::Device::Cpu).unwrap();
+    let name = tensors
+        .keys()
+        .find(|k| k.ends_with("generator.bias"))
+        .unwrap()
+        .clone();
+    let shape = tensors[&name].dims().to_vec();
+    tensors.insert(
+        name.clone(),
+        candle_core::Tensor::full(f32::NAN, shape, &candle_core::Device::Cpu).unwrap(),
+    );
+    candle_core::safetensors::save(&tensors, &weights).unwrap();
+    assert!(eval(&good).contains("NaN"));
+    tensors.insert(
+        name,
+        candle_core::Tensor::zeros(3, candle_core::DType::F32, &candle_core::Device::Cpu).unwrap(),
+    );
+    candle_core::safetensors::save(&tensors, &weights).unwrap();
+    assert!(eval(&good).contains("has shape [3]"));
+}
