@@ -134,6 +134,7 @@ fn every_parameter_gets_a_gradient_in_each_mode() {
     ] {
         let batch: Vec<&Example> = examples.iter().collect();
         let ctx = Ctx::train(0.0, 1);
+        assert!(ctx.grad);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
         let loss =
             sous::model::train::batch_loss_for_tests(&model, &batch, mode, &ctx, &mut rng).unwrap();
@@ -344,7 +345,7 @@ fn the_gumbel_softmax_path_matches_finite_differences() {
     let weak: Vec<&Example> = examples.iter().filter(|e| e.actions.is_none()).collect();
     let loss_at = |model: &Model| {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
-        sous::model::train::weak_loss_for_tests(model, &weak, &Ctx::eval(), &mut rng).unwrap()
+        sous::model::train::weak_loss_for_tests(model, &weak, &Ctx::eval_with_grad(), &mut rng).unwrap()
     };
     let loss = loss_at(&model);
     let grads = loss.backward().unwrap();

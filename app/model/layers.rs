@@ -114,25 +114,38 @@ impl ParamStore {
     }
 }
 
-/// Whether dropout is on, and its seeded masks.
+/// Whether dropout is on (with its seeded masks), and whether gradients are needed: without,
+/// the fused softmax and layer-norm kernels run, which have no backward pass.
 pub struct Ctx {
     pub train: bool,
+    pub grad: bool,
     pub p: f32,
     rng: Option<Mutex<ChaCha8Rng>>,
 }
 
 impl Ctx {
+    /// Inference: no dropout, no gradients.
     pub fn eval() -> Self {
         Self {
             train: false,
+            grad: false,
             p: 0.0,
             rng: None,
+        }
+    }
+
+    /// No dropout, but gradients flow (checks of the gradients).
+    pub fn eval_with_grad() -> Self {
+        Self {
+            grad: true,
+            ..Self::eval()
         }
     }
 
     pub fn train(p: f32, seed: u64) -> Self {
         Self {
             train: true,
+            grad: true,
             p,
             rng: Some(Mutex::new(ChaCha8Rng::seed_from_u64(seed))),
         }
@@ -214,7 +227,10 @@ impl LayerNorm {
         })
     }
 
-    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+    pub fn forward(&self, x: &Tensor, ctx: &Ctx) -> Result<Tensor> {
+        if !ctx.grad {
+            return candle_nn::ops::layer_norm(&x.contiguous()?, &self.w, &self.b, self.eps as f32);
+        }
         let mean = x.mean_keepdim(D::Minus1)?;
         let centred = x.broadcast_sub(&mean)?;
         let var = centred.sqr()?.mean_keepdim(D::Minus1)?;
@@ -337,7 +353,11 @@ impl Mha {
         if let Some(mask) = mask {
             scores = scores.broadcast_add(mask)?;
         }
-        let weights = candle_nn::ops::softmax(&scores, D::Minus1)?;
+        let weights = if ctx.grad {
+            candle_nn::ops::softmax(&scores, D::Minus1)?
+        } else {
+            candle_nn::ops::softmax_last_dim(&scores.contiguous()?)?
+        };
         let attended = ctx.dropout(&weights.matmul(v)?)?;
         let merged = attended.transpose(1, 2)?.reshape((b, tq, self.d_inner))?;
         self.out.forward(&merged)

@@ -5,6 +5,7 @@
 pub mod checkpoint;
 pub mod config;
 pub mod data;
+pub mod flops;
 pub mod layers;
 pub mod net;
 mod plot;

@@ -198,7 +198,7 @@ impl EncoderLayer {
     ) -> Result<(Option<Tensor>, Option<Tensor>)> {
         let self_att =
             |x: &Tensor, mask: Option<&Tensor>, mha: &Mha, r: &Residual| -> Result<Tensor> {
-                let h = r.norm.forward(x)?;
+                let h = r.norm.forward(x, ctx)?;
                 x + ctx.dropout(&mha.forward(&h, &h, mask, ctx)?)?
             };
         let a1 = a
@@ -213,14 +213,14 @@ impl EncoderLayer {
             (Some(a1), Some(v1)) => {
                 let av = (a1
                     + ctx.dropout(&self.cross_a.forward(
-                        &self.norms[2].norm.forward(a1)?,
+                        &self.norms[2].norm.forward(a1, ctx)?,
                         v1,
                         vm,
                         ctx,
                     )?)?)?;
                 let va = (v1
                     + ctx.dropout(&self.cross_v.forward(
-                        &self.norms[3].norm.forward(v1)?,
+                        &self.norms[3].norm.forward(v1, ctx)?,
                         a1,
                         am,
                         ctx,
@@ -230,7 +230,7 @@ impl EncoderLayer {
             _ => (a1, v1),
         };
         let ff = |x: Tensor, f: &FeedForward, r: &Residual| -> Result<Tensor> {
-            let h = r.norm.forward(&x)?;
+            let h = r.norm.forward(&x, ctx)?;
             &x + ctx.dropout(&f.forward(&h, ctx)?)?
         };
         Ok((
@@ -259,9 +259,9 @@ impl TextLayer {
     }
 
     fn forward(&self, x: &Tensor, mask: Option<&Tensor>, ctx: &Ctx) -> Result<Tensor> {
-        let h = self.ln_att.forward(x)?;
+        let h = self.ln_att.forward(x, ctx)?;
         let x = (x + ctx.dropout(&self.att.forward(&h, &h, mask, ctx)?)?)?;
-        let h = self.ln_ff.forward(&x)?;
+        let h = self.ln_ff.forward(&x, ctx)?;
         &x + ctx.dropout(&self.ff.forward(&h, ctx)?)?
     }
 }
@@ -326,7 +326,7 @@ impl DecoderLayer {
         for (i, m) in memories.all().iter().enumerate() {
             branches.push(match m {
                 Some(m) => {
-                    let q = self.ln_cross[i].forward(&c)?;
+                    let q = self.ln_cross[i].forward(&c, ctx)?;
                     let att = match memory_kv.and_then(|kv| kv[i].as_ref()) {
                         Some((k, v)) => self.cross[i].attend(&q, k, v, m.mask.as_ref(), ctx)?,
                         None => self.cross[i].forward(&q, &m.x, m.mask.as_ref(), ctx)?,
@@ -339,14 +339,14 @@ impl DecoderLayer {
         }
         let joined = Tensor::cat(&branches, D::Minus1)?;
         let c = ctx
-            .dropout(&self.bridge.forward(&self.ln_bridge.forward(&joined)?)?)?
+            .dropout(&self.bridge.forward(&self.ln_bridge.forward(&joined, ctx)?)?)?
             .relu()?;
-        let h = self.ln_ff.forward(&c)?;
+        let h = self.ln_ff.forward(&c, ctx)?;
         &c + ctx.dropout(&self.ff.forward(&h, ctx)?)?
     }
 
     fn forward(&self, c: &Tensor, mask: &Tensor, memories: &Memories, ctx: &Ctx) -> Result<Tensor> {
-        let h = self.ln_self.forward(c)?;
+        let h = self.ln_self.forward(c, ctx)?;
         let c = (c + ctx.dropout(&self.self_att.forward(&h, &h, Some(mask), ctx)?)?)?;
         self.after_self(c, memories, None, ctx)
     }
@@ -359,7 +359,7 @@ impl DecoderLayer {
         memory_kv: &[Option<(Tensor, Tensor)>; 3],
         ctx: &Ctx,
     ) -> Result<Tensor> {
-        let h = self.ln_self.forward(c)?;
+        let h = self.ln_self.forward(c, ctx)?;
         let c = (c + ctx.dropout(&self.self_att.forward_cached(&h, cache, ctx)?)?)?;
         self.after_self(c, memories, Some(memory_kv), ctx)
     }
