@@ -87,13 +87,17 @@ fn bench(c: &mut Criterion) {
         bench.iter(|| a.matmul(&bt).expect("matmul"))
     });
     let x = Tensor::randn(0f32, 1.0, (32, 768), &dev).expect("rows");
-    g.bench_function("linear_32x768x768", |bench| bench.iter(|| x.matmul(&b).expect("matmul")));
+    g.bench_function("linear_32x768x768", |bench| {
+        bench.iter(|| x.matmul(&b).expect("matmul"))
+    });
     g.bench_function("linear_32x768x768_transposed", |bench| {
         bench.iter(|| x.matmul(&bt).expect("matmul"))
     });
     let one = Tensor::randn(0f32, 1.0, (1, 300), &dev).expect("a row");
     let w = Tensor::randn(0f32, 1.0, (300, 768), &dev).expect("a matrix");
-    g.bench_function("linear_1x300x768", |bench| bench.iter(|| one.matmul(&w).expect("matmul")));
+    g.bench_function("linear_1x300x768", |bench| {
+        bench.iter(|| one.matmul(&w).expect("matmul"))
+    });
 
     let model = paper_model();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);

@@ -345,7 +345,8 @@ fn the_gumbel_softmax_path_matches_finite_differences() {
     let weak: Vec<&Example> = examples.iter().filter(|e| e.actions.is_none()).collect();
     let loss_at = |model: &Model| {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
-        sous::model::train::weak_loss_for_tests(model, &weak, &Ctx::eval_with_grad(), &mut rng).unwrap()
+        sous::model::train::weak_loss_for_tests(model, &weak, &Ctx::eval_with_grad(), &mut rng)
+            .unwrap()
     };
     let loss = loss_at(&model);
     let grads = loss.backward().unwrap();

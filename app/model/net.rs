@@ -339,7 +339,11 @@ impl DecoderLayer {
         }
         let joined = Tensor::cat(&branches, D::Minus1)?;
         let c = ctx
-            .dropout(&self.bridge.forward(&self.ln_bridge.forward(&joined, ctx)?)?)?
+            .dropout(
+                &self
+                    .bridge
+                    .forward(&self.ln_bridge.forward(&joined, ctx)?)?,
+            )?
             .relu()?;
         let h = self.ln_ff.forward(&c, ctx)?;
         &c + ctx.dropout(&self.ff.forward(&h, ctx)?)?
