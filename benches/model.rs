@@ -120,7 +120,7 @@ fn bench(c: &mut Criterion) {
                 let logp = model
                     .net
                     .actions
-                    .step(&ids, &mut cache, &memories, &ctx)
+                    .step_logits(&ids, &mut cache, &memories, &ctx)
                     .expect("step");
                 token = logp
                     .argmax(D::Minus1)

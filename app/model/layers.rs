@@ -284,7 +284,7 @@ pub fn positional(len: usize, d: usize, device: &Device) -> Result<Tensor> {
     Tensor::from_vec(v, (len, d), device)
 }
 
-/// Cached keys and values of one attention.
+/// Cached keys (transposed and scaled, `(B, H, d_k, t)`) and values of one attention.
 #[derive(Clone, Default)]
 pub struct KvCache {
     pub k: Option<Tensor>,
@@ -329,27 +329,30 @@ impl Mha {
     }
 
     /// Keys and values of a memory, split into heads (for caching).
+    ///
+    /// The keys come transposed, `(B, H, d_k, T)`, and already scaled by `1/sqrt(d_k)`, so
+    /// that a decoding step neither copies nor rescales them.
     pub fn keys_values(&self, kv: &Tensor) -> Result<(Tensor, Tensor)> {
-        Ok((
-            self.split(&self.k.forward(kv)?)?,
-            self.split(&self.v.forward(kv)?)?,
-        ))
+        let scale = 1.0 / ((self.d_inner / self.heads) as f64).sqrt();
+        let k = self.split(&self.k.forward(kv)?)?;
+        let kt = (k.t()?.contiguous()? * scale)?;
+        Ok((kt, self.split(&self.v.forward(kv)?)?))
     }
 
-    /// Attention of `q_in` over the given heads' keys and values; `mask` is additive and
-    /// broadcasts to `(B, H, Tq, Tk)`.
+    /// Attention of `q_in` over the given heads' keys (transposed and scaled, as
+    /// [`Self::keys_values`] makes them) and values; `mask` is additive and broadcasts to
+    /// `(B, H, Tq, Tk)`.
     pub fn attend(
         &self,
         q_in: &Tensor,
-        k: &Tensor,
+        kt: &Tensor,
         v: &Tensor,
         mask: Option<&Tensor>,
         ctx: &Ctx,
     ) -> Result<Tensor> {
         let (b, tq, _) = q_in.dims3()?;
         let q = self.split(&self.q.forward(q_in)?)?;
-        let scale = 1.0 / ((self.d_inner / self.heads) as f64).sqrt();
-        let mut scores = (q.matmul(&k.t()?.contiguous()?)? * scale)?;
+        let mut scores = q.matmul(kt)?;
         if let Some(mask) = mask {
             scores = scores.broadcast_add(mask)?;
         }
@@ -378,7 +381,7 @@ impl Mha {
     pub fn forward_cached(&self, x: &Tensor, cache: &mut KvCache, ctx: &Ctx) -> Result<Tensor> {
         let (k_new, v_new) = self.keys_values(x)?;
         let k = match &cache.k {
-            Some(k) => Tensor::cat(&[k, &k_new], 2)?,
+            Some(k) => Tensor::cat(&[k, &k_new], 3)?,
             None => k_new,
         };
         let v = match &cache.v {

@@ -171,8 +171,9 @@ impl Model {
             let mut previous = BOS;
             for _ in 0..max_len {
                 let ids = Tensor::from_vec(vec![previous], (1, 1), &dev)?;
+                // Greedy: the argmax of the logits is that of the log-probabilities.
                 let logp = decoder
-                    .step(&ids, &mut cache, memories, &ctx)?
+                    .step_logits(&ids, &mut cache, memories, &ctx)?
                     .squeeze(0)?
                     .to_vec1::<f32>()?;
                 grammar_mask(

@@ -442,6 +442,17 @@ impl Decoder {
         memories: &Memories,
         ctx: &Ctx,
     ) -> Result<Tensor> {
+        candle_nn::ops::log_softmax(&self.step_logits(ids, cache, memories, ctx)?, D::Minus1)
+    }
+
+    /// The generator's logits `(B, V)` of the next token (greedy decoding needs no softmax).
+    pub fn step_logits(
+        &self,
+        ids: &Tensor,
+        cache: &mut DecoderCache,
+        memories: &Memories,
+        ctx: &Ctx,
+    ) -> Result<Tensor> {
         let mut x = self.embed_at(ids, cache.position, ctx)?;
         for (i, layer) in self.layers.iter().enumerate() {
             x = layer.step(
@@ -453,8 +464,7 @@ impl Decoder {
             )?;
         }
         cache.position += 1;
-        let logits = self.generator.forward(&x.i((.., 0, ..))?.contiguous()?)?;
-        candle_nn::ops::log_softmax(&logits, D::Minus1)
+        self.generator.forward(&x.i((.., 0, ..))?.contiguous()?)
     }
 
     /// Reorders a beam's caches to the rows `index`.
