@@ -217,3 +217,20 @@ mod tests {
         assert!(err.contains("missing.txt"), "{err}");
     }
 }
+
+/// Writes an 8-bit image as a PNG file, atomically (nothing at `path` until it is complete).
+pub fn write_png<P>(path: &Path, image: &image::ImageBuffer<P, Vec<u8>>) -> Result<(), FileError>
+where
+    P: image::Pixel<Subpixel = u8> + image::PixelWithColorType,
+{
+    let fail = |e: io::Error| FileError::new(path, "cannot write the PNG", e);
+    let mut file = AtomicFile::create(path)?;
+    {
+        let mut writer = io::BufWriter::new(file.file());
+        image
+            .write_to(&mut writer, image::ImageFormat::Png)
+            .map_err(|e| fail(io::Error::other(e)))?;
+        writer.flush().map_err(fail)?;
+    }
+    file.commit(AtomicOptions::default())
+}

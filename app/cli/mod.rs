@@ -140,7 +140,7 @@ fn init_logging(verbose: u8) {
         .try_init();
 }
 
-/// Writes an 8-bit image as a PNG file, atomically (nothing at `path` until it is complete).
+/// Writes an 8-bit image as a PNG file, atomically.
 fn write_png<P>(
     path: &std::path::Path,
     image: &image::ImageBuffer<P, Vec<u8>>,
@@ -148,17 +148,7 @@ fn write_png<P>(
 where
     P: image::Pixel<Subpixel = u8> + image::PixelWithColorType,
 {
-    let mut file = crate::fsutil::AtomicFile::create(path)?;
-    {
-        let mut writer = std::io::BufWriter::new(file.file());
-        image
-            .write_to(&mut writer, image::ImageFormat::Png)
-            .map_err(|e| anyhow::anyhow!("{}: cannot write the PNG: {e}", path.display()))?;
-        std::io::Write::flush(&mut writer)
-            .map_err(|e| anyhow::anyhow!("{}: cannot write the PNG: {e}", path.display()))?;
-    }
-    file.commit(crate::fsutil::AtomicOptions::default())?;
-    Ok(())
+    Ok(crate::fsutil::write_png(path, image)?)
 }
 
 /// Prints a value as pretty JSON on stdout.

@@ -6,7 +6,7 @@ use std::path::Path;
 use image::{Rgb, RgbImage};
 
 use super::train::EpochLog;
-use crate::fsutil::{AtomicFile, AtomicOptions, FileError};
+use crate::fsutil::{self, FileError};
 
 const W: u32 = 640;
 const H: u32 = 360;
@@ -68,13 +68,5 @@ pub fn loss_curve(path: &Path, logs: &[EpochLog]) -> Result<(), FileError> {
     if meteor.len() == logs.len() && !meteor.is_empty() {
         series(&mut img, &meteor, 0.0, 1.0, Rgb([255, 127, 14]));
     }
-    let mut file = AtomicFile::create(path)?;
-    {
-        let mut w = std::io::BufWriter::new(file.file());
-        img.write_to(&mut w, image::ImageFormat::Png)
-            .map_err(|e| FileError::new(path, "cannot write the PNG", std::io::Error::other(e)))?;
-        std::io::Write::flush(&mut w)
-            .map_err(|e| FileError::new(path, "cannot write the PNG", e))?;
-    }
-    file.commit(AtomicOptions::default())
+    fsutil::write_png(path, &img)
 }
