@@ -164,6 +164,23 @@ pub fn backup_path(path: &Path) -> PathBuf {
     PathBuf::from(name)
 }
 
+/// Writes an 8-bit image as a PNG file, atomically (nothing at `path` until it is complete).
+pub fn write_png<P>(path: &Path, image: &image::ImageBuffer<P, Vec<u8>>) -> Result<(), FileError>
+where
+    P: image::Pixel<Subpixel = u8> + image::PixelWithColorType,
+{
+    let fail = |e: io::Error| FileError::new(path, "cannot write the PNG", e);
+    let mut file = AtomicFile::create(path)?;
+    {
+        let mut writer = io::BufWriter::new(file.file());
+        image
+            .write_to(&mut writer, image::ImageFormat::Png)
+            .map_err(|e| fail(io::Error::other(e)))?;
+        writer.flush().map_err(fail)?;
+    }
+    file.commit(AtomicOptions::default())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -216,21 +233,4 @@ mod tests {
         let err = read_text(&missing).unwrap_err().to_string();
         assert!(err.contains("missing.txt"), "{err}");
     }
-}
-
-/// Writes an 8-bit image as a PNG file, atomically (nothing at `path` until it is complete).
-pub fn write_png<P>(path: &Path, image: &image::ImageBuffer<P, Vec<u8>>) -> Result<(), FileError>
-where
-    P: image::Pixel<Subpixel = u8> + image::PixelWithColorType,
-{
-    let fail = |e: io::Error| FileError::new(path, "cannot write the PNG", e);
-    let mut file = AtomicFile::create(path)?;
-    {
-        let mut writer = io::BufWriter::new(file.file());
-        image
-            .write_to(&mut writer, image::ImageFormat::Png)
-            .map_err(|e| fail(io::Error::other(e)))?;
-        writer.flush().map_err(fail)?;
-    }
-    file.commit(AtomicOptions::default())
 }
