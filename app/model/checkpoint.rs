@@ -63,31 +63,18 @@ pub fn save(model: &Model, dir: &Path) -> Result<(), CheckpointError> {
         classifier_trained: model.classifier_trained,
         config: model.config.clone(),
     };
-    let json = |v: &dyn erased::Json| v.to_json();
-    fsutil::write_atomic(
-        &dir.join(CONFIG_FILE),
-        json(&config).as_bytes(),
-        AtomicOptions::default(),
-    )?;
-    fsutil::write_atomic(
-        &dir.join(VOCAB_FILE),
-        json(&model.vocab).as_bytes(),
-        AtomicOptions::default(),
-    )?;
+    write_json(&dir.join(CONFIG_FILE), &config)?;
+    write_json(&dir.join(VOCAB_FILE), &model.vocab)?;
     Ok(())
 }
 
-mod erased {
-    pub trait Json {
-        fn to_json(&self) -> String;
-    }
-    impl<T: serde::Serialize> Json for T {
-        fn to_json(&self) -> String {
-            let mut s = serde_json::to_string_pretty(self).unwrap_or_default();
-            s.push('\n');
-            s
-        }
-    }
+/// Writes a value as pretty JSON, atomically.
+fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), CheckpointError> {
+    let mut text = serde_json::to_string_pretty(value)
+        .map_err(|e| invalid(path, format!("cannot serialise: {e}")))?;
+    text.push('\n');
+    fsutil::write_atomic(path, text.as_bytes(), AtomicOptions::default())?;
+    Ok(())
 }
 
 /// Loads a checkpoint folder onto `device`.
@@ -139,7 +126,7 @@ pub fn load(dir: &Path, device: &Device) -> Result<Model, CheckpointError> {
         }
         tensors.insert(name, t);
     }
-    let mut model = Model::new(file.config, vocab, 0, device)
+    let mut model = Model::for_loading(file.config, vocab, device)
         .map_err(|e| invalid(&config_path, format!("cannot build the model: {e}")))?;
     model
         .params

@@ -14,7 +14,8 @@ use rand_chacha::ChaCha8Rng;
 #[derive(Clone)]
 pub struct ParamStore {
     vars: Arc<Mutex<BTreeMap<String, Var>>>,
-    rng: Arc<Mutex<ChaCha8Rng>>,
+    /// `None` for a store whose values are about to be loaded: parameters start at zero.
+    rng: Option<Arc<Mutex<ChaCha8Rng>>>,
     device: Device,
 }
 
@@ -34,7 +35,17 @@ impl ParamStore {
     pub fn new(seed: u64, device: &Device) -> Self {
         Self {
             vars: Arc::default(),
-            rng: Arc::new(Mutex::new(ChaCha8Rng::seed_from_u64(seed))),
+            rng: Some(Arc::new(Mutex::new(ChaCha8Rng::seed_from_u64(seed)))),
+            device: device.clone(),
+        }
+    }
+
+    /// A store whose parameters start at zero, for values that [`Self::load`] brings in (no
+    /// random draws for weights that are overwritten anyway).
+    pub fn for_loading(device: &Device) -> Self {
+        Self {
+            vars: Arc::default(),
+            rng: None,
             device: device.clone(),
         }
     }
@@ -50,19 +61,22 @@ impl ParamStore {
             return Ok(v.as_tensor().clone());
         }
         let n: usize = shape.iter().product();
-        let values: Vec<f32> = {
-            let mut rng = self.rng.lock().expect("parameter rng lock");
-            match init {
-                Init::Xavier => {
-                    let (fan_out, fan_in) = (shape[0], shape[shape.len() - 1]);
-                    let bound = (6.0 / (fan_in + fan_out) as f64).sqrt() as f32;
-                    (0..n).map(|_| rng.random_range(-bound..bound)).collect()
+        let values: Vec<f32> = match &self.rng {
+            None => vec![0.0; n],
+            Some(rng) => {
+                let mut rng = rng.lock().expect("parameter rng lock");
+                match init {
+                    Init::Xavier => {
+                        let (fan_out, fan_in) = (shape[0], shape[shape.len() - 1]);
+                        let bound = (6.0 / (fan_in + fan_out) as f64).sqrt() as f32;
+                        (0..n).map(|_| rng.random_range(-bound..bound)).collect()
+                    }
+                    Init::Bias { fan_in } => {
+                        let bound = 1.0 / (fan_in as f32).sqrt();
+                        (0..n).map(|_| rng.random_range(-bound..bound)).collect()
+                    }
+                    Init::Const(c) => vec![c; n],
                 }
-                Init::Bias { fan_in } => {
-                    let bound = 1.0 / (fan_in as f32).sqrt();
-                    (0..n).map(|_| rng.random_range(-bound..bound)).collect()
-                }
-                Init::Const(c) => vec![c; n],
             }
         };
         let var = Var::from_tensor(&Tensor::from_vec(values, shape, &self.device)?)?;

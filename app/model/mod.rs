@@ -122,7 +122,15 @@ impl Model {
         seed: u64,
         device: &Device,
     ) -> Result<Self> {
-        let params = ParamStore::new(seed, device);
+        Self::with_params(config, vocab, ParamStore::new(seed, device))
+    }
+
+    /// A model whose parameters start at zero, for a checkpoint's values to be loaded into.
+    pub fn for_loading(config: ModelConfig, vocab: Vocabularies, device: &Device) -> Result<Self> {
+        Self::with_params(config, vocab, ParamStore::for_loading(device))
+    }
+
+    fn with_params(config: ModelConfig, vocab: Vocabularies, params: ParamStore) -> Result<Self> {
         let net = Network::new(&config, &params)?;
         let id = format!("sous-{}", config.name);
         Ok(Self {
