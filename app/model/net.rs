@@ -602,28 +602,16 @@ impl Network {
     /// Encodes the streams that are present.
     pub fn encode(&self, inputs: &Inputs, ctx: &Ctx) -> Result<Memories> {
         let c = &self.config;
-        let mut a = inputs
-            .audio
-            .as_ref()
-            .map(|s| {
-                Ok::<_, candle_core::Error>((
-                    self.embed_stream(s, self.audio_embed.as_ref(), c.d_av, &self.pe_av, ctx)?,
-                    s.mask()?,
-                    s.lens.clone(),
-                ))
-            })
-            .transpose()?;
-        let mut v = inputs
-            .visual
-            .as_ref()
-            .map(|s| {
-                Ok::<_, candle_core::Error>((
-                    self.embed_stream(s, self.visual_embed.as_ref(), c.d_av, &self.pe_av, ctx)?,
-                    s.mask()?,
-                    s.lens.clone(),
-                ))
-            })
-            .transpose()?;
+        let embed = |s: &Option<Stream>, proj: Option<&Linear>| {
+            s.as_ref()
+                .map(|s| {
+                    let x = self.embed_stream(s, proj, c.d_av, &self.pe_av, ctx)?;
+                    Ok::<_, candle_core::Error>((x, s.mask()?, s.lens.clone()))
+                })
+                .transpose()
+        };
+        let mut a = embed(&inputs.audio, self.audio_embed.as_ref())?;
+        let mut v = embed(&inputs.visual, self.visual_embed.as_ref())?;
         for layer in &self.encoder {
             let (na, nv) = layer.forward(
                 a.as_ref().map(|(x, m, _)| (x, m.as_ref())),

@@ -95,13 +95,6 @@ fn optimizer(vars: Vec<Var>, lr: f64) -> CandleResult<AdamW> {
     )
 }
 
-fn bce_with_logits_ones(logits: &Tensor) -> CandleResult<Tensor> {
-    // -log(sigmoid(x)) = softplus(-x) = relu(-x) + log(1 + exp(-|x|)).
-    let neg = logits.neg()?;
-    let soft = (neg.relu()? + (logits.abs()?.neg()?.exp()? + 1.0)?.log()?)?;
-    soft.mean_all()
-}
-
 fn bce_with_logits(logits: &Tensor, targets: &Tensor) -> CandleResult<Tensor> {
     // max(x,0) - x*t + log(1 + exp(-|x|))
     let a = logits.relu()?;
@@ -205,7 +198,7 @@ fn weak_loss(
     let y_soft = candle_nn::ops::softmax(&(logp + &g)?, D::Minus1)?;
     let caption_ids = super::layers::pad_tokens(&captions, PAD, dev)?;
     let logits = model.net.classifier.logits_soft(&y_soft, &caption_ids)?;
-    bce_with_logits_ones(&logits)
+    bce_with_logits(&logits, &logits.ones_like()?)
 }
 
 fn batch_loss(
