@@ -216,17 +216,7 @@ fn extract_lesson(args: &ExtractArgs, path: &Path) -> anyhow::Result<Written> {
             lesson.path.display()
         ),
     };
-    let segments: Vec<SegmentSpec> = lesson
-        .lesson
-        .segments
-        .iter()
-        .zip(segment_texts)
-        .map(|(s, subtitle)| SegmentSpec {
-            start_secs: s.start_secs,
-            end_secs: s.end_secs,
-            subtitle,
-        })
-        .collect();
+    let segments = segment_specs(&lesson, segment_texts);
     let m = write_folder(
         &args.out,
         &source,
@@ -236,6 +226,21 @@ fn extract_lesson(args: &ExtractArgs, path: &Path) -> anyhow::Result<Written> {
         &segments,
     )?;
     Ok(Written::new(&args.out, &m, false))
+}
+
+/// A lesson's segments with their subtitle texts (from `LoadedLesson::segment_subtitles`).
+pub(super) fn segment_specs(lesson: &LoadedLesson, texts: Vec<Option<String>>) -> Vec<SegmentSpec> {
+    lesson
+        .lesson
+        .segments
+        .iter()
+        .zip(texts)
+        .map(|(s, subtitle)| SegmentSpec {
+            start_secs: s.start_secs,
+            end_secs: s.end_secs,
+            subtitle,
+        })
+        .collect()
 }
 
 /// The videos of a list file, resolved against its folder.

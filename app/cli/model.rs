@@ -1,7 +1,7 @@
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, bail};
+use anyhow::bail;
 use clap::Args;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -550,55 +550,38 @@ fn lesson_features(
     model: &Model,
     features: Option<&Path>,
 ) -> anyhow::Result<Vec<LoadedFeatures>> {
-    let dir = match features {
-        Some(dir) => dir.to_path_buf(),
-        None => {
-            let source = lesson
-                .lesson
-                .video
-                .as_ref()
-                .or(lesson.lesson.audio.as_ref());
-            if source.is_none() && model.config.text_in.is_none() {
-                // Subtitles alone: no feature folder is needed.
-                return Ok(Vec::new());
-            }
-            let Some(source) = source else {
-                bail!(
-                    "{}: the lesson has no video or audio for the model's streams; pass --features",
-                    lesson.path.display()
-                );
-            };
-            let tmp = tempfile::tempdir().context("a temporary folder for the features")?;
-            let extractor = Extractor::new(
-                crate::features::DEFAULT_RATE_HZ,
-                TextEmbedder::Hash(crate::features::text::HashEmbedder {
-                    dim: crate::features::text::HASH_DIM,
-                }),
-            );
-            let path = lesson.resolve(source);
-            let f = if lesson.lesson.video.is_some() {
-                extractor.video(&path)?
-            } else {
-                extractor.audio_file(&path)?
-            };
-            let texts = lesson.segment_subtitles()?;
-            let segments: Vec<_> = lesson
-                .lesson
-                .segments
-                .iter()
-                .zip(texts)
-                .map(|(s, subtitle)| crate::features::SegmentSpec {
-                    start_secs: s.start_secs,
-                    end_secs: s.end_secs,
-                    subtitle,
-                })
-                .collect();
-            crate::features::write_folder(tmp.path(), source, &f, &extractor, None, &segments)?;
-            let out = load_segments(tmp.path())?;
-            return Ok(out);
-        }
+    if let Some(dir) = features {
+        return load_segments(dir);
+    }
+    let source = lesson
+        .lesson
+        .video
+        .as_ref()
+        .or(lesson.lesson.audio.as_ref());
+    if source.is_none() && model.config.text_in.is_none() {
+        // Subtitles alone: no features are needed.
+        return Ok(Vec::new());
+    }
+    let Some(source) = source else {
+        bail!(
+            "{}: the lesson has no video or audio for the model's streams; pass --features",
+            lesson.path.display()
+        );
     };
-    load_segments(&dir)
+    let extractor = Extractor::new(
+        crate::features::DEFAULT_RATE_HZ,
+        TextEmbedder::Hash(crate::features::text::HashEmbedder {
+            dim: crate::features::text::HASH_DIM,
+        }),
+    );
+    let path = lesson.resolve(source);
+    let f = if lesson.lesson.video.is_some() {
+        extractor.video(&path)?
+    } else {
+        extractor.audio_file(&path)?
+    };
+    let segments = super::features::segment_specs(lesson, lesson.segment_subtitles()?);
+    Ok(crate::features::segment_features(&f, &extractor, &segments))
 }
 
 fn load_segments(dir: &Path) -> anyhow::Result<Vec<LoadedFeatures>> {

@@ -4,7 +4,9 @@
 use std::path::Path;
 
 use super::extract::{Extractor, FeatureError, VideoFeatures, segment_rows};
-use super::manifest::{FEATURES_FORMAT, Manifest, SegmentEntry, StreamEntry, TextEntry};
+use super::manifest::{
+    FEATURES_FORMAT, LoadedFeatures, Manifest, SegmentEntry, StreamEntry, TextEntry,
+};
 use super::npy::{self, Matrix};
 
 /// A lesson segment to cut out: its time range and subtitle text.
@@ -23,6 +25,31 @@ fn write(path: &Path, m: &Matrix) -> Result<(), FeatureError> {
 fn create_dir(dir: &Path) -> Result<(), FeatureError> {
     std::fs::create_dir_all(dir)
         .map_err(|e| crate::fsutil::FileError::new(dir, "cannot create the folder", e).into())
+}
+
+/// Each segment's features cut from the whole video's (as BMT cuts them), with its own
+/// subtitle's tokens and vectors.
+pub fn segment_features(
+    features: &VideoFeatures,
+    extractor: &Extractor,
+    segments: &[SegmentSpec],
+) -> Vec<LoadedFeatures> {
+    let duration = features.duration_secs;
+    segments
+        .iter()
+        .map(|seg| {
+            let cut = |m: &Matrix| {
+                m.slice_rows(segment_rows(m.rows, duration, seg.start_secs, seg.end_secs))
+            };
+            let (tokens, text) = extractor.text.embed(seg.subtitle.as_deref());
+            LoadedFeatures {
+                visual: features.visual.as_ref().map(|v| cut(&v.matrix)),
+                audio: cut(&features.audio.matrix),
+                text,
+                tokens,
+            }
+        })
+        .collect()
 }
 
 /// Writes `DIR/{visual,audio,text}.npy`, `DIR/segments/NNN/*.npy` for each segment, and
@@ -56,29 +83,28 @@ pub fn write_folder(
     write(&dir.join("text.npy"), &text_matrix)?;
 
     let mut entries = Vec::with_capacity(segments.len());
-    for (index, seg) in segments.iter().enumerate() {
+    for (index, (seg, cut)) in segments
+        .iter()
+        .zip(segment_features(features, extractor, segments))
+        .enumerate()
+    {
         let name = format!("segments/{index:03}");
         let seg_dir = dir.join(&name);
         create_dir(&seg_dir)?;
-        let cut =
-            |m: &Matrix| m.slice_rows(segment_rows(m.rows, duration, seg.start_secs, seg.end_secs));
-        let visual_cut = features.visual.as_ref().map(|v| cut(&v.matrix));
-        if let Some(v) = &visual_cut {
+        if let Some(v) = &cut.visual {
             write(&seg_dir.join("visual.npy"), v)?;
         }
-        let audio_cut = cut(&a.matrix);
-        write(&seg_dir.join("audio.npy"), &audio_cut)?;
-        let (seg_tokens, seg_text) = extractor.text.embed(seg.subtitle.as_deref());
-        write(&seg_dir.join("text.npy"), &seg_text)?;
+        write(&seg_dir.join("audio.npy"), &cut.audio)?;
+        write(&seg_dir.join("text.npy"), &cut.text)?;
         entries.push(SegmentEntry {
             index,
             start_secs: seg.start_secs,
             end_secs: seg.end_secs,
             dir: name,
-            visual: visual_cut.map(|v| v.shape()),
-            audio: audio_cut.shape(),
-            text: seg_text.shape(),
-            tokens: seg_tokens,
+            visual: cut.visual.map(|v| v.shape()),
+            audio: cut.audio.shape(),
+            text: cut.text.shape(),
+            tokens: cut.tokens,
         });
     }
     let manifest = Manifest {

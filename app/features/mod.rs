@@ -12,7 +12,7 @@ pub mod text;
 pub mod visual;
 
 pub use extract::{Extractor, FeatureError, StreamFeatures, VideoFeatures, segment_rows};
-pub use folder::{SegmentSpec, write_folder};
+pub use folder::{SegmentSpec, segment_features, write_folder};
 pub use manifest::{
     FEATURES_FORMAT, LoadedFeatures, MANIFEST_FILE, Manifest, SegmentEntry, StreamEntry, TextEntry,
 };
