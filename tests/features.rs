@@ -20,14 +20,7 @@ use sous::features::text::{GloveTable, HashEmbedder, TextEmbedder};
 use sous::features::visual::VISUAL_DIM;
 use sous::features::{Extractor, LoadedFeatures, Manifest, segment_rows};
 
-fn ffmpeg(args: &[&str]) {
-    let status = Command::new("ffmpeg")
-        .args(["-hide_banner", "-loglevel", "error", "-y"])
-        .args(args)
-        .status()
-        .expect("the ffmpeg program (scripts/setup installs it)");
-    assert!(status.success(), "ffmpeg {args:?}");
-}
+use common::media::ffmpeg;
 
 fn s(p: &Path) -> String {
     p.display().to_string()

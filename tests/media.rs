@@ -3,19 +3,14 @@
 //! the frame shown at a time against ffmpeg's own decoding (PSNR >= 40 dB), audio to PCM, and
 //! broken files.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use sous::media::video::{self, MediaError};
 
-fn ffmpeg(args: &[&str]) {
-    let status = Command::new("ffmpeg")
-        .args(["-hide_banner", "-loglevel", "error", "-y"])
-        .args(args)
-        .status()
-        .expect("the ffmpeg program (scripts/setup installs it)");
-    assert!(status.success(), "ffmpeg {args:?}");
-}
+use common::media::ffmpeg;
 
 struct Clips {
     _dir: tempfile::TempDir,
