@@ -15,3 +15,4 @@ pub mod render;
 pub mod scene;
 pub mod sim;
 pub mod steps;
+pub mod ui;

@@ -14,6 +14,7 @@ mod render;
 mod robot;
 mod scene;
 mod simulate;
+mod studio;
 mod subtitles;
 mod vocab;
 
@@ -25,13 +26,20 @@ use serde::Serialize;
 
 /// sous turns cooking instruction videos into robot action sequences.
 #[derive(Debug, Parser)]
-#[command(name = "sous", version, about, long_about = None, propagate_version = true, arg_required_else_help = true)]
+#[command(
+    name = "sous",
+    version,
+    about,
+    long_about = None,
+    propagate_version = true,
+    after_help = "Without a command, sous opens the studio on the bundled sample lesson."
+)]
 pub struct Cli {
     /// More log output (-v info, -vv debug, -vvv trace); RUST_LOG overrides.
     #[arg(short, long, action = clap::ArgAction::Count, global = true)]
     verbose: u8,
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -78,10 +86,15 @@ enum Command {
     Render(render::RenderArgs),
     /// Play a plan in the physics simulator and check whether its steps and task succeed.
     Simulate(simulate::SimulateArgs),
+    /// Open the studio (the desktop app) on a lesson.
+    Studio(studio::StudioArgs),
+    /// Draw the whole studio to a PNG, offscreen (no window).
+    Screenshot(studio::ScreenshotArgs),
 }
 
 /// Parses the arguments, runs the command and maps the outcome to an exit code.
 pub fn run() -> ExitCode {
+    let started = std::time::Instant::now();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(err) => {
@@ -94,7 +107,12 @@ pub fn run() -> ExitCode {
         }
     };
     init_logging(cli.verbose);
-    let result = match cli.command {
+    let Some(command) = cli.command else {
+        return finish(studio::run_studio(None, started));
+    };
+    let result = match command {
+        Command::Studio(args) => studio::run_studio(Some(args), started),
+        Command::Screenshot(args) => studio::run_screenshot(args),
         Command::Vocab(cmd) => vocab::run(cmd),
         Command::Lesson(cmd) => lesson::run(cmd),
         Command::Subtitles(args) => subtitles::run(args),
@@ -113,6 +131,10 @@ pub fn run() -> ExitCode {
         Command::Simulate(args) => simulate::run(args),
         Command::Render(args) => render::run(args),
     };
+    finish(result)
+}
+
+fn finish(result: anyhow::Result<()>) -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {

@@ -8,16 +8,13 @@ use rand::seq::SliceRandom;
 use serde::Serialize;
 
 use super::print_json;
-use crate::features::text::TextEmbedder;
-use crate::features::{Extractor, LoadedFeatures, Manifest};
-use crate::lesson::{LoadedLesson, Provenance, StepEntry};
+use crate::features::{LoadedFeatures, Manifest};
+use crate::lesson::LoadedLesson;
 use crate::metrics::{Meteor, Scores};
-use crate::model::data::{
-    Example, Modality, batch_inputs, check_widths, input_widths, load_examples,
-};
+use crate::model::data::{Example, Modality, check_widths, input_widths, load_examples};
 use crate::model::train::{ClipResult, Mode, TrainOptions, evaluate, train, train_classifier};
 use crate::model::vocab::{ActionVocab, WordVocab};
-use crate::model::{DecodeOptions, Model, ModelConfig, Vocabularies, checkpoint, net};
+use crate::model::{DecodeOptions, Model, ModelConfig, Vocabularies, checkpoint, lesson_gen, net};
 use crate::steps::Vocabulary;
 
 /// Options shared by the commands that run a model.
@@ -378,43 +375,6 @@ pub fn run_train_classifier(args: TrainClassifierArgs) -> anyhow::Result<()> {
 }
 
 /// Task knowledge: the noun classes of a scene's objects, or a list of nouns.
-fn task_knowledge(
-    path: &Path,
-    vocab: &Vocabulary,
-    actions: &ActionVocab,
-) -> anyhow::Result<HashSet<usize>> {
-    let classes: Vec<String> = if path.extension().is_some_and(|e| e == "json") {
-        let scene = crate::scene::Scene::load(path, vocab)?;
-        scene.objects.iter().map(|o| o.class.clone()).collect()
-    } else {
-        let text = crate::fsutil::read_text(path)?;
-        let mut out = Vec::new();
-        for (i, word) in text
-            .split([',', '\n'])
-            .map(str::trim)
-            .filter(|w| !w.is_empty())
-            .enumerate()
-        {
-            let class = vocab
-                .noun(word)
-                .map_err(|e| anyhow::anyhow!("{}: noun {}: {e}", path.display(), i + 1))?;
-            out.push(class.key.clone());
-        }
-        out
-    };
-    let allowed: HashSet<usize> = classes
-        .iter()
-        .filter_map(|c| actions.nouns.iter().position(|n| n == c))
-        .collect();
-    if allowed.is_empty() {
-        bail!(
-            "{}: names no noun of the model's vocabulary",
-            path.display()
-        );
-    }
-    Ok(allowed)
-}
-
 #[derive(Debug, Args)]
 #[command(
     after_help = "Example:\n  sous eval --model models/mt --data test.jsonl --task-knowledge assets/scenes/kitchen.json --json"
@@ -475,7 +435,11 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
     let report = match &args.task_knowledge {
         Some(path) => {
             let opts = DecodeOptions {
-                allowed_nouns: Some(task_knowledge(path, &vocab, &model.vocab.actions)?),
+                allowed_nouns: Some(lesson_gen::task_knowledge(
+                    path,
+                    &vocab,
+                    &model.vocab.actions,
+                )?),
                 ..plain
             };
             let (with, clips) = evaluate(&model, &examples, &drop, &opts, &meteor)?;
@@ -550,38 +514,10 @@ fn lesson_features(
     model: &Model,
     features: Option<&Path>,
 ) -> anyhow::Result<Vec<LoadedFeatures>> {
-    if let Some(dir) = features {
-        return load_segments(dir);
+    match features {
+        Some(dir) => load_segments(dir),
+        None => Ok(lesson_gen::extract_lesson_features(lesson, model)?),
     }
-    let source = lesson
-        .lesson
-        .video
-        .as_ref()
-        .or(lesson.lesson.audio.as_ref());
-    if source.is_none() && model.config.text_in.is_none() {
-        // Subtitles alone: no features are needed.
-        return Ok(Vec::new());
-    }
-    let Some(source) = source else {
-        bail!(
-            "{}: the lesson has no video or audio for the model's streams; pass --features",
-            lesson.path.display()
-        );
-    };
-    let extractor = Extractor::new(
-        crate::features::DEFAULT_RATE_HZ,
-        TextEmbedder::Hash(crate::features::text::HashEmbedder {
-            dim: crate::features::text::HASH_DIM,
-        }),
-    );
-    let path = lesson.resolve(source);
-    let f = if lesson.lesson.video.is_some() {
-        extractor.video(&path)?
-    } else {
-        extractor.audio_file(&path)?
-    };
-    let segments = super::features::segment_specs(lesson, lesson.segment_subtitles()?);
-    Ok(crate::features::segment_features(&f, &extractor, &segments))
 }
 
 fn load_segments(dir: &Path) -> anyhow::Result<Vec<LoadedFeatures>> {
@@ -618,7 +554,7 @@ pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
     };
     let allowed = tk_path
         .as_deref()
-        .map(|p| task_knowledge(p, &vocab, &model.vocab.actions))
+        .map(|p| lesson_gen::task_knowledge(p, &vocab, &model.vocab.actions))
         .transpose()?;
     let opts = DecodeOptions {
         beam: args.beam.max(1),
@@ -626,50 +562,21 @@ pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
         allowed_nouns: allowed,
     };
     let mut report = Vec::new();
+    let source = args.features.clone().unwrap_or_else(|| lesson.path.clone());
+    let generator = lesson_gen::Generator {
+        model: &model,
+        vocab: &vocab,
+        opts: &opts,
+        device: &device,
+        source: &source,
+    };
     for (i, subtitle) in subtitles.iter().enumerate() {
-        let person = lesson.lesson.segments[i]
-            .steps
-            .iter()
-            .any(|s| s.provenance != Provenance::Generated);
-        if person && !args.overwrite {
+        if lesson_gen::has_person_steps(&lesson.lesson.segments[i].steps) && !args.overwrite {
             report.push(serde_json::json!({"segment": i, "kept": true, "steps": lesson.lesson.segments[i].steps.iter().map(|s| s.step.clone()).collect::<Vec<_>>()}));
             continue;
         }
-        let f = features.get(i);
-        let example = Example {
-            id: format!("segment-{i}"),
-            visual: f.and_then(|f| f.visual.clone()),
-            audio: f.map(|f| f.audio.clone()),
-            text_vectors: f
-                .filter(|_| model.config.text_in.is_some())
-                .map(|f| f.text.clone()),
-            subtitle: subtitle.clone(),
-            actions: None,
-            action_text: None,
-            caption: None,
-        };
-        check_widths(
-            std::slice::from_ref(&example),
-            &model.config,
-            &args.features.clone().unwrap_or_else(|| lesson.path.clone()),
-        )?;
-        let inputs = batch_inputs(
-            &[&example],
-            &model.config,
-            &model.vocab,
-            &HashSet::new(),
-            &device,
-        )?;
-        let text = model.generate(&inputs, &opts)?;
-        let steps = crate::steps::parse_steps(&text, &vocab)?;
-        lesson.lesson.segments[i].steps = steps
-            .iter()
-            .map(|s| StepEntry {
-                step: s.to_string(),
-                provenance: Provenance::Generated,
-                model: Some(model.id.clone()),
-            })
-            .collect();
+        let steps = generator.segment(i, subtitle.clone(), features.get(i))?;
+        lesson.lesson.segments[i].steps = lesson_gen::generated_entries(&steps, &model);
         report.push(serde_json::json!({"segment": i, "kept": false, "steps": steps.iter().map(|s| s.to_string()).collect::<Vec<_>>()}));
     }
     lesson.save()?;

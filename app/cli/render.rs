@@ -64,7 +64,7 @@ enum Source {
     Record(StateRecord),
 }
 
-fn parse_size(text: &str) -> anyhow::Result<(u32, u32)> {
+pub(super) fn parse_size(text: &str) -> anyhow::Result<(u32, u32)> {
     let parsed = text
         .split_once(['x', 'X'])
         .and_then(|(w, h)| Some((w.trim().parse::<u32>().ok()?, h.trim().parse::<u32>().ok()?)));

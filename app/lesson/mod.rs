@@ -2,6 +2,7 @@
 //!
 //! The format is documented in docs/lesson-format.md.
 
+pub mod export;
 mod format;
 
 pub use format::{

@@ -7,6 +7,7 @@ pub mod config;
 pub mod data;
 pub mod flops;
 pub mod layers;
+pub mod lesson_gen;
 pub mod net;
 mod plot;
 pub mod train;

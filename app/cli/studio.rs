@@ -1,0 +1,214 @@
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::bail;
+use clap::Args;
+
+use super::print_json;
+use crate::ui::headless::HeadlessRenderer;
+use crate::ui::preview::Scope;
+use crate::ui::recent::default_recent_file;
+use crate::ui::{Studio, StudioOptions};
+
+/// Where the bundled assets are: `SOUS_ASSETS`, else `assets/` beside the executable's
+/// build folder (`target/<profile>/sous`), else the source tree's.
+pub fn assets_dir() -> PathBuf {
+    if let Some(dir) = std::env::var_os("SOUS_ASSETS") {
+        return PathBuf::from(dir);
+    }
+    if let Ok(exe) = std::env::current_exe()
+        && let Some(root) = exe.ancestors().nth(3)
+        && root.join("assets/lessons").is_dir()
+    {
+        return root.join("assets");
+    }
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets")
+}
+
+/// The lesson `sous` opens without arguments.
+pub fn sample_lesson() -> PathBuf {
+    assets_dir().join("lessons/cereal")
+}
+
+/// The bundled model, when there is one.
+fn default_model() -> Option<PathBuf> {
+    let dir = assets_dir().parent()?.join("models/default");
+    dir.join("config.json").is_file().then_some(dir)
+}
+
+#[derive(Debug, Args)]
+#[command(after_help = "Examples:\n  sous studio assets/lessons/cereal\n  \
+sous studio my-lesson/ --model models/mt\n  \
+sous studio assets/lessons/cereal --bench-frames 600 --json\n\n\
+Without a display (DISPLAY / WAYLAND_DISPLAY) the window cannot open: use `sous screenshot`.")]
+pub struct StudioArgs {
+    /// The lesson (its folder or lesson.json); the bundled sample lesson by default.
+    lesson: Option<PathBuf>,
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Play the video with the preview for N frames, print frame-time percentiles, close.
+    #[arg(long)]
+    bench_frames: Option<usize>,
+    /// Print the --bench-frames result as JSON.
+    #[arg(long, requires = "bench_frames")]
+    json: bool,
+}
+
+#[derive(Debug, Args)]
+struct CommonArgs {
+    /// The model Generate uses (a `sous train` output); models/default when bundled.
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// The EPIC-KITCHENS-100 class lists (EPIC_100_verb_classes.csv, ...).
+    #[arg(long)]
+    epic_dir: Option<PathBuf>,
+    /// No sound output.
+    #[arg(long)]
+    mute: bool,
+}
+
+impl CommonArgs {
+    fn options(&self, lesson: Option<PathBuf>, recent: bool) -> StudioOptions {
+        StudioOptions {
+            lesson: lesson.unwrap_or_else(sample_lesson),
+            model: self.model.clone().or_else(default_model),
+            audio: !self.mute,
+            epic_dir: self.epic_dir.clone(),
+            recent_file: if recent { default_recent_file() } else { None },
+            default_scene: Some(assets_dir().join("scenes/kitchen.json")),
+        }
+    }
+}
+
+pub fn run_studio(args: Option<StudioArgs>, started: Instant) -> anyhow::Result<()> {
+    let args = args.unwrap_or(StudioArgs {
+        lesson: None,
+        common: CommonArgs {
+            model: None,
+            epic_dir: None,
+            mute: false,
+        },
+        bench_frames: None,
+        json: false,
+    });
+    if std::env::var_os("DISPLAY").is_none() && std::env::var_os("WAYLAND_DISPLAY").is_none() {
+        bail!(
+            "no display (DISPLAY and WAYLAND_DISPLAY are unset): the studio needs a desktop session; \
+`sous screenshot` draws it without one, and `xvfb-run sous studio` runs it on a virtual display"
+        );
+    }
+    if args.bench_frames == Some(0) {
+        bail!("--bench-frames must be at least 1");
+    }
+    let options = args.common.options(args.lesson, true);
+    let stats =
+        crate::ui::run_window(options, args.bench_frames, started).map_err(anyhow::Error::msg)?;
+    if let Some(s) = stats {
+        if args.json {
+            print_json(&s)?;
+        } else {
+            println!(
+                "{} frames on {}: p50 {:.1} ms, p90 {:.1} ms, p99 {:.1} ms, max {:.1} ms ({:.1} fps); first frame after {:.0} ms",
+                s.frames,
+                s.adapter,
+                s.p50_ms,
+                s.p90_ms,
+                s.p99_ms,
+                s.max_ms,
+                s.fps_mean,
+                s.startup_to_first_frame_ms
+            );
+        }
+    }
+    Ok(())
+}
+
+#[derive(Debug, Args)]
+#[command(after_help = "Examples:\n  sous screenshot --out studio.png\n  \
+sous screenshot assets/lessons/cereal --at 5.5 --segment 2 --size 1600x1000 --out shot.png\n\n\
+Draws the whole studio offscreen (no window, no display needed) after its background work\n\
+(planning, simulation) has finished. Headless machines draw on Mesa's software Vulkan.")]
+pub struct ScreenshotArgs {
+    /// The lesson; the bundled sample lesson by default.
+    lesson: Option<PathBuf>,
+    /// The video time shown (seconds).
+    #[arg(long, default_value_t = 0.0)]
+    at: f64,
+    /// The segment selected (1-based); the one at --at by default.
+    #[arg(long)]
+    segment: Option<usize>,
+    /// Preview the whole lesson instead of the selected segment.
+    #[arg(long)]
+    whole_lesson: bool,
+    /// The preview's time (seconds into the plan).
+    #[arg(long, default_value_t = 0.0)]
+    preview_at: f64,
+    /// Show the keyboard help overlay.
+    #[arg(long)]
+    help_overlay: bool,
+    /// Window size, `WIDTHxHEIGHT` in logical pixels.
+    #[arg(long, default_value = "1440x900")]
+    size: String,
+    #[arg(long)]
+    out: PathBuf,
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Print what was written as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run_screenshot(args: ScreenshotArgs) -> anyhow::Result<()> {
+    let (width, height) = super::render::parse_size(&args.size)?;
+    if !(args.at.is_finite() && args.at >= 0.0) {
+        bail!("--at must be a time in seconds >= 0, got {}", args.at);
+    }
+    let mut options = args.common.options(args.lesson, false);
+    options.audio = false;
+    let mut studio = Studio::new(options);
+    let segments = studio.doc.lesson().segments.len();
+    let selected = match args.segment {
+        Some(0) => bail!("--segment counts from 1"),
+        Some(n) if n > segments => bail!("--segment {n}: the lesson has {segments} segments"),
+        Some(n) => Some(n - 1),
+        None => studio
+            .doc
+            .lesson()
+            .segments
+            .iter()
+            .position(|s| args.at >= s.start_secs && args.at < s.end_secs)
+            .or(studio.selected),
+    };
+    studio.selected = selected;
+    studio.clock.seek(args.at);
+    studio.show_help = args.help_overlay;
+    if args.whole_lesson {
+        studio.preview.scope = Scope::Lesson;
+    }
+    let mut renderer = HeadlessRenderer::new().map_err(anyhow::Error::msg)?;
+    // A first pass starts the background work; the preview time is set once it is planned.
+    renderer
+        .screenshot(&mut studio, width, height, 2)
+        .map_err(anyhow::Error::msg)?;
+    studio.wait_background();
+    studio.preview.time_secs = args.preview_at.clamp(0.0, studio.preview.duration_secs());
+    let image = renderer
+        .screenshot(&mut studio, width, height, 3)
+        .map_err(anyhow::Error::msg)?;
+    super::write_png(&args.out, &image)?;
+    if args.json {
+        print_json(&serde_json::json!({
+            "out": args.out, "width": image.width(), "height": image.height(),
+            "at_secs": args.at, "segment": selected.map(|s| s + 1),
+            "messages": studio.notices.items().iter().map(|n| n.text.clone()).collect::<Vec<_>>(),
+        }))?;
+    } else {
+        println!(
+            "wrote {} ({}x{})",
+            args.out.display(),
+            image.width(),
+            image.height()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,200 @@
+//! Generating a lesson's steps with a model: the features of its segments, task knowledge
+//! from its scene, and one decode per segment. Used by `sous generate` and the studio.
+
+use std::collections::HashSet;
+use std::path::{Path, PathBuf};
+
+use super::data::{Example, batch_inputs, check_widths};
+use super::vocab::ActionVocab;
+use super::{DecodeOptions, Model};
+use crate::features::text::{HASH_DIM, HashEmbedder, TextEmbedder};
+use crate::features::{DEFAULT_RATE_HZ, Extractor, LoadedFeatures, SegmentSpec, segment_features};
+use crate::lesson::{LoadedLesson, Provenance, StepEntry};
+use crate::steps::{Step, Vocabulary, parse_steps};
+
+/// Why steps could not be generated. Each message names the file it is about.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct GenerateError(pub String);
+
+impl GenerateError {
+    fn at(path: &Path, message: impl std::fmt::Display) -> Self {
+        Self(format!("{}: {message}", path.display()))
+    }
+}
+
+macro_rules! from_error {
+    ($($t:ty),*) => {$(
+        impl From<$t> for GenerateError {
+            fn from(e: $t) -> Self {
+                Self(e.to_string())
+            }
+        }
+    )*};
+}
+from_error!(
+    crate::lesson::LessonError,
+    crate::features::FeatureError,
+    crate::model::data::ExampleError,
+    crate::scene::SceneError,
+    crate::fsutil::FileError,
+    crate::steps::StepError,
+    candle_core::Error
+);
+
+/// The segments of a lesson with their subtitle texts.
+pub fn segment_specs(lesson: &LoadedLesson) -> Result<Vec<SegmentSpec>, GenerateError> {
+    let texts = lesson.segment_subtitles()?;
+    Ok(lesson
+        .lesson
+        .segments
+        .iter()
+        .zip(texts)
+        .map(|(s, subtitle)| SegmentSpec {
+            start_secs: s.start_secs,
+            end_secs: s.end_secs,
+            subtitle,
+        })
+        .collect())
+}
+
+/// The per-segment features of a lesson for `model`, extracted now from its video (or audio)
+/// with the built-in extractors. Empty when the model reads subtitles alone and the lesson
+/// has no media.
+pub fn extract_lesson_features(
+    lesson: &LoadedLesson,
+    model: &Model,
+) -> Result<Vec<LoadedFeatures>, GenerateError> {
+    let source = lesson
+        .lesson
+        .video
+        .as_ref()
+        .or(lesson.lesson.audio.as_ref());
+    if source.is_none() && model.config.text_in.is_none() {
+        return Ok(Vec::new());
+    }
+    let Some(source) = source else {
+        return Err(GenerateError::at(
+            &lesson.path,
+            "the lesson has no video or audio for the model's streams; extract features with `sous features extract --lesson`",
+        ));
+    };
+    let extractor = Extractor::new(
+        DEFAULT_RATE_HZ,
+        TextEmbedder::Hash(HashEmbedder { dim: HASH_DIM }),
+    );
+    let path = lesson.resolve(source);
+    let f = if lesson.lesson.video.is_some() {
+        extractor.video(&path)?
+    } else {
+        extractor.audio_file(&path)?
+    };
+    Ok(segment_features(&f, &extractor, &segment_specs(lesson)?))
+}
+
+/// The model's noun ids of the objects named by a scene (`.json`) or a noun list (commas or
+/// lines): decoding may only use these nouns.
+pub fn task_knowledge(
+    path: &Path,
+    vocab: &Vocabulary,
+    actions: &ActionVocab,
+) -> Result<HashSet<usize>, GenerateError> {
+    let classes: Vec<String> = if path.extension().is_some_and(|e| e == "json") {
+        let scene = crate::scene::Scene::load(path, vocab)?;
+        scene.objects.iter().map(|o| o.class.clone()).collect()
+    } else {
+        let text = crate::fsutil::read_text(path)?;
+        let mut out = Vec::new();
+        for (i, word) in text
+            .split([',', '\n'])
+            .map(str::trim)
+            .filter(|w| !w.is_empty())
+            .enumerate()
+        {
+            let class = vocab
+                .noun(word)
+                .map_err(|e| GenerateError::at(path, format!("noun {}: {e}", i + 1)))?;
+            out.push(class.key.clone());
+        }
+        out
+    };
+    let allowed: HashSet<usize> = classes
+        .iter()
+        .filter_map(|c| actions.nouns.iter().position(|n| n == c))
+        .collect();
+    if allowed.is_empty() {
+        return Err(GenerateError::at(
+            path,
+            "names no noun of the model's vocabulary",
+        ));
+    }
+    Ok(allowed)
+}
+
+/// Whether a person wrote or edited any step of a segment (generation keeps those).
+pub fn has_person_steps(steps: &[StepEntry]) -> bool {
+    steps.iter().any(|s| s.provenance != Provenance::Generated)
+}
+
+/// What generating a lesson's segments needs: the model, the vocabulary steps are read with,
+/// the decoding options and the file errors are about.
+pub struct Generator<'a> {
+    pub model: &'a Model,
+    pub vocab: &'a Vocabulary,
+    pub opts: &'a DecodeOptions,
+    pub device: &'a candle_core::Device,
+    /// The file the features came from (named in errors).
+    pub source: &'a Path,
+}
+
+impl Generator<'_> {
+    /// Generates the steps of segment `index`: its subtitle and its features (None for
+    /// subtitles alone).
+    pub fn segment(
+        &self,
+        index: usize,
+        subtitle: Option<String>,
+        features: Option<&LoadedFeatures>,
+    ) -> Result<Vec<Step>, GenerateError> {
+        let model = self.model;
+        let example = Example {
+            id: format!("segment-{index}"),
+            visual: features.and_then(|f| f.visual.clone()),
+            audio: features.map(|f| f.audio.clone()),
+            text_vectors: features
+                .filter(|_| model.config.text_in.is_some())
+                .map(|f| f.text.clone()),
+            subtitle,
+            actions: None,
+            action_text: None,
+            caption: None,
+        };
+        check_widths(std::slice::from_ref(&example), &model.config, self.source)?;
+        let inputs = batch_inputs(
+            &[&example],
+            &model.config,
+            &model.vocab,
+            &HashSet::new(),
+            self.device,
+        )?;
+        let text = model.generate(&inputs, self.opts)?;
+        Ok(parse_steps(&text, self.vocab)?)
+    }
+}
+
+/// Generated steps as lesson entries marked with the model that made them.
+pub fn generated_entries(steps: &[Step], model: &Model) -> Vec<StepEntry> {
+    steps
+        .iter()
+        .map(|s| StepEntry {
+            step: s.to_string(),
+            provenance: Provenance::Generated,
+            model: Some(model.id.clone()),
+        })
+        .collect()
+}
+
+/// The file task knowledge comes from by default: the lesson's scene, if it names one.
+pub fn lesson_scene(lesson: &LoadedLesson) -> Option<PathBuf> {
+    lesson.lesson.scene.as_ref().map(|s| lesson.resolve(s))
+}

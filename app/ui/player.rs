@@ -1,0 +1,311 @@
+//! The player: the lesson's video, its audio through kira, and the clock they share.
+//!
+//! When there is sound, kira's playback position is the master clock and video frames are
+//! pulled for that time; without sound (no audio track, no device, tests) the clock advances
+//! with egui's frame time.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::mpsc::{Receiver, channel};
+
+use egui::{ColorImage, TextureHandle, TextureOptions};
+use kira::sound::static_sound::{StaticSoundData, StaticSoundHandle, StaticSoundSettings};
+use kira::{AudioManager, AudioManagerSettings, DefaultBackend, Tween};
+
+use crate::media::{Frame, MediaError, Probe, VideoReader, probe};
+
+/// The playback speeds offered (J/K/L and the speed menu step through them).
+pub const SPEEDS: [f64; 6] = [0.25, 0.5, 0.75, 1.0, 1.5, 2.0];
+/// The rate the audio is decoded at for playback and the waveform.
+const AUDIO_RATE: u32 = 24_000;
+/// Waveform buckets per second.
+const WAVE_PER_SEC: usize = 50;
+
+/// Audio decoded off the UI thread: samples for kira and the waveform envelope.
+pub struct DecodedAudio {
+    pub samples: Vec<f32>,
+    pub waveform: Vec<[f32; 2]>,
+}
+
+/// A video file open for display.
+pub struct VideoSource {
+    pub path: PathBuf,
+    pub probe: Probe,
+    reader: VideoReader,
+    current: Option<Frame>,
+    lookahead: Option<Frame>,
+    texture: Option<TextureHandle>,
+    shown_secs: f64,
+}
+
+impl VideoSource {
+    pub fn open(path: &Path) -> Result<Self, MediaError> {
+        let probe = probe(path)?;
+        let reader = VideoReader::open(path)?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            probe,
+            reader,
+            current: None,
+            lookahead: None,
+            texture: None,
+            shown_secs: f64::NAN,
+        })
+    }
+
+    /// The duration of one frame.
+    pub fn frame_secs(&self) -> f64 {
+        if self.probe.fps > 0.0 {
+            1.0 / self.probe.fps
+        } else {
+            1.0 / 30.0
+        }
+    }
+
+    /// The frame shown at `t`: decoded forward when `t` is a little ahead, sought otherwise.
+    fn frame_at(&mut self, t: f64) -> Result<(), MediaError> {
+        let t = t.max(0.0);
+        let fresh = match &self.current {
+            Some(cur) => {
+                let next_time = self.lookahead.as_ref().map(|f| f.time_secs);
+                if t + 1e-9 >= cur.time_secs && next_time.is_none_or(|n| t + 1e-9 < n) {
+                    false
+                } else if t > cur.time_secs && t < cur.time_secs + 2.0 {
+                    // Decode forward: cheaper than a seek for playback.
+                    while let Some(next) = self.lookahead.take() {
+                        if next.time_secs > t + 1e-9 {
+                            self.lookahead = Some(next);
+                            break;
+                        }
+                        self.current = Some(next);
+                        self.lookahead = self.reader.next_frame()?;
+                    }
+                    false
+                } else {
+                    true
+                }
+            }
+            None => true,
+        };
+        if fresh {
+            self.current = Some(self.reader.frame_at(t)?);
+            self.lookahead = self.reader.next_frame()?;
+        }
+        Ok(())
+    }
+
+    /// The texture of the frame at `t`, uploaded when the frame changed.
+    pub fn texture(&mut self, ctx: &egui::Context, t: f64) -> Result<&TextureHandle, MediaError> {
+        self.frame_at(t)?;
+        let Some(frame) = &self.current else {
+            return Err(MediaError::Decode {
+                path: self.path.clone(),
+                message: "no video frame could be decoded".into(),
+            });
+        };
+        let time = frame.time_secs;
+        if self.texture.is_none() || time != self.shown_secs {
+            let img = &frame.image;
+            let color = ColorImage::from_rgb([img.width() as usize, img.height() as usize], img);
+            match &mut self.texture {
+                Some(tex) => tex.set(color, TextureOptions::LINEAR),
+                None => {
+                    self.texture = Some(ctx.load_texture("video", color, TextureOptions::LINEAR))
+                }
+            }
+            self.shown_secs = time;
+        }
+        Ok(self.texture.as_ref().expect("set above"))
+    }
+}
+
+/// Starts decoding the audio of `path` on a worker thread.
+pub fn decode_audio_in_background(path: PathBuf) -> Receiver<Result<DecodedAudio, MediaError>> {
+    let (tx, rx) = channel();
+    std::thread::Builder::new()
+        .name("audio decode".into())
+        .spawn(move || {
+            let decoded = crate::media::audio(&path, AUDIO_RATE, 1).map(|samples| {
+                let waveform = waveform(&samples, AUDIO_RATE as usize / WAVE_PER_SEC);
+                DecodedAudio { samples, waveform }
+            });
+            let _ = tx.send(decoded);
+        })
+        .ok();
+    rx
+}
+
+/// The min and max of each bucket of `bucket` samples.
+pub fn waveform(samples: &[f32], bucket: usize) -> Vec<[f32; 2]> {
+    samples
+        .chunks(bucket.max(1))
+        .map(|c| {
+            c.iter()
+                .fold([0.0f32, 0.0f32], |[lo, hi], &s| [lo.min(s), hi.max(s)])
+        })
+        .collect()
+}
+
+/// The waveform buckets per second.
+pub fn waveform_rate() -> f64 {
+    WAVE_PER_SEC as f64
+}
+
+/// Sound output through kira.
+pub struct AudioOut {
+    _manager: AudioManager<DefaultBackend>,
+    handle: StaticSoundHandle,
+}
+
+impl AudioOut {
+    /// Opens the default output device and loads `samples` (mono) paused at the start.
+    pub fn new(samples: &[f32]) -> Result<Self, String> {
+        let mut manager = AudioManager::<DefaultBackend>::new(AudioManagerSettings::default())
+            .map_err(|e| format!("no audio output device ({e}); playing without sound"))?;
+        let frames: Arc<[kira::Frame]> = samples
+            .iter()
+            .map(|&s| kira::Frame { left: s, right: s })
+            .collect();
+        let data = StaticSoundData {
+            sample_rate: AUDIO_RATE,
+            frames,
+            settings: StaticSoundSettings::new(),
+            slice: None,
+        };
+        let mut handle = manager
+            .play(data)
+            .map_err(|e| format!("the audio could not be played: {e}"))?;
+        handle.pause(Tween::default());
+        Ok(Self {
+            _manager: manager,
+            handle,
+        })
+    }
+}
+
+/// Play state and the master clock.
+pub struct Clock {
+    position_secs: f64,
+    pub playing: bool,
+    pub speed: f64,
+    pub duration_secs: f64,
+    audio: Option<AudioOut>,
+}
+
+impl Clock {
+    pub fn new(duration_secs: f64) -> Self {
+        Self {
+            position_secs: 0.0,
+            playing: false,
+            speed: 1.0,
+            duration_secs,
+            audio: None,
+        }
+    }
+
+    pub fn has_sound(&self) -> bool {
+        self.audio.is_some()
+    }
+
+    /// Plays through `audio` from now on, at the current position and state.
+    pub fn attach_audio(&mut self, mut audio: AudioOut) {
+        audio.handle.seek_to(self.position_secs);
+        audio.handle.set_playback_rate(self.speed, Tween::default());
+        if self.playing {
+            audio.handle.resume(Tween::default());
+        }
+        self.audio = Some(audio);
+    }
+
+    pub fn position_secs(&self) -> f64 {
+        self.position_secs
+    }
+
+    /// Advances the clock by a frame of `dt` seconds (ignored while sound drives it).
+    pub fn tick(&mut self, dt: f64) {
+        if !self.playing {
+            return;
+        }
+        match &self.audio {
+            Some(a) => self.position_secs = a.handle.position(),
+            None => self.position_secs += dt * self.speed,
+        }
+        if self.position_secs >= self.duration_secs {
+            self.position_secs = self.duration_secs;
+            self.set_playing(false);
+        }
+    }
+
+    pub fn seek(&mut self, t: f64) {
+        let t = if t.is_finite() { t } else { 0.0 };
+        self.position_secs = t.clamp(0.0, self.duration_secs.max(0.0));
+        if let Some(a) = &mut self.audio {
+            a.handle.seek_to(self.position_secs);
+        }
+    }
+
+    pub fn set_playing(&mut self, playing: bool) {
+        if playing && self.position_secs >= self.duration_secs {
+            self.seek(0.0);
+        }
+        self.playing = playing;
+        if let Some(a) = &mut self.audio {
+            if playing {
+                a.handle.resume(Tween::default());
+            } else {
+                a.handle.pause(Tween::default());
+            }
+        }
+    }
+
+    pub fn set_speed(&mut self, speed: f64) {
+        self.speed = speed.clamp(SPEEDS[0], SPEEDS[SPEEDS.len() - 1]);
+        if let Some(a) = &mut self.audio {
+            a.handle.set_playback_rate(self.speed, Tween::default());
+        }
+    }
+
+    /// The next speed up (`faster`) or down in [`SPEEDS`].
+    pub fn step_speed(&mut self, faster: bool) {
+        let i = SPEEDS
+            .iter()
+            .position(|&s| (s - self.speed).abs() < 1e-9)
+            .unwrap_or(3);
+        let j = if faster {
+            (i + 1).min(SPEEDS.len() - 1)
+        } else {
+            i.saturating_sub(1)
+        };
+        self.set_speed(SPEEDS[j]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_clock_follows_frame_time_at_its_speed_and_stops_at_the_end() {
+        let mut c = Clock::new(2.0);
+        c.tick(1.0);
+        assert_eq!(c.position_secs(), 0.0, "paused");
+        c.set_playing(true);
+        c.set_speed(0.5);
+        c.tick(1.0);
+        assert!((c.position_secs() - 0.5).abs() < 1e-12);
+        c.step_speed(true);
+        c.step_speed(true);
+        assert_eq!(c.speed, 1.0);
+        c.tick(5.0);
+        assert_eq!(c.position_secs(), 2.0);
+        assert!(!c.playing);
+        c.set_speed(9.0);
+        assert_eq!(c.speed, 2.0);
+    }
+
+    #[test]
+    fn waveform_buckets_hold_min_and_max() {
+        let w = waveform(&[0.1, -0.5, 0.3, 0.9, -0.2], 2);
+        assert_eq!(w, vec![[-0.5, 0.1], [0.0, 0.9], [-0.2, 0.0]]);
+    }
+}

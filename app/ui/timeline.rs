@@ -1,0 +1,270 @@
+//! The timeline: the waveform, a time ruler, the segments with draggable edges, the playhead.
+
+use egui::{Align2, Color32, FontId, Pos2, Rect, Sense, Stroke, Vec2};
+
+use super::studio::{EdgeDrag, Studio};
+
+const WAVE_H: f32 = 28.0;
+const RULER_H: f32 = 18.0;
+const LANE_H: f32 = 44.0;
+const EDGE_GRAB_PX: f32 = 5.0;
+
+/// A "nice" ruler step for `secs_per_px`.
+fn tick_step(secs_per_px: f64) -> f64 {
+    let target = secs_per_px * 80.0;
+    [
+        0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 15.0, 30.0, 60.0, 120.0, 300.0, 600.0,
+    ]
+    .into_iter()
+    .find(|&s| s >= target)
+    .unwrap_or(1200.0)
+}
+
+pub fn timeline_ui(studio: &mut Studio, ui: &mut egui::Ui) {
+    ui.horizontal(|ui| {
+        ui.strong("Timeline");
+        if ui
+            .button("➕ Add")
+            .on_hover_text("Add a segment at the playhead (A)")
+            .clicked()
+        {
+            studio.add_segment();
+        }
+        if ui
+            .button("✂ Split")
+            .on_hover_text("Split the selected segment at the playhead")
+            .clicked()
+        {
+            studio.split_segment();
+        }
+        if ui
+            .button("⛓ Merge")
+            .on_hover_text("Merge the selected segment with the next")
+            .clicked()
+        {
+            studio.merge_segment();
+        }
+        if ui
+            .button("🗑 Delete")
+            .on_hover_text("Delete the selected segment (Backspace)")
+            .clicked()
+        {
+            studio.delete_segment();
+        }
+        ui.label(
+            egui::RichText::new(format!("{} segments", studio.doc.lesson().segments.len())).weak(),
+        );
+    });
+    let width = ui.available_width();
+    let (rect, _) =
+        ui.allocate_exact_size(Vec2::new(width, WAVE_H + RULER_H + LANE_H), Sense::hover());
+    let duration = studio.duration_secs();
+    let to_x = |t: f64| rect.left() + (t / duration) as f32 * rect.width();
+    let to_t = |x: f32| f64::from((x - rect.left()) / rect.width()) * duration;
+    let painter = ui.painter_at(rect);
+    let visuals = ui.visuals().clone();
+
+    // The waveform and the ruler: clicking or dragging there seeks.
+    let wave = Rect::from_min_size(rect.min, Vec2::new(width, WAVE_H));
+    let ruler = Rect::from_min_size(wave.left_bottom(), Vec2::new(width, RULER_H));
+    let scrub = ui.interact(
+        wave.union(ruler),
+        egui::Id::unique("sous").with("scrub"),
+        Sense::click_and_drag(),
+    );
+    if (scrub.clicked() || scrub.dragged())
+        && let Some(p) = scrub.interact_pointer_pos()
+    {
+        let t = studio.snap(to_t(p.x));
+        studio.clock.seek(t);
+    }
+    painter.rect_filled(wave, 2.0, visuals.extreme_bg_color);
+    if !studio.waveform.is_empty() {
+        let rate = super::player::waveform_rate();
+        let mid = wave.center().y;
+        let half = WAVE_H / 2.0 - 2.0;
+        let color = visuals.widgets.inactive.fg_stroke.color.gamma_multiply(0.8);
+        let px = width.max(1.0) as usize;
+        for i in 0..px {
+            let t0 = duration * i as f64 / px as f64;
+            let t1 = duration * (i + 1) as f64 / px as f64;
+            let (b0, b1) = (
+                (t0 * rate) as usize,
+                ((t1 * rate) as usize).max((t0 * rate) as usize + 1),
+            );
+            let (lo, hi) = studio
+                .waveform
+                .get(b0.min(studio.waveform.len())..b1.min(studio.waveform.len()))
+                .unwrap_or(&[])
+                .iter()
+                .fold((0.0f32, 0.0f32), |(lo, hi), [a, b]| {
+                    (lo.min(*a), hi.max(*b))
+                });
+            let x = rect.left() + i as f32 + 0.5;
+            painter.line_segment(
+                [
+                    Pos2::new(x, mid - hi.min(1.0) * half),
+                    Pos2::new(x, mid - lo.max(-1.0) * half),
+                ],
+                Stroke::new(1.0, color),
+            );
+        }
+    } else {
+        painter.text(
+            wave.center(),
+            Align2::CENTER_CENTER,
+            "no audio",
+            FontId::proportional(11.0),
+            visuals.weak_text_color(),
+        );
+    }
+    let step = tick_step(duration / f64::from(width.max(1.0)));
+    let mut t = 0.0;
+    while t <= duration + 1e-9 {
+        let x = to_x(t);
+        painter.line_segment(
+            [Pos2::new(x, ruler.top()), Pos2::new(x, ruler.top() + 5.0)],
+            Stroke::new(1.0, visuals.weak_text_color()),
+        );
+        painter.text(
+            Pos2::new(x + 2.0, ruler.top() + 4.0),
+            Align2::LEFT_TOP,
+            super::studio::clock_text(t),
+            FontId::monospace(9.5),
+            visuals.weak_text_color(),
+        );
+        t += step;
+    }
+
+    // The segments.
+    let lane = Rect::from_min_size(ruler.left_bottom(), Vec2::new(width, LANE_H));
+    painter.rect_filled(lane, 2.0, visuals.faint_bg_color);
+    studio.timeline_lane = Some((lane, duration));
+    let segments: Vec<(f64, f64, usize, bool)> = studio
+        .doc
+        .lesson()
+        .segments
+        .iter()
+        .map(|s| {
+            let person = s
+                .steps
+                .iter()
+                .any(|e| e.provenance != crate::lesson::Provenance::Generated);
+            (s.start_secs, s.end_secs, s.steps.len(), person)
+        })
+        .collect();
+    let frame = studio.frame_step_secs();
+    for (i, &(start, end, steps, person)) in segments.iter().enumerate() {
+        let r = Rect::from_min_max(
+            Pos2::new(to_x(start), lane.top() + 3.0),
+            Pos2::new(to_x(end).max(to_x(start) + 2.0), lane.bottom() - 3.0),
+        );
+        let selected = studio.selected == Some(i);
+        let body = ui.interact(
+            r,
+            egui::Id::unique("sous").with(("segment", i)),
+            Sense::click(),
+        );
+        if body.clicked() {
+            studio.select(i);
+        }
+        let fill = if selected {
+            visuals.selection.bg_fill
+        } else if person {
+            Color32::from_rgb(70, 110, 90)
+        } else {
+            Color32::from_rgb(80, 90, 120)
+        };
+        painter.rect_filled(r, 3.0, fill);
+        if selected {
+            painter.rect_stroke(
+                r,
+                3.0,
+                Stroke::new(2.0, visuals.selection.stroke.color),
+                egui::StrokeKind::Inside,
+            );
+        }
+        painter.text(
+            r.left_top() + Vec2::new(4.0, 3.0),
+            Align2::LEFT_TOP,
+            format!("{} · {steps} steps", i + 1),
+            FontId::proportional(11.0),
+            Color32::WHITE,
+        );
+        body.on_hover_text(format!(
+            "segment {}: {} to {} ({steps} steps)",
+            i + 1,
+            super::studio::clock_text(start),
+            super::studio::clock_text(end)
+        ));
+        for (end_edge, x) in [(false, r.left()), (true, r.right())] {
+            let grab = Rect::from_center_size(
+                Pos2::new(x, r.center().y),
+                Vec2::new(EDGE_GRAB_PX * 2.0, r.height()),
+            );
+            let id = egui::Id::unique("sous").with(("edge", i, end_edge));
+            let edge = ui
+                .interact(grab, id, Sense::drag())
+                .on_hover_cursor(egui::CursorIcon::ResizeHorizontal);
+            if edge.drag_started() {
+                studio.doc.checkpoint("move segment edge");
+                studio.drag = Some(EdgeDrag {
+                    segment: i,
+                    end: end_edge,
+                });
+                studio.select(i);
+            }
+            if edge.dragged()
+                && let (Some(d), Some(p)) = (studio.drag, edge.interact_pointer_pos())
+                && d.segment == i
+                && d.end == end_edge
+            {
+                let t = studio.snap(to_t(p.x));
+                let prev_end = if i > 0 { segments[i - 1].1 } else { 0.0 };
+                let next_start = segments.get(i + 1).map_or(duration, |s| s.0);
+                let l = studio.doc.lesson_mut_untracked();
+                let seg = &mut l.segments[i];
+                if end_edge {
+                    seg.end_secs = t.clamp(
+                        seg.start_secs + frame,
+                        next_start.max(seg.start_secs + frame),
+                    );
+                } else {
+                    seg.start_secs =
+                        t.clamp(prev_end.min(seg.end_secs - frame), seg.end_secs - frame);
+                }
+            }
+            if edge.drag_stopped() {
+                studio.drag = None;
+                studio.doc.end_gesture();
+            }
+            if edge.hovered()
+                || studio
+                    .drag
+                    .is_some_and(|d| d.segment == i && d.end == end_edge)
+            {
+                painter.line_segment(
+                    [Pos2::new(x, r.top()), Pos2::new(x, r.bottom())],
+                    Stroke::new(3.0, visuals.selection.stroke.color),
+                );
+            }
+        }
+    }
+
+    // The playhead.
+    let x = to_x(studio.clock.position_secs());
+    painter.line_segment(
+        [Pos2::new(x, rect.top()), Pos2::new(x, rect.bottom())],
+        Stroke::new(1.5, Color32::from_rgb(235, 80, 60)),
+    );
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn ruler_steps_are_round_and_about_80_px_apart() {
+        assert_eq!(super::tick_step(0.01), 1.0);
+        assert_eq!(super::tick_step(0.1), 10.0);
+        assert_eq!(super::tick_step(100.0), 1200.0);
+    }
+}

@@ -1,0 +1,705 @@
+//! The studio driven through its UI with egui_kittest: open a lesson, select segments, edit
+//! steps, undo and redo, generate with a model, play and scrub the preview, edit the timeline,
+//! autosave and restore, import and export, bad input. Snapshots live in screenshots/.
+
+mod common;
+
+use std::cell::RefCell;
+use std::path::{Path, PathBuf};
+use std::rc::Rc;
+
+use assert_cmd::cargo::cargo_bin_cmd;
+use egui::{Key, Modifiers, Pos2, Vec2};
+use egui_kittest::kittest::Queryable;
+use egui_kittest::{Harness, SnapshotOptions};
+use sous::lesson::{LoadedLesson, Provenance};
+use sous::ui::{Pick, Studio, StudioApp, StudioOptions};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A copy of a sample lesson in a temporary folder (edits and saves stay there).
+fn sample_copy(name: &str) -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let lesson = dir.path().join(name);
+    std::fs::create_dir_all(&lesson).unwrap();
+    for entry in std::fs::read_dir(root().join("assets/lessons").join(name)).unwrap() {
+        let entry = entry.unwrap();
+        std::fs::copy(entry.path(), lesson.join(entry.file_name())).unwrap();
+    }
+    (dir, lesson)
+}
+
+fn options(lesson: &Path, model: Option<PathBuf>) -> StudioOptions {
+    StudioOptions {
+        lesson: lesson.to_path_buf(),
+        model,
+        audio: false,
+        epic_dir: None,
+        recent_file: None,
+        default_scene: Some(root().join("assets/scenes/kitchen.json")),
+    }
+}
+
+fn harness(studio: Studio) -> Harness<'static, StudioApp> {
+    let mut h = Harness::builder()
+        .with_size(Vec2::new(1440.0, 900.0))
+        .with_max_steps(50)
+        .wgpu()
+        .build_eframe(move |cc| StudioApp::new(cc, studio));
+    settle(&mut h);
+    h
+}
+
+/// Runs frames until the studio's background work (planning, simulating) is done.
+fn settle(h: &mut Harness<'static, StudioApp>) {
+    h.run_steps(2);
+    h.state_mut().studio.wait_background();
+    h.run_steps(3);
+}
+
+fn snapshot(h: &mut Harness<'static, StudioApp>, name: &str) {
+    h.snapshot_options(
+        name,
+        &SnapshotOptions::new()
+            .output_path(root().join("screenshots"))
+            .threshold(2.0)
+            .max_failed_pixels(400),
+    );
+}
+
+fn s_video_none(h: &Harness<'static, StudioApp>) -> bool {
+    studio(h).video.is_none()
+}
+
+fn studio<'a>(h: &'a Harness<'static, StudioApp>) -> &'a Studio {
+    &h.state().studio
+}
+
+fn steps_of(h: &Harness<'static, StudioApp>, segment: usize) -> Vec<(String, Provenance)> {
+    studio(h).doc.lesson().segments[segment]
+        .steps
+        .iter()
+        .map(|s| (s.step.clone(), s.provenance))
+        .collect()
+}
+
+#[test]
+fn the_sample_lesson_opens_with_its_segments_steps_and_the_arm_preview() {
+    let (_dir, lesson) = sample_copy("cereal");
+    let mut h = harness(Studio::new(options(&lesson, None)));
+    let s = studio(&h);
+    assert_eq!(s.doc.lesson().segments.len(), 3);
+    assert_eq!(s.selected, Some(0));
+    assert!(s.workbench.is_some(), "{:?}", s.notices.items());
+    let plan = s
+        .preview
+        .plan
+        .as_ref()
+        .expect("the first segment is planned");
+    assert_eq!(plan.steps.len(), 2);
+    assert!(s.preview.sim.is_some(), "and simulated");
+    h.get_by_label("Segment 1 of 3");
+    assert!(s_video_none(&h));
+    // The message about the missing model is dismissible.
+    let before = studio(&h).notices.items().len();
+    h.get_by_label(
+        "No model loaded: Generate needs one (`sous studio --model DIR`, a `sous train` output)",
+    );
+    // The message's ✖ is the one in the central area (the steps panel has its own).
+    h.get_all_by_label("✖")
+        .min_by(|a, b| a.rect().top().total_cmp(&b.rect().top()))
+        .unwrap()
+        .click();
+    h.run_steps(2);
+    assert_eq!(studio(&h).notices.items().len(), before - 1);
+    snapshot(&mut h, "studio_cereal");
+}
+
+#[test]
+fn keys_select_segments_and_move_the_playhead() {
+    let (_dir, lesson) = sample_copy("cereal");
+    let mut h = harness(Studio::new(options(&lesson, None)));
+    h.key_press(Key::Tab);
+    h.run_steps(2);
+    assert_eq!(studio(&h).selected, Some(1));
+    assert!((studio(&h).clock.position_secs() - 3.9).abs() < 1e-9);
+    h.key_press(Key::E);
+    h.run_steps(1);
+    assert!((studio(&h).clock.position_secs() - 7.8).abs() < 1e-9);
+    h.key_press(Key::S);
+    h.run_steps(1);
+    assert!((studio(&h).clock.position_secs() - 3.9).abs() < 1e-9);
+    h.key_press_modifiers(Modifiers::SHIFT, Key::Tab);
+    h.run_steps(1);
+    assert_eq!(studio(&h).selected, Some(0));
+    // A frame forward and back (30 fps without a video), then play and pause.
+    h.key_press(Key::ArrowRight);
+    h.run_steps(1);
+    assert!((studio(&h).clock.position_secs() - 1.0 / 30.0).abs() < 1e-9);
+    h.key_press(Key::ArrowLeft);
+    h.run_steps(1);
+    assert!(studio(&h).clock.position_secs().abs() < 1e-9);
+    h.key_press(Key::Space);
+    h.run_steps(4);
+    assert!(studio(&h).clock.playing);
+    assert!(studio(&h).clock.position_secs() > 0.0);
+    h.key_press(Key::L);
+    h.run_steps(1);
+    assert_eq!(studio(&h).clock.speed, 1.5);
+    h.key_press(Key::K);
+    h.run_steps(1);
+    assert!(!studio(&h).clock.playing);
+    // F1 shows every shortcut.
+    h.key_press(Key::F1);
+    h.run_steps(2);
+    h.get_by_label("Keyboard shortcuts");
+    for (k, _) in sous::ui::SHORTCUTS {
+        h.get_by_label(k);
+    }
+    snapshot(&mut h, "studio_help");
+}
+
+#[test]
+fn a_step_is_edited_through_the_verb_picker_then_undone_and_redone() {
+    let (_dir, lesson) = sample_copy("cereal");
+    let mut h = harness(Studio::new(options(&lesson, None)));
+    h.state_mut().studio.select(2);
+    settle(&mut h);
+    assert_eq!(
+        steps_of(&h, 2)[2],
+        ("put milk".into(), Provenance::Generated)
+    );
+    // The third step's verb: open its picker, search by synonym, pick.
+    h.get_by_label("verb put").click();
+    h.run_steps(2);
+    h.event(egui::Event::Text("rinse".into()));
+    h.run_steps(2);
+    h.get_by_label("wash  (rinse)").click();
+    h.run_steps(2);
+    assert_eq!(steps_of(&h, 2)[2], ("wash milk".into(), Provenance::Edited));
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    h.run_steps(1);
+    assert_eq!(
+        steps_of(&h, 2)[2],
+        ("put milk".into(), Provenance::Generated)
+    );
+    h.key_press_modifiers(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z);
+    h.run_steps(1);
+    assert_eq!(steps_of(&h, 2)[2], ("wash milk".into(), Provenance::Edited));
+    // Add, reorder and delete steps; each is one undo.
+    h.get_by_label("➕ Add step").click();
+    h.run_steps(1);
+    assert_eq!(steps_of(&h, 2).len(), 4);
+    assert_eq!(steps_of(&h, 2)[3].1, Provenance::Manual);
+    h.get_all_by_label("⏶").nth(1).unwrap().click();
+    h.run_steps(1);
+    assert_eq!(steps_of(&h, 2)[0].0, "pour milk bowl");
+    h.get_all_by_label("✖")
+        .filter(|n| n.rect().left() > 950.0)
+        .max_by(|a, b| a.rect().top().total_cmp(&b.rect().top()))
+        .unwrap()
+        .click();
+    h.run_steps(1);
+    assert_eq!(steps_of(&h, 2).len(), 3);
+    for _ in 0..3 {
+        h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+        h.run_steps(1);
+    }
+    assert_eq!(steps_of(&h, 2)[0].0, "take milk");
+    assert_eq!(steps_of(&h, 2)[2].0, "wash milk");
+    assert!(studio(&h).doc.is_dirty());
+    settle(&mut h);
+    snapshot(&mut h, "studio_step_edited");
+    // Saving writes the lesson atomically; the autosave goes away.
+    h.key_press_modifiers(Modifiers::COMMAND, Key::S);
+    h.run_steps(1);
+    assert!(!studio(&h).doc.is_dirty());
+    let saved = LoadedLesson::load(&lesson).unwrap();
+    assert_eq!(saved.lesson.segments[2].steps[2].step, "wash milk");
+}
+
+#[test]
+fn steps_are_reordered_by_dragging_their_handle() {
+    let (_dir, lesson) = sample_copy("cereal");
+    let mut h = harness(Studio::new(options(&lesson, None)));
+    h.state_mut().studio.select(1);
+    h.run_steps(2);
+    let handles: Vec<Pos2> = h.get_all_by_label("☰").map(|n| n.rect().center()).collect();
+    assert_eq!(handles.len(), 3);
+    h.drag_at(handles[0]);
+    h.run_steps(1);
+    h.hover_at(handles[2] + Vec2::new(60.0, 0.0));
+    h.run_steps(1);
+    h.drop_at(handles[2] + Vec2::new(60.0, 0.0));
+    h.run_steps(2);
+    let order: Vec<String> = steps_of(&h, 1).into_iter().map(|s| s.0).collect();
+    assert_eq!(order, ["pour cereal bowl", "put cereal", "take cereal"]);
+}
+
+#[test]
+fn segments_are_added_split_merged_deleted_and_their_edges_dragged_on_frames() {
+    let (_dir, lesson) = sample_copy("cereal");
+    let mut h = harness(Studio::new(options(&lesson, None)));
+    // Split the second segment at 5 s, merge it back, delete it.
+    h.state_mut().studio.select(1);
+    h.state_mut().studio.clock.seek(5.0);
+    h.get_by_label("✂ Split").click();
+    h.run_steps(1);
+    let segs = |h: &Harness<'static, StudioApp>| -> Vec<(f64, f64)> {
+        studio(h)
+            .doc
+            .lesson()
+            .segments
+            .iter()
+            .map(|s| (s.start_secs, s.end_secs))
+            .collect()
+    };
+    assert_eq!(segs(&h), [(0.0, 3.9), (3.9, 5.0), (5.0, 7.8), (7.8, 14.0)]);
+    h.get_by_label("⛓ Merge").click();
+    h.run_steps(1);
+    assert_eq!(segs(&h), [(0.0, 3.9), (3.9, 7.8), (7.8, 14.0)]);
+    assert_eq!(steps_of(&h, 1).len(), 3, "the steps stay");
+    h.key_press(Key::Backspace);
+    h.run_steps(1);
+    assert_eq!(segs(&h), [(0.0, 3.9), (7.8, 14.0)]);
+    // `a` adds a segment in the gap at the playhead, at most 3 s long.
+    h.state_mut().studio.clock.seek(4.0);
+    h.key_press(Key::A);
+    h.run_steps(1);
+    let added = segs(&h)[1];
+    assert!(
+        (added.0 - 4.0).abs() < 1e-9 && (added.1 - 7.0).abs() < 1e-9,
+        "{added:?}"
+    );
+    assert_eq!(studio(&h).selected, Some(1));
+    // Drag the end edge of the new segment towards 7.5 s: it snaps to a frame (1/30 s).
+    let (lane, duration) = studio(&h).timeline_lane.unwrap();
+    let x = |t: f64| lane.left() + (t / duration) as f32 * lane.width();
+    let y = lane.center().y;
+    h.drag_at(Pos2::new(x(7.0), y));
+    h.run_steps(1);
+    h.hover_at(Pos2::new(x(7.51), y));
+    h.run_steps(1);
+    h.drop_at(Pos2::new(x(7.51), y));
+    h.run_steps(1);
+    let end = segs(&h)[1].1;
+    assert!((end - 7.5).abs() < 0.05, "{end}");
+    assert!(
+        ((end * 30.0).round() - end * 30.0).abs() < 1e-6,
+        "on a frame: {end}"
+    );
+    // The edge cannot pass the next segment.
+    h.drag_at(Pos2::new(x(end), y));
+    h.run_steps(1);
+    h.hover_at(Pos2::new(x(12.0), y));
+    h.run_steps(1);
+    h.drop_at(Pos2::new(x(12.0), y));
+    h.run_steps(1);
+    assert!(segs(&h)[1].1 <= 7.8 + 1e-9);
+    // Each drag is one undo.
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    h.run_steps(1);
+    assert!((segs(&h)[1].1 - end).abs() < 1e-9);
+    settle(&mut h);
+    snapshot(&mut h, "studio_timeline_edited");
+}
+
+#[test]
+fn the_preview_plays_the_whole_lesson_with_step_lights_and_scrubs() {
+    let (_dir, lesson) = sample_copy("cereal");
+    let mut h = harness(Studio::new(options(&lesson, None)));
+    h.get_by_label("lesson").click();
+    settle(&mut h);
+    let s = studio(&h);
+    let plan = s.preview.plan.as_ref().expect("the lesson is planned");
+    assert_eq!(plan.steps.len(), 8);
+    let report = s.preview.sim.as_ref().expect("and simulated");
+    let lights = s.preview.lights();
+    assert_eq!(lights.len(), 8);
+    let _ = &report.goals;
+    assert!(
+        lights
+            .iter()
+            .all(|l| l.1 != sous::ui::preview::Light::Pending),
+        "{lights:?}"
+    );
+    // Play: the preview's own clock moves (the second ▶ is the preview's).
+    h.get_all_by_label("▶").nth(1).unwrap().click();
+    h.run_steps(4);
+    assert!(studio(&h).preview.playing);
+    let t = studio(&h).preview.time_secs;
+    assert!(t > 0.0);
+    h.get_by_label("⏸").click();
+    h.run_steps(1);
+    assert!(!studio(&h).preview.playing);
+    // Scrub to the pour and orbit the camera to the side.
+    h.state_mut().studio.preview.time_secs = 19.0;
+    h.get_by_label("camera").click();
+    h.run_steps(2);
+    h.get_by_label("side").click();
+    h.run_steps(3);
+    snapshot(&mut h, "studio_preview_lesson");
+}
+
+#[test]
+fn generate_fills_a_segment_with_marked_steps_off_the_ui_thread_and_can_be_undone() {
+    let (dir, lesson) = sample_copy("cereal");
+    // A tiny model trained on the sample lessons (subtitles only: they have no video).
+    let clips = dir.path().join("lessons.jsonl");
+    let model = dir.path().join("model");
+    cargo_bin_cmd!("sous")
+        .args([
+            "data",
+            "lessons",
+            &root().join("assets/lessons").display().to_string(),
+        ])
+        .args(["--jsonl", &clips.display().to_string()])
+        .assert()
+        .success();
+    cargo_bin_cmd!("sous")
+        .args([
+            "train",
+            "--data",
+            &clips.display().to_string(),
+            "--mode",
+            "multitask",
+        ])
+        .args([
+            "--config",
+            "tiny",
+            "--epochs",
+            "40",
+            "--batch-size",
+            "4",
+            "--lr",
+            "1e-3",
+        ])
+        .args(["--seed", "1", "--out", &model.display().to_string()])
+        .assert()
+        .success();
+    let mut h = harness(Studio::new(options(&lesson, Some(model))));
+    h.state_mut().studio.select(0);
+    h.run_steps(1);
+    h.get_by_label("✨ Generate this segment").click();
+    h.run_steps(1);
+    assert!(studio(&h).generation.is_some(), "running in the background");
+    h.state_mut().studio.poll_generation(true);
+    h.run_steps(2);
+    assert!(studio(&h).generation.is_none());
+    let steps = steps_of(&h, 0);
+    assert!(!steps.is_empty());
+    assert!(
+        steps.iter().all(|s| s.1 == Provenance::Generated),
+        "{steps:?}"
+    );
+    let model_id = studio(&h).doc.lesson().segments[0].steps[0].model.clone();
+    assert!(model_id.is_some());
+    // Generate all keeps the segments a person wrote or edited (all three here but the
+    // one just generated).
+    h.get_by_label("Generate all").click();
+    h.run_steps(1);
+    h.state_mut().studio.poll_generation(true);
+    h.run_steps(1);
+    assert_eq!(
+        steps_of(&h, 2)[1],
+        ("pour milk bowl".into(), Provenance::Edited)
+    );
+    h.get_by_label_contains("kept 2 segment(s)");
+    // Undo brings back the person's steps of segment 1.
+    while studio(&h).doc.undo_label() == Some("generate steps") {
+        h.state_mut().studio.undo();
+    }
+    assert_eq!(steps_of(&h, 0)[0], ("take bowl".into(), Provenance::Manual));
+    // Cancel stops a running job.
+    h.state_mut().studio.generate(None);
+    h.state_mut().studio.generation.as_ref().unwrap().cancel();
+    h.state_mut().studio.poll_generation(true);
+    assert!(studio(&h).generation.is_none());
+}
+
+#[test]
+fn edits_survive_a_crash_through_the_autosave() {
+    let (_dir, lesson) = sample_copy("cereal");
+    {
+        let mut h = harness(Studio::new(options(&lesson, None)));
+        h.state_mut().studio.delete_step(0, 0);
+        h.state_mut().studio.autosave_now();
+        // The harness is dropped without saving: a crash.
+    }
+    assert_eq!(
+        LoadedLesson::load(&lesson).unwrap().lesson.segments[0]
+            .steps
+            .len(),
+        2
+    );
+    let mut h = harness(Studio::new(options(&lesson, None)));
+    assert!(studio(&h).pending_restore.is_some());
+    h.get_by_label_contains("unsaved edits from an earlier session");
+    snapshot(&mut h, "studio_restore");
+    h.get_by_label("Restore them").click();
+    h.run_steps(1);
+    assert_eq!(studio(&h).doc.lesson().segments[0].steps.len(), 1);
+    assert!(studio(&h).pending_restore.is_none());
+    // Restoring is itself undoable.
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    h.run_steps(1);
+    assert_eq!(studio(&h).doc.lesson().segments[0].steps.len(), 2);
+}
+
+/// A picker that answers each dialog with a path chosen by the test.
+fn picker(answers: Rc<RefCell<Vec<(Pick, PathBuf)>>>) -> sous::ui::Picker {
+    Box::new(move |pick, _dir| {
+        let mut a = answers.borrow_mut();
+        let i = a.iter().position(|(p, _)| *p == pick)?;
+        Some(a.remove(i).1)
+    })
+}
+
+#[test]
+fn the_file_menu_exports_steps_and_the_plan_and_imports_epic_segments() {
+    let (dir, lesson) = sample_copy("cereal");
+    let csv = dir.path().join("steps.csv");
+    let json = dir.path().join("steps.json");
+    let plan = dir.path().join("trajectory.csv");
+    let epic = dir.path().join("epic.csv");
+    std::fs::write(
+        &epic,
+        "narration_id,participant_id,video_id,narration_timestamp,start_timestamp,stop_timestamp,start_frame,stop_frame,narration,verb,verb_class,noun,noun_class,all_nouns,all_noun_classes\n\
+         P01_01_0,P01,P01_01,00:00:01.00,00:00:20.00,00:00:21.50,1200,1290,take cup,take,0,cup,13,['cup'],[13]\n",
+    )
+    .unwrap();
+    let answers = Rc::new(RefCell::new(vec![
+        (Pick::ExportStepsCsv, csv.clone()),
+        (Pick::ExportStepsJson, json.clone()),
+        (Pick::ExportPlanCsv, plan.clone()),
+        (Pick::ImportEpic, epic.clone()),
+    ]));
+    let mut studio_ = Studio::new(options(&lesson, None));
+    studio_.picker = picker(answers.clone());
+    let mut h = harness(studio_);
+    for item in [
+        "Steps as CSV (EPIC columns)…",
+        "Steps as JSON…",
+        "Plan: joint trajectory CSV…",
+    ] {
+        h.get_by_label("File").click();
+        h.run_steps(2);
+        h.get_by_label("Export").hover();
+        h.run_steps(2);
+        h.get_by_label(item).click();
+        h.run_steps(2);
+    }
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert!(text.starts_with("narration_id,video_id,start_timestamp"));
+    assert_eq!(text.lines().count(), 1 + 8);
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(v["segments"].as_array().unwrap().len(), 3);
+    let traj = std::fs::read_to_string(&plan).unwrap();
+    assert!(traj.starts_with("t,joint1"), "{traj}");
+    h.get_by_label("File").click();
+    h.run_steps(2);
+    h.get_by_label("Import segments").hover();
+    h.run_steps(2);
+    h.get_by_label("EPIC-KITCHENS CSV…").click();
+    h.run_steps(2);
+    let segs = &studio(&h).doc.lesson().segments;
+    assert_eq!(segs.len(), 4);
+    assert_eq!(segs[3].start_secs, 20.0);
+    assert_eq!(segs[3].steps[0].step, "take cup");
+    assert!(answers.borrow().is_empty(), "every dialog was asked for");
+}
+
+#[test]
+fn bad_input_opens_the_studio_with_a_message_for_each_problem() {
+    let dir = tempfile::tempdir().unwrap();
+    let lesson = dir.path().join("broken");
+    std::fs::create_dir_all(&lesson).unwrap();
+    std::fs::write(lesson.join("video.mp4"), b"not a video at all").unwrap();
+    std::fs::write(
+        lesson.join("lesson.json"),
+        r#"{"format": "sous.lesson/1", "video": "video.mp4", "subtitles": "missing.srt",
+            "scene": "no-scene.json",
+            "segments": [{"start_secs": 0, "end_secs": 2, "steps": [{"step": "frobnicate bowl"}]}]}"#,
+    )
+    .unwrap();
+    let h = harness(Studio::new(options(
+        &lesson,
+        Some(dir.path().join("no-model")),
+    )));
+    let texts: Vec<String> = studio(&h)
+        .notices
+        .items()
+        .iter()
+        .map(|n| n.text.clone())
+        .collect();
+    let has = |needle: &str| texts.iter().any(|t| t.contains(needle));
+    assert!(has("cannot play the video"), "{texts:?}");
+    assert!(has("video.mp4"), "{texts:?}");
+    assert!(has("missing.srt"), "{texts:?}");
+    assert!(has("no-scene.json"), "{texts:?}");
+    assert!(has("no-model"), "{texts:?}");
+    // The unknown step is shown as text to fix, not dropped.
+    h.get_by_label("Segment 1 of 1");
+    let dismiss = h.get_all_by_label("✖").count();
+    assert!(dismiss >= 4);
+    // A lesson that does not parse: an empty studio and the parse error.
+    std::fs::write(lesson.join("lesson.json"), "{ not json").unwrap();
+    let h2 = harness(Studio::new(options(&lesson, None)));
+    let texts: Vec<String> = h2
+        .state()
+        .studio
+        .notices
+        .items()
+        .iter()
+        .map(|n| n.text.clone())
+        .collect();
+    assert!(
+        texts
+            .iter()
+            .any(|t| t.contains("cannot open the lesson") && t.contains("lesson.json")),
+        "{texts:?}"
+    );
+    drop(h2);
+    // Paths change per run: the snapshot is of a lesson whose messages name fixed files.
+    let fixed = PathBuf::from("tests/data/broken-lesson");
+    let mut h3 = harness(Studio::new(options(&fixed, None)));
+    h3.run_steps(2);
+    snapshot(&mut h3, "studio_bad_input");
+}
+
+#[test]
+fn a_video_plays_on_the_frame_clock_with_its_subtitle_over_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let video = dir.path().join("clip.mp4");
+    common::media::ffmpeg(&[
+        "-f",
+        "lavfi",
+        "-i",
+        "testsrc2=size=320x180:rate=25:duration=4",
+        "-f",
+        "lavfi",
+        "-i",
+        "sine=frequency=440:duration=4",
+        "-c:v",
+        "libx264",
+        "-pix_fmt",
+        "yuv420p",
+        "-c:a",
+        "aac",
+        "-shortest",
+        video.to_str().unwrap(),
+    ]);
+    std::fs::write(
+        dir.path().join("clip.srt"),
+        "1\n00:00:00,500 --> 00:00:03,000\nPour the milk.\n",
+    )
+    .unwrap();
+    let mut s = Studio::new(options(&video, None));
+    s.new_from_video(&video);
+    let mut h = harness(s);
+    let st = studio(&h);
+    assert!(st.doc.path().ends_with("clip.lesson.json"));
+    let v = st.video.as_ref().expect("the video opened");
+    assert_eq!((v.probe.width, v.probe.height), (320, 180));
+    assert!((st.duration_secs() - 4.0).abs() < 0.1);
+    assert!(!st.waveform.is_empty(), "the waveform of the audio track");
+    // Frame steps are the video's (25 fps); the subtitle shows at 1 s.
+    h.state_mut().studio.clock.seek(1.0);
+    h.key_press(Key::ArrowRight);
+    h.run_steps(1);
+    assert!((studio(&h).clock.position_secs() - 1.04).abs() < 1e-9);
+    let cue = studio(&h).subtitles.as_ref().and_then(|t| t.text_at(1.04));
+    assert_eq!(cue.as_deref(), Some("Pour the milk."));
+    h.key_press(Key::A);
+    h.run_steps(1);
+    assert_eq!(studio(&h).doc.lesson().segments.len(), 1);
+    h.key_press(Key::Space);
+    h.run_steps(5);
+    assert!(studio(&h).clock.position_secs() > 1.04);
+    h.key_press(Key::Space);
+    h.state_mut().studio.clock.seek(1.0);
+    h.run_steps(2);
+    snapshot(&mut h, "studio_video");
+    // Toggling the subtitle overlay.
+    h.state_mut().studio.show_subtitles = false;
+    h.run_steps(1);
+    assert!(!studio(&h).show_subtitles);
+}
+
+#[test]
+fn sous_screenshot_draws_the_studio_without_a_window() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("shot.png");
+    let (_d, lesson) = sample_copy("cereal");
+    let report: serde_json::Value = serde_json::from_slice(
+        &cargo_bin_cmd!("sous")
+            .env_remove("DISPLAY")
+            .args([
+                "screenshot",
+                lesson.to_str().unwrap(),
+                "--at",
+                "9",
+                "--size",
+                "1200x800",
+            ])
+            .args(["--out", out.to_str().unwrap(), "--json"])
+            .assert()
+            .success()
+            .get_output()
+            .stdout,
+    )
+    .unwrap();
+    assert_eq!(report["segment"], 3);
+    let img = image::open(&out).unwrap();
+    assert_eq!((img.width(), img.height()), (1200, 800));
+    cargo_bin_cmd!("sous")
+        .args([
+            "screenshot",
+            lesson.to_str().unwrap(),
+            "--segment",
+            "9",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .assert()
+        .code(1)
+        .stderr(predicates::str::contains("the lesson has 3 segments"));
+    // Without a display the window cannot open: a clear error, not a panic.
+    cargo_bin_cmd!("sous")
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .args(["studio", lesson.to_str().unwrap()])
+        .assert()
+        .code(1)
+        .stderr(predicates::str::contains("no display"));
+}
+
+#[test]
+fn the_real_window_runs_under_xvfb() {
+    // scripts/setup installs Xvfb; CI runs this test on its virtual display.
+    let (_d, lesson) = sample_copy("cereal");
+    let out = std::process::Command::new("xvfb-run")
+        .args(["-a", "-s", "-screen 0 1600x1000x24"])
+        .arg(assert_cmd::cargo::cargo_bin!("sous"))
+        .args([
+            "studio",
+            lesson.to_str().unwrap(),
+            "--mute",
+            "--bench-frames",
+            "20",
+            "--json",
+        ])
+        .output()
+        .expect("xvfb-run (scripts/setup installs xvfb)");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stats: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(stats["frames"].as_u64().unwrap() >= 20, "{stats}");
+    assert!(stats["p50_ms"].as_f64().unwrap() > 0.0);
+}
