@@ -437,6 +437,7 @@ fn edits_survive_a_crash_through_the_autosave() {
     let mut h = harness(Studio::new(options(&lesson, None)));
     assert!(studio(&h).pending_restore.is_some());
     h.get_by_label_contains("unsaved edits from an earlier session");
+    h.get_by_label("Unsaved edits from an earlier session were found.");
     snapshot(&mut h, "studio_restore");
     h.get_by_label("Restore them").click();
     h.run_steps(1);
@@ -597,7 +598,16 @@ fn a_video_plays_on_the_frame_clock_with_its_subtitle_over_it() {
         "1\n00:00:00,500 --> 00:00:03,000\nPour the milk.\n",
     )
     .unwrap();
+    // Opening a video as if it were a lesson is refused with a message; File > New lesson
+    // from a video makes one.
     let mut s = Studio::new(options(&video, None));
+    assert!(
+        s.notices
+            .items()
+            .iter()
+            .any(|n| n.text.contains("cannot open the lesson"))
+    );
+    s.notices.clear();
     s.new_from_video(&video);
     let mut h = harness(s);
     let st = studio(&h);

@@ -88,6 +88,9 @@ struct Targets {
     msaa: Option<wgpu::TextureView>,
     resolve: wgpu::Texture,
     resolve_view: wgpu::TextureView,
+    /// The colour target as plain `Rgba8Unorm` (the sRGB bytes undecoded), the way egui
+    /// samples its images; only for renderers made by `for_textures`.
+    sampled_view: Option<wgpu::TextureView>,
     depth: wgpu::TextureView,
     readback: wgpu::Buffer,
     padded_row: u32,
@@ -115,6 +118,8 @@ pub struct Renderer {
     /// Errors no error scope caught, on a device this renderer made itself (instead of
     /// wgpu's default of panicking).
     uncaptured: Option<Arc<Mutex<Vec<String>>>>,
+    /// Made by `for_textures`: the colour target is also viewable as `Rgba8Unorm`.
+    for_textures: bool,
 }
 
 fn gpu_error(during: &str, e: impl std::fmt::Display) -> RenderError {
@@ -455,6 +460,7 @@ impl Renderer {
             prepared: Prepared::default(),
             targets: None,
             uncaptured: None,
+            for_textures: false,
         })
     }
 
@@ -787,7 +793,9 @@ impl Renderer {
             height,
             depth_or_array_layers: 1,
         };
-        let texture = |label, samples, format, usage| {
+        let unorm = [wgpu::TextureFormat::Rgba8Unorm];
+        let sampled = self.for_textures && self.target_format == IMAGE_FORMAT;
+        let texture = |label, samples, format, usage, view_formats: &[wgpu::TextureFormat]| {
             self.device.create_texture(&wgpu::TextureDescriptor {
                 label: Some(label),
                 size,
@@ -796,22 +804,35 @@ impl Renderer {
                 dimension: wgpu::TextureDimension::D2,
                 format,
                 usage,
-                view_formats: &[],
+                view_formats,
             })
         };
         let attach = wgpu::TextureUsages::RENDER_ATTACHMENT;
         let msaa = (self.sample_count > 1).then(|| {
-            texture("msaa colour", self.sample_count, self.target_format, attach)
-                .create_view(&Default::default())
+            texture(
+                "msaa colour",
+                self.sample_count,
+                self.target_format,
+                attach,
+                &[],
+            )
+            .create_view(&Default::default())
         });
         let resolve = texture(
             "colour",
             1,
             self.target_format,
-            attach | wgpu::TextureUsages::COPY_SRC,
+            attach | wgpu::TextureUsages::COPY_SRC | wgpu::TextureUsages::TEXTURE_BINDING,
+            if sampled { &unorm } else { &[] },
         );
         let resolve_view = resolve.create_view(&Default::default());
-        let depth = texture("depth", self.sample_count, DEPTH_FORMAT, attach)
+        let sampled_view = sampled.then(|| {
+            resolve.create_view(&wgpu::TextureViewDescriptor {
+                format: Some(wgpu::TextureFormat::Rgba8Unorm),
+                ..Default::default()
+            })
+        });
+        let depth = texture("depth", self.sample_count, DEPTH_FORMAT, attach, &[])
             .create_view(&Default::default());
         let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
         let padded_row = (4 * width).div_ceil(align) * align;
@@ -827,6 +848,7 @@ impl Renderer {
             msaa,
             resolve,
             resolve_view,
+            sampled_view,
             depth,
             readback,
             padded_row,
@@ -850,6 +872,69 @@ impl Renderer {
             b: c(bg[2]),
             a: bg[3].clamp(0.0, 1.0) as f64,
         }
+    }
+
+    /// A renderer on a caller's device that draws into textures of its own for the caller
+    /// to sample (an egui image): sRGB RGBA, with 4x MSAA where the adapter supports it.
+    pub fn for_textures(
+        device: wgpu::Device,
+        queue: wgpu::Queue,
+        adapter: &wgpu::Adapter,
+    ) -> Result<Self, RenderError> {
+        let info = adapter_description(&adapter.get_info());
+        let x4 = wgpu::TextureFormatFeatureFlags::MULTISAMPLE_X4;
+        let msaa = adapter
+            .get_texture_format_features(IMAGE_FORMAT)
+            .flags
+            .contains(x4 | wgpu::TextureFormatFeatureFlags::MULTISAMPLE_RESOLVE)
+            && adapter
+                .get_texture_format_features(DEPTH_FORMAT)
+                .flags
+                .contains(x4);
+        if !adapter
+            .get_downlevel_capabilities()
+            .flags
+            .contains(wgpu::DownlevelFlags::VIEW_FORMATS)
+        {
+            return Err(RenderError::NoDevice {
+                adapter: info,
+                message: "the adapter cannot view sRGB textures as plain RGBA, which egui needs"
+                    .into(),
+            });
+        }
+        let mut r = Self::build(device, queue, IMAGE_FORMAT, if msaa { 4 } else { 1 }, info)?;
+        r.for_textures = true;
+        Ok(r)
+    }
+
+    /// Draws `frame` into the renderer's colour target and returns a view of it as
+    /// `Rgba8Unorm` (sRGB bytes, as egui's images hold them), for the
+    /// caller to sample after this submission (nothing is read back). The view stays the
+    /// same while the size does.
+    pub fn render_to_texture(
+        &mut self,
+        frame: &FrameDesc,
+        width: u32,
+        height: u32,
+    ) -> Result<wgpu::TextureView, RenderError> {
+        check_size(width, height)?;
+        let scopes = Scopes::new(&self.device);
+        self.ensure_targets(width, height);
+        let result = self.encode(frame, width, height).map(|encoder| {
+            self.queue.submit([encoder.finish()]);
+        });
+        let gpu = scopes
+            .finish("drawing the frame")
+            .and_then(|()| self.take_uncaptured());
+        if gpu.is_err() || result.is_err() {
+            self.targets = None;
+        }
+        gpu?;
+        result?;
+        self.targets
+            .as_ref()
+            .and_then(|t| t.sampled_view.clone())
+            .ok_or_else(|| RenderError::Readback("no render target".into()))
     }
 
     /// Draws `frame` offscreen and reads it back as an RGBA image (sRGB, top row first).
@@ -883,12 +968,13 @@ impl Renderer {
         result
     }
 
-    fn draw_and_read(
+    /// Prepares `frame` and records its passes into a new encoder, drawing into the targets.
+    fn encode(
         &mut self,
         frame: &FrameDesc,
         width: u32,
         height: u32,
-    ) -> Result<image::RgbaImage, RenderError> {
+    ) -> Result<wgpu::CommandEncoder, RenderError> {
         let mut encoder = self
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
@@ -934,6 +1020,19 @@ impl Renderer {
             });
             self.paint(&mut pass);
         }
+        Ok(encoder)
+    }
+
+    fn draw_and_read(
+        &mut self,
+        frame: &FrameDesc,
+        width: u32,
+        height: u32,
+    ) -> Result<image::RgbaImage, RenderError> {
+        let mut encoder = self.encode(frame, width, height)?;
+        let Some(t) = &self.targets else {
+            return Err(RenderError::Readback("no render target".into()));
+        };
         encoder.copy_texture_to_buffer(
             wgpu::TexelCopyTextureInfo {
                 texture: &t.resolve,

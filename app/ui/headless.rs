@@ -12,32 +12,55 @@ use super::studio::Studio;
 /// Offscreen egui drawing on a wgpu device of its own.
 pub struct HeadlessRenderer {
     state: RenderState,
+    ctx: egui::Context,
+    frames: u64,
 }
 
 impl HeadlessRenderer {
     /// Opens a device with no surface (any adapter; Mesa lavapipe on CPU-only machines).
     pub fn new() -> Result<Self, String> {
-        let mut setup = WgpuSetupCreateNew::without_display_handle();
-        // Headless: Vulkan first (lavapipe), GL as the fallback, as the kitchen renderer does.
-        setup.instance_descriptor.backends = wgpu::Backends::from_env()
-            .unwrap_or(wgpu::Backends::VULKAN | wgpu::Backends::GL | wgpu::Backends::METAL);
-        let setup = WgpuSetup::CreateNew(setup);
-        let instance = pollster::block_on(setup.new_instance());
-        let state = pollster::block_on(RenderState::create(
-            &WgpuConfiguration {
-                wgpu_setup: setup,
-                ..Default::default()
-            },
-            &instance,
-            None,
-            egui_wgpu::RendererOptions::default(),
-        ))
-        .map_err(|e| {
+        // Headless: Vulkan first (lavapipe), then GL, as the kitchen renderer does: setting up
+        // GL probes display servers, which complain on stderr when there are none.
+        let choices = match wgpu::Backends::from_env() {
+            Some(chosen) => vec![chosen],
+            None => vec![
+                wgpu::Backends::VULKAN | wgpu::Backends::METAL,
+                wgpu::Backends::GL,
+            ],
+        };
+        let mut last_error = String::from("no backend was tried");
+        let mut state = None;
+        for backends in choices {
+            let mut setup = WgpuSetupCreateNew::without_display_handle();
+            setup.instance_descriptor.backends = backends;
+            let setup = WgpuSetup::CreateNew(setup);
+            let instance = pollster::block_on(setup.new_instance());
+            match pollster::block_on(RenderState::create(
+                &WgpuConfiguration {
+                    wgpu_setup: setup,
+                    ..Default::default()
+                },
+                &instance,
+                None,
+                egui_wgpu::RendererOptions::default(),
+            )) {
+                Ok(s) => {
+                    state = Some(s);
+                    break;
+                }
+                Err(e) => last_error = e.to_string(),
+            }
+        }
+        let state = state.ok_or_else(|| {
             format!(
-                "no GPU adapter for drawing the studio ({e}); on Debian install mesa-vulkan-drivers for software rendering"
+                "no GPU adapter for drawing the studio ({last_error}); on Debian install mesa-vulkan-drivers for software rendering"
             )
         })?;
-        Ok(Self { state })
+        Ok(Self {
+            state,
+            ctx: egui::Context::default(),
+            frames: 0,
+        })
     }
 
     /// Runs `frames` passes of `studio` at `width` x `height` logical pixels, waiting for the
@@ -49,7 +72,10 @@ impl HeadlessRenderer {
         height: u32,
         frames: usize,
     ) -> Result<image::RgbaImage, String> {
-        let ctx = egui::Context::default();
+        if !studio.has_gpu() {
+            studio.set_gpu(Some(self.state.clone()));
+        }
+        let ctx = self.ctx.clone();
         let mut output = None;
         for i in 0..frames.max(2) {
             let input = egui::RawInput {
@@ -57,10 +83,11 @@ impl HeadlessRenderer {
                     egui::Pos2::ZERO,
                     egui::vec2(width as f32, height as f32),
                 )),
-                time: Some(i as f64 / 60.0),
+                time: Some(self.frames as f64 / 60.0),
                 predicted_dt: 1.0 / 60.0,
                 ..Default::default()
             };
+            self.frames += 1;
             if i + 1 == frames.max(2) {
                 studio.wait_background();
             }

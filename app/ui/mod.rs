@@ -87,7 +87,8 @@ pub struct StudioApp {
 }
 
 impl StudioApp {
-    pub fn new(cc: &eframe::CreationContext<'_>, studio: Studio) -> Self {
+    pub fn new(cc: &eframe::CreationContext<'_>, mut studio: Studio) -> Self {
+        studio.set_gpu(cc.wgpu_render_state.clone());
         let adapter = cc
             .wgpu_render_state
             .as_ref()

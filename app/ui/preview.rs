@@ -72,6 +72,10 @@ pub struct Preview {
     planned_for: Option<String>,
     job: Option<Receiver<JobMessage>>,
     renderer: Option<Result<Renderer, String>>,
+    /// egui's wgpu device: when given, the kitchen is drawn on it into a texture egui samples
+    /// directly; otherwise on a device of its own and read back.
+    gpu: Option<egui_wgpu::RenderState>,
+    native: Option<egui::TextureId>,
     texture: Option<TextureHandle>,
     rendered: Option<(f64, [u64; 5], [u32; 2], u64)>,
     plan_generation: u64,
@@ -80,7 +84,7 @@ pub struct Preview {
 }
 
 impl Preview {
-    pub fn new(workbench: Option<&Workbench>) -> Self {
+    pub fn new(workbench: Option<&Workbench>, gpu: Option<egui_wgpu::RenderState>) -> Self {
         let camera = workbench
             .map(|w| CameraPreset::Front.camera(&w.scene))
             .unwrap_or(Camera {
@@ -104,6 +108,8 @@ impl Preview {
             planned_for: None,
             job: None,
             renderer: None,
+            gpu,
+            native: None,
             texture: None,
             rendered: None,
             plan_generation: 0,
@@ -275,9 +281,24 @@ impl Preview {
             ((rect.width() * ppp).round() as u32).clamp(16, 1920),
             ((rect.height() * ppp).round() as u32).clamp(16, 1080),
         ];
-        let renderer = self
-            .renderer
-            .get_or_insert_with(|| Renderer::new_headless().map_err(|e| e.to_string()));
+        if self.renderer.is_none() {
+            let made = match &self.gpu {
+                Some(rs) => {
+                    Renderer::for_textures(rs.device.clone(), rs.queue.clone(), &rs.adapter)
+                        .or_else(|e| {
+                            tracing::warn!("the preview draws on a device of its own: {e}");
+                            self.gpu = None;
+                            Renderer::new_headless()
+                        })
+                }
+                None => Renderer::new_headless(),
+            };
+            self.renderer = Some(made.map_err(|e| e.to_string()));
+        }
+        let gpu = self.gpu.clone();
+        let Some(renderer) = self.renderer.as_mut() else {
+            return;
+        };
         let renderer = match renderer {
             Ok(r) => r,
             Err(e) => {
@@ -301,7 +322,7 @@ impl Preview {
             self.camera.target[2].to_bits(),
         ];
         let key = (self.time_secs, cam_key, px, self.plan_generation);
-        if self.rendered != Some(key) || self.texture.is_none() {
+        if self.rendered != Some(key) || (self.texture.is_none() && self.native.is_none()) {
             let state = match &self.plan {
                 Some(plan) => replay::state_at(
                     &workbench.scene,
@@ -313,44 +334,72 @@ impl Preview {
                 None => crate::render::initial_state(&workbench.scene, &workbench.robot)
                     .map_err(|e| e.to_string()),
             };
-            let image = state.map_err(|e| e.to_string()).and_then(|state| {
-                let (frame, _) = frame_for(
+            let frame = state.map(|state| {
+                frame_for(
                     &workbench.scene,
                     &workbench.robot,
                     &workbench.visuals,
                     &state,
                     self.camera,
-                );
-                renderer
+                )
+                .0
+            });
+            let drawn = match (&gpu, frame) {
+                (_, Err(e)) => Err(e),
+                (Some(rs), Ok(frame)) => renderer
+                    .render_to_texture(&frame, px[0], px[1])
+                    .map_err(|e| e.to_string())
+                    .map(|view| {
+                        let mut egui_renderer = rs.renderer.write();
+                        match self.native {
+                            Some(id) => egui_renderer.update_egui_texture_from_wgpu_texture(
+                                &rs.device,
+                                &view,
+                                egui_wgpu::wgpu::FilterMode::Linear,
+                                id,
+                            ),
+                            None => {
+                                self.native = Some(egui_renderer.register_native_texture(
+                                    &rs.device,
+                                    &view,
+                                    egui_wgpu::wgpu::FilterMode::Linear,
+                                ))
+                            }
+                        }
+                    }),
+                (None, Ok(frame)) => renderer
                     .render_rgba(&frame, px[0], px[1])
                     .map_err(|e| e.to_string())
-            });
-            match image {
-                Ok(image) => {
-                    let color = ColorImage::from_rgba_unmultiplied(
-                        [image.width() as usize, image.height() as usize],
-                        image.as_raw(),
-                    );
-                    match &mut self.texture {
-                        Some(t) => t.set(color, TextureOptions::LINEAR),
-                        None => {
-                            self.texture = Some(ui.ctx().load_texture(
-                                "preview",
-                                color,
-                                TextureOptions::LINEAR,
-                            ))
+                    .map(|image| {
+                        let color = ColorImage::from_rgba_unmultiplied(
+                            [image.width() as usize, image.height() as usize],
+                            image.as_raw(),
+                        );
+                        match &mut self.texture {
+                            Some(t) => t.set(color, TextureOptions::LINEAR),
+                            None => {
+                                self.texture = Some(ui.ctx().load_texture(
+                                    "preview",
+                                    color,
+                                    TextureOptions::LINEAR,
+                                ))
+                            }
                         }
-                    }
-                    self.rendered = Some(key);
-                }
+                    }),
+            };
+            match drawn {
+                Ok(()) => self.rendered = Some(key),
                 Err(e) => {
                     self.plan_error.get_or_insert(e);
                 }
             }
         }
-        if let Some(tex) = &self.texture {
+        let shown = self
+            .native
+            .or_else(|| self.texture.as_ref().map(TextureHandle::id));
+        if let Some(id) = shown {
             ui.painter().image(
-                tex.id(),
+                id,
                 rect,
                 Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)),
                 Color32::WHITE,
@@ -358,7 +407,6 @@ impl Preview {
         }
         self.trail_ui(ui, rect, px);
     }
-
     /// The end effector's path: the part travelled bright, the rest faint.
     fn trail_ui(&self, ui: &egui::Ui, rect: Rect, px: [u32; 2]) {
         let to_screen = |p: [f64; 3]| {
@@ -413,6 +461,14 @@ impl Preview {
                 }
             })
             .collect()
+    }
+}
+
+impl Drop for Preview {
+    fn drop(&mut self) {
+        if let (Some(rs), Some(id)) = (&self.gpu, self.native) {
+            rs.renderer.write().free_texture(&id);
+        }
     }
 }
 

@@ -107,6 +107,8 @@ pub struct Studio {
     pub show_help: bool,
     pub workbench: Option<Arc<Workbench>>,
     pub preview: Preview,
+    /// egui's wgpu device, which the preview draws on when there is one.
+    gpu: Option<egui_wgpu::RenderState>,
     pub notices: Notices,
     pub model_dir: Option<PathBuf>,
     pub generation: Option<GenJob>,
@@ -154,7 +156,8 @@ impl Studio {
             show_subtitles: true,
             show_help: false,
             workbench: None,
-            preview: Preview::new(None),
+            preview: Preview::new(None, None),
+            gpu: None,
             notices,
             model_dir,
             generation: None,
@@ -193,10 +196,11 @@ impl Studio {
             Ok(loaded) => {
                 self.pending_restore = match pending_autosave(&loaded) {
                     Some(Ok(lesson)) => {
-                        self.notices.warn(format!(
-                            "{}: unsaved edits from an earlier session were found; restore them from the Steps panel",
-                            loaded.path.display()
-                        ));
+                        // The path is in the status bar; the message stays the same wherever
+                        // the lesson lives.
+                        self.notices.warn(
+                            "This lesson has unsaved edits from an earlier session: restore or discard them in the Steps panel",
+                        );
                         Some(lesson)
                     }
                     Some(Err(e)) => {
@@ -272,9 +276,22 @@ impl Studio {
                 None
             }
         };
-        self.preview = Preview::new(self.workbench.as_deref());
+        self.preview = Preview::new(self.workbench.as_deref(), self.gpu.clone());
         let duration = self.duration_secs();
         self.clock = Clock::new(duration);
+    }
+
+    /// Draws the preview on egui's own wgpu device (the window's, kittest's, the
+    /// screenshot's) instead of a device of its own.
+    pub fn set_gpu(&mut self, gpu: Option<egui_wgpu::RenderState>) {
+        let scope = self.preview.scope;
+        self.gpu = gpu;
+        self.preview = Preview::new(self.workbench.as_deref(), self.gpu.clone());
+        self.preview.scope = scope;
+    }
+
+    pub fn has_gpu(&self) -> bool {
+        self.gpu.is_some()
     }
 
     /// The length of the timeline: the video's, else the end of the last segment or cue.
