@@ -334,6 +334,15 @@ fn the_preview_plays_the_whole_lesson_with_step_lights_and_scrubs() {
     h.get_by_label("⏸").click();
     h.run_steps(1);
     assert!(!studio(&h).preview.playing);
+    // Dragging on the view orbits the camera.
+    let yaw = studio(&h).preview.camera.yaw_deg;
+    h.drag_at(Pos2::new(780.0, 260.0));
+    h.run_steps(1);
+    h.hover_at(Pos2::new(840.0, 250.0));
+    h.run_steps(1);
+    h.drop_at(Pos2::new(840.0, 250.0));
+    h.run_steps(1);
+    assert_ne!(studio(&h).preview.camera.yaw_deg, yaw);
     // Scrub to the pour and orbit the camera to the side.
     h.state_mut().studio.preview.time_secs = 19.0;
     h.get_by_label("camera").click();
@@ -677,7 +686,14 @@ fn sous_screenshot_draws_the_studio_without_a_window() {
         .assert()
         .code(1)
         .stderr(predicates::str::contains("the lesson has 3 segments"));
-    // Without a display the window cannot open: a clear error, not a panic.
+    // `sous` alone opens the studio on the sample lesson: without a display that is a clear
+    // error, not a panic.
+    cargo_bin_cmd!("sous")
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .assert()
+        .code(1)
+        .stderr(predicates::str::contains("no display"));
     cargo_bin_cmd!("sous")
         .env_remove("DISPLAY")
         .env_remove("WAYLAND_DISPLAY")
@@ -712,4 +728,77 @@ fn the_real_window_runs_under_xvfb() {
     let stats: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(stats["frames"].as_u64().unwrap() >= 20, "{stats}");
     assert!(stats["p50_ms"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn the_file_menu_opens_saves_as_remembers_recent_lessons_and_imports_youcook_segments() {
+    let (dir, cereal) = sample_copy("cereal");
+    let (_d2, coffee) = sample_copy("coffee");
+    let saved_as = dir.path().join("elsewhere/cereal-copy.json");
+    std::fs::create_dir_all(saved_as.parent().unwrap()).unwrap();
+    let youcook = dir.path().join("youcook.json");
+    std::fs::write(
+        &youcook,
+        r#"{"database": {"abc123": {"subset": "validation", "annotations": [
+            {"id": 0, "segment": [15, 18], "sentence": "pour some milk over the cereal"}]}}}"#,
+    )
+    .unwrap();
+    let answers = Rc::new(RefCell::new(vec![
+        (Pick::SaveLessonAs, saved_as.clone()),
+        (Pick::OpenLesson, coffee.clone()),
+        (Pick::ImportYouCook, youcook.clone()),
+    ]));
+    let mut opts = options(&cereal, None);
+    opts.recent_file = Some(dir.path().join("config/recent.json"));
+    let mut s = Studio::new(opts);
+    s.picker = picker(answers.clone());
+    let mut h = harness(s);
+    let menu = |h: &mut Harness<'static, StudioApp>, item: &str| {
+        h.get_by_label("File").click();
+        h.run_steps(2);
+        h.get_by_label(item).click();
+        h.run_steps(2);
+    };
+    // Save as: the subtitles path is rewritten to still name the same file.
+    menu(&mut h, "Save as…");
+    let copy = LoadedLesson::load(&saved_as).unwrap();
+    assert_eq!(
+        copy.lesson.subtitles.as_deref(),
+        Some("../cereal/subtitles.srt")
+    );
+    assert!(copy.subtitle_track().unwrap().is_some());
+    assert_eq!(studio(&h).doc.path(), saved_as.as_path());
+    // Open another lesson.
+    menu(&mut h, "Open lesson…");
+    assert_eq!(
+        studio(&h).doc.lesson().metadata.title.as_deref(),
+        Some("Instant coffee")
+    );
+    // YouCookII segments come in as captions of an unnamed video when the file holds one.
+    let before = studio(&h).doc.lesson().segments.len();
+    h.get_by_label("File").click();
+    h.run_steps(2);
+    h.get_by_label("Import segments").hover();
+    h.run_steps(2);
+    h.get_by_label("YouCookII JSON…").click();
+    h.run_steps(2);
+    let segs = &studio(&h).doc.lesson().segments;
+    assert_eq!(segs.len(), before + 1);
+    let imported = segs.iter().find(|s| s.start_secs == 15.0).unwrap();
+    assert_eq!(
+        imported.caption.as_deref(),
+        Some("pour some milk over the cereal")
+    );
+    // Both lessons are in the recent list, newest first; choosing one opens it.
+    h.get_by_label("File").click();
+    h.run_steps(2);
+    h.get_by_label("Recent lessons").hover();
+    h.run_steps(2);
+    let recent = studio(&h).recent.paths().to_vec();
+    assert_eq!(recent.len(), 3, "{recent:?}");
+    assert!(recent[0].ends_with("coffee/lesson.json"), "{recent:?}");
+    h.get_by_label(&recent[1].display().to_string()).click();
+    h.run_steps(2);
+    assert_eq!(studio(&h).doc.path(), saved_as.as_path());
+    assert!(answers.borrow().is_empty());
 }

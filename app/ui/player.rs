@@ -9,6 +9,7 @@ use std::sync::Arc;
 use std::sync::mpsc::{Receiver, channel};
 
 use egui::{ColorImage, TextureHandle, TextureOptions};
+use kira::backend::Backend;
 use kira::sound::static_sound::{StaticSoundData, StaticSoundHandle, StaticSoundSettings};
 use kira::{AudioManager, AudioManagerSettings, DefaultBackend, Tween};
 
@@ -151,17 +152,36 @@ pub fn waveform_rate() -> f64 {
     WAVE_PER_SEC as f64
 }
 
-/// Sound output through kira.
-pub struct AudioOut {
-    _manager: AudioManager<DefaultBackend>,
+/// A sound whose playback position is the master clock.
+pub trait SoundClock {
+    /// Where playback is (seconds).
+    fn position_secs(&self) -> f64;
+    fn seek(&mut self, secs: f64);
+    fn set_playing(&mut self, playing: bool);
+    fn set_rate(&mut self, rate: f64);
+}
+
+/// Sound output through kira, on the default output device or any other backend.
+pub struct AudioOut<B: Backend = DefaultBackend> {
+    manager: AudioManager<B>,
     handle: StaticSoundHandle,
 }
 
-impl AudioOut {
+impl AudioOut<DefaultBackend> {
     /// Opens the default output device and loads `samples` (mono) paused at the start.
     pub fn new(samples: &[f32]) -> Result<Self, String> {
-        let mut manager = AudioManager::<DefaultBackend>::new(AudioManagerSettings::default())
-            .map_err(|e| format!("no audio output device ({e}); playing without sound"))?;
+        Self::with_settings(samples, AudioManagerSettings::default())
+            .map_err(|e| format!("no audio output device ({e}); playing without sound"))
+    }
+}
+
+impl<B: Backend> AudioOut<B> {
+    /// Loads `samples` (mono, at the decoding rate) paused at the start on a backend.
+    pub fn with_settings(samples: &[f32], settings: AudioManagerSettings<B>) -> Result<Self, String>
+    where
+        B::Error: std::fmt::Debug,
+    {
+        let mut manager = AudioManager::<B>::new(settings).map_err(|e| format!("{e:?}"))?;
         let frames: Arc<[kira::Frame]> = samples
             .iter()
             .map(|&s| kira::Frame { left: s, right: s })
@@ -175,11 +195,39 @@ impl AudioOut {
         let mut handle = manager
             .play(data)
             .map_err(|e| format!("the audio could not be played: {e}"))?;
-        handle.pause(Tween::default());
-        Ok(Self {
-            _manager: manager,
-            handle,
-        })
+        // Paused at once: the default tween would let a few milliseconds play.
+        handle.pause(Tween {
+            duration: std::time::Duration::ZERO,
+            ..Default::default()
+        });
+        Ok(Self { manager, handle })
+    }
+
+    /// The backend (tests drive the mock backend's processing through it).
+    pub fn backend_mut(&mut self) -> &mut B {
+        self.manager.backend_mut()
+    }
+}
+
+impl<B: Backend> SoundClock for AudioOut<B> {
+    fn position_secs(&self) -> f64 {
+        self.handle.position()
+    }
+
+    fn seek(&mut self, secs: f64) {
+        self.handle.seek_to(secs);
+    }
+
+    fn set_playing(&mut self, playing: bool) {
+        if playing {
+            self.handle.resume(Tween::default());
+        } else {
+            self.handle.pause(Tween::default());
+        }
+    }
+
+    fn set_rate(&mut self, rate: f64) {
+        self.handle.set_playback_rate(rate, Tween::default());
     }
 }
 
@@ -189,7 +237,7 @@ pub struct Clock {
     pub playing: bool,
     pub speed: f64,
     pub duration_secs: f64,
-    audio: Option<AudioOut>,
+    audio: Option<Box<dyn SoundClock>>,
 }
 
 impl Clock {
@@ -208,12 +256,10 @@ impl Clock {
     }
 
     /// Plays through `audio` from now on, at the current position and state.
-    pub fn attach_audio(&mut self, mut audio: AudioOut) {
-        audio.handle.seek_to(self.position_secs);
-        audio.handle.set_playback_rate(self.speed, Tween::default());
-        if self.playing {
-            audio.handle.resume(Tween::default());
-        }
+    pub fn attach_audio(&mut self, mut audio: Box<dyn SoundClock>) {
+        audio.seek(self.position_secs);
+        audio.set_rate(self.speed);
+        audio.set_playing(self.playing);
         self.audio = Some(audio);
     }
 
@@ -227,7 +273,7 @@ impl Clock {
             return;
         }
         match &self.audio {
-            Some(a) => self.position_secs = a.handle.position(),
+            Some(a) => self.position_secs = a.position_secs(),
             None => self.position_secs += dt * self.speed,
         }
         if self.position_secs >= self.duration_secs {
@@ -240,7 +286,7 @@ impl Clock {
         let t = if t.is_finite() { t } else { 0.0 };
         self.position_secs = t.clamp(0.0, self.duration_secs.max(0.0));
         if let Some(a) = &mut self.audio {
-            a.handle.seek_to(self.position_secs);
+            a.seek(self.position_secs);
         }
     }
 
@@ -250,18 +296,14 @@ impl Clock {
         }
         self.playing = playing;
         if let Some(a) = &mut self.audio {
-            if playing {
-                a.handle.resume(Tween::default());
-            } else {
-                a.handle.pause(Tween::default());
-            }
+            a.set_playing(playing);
         }
     }
 
     pub fn set_speed(&mut self, speed: f64) {
         self.speed = speed.clamp(SPEEDS[0], SPEEDS[SPEEDS.len() - 1]);
         if let Some(a) = &mut self.audio {
-            a.handle.set_playback_rate(self.speed, Tween::default());
+            a.set_rate(self.speed);
         }
     }
 
@@ -301,6 +343,82 @@ mod tests {
         assert!(!c.playing);
         c.set_speed(9.0);
         assert_eq!(c.speed, 2.0);
+    }
+
+    /// Runs kira's mock backend for `blocks` blocks of 128 frames.
+    fn process(out: &mut AudioOut<kira::backend::mock::MockBackend>, blocks: usize) {
+        for _ in 0..blocks {
+            out.backend_mut().on_start_processing();
+            out.backend_mut().process();
+        }
+    }
+
+    #[test]
+    fn kira_plays_pauses_seeks_and_changes_rate_on_its_own_clock() {
+        use kira::backend::mock::{MockBackend, MockBackendSettings};
+        let samples = vec![0.1f32; AUDIO_RATE as usize * 10];
+        let settings = AudioManagerSettings::<MockBackend> {
+            backend_settings: MockBackendSettings {
+                sample_rate: AUDIO_RATE,
+            },
+            ..Default::default()
+        };
+        let mut out = AudioOut::with_settings(&samples, settings).unwrap();
+        process(&mut out, 10);
+        assert!(
+            out.position_secs() < 0.006,
+            "loaded paused: {}",
+            out.position_secs()
+        );
+        out.set_playing(true);
+        // 1 s of output: 24000 frames in blocks of 128.
+        process(&mut out, 188);
+        let t = out.position_secs();
+        assert!((t - 1.0).abs() < 0.02, "{t}");
+        out.set_rate(2.0);
+        process(&mut out, 94);
+        let t2 = out.position_secs();
+        assert!((t2 - t - 1.0).abs() < 0.02, "twice as fast: {t} -> {t2}");
+        out.seek(5.0);
+        // The position kira reports lags a block or two behind its commands.
+        process(&mut out, 3);
+        assert!(
+            (out.position_secs() - 5.0).abs() < 0.05,
+            "{}",
+            out.position_secs()
+        );
+        out.set_playing(false);
+        process(&mut out, 50);
+        let paused = out.position_secs();
+        process(&mut out, 50);
+        assert_eq!(out.position_secs(), paused);
+    }
+
+    /// A sound clock that a test moves by hand.
+    struct Fake(std::rc::Rc<std::cell::Cell<f64>>);
+
+    impl SoundClock for Fake {
+        fn position_secs(&self) -> f64 {
+            self.0.get()
+        }
+        fn seek(&mut self, secs: f64) {
+            self.0.set(secs);
+        }
+        fn set_playing(&mut self, _: bool) {}
+        fn set_rate(&mut self, _: f64) {}
+    }
+
+    #[test]
+    fn with_sound_the_clock_is_the_sound_position_not_the_frame_time() {
+        let pos = std::rc::Rc::new(std::cell::Cell::new(0.0));
+        let mut c = Clock::new(10.0);
+        c.attach_audio(Box::new(Fake(pos.clone())));
+        c.set_playing(true);
+        pos.set(2.5);
+        c.tick(0.016);
+        assert_eq!(c.position_secs(), 2.5);
+        c.seek(4.0);
+        assert_eq!(pos.get(), 4.0, "seeking moves the sound");
     }
 
     #[test]

@@ -829,7 +829,7 @@ impl Studio {
                 Ok(audio) => {
                     if self.options.audio {
                         match AudioOut::new(&audio.samples) {
-                            Ok(out) => self.clock.attach_audio(out),
+                            Ok(out) => self.clock.attach_audio(Box::new(out)),
                             Err(e) => self.notices.warn(e),
                         }
                     }
