@@ -607,18 +607,27 @@ fn a_video_plays_on_the_frame_clock_with_its_subtitle_over_it() {
         "1\n00:00:00,500 --> 00:00:03,000\nPour the milk.\n",
     )
     .unwrap();
-    // Opening a video as if it were a lesson is refused with a message; File > New lesson
-    // from a video makes one.
-    let mut s = Studio::new(options(&video, None));
+    // Opening a video as if it were a lesson is refused with a message.
+    let s = Studio::new(options(&video, None));
     assert!(
         s.notices
             .items()
             .iter()
             .any(|n| n.text.contains("cannot open the lesson"))
     );
-    s.notices.clear();
-    s.new_from_video(&video);
+    drop(s);
+    // File > New lesson from a video makes one beside it, with the subtitles found there.
+    let (_d, cereal) = sample_copy("cereal");
+    let mut s = Studio::new(options(&cereal, None));
+    s.picker = picker(Rc::new(RefCell::new(vec![(
+        Pick::NewFromVideo,
+        video.clone(),
+    )])));
     let mut h = harness(s);
+    h.get_by_label("File").click();
+    h.run_steps(2);
+    h.get_by_label("New lesson from a video…").click();
+    settle(&mut h);
     let st = studio(&h);
     assert!(st.doc.path().ends_with("clip.lesson.json"));
     let v = st.video.as_ref().expect("the video opened");
@@ -801,4 +810,43 @@ fn the_file_menu_opens_saves_as_remembers_recent_lessons_and_imports_youcook_seg
     h.run_steps(2);
     assert_eq!(studio(&h).doc.path(), saved_as.as_path());
     assert!(answers.borrow().is_empty());
+}
+
+#[test]
+fn without_a_gpu_adapter_the_studio_and_its_screenshots_say_what_to_install() {
+    // No Vulkan driver at all (the loader finds none) and no GL fallback.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("shot.png");
+    let no_adapter = |cmd: &mut std::process::Command| {
+        cmd.env("VK_ICD_FILENAMES", "/nonexistent/icd.json")
+            .env("VK_DRIVER_FILES", "/nonexistent/icd.json")
+            .env("WGPU_BACKEND", "vulkan");
+    };
+    let mut shot = std::process::Command::new(assert_cmd::cargo::cargo_bin!("sous"));
+    shot.args(["screenshot", "--out", out.to_str().unwrap()]);
+    no_adapter(&mut shot);
+    let o = shot.output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("mesa-vulkan-drivers") && !err.contains("panicked"),
+        "{err}"
+    );
+    assert!(!out.exists());
+    let mut window = std::process::Command::new("xvfb-run");
+    window
+        .args(["-a", "-s", "-screen 0 1600x1000x24"])
+        .arg(assert_cmd::cargo::cargo_bin!("sous"))
+        .args(["studio", "--mute", "--bench-frames", "5"]);
+    no_adapter(&mut window);
+    let o = window
+        .output()
+        .expect("xvfb-run (scripts/setup installs xvfb)");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("could not be opened") && err.contains("mesa-vulkan-drivers"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
 }

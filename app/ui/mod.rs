@@ -185,7 +185,12 @@ pub fn run_window(
             Ok(Box::new(app))
         }),
     )
-    .map_err(|e| format!("the studio window could not be opened: {e}"))?;
+    .map_err(|e| {
+        format!(
+            "the studio window could not be opened: {e}. It draws with wgpu: a GPU driver, or Mesa's \
+software Vulkan (Debian: mesa-vulkan-drivers) on machines without one"
+        )
+    })?;
     Ok(result.lock().ok().and_then(|g| g.clone()))
 }
 
