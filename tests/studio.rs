@@ -813,7 +813,7 @@ fn the_file_menu_opens_saves_as_remembers_recent_lessons_and_imports_youcook_seg
 }
 
 #[test]
-fn without_a_gpu_adapter_the_studio_and_its_screenshots_say_what_to_install() {
+fn without_a_gpu_adapter_the_studio_opens_with_opengl_and_screenshots_say_what_to_install() {
     // No Vulkan driver at all (the loader finds none) and no GL fallback.
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("shot.png");
@@ -839,14 +839,21 @@ fn without_a_gpu_adapter_the_studio_and_its_screenshots_say_what_to_install() {
         .arg(assert_cmd::cargo::cargo_bin!("sous"))
         .args(["studio", "--mute", "--bench-frames", "5"]);
     no_adapter(&mut window);
+    window.args(["--json"]);
     let o = window
         .output()
         .expect("xvfb-run (scripts/setup installs xvfb)");
     let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(1), "{err}");
-    assert!(
-        err.contains("could not be opened") && err.contains("mesa-vulkan-drivers"),
-        "{err}"
-    );
+    assert!(o.status.success(), "{err}");
     assert!(!err.contains("panicked"), "{err}");
+    // The window opens anyway, drawn with OpenGL, and says why there is no arm preview.
+    let stats: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(stats["adapter"], "OpenGL (glow)", "{stats}");
+    let messages = stats["messages"].as_array().unwrap();
+    assert!(
+        messages
+            .iter()
+            .any(|m| m.as_str().unwrap().contains("no arm preview")),
+        "{stats}"
+    );
 }

@@ -41,6 +41,8 @@ pub struct FrameStats {
     pub max_ms: f64,
     pub fps_mean: f64,
     pub adapter: String,
+    /// The studio's messages when the run ended.
+    pub messages: Vec<String>,
 }
 
 /// Percentiles of frame times (seconds) in milliseconds.
@@ -68,6 +70,7 @@ pub fn frame_stats(frame_secs: &[f64], startup_ms: f64, adapter: String) -> Fram
             0.0
         },
         adapter,
+        messages: Vec::new(),
     }
 }
 
@@ -96,7 +99,7 @@ impl StudioApp {
                 let i = s.adapter.get_info();
                 format!("{} ({:?})", i.name, i.backend)
             })
-            .unwrap_or_default();
+            .unwrap_or_else(|| "OpenGL (glow)".into());
         Self {
             studio,
             bench: None,
@@ -122,18 +125,26 @@ impl eframe::App for StudioApp {
             ui.ctx().request_repaint();
             if self.studio.frame_secs.len() >= b.frames {
                 if let Ok(mut out) = b.out.lock() {
-                    *out = Some(frame_stats(
+                    let mut stats = frame_stats(
                         &self.studio.frame_secs,
                         b.first_frame_ms.unwrap_or(0.0),
                         self.adapter.clone(),
-                    ));
+                    );
+                    stats.messages = self
+                        .studio
+                        .notices
+                        .items()
+                        .iter()
+                        .map(|n| n.text.clone())
+                        .collect();
+                    *out = Some(stats);
                 }
                 ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
             }
         }
     }
 
-    fn on_exit(&mut self) {
+    fn on_exit(&mut self, _gl: Option<&eframe::glow::Context>) {
         // Nothing is lost on closing: unsaved edits stay in the autosave.
         self.studio.autosave_now();
     }
@@ -147,13 +158,21 @@ pub fn run_window(
     started: Instant,
 ) -> Result<Option<FrameStats>, String> {
     let title = format!("sous studio: {}", studio_options.lesson.display());
+    // wgpu when it finds an adapter; otherwise OpenGL, so that the studio still opens (the
+    // arm preview then says why it cannot draw).
+    let renderer = if wgpu_adapter_available() {
+        eframe::Renderer::Wgpu
+    } else {
+        tracing::warn!("no wgpu adapter: the studio draws with OpenGL");
+        eframe::Renderer::Glow
+    };
     let options = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
             .with_title(title)
             .with_app_id("sous")
             .with_inner_size([1440.0, 900.0])
             .with_min_inner_size([900.0, 600.0]),
-        renderer: eframe::Renderer::Wgpu,
+        renderer,
         // Frame times are measured without waiting for the display's refresh.
         wgpu_options: egui_wgpu::WgpuConfiguration {
             surface: egui_wgpu::SurfaceConfig {
@@ -192,6 +211,16 @@ software Vulkan (Debian: mesa-vulkan-drivers) on machines without one"
         )
     })?;
     Ok(result.lock().ok().and_then(|g| g.clone()))
+}
+
+/// Whether wgpu finds any adapter on the backends it would use for a window.
+fn wgpu_adapter_available() -> bool {
+    let backends =
+        egui_wgpu::wgpu::Backends::from_env().unwrap_or(egui_wgpu::wgpu::Backends::all());
+    let mut desc = egui_wgpu::wgpu::InstanceDescriptor::new_without_display_handle();
+    desc.backends = backends;
+    let instance = egui_wgpu::wgpu::Instance::new(desc);
+    !pollster::block_on(instance.enumerate_adapters(backends)).is_empty()
 }
 
 #[cfg(test)]

@@ -76,6 +76,8 @@ pub struct Preview {
     /// directly; otherwise on a device of its own and read back.
     gpu: Option<egui_wgpu::RenderState>,
     native: Option<egui::TextureId>,
+    /// Why the preview cannot draw, once, for the studio's messages.
+    pub renderer_error: Option<String>,
     texture: Option<TextureHandle>,
     rendered: Option<(f64, [u64; 5], [u32; 2], u64)>,
     plan_generation: u64,
@@ -110,6 +112,7 @@ impl Preview {
             renderer: None,
             gpu,
             native: None,
+            renderer_error: None,
             texture: None,
             rendered: None,
             plan_generation: 0,
@@ -293,6 +296,9 @@ impl Preview {
                 }
                 None => Renderer::new_headless(),
             };
+            if let Err(e) = &made {
+                self.renderer_error = Some(format!("no arm preview: {e}"));
+            }
             self.renderer = Some(made.map_err(|e| e.to_string()));
         }
         let gpu = self.gpu.clone();

@@ -1023,6 +1023,9 @@ impl Studio {
                 super::preview_panel::preview_ui(self, &mut cols[1], avail.y);
             });
         });
+        if let Some(e) = self.preview.renderer_error.take() {
+            self.notices.error(e);
+        }
         if self.show_help {
             self.help_ui(&ctx);
         }
