@@ -8,9 +8,7 @@ use serde::Serialize;
 use super::print_json;
 use crate::features::clip::ClipImageEncoder;
 use crate::features::text::{GloveTable, HASH_DIM, HashEmbedder, TextEmbedder, tokenize};
-use crate::features::{
-    DEFAULT_RATE_HZ, Extractor, MANIFEST_FILE, Manifest, SegmentSpec, write_folder,
-};
+use crate::features::{DEFAULT_RATE_HZ, Extractor, MANIFEST_FILE, Manifest, write_folder};
 use crate::lesson::LoadedLesson;
 use crate::media::subtitles;
 
@@ -205,7 +203,7 @@ fn extract_lesson(args: &ExtractArgs, path: &Path) -> anyhow::Result<Written> {
         .map(|t| t.text_between(f64::NEG_INFINITY, f64::INFINITY))
         .filter(|t| !t.is_empty());
     let segment_texts = lesson.segment_subtitles()?;
-    let mut texts = segment_texts.clone();
+    let mut texts = segment_texts;
     texts.push(whole.clone());
     let extractor = extractor(args, &texts)?;
     let (source, features) = match (&lesson.lesson.video, &lesson.lesson.audio) {
@@ -216,7 +214,7 @@ fn extract_lesson(args: &ExtractArgs, path: &Path) -> anyhow::Result<Written> {
             lesson.path.display()
         ),
     };
-    let segments = segment_specs(&lesson, segment_texts);
+    let segments = crate::model::lesson_gen::segment_specs(&lesson)?;
     let m = write_folder(
         &args.out,
         &source,
@@ -226,21 +224,6 @@ fn extract_lesson(args: &ExtractArgs, path: &Path) -> anyhow::Result<Written> {
         &segments,
     )?;
     Ok(Written::new(&args.out, &m, false))
-}
-
-/// A lesson's segments with their subtitle texts (from `LoadedLesson::segment_subtitles`).
-pub(super) fn segment_specs(lesson: &LoadedLesson, texts: Vec<Option<String>>) -> Vec<SegmentSpec> {
-    lesson
-        .lesson
-        .segments
-        .iter()
-        .zip(texts)
-        .map(|(s, subtitle)| SegmentSpec {
-            start_secs: s.start_secs,
-            end_secs: s.end_secs,
-            subtitle,
-        })
-        .collect()
 }
 
 /// The videos of a list file, resolved against its folder.
