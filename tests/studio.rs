@@ -539,12 +539,7 @@ fn bad_input_opens_the_studio_with_a_message_for_each_problem() {
         &lesson,
         Some(dir.path().join("no-model")),
     )));
-    let texts: Vec<String> = studio(&h)
-        .notices
-        .items()
-        .iter()
-        .map(|n| n.text.clone())
-        .collect();
+    let texts = studio(&h).notices.texts();
     let has = |needle: &str| texts.iter().any(|t| t.contains(needle));
     assert!(has("cannot play the video"), "{texts:?}");
     assert!(has("video.mp4"), "{texts:?}");
@@ -558,14 +553,7 @@ fn bad_input_opens_the_studio_with_a_message_for_each_problem() {
     // A lesson that does not parse: an empty studio and the parse error.
     std::fs::write(lesson.join("lesson.json"), "{ not json").unwrap();
     let h2 = harness(Studio::new(options(&lesson, None)));
-    let texts: Vec<String> = h2
-        .state()
-        .studio
-        .notices
-        .items()
-        .iter()
-        .map(|n| n.text.clone())
-        .collect();
+    let texts = h2.state().studio.notices.texts();
     assert!(
         texts
             .iter()

@@ -203,6 +203,7 @@ fn extract_lesson(args: &ExtractArgs, path: &Path) -> anyhow::Result<Written> {
         .map(|t| t.text_between(f64::NEG_INFINITY, f64::INFINITY))
         .filter(|t| !t.is_empty());
     let segment_texts = lesson.segment_subtitles()?;
+    let segments = crate::model::lesson_gen::segment_specs(&lesson, &segment_texts);
     let mut texts = segment_texts;
     texts.push(whole.clone());
     let extractor = extractor(args, &texts)?;
@@ -214,7 +215,6 @@ fn extract_lesson(args: &ExtractArgs, path: &Path) -> anyhow::Result<Written> {
             lesson.path.display()
         ),
     };
-    let segments = crate::model::lesson_gen::segment_specs(&lesson)?;
     let m = write_folder(
         &args.out,
         &source,

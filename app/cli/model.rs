@@ -513,10 +513,13 @@ fn lesson_features(
     lesson: &LoadedLesson,
     model: &Model,
     features: Option<&Path>,
+    subtitles: &[Option<String>],
 ) -> anyhow::Result<Vec<LoadedFeatures>> {
     match features {
         Some(dir) => load_segments(dir),
-        None => Ok(lesson_gen::extract_lesson_features(lesson, model)?),
+        None => Ok(lesson_gen::extract_lesson_features(
+            lesson, model, subtitles,
+        )?),
     }
 }
 
@@ -535,7 +538,7 @@ pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
     let model = checkpoint::load(&args.model, &device)?;
     let mut lesson = LoadedLesson::load(&args.lesson)?;
     let subtitles = lesson.segment_subtitles()?;
-    let features = lesson_features(&lesson, &model, args.features.as_deref())?;
+    let features = lesson_features(&lesson, &model, args.features.as_deref(), &subtitles)?;
     if !features.is_empty() && features.len() != lesson.lesson.segments.len() {
         bail!(
             "the features hold {} segments but the lesson has {}: extract them again with --lesson",

@@ -200,7 +200,7 @@ pub fn run_screenshot(args: ScreenshotArgs) -> anyhow::Result<()> {
         print_json(&serde_json::json!({
             "out": args.out, "width": image.width(), "height": image.height(),
             "at_secs": args.at, "segment": selected.map(|s| s + 1),
-            "messages": studio.notices.items().iter().map(|n| n.text.clone()).collect::<Vec<_>>(),
+            "messages": studio.notices.texts(),
         }))?;
     } else {
         println!(

@@ -42,28 +42,28 @@ from_error!(
     candle_core::Error
 );
 
-/// The segments of a lesson with their subtitle texts.
-pub fn segment_specs(lesson: &LoadedLesson) -> Result<Vec<SegmentSpec>, GenerateError> {
-    let texts = lesson.segment_subtitles()?;
-    Ok(lesson
+/// The segments of a lesson with their subtitle texts (`LoadedLesson::segment_subtitles`).
+pub fn segment_specs(lesson: &LoadedLesson, subtitles: &[Option<String>]) -> Vec<SegmentSpec> {
+    lesson
         .lesson
         .segments
         .iter()
-        .zip(texts)
+        .zip(subtitles)
         .map(|(s, subtitle)| SegmentSpec {
             start_secs: s.start_secs,
             end_secs: s.end_secs,
-            subtitle,
+            subtitle: subtitle.clone(),
         })
-        .collect())
+        .collect()
 }
 
 /// The per-segment features of a lesson for `model`, extracted now from its video (or audio)
 /// with the built-in extractors. Empty when the model reads subtitles alone and the lesson
-/// has no media.
+/// has no media. `subtitles` are the segments' texts (`LoadedLesson::segment_subtitles`).
 pub fn extract_lesson_features(
     lesson: &LoadedLesson,
     model: &Model,
+    subtitles: &[Option<String>],
 ) -> Result<Vec<LoadedFeatures>, GenerateError> {
     let source = lesson
         .lesson
@@ -89,7 +89,11 @@ pub fn extract_lesson_features(
     } else {
         extractor.audio_file(&path)?
     };
-    Ok(segment_features(&f, &extractor, &segment_specs(lesson)?))
+    Ok(segment_features(
+        &f,
+        &extractor,
+        &segment_specs(lesson, subtitles),
+    ))
 }
 
 /// The model's noun ids of the objects named by a scene (`.json`) or a noun list (commas or

@@ -96,6 +96,20 @@ struct Targets {
     padded_row: u32,
 }
 
+/// 4 (MSAA) where the adapter can multisample and resolve the image and depth formats, else 1.
+fn msaa_sample_count(adapter: &wgpu::Adapter) -> u32 {
+    let x4 = wgpu::TextureFormatFeatureFlags::MULTISAMPLE_X4;
+    let msaa = adapter
+        .get_texture_format_features(IMAGE_FORMAT)
+        .flags
+        .contains(x4 | wgpu::TextureFormatFeatureFlags::MULTISAMPLE_RESOLVE)
+        && adapter
+            .get_texture_format_features(DEPTH_FORMAT)
+            .flags
+            .contains(x4);
+    if msaa { 4 } else { 1 }
+}
+
 /// Draws `FrameDesc`s with wgpu. Meshes are uploaded once and kept between frames.
 pub struct Renderer {
     device: wgpu::Device,
@@ -206,16 +220,13 @@ impl Renderer {
                 v.push(e.to_string());
             }
         }));
-        let x4 = wgpu::TextureFormatFeatureFlags::MULTISAMPLE_X4;
-        let msaa = adapter
-            .get_texture_format_features(IMAGE_FORMAT)
-            .flags
-            .contains(x4 | wgpu::TextureFormatFeatureFlags::MULTISAMPLE_RESOLVE)
-            && adapter
-                .get_texture_format_features(DEPTH_FORMAT)
-                .flags
-                .contains(x4);
-        let mut r = Self::build(device, queue, IMAGE_FORMAT, if msaa { 4 } else { 1 }, info)?;
+        let mut r = Self::build(
+            device,
+            queue,
+            IMAGE_FORMAT,
+            msaa_sample_count(&adapter),
+            info,
+        )?;
         r.uncaptured = Some(sink);
         Ok(r)
     }
@@ -882,15 +893,6 @@ impl Renderer {
         adapter: &wgpu::Adapter,
     ) -> Result<Self, RenderError> {
         let info = adapter_description(&adapter.get_info());
-        let x4 = wgpu::TextureFormatFeatureFlags::MULTISAMPLE_X4;
-        let msaa = adapter
-            .get_texture_format_features(IMAGE_FORMAT)
-            .flags
-            .contains(x4 | wgpu::TextureFormatFeatureFlags::MULTISAMPLE_RESOLVE)
-            && adapter
-                .get_texture_format_features(DEPTH_FORMAT)
-                .flags
-                .contains(x4);
         if !adapter
             .get_downlevel_capabilities()
             .flags
@@ -902,7 +904,13 @@ impl Renderer {
                     .into(),
             });
         }
-        let mut r = Self::build(device, queue, IMAGE_FORMAT, if msaa { 4 } else { 1 }, info)?;
+        let mut r = Self::build(
+            device,
+            queue,
+            IMAGE_FORMAT,
+            msaa_sample_count(adapter),
+            info,
+        )?;
         r.for_textures = true;
         Ok(r)
     }

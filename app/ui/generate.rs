@@ -76,8 +76,8 @@ impl GenJob {
                 return Ok(false);
             }
             progress(1, "extracting features");
-            let features = extract_lesson_features(&lesson, &model)?;
             let subtitles = lesson.segment_subtitles()?;
+            let features = extract_lesson_features(&lesson, &model, &subtitles)?;
             let allowed = lesson_scene(&lesson)
                 .map(|p| task_knowledge(&p, &vocab, &model.vocab.actions))
                 .transpose()?;

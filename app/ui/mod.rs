@@ -130,13 +130,7 @@ impl eframe::App for StudioApp {
                         b.first_frame_ms.unwrap_or(0.0),
                         self.adapter.clone(),
                     );
-                    stats.messages = self
-                        .studio
-                        .notices
-                        .items()
-                        .iter()
-                        .map(|n| n.text.clone())
-                        .collect();
+                    stats.messages = self.studio.notices.texts();
                     *out = Some(stats);
                 }
                 ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);

@@ -56,6 +56,11 @@ impl Notices {
         &self.items
     }
 
+    /// The messages' texts, oldest first.
+    pub fn texts(&self) -> Vec<String> {
+        self.items.iter().map(|n| n.text.clone()).collect()
+    }
+
     pub fn clear(&mut self) {
         self.items.clear();
     }
