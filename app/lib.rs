@@ -2,6 +2,7 @@
 //!
 //! The stages follow the data flow of ARCHITECTURE.md; each is usable headless.
 
+pub mod bench;
 pub mod cli;
 pub mod data;
 pub mod features;

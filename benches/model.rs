@@ -37,6 +37,7 @@ fn paper_model() -> Model {
                 .collect(),
         ),
         subtitles: WordVocab::from_words(vec![]),
+        lexicon: None,
     };
     Model::new(c, vocab, 1, &Device::Cpu).expect("the model")
 }

@@ -28,6 +28,7 @@ fn params(name: &str) -> usize {
         },
         captions: WordVocab::from_words((0..5000).map(|i| format!("w{i}")).collect()),
         subtitles: WordVocab::from_words(vec![]),
+        lexicon: None,
     };
     Model::new(c, vocab, 0, &Device::Cpu)
         .unwrap()
@@ -97,11 +98,7 @@ fn tiny_model(seed: u64) -> (Model, Vec<Example>, Vocabulary) {
     c.v_cap = captions.len();
     c.v_txt = subtitles.len();
     c.max_len = 12;
-    let v = Vocabularies {
-        actions,
-        captions,
-        subtitles,
-    };
+    let v = Vocabularies::new(actions, captions, subtitles);
     (
         Model::new(c, v, seed, &Device::Cpu).unwrap(),
         examples,
@@ -327,6 +324,7 @@ fn task_knowledge_never_lets_a_masked_noun_through() {
                 beam,
                 max_len: 12,
                 allowed_nouns: Some(allowed.clone()),
+                allowed_verbs: None,
             };
             let text = model.generate(&inputs, &opts).unwrap();
             for step in text.split(", ").filter(|s| !s.is_empty()) {
@@ -413,4 +411,86 @@ fn smoothed_cross_entropy_without_smoothing_is_the_nll() {
     let v = logp.to_vec3::<f32>().unwrap();
     let nll = -(v[0][0][2] + v[0][1][5] + v[1][0][4]) / 3.0;
     assert!((loss - nll).abs() < 1e-6, "{loss} vs {nll}");
+}
+
+#[test]
+fn the_lexicon_input_reads_unseen_words_through_the_instances_and_needs_a_vocabulary() {
+    let (model, examples, vocab) = tiny_model(6);
+    let mut c = model.config.clone();
+    c.text_lexicon = true;
+    c.check().unwrap();
+    let mut v = model.vocab.clone();
+    v.lexicon = None;
+    let mut lex_model = Model::new(c, v, 6, &Device::Cpu).unwrap();
+    // The class rows are the action generator's: no parameter of its own.
+    assert_eq!(lex_model.params.count(), model.params.count());
+    let unseen = Example {
+        subtitle: Some("grab the mug".into()),
+        ..examples[0].clone()
+    };
+    let inputs = |m: &Model, e: &Example| {
+        batch_inputs(&[e], &m.config, &m.vocab, &HashSet::new(), &Device::Cpu)
+    };
+    let Err(err) = inputs(&lex_model, &unseen) else {
+        panic!("a lexicon model ran without a vocabulary");
+    };
+    assert!(err.to_string().contains("instance lists"), "{err}");
+    lex_model.vocab.attach_lexicon(&vocab);
+    let text = |m: &Model, e: &Example| {
+        m.net
+            .encode(&inputs(m, e).unwrap(), &Ctx::eval())
+            .unwrap()
+            .text
+            .unwrap()
+            .x
+    };
+    // `grab` and `mug` are not subtitle words of the training clips (both `<unk>` in the
+    // table), yet they name take and cup, so the two texts encode differently with the
+    // lexicon and identically without it.
+    let other = Example {
+        subtitle: Some("zzz the yyy".into()),
+        ..examples[0].clone()
+    };
+    let diff = |m: &Model| {
+        (text(m, &unseen) - text(m, &other))
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap()
+    };
+    assert_eq!(diff(&model), 0.0);
+    assert!(diff(&lex_model) > 1e-3);
+
+    // Every parameter still gets a gradient, the tied class rows through both paths.
+    let batch: Vec<&Example> = examples.iter().collect();
+    let ctx = Ctx::train(0.0, 1);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+    let loss = sous::model::train::batch_loss_for_tests(
+        &lex_model,
+        &batch,
+        Mode::Baseline,
+        &ctx,
+        &mut rng,
+    )
+    .unwrap();
+    let grads = loss.backward().unwrap();
+    for (name, var) in lex_model.params.named() {
+        if !["E.", "T.", "Dact."].iter().any(|p| name.starts_with(p)) || name.ends_with(".k.bias") {
+            continue;
+        }
+        assert!(
+            grads.get(var.as_tensor()).is_some(),
+            "no gradient for {name}"
+        );
+    }
+
+    // A checkpoint keeps the flag, and loading it for a vocabulary attaches the lexicon.
+    let dir = tempfile::tempdir().unwrap();
+    checkpoint::save(&lex_model, dir.path()).unwrap();
+    let loaded = checkpoint::load_for(dir.path(), &Device::Cpu, &vocab).unwrap();
+    assert!(loaded.config.text_lexicon);
+    assert_eq!(diff(&loaded), diff(&lex_model));
 }

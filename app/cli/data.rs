@@ -27,6 +27,10 @@ pub enum DataCommand {
         /// The split written on each clip (default: from the file name).
         #[arg(long)]
         split: Option<String>,
+        /// Start a clip every N rows (overlapping windows when N < --clip-steps; default
+        /// --clip-steps: consecutive clips).
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+        stride: Option<u32>,
         /// The manifest to write.
         #[arg(long)]
         jsonl: PathBuf,
@@ -109,6 +113,7 @@ pub fn run(cmd: DataCommand) -> anyhow::Result<()> {
             vocab,
             clip_steps,
             split,
+            stride,
             jsonl,
             json,
         } => {
@@ -116,6 +121,7 @@ pub fn run(cmd: DataCommand) -> anyhow::Result<()> {
             let options = EpicOptions {
                 clip_steps: clip_steps as usize,
                 split,
+                stride: stride.map(|s| s as usize),
             };
             let clips = data::epic_clips(&csv, &vocab, &options)?;
             finish(&clips, jsonl, json)

@@ -2,6 +2,7 @@
 //!
 //! Exit codes: 0 ok, 1 bad data or a failed job, 2 usage error.
 
+mod bench;
 mod data;
 mod dmp;
 mod features;
@@ -86,6 +87,12 @@ enum Command {
     Render(render::RenderArgs),
     /// Play a plan in the physics simulator and check whether its steps and task succeed.
     Simulate(simulate::SimulateArgs),
+    /// Reproduce the paper's experiments: the text branch on EPIC-100 narrations.
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
+    /// Make kitchen-bench, the instruction videos the benchmarks train and test on.
+    #[command(subcommand)]
+    BenchData(bench::BenchDataCommand),
     /// Open the studio (the desktop app) on a lesson.
     Studio(studio::StudioArgs),
     /// Draw the whole studio to a PNG, offscreen (no window).
@@ -111,6 +118,8 @@ pub fn run() -> ExitCode {
         return finish(studio::run_studio(None, started));
     };
     let result = match command {
+        Command::Bench(cmd) => bench::run(cmd),
+        Command::BenchData(cmd) => bench::run_data(cmd),
         Command::Studio(args) => studio::run_studio(Some(args), started),
         Command::Screenshot(args) => studio::run_screenshot(args),
         Command::Vocab(cmd) => vocab::run(cmd),

@@ -11,10 +11,12 @@ use super::print_json;
 use crate::features::{LoadedFeatures, Manifest};
 use crate::lesson::LoadedLesson;
 use crate::metrics::{Meteor, Scores};
-use crate::model::data::{Example, Modality, check_widths, input_widths, load_examples};
-use crate::model::train::{ClipResult, Mode, TrainOptions, evaluate, train, train_classifier};
-use crate::model::vocab::{ActionVocab, WordVocab};
-use crate::model::{DecodeOptions, Model, ModelConfig, Vocabularies, checkpoint, lesson_gen, net};
+use crate::model::data::{Example, Modality, check_widths, load_examples};
+use crate::model::train::{
+    ClipResult, FreshModel, Mode, TrainOptions, evaluate, train, train_classifier,
+};
+use crate::model::vocab::ActionVocab;
+use crate::model::{DecodeOptions, Model, ModelConfig, checkpoint, lesson_gen, net};
 use crate::steps::Vocabulary;
 
 /// Options shared by the commands that run a model.
@@ -76,6 +78,10 @@ pub struct TrainArgs {
     /// k-fold cross-validation over --data (the paper's in-house protocol): report the mean.
     #[arg(long, conflicts_with = "val")]
     folds: Option<usize>,
+    /// Give each subtitle word the embeddings of the verb and noun classes the vocabulary's
+    /// instance lists say it names (words unseen in training then still count).
+    #[arg(long)]
+    lexicon: bool,
     #[arg(long)]
     out: PathBuf,
     #[command(flatten)]
@@ -84,7 +90,7 @@ pub struct TrainArgs {
     json: bool,
 }
 
-fn load_config(name: &str) -> anyhow::Result<ModelConfig> {
+pub(super) fn load_config(name: &str) -> anyhow::Result<ModelConfig> {
     if let Some(c) = ModelConfig::preset(name) {
         return Ok(c);
     }
@@ -106,31 +112,14 @@ fn new_model(
     train_set: &[Example],
     device: &candle_core::Device,
 ) -> anyhow::Result<Model> {
-    let mut config = load_config(&args.config)?;
-    let actions = ActionVocab::from_vocabulary(vocab);
-    let captions = WordVocab::build(
-        train_set.iter().filter_map(|e| e.caption.as_deref()),
-        config.v_cap,
-    );
-    let subtitles = WordVocab::build(
-        train_set.iter().filter_map(|e| e.subtitle.as_deref()),
-        config.v_txt,
-    );
-    let [visual, audio, text] = input_widths(train_set, &args.data)?;
-    config.visual_in = visual.unwrap_or(config.visual_in);
-    config.audio_in = audio.unwrap_or(config.audio_in);
-    config.text_in = text;
-    config.v_act = actions.len();
-    config.v_cap = captions.len();
-    config.v_txt = subtitles.len();
-    let vocab = Vocabularies {
-        actions,
-        captions,
-        subtitles,
+    let config = load_config(&args.config)?;
+    let fresh = FreshModel {
+        seed: args.seed,
+        lexicon: args.lexicon,
+        id: format!("{}-{}", config.name, args.mode_name()),
+        config,
     };
-    let mut model = Model::new(config, vocab, args.seed, device)?;
-    model.id = format!("sous-{}-{}", model.config.name, args.mode_name());
-    Ok(model)
+    Ok(fresh.build(vocab, train_set, &args.data, device)?)
 }
 
 impl TrainArgs {
@@ -195,7 +184,7 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
     let start = |train_set: &[Example]| -> anyhow::Result<Model> {
         match &init_dir {
             Some(dir) => {
-                let model = checkpoint::load(dir, &device)?;
+                let model = checkpoint::load_for(dir, &device, &vocab)?;
                 if model.vocab.actions != actions {
                     bail!(
                         "{}: the model's action vocabulary differs from this one (--epic-dir?)",
@@ -350,7 +339,7 @@ pub struct TrainClassifierArgs {
 pub fn run_train_classifier(args: TrainClassifierArgs) -> anyhow::Result<()> {
     let vocab = Vocabulary::load_or_builtin(args.epic_dir.as_deref())?;
     let device = args.device.device()?;
-    let mut model = checkpoint::load(&args.model, &device)?;
+    let mut model = checkpoint::load_for(&args.model, &device, &vocab)?;
     let examples = load_examples(&args.data, &vocab, &model.vocab.actions)?;
     let losses = train_classifier(
         &mut model,
@@ -395,6 +384,7 @@ pub struct EvalArgs {
     beam: usize,
     #[arg(long)]
     max_len: Option<usize>,
+
     #[arg(long)]
     epic_dir: Option<PathBuf>,
     #[command(flatten)]
@@ -415,7 +405,7 @@ struct EvalReport {
 pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
     let vocab = Vocabulary::load_or_builtin(args.epic_dir.as_deref())?;
     let device = args.device.device()?;
-    let model = checkpoint::load(&args.model, &device)?;
+    let model = checkpoint::load_for(&args.model, &device, &vocab)?;
     let examples = load_examples(&args.data, &vocab, &model.vocab.actions)?;
     check_widths(&examples, &model.config, &args.data)?;
     if !examples.iter().any(|e| e.action_text.is_some()) {
@@ -429,18 +419,16 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
     let plain = DecodeOptions {
         beam: args.beam.max(1),
         max_len: args.max_len.unwrap_or(0),
-        allowed_nouns: None,
+        ..DecodeOptions::within(&vocab, &model.vocab.actions, None)
     };
     let (without, clips_without) = evaluate(&model, &examples, &drop, &plain, &meteor)?;
     let report = match &args.task_knowledge {
         Some(path) => {
+            let task_nouns = lesson_gen::task_knowledge(path, &vocab, &model.vocab.actions)?;
             let opts = DecodeOptions {
-                allowed_nouns: Some(lesson_gen::task_knowledge(
-                    path,
-                    &vocab,
-                    &model.vocab.actions,
-                )?),
-                ..plain
+                beam: plain.beam,
+                max_len: plain.max_len,
+                ..DecodeOptions::within(&vocab, &model.vocab.actions, Some(task_nouns))
             };
             let (with, clips) = evaluate(&model, &examples, &drop, &opts, &meteor)?;
             EvalReport {
@@ -535,7 +523,7 @@ fn load_segments(dir: &Path) -> anyhow::Result<Vec<LoadedFeatures>> {
 pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
     let vocab = Vocabulary::load_or_builtin(args.epic_dir.as_deref())?;
     let device = args.device.device()?;
-    let model = checkpoint::load(&args.model, &device)?;
+    let model = checkpoint::load_for(&args.model, &device, &vocab)?;
     let mut lesson = LoadedLesson::load(&args.lesson)?;
     let subtitles = lesson.segment_subtitles()?;
     let features = lesson_features(&lesson, &model, args.features.as_deref(), &subtitles)?;
@@ -561,8 +549,7 @@ pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
         .transpose()?;
     let opts = DecodeOptions {
         beam: args.beam.max(1),
-        max_len: 0,
-        allowed_nouns: allowed,
+        ..DecodeOptions::within(&vocab, &model.vocab.actions, allowed)
     };
     let mut report = Vec::new();
     let source = args.features.clone().unwrap_or_else(|| lesson.path.clone());

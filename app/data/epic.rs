@@ -16,6 +16,10 @@ pub struct EpicOptions {
     pub clip_steps: usize,
     /// The split written on every clip; by default taken from the file name.
     pub split: Option<String>,
+    /// Rows between the starts of consecutive clips: `None` (or `clip_steps`) cuts a video
+    /// into consecutive clips; less gives overlapping windows (more training clips), each of
+    /// `clip_steps` rows.
+    pub stride: Option<usize>,
 }
 
 struct Row {
@@ -169,7 +173,13 @@ pub fn epic_clips(
     let mut clips = Vec::new();
     for (video_id, mut rows) in videos {
         rows.sort_by_key(|r| (r.start_frame, r.stop_frame, r.line));
-        for (n, chunk) in rows.chunks(options.clip_steps).enumerate() {
+        let k = options.clip_steps;
+        let stride = options.stride.unwrap_or(k).max(1);
+        let starts = (0..rows.len())
+            .step_by(stride)
+            .filter(|&s| s == 0 || stride >= k || s + k <= rows.len());
+        for (n, start) in starts.enumerate() {
+            let chunk = &rows[start..(start + k).min(rows.len())];
             let start_secs = chunk
                 .iter()
                 .map(|r| r.start_secs)
@@ -220,6 +230,7 @@ mod tests {
             &EpicOptions {
                 clip_steps: 2,
                 split: None,
+                stride: None,
             },
         )
         .unwrap();
@@ -269,6 +280,7 @@ mod tests {
                 &EpicOptions {
                     clip_steps: 5,
                     split: None,
+                    stride: None,
                 },
             )
             .unwrap_err()
@@ -286,6 +298,7 @@ mod tests {
             &EpicOptions {
                 clip_steps: 5,
                 split: None,
+                stride: None,
             },
         )
         .unwrap_err();
@@ -293,5 +306,37 @@ mod tests {
             err.to_string().contains("missing column 'start_timestamp'"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn overlapping_windows_start_every_stride_rows() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut rows = String::new();
+        for i in 0..5 {
+            rows.push_str(&format!(
+                "P01_1_{i},P01,P01_1,00:00:0{i}.00,00:00:0{i}.00,00:00:0{i}.50,{s},{e},take plate,take,0,plate,2,['plate'],[2]\n",
+                s = i * 60 + 1,
+                e = i * 60 + 30
+            ));
+        }
+        let path = write(dir.path(), &rows);
+        let clips = |stride| {
+            epic_clips(
+                &path,
+                &Vocabulary::builtin(),
+                &EpicOptions {
+                    clip_steps: 3,
+                    split: None,
+                    stride,
+                },
+            )
+            .unwrap()
+        };
+        let steps = |c: &Clip| c.actions.as_deref().unwrap().split(", ").count();
+        let chunks = clips(None);
+        assert_eq!(chunks.iter().map(steps).collect::<Vec<_>>(), [3, 2]);
+        let windows = clips(Some(1));
+        assert_eq!(windows.iter().map(steps).collect::<Vec<_>>(), [3, 3, 3]);
+        assert_eq!(windows[1].start_secs, 1.0);
     }
 }

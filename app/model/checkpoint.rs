@@ -77,7 +77,19 @@ fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), CheckpointErro
     Ok(())
 }
 
-/// Loads a checkpoint folder onto `device`.
+/// Loads a checkpoint to run with a step vocabulary: subtitle words are read through its
+/// instance lists where the model was trained so (`text_lexicon`).
+pub fn load_for(
+    dir: &Path,
+    device: &Device,
+    vocab: &crate::steps::Vocabulary,
+) -> Result<Model, CheckpointError> {
+    let mut model = load(dir, device)?;
+    model.vocab.attach_lexicon(vocab);
+    Ok(model)
+}
+
+/// Loads a checkpoint folder onto `device` (without a lexicon: see `load_for`).
 pub fn load(dir: &Path, device: &Device) -> Result<Model, CheckpointError> {
     let config_path = dir.join(CONFIG_FILE);
     let text = fsutil::read_text(&config_path)?;

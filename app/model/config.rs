@@ -30,6 +30,12 @@ pub struct ModelConfig {
     pub audio_in: usize,
     /// The width of precomputed text vectors, or `None` for a learned table over `v_txt` words.
     pub text_in: Option<usize>,
+    /// With a learned table: each subtitle word also carries the embeddings of the verb and
+    /// noun classes the step vocabulary's instance lists give it (`grab` -> take), so words
+    /// never seen in training still say which class they name. Those embeddings are the
+    /// action generator's rows (tied), so it needs `d_t == d_c`.
+    #[serde(default)]
+    pub text_lexicon: bool,
     pub v_act: usize,
     pub v_cap: usize,
     pub v_txt: usize,
@@ -65,6 +71,7 @@ impl ModelConfig {
             visual_in: 1024,
             audio_in: 768,
             text_in: Some(300),
+            text_lexicon: false,
             v_act: 402,
             v_cap: 5000,
             v_txt: 5000,
@@ -96,6 +103,12 @@ impl ModelConfig {
             return Err(format!(
                 "d_att ({}) and d_t ({}) must divide into {} heads",
                 self.d_att, self.d_t, self.heads
+            ));
+        }
+        if self.text_lexicon && (self.text_in.is_some() || self.d_t != self.d_c) {
+            return Err(format!(
+                "text_lexicon needs a learned word table and d_t = d_c (here {} and {})",
+                self.d_t, self.d_c
             ));
         }
         if !(0.0..1.0).contains(&self.dropout) || !(0.0..1.0).contains(&self.label_smoothing) {

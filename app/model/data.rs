@@ -9,7 +9,7 @@ use candle_core::{Device, Result as CandleResult, Tensor};
 use super::Vocabularies;
 use super::config::ModelConfig;
 use super::layers::{pad_batch, pad_tokens};
-use super::net::{Inputs, Stream, TextInput};
+use super::net::{Inputs, LexiconInput, Stream, TextInput};
 use super::vocab::{ActionVocab, PAD, UNK};
 use crate::data::{Clip, DataError, read_manifest};
 use crate::features::npy::{self, Matrix};
@@ -259,24 +259,37 @@ pub fn batch_inputs(
         match config.text_in {
             Some(width) => stream(&|e| e.text_vectors.as_ref(), width)?.map(TextInput::Vectors),
             None => {
-                let ids: Vec<Vec<u32>> = examples
-                    .iter()
-                    .map(|e| {
-                        let mut ids = e
-                            .subtitle
-                            .as_deref()
-                            .map(|s| vocab.subtitles.encode(s, false))
-                            .unwrap_or_default();
-                        if ids.is_empty() {
-                            ids.push(UNK);
-                        }
-                        ids
-                    })
-                    .collect();
+                let mut ids: Vec<Vec<u32>> = Vec::with_capacity(examples.len());
+                let mut classes: Vec<Vec<[u32; 2]>> = Vec::with_capacity(examples.len());
+                for e in examples {
+                    let text = e.subtitle.as_deref().unwrap_or("");
+                    let mut words = vocab.subtitles.encode(text, false);
+                    if words.is_empty() {
+                        words.push(UNK);
+                    }
+                    let mut c = match (&vocab.lexicon, config.text_lexicon) {
+                        (Some(lexicon), true) => lexicon.encode(text),
+                        _ => Vec::new(),
+                    };
+                    c.resize(words.len(), [PAD, PAD]);
+                    ids.push(words);
+                    classes.push(c);
+                }
                 let lens = ids.iter().map(Vec::len).collect();
+                let lexicon = if config.text_lexicon {
+                    if vocab.lexicon.is_none() {
+                        return Err(candle_core::Error::Msg(
+                            "the model reads subtitle words through the step vocabulary's instance lists, and none was attached".into(),
+                        ));
+                    }
+                    Some(lexicon_input(&classes, device)?)
+                } else {
+                    None
+                };
                 Some(TextInput::Tokens {
                     ids: pad_tokens(&ids, PAD, device)?,
                     lens,
+                    lexicon,
                 })
             }
         }
@@ -285,6 +298,30 @@ pub fn batch_inputs(
         visual,
         audio,
         text,
+    })
+}
+
+/// Padded class tokens and their masks for a batch of subtitles.
+fn lexicon_input(classes: &[Vec<[u32; 2]>], device: &Device) -> CandleResult<LexiconInput> {
+    let pick = |k: usize| -> Vec<Vec<u32>> {
+        classes
+            .iter()
+            .map(|row| row.iter().map(|c| c[k]).collect())
+            .collect()
+    };
+    let mask = |tokens: &Tensor| -> CandleResult<Tensor> {
+        tokens
+            .ne(PAD)?
+            .to_dtype(candle_core::DType::F32)?
+            .unsqueeze(2)
+    };
+    let verbs = pad_tokens(&pick(0), PAD, device)?;
+    let nouns = pad_tokens(&pick(1), PAD, device)?;
+    Ok(LexiconInput {
+        verb_mask: mask(&verbs)?,
+        noun_mask: mask(&nouns)?,
+        verbs,
+        nouns,
     })
 }
 

@@ -208,6 +208,11 @@ impl Linear {
         })
     }
 
+    /// The weight `(d_out, d_in)`.
+    pub fn weight(&self) -> &Tensor {
+        &self.w
+    }
+
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
         let dims = x.dims().to_vec();
         let d_in = dims[dims.len() - 1];
@@ -264,6 +269,11 @@ impl Embedding {
         Ok(Self {
             table: p.get(&format!("{name}.weight"), &[vocab, d], Init::Xavier)?,
         })
+    }
+
+    /// A table that shares another layer's parameters (tied weights).
+    pub fn tied(table: Tensor) -> Self {
+        Self { table }
     }
 
     /// `(B, L)` u32 ids to `(B, L, d)`.

@@ -14,31 +14,61 @@ pub mod train;
 pub mod vocab;
 
 use std::collections::HashSet;
+use std::sync::Arc;
 
 use candle_core::{D, Device, Result, Tensor};
 use serde::{Deserialize, Serialize};
 
+use crate::steps::Vocabulary;
 pub use config::ModelConfig;
 use layers::{Ctx, ParamStore};
 use net::{Inputs, Memories, Network};
-use vocab::{ActionToken, ActionVocab, BOS, EOS, PAD, SEP, WordVocab};
+use vocab::{ActionToken, ActionVocab, BOS, EOS, PAD, SEP, TokenLexicon, WordVocab};
 
 /// The vocabularies a model was trained with.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Vocabularies {
     pub actions: ActionVocab,
     pub captions: WordVocab,
     /// Subtitle words of the learned text table (empty with precomputed text vectors).
     pub subtitles: WordVocab,
+    /// The classes subtitle words name, from the step vocabulary in use (`attach_lexicon`);
+    /// a model with `text_lexicon` needs it to read subtitles.
+    #[serde(skip)]
+    pub lexicon: Option<Arc<TokenLexicon>>,
+}
+
+/// Equal when the stored vocabularies are; the lexicon comes from the session's vocabulary.
+impl PartialEq for Vocabularies {
+    fn eq(&self, other: &Self) -> bool {
+        self.actions == other.actions
+            && self.captions == other.captions
+            && self.subtitles == other.subtitles
+    }
 }
 
 impl Vocabularies {
+    pub fn new(actions: ActionVocab, captions: WordVocab, subtitles: WordVocab) -> Self {
+        Self {
+            actions,
+            captions,
+            subtitles,
+            lexicon: None,
+        }
+    }
+
     pub fn reindex(self) -> Self {
         Self {
             actions: self.actions,
             captions: self.captions.reindex(),
             subtitles: self.subtitles.reindex(),
+            lexicon: self.lexicon,
         }
+    }
+
+    /// Reads subtitle words through this step vocabulary's instance lists.
+    pub fn attach_lexicon(&mut self, vocab: &Vocabulary) {
+        self.lexicon = Some(Arc::new(TokenLexicon::new(vocab, &self.actions)));
     }
 }
 
@@ -64,6 +94,37 @@ pub struct DecodeOptions {
     pub max_len: usize,
     /// Task knowledge: only these noun classes (indices into the action vocabulary's nouns).
     pub allowed_nouns: Option<HashSet<usize>>,
+    /// Only these verb classes (indices into the action vocabulary's verbs).
+    pub allowed_verbs: Option<HashSet<usize>>,
+}
+
+impl DecodeOptions {
+    /// Greedy decoding that writes only the classes the step vocabulary in use has (a model
+    /// trained with EPIC-100's classes, run with the built-in kitchen vocabulary), and with
+    /// task knowledge only `task_nouns` among them.
+    pub fn within(
+        vocab: &Vocabulary,
+        actions: &ActionVocab,
+        task_nouns: Option<HashSet<usize>>,
+    ) -> Self {
+        let known = |keys: &[String], list: &crate::steps::ClassList| -> Option<HashSet<usize>> {
+            let have: HashSet<usize> = (0..keys.len())
+                .filter(|&i| list.by_key(&keys[i]).is_some())
+                .collect();
+            (have.len() < keys.len()).then_some(have)
+        };
+        let vocab_nouns = known(&actions.nouns, vocab.nouns());
+        let allowed_nouns = match (task_nouns, vocab_nouns) {
+            (Some(t), Some(v)) => Some(t.intersection(&v).copied().collect()),
+            (t, v) => t.or(v),
+        };
+        Self {
+            beam: 1,
+            max_len: 0,
+            allowed_nouns,
+            allowed_verbs: known(&actions.verbs, vocab.verbs()),
+        }
+    }
 }
 
 /// BMT's label-smoothed cross-entropy: `s/(V-2)` on every class but the target and the pad
@@ -96,16 +157,15 @@ pub fn smoothed_ce(logp: &Tensor, labels: &[Vec<u32>], smoothing: f32) -> Result
 /// What may follow the tokens so far in an action sequence: a verb first and after `<sep>`,
 /// then at least one noun, then nouns, `<sep>` or `</s>`; nouns outside the task knowledge
 /// never.
-pub fn grammar_mask(
-    vocab: &ActionVocab,
-    previous: u32,
-    allowed: Option<&HashSet<usize>>,
-    out: &mut [f32],
-) {
+pub fn grammar_mask(vocab: &ActionVocab, previous: u32, opts: &DecodeOptions, out: &mut [f32]) {
     let v = vocab.len();
+    let allowed = opts.allowed_nouns.as_ref();
+    let verbs = opts.allowed_verbs.as_ref();
     for (t, slot) in out.iter_mut().enumerate().take(v) {
         let ok = match (vocab.kind(previous), vocab.kind(t as u32)) {
-            (ActionToken::Special(BOS) | ActionToken::Special(SEP), ActionToken::Verb(_)) => true,
+            (ActionToken::Special(BOS) | ActionToken::Special(SEP), ActionToken::Verb(w)) => {
+                verbs.is_none_or(|a| a.contains(&w))
+            }
             (ActionToken::Verb(_), ActionToken::Noun(n)) => allowed.is_none_or(|a| a.contains(&n)),
             (ActionToken::Noun(_), ActionToken::Noun(n)) => allowed.is_none_or(|a| a.contains(&n)),
             (ActionToken::Noun(_), ActionToken::Special(SEP) | ActionToken::Special(EOS)) => true,
@@ -185,12 +245,7 @@ impl Model {
                     .step_logits(&ids, &mut cache, memories, &ctx)?
                     .squeeze(0)?
                     .to_vec1::<f32>()?;
-                grammar_mask(
-                    &self.vocab.actions,
-                    previous,
-                    opts.allowed_nouns.as_ref(),
-                    &mut mask,
-                );
+                grammar_mask(&self.vocab.actions, previous, opts, &mut mask);
                 let best = logp
                     .iter()
                     .zip(&mask)
@@ -227,12 +282,7 @@ impl Model {
                 .to_vec2::<f32>()?;
             let mut candidates: Vec<(usize, u32, f32)> = Vec::new();
             for (r, (hyp, score)) in hyps.iter().enumerate().take(rows) {
-                grammar_mask(
-                    &self.vocab.actions,
-                    last[r],
-                    opts.allowed_nouns.as_ref(),
-                    &mut mask,
-                );
+                grammar_mask(&self.vocab.actions, last[r], opts, &mut mask);
                 let _ = hyp;
                 for (t, (l, m)) in logp[r].iter().zip(&mask).enumerate() {
                     let s = score + l + m;
@@ -273,6 +323,39 @@ impl Model {
         Ok(best.map(|(h, _)| h).unwrap_or_default())
     }
 
+    /// The caption decoder's greedy caption of one clip (the auxiliary task's output).
+    pub fn generate_caption(&self, inputs: &Inputs) -> Result<String> {
+        let memories = self.encode(inputs)?;
+        let decoder = &self.net.captions;
+        let ctx = Ctx::eval();
+        let dev = self.device().clone();
+        let mut cache = decoder.start(&memories)?;
+        let mut out = Vec::new();
+        let mut previous = BOS;
+        for _ in 0..self.config.max_len {
+            let ids = Tensor::from_vec(vec![previous], (1, 1), &dev)?;
+            let logits = decoder
+                .step_logits(&ids, &mut cache, &memories, &ctx)?
+                .squeeze(0)?
+                .to_vec1::<f32>()?;
+            // Words or the end; never the other specials.
+            let best = logits
+                .iter()
+                .enumerate()
+                .filter(|&(t, _)| t as u32 == EOS || t >= vocab::SPECIALS.len())
+                .max_by(|a, b| a.1.total_cmp(b.1))
+                .map(|(t, _)| t as u32);
+            match best {
+                Some(t) if t != EOS => {
+                    out.push(t);
+                    previous = t;
+                }
+                _ => break,
+            }
+        }
+        Ok(self.vocab.captions.decode(&out))
+    }
+
     /// Generates the steps of one clip as text (`take cup, pour milk cup`).
     pub fn generate(&self, inputs: &Inputs, opts: &DecodeOptions) -> Result<String> {
         let memories = self.encode(inputs)?;
@@ -282,3 +365,34 @@ impl Model {
 }
 
 use net::Decoder;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn decoding_keeps_to_the_classes_of_the_vocabulary_in_use() {
+        let vocab = Vocabulary::builtin();
+        let mut actions = ActionVocab::from_vocabulary(&vocab);
+        let full = DecodeOptions::within(&vocab, &actions, None);
+        assert!(full.allowed_verbs.is_none() && full.allowed_nouns.is_none());
+        // A model with classes the vocabulary lacks (as EPIC-100's against the built-in one).
+        actions.verbs.push("knead".into());
+        actions.nouns.push("dough".into());
+        let bowl = actions.nouns.iter().position(|n| n == "bowl").unwrap();
+        let cup = actions.nouns.iter().position(|n| n == "cup").unwrap();
+        let opts = DecodeOptions::within(
+            &vocab,
+            &actions,
+            Some(HashSet::from([bowl, cup, actions.nouns.len() - 1])),
+        );
+        assert_eq!(opts.allowed_nouns, Some(HashSet::from([bowl, cup])));
+        let verbs = opts.allowed_verbs.clone().unwrap();
+        assert_eq!(verbs.len(), actions.verbs.len() - 1);
+        let mut mask = vec![0.0; actions.len()];
+        grammar_mask(&actions, BOS, &opts, &mut mask);
+        let knead = actions.verb_token(actions.verbs.len() - 1) as usize;
+        assert_eq!(mask[knead], f32::NEG_INFINITY);
+        assert_eq!(mask[actions.verb_token(0) as usize], 0.0);
+    }
+}

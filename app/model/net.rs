@@ -49,7 +49,22 @@ impl Stream {
 #[derive(Clone)]
 pub enum TextInput {
     Vectors(Stream),
-    Tokens { ids: Tensor, lens: Vec<usize> },
+    Tokens {
+        ids: Tensor,
+        lens: Vec<usize>,
+        /// With `text_lexicon`: per word the verb and noun tokens it names, each `(B, L)`,
+        /// with `(B, L, 1)` masks that are 0 where a word names none.
+        lexicon: Option<LexiconInput>,
+    },
+}
+
+/// The class tokens subtitle words name (see `TokenLexicon`).
+#[derive(Clone)]
+pub struct LexiconInput {
+    pub verbs: Tensor,
+    pub nouns: Tensor,
+    pub verb_mask: Tensor,
+    pub noun_mask: Tensor,
 }
 
 /// The inputs of a batch; any stream may be absent.
@@ -530,7 +545,8 @@ impl Classifier {
 #[derive(Clone)]
 enum TextEmbed {
     Vectors(Option<Linear>),
-    Table(Embedding),
+    /// The word table, and the class table of `text_lexicon`.
+    Table(Embedding, Option<Embedding>),
 }
 
 /// The whole model.
@@ -562,7 +578,18 @@ impl Network {
         let dev = params.device();
         let text_embed = match c.text_in {
             Some(d_in) => TextEmbed::Vectors(projection(params, "T.embed", d_in, c.d_t)?),
-            None => TextEmbed::Table(Embedding::new(params, "T.table", c.v_txt, c.d_t)?),
+            None => TextEmbed::Table(Embedding::new(params, "T.table", c.v_txt, c.d_t)?, None),
+        };
+        let actions = Decoder::new(params, "Dact", c, c.v_act)?;
+        // The classes a word names are embedded with the action generator's own rows, so a
+        // decoder state that matches a class in the memory scores that class (a copy path
+        // that also serves classes seen rarely in training).
+        let text_embed = match text_embed {
+            TextEmbed::Table(words, _) if c.text_lexicon => TextEmbed::Table(
+                words,
+                Some(Embedding::tied(actions.generator.weight().clone())),
+            ),
+            other => other,
         };
         Ok(Self {
             config: c.clone(),
@@ -575,7 +602,7 @@ impl Network {
             text_encoder: (0..c.layers)
                 .map(|i| TextLayer::new(params, &format!("T.layer{i}"), c))
                 .collect::<Result<_>>()?,
-            actions: Decoder::new(params, "Dact", c, c.v_act)?,
+            actions,
             captions: Decoder::new(params, "Dcap", c, c.v_cap)?,
             classifier: Classifier::new(params, c)?,
             pe_av: positional(MAX_POSITIONS, c.d_av, dev)?,
@@ -632,8 +659,27 @@ impl Network {
                         self.embed_stream(s, proj.as_ref(), c.d_t, &self.pe_t, ctx)?,
                         s.lens.clone(),
                     ),
-                    (TextInput::Tokens { ids, lens }, TextEmbed::Table(table)) => {
-                        let x = (table.forward(ids)? * (c.d_t as f64).sqrt())?;
+                    (
+                        TextInput::Tokens { ids, lens, lexicon },
+                        TextEmbed::Table(table, classes),
+                    ) => {
+                        let mut x = table.forward(ids)?;
+                        match (classes, lexicon) {
+                            (Some(classes), Some(l)) => {
+                                let verbs =
+                                    classes.forward(&l.verbs)?.broadcast_mul(&l.verb_mask)?;
+                                let nouns =
+                                    classes.forward(&l.nouns)?.broadcast_mul(&l.noun_mask)?;
+                                x = ((x + verbs)? + nouns)?;
+                            }
+                            (Some(_), None) => {
+                                return Err(candle_core::Error::Msg(
+                                    "the model reads subtitle words through the step vocabulary's instance lists, and none was attached".into(),
+                                ));
+                            }
+                            (None, _) => {}
+                        }
+                        let x = (x * (c.d_t as f64).sqrt())?;
                         let t = x.dim(1)?;
                         (
                             ctx.dropout(&x.broadcast_add(&self.pe_t.narrow(0, 0, t)?)?)?,

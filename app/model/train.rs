@@ -11,13 +11,14 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use super::data::{Example, Modality, batch_inputs, teacher_forcing};
+use super::data::{Example, Modality, batch_inputs, input_widths, teacher_forcing};
 use super::layers::Ctx;
 use super::net::Memories;
-use super::vocab::{BOS, PAD};
-use super::{DecodeOptions, Model, checkpoint, smoothed_ce};
+use super::vocab::{ActionVocab, BOS, PAD, WordVocab};
+use super::{DecodeOptions, Model, ModelConfig, Vocabularies, checkpoint, smoothed_ce};
 use crate::fsutil::{self, AtomicOptions};
 use crate::metrics::{Meteor, Scores, score_corpus};
+use crate::steps::Vocabulary;
 
 /// What is trained.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
@@ -43,6 +44,64 @@ pub struct TrainOptions {
     /// Where the best checkpoint, train.jsonl and loss.png go.
     pub out: PathBuf,
     pub progress: bool,
+}
+
+/// A model to train from scratch: its vocabularies are built from the training clips.
+#[derive(Debug, Clone)]
+pub struct FreshModel {
+    pub config: ModelConfig,
+    pub seed: u64,
+    /// Read subtitle words through the vocabulary's instance lists (`text_lexicon`).
+    pub lexicon: bool,
+
+    /// The model's name after `sous-` (`tiny-multitask`).
+    pub id: String,
+}
+
+impl FreshModel {
+    /// Fits the configuration to the clips (input widths, vocabulary sizes) and draws the
+    /// parameters from the seed.
+    pub fn build(
+        self,
+        vocab: &Vocabulary,
+        train_set: &[Example],
+        data_path: &Path,
+        device: &candle_core::Device,
+    ) -> Result<Model, TrainError> {
+        let mut config = self.config;
+        let actions = ActionVocab::from_vocabulary(vocab);
+        let captions = WordVocab::build(
+            train_set.iter().filter_map(|e| e.caption.as_deref()),
+            config.v_cap,
+        );
+        let subtitles = WordVocab::build(
+            train_set.iter().filter_map(|e| e.subtitle.as_deref()),
+            config.v_txt,
+        );
+        let [visual, audio, text] =
+            input_widths(train_set, data_path).map_err(|e| TrainError::Data(e.to_string()))?;
+        config.visual_in = visual.unwrap_or(config.visual_in);
+        config.audio_in = audio.unwrap_or(config.audio_in);
+        config.text_in = text;
+        config.v_act = actions.len();
+        config.v_cap = captions.len();
+        config.v_txt = subtitles.len();
+        if self.lexicon {
+            if config.text_in.is_some() {
+                return Err(TrainError::Data(format!(
+                    "{}: the clips have text feature files; the lexicon reads the words of a learned table",
+                    data_path.display()
+                )));
+            }
+            config.text_lexicon = true;
+        }
+        config.check().map_err(TrainError::Data)?;
+        let mut vocabularies = Vocabularies::new(actions, captions, subtitles);
+        vocabularies.attach_lexicon(vocab);
+        let mut model = Model::new(config, vocabularies, self.seed, device)?;
+        model.id = format!("sous-{}", self.id);
+        Ok(model)
+    }
 }
 
 /// One epoch's record in train.jsonl.

@@ -7,7 +7,7 @@ use std::collections::{BTreeMap, HashMap};
 use serde::{Deserialize, Serialize};
 
 use crate::features::text::tokenize;
-use crate::steps::{Step, Vocabulary, format_class_steps, parse_steps};
+use crate::steps::{Lexicon, Step, Vocabulary, format_class_steps, parse_steps};
 
 pub const UNK: u32 = 0;
 pub const PAD: u32 = 1;
@@ -157,6 +157,45 @@ impl ActionVocab {
     }
 }
 
+/// The action tokens of the classes subtitle words name, through a step vocabulary's
+/// instance lists (the model's lexicon input, `ModelConfig::text_lexicon`). It is built from
+/// the vocabulary in use, not stored with a checkpoint.
+#[derive(Debug, Clone)]
+pub struct TokenLexicon {
+    lexicon: Lexicon,
+    verbs: HashMap<String, u32>,
+    nouns: HashMap<String, u32>,
+}
+
+impl TokenLexicon {
+    pub fn new(vocab: &Vocabulary, actions: &ActionVocab) -> Self {
+        let verbs = (actions.verbs.iter().enumerate())
+            .map(|(i, k)| (k.clone(), actions.verb_token(i)))
+            .collect();
+        let nouns = (actions.nouns.iter().enumerate())
+            .map(|(i, k)| (k.clone(), actions.noun_token(i)))
+            .collect();
+        Self {
+            lexicon: Lexicon::new(vocab),
+            verbs,
+            nouns,
+        }
+    }
+
+    /// Per subtitle word (as `WordVocab::encode` splits the text), the verb and the noun
+    /// token it names, `PAD` for none.
+    pub fn encode(&self, text: &str) -> Vec<[u32; 2]> {
+        tokenize(text)
+            .iter()
+            .map(|w| {
+                let verb = self.lexicon.verb(w).and_then(|v| self.verbs.get(&v.key));
+                let noun = self.lexicon.noun(w).and_then(|n| self.nouns.get(&n.key));
+                [verb.copied().unwrap_or(PAD), noun.copied().unwrap_or(PAD)]
+            })
+            .collect()
+    }
+}
+
 /// A word vocabulary (captions or subtitles): the specials, then the most frequent training
 /// words (ties in alphabetical order), up to a size.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -253,6 +292,23 @@ mod tests {
         assert_eq!(
             actions.decode(&[take, SEP, tokens[0], tokens[1], EOS, take]),
             "take cup"
+        );
+    }
+
+    #[test]
+    fn subtitle_words_name_classes_through_the_instances() {
+        let vocab = Vocabulary::builtin();
+        let actions = ActionVocab::from_vocabulary(&vocab);
+        let lexicon = TokenLexicon::new(&vocab, &actions);
+        let take = actions.verb_token(actions.verbs.iter().position(|v| v == "take").unwrap());
+        let bowl = actions.noun_token(actions.nouns.iter().position(|n| n == "bowl").unwrap());
+        assert_eq!(
+            lexicon.encode("Grab the bowls"),
+            [[take, PAD], [PAD, PAD], [PAD, bowl]]
+        );
+        assert_eq!(
+            lexicon.encode("grab the bowls").len(),
+            tokenize("grab the bowls").len()
         );
     }
 

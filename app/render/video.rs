@@ -97,6 +97,17 @@ fn tail(bytes: &[u8]) -> String {
 impl VideoWriter {
     /// Starts ffmpeg writing an MP4 of `width` x `height` (both even) at `fps` to `path`.
     pub fn create(path: &Path, width: u32, height: u32, fps: f64) -> Result<Self, VideoError> {
+        Self::create_with_audio(path, width, height, fps, None)
+    }
+
+    /// As `create`, with a sound track from an audio file (AAC in the MP4).
+    pub fn create_with_audio(
+        path: &Path,
+        width: u32,
+        height: u32,
+        fps: f64,
+        audio: Option<&Path>,
+    ) -> Result<Self, VideoError> {
         if width == 0 || height == 0 || !width.is_multiple_of(2) || !height.is_multiple_of(2) {
             return Err(VideoError::OddSize { width, height });
         }
@@ -125,7 +136,13 @@ impl VideoWriter {
         let mut cmd = Command::new(FFMPEG);
         cmd.args(["-hide_banner", "-loglevel", "error", "-f", "rawvideo"])
             .args(["-pix_fmt", "rgba", "-s", &format!("{width}x{height}")])
-            .args(["-r", &format!("{fps}"), "-i", "-", "-c:v", encoder]);
+            .args(["-r", &format!("{fps}"), "-i", "-"]);
+        if let Some(audio) = audio {
+            cmd.arg("-i")
+                .arg(audio)
+                .args(["-c:a", "aac", "-b:a", "64k"]);
+        }
+        cmd.args(["-c:v", encoder]);
         if encoder == "mpeg4" {
             // The MPEG-4 encoder's default bit rate is too low for sharp edges.
             cmd.args(["-q:v", "3"]);

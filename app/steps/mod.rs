@@ -1,9 +1,11 @@
 //! Vocabulary (EPIC-KITCHENS-100 verb and noun classes) and action steps.
 
+pub mod narration;
 pub mod py_literal;
 mod step;
 mod vocabulary;
 
+pub use narration::Lexicon;
 pub use step::{
     NounRef, Step, StepError, StepText, VerbRef, format_class_steps, format_steps, parse_steps,
 };

@@ -70,8 +70,8 @@ impl GenJob {
             };
             progress(0, "loading the model");
             let device = candle_core::Device::Cpu;
-            let model =
-                checkpoint::load(&model_dir, &device).map_err(|e| GenerateError(e.to_string()))?;
+            let model = checkpoint::load_for(&model_dir, &device, &vocab)
+                .map_err(|e| GenerateError(e.to_string()))?;
             if stop.load(Ordering::Relaxed) {
                 return Ok(false);
             }
@@ -81,11 +81,7 @@ impl GenJob {
             let allowed = lesson_scene(&lesson)
                 .map(|p| task_knowledge(&p, &vocab, &model.vocab.actions))
                 .transpose()?;
-            let opts = DecodeOptions {
-                beam: 1,
-                max_len: 0,
-                allowed_nouns: allowed,
-            };
+            let opts = DecodeOptions::within(&vocab, &model.vocab.actions, allowed);
             for (k, &i) in segments.iter().enumerate() {
                 if stop.load(Ordering::Relaxed) {
                     return Ok(false);

@@ -714,6 +714,7 @@ impl Studio {
                 &crate::data::EpicOptions {
                     clip_steps: 1,
                     split: None,
+                    stride: None,
                 },
             )
         };

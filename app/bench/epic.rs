@@ -1,0 +1,345 @@
+//! The text branch on real narrations: EPIC-KITCHENS-100 annotations cut into clips of
+//! consecutive steps, split by video; the model learns actions from the narrations alone and
+//! is scored on held-out videos next to two baselines on the same clips: the narrations
+//! themselves as output, and the dictionary parser (`steps::Lexicon`).
+
+use std::collections::HashSet;
+use std::path::{Path, PathBuf};
+
+use candle_core::Device;
+use serde::Serialize;
+
+use super::{ScoreStats, TABLE_HEAD, VideoSplit, split_by_video, table_row};
+use crate::data::{Clip, DataError, EpicOptions, epic_clips, write_manifest};
+use crate::fsutil::{self, AtomicOptions};
+use crate::metrics::{Meteor, Scores, score_corpus};
+use crate::model::DecodeOptions;
+use crate::model::ModelConfig;
+use crate::model::checkpoint;
+use crate::model::data::{ExampleError, load_examples};
+use crate::model::train::{FreshModel, Mode, TrainError, TrainOptions, evaluate, train};
+use crate::model::vocab::ActionVocab;
+use crate::steps::{Lexicon, Vocabulary, format_class_steps};
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct EpicBenchOptions {
+    /// An `EPIC_100_*.csv` annotation file.
+    pub csv: PathBuf,
+    pub out: PathBuf,
+    pub clip_steps: usize,
+    /// Rows between the starts of training clips (1: every window; `clip_steps`: the
+    /// consecutive clips, as validation and test are cut).
+    pub train_stride: usize,
+    /// The training seeds; every model number is the mean and std over them.
+    pub seeds: Vec<u64>,
+    /// The seed of the split by video (kept apart from the training seeds).
+    pub split_seed: u64,
+    pub val_fraction: f64,
+    pub test_fraction: f64,
+    pub config: ModelConfig,
+    pub epochs: usize,
+    pub batch_size: usize,
+    pub lr: f64,
+    /// Also train without the lexicon input (the learned word table alone).
+    pub ablate_lexicon: bool,
+    pub progress: bool,
+}
+
+/// A benchmark that could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    #[error(transparent)]
+    Data(#[from] DataError),
+    #[error(transparent)]
+    Examples(#[from] ExampleError),
+    #[error(transparent)]
+    Train(#[from] TrainError),
+    #[error(transparent)]
+    Checkpoint(#[from] checkpoint::CheckpointError),
+    #[error(transparent)]
+    File(#[from] fsutil::FileError),
+    #[error("the model: {0}")]
+    Candle(#[from] candle_core::Error),
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// The sizes of the split.
+#[derive(Debug, Clone, Serialize)]
+pub struct SplitSizes {
+    pub train_clips: usize,
+    pub val_clips: usize,
+    pub test_clips: usize,
+    pub train_videos: usize,
+    pub val_videos: usize,
+    pub test_videos: usize,
+}
+
+/// One trained model's test scores.
+#[derive(Debug, Clone, Serialize)]
+pub struct SeedRun {
+    pub seed: u64,
+    pub best_epoch: Option<usize>,
+    pub test: Scores,
+}
+
+/// A model variant over its seeds.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModelResult {
+    pub name: String,
+    pub lexicon: bool,
+    pub runs: Vec<SeedRun>,
+    pub test: Option<ScoreStats>,
+}
+
+/// Everything `sous bench epic` measured (`epic.json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct EpicResults {
+    pub format: &'static str,
+    pub csv: PathBuf,
+    pub clip_steps: usize,
+    pub train_stride: usize,
+    pub split_seed: u64,
+    pub split: SplitSizes,
+    pub config: ModelConfig,
+    pub epochs: usize,
+    pub batch_size: usize,
+    pub lr: f64,
+    /// The narrations as the output.
+    pub narrations: Scores,
+    /// The dictionary parser.
+    pub dictionary: Scores,
+    pub models: Vec<ModelResult>,
+}
+
+fn video_count(clips: &[Clip]) -> usize {
+    clips
+        .iter()
+        .map(|c| &c.video_id)
+        .collect::<HashSet<_>>()
+        .len()
+}
+
+/// Scores fixed outputs (one per clip with actions) against the clips' actions.
+fn score_outputs(meteor: &Meteor, clips: &[Clip], output: impl Fn(&Clip) -> String) -> Scores {
+    let (hyps, refs): (Vec<String>, Vec<Vec<String>>) = clips
+        .iter()
+        .filter_map(|c| c.actions.as_ref().map(|a| (output(c), vec![a.clone()])))
+        .unzip();
+    score_corpus(meteor, &hyps, &refs)
+}
+
+/// The narrations-as-output and dictionary baselines on a set of clips.
+pub fn baselines(vocab: &Vocabulary, clips: &[Clip], meteor: &Meteor) -> (Scores, Scores) {
+    let lexicon = Lexicon::new(vocab);
+    let narrations = score_outputs(meteor, clips, |c| c.subtitle.clone().unwrap_or_default());
+    let dictionary = score_outputs(meteor, clips, |c| {
+        format_class_steps(&lexicon.parse(c.subtitle.as_deref().unwrap_or("")))
+    });
+    (narrations, dictionary)
+}
+
+/// Runs the benchmark: writes the split's manifests under `out/data`, each model under
+/// `out/models`, and `epic.json` and `EPIC.md` in `out`.
+pub fn run(vocab: &Vocabulary, opts: &EpicBenchOptions) -> Result<EpicResults, BenchError> {
+    if opts.seeds.is_empty() {
+        return Err(BenchError::Invalid(
+            "at least one training seed is needed".into(),
+        ));
+    }
+    let read = |stride: Option<usize>| {
+        epic_clips(
+            &opts.csv,
+            vocab,
+            &EpicOptions {
+                clip_steps: opts.clip_steps,
+                split: None,
+                stride,
+            },
+        )
+    };
+    let split = split_by_video(
+        read(None)?,
+        opts.val_fraction,
+        opts.test_fraction,
+        opts.split_seed,
+    );
+    let VideoSplit {
+        train: train_chunks,
+        val: val_clips,
+        test: test_clips,
+    } = &split;
+    if train_chunks.is_empty() || val_clips.is_empty() || test_clips.is_empty() {
+        return Err(BenchError::Invalid(format!(
+            "{}: too few videos for a train, validation and test split",
+            opts.csv.display()
+        )));
+    }
+    // Training reads every window of consecutive steps of the training videos (stride 1):
+    // the same narrations, in more contexts.
+    let train_videos: HashSet<&str> = train_chunks.iter().map(|c| c.video_id.as_str()).collect();
+    let train_clips: Vec<Clip> = read(Some(opts.train_stride))?
+        .into_iter()
+        .filter(|c| train_videos.contains(c.video_id.as_str()))
+        .map(|mut c| {
+            c.split = Some("train".into());
+            c
+        })
+        .collect();
+    let train_clips = &train_clips;
+    let data = opts.out.join("data");
+    std::fs::create_dir_all(&data)
+        .map_err(|e| fsutil::FileError::new(&data, "cannot create the folder", e))?;
+    let manifest = |name: &str, clips: &[Clip]| -> Result<PathBuf, BenchError> {
+        let path = data.join(format!("{name}.jsonl"));
+        write_manifest(&path, clips)?;
+        Ok(path)
+    };
+    let (train_path, val_path, test_path) = (
+        manifest("train", train_clips)?,
+        manifest("val", val_clips)?,
+        manifest("test", test_clips)?,
+    );
+    let meteor = Meteor::english();
+    let (narrations, dictionary) = baselines(vocab, test_clips, &meteor);
+    let actions = ActionVocab::from_vocabulary(vocab);
+    let train_set = load_examples(&train_path, vocab, &actions)?;
+    let val_set = load_examples(&val_path, vocab, &actions)?;
+    let test_set = load_examples(&test_path, vocab, &actions)?;
+    let device = Device::Cpu;
+    let all: &[(&str, &str, bool)] = &[
+        ("words + lexicon", "lexicon", true),
+        ("words", "words", false),
+    ];
+    let variants = if opts.ablate_lexicon { all } else { &all[..1] };
+    let mut models = Vec::new();
+    for &(name, dir_name, lexicon) in variants {
+        let mut runs = Vec::new();
+        for &seed in &opts.seeds {
+            let dir = opts
+                .out
+                .join("models")
+                .join(format!("{dir_name}-seed{seed}"));
+            let mut model = FreshModel {
+                config: opts.config.clone(),
+                seed,
+                lexicon,
+                id: format!("{}-epic-text", opts.config.name),
+            }
+            .build(vocab, &train_set, &train_path, &device)?;
+            let logs = train(
+                &mut model,
+                &train_set,
+                Some(&val_set),
+                &TrainOptions {
+                    mode: Mode::Baseline,
+                    epochs: opts.epochs,
+                    batch_size: opts.batch_size,
+                    lr: opts.lr,
+                    seed,
+                    drop: HashSet::new(),
+                    out: dir.clone(),
+                    progress: opts.progress,
+                },
+            )?;
+            let best = checkpoint::load_for(&dir, &device, vocab)?;
+            let (test, _) = evaluate(
+                &best,
+                &test_set,
+                &HashSet::new(),
+                &DecodeOptions::within(vocab, &best.vocab.actions, None),
+                &meteor,
+            )?;
+            tracing::info!(name, seed, meteor = test.meteor, "trained and scored");
+            runs.push(SeedRun {
+                seed,
+                best_epoch: logs.iter().rfind(|l| l.best).map(|l| l.epoch),
+                test,
+            });
+        }
+        let test = ScoreStats::of(&runs.iter().map(|r| r.test).collect::<Vec<_>>());
+        models.push(ModelResult {
+            name: name.into(),
+            lexicon,
+            runs,
+            test,
+        });
+    }
+    let results = EpicResults {
+        format: "sous.bench.epic/1",
+        csv: opts.csv.clone(),
+        clip_steps: opts.clip_steps,
+        train_stride: opts.train_stride,
+        split_seed: opts.split_seed,
+        split: SplitSizes {
+            train_clips: train_clips.len(),
+            val_clips: val_clips.len(),
+            test_clips: test_clips.len(),
+            train_videos: video_count(train_chunks),
+            val_videos: video_count(val_clips),
+            test_videos: video_count(test_clips),
+        },
+        config: opts.config.clone(),
+        epochs: opts.epochs,
+        batch_size: opts.batch_size,
+        lr: opts.lr,
+        narrations,
+        dictionary,
+        models,
+    };
+    let json =
+        serde_json::to_string_pretty(&results).map_err(|e| BenchError::Invalid(e.to_string()))?;
+    fsutil::write_atomic(
+        &opts.out.join("epic.json"),
+        json.as_bytes(),
+        AtomicOptions::default(),
+    )?;
+    fsutil::write_atomic(
+        &opts.out.join("EPIC.md"),
+        markdown(&results).as_bytes(),
+        AtomicOptions::default(),
+    )?;
+    Ok(results)
+}
+
+/// The results as a Markdown table.
+pub fn markdown(r: &EpicResults) -> String {
+    let single = |s: &Scores| ScoreStats::of(&[*s]).expect("one run");
+    let file = Path::new(&r.csv).file_name().map_or_else(
+        || r.csv.display().to_string(),
+        |f| f.to_string_lossy().into_owned(),
+    );
+    let mut out = format!(
+        "# The text branch on EPIC-KITCHENS-100 narrations\n\n\
+         Clips of {} consecutive steps from {file}, split by video (seed {}). Training: {} clips \
+         (a window starting every {} rows) of {} videos; validation: {} clips of {} videos; \
+         test: {} clips of {} held-out videos. Scores on the test clips; models as mean ± std \
+         over {} seeds (config `{}`, {} epochs, batch {}, lr {}).\n\n{TABLE_HEAD}\n",
+        r.clip_steps,
+        r.split_seed,
+        r.split.train_clips,
+        r.train_stride,
+        r.split.train_videos,
+        r.split.val_clips,
+        r.split.val_videos,
+        r.split.test_clips,
+        r.split.test_videos,
+        r.models.first().map_or(0, |m| m.runs.len()),
+        r.config.name,
+        r.epochs,
+        r.batch_size,
+        r.lr,
+    );
+    out.push_str(&table_row("narrations as output", &single(&r.narrations)));
+    out.push('\n');
+    out.push_str(&table_row("dictionary parser", &single(&r.dictionary)));
+    out.push('\n');
+    for m in &r.models {
+        if let Some(stats) = &m.test {
+            out.push_str(&table_row(&format!("model: {}", m.name), stats));
+            out.push('\n');
+        }
+    }
+    out
+}

@@ -1,0 +1,743 @@
+//! `sous bench-data generate`: kitchen-bench, instruction videos of kitchen tasks made by the
+//! planner, the simulator and the renderer, with narration spoken by a TTS engine
+//! (espeak-ng), subtitles, and the three data styles of the paper's datasets. The output uses
+//! the real layouts (an EPIC-100 CSV, a YouCookII JSON) plus lessons, clip manifests and
+//! feature folders:
+//!
+//! ```text
+//! DIR/bench-data.json            what was made, from which seed
+//! DIR/scenes/<id>.json           each video's workbench (objects moved from the kitchen's)
+//! DIR/robots/                    the robot the scenes name
+//! DIR/videos/<id>.mp4            H.264 + AAC; DIR/videos/<id>.srt its subtitles
+//! DIR/features/<id>/             visual and audio features (`sous features extract`)
+//! DIR/lessons/<id>/lesson.json   one segment per video: the steps and the caption
+//! DIR/annotations/EPIC_100_kitchen_bench.csv        ego and in-house steps, EPIC columns
+//! DIR/annotations/youcookii_kitchen_bench.json      web and in-house captions, YouCookII
+//! DIR/ego.jsonl, web.jsonl, inhouse.jsonl           clip manifests (one clip per video)
+//! ```
+
+use std::collections::BTreeMap;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use rand::seq::{IndexedRandom, SliceRandom};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use super::tasks::{Style, TEMPLATES, TaskTemplate, caption, narration};
+use crate::data::{Clip, FeaturePaths, write_manifest};
+use crate::features::text::{HASH_DIM, HashEmbedder, TextEmbedder};
+use crate::features::{DEFAULT_RATE_HZ, Extractor, write_folder};
+use crate::fsutil::{self, AtomicOptions, FileError};
+use crate::lesson::{LESSON_FORMAT, Lesson, Metadata, Segment, StepEntry};
+use crate::media::subtitles::{Cue, SubtitleFormat, SubtitleTrack, write_string};
+use crate::motion::planner::{Plan, PlanOptions, plan_text};
+use crate::motion::skills::SkillLibrary;
+use crate::render::{Camera, CameraPreset, Renderer, RobotVisuals, VideoWriter, frame_for};
+use crate::scene::Scene;
+use crate::sim::{SimOptions, StateRecord, simulate};
+use crate::steps::{Vocabulary, format_class_steps, parse_steps};
+
+/// The TTS engine's sample rate (espeak-ng writes 22.05 kHz mono).
+const AUDIO_RATE: u32 = 22_050;
+
+/// What to make.
+#[derive(Debug, Clone)]
+pub struct GenerateOptions {
+    pub out: PathBuf,
+    pub seed: u64,
+    /// Videos in all; about a third in-house (at most 30), the rest ego and web.
+    pub videos: usize,
+    /// The kitchen whose objects the scenes move (its robot is copied beside the scenes).
+    pub kitchen: PathBuf,
+    pub width: u32,
+    pub height: u32,
+    pub fps: f64,
+    /// The espeak-ng program.
+    pub espeak: PathBuf,
+    /// Physics steps per second, and particles per container, of the simulation.
+    pub physics_hz: f64,
+    pub particles: u32,
+}
+
+/// A failure to make the data.
+#[derive(Debug, thiserror::Error)]
+pub enum GenerateError {
+    #[error(transparent)]
+    File(#[from] FileError),
+    #[error("{what}: {message}")]
+    Stage { what: String, message: String },
+    #[error(
+        "cannot run the TTS engine '{}': {message} (Debian/Ubuntu: apt-get install espeak-ng)",
+        program.display()
+    )]
+    Tts { program: PathBuf, message: String },
+}
+
+fn stage(what: impl Into<String>) -> impl FnOnce(String) -> GenerateError {
+    let what = what.into();
+    move |message| GenerateError::Stage { what, message }
+}
+
+/// One generated video, as bench-data.json lists it.
+#[derive(Debug, Clone, Serialize)]
+pub struct VideoEntry {
+    pub id: String,
+    pub style: Style,
+    pub template: String,
+    pub steps: String,
+    pub camera: String,
+    pub duration_secs: f64,
+    /// Attempts with other placements before one planned and simulated to success.
+    pub attempts: usize,
+}
+
+/// bench-data.json.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub format: &'static str,
+    pub seed: u64,
+    pub videos: Vec<VideoEntry>,
+    pub counts: BTreeMap<String, usize>,
+    /// Templates given up on after every placement failed.
+    pub skipped: Vec<String>,
+    pub templates: usize,
+    pub width: u32,
+    pub height: u32,
+    pub fps: f64,
+}
+
+/// The styles of the videos, in order: in-house first (about a third, at most 30), then
+/// ego and web alternating.
+pub fn styles(videos: usize) -> Vec<Style> {
+    let inhouse = (videos / 3).min(30);
+    let mut out = vec![Style::Inhouse; inhouse];
+    out.extend((0..videos - inhouse).map(|i| if i % 2 == 0 { Style::Ego } else { Style::Web }));
+    out
+}
+
+/// A scene with its objects moved by up to `jitter_m` (seeded), as JSON text, and the
+/// objects' names.
+fn placed_scene(
+    kitchen: &serde_json::Value,
+    jitter_m: f64,
+    rng: &mut impl Rng,
+) -> serde_json::Value {
+    let mut scene = kitchen.clone();
+    if let Some(objects) = scene.get_mut("objects").and_then(|o| o.as_array_mut()) {
+        for object in objects {
+            if let Some(xyz) = object
+                .pointer_mut("/pose/xyz")
+                .and_then(|v| v.as_array_mut())
+            {
+                for axis in 0..2 {
+                    if let Some(v) = xyz.get(axis).and_then(|v| v.as_f64()) {
+                        xyz[axis] = serde_json::json!(v + rng.random_range(-jitter_m..=jitter_m));
+                    }
+                }
+            }
+        }
+    }
+    scene
+}
+
+/// Speaks `text` with espeak-ng into 22.05 kHz mono samples.
+fn speak(
+    espeak: &Path,
+    text: &str,
+    voice: &str,
+    speed_wpm: u32,
+) -> Result<Vec<f32>, GenerateError> {
+    let tts = |message: String| GenerateError::Tts {
+        program: espeak.to_path_buf(),
+        message,
+    };
+    // A file, not --stdout: the streamed WAV header carries no length.
+    let wav = tempfile::Builder::new()
+        .suffix(".wav")
+        .tempfile()
+        .map_err(|e| tts(format!("cannot make a temporary file: {e}")))?
+        .into_temp_path();
+    let out = Command::new(espeak)
+        .args(["-v", voice, "-s", &speed_wpm.to_string(), "-w"])
+        .arg(&*wav)
+        .arg("--")
+        .arg(text)
+        .output()
+        .map_err(|e| tts(e.to_string()))?;
+    if !out.status.success() {
+        return Err(tts(String::from_utf8_lossy(&out.stderr).trim().to_string()));
+    }
+    let reader = hound::WavReader::open(&*wav)
+        .map_err(|e| tts(format!("its output is not a WAV file: {e}")))?;
+    let spec = reader.spec();
+    if spec.channels != 1 || spec.sample_rate != AUDIO_RATE || spec.bits_per_sample != 16 {
+        return Err(tts(format!(
+            "wrote {} channels at {} Hz, {} bits; expected mono 16-bit at {AUDIO_RATE} Hz",
+            spec.channels, spec.sample_rate, spec.bits_per_sample
+        )));
+    }
+    reader
+        .into_samples::<i16>()
+        .map(|s| s.map(|v| f32::from(v) / 32768.0))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| tts(format!("a broken WAV stream: {e}")))
+}
+
+fn write_wav(path: &Path, samples: &[f32]) -> Result<(), GenerateError> {
+    let spec = hound::WavSpec {
+        channels: 1,
+        sample_rate: AUDIO_RATE,
+        bits_per_sample: 16,
+        sample_format: hound::SampleFormat::Int,
+    };
+    let fail = |e: hound::Error| {
+        GenerateError::File(FileError::new(
+            path,
+            "cannot write",
+            std::io::Error::other(e),
+        ))
+    };
+    let mut w = hound::WavWriter::create(path, spec).map_err(fail)?;
+    for &s in samples {
+        w.write_sample((s.clamp(-1.0, 1.0) * 32767.0) as i16)
+            .map_err(fail)?;
+    }
+    w.finalize().map_err(fail)
+}
+
+/// When each step runs in a plan: from its first skill call's start to its last's end.
+pub fn step_spans(plan: &Plan, steps: usize) -> Vec<(f64, f64)> {
+    (0..steps)
+        .map(|i| {
+            let calls = plan.skill_calls.iter().filter(|c| c.step_index == i);
+            let (s, e) = calls.fold((f64::INFINITY, 0.0f64), |(s, e), c| {
+                (s.min(c.start_secs), e.max(c.end_secs))
+            });
+            if s.is_finite() {
+                (s, e.max(s))
+            } else {
+                (0.0, 0.0)
+            }
+        })
+        .collect()
+}
+
+/// The camera of a style: the head camera for ego videos, a third-person view from one of
+/// several angles (seeded) otherwise.
+fn camera_for(style: Style, scene: &Scene, rng: &mut impl Rng) -> (String, Camera) {
+    let preset = match style {
+        Style::Ego => CameraPreset::Head,
+        _ => *[CameraPreset::Front, CameraPreset::Side, CameraPreset::Top]
+            .choose(rng)
+            .unwrap_or(&CameraPreset::Front),
+    };
+    let mut camera = preset.camera(scene);
+    camera.yaw_deg += rng.random_range(-8.0..8.0);
+    camera.pitch_deg = (camera.pitch_deg + rng.random_range(-4.0..4.0)).clamp(-89.0, 89.0);
+    camera.distance_m *= rng.random_range(0.92..1.08);
+    (preset.name().to_string(), camera)
+}
+
+/// Other rooms for the web style: backgrounds and a tint of the light.
+const BACKGROUNDS: &[[f32; 4]] = &[
+    [0.78, 0.82, 0.88, 1.0],
+    [0.93, 0.88, 0.78, 1.0],
+    [0.55, 0.6, 0.52, 1.0],
+    [0.35, 0.33, 0.4, 1.0],
+    [0.96, 0.96, 0.96, 1.0],
+];
+
+/// Makes the whole dataset.
+pub fn generate(vocab: &Vocabulary, opts: &GenerateOptions) -> Result<Summary, GenerateError> {
+    if opts.videos == 0 {
+        return Err(stage("--videos")("at least one video is needed".into()));
+    }
+    // The TTS engine is checked before anything is rendered.
+    speak(&opts.espeak, "ready", "en-us", 170)?;
+    let kitchen_text = fsutil::read_text(&opts.kitchen)?;
+    let kitchen: serde_json::Value = fsutil::parse_json(&kitchen_text)
+        .map_err(|e| stage(opts.kitchen.display().to_string())(e.to_string()))?;
+    let kitchen_scene = Scene::load(&opts.kitchen, vocab)
+        .map_err(|e| stage(opts.kitchen.display().to_string())(e.to_string()))?;
+    let skills = SkillLibrary::bundled().map_err(|e| stage("the bundled skills")(e.to_string()))?;
+    let dirs = [
+        "scenes",
+        "robots",
+        "videos",
+        "features",
+        "lessons",
+        "annotations",
+    ];
+    for d in dirs {
+        let dir = opts.out.join(d);
+        std::fs::create_dir_all(&dir)
+            .map_err(|e| FileError::new(&dir, "cannot create the folder", e))?;
+    }
+    // The scenes name their robot relative to themselves, as the kitchen does.
+    let mut scene_json = kitchen.clone();
+    let urdf_rel = kitchen
+        .pointer("/robot/urdf")
+        .and_then(|u| u.as_str())
+        .ok_or_else(|| stage(opts.kitchen.display().to_string())("names no robot URDF".into()))?;
+    let urdf_src = opts
+        .kitchen
+        .parent()
+        .unwrap_or(Path::new("."))
+        .join(urdf_rel);
+    let urdf_name = urdf_src
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "robot.urdf".into());
+    let urdf_dst = opts.out.join("robots").join(&urdf_name);
+    let urdf_text = fsutil::read_text(&urdf_src)?;
+    fsutil::write_atomic(&urdf_dst, urdf_text.as_bytes(), AtomicOptions::default())?;
+    if let Some(r) = scene_json.pointer_mut("/robot/urdf") {
+        *r = serde_json::json!(format!("../robots/{urdf_name}"));
+    }
+    let robot = kitchen_scene
+        .load_robot(&opts.kitchen)
+        .map_err(|e| stage(opts.kitchen.display().to_string())(e.to_string()))?;
+    let visuals = RobotVisuals::new(&robot);
+    let mut renderer =
+        Renderer::new_headless().map_err(|e| stage("the renderer")(e.to_string()))?;
+    let extractor = Extractor::new(
+        DEFAULT_RATE_HZ,
+        TextEmbedder::Hash(HashEmbedder { dim: HASH_DIM }),
+    );
+
+    let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
+    // Every template in turn, in a seeded order, so a small set still covers them all.
+    let mut order: Vec<&TaskTemplate> = Vec::new();
+    let styles = styles(opts.videos);
+    let mut videos = Vec::new();
+    let mut skipped = Vec::new();
+    let mut epic_rows = Vec::new();
+    let mut youcook = serde_json::Map::new();
+    let mut manifests: BTreeMap<&'static str, Vec<Clip>> = BTreeMap::new();
+    for (index, &style) in styles.iter().enumerate() {
+        if order.is_empty() {
+            order = TEMPLATES.iter().collect();
+            order.shuffle(&mut rng);
+        }
+        let template = order.pop().expect("refilled above");
+        let id = format!("kb_{}_{index:03}", style.name());
+        let mut vrng =
+            ChaCha8Rng::seed_from_u64(opts.seed.wrapping_mul(1_000_003).wrapping_add(index as u64));
+        let steps_text = template.steps.join(", ");
+        let steps =
+            parse_steps(&steps_text, vocab).map_err(|e| stage(template.name)(e.to_string()))?;
+
+        // Place the objects, plan and simulate; another placement when the robot fails.
+        let scene_path = opts.out.join("scenes").join(format!("{id}.json"));
+        let mut found = None;
+        // The robot's reach is tight at some objects: smaller moves on each retry, the
+        // kitchen's own placement last.
+        for (attempt, jitter) in [0.012, 0.008, 0.005, 0.003, 0.0].into_iter().enumerate() {
+            let attempt = attempt + 1;
+            let placed = placed_scene(&scene_json, jitter, &mut vrng);
+            let text = serde_json::to_string_pretty(&placed)
+                .map_err(|e| stage(&id)(e.to_string()))?
+                + "\n";
+            fsutil::write_atomic(&scene_path, text.as_bytes(), AtomicOptions::default())?;
+            let scene = Scene::load(&scene_path, vocab).map_err(|e| stage(&id)(e.to_string()))?;
+            let Ok(plan) = plan_text(
+                &robot,
+                &scene,
+                &skills,
+                vocab,
+                &steps_text,
+                PlanOptions::default(),
+            ) else {
+                continue;
+            };
+            if !plan.success {
+                continue;
+            }
+            let mut record = Vec::new();
+            let sim = simulate(
+                &scene,
+                &robot,
+                &plan,
+                None,
+                &SimOptions {
+                    seed: vrng.random(),
+                    record_hz: opts.fps,
+                    hz: opts.physics_hz,
+                    particles: Some(opts.particles),
+                    ..SimOptions::default()
+                },
+                Some(&mut record as &mut dyn Write),
+            )
+            .map_err(|e| stage(&id)(e.to_string()))?;
+            if sim.success && sim.steps.iter().all(|s| s.success) {
+                found = Some((attempt, scene, plan, record));
+                break;
+            }
+        }
+        let Some((attempts, scene, plan, record)) = found else {
+            tracing::warn!(
+                template = template.name,
+                "no placement planned and simulated to success"
+            );
+            skipped.push(template.name.to_string());
+            let _ = std::fs::remove_file(&scene_path);
+            continue;
+        };
+        let states_path = opts.out.join("videos").join(format!("{id}.states.jsonl"));
+        fsutil::write_atomic(&states_path, &record, AtomicOptions::default())?;
+        let record = StateRecord::load(&states_path).map_err(|e| stage(&id)(e.to_string()))?;
+        let _ = std::fs::remove_file(&states_path);
+
+        // Words and speech: a cue per step at its start, never overlapping the previous one.
+        let spans = step_spans(&plan, steps.len());
+        let voice = *["en-us", "en", "en-gb-x-rp", "en-us+m3", "en-us+f2"]
+            .choose(&mut vrng)
+            .unwrap_or(&"en-us");
+        let wpm = vrng.random_range(150..190);
+        let mut cues = Vec::new();
+        let mut speech: Vec<(usize, Vec<f32>)> = Vec::new();
+        let (mut narrations, mut captions) = (Vec::new(), Vec::new());
+        let mut free_for = 0.0f64;
+        for (k, step) in template.steps.iter().enumerate() {
+            let short = narration(step, &mut vrng);
+            let free = caption(step, k.checked_sub(1).map(|p| template.steps[p]), &mut vrng);
+            let spoken = match style {
+                Style::Ego => short.clone(),
+                Style::Web | Style::Inhouse => free.clone(),
+            };
+            let samples = speak(&opts.espeak, &spoken, voice, wpm)?;
+            let start = spans[k].0.max(free_for);
+            let end = start + samples.len() as f64 / f64::from(AUDIO_RATE);
+            free_for = end + 0.15;
+            cues.push(Cue {
+                start_secs: start,
+                end_secs: end,
+                text: spoken,
+            });
+            speech.push(((start * f64::from(AUDIO_RATE)) as usize, samples));
+            narrations.push(short);
+            captions.push(free);
+        }
+        let duration = (record.duration_secs().max(free_for) + 0.5).max(1.0);
+        // The room's sound: low noise under the voice, seeded.
+        let mut audio: Vec<f32> = (0..(duration * f64::from(AUDIO_RATE)) as usize)
+            .map(|_| vrng.random_range(-0.004..0.004))
+            .collect();
+        for (at, samples) in &speech {
+            for (i, s) in samples.iter().enumerate() {
+                if let Some(slot) = audio.get_mut(at + i) {
+                    *slot += 0.9 * s;
+                }
+            }
+        }
+        let wav = opts.out.join("videos").join(format!("{id}.wav"));
+        write_wav(&wav, &audio)?;
+
+        // Pictures.
+        let (camera_name, camera) = camera_for(style, &scene, &mut vrng);
+        let background = match style {
+            Style::Ego => [0.82, 0.85, 0.9, 1.0],
+            _ => *BACKGROUNDS.choose(&mut vrng).unwrap_or(&BACKGROUNDS[0]),
+        };
+        let tint: [f32; 3] = match style {
+            Style::Ego => [1.0, 1.0, 1.0],
+            _ => [
+                vrng.random_range(0.85..1.1),
+                vrng.random_range(0.85..1.1),
+                vrng.random_range(0.85..1.1),
+            ],
+        };
+        let video = opts.out.join("videos").join(format!("{id}.mp4"));
+        let mut writer =
+            VideoWriter::create_with_audio(&video, opts.width, opts.height, opts.fps, Some(&wav))
+                .map_err(|e| stage(&id)(e.to_string()))?;
+        let frames = (duration * opts.fps).round() as u64;
+        for f in 0..frames {
+            let t = f as f64 / opts.fps;
+            let (mut frame, _) = frame_for(&scene, &robot, &visuals, record.at(t), camera);
+            frame.background = background;
+            for item in &mut frame.items {
+                for (c, t) in item.rgba.iter_mut().zip(tint) {
+                    *c = (*c * t).min(1.0);
+                }
+            }
+            let image = renderer
+                .render_rgba(&frame, opts.width, opts.height)
+                .map_err(|e| stage(&id)(e.to_string()))?;
+            writer
+                .write_frame(&image)
+                .map_err(|e| stage(&id)(e.to_string()))?;
+        }
+        writer.finish().map_err(|e| stage(&id)(e.to_string()))?;
+        let _ = std::fs::remove_file(&wav);
+        let track = SubtitleTrack::new(cues.clone());
+        let srt = opts.out.join("videos").join(format!("{id}.srt"));
+        fsutil::write_atomic(
+            &srt,
+            write_string(&track, SubtitleFormat::Srt).as_bytes(),
+            AtomicOptions::default(),
+        )?;
+
+        // Features.
+        let feature_dir = opts.out.join("features").join(&id);
+        let features = extractor
+            .video(&video)
+            .map_err(|e| stage(&id)(e.to_string()))?;
+        let subtitle_text = cues
+            .iter()
+            .map(|c| c.text.as_str())
+            .collect::<Vec<_>>()
+            .join(" ");
+        write_folder(
+            &feature_dir,
+            &format!("videos/{id}.mp4"),
+            &features,
+            &extractor,
+            Some(&subtitle_text),
+            &[],
+        )
+        .map_err(|e| stage(&id)(e.to_string()))?;
+
+        // Labels in each style's own layout.
+        let class_steps = format_class_steps(&steps);
+        let caption_text = captions.join(", ");
+        let labelled = matches!(style, Style::Ego | Style::Inhouse);
+        let captioned = matches!(style, Style::Web | Style::Inhouse);
+        if labelled {
+            for (k, step) in steps.iter().enumerate() {
+                let (s, e) = spans[k];
+                epic_rows.push(EpicRow {
+                    video_id: id.clone(),
+                    index: k,
+                    start_secs: s,
+                    stop_secs: e,
+                    fps: opts.fps,
+                    narration: narrations[k].clone(),
+                    step: step.clone(),
+                });
+            }
+        }
+        if captioned {
+            let annotations: Vec<serde_json::Value> = captions
+                .iter()
+                .enumerate()
+                .map(|(k, c)| serde_json::json!({"segment": [spans[k].0, spans[k].1], "id": k, "sentence": c}))
+                .collect();
+            youcook.insert(
+                id.clone(),
+                serde_json::json!({
+                    "duration": duration,
+                    "subset": if style == Style::Web { "training" } else { "validation" },
+                    "recipe_type": template.name,
+                    "url": format!("videos/{id}.mp4"),
+                    "annotations": annotations,
+                }),
+            );
+        }
+        let clip = Clip {
+            id: id.clone(),
+            video_id: id.clone(),
+            start_secs: 0.0,
+            end_secs: duration,
+            features: Some(FeaturePaths {
+                dir: Some(format!("features/{id}")),
+                ..FeaturePaths::default()
+            }),
+            subtitle: Some(subtitle_text.clone()),
+            actions: labelled.then(|| class_steps.clone()),
+            caption: captioned.then(|| caption_text.clone()),
+            split: Some(style.name().into()),
+            domain: format!("kitchen-bench-{}", style.name()),
+        };
+        manifests.entry(style.name()).or_default().push(clip);
+
+        // The lesson: the video, its subtitles and scene, and one segment of the whole task.
+        let lesson_dir = opts.out.join("lessons").join(&id);
+        std::fs::create_dir_all(&lesson_dir)
+            .map_err(|e| FileError::new(&lesson_dir, "cannot create the folder", e))?;
+        let lesson = Lesson {
+            format: LESSON_FORMAT.into(),
+            video: Some(format!("../../videos/{id}.mp4")),
+            audio: None,
+            subtitles: Some(format!("../../videos/{id}.srt")),
+            scene: Some(format!("../../scenes/{id}.json")),
+            segments: vec![Segment {
+                start_secs: 0.0,
+                end_secs: duration,
+                steps: steps.iter().map(StepEntry::manual).collect(),
+                caption: Some(caption_text.clone()),
+                subtitle: None,
+            }],
+            metadata: Metadata {
+                title: Some(format!("{} ({})", template.name, style.name())),
+                author: Some("sous kitchen-bench".into()),
+                language: Some("en".into()),
+                created: None,
+                extra: BTreeMap::from([
+                    ("task".to_string(), serde_json::json!(template.name)),
+                    ("style".to_string(), serde_json::json!(style.name())),
+                ]),
+            },
+        };
+        let json = lesson.to_json().map_err(|e| stage(&id)(e.to_string()))?;
+        fsutil::write_atomic(
+            &lesson_dir.join("lesson.json"),
+            json.as_bytes(),
+            AtomicOptions::default(),
+        )?;
+
+        tracing::info!(id, template = template.name, duration, "made");
+        videos.push(VideoEntry {
+            id,
+            style,
+            template: template.name.into(),
+            steps: class_steps,
+            camera: camera_name,
+            duration_secs: duration,
+            attempts,
+        });
+    }
+
+    write_epic_csv(
+        &opts.out.join("annotations/EPIC_100_kitchen_bench.csv"),
+        &epic_rows,
+    )?;
+    let yc = serde_json::json!({ "database": youcook });
+    let yc_text =
+        serde_json::to_string_pretty(&yc).map_err(|e| stage("youcookii")(e.to_string()))? + "\n";
+    fsutil::write_atomic(
+        &opts.out.join("annotations/youcookii_kitchen_bench.json"),
+        yc_text.as_bytes(),
+        AtomicOptions::default(),
+    )?;
+    let mut counts = BTreeMap::new();
+    for style in [Style::Ego, Style::Web, Style::Inhouse] {
+        let clips = manifests.remove(style.name()).unwrap_or_default();
+        counts.insert(style.name().to_string(), clips.len());
+        write_manifest(&opts.out.join(format!("{}.jsonl", style.name())), &clips)
+            .map_err(|e| stage(style.name())(e.to_string()))?;
+    }
+    let summary = Summary {
+        format: "sous.bench-data/1",
+        seed: opts.seed,
+        videos,
+        counts,
+        skipped,
+        templates: TEMPLATES.len(),
+        width: opts.width,
+        height: opts.height,
+        fps: opts.fps,
+    };
+    let text = serde_json::to_string_pretty(&summary)
+        .map_err(|e| stage("bench-data.json")(e.to_string()))?
+        + "\n";
+    fsutil::write_atomic(
+        &opts.out.join("bench-data.json"),
+        text.as_bytes(),
+        AtomicOptions::default(),
+    )?;
+    Ok(summary)
+}
+
+struct EpicRow {
+    video_id: String,
+    index: usize,
+    start_secs: f64,
+    stop_secs: f64,
+    fps: f64,
+    narration: String,
+    step: crate::steps::Step,
+}
+
+fn epic_time(secs: f64) -> String {
+    let h = (secs / 3600.0).floor();
+    let m = ((secs - h * 3600.0) / 60.0).floor();
+    let s = secs - h * 3600.0 - m * 60.0;
+    format!("{:02}:{:02}:{:05.2}", h as u64, m as u64, s)
+}
+
+/// The steps in EPIC-100's annotation columns (`sous data epic` reads them back).
+fn write_epic_csv(path: &Path, rows: &[EpicRow]) -> Result<(), GenerateError> {
+    let mut out = BufWriter::new(Vec::new());
+    let mut w = csv::Writer::from_writer(&mut out);
+    let fail = |e: csv::Error| stage(path.display().to_string())(e.to_string());
+    w.write_record([
+        "narration_id",
+        "participant_id",
+        "video_id",
+        "narration_timestamp",
+        "start_timestamp",
+        "stop_timestamp",
+        "start_frame",
+        "stop_frame",
+        "narration",
+        "verb",
+        "verb_class",
+        "noun",
+        "noun_class",
+        "all_nouns",
+        "all_noun_classes",
+    ])
+    .map_err(fail)?;
+    for r in rows {
+        let nouns: Vec<String> = r
+            .step
+            .nouns
+            .iter()
+            .map(|n| format!("'{}'", n.key))
+            .collect();
+        let ids: Vec<String> = r.step.nouns.iter().map(|n| n.id.to_string()).collect();
+        let first = &r.step.nouns[0];
+        w.write_record([
+            format!("{}_{}", r.video_id, r.index),
+            "K01".to_string(),
+            r.video_id.clone(),
+            epic_time(r.start_secs),
+            epic_time(r.start_secs),
+            epic_time(r.stop_secs),
+            ((r.start_secs * r.fps) as u64 + 1).to_string(),
+            ((r.stop_secs * r.fps) as u64 + 1).to_string(),
+            r.narration.clone(),
+            r.step.verb.key.clone(),
+            r.step.verb.id.to_string(),
+            first.key.clone(),
+            first.id.to_string(),
+            format!("[{}]", nouns.join(", ")),
+            format!("[{}]", ids.join(", ")),
+        ])
+        .map_err(fail)?;
+    }
+    w.flush()
+        .map_err(|e| stage(path.display().to_string())(e.to_string()))?;
+    drop(w);
+    let bytes = out
+        .into_inner()
+        .map_err(|e| stage(path.display().to_string())(e.to_string()))?;
+    fsutil::write_atomic(path, &bytes, AtomicOptions::default())?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn styles_are_a_third_in_house_then_ego_and_web() {
+        let s = styles(9);
+        assert_eq!(s[..3], [Style::Inhouse; 3]);
+        assert_eq!(s[3..5], [Style::Ego, Style::Web]);
+        assert_eq!(
+            styles(300).iter().filter(|s| **s == Style::Inhouse).count(),
+            30
+        );
+    }
+
+    #[test]
+    fn epic_timestamps_have_two_decimals() {
+        assert_eq!(epic_time(0.0), "00:00:00.00");
+        assert_eq!(epic_time(3723.456), "01:02:03.46");
+    }
+}

@@ -1,0 +1,698 @@
+//! `sous bench run`: the paper's experiments on kitchen-bench (`sous bench-data generate`).
+//!
+//! The in-house videos are cut into 3 folds by video; for fold f the test set is fold f, the
+//! validation set fold f+1 and fold f+2 joins the training data. Per seed and fold:
+//! - the baseline (actions only: ego + in-house training fold),
+//! - multi-task (+ the web captions as the auxiliary task),
+//! - weak supervision on top: the semantic classifier trained on the in-house training
+//!   fold, then fine-tuning with L_mt + L_weak,
+//!
+//! each scored on the test fold without and with task knowledge; the proposed (weak) model
+//! also with streams dropped at test time (and, in the full run, at training time too), with
+//! subtitles corrupted to the paper's ASR word error rate, by simulating its plans, and its
+//! caption decoder on held-out web videos. Numbers are means over the folds, then mean ± std
+//! over the seeds.
+
+use std::collections::{BTreeMap, HashMap, HashSet};
+use std::path::{Path, PathBuf};
+
+use candle_core::Device;
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use super::epic::BenchError;
+use super::{ScoreStats, TABLE_HEAD, table_row};
+use crate::fsutil::{self, AtomicOptions};
+use crate::metrics::{Meteor, Scores, score_corpus};
+use crate::model::data::{Example, Modality, load_examples};
+use crate::model::lesson_gen::task_knowledge;
+use crate::model::train::{FreshModel, Mode, TrainOptions, evaluate, train, train_classifier};
+use crate::model::vocab::ActionVocab;
+use crate::model::{DecodeOptions, Model, ModelConfig, checkpoint};
+use crate::motion::planner::{PlanOptions, plan_text};
+use crate::motion::skills::SkillLibrary;
+use crate::scene::Scene;
+use crate::sim::{SimOptions, simulate};
+use crate::steps::Vocabulary;
+
+/// The word error rate of the paper's speech recogniser on its test speech.
+pub const PAPER_ASR_WER: f64 = 0.309;
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// A `sous bench-data generate` folder.
+    pub data: PathBuf,
+    pub out: PathBuf,
+    pub seeds: Vec<u64>,
+    pub config: ModelConfig,
+    pub epochs: usize,
+    pub batch_size: usize,
+    pub lr: f64,
+    /// Also train with each stream left out (the train-and-test rows of Table 2).
+    pub train_ablations: bool,
+    /// Simulate the generated plans (task success by the simulator).
+    pub simulate: bool,
+    pub progress: bool,
+}
+
+/// One row: its scores per seed (each the mean over the folds) and their statistics.
+#[derive(Debug, Clone, Serialize)]
+pub struct Row {
+    pub name: String,
+    pub per_seed: Vec<Scores>,
+    pub stats: Option<ScoreStats>,
+}
+
+/// A number per seed and its mean and std.
+#[derive(Debug, Clone, Serialize)]
+pub struct Value {
+    pub per_seed: Vec<f64>,
+    pub mean: f64,
+    pub std: f64,
+}
+
+impl Value {
+    fn of(per_seed: Vec<f64>) -> Self {
+        let n = per_seed.len().max(1) as f64;
+        let mean = per_seed.iter().sum::<f64>() / n;
+        let std = if per_seed.len() > 1 {
+            (per_seed.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+        } else {
+            0.0
+        };
+        Self {
+            per_seed,
+            mean,
+            std,
+        }
+    }
+}
+
+/// results.json.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunResults {
+    pub format: &'static str,
+    pub data: PathBuf,
+    pub seeds: Vec<u64>,
+    pub folds: usize,
+    pub config: ModelConfig,
+    pub epochs: usize,
+    pub clips: BTreeMap<String, usize>,
+    /// Table 1: the three models, with and without task knowledge.
+    pub main: Vec<Row>,
+    /// Table 2: streams left out, and the ASR row.
+    pub ablations: Vec<Row>,
+    /// Table 3: task success by the simulator, without and with task knowledge.
+    pub simulated_success: BTreeMap<String, Value>,
+    /// The caption decoder's METEOR on held-out web videos.
+    pub caption_meteor: Option<Value>,
+}
+
+/// Substitutes, deletes and inserts words (seeded) until the word error rate against the
+/// original reaches `wer`: a stand-in for a speech recogniser's transcript.
+pub fn corrupt_words(text: &str, wer: f64, filler: &[String], rng: &mut impl Rng) -> String {
+    let mut out: Vec<String> = Vec::new();
+    let pick = |rng: &mut dyn rand::RngCore| -> Option<String> {
+        (!filler.is_empty()).then(|| filler[rng.random_range(0..filler.len())].clone())
+    };
+    for w in text.split_whitespace() {
+        if rng.random::<f64>() >= wer {
+            out.push(w.to_string());
+            continue;
+        }
+        // A substitution, a deletion or an insertion, one word error each.
+        match rng.random_range(0..3) {
+            0 => out.extend(pick(rng)),
+            1 => {}
+            _ => {
+                out.push(w.to_string());
+                out.extend(pick(rng));
+            }
+        }
+    }
+    out.join(" ")
+}
+
+fn mean_scores(all: &[Scores]) -> Scores {
+    let stats = ScoreStats::of(all).expect("at least one fold");
+    stats.mean
+}
+
+struct FoldData {
+    train_actions: Vec<Example>,
+    train_all: Vec<Example>,
+    pairs: Vec<Example>,
+    val: Vec<Example>,
+    test: Vec<Example>,
+}
+
+/// Runs the benchmark and writes `out/results.json` and `out/RESULTS.md`.
+pub fn run(vocab: &Vocabulary, opts: &RunOptions) -> Result<RunResults, BenchError> {
+    if opts.seeds.is_empty() {
+        return Err(BenchError::Invalid(
+            "at least one training seed is needed".into(),
+        ));
+    }
+    let actions = ActionVocab::from_vocabulary(vocab);
+    let load = |name: &str| -> Result<Vec<Example>, BenchError> {
+        Ok(load_examples(
+            &opts.data.join(format!("{name}.jsonl")),
+            vocab,
+            &actions,
+        )?)
+    };
+    let ego = load("ego")?;
+    let web = load("web")?;
+    let mut inhouse = load("inhouse")?;
+    const FOLDS: usize = 3;
+    // Two in-house videos a fold at least: the semantic classifier learns from the pairs of one.
+    if inhouse.len() < 2 * FOLDS || ego.is_empty() || web.len() < 2 {
+        return Err(BenchError::Invalid(format!(
+            "{}: kitchen-bench needs ego and web videos and at least {} in-house ones (sous bench-data generate --videos 18 or more)",
+            opts.data.display(),
+            2 * FOLDS
+        )));
+    }
+    inhouse.sort_by(|a, b| a.id.cmp(&b.id));
+    inhouse.shuffle(&mut ChaCha8Rng::seed_from_u64(0));
+    let folds: Vec<Vec<Example>> = (0..FOLDS)
+        .map(|f| inhouse.iter().skip(f).step_by(FOLDS).cloned().collect())
+        .collect();
+    // Web videos held out for the caption decoder's score: every fifth (the last of fewer).
+    let held = |i: usize| i % 5 == 4 || (web.len() < 5 && i + 1 == web.len());
+    let web_test: Vec<Example> = (web.iter().enumerate())
+        .filter(|(i, _)| held(*i))
+        .map(|(_, e)| e.clone())
+        .collect();
+    let web_train: Vec<Example> = (web.iter().enumerate())
+        .filter(|(i, _)| !held(*i))
+        .map(|(_, e)| e.clone())
+        .collect();
+    let fold_data = |f: usize| FoldData {
+        train_actions: ego.iter().chain(&folds[(f + 2) % FOLDS]).cloned().collect(),
+        train_all: ego
+            .iter()
+            .chain(&web_train)
+            .chain(&folds[(f + 2) % FOLDS])
+            .cloned()
+            .collect(),
+        pairs: folds[(f + 2) % FOLDS].clone(),
+        val: folds[(f + 1) % FOLDS].clone(),
+        test: folds[f].clone(),
+    };
+
+    let device = Device::Cpu;
+    let meteor = Meteor::english();
+    let skills = SkillLibrary::bundled().map_err(|e| BenchError::Invalid(e.to_string()))?;
+    let data_path = opts.data.join("ego.jsonl");
+    let none = HashSet::new();
+    let plain = DecodeOptions::within(vocab, &actions, None);
+    let mut scorer = Scorer {
+        vocab,
+        meteor: &meteor,
+        plain: &plain,
+        data: &opts.data,
+        scenes: HashMap::new(),
+        order: Vec::new(),
+    };
+    let mut sim_cache: HashMap<(String, String), bool> = HashMap::new();
+    let scene_path = |id: &str| opts.data.join("scenes").join(format!("{id}.json"));
+    let fresh = |seed: u64, name: &str| FreshModel {
+        config: opts.config.clone(),
+        seed,
+        lexicon: true,
+        id: format!("{}-kitchen-{name}", opts.config.name),
+    };
+    let train_opts =
+        |mode: Mode, seed: u64, out: PathBuf, epochs: usize, drop: HashSet<Modality>| {
+            TrainOptions {
+                mode,
+                epochs,
+                batch_size: opts.batch_size,
+                lr: opts.lr,
+                seed,
+                drop,
+                out,
+                progress: opts.progress,
+            }
+        };
+
+    // Per row name: the fold means per seed.
+    let mut per_row: BTreeMap<String, Vec<Scores>> = BTreeMap::new();
+    let mut sim_rows: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    let mut caption_scores = Vec::new();
+    for &seed in &opts.seeds {
+        let mut fold_rows: BTreeMap<String, Vec<Scores>> = BTreeMap::new();
+        let mut fold_sims: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+        let mut fold_captions = Vec::new();
+        for f in 0..FOLDS {
+            let d = fold_data(f);
+            let dir = opts.out.join("models").join(format!("seed{seed}-fold{f}"));
+            // The three models.
+            let base_dir = dir.join("baseline");
+            let mut base =
+                fresh(seed, "baseline").build(vocab, &d.train_actions, &data_path, &device)?;
+            train(
+                &mut base,
+                &d.train_actions,
+                Some(&d.val),
+                &train_opts(
+                    Mode::Baseline,
+                    seed,
+                    base_dir.clone(),
+                    opts.epochs,
+                    none.clone(),
+                ),
+            )?;
+            let base = checkpoint::load_for(&base_dir, &device, vocab)?;
+            scorer.score(&mut fold_rows, "baseline", &base, &d.test, &none, false)?;
+            scorer.score(
+                &mut fold_rows,
+                "baseline + task knowledge",
+                &base,
+                &d.test,
+                &none,
+                true,
+            )?;
+
+            let mt_dir = dir.join("multitask");
+            let mut mt =
+                fresh(seed, "multitask").build(vocab, &d.train_all, &data_path, &device)?;
+            train(
+                &mut mt,
+                &d.train_all,
+                Some(&d.val),
+                &train_opts(
+                    Mode::Multitask,
+                    seed,
+                    mt_dir.clone(),
+                    opts.epochs,
+                    none.clone(),
+                ),
+            )?;
+            let mut mt = checkpoint::load_for(&mt_dir, &device, vocab)?;
+            scorer.score(&mut fold_rows, "multi-task", &mt, &d.test, &none, false)?;
+            scorer.score(
+                &mut fold_rows,
+                "multi-task + task knowledge",
+                &mt,
+                &d.test,
+                &none,
+                true,
+            )?;
+
+            // The caption decoder on held-out web videos.
+            let mut hyps = Vec::new();
+            let mut refs = Vec::new();
+            for e in &web_test {
+                let inputs =
+                    crate::model::data::batch_inputs(&[e], &mt.config, &mt.vocab, &none, &device)?;
+                hyps.push(mt.generate_caption(&inputs)?);
+                refs.push(vec![e.caption.clone().unwrap_or_default()]);
+            }
+            fold_captions.push(score_corpus(&meteor, &hyps, &refs).meteor);
+
+            let weak_dir = dir.join("weak");
+            train_classifier(
+                &mut mt,
+                &d.pairs,
+                opts.epochs,
+                opts.batch_size,
+                opts.lr,
+                seed,
+            )?;
+            let mut weak = mt;
+            train(
+                &mut weak,
+                &d.train_all,
+                Some(&d.val),
+                &train_opts(
+                    Mode::Weak,
+                    seed,
+                    weak_dir.clone(),
+                    opts.epochs.div_ceil(2),
+                    none.clone(),
+                ),
+            )?;
+            let weak = checkpoint::load_for(&weak_dir, &device, vocab)?;
+            scorer.score(
+                &mut fold_rows,
+                "+ weak supervision",
+                &weak,
+                &d.test,
+                &none,
+                false,
+            )?;
+            let generated_tk = scorer.score(
+                &mut fold_rows,
+                "+ weak supervision + task knowledge",
+                &weak,
+                &d.test,
+                &none,
+                true,
+            )?;
+
+            // Streams left out at test time, and the ASR transcript.
+            for (name, stream) in [
+                ("audio", Modality::Audio),
+                ("subtitle", Modality::Subtitle),
+                ("video", Modality::Video),
+            ] {
+                scorer.score(
+                    &mut fold_rows,
+                    &format!("without {name} (test)"),
+                    &weak,
+                    &d.test,
+                    &HashSet::from([stream]),
+                    false,
+                )?;
+            }
+            let filler: Vec<String> = weak
+                .vocab
+                .subtitles
+                .words
+                .iter()
+                .skip(crate::model::vocab::SPECIALS.len())
+                .take(200)
+                .cloned()
+                .collect();
+            let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
+            let asr: Vec<Example> = d
+                .test
+                .iter()
+                .map(|e| Example {
+                    subtitle: e
+                        .subtitle
+                        .as_deref()
+                        .map(|s| corrupt_words(s, PAPER_ASR_WER, &filler, &mut rng)),
+                    ..e.clone()
+                })
+                .collect();
+            scorer.score(
+                &mut fold_rows,
+                "subtitles as ASR (30.9 % WER)",
+                &weak,
+                &asr,
+                &none,
+                false,
+            )?;
+            if opts.train_ablations {
+                for (name, stream) in [
+                    ("audio", Modality::Audio),
+                    ("subtitle", Modality::Subtitle),
+                    ("video", Modality::Video),
+                ] {
+                    let drop = HashSet::from([stream]);
+                    let ab_dir = dir.join(format!("without-{name}"));
+                    let mut m = fresh(seed, &format!("without-{name}")).build(
+                        vocab,
+                        &d.train_all,
+                        &data_path,
+                        &device,
+                    )?;
+                    train(
+                        &mut m,
+                        &d.train_all,
+                        Some(&d.val),
+                        &train_opts(
+                            Mode::Multitask,
+                            seed,
+                            ab_dir.clone(),
+                            opts.epochs,
+                            drop.clone(),
+                        ),
+                    )?;
+                    let m = checkpoint::load_for(&ab_dir, &device, vocab)?;
+                    scorer.score(
+                        &mut fold_rows,
+                        &format!("without {name} (train and test, multi-task)"),
+                        &m,
+                        &d.test,
+                        &drop,
+                        false,
+                    )?;
+                }
+            }
+
+            // Task success by the simulator: plan the generated steps in each video's scene.
+            if opts.simulate {
+                let generated = scorer.score(
+                    &mut fold_rows,
+                    "+ weak supervision (for the simulator)",
+                    &weak,
+                    &d.test,
+                    &none,
+                    false,
+                )?;
+                for (name, hyps) in [
+                    ("without task knowledge", &generated),
+                    ("with task knowledge", &generated_tk),
+                ] {
+                    let mut ok = 0usize;
+                    for (e, steps) in d.test.iter().zip(hyps) {
+                        let key = (e.id.clone(), steps.clone());
+                        let success = match sim_cache.get(&key) {
+                            Some(&s) => s,
+                            None => {
+                                let s = simulate_steps(&scene_path(&e.id), vocab, &skills, steps);
+                                sim_cache.insert(key, s);
+                                s
+                            }
+                        };
+                        ok += usize::from(success);
+                    }
+                    fold_sims
+                        .entry(name.to_string())
+                        .or_default()
+                        .push(ok as f64 / d.test.len().max(1) as f64);
+                }
+                fold_rows.remove("+ weak supervision (for the simulator)");
+                scorer
+                    .order
+                    .retain(|o| o != "+ weak supervision (for the simulator)");
+            }
+            tracing::info!(seed, fold = f, "fold done");
+        }
+        for (name, scores) in fold_rows {
+            per_row.entry(name).or_default().push(mean_scores(&scores));
+        }
+        for (name, values) in fold_sims {
+            sim_rows
+                .entry(name)
+                .or_default()
+                .push(values.iter().sum::<f64>() / values.len().max(1) as f64);
+        }
+        caption_scores.push(fold_captions.iter().sum::<f64>() / fold_captions.len().max(1) as f64);
+    }
+
+    let row = |name: &String| Row {
+        name: name.clone(),
+        stats: ScoreStats::of(&per_row[name]),
+        per_seed: per_row[name].clone(),
+    };
+    let is_main = |n: &str| {
+        n.starts_with("baseline") || n.starts_with("multi-task") || n.starts_with("+ weak")
+    };
+    let results = RunResults {
+        format: "sous.bench.kitchen/1",
+        data: opts.data.clone(),
+        seeds: opts.seeds.clone(),
+        folds: FOLDS,
+        config: opts.config.clone(),
+        epochs: opts.epochs,
+        clips: BTreeMap::from([
+            ("ego".to_string(), ego.len()),
+            ("web".to_string(), web.len()),
+            ("inhouse".to_string(), inhouse.len()),
+        ]),
+        main: scorer
+            .order
+            .iter()
+            .filter(|n| is_main(n))
+            .map(row)
+            .collect(),
+        ablations: scorer
+            .order
+            .iter()
+            .filter(|n| !is_main(n))
+            .map(row)
+            .collect(),
+        simulated_success: sim_rows
+            .into_iter()
+            .map(|(k, v)| (k, Value::of(v)))
+            .collect(),
+        caption_meteor: Some(Value::of(caption_scores)),
+    };
+    let json =
+        serde_json::to_string_pretty(&results).map_err(|e| BenchError::Invalid(e.to_string()))?;
+    fsutil::write_atomic(
+        &opts.out.join("results.json"),
+        json.as_bytes(),
+        AtomicOptions::default(),
+    )?;
+    fsutil::write_atomic(
+        &opts.out.join("RESULTS.md"),
+        markdown(&results).as_bytes(),
+        AtomicOptions::default(),
+    )?;
+    Ok(results)
+}
+
+/// Scores models on test clips, per clip with its own scene's task knowledge.
+struct Scorer<'a> {
+    vocab: &'a Vocabulary,
+    meteor: &'a Meteor,
+    plain: &'a DecodeOptions,
+    data: &'a Path,
+    /// The allowed nouns of each scene file.
+    scenes: HashMap<PathBuf, HashSet<usize>>,
+    /// Row names in the order first scored.
+    order: Vec<String>,
+}
+
+impl Scorer<'_> {
+    /// Scores `model` on `test` as row `name` of this fold; returns the generated steps.
+    fn score(
+        &mut self,
+        rows: &mut BTreeMap<String, Vec<Scores>>,
+        name: &str,
+        model: &Model,
+        test: &[Example],
+        drop: &HashSet<Modality>,
+        knowledge: bool,
+    ) -> Result<Vec<String>, BenchError> {
+        let mut hyps = Vec::new();
+        let mut refs = Vec::new();
+        for e in test {
+            let opts = if knowledge {
+                let path = self.data.join("scenes").join(format!("{}.json", e.id));
+                if !self.scenes.contains_key(&path) {
+                    let allowed = task_knowledge(&path, self.vocab, &model.vocab.actions)
+                        .map_err(|e| BenchError::Invalid(e.to_string()))?;
+                    self.scenes.insert(path.clone(), allowed);
+                }
+                DecodeOptions::within(
+                    self.vocab,
+                    &model.vocab.actions,
+                    self.scenes.get(&path).cloned(),
+                )
+            } else {
+                self.plain.clone()
+            };
+            let (_, clips) = evaluate(model, std::slice::from_ref(e), drop, &opts, self.meteor)?;
+            for r in clips {
+                hyps.push(r.hypothesis);
+                refs.push(vec![r.reference]);
+            }
+        }
+        if !self.order.iter().any(|o| o == name) {
+            self.order.push(name.to_string());
+        }
+        rows.entry(name.to_string())
+            .or_default()
+            .push(score_corpus(self.meteor, &hyps, &refs));
+        Ok(hyps)
+    }
+}
+
+/// Plans steps in a scene and simulates them: true when every step and the plan succeed.
+fn simulate_steps(
+    scene_path: &Path,
+    vocab: &Vocabulary,
+    skills: &SkillLibrary,
+    steps: &str,
+) -> bool {
+    let Ok(scene) = Scene::load(scene_path, vocab) else {
+        return false;
+    };
+    let Ok(robot) = scene.load_robot(scene_path) else {
+        return false;
+    };
+    let Ok(plan) = plan_text(&robot, &scene, skills, vocab, steps, PlanOptions::default()) else {
+        return false;
+    };
+    if !plan.success || steps.trim().is_empty() {
+        return false;
+    }
+    let options = SimOptions {
+        hz: 120.0,
+        particles: Some(40),
+        ..SimOptions::default()
+    };
+    simulate(&scene, &robot, &plan, None, &options, None)
+        .map(|r| r.success && r.steps.iter().all(|s| s.success))
+        .unwrap_or(false)
+}
+
+/// The tables as Markdown.
+pub fn markdown(r: &RunResults) -> String {
+    let mut out = format!(
+        "# kitchen-bench results\n\n{} ego, {} web and {} in-house videos from {}; {}-fold \
+         cross-validation over the in-house videos; every number the mean over the folds, then \
+         mean ± std over seeds {:?} (config `{}`, {} epochs).\n\n## Action sequences (Table 1)\n\n{TABLE_HEAD}\n",
+        r.clips.get("ego").copied().unwrap_or(0),
+        r.clips.get("web").copied().unwrap_or(0),
+        r.clips.get("inhouse").copied().unwrap_or(0),
+        r.data.display(),
+        r.folds,
+        r.seeds,
+        r.config.name,
+        r.epochs,
+    );
+    for row in &r.main {
+        if let Some(s) = &row.stats {
+            out.push_str(&table_row(&row.name, s));
+            out.push('\n');
+        }
+    }
+    out.push_str(&format!("\n## Streams left out, and ASR subtitles (Table 2; the weak-supervision model)\n\n{TABLE_HEAD}\n"));
+    for row in &r.ablations {
+        if let Some(s) = &row.stats {
+            out.push_str(&table_row(&row.name, s));
+            out.push('\n');
+        }
+    }
+    if !r.simulated_success.is_empty() {
+        out.push_str("\n## Task success by simulating the generated plans (Table 3; the weak-supervision model)\n\n| | success |\n|---|---|\n");
+        for (name, v) in &r.simulated_success {
+            out.push_str(&format!("| {name} | {:.3} ± {:.3} |\n", v.mean, v.std));
+        }
+    }
+    if let Some(c) = &r.caption_meteor {
+        out.push_str(&format!(
+            "\n## Captions\n\nThe multi-task model's caption decoder on held-out web videos: METEOR {:.3} ± {:.3}.\n",
+            c.mean, c.std
+        ));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn corrupted_subtitles_reach_about_the_asked_word_error_rate() {
+        let text = "now pour some milk into the bowl and then put the cup on the tray ".repeat(40);
+        let filler: Vec<String> = ["uh", "the", "a", "cap"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let noisy = corrupt_words(&text, PAPER_ASR_WER, &filler, &mut rng);
+        let r: Vec<&str> = text.split_whitespace().collect();
+        let h: Vec<&str> = noisy.split_whitespace().collect();
+        let wer = crate::metrics::edit_distance(&h, &r) as f64 / r.len() as f64;
+        assert!((wer - PAPER_ASR_WER).abs() < 0.05, "WER {wer}");
+        let again = corrupt_words(
+            &text,
+            PAPER_ASR_WER,
+            &filler,
+            &mut ChaCha8Rng::seed_from_u64(1),
+        );
+        assert_eq!(noisy, again);
+    }
+}

@@ -1,0 +1,269 @@
+use std::path::PathBuf;
+
+use anyhow::bail;
+use clap::Subcommand;
+
+use super::print_json;
+use crate::bench::epic::{self, EpicBenchOptions};
+use crate::bench::kitchen::{self, GenerateOptions};
+use crate::bench::run::{self as kitchen_run, RunOptions};
+use crate::steps::Vocabulary;
+
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// The paper's experiments on kitchen-bench: baseline, multi-task and weak supervision
+    /// with and without task knowledge, streams left out, ASR subtitles, task success by the
+    /// simulator and the caption decoder, over 3 in-house folds and several seeds.
+    #[command(
+        after_help = "Example:\n  sous bench-data generate --out kitchen-bench --videos 90\n  \
+sous bench run --data kitchen-bench --out results\n\n\
+Writes OUT/results.json, OUT/RESULTS.md and the models (OUT/models)."
+    )]
+    Run {
+        /// A `sous bench-data generate` folder.
+        #[arg(long)]
+        data: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// Training seeds (comma-separated); every number is the mean and std over them.
+        #[arg(long, default_value = "1,2,3", value_delimiter = ',')]
+        seeds: Vec<u64>,
+        /// paper, small, tiny, or a configuration JSON file.
+        #[arg(long, default_value = "tiny")]
+        config: String,
+        #[arg(long, default_value_t = 60)]
+        epochs: usize,
+        #[arg(long, default_value_t = 8)]
+        batch_size: usize,
+        #[arg(long, default_value_t = 1e-3)]
+        lr: f64,
+        /// A smaller run: half the epochs, no training-time ablations.
+        #[arg(long)]
+        quick: bool,
+        #[arg(long)]
+        json: bool,
+    },
+    /// The text branch on EPIC-KITCHENS-100 narrations: clips split by video, the model
+    /// trained on the narrations of the training videos and scored on held-out ones, next to
+    /// the narrations-as-output and dictionary-parser baselines on the same clips.
+    #[command(
+        after_help = "Example:\n  sous bench epic --epic-dir EPIC-KITCHENS/annotations --out results/epic\n\n\
+Writes OUT/epic.json, OUT/EPIC.md, the split's manifests (OUT/data) and the models (OUT/models)."
+    )]
+    Epic {
+        /// The EPIC-100 annotations folder (the class lists, and EPIC_100_validation.csv).
+        #[arg(long)]
+        epic_dir: PathBuf,
+        /// The annotation file to use (default EPIC_100_validation.csv in --epic-dir).
+        #[arg(long)]
+        csv: Option<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+        /// Consecutive steps per clip.
+        #[arg(long, default_value_t = 5)]
+        clip_steps: usize,
+        /// Rows between the starts of training clips (1: every window of the training videos).
+        #[arg(long, default_value_t = 1)]
+        train_stride: usize,
+        /// Training seeds (comma-separated); every model number is the mean and std over them.
+        #[arg(long, default_value = "1,2,3", value_delimiter = ',')]
+        seeds: Vec<u64>,
+        /// The seed of the split by video.
+        #[arg(long, default_value_t = 0)]
+        split_seed: u64,
+        /// paper, small, tiny, or a configuration JSON file.
+        #[arg(long, default_value = "tiny")]
+        config: String,
+        #[arg(long, default_value_t = 60)]
+        epochs: usize,
+        #[arg(long, default_value_t = 16)]
+        batch_size: usize,
+        #[arg(long, default_value_t = 1e-3)]
+        lr: f64,
+        /// A shorter run (a third of the epochs) for a first look.
+        #[arg(long)]
+        quick: bool,
+        /// Also train without the lexicon input.
+        #[arg(long)]
+        ablate_lexicon: bool,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
+    match cmd {
+        BenchCommand::Run {
+            data,
+            out,
+            seeds,
+            config,
+            epochs,
+            batch_size,
+            lr,
+            quick,
+            json,
+        } => {
+            let mut config = super::model::load_config(&config)?;
+            // Kitchen-bench subtitles are short: a lighter label smoothing than BMT's 0.7
+            // learns them in the few epochs a CPU allows.
+            config.label_smoothing = config.label_smoothing.min(0.1);
+            if epochs == 0 || batch_size == 0 || !(lr.is_finite() && lr > 0.0) {
+                bail!("--epochs and --batch-size must be at least 1 and --lr a positive number");
+            }
+            let opts = RunOptions {
+                data,
+                out,
+                seeds,
+                config,
+                epochs: if quick { epochs.div_ceil(2) } else { epochs },
+                batch_size,
+                lr,
+                train_ablations: !quick,
+                simulate: true,
+                progress: !json && std::io::IsTerminal::is_terminal(&std::io::stderr()),
+            };
+            let results = kitchen_run::run(&Vocabulary::builtin(), &opts)?;
+            if json {
+                return print_json(&results);
+            }
+            print!("{}", kitchen_run::markdown(&results));
+            println!("\nwrote {}", opts.out.join("RESULTS.md").display());
+            Ok(())
+        }
+        BenchCommand::Epic {
+            epic_dir,
+            csv,
+            out,
+            clip_steps,
+            train_stride,
+            seeds,
+            split_seed,
+            config,
+            epochs,
+            batch_size,
+            lr,
+            quick,
+            ablate_lexicon,
+            json,
+        } => {
+            let vocab = Vocabulary::load_epic(&epic_dir)?;
+            let mut config = super::model::load_config(&config)?;
+            // BMT's label smoothing of 0.7 learns the narrations far more slowly (measured:
+            // docs/results.md); 0.1 is used unless a configuration file asks for less.
+            config.label_smoothing = config.label_smoothing.min(0.1);
+            if epochs == 0 || batch_size == 0 || clip_steps == 0 || !(lr.is_finite() && lr > 0.0) {
+                bail!(
+                    "--epochs, --batch-size and --clip-steps must be at least 1 and --lr a positive number"
+                );
+            }
+            let opts = EpicBenchOptions {
+                csv: csv.unwrap_or_else(|| epic_dir.join("EPIC_100_validation.csv")),
+                out,
+                clip_steps,
+                train_stride: train_stride.max(1),
+                seeds,
+                split_seed,
+                val_fraction: 0.1,
+                test_fraction: 0.2,
+                config,
+                epochs: if quick { epochs.div_ceil(3) } else { epochs },
+                batch_size,
+                lr,
+                ablate_lexicon,
+                progress: !json && std::io::IsTerminal::is_terminal(&std::io::stderr()),
+            };
+            let results = epic::run(&vocab, &opts)?;
+            if json {
+                return print_json(&results);
+            }
+            print!("{}", epic::markdown(&results));
+            println!("\nwrote {}", opts.out.join("EPIC.md").display());
+            Ok(())
+        }
+    }
+}
+
+#[derive(Debug, Subcommand)]
+pub enum BenchDataCommand {
+    /// Render kitchen-bench: instruction videos of kitchen tasks (planned, simulated and
+    /// rendered by sous) with spoken narration (espeak-ng), subtitles, features, lessons and
+    /// the ego (EPIC-like), web (YouCookII-like) and in-house styles.
+    #[command(
+        after_help = "Example:\n  sous bench-data generate --out kitchen-bench --seed 1 --videos 90\n\n\
+Needs ffmpeg and espeak-ng (Debian/Ubuntu: apt-get install ffmpeg espeak-ng) while it runs.\n\
+Writes OUT/bench-data.json, OUT/{ego,web,inhouse}.jsonl, OUT/videos, OUT/features, OUT/lessons,\n\
+OUT/scenes and OUT/annotations (an EPIC-100 CSV and a YouCookII JSON)."
+    )]
+    Generate {
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Videos in all: about a third in-house (at most 30), the rest ego and web.
+        #[arg(long, default_value_t = 90)]
+        videos: usize,
+        #[arg(long, default_value = "320x180")]
+        size: String,
+        /// Frames per second (the features take 2 rows per second).
+        #[arg(long, default_value_t = 5.0)]
+        fps: f64,
+        /// The kitchen scene whose objects are placed anew for each video.
+        #[arg(long)]
+        kitchen: Option<PathBuf>,
+        /// The espeak-ng program.
+        #[arg(long, default_value = "espeak-ng")]
+        espeak: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+pub fn run_data(cmd: BenchDataCommand) -> anyhow::Result<()> {
+    match cmd {
+        BenchDataCommand::Generate {
+            out,
+            seed,
+            videos,
+            size,
+            fps,
+            kitchen,
+            espeak,
+            json,
+        } => {
+            let (width, height) = super::render::parse_size(&size)?;
+            if !(fps.is_finite() && fps > 0.0 && fps <= 60.0) {
+                bail!("--fps must be in (0, 60], got {fps}");
+            }
+            let opts = GenerateOptions {
+                out,
+                seed,
+                videos,
+                kitchen: kitchen
+                    .unwrap_or_else(|| super::studio::assets_dir().join("scenes/kitchen.json")),
+                width,
+                height,
+                fps,
+                espeak,
+                physics_hz: 120.0,
+                particles: 40,
+            };
+            let vocab = Vocabulary::builtin();
+            let summary = kitchen::generate(&vocab, &opts)?;
+            if json {
+                return print_json(&summary);
+            }
+            for (style, n) in &summary.counts {
+                println!("{style}: {n} videos");
+            }
+            if !summary.skipped.is_empty() {
+                println!(
+                    "skipped (no placement succeeded): {}",
+                    summary.skipped.join(", ")
+                );
+            }
+            println!("wrote {}", opts.out.join("bench-data.json").display());
+            Ok(())
+        }
+    }
+}

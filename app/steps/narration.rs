@@ -1,0 +1,225 @@
+//! Narrations and subtitles read through the vocabulary's instance lists: the class each word
+//! names (the model's lexicon input) and a dictionary parser that turns free text into steps
+//! (the baseline a learned model has to beat).
+
+use std::collections::HashMap;
+
+use super::step::{NounRef, Step, VerbRef};
+use super::vocabulary::{VocabClass, Vocabulary};
+
+/// Words that never name an object in a narration, even where a class lists them as an
+/// instance (EPIC lists `top`, `side`, `back` ... as parts of objects).
+const NOT_NOUNS: &[&str] = &[
+    "a", "an", "the", "some", "of", "on", "onto", "in", "into", "to", "from", "with", "and",
+    "then", "now", "it", "them", "up", "down", "off", "out", "over", "under", "back", "away", "at",
+    "for", "by", "inside", "top", "side", "first", "next", "finally", "again", "all", "is", "are",
+    "this", "that", "its", "their", "my", "your", "little", "bit",
+];
+
+/// Particles that join a verb to make a phrasal verb instance (`turn on` -> `turn-on`).
+const PARTICLES: &[&str] = &[
+    "on", "off", "up", "down", "in", "out", "into", "onto", "over", "back", "away", "from",
+    "around", "under", "through", "with",
+];
+
+/// The verb and noun classes words and phrases name, from a vocabulary's keys and instances.
+#[derive(Debug, Clone)]
+pub struct Lexicon {
+    verbs: HashMap<String, VerbRef>,
+    nouns: HashMap<String, NounRef>,
+}
+
+/// Lower-case words of a text: letters, digits, hyphens and apostrophes; anything else splits.
+pub fn words(text: &str) -> Vec<String> {
+    text.split(|c: char| !(c.is_alphanumeric() || c == '-' || c == '\''))
+        .map(|w| w.trim_matches(|c| c == '-' || c == '\'').to_lowercase())
+        .filter(|w| !w.is_empty())
+        .collect()
+}
+
+/// Splits a narration or subtitle into clauses: at punctuation and at `and` / `then` between
+/// actions.
+pub fn clauses(text: &str) -> Vec<Vec<String>> {
+    let mut out = Vec::new();
+    for part in text.split([',', ';', '.', '!', '?', '\n']) {
+        let mut clause = Vec::new();
+        for w in words(part) {
+            if w == "and" || w == "then" {
+                if !clause.is_empty() {
+                    out.push(std::mem::take(&mut clause));
+                }
+            } else {
+                clause.push(w);
+            }
+        }
+        if !clause.is_empty() {
+            out.push(clause);
+        }
+    }
+    out
+}
+
+fn singular(word: &str) -> Option<&str> {
+    word.strip_suffix("es")
+        .filter(|s| s.ends_with("ch") || s.ends_with("sh") || s.ends_with('o'))
+        .or_else(|| word.strip_suffix('s').filter(|s| !s.ends_with('s')))
+}
+
+impl Lexicon {
+    /// Every key and instance of the vocabulary (the first class that lists a name owns it).
+    pub fn new(vocab: &Vocabulary) -> Self {
+        fn names(class: &VocabClass) -> impl Iterator<Item = String> + '_ {
+            std::iter::once(class.key.to_lowercase())
+                .chain(class.instances.iter().map(|i| i.to_lowercase()))
+        }
+        let mut verbs = HashMap::new();
+        for class in vocab.verbs().classes() {
+            for name in names(class) {
+                verbs.entry(name).or_insert_with(|| VerbRef {
+                    id: class.id,
+                    key: class.key.clone(),
+                });
+            }
+        }
+        let mut nouns = HashMap::new();
+        for class in vocab.nouns().classes() {
+            for name in names(class) {
+                nouns.entry(name).or_insert_with(|| NounRef {
+                    id: class.id,
+                    key: class.key.clone(),
+                    instance: None,
+                });
+            }
+        }
+        Self { verbs, nouns }
+    }
+
+    /// The verb class a single word names.
+    pub fn verb(&self, word: &str) -> Option<&VerbRef> {
+        self.verbs.get(word)
+    }
+
+    /// The noun class a single word names (plurals too), unless it is a function word.
+    pub fn noun(&self, word: &str) -> Option<&NounRef> {
+        if NOT_NOUNS.contains(&word) {
+            return None;
+        }
+        self.nouns
+            .get(word)
+            .or_else(|| singular(word).and_then(|s| self.nouns.get(s)))
+    }
+
+    /// The noun class a phrase of words names: `chopping board` as `board:chopping` or
+    /// `chopping:board`, a single word as itself.
+    fn noun_phrase(&self, phrase: &[String]) -> Option<&NounRef> {
+        match phrase {
+            [] => None,
+            [w] => self.noun(w),
+            _ => {
+                let mut reversed: Vec<&str> = phrase.iter().map(String::as_str).collect();
+                let forward = reversed.join(":");
+                reversed.reverse();
+                self.nouns
+                    .get(&reversed.join(":"))
+                    .or_else(|| self.nouns.get(&forward))
+            }
+        }
+    }
+
+    /// Reads one clause as a step: the first word (or hyphenated phrase) that names a verb,
+    /// joined with a later particle where that names a phrasal verb, then the nouns after it,
+    /// longest phrases first. `None` when there is no verb or no noun.
+    pub fn parse_clause(&self, clause: &[String]) -> Option<Step> {
+        let (at, len, mut verb) = clause.iter().enumerate().find_map(|(i, w)| {
+            let two = clause.get(i + 1).map(|n| format!("{w}-{n}"));
+            two.as_deref()
+                .and_then(|t| self.verb(t))
+                .map(|v| (i, 2, v))
+                .or_else(|| self.verb(w).map(|v| (i, 1, v)))
+        })?;
+        let start = at + len;
+        // A later particle makes a phrasal verb where the instances list one (`turn tap off`
+        // -> turn-off, `put potatoes in cupboard` -> put-in, an insert).
+        if len == 1 {
+            let head = &clause[at];
+            for w in &clause[start..] {
+                if PARTICLES.contains(&w.as_str())
+                    && let Some(v) = self.verb(&format!("{head}-{w}"))
+                {
+                    verb = v;
+                    break;
+                }
+            }
+        }
+        let rest = &clause[start..];
+        let mut nouns: Vec<NounRef> = Vec::new();
+        let mut i = 0;
+        while i < rest.len() {
+            let found = (1..=3.min(rest.len() - i))
+                .rev()
+                .find_map(|n| self.noun_phrase(&rest[i..i + n]).map(|noun| (n, noun)));
+            match found {
+                Some((n, noun)) => {
+                    if nouns.last().is_none_or(|last| last.id != noun.id) {
+                        nouns.push(noun.clone());
+                    }
+                    i += n;
+                }
+                None => i += 1,
+            }
+        }
+        (!nouns.is_empty()).then(|| Step {
+            verb: verb.clone(),
+            nouns,
+        })
+    }
+
+    /// The dictionary parser: every clause of a text that reads as a step, in order.
+    pub fn parse(&self, text: &str) -> Vec<Step> {
+        clauses(text)
+            .iter()
+            .filter_map(|c| self.parse_clause(c))
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::steps::format_class_steps;
+
+    #[test]
+    fn narrations_read_as_steps_through_the_instances() {
+        let vocab = Vocabulary::builtin();
+        let lexicon = Lexicon::new(&vocab);
+        let steps =
+            lexicon.parse("First, grab a bowl and put it down. Pour some milk into the bowl");
+        assert_eq!(
+            format_class_steps(&steps),
+            "take bowl, pour milk bowl",
+            "'put it down' names no object and is not a step"
+        );
+        assert_eq!(lexicon.verb("grab").unwrap().key, "take");
+        assert_eq!(lexicon.noun("bowls").unwrap().key, "bowl");
+        assert!(lexicon.noun("the").is_none());
+        assert!(lexicon.parse("").is_empty());
+    }
+
+    #[test]
+    fn phrasal_verbs_and_compound_nouns_use_the_epic_instances() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/epic100");
+        let Ok(vocab) = Vocabulary::load_epic(&dir) else {
+            eprintln!("skipped: no EPIC class lists at {}", dir.display());
+            return;
+        };
+        let lexicon = Lexicon::new(&vocab);
+        let text = |t: &str| format_class_steps(&lexicon.parse(t));
+        assert_eq!(text("turn on tap"), "turn-on tap");
+        assert_eq!(text("turn tap off"), "turn-off tap");
+        assert_eq!(text("put down plate"), "put plate");
+        assert_eq!(text("put pizza onto plate"), "put pizza plate");
+        assert_eq!(text("take chopping board"), "take board:chopping");
+        assert_eq!(text("put potatoes in cupboard"), "insert potato cupboard");
+        assert_eq!(text("take lid off pan"), "remove lid pan");
+    }
+}

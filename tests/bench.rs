@@ -1,0 +1,262 @@
+//! The benchmarks end to end: kitchen-bench made by `sous bench-data generate` (read back
+//! through the EPIC, YouCookII, lesson, manifest, feature and media readers), `sous bench run`
+//! on it, and `sous bench epic` on EPIC-100 narrations.
+
+use std::path::{Path, PathBuf};
+
+use assert_cmd::Command;
+use serde_json::Value;
+use sous::data::{EpicOptions, epic_clips, read_manifest, youcook_clips};
+use sous::lesson::LoadedLesson;
+use sous::model::data::load_examples;
+use sous::model::vocab::ActionVocab;
+use sous::steps::Vocabulary;
+
+fn sous() -> Command {
+    Command::cargo_bin("sous").unwrap()
+}
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn run_json(args: &[&str]) -> Value {
+    let out = sous().args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "sous {}: {}",
+        args.join(" "),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+fn generate(out: &Path, videos: &str, seed: &str) -> Value {
+    run_json(&[
+        "bench-data",
+        "generate",
+        "--out",
+        out.to_str().unwrap(),
+        "--videos",
+        videos,
+        "--seed",
+        seed,
+        "--size",
+        "160x90",
+        "--json",
+    ])
+}
+
+#[test]
+fn kitchen_bench_is_made_in_the_real_layouts_and_the_benchmark_runs_on_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("kb");
+    let summary = generate(&data, "18", "4");
+    let videos = summary["videos"].as_array().unwrap();
+    assert!(videos.len() >= 16, "{summary}");
+    let vocab = Vocabulary::builtin();
+
+    // The manifests: one clip per video, features and labels as each style has them.
+    let actions = ActionVocab::from_vocabulary(&vocab);
+    for (style, has_actions, has_caption) in [
+        ("ego", true, false),
+        ("web", false, true),
+        ("inhouse", true, true),
+    ] {
+        let path = data.join(format!("{style}.jsonl"));
+        let clips = read_manifest(&path).unwrap();
+        assert!(!clips.is_empty(), "{style}");
+        for c in &clips {
+            assert_eq!(c.actions.is_some(), has_actions, "{}", c.id);
+            assert_eq!(c.caption.is_some(), has_caption, "{}", c.id);
+            assert!(!c.subtitle.as_deref().unwrap_or("").is_empty(), "{}", c.id);
+        }
+        let examples = load_examples(&path, &vocab, &actions).unwrap();
+        assert!(
+            examples
+                .iter()
+                .all(|e| e.visual.as_ref().is_some_and(|v| v.rows > 0))
+        );
+        assert!(
+            examples
+                .iter()
+                .all(|e| e.audio.as_ref().is_some_and(|a| a.rows > 0))
+        );
+    }
+
+    // The EPIC CSV and the YouCookII JSON read back through sous's own importers.
+    let epic = epic_clips(
+        &data.join("annotations/EPIC_100_kitchen_bench.csv"),
+        &vocab,
+        &EpicOptions {
+            clip_steps: 5,
+            split: None,
+            stride: None,
+        },
+    )
+    .unwrap();
+    let labelled: Vec<&Value> = videos.iter().filter(|v| v["style"] != "web").collect();
+    assert_eq!(epic.len(), labelled.len());
+    for clip in &epic {
+        let v = labelled
+            .iter()
+            .find(|v| v["id"] == clip.video_id.as_str())
+            .unwrap();
+        assert_eq!(clip.actions.as_deref(), v["steps"].as_str());
+    }
+    let youcook =
+        youcook_clips(&data.join("annotations/youcookii_kitchen_bench.json"), None).unwrap();
+    assert!(!youcook.is_empty() && youcook.iter().all(|c| c.caption.is_some()));
+
+    // Each lesson opens, with its video (H.264 + AAC speech), subtitles and scene.
+    for v in videos {
+        let id = v["id"].as_str().unwrap();
+        let lesson = LoadedLesson::load(&data.join("lessons").join(id)).unwrap();
+        let probe = sous::media::probe(&data.join("videos").join(format!("{id}.mp4"))).unwrap();
+        assert!(probe.audio.is_some(), "{id} has no sound");
+        let cues =
+            sous::media::subtitles::read(&data.join("videos").join(format!("{id}.srt"))).unwrap();
+        assert_eq!(
+            cues.cues().len(),
+            v["steps"].as_str().unwrap().split(", ").count()
+        );
+        assert!(lesson.lesson.scene.is_some());
+        assert_eq!(lesson.lesson.segments.len(), 1, "one segment per video");
+        let steps = lesson.steps(0, &vocab).unwrap();
+        assert_eq!(
+            sous::steps::format_class_steps(&steps),
+            v["steps"].as_str().unwrap()
+        );
+    }
+
+    // The benchmark on it, reduced to one seed and a few epochs.
+    let results_dir = dir.path().join("results");
+    let results = run_json(&[
+        "bench",
+        "run",
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        results_dir.to_str().unwrap(),
+        "--seeds",
+        "1,2",
+        "--epochs",
+        "4",
+        "--quick",
+        "--json",
+    ]);
+    let names: Vec<&str> = results["main"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "baseline",
+            "baseline + task knowledge",
+            "multi-task",
+            "multi-task + task knowledge",
+            "+ weak supervision",
+            "+ weak supervision + task knowledge"
+        ]
+    );
+    for row in results["main"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .chain(results["ablations"].as_array().unwrap())
+    {
+        assert_eq!(row["per_seed"].as_array().unwrap().len(), 2, "{row}");
+        let m = row["stats"]["mean"]["meteor"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&m), "{row}");
+    }
+    assert!(results["simulated_success"]["with task knowledge"]["mean"].is_number());
+    assert!(results["caption_meteor"]["mean"].is_number());
+    let md = std::fs::read_to_string(results_dir.join("RESULTS.md")).unwrap();
+    assert!(
+        md.contains("| + weak supervision + task knowledge |"),
+        "{md}"
+    );
+    assert!(md.contains("subtitles as ASR (30.9 % WER)"), "{md}");
+}
+
+#[test]
+fn the_same_seed_makes_the_same_kitchen_bench() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = generate(&dir.path().join("a"), "3", "9");
+    let b = generate(&dir.path().join("b"), "3", "9");
+    assert_eq!(a["videos"], b["videos"]);
+    for file in [
+        "ego.jsonl",
+        "web.jsonl",
+        "inhouse.jsonl",
+        "annotations/EPIC_100_kitchen_bench.csv",
+    ] {
+        let read = |d: &str| std::fs::read_to_string(dir.path().join(d).join(file)).unwrap();
+        assert_eq!(read("a"), read("b"), "{file}");
+    }
+    let other = generate(&dir.path().join("c"), "3", "10");
+    assert_ne!(other["videos"], a["videos"], "another seed, other videos");
+}
+
+fn epic_dir() -> PathBuf {
+    root().join("../shared/data/epic100")
+}
+
+#[test]
+fn the_epic_text_bench_scores_the_model_next_to_both_baselines_on_held_out_videos() {
+    // A part of the EPIC-100 validation annotations: the first 20 rows of 15 videos.
+    let csv = std::fs::read_to_string(epic_dir().join("EPIC_100_validation.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header = lines.next().unwrap();
+    let mut per_video: std::collections::BTreeMap<String, Vec<&str>> = Default::default();
+    for line in lines {
+        let video = line.split(',').nth(2).unwrap().to_string();
+        per_video.entry(video).or_default().push(line);
+    }
+    let mut part = format!("{header}\n");
+    for rows in per_video.values().filter(|r| r.len() >= 20).take(15) {
+        for r in rows.iter().take(20) {
+            part.push_str(r);
+            part.push('\n');
+        }
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let small = dir.path().join("EPIC_100_validation.csv");
+    std::fs::write(&small, part).unwrap();
+    let out = dir.path().join("epic");
+    let r = run_json(&[
+        "bench",
+        "epic",
+        "--epic-dir",
+        epic_dir().to_str().unwrap(),
+        "--csv",
+        small.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--seeds",
+        "1,2",
+        "--epochs",
+        "2",
+        "--json",
+    ]);
+    assert_eq!(r["split"]["test_videos"], 3);
+    assert_eq!(r["split"]["val_videos"], 2);
+    assert_eq!(r["split"]["train_videos"], 10);
+    // Windows of the training videos: 16 starts in each 20-row video.
+    assert_eq!(r["split"]["train_clips"], 160);
+    let dictionary = r["dictionary"]["meteor"].as_f64().unwrap();
+    let narrations = r["narrations"]["meteor"].as_f64().unwrap();
+    assert!(
+        dictionary > narrations + 0.1,
+        "{dictionary} vs {narrations}"
+    );
+    let model = &r["models"][0];
+    assert_eq!(model["runs"].as_array().unwrap().len(), 2);
+    assert!(model["test"]["std"]["meteor"].as_f64().unwrap() >= 0.0);
+    let md = std::fs::read_to_string(out.join("EPIC.md")).unwrap();
+    assert!(md.contains("| dictionary parser |") && md.contains("| model: words + lexicon |"));
+    assert!(out.join("data/test.jsonl").is_file());
+}
