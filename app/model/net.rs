@@ -580,6 +580,15 @@ impl Network {
             Some(d_in) => TextEmbed::Vectors(projection(params, "T.embed", d_in, c.d_t)?),
             None => TextEmbed::Table(Embedding::new(params, "T.table", c.v_txt, c.d_t)?, None),
         };
+        // Parameters are drawn in this order; keep it, so that a seed keeps its model.
+        let visual_embed = projection(params, "E.embed_v", c.visual_in, c.d_av)?;
+        let audio_embed = projection(params, "E.embed_a", c.audio_in, c.d_av)?;
+        let encoder = (0..c.layers)
+            .map(|i| EncoderLayer::new(params, &format!("E.layer{i}"), c))
+            .collect::<Result<_>>()?;
+        let text_encoder = (0..c.layers)
+            .map(|i| TextLayer::new(params, &format!("T.layer{i}"), c))
+            .collect::<Result<_>>()?;
         let actions = Decoder::new(params, "Dact", c, c.v_act)?;
         // The classes a word names are embedded with the action generator's own rows, so a
         // decoder state that matches a class in the memory scores that class (a copy path
@@ -593,15 +602,11 @@ impl Network {
         };
         Ok(Self {
             config: c.clone(),
-            visual_embed: projection(params, "E.embed_v", c.visual_in, c.d_av)?,
-            audio_embed: projection(params, "E.embed_a", c.audio_in, c.d_av)?,
+            visual_embed,
+            audio_embed,
             text_embed,
-            encoder: (0..c.layers)
-                .map(|i| EncoderLayer::new(params, &format!("E.layer{i}"), c))
-                .collect::<Result<_>>()?,
-            text_encoder: (0..c.layers)
-                .map(|i| TextLayer::new(params, &format!("T.layer{i}"), c))
-                .collect::<Result<_>>()?,
+            encoder,
+            text_encoder,
             actions,
             captions: Decoder::new(params, "Dcap", c, c.v_cap)?,
             classifier: Classifier::new(params, c)?,
