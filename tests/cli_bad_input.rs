@@ -831,6 +831,70 @@ fn cases(root: &Path) -> Vec<Case> {
         &["no-lessons", "no lesson.json"],
         1,
     );
+
+    // Benchmarks.
+    add(
+        "bench run no data",
+        vec![
+            "bench".into(),
+            "run".into(),
+            "--data".into(),
+            s(&root.join("no-bench")),
+            "--out".into(),
+            s(&root.join("results")),
+        ],
+        &["no-bench", "ego.jsonl", "cannot read"],
+        1,
+    );
+    let thin = root.join("thin-bench");
+    for style in ["ego", "web", "inhouse"] {
+        write(
+            &thin,
+            &format!("{style}.jsonl"),
+            &format!(
+                "{{\"id\":\"{style}1\",\"video_id\":\"{style}1\",\"start_secs\":0.0,\"end_secs\":1.0,\"subtitle\":\"take cup\",\"actions\":\"take cup\",\"caption\":\"take the cup\",\"domain\":\"kitchen-bench\"}}\n"
+            ),
+        );
+    }
+    add(
+        "bench run too few videos",
+        vec![
+            "bench".into(),
+            "run".into(),
+            "--data".into(),
+            s(&thin),
+            "--out".into(),
+            s(&root.join("results")),
+        ],
+        &["thin-bench", "at least 6 in-house"],
+        1,
+    );
+    add(
+        "bench-data no tts",
+        vec![
+            "bench-data".into(),
+            "generate".into(),
+            "--out".into(),
+            s(&root.join("kb")),
+            "--espeak".into(),
+            s(&root.join("no-espeak")),
+        ],
+        &["no-espeak", "espeak-ng"],
+        1,
+    );
+    add(
+        "bench epic no vocabulary",
+        vec![
+            "bench".into(),
+            "epic".into(),
+            "--epic-dir".into(),
+            s(&root.join("no-epic")),
+            "--out".into(),
+            s(&root.join("e")),
+        ],
+        &["no-epic", "EPIC_100_verb_classes.csv"],
+        1,
+    );
     cases
 }
 
