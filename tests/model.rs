@@ -43,6 +43,18 @@ fn parameter_counts_follow_the_specification() {
     assert_eq!(params("tiny"), 1_158_267);
 }
 
+/// The largest absolute difference between two tensors of one shape.
+fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
+    (a - b)
+        .unwrap()
+        .abs()
+        .unwrap()
+        .max_all()
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap()
+}
+
 fn random_matrix(rng: &mut impl Rng, rows: usize, cols: usize) -> Matrix {
     Matrix {
         rows,
@@ -206,13 +218,10 @@ fn a_tiny_model_overfits_a_tiny_dataset_and_reloads_identically() {
         .unwrap();
         let a = model.net.encode(&inputs, &Ctx::eval()).unwrap();
         let b = loaded.net.encode(&inputs, &Ctx::eval()).unwrap();
-        let diff = (a.visual.unwrap().x - b.visual.unwrap().x)
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap();
-        assert_eq!(diff.to_scalar::<f32>().unwrap(), 0.0);
+        assert_eq!(
+            max_abs_diff(&a.visual.unwrap().x, &b.visual.unwrap().x),
+            0.0
+        );
         let opts = DecodeOptions {
             beam: 3,
             ..Default::default()
@@ -280,14 +289,7 @@ fn the_kv_cache_decodes_what_teacher_forcing_scores() {
             )
             .unwrap();
         let want = full.get(0).unwrap().get(i).unwrap();
-        let diff = (step.squeeze(0).unwrap() - want)
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap();
+        let diff = max_abs_diff(&step.squeeze(0).unwrap(), &want);
         assert!(diff < 1e-4, "position {i}: {diff}");
     }
 }
@@ -451,16 +453,7 @@ fn the_lexicon_input_reads_unseen_words_through_the_instances_and_needs_a_vocabu
         subtitle: Some("zzz the yyy".into()),
         ..examples[0].clone()
     };
-    let diff = |m: &Model| {
-        (text(m, &unseen) - text(m, &other))
-            .unwrap()
-            .abs()
-            .unwrap()
-            .max_all()
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap()
-    };
+    let diff = |m: &Model| max_abs_diff(&text(m, &unseen), &text(m, &other));
     assert_eq!(diff(&model), 0.0);
     assert!(diff(&lex_model) > 1e-3);
 

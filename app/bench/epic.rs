@@ -9,15 +9,17 @@ use std::path::{Path, PathBuf};
 use candle_core::Device;
 use serde::Serialize;
 
-use super::{ScoreStats, TABLE_HEAD, VideoSplit, split_by_video, table_row};
-use crate::data::{Clip, DataError, EpicOptions, epic_clips, write_manifest};
-use crate::fsutil::{self, AtomicOptions};
+use super::{
+    BenchError, ScoreStats, TABLE_HEAD, VideoSplit, split_by_video, table_row, write_report,
+};
+use crate::data::{Clip, EpicOptions, epic_clips, write_manifest};
+use crate::fsutil;
 use crate::metrics::{Meteor, Scores, score_corpus};
 use crate::model::DecodeOptions;
 use crate::model::ModelConfig;
 use crate::model::checkpoint;
-use crate::model::data::{ExampleError, load_examples};
-use crate::model::train::{FreshModel, Mode, TrainError, TrainOptions, evaluate, train};
+use crate::model::data::load_examples;
+use crate::model::train::{FreshModel, Mode, TrainOptions, evaluate, train};
 use crate::model::vocab::ActionVocab;
 use crate::steps::{Lexicon, Vocabulary, format_class_steps};
 
@@ -44,25 +46,6 @@ pub struct EpicBenchOptions {
     /// Also train without the lexicon input (the learned word table alone).
     pub ablate_lexicon: bool,
     pub progress: bool,
-}
-
-/// A benchmark that could not run.
-#[derive(Debug, thiserror::Error)]
-pub enum BenchError {
-    #[error(transparent)]
-    Data(#[from] DataError),
-    #[error(transparent)]
-    Examples(#[from] ExampleError),
-    #[error(transparent)]
-    Train(#[from] TrainError),
-    #[error(transparent)]
-    Checkpoint(#[from] checkpoint::CheckpointError),
-    #[error(transparent)]
-    File(#[from] fsutil::FileError),
-    #[error("the model: {0}")]
-    Candle(#[from] candle_core::Error),
-    #[error("{0}")]
-    Invalid(String),
 }
 
 /// The sizes of the split.
@@ -288,17 +271,12 @@ pub fn run(vocab: &Vocabulary, opts: &EpicBenchOptions) -> Result<EpicResults, B
         dictionary,
         models,
     };
-    let json =
-        serde_json::to_string_pretty(&results).map_err(|e| BenchError::Invalid(e.to_string()))?;
-    fsutil::write_atomic(
-        &opts.out.join("epic.json"),
-        json.as_bytes(),
-        AtomicOptions::default(),
-    )?;
-    fsutil::write_atomic(
-        &opts.out.join("EPIC.md"),
-        markdown(&results).as_bytes(),
-        AtomicOptions::default(),
+    write_report(
+        &opts.out,
+        "epic.json",
+        "EPIC.md",
+        &results,
+        &markdown(&results),
     )?;
     Ok(results)
 }

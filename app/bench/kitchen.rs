@@ -17,7 +17,7 @@
 //! ```
 
 use std::collections::BTreeMap;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -31,6 +31,7 @@ use crate::data::{Clip, FeaturePaths, write_manifest};
 use crate::features::text::{HASH_DIM, HashEmbedder, TextEmbedder};
 use crate::features::{DEFAULT_RATE_HZ, Extractor, write_folder};
 use crate::fsutil::{self, AtomicOptions, FileError};
+use crate::lesson::export::{epic_noun_lists, epic_timestamp};
 use crate::lesson::{LESSON_FORMAT, Lesson, Metadata, Segment, StepEntry};
 use crate::media::subtitles::{Cue, SubtitleFormat, SubtitleTrack, write_string};
 use crate::motion::planner::{Plan, PlanOptions, plan_text};
@@ -118,8 +119,7 @@ pub fn styles(videos: usize) -> Vec<Style> {
     out
 }
 
-/// A scene with its objects moved by up to `jitter_m` (seeded), as JSON text, and the
-/// objects' names.
+/// The scene with each object moved by up to `jitter_m` along x and y (seeded).
 fn placed_scene(
     kitchen: &serde_json::Value,
     jitter_m: f64,
@@ -341,8 +341,8 @@ pub fn generate(vocab: &Vocabulary, opts: &GenerateOptions) -> Result<Summary, G
             let text = serde_json::to_string_pretty(&placed)
                 .map_err(|e| stage(&id)(e.to_string()))?
                 + "\n";
-            fsutil::write_atomic(&scene_path, text.as_bytes(), AtomicOptions::default())?;
-            let scene = Scene::load(&scene_path, vocab).map_err(|e| stage(&id)(e.to_string()))?;
+            let scene = Scene::from_json(&text, &scene_path, vocab)
+                .map_err(|e| stage(&id)(e.to_string()))?;
             let Ok(plan) = plan_text(
                 &robot,
                 &scene,
@@ -373,23 +373,26 @@ pub fn generate(vocab: &Vocabulary, opts: &GenerateOptions) -> Result<Summary, G
             )
             .map_err(|e| stage(&id)(e.to_string()))?;
             if sim.success && sim.steps.iter().all(|s| s.success) {
-                found = Some((attempt, scene, plan, record));
+                found = Some((attempt, text, scene, plan, record));
                 break;
             }
         }
-        let Some((attempts, scene, plan, record)) = found else {
+        let Some((attempts, scene_text, scene, plan, record)) = found else {
             tracing::warn!(
                 template = template.name,
                 "no placement planned and simulated to success"
             );
             skipped.push(template.name.to_string());
-            let _ = std::fs::remove_file(&scene_path);
             continue;
         };
-        let states_path = opts.out.join("videos").join(format!("{id}.states.jsonl"));
-        fsutil::write_atomic(&states_path, &record, AtomicOptions::default())?;
-        let record = StateRecord::load(&states_path).map_err(|e| stage(&id)(e.to_string()))?;
-        let _ = std::fs::remove_file(&states_path);
+        fsutil::write_atomic(&scene_path, scene_text.as_bytes(), AtomicOptions::default())?;
+        let record = String::from_utf8(record)
+            .map_err(|e| e.to_string())
+            .and_then(|text| {
+                StateRecord::parse(&text, Path::new(&format!("{id} (simulation record)")))
+                    .map_err(|e| e.to_string())
+            })
+            .map_err(stage(&id))?;
 
         // Words and speech: a cue per step at its start, never overlapping the previous one.
         let spans = step_spans(&plan, steps.len());
@@ -652,17 +655,9 @@ struct EpicRow {
     step: crate::steps::Step,
 }
 
-fn epic_time(secs: f64) -> String {
-    let h = (secs / 3600.0).floor();
-    let m = ((secs - h * 3600.0) / 60.0).floor();
-    let s = secs - h * 3600.0 - m * 60.0;
-    format!("{:02}:{:02}:{:05.2}", h as u64, m as u64, s)
-}
-
 /// The steps in EPIC-100's annotation columns (`sous data epic` reads them back).
 fn write_epic_csv(path: &Path, rows: &[EpicRow]) -> Result<(), GenerateError> {
-    let mut out = BufWriter::new(Vec::new());
-    let mut w = csv::Writer::from_writer(&mut out);
+    let mut w = csv::Writer::from_writer(Vec::new());
     let fail = |e: csv::Error| stage(path.display().to_string())(e.to_string());
     w.write_record([
         "narration_id",
@@ -683,21 +678,15 @@ fn write_epic_csv(path: &Path, rows: &[EpicRow]) -> Result<(), GenerateError> {
     ])
     .map_err(fail)?;
     for r in rows {
-        let nouns: Vec<String> = r
-            .step
-            .nouns
-            .iter()
-            .map(|n| format!("'{}'", n.key))
-            .collect();
-        let ids: Vec<String> = r.step.nouns.iter().map(|n| n.id.to_string()).collect();
+        let (nouns, ids) = epic_noun_lists(&r.step);
         let first = &r.step.nouns[0];
         w.write_record([
             format!("{}_{}", r.video_id, r.index),
             "K01".to_string(),
             r.video_id.clone(),
-            epic_time(r.start_secs),
-            epic_time(r.start_secs),
-            epic_time(r.stop_secs),
+            epic_timestamp(r.start_secs),
+            epic_timestamp(r.start_secs),
+            epic_timestamp(r.stop_secs),
             ((r.start_secs * r.fps) as u64 + 1).to_string(),
             ((r.stop_secs * r.fps) as u64 + 1).to_string(),
             r.narration.clone(),
@@ -705,15 +694,12 @@ fn write_epic_csv(path: &Path, rows: &[EpicRow]) -> Result<(), GenerateError> {
             r.step.verb.id.to_string(),
             first.key.clone(),
             first.id.to_string(),
-            format!("[{}]", nouns.join(", ")),
-            format!("[{}]", ids.join(", ")),
+            nouns,
+            ids,
         ])
         .map_err(fail)?;
     }
-    w.flush()
-        .map_err(|e| stage(path.display().to_string())(e.to_string()))?;
-    drop(w);
-    let bytes = out
+    let bytes = w
         .into_inner()
         .map_err(|e| stage(path.display().to_string())(e.to_string()))?;
     fsutil::write_atomic(path, &bytes, AtomicOptions::default())?;
@@ -733,11 +719,5 @@ mod tests {
             styles(300).iter().filter(|s| **s == Style::Inhouse).count(),
             30
         );
-    }
-
-    #[test]
-    fn epic_timestamps_have_two_decimals() {
-        assert_eq!(epic_time(0.0), "00:00:00.00");
-        assert_eq!(epic_time(3723.456), "01:02:03.46");
     }
 }

@@ -13,8 +13,31 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::data::Clip;
+use crate::data::{Clip, DataError};
+use crate::fsutil::{self, AtomicOptions};
 use crate::metrics::Scores;
+use crate::model::checkpoint;
+use crate::model::data::ExampleError;
+use crate::model::train::TrainError;
+
+/// A benchmark that could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    #[error(transparent)]
+    Data(#[from] DataError),
+    #[error(transparent)]
+    Examples(#[from] ExampleError),
+    #[error(transparent)]
+    Train(#[from] TrainError),
+    #[error(transparent)]
+    Checkpoint(#[from] checkpoint::CheckpointError),
+    #[error(transparent)]
+    File(#[from] fsutil::FileError),
+    #[error("the model: {0}")]
+    Candle(#[from] candle_core::Error),
+    #[error("{0}")]
+    Invalid(String),
+}
 
 /// Clips split by video, so no video of the test set was seen in training.
 #[derive(Debug, Clone, Default)]
@@ -62,6 +85,41 @@ pub fn split_by_video(
     split
 }
 
+/// The mean and the sample standard deviation (0 for a single value) of values.
+pub fn mean_std(values: &[f64]) -> (f64, f64) {
+    let n = values.len().max(1) as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let var = if values.len() > 1 {
+        values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
+    (mean, var.sqrt())
+}
+
+/// Writes a benchmark's results as `out/json_name` (pretty JSON) and `out/md_name`.
+pub fn write_report<T: Serialize>(
+    out: &std::path::Path,
+    json_name: &str,
+    md_name: &str,
+    results: &T,
+    markdown: &str,
+) -> Result<(), BenchError> {
+    let json =
+        serde_json::to_string_pretty(results).map_err(|e| BenchError::Invalid(e.to_string()))?;
+    fsutil::write_atomic(
+        &out.join(json_name),
+        json.as_bytes(),
+        AtomicOptions::default(),
+    )?;
+    fsutil::write_atomic(
+        &out.join(md_name),
+        markdown.as_bytes(),
+        AtomicOptions::default(),
+    )?;
+    Ok(())
+}
+
 /// Mean and sample standard deviation of each metric over runs (seeds or folds).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ScoreStats {
@@ -74,16 +132,7 @@ impl ScoreStats {
     /// `None` when there are no runs.
     pub fn of(runs: &[Scores]) -> Option<Self> {
         let first = runs.first()?;
-        let n = runs.len() as f64;
-        let stat = |f: fn(&Scores) -> f64| {
-            let mean = runs.iter().map(f).sum::<f64>() / n;
-            let var = if runs.len() > 1 {
-                runs.iter().map(|s| (f(s) - mean).powi(2)).sum::<f64>() / (n - 1.0)
-            } else {
-                0.0
-            };
-            (mean, var.sqrt())
-        };
+        let stat = |f: fn(&Scores) -> f64| mean_std(&runs.iter().map(f).collect::<Vec<_>>());
         let (bleu1, bleu1_sd) = stat(|s| s.bleu1);
         let (bleu2, bleu2_sd) = stat(|s| s.bleu2);
         let (meteor, meteor_sd) = stat(|s| s.meteor);

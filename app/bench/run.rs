@@ -22,9 +22,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use super::epic::BenchError;
-use super::{ScoreStats, TABLE_HEAD, table_row};
-use crate::fsutil::{self, AtomicOptions};
+use super::{BenchError, ScoreStats, TABLE_HEAD, mean_std, table_row, write_report};
 use crate::metrics::{Meteor, Scores, score_corpus};
 use crate::model::data::{Example, Modality, load_examples};
 use crate::model::lesson_gen::task_knowledge;
@@ -76,13 +74,7 @@ pub struct Value {
 
 impl Value {
     fn of(per_seed: Vec<f64>) -> Self {
-        let n = per_seed.len().max(1) as f64;
-        let mean = per_seed.iter().sum::<f64>() / n;
-        let std = if per_seed.len() > 1 {
-            (per_seed.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
-        } else {
-            0.0
-        };
+        let (mean, std) = mean_std(&per_seed);
         Self {
             per_seed,
             mean,
@@ -338,7 +330,7 @@ pub fn run(vocab: &Vocabulary, opts: &RunOptions) -> Result<RunResults, BenchErr
                 ),
             )?;
             let weak = checkpoint::load_for(&weak_dir, &device, vocab)?;
-            scorer.score(
+            let generated = scorer.score(
                 &mut fold_rows,
                 "+ weak supervision",
                 &weak,
@@ -439,14 +431,6 @@ pub fn run(vocab: &Vocabulary, opts: &RunOptions) -> Result<RunResults, BenchErr
 
             // Task success by the simulator: plan the generated steps in each video's scene.
             if opts.simulate {
-                let generated = scorer.score(
-                    &mut fold_rows,
-                    "+ weak supervision (for the simulator)",
-                    &weak,
-                    &d.test,
-                    &none,
-                    false,
-                )?;
                 for (name, hyps) in [
                     ("without task knowledge", &generated),
                     ("with task knowledge", &generated_tk),
@@ -469,10 +453,6 @@ pub fn run(vocab: &Vocabulary, opts: &RunOptions) -> Result<RunResults, BenchErr
                         .or_default()
                         .push(ok as f64 / d.test.len().max(1) as f64);
                 }
-                fold_rows.remove("+ weak supervision (for the simulator)");
-                scorer
-                    .order
-                    .retain(|o| o != "+ weak supervision (for the simulator)");
             }
             tracing::info!(seed, fold = f, "fold done");
         }
@@ -526,17 +506,12 @@ pub fn run(vocab: &Vocabulary, opts: &RunOptions) -> Result<RunResults, BenchErr
             .collect(),
         caption_meteor: Some(Value::of(caption_scores)),
     };
-    let json =
-        serde_json::to_string_pretty(&results).map_err(|e| BenchError::Invalid(e.to_string()))?;
-    fsutil::write_atomic(
-        &opts.out.join("results.json"),
-        json.as_bytes(),
-        AtomicOptions::default(),
-    )?;
-    fsutil::write_atomic(
-        &opts.out.join("RESULTS.md"),
-        markdown(&results).as_bytes(),
-        AtomicOptions::default(),
+    write_report(
+        &opts.out,
+        "results.json",
+        "RESULTS.md",
+        &results,
+        &markdown(&results),
     )?;
     Ok(results)
 }

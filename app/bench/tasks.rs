@@ -2,8 +2,8 @@
 //! (other objects, other orders, fewer or more steps), and the words people use for each
 //! step in the three data styles: short EPIC-like narrations, free YouCookII-like captions.
 
-use rand::Rng;
 use rand::seq::IndexedRandom;
+use rand::{Rng, RngCore};
 
 /// One task a kitchen-bench video shows.
 #[derive(Debug, Clone, PartialEq)]
@@ -129,44 +129,53 @@ fn object_words(noun: &str) -> (&'static [&'static str], &'static [&'static str]
     }
 }
 
+/// One of several forms, chosen by `rng`.
+fn one_of(forms: &[String], rng: &mut dyn RngCore) -> String {
+    forms.choose(rng).cloned().unwrap_or_default()
+}
+
+/// One of an object's words, or its class key when it has none.
+fn word(words: &[&str], noun: &str, rng: &mut dyn RngCore) -> String {
+    words.choose(rng).copied().unwrap_or(noun).to_string()
+}
+
 /// A short narration of a step, as EPIC's narrators speak (`pour milk into bowl`).
 pub fn narration(step: &str, rng: &mut impl Rng) -> String {
     let words: Vec<&str> = step.split_whitespace().collect();
-    let short = |noun: &str, rng: &mut dyn rand::RngCore| -> String {
-        object_words(noun)
-            .0
-            .choose(rng)
-            .copied()
-            .unwrap_or(noun)
-            .to_string()
-    };
+    let short = |noun: &str, rng: &mut dyn RngCore| word(object_words(noun).0, noun, rng);
     match words.as_slice() {
         ["put", x] => {
             let x = short(x, rng);
-            let forms = [
-                format!("put {x} down"),
-                format!("put down {x}"),
-                format!("place {x}"),
-            ];
-            forms.choose(rng).cloned().unwrap_or_default()
+            one_of(
+                &[
+                    format!("put {x} down"),
+                    format!("put down {x}"),
+                    format!("place {x}"),
+                ],
+                rng,
+            )
         }
         ["put", x, y] => {
             let (x, y) = (short(x, rng), short(y, rng));
-            let forms = [
-                format!("put {x} on {y}"),
-                format!("place {x} onto {y}"),
-                format!("put {x} onto {y}"),
-            ];
-            forms.choose(rng).cloned().unwrap_or_default()
+            one_of(
+                &[
+                    format!("put {x} on {y}"),
+                    format!("place {x} onto {y}"),
+                    format!("put {x} onto {y}"),
+                ],
+                rng,
+            )
         }
         ["pour", x, y] => {
             let (x, y) = (short(x, rng), short(y, rng));
-            let forms = [
-                format!("pour {x} into {y}"),
-                format!("pour {x} in {y}"),
-                format!("pour {x} into {y}"),
-            ];
-            forms.choose(rng).cloned().unwrap_or_default()
+            one_of(
+                &[
+                    format!("pour {x} into {y}"),
+                    format!("pour {x} in {y}"),
+                    format!("pour {x} into {y}"),
+                ],
+                rng,
+            )
         }
         _ => step.replace(':', " "),
     }
@@ -176,14 +185,7 @@ pub fn narration(step: &str, rng: &mut impl Rng) -> String {
 /// over the cereal`).
 pub fn caption(step: &str, previous: Option<&str>, rng: &mut impl Rng) -> String {
     let words: Vec<&str> = step.split_whitespace().collect();
-    let phrase = |noun: &str, rng: &mut dyn rand::RngCore| -> String {
-        object_words(noun)
-            .1
-            .choose(rng)
-            .copied()
-            .unwrap_or(noun)
-            .to_string()
-    };
+    let phrase = |noun: &str, rng: &mut dyn RngCore| word(object_words(noun).1, noun, rng);
     let opener = match previous {
         None => ["first", "to start", "", "okay"]
             .choose(rng)
@@ -197,25 +199,25 @@ pub fn caption(step: &str, previous: Option<&str>, rng: &mut impl Rng) -> String
     let body = match words.as_slice() {
         ["put", x] => {
             let x = phrase(x, rng);
-            [
-                format!("set {x} on the table"),
-                format!("place {x} in front of you"),
-                format!("put {x} on the counter"),
-            ]
-            .choose(rng)
-            .cloned()
-            .unwrap_or_default()
+            one_of(
+                &[
+                    format!("set {x} on the table"),
+                    format!("place {x} in front of you"),
+                    format!("put {x} on the counter"),
+                ],
+                rng,
+            )
         }
         ["put", x, y] => {
             let (x, y) = (phrase(x, rng), phrase(y, rng));
-            [
-                format!("put {x} on {y}"),
-                format!("set {x} onto {y}"),
-                format!("move {x} over to {y}"),
-            ]
-            .choose(rng)
-            .cloned()
-            .unwrap_or_default()
+            one_of(
+                &[
+                    format!("put {x} on {y}"),
+                    format!("set {x} onto {y}"),
+                    format!("move {x} over to {y}"),
+                ],
+                rng,
+            )
         }
         ["pour", x, y] => {
             let into_bowl = *y == "bowl";
@@ -225,14 +227,14 @@ pub fn caption(step: &str, previous: Option<&str>, rng: &mut impl Rng) -> String
             } else {
                 format!("into {y}")
             };
-            [
-                format!("pour {x} {over}"),
-                format!("add {x} to {y}"),
-                format!("fill {y} with {x}"),
-            ]
-            .choose(rng)
-            .cloned()
-            .unwrap_or_default()
+            one_of(
+                &[
+                    format!("pour {x} {over}"),
+                    format!("add {x} to {y}"),
+                    format!("fill {y} with {x}"),
+                ],
+                rng,
+            )
         }
         _ => step.replace(':', " "),
     };

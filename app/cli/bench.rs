@@ -91,6 +91,21 @@ Writes OUT/epic.json, OUT/EPIC.md, the split's manifests (OUT/data) and the mode
     },
 }
 
+/// A benchmark's model configuration, its training settings checked. BMT's label smoothing
+/// of 0.7 learns far more slowly in the few epochs a CPU allows (measured: docs/results.md),
+/// so 0.1 is used unless the configuration asks for less.
+fn bench_config(
+    name: &str,
+    epochs: usize,
+    batch_size: usize,
+    lr: f64,
+) -> anyhow::Result<crate::model::ModelConfig> {
+    super::model::check_training(epochs, batch_size, lr)?;
+    let mut config = super::model::load_config(name)?;
+    config.label_smoothing = config.label_smoothing.min(0.1);
+    Ok(config)
+}
+
 pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     match cmd {
         BenchCommand::Run {
@@ -104,13 +119,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
             quick,
             json,
         } => {
-            let mut config = super::model::load_config(&config)?;
-            // Kitchen-bench subtitles are short: a lighter label smoothing than BMT's 0.7
-            // learns them in the few epochs a CPU allows.
-            config.label_smoothing = config.label_smoothing.min(0.1);
-            if epochs == 0 || batch_size == 0 || !(lr.is_finite() && lr > 0.0) {
-                bail!("--epochs and --batch-size must be at least 1 and --lr a positive number");
-            }
+            let config = bench_config(&config, epochs, batch_size, lr)?;
             let opts = RunOptions {
                 data,
                 out,
@@ -148,14 +157,9 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
             json,
         } => {
             let vocab = Vocabulary::load_epic(&epic_dir)?;
-            let mut config = super::model::load_config(&config)?;
-            // BMT's label smoothing of 0.7 learns the narrations far more slowly (measured:
-            // docs/results.md); 0.1 is used unless a configuration file asks for less.
-            config.label_smoothing = config.label_smoothing.min(0.1);
-            if epochs == 0 || batch_size == 0 || clip_steps == 0 || !(lr.is_finite() && lr > 0.0) {
-                bail!(
-                    "--epochs, --batch-size and --clip-steps must be at least 1 and --lr a positive number"
-                );
+            let config = bench_config(&config, epochs, batch_size, lr)?;
+            if clip_steps == 0 {
+                bail!("--clip-steps must be at least 1");
             }
             let opts = EpicBenchOptions {
                 csv: csv.unwrap_or_else(|| epic_dir.join("EPIC_100_validation.csv")),

@@ -90,6 +90,14 @@ pub struct TrainArgs {
     json: bool,
 }
 
+/// Checks `--epochs`, `--batch-size` and `--lr` of the commands that train.
+pub(super) fn check_training(epochs: usize, batch_size: usize, lr: f64) -> anyhow::Result<()> {
+    if epochs == 0 || batch_size == 0 || !(lr.is_finite() && lr > 0.0) {
+        bail!("--epochs and --batch-size must be at least 1 and --lr a positive number");
+    }
+    Ok(())
+}
+
 pub(super) fn load_config(name: &str) -> anyhow::Result<ModelConfig> {
     if let Some(c) = ModelConfig::preset(name) {
         return Ok(c);
@@ -174,9 +182,7 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
         .map(|p| load_examples(p, &vocab, &actions))
         .transpose()?;
     let drop = Modality::parse_list(&args.drop).map_err(|e| anyhow::anyhow!("--drop: {e}"))?;
-    if args.epochs == 0 || args.batch_size == 0 || !(args.lr.is_finite() && args.lr > 0.0) {
-        bail!("--epochs and --batch-size must be at least 1 and --lr a positive number");
-    }
+    check_training(args.epochs, args.batch_size, args.lr)?;
     let init_dir = args
         .init
         .clone()

@@ -49,21 +49,20 @@ pub fn steps_csv(lesson: &Lesson, video_id: &str, vocab: &Vocabulary) -> Result<
     let mut n = 0;
     for (si, (segment, steps)) in lesson.segments.iter().zip(&steps).enumerate() {
         for (step, entry) in steps.iter().zip(&segment.steps) {
-            let nouns: Vec<String> = step.nouns.iter().map(|n| format!("'{}'", n.key)).collect();
-            let classes: Vec<String> = step.nouns.iter().map(|n| n.id.to_string()).collect();
+            let (nouns, classes) = epic_noun_lists(step);
             let first = step.nouns.first();
             w.write_record([
                 format!("{video_id}_{n}"),
                 video_id.to_string(),
-                timestamp(segment.start_secs),
-                timestamp(segment.end_secs),
+                epic_timestamp(segment.start_secs),
+                epic_timestamp(segment.end_secs),
                 step.to_string(),
                 step.verb.key.clone(),
                 step.verb.id.to_string(),
                 first.map(|n| n.key.clone()).unwrap_or_default(),
                 first.map(|n| n.id.to_string()).unwrap_or_default(),
-                format!("[{}]", nouns.join(", ")),
-                format!("[{}]", classes.join(", ")),
+                nouns,
+                classes,
                 si.to_string(),
                 provenance_name(entry.provenance).to_string(),
             ])
@@ -83,8 +82,19 @@ fn provenance_name(p: Provenance) -> &'static str {
     }
 }
 
+/// A step's `all_nouns` and `all_noun_classes` columns as EPIC-100 writes them:
+/// `['pizza', 'plate']` and `[91, 2]`.
+pub fn epic_noun_lists(step: &Step) -> (String, String) {
+    let nouns: Vec<String> = step.nouns.iter().map(|n| format!("'{}'", n.key)).collect();
+    let classes: Vec<String> = step.nouns.iter().map(|n| n.id.to_string()).collect();
+    (
+        format!("[{}]", nouns.join(", ")),
+        format!("[{}]", classes.join(", ")),
+    )
+}
+
 /// `HH:MM:SS.ss`, as EPIC writes times.
-fn timestamp(secs: f64) -> String {
+pub fn epic_timestamp(secs: f64) -> String {
     let secs = secs.max(0.0);
     let h = (secs / 3600.0).floor();
     let m = ((secs - h * 3600.0) / 60.0).floor();
@@ -204,8 +214,8 @@ mod tests {
 
     #[test]
     fn timestamps_are_written_as_epic_writes_them() {
-        assert_eq!(timestamp(0.0), "00:00:00.00");
-        assert_eq!(timestamp(3723.456), "01:02:03.46");
+        assert_eq!(epic_timestamp(0.0), "00:00:00.00");
+        assert_eq!(epic_timestamp(3723.456), "01:02:03.46");
     }
 
     #[test]

@@ -260,20 +260,20 @@ pub fn batch_inputs(
             Some(width) => stream(&|e| e.text_vectors.as_ref(), width)?.map(TextInput::Vectors),
             None => {
                 let mut ids: Vec<Vec<u32>> = Vec::with_capacity(examples.len());
-                let mut classes: Vec<Vec<[u32; 2]>> = Vec::with_capacity(examples.len());
+                // With `text_lexicon`: per word the classes it names.
+                let mut classes: Vec<Vec<[u32; 2]>> = Vec::new();
                 for e in examples {
                     let text = e.subtitle.as_deref().unwrap_or("");
                     let mut words = vocab.subtitles.encode(text, false);
                     if words.is_empty() {
                         words.push(UNK);
                     }
-                    let mut c = match (&vocab.lexicon, config.text_lexicon) {
-                        (Some(lexicon), true) => lexicon.encode(text),
-                        _ => Vec::new(),
-                    };
-                    c.resize(words.len(), [PAD, PAD]);
+                    if let (Some(lexicon), true) = (&vocab.lexicon, config.text_lexicon) {
+                        let mut c = lexicon.encode(text);
+                        c.resize(words.len(), [PAD, PAD]);
+                        classes.push(c);
+                    }
                     ids.push(words);
-                    classes.push(c);
                 }
                 let lens = ids.iter().map(Vec::len).collect();
                 let lexicon = if config.text_lexicon {

@@ -96,6 +96,11 @@ impl StateRecord {
     /// Reads a record; an error names the file and the line.
     pub fn load(path: &std::path::Path) -> Result<Self, RecordError> {
         let text = crate::fsutil::read_text(path)?;
+        Self::parse(&text, path)
+    }
+
+    /// Reads a record from its text; `path` names it in errors.
+    pub fn parse(text: &str, path: &std::path::Path) -> Result<Self, RecordError> {
         let fail = |line: usize, message: String| RecordError::Line {
             path: path.to_path_buf(),
             line,
