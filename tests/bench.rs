@@ -92,6 +92,7 @@ fn kitchen_bench_is_made_in_the_real_layouts_and_the_benchmark_runs_on_it() {
             clip_steps: 5,
             split: None,
             stride: None,
+            known_only: false,
         },
     )
     .unwrap();
@@ -128,6 +129,32 @@ fn kitchen_bench_is_made_in_the_real_layouts_and_the_benchmark_runs_on_it() {
             v["steps"].as_str().unwrap()
         );
     }
+
+    // Each workbench holds the task's objects, and some lack objects the task does not use
+    // (so task knowledge narrows the nouns).
+    let kitchen_objects = 8;
+    let mut smaller = 0;
+    for v in videos {
+        let id = v["id"].as_str().unwrap();
+        let scene =
+            sous::scene::Scene::load(&data.join("scenes").join(format!("{id}.json")), &vocab)
+                .unwrap();
+        let on_bench: Vec<&str> = scene.objects.iter().map(|o| o.class.as_str()).collect();
+        for step in v["steps"].as_str().unwrap().split(", ") {
+            for noun in step.split(' ').skip(1).filter(|n| *n != "top") {
+                assert!(
+                    on_bench.contains(&noun),
+                    "{id}: {noun} missing from {on_bench:?}"
+                );
+            }
+        }
+        smaller += usize::from(on_bench.len() < kitchen_objects);
+    }
+    assert!(
+        smaller * 2 >= videos.len(),
+        "{smaller} of {} workbenches smaller",
+        videos.len()
+    );
 
     // The benchmark on it, reduced to one seed and a few epochs.
     let results_dir = dir.path().join("results");
@@ -180,6 +207,60 @@ fn kitchen_bench_is_made_in_the_real_layouts_and_the_benchmark_runs_on_it() {
         "{md}"
     );
     assert!(md.contains("subtitles as ASR (30.9 % WER)"), "{md}");
+
+    // The bundled model's recipe on it: kitchen-bench and the EPIC narrations with classes of
+    // the built-in vocabulary, scored on held-out videos, with its card; `sous eval` runs it.
+    let model_dir = dir.path().join("default");
+    let epic = epic_part(dir.path(), 30);
+    let card = run_json(&[
+        "bench",
+        "model",
+        "--data",
+        data.to_str().unwrap(),
+        "--epic-csv",
+        epic.to_str().unwrap(),
+        "--out",
+        model_dir.to_str().unwrap(),
+        "--epochs",
+        "2",
+        "--json",
+    ]);
+    let tests: Vec<&str> = card["tests"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        tests,
+        [
+            "kitchen-bench in-house",
+            "kitchen-bench in-house + task knowledge",
+            "EPIC-100 held-out videos (5-step clips)"
+        ]
+    );
+    let epic_clips_used = card["clips"]["EPIC-100 narrations"].as_array().unwrap();
+    assert!(
+        epic_clips_used.iter().all(|n| n.as_u64().unwrap() > 0),
+        "{card}"
+    );
+    assert!(card["simulated_success"].is_number());
+    let md = std::fs::read_to_string(model_dir.join("MODEL.md")).unwrap();
+    assert!(
+        md.contains("## Reproduce") && md.contains("sous bench model --data"),
+        "{md}"
+    );
+    let model = sous::model::checkpoint::load(&model_dir, &candle_core::Device::Cpu).unwrap();
+    assert!(model.input_stats().visual.is_some() && model.input_stats().audio.is_some());
+    let eval = run_json(&[
+        "eval",
+        "--model",
+        model_dir.to_str().unwrap(),
+        "--data",
+        data.join("inhouse.jsonl").to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(eval["metrics"]["meteor"].is_number());
 }
 
 #[test]
@@ -205,9 +286,9 @@ fn epic_dir() -> PathBuf {
     root().join("../shared/data/epic100")
 }
 
-#[test]
-fn the_epic_text_bench_scores_the_model_next_to_both_baselines_on_held_out_videos() {
-    // A part of the EPIC-100 validation annotations: the first 20 rows of 15 videos.
+/// A part of the EPIC-100 validation annotations in `dir`: the first 20 rows of `videos`
+/// videos.
+fn epic_part(dir: &Path, videos: usize) -> PathBuf {
     let csv = std::fs::read_to_string(epic_dir().join("EPIC_100_validation.csv")).unwrap();
     let mut lines = csv.lines();
     let header = lines.next().unwrap();
@@ -217,15 +298,21 @@ fn the_epic_text_bench_scores_the_model_next_to_both_baselines_on_held_out_video
         per_video.entry(video).or_default().push(line);
     }
     let mut part = format!("{header}\n");
-    for rows in per_video.values().filter(|r| r.len() >= 20).take(15) {
+    for rows in per_video.values().filter(|r| r.len() >= 20).take(videos) {
         for r in rows.iter().take(20) {
             part.push_str(r);
             part.push('\n');
         }
     }
-    let dir = tempfile::tempdir().unwrap();
-    let small = dir.path().join("EPIC_100_validation.csv");
+    let small = dir.join("EPIC_100_validation.csv");
     std::fs::write(&small, part).unwrap();
+    small
+}
+
+#[test]
+fn the_epic_text_bench_scores_the_model_next_to_both_baselines_on_held_out_videos() {
+    let dir = tempfile::tempdir().unwrap();
+    let small = epic_part(dir.path(), 15);
     let out = dir.path().join("epic");
     let r = run_json(&[
         "bench",

@@ -487,3 +487,116 @@ fn the_lexicon_input_reads_unseen_words_through_the_instances_and_needs_a_vocabu
     assert!(loaded.config.text_lexicon);
     assert_eq!(diff(&loaded), diff(&lex_model));
 }
+
+#[test]
+fn input_standardisation_is_fitted_kept_in_the_checkpoint_and_applied() {
+    use sous::model::net::{FeatureStats, InputStats};
+    // Two rows of 2 columns: means 2 and 10, sample stds sqrt(2) and 0 (floored).
+    let m = Matrix::from_rows(&[vec![1.0, 10.0], vec![3.0, 10.0]], 2);
+    let s = FeatureStats::fit(std::iter::once(&m), 2).unwrap();
+    assert_eq!(s.mean, [2.0, 10.0]);
+    assert!((s.std[0] - 2f32.sqrt()).abs() < 1e-6);
+    assert!((s.std[1] - 0.1 * 2f32.sqrt() / 2.0).abs() < 1e-6, "{s:?}");
+    assert!(FeatureStats::fit(std::iter::once(&Matrix::zeros(1, 2)), 2).is_none());
+
+    let (plain, examples, _) = tiny_model(4);
+    let mut model = plain.clone();
+    let stats = InputStats {
+        visual: FeatureStats::fit(examples.iter().filter_map(|e| e.visual.as_ref()), 12),
+        audio: FeatureStats::fit(examples.iter().filter_map(|e| e.audio.as_ref()), 8),
+    };
+    assert!(stats.visual.is_some() && stats.audio.is_some());
+    model.set_input_stats(stats.clone()).unwrap();
+    let wrong = InputStats {
+        visual: stats.audio.clone(),
+        audio: None,
+    };
+    assert!(
+        plain.clone().set_input_stats(wrong).is_err(),
+        "8 stats for 12 columns"
+    );
+
+    let inputs = batch_inputs(
+        &[&examples[0]],
+        &model.config,
+        &model.vocab,
+        &HashSet::new(),
+        &Device::Cpu,
+    )
+    .unwrap();
+    let encode = |m: &Model| {
+        m.net
+            .encode(&inputs, &Ctx::eval())
+            .unwrap()
+            .visual
+            .unwrap()
+            .x
+    };
+    assert!(max_abs_diff(&encode(&plain), &encode(&model)) > 1e-3);
+
+    let dir = tempfile::tempdir().unwrap();
+    let saved = dir.path().join("m");
+    checkpoint::save(&model, &saved).unwrap();
+    let loaded = checkpoint::load(&saved, &Device::Cpu).unwrap();
+    assert_eq!(loaded.input_stats(), &stats);
+    assert_eq!(max_abs_diff(&encode(&model), &encode(&loaded)), 0.0);
+
+    // A checkpoint with half of a stream's statistics is refused, naming the file.
+    let weights = saved.join(checkpoint::WEIGHTS_FILE);
+    let mut tensors = candle_core::safetensors::load(&weights, &Device::Cpu).unwrap();
+    tensors.remove("stats.audio.std").unwrap();
+    candle_core::safetensors::save(&tensors, &weights).unwrap();
+    let err = checkpoint::load(&saved, &Device::Cpu)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        err.contains("model.safetensors") && err.contains("stats.audio.std"),
+        "{err}"
+    );
+}
+
+#[test]
+fn memory_norm_normalises_the_audio_visual_memories_and_keeps_the_seeded_parameters() {
+    let (plain, examples, _) = tiny_model(6);
+    let mut config = plain.config.clone();
+    config.memory_norm = true;
+    let normed = Model::new(config, plain.vocab.clone(), 6, &Device::Cpu).unwrap();
+    let named = |m: &Model| -> std::collections::BTreeMap<String, Tensor> {
+        m.params
+            .named()
+            .into_iter()
+            .map(|(k, v)| (k, v.as_tensor().clone()))
+            .collect()
+    };
+    let (a, b) = (named(&plain), named(&normed));
+    assert_eq!(b.len(), a.len() + 4, "two affine layer norms");
+    for (name, t) in &a {
+        assert_eq!(
+            max_abs_diff(t, &b[name]),
+            0.0,
+            "{name} keeps its seeded value"
+        );
+    }
+    assert!(b.contains_key("E.ln_out_a.weight") && b.contains_key("E.ln_out_v.bias"));
+    let inputs = batch_inputs(
+        &[&examples[0]],
+        &normed.config,
+        &normed.vocab,
+        &HashSet::new(),
+        &Device::Cpu,
+    )
+    .unwrap();
+    let m = normed.net.encode(&inputs, &Ctx::eval()).unwrap();
+    for x in [m.audio.unwrap().x, m.visual.unwrap().x] {
+        let rows = x.squeeze(0).unwrap().to_vec2::<f32>().unwrap();
+        for r in rows {
+            let mean = r.iter().sum::<f32>() / r.len() as f32;
+            let var = r.iter().map(|v| (v - mean).powi(2)).sum::<f32>() / r.len() as f32;
+            assert!(
+                mean.abs() < 1e-4 && (var - 1.0).abs() < 1e-2,
+                "{mean} {var}"
+            );
+        }
+    }
+}

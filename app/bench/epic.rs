@@ -139,6 +139,7 @@ pub fn run(vocab: &Vocabulary, opts: &EpicBenchOptions) -> Result<EpicResults, B
                 clip_steps: opts.clip_steps,
                 split: None,
                 stride,
+                known_only: false,
             },
         )
     };

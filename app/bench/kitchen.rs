@@ -16,7 +16,7 @@
 //! DIR/ego.jsonl, web.jsonl, inhouse.jsonl           clip manifests (one clip per video)
 //! ```
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashSet};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -35,6 +35,7 @@ use crate::lesson::export::{epic_noun_lists, epic_timestamp};
 use crate::lesson::{LESSON_FORMAT, Lesson, Metadata, Segment, StepEntry};
 use crate::media::subtitles::{Cue, SubtitleFormat, SubtitleTrack, write_string};
 use crate::motion::planner::{Plan, PlanOptions, plan_text};
+use crate::motion::robot::Robot;
 use crate::motion::skills::SkillLibrary;
 use crate::render::{Camera, CameraPreset, Renderer, RobotVisuals, VideoWriter, frame_for};
 use crate::scene::Scene;
@@ -117,6 +118,30 @@ pub fn styles(videos: usize) -> Vec<Style> {
     let mut out = vec![Style::Inhouse; inhouse];
     out.extend((0..videos - inhouse).map(|i| if i % 2 == 0 { Style::Ego } else { Style::Web }));
     out
+}
+
+/// The share of the objects a task does not use that are left off its workbench, so that
+/// task knowledge (the nouns of the objects present) narrows what a model may write.
+const UNUSED_DROP: f64 = 0.6;
+
+/// The workbench of a video: the kitchen without some of the objects whose class is not in
+/// `used` (seeded) and without its tasks (they name objects that may be gone).
+fn workbench_scene(
+    kitchen: &serde_json::Value,
+    used: &HashSet<String>,
+    rng: &mut impl Rng,
+) -> serde_json::Value {
+    let mut scene = kitchen.clone();
+    if let Some(objects) = scene.get_mut("objects").and_then(|o| o.as_array_mut()) {
+        objects.retain(|object| {
+            let class = object.get("class").and_then(|c| c.as_str()).unwrap_or("");
+            used.contains(class) || !rng.random_bool(UNUSED_DROP)
+        });
+    }
+    if let Some(tasks) = scene.get_mut("tasks") {
+        *tasks = serde_json::json!([]);
+    }
+    scene
 }
 
 /// The scene with each object moved by up to `jitter_m` along x and y (seeded).
@@ -250,6 +275,327 @@ const BACKGROUNDS: &[[f32; 4]] = &[
     [0.96, 0.96, 0.96, 1.0],
 ];
 
+/// What one video is made of and where it goes.
+struct VideoJob<'t> {
+    id: String,
+    /// The task's name and its steps (a template's, or a scene task's).
+    task: &'t str,
+    steps: &'t [&'t str],
+    style: Style,
+    /// The placements tried in turn: each object moved by up to this much (m).
+    jitters: &'t [f64],
+    /// Leave some objects the task does not use off the workbench.
+    drop_unused: bool,
+    /// The camera; by default the style's.
+    camera: Option<CameraPreset>,
+    video: PathBuf,
+    srt: PathBuf,
+    /// Where the video's scene is written.
+    scene: Option<PathBuf>,
+    /// The features folder, and the video's path as its manifest names it.
+    features: Option<(PathBuf, String)>,
+}
+
+/// A video made: its steps, their spans, words and speech.
+struct MadeVideo {
+    attempts: usize,
+    steps: Vec<crate::steps::Step>,
+    spans: Vec<(f64, f64)>,
+    cues: Vec<Cue>,
+    narrations: Vec<String>,
+    captions: Vec<String>,
+    duration: f64,
+    camera_name: String,
+    subtitle_text: String,
+}
+
+/// What every video is made with: the kitchen, its robot, the renderer and the extractor.
+struct Maker<'v> {
+    vocab: &'v Vocabulary,
+    /// The kitchen scene, its robot named relative to where the scenes are written.
+    kitchen: serde_json::Value,
+    robot: Robot,
+    visuals: RobotVisuals,
+    renderer: Renderer,
+    extractor: Extractor,
+    skills: SkillLibrary,
+    width: u32,
+    height: u32,
+    fps: f64,
+    espeak: PathBuf,
+    physics_hz: f64,
+    /// Particles per container (`None`: the scene's own).
+    particles: Option<u32>,
+}
+
+impl<'v> Maker<'v> {
+    /// Reads the kitchen and starts the renderer; the TTS engine is checked first.
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        vocab: &'v Vocabulary,
+        kitchen_path: &Path,
+        kitchen: serde_json::Value,
+        width: u32,
+        height: u32,
+        fps: f64,
+        espeak: &Path,
+        physics_hz: f64,
+        particles: Option<u32>,
+    ) -> Result<Self, GenerateError> {
+        let kitchen_scene = Scene::load(kitchen_path, vocab)
+            .map_err(|e| stage(kitchen_path.display().to_string())(e.to_string()))?;
+        let skills =
+            SkillLibrary::bundled().map_err(|e| stage("the bundled skills")(e.to_string()))?;
+        let robot = kitchen_scene
+            .load_robot(kitchen_path)
+            .map_err(|e| stage(kitchen_path.display().to_string())(e.to_string()))?;
+        let visuals = RobotVisuals::new(&robot);
+        let renderer =
+            Renderer::new_headless().map_err(|e| stage("the renderer")(e.to_string()))?;
+        let extractor = Extractor::new(
+            DEFAULT_RATE_HZ,
+            TextEmbedder::Hash(HashEmbedder { dim: HASH_DIM }),
+        );
+        Ok(Self {
+            vocab,
+            kitchen,
+            robot,
+            visuals,
+            renderer,
+            extractor,
+            skills,
+            width,
+            height,
+            fps,
+            espeak: espeak.to_path_buf(),
+            physics_hz,
+            particles,
+        })
+    }
+
+    /// Places the objects, plans and simulates the task (another placement when the robot
+    /// fails), speaks the narration, renders the MP4 with its sound and writes the SRT and
+    /// the features. `None` when no placement planned and simulated to success.
+    fn make(
+        &mut self,
+        job: &VideoJob,
+        vrng: &mut ChaCha8Rng,
+    ) -> Result<Option<MadeVideo>, GenerateError> {
+        let id = job.id.as_str();
+        let style = job.style;
+        let steps_text = job.steps.join(", ");
+        let steps =
+            parse_steps(&steps_text, self.vocab).map_err(|e| stage(job.task)(e.to_string()))?;
+        let scene_name = job
+            .scene
+            .clone()
+            .unwrap_or_else(|| PathBuf::from(format!("{id}.json")));
+        let workbench = if job.drop_unused {
+            let used: HashSet<String> = steps
+                .iter()
+                .flat_map(|s| s.nouns.iter().map(|n| n.key.clone()))
+                .collect();
+            workbench_scene(&self.kitchen, &used, vrng)
+        } else {
+            self.kitchen.clone()
+        };
+        let mut found = None;
+        for (attempt, &jitter) in job.jitters.iter().enumerate() {
+            let attempt = attempt + 1;
+            let placed = placed_scene(&workbench, jitter, vrng);
+            let text =
+                serde_json::to_string_pretty(&placed).map_err(|e| stage(id)(e.to_string()))? + "\n";
+            let scene = Scene::from_json(&text, &scene_name, self.vocab)
+                .map_err(|e| stage(id)(e.to_string()))?;
+            let Ok(plan) = plan_text(
+                &self.robot,
+                &scene,
+                &self.skills,
+                self.vocab,
+                &steps_text,
+                PlanOptions::default(),
+            ) else {
+                continue;
+            };
+            if !plan.success {
+                continue;
+            }
+            let mut record = Vec::new();
+            let sim = simulate(
+                &scene,
+                &self.robot,
+                &plan,
+                None,
+                &SimOptions {
+                    seed: vrng.random(),
+                    record_hz: self.fps,
+                    hz: self.physics_hz,
+                    particles: self.particles,
+                    ..SimOptions::default()
+                },
+                Some(&mut record as &mut dyn Write),
+            )
+            .map_err(|e| stage(id)(e.to_string()))?;
+            if sim.success && sim.steps.iter().all(|s| s.success) {
+                found = Some((attempt, text, scene, plan, record));
+                break;
+            }
+        }
+        let Some((attempts, scene_text, scene, plan, record)) = found else {
+            tracing::warn!(
+                task = job.task,
+                "no placement planned and simulated to success"
+            );
+            return Ok(None);
+        };
+        if let Some(path) = &job.scene {
+            fsutil::write_atomic(path, scene_text.as_bytes(), AtomicOptions::default())?;
+        }
+        let record = String::from_utf8(record)
+            .map_err(|e| e.to_string())
+            .and_then(|text| {
+                StateRecord::parse(&text, Path::new(&format!("{id} (simulation record)")))
+                    .map_err(|e| e.to_string())
+            })
+            .map_err(stage(id))?;
+
+        // Words and speech: a cue per step at its start, never overlapping the previous one.
+        let spans = step_spans(&plan, steps.len());
+        let voice = *["en-us", "en", "en-gb-x-rp", "en-us+m3", "en-us+f2"]
+            .choose(vrng)
+            .unwrap_or(&"en-us");
+        let wpm = vrng.random_range(150..190);
+        let mut cues = Vec::new();
+        let mut speech: Vec<(usize, Vec<f32>)> = Vec::new();
+        let (mut narrations, mut captions) = (Vec::new(), Vec::new());
+        let mut free_for = 0.0f64;
+        for (k, step) in job.steps.iter().enumerate() {
+            let short = narration(step, vrng);
+            let free = caption(step, k.checked_sub(1).map(|p| job.steps[p]), vrng);
+            let spoken = match style {
+                Style::Ego => short.clone(),
+                Style::Web | Style::Inhouse => free.clone(),
+            };
+            let samples = speak(&self.espeak, &spoken, voice, wpm)?;
+            let start = spans[k].0.max(free_for);
+            let end = start + samples.len() as f64 / f64::from(AUDIO_RATE);
+            free_for = end + 0.15;
+            cues.push(Cue {
+                start_secs: start,
+                end_secs: end,
+                text: spoken,
+            });
+            speech.push(((start * f64::from(AUDIO_RATE)) as usize, samples));
+            narrations.push(short);
+            captions.push(free);
+        }
+        let duration = (record.duration_secs().max(free_for) + 0.5).max(1.0);
+        // The room's sound: low noise under the voice, seeded.
+        let mut audio: Vec<f32> = (0..(duration * f64::from(AUDIO_RATE)) as usize)
+            .map(|_| vrng.random_range(-0.004..0.004))
+            .collect();
+        for (at, samples) in &speech {
+            for (i, s) in samples.iter().enumerate() {
+                if let Some(slot) = audio.get_mut(at + i) {
+                    *slot += 0.9 * s;
+                }
+            }
+        }
+        let wav = job.video.with_extension("wav");
+        write_wav(&wav, &audio)?;
+
+        // Pictures.
+        let (camera_name, camera) = match job.camera {
+            Some(preset) => (preset.name().to_string(), preset.camera(&scene)),
+            None => camera_for(style, &scene, vrng),
+        };
+        // The sample lessons' fixed camera sees the kitchen as it is; the web style has other
+        // rooms and light.
+        let plain = style == Style::Ego || job.camera.is_some();
+        let background = if plain {
+            [0.82, 0.85, 0.9, 1.0]
+        } else {
+            *BACKGROUNDS.choose(vrng).unwrap_or(&BACKGROUNDS[0])
+        };
+        let tint: [f32; 3] = if plain {
+            [1.0, 1.0, 1.0]
+        } else {
+            [
+                vrng.random_range(0.85..1.1),
+                vrng.random_range(0.85..1.1),
+                vrng.random_range(0.85..1.1),
+            ]
+        };
+        let mut writer = VideoWriter::create_with_audio(
+            &job.video,
+            self.width,
+            self.height,
+            self.fps,
+            Some(&wav),
+        )
+        .map_err(|e| stage(id)(e.to_string()))?;
+        let frames = (duration * self.fps).round() as u64;
+        for f in 0..frames {
+            let t = f as f64 / self.fps;
+            let (mut frame, _) =
+                frame_for(&scene, &self.robot, &self.visuals, record.at(t), camera);
+            frame.background = background;
+            for item in &mut frame.items {
+                for (c, t) in item.rgba.iter_mut().zip(tint) {
+                    *c = (*c * t).min(1.0);
+                }
+            }
+            let image = self
+                .renderer
+                .render_rgba(&frame, self.width, self.height)
+                .map_err(|e| stage(id)(e.to_string()))?;
+            writer
+                .write_frame(&image)
+                .map_err(|e| stage(id)(e.to_string()))?;
+        }
+        writer.finish().map_err(|e| stage(id)(e.to_string()))?;
+        let _ = std::fs::remove_file(&wav);
+        let track = SubtitleTrack::new(cues.clone());
+        fsutil::write_atomic(
+            &job.srt,
+            write_string(&track, SubtitleFormat::Srt).as_bytes(),
+            AtomicOptions::default(),
+        )?;
+
+        let subtitle_text = cues
+            .iter()
+            .map(|c| c.text.as_str())
+            .collect::<Vec<_>>()
+            .join(" ");
+        if let Some((dir, video_name)) = &job.features {
+            let features = self
+                .extractor
+                .video(&job.video)
+                .map_err(|e| stage(id)(e.to_string()))?;
+            write_folder(
+                dir,
+                video_name,
+                &features,
+                &self.extractor,
+                Some(&subtitle_text),
+                &[],
+            )
+            .map_err(|e| stage(id)(e.to_string()))?;
+        }
+        Ok(Some(MadeVideo {
+            attempts,
+            steps,
+            spans,
+            cues,
+            narrations,
+            captions,
+            duration,
+            camera_name,
+            subtitle_text,
+        }))
+    }
+}
+
 /// Makes the whole dataset.
 pub fn generate(vocab: &Vocabulary, opts: &GenerateOptions) -> Result<Summary, GenerateError> {
     if opts.videos == 0 {
@@ -260,9 +606,6 @@ pub fn generate(vocab: &Vocabulary, opts: &GenerateOptions) -> Result<Summary, G
     let kitchen_text = fsutil::read_text(&opts.kitchen)?;
     let kitchen: serde_json::Value = fsutil::parse_json(&kitchen_text)
         .map_err(|e| stage(opts.kitchen.display().to_string())(e.to_string()))?;
-    let kitchen_scene = Scene::load(&opts.kitchen, vocab)
-        .map_err(|e| stage(opts.kitchen.display().to_string())(e.to_string()))?;
-    let skills = SkillLibrary::bundled().map_err(|e| stage("the bundled skills")(e.to_string()))?;
     let dirs = [
         "scenes",
         "robots",
@@ -297,16 +640,17 @@ pub fn generate(vocab: &Vocabulary, opts: &GenerateOptions) -> Result<Summary, G
     if let Some(r) = scene_json.pointer_mut("/robot/urdf") {
         *r = serde_json::json!(format!("../robots/{urdf_name}"));
     }
-    let robot = kitchen_scene
-        .load_robot(&opts.kitchen)
-        .map_err(|e| stage(opts.kitchen.display().to_string())(e.to_string()))?;
-    let visuals = RobotVisuals::new(&robot);
-    let mut renderer =
-        Renderer::new_headless().map_err(|e| stage("the renderer")(e.to_string()))?;
-    let extractor = Extractor::new(
-        DEFAULT_RATE_HZ,
-        TextEmbedder::Hash(HashEmbedder { dim: HASH_DIM }),
-    );
+    let mut maker = Maker::new(
+        vocab,
+        &opts.kitchen,
+        scene_json,
+        opts.width,
+        opts.height,
+        opts.fps,
+        &opts.espeak,
+        opts.physics_hz,
+        Some(opts.particles),
+    )?;
 
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
     // Every template in turn, in a seeded order, so a small set still covers them all.
@@ -326,183 +670,39 @@ pub fn generate(vocab: &Vocabulary, opts: &GenerateOptions) -> Result<Summary, G
         let id = format!("kb_{}_{index:03}", style.name());
         let mut vrng =
             ChaCha8Rng::seed_from_u64(opts.seed.wrapping_mul(1_000_003).wrapping_add(index as u64));
-        let steps_text = template.steps.join(", ");
-        let steps =
-            parse_steps(&steps_text, vocab).map_err(|e| stage(template.name)(e.to_string()))?;
-
-        // Place the objects, plan and simulate; another placement when the robot fails.
-        let scene_path = opts.out.join("scenes").join(format!("{id}.json"));
-        let mut found = None;
-        // The robot's reach is tight at some objects: smaller moves on each retry, the
-        // kitchen's own placement last.
-        for (attempt, jitter) in [0.012, 0.008, 0.005, 0.003, 0.0].into_iter().enumerate() {
-            let attempt = attempt + 1;
-            let placed = placed_scene(&scene_json, jitter, &mut vrng);
-            let text = serde_json::to_string_pretty(&placed)
-                .map_err(|e| stage(&id)(e.to_string()))?
-                + "\n";
-            let scene = Scene::from_json(&text, &scene_path, vocab)
-                .map_err(|e| stage(&id)(e.to_string()))?;
-            let Ok(plan) = plan_text(
-                &robot,
-                &scene,
-                &skills,
-                vocab,
-                &steps_text,
-                PlanOptions::default(),
-            ) else {
-                continue;
-            };
-            if !plan.success {
-                continue;
-            }
-            let mut record = Vec::new();
-            let sim = simulate(
-                &scene,
-                &robot,
-                &plan,
-                None,
-                &SimOptions {
-                    seed: vrng.random(),
-                    record_hz: opts.fps,
-                    hz: opts.physics_hz,
-                    particles: Some(opts.particles),
-                    ..SimOptions::default()
-                },
-                Some(&mut record as &mut dyn Write),
-            )
-            .map_err(|e| stage(&id)(e.to_string()))?;
-            if sim.success && sim.steps.iter().all(|s| s.success) {
-                found = Some((attempt, text, scene, plan, record));
-                break;
-            }
-        }
-        let Some((attempts, scene_text, scene, plan, record)) = found else {
-            tracing::warn!(
-                template = template.name,
-                "no placement planned and simulated to success"
-            );
+        let job = VideoJob {
+            id: id.clone(),
+            task: template.name,
+            steps: template.steps,
+            style,
+            // The robot's reach is tight at some objects: smaller moves on each retry, the
+            // kitchen's own placement last.
+            jitters: &[0.012, 0.008, 0.005, 0.003, 0.0],
+            drop_unused: true,
+            camera: None,
+            video: opts.out.join("videos").join(format!("{id}.mp4")),
+            srt: opts.out.join("videos").join(format!("{id}.srt")),
+            scene: Some(opts.out.join("scenes").join(format!("{id}.json"))),
+            features: Some((
+                opts.out.join("features").join(&id),
+                format!("videos/{id}.mp4"),
+            )),
+        };
+        let Some(made) = maker.make(&job, &mut vrng)? else {
             skipped.push(template.name.to_string());
             continue;
         };
-        fsutil::write_atomic(&scene_path, scene_text.as_bytes(), AtomicOptions::default())?;
-        let record = String::from_utf8(record)
-            .map_err(|e| e.to_string())
-            .and_then(|text| {
-                StateRecord::parse(&text, Path::new(&format!("{id} (simulation record)")))
-                    .map_err(|e| e.to_string())
-            })
-            .map_err(stage(&id))?;
-
-        // Words and speech: a cue per step at its start, never overlapping the previous one.
-        let spans = step_spans(&plan, steps.len());
-        let voice = *["en-us", "en", "en-gb-x-rp", "en-us+m3", "en-us+f2"]
-            .choose(&mut vrng)
-            .unwrap_or(&"en-us");
-        let wpm = vrng.random_range(150..190);
-        let mut cues = Vec::new();
-        let mut speech: Vec<(usize, Vec<f32>)> = Vec::new();
-        let (mut narrations, mut captions) = (Vec::new(), Vec::new());
-        let mut free_for = 0.0f64;
-        for (k, step) in template.steps.iter().enumerate() {
-            let short = narration(step, &mut vrng);
-            let free = caption(step, k.checked_sub(1).map(|p| template.steps[p]), &mut vrng);
-            let spoken = match style {
-                Style::Ego => short.clone(),
-                Style::Web | Style::Inhouse => free.clone(),
-            };
-            let samples = speak(&opts.espeak, &spoken, voice, wpm)?;
-            let start = spans[k].0.max(free_for);
-            let end = start + samples.len() as f64 / f64::from(AUDIO_RATE);
-            free_for = end + 0.15;
-            cues.push(Cue {
-                start_secs: start,
-                end_secs: end,
-                text: spoken,
-            });
-            speech.push(((start * f64::from(AUDIO_RATE)) as usize, samples));
-            narrations.push(short);
-            captions.push(free);
-        }
-        let duration = (record.duration_secs().max(free_for) + 0.5).max(1.0);
-        // The room's sound: low noise under the voice, seeded.
-        let mut audio: Vec<f32> = (0..(duration * f64::from(AUDIO_RATE)) as usize)
-            .map(|_| vrng.random_range(-0.004..0.004))
-            .collect();
-        for (at, samples) in &speech {
-            for (i, s) in samples.iter().enumerate() {
-                if let Some(slot) = audio.get_mut(at + i) {
-                    *slot += 0.9 * s;
-                }
-            }
-        }
-        let wav = opts.out.join("videos").join(format!("{id}.wav"));
-        write_wav(&wav, &audio)?;
-
-        // Pictures.
-        let (camera_name, camera) = camera_for(style, &scene, &mut vrng);
-        let background = match style {
-            Style::Ego => [0.82, 0.85, 0.9, 1.0],
-            _ => *BACKGROUNDS.choose(&mut vrng).unwrap_or(&BACKGROUNDS[0]),
-        };
-        let tint: [f32; 3] = match style {
-            Style::Ego => [1.0, 1.0, 1.0],
-            _ => [
-                vrng.random_range(0.85..1.1),
-                vrng.random_range(0.85..1.1),
-                vrng.random_range(0.85..1.1),
-            ],
-        };
-        let video = opts.out.join("videos").join(format!("{id}.mp4"));
-        let mut writer =
-            VideoWriter::create_with_audio(&video, opts.width, opts.height, opts.fps, Some(&wav))
-                .map_err(|e| stage(&id)(e.to_string()))?;
-        let frames = (duration * opts.fps).round() as u64;
-        for f in 0..frames {
-            let t = f as f64 / opts.fps;
-            let (mut frame, _) = frame_for(&scene, &robot, &visuals, record.at(t), camera);
-            frame.background = background;
-            for item in &mut frame.items {
-                for (c, t) in item.rgba.iter_mut().zip(tint) {
-                    *c = (*c * t).min(1.0);
-                }
-            }
-            let image = renderer
-                .render_rgba(&frame, opts.width, opts.height)
-                .map_err(|e| stage(&id)(e.to_string()))?;
-            writer
-                .write_frame(&image)
-                .map_err(|e| stage(&id)(e.to_string()))?;
-        }
-        writer.finish().map_err(|e| stage(&id)(e.to_string()))?;
-        let _ = std::fs::remove_file(&wav);
-        let track = SubtitleTrack::new(cues.clone());
-        let srt = opts.out.join("videos").join(format!("{id}.srt"));
-        fsutil::write_atomic(
-            &srt,
-            write_string(&track, SubtitleFormat::Srt).as_bytes(),
-            AtomicOptions::default(),
-        )?;
-
-        // Features.
-        let feature_dir = opts.out.join("features").join(&id);
-        let features = extractor
-            .video(&video)
-            .map_err(|e| stage(&id)(e.to_string()))?;
-        let subtitle_text = cues
-            .iter()
-            .map(|c| c.text.as_str())
-            .collect::<Vec<_>>()
-            .join(" ");
-        write_folder(
-            &feature_dir,
-            &format!("videos/{id}.mp4"),
-            &features,
-            &extractor,
-            Some(&subtitle_text),
-            &[],
-        )
-        .map_err(|e| stage(&id)(e.to_string()))?;
+        let MadeVideo {
+            attempts,
+            steps,
+            spans,
+            narrations,
+            captions,
+            duration,
+            camera_name,
+            subtitle_text,
+            ..
+        } = made;
 
         // Labels in each style's own layout.
         let class_steps = format_class_steps(&steps);
@@ -645,6 +845,154 @@ pub fn generate(vocab: &Vocabulary, opts: &GenerateOptions) -> Result<Summary, G
     Ok(summary)
 }
 
+/// What `sous bench-data lessons` makes.
+#[derive(Debug, Clone)]
+pub struct SampleOptions {
+    /// The folder the lessons go in, one folder each (assets/lessons).
+    pub out: PathBuf,
+    /// The kitchen whose own tasks and placement the lessons show.
+    pub kitchen: PathBuf,
+    pub seed: u64,
+    pub width: u32,
+    pub height: u32,
+    pub fps: f64,
+    pub espeak: PathBuf,
+}
+
+/// The sample lessons: the kitchen's own tasks.
+const SAMPLE_TASKS: &[(&str, &str)] = &[
+    ("cereal", "Cereal with milk"),
+    ("coffee", "Coffee with milk"),
+    ("drinks", "Juices on the tray"),
+];
+
+/// The path of `to` as seen from the folder `from`, both made absolute.
+fn relative_path(from: &Path, to: &Path) -> Option<String> {
+    let from = from.canonicalize().ok()?;
+    let to = to.canonicalize().ok()?;
+    let a: Vec<_> = from.components().collect();
+    let b: Vec<_> = to.components().collect();
+    let common = a.iter().zip(&b).take_while(|(x, y)| x == y).count();
+    let mut parts: Vec<String> = vec!["..".into(); a.len() - common];
+    parts.extend(
+        b[common..]
+            .iter()
+            .map(|c| c.as_os_str().to_string_lossy().into_owned()),
+    );
+    Some(parts.join("/"))
+}
+
+/// Makes the kitchen's own tasks into lessons, made the way kitchen-bench's videos are
+/// (planned, simulated, rendered from the front camera, narrated by espeak-ng with free
+/// captions): `out/<task>/` holds `video.mp4` (with its sound), `subtitles.srt` and
+/// `lesson.json`, a segment per step with its caption and its step as written by a person,
+/// the kitchen's scene named relative to the lesson. `sous generate` then writes the model's
+/// steps. Returns the lesson folders.
+pub fn sample_lessons(
+    vocab: &Vocabulary,
+    opts: &SampleOptions,
+) -> Result<Vec<PathBuf>, GenerateError> {
+    speak(&opts.espeak, "ready", "en-us", 170)?;
+    let kitchen_text = fsutil::read_text(&opts.kitchen)?;
+    let kitchen: serde_json::Value = fsutil::parse_json(&kitchen_text)
+        .map_err(|e| stage(opts.kitchen.display().to_string())(e.to_string()))?;
+    let kitchen_scene = Scene::load(&opts.kitchen, vocab)
+        .map_err(|e| stage(opts.kitchen.display().to_string())(e.to_string()))?;
+    let mut maker = Maker::new(
+        vocab,
+        &opts.kitchen,
+        kitchen,
+        opts.width,
+        opts.height,
+        opts.fps,
+        &opts.espeak,
+        SimOptions::default().hz,
+        None,
+    )?;
+    let mut made = Vec::new();
+    for (index, &(name, title)) in SAMPLE_TASKS.iter().enumerate() {
+        let task = kitchen_scene.task(name).ok_or_else(|| {
+            stage(opts.kitchen.display().to_string())(format!("has no task '{name}'"))
+        })?;
+        let steps: Vec<&str> = task.steps.split(',').map(str::trim).collect();
+        let dir = opts.out.join(name);
+        std::fs::create_dir_all(&dir)
+            .map_err(|e| FileError::new(&dir, "cannot create the folder", e))?;
+        let job = VideoJob {
+            id: name.to_string(),
+            task: name,
+            steps: &steps,
+            style: Style::Inhouse,
+            jitters: &[0.0],
+            drop_unused: false,
+            camera: Some(CameraPreset::Front),
+            video: dir.join("video.mp4"),
+            srt: dir.join("subtitles.srt"),
+            scene: None,
+            features: None,
+        };
+        let mut vrng =
+            ChaCha8Rng::seed_from_u64(opts.seed.wrapping_mul(1_000_003).wrapping_add(index as u64));
+        let video = maker.make(&job, &mut vrng)?.ok_or_else(|| {
+            stage(name)(format!(
+                "the robot cannot do '{}' in {}",
+                task.steps,
+                opts.kitchen.display()
+            ))
+        })?;
+        // A segment per step, from its cue's start to the next one's: every cue lies in
+        // exactly one segment.
+        let n = video.steps.len();
+        let segments = (0..n)
+            .map(|k| Segment {
+                start_secs: if k == 0 {
+                    0.0
+                } else {
+                    video.cues[k].start_secs
+                },
+                end_secs: if k + 1 == n {
+                    video.duration
+                } else {
+                    video.cues[k + 1].start_secs
+                },
+                steps: vec![StepEntry::manual(&video.steps[k])],
+                caption: Some(video.captions[k].clone()),
+                subtitle: None,
+            })
+            .collect();
+        let scene = relative_path(&dir, &opts.kitchen).ok_or_else(|| {
+            stage(dir.display().to_string())(format!(
+                "cannot name {} relative to the lesson",
+                opts.kitchen.display()
+            ))
+        })?;
+        let lesson = Lesson {
+            format: LESSON_FORMAT.into(),
+            video: Some("video.mp4".into()),
+            audio: None,
+            subtitles: Some("subtitles.srt".into()),
+            scene: Some(scene),
+            segments,
+            metadata: Metadata {
+                title: Some(title.into()),
+                author: Some("sous sample lessons".into()),
+                language: Some("en".into()),
+                created: None,
+                extra: BTreeMap::from([("task".to_string(), serde_json::json!(name))]),
+            },
+        };
+        let json = lesson.to_json().map_err(|e| stage(name)(e.to_string()))?;
+        fsutil::write_atomic(
+            &dir.join("lesson.json"),
+            json.as_bytes(),
+            AtomicOptions::default(),
+        )?;
+        tracing::info!(name, duration = video.duration, "made");
+        made.push(dir);
+    }
+    Ok(made)
+}
+
 struct EpicRow {
     video_id: String,
     index: usize,
@@ -709,6 +1057,41 @@ fn write_epic_csv(path: &Path, rows: &[EpicRow]) -> Result<(), GenerateError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_lesson_names_the_kitchen_relative_to_itself() {
+        let dir = tempfile::tempdir().unwrap();
+        let lesson = dir.path().join("assets/lessons/cereal");
+        let scenes = dir.path().join("assets/scenes");
+        std::fs::create_dir_all(&lesson).unwrap();
+        std::fs::create_dir_all(&scenes).unwrap();
+        std::fs::write(scenes.join("kitchen.json"), "{}").unwrap();
+        assert_eq!(
+            relative_path(&lesson, &scenes.join("kitchen.json")).as_deref(),
+            Some("../../scenes/kitchen.json")
+        );
+        assert_eq!(relative_path(&lesson, &scenes.join("none.json")), None);
+    }
+
+    #[test]
+    fn workbenches_keep_the_objects_a_task_uses() {
+        let kitchen = serde_json::json!({
+            "objects": [{"class": "bowl"}, {"class": "milk"}, {"class": "cup"}, {"class": "tray"}],
+            "tasks": [{"name": "x"}]
+        });
+        let used: HashSet<String> = ["bowl".to_string()].into();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut dropped = 0;
+        for _ in 0..20 {
+            let w = workbench_scene(&kitchen, &used, &mut rng);
+            let objects = w["objects"].as_array().unwrap();
+            assert!(objects.iter().any(|o| o["class"] == "bowl"));
+            dropped += 4 - objects.len();
+            assert_eq!(w["tasks"], serde_json::json!([]));
+        }
+        // 3 unused objects, 60 % of them dropped on average.
+        assert!((20..=50).contains(&dropped), "{dropped}");
+    }
 
     #[test]
     fn styles_are_a_third_in_house_then_ego_and_web() {

@@ -1,6 +1,7 @@
 //! Benchmarks that reproduce the paper's experiments: the text branch on EPIC-KITCHENS-100
 //! narrations (`epic`), with its baselines, and the statistics every table reports.
 
+pub mod bundle;
 pub mod epic;
 pub mod kitchen;
 pub mod run;

@@ -202,14 +202,7 @@ pub fn run(vocab: &Vocabulary, opts: &RunOptions) -> Result<RunResults, BenchErr
     let data_path = opts.data.join("ego.jsonl");
     let none = HashSet::new();
     let plain = DecodeOptions::within(vocab, &actions, None);
-    let mut scorer = Scorer {
-        vocab,
-        meteor: &meteor,
-        plain: &plain,
-        data: &opts.data,
-        scenes: HashMap::new(),
-        order: Vec::new(),
-    };
+    let mut scorer = Scorer::new(vocab, &meteor, &plain, &opts.data);
     let mut sim_cache: HashMap<(String, String), bool> = HashMap::new();
     let scene_path = |id: &str| opts.data.join("scenes").join(format!("{id}.json"));
     let fresh = |seed: u64, name: &str| FreshModel {
@@ -517,7 +510,8 @@ pub fn run(vocab: &Vocabulary, opts: &RunOptions) -> Result<RunResults, BenchErr
 }
 
 /// Scores models on test clips, per clip with its own scene's task knowledge.
-struct Scorer<'a> {
+/// Scores models on kitchen-bench clips, with each video's own scene as task knowledge.
+pub(super) struct Scorer<'a> {
     vocab: &'a Vocabulary,
     meteor: &'a Meteor,
     plain: &'a DecodeOptions,
@@ -528,9 +522,26 @@ struct Scorer<'a> {
     order: Vec<String>,
 }
 
-impl Scorer<'_> {
+impl<'a> Scorer<'a> {
+    /// A scorer of the clips of the kitchen-bench folder `data`.
+    pub(super) fn new(
+        vocab: &'a Vocabulary,
+        meteor: &'a Meteor,
+        plain: &'a DecodeOptions,
+        data: &'a Path,
+    ) -> Self {
+        Self {
+            vocab,
+            meteor,
+            plain,
+            data,
+            scenes: HashMap::new(),
+            order: Vec::new(),
+        }
+    }
+
     /// Scores `model` on `test` as row `name` of this fold; returns the generated steps.
-    fn score(
+    pub(super) fn score(
         &mut self,
         rows: &mut BTreeMap<String, Vec<Scores>>,
         name: &str,
@@ -574,7 +585,7 @@ impl Scorer<'_> {
 }
 
 /// Plans steps in a scene and simulates them: true when every step and the plan succeed.
-fn simulate_steps(
+pub(super) fn simulate_steps(
     scene_path: &Path,
     vocab: &Vocabulary,
     skills: &SkillLibrary,

@@ -125,6 +125,10 @@ fn object_words(noun: &str) -> (&'static [&'static str], &'static [&'static str]
                 "the apple juice bottle",
             ],
         ),
+        "juice" => (
+            &["juice"],
+            &["the juice", "the other juice", "the juice bottle"],
+        ),
         _ => (&["thing"], &["the thing"]),
     }
 }

@@ -4,8 +4,9 @@ use anyhow::bail;
 use clap::Subcommand;
 
 use super::print_json;
+use crate::bench::bundle::{self, BundleOptions};
 use crate::bench::epic::{self, EpicBenchOptions};
-use crate::bench::kitchen::{self, GenerateOptions};
+use crate::bench::kitchen::{self, GenerateOptions, SampleOptions};
 use crate::bench::run::{self as kitchen_run, RunOptions};
 use crate::steps::Vocabulary;
 
@@ -33,7 +34,7 @@ Writes OUT/results.json, OUT/RESULTS.md and the models (OUT/models)."
         config: String,
         #[arg(long, default_value_t = 60)]
         epochs: usize,
-        #[arg(long, default_value_t = 8)]
+        #[arg(long, default_value_t = 2)]
         batch_size: usize,
         #[arg(long, default_value_t = 1e-3)]
         lr: f64,
@@ -89,11 +90,47 @@ Writes OUT/epic.json, OUT/EPIC.md, the split's manifests (OUT/data) and the mode
         #[arg(long)]
         json: bool,
     },
+    /// Train the model sous bundles (models/default): multi-task on kitchen-bench and the
+    /// EPIC-100 narrations whose classes the built-in vocabulary has, scored on held-out
+    /// in-house and EPIC videos, with its model card (MODEL.md, card.json).
+    #[command(after_help = "Example:
+  sous bench-data generate --out kitchen-bench --seed 1 --videos 90
+  \
+sous bench model --data kitchen-bench --epic-csv EPIC-KITCHENS/annotations/EPIC_100_validation.csv --out models/default\n\n\
+Writes OUT/model.safetensors, config.json, vocab.json, train.jsonl, MODEL.md and card.json,\n\
+and the EPIC split's manifests under --work.")]
+    Model {
+        /// A `sous bench-data generate` folder.
+        #[arg(long)]
+        data: PathBuf,
+        /// An EPIC-100 annotation CSV; without it the model learns from kitchen-bench alone.
+        #[arg(long)]
+        epic_csv: Option<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+        /// Where the EPIC split's manifests are written (default OUT/../<name>-data).
+        #[arg(long)]
+        work: Option<PathBuf>,
+        /// paper, small, tiny, or a configuration JSON file.
+        #[arg(long, default_value = "tiny")]
+        config: String,
+        #[arg(long, default_value_t = 8)]
+        epochs: usize,
+        #[arg(long, default_value_t = 8)]
+        batch_size: usize,
+        #[arg(long, default_value_t = 1e-3)]
+        lr: f64,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 /// A benchmark's model configuration, its training settings checked. BMT's label smoothing
 /// of 0.7 learns far more slowly in the few epochs a CPU allows (measured: docs/results.md),
-/// so 0.1 is used unless the configuration asks for less.
+/// so 0.1 is used unless the configuration asks for less; the audio and visual memories are
+/// layer-normed (`memory_norm`), without which the models learn nothing on kitchen-bench.
 fn bench_config(
     name: &str,
     epochs: usize,
@@ -103,6 +140,7 @@ fn bench_config(
     super::model::check_training(epochs, batch_size, lr)?;
     let mut config = super::model::load_config(name)?;
     config.label_smoothing = config.label_smoothing.min(0.1);
+    config.memory_norm = true;
     Ok(config)
 }
 
@@ -185,6 +223,56 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
             println!("\nwrote {}", opts.out.join("EPIC.md").display());
             Ok(())
         }
+        BenchCommand::Model {
+            data,
+            epic_csv,
+            out,
+            work,
+            config,
+            epochs,
+            batch_size,
+            lr,
+            seed,
+            json,
+        } => {
+            let config = bench_config(&config, epochs, batch_size, lr)?;
+            let work = work.unwrap_or_else(|| {
+                let name = out
+                    .file_name()
+                    .map_or_else(|| "model".to_string(), |n| n.to_string_lossy().into_owned());
+                out.with_file_name(format!("{name}-data"))
+            });
+            let command = format!(
+                "sous bench model --data {} {}--out {} --config {} --epochs {epochs} --batch-size {batch_size} --lr {lr} --seed {seed}",
+                data.display(),
+                epic_csv
+                    .as_ref()
+                    .map(|p| format!("--epic-csv {} ", p.display()))
+                    .unwrap_or_default(),
+                out.display(),
+                config.name,
+            );
+            let opts = BundleOptions {
+                data,
+                epic_csv,
+                out,
+                work,
+                config,
+                epochs,
+                batch_size,
+                lr,
+                seed,
+                progress: !json && std::io::IsTerminal::is_terminal(&std::io::stderr()),
+                command,
+            };
+            let card = bundle::run(&Vocabulary::builtin(), &opts)?;
+            if json {
+                return print_json(&card);
+            }
+            print!("{}", bundle::markdown(&card));
+            println!("\nwrote {}", opts.out.join("MODEL.md").display());
+            Ok(())
+        }
     }
 }
 
@@ -221,6 +309,37 @@ OUT/scenes and OUT/annotations (an EPIC-100 CSV and a YouCookII JSON)."
         #[arg(long)]
         json: bool,
     },
+    /// Make the sample lessons: the kitchen's own tasks (cereal, coffee, drinks) planned,
+    /// simulated, rendered and narrated the way kitchen-bench's videos are, a segment per
+    /// step; `sous generate` then writes the model's steps (scripts/sample-lessons).
+    #[command(
+        after_help = "Example:\n  sous bench-data lessons --out assets/lessons\n  \
+sous generate --lesson assets/lessons/cereal --overwrite\n\n\
+Writes OUT/<task>/lesson.json, video.mp4 and subtitles.srt. Needs ffmpeg and espeak-ng."
+    )]
+    Lessons {
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long, default_value = "480x270")]
+        size: String,
+        #[arg(long, default_value_t = 10.0)]
+        fps: f64,
+        /// The kitchen scene (default the bundled one).
+        #[arg(long)]
+        kitchen: Option<PathBuf>,
+        /// The espeak-ng program.
+        #[arg(long, default_value = "espeak-ng")]
+        espeak: PathBuf,
+    },
+}
+
+fn check_fps(fps: f64) -> anyhow::Result<()> {
+    if !(fps.is_finite() && fps > 0.0 && fps <= 60.0) {
+        bail!("--fps must be in (0, 60], got {fps}");
+    }
+    Ok(())
 }
 
 pub fn run_data(cmd: BenchDataCommand) -> anyhow::Result<()> {
@@ -236,9 +355,7 @@ pub fn run_data(cmd: BenchDataCommand) -> anyhow::Result<()> {
             json,
         } => {
             let (width, height) = super::render::parse_size(&size)?;
-            if !(fps.is_finite() && fps > 0.0 && fps <= 60.0) {
-                bail!("--fps must be in (0, 60], got {fps}");
-            }
+            check_fps(fps)?;
             let opts = GenerateOptions {
                 out,
                 seed,
@@ -267,6 +384,31 @@ pub fn run_data(cmd: BenchDataCommand) -> anyhow::Result<()> {
                 );
             }
             println!("wrote {}", opts.out.join("bench-data.json").display());
+            Ok(())
+        }
+        BenchDataCommand::Lessons {
+            out,
+            seed,
+            size,
+            fps,
+            kitchen,
+            espeak,
+        } => {
+            let (width, height) = super::render::parse_size(&size)?;
+            check_fps(fps)?;
+            let opts = SampleOptions {
+                out,
+                kitchen: kitchen
+                    .unwrap_or_else(|| super::studio::assets_dir().join("scenes/kitchen.json")),
+                seed,
+                width,
+                height,
+                fps,
+                espeak,
+            };
+            for dir in kitchen::sample_lessons(&Vocabulary::builtin(), &opts)? {
+                println!("wrote {}", dir.display());
+            }
             Ok(())
         }
     }

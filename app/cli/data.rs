@@ -31,6 +31,10 @@ pub enum DataCommand {
         /// --clip-steps: consecutive clips).
         #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
         stride: Option<u32>,
+        /// Leave out rows naming a class the vocabulary lacks (for the built-in vocabulary,
+        /// smaller than EPIC-100's) instead of stopping at the first.
+        #[arg(long)]
+        known_only: bool,
         /// The manifest to write.
         #[arg(long)]
         jsonl: PathBuf,
@@ -114,6 +118,7 @@ pub fn run(cmd: DataCommand) -> anyhow::Result<()> {
             clip_steps,
             split,
             stride,
+            known_only,
             jsonl,
             json,
         } => {
@@ -122,6 +127,7 @@ pub fn run(cmd: DataCommand) -> anyhow::Result<()> {
                 clip_steps: clip_steps as usize,
                 split,
                 stride: stride.map(|s| s as usize),
+                known_only,
             };
             let clips = data::epic_clips(&csv, &vocab, &options)?;
             finish(&clips, jsonl, json)

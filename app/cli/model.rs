@@ -8,6 +8,7 @@ use rand::seq::SliceRandom;
 use serde::Serialize;
 
 use super::print_json;
+use super::studio::model_or_default;
 use crate::features::{LoadedFeatures, Manifest};
 use crate::lesson::LoadedLesson;
 use crate::metrics::{Meteor, Scores};
@@ -82,6 +83,10 @@ pub struct TrainArgs {
     /// instance lists say it names (words unseen in training then still count).
     #[arg(long)]
     lexicon: bool,
+    /// Layer-norm the audio and visual encoder outputs (`memory_norm`; not in BMT): small
+    /// models on little data learn from the subtitles and the features only with it.
+    #[arg(long)]
+    memory_norm: bool,
     #[arg(long)]
     out: PathBuf,
     #[command(flatten)]
@@ -120,7 +125,8 @@ fn new_model(
     train_set: &[Example],
     device: &candle_core::Device,
 ) -> anyhow::Result<Model> {
-    let config = load_config(&args.config)?;
+    let mut config = load_config(&args.config)?;
+    config.memory_norm |= args.memory_norm;
     let fresh = FreshModel {
         seed: args.seed,
         lexicon: args.lexicon,
@@ -375,8 +381,9 @@ pub fn run_train_classifier(args: TrainClassifierArgs) -> anyhow::Result<()> {
     after_help = "Example:\n  sous eval --model models/mt --data test.jsonl --task-knowledge assets/scenes/kitchen.json --json"
 )]
 pub struct EvalArgs {
+    /// The checkpoint folder; default the bundled model (models/default).
     #[arg(long)]
-    model: PathBuf,
+    model: Option<PathBuf>,
     #[arg(long)]
     data: PathBuf,
     /// Mask nouns of objects that are not on the workbench: a scene file, or a list of nouns.
@@ -411,7 +418,8 @@ struct EvalReport {
 pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
     let vocab = Vocabulary::load_or_builtin(args.epic_dir.as_deref())?;
     let device = args.device.device()?;
-    let model = checkpoint::load_for(&args.model, &device, &vocab)?;
+    let model_dir = model_or_default(args.model.clone())?;
+    let model = checkpoint::load_for(&model_dir, &device, &vocab)?;
     let examples = load_examples(&args.data, &vocab, &model.vocab.actions)?;
     check_widths(&examples, &model.config, &args.data)?;
     if !examples.iter().any(|e| e.action_text.is_some()) {
@@ -478,8 +486,9 @@ Segments whose steps a person wrote or edited are kept unless --overwrite. Task 
 comes from the lesson's scene unless --task-knowledge names another or --no-task-knowledge."
 )]
 pub struct GenerateArgs {
+    /// The checkpoint folder; default the bundled model (models/default).
     #[arg(long)]
-    model: PathBuf,
+    model: Option<PathBuf>,
     #[arg(long)]
     lesson: PathBuf,
     /// The lesson's features (`sous features extract --lesson`); else they are extracted now
@@ -529,7 +538,8 @@ fn load_segments(dir: &Path) -> anyhow::Result<Vec<LoadedFeatures>> {
 pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
     let vocab = Vocabulary::load_or_builtin(args.epic_dir.as_deref())?;
     let device = args.device.device()?;
-    let model = checkpoint::load_for(&args.model, &device, &vocab)?;
+    let model_dir = model_or_default(args.model.clone())?;
+    let model = checkpoint::load_for(&model_dir, &device, &vocab)?;
     let mut lesson = LoadedLesson::load(&args.lesson)?;
     let subtitles = lesson.segment_subtitles()?;
     let features = lesson_features(&lesson, &model, args.features.as_deref(), &subtitles)?;

@@ -30,10 +30,24 @@ pub fn sample_lesson() -> PathBuf {
     assets_dir().join("lessons/cereal")
 }
 
-/// The bundled model, when there is one.
-fn default_model() -> Option<PathBuf> {
+/// The bundled model (`models/default` beside the assets), when there is one.
+pub fn default_model() -> Option<PathBuf> {
     let dir = assets_dir().parent()?.join("models/default");
     dir.join("config.json").is_file().then_some(dir)
+}
+
+/// `--model`, else the bundled model.
+pub fn model_or_default(model: Option<PathBuf>) -> anyhow::Result<PathBuf> {
+    match model.or_else(default_model) {
+        Some(dir) => Ok(dir),
+        None => bail!(
+            "no --model given and no bundled model at {}",
+            assets_dir()
+                .parent()
+                .map(|root| root.join("models/default").display().to_string())
+                .unwrap_or_else(|| "models/default".into())
+        ),
+    }
 }
 
 #[derive(Debug, Args)]

@@ -20,6 +20,9 @@ pub struct EpicOptions {
     /// into consecutive clips; less gives overlapping windows (more training clips), each of
     /// `clip_steps` rows.
     pub stride: Option<usize>,
+    /// Leave out rows that name a class the vocabulary lacks (a smaller vocabulary than
+    /// EPIC-100's, such as the built-in one) instead of refusing the file.
+    pub known_only: bool,
 }
 
 struct Row {
@@ -99,6 +102,7 @@ pub fn epic_clips(
     let nouns_col = column("all_noun_classes")?;
 
     let mut videos: BTreeMap<String, Vec<Row>> = BTreeMap::new();
+    let mut unknown = 0usize;
     for record in reader.records() {
         let record = record.map_err(|e| {
             let line = e.position().map_or(0, |p| p.line());
@@ -133,30 +137,44 @@ pub fn epic_clips(
                 field(verb_col)
             ))
         })?;
-        let verb = vocab.verbs().by_id(verb_id).ok_or_else(|| {
-            err(format!(
-                "verb_class {verb_id} is not in the vocabulary ({})",
-                vocab.source()
-            ))
-        })?;
         let noun_ids =
             parse_int_list(field(nouns_col)).map_err(|m| err(format!("all_noun_classes: {m}")))?;
         if noun_ids.is_empty() {
             return Err(err("all_noun_classes is empty".into()));
         }
+        let Some(verb) = vocab.verbs().by_id(verb_id) else {
+            if options.known_only {
+                unknown += 1;
+                continue;
+            }
+            return Err(err(format!(
+                "verb_class {verb_id} is not in the vocabulary ({})",
+                vocab.source()
+            )));
+        };
         let mut action = verb.key.clone();
+        let mut known = true;
         for id in noun_ids {
-            let noun = u32::try_from(id)
+            match u32::try_from(id)
                 .ok()
                 .and_then(|id| vocab.nouns().by_id(id))
-                .ok_or_else(|| {
-                    err(format!(
+            {
+                Some(noun) => {
+                    action.push(' ');
+                    action.push_str(&noun.key);
+                }
+                None if options.known_only => known = false,
+                None => {
+                    return Err(err(format!(
                         "noun class {id} is not in the vocabulary ({})",
                         vocab.source()
-                    ))
-                })?;
-            action.push(' ');
-            action.push_str(&noun.key);
+                    )));
+                }
+            }
+        }
+        if !known {
+            unknown += 1;
+            continue;
         }
         videos.entry(video_id).or_default().push(Row {
             line,
@@ -169,6 +187,13 @@ pub fn epic_clips(
         });
     }
 
+    if unknown > 0 {
+        tracing::info!(
+            file = %path.display(),
+            rows = unknown,
+            "left out rows naming classes the vocabulary lacks"
+        );
+    }
     let split = options.split.clone().or_else(|| split_from_file_name(path));
     let mut clips = Vec::new();
     for (video_id, mut rows) in videos {
@@ -231,6 +256,7 @@ mod tests {
                 clip_steps: 2,
                 split: None,
                 stride: None,
+                known_only: false,
             },
         )
         .unwrap();
@@ -281,6 +307,7 @@ mod tests {
                     clip_steps: 5,
                     split: None,
                     stride: None,
+                    known_only: false,
                 },
             )
             .unwrap_err()
@@ -299,6 +326,7 @@ mod tests {
                 clip_steps: 5,
                 split: None,
                 stride: None,
+                known_only: false,
             },
         )
         .unwrap_err();
@@ -328,6 +356,7 @@ mod tests {
                     clip_steps: 3,
                     split: None,
                     stride,
+                    known_only: false,
                 },
             )
             .unwrap()
@@ -338,5 +367,28 @@ mod tests {
         let windows = clips(Some(1));
         assert_eq!(windows.iter().map(steps).collect::<Vec<_>>(), [3, 3, 3]);
         assert_eq!(windows[1].start_secs, 1.0);
+    }
+
+    #[test]
+    fn known_only_leaves_out_rows_with_classes_the_vocabulary_lacks() {
+        let dir = tempfile::tempdir().unwrap();
+        let rows = "P01_1_1,P01,P01_1,00:00:01.00,00:00:01.00,00:00:02.00,60,120,take plate,take,0,plate,2,['plate'],[2]\n\
+                    P01_1_2,P01,P01_1,00:00:03.00,00:00:03.00,00:00:04.00,180,240,scoop pulp,scoop,500,pulp,2,['pulp'],[2]\n\
+                    P01_1_3,P01,P01_1,00:00:05.00,00:00:05.00,00:00:06.00,300,360,wash plate and grater,wash,2,plate,2,\"['plate', 'grater']\",\"[2, 999]\"\n\
+                    P01_1_4,P01,P01_1,00:00:07.00,00:00:07.00,00:00:08.00,420,480,wash plate,wash,2,plate,2,['plate'],[2]\n";
+        let path = write(dir.path(), rows);
+        let options = |known_only| EpicOptions {
+            clip_steps: 5,
+            split: None,
+            stride: None,
+            known_only,
+        };
+        let vocab = Vocabulary::builtin();
+        let err = epic_clips(&path, &vocab, &options(false)).unwrap_err();
+        assert!(err.to_string().contains("line 3: verb_class 500"), "{err}");
+        let clips = epic_clips(&path, &vocab, &options(true)).unwrap();
+        assert_eq!(clips.len(), 1);
+        assert_eq!(clips[0].actions.as_deref(), Some("take plate, wash plate"));
+        assert_eq!(clips[0].subtitle.as_deref(), Some("take plate, wash plate"));
     }
 }

@@ -9,6 +9,7 @@ use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
 use super::layers::all_finite;
+use super::net::{FeatureStats, InputStats};
 use super::{Model, ModelConfig, Vocabularies};
 use crate::fsutil::{self, AtomicOptions, FileError};
 
@@ -44,15 +45,28 @@ struct ConfigFile {
 
 const FORMAT: &str = "sous.model/1";
 
+/// Tensors under this prefix are the input standardisation (`InputStats`), not parameters.
+const STATS_PREFIX: &str = "stats.";
+
 /// Writes the model to `dir` (each file atomically).
 pub fn save(model: &Model, dir: &Path) -> Result<(), CheckpointError> {
     std::fs::create_dir_all(dir).map_err(|e| FileError::new(dir, "cannot create the folder", e))?;
-    let tensors: std::collections::HashMap<String, Tensor> = model
+    let mut tensors: std::collections::HashMap<String, Tensor> = model
         .params
         .named()
         .into_iter()
         .map(|(k, v)| (k, v.as_tensor().clone()))
         .collect();
+    let stats = model.input_stats();
+    for (stream, s) in [("visual", &stats.visual), ("audio", &stats.audio)] {
+        if let Some(s) = s {
+            for (what, values) in [("mean", &s.mean), ("std", &s.std)] {
+                let t = Tensor::from_slice(values, values.len(), &Device::Cpu)
+                    .map_err(|e| invalid(dir, format!("cannot store the {stream} {what}: {e}")))?;
+                tensors.insert(format!("{STATS_PREFIX}{stream}.{what}"), t);
+            }
+        }
+    }
     let weights = dir.join(WEIGHTS_FILE);
     let bytes = safetensors::serialize(tensors.iter().map(|(k, t)| (k.as_str(), t)), None)
         .map_err(|e| invalid(&weights, format!("cannot serialise the weights: {e}")))?;
@@ -127,6 +141,7 @@ pub fn load(dir: &Path, device: &Device) -> Result<Model, CheckpointError> {
     let raw = candle_core::safetensors::load(&weights, device)
         .map_err(|e| invalid(&weights, format!("not a readable safetensors file: {e}")))?;
     let mut tensors = BTreeMap::new();
+    let mut stats = BTreeMap::new();
     for (name, t) in raw {
         let finite =
             all_finite(&t).map_err(|e| invalid(&weights, format!("tensor '{name}': {e}")))?;
@@ -136,7 +151,55 @@ pub fn load(dir: &Path, device: &Device) -> Result<Model, CheckpointError> {
                 format!("tensor '{name}' holds NaN or infinite values"),
             ));
         }
-        tensors.insert(name, t);
+        match name.strip_prefix(STATS_PREFIX) {
+            Some(key) => {
+                let values = t
+                    .flatten_all()
+                    .and_then(|t| t.to_dtype(candle_core::DType::F32))
+                    .and_then(|t| t.to_vec1::<f32>())
+                    .map_err(|e| invalid(&weights, format!("tensor '{name}': {e}")))?;
+                stats.insert(key.to_string(), values);
+            }
+            None => {
+                tensors.insert(name, t);
+            }
+        }
+    }
+    let mut input_stats = InputStats::default();
+    for (stream, slot) in [
+        ("visual", &mut input_stats.visual),
+        ("audio", &mut input_stats.audio),
+    ] {
+        let mean = stats.remove(&format!("{stream}.mean"));
+        let std = stats.remove(&format!("{stream}.std"));
+        match (mean, std) {
+            (Some(mean), Some(std)) => {
+                if std.iter().any(|&s| s <= 0.0) {
+                    return Err(invalid(
+                        &weights,
+                        format!(
+                            "tensor '{STATS_PREFIX}{stream}.std' holds a std that is not positive"
+                        ),
+                    ));
+                }
+                *slot = Some(FeatureStats { mean, std });
+            }
+            (None, None) => {}
+            _ => {
+                return Err(invalid(
+                    &weights,
+                    format!(
+                        "has only one of '{STATS_PREFIX}{stream}.mean' and '{STATS_PREFIX}{stream}.std'"
+                    ),
+                ));
+            }
+        }
+    }
+    if let Some(key) = stats.keys().next() {
+        return Err(invalid(
+            &weights,
+            format!("has an unknown tensor '{STATS_PREFIX}{key}'"),
+        ));
     }
     let mut model = Model::for_loading(file.config, vocab, device)
         .map_err(|e| invalid(&config_path, format!("cannot build the model: {e}")))?;
@@ -144,6 +207,9 @@ pub fn load(dir: &Path, device: &Device) -> Result<Model, CheckpointError> {
         .params
         .load(&tensors)
         .map_err(|e| invalid(&weights, e))?;
+    model
+        .set_input_stats(input_stats)
+        .map_err(|e| invalid(&weights, e.to_string()))?;
     model.id = file.id;
     model.classifier_trained = file.classifier_trained;
     Ok(model)

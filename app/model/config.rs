@@ -36,6 +36,12 @@ pub struct ModelConfig {
     /// action generator's rows (tied), so it needs `d_t == d_c`.
     #[serde(default)]
     pub text_lexicon: bool,
+    /// A layer norm on the audio and visual encoder outputs (not in BMT, whose stacks end
+    /// without one). Without it the bi-modal cross-attention's un-normalised sums grow until
+    /// they drown the decoder's own tokens and the subtitles in the bridge's layer norm, and
+    /// small models trained on little data learn nothing from either (docs/results.md).
+    #[serde(default)]
+    pub memory_norm: bool,
     pub v_act: usize,
     pub v_cap: usize,
     pub v_txt: usize,
@@ -72,6 +78,7 @@ impl ModelConfig {
             audio_in: 768,
             text_in: Some(300),
             text_lexicon: false,
+            memory_norm: false,
             v_act: 402,
             v_cap: 5000,
             v_txt: 5000,

@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 use crate::steps::Vocabulary;
 pub use config::ModelConfig;
 use layers::{Ctx, ParamStore};
-use net::{Inputs, Memories, Network};
+use net::{InputStats, Inputs, Memories, Network};
 use vocab::{ActionToken, ActionVocab, BOS, EOS, PAD, SEP, TokenLexicon, WordVocab};
 
 /// The vocabularies a model was trained with.
@@ -83,6 +83,8 @@ pub struct Model {
     pub id: String,
     /// Whether the semantic classifier has been trained (`sous train-classifier`).
     pub classifier_trained: bool,
+    /// How the audio and visual streams are standardised (fitted on the training clips).
+    input_stats: InputStats,
 }
 
 /// Decoding settings.
@@ -201,7 +203,20 @@ impl Model {
             vocab,
             id,
             classifier_trained: false,
+            input_stats: InputStats::default(),
         })
+    }
+
+    /// The standardisation of the audio and visual streams.
+    pub fn input_stats(&self) -> &InputStats {
+        &self.input_stats
+    }
+
+    /// Standardises the audio and visual streams with `stats` (their widths must match).
+    pub fn set_input_stats(&mut self, stats: InputStats) -> Result<()> {
+        self.net.set_input_stats(&stats)?;
+        self.input_stats = stats;
+        Ok(())
     }
 
     pub fn classifier_trained(&self) -> bool {

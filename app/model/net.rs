@@ -10,6 +10,70 @@ use super::layers::{
     positional,
 };
 use super::vocab::PAD;
+use crate::features::npy::Matrix;
+
+/// Per-dimension mean and standard deviation of a feature stream over a model's training
+/// clips. The stream is standardised with them before its projection: features that vary
+/// little around a large mean (the built-in extractor's) would otherwise give nearly the same
+/// embedding for every frame and drown the subtitles in the decoders' bridge.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FeatureStats {
+    pub mean: Vec<f32>,
+    pub std: Vec<f32>,
+}
+
+impl FeatureStats {
+    /// The statistics of every row of `matrices` (all `width` wide); `None` with fewer than
+    /// two rows. A dimension's std is floored at a tenth of the mean std, so that a dimension
+    /// nearly constant in training is not blown up on other clips.
+    pub fn fit<'a>(matrices: impl Iterator<Item = &'a Matrix>, width: usize) -> Option<Self> {
+        let mut n = 0usize;
+        let mut sum = vec![0f64; width];
+        let mut sq = vec![0f64; width];
+        for m in matrices.filter(|m| m.cols == width) {
+            for r in 0..m.rows {
+                for (j, &x) in m.row(r).iter().enumerate() {
+                    sum[j] += x as f64;
+                    sq[j] += (x as f64) * (x as f64);
+                }
+                n += 1;
+            }
+        }
+        if n < 2 {
+            return None;
+        }
+        let mean: Vec<f64> = sum.iter().map(|s| s / n as f64).collect();
+        let std: Vec<f64> = sq
+            .iter()
+            .zip(&mean)
+            .map(|(q, m)| ((q / n as f64 - m * m).max(0.0) * n as f64 / (n - 1) as f64).sqrt())
+            .collect();
+        let floor = (std.iter().sum::<f64>() / width.max(1) as f64 * 0.1).max(1e-6);
+        Some(Self {
+            mean: mean.iter().map(|&m| m as f32).collect(),
+            std: std.iter().map(|&s| s.max(floor) as f32).collect(),
+        })
+    }
+
+    /// `(mean, 1/(std sqrt(d)))` as `(d,)` tensors: a standardised frame has an expected
+    /// squared norm of 1, so its projection (`relu(Linear(x) * sqrt(d_av))`) is about as
+    /// large as a decoder token's embedding and does not drown it in the bridge's layer norm.
+    fn tensors(&self, device: &Device) -> Result<(Tensor, Tensor)> {
+        let root = (self.std.len().max(1) as f32).sqrt();
+        let inv: Vec<f32> = self.std.iter().map(|s| 1.0 / (s * root)).collect();
+        Ok((
+            Tensor::from_slice(&self.mean, self.mean.len(), device)?,
+            Tensor::from_slice(&inv, inv.len(), device)?,
+        ))
+    }
+}
+
+/// The standardisation of the audio and visual streams (none for a stream without).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct InputStats {
+    pub visual: Option<FeatureStats>,
+    pub audio: Option<FeatureStats>,
+}
 
 /// The most positions a stream or a decoder may have.
 pub const MAX_POSITIONS: usize = 2048;
@@ -563,6 +627,11 @@ pub struct Network {
     pub classifier: Classifier,
     pe_av: Tensor,
     pe_t: Tensor,
+    /// `memory_norm`: the layer norms of the audio and visual encoder outputs.
+    memory_norms: Option<[LayerNorm; 2]>,
+    /// `(mean, 1/std)` of the visual and audio streams.
+    visual_stats: Option<(Tensor, Tensor)>,
+    audio_stats: Option<(Tensor, Tensor)>,
 }
 
 fn projection(p: &ParamStore, name: &str, d_in: usize, d: usize) -> Result<Option<Linear>> {
@@ -600,6 +669,18 @@ impl Network {
             ),
             other => other,
         };
+        let captions = Decoder::new(params, "Dcap", c, c.v_cap)?;
+        let classifier = Classifier::new(params, c)?;
+        // Created last, so the parameters before them keep their seeded values.
+        let memory_norms = c
+            .memory_norm
+            .then(|| {
+                Ok::<_, candle_core::Error>([
+                    LayerNorm::new(params, "E.ln_out_a", c.d_av)?,
+                    LayerNorm::new(params, "E.ln_out_v", c.d_av)?,
+                ])
+            })
+            .transpose()?;
         Ok(Self {
             config: c.clone(),
             visual_embed,
@@ -608,11 +689,36 @@ impl Network {
             encoder,
             text_encoder,
             actions,
-            captions: Decoder::new(params, "Dcap", c, c.v_cap)?,
-            classifier: Classifier::new(params, c)?,
+            captions,
+            classifier,
+            memory_norms,
             pe_av: positional(MAX_POSITIONS, c.d_av, dev)?,
             pe_t: positional(MAX_POSITIONS, c.d_t, dev)?,
+            visual_stats: None,
+            audio_stats: None,
         })
+    }
+
+    /// Standardises the audio and visual streams with these statistics from now on.
+    pub fn set_input_stats(&mut self, stats: &InputStats) -> Result<()> {
+        let c = &self.config;
+        let dev = self.pe_av.device().clone();
+        let fit = |s: &Option<FeatureStats>, width: usize, what: &str| {
+            s.as_ref()
+                .map(|s| {
+                    if s.mean.len() != width || s.std.len() != width {
+                        return Err(candle_core::Error::Msg(format!(
+                            "the {what} statistics have {} dimensions, the stream has {width}",
+                            s.mean.len()
+                        )));
+                    }
+                    s.tensors(&dev)
+                })
+                .transpose()
+        };
+        self.visual_stats = fit(&stats.visual, c.visual_in, "visual")?;
+        self.audio_stats = fit(&stats.audio, c.audio_in, "audio")?;
+        Ok(())
     }
 
     fn embed_stream(
@@ -634,16 +740,32 @@ impl Network {
     /// Encodes the streams that are present.
     pub fn encode(&self, inputs: &Inputs, ctx: &Ctx) -> Result<Memories> {
         let c = &self.config;
-        let embed = |s: &Option<Stream>, proj: Option<&Linear>| {
-            s.as_ref()
-                .map(|s| {
-                    let x = self.embed_stream(s, proj, c.d_av, &self.pe_av, ctx)?;
-                    Ok::<_, candle_core::Error>((x, s.mask()?, s.lens.clone()))
-                })
-                .transpose()
-        };
-        let mut a = embed(&inputs.audio, self.audio_embed.as_ref())?;
-        let mut v = embed(&inputs.visual, self.visual_embed.as_ref())?;
+        let embed =
+            |s: &Option<Stream>, proj: Option<&Linear>, stats: &Option<(Tensor, Tensor)>| {
+                s.as_ref()
+                    .map(|s| {
+                        let standard;
+                        let s = match stats {
+                            Some((mean, inv_std)) => {
+                                standard = Stream {
+                                    x: s.x.broadcast_sub(mean)?.broadcast_mul(inv_std)?,
+                                    lens: s.lens.clone(),
+                                };
+                                &standard
+                            }
+                            None => s,
+                        };
+                        let x = self.embed_stream(s, proj, c.d_av, &self.pe_av, ctx)?;
+                        Ok::<_, candle_core::Error>((x, s.mask()?, s.lens.clone()))
+                    })
+                    .transpose()
+            };
+        let mut a = embed(&inputs.audio, self.audio_embed.as_ref(), &self.audio_stats)?;
+        let mut v = embed(
+            &inputs.visual,
+            self.visual_embed.as_ref(),
+            &self.visual_stats,
+        )?;
         for layer in &self.encoder {
             let (na, nv) = layer.forward(
                 a.as_ref().map(|(x, m, _)| (x, m.as_ref())),
@@ -711,12 +833,20 @@ impl Network {
             }
             None => None,
         };
-        let memory = |s: Option<(Tensor, Option<Tensor>, Vec<usize>)>| {
-            s.map(|(x, mask, lens)| Memory { x, mask, lens })
+        let memory = |s: Option<(Tensor, Option<Tensor>, Vec<usize>)>, norm: Option<&LayerNorm>| {
+            s.map(|(x, mask, lens)| {
+                let x = match norm {
+                    Some(n) => n.forward(&x, ctx)?,
+                    None => x,
+                };
+                Ok::<_, candle_core::Error>(Memory { x, mask, lens })
+            })
+            .transpose()
         };
+        let norms = self.memory_norms.as_ref();
         Ok(Memories {
-            audio: memory(a),
-            visual: memory(v),
+            audio: memory(a, norms.map(|n| &n[0]))?,
+            visual: memory(v, norms.map(|n| &n[1]))?,
             text,
         })
     }

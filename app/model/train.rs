@@ -13,7 +13,7 @@ use serde::Serialize;
 
 use super::data::{Example, Modality, batch_inputs, input_widths, teacher_forcing};
 use super::layers::Ctx;
-use super::net::Memories;
+use super::net::{FeatureStats, InputStats, Memories};
 use super::vocab::{ActionVocab, BOS, PAD, WordVocab};
 use super::{DecodeOptions, Model, ModelConfig, Vocabularies, checkpoint, smoothed_ce};
 use crate::fsutil::{self, AtomicOptions};
@@ -98,7 +98,16 @@ impl FreshModel {
         config.check().map_err(TrainError::Data)?;
         let mut vocabularies = Vocabularies::new(actions, captions, subtitles);
         vocabularies.attach_lexicon(vocab);
+        let visual_in = config.visual_in;
+        let audio_in = config.audio_in;
         let mut model = Model::new(config, vocabularies, self.seed, device)?;
+        model.set_input_stats(InputStats {
+            visual: FeatureStats::fit(
+                train_set.iter().filter_map(|e| e.visual.as_ref()),
+                visual_in,
+            ),
+            audio: FeatureStats::fit(train_set.iter().filter_map(|e| e.audio.as_ref()), audio_in),
+        })?;
         model.id = format!("sous-{}", self.id);
         Ok(model)
     }

@@ -715,6 +715,7 @@ impl Studio {
                     clip_steps: 1,
                     split: None,
                     stride: None,
+                    known_only: false,
                 },
             )
         };

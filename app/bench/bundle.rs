@@ -1,0 +1,333 @@
+//! `sous bench model`: trains the model sous bundles (models/default) on kitchen-bench and,
+//! when given, the EPIC-KITCHENS-100 narrations whose classes the built-in vocabulary has;
+//! scores it on held-out in-house videos and held-out EPIC videos, and writes its model card
+//! (MODEL.md and card.json) beside the checkpoint.
+//!
+//! The in-house videos are split as fold 0 of `sous bench run` (test: every third video of
+//! its seeded order, validation: the next third, the rest joins training), and EPIC by video
+//! as `sous bench epic` splits it; EPIC training reads every window of 5 consecutive steps.
+
+use std::collections::{BTreeMap, HashSet};
+use std::path::{Path, PathBuf};
+
+use candle_core::Device;
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use super::run::{Scorer, simulate_steps};
+use super::{BenchError, VideoSplit, split_by_video};
+use crate::data::{Clip, EpicOptions, epic_clips, write_manifest};
+use crate::fsutil;
+use crate::metrics::{Meteor, Scores};
+use crate::model::data::{Example, load_examples};
+use crate::model::train::{FreshModel, Mode, TrainOptions, evaluate, train};
+use crate::model::vocab::ActionVocab;
+use crate::model::{DecodeOptions, ModelConfig, checkpoint};
+use crate::motion::skills::SkillLibrary;
+use crate::steps::Vocabulary;
+
+/// Steps per EPIC clip.
+const EPIC_CLIP_STEPS: usize = 5;
+
+/// What to train.
+#[derive(Debug, Clone)]
+pub struct BundleOptions {
+    /// A `sous bench-data generate` folder.
+    pub data: PathBuf,
+    /// An EPIC-100 annotation CSV (EPIC_100_validation.csv), or none.
+    pub epic_csv: Option<PathBuf>,
+    /// The checkpoint folder (models/default).
+    pub out: PathBuf,
+    /// Where the split's manifests go.
+    pub work: PathBuf,
+    pub config: ModelConfig,
+    pub epochs: usize,
+    pub batch_size: usize,
+    pub lr: f64,
+    pub seed: u64,
+    pub progress: bool,
+    /// The command line, for the card.
+    pub command: String,
+}
+
+/// A test set's scores.
+#[derive(Debug, Clone, Serialize)]
+pub struct TestScores {
+    pub name: String,
+    pub clips: usize,
+    pub scores: Scores,
+}
+
+/// card.json.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModelCard {
+    pub format: &'static str,
+    pub id: String,
+    pub config: ModelConfig,
+    pub parameters: usize,
+    pub seed: u64,
+    pub epochs: usize,
+    pub best_epoch: Option<usize>,
+    pub batch_size: usize,
+    pub lr: f64,
+    pub kitchen_bench_seed: Option<u64>,
+    /// How often each kitchen-bench training clip is repeated per epoch.
+    pub kitchen_repeat: usize,
+    /// Training, validation and test clips per source.
+    pub clips: BTreeMap<String, [usize; 3]>,
+    pub tests: Vec<TestScores>,
+    /// The share of in-house test videos whose generated steps plan and simulate to success
+    /// in the video's own scene (with task knowledge).
+    pub simulated_success: Option<f64>,
+    pub command: String,
+}
+
+/// Trains, scores and writes the model and its card.
+pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchError> {
+    let actions = ActionVocab::from_vocabulary(vocab);
+    let load = |path: &Path| -> Result<Vec<Example>, BenchError> {
+        Ok(load_examples(path, vocab, &actions)?)
+    };
+    let kb = |name: &str| opts.data.join(format!("{name}.jsonl"));
+    let ego = load(&kb("ego"))?;
+    let web = load(&kb("web"))?;
+    let mut inhouse = load(&kb("inhouse"))?;
+    if inhouse.len() < 3 || ego.is_empty() {
+        return Err(BenchError::Invalid(format!(
+            "{}: the bundled model needs ego videos and at least 3 in-house ones (sous bench-data generate --videos 9 or more)",
+            opts.data.display()
+        )));
+    }
+    // Fold 0 of `sous bench run`.
+    inhouse.sort_by(|a, b| a.id.cmp(&b.id));
+    inhouse.shuffle(&mut ChaCha8Rng::seed_from_u64(0));
+    let fold = |f: usize| -> Vec<Example> { inhouse.iter().skip(f).step_by(3).cloned().collect() };
+    let (in_test, in_val, in_train) = (fold(0), fold(1), fold(2));
+
+    std::fs::create_dir_all(&opts.work)
+        .map_err(|e| fsutil::FileError::new(&opts.work, "cannot create the folder", e))?;
+    let mut clips: BTreeMap<String, [usize; 3]> = BTreeMap::new();
+    clips.insert("kitchen-bench ego".into(), [ego.len(), 0, 0]);
+    clips.insert("kitchen-bench web (captions)".into(), [web.len(), 0, 0]);
+    clips.insert(
+        "kitchen-bench in-house".into(),
+        [in_train.len(), in_val.len(), in_test.len()],
+    );
+    let mut train_set: Vec<Example> = ego.iter().chain(&web).chain(&in_train).cloned().collect();
+    let mut val_set = in_val.clone();
+    let mut epic_test = Vec::new();
+    let mut kitchen_repeat = 1;
+    if let Some(csv) = &opts.epic_csv {
+        let read = |stride: Option<usize>| {
+            epic_clips(
+                csv,
+                vocab,
+                &EpicOptions {
+                    clip_steps: EPIC_CLIP_STEPS,
+                    split: None,
+                    stride,
+                    known_only: true,
+                },
+            )
+        };
+        let VideoSplit {
+            train: chunks,
+            val,
+            test,
+        } = split_by_video(read(None)?, 0.1, 0.2, 0);
+        if chunks.is_empty() || val.is_empty() || test.is_empty() {
+            return Err(BenchError::Invalid(format!(
+                "{}: too few videos with classes of the built-in vocabulary for a train, validation and test split",
+                csv.display()
+            )));
+        }
+        let videos: HashSet<&str> = chunks.iter().map(|c| c.video_id.as_str()).collect();
+        let windows: Vec<Clip> = read(Some(1))?
+            .into_iter()
+            .filter(|c| videos.contains(c.video_id.as_str()))
+            .collect();
+        let manifest = |name: &str, clips: &[Clip]| -> Result<Vec<Example>, BenchError> {
+            let path = opts.work.join(format!("epic-{name}.jsonl"));
+            write_manifest(&path, clips)?;
+            load(&path)
+        };
+        let (e_train, e_val) = (manifest("train", &windows)?, manifest("val", &val)?);
+        epic_test = manifest("test", &test)?;
+        clips.insert(
+            "EPIC-100 narrations".into(),
+            [e_train.len(), e_val.len(), epic_test.len()],
+        );
+        // kitchen-bench's few videos are repeated to a quarter of the EPIC windows, so the
+        // audio-visual path is not drowned by the text-only clips.
+        let repeat = (e_train.len() / (4 * train_set.len().max(1))).max(1);
+        let kitchen = std::mem::take(&mut train_set);
+        for _ in 0..repeat {
+            train_set.extend(kitchen.iter().cloned());
+        }
+        kitchen_repeat = repeat;
+        train_set.extend(e_train);
+        val_set.extend(e_val);
+    }
+
+    let device = Device::Cpu;
+    let mut model = FreshModel {
+        config: opts.config.clone(),
+        seed: opts.seed,
+        lexicon: true,
+        id: "default".into(),
+    }
+    .build(vocab, &train_set, &kb("ego"), &device)?;
+    let logs = train(
+        &mut model,
+        &train_set,
+        Some(&val_set),
+        &TrainOptions {
+            mode: Mode::Multitask,
+            epochs: opts.epochs,
+            batch_size: opts.batch_size,
+            lr: opts.lr,
+            seed: opts.seed,
+            drop: HashSet::new(),
+            out: opts.out.clone(),
+            progress: opts.progress,
+        },
+    )?;
+    let best = checkpoint::load_for(&opts.out, &device, vocab)?;
+
+    let meteor = Meteor::english();
+    let plain = DecodeOptions::within(vocab, &best.vocab.actions, None);
+    let mut scorer = Scorer::new(vocab, &meteor, &plain, &opts.data);
+    let mut rows = BTreeMap::new();
+    let none = HashSet::new();
+    scorer.score(&mut rows, "plain", &best, &in_test, &none, false)?;
+    let steps = scorer.score(&mut rows, "knowledge", &best, &in_test, &none, true)?;
+    let mut tests = vec![
+        TestScores {
+            name: "kitchen-bench in-house".into(),
+            clips: in_test.len(),
+            scores: rows["plain"][0],
+        },
+        TestScores {
+            name: "kitchen-bench in-house + task knowledge".into(),
+            clips: in_test.len(),
+            scores: rows["knowledge"][0],
+        },
+    ];
+    let skills = SkillLibrary::bundled().map_err(|e| BenchError::Invalid(e.to_string()))?;
+    let simulated = in_test
+        .iter()
+        .zip(&steps)
+        .filter(|(e, s)| {
+            let scene = opts.data.join("scenes").join(format!("{}.json", e.id));
+            simulate_steps(&scene, vocab, &skills, s)
+        })
+        .count();
+    if !epic_test.is_empty() {
+        let (scores, _) = evaluate(&best, &epic_test, &none, &plain, &meteor)?;
+        tests.push(TestScores {
+            name: "EPIC-100 held-out videos (5-step clips)".into(),
+            clips: epic_test.len(),
+            scores,
+        });
+    }
+    let kitchen_bench_seed = fsutil::read_text(&opts.data.join("bench-data.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v.get("seed").and_then(|s| s.as_u64()));
+    let card = ModelCard {
+        format: "sous.model-card/1",
+        id: best.id.clone(),
+        config: best.config.clone(),
+        parameters: best.params.count(),
+        seed: opts.seed,
+        epochs: opts.epochs,
+        best_epoch: logs.iter().rfind(|l| l.best).map(|l| l.epoch),
+        batch_size: opts.batch_size,
+        lr: opts.lr,
+        kitchen_bench_seed,
+        kitchen_repeat,
+        clips,
+        tests,
+        simulated_success: (!in_test.is_empty()).then(|| simulated as f64 / in_test.len() as f64),
+        command: opts.command.clone(),
+    };
+    super::write_report(&opts.out, "card.json", "MODEL.md", &card, &markdown(&card))?;
+    Ok(card)
+}
+
+/// The model card as Markdown.
+pub fn markdown(c: &ModelCard) -> String {
+    let mut out = format!(
+        "# {id}\n\n\
+         The model sous uses when no other is chosen (`sous studio`, `sous generate`, \
+         `sous eval`). It reads a segment's video and audio features (the built-in \
+         extractors) and its subtitle words, each word also through the classes the step \
+         vocabulary's instance lists give it, and writes the segment's steps in the built-in \
+         vocabulary's classes; a caption decoder was trained alongside (multi-task).\n\n\
+         ## Configuration\n\n\
+         `{name}` ({params} parameters): d_av {d_av}, d_t {d_t}, d_c {d_c}, {layers} layers, \
+         {heads} heads, dropout {dropout}, label smoothing {ls}; visual input {vin}, audio \
+         input {ain}; {v_act} action, {v_cap} caption and {v_txt} subtitle tokens. Trained \
+         multi-task for {epochs} epochs (best by validation METEOR: epoch {best}), batch \
+         {batch}, learning rate {lr}, seed {seed}.\n\n\
+         ## Data\n\n| source | training | validation | test |\n|---|---|---|---|\n",
+        id = c.id,
+        name = c.config.name,
+        params = c.parameters,
+        d_av = c.config.d_av,
+        d_t = c.config.d_t,
+        d_c = c.config.d_c,
+        layers = c.config.layers,
+        heads = c.config.heads,
+        dropout = c.config.dropout,
+        ls = c.config.label_smoothing,
+        vin = c.config.visual_in,
+        ain = c.config.audio_in,
+        v_act = c.config.v_act,
+        v_cap = c.config.v_cap,
+        v_txt = c.config.v_txt,
+        epochs = c.epochs,
+        best = c
+            .best_epoch
+            .map_or_else(|| "none".to_string(), |e| e.to_string()),
+        batch = c.batch_size,
+        lr = c.lr,
+        seed = c.seed,
+    );
+    for (name, [train, val, test]) in &c.clips {
+        out.push_str(&format!("| {name} | {train} | {val} | {test} |\n"));
+    }
+    out.push_str(&format!(
+        "\nkitchen-bench: `sous bench-data generate` with seed {}; in-house videos split as \
+         fold 0 of `sous bench run`; each kitchen-bench training clip is seen {} times an epoch \
+         (a quarter of the EPIC windows). EPIC-100: the annotation rows whose verb and nouns the \
+         built-in vocabulary has, split by video (10 % validation, 20 % test, split seed 0), \
+         training on every window of {EPIC_CLIP_STEPS} steps. The EPIC-KITCHENS-100 \
+         annotations are CC BY-NC 4.0: the weights learned from them are for non-commercial \
+         use.\n\n## Scores\n\n| test set | clips | BLEU-1 | BLEU-2 | METEOR | WER | action error | task success |\n|---|---|---|---|---|---|---|---|\n",
+        c.kitchen_bench_seed
+            .map_or_else(|| "unknown".to_string(), |s| s.to_string()),
+        c.kitchen_repeat
+    ));
+    for t in &c.tests {
+        let s = &t.scores;
+        out.push_str(&format!(
+            "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |\n",
+            t.name, t.clips, s.bleu1, s.bleu2, s.meteor, s.wer, s.action_error, s.task_success
+        ));
+    }
+    if let Some(s) = c.simulated_success {
+        out.push_str(&format!(
+            "\nTask success by planning and simulating the generated steps of the in-house test \
+             videos in each video's own scene (with task knowledge): {s:.3}.\n"
+        ));
+    }
+    out.push_str(&format!(
+        "\nTask success is the share of clips whose steps are all right. One seed: the spread \
+         over seeds is in docs/results.md.\n\n## Reproduce\n\n```sh\n{}\n```\n",
+        c.command
+    ));
+    out
+}
