@@ -175,20 +175,57 @@ fn epic_validation_becomes_clips_of_all_138_videos() {
 }
 
 #[test]
-fn sample_lessons_check_and_become_clips() {
+fn sample_lessons_are_the_kitchen_tasks_with_the_bundled_models_steps_and_become_clips() {
     let lessons = root().join("assets/lessons");
-    for name in ["cereal", "coffee", "drinks"] {
+    let vocab = sous::steps::Vocabulary::builtin();
+    let kitchen = root()
+        .join("assets/scenes/kitchen.json")
+        .canonicalize()
+        .unwrap();
+    let model_id = serde_json::from_str::<Value>(
+        &std::fs::read_to_string(root().join("models/default/config.json")).unwrap(),
+    )
+    .unwrap()["id"]
+        .clone();
+    let mut segments = 0;
+    for (name, steps) in [("cereal", 3), ("coffee", 2), ("drinks", 2)] {
         let info = json(&[
             "lesson",
             "info",
             lessons.join(name).to_str().unwrap(),
             "--json",
         ]);
-        assert!(info["segments"].as_array().unwrap().len() >= 3, "{name}");
-        assert!(
-            info["segments"][0]["subtitle"].is_string(),
-            "{name}: subtitles are joined to segments"
+        let segs = info["segments"].as_array().unwrap();
+        assert_eq!(
+            segs.len(),
+            steps,
+            "{name}: a segment per step of the kitchen's task"
         );
+        assert!(
+            segs.iter().all(|s| s["subtitle"].is_string()),
+            "{name}: every segment has its narration"
+        );
+        segments += segs.len();
+        let lesson = sous::lesson::LoadedLesson::load(&lessons.join(name)).unwrap();
+        let l = &lesson.lesson;
+        let video = lesson.resolve(l.video.as_deref().unwrap());
+        let probe = sous::media::probe(&video).unwrap();
+        assert!(probe.audio.is_some(), "{name}: the video speaks");
+        let scene = lesson.resolve(l.scene.as_deref().unwrap());
+        assert_eq!(scene.canonicalize().unwrap(), kitchen, "{name}");
+        for (k, seg) in l.segments.iter().enumerate() {
+            assert!(seg.caption.is_some(), "{name} {k}");
+            assert!(!seg.steps.is_empty(), "{name} {k}: generated steps");
+            for st in &seg.steps {
+                assert_eq!(
+                    st.provenance,
+                    sous::lesson::Provenance::Generated,
+                    "{name} {k}"
+                );
+                assert_eq!(Some(st.model.clone().unwrap().as_str()), model_id.as_str());
+            }
+            lesson.steps(k, &vocab).unwrap();
+        }
     }
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("lessons.jsonl");
@@ -202,24 +239,18 @@ fn sample_lessons_check_and_become_clips() {
     ]);
     assert_eq!(summary["videos"], 3);
     let clips = sous::data::read_manifest(&out).unwrap();
-    assert_eq!(clips.len(), 9);
-    let drinks = clips.iter().find(|c| c.id == "drinks_s001").unwrap();
-    // Instance names become class keys in training data.
-    assert_eq!(
-        drinks.actions.as_deref(),
-        Some("take juice, pour juice glass, put juice")
-    );
+    assert_eq!(clips.len(), segments);
     assert!(
         clips
             .iter()
-            .all(|c| c.caption.is_some() && c.domain == "lesson")
+            .all(|c| c.caption.is_some() && c.actions.is_some() && c.domain == "lesson")
     );
 }
 
 #[test]
 fn subtitles_list_and_convert() {
     let dir = tempfile::tempdir().unwrap();
-    let vtt = root().join("assets/lessons/coffee/subtitles.vtt");
+    let vtt = root().join("tests/data/lessons/coffee/subtitles.vtt");
     let listed = json(&["subtitles", vtt.to_str().unwrap(), "--json"]);
     let cues = listed["cues"].as_array().unwrap();
     assert_eq!(cues.len(), 3);
@@ -541,5 +572,42 @@ fn plan_the_cereal_task_and_report_what_cannot_be_done() {
             .as_str()
             .unwrap()
             .contains("no skill for the verb 'wash'")
+    );
+}
+
+#[test]
+fn eval_and_generate_use_the_bundled_model_and_say_when_there_is_none() {
+    // The bundled model scores the sample lessons' clips without --model.
+    let dir = tempfile::tempdir().unwrap();
+    let clips = dir.path().join("lessons.jsonl");
+    json(&[
+        "data",
+        "lessons",
+        root().join("assets/lessons").to_str().unwrap(),
+        "--jsonl",
+        clips.to_str().unwrap(),
+        "--json",
+    ]);
+    let report = json(&["eval", "--data", clips.to_str().unwrap(), "--json"]);
+    let id = serde_json::from_str::<Value>(
+        &std::fs::read_to_string(root().join("models/default/config.json")).unwrap(),
+    )
+    .unwrap()["id"]
+        .clone();
+    assert_eq!(report["model"], id);
+    // Assets elsewhere, without a models/default beside them.
+    let assets = dir.path().join("elsewhere/assets");
+    std::fs::create_dir_all(&assets).unwrap();
+    let out = sous()
+        .env("SOUS_ASSETS", &assets)
+        .args(["eval", "--data", clips.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("no --model given and no bundled model at")
+            && err.contains("elsewhere/models/default"),
+        "{err}"
     );
 }

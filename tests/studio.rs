@@ -24,7 +24,7 @@ fn sample_copy(name: &str) -> (tempfile::TempDir, PathBuf) {
     let dir = tempfile::tempdir().unwrap();
     let lesson = dir.path().join(name);
     std::fs::create_dir_all(&lesson).unwrap();
-    for entry in std::fs::read_dir(root().join("assets/lessons").join(name)).unwrap() {
+    for entry in std::fs::read_dir(root().join("tests/data/lessons").join(name)).unwrap() {
         let entry = entry.unwrap();
         std::fs::copy(entry.path(), lesson.join(entry.file_name())).unwrap();
     }
@@ -362,7 +362,7 @@ fn generate_fills_a_segment_with_marked_steps_off_the_ui_thread_and_can_be_undon
         .args([
             "data",
             "lessons",
-            &root().join("assets/lessons").display().to_string(),
+            &root().join("tests/data/lessons").display().to_string(),
         ])
         .args(["--jsonl", &clips.display().to_string()])
         .assert()

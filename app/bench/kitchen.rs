@@ -884,7 +884,7 @@ fn relative_path(from: &Path, to: &Path) -> Option<String> {
 
 /// Makes the kitchen's own tasks into lessons, made the way kitchen-bench's videos are
 /// (planned, simulated, rendered from the front camera, narrated by espeak-ng with free
-/// captions): `out/<task>/` holds `video.mp4` (with its sound), `subtitles.srt` and
+/// captions): `out/<task>/` holds `<task>.mp4` (with its sound), `subtitles.srt` and
 /// `lesson.json`, a segment per step with its caption and its step as written by a person,
 /// the kitchen's scene named relative to the lesson. `sous generate` then writes the model's
 /// steps. Returns the lesson folders.
@@ -926,7 +926,7 @@ pub fn sample_lessons(
             jitters: &[0.0],
             drop_unused: false,
             camera: Some(CameraPreset::Front),
-            video: dir.join("video.mp4"),
+            video: dir.join(format!("{name}.mp4")),
             srt: dir.join("subtitles.srt"),
             scene: None,
             features: None,
@@ -968,7 +968,7 @@ pub fn sample_lessons(
         })?;
         let lesson = Lesson {
             format: LESSON_FORMAT.into(),
-            video: Some("video.mp4".into()),
+            video: Some(format!("{name}.mp4")),
             audio: None,
             subtitles: Some("subtitles.srt".into()),
             scene: Some(scene),

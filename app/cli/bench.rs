@@ -315,7 +315,7 @@ OUT/scenes and OUT/annotations (an EPIC-100 CSV and a YouCookII JSON)."
     #[command(
         after_help = "Example:\n  sous bench-data lessons --out assets/lessons\n  \
 sous generate --lesson assets/lessons/cereal --overwrite\n\n\
-Writes OUT/<task>/lesson.json, video.mp4 and subtitles.srt. Needs ffmpeg and espeak-ng."
+Writes OUT/<task>/lesson.json, <task>.mp4 and subtitles.srt. Needs ffmpeg and espeak-ng."
     )]
     Lessons {
         #[arg(long)]

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use super::data::{Example, batch_inputs, check_widths};
 use super::vocab::ActionVocab;
 use super::{DecodeOptions, Model};
+use crate::features::npy::Matrix;
 use crate::features::text::{HASH_DIM, HashEmbedder, TextEmbedder};
 use crate::features::{DEFAULT_RATE_HZ, Extractor, LoadedFeatures, SegmentSpec, segment_features};
 use crate::lesson::{LoadedLesson, Provenance, StepEntry};
@@ -161,10 +162,22 @@ impl Generator<'_> {
         features: Option<&LoadedFeatures>,
     ) -> Result<Vec<Step>, GenerateError> {
         let model = self.model;
+        // A stream the model was not trained on is left out: one it has no statistics for
+        // when it has some (`FreshModel` fits them on the streams its clips have), else one
+        // of another width (a model trained on subtitles alone, or from before statistics).
+        let stats = model.input_stats();
+        let fitted = stats.visual.is_some() || stats.audio.is_some();
+        let keep = |m: &Matrix, width: usize, has_stats: bool| {
+            if fitted { has_stats } else { m.cols == width }
+        };
         let example = Example {
             id: format!("segment-{index}"),
-            visual: features.and_then(|f| f.visual.clone()),
-            audio: features.map(|f| f.audio.clone()),
+            visual: features
+                .and_then(|f| f.visual.clone())
+                .filter(|m| keep(m, model.config.visual_in, stats.visual.is_some())),
+            audio: features
+                .map(|f| f.audio.clone())
+                .filter(|m| keep(m, model.config.audio_in, stats.audio.is_some())),
             text_vectors: features
                 .filter(|_| model.config.text_in.is_some())
                 .map(|f| f.text.clone()),
