@@ -845,3 +845,70 @@ fn without_a_gpu_adapter_the_studio_opens_with_opengl_and_screenshots_say_what_t
         "{stats}"
     );
 }
+
+/// The bundled sample lessons, copied with the scene and robot their paths name.
+fn bundled_sample(name: &str) -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    for sub in ["scenes", "robots"] {
+        let to = dir.path().join(sub);
+        std::fs::create_dir_all(&to).unwrap();
+        for entry in std::fs::read_dir(root().join("assets").join(sub)).unwrap() {
+            let entry = entry.unwrap();
+            std::fs::copy(entry.path(), to.join(entry.file_name())).unwrap();
+        }
+    }
+    let lesson = dir.path().join("lessons").join(name);
+    std::fs::create_dir_all(&lesson).unwrap();
+    for entry in std::fs::read_dir(root().join("assets/lessons").join(name)).unwrap() {
+        let entry = entry.unwrap();
+        std::fs::copy(entry.path(), lesson.join(entry.file_name())).unwrap();
+    }
+    (dir, lesson)
+}
+
+#[test]
+fn the_bundled_model_generates_in_the_studio_on_the_bundled_sample_lessons() {
+    for name in ["cereal", "coffee", "drinks"] {
+        let (_dir, lesson) = bundled_sample(name);
+        let model = root().join("models/default");
+        let mut h = harness(Studio::new(options(&lesson, Some(model))));
+        let s = studio(&h);
+        assert!(
+            s.notices
+                .items()
+                .iter()
+                .all(|n| n.level != sous::ui::notices::Level::Error),
+            "{name}: {:?}",
+            s.notices.items()
+        );
+        assert!(s.video.is_some(), "{name}: the video opens");
+        assert!(
+            s.workbench.is_some(),
+            "{name}: the kitchen is its workbench"
+        );
+        let segments = s.doc.lesson().segments.len();
+        assert!(segments >= 2, "{name}");
+        h.get_by_label("Generate all").click();
+        h.run_steps(1);
+        h.state_mut().studio.poll_generation(true);
+        h.run_steps(2);
+        let s = studio(&h);
+        assert!(s.generation.is_none());
+        assert!(
+            s.notices
+                .items()
+                .iter()
+                .all(|n| n.level != sous::ui::notices::Level::Error),
+            "{name}: {:?}",
+            s.notices.items()
+        );
+        for i in 0..segments {
+            let steps = steps_of(&h, i);
+            assert!(!steps.is_empty(), "{name} {i}");
+            assert!(
+                steps.iter().all(|s| s.1 == Provenance::Generated),
+                "{name} {i}"
+            );
+        }
+    }
+}
