@@ -357,6 +357,37 @@ fn the_weak_mode_fine_tunes_through_a_trained_classifier_and_generate_fills_a_le
         assert_eq!(step["model"], "sous-tiny-multitask");
     }
     assert!(lesson.join("lesson.json.bak").is_file());
+
+    // A lesson with a video: this model reads subtitles alone, so the video's streams are
+    // left out rather than refused.
+    let with_video = dir.path().join("with-video");
+    std::fs::create_dir(&with_video).unwrap();
+    let cereal = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/lessons/cereal");
+    std::fs::copy(cereal.join("cereal.mp4"), with_video.join("cereal.mp4")).unwrap();
+    std::fs::write(
+        with_video.join("lesson.json"),
+        json!({"format": "sous.lesson/1", "video": "cereal.mp4", "segments": [
+            {"start_secs": 0.0, "end_secs": 4.0, "steps": [], "subtitle": "the bowl"}
+        ]})
+        .to_string(),
+    )
+    .unwrap();
+    let out = json_of(
+        &sous()
+            .args([
+                "generate",
+                "--model",
+                &s(&weak),
+                "--lesson",
+                &s(&with_video),
+                "--json",
+            ])
+            .assert()
+            .success()
+            .get_output()
+            .stdout,
+    );
+    assert_eq!(out["segments"][0]["kept"], false);
 }
 
 #[test]
