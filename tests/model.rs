@@ -128,6 +128,7 @@ fn options(mode: Mode, epochs: usize, out: &std::path::Path) -> TrainOptions {
         drop: HashSet::new(),
         out: out.to_path_buf(),
         progress: false,
+        control: None,
     }
 }
 

@@ -13,6 +13,8 @@ use egui::{Key, Modifiers, Pos2, Vec2};
 use egui_kittest::kittest::Queryable;
 use egui_kittest::{Harness, SnapshotOptions};
 use sous::lesson::{LoadedLesson, Provenance};
+use sous::media::record::FakeMicrophone;
+use sous::ui::finetune::FineTuneOutcome;
 use sous::ui::{Pick, Studio, StudioApp, StudioOptions};
 
 fn root() -> PathBuf {
@@ -39,6 +41,8 @@ fn options(lesson: &Path, model: Option<PathBuf>) -> StudioOptions {
         epic_dir: None,
         recent_file: None,
         default_scene: Some(root().join("assets/scenes/kitchen.json")),
+        whisper: None,
+        models_dir: None,
     }
 }
 
@@ -627,7 +631,7 @@ fn a_video_plays_on_the_frame_clock_with_its_subtitle_over_it() {
     h.key_press(Key::ArrowRight);
     h.run_steps(1);
     assert!((studio(&h).clock.position_secs() - 1.04).abs() < 1e-9);
-    let cue = studio(&h).subtitles.as_ref().and_then(|t| t.text_at(1.04));
+    let cue = studio(&h).doc.cues().and_then(|t| t.text_at(1.04));
     assert_eq!(cue.as_deref(), Some("Pour the milk."));
     h.key_press(Key::A);
     h.run_steps(1);
@@ -911,4 +915,366 @@ fn the_bundled_model_generates_in_the_studio_on_the_bundled_sample_lessons() {
             );
         }
     }
+}
+
+// ---- teacher mode ------------------------------------------------------------------------
+
+fn teacher_harness(
+    lesson: &Path,
+    model: Option<PathBuf>,
+    mic: FakeMicrophone,
+) -> Harness<'static, StudioApp> {
+    let mut s = Studio::new(options(lesson, model));
+    s.teacher.microphone = Box::new(mic);
+    let mut h = harness(s);
+    h.get_by_label("Teacher").click();
+    h.run_steps(2);
+    assert!(studio(&h).teacher.enabled);
+    h
+}
+
+/// Runs frames until the recorder has `samples` (the fake microphone sends them at once).
+fn record_until(h: &mut Harness<'static, StudioApp>, samples: u64) {
+    let start = std::time::Instant::now();
+    while studio(h)
+        .teacher
+        .recorder
+        .as_ref()
+        .is_some_and(|r| r.samples() < samples && r.failure().is_none())
+    {
+        assert!(
+            start.elapsed().as_secs() < 20,
+            "the recording did not arrive"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    h.run_steps(2);
+}
+
+#[test]
+fn a_teacher_records_a_narration_from_a_fake_microphone_stops_and_retakes() {
+    let (_dir, lesson) = sample_copy("cereal");
+    let mut h = teacher_harness(&lesson, None, FakeMicrophone::tone(1.0, 16_000));
+    h.get_by_label("⏺ Record").click();
+    h.run_steps(1);
+    assert!(studio(&h).teacher.recorder.is_some());
+    record_until(&mut h, 16_000);
+    h.get_by_label_contains("⏺ 0:01.00");
+    snapshot(&mut h, "teacher_recording");
+    h.get_by_label("⏹ Stop").click();
+    h.run_steps(1);
+    let wav = lesson.join("narration.wav");
+    assert_eq!(
+        studio(&h).doc.lesson().audio.as_deref(),
+        Some("narration.wav")
+    );
+    assert_eq!(hound::WavReader::open(&wav).unwrap().len(), 16_000);
+    assert_eq!(studio(&h).doc.undo_label(), Some("record narration"));
+    settle(&mut h);
+    assert!(!studio(&h).waveform.is_empty(), "the narration is drawn");
+    h.get_by_label("Narration: narration.wav");
+    h.get_by_label_contains("Needs Whisper weights, which sous does not ship");
+    // Retake throws the take away and records a new one under the same name.
+    h.get_by_label("↺ Retake").click();
+    h.run_steps(1);
+    assert_eq!(studio(&h).doc.lesson().audio, None);
+    record_until(&mut h, 16_000);
+    h.get_by_label("⏹ Stop").click();
+    h.run_steps(1);
+    assert_eq!(
+        studio(&h).doc.lesson().audio.as_deref(),
+        Some("narration.wav")
+    );
+    assert!(!lesson.join("narration-2.wav").exists());
+    // Saved, the lesson names its narration.
+    h.key_press_modifiers(Modifiers::COMMAND, Key::S);
+    h.run_steps(1);
+    let saved = LoadedLesson::load(&lesson).unwrap();
+    assert_eq!(saved.lesson.audio.as_deref(), Some("narration.wav"));
+}
+
+#[test]
+fn without_a_microphone_or_when_it_is_unplugged_the_teacher_gets_a_message_and_keeps_the_take() {
+    let (_dir, lesson) = sample_copy("cereal");
+    let mut none = FakeMicrophone::tone(1.0, 16_000);
+    none.absent = true;
+    let mut h = teacher_harness(&lesson, None, none);
+    h.get_by_label("⏺ Record").click();
+    h.run_steps(2);
+    assert!(studio(&h).teacher.recorder.is_none());
+    h.get_all_by_label_contains("no microphone").next().unwrap();
+    assert!(!lesson.join("narration.wav").exists());
+    assert!(!studio(&h).doc.is_dirty(), "the lesson is untouched");
+
+    let (_dir, lesson) = sample_copy("cereal");
+    let mut lost = FakeMicrophone::tone(0.5, 16_000);
+    lost.lose_after = true;
+    let mut h = teacher_harness(&lesson, None, lost);
+    h.get_by_label("⏺ Record").click();
+    h.run_steps(1);
+    let start = std::time::Instant::now();
+    while studio(&h).teacher.recorder.is_some() {
+        assert!(start.elapsed().as_secs() < 20);
+        std::thread::sleep(std::time::Duration::from_millis(5));
+        h.run_steps(1);
+    }
+    // The take stopped itself; the 0.5 s recorded are the narration.
+    h.get_all_by_label_contains("are kept in the file")
+        .next()
+        .unwrap();
+    assert_eq!(
+        studio(&h).doc.lesson().audio.as_deref(),
+        Some("narration.wav")
+    );
+    assert_eq!(
+        hound::WavReader::open(lesson.join("narration.wav"))
+            .unwrap()
+            .len(),
+        8_000
+    );
+}
+
+#[test]
+fn subtitle_cues_are_added_split_edited_dragged_undone_and_saved() {
+    let (_dir, lesson) = sample_copy("cereal");
+    let mut h = teacher_harness(&lesson, None, FakeMicrophone::tone(0.1, 16_000));
+    let cues = |h: &Harness<'static, StudioApp>| -> Vec<(f64, f64, String)> {
+        studio(h)
+            .doc
+            .cues()
+            .unwrap()
+            .cues()
+            .iter()
+            .map(|c| (c.start_secs, c.end_secs, c.text.clone()))
+            .collect()
+    };
+    assert_eq!(cues(&h).len(), 4);
+    // A cue in the gap at 7.6 s (up to 2 s, before the next cue at 8 s).
+    h.state_mut().studio.clock.seek(7.6);
+    h.get_by_label("➕ Cue").click();
+    h.run_steps(1);
+    assert_eq!(cues(&h).len(), 5);
+    assert_eq!(studio(&h).teacher.selected_cue, Some(2));
+    assert_eq!((cues(&h)[2].0, cues(&h)[2].1), (7.6, 8.0));
+    h.get_by_label("cue text").click();
+    h.run_steps(1);
+    h.get_by_label("cue text").type_text("Enjoy your breakfast");
+    h.run_steps(1);
+    assert_eq!(cues(&h)[2].2, "Enjoy your breakfast");
+    // The keystrokes are one undo step.
+    h.state_mut().studio.undo();
+    h.run_steps(1);
+    assert_eq!(cues(&h)[2].2, "");
+    h.state_mut().studio.redo();
+    h.run_steps(1);
+    assert_eq!(cues(&h)[2].2, "Enjoy your breakfast");
+    // Select the milk cue on the lane and split it at 10 s: the words are shared out.
+    let (lane, duration) = studio(&h).cue_lane.unwrap();
+    let x = |t: f64| lane.left() + (t / duration) as f32 * lane.width();
+    let y = lane.center().y;
+    // A click: press and release on the cue.
+    h.drag_at(Pos2::new(x(9.0), y));
+    h.run_steps(1);
+    h.drop_at(Pos2::new(x(9.0), y));
+    h.run_steps(1);
+    assert_eq!(studio(&h).teacher.selected_cue, Some(3));
+    h.state_mut().studio.clock.seek(10.0);
+    h.get_by_label("✂ Split cue").click();
+    h.run_steps(1);
+    let c = cues(&h);
+    assert_eq!(c.len(), 6);
+    assert_eq!((c[3].0, c[3].1), (8.0, 10.0));
+    assert_eq!((c[4].0, c[4].1), (10.0, 11.5));
+    assert_eq!(
+        format!("{} {}", c[3].2, c[4].2),
+        "Then take the milk and pour it over the cereal."
+    );
+    // Drag the first cue's end edge from 3.8 s to about 3.5 s: it snaps to a frame.
+    h.drag_at(Pos2::new(x(3.8), y));
+    h.run_steps(1);
+    h.hover_at(Pos2::new(x(3.51), y));
+    h.run_steps(1);
+    h.drop_at(Pos2::new(x(3.51), y));
+    h.run_steps(1);
+    let end = cues(&h)[0].1;
+    assert!((end - 3.5).abs() < 0.05, "{end}");
+    assert_eq!(studio(&h).doc.undo_label(), Some("move cue edge"));
+    settle(&mut h);
+    snapshot(&mut h, "teacher_cues");
+    // Saving writes the subtitle file; the segments' subtitle text follows the cues.
+    h.key_press_modifiers(Modifiers::COMMAND, Key::S);
+    h.run_steps(1);
+    let saved = LoadedLesson::load(&lesson).unwrap();
+    let track = saved.subtitle_track().unwrap().unwrap();
+    assert_eq!(track.cues().len(), 6);
+    assert_eq!(track.cues()[2].text, "Enjoy your breakfast");
+    assert!((track.cues()[0].end_secs - end).abs() < 1e-3);
+    // Delete the selected cue; undo brings it back.
+    h.state_mut().studio.teacher.selected_cue = Some(2);
+    h.get_by_label("🗑 Delete cue").click();
+    h.run_steps(1);
+    assert_eq!(cues(&h).len(), 5);
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    h.run_steps(1);
+    assert_eq!(cues(&h).len(), 6);
+}
+
+#[test]
+fn a_lesson_without_subtitles_gets_a_subtitle_file_with_its_first_cue_and_segments_from_cues() {
+    let dir = tempfile::tempdir().unwrap();
+    let lesson = dir.path().join("talk");
+    std::fs::create_dir_all(&lesson).unwrap();
+    std::fs::write(
+        lesson.join("lesson.json"),
+        r#"{"format": "sous.lesson/1", "scene": "kitchen.json"}"#,
+    )
+    .unwrap();
+    std::fs::copy(
+        root().join("assets/scenes/kitchen.json"),
+        lesson.join("kitchen.json"),
+    )
+    .unwrap();
+    let mut h = teacher_harness(&lesson, None, FakeMicrophone::tone(0.1, 16_000));
+    assert!(studio(&h).doc.cues().is_none());
+    h.get_by_label("➕ Cue").click();
+    h.run_steps(1);
+    assert_eq!(
+        studio(&h).doc.cues().map(|c| c.cues().len()),
+        Some(1),
+        "{:?}",
+        studio(&h).notices.items()
+    );
+    assert_eq!(studio(&h).teacher.selected_cue, Some(0));
+    h.get_by_label("cue text").click();
+    h.get_by_label("cue text").type_text("take the bowl");
+    h.run_steps(1);
+    assert_eq!(
+        studio(&h).doc.lesson().subtitles.as_deref(),
+        Some("subtitles.srt")
+    );
+    h.get_by_label("Segments from cues").click();
+    h.run_steps(1);
+    let segs = &studio(&h).doc.lesson().segments;
+    assert_eq!(segs.len(), 1);
+    assert_eq!((segs[0].start_secs, segs[0].end_secs), (0.0, 1.0));
+    h.key_press_modifiers(Modifiers::COMMAND, Key::S);
+    h.run_steps(1);
+    let srt = std::fs::read_to_string(lesson.join("subtitles.srt")).unwrap();
+    assert!(srt.contains("take the bowl"), "{srt}");
+    // A subtitle file that cannot be read is not overwritten by cue edits.
+    std::fs::write(lesson.join("subtitles.srt"), "1\nnot a timing line\n").unwrap();
+    let mut h = teacher_harness(&lesson, None, FakeMicrophone::tone(0.1, 16_000));
+    h.get_by_label("➕ Cue").click();
+    h.run_steps(1);
+    h.get_all_by_label_contains("cannot be edited")
+        .next()
+        .unwrap();
+    assert_eq!(
+        std::fs::read_to_string(lesson.join("subtitles.srt")).unwrap(),
+        "1\nnot a timing line\n"
+    );
+}
+
+#[test]
+fn speech_alone_generates_steps_without_the_video() {
+    let (_dir, lesson) = bundled_sample("cereal");
+    let model = root().join("models/default");
+    let mut h = teacher_harness(
+        &lesson,
+        Some(model.clone()),
+        FakeMicrophone::tone(0.1, 16_000),
+    );
+    let segments = studio(&h).doc.lesson().segments.len();
+    h.get_by_label("✨ Generate from speech").click();
+    h.run_steps(1);
+    assert!(studio(&h).generation.is_some());
+    h.state_mut().studio.poll_generation(true);
+    h.run_steps(2);
+    assert!(
+        studio(&h)
+            .notices
+            .items()
+            .iter()
+            .all(|n| n.level != sous::ui::notices::Level::Error),
+        "{:?}",
+        studio(&h).notices.items()
+    );
+    for i in 0..segments {
+        let steps = steps_of(&h, i);
+        assert!(!steps.is_empty(), "segment {i}");
+        assert!(steps.iter().all(|s| s.1 == Provenance::Generated));
+    }
+    // The speech path reads no pictures: the same features as the narration alone.
+    let loaded = LoadedLesson::load(&lesson).unwrap();
+    let vocab = sous::steps::Vocabulary::builtin();
+    let m = sous::model::checkpoint::load_for(&model, &candle_core::Device::Cpu, &vocab).unwrap();
+    let subs = loaded.segment_subtitles().unwrap();
+    let f = sous::model::lesson_gen::extract_stream_features(
+        &loaded,
+        &m,
+        &subs,
+        sous::model::lesson_gen::Streams::Speech,
+    )
+    .unwrap();
+    assert_eq!(f.len(), segments);
+    assert!(f.iter().all(|s| s.visual.is_none()));
+    let all = sous::model::lesson_gen::extract_lesson_features(&loaded, &m, &subs).unwrap();
+    assert!(all.iter().all(|s| s.visual.is_some()));
+}
+
+#[test]
+fn corrections_fine_tune_the_model_in_the_background_and_a_better_model_is_switched_to_on_accept() {
+    let (dir, lesson) = sample_copy("cereal");
+    let models = dir.path().join("models");
+    let base = root().join("models/default");
+    let mut opts = options(&lesson, Some(base.clone()));
+    opts.models_dir = Some(models.clone());
+    let mut h = harness(Studio::new(opts));
+    h.get_by_label_contains("model: sous-default: METEOR");
+    // A full run from the menu.
+    h.get_by_label("Model").click();
+    h.run_steps(2);
+    h.get_by_label("Fine-tune on my corrections…").click();
+    h.run_steps(2);
+    h.get_by_label("Start").click();
+    h.run_steps(1);
+    assert!(
+        studio(&h).finetune.job.is_some(),
+        "training in the background"
+    );
+    h.state_mut().studio.poll_fine_tune(true);
+    h.run_steps(2);
+    h.get_by_label("3 corrected segment(s) in 1 lesson(s)");
+    let report = match &studio(&h).finetune.outcome {
+        Some(FineTuneOutcome::Done(r)) => r.clone(),
+        other => panic!("{other:?}"),
+    };
+    assert_eq!((report.train_clips, report.held_out_clips), (2, 1));
+    let out = models.join("finetuned-1");
+    assert!(out.join("config.json").is_file() && out.join("scores.json").is_file());
+    h.get_by_label("current model");
+    h.get_by_label("fine-tuned");
+    snapshot(&mut h, "teacher_fine_tune");
+    if report.improved() {
+        h.get_by_label("Use the fine-tuned model").click();
+        h.run_steps(2);
+        assert_eq!(studio(&h).model_dir.as_deref(), Some(out.as_path()));
+        h.get_by_label_contains("model: sous-default+corrections: METEOR");
+    } else {
+        assert!(h.query_by_label("Use the fine-tuned model").is_none());
+        h.get_by_label("Discard").click();
+        h.run_steps(1);
+        assert_eq!(studio(&h).model_dir.as_deref(), Some(base.as_path()));
+        assert!(!out.exists());
+    }
+    // Cancel stops a run and leaves nothing behind.
+    let before: Vec<_> = std::fs::read_dir(&models).unwrap().collect();
+    h.state_mut().studio.start_fine_tune();
+    h.state_mut().studio.finetune.job.as_ref().unwrap().cancel();
+    h.state_mut().studio.poll_fine_tune(true);
+    assert!(matches!(
+        studio(&h).finetune.outcome,
+        Some(FineTuneOutcome::Cancelled)
+    ));
+    assert_eq!(std::fs::read_dir(&models).unwrap().count(), before.len());
 }

@@ -192,6 +192,7 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
             drop: HashSet::new(),
             out: opts.out.clone(),
             progress: opts.progress,
+            control: None,
         },
     )?;
     let best = checkpoint::load_for(&opts.out, &device, vocab)?;

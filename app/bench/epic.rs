@@ -225,6 +225,7 @@ pub fn run(vocab: &Vocabulary, opts: &EpicBenchOptions) -> Result<EpicResults, B
                     drop: HashSet::new(),
                     out: dir.clone(),
                     progress: opts.progress,
+                    control: None,
                 },
             )?;
             let best = checkpoint::load_for(&dir, &device, vocab)?;

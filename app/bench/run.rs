@@ -222,6 +222,7 @@ pub fn run(vocab: &Vocabulary, opts: &RunOptions) -> Result<RunResults, BenchErr
                 drop,
                 out,
                 progress: opts.progress,
+                control: None,
             }
         };
 

@@ -218,6 +218,7 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
         drop: drop.clone(),
         out,
         progress: !args.json && std::io::IsTerminal::is_terminal(&std::io::stderr()),
+        control: None,
     };
     let report = if let Some(k) = args.folds {
         if k < 2 || k > train_set.len() {
@@ -504,6 +505,10 @@ pub struct GenerateArgs {
     /// Replace steps a person wrote or edited too.
     #[arg(long)]
     overwrite: bool,
+    /// The streams read: `all`, or `speech` (the narration or the video's sound and the
+    /// subtitles, without the pictures: the paper's no-camera path).
+    #[arg(long, value_enum, default_value_t = lesson_gen::Streams::All, conflicts_with = "features")]
+    streams: lesson_gen::Streams,
     #[arg(long)]
     epic_dir: Option<PathBuf>,
     #[command(flatten)]
@@ -517,11 +522,12 @@ fn lesson_features(
     model: &Model,
     features: Option<&Path>,
     subtitles: &[Option<String>],
+    streams: lesson_gen::Streams,
 ) -> anyhow::Result<Vec<LoadedFeatures>> {
     match features {
         Some(dir) => load_segments(dir),
-        None => Ok(lesson_gen::extract_lesson_features(
-            lesson, model, subtitles,
+        None => Ok(lesson_gen::extract_stream_features(
+            lesson, model, subtitles, streams,
         )?),
     }
 }
@@ -542,7 +548,13 @@ pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
     let model = checkpoint::load_for(&model_dir, &device, &vocab)?;
     let mut lesson = LoadedLesson::load(&args.lesson)?;
     let subtitles = lesson.segment_subtitles()?;
-    let features = lesson_features(&lesson, &model, args.features.as_deref(), &subtitles)?;
+    let features = lesson_features(
+        &lesson,
+        &model,
+        args.features.as_deref(),
+        &subtitles,
+        args.streams,
+    )?;
     if !features.is_empty() && features.len() != lesson.lesson.segments.len() {
         bail!(
             "the features hold {} segments but the lesson has {}: extract them again with --lesson",

@@ -25,6 +25,11 @@ pub fn assets_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("assets")
 }
 
+/// Where fine-tuned models go by default: `models/` in sous's data folder.
+pub fn default_models_dir() -> Option<PathBuf> {
+    directories::ProjectDirs::from("", "", "sous").map(|d| d.data_dir().join("models"))
+}
+
 /// The lesson `sous` opens without arguments.
 pub fn sample_lesson() -> PathBuf {
     assets_dir().join("lessons/cereal")
@@ -79,6 +84,13 @@ struct CommonArgs {
     /// No sound output.
     #[arg(long)]
     mute: bool,
+    /// Whisper weights for speech to text in teacher mode: a folder with config.json,
+    /// model.safetensors and tokenizer.json (e.g. openai/whisper-tiny.en).
+    #[arg(long)]
+    whisper: Option<PathBuf>,
+    /// Where "Fine-tune on my corrections" writes its models (default: sous's data folder).
+    #[arg(long)]
+    models_dir: Option<PathBuf>,
 }
 
 impl CommonArgs {
@@ -90,6 +102,8 @@ impl CommonArgs {
             epic_dir: self.epic_dir.clone(),
             recent_file: if recent { default_recent_file() } else { None },
             default_scene: Some(assets_dir().join("scenes/kitchen.json")),
+            whisper: self.whisper.clone(),
+            models_dir: self.models_dir.clone().or_else(default_models_dir),
         }
     }
 }
@@ -101,6 +115,8 @@ pub fn run_studio(args: Option<StudioArgs>, started: Instant) -> anyhow::Result<
             model: None,
             epic_dir: None,
             mute: false,
+            whisper: None,
+            models_dir: None,
         },
         bench_frames: None,
         json: false,

@@ -10,6 +10,7 @@ mod manifest;
 pub mod npy;
 pub mod text;
 pub mod visual;
+pub mod whisper;
 
 pub use extract::{Extractor, FeatureError, StreamFeatures, VideoFeatures, segment_rows};
 pub use folder::{SegmentSpec, segment_features, write_folder};

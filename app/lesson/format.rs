@@ -377,19 +377,23 @@ impl LoadedLesson {
     /// The subtitle text of each segment: its own `subtitle`, else the cues it overlaps.
     pub fn segment_subtitles(&self) -> Result<Vec<Option<String>>, LessonError> {
         let track = self.subtitle_track()?;
-        Ok(self
-            .lesson
+        Ok(self.segment_subtitles_from(track.as_ref()))
+    }
+
+    /// The subtitle text of each segment with the cues of `track` (cues being edited, not
+    /// yet saved): its own `subtitle`, else the cues it overlaps.
+    pub fn segment_subtitles_from(&self, track: Option<&SubtitleTrack>) -> Vec<Option<String>> {
+        self.lesson
             .segments
             .iter()
             .map(|seg| {
                 seg.subtitle.clone().or_else(|| {
                     track
-                        .as_ref()
                         .map(|t| t.text_between(seg.start_secs, seg.end_secs))
                         .filter(|t| !t.is_empty())
                 })
             })
-            .collect())
+            .collect()
     }
 
     /// Files the lesson names that are not on disk, as (field, path).

@@ -1,5 +1,6 @@
-//! Media: subtitles, and video and audio decoding.
+//! Media: subtitles, video and audio decoding, and recording from a microphone.
 
+pub mod record;
 pub mod subtitles;
 pub mod video;
 

@@ -21,7 +21,7 @@ pub use meteor::{Meteor, MeteorModules, MeteorStats};
 pub use tokenize::{tokenize, tokenize_line};
 
 /// Corpus scores; every value is a fraction in [0, 1] (error rates may exceed 1).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct Scores {
     pub bleu1: f64,
     pub bleu2: f64,

@@ -66,11 +66,32 @@ pub fn extract_lesson_features(
     model: &Model,
     subtitles: &[Option<String>],
 ) -> Result<Vec<LoadedFeatures>, GenerateError> {
-    let source = lesson
-        .lesson
-        .video
-        .as_ref()
-        .or(lesson.lesson.audio.as_ref());
+    extract_stream_features(lesson, model, subtitles, Streams::All)
+}
+
+/// Which of a lesson's streams generating reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum Streams {
+    /// Every stream the model was trained on: video, audio and subtitles.
+    #[default]
+    All,
+    /// The paper's no-camera path: speech alone, i.e. the audio (the teacher's recording,
+    /// else the video's sound) and the subtitles; the video's pictures are left out.
+    Speech,
+}
+
+/// [`extract_lesson_features`] for the chosen streams.
+pub fn extract_stream_features(
+    lesson: &LoadedLesson,
+    model: &Model,
+    subtitles: &[Option<String>],
+    streams: Streams,
+) -> Result<Vec<LoadedFeatures>, GenerateError> {
+    let (first, second) = match streams {
+        Streams::All => (&lesson.lesson.video, &lesson.lesson.audio),
+        Streams::Speech => (&lesson.lesson.audio, &lesson.lesson.video),
+    };
+    let source = first.as_ref().or(second.as_ref());
     if source.is_none() && model.config.text_in.is_none() {
         return Ok(Vec::new());
     }
@@ -85,7 +106,7 @@ pub fn extract_lesson_features(
         TextEmbedder::Hash(HashEmbedder { dim: HASH_DIM }),
     );
     let path = lesson.resolve(source);
-    let f = if lesson.lesson.video.is_some() {
+    let f = if streams == Streams::All && lesson.lesson.video.is_some() {
         extractor.video(&path)?
     } else {
         extractor.audio_file(&path)?
@@ -162,30 +183,7 @@ impl Generator<'_> {
         features: Option<&LoadedFeatures>,
     ) -> Result<Vec<Step>, GenerateError> {
         let model = self.model;
-        // A stream the model was not trained on is left out: one it has no statistics for
-        // when it has some (`FreshModel` fits them on the streams its clips have), else one
-        // of another width (a model trained on subtitles alone, or from before statistics).
-        let stats = model.input_stats();
-        let fitted = stats.visual.is_some() || stats.audio.is_some();
-        let keep = |m: &Matrix, width: usize, has_stats: bool| {
-            if fitted { has_stats } else { m.cols == width }
-        };
-        let example = Example {
-            id: format!("segment-{index}"),
-            visual: features
-                .and_then(|f| f.visual.clone())
-                .filter(|m| keep(m, model.config.visual_in, stats.visual.is_some())),
-            audio: features
-                .map(|f| f.audio.clone())
-                .filter(|m| keep(m, model.config.audio_in, stats.audio.is_some())),
-            text_vectors: features
-                .filter(|_| model.config.text_in.is_some())
-                .map(|f| f.text.clone()),
-            subtitle,
-            actions: None,
-            action_text: None,
-            caption: None,
-        };
+        let example = model_example(model, format!("segment-{index}"), subtitle, features);
         check_widths(std::slice::from_ref(&example), &model.config, self.source)?;
         let inputs = batch_inputs(
             &[&example],
@@ -196,6 +194,39 @@ impl Generator<'_> {
         )?;
         let text = model.generate(&inputs, self.opts)?;
         Ok(parse_steps(&text, self.vocab)?)
+    }
+}
+
+/// A segment's inputs as `model` reads them: its subtitle and the streams of `features` the
+/// model was trained on. A stream the model was not trained on is left out: one it has no
+/// statistics for when it has some (`FreshModel` fits them on the streams its clips have),
+/// else one of another width (a model trained on subtitles alone, or from before statistics).
+pub fn model_example(
+    model: &Model,
+    id: String,
+    subtitle: Option<String>,
+    features: Option<&LoadedFeatures>,
+) -> Example {
+    let stats = model.input_stats();
+    let fitted = stats.visual.is_some() || stats.audio.is_some();
+    let keep = |m: &Matrix, width: usize, has_stats: bool| {
+        if fitted { has_stats } else { m.cols == width }
+    };
+    Example {
+        id,
+        visual: features
+            .and_then(|f| f.visual.clone())
+            .filter(|m| keep(m, model.config.visual_in, stats.visual.is_some())),
+        audio: features
+            .map(|f| f.audio.clone())
+            .filter(|m| keep(m, model.config.audio_in, stats.audio.is_some())),
+        text_vectors: features
+            .filter(|_| model.config.text_in.is_some())
+            .map(|f| f.text.clone()),
+        subtitle,
+        actions: None,
+        action_text: None,
+        caption: None,
     }
 }
 

@@ -3,6 +3,8 @@
 
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use candle_core::{D, Result as CandleResult, Tensor, Var};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
@@ -44,6 +46,18 @@ pub struct TrainOptions {
     /// Where the best checkpoint, train.jsonl and loss.png go.
     pub out: PathBuf,
     pub progress: bool,
+    /// Lets another thread follow the batches and stop the run (the studio's fine-tuning).
+    pub control: Option<TrainControl>,
+}
+
+/// Progress and cancel of a training run shared with another thread.
+#[derive(Debug, Clone, Default)]
+pub struct TrainControl {
+    /// Set to stop at the next batch ([`TrainError::Cancelled`]).
+    pub cancel: Arc<AtomicBool>,
+    /// Batches done and in all.
+    pub done: Arc<AtomicUsize>,
+    pub total: Arc<AtomicUsize>,
 }
 
 /// A model to train from scratch: its vocabularies are built from the training clips.
@@ -148,6 +162,8 @@ pub enum TrainError {
         out: PathBuf,
         saved: bool,
     },
+    #[error("training was cancelled")]
+    Cancelled,
 }
 
 fn optimizer(vars: Vec<Var>, lr: f64) -> CandleResult<AdamW> {
@@ -472,11 +488,22 @@ pub fn train(
     }
     std::fs::create_dir_all(&opts.out)
         .map_err(|e| crate::fsutil::FileError::new(&opts.out, "cannot create the folder", e))?;
+    if let Some(c) = &opts.control {
+        c.total
+            .store(opts.epochs * batches_per_epoch, Ordering::Relaxed);
+        c.done.store(0, Ordering::Relaxed);
+    }
     for epoch in 1..=opts.epochs {
         let mut order = usable.clone();
         order.shuffle(&mut rng);
         let (mut sum, mut sa, mut sc, mut sw, mut n) = (0.0, 0.0, 0.0, 0.0, 0usize);
         for (b, chunk) in order.chunks(opts.batch_size.max(1)).enumerate() {
+            if let Some(c) = &opts.control {
+                if c.cancel.load(Ordering::Relaxed) {
+                    return Err(TrainError::Cancelled);
+                }
+                c.done.fetch_add(1, Ordering::Relaxed);
+            }
             let ctx = Ctx::train(model.config.dropout, rng.random());
             let Some(loss) = batch_loss(model, chunk, opts.mode, &opts.drop, &ctx, &mut rng)?
             else {

@@ -5,19 +5,34 @@ use std::time::{Duration, Instant};
 
 use crate::fsutil::{AtomicOptions, write_atomic};
 use crate::lesson::{Lesson, LessonError, LoadedLesson};
+use crate::media::subtitles::{self, Cue, SubtitleFormat, SubtitleTrack};
+
+/// The subtitle file a lesson gets when its first cue is added.
+pub const NEW_SUBTITLES_FILE: &str = "subtitles.srt";
 
 /// How many edits undo remembers.
 const UNDO_DEPTH: usize = 500;
 /// How long after an edit the autosave is written.
 pub const AUTOSAVE_DELAY: Duration = Duration::from_secs(2);
 
+/// One state of the document: the lesson and its subtitle cues.
+type Snapshot = (Lesson, Option<SubtitleTrack>);
+
 /// An open lesson with its edit history.
+///
+/// The subtitle cues are part of the document: they are edited, undone and autosaved with
+/// the lesson, and written to the lesson's subtitle file when it is saved.
 pub struct Document {
     pub loaded: LoadedLesson,
-    undo: Vec<(String, Lesson)>,
-    redo: Vec<(String, Lesson)>,
-    /// The lesson as last saved (dirty when different).
-    saved: Lesson,
+    /// The subtitle cues (None: the lesson names no subtitle file).
+    cues: Option<SubtitleTrack>,
+    /// Why the lesson's subtitle file cannot be read; its cues cannot be edited then (saving
+    /// them would overwrite the file).
+    cues_error: Option<String>,
+    undo: Vec<(String, Snapshot)>,
+    redo: Vec<(String, Snapshot)>,
+    /// The lesson and cues as last saved (dirty when different).
+    saved: Snapshot,
     /// When the first unsaved-to-autosave edit happened.
     autosave_due: Option<Instant>,
 }
@@ -31,9 +46,15 @@ pub fn autosave_path(lesson: &Path) -> PathBuf {
 
 impl Document {
     pub fn new(loaded: LoadedLesson) -> Self {
-        let saved = loaded.lesson.clone();
+        let (cues, cues_error) = match loaded.subtitle_track() {
+            Ok(t) => (t, None),
+            Err(e) => (None, Some(e.to_string())),
+        };
+        let saved = (loaded.lesson.clone(), cues.clone());
         Self {
             loaded,
+            cues,
+            cues_error,
             undo: Vec::new(),
             redo: Vec::new(),
             saved,
@@ -49,35 +70,87 @@ impl Document {
         &self.loaded.path
     }
 
+    /// The subtitle cues, if the lesson has a subtitle file (or cues were added).
+    pub fn cues(&self) -> Option<&SubtitleTrack> {
+        self.cues.as_ref()
+    }
+
+    /// Why the subtitle file cannot be read (its cues cannot be edited).
+    pub fn cues_error(&self) -> Option<&str> {
+        self.cues_error.as_deref()
+    }
+
+    fn snapshot(&self) -> Snapshot {
+        (self.loaded.lesson.clone(), self.cues.clone())
+    }
+
+    fn is(&self, s: &Snapshot) -> bool {
+        self.loaded.lesson == s.0 && self.cues == s.1
+    }
+
     /// Whether there are edits that are not saved.
     pub fn is_dirty(&self) -> bool {
-        self.loaded.lesson != self.saved
+        !self.is(&self.saved)
+    }
+
+    /// Whether the cues differ from the subtitle file.
+    pub fn cues_dirty(&self) -> bool {
+        self.cues != self.saved.1
     }
 
     /// Applies an edit named `label`; it can be undone. An edit that changes nothing is not
     /// remembered.
     pub fn edit(&mut self, label: &str, f: impl FnOnce(&mut Lesson)) {
-        let before = self.loaded.lesson.clone();
+        let before = self.snapshot();
         f(&mut self.loaded.lesson);
-        if self.loaded.lesson != before {
+        if !self.is(&before) {
             self.push_undo(label, before);
         }
     }
 
-    /// Remembers the lesson as it is now for undo, before a gesture (a drag) that changes it
-    /// frame by frame through [`Self::lesson_mut_untracked`].
+    /// Edits the cues (kept sorted by start); the first cue of a lesson without subtitles
+    /// gives it `subtitles.srt`. Refused, with the reason, when the subtitle file cannot be
+    /// read.
+    pub fn edit_cues(&mut self, label: &str, f: impl FnOnce(&mut Vec<Cue>)) -> Result<(), String> {
+        if let Some(e) = &self.cues_error {
+            return Err(format!("the subtitles cannot be edited: {e}"));
+        }
+        let before = self.snapshot();
+        let track = self.cues.get_or_insert_with(SubtitleTrack::default);
+        f(track.cues_mut());
+        track.sort();
+        if self.loaded.lesson.subtitles.is_none()
+            && self.cues.as_ref().is_some_and(|t| !t.is_empty())
+        {
+            let dir = self.loaded.dir();
+            let name = (1..)
+                .map(|i| match i {
+                    1 => NEW_SUBTITLES_FILE.to_string(),
+                    i => format!("subtitles-{i}.srt"),
+                })
+                .find(|n| !dir.join(n).exists())
+                .unwrap_or_else(|| NEW_SUBTITLES_FILE.into());
+            self.loaded.lesson.subtitles = Some(name);
+        }
+        if self.is(&before) {
+            // Nothing changed: not even an empty track is added.
+            self.cues = before.1;
+        } else {
+            self.push_undo(label, before);
+        }
+        Ok(())
+    }
+
+    /// Remembers the document as it is now for undo, before a gesture (a drag) that changes it
+    /// frame by frame through [`Self::lesson_mut_untracked`] or [`Self::cues_mut_untracked`].
     pub fn checkpoint(&mut self, label: &str) {
-        let before = self.loaded.lesson.clone();
+        let before = self.snapshot();
         self.push_undo(label, before);
     }
 
     /// Drops the last checkpoint if the gesture after it changed nothing.
     pub fn end_gesture(&mut self) {
-        if self
-            .undo
-            .last()
-            .is_some_and(|(_, l)| *l == self.loaded.lesson)
-        {
+        if self.undo.last().is_some_and(|(_, s)| self.is(s)) {
             self.undo.pop();
         }
     }
@@ -88,7 +161,17 @@ impl Document {
         &mut self.loaded.lesson
     }
 
-    fn push_undo(&mut self, label: &str, before: Lesson) {
+    /// The cues, for changes that a [`Self::checkpoint`] already covers (None when there
+    /// are none or they cannot be edited).
+    pub fn cues_mut_untracked(&mut self) -> Option<&mut Vec<Cue>> {
+        if self.cues_error.is_some() {
+            return None;
+        }
+        self.autosave_due.get_or_insert_with(Instant::now);
+        self.cues.as_mut().map(SubtitleTrack::cues_mut)
+    }
+
+    fn push_undo(&mut self, label: &str, before: Snapshot) {
         self.undo.push((label.to_string(), before));
         if self.undo.len() > UNDO_DEPTH {
             self.undo.remove(0);
@@ -106,30 +189,57 @@ impl Document {
         self.redo.last().map(|(l, _)| l.as_str())
     }
 
+    fn set_snapshot(&mut self, s: Snapshot) -> Snapshot {
+        let now = self.snapshot();
+        self.loaded.lesson = s.0;
+        self.cues = s.1;
+        now
+    }
+
     pub fn undo(&mut self) -> bool {
-        let Some((label, lesson)) = self.undo.pop() else {
+        let Some((label, snapshot)) = self.undo.pop() else {
             return false;
         };
-        let now = std::mem::replace(&mut self.loaded.lesson, lesson);
+        let now = self.set_snapshot(snapshot);
         self.redo.push((label, now));
         self.autosave_due.get_or_insert_with(Instant::now);
         true
     }
 
     pub fn redo(&mut self) -> bool {
-        let Some((label, lesson)) = self.redo.pop() else {
+        let Some((label, snapshot)) = self.redo.pop() else {
             return false;
         };
-        let now = std::mem::replace(&mut self.loaded.lesson, lesson);
+        let now = self.set_snapshot(snapshot);
         self.undo.push((label, now));
         self.autosave_due.get_or_insert_with(Instant::now);
         true
     }
 
-    /// Saves the lesson (atomically, keeping a `.bak`) and removes the autosave.
+    /// The subtitle file the cues are written to.
+    pub fn subtitles_path(&self) -> Option<PathBuf> {
+        self.loaded
+            .lesson
+            .subtitles
+            .as_ref()
+            .map(|s| self.loaded.resolve(s))
+    }
+
+    /// Saves the lesson (atomically, keeping a `.bak`) and removes the autosave. Edited
+    /// cues are written to the subtitle file first (atomically too).
     pub fn save(&mut self) -> Result<(), LessonError> {
+        if self.cues_dirty()
+            && let (Some(track), Some(path)) = (&self.cues, self.subtitles_path())
+        {
+            write_atomic(
+                &path,
+                cue_text(track, &path).as_bytes(),
+                AtomicOptions::default(),
+            )?;
+            let _ = std::fs::remove_file(autosave_path(&path));
+        }
         self.loaded.save()?;
-        self.saved = self.loaded.lesson.clone();
+        self.saved = self.snapshot();
         self.autosave_due = None;
         let _ = std::fs::remove_file(autosave_path(&self.loaded.path));
         Ok(())
@@ -181,6 +291,19 @@ impl Document {
                 message: e.to_string(),
             })?;
         write_atomic(&path, json.as_bytes(), AtomicOptions::default())?;
+        if let Some(subs) = self.subtitles_path() {
+            let cue_path = autosave_path(&subs);
+            match &self.cues {
+                Some(track) if self.cues_dirty() => write_atomic(
+                    &cue_path,
+                    cue_text(track, &subs).as_bytes(),
+                    AtomicOptions::default(),
+                )?,
+                _ => {
+                    let _ = std::fs::remove_file(&cue_path);
+                }
+            }
+        }
         Ok(true)
     }
 
@@ -189,10 +312,34 @@ impl Document {
         self.autosave_due.is_some()
     }
 
-    /// Replaces the lesson by the autosave found beside it (an undoable edit).
-    pub fn restore(&mut self, autosaved: Lesson) {
-        self.edit("restore autosave", |l| *l = autosaved);
+    /// Removes the autosave files (the lesson's and its cues').
+    pub fn discard_autosave(&mut self) {
+        let _ = std::fs::remove_file(autosave_path(&self.loaded.path));
+        if let Some(subs) = self.subtitles_path() {
+            let _ = std::fs::remove_file(autosave_path(&subs));
+        }
     }
+
+    /// Replaces the lesson (and the cues, when they were autosaved too) by the autosave
+    /// found beside it (an undoable edit).
+    pub fn restore(&mut self, autosaved: Lesson) {
+        let before = self.snapshot();
+        self.loaded.lesson = autosaved;
+        if let Some(path) = self.subtitles_path()
+            && let Ok(track) = subtitles::read(&autosave_path(&path))
+        {
+            self.cues = Some(track);
+            self.cues_error = None;
+        }
+        if !self.is(&before) {
+            self.push_undo("restore autosave", before);
+        }
+    }
+}
+
+/// The cues as the text of a subtitle file at `path` (its format from the extension).
+fn cue_text(track: &SubtitleTrack, path: &Path) -> String {
+    subtitles::write_string(track, SubtitleFormat::detect(path, ""))
 }
 
 /// The autosave of a lesson when there is one that differs from the lesson: the edits of a
@@ -205,8 +352,14 @@ pub fn pending_autosave(loaded: &LoadedLesson) -> Option<Result<Lesson, LessonEr
     let read = crate::fsutil::read_text(&path)
         .map_err(LessonError::from)
         .and_then(|text| Lesson::from_json(&text, &path));
+    // Edited cues are autosaved beside the subtitle file, with the lesson's autosave.
+    let cues_autosaved = loaded
+        .lesson
+        .subtitles
+        .as_ref()
+        .is_some_and(|s| autosave_path(&loaded.resolve(s)).is_file());
     match read {
-        Ok(lesson) if lesson == loaded.lesson => {
+        Ok(lesson) if lesson == loaded.lesson && !cues_autosaved => {
             let _ = std::fs::remove_file(&path);
             None
         }

@@ -6,9 +6,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, TryRecvError, channel};
 
 use crate::lesson::{LoadedLesson, StepEntry};
+use crate::media::subtitles::SubtitleTrack;
 use crate::model::lesson_gen::{
-    GenerateError, Generator, extract_lesson_features, generated_entries, has_person_steps,
-    lesson_scene, task_knowledge,
+    GenerateError, Generator, Streams, extract_stream_features, generated_entries,
+    has_person_steps, lesson_scene, task_knowledge,
 };
 use crate::model::{DecodeOptions, checkpoint};
 use crate::steps::Vocabulary;
@@ -46,13 +47,16 @@ pub struct GenJob {
 }
 
 impl GenJob {
-    /// Starts generating the steps of `segments` of `lesson` (a snapshot) with the model in
-    /// `model_dir`. Segments with a person's steps are kept unless `overwrite`.
+    /// Starts generating the steps of `segments` of `lesson` (a snapshot, with its cues as
+    /// they are being edited) with the model in `model_dir`, reading `streams`. Segments with
+    /// a person's steps are kept unless `overwrite`.
     pub fn start(
         model_dir: PathBuf,
         lesson: LoadedLesson,
+        cues: Option<SubtitleTrack>,
         segments: Vec<usize>,
         overwrite: bool,
+        streams: Streams,
         vocab: Arc<Vocabulary>,
     ) -> Self {
         let (tx, rx) = channel();
@@ -76,8 +80,8 @@ impl GenJob {
                 return Ok(false);
             }
             progress(1, "extracting features");
-            let subtitles = lesson.segment_subtitles()?;
-            let features = extract_lesson_features(&lesson, &model, &subtitles)?;
+            let subtitles = lesson.segment_subtitles_from(cues.as_ref());
+            let features = extract_stream_features(&lesson, &model, &subtitles, streams)?;
             let allowed = lesson_scene(&lesson)
                 .map(|p| task_knowledge(&p, &vocab, &model.vocab.actions))
                 .transpose()?;

@@ -5,6 +5,7 @@
 //! [`headless::HeadlessRenderer`] draws it offscreen.
 
 pub mod document;
+pub mod finetune;
 pub mod generate;
 pub mod headless;
 pub mod notices;
@@ -14,7 +15,9 @@ mod preview_panel;
 pub mod recent;
 mod steps_editor;
 pub mod studio;
+pub mod teacher;
 mod timeline;
+pub mod transcribe;
 
 use std::time::Instant;
 

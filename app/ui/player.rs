@@ -263,6 +263,13 @@ impl Clock {
         self.audio = Some(audio);
     }
 
+    /// Stops the sound and drops it (another track replaces it).
+    pub fn detach_audio(&mut self) {
+        if let Some(mut a) = self.audio.take() {
+            a.set_playing(false);
+        }
+    }
+
     pub fn position_secs(&self) -> f64 {
         self.position_secs
     }

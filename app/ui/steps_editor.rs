@@ -113,7 +113,7 @@ pub fn steps_ui(studio: &mut Studio, ui: &mut egui::Ui) {
                     studio.pending_restore = None;
                 }
                 if ui.button("Discard").clicked() {
-                    let _ = std::fs::remove_file(super::document::autosave_path(studio.doc.path()));
+                    studio.doc.discard_autosave();
                     studio.pending_restore = None;
                 }
             });
@@ -144,8 +144,8 @@ pub fn steps_ui(studio: &mut Studio, ui: &mut egui::Ui) {
     );
     let subtitle = seg.subtitle.clone().or_else(|| {
         studio
-            .subtitles
-            .as_ref()
+            .doc
+            .cues()
             .map(|t| t.text_between(seg.start_secs, seg.end_secs))
             .filter(|t| !t.is_empty())
     });

@@ -15,7 +15,7 @@ use super::preview::{Preview, Scope, Workbench};
 use super::recent::Recent;
 use crate::lesson::{Lesson, LoadedLesson, Provenance, Segment, StepEntry, export};
 use crate::media::MediaError;
-use crate::media::subtitles::SubtitleTrack;
+use crate::model::lesson_gen::Streams;
 use crate::steps::Vocabulary;
 
 /// What the studio is opened with.
@@ -33,6 +33,10 @@ pub struct StudioOptions {
     pub recent_file: Option<PathBuf>,
     /// The scene used when the lesson names none.
     pub default_scene: Option<PathBuf>,
+    /// The Whisper weights for speech to text (a folder; optional).
+    pub whisper: Option<PathBuf>,
+    /// Where fine-tuned models are written (None: fine-tuning is off).
+    pub models_dir: Option<PathBuf>,
 }
 
 /// The file dialogs the studio asks for.
@@ -46,6 +50,7 @@ pub enum Pick {
     ExportStepsCsv,
     ExportStepsJson,
     ExportPlanCsv,
+    WhisperFolder,
 }
 
 /// Answers a file dialog: the path chosen, or None when cancelled.
@@ -82,6 +87,11 @@ pub fn rfd_picker() -> Picker {
                 .add_filter("CSV", &["csv"])
                 .set_file_name("trajectory.csv")
                 .save_file(),
+            Pick::WhisperFolder => d
+                .set_title(
+                    "A folder with Whisper's config.json, model.safetensors and tokenizer.json",
+                )
+                .pick_folder(),
         }
     })
 }
@@ -102,7 +112,6 @@ pub struct Studio {
     pub video: Option<VideoSource>,
     audio_rx: Option<Receiver<Result<DecodedAudio, MediaError>>>,
     pub waveform: Vec<[f32; 2]>,
-    pub subtitles: Option<SubtitleTrack>,
     pub show_subtitles: bool,
     pub show_help: bool,
     pub workbench: Option<Arc<Workbench>>,
@@ -111,15 +120,21 @@ pub struct Studio {
     gpu: Option<egui_wgpu::RenderState>,
     pub notices: Notices,
     pub model_dir: Option<PathBuf>,
+    /// The model in use and its scores, for the status bar.
+    pub model_summary: Option<String>,
     pub generation: Option<GenJob>,
+    pub teacher: super::teacher::Teacher,
+    pub finetune: super::finetune::FineTune,
     pub picker: Picker,
     pub options: StudioOptions,
     pub recent: Recent,
     pub(super) drag: Option<EdgeDrag>,
     /// Where the timeline's segment lane was drawn and the duration it spans (for tests).
     pub timeline_lane: Option<(egui::Rect, f64)>,
+    /// Where the cue lane was drawn (teacher mode) and the duration it spans (for tests).
+    pub cue_lane: Option<(egui::Rect, f64)>,
     pub pending_restore: Option<Lesson>,
-    /// The last text edit (label, segment, time) for merging keystrokes into one undo.
+    /// The last text edit (label, segment or cue, time) for merging keystrokes into one undo.
     last_text_edit: Option<(String, usize, Instant)>,
     /// Frame times of the last frames (seconds), for the status bar and `--bench-frames`.
     pub frame_secs: Vec<f64>,
@@ -152,25 +167,31 @@ impl Studio {
             video: None,
             audio_rx: None,
             waveform: Vec::new(),
-            subtitles: None,
             show_subtitles: true,
             show_help: false,
             workbench: None,
             preview: Preview::new(None, None),
             gpu: None,
             notices,
+            model_summary: None,
             model_dir,
             generation: None,
+            teacher: super::teacher::Teacher::default(),
+            finetune: super::finetune::FineTune::default(),
             picker: rfd_picker(),
             recent,
             drag: None,
             timeline_lane: None,
+            cue_lane: None,
             pending_restore: None,
             last_text_edit: None,
             frame_secs: Vec::new(),
             last_frame: None,
             options,
         };
+        if let Some(dir) = studio.options.whisper.clone() {
+            studio.set_whisper_dir(dir);
+        }
         let lesson = studio.options.lesson.clone();
         studio.open_path(&lesson);
         match &studio.model_dir {
@@ -184,7 +205,7 @@ impl Studio {
             None => studio.notices.info(
                 "No model loaded: Generate needs one (`sous studio --model DIR`, a `sous train` output)",
             ),
-            _ => {}
+            Some(dir) => studio.model_summary = crate::model::finetune::model_summary(dir),
         }
         studio
     }
@@ -226,6 +247,11 @@ impl Studio {
         self.doc = doc;
         self.selected = (!self.doc.lesson().segments.is_empty()).then_some(0);
         self.last_text_edit = None;
+        self.teacher.selected_cue = None;
+        self.teacher.last_take = None;
+        if let Some(e) = self.doc.cues_error() {
+            self.notices.warn(format!("no subtitles: {e}"));
+        }
         self.attach_media();
     }
 
@@ -234,7 +260,6 @@ impl Studio {
         self.video = None;
         self.audio_rx = None;
         self.waveform.clear();
-        self.subtitles = None;
         let loaded = self.doc.loaded.clone();
         let lesson = &loaded.lesson;
         if let Some(rel) = &lesson.video {
@@ -251,10 +276,6 @@ impl Studio {
         }
         if let Some(rel) = &lesson.audio {
             self.audio_rx = Some(decode_audio_in_background(loaded.resolve(rel)));
-        }
-        match loaded.subtitle_track() {
-            Ok(t) => self.subtitles = t,
-            Err(e) => self.notices.warn(format!("no subtitles: {e}")),
         }
         let scene = lesson
             .scene
@@ -309,11 +330,12 @@ impl Studio {
             .map(|s| s.end_secs)
             .fold(0.0, f64::max);
         let cue = self
-            .subtitles
-            .as_ref()
+            .doc
+            .cues()
             .and_then(|t| t.cues().iter().map(|c| c.end_secs).reduce(f64::max))
             .unwrap_or(0.0);
-        seg.max(cue).max(1.0)
+        let sound = self.waveform.len() as f64 / super::player::waveform_rate();
+        seg.max(cue).max(sound).max(1.0)
     }
 
     /// The duration of a video frame (the snapping step of the timeline).
@@ -333,15 +355,29 @@ impl Studio {
 
     /// A text edit merged with the previous keystrokes of the same field into one undo step.
     pub(super) fn text_edit(&mut self, label: &str, segment: usize, f: impl FnOnce(&mut Lesson)) {
-        let merge = self.last_text_edit.as_ref().is_some_and(|(l, s, at)| {
-            l == label && *s == segment && at.elapsed().as_secs_f64() < 2.0
-        }) && self.doc.undo_label() == Some(label);
+        let merge = self.merges_text_edit(label, segment) && self.doc.undo_label() == Some(label);
         if merge {
             f(self.doc.lesson_mut_untracked());
         } else {
             self.doc.edit(label, f);
         }
-        self.last_text_edit = Some((label.to_string(), segment, Instant::now()));
+        self.note_text_edit(label, segment);
+    }
+
+    /// Whether a keystroke in field `label` of item `index` continues the last text edit.
+    pub(super) fn merges_text_edit(&self, label: &str, index: usize) -> bool {
+        self.last_text_edit
+            .as_ref()
+            .is_some_and(|(l, s, at)| l == label && *s == index && at.elapsed().as_secs_f64() < 2.0)
+    }
+
+    pub(super) fn note_text_edit(&mut self, label: &str, index: usize) {
+        self.last_text_edit = Some((label.to_string(), index, Instant::now()));
+    }
+
+    /// The next text edit starts a new undo step.
+    pub(super) fn end_text_merge(&mut self) {
+        self.last_text_edit = None;
     }
 
     pub(super) fn edit(&mut self, label: &str, f: impl FnOnce(&mut Lesson)) {
@@ -551,6 +587,11 @@ impl Studio {
     /// Starts generating the steps of one segment (`Some`, replacing its steps) or of all
     /// (keeping segments a person wrote or edited).
     pub fn generate(&mut self, segment: Option<usize>) {
+        self.generate_streams(segment, Streams::All);
+    }
+
+    /// [`Self::generate`] reading only `streams` of the lesson.
+    pub fn generate_streams(&mut self, segment: Option<usize>, streams: Streams) {
         if self.generation.is_some() {
             return;
         }
@@ -569,8 +610,10 @@ impl Studio {
         self.generation = Some(GenJob::start(
             model,
             self.doc.loaded.clone(),
+            self.doc.cues().cloned(),
             segments,
             overwrite,
+            streams,
             Arc::clone(&self.vocab),
         ));
     }
@@ -816,6 +859,7 @@ impl Studio {
             Pick::ExportStepsCsv => self.export_steps(&path, false),
             Pick::ExportStepsJson => self.export_steps(&path, true),
             Pick::ExportPlanCsv => self.export_plan(&path),
+            Pick::WhisperFolder => self.set_whisper_dir(path),
         }
     }
 
@@ -836,6 +880,8 @@ impl Studio {
                         }
                     }
                     self.waveform = audio.waveform;
+                    // A narration may be longer than the video or the cues.
+                    self.clock.duration_secs = self.duration_secs();
                 }
                 Err(e) => self.notices.warn(format!("no sound: {e}")),
             }
@@ -848,13 +894,24 @@ impl Studio {
             }
         }
         self.poll_generation(false);
+        self.poll_teacher();
+        self.poll_fine_tune(false);
+    }
+
+    /// Plays and draws the sound that `rx` decodes (the video's, or a narration).
+    pub(super) fn set_audio_source(&mut self, rx: Receiver<Result<DecodedAudio, MediaError>>) {
+        self.clock.detach_audio();
+        self.audio_rx = Some(rx);
     }
 
     /// Waits for all background work (screenshots, tests).
     pub fn wait_background(&mut self) {
         if let Some(rx) = self.audio_rx.take() {
             match rx.recv() {
-                Ok(Ok(audio)) => self.waveform = audio.waveform,
+                Ok(Ok(audio)) => {
+                    self.waveform = audio.waveform;
+                    self.clock.duration_secs = self.duration_secs();
+                }
                 Ok(Err(e)) => self.notices.warn(format!("no sound: {e}")),
                 Err(_) => {}
             }
@@ -865,6 +922,8 @@ impl Studio {
             self.preview.wait(&wb);
         }
         self.poll_generation(true);
+        self.poll_transcription(true);
+        self.poll_fine_tune(true);
     }
 
     /// The steps the preview should play, and the task that decides success.
@@ -1008,15 +1067,33 @@ impl Studio {
 
         egui::Panel::top("menu").show(ui, |ui| self.menu_ui(ui));
         egui::Panel::bottom("status").show(ui, |ui| self.status_ui(ui));
+        let timeline_h = if self.teacher.enabled {
+            132.0 + super::timeline::CUE_LANE_H
+        } else {
+            132.0
+        };
         egui::Panel::bottom("timeline")
             .resizable(false)
-            .exact_size(132.0)
+            .exact_size(timeline_h)
             .show(ui, |ui| super::timeline::timeline_ui(self, ui));
         egui::Panel::right("steps")
             .resizable(true)
             .default_size(360.0)
             .min_size(280.0)
-            .show(ui, |ui| super::steps_editor::steps_ui(self, ui));
+            .show(ui, |ui| {
+                ui.horizontal(|ui| {
+                    ui.selectable_value(&mut self.teacher.enabled, false, "Steps");
+                    ui.selectable_value(&mut self.teacher.enabled, true, "Teacher");
+                });
+                ui.separator();
+                if self.teacher.enabled {
+                    egui::ScrollArea::vertical()
+                        .id_salt("teacher")
+                        .show(ui, |ui| super::teacher::teacher_ui(self, ui));
+                } else {
+                    super::steps_editor::steps_ui(self, ui);
+                }
+            });
         egui::CentralPanel::default().show(ui, |ui| {
             self.notices.ui(ui);
             let avail = ui.available_size();
@@ -1031,6 +1108,7 @@ impl Studio {
         if self.show_help {
             self.help_ui(&ctx);
         }
+        super::finetune::fine_tune_ui(self, &ctx);
         if let Err(e) = self.doc.autosave(false) {
             self.notices.error(format!("autosave failed: {e}"));
         }
@@ -1038,6 +1116,8 @@ impl Studio {
             || self.preview.playing
             || self.preview.simulating
             || self.generation.is_some()
+            || self.teacher_busy()
+            || self.finetune.job.is_some()
             || self.audio_rx.is_some()
             || self.doc.autosave_pending()
         {
@@ -1139,6 +1219,13 @@ impl Studio {
                     "Preview the segment",
                 );
                 ui.radio_value(&mut self.preview.scope, Scope::Lesson, "Preview the lesson");
+                ui.separator();
+                ui.checkbox(&mut self.teacher.enabled, "Teacher mode");
+            });
+            ui.menu_button("Model", |ui| {
+                if ui.button("Fine-tune on my corrections…").clicked() {
+                    self.finetune.open = true;
+                }
             });
             ui.menu_button("Help", |ui| {
                 if ui.button("Keyboard shortcuts  (F1)").clicked() {
@@ -1169,11 +1256,15 @@ impl Studio {
             ));
             ui.separator();
             let model = self
-                .model_dir
-                .as_ref()
-                .map(|m| format!("model: {}", m.display()))
+                .model_summary
+                .clone()
+                .or_else(|| self.model_dir.as_ref().map(|m| m.display().to_string()))
+                .map(|m| format!("model: {m}"))
                 .unwrap_or_else(|| "no model".into());
-            ui.label(model);
+            let shown = ui.label(model);
+            if let Some(dir) = &self.model_dir {
+                shown.on_hover_text(dir.display().to_string());
+            }
             ui.separator();
             ui.label(if self.clock.has_sound() {
                 "sound on"
@@ -1196,8 +1287,8 @@ impl Studio {
         let width = ui.available_width();
         let view_h = (height - 90.0).max(80.0);
         let subtitle = self
-            .subtitles
-            .as_ref()
+            .doc
+            .cues()
             .filter(|_| self.show_subtitles)
             .and_then(|s| s.text_at(t));
         let ctx = ui.ctx().clone();

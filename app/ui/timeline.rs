@@ -7,6 +7,8 @@ use super::studio::{EdgeDrag, Studio};
 const WAVE_H: f32 = 28.0;
 const RULER_H: f32 = 18.0;
 const LANE_H: f32 = 44.0;
+/// The subtitle cue lane under the segments (teacher mode).
+pub const CUE_LANE_H: f32 = 26.0;
 const EDGE_GRAB_PX: f32 = 5.0;
 
 /// A "nice" ruler step for `secs_per_px`.
@@ -56,8 +58,15 @@ pub fn timeline_ui(studio: &mut Studio, ui: &mut egui::Ui) {
         );
     });
     let width = ui.available_width();
-    let (rect, _) =
-        ui.allocate_exact_size(Vec2::new(width, WAVE_H + RULER_H + LANE_H), Sense::hover());
+    let cue_h = if studio.teacher.enabled {
+        CUE_LANE_H
+    } else {
+        0.0
+    };
+    let (rect, _) = ui.allocate_exact_size(
+        Vec2::new(width, WAVE_H + RULER_H + LANE_H + cue_h),
+        Sense::hover(),
+    );
     let duration = studio.duration_secs();
     let to_x = |t: f64| rect.left() + (t / duration) as f32 * rect.width();
     let to_t = |x: f32| f64::from((x - rect.left()) / rect.width()) * duration;
@@ -251,12 +260,141 @@ pub fn timeline_ui(studio: &mut Studio, ui: &mut egui::Ui) {
         }
     }
 
+    if studio.teacher.enabled {
+        let cues = Rect::from_min_size(lane.left_bottom(), Vec2::new(width, CUE_LANE_H));
+        cue_lane_ui(studio, ui, &painter, cues, duration);
+    }
+
     // The playhead.
     let x = to_x(studio.clock.position_secs());
     painter.line_segment(
         [Pos2::new(x, rect.top()), Pos2::new(x, rect.bottom())],
         Stroke::new(1.5, Color32::from_rgb(235, 80, 60)),
     );
+}
+
+/// The subtitle cues: click selects one, its edges drag like segment edges.
+fn cue_lane_ui(
+    studio: &mut Studio,
+    ui: &mut egui::Ui,
+    painter: &egui::Painter,
+    lane: Rect,
+    duration: f64,
+) {
+    let visuals = ui.visuals().clone();
+    let to_x = |t: f64| lane.left() + (t / duration) as f32 * lane.width();
+    let to_t = |x: f32| f64::from((x - lane.left()) / lane.width()) * duration;
+    painter.rect_filled(lane, 2.0, visuals.extreme_bg_color);
+    studio.cue_lane = Some((lane, duration));
+    let cues: Vec<(f64, f64, String)> = studio
+        .doc
+        .cues()
+        .map(|t| {
+            t.cues()
+                .iter()
+                .map(|c| (c.start_secs, c.end_secs, c.text.clone()))
+                .collect()
+        })
+        .unwrap_or_default();
+    if cues.is_empty() {
+        painter.text(
+            lane.center(),
+            Align2::CENTER_CENTER,
+            "no subtitle cues: add one at the playhead (Teacher panel)",
+            FontId::proportional(11.0),
+            visuals.weak_text_color(),
+        );
+    }
+    let frame = studio.frame_step_secs();
+    for (i, (start, end, text)) in cues.iter().enumerate() {
+        let r = Rect::from_min_max(
+            Pos2::new(to_x(*start), lane.top() + 3.0),
+            Pos2::new(to_x(*end).max(to_x(*start) + 2.0), lane.bottom() - 3.0),
+        );
+        let selected = studio.teacher.selected_cue == Some(i);
+        let body = ui.interact(r, egui::Id::unique("sous").with(("cue", i)), Sense::click());
+        if body.clicked() {
+            studio.teacher.selected_cue = Some(i);
+            studio.end_text_merge();
+        }
+        let fill = if selected {
+            visuals.selection.bg_fill
+        } else {
+            Color32::from_rgb(120, 95, 60)
+        };
+        painter.rect_filled(r, 3.0, fill);
+        let one_line = text.split_whitespace().collect::<Vec<_>>().join(" ");
+        let label = if one_line.is_empty() {
+            "…"
+        } else {
+            one_line.as_str()
+        };
+        let galley = painter.layout_no_wrap(
+            label.to_string(),
+            FontId::proportional(10.5),
+            Color32::WHITE,
+        );
+        let clip = painter.with_clip_rect(r.shrink(2.0));
+        clip.galley(
+            Pos2::new(r.left() + 4.0, r.center().y - galley.size().y / 2.0),
+            galley,
+            Color32::WHITE,
+        );
+        body.on_hover_text(format!(
+            "cue {}: {} to {}: {label}",
+            i + 1,
+            super::studio::clock_text(*start),
+            super::studio::clock_text(*end)
+        ));
+        for (end_edge, x) in [(false, r.left()), (true, r.right())] {
+            let grab = Rect::from_center_size(
+                Pos2::new(x, r.center().y),
+                Vec2::new(EDGE_GRAB_PX * 2.0, r.height()),
+            );
+            let id = egui::Id::unique("sous").with(("cue edge", i, end_edge));
+            let edge = ui
+                .interact(grab, id, Sense::drag())
+                .on_hover_cursor(egui::CursorIcon::ResizeHorizontal);
+            if edge.drag_started() {
+                studio.doc.checkpoint("move cue edge");
+                studio.teacher.drag = Some(super::teacher::CueDrag {
+                    cue: i,
+                    end: end_edge,
+                });
+                studio.teacher.selected_cue = Some(i);
+            }
+            if edge.dragged()
+                && let (Some(d), Some(p)) = (studio.teacher.drag, edge.interact_pointer_pos())
+                && d.cue == i
+                && d.end == end_edge
+            {
+                let t = studio.snap(to_t(p.x));
+                if let Some(c) = studio.doc.cues_mut_untracked().and_then(|c| c.get_mut(i)) {
+                    if end_edge {
+                        c.end_secs =
+                            t.clamp(c.start_secs + frame, duration.max(c.start_secs + frame));
+                    } else {
+                        c.start_secs = t.clamp(0.0, (c.end_secs - frame).max(0.0));
+                    }
+                }
+            }
+            if edge.drag_stopped() {
+                studio.teacher.drag = None;
+                studio.doc.end_gesture();
+            }
+            if edge.hovered()
+                || studio
+                    .teacher
+                    .drag
+                    .is_some_and(|d| d.cue == i && d.end == end_edge)
+            {
+                painter.line_segment(
+                    [Pos2::new(x, r.top()), Pos2::new(x, r.bottom())],
+                    Stroke::new(3.0, visuals.selection.stroke.color),
+                );
+            }
+        }
+    }
 }
 
 #[cfg(test)]

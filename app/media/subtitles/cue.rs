@@ -25,6 +25,17 @@ impl SubtitleTrack {
         &self.cues
     }
 
+    /// The cues, to edit (the studio's cue editor).
+    pub fn cues_mut(&mut self) -> &mut Vec<Cue> {
+        &mut self.cues
+    }
+
+    /// Sorts the cues by start time (stable: overlapping cues keep their order).
+    pub fn sort(&mut self) {
+        self.cues
+            .sort_by(|a, b| a.start_secs.total_cmp(&b.start_secs));
+    }
+
     pub fn is_empty(&self) -> bool {
         self.cues.is_empty()
     }

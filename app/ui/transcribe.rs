@@ -1,0 +1,172 @@
+//! Speech to text in the studio: the narration transcribed into cues by Whisper, off the UI
+//! thread.
+
+use std::path::PathBuf;
+use std::sync::mpsc::{Receiver, TryRecvError, channel};
+
+use egui::RichText;
+
+use super::studio::{Pick, Studio};
+use crate::features::whisper::{WHISPER_FILES, Whisper};
+use crate::media::subtitles::Cue;
+
+/// A running transcription.
+pub struct TranscribeJob {
+    rx: Receiver<Result<Vec<Cue>, String>>,
+    pub audio: PathBuf,
+}
+
+impl TranscribeJob {
+    /// Transcribes `audio` (any file FFmpeg reads) with the weights in `whisper_dir`.
+    pub fn start(whisper_dir: PathBuf, audio: PathBuf) -> Self {
+        let (tx, rx) = channel();
+        let source = audio.clone();
+        let run = move || -> Result<Vec<Cue>, String> {
+            let device = candle_core::Device::Cpu;
+            let mut model = Whisper::load(&whisper_dir, &device).map_err(|e| e.to_string())?;
+            let pcm = crate::media::audio(&source, 16_000, 1).map_err(|e| e.to_string())?;
+            model.transcribe(&pcm).map_err(|e| e.to_string())
+        };
+        let spawned = std::thread::Builder::new()
+            .name("transcribe".into())
+            .spawn(move || {
+                let _ = tx.send(run());
+            });
+        if let Err(e) = spawned {
+            let (tx, rx) = channel();
+            let _ = tx.send(Err(format!("cannot start transcribing: {e}")));
+            return Self { rx, audio };
+        }
+        Self { rx, audio }
+    }
+
+    /// The result, once there is one (`block` waits for it).
+    pub fn poll(&self, block: bool) -> Option<Result<Vec<Cue>, String>> {
+        if block {
+            return Some(
+                self.rx
+                    .recv()
+                    .unwrap_or_else(|_| Err("the transcription stopped unexpectedly".into())),
+            );
+        }
+        match self.rx.try_recv() {
+            Ok(r) => Some(r),
+            Err(TryRecvError::Empty) => None,
+            Err(TryRecvError::Disconnected) => {
+                Some(Err("the transcription stopped unexpectedly".into()))
+            }
+        }
+    }
+}
+
+impl Studio {
+    /// Uses the Whisper weights in `dir` for speech to text (checked when transcribing).
+    pub fn set_whisper_dir(&mut self, dir: PathBuf) {
+        let missing: Vec<&str> = WHISPER_FILES
+            .iter()
+            .copied()
+            .filter(|f| !dir.join(f).is_file())
+            .collect();
+        if !missing.is_empty() {
+            self.notices.warn(format!(
+                "{}: not a Whisper folder (missing {})",
+                dir.display(),
+                missing.join(", ")
+            ));
+            return;
+        }
+        self.teacher.whisper_dir = Some(dir);
+    }
+
+    /// Transcribes the narration (else the video's sound) into cues, replacing the cues.
+    pub fn transcribe(&mut self) {
+        if self.teacher.transcription.is_some() {
+            return;
+        }
+        let Some(dir) = self.teacher.whisper_dir.clone() else {
+            self.notices
+                .warn("speech to text needs Whisper weights: choose a Whisper folder first");
+            return;
+        };
+        let lesson = self.doc.lesson();
+        let Some(source) = lesson.audio.as_ref().or(lesson.video.as_ref()) else {
+            self.notices
+                .info("there is nothing to transcribe: record a narration first");
+            return;
+        };
+        let audio = self.doc.loaded.resolve(source);
+        self.teacher.transcription = Some(TranscribeJob::start(dir, audio));
+    }
+
+    /// Applies a finished transcription (an undoable edit of the cues).
+    pub fn poll_transcription(&mut self, block: bool) {
+        let Some(result) = self
+            .teacher
+            .transcription
+            .as_ref()
+            .and_then(|j| j.poll(block))
+        else {
+            return;
+        };
+        let job = self.teacher.transcription.take();
+        match result {
+            Ok(cues) if cues.is_empty() => self
+                .notices
+                .info("the transcription found no speech; the cues are unchanged"),
+            Ok(cues) => {
+                let n = cues.len();
+                let old = self.doc.cues().map_or(0, |c| c.cues().len());
+                if let Err(e) = self.doc.edit_cues("transcribe", |c| *c = cues) {
+                    self.notices.warn(e);
+                    return;
+                }
+                self.teacher.selected_cue = Some(0);
+                self.notices.info(format!(
+                    "transcribed {} into {n} cue(s){}",
+                    job.map(|j| j.audio.display().to_string())
+                        .unwrap_or_default(),
+                    if old > 0 {
+                        format!(", replacing {old} (undo brings them back)")
+                    } else {
+                        String::new()
+                    }
+                ));
+            }
+            Err(e) => self.notices.error(format!("speech to text failed: {e}")),
+        }
+    }
+}
+
+/// The speech-to-text part of the teacher panel.
+pub fn transcribe_ui(studio: &mut Studio, ui: &mut egui::Ui) {
+    match studio.teacher.whisper_dir.clone() {
+        None => {
+            ui.label(
+                RichText::new(format!(
+                    "Needs Whisper weights, which sous does not ship: a folder with {} (the files of a Hugging Face Whisper checkpoint, e.g. openai/whisper-tiny.en).",
+                    WHISPER_FILES.join(", ")
+                ))
+                .weak(),
+            );
+        }
+        Some(dir) => {
+            ui.label(RichText::new(format!("Whisper: {}", dir.display())).weak());
+        }
+    }
+    ui.horizontal(|ui| {
+        if ui.button("Choose Whisper folder…").clicked() {
+            studio.pick(Pick::WhisperFolder);
+        }
+        let ready = studio.teacher.whisper_dir.is_some() && studio.teacher.transcription.is_none();
+        if ui
+            .add_enabled(ready, egui::Button::new("Transcribe"))
+            .on_hover_text("Turn the narration into subtitle cues")
+            .clicked()
+        {
+            studio.transcribe();
+        }
+        if studio.teacher.transcription.is_some() {
+            ui.spinner();
+        }
+    });
+}
