@@ -245,6 +245,29 @@ fn sample_lessons_are_the_kitchen_tasks_with_the_bundled_models_steps_and_become
             .iter()
             .all(|c| c.caption.is_some() && c.actions.is_some() && c.domain == "lesson")
     );
+    // The samples' steps are the bundled model's, unchanged: no corrections to learn from.
+    let corrected = dir.path().join("corrected.jsonl");
+    let summary = json(&[
+        "data",
+        "lessons",
+        lessons.to_str().unwrap(),
+        "--jsonl",
+        corrected.to_str().unwrap(),
+        "--corrected-only",
+        "--json",
+    ]);
+    assert_eq!(summary["clips"], 0);
+    // A lesson a person wrote and edited: every segment with steps is a correction.
+    let summary = json(&[
+        "data",
+        "lessons",
+        root().join("tests/data/lessons/cereal").to_str().unwrap(),
+        "--jsonl",
+        corrected.to_str().unwrap(),
+        "--corrected-only",
+        "--json",
+    ]);
+    assert_eq!(summary["clips"], 3);
 }
 
 #[test]
@@ -610,4 +633,49 @@ fn eval_and_generate_use_the_bundled_model_and_say_when_there_is_none() {
             && err.contains("elsewhere/models/default"),
         "{err}"
     );
+}
+
+#[test]
+fn generate_reads_speech_alone_with_streams_speech() {
+    let dir = tempfile::tempdir().unwrap();
+    let lesson = dir.path().join("coffee");
+    std::fs::create_dir_all(&lesson).unwrap();
+    for entry in std::fs::read_dir(root().join("assets/lessons/coffee")).unwrap() {
+        let entry = entry.unwrap();
+        std::fs::copy(entry.path(), lesson.join(entry.file_name())).unwrap();
+    }
+    let args = |extra: &[&str]| {
+        let mut a = vec![
+            "generate",
+            "--lesson",
+            lesson.to_str().unwrap(),
+            "--no-task-knowledge",
+            "--overwrite",
+        ]
+        .into_iter()
+        .map(String::from)
+        .collect::<Vec<_>>();
+        a.extend(extra.iter().map(|s| s.to_string()));
+        a
+    };
+    sous()
+        .args(args(&["--streams", "speech"]))
+        .assert()
+        .success();
+    let loaded = sous::lesson::LoadedLesson::load(&lesson).unwrap();
+    assert!(!loaded.lesson.segments.is_empty());
+    for s in &loaded.lesson.segments {
+        assert!(!s.steps.is_empty());
+        assert!(
+            s.steps
+                .iter()
+                .all(|e| e.provenance == sous::lesson::Provenance::Generated)
+        );
+    }
+    // Speech and precomputed features do not go together.
+    let out = sous()
+        .args(args(&["--streams", "speech", "--features", "x"]))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
 }

@@ -1278,3 +1278,54 @@ fn corrections_fine_tune_the_model_in_the_background_and_a_better_model_is_switc
     ));
     assert_eq!(std::fs::read_dir(&models).unwrap().count(), before.len());
 }
+
+#[test]
+fn the_narration_is_transcribed_into_cues_with_whisper_weights_in_the_background() {
+    let dir = tempfile::tempdir().unwrap();
+    let whisper = dir.path().join("whisper");
+    sous::features::whisper::write_tiny_random(&whisper).unwrap();
+    let lesson = dir.path().join("talk");
+    std::fs::create_dir_all(&lesson).unwrap();
+    std::fs::write(lesson.join("lesson.json"), r#"{"format": "sous.lesson/1"}"#).unwrap();
+    let mut opts = options(&lesson, None);
+    opts.whisper = Some(whisper.clone());
+    let mut s = Studio::new(opts);
+    s.teacher.microphone = Box::new(FakeMicrophone::tone(2.0, 16_000));
+    let mut h = harness(s);
+    h.get_by_label("Teacher").click();
+    h.run_steps(2);
+    h.get_by_label(&format!("Whisper: {}", whisper.display()));
+    h.get_by_label("⏺ Record").click();
+    h.run_steps(1);
+    record_until(&mut h, 32_000);
+    h.get_by_label("⏹ Stop").click();
+    h.run_steps(2);
+    h.get_by_label("Transcribe").click();
+    h.run_steps(1);
+    assert!(
+        studio(&h).teacher.transcription.is_some(),
+        "in the background"
+    );
+    h.state_mut().studio.poll_transcription(true);
+    h.run_steps(2);
+    // The same cues as Whisper gives the narration file directly.
+    let pcm = sous::media::audio(&lesson.join("narration.wav"), 16_000, 1).unwrap();
+    let mut w =
+        sous::features::whisper::Whisper::load(&whisper, &candle_core::Device::Cpu).unwrap();
+    let expected = w.transcribe(&pcm).unwrap();
+    if expected.is_empty() {
+        h.get_by_label_contains("found no speech");
+        assert!(studio(&h).doc.cues().is_none());
+    } else {
+        assert_eq!(studio(&h).doc.cues().unwrap().cues(), expected.as_slice());
+        assert_eq!(studio(&h).doc.undo_label(), Some("transcribe"));
+    }
+    // A folder that is not Whisper's is refused with what is missing.
+    h.state_mut()
+        .studio
+        .set_whisper_dir(dir.path().join("talk"));
+    h.run_steps(1);
+    h.get_all_by_label_contains("not a Whisper folder (missing config.json")
+        .next()
+        .unwrap();
+}

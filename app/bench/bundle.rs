@@ -8,16 +8,13 @@
 //! as `sous bench epic` splits it; EPIC training reads every window of 5 consecutive steps.
 
 use std::collections::{BTreeMap, HashSet};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use candle_core::Device;
-use rand::SeedableRng;
-use rand::seq::SliceRandom;
-use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use super::run::{Scorer, simulate_steps};
-use super::{BenchError, VideoSplit, split_by_video};
+use super::{BenchError, KitchenClips, VideoSplit, split_by_video};
 use crate::data::{Clip, EpicOptions, epic_clips, write_manifest};
 use crate::fsutil;
 use crate::metrics::{Meteor, Scores};
@@ -87,24 +84,17 @@ pub struct ModelCard {
 /// Trains, scores and writes the model and its card.
 pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchError> {
     let actions = ActionVocab::from_vocabulary(vocab);
-    let load = |path: &Path| -> Result<Vec<Example>, BenchError> {
-        Ok(load_examples(path, vocab, &actions)?)
-    };
-    let kb = |name: &str| opts.data.join(format!("{name}.jsonl"));
-    let ego = load(&kb("ego"))?;
-    let web = load(&kb("web"))?;
-    let mut inhouse = load(&kb("inhouse"))?;
-    if inhouse.len() < 3 || ego.is_empty() {
+    let KitchenClips { ego, web, folds } = KitchenClips::load(&opts.data, vocab)?;
+    if folds.iter().any(Vec::is_empty) || ego.is_empty() {
         return Err(BenchError::Invalid(format!(
             "{}: the bundled model needs ego videos and at least 3 in-house ones (sous bench-data generate --videos 9 or more)",
             opts.data.display()
         )));
     }
-    // Fold 0 of `sous bench run`.
-    inhouse.sort_by(|a, b| a.id.cmp(&b.id));
-    inhouse.shuffle(&mut ChaCha8Rng::seed_from_u64(0));
-    let fold = |f: usize| -> Vec<Example> { inhouse.iter().skip(f).step_by(3).cloned().collect() };
-    let (in_test, in_val, in_train) = (fold(0), fold(1), fold(2));
+    // Fold 0 of `sous bench run`: tested on fold 0, validated on 1, trained on 2.
+    let [in_test, in_val, in_train]: [Vec<Example>; 3] = folds
+        .try_into()
+        .map_err(|_| BenchError::Invalid("kitchen-bench has 3 in-house folds".into()))?;
 
     std::fs::create_dir_all(&opts.work)
         .map_err(|e| fsutil::FileError::new(&opts.work, "cannot create the folder", e))?;
@@ -151,7 +141,7 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
         let manifest = |name: &str, clips: &[Clip]| -> Result<Vec<Example>, BenchError> {
             let path = opts.work.join(format!("epic-{name}.jsonl"));
             write_manifest(&path, clips)?;
-            load(&path)
+            Ok(load_examples(&path, vocab, &actions)?)
         };
         let (e_train, e_val) = (manifest("train", &windows)?, manifest("val", &val)?);
         epic_test = manifest("test", &test)?;
@@ -178,7 +168,7 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
         lexicon: true,
         id: "default".into(),
     }
-    .build(vocab, &train_set, &kb("ego"), &device)?;
+    .build(vocab, &train_set, &opts.data.join("ego.jsonl"), &device)?;
     let logs = train(
         &mut model,
         &train_set,

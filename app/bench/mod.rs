@@ -189,6 +189,52 @@ pub fn table_row(name: &str, stats: &ScoreStats) -> String {
 pub const TABLE_HEAD: &str =
     "| | BLEU-1 | BLEU-2 | METEOR | action error | task success |\n|---|---|---|---|---|---|";
 
+/// How many in-house folds kitchen-bench cross-validates over.
+pub const KITCHEN_FOLDS: usize = 3;
+
+/// kitchen-bench's clips, loaded from `ego.jsonl`, `web.jsonl` and `inhouse.jsonl` in `data`,
+/// with the in-house videos dealt into [`KITCHEN_FOLDS`] folds: sorted by id, shuffled with
+/// seed 0, every third. `sous bench run` tests on fold f, validates on f + 1 and trains on
+/// f + 2; the bundled model holds fold 0 out the same way.
+pub struct KitchenClips {
+    pub ego: Vec<crate::model::data::Example>,
+    pub web: Vec<crate::model::data::Example>,
+    pub folds: Vec<Vec<crate::model::data::Example>>,
+}
+
+impl KitchenClips {
+    pub fn load(
+        data: &std::path::Path,
+        vocab: &crate::steps::Vocabulary,
+    ) -> Result<Self, BenchError> {
+        let actions = crate::model::vocab::ActionVocab::from_vocabulary(vocab);
+        let load = |name: &str| {
+            crate::model::data::load_examples(&data.join(format!("{name}.jsonl")), vocab, &actions)
+        };
+        let ego = load("ego")?;
+        let web = load("web")?;
+        let mut inhouse = load("inhouse")?;
+        inhouse.sort_by(|a, b| a.id.cmp(&b.id));
+        inhouse.shuffle(&mut ChaCha8Rng::seed_from_u64(0));
+        let folds = (0..KITCHEN_FOLDS)
+            .map(|f| {
+                inhouse
+                    .iter()
+                    .skip(f)
+                    .step_by(KITCHEN_FOLDS)
+                    .cloned()
+                    .collect()
+            })
+            .collect();
+        Ok(Self { ego, web, folds })
+    }
+
+    /// How many in-house clips there are.
+    pub fn inhouse_len(&self) -> usize {
+        self.folds.iter().map(Vec::len).sum()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

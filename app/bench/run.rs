@@ -17,14 +17,16 @@ use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::{Path, PathBuf};
 
 use candle_core::Device;
-use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use super::{BenchError, ScoreStats, TABLE_HEAD, mean_std, table_row, write_report};
+use super::{
+    BenchError, KITCHEN_FOLDS, KitchenClips, ScoreStats, TABLE_HEAD, mean_std, table_row,
+    write_report,
+};
 use crate::metrics::{Meteor, Scores, score_corpus};
-use crate::model::data::{Example, Modality, load_examples};
+use crate::model::data::{Example, Modality};
 use crate::model::lesson_gen::task_knowledge;
 use crate::model::train::{FreshModel, Mode, TrainOptions, evaluate, train, train_classifier};
 use crate::model::vocab::ActionVocab;
@@ -149,30 +151,17 @@ pub fn run(vocab: &Vocabulary, opts: &RunOptions) -> Result<RunResults, BenchErr
         ));
     }
     let actions = ActionVocab::from_vocabulary(vocab);
-    let load = |name: &str| -> Result<Vec<Example>, BenchError> {
-        Ok(load_examples(
-            &opts.data.join(format!("{name}.jsonl")),
-            vocab,
-            &actions,
-        )?)
-    };
-    let ego = load("ego")?;
-    let web = load("web")?;
-    let mut inhouse = load("inhouse")?;
-    const FOLDS: usize = 3;
+    let KitchenClips { ego, web, folds } = KitchenClips::load(&opts.data, vocab)?;
+    const FOLDS: usize = KITCHEN_FOLDS;
+    let inhouse_len: usize = folds.iter().map(Vec::len).sum();
     // Two in-house videos a fold at least: the semantic classifier learns from the pairs of one.
-    if inhouse.len() < 2 * FOLDS || ego.is_empty() || web.len() < 2 {
+    if inhouse_len < 2 * FOLDS || ego.is_empty() || web.len() < 2 {
         return Err(BenchError::Invalid(format!(
             "{}: kitchen-bench needs ego and web videos and at least {} in-house ones (sous bench-data generate --videos 18 or more)",
             opts.data.display(),
             2 * FOLDS
         )));
     }
-    inhouse.sort_by(|a, b| a.id.cmp(&b.id));
-    inhouse.shuffle(&mut ChaCha8Rng::seed_from_u64(0));
-    let folds: Vec<Vec<Example>> = (0..FOLDS)
-        .map(|f| inhouse.iter().skip(f).step_by(FOLDS).cloned().collect())
-        .collect();
     // Web videos held out for the caption decoder's score: every fifth (the last of fewer).
     let held = |i: usize| i % 5 == 4 || (web.len() < 5 && i + 1 == web.len());
     let web_test: Vec<Example> = (web.iter().enumerate())
@@ -480,7 +469,7 @@ pub fn run(vocab: &Vocabulary, opts: &RunOptions) -> Result<RunResults, BenchErr
         clips: BTreeMap::from([
             ("ego".to_string(), ego.len()),
             ("web".to_string(), web.len()),
-            ("inhouse".to_string(), inhouse.len()),
+            ("inhouse".to_string(), inhouse_len),
         ]),
         main: scorer
             .order

@@ -360,8 +360,7 @@ pub fn run_data(cmd: BenchDataCommand) -> anyhow::Result<()> {
                 out,
                 seed,
                 videos,
-                kitchen: kitchen
-                    .unwrap_or_else(|| super::studio::assets_dir().join("scenes/kitchen.json")),
+                kitchen: kitchen_or_default(kitchen),
                 width,
                 height,
                 fps,
@@ -398,8 +397,7 @@ pub fn run_data(cmd: BenchDataCommand) -> anyhow::Result<()> {
             check_fps(fps)?;
             let opts = SampleOptions {
                 out,
-                kitchen: kitchen
-                    .unwrap_or_else(|| super::studio::assets_dir().join("scenes/kitchen.json")),
+                kitchen: kitchen_or_default(kitchen),
                 seed,
                 width,
                 height,
@@ -412,4 +410,9 @@ pub fn run_data(cmd: BenchDataCommand) -> anyhow::Result<()> {
             Ok(())
         }
     }
+}
+
+/// `--kitchen`, else the bundled kitchen scene.
+fn kitchen_or_default(kitchen: Option<PathBuf>) -> PathBuf {
+    kitchen.unwrap_or_else(|| super::studio::assets_dir().join("scenes/kitchen.json"))
 }

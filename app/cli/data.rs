@@ -70,6 +70,9 @@ pub enum DataCommand {
         /// The manifest to write.
         #[arg(long)]
         jsonl: PathBuf,
+        /// Only the segments whose steps a person wrote or edited (the corrections).
+        #[arg(long)]
+        corrected_only: bool,
         /// Print a JSON summary.
         #[arg(long)]
         json: bool,
@@ -145,13 +148,19 @@ pub fn run(cmd: DataCommand) -> anyhow::Result<()> {
             dir,
             vocab,
             jsonl,
+            corrected_only,
             json,
         } => {
             let vocab = vocab.load()?;
+            let which = if corrected_only {
+                data::LessonSegments::Corrected
+            } else {
+                data::LessonSegments::All
+            };
             let mut clips = Vec::new();
             for path in data::find_lessons(&dir)? {
                 let lesson = LoadedLesson::load(&path)?;
-                clips.extend(data::lesson_clips(&lesson, &vocab)?);
+                clips.extend(data::lesson_clips(&lesson, &vocab, which)?);
             }
             finish(&clips, jsonl, json)
         }

@@ -46,8 +46,24 @@ pub fn find_lessons(root: &Path) -> Result<Vec<PathBuf>, DataError> {
     Ok(found)
 }
 
-/// The clips of one lesson: one per segment that has steps or a caption.
-pub fn lesson_clips(lesson: &LoadedLesson, vocab: &Vocabulary) -> Result<Vec<Clip>, DataError> {
+/// Which segments of a lesson become clips.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LessonSegments {
+    /// Every segment with steps or a caption.
+    #[default]
+    All,
+    /// Only segments whose steps a person wrote or edited: the corrections, not a model's
+    /// unchanged output.
+    Corrected,
+}
+
+/// The clips of one lesson: one per segment that has steps or a caption (or, with
+/// [`LessonSegments::Corrected`], one per segment a person corrected).
+pub fn lesson_clips(
+    lesson: &LoadedLesson,
+    vocab: &Vocabulary,
+    which: LessonSegments,
+) -> Result<Vec<Clip>, DataError> {
     let steps = lesson.check_steps(vocab)?;
     let subtitles = lesson.segment_subtitles()?;
     let name = lesson.name();
@@ -71,7 +87,16 @@ pub fn lesson_clips(lesson: &LoadedLesson, vocab: &Vocabulary) -> Result<Vec<Cli
         .zip(steps)
         .zip(subtitles)
         .enumerate()
-        .filter(|(_, ((seg, steps), _))| !steps.is_empty() || seg.caption.is_some())
+        .filter(|(_, ((seg, steps), _))| match which {
+            LessonSegments::All => !steps.is_empty() || seg.caption.is_some(),
+            LessonSegments::Corrected => {
+                !steps.is_empty()
+                    && seg
+                        .steps
+                        .iter()
+                        .any(|e| e.provenance != crate::lesson::Provenance::Generated)
+            }
+        })
         .map(|(i, ((seg, steps), subtitle))| Clip {
             id: format!("{name}_s{i:03}"),
             video_id: video_id.clone(),

@@ -7,6 +7,6 @@ mod manifest;
 mod youcook;
 
 pub use epic::{EpicOptions, epic_clips};
-pub use lessons::{find_lessons, lesson_clips};
+pub use lessons::{LessonSegments, find_lessons, lesson_clips};
 pub use manifest::{Clip, DataError, FeaturePaths, read_manifest, write_manifest};
 pub use youcook::youcook_clips;

@@ -305,8 +305,15 @@ impl Whisper {
     }
 }
 
-#[cfg(test)]
-mod tests {
+/// A tiny Whisper with seeded random weights and a word-level tokenizer laid out like
+/// Whisper's, written to `dir`: its transcriptions are noise. It exercises the loading and
+/// decoding code (the tests) and the studio's speech-to-text flow without real weights.
+pub fn write_tiny_random(dir: &Path) -> Result<(), WhisperError> {
+    std::fs::create_dir_all(dir).map_err(|e| invalid(dir, e.to_string()))?;
+    tiny::tiny_whisper(dir, &tiny::SPECIALS).map(|_| ())
+}
+
+mod tiny {
     use super::*;
     use candle_nn::VarMap;
     use rand::{Rng, SeedableRng};
@@ -314,7 +321,7 @@ mod tests {
     use tokenizers::AddedToken;
     use tokenizers::models::wordlevel::WordLevel;
 
-    const SPECIALS: [&str; 9] = [
+    pub const SPECIALS: [&str; 9] = [
         "<|endoftext|>",
         "<|startoftranscript|>",
         "<|en|>",
@@ -326,7 +333,7 @@ mod tests {
         "<|notimestamps|>",
     ];
 
-    fn tiny_config(vocab_size: usize, d_model: usize) -> serde_json::Value {
+    pub fn tiny_config(vocab_size: usize, d_model: usize) -> serde_json::Value {
         serde_json::json!({
             "num_mel_bins": 80,
             "max_source_positions": 1500,
@@ -343,7 +350,9 @@ mod tests {
 
     /// A Whisper folder with a tiny, randomly initialised model (seeded) and a word-level
     /// tokenizer laid out like Whisper's: words, then the special tokens, then timestamps.
-    fn tiny_whisper(dir: &Path, specials: &[&str]) -> usize {
+    /// Returns the vocabulary size.
+    pub fn tiny_whisper(dir: &Path, specials: &[&str]) -> Result<usize, WhisperError> {
+        let fail = |file: &str, e: &dyn std::fmt::Display| invalid(&dir.join(file), e.to_string());
         let words = ["[UNK]", "take", "the", "bowl", "pour", "milk"];
         let mut vocab: HashMap<String, u32> = HashMap::new();
         for (i, w) in words.iter().chain(specials).enumerate() {
@@ -354,37 +363,53 @@ mod tests {
             .vocab(vocab.into_iter().collect())
             .unk_token("[UNK]".into())
             .build()
-            .unwrap();
+            .map_err(|e| fail("tokenizer.json", &e))?;
         let mut tokenizer = Tokenizer::new(model);
         let added: Vec<AddedToken> = specials
             .iter()
             .map(|t| AddedToken::from(t.to_string(), true))
             .collect();
-        let _ = tokenizer.add_special_tokens(added);
-        tokenizer.save(dir.join("tokenizer.json"), false).unwrap();
+        tokenizer
+            .add_special_tokens(added)
+            .map_err(|e| fail("tokenizer.json", &e))?;
+        tokenizer
+            .save(dir.join("tokenizer.json"), false)
+            .map_err(|e| fail("tokenizer.json", &e))?;
         let vocab_size = n + 1501;
         let config = tiny_config(vocab_size, 16);
-        std::fs::write(dir.join("config.json"), config.to_string()).unwrap();
-        let cfg: Config = serde_json::from_value(config).unwrap();
+        std::fs::write(dir.join("config.json"), config.to_string())
+            .map_err(|e| fail("config.json", &e))?;
+        let cfg: Config = serde_json::from_value(config).map_err(|e| fail("config.json", &e))?;
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
-        m::model::Whisper::load(&vb, cfg).unwrap();
+        m::model::Whisper::load(&vb, cfg)?;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-        let data = varmap.data().lock().unwrap();
-        let mut names: Vec<&String> = data.keys().collect();
-        names.sort();
-        for name in names {
-            let var = &data[name];
-            let values: Vec<f32> = (0..var.elem_count())
-                .map(|_| rng.random_range(-0.3f32..0.3))
-                .collect();
-            var.set(&Tensor::from_vec(values, var.shape(), &Device::Cpu).unwrap())
-                .unwrap();
+        {
+            let data = varmap
+                .data()
+                .lock()
+                .map_err(|e| fail("model.safetensors", &e))?;
+            let mut names: Vec<&String> = data.keys().collect();
+            names.sort();
+            for name in names {
+                let var = &data[name];
+                let values: Vec<f32> = (0..var.elem_count())
+                    .map(|_| rng.random_range(-0.3f32..0.3))
+                    .collect();
+                var.set(&Tensor::from_vec(values, var.shape(), &Device::Cpu)?)?;
+            }
         }
-        drop(data);
-        varmap.save(dir.join("model.safetensors")).unwrap();
-        vocab_size
+        varmap
+            .save(dir.join("model.safetensors"))
+            .map_err(|e| fail("model.safetensors", &e))?;
+        Ok(vocab_size)
     }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tiny::{SPECIALS, tiny_config, tiny_whisper};
+    use super::*;
 
     fn tone(secs: f64) -> Vec<f32> {
         (0..(secs * 16_000.0) as usize)
@@ -395,7 +420,7 @@ mod tests {
     #[test]
     fn a_tiny_random_whisper_loads_and_runs_with_the_right_shapes() {
         let dir = tempfile::tempdir().unwrap();
-        tiny_whisper(dir.path(), &SPECIALS);
+        tiny_whisper(dir.path(), &SPECIALS).unwrap();
         let mut w = Whisper::load(dir.path(), &Device::Cpu).unwrap();
         let pcm = tone(1.0);
         let mel = w.mel(&pcm).unwrap();
@@ -428,7 +453,7 @@ mod tests {
             "{missing}"
         );
 
-        let vocab_size = tiny_whisper(dir.path(), &SPECIALS);
+        let vocab_size = tiny_whisper(dir.path(), &SPECIALS).unwrap();
         // The config disagrees with the weights.
         std::fs::write(
             dir.path().join("config.json"),
@@ -459,7 +484,7 @@ mod tests {
 
         // A tokenizer that is not Whisper's.
         let other = tempfile::tempdir().unwrap();
-        tiny_whisper(other.path(), &SPECIALS[..4]);
+        tiny_whisper(other.path(), &SPECIALS[..4]).unwrap();
         let e = Whisper::load(other.path(), &Device::Cpu)
             .err()
             .unwrap()

@@ -252,3 +252,99 @@ pub fn model_summary(dir: &Path) -> Option<String> {
         None => id,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lesson::Provenance;
+
+    fn example(id: &str) -> Example {
+        Example {
+            id: id.into(),
+            visual: None,
+            audio: None,
+            text_vectors: None,
+            subtitle: None,
+            actions: None,
+            action_text: None,
+            caption: None,
+        }
+    }
+
+    #[test]
+    fn a_seeded_quarter_is_held_out() {
+        let ids: Vec<Example> = (0..8).map(|i| example(&format!("c{i}"))).collect();
+        let (train, held) = hold_out(ids.clone(), 1);
+        assert_eq!((train.len(), held.len()), (6, 2));
+        assert!(held.iter().all(|h| train.iter().all(|t| t.id != h.id)));
+        // The same clips in another order give the same split.
+        let mut reversed = ids.clone();
+        reversed.reverse();
+        let (_, again) = hold_out(reversed, 1);
+        assert_eq!(
+            held.iter().map(|e| &e.id).collect::<Vec<_>>(),
+            again.iter().map(|e| &e.id).collect::<Vec<_>>()
+        );
+        let (train, held) = hold_out(ids[..3].to_vec(), 1);
+        assert_eq!((train.len(), held.len()), (2, 1));
+    }
+
+    #[test]
+    fn only_segments_a_person_corrected_become_clips() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let vocab = Vocabulary::builtin();
+        let model = checkpoint::load_for(
+            &root.join("models/default"),
+            &candle_core::Device::Cpu,
+            &vocab,
+        )
+        .unwrap();
+        let mut lesson = LoadedLesson::load(&root.join("tests/data/lessons/cereal")).unwrap();
+        for e in &mut lesson.lesson.segments[1].steps {
+            e.provenance = Provenance::Generated;
+            e.model = Some("sous-tiny".into());
+        }
+        let c = correction_examples(&[(lesson, None)], &model, &vocab).unwrap();
+        assert_eq!(c.lessons, 1);
+        let ids: Vec<&str> = c.examples.iter().map(|e| e.id.as_str()).collect();
+        assert_eq!(ids, ["cereal_s000", "cereal_s002"]);
+        assert_eq!(
+            c.examples[0].action_text.as_deref(),
+            Some("take bowl, put bowl top")
+        );
+        assert!(
+            c.examples[0]
+                .subtitle
+                .as_deref()
+                .unwrap()
+                .starts_with("First, take a bowl")
+        );
+        assert_eq!(
+            c.examples[0].caption.as_deref(),
+            Some("take a bowl and put it on the table")
+        );
+        // Too few corrections to hold one out is a clear error.
+        let one = vec![c.examples[0].clone()];
+        let dir = tempfile::tempdir().unwrap();
+        let e = fine_tune(
+            &root.join("models/default"),
+            one,
+            &vocab,
+            &FineTuneOptions::studio(dir.path().join("out")),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("at least 2 corrected segments"), "{e}");
+    }
+
+    #[test]
+    fn the_status_bar_reads_the_bundled_models_card() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let s = model_summary(&root.join("models/default")).unwrap();
+        assert!(
+            s.starts_with("sous-default: METEOR 0.38") && s.contains("kitchen-bench in-house"),
+            "{s}"
+        );
+        assert_eq!(model_summary(Path::new("/nonexistent")), None);
+    }
+}

@@ -210,8 +210,10 @@ impl Studio {
         studio
     }
 
-    /// Opens a lesson, replacing the current one (which is autosaved first).
+    /// Opens a lesson, replacing the current one (which is autosaved first, with a take
+    /// being recorded stopped and kept as its narration).
     pub fn open_path(&mut self, path: &Path) {
+        self.stop_recording();
         self.autosave_now();
         match LoadedLesson::load(path) {
             Ok(loaded) => {
@@ -244,6 +246,16 @@ impl Studio {
     }
 
     fn set_document(&mut self, doc: Document) {
+        // Work on the previous lesson must not land in this one.
+        if let Some(job) = self.generation.take() {
+            job.cancel();
+            self.notices
+                .info("generation stopped: another lesson was opened");
+        }
+        if self.teacher.transcription.take().is_some() {
+            self.notices
+                .info("speech to text stopped: another lesson was opened");
+        }
         self.doc = doc;
         self.selected = (!self.doc.lesson().segments.is_empty()).then_some(0);
         self.last_text_edit = None;

@@ -377,11 +377,12 @@ pub fn teacher_ui(studio: &mut Studio, ui: &mut egui::Ui) {
     if let Some(m) = &studio.teacher.message {
         ui.label(RichText::new(m).color(ui.visuals().warn_fg_color));
     }
-    let narration = studio.doc.lesson().audio.clone();
+    let lesson = studio.doc.lesson();
     ui.label(
-        RichText::new(match narration {
-            Some(a) => format!("Narration: {a}"),
-            None => "No narration: the video's own sound is used".into(),
+        RichText::new(match (&lesson.audio, &lesson.video) {
+            (Some(a), _) => format!("Narration: {a}"),
+            (None, Some(_)) => "No narration: the video's own sound is used".into(),
+            (None, None) => "No narration yet".into(),
         })
         .weak(),
     );
