@@ -974,23 +974,38 @@ fn a_teacher_records_a_narration_from_a_fake_microphone_stops_and_retakes() {
     assert!(!studio(&h).waveform.is_empty(), "the narration is drawn");
     h.get_by_label("Narration: narration.wav");
     h.get_by_label_contains("Needs Whisper weights, which sous does not ship");
-    // Retake throws the take away and records a new one under the same name.
+    // Retake records a new take that replaces the narration; the first take's file stays
+    // (the undo history names it).
     h.get_by_label("↺ Retake").click();
     h.run_steps(1);
     assert_eq!(studio(&h).doc.lesson().audio, None);
+    assert!(studio(&h).teacher.recorder.is_some());
+    // Retake during a take throws that take away.
+    h.get_by_label("↺ Retake").click();
+    h.run_steps(1);
     record_until(&mut h, 16_000);
     h.get_by_label("⏹ Stop").click();
     h.run_steps(1);
     assert_eq!(
         studio(&h).doc.lesson().audio.as_deref(),
+        Some("narration-2.wav")
+    );
+    assert!(lesson.join("narration.wav").exists());
+    assert!(!lesson.join("narration-3.wav").exists());
+    // Undo puts the first take back.
+    h.state_mut().studio.undo();
+    h.state_mut().studio.undo();
+    assert_eq!(
+        studio(&h).doc.lesson().audio.as_deref(),
         Some("narration.wav")
     );
-    assert!(!lesson.join("narration-2.wav").exists());
+    h.state_mut().studio.redo();
+    h.state_mut().studio.redo();
     // Saved, the lesson names its narration.
     h.key_press_modifiers(Modifiers::COMMAND, Key::S);
     h.run_steps(1);
     let saved = LoadedLesson::load(&lesson).unwrap();
-    assert_eq!(saved.lesson.audio.as_deref(), Some("narration.wav"));
+    assert_eq!(saved.lesson.audio.as_deref(), Some("narration-2.wav"));
 }
 
 #[test]
@@ -1328,4 +1343,43 @@ fn the_narration_is_transcribed_into_cues_with_whisper_weights_in_the_background
     h.get_all_by_label_contains("not a Whisper folder (missing config.json")
         .next()
         .unwrap();
+}
+
+#[test]
+fn cue_edits_survive_a_crash_through_the_autosave_beside_the_subtitle_file() {
+    let (_dir, lesson) = sample_copy("cereal");
+    let original = std::fs::read_to_string(lesson.join("subtitles.srt")).unwrap();
+    {
+        let mut h = harness(Studio::new(options(&lesson, None)));
+        let s = &mut h.state_mut().studio;
+        s.teacher.selected_cue = Some(0);
+        s.set_cue_text(0, "Take a bowl.".into());
+        s.autosave_now();
+        assert!(lesson.join("subtitles.srt.autosave").is_file());
+        // Dropped without saving: a crash.
+    }
+    assert_eq!(
+        std::fs::read_to_string(lesson.join("subtitles.srt")).unwrap(),
+        original,
+        "the subtitle file is untouched until the lesson is saved"
+    );
+    let mut h = harness(Studio::new(options(&lesson, None)));
+    assert!(
+        studio(&h).pending_restore.is_some(),
+        "the cue edit is offered back"
+    );
+    h.get_by_label("Restore them").click();
+    h.run_steps(1);
+    assert_eq!(
+        studio(&h).doc.cues().unwrap().cues()[0].text,
+        "Take a bowl."
+    );
+    h.key_press_modifiers(Modifiers::COMMAND, Key::S);
+    h.run_steps(1);
+    assert!(!lesson.join("subtitles.srt.autosave").exists());
+    assert!(
+        std::fs::read_to_string(lesson.join("subtitles.srt"))
+            .unwrap()
+            .contains("Take a bowl.")
+    );
 }

@@ -61,6 +61,8 @@ pub struct Whisper {
     model: m::model::Whisper,
     pub config: Config,
     tokenizer: Tokenizer,
+    /// The folder the model came from (named in errors).
+    dir: PathBuf,
     filters: Vec<f32>,
     device: Device,
     /// The tokens every transcription starts with.
@@ -131,16 +133,17 @@ impl Whisper {
         let transcribe = id(m::TRANSCRIBE_TOKEN)?;
         let eot = id(m::EOT_TOKEN)?;
         let no_timestamps = id(m::NO_TIMESTAMPS_TOKEN)?;
-        // OpenAI's layout: the timestamps follow <|notimestamps|>; multilingual models
-        // (51,865 tokens and more) name the language.
+        // OpenAI's layout: the timestamps follow <|notimestamps|>. Multilingual models
+        // (51,865 tokens and more) are told the language and the task; English-only ones
+        // start from <|startoftranscript|> alone.
         let timestamp_begin = no_timestamps + 1;
         let mut prompt = vec![sot];
-        if config.vocab_size >= 51_865
-            && let Some(en) = tokenizer.token_to_id("<|en|>")
-        {
-            prompt.push(en);
+        if config.vocab_size >= 51_865 {
+            if let Some(en) = tokenizer.token_to_id("<|en|>") {
+                prompt.push(en);
+            }
+            prompt.push(transcribe);
         }
-        prompt.push(transcribe);
         if let Some(&t) = prompt.iter().find(|&&t| t as usize >= config.vocab_size) {
             return Err(invalid(
                 &tok_path,
@@ -168,6 +171,7 @@ impl Whisper {
             model,
             config,
             tokenizer,
+            dir: dir.to_path_buf(),
             filters,
             device: device.clone(),
             prompt,
@@ -220,8 +224,19 @@ impl Whisper {
                 mask[t as usize] = f32::NEG_INFINITY;
             }
         }
+        // The first token is a timestamp within the first second (OpenAI's
+        // max_initial_timestamp).
+        let first: Vec<f32> = (0..vocab as u32)
+            .map(|t| {
+                let initial = t >= self.timestamp_begin && t <= self.timestamp_begin + 50;
+                if initial { 0.0 } else { f32::NEG_INFINITY }
+            })
+            .collect();
+        let has_initial = first.contains(&0.0);
+        let first = Tensor::from_vec(first, vocab, &self.device)?;
         let mask = Tensor::from_vec(mask, vocab, &self.device)?;
         for i in 0..budget {
+            let mask = if i == 0 && has_initial { &first } else { &mask };
             let input = Tensor::new(tokens.as_slice(), &self.device)?.unsqueeze(0)?;
             let ys = self.model.decoder.forward(&input, &audio, i == 0)?;
             let (_, len, _) = ys.dims3()?;
@@ -232,7 +247,7 @@ impl Whisper {
                 .i(0)?
                 .i(0)?
                 .to_dtype(DType::F32)?
-                .broadcast_add(&mask)?;
+                .broadcast_add(mask)?;
             let next = logits.argmax(D::Minus1)?.to_scalar::<u32>()?;
             if next == self.eot {
                 break;
@@ -242,66 +257,64 @@ impl Whisper {
         Ok(tokens[self.prompt.len()..].to_vec())
     }
 
-    /// Text between timestamp tokens becomes a cue; text without timestamps one cue for
-    /// the window.
+    /// Text between timestamp tokens becomes a cue, from the last timestamp before it to
+    /// the next; text after the last timestamp runs to the end of the window.
     fn cues_of(
         &self,
         tokens: &[u32],
         offset: f64,
         window_secs: f64,
     ) -> Result<Vec<Cue>, WhisperError> {
-        let mut cues = Vec::new();
-        let mut start: Option<f64> = None;
-        let mut text: Vec<u32> = Vec::new();
+        let tok_path = self.dir.join("tokenizer.json");
         let decode = |ids: &[u32]| -> Result<String, WhisperError> {
-            let known: Vec<u32> = ids
-                .iter()
-                .copied()
-                .filter(|&t| t < self.timestamp_begin)
-                .collect();
             self.tokenizer
-                .decode(&known, true)
+                .decode(ids, true)
                 .map(|s| s.trim().to_string())
-                .map_err(|e| invalid(Path::new("tokenizer.json"), e.to_string()))
+                .map_err(|e| invalid(&tok_path, e.to_string()))
         };
-        let clamp = |t: f64| (offset + t.min(window_secs)).max(offset);
+        let at = |secs: f64| offset + secs.clamp(0.0, window_secs);
+        let mut cues = Vec::new();
+        let mut last: Option<f64> = None;
+        let mut text: Vec<u32> = Vec::new();
+        let mut flush = |text: &mut Vec<u32>, start: f64, end: f64| -> Result<(), WhisperError> {
+            let words = decode(text)?;
+            text.clear();
+            if !words.is_empty() && end > start {
+                cues.push(Cue {
+                    start_secs: start,
+                    end_secs: end,
+                    text: words,
+                });
+            }
+            Ok(())
+        };
         for &t in tokens {
             if t >= self.timestamp_begin {
-                let at = f64::from(t - self.timestamp_begin) * TIMESTAMP_SECS;
-                match start {
-                    Some(s) if !text.is_empty() => {
-                        let words = decode(&text)?;
-                        if !words.is_empty() && at > s {
-                            cues.push(Cue {
-                                start_secs: clamp(s),
-                                end_secs: clamp(at),
-                                text: words,
-                            });
-                        }
-                        text.clear();
-                        start = None;
-                    }
-                    _ => start = Some(at),
+                let secs = f64::from(t - self.timestamp_begin) * TIMESTAMP_SECS;
+                if !text.is_empty() {
+                    flush(&mut text, at(last.unwrap_or(0.0)), at(secs))?;
                 }
+                last = Some(secs);
             } else {
                 text.push(t);
             }
         }
         if !text.is_empty() {
-            let words = decode(&text)?;
-            if !words.is_empty() {
-                let s = start.unwrap_or(0.0);
-                cues.push(Cue {
-                    start_secs: clamp(s),
-                    end_secs: offset + window_secs,
-                    text: words,
-                });
-            }
+            flush(&mut text, at(last.unwrap_or(0.0)), offset + window_secs)?;
         }
-        Ok(cues
-            .into_iter()
-            .filter(|c| c.end_secs > c.start_secs)
-            .collect())
+        Ok(cues)
+    }
+}
+
+/// The Whisper folder and the audio file a transcription failed on, with why.
+pub fn transcribe_error(dir: &Path, audio: &Path, e: &WhisperError) -> String {
+    match e {
+        WhisperError::Invalid { .. } => e.to_string(),
+        WhisperError::Model(m) => format!(
+            "transcribing {} with the Whisper weights in {} failed: {m}",
+            audio.display(),
+            dir.display()
+        ),
     }
 }
 

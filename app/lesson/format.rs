@@ -185,7 +185,7 @@ impl Lesson {
         Ok(lesson)
     }
 
-    fn check_structure(&self, path: &Path) -> Result<(), LessonError> {
+    pub(crate) fn check_structure(&self, path: &Path) -> Result<(), LessonError> {
         let invalid = |json_path: String, message: String| LessonError::Invalid {
             path: path.to_path_buf(),
             json_path,

@@ -100,6 +100,7 @@ impl Microphone for SystemMicrophone {
             .and_then(|mut configs| {
                 configs.find(|c| {
                     c.sample_format() == supported.sample_format()
+                        && c.channels() == supported.channels()
                         && c.min_sample_rate() <= PREFERRED_RATE_HZ
                         && PREFERRED_RATE_HZ <= c.max_sample_rate()
                 })
@@ -110,7 +111,13 @@ impl Microphone for SystemMicrophone {
         let channels = usize::from(config.channels.max(1));
         let errors = sink.clone();
         let on_error = move |e: cpal::Error| {
-            let _ = errors.send(InputEvent::Lost(e.to_string()));
+            // Only a device that is gone ends the take; a dropped buffer (an overrun) does not.
+            match e.kind() {
+                cpal::ErrorKind::DeviceNotAvailable | cpal::ErrorKind::HostUnavailable => {
+                    let _ = errors.send(InputEvent::Lost(e.to_string()));
+                }
+                _ => tracing::warn!("microphone: {e}"),
+            }
         };
         macro_rules! build {
             ($t:ty) => {{
@@ -252,7 +259,8 @@ impl Recorder {
     pub fn start(mic: &mut dyn Microphone, path: &Path) -> Result<Self, RecordError> {
         let (tx, rx) = channel();
         let (stream, rate_hz) = mic.start(tx.clone())?;
-        let file = File::create(path).map_err(|e| RecordError::Create {
+        // A new file: an existing recording is never written over.
+        let file = File::create_new(path).map_err(|e| RecordError::Create {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;

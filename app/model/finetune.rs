@@ -36,7 +36,8 @@ pub struct Corrections {
 
 /// The segments of `lessons` (each with its cues as edited, if any) whose steps a person
 /// wrote or edited, as clips for `model`: its streams of the lesson's media, the subtitle,
-/// the steps and the caption.
+/// the steps and the caption. A lesson that cannot be read that way (a missing video, a step
+/// that no longer parses) is left out, with why, in `skipped`.
 pub fn correction_examples(
     lessons: &[(LoadedLesson, Option<SubtitleTrack>)],
     model: &Model,
@@ -55,12 +56,22 @@ pub fn correction_examples(
         if corrected.is_empty() {
             continue;
         }
-        let steps = lesson.check_steps(vocab)?;
-        let subtitles = match cues {
-            Some(track) => lesson.segment_subtitles_from(Some(track)),
-            None => lesson.segment_subtitles()?,
+        let read = || -> Result<_, GenerateError> {
+            let steps = lesson.check_steps(vocab)?;
+            let subtitles = match cues {
+                Some(track) => lesson.segment_subtitles_from(Some(track)),
+                None => lesson.segment_subtitles()?,
+            };
+            let features = extract_lesson_features(lesson, model, &subtitles)?;
+            Ok((steps, subtitles, features))
         };
-        let features = extract_lesson_features(lesson, model, &subtitles)?;
+        let (steps, subtitles, features) = match read() {
+            Ok(r) => r,
+            Err(e) => {
+                out.skipped.push(e.to_string());
+                continue;
+            }
+        };
         let name = lesson.name();
         let before = out.examples.len();
         for i in corrected {

@@ -29,6 +29,9 @@ pub struct Document {
     /// Why the lesson's subtitle file cannot be read; its cues cannot be edited then (saving
     /// them would overwrite the file).
     cues_error: Option<String>,
+    /// The subtitle file the cues were read from or last written to: the one file saving may
+    /// replace (a file of that name made by something else is not overwritten).
+    cues_file: Option<PathBuf>,
     undo: Vec<(String, Snapshot)>,
     redo: Vec<(String, Snapshot)>,
     /// The lesson and cues as last saved (dirty when different).
@@ -50,11 +53,15 @@ impl Document {
             Ok(t) => (t, None),
             Err(e) => (None, Some(e.to_string())),
         };
+        let cues_file = cues
+            .as_ref()
+            .and_then(|_| loaded.lesson.subtitles.as_ref().map(|s| loaded.resolve(s)));
         let saved = (loaded.lesson.clone(), cues.clone());
         Self {
             loaded,
             cues,
             cues_error,
+            cues_file,
             undo: Vec::new(),
             redo: Vec::new(),
             saved,
@@ -119,26 +126,49 @@ impl Document {
         let track = self.cues.get_or_insert_with(SubtitleTrack::default);
         f(track.cues_mut());
         track.sort();
-        if self.loaded.lesson.subtitles.is_none()
-            && self.cues.as_ref().is_some_and(|t| !t.is_empty())
-        {
-            let dir = self.loaded.dir();
-            let name = (1..)
-                .map(|i| match i {
-                    1 => NEW_SUBTITLES_FILE.to_string(),
-                    i => format!("subtitles-{i}.srt"),
-                })
-                .find(|n| !dir.join(n).exists())
-                .unwrap_or_else(|| NEW_SUBTITLES_FILE.into());
-            self.loaded.lesson.subtitles = Some(name);
+        if before.1.is_none() && self.cues.as_ref().is_some_and(SubtitleTrack::is_empty) {
+            // Nothing was added: no empty track either.
+            self.cues = None;
         }
-        if self.is(&before) {
-            // Nothing changed: not even an empty track is added.
-            self.cues = before.1;
-        } else {
+        if self.loaded.lesson.subtitles.is_none() && self.cues.is_some() {
+            self.loaded.lesson.subtitles = Some(self.new_subtitles_name());
+        }
+        if !self.is(&before) {
             self.push_undo(label, before);
         }
         Ok(())
+    }
+
+    /// A subtitle file name for a lesson that has none: `subtitles.srt` beside `lesson.json`,
+    /// `<name>.srt` beside `<name>.lesson.json`, numbered when taken.
+    fn new_subtitles_name(&self) -> String {
+        let file = self
+            .loaded
+            .path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let stem = match file.strip_suffix(".lesson.json") {
+            Some(stem) if !stem.is_empty() => stem.to_string(),
+            _ => NEW_SUBTITLES_FILE.trim_end_matches(".srt").to_string(),
+        };
+        let dir = self.loaded.dir();
+        (1..)
+            .map(|i| match i {
+                1 => format!("{stem}.srt"),
+                i => format!("{stem}-{i}.srt"),
+            })
+            .find(|n| !dir.join(n).exists())
+            .unwrap_or_else(|| format!("{stem}.srt"))
+    }
+
+    /// Sorts the cues by start after a drag; returns where cue `index` went.
+    pub fn sort_cues_untracked(&mut self, index: usize) -> Option<usize> {
+        let track = self.cues.as_mut()?;
+        let moved = track.cues().get(index).cloned();
+        track.sort();
+        let moved = moved?;
+        track.cues().iter().position(|c| *c == moved)
     }
 
     /// Remembers the document as it is now for undo, before a gesture (a drag) that changes it
@@ -228,14 +258,24 @@ impl Document {
     /// Saves the lesson (atomically, keeping a `.bak`) and removes the autosave. Edited
     /// cues are written to the subtitle file first (atomically too).
     pub fn save(&mut self) -> Result<(), LessonError> {
+        // The lesson is checked before anything is written.
+        self.loaded.lesson.check_structure(&self.loaded.path)?;
         if self.cues_dirty()
             && let (Some(track), Some(path)) = (&self.cues, self.subtitles_path())
         {
+            if path.exists() && self.cues_file.as_deref() != Some(path.as_path()) {
+                return Err(LessonError::Invalid {
+                    path: path.clone(),
+                    json_path: String::new(),
+                    message: "exists and is not the subtitle file these cues came from; not overwritten (rename it, or point the lesson's subtitles elsewhere)".into(),
+                });
+            }
             write_atomic(
                 &path,
                 cue_text(track, &path).as_bytes(),
-                AtomicOptions::default(),
+                AtomicOptions { keep_backup: true },
             )?;
+            self.cues_file = Some(path.clone());
             let _ = std::fs::remove_file(autosave_path(&path));
         }
         self.loaded.save()?;
@@ -322,12 +362,10 @@ impl Document {
 
     /// Replaces the lesson (and the cues, when they were autosaved too) by the autosave
     /// found beside it (an undoable edit).
-    pub fn restore(&mut self, autosaved: Lesson) {
+    pub fn restore(&mut self, autosaved: Autosaved) {
         let before = self.snapshot();
-        self.loaded.lesson = autosaved;
-        if let Some(path) = self.subtitles_path()
-            && let Ok(track) = subtitles::read(&autosave_path(&path))
-        {
+        self.loaded.lesson = autosaved.lesson;
+        if let Some(track) = autosaved.cues {
             self.cues = Some(track);
             self.cues_error = None;
         }
@@ -342,9 +380,17 @@ fn cue_text(track: &SubtitleTrack, path: &Path) -> String {
     subtitles::write_string(track, SubtitleFormat::detect(path, ""))
 }
 
+/// What an autosave holds: the lesson, and its cues when they were edited too.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Autosaved {
+    pub lesson: Lesson,
+    pub cues: Option<SubtitleTrack>,
+}
+
 /// The autosave of a lesson when there is one that differs from the lesson: the edits of a
-/// session that ended without saving.
-pub fn pending_autosave(loaded: &LoadedLesson) -> Option<Result<Lesson, LessonError>> {
+/// session that ended without saving (the cues' autosave is read now, so later autosaves
+/// cannot change what is offered back).
+pub fn pending_autosave(loaded: &LoadedLesson) -> Option<Result<Autosaved, LessonError>> {
     let path = autosave_path(&loaded.path);
     if !path.is_file() {
         return None;
@@ -352,14 +398,26 @@ pub fn pending_autosave(loaded: &LoadedLesson) -> Option<Result<Lesson, LessonEr
     let read = crate::fsutil::read_text(&path)
         .map_err(LessonError::from)
         .and_then(|text| Lesson::from_json(&text, &path));
-    // Edited cues are autosaved beside the subtitle file, with the lesson's autosave.
-    let cues_autosaved = loaded
-        .lesson
-        .subtitles
-        .as_ref()
-        .is_some_and(|s| autosave_path(&loaded.resolve(s)).is_file());
-    match read {
-        Ok(lesson) if lesson == loaded.lesson && !cues_autosaved => {
+    // Edited cues are autosaved beside the subtitle file the autosaved lesson names.
+    let with_cues = read.and_then(|lesson| {
+        let cue_path = lesson
+            .subtitles
+            .as_ref()
+            .map(|s| autosave_path(&loaded.resolve(s)))
+            .filter(|p| p.is_file());
+        let cues = match cue_path {
+            Some(p) => Some(
+                subtitles::read(&p).map_err(|source| LessonError::Subtitles {
+                    path: p.clone(),
+                    source,
+                })?,
+            ),
+            None => None,
+        };
+        Ok(Autosaved { lesson, cues })
+    });
+    match with_cues {
+        Ok(a) if a.lesson == loaded.lesson && a.cues.is_none() => {
             let _ = std::fs::remove_file(&path);
             None
         }

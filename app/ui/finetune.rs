@@ -47,12 +47,17 @@ pub struct FineTune {
     pub out: Option<PathBuf>,
 }
 
-/// A new folder under `root`: `finetuned-1`, `finetuned-2`, ...
-fn fresh_dir(root: &Path) -> PathBuf {
-    (1..)
-        .map(|i| root.join(format!("finetuned-{i}")))
-        .find(|p| !p.exists())
-        .unwrap_or_else(|| root.join("finetuned"))
+/// A new folder under `root`, made now: `finetuned-1`, `finetuned-2`, ...
+fn fresh_dir(root: &Path) -> std::io::Result<PathBuf> {
+    for i in 1..10_000 {
+        let dir = root.join(format!("finetuned-{i}"));
+        match std::fs::create_dir(&dir) {
+            Ok(()) => return Ok(dir),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(e),
+        }
+    }
+    Err(std::io::Error::other("no free finetuned-N name"))
 }
 
 impl FineTuneJob {
@@ -162,6 +167,20 @@ impl Studio {
                 .error(format!("{}: cannot create the folder: {e}", root.display()));
             return;
         }
+        // A finished run that was neither used nor discarded gives way to this one.
+        if let Some(old) = self.finetune.out.take() {
+            let _ = std::fs::remove_dir_all(old);
+        }
+        let out = match fresh_dir(&root) {
+            Ok(d) => d,
+            Err(e) => {
+                self.notices.error(format!(
+                    "{}: cannot make a model folder: {e}",
+                    root.display()
+                ));
+                return;
+            }
+        };
         let lessons = self.correction_lessons();
         let (found_tx, found_rx) = channel();
         self.finetune.outcome = None;
@@ -171,7 +190,7 @@ impl Studio {
             base,
             lessons,
             Arc::clone(&self.vocab),
-            fresh_dir(&root),
+            out,
             found_tx,
         ));
     }

@@ -142,7 +142,9 @@ impl eframe::App for StudioApp {
     }
 
     fn on_exit(&mut self, _gl: Option<&eframe::glow::Context>) {
-        // Nothing is lost on closing: unsaved edits stay in the autosave.
+        // Nothing is lost on closing: a take being recorded becomes the narration, and
+        // unsaved edits stay in the autosave.
+        self.studio.stop_recording();
         self.studio.autosave_now();
     }
 }

@@ -103,7 +103,8 @@ fn badge(p: Provenance) -> (&'static str, Color32, &'static str) {
     }
 }
 
-pub fn steps_ui(studio: &mut Studio, ui: &mut egui::Ui) {
+/// The offer to restore an earlier session's unsaved edits (above either panel).
+pub fn restore_prompt_ui(studio: &mut Studio, ui: &mut egui::Ui) {
     if let Some(restore) = studio.pending_restore.clone() {
         ui.group(|ui| {
             ui.label(RichText::new("Unsaved edits from an earlier session were found.").strong());
@@ -119,6 +120,9 @@ pub fn steps_ui(studio: &mut Studio, ui: &mut egui::Ui) {
             });
         });
     }
+}
+
+pub fn steps_ui(studio: &mut Studio, ui: &mut egui::Ui) {
     let Some(si) = studio
         .selected
         .filter(|&i| i < studio.doc.lesson().segments.len())

@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use egui::{Color32, Key, KeyboardShortcut, Modifiers, RichText};
 
-use super::document::{Document, pending_autosave};
+use super::document::{Autosaved, Document, pending_autosave};
 use super::generate::{GenJob, GenMessage};
 use super::notices::Notices;
 use super::player::{AudioOut, Clock, DecodedAudio, VideoSource, decode_audio_in_background};
@@ -133,7 +133,7 @@ pub struct Studio {
     pub timeline_lane: Option<(egui::Rect, f64)>,
     /// Where the cue lane was drawn (teacher mode) and the duration it spans (for tests).
     pub cue_lane: Option<(egui::Rect, f64)>,
-    pub pending_restore: Option<Lesson>,
+    pub pending_restore: Option<Autosaved>,
     /// The last text edit (label, segment or cue, time) for merging keystrokes into one undo.
     last_text_edit: Option<(String, usize, Instant)>,
     /// Frame times of the last frames (seconds), for the status bar and `--bench-frames`.
@@ -399,18 +399,48 @@ impl Studio {
 
     pub fn undo(&mut self) {
         self.last_text_edit = None;
+        let audio = self.doc.lesson().audio.clone();
         if !self.doc.undo() {
             return;
         }
-        self.clamp_selection();
+        self.after_history_step(audio);
     }
 
     pub fn redo(&mut self) {
         self.last_text_edit = None;
+        let audio = self.doc.lesson().audio.clone();
         if !self.doc.redo() {
             return;
         }
+        self.after_history_step(audio);
+    }
+
+    /// After undo or redo: the selections stay in range, and a narration that changed plays.
+    fn after_history_step(&mut self, audio_before: Option<String>) {
         self.clamp_selection();
+        let n = self.doc.cues().map_or(0, |c| c.cues().len());
+        self.teacher.selected_cue = self.teacher.selected_cue.filter(|&i| i < n);
+        if self.doc.lesson().audio != audio_before {
+            self.reattach_sound();
+        }
+    }
+
+    /// Plays and draws the lesson's narration, else the video's own sound.
+    pub(super) fn reattach_sound(&mut self) {
+        self.waveform.clear();
+        let loaded = &self.doc.loaded;
+        let source = match (&loaded.lesson.audio, &self.video) {
+            (Some(rel), _) => Some(loaded.resolve(rel)),
+            (None, Some(v)) if v.probe.audio.is_some() => Some(v.path.clone()),
+            _ => None,
+        };
+        match source {
+            Some(path) => self.set_audio_source(decode_audio_in_background(path)),
+            None => {
+                self.clock.detach_audio();
+                self.audio_rx = None;
+            }
+        }
     }
 
     fn clamp_selection(&mut self) {
@@ -723,6 +753,10 @@ impl Studio {
 
     /// Writes the autosave now (before anything risky). Failures are messages.
     pub fn autosave_now(&mut self) {
+        // An earlier session's autosave on offer is kept until the user chooses.
+        if self.pending_restore.is_some() {
+            return;
+        }
         if let Err(e) = self.doc.autosave(true) {
             self.notices.error(format!("autosave failed: {e}"));
         }
@@ -1093,6 +1127,7 @@ impl Studio {
             .default_size(360.0)
             .min_size(280.0)
             .show(ui, |ui| {
+                super::steps_editor::restore_prompt_ui(self, ui);
                 ui.horizontal(|ui| {
                     ui.selectable_value(&mut self.teacher.enabled, false, "Steps");
                     ui.selectable_value(&mut self.teacher.enabled, true, "Teacher");
@@ -1121,7 +1156,10 @@ impl Studio {
             self.help_ui(&ctx);
         }
         super::finetune::fine_tune_ui(self, &ctx);
-        if let Err(e) = self.doc.autosave(false) {
+        // While an earlier session's autosave is on offer, it is not written over.
+        if self.pending_restore.is_none()
+            && let Err(e) = self.doc.autosave(false)
+        {
             self.notices.error(format!("autosave failed: {e}"));
         }
         if self.clock.playing

@@ -5,7 +5,6 @@ use std::path::PathBuf;
 
 use egui::RichText;
 
-use super::player::decode_audio_in_background;
 use super::studio::Studio;
 use crate::media::record::{Microphone, Recorder, SystemMicrophone, Take, fresh_wav_path};
 use crate::media::subtitles::Cue;
@@ -104,11 +103,13 @@ impl Studio {
             take.duration_secs(),
             take.path.display()
         ));
-        self.reload_narration(take.path.clone());
+        self.reattach_sound();
         self.teacher.last_take = Some((take, before));
     }
 
-    /// Throws the last take away (or the one being recorded) and records again.
+    /// Records again: a take in progress is thrown away (its file deleted: nothing names
+    /// it yet); a finished take stops being the narration (its file stays, since a saved
+    /// lesson or the undo history may still name it) and the new take replaces it.
     pub fn retake(&mut self) {
         if let Some(recorder) = self.teacher.recorder.take() {
             let take = recorder.stop();
@@ -120,8 +121,8 @@ impl Studio {
                 .map(|n| n.to_string_lossy().into_owned());
             if self.doc.lesson().audio == name {
                 self.edit("retake narration", |l| l.audio = before);
+                self.reattach_sound();
             }
-            let _ = std::fs::remove_file(&take.path);
         }
         self.start_recording();
     }
@@ -136,11 +137,6 @@ impl Studio {
         {
             self.stop_recording();
         }
-    }
-
-    fn reload_narration(&mut self, path: PathBuf) {
-        self.waveform.clear();
-        self.set_audio_source(decode_audio_in_background(path));
     }
 
     // ---- cues ----------------------------------------------------------------------------

@@ -380,7 +380,10 @@ fn cue_lane_ui(
             }
             if edge.drag_stopped() {
                 studio.teacher.drag = None;
+                // A start dragged past another cue's: keep the order, and the selection.
+                studio.teacher.selected_cue = studio.doc.sort_cues_untracked(i);
                 studio.doc.end_gesture();
+                studio.end_text_merge();
             }
             if edge.hovered()
                 || studio

@@ -7,7 +7,7 @@ use std::sync::mpsc::{Receiver, TryRecvError, channel};
 use egui::RichText;
 
 use super::studio::{Pick, Studio};
-use crate::features::whisper::{WHISPER_FILES, Whisper};
+use crate::features::whisper::{WHISPER_FILES, Whisper, transcribe_error};
 use crate::media::subtitles::Cue;
 
 /// A running transcription.
@@ -23,9 +23,12 @@ impl TranscribeJob {
         let source = audio.clone();
         let run = move || -> Result<Vec<Cue>, String> {
             let device = candle_core::Device::Cpu;
-            let mut model = Whisper::load(&whisper_dir, &device).map_err(|e| e.to_string())?;
+            let mut model = Whisper::load(&whisper_dir, &device)
+                .map_err(|e| transcribe_error(&whisper_dir, &source, &e))?;
             let pcm = crate::media::audio(&source, 16_000, 1).map_err(|e| e.to_string())?;
-            model.transcribe(&pcm).map_err(|e| e.to_string())
+            model
+                .transcribe(&pcm)
+                .map_err(|e| transcribe_error(&whisper_dir, &source, &e))
         };
         let spawned = std::thread::Builder::new()
             .name("transcribe".into())
