@@ -1275,6 +1275,14 @@ fn corrections_fine_tune_the_model_in_the_background_and_a_better_model_is_switc
         h.run_steps(2);
         assert_eq!(studio(&h).model_dir.as_deref(), Some(out.as_path()));
         h.get_by_label_contains("model: sous-default+corrections: METEOR");
+        // The Model menu switches back to the model the studio started with.
+        h.get_by_label("Model").click();
+        h.run_steps(2);
+        h.get_by_label_contains("finetuned-1: sous-default+corrections");
+        h.get_by_label_contains("default: sous-default: METEOR")
+            .click();
+        h.run_steps(2);
+        assert_eq!(studio(&h).model_dir.as_deref(), Some(base.as_path()));
     } else {
         assert!(h.query_by_label("Use the fine-tuned model").is_none());
         h.get_by_label("Discard").click();

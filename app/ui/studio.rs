@@ -222,7 +222,7 @@ impl Studio {
                         // The path is in the status bar; the message stays the same wherever
                         // the lesson lives.
                         self.notices.warn(
-                            "This lesson has unsaved edits from an earlier session: restore or discard them in the Steps panel",
+                            "This lesson has unsaved edits from an earlier session: restore or discard them (top right)",
                         );
                         Some(lesson)
                     }
@@ -1276,6 +1276,21 @@ impl Studio {
                 if ui.button("Fine-tune on my corrections…").clicked() {
                     self.finetune.open = true;
                 }
+                ui.separator();
+                ui.label(RichText::new("Generate with").weak());
+                for (label, dir) in self.model_choices() {
+                    let current = self.model_dir.as_ref() == Some(&dir);
+                    if ui
+                        .radio(current, label)
+                        .on_hover_text(dir.display().to_string())
+                        .clicked()
+                        && !current
+                    {
+                        self.notices
+                            .info(format!("now generating with {}", dir.display()));
+                        self.set_model(dir);
+                    }
+                }
             });
             ui.menu_button("Help", |ui| {
                 if ui.button("Keyboard shortcuts  (F1)").clicked() {
@@ -1283,6 +1298,43 @@ impl Studio {
                 }
             });
         });
+    }
+
+    /// The models the Model menu offers: the one the studio was started with, and those
+    /// fine-tuned into `models_dir`, each with its summary.
+    fn model_choices(&self) -> Vec<(String, PathBuf)> {
+        let mut dirs: Vec<PathBuf> = (self.options.model.iter())
+            .filter(|d| d.join("config.json").is_file())
+            .cloned()
+            .collect();
+        if let Some(root) = &self.options.models_dir
+            && let Ok(entries) = std::fs::read_dir(root)
+        {
+            let mut tuned: Vec<PathBuf> = entries
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.join("config.json").is_file())
+                .collect();
+            tuned.sort();
+            dirs.extend(tuned);
+        }
+        if let Some(current) = &self.model_dir
+            && !dirs.contains(current)
+        {
+            dirs.push(current.clone());
+        }
+        dirs.into_iter()
+            .map(|d| {
+                let name = d
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default();
+                let label = match crate::model::finetune::model_summary(&d) {
+                    Some(s) => format!("{name}: {s}"),
+                    None => name,
+                };
+                (label, d)
+            })
+            .collect()
     }
 
     fn status_ui(&mut self, ui: &mut egui::Ui) {
