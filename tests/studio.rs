@@ -43,6 +43,7 @@ fn options(lesson: &Path, model: Option<PathBuf>) -> StudioOptions {
         default_scene: Some(root().join("assets/scenes/kitchen.json")),
         whisper: None,
         models_dir: None,
+        bundled_model: None,
     }
 }
 
@@ -1275,6 +1276,11 @@ fn corrections_fine_tune_the_model_in_the_background_and_a_better_model_is_switc
         h.run_steps(2);
         assert_eq!(studio(&h).model_dir.as_deref(), Some(out.as_path()));
         h.get_by_label_contains("model: sous-default+corrections: METEOR");
+        // The next start of the studio uses it.
+        assert_eq!(
+            sous::ui::finetune::remembered_model(&models),
+            Some(std::path::absolute(&out).unwrap())
+        );
         // The Model menu switches back to the model the studio started with.
         h.get_by_label("Model").click();
         h.run_steps(2);
@@ -1283,6 +1289,10 @@ fn corrections_fine_tune_the_model_in_the_background_and_a_better_model_is_switc
             .click();
         h.run_steps(2);
         assert_eq!(studio(&h).model_dir.as_deref(), Some(base.as_path()));
+        assert_eq!(
+            sous::ui::finetune::remembered_model(&models),
+            Some(std::path::absolute(&base).unwrap())
+        );
     } else {
         assert!(h.query_by_label("Use the fine-tuned model").is_none());
         h.get_by_label("Discard").click();

@@ -97,13 +97,22 @@ impl CommonArgs {
     fn options(&self, lesson: Option<PathBuf>, recent: bool) -> StudioOptions {
         StudioOptions {
             lesson: lesson.unwrap_or_else(sample_lesson),
-            model: self.model.clone().or_else(default_model),
+            // `--model`, else the model the studio last switched to, else the bundled one.
+            model: self
+                .model
+                .clone()
+                .or_else(|| {
+                    let root = self.models_dir.clone().or_else(default_models_dir)?;
+                    crate::ui::finetune::remembered_model(&root)
+                })
+                .or_else(default_model),
             audio: !self.mute,
             epic_dir: self.epic_dir.clone(),
             recent_file: if recent { default_recent_file() } else { None },
             default_scene: Some(assets_dir().join("scenes/kitchen.json")),
             whisper: self.whisper.clone(),
             models_dir: self.models_dir.clone().or_else(default_models_dir),
+            bundled_model: default_model(),
         }
     }
 }

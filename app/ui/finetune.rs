@@ -262,10 +262,39 @@ impl Studio {
     }
 
     /// Uses the model in `dir` from now on.
+    /// Uses the model in `dir` from now on, and remembers it in `models_dir` for the next
+    /// start of the studio (unless `--model` names another).
     pub fn set_model(&mut self, dir: PathBuf) {
         self.model_summary = model_summary(&dir);
+        if let Some(root) = &self.options.models_dir
+            && let Err(e) = remember_model(root, &dir)
+        {
+            self.notices
+                .warn(format!("the model in use is not remembered: {e}"));
+        }
         self.model_dir = Some(dir);
     }
+}
+
+/// The file in the models folder that names the model the studio last switched to.
+pub const IN_USE_FILE: &str = "in-use.txt";
+
+fn remember_model(root: &Path, dir: &Path) -> Result<(), crate::fsutil::FileError> {
+    std::fs::create_dir_all(root)
+        .map_err(|e| crate::fsutil::FileError::new(root, "cannot create the folder", e))?;
+    let dir = std::path::absolute(dir).unwrap_or_else(|_| dir.to_path_buf());
+    crate::fsutil::write_atomic(
+        &root.join(IN_USE_FILE),
+        format!("{}\n", dir.display()).as_bytes(),
+        Default::default(),
+    )
+}
+
+/// The model the studio last switched to, if its folder still holds a model.
+pub fn remembered_model(root: &Path) -> Option<PathBuf> {
+    let text = std::fs::read_to_string(root.join(IN_USE_FILE)).ok()?;
+    let dir = PathBuf::from(text.trim());
+    dir.join("config.json").is_file().then_some(dir)
 }
 
 fn scores_grid(ui: &mut egui::Ui, report: &FineTuneReport) {

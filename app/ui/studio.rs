@@ -37,6 +37,8 @@ pub struct StudioOptions {
     pub whisper: Option<PathBuf>,
     /// Where fine-tuned models are written (None: fine-tuning is off).
     pub models_dir: Option<PathBuf>,
+    /// The bundled model, offered in the Model menu beside the others.
+    pub bundled_model: Option<PathBuf>,
 }
 
 /// The file dialogs the studio asks for.
@@ -1303,10 +1305,12 @@ impl Studio {
     /// The models the Model menu offers: the one the studio was started with, and those
     /// fine-tuned into `models_dir`, each with its summary.
     fn model_choices(&self) -> Vec<(String, PathBuf)> {
-        let mut dirs: Vec<PathBuf> = (self.options.model.iter())
-            .filter(|d| d.join("config.json").is_file())
-            .cloned()
-            .collect();
+        let mut dirs: Vec<PathBuf> = Vec::new();
+        for d in self.options.model.iter().chain(&self.options.bundled_model) {
+            if d.join("config.json").is_file() && !dirs.contains(d) {
+                dirs.push(d.clone());
+            }
+        }
         if let Some(root) = &self.options.models_dir
             && let Ok(entries) = std::fs::read_dir(root)
         {
@@ -1315,7 +1319,15 @@ impl Studio {
                 .filter(|p| p.join("config.json").is_file())
                 .collect();
             tuned.sort();
-            dirs.extend(tuned);
+            for t in tuned {
+                let abs = std::path::absolute(&t).unwrap_or_else(|_| t.clone());
+                let known = dirs
+                    .iter()
+                    .any(|d| std::path::absolute(d).ok().as_ref() == Some(&abs));
+                if !known {
+                    dirs.push(t);
+                }
+            }
         }
         if let Some(current) = &self.model_dir
             && !dirs.contains(current)
