@@ -167,11 +167,12 @@ impl FineTuneReport {
     }
 }
 
-/// Fine-tunes the model in `base` on `corrections` (multi-task, starting from its weights),
-/// scores the old and the new model on the held-out part and writes the new model with
-/// `scores.json` to `opts.out`.
+/// Fine-tunes `model` (loaded from `base`) on `corrections` (multi-task, starting from its
+/// weights), scores the old and the new model on the held-out part and writes the new model
+/// with `scores.json` to `opts.out`.
 pub fn fine_tune(
     base: &Path,
+    mut model: Model,
     corrections: Vec<Example>,
     vocab: &Vocabulary,
     opts: &FineTuneOptions,
@@ -182,8 +183,7 @@ pub fn fine_tune(
             corrections.len()
         )));
     }
-    let device = candle_core::Device::Cpu;
-    let mut model = checkpoint::load_for(base, &device, vocab)?;
+    let device = model.device().clone();
     let (train_set, held_out) = hold_out(corrections, opts.seed);
     let meteor = Meteor::english();
     let decode = DecodeOptions::default();
@@ -339,6 +339,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let e = fine_tune(
             &root.join("models/default"),
+            model,
             one,
             &vocab,
             &FineTuneOptions::studio(dir.path().join("out")),

@@ -90,8 +90,7 @@ impl FineTuneJob {
                 ));
             }
             let _ = found.send(what);
-            drop(model);
-            fine_tune(&base, corrections.examples, &vocab, &opts)
+            fine_tune(&base, model, corrections.examples, &vocab, &opts)
         };
         let spawned = std::thread::Builder::new()
             .name("fine-tune".into())

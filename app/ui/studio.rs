@@ -454,30 +454,49 @@ impl Studio {
         };
     }
 
-    /// Adds a segment at the playhead: up to 3 s long, in the gap it falls in.
-    pub fn add_segment(&mut self) {
+    /// Where a new span (segment or cue) fits at the playhead: from it, at most `max_secs`,
+    /// up to the next of `spans` (start, end) or the end of the timeline, on frames.
+    /// `Err(Some(i))`: the playhead is inside span `i`; `Err(None)`: there is no room.
+    pub(super) fn room_at_playhead(
+        &self,
+        spans: &[(f64, f64)],
+        max_secs: f64,
+    ) -> Result<(f64, f64), Option<usize>> {
         let t = self.snap(self.clock.position_secs());
-        let segs = &self.doc.lesson().segments;
-        if let Some(i) = segs
-            .iter()
-            .position(|s| t >= s.start_secs && t < s.end_secs)
-        {
-            self.notices.info(format!(
-                "the playhead is inside segment {}: split it (Edit > Split) or move the playhead",
-                i + 1
-            ));
-            return;
+        if let Some(i) = spans.iter().position(|&(s, e)| t >= s && t < e) {
+            return Err(Some(i));
         }
-        let next = segs
+        let next = spans
             .iter()
-            .map(|s| s.start_secs)
+            .map(|&(s, _)| s)
             .filter(|&s| s > t)
             .fold(self.duration_secs(), f64::min);
-        let end = self.snap((t + 3.0).min(next));
+        let end = self.snap((t + max_secs).min(next));
         if end - t < self.frame_step_secs() * 0.5 {
-            self.notices.info("no room for a segment at the playhead");
-            return;
+            return Err(None);
         }
+        Ok((t, end))
+    }
+
+    /// Adds a segment at the playhead: up to 3 s long, in the gap it falls in.
+    pub fn add_segment(&mut self) {
+        let spans: Vec<(f64, f64)> = (self.doc.lesson().segments.iter())
+            .map(|s| (s.start_secs, s.end_secs))
+            .collect();
+        let (t, end) = match self.room_at_playhead(&spans, 3.0) {
+            Ok(room) => room,
+            Err(Some(i)) => {
+                self.notices.info(format!(
+                    "the playhead is inside segment {}: split it (Edit > Split) or move the playhead",
+                    i + 1
+                ));
+                return;
+            }
+            Err(None) => {
+                self.notices.info("no room for a segment at the playhead");
+                return;
+            }
+        };
         let segment = Segment {
             start_secs: t,
             end_secs: end,

@@ -154,32 +154,26 @@ impl Studio {
 
     /// Adds a cue at the playhead: up to 2 s, before the next cue.
     pub fn add_cue(&mut self) {
-        let t = self.snap(self.clock.position_secs());
-        let cues: Vec<Cue> = self
-            .doc
-            .cues()
-            .map(|c| c.cues().to_vec())
-            .unwrap_or_default();
-        if let Some(i) = cues
-            .iter()
-            .position(|c| t >= c.start_secs && t < c.end_secs)
-        {
-            self.notices.info(format!(
-                "the playhead is inside cue {}: split it or move the playhead",
-                i + 1
-            ));
-            return;
-        }
-        let next = cues
-            .iter()
-            .map(|c| c.start_secs)
-            .filter(|&s| s > t)
-            .fold(self.duration_secs(), f64::min);
-        let end = self.snap((t + 2.0).min(next));
-        if end - t < self.frame_step_secs() * 0.5 {
-            self.notices.info("no room for a cue at the playhead");
-            return;
-        }
+        let spans: Vec<(f64, f64)> = self.doc.cues().map_or_else(Vec::new, |c| {
+            c.cues()
+                .iter()
+                .map(|c| (c.start_secs, c.end_secs))
+                .collect()
+        });
+        let (t, end) = match self.room_at_playhead(&spans, 2.0) {
+            Ok(room) => room,
+            Err(Some(i)) => {
+                self.notices.info(format!(
+                    "the playhead is inside cue {}: split it or move the playhead",
+                    i + 1
+                ));
+                return;
+            }
+            Err(None) => {
+                self.notices.info("no room for a cue at the playhead");
+                return;
+            }
+        };
         let cue = Cue {
             start_secs: t,
             end_secs: end,

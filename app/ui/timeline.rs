@@ -206,56 +206,42 @@ pub fn timeline_ui(studio: &mut Studio, ui: &mut egui::Ui) {
             super::studio::clock_text(start),
             super::studio::clock_text(end)
         ));
-        for (end_edge, x) in [(false, r.left()), (true, r.right())] {
-            let grab = Rect::from_center_size(
-                Pos2::new(x, r.center().y),
-                Vec2::new(EDGE_GRAB_PX * 2.0, r.height()),
-            );
-            let id = egui::Id::unique("sous").with(("edge", i, end_edge));
-            let edge = ui
-                .interact(grab, id, Sense::drag())
-                .on_hover_cursor(egui::CursorIcon::ResizeHorizontal);
-            if edge.drag_started() {
-                studio.doc.checkpoint("move segment edge");
-                studio.drag = Some(EdgeDrag {
-                    segment: i,
-                    end: end_edge,
-                });
-                studio.select(i);
-            }
-            if edge.dragged()
-                && let (Some(d), Some(p)) = (studio.drag, edge.interact_pointer_pos())
-                && d.segment == i
-                && d.end == end_edge
-            {
-                let t = studio.snap(to_t(p.x));
-                let prev_end = if i > 0 { segments[i - 1].1 } else { 0.0 };
-                let next_start = segments.get(i + 1).map_or(duration, |s| s.0);
-                let l = studio.doc.lesson_mut_untracked();
-                let seg = &mut l.segments[i];
-                if end_edge {
-                    seg.end_secs = t.clamp(
-                        seg.start_secs + frame,
-                        next_start.max(seg.start_secs + frame),
-                    );
-                } else {
-                    seg.start_secs =
-                        t.clamp(prev_end.min(seg.end_secs - frame), seg.end_secs - frame);
+        let edge_id = egui::Id::unique("sous").with(("edge", i));
+        for (end_edge, event) in edge_events_ui(ui, &painter, r, edge_id) {
+            match event {
+                EdgeEvent::Started => {
+                    studio.doc.checkpoint("move segment edge");
+                    studio.drag = Some(EdgeDrag {
+                        segment: i,
+                        end: end_edge,
+                    });
+                    studio.select(i);
                 }
-            }
-            if edge.drag_stopped() {
-                studio.drag = None;
-                studio.doc.end_gesture();
-            }
-            if edge.hovered()
-                || studio
-                    .drag
-                    .is_some_and(|d| d.segment == i && d.end == end_edge)
-            {
-                painter.line_segment(
-                    [Pos2::new(x, r.top()), Pos2::new(x, r.bottom())],
-                    Stroke::new(3.0, visuals.selection.stroke.color),
-                );
+                EdgeEvent::Moved(x)
+                    if studio
+                        .drag
+                        .is_some_and(|d| d.segment == i && d.end == end_edge) =>
+                {
+                    let t = studio.snap(to_t(x));
+                    let prev_end = if i > 0 { segments[i - 1].1 } else { 0.0 };
+                    let next_start = segments.get(i + 1).map_or(duration, |s| s.0);
+                    let l = studio.doc.lesson_mut_untracked();
+                    let seg = &mut l.segments[i];
+                    if end_edge {
+                        seg.end_secs = t.clamp(
+                            seg.start_secs + frame,
+                            next_start.max(seg.start_secs + frame),
+                        );
+                    } else {
+                        seg.start_secs =
+                            t.clamp(prev_end.min(seg.end_secs - frame), seg.end_secs - frame);
+                    }
+                }
+                EdgeEvent::Moved(_) => {}
+                EdgeEvent::Stopped => {
+                    studio.drag = None;
+                    studio.doc.end_gesture();
+                }
             }
         }
     }
@@ -346,58 +332,91 @@ fn cue_lane_ui(
             super::studio::clock_text(*start),
             super::studio::clock_text(*end)
         ));
-        for (end_edge, x) in [(false, r.left()), (true, r.right())] {
-            let grab = Rect::from_center_size(
-                Pos2::new(x, r.center().y),
-                Vec2::new(EDGE_GRAB_PX * 2.0, r.height()),
-            );
-            let id = egui::Id::unique("sous").with(("cue edge", i, end_edge));
-            let edge = ui
-                .interact(grab, id, Sense::drag())
-                .on_hover_cursor(egui::CursorIcon::ResizeHorizontal);
-            if edge.drag_started() {
-                studio.doc.checkpoint("move cue edge");
-                studio.teacher.drag = Some(super::teacher::CueDrag {
-                    cue: i,
-                    end: end_edge,
-                });
-                studio.teacher.selected_cue = Some(i);
-            }
-            if edge.dragged()
-                && let (Some(d), Some(p)) = (studio.teacher.drag, edge.interact_pointer_pos())
-                && d.cue == i
-                && d.end == end_edge
-            {
-                let t = studio.snap(to_t(p.x));
-                if let Some(c) = studio.doc.cues_mut_untracked().and_then(|c| c.get_mut(i)) {
-                    if end_edge {
-                        c.end_secs =
-                            t.clamp(c.start_secs + frame, duration.max(c.start_secs + frame));
-                    } else {
-                        c.start_secs = t.clamp(0.0, (c.end_secs - frame).max(0.0));
+        let edge_id = egui::Id::unique("sous").with(("cue edge", i));
+        for (end_edge, event) in edge_events_ui(ui, painter, r, edge_id) {
+            match event {
+                EdgeEvent::Started => {
+                    studio.doc.checkpoint("move cue edge");
+                    studio.teacher.drag = Some(super::teacher::CueDrag {
+                        cue: i,
+                        end: end_edge,
+                    });
+                    studio.teacher.selected_cue = Some(i);
+                }
+                EdgeEvent::Moved(x)
+                    if studio
+                        .teacher
+                        .drag
+                        .is_some_and(|d| d.cue == i && d.end == end_edge) =>
+                {
+                    let t = studio.snap(to_t(x));
+                    if let Some(c) = studio.doc.cues_mut_untracked().and_then(|c| c.get_mut(i)) {
+                        if end_edge {
+                            c.end_secs =
+                                t.clamp(c.start_secs + frame, duration.max(c.start_secs + frame));
+                        } else {
+                            c.start_secs = t.clamp(0.0, (c.end_secs - frame).max(0.0));
+                        }
                     }
                 }
-            }
-            if edge.drag_stopped() {
-                studio.teacher.drag = None;
-                // A start dragged past another cue's: keep the order, and the selection.
-                studio.teacher.selected_cue = studio.doc.sort_cues_untracked(i);
-                studio.doc.end_gesture();
-                studio.end_text_merge();
-            }
-            if edge.hovered()
-                || studio
-                    .teacher
-                    .drag
-                    .is_some_and(|d| d.cue == i && d.end == end_edge)
-            {
-                painter.line_segment(
-                    [Pos2::new(x, r.top()), Pos2::new(x, r.bottom())],
-                    Stroke::new(3.0, visuals.selection.stroke.color),
-                );
+                EdgeEvent::Moved(_) => {}
+                EdgeEvent::Stopped => {
+                    studio.teacher.drag = None;
+                    // A start dragged past another cue's: keep the order, and the selection.
+                    studio.teacher.selected_cue = studio.doc.sort_cues_untracked(i);
+                    studio.doc.end_gesture();
+                    studio.end_text_merge();
+                }
             }
         }
     }
+}
+
+/// What one edge of a span did this frame.
+enum EdgeEvent {
+    Started,
+    /// Dragged, with the pointer's x.
+    Moved(f32),
+    Stopped,
+}
+
+/// The two draggable edges of the span drawn at `r` (segments and cues alike): each edge's
+/// events this frame in order, as (end edge, event). An edge is highlighted while it is
+/// hovered or dragged.
+fn edge_events_ui(
+    ui: &egui::Ui,
+    painter: &egui::Painter,
+    r: Rect,
+    id: egui::Id,
+) -> Vec<(bool, EdgeEvent)> {
+    let mut events = Vec::new();
+    for (end_edge, x) in [(false, r.left()), (true, r.right())] {
+        let grab = Rect::from_center_size(
+            Pos2::new(x, r.center().y),
+            Vec2::new(EDGE_GRAB_PX * 2.0, r.height()),
+        );
+        let edge = ui
+            .interact(grab, id.with(end_edge), Sense::drag())
+            .on_hover_cursor(egui::CursorIcon::ResizeHorizontal);
+        if edge.drag_started() {
+            events.push((end_edge, EdgeEvent::Started));
+        }
+        if edge.dragged()
+            && let Some(p) = edge.interact_pointer_pos()
+        {
+            events.push((end_edge, EdgeEvent::Moved(p.x)));
+        }
+        if edge.drag_stopped() {
+            events.push((end_edge, EdgeEvent::Stopped));
+        }
+        if edge.hovered() || edge.dragged() {
+            painter.line_segment(
+                [Pos2::new(x, r.top()), Pos2::new(x, r.bottom())],
+                Stroke::new(3.0, ui.visuals().selection.stroke.color),
+            );
+        }
+    }
+    events
 }
 
 #[cfg(test)]
