@@ -12,7 +12,7 @@ use sous::metrics::Meteor;
 use sous::model::data::{Example, batch_inputs};
 use sous::model::layers::Ctx;
 use sous::model::train::{Mode, TrainOptions, evaluate, train, train_classifier};
-use sous::model::vocab::{ActionVocab, BOS, WordVocab};
+use sous::model::vocab::{ActionVocab, BOS, SEP, WordVocab};
 use sous::model::{DecodeOptions, Model, ModelConfig, Vocabularies, checkpoint, smoothed_ce};
 use sous::steps::Vocabulary;
 
@@ -600,4 +600,245 @@ fn memory_norm_normalises_the_audio_visual_memories_and_keeps_the_seeded_paramet
             );
         }
     }
+}
+
+#[test]
+fn the_copy_head_copies_the_classes_the_words_name_and_keeps_a_distribution() {
+    let (model, examples, vocab) = tiny_model(7);
+    let mut c = model.config.clone();
+    c.copy_lexicon = true;
+    let err = c.check().unwrap_err();
+    assert!(err.contains("copy_lexicon needs text_lexicon"), "{err}");
+    c.text_lexicon = true;
+    c.check().unwrap();
+    let mut lex_config = c.clone();
+    lex_config.copy_lexicon = false;
+    let mut v = model.vocab.clone();
+    v.attach_lexicon(&vocab);
+    let lex_model = Model::new(lex_config, v.clone(), 7, &Device::Cpu).unwrap();
+    let copy_model = Model::new(c, v, 7, &Device::Cpu).unwrap();
+    // Its parameters are drawn after every other, which keep their seeded values.
+    let lex_params: std::collections::HashMap<String, Vec<f32>> = lex_model
+        .params
+        .named()
+        .into_iter()
+        .map(|(n, v)| (n, v.as_tensor().flatten_all().unwrap().to_vec1().unwrap()))
+        .collect();
+    for (name, var) in copy_model.params.named() {
+        let values: Vec<f32> = var.as_tensor().flatten_all().unwrap().to_vec1().unwrap();
+        match lex_params.get(&name) {
+            Some(want) => assert_eq!(&values, want, "{name} changed"),
+            None => assert!(name.starts_with("Dact.copy."), "new parameter {name}"),
+        }
+    }
+
+    let log_probs = |m: &Model, subtitle: &str| {
+        let e = Example {
+            subtitle: Some(subtitle.into()),
+            ..examples[0].clone()
+        };
+        let inputs =
+            batch_inputs(&[&e], &m.config, &m.vocab, &HashSet::new(), &Device::Cpu).unwrap();
+        let ctx = Ctx::eval();
+        let memories = m.net.encode(&inputs, &ctx).unwrap();
+        let tokens = vec![BOS, 7, 30, SEP, 9];
+        let ids = Tensor::from_vec(tokens.clone(), (1, 5), &Device::Cpu).unwrap();
+        let full = m
+            .net
+            .actions
+            .forward(&ids, std::slice::from_ref(&tokens), &memories, &ctx)
+            .unwrap();
+        // The cached steps score what teacher forcing does.
+        let mut cache = m.net.actions.start(&memories).unwrap();
+        for (i, &t) in tokens.iter().enumerate() {
+            let ids = Tensor::from_vec(vec![t], (1, 1), &Device::Cpu).unwrap();
+            let step = m
+                .net
+                .actions
+                .step(&ids, &mut cache, &memories, &ctx)
+                .unwrap();
+            let want = full.get(0).unwrap().get(i).unwrap();
+            assert!(max_abs_diff(&step.squeeze(0).unwrap(), &want) < 1e-4);
+        }
+        full.get(0).unwrap().to_vec2::<f32>().unwrap()
+    };
+    let set_gate = |bias: f32| {
+        for (name, var) in copy_model.params.named() {
+            if name == "Dact.copy.gate.weight" {
+                var.set(&var.as_tensor().zeros_like().unwrap()).unwrap();
+            }
+            if name == "Dact.copy.gate.bias" {
+                var.set(&Tensor::new(&[bias], &Device::Cpu).unwrap())
+                    .unwrap();
+            }
+        }
+    };
+    // `grab` names take and `mug` names cup, though neither is a subtitle word of the
+    // training clips.
+    let actions = &copy_model.vocab.actions;
+    let index = |keys: &[String], key: &str| keys.iter().position(|k| k == key).unwrap();
+    let take = actions.verb_token(index(&actions.verbs, "take")) as usize;
+    let cup = actions.noun_token(index(&actions.nouns, "cup")) as usize;
+    for subtitle in ["grab the mug", "zzz the yyy"] {
+        for row in log_probs(&copy_model, subtitle) {
+            let total: f32 = row.iter().map(|l| l.exp()).sum();
+            assert!((total - 1.0).abs() < 1e-4, "{subtitle}: sums to {total}");
+        }
+    }
+    // All copy: every position's mass is on the named classes, on the one class when one
+    // word names a class.
+    set_gate(-40.0);
+    for row in log_probs(&copy_model, "grab the mug") {
+        let named = row[take].exp() + row[cup].exp();
+        assert!(named > 0.999, "{named}");
+    }
+    for row in log_probs(&copy_model, "zzz the mug") {
+        assert!(row[cup].exp() > 0.999, "{}", row[cup].exp());
+    }
+    // No word names a class: nothing to copy, the generator's distribution whatever the
+    // gate says.
+    let generated = log_probs(&copy_model, "zzz the yyy");
+    set_gate(40.0);
+    let all_generated = log_probs(&copy_model, "zzz the yyy");
+    for (a, b) in generated
+        .iter()
+        .flatten()
+        .zip(all_generated.iter().flatten())
+    {
+        assert!((a - b).abs() < 1e-4, "{a} vs {b}");
+    }
+    // The head learns: every copy parameter gets a gradient.
+    set_gate(0.0);
+    let mut m = copy_model.clone();
+    m.vocab.attach_lexicon(&vocab);
+    let batch: Vec<&Example> = examples.iter().collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+    let loss = sous::model::train::batch_loss_for_tests(
+        &m,
+        &batch,
+        Mode::Baseline,
+        &Ctx::train(0.0, 1),
+        &mut rng,
+    )
+    .unwrap();
+    let grads = loss.backward().unwrap();
+    for (name, var) in m.params.named() {
+        if name.starts_with("Dact.copy.") {
+            assert!(
+                grads.get(var.as_tensor()).is_some(),
+                "no gradient for {name}"
+            );
+        }
+    }
+    // A checkpoint keeps the head.
+    let dir = tempfile::tempdir().unwrap();
+    checkpoint::save(&copy_model, dir.path()).unwrap();
+    let loaded = checkpoint::load_for(dir.path(), &Device::Cpu, &vocab).unwrap();
+    assert!(loaded.config.copy_lexicon);
+    assert_eq!(
+        log_probs(&loaded, "grab the mug"),
+        log_probs(&copy_model, "grab the mug")
+    );
+}
+
+#[test]
+fn clause_positions_tell_the_decoder_which_step_it_writes() {
+    let (model, examples, vocab) = tiny_model(8);
+    let mut c = model.config.clone();
+    c.clause_positions = true;
+    c.check().unwrap();
+    let mut vectors = c.clone();
+    vectors.text_in = Some(300);
+    let err = vectors.check().unwrap_err();
+    assert!(
+        err.contains("clause_positions needs a learned word table"),
+        "{err}"
+    );
+    let mut v = model.vocab.clone();
+    v.attach_lexicon(&vocab);
+    let m = Model::new(c, v, 8, &Device::Cpu).unwrap();
+    // One table of its own, drawn after every other parameter.
+    let new: Vec<String> = m
+        .params
+        .named()
+        .into_iter()
+        .map(|(n, _)| n)
+        .filter(|n| !model.params.named().iter().any(|(o, _)| o == n))
+        .collect();
+    assert_eq!(new, ["T.clause.weight"]);
+
+    let encode = |m: &Model, subtitle: &str| {
+        let e = Example {
+            subtitle: Some(subtitle.into()),
+            ..examples[0].clone()
+        };
+        let inputs =
+            batch_inputs(&[&e], &m.config, &m.vocab, &HashSet::new(), &Device::Cpu).unwrap();
+        m.net.encode(&inputs, &Ctx::eval()).unwrap()
+    };
+    // The same words in other clauses encode differently; without the flag they do not.
+    let text = |m: &Model, s: &str| encode(m, s).text.unwrap().x;
+    let (one, two) = ("the cup the bowl", "the cup, the bowl");
+    assert!(max_abs_diff(&text(&m, one), &text(&m, two)) > 1e-3);
+    assert_eq!(max_abs_diff(&text(&model, one), &text(&model, two)), 0.0);
+
+    // The cached steps count the <sep>s as teacher forcing does.
+    let memories = encode(&m, two);
+    let tokens = vec![BOS, 7, 30, SEP, 9, 31, SEP, 8];
+    let ids = Tensor::from_vec(tokens.clone(), (1, tokens.len()), &Device::Cpu).unwrap();
+    let ctx = Ctx::eval();
+    let full = m
+        .net
+        .actions
+        .forward(&ids, std::slice::from_ref(&tokens), &memories, &ctx)
+        .unwrap();
+    let mut cache = m.net.actions.start(&memories).unwrap();
+    for (i, &t) in tokens.iter().enumerate() {
+        let ids = Tensor::from_vec(vec![t], (1, 1), &Device::Cpu).unwrap();
+        let step = m
+            .net
+            .actions
+            .step(&ids, &mut cache, &memories, &ctx)
+            .unwrap();
+        let want = full.get(0).unwrap().get(i).unwrap();
+        let diff = max_abs_diff(&step.squeeze(0).unwrap(), &want);
+        assert!(diff < 1e-4, "position {i}: {diff}");
+    }
+    // The step index changes what follows a <sep>: the same tokens scored as one step differ.
+    let same = vec![BOS, 7, 30, 9, 31, 9, 8, 8];
+    let ids = Tensor::from_vec(same.clone(), (1, same.len()), &Device::Cpu).unwrap();
+    let other = m
+        .net
+        .actions
+        .forward(&ids, std::slice::from_ref(&same), &memories, &ctx)
+        .unwrap();
+    let at = |t: &Tensor, i: usize| t.get(0).unwrap().get(i).unwrap();
+    assert!(max_abs_diff(&at(&full, 2), &at(&other, 2)) < 1e-6);
+    assert!(max_abs_diff(&at(&full, 4), &at(&other, 4)) > 1e-4);
+
+    // Beam search's reordering carries each row's step count with its self-attention cache.
+    let pair = memories.repeat(2).unwrap();
+    let feed = |cache: &mut sous::model::net::DecoderCache, ids: [u32; 2]| {
+        let ids = Tensor::from_vec(ids.to_vec(), (2, 1), &Device::Cpu).unwrap();
+        m.net.actions.step(&ids, cache, &pair, &ctx).unwrap()
+    };
+    let mut swapped = m.net.actions.start(&pair).unwrap();
+    feed(&mut swapped, [BOS, BOS]);
+    feed(&mut swapped, [SEP, 7]);
+    let index = Tensor::from_vec(vec![1u32, 0], 2, &Device::Cpu).unwrap();
+    sous::model::net::Decoder::reorder(&mut swapped, &index).unwrap();
+    let after_swap = feed(&mut swapped, [9, 9]);
+    let mut direct = m.net.actions.start(&pair).unwrap();
+    feed(&mut direct, [BOS, BOS]);
+    feed(&mut direct, [7, SEP]);
+    let after_direct = feed(&mut direct, [9, 9]);
+    assert!(max_abs_diff(&after_swap, &after_direct) < 1e-5);
+    assert!(max_abs_diff(&after_direct.get(0).unwrap(), &after_direct.get(1).unwrap()) > 1e-4);
+
+    // A checkpoint keeps the flag and the table.
+    let dir = tempfile::tempdir().unwrap();
+    checkpoint::save(&m, dir.path()).unwrap();
+    let loaded = checkpoint::load_for(dir.path(), &Device::Cpu, &vocab).unwrap();
+    assert!(loaded.config.clause_positions);
+    assert_eq!(max_abs_diff(&text(&loaded, two), &text(&m, two)), 0.0);
 }

@@ -43,7 +43,8 @@ pub struct EpicBenchOptions {
     pub epochs: usize,
     pub batch_size: usize,
     pub lr: f64,
-    /// Also train without the lexicon input (the learned word table alone).
+    /// Also train without the clause positions, without the copy head, and without the
+    /// lexicon input (the learned word table alone).
     pub ablate_lexicon: bool,
     pub progress: bool,
 }
@@ -72,6 +73,10 @@ pub struct SeedRun {
 pub struct ModelResult {
     pub name: String,
     pub lexicon: bool,
+    /// With the copy head (`copy_lexicon`).
+    pub copy: bool,
+    /// With clause positions (`clause_positions`).
+    pub clauses: bool,
     pub runs: Vec<SeedRun>,
     pub test: Option<ScoreStats>,
 }
@@ -192,21 +197,33 @@ pub fn run(vocab: &Vocabulary, opts: &EpicBenchOptions) -> Result<EpicResults, B
     let val_set = load_examples(&val_path, vocab, &actions)?;
     let test_set = load_examples(&test_path, vocab, &actions)?;
     let device = Device::Cpu;
-    let all: &[(&str, &str, bool)] = &[
-        ("words + lexicon", "lexicon", true),
-        ("words", "words", false),
+    // (name, folder, lexicon input, copy head, clause positions)
+    let all: &[(&str, &str, bool, bool, bool)] = &[
+        (
+            "words + lexicon + copy + clauses",
+            "clauses",
+            true,
+            true,
+            true,
+        ),
+        ("words + lexicon + copy", "copy", true, true, false),
+        ("words + lexicon", "lexicon", true, false, false),
+        ("words", "words", false, false, false),
     ];
     let variants = if opts.ablate_lexicon { all } else { &all[..1] };
     let mut models = Vec::new();
-    for &(name, dir_name, lexicon) in variants {
+    for &(name, dir_name, lexicon, copy, clauses) in variants {
         let mut runs = Vec::new();
         for &seed in &opts.seeds {
             let dir = opts
                 .out
                 .join("models")
                 .join(format!("{dir_name}-seed{seed}"));
+            let mut config = opts.config.clone();
+            config.copy_lexicon = copy;
+            config.clause_positions = clauses;
             let mut model = FreshModel {
-                config: opts.config.clone(),
+                config,
                 seed,
                 lexicon,
                 id: format!("{}-epic-text", opts.config.name),
@@ -247,6 +264,8 @@ pub fn run(vocab: &Vocabulary, opts: &EpicBenchOptions) -> Result<EpicResults, B
         models.push(ModelResult {
             name: name.into(),
             lexicon,
+            copy,
+            clauses,
             runs,
             test,
         });

@@ -84,7 +84,7 @@ Writes OUT/epic.json, OUT/EPIC.md, the split's manifests (OUT/data) and the mode
         /// A shorter run (a third of the epochs) for a first look.
         #[arg(long)]
         quick: bool,
-        /// Also train without the lexicon input.
+        /// Also train without the clause positions, the copy head and the lexicon input.
         #[arg(long)]
         ablate_lexicon: bool,
         #[arg(long)]

@@ -83,6 +83,14 @@ pub struct TrainArgs {
     /// instance lists say it names (words unseen in training then still count).
     #[arg(long)]
     lexicon: bool,
+    /// With --lexicon: let the action decoder copy the classes the subtitle words name
+    /// (a pointer-generator head, `copy_lexicon`; not in the paper).
+    #[arg(long, requires = "lexicon")]
+    copy: bool,
+    /// Give each subtitle word its clause's index and each action token its step's, so the
+    /// decoder finds the words of the step it writes (`clause_positions`; not in the paper).
+    #[arg(long)]
+    clauses: bool,
     /// Layer-norm the audio and visual encoder outputs (`memory_norm`; not in BMT): small
     /// models on little data learn from the subtitles and the features only with it.
     #[arg(long)]
@@ -127,6 +135,8 @@ fn new_model(
 ) -> anyhow::Result<Model> {
     let mut config = load_config(&args.config)?;
     config.memory_norm |= args.memory_norm;
+    config.copy_lexicon |= args.copy;
+    config.clause_positions |= args.clauses;
     let fresh = FreshModel {
         seed: args.seed,
         lexicon: args.lexicon,

@@ -17,8 +17,8 @@ pub struct EpicOptions {
     /// The split written on every clip; by default taken from the file name.
     pub split: Option<String>,
     /// Rows between the starts of consecutive clips: `None` (or `clip_steps`) cuts a video
-    /// into consecutive clips; less gives overlapping windows (more training clips), each of
-    /// `clip_steps` rows.
+    /// into consecutive clips; less gives overlapping windows (more training clips) of
+    /// `clip_steps` rows, and shorter ones at the end of each video.
     pub stride: Option<usize>,
     /// Leave out rows that name a class the vocabulary lacks (a smaller vocabulary than
     /// EPIC-100's, such as the built-in one) instead of refusing the file.
@@ -200,10 +200,9 @@ pub fn epic_clips(
         rows.sort_by_key(|r| (r.start_frame, r.stop_frame, r.line));
         let k = options.clip_steps;
         let stride = options.stride.unwrap_or(k).max(1);
-        let starts = (0..rows.len())
-            .step_by(stride)
-            .filter(|&s| s == 0 || stride >= k || s + k <= rows.len());
-        for (n, start) in starts.enumerate() {
+        // With overlapping windows, the last ones of a video are shorter: a model trained on
+        // them also learns clips of fewer steps (a video's last clip, a short segment).
+        for (n, start) in (0..rows.len()).step_by(stride).enumerate() {
             let chunk = &rows[start..(start + k).min(rows.len())];
             let start_secs = chunk
                 .iter()
@@ -365,7 +364,10 @@ mod tests {
         let chunks = clips(None);
         assert_eq!(chunks.iter().map(steps).collect::<Vec<_>>(), [3, 2]);
         let windows = clips(Some(1));
-        assert_eq!(windows.iter().map(steps).collect::<Vec<_>>(), [3, 3, 3]);
+        assert_eq!(
+            windows.iter().map(steps).collect::<Vec<_>>(),
+            [3, 3, 3, 2, 1]
+        );
         assert_eq!(windows[1].start_secs, 1.0);
     }
 

@@ -44,6 +44,28 @@ pub fn tokenize(text: &str) -> Vec<String> {
     tokens
 }
 
+/// Per token of [`tokenize`], the clause it is in: clauses are counted from 0 and end at
+/// `,` `;` `!` `?`, a line break or a full stop before a space (`take cup, wash cup` ->
+/// `[0, 0, 1, 1]`). Clauses without a word are not counted.
+pub fn clause_indices(text: &str) -> Vec<usize> {
+    let mut out = Vec::new();
+    let mut clause = 0usize;
+    for part in text
+        .split([',', ';', '!', '?', '\n'])
+        .flat_map(|p| p.split(". "))
+    {
+        let n = tokenize(part).len();
+        if n > 0 {
+            out.extend(std::iter::repeat_n(clause, n));
+            clause += 1;
+        }
+    }
+    // The parts' tokens are the whole text's (every split character separates words), but
+    // keep the lengths equal whatever the text.
+    out.resize(tokenize(text).len(), clause.saturating_sub(1));
+    out
+}
+
 fn push_word(word: &str, tokens: &mut Vec<String>) {
     if let Some(stem) = word.strip_suffix("n't").filter(|s| !s.is_empty()) {
         tokens.push(stem.to_string());
@@ -421,6 +443,24 @@ impl TextEmbedder {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn clauses_end_at_commas_and_sentences() {
+        assert_eq!(clause_indices("take cup, wash cup"), [0, 0, 1, 1]);
+        assert_eq!(
+            clause_indices("Pour 1.5 cups. Then stir;; don't stop!\nDone"),
+            [0, 0, 0, 1, 1, 2, 2, 2, 3]
+        );
+        assert_eq!(clause_indices(""), Vec::<usize>::new());
+        for text in [
+            "a.b, c",
+            "x.",
+            "the chef's knife, 1.5 cups. Pour-over!",
+            ",,, a ,",
+        ] {
+            assert_eq!(clause_indices(text).len(), tokenize(text).len(), "{text}");
+        }
+    }
 
     #[test]
     fn tokens_follow_glove_conventions() {

@@ -36,6 +36,19 @@ pub struct ModelConfig {
     /// action generator's rows (tied), so it needs `d_t == d_c`.
     #[serde(default)]
     pub text_lexicon: bool,
+    /// With `text_lexicon`: the action decoder may also copy a class a subtitle word names
+    /// (a pointer-generator head, See et al. 2017; not in the paper): a gate mixes the
+    /// generator's distribution with an attention over the words that name a class. Without
+    /// it a rare noun of the narration is often replaced by a frequent one.
+    #[serde(default)]
+    pub copy_lexicon: bool,
+    /// With a learned word table: each subtitle word also carries the embedding of its
+    /// clause's index (clauses end at commas and sentence ends) and each action token that
+    /// of its step's index, from one table, so that the action decoder finds the words of
+    /// the step it writes (an EPIC clip's narrations are one clause a step). Not in the
+    /// paper; needs `d_t == d_c`.
+    #[serde(default)]
+    pub clause_positions: bool,
     /// A layer norm on the audio and visual encoder outputs (not in BMT, whose stacks end
     /// without one). Without it the bi-modal cross-attention's un-normalised sums grow until
     /// they drown the decoder's own tokens and the subtitles in the bridge's layer norm, and
@@ -78,6 +91,8 @@ impl ModelConfig {
             audio_in: 768,
             text_in: Some(300),
             text_lexicon: false,
+            copy_lexicon: false,
+            clause_positions: false,
             memory_norm: false,
             v_act: 402,
             v_cap: 5000,
@@ -117,6 +132,15 @@ impl ModelConfig {
                 "text_lexicon needs a learned word table and d_t = d_c (here {} and {})",
                 self.d_t, self.d_c
             ));
+        }
+        if self.clause_positions && (self.text_in.is_some() || self.d_t != self.d_c) {
+            return Err(format!(
+                "clause_positions needs a learned word table and d_t = d_c (here {} and {})",
+                self.d_t, self.d_c
+            ));
+        }
+        if self.copy_lexicon && !self.text_lexicon {
+            return Err("copy_lexicon needs text_lexicon (the classes the words name)".into());
         }
         if !(0.0..1.0).contains(&self.dropout) || !(0.0..1.0).contains(&self.label_smoothing) {
             return Err("dropout and label_smoothing must be in [0, 1)".into());

@@ -9,10 +9,11 @@ use candle_core::{Device, Result as CandleResult, Tensor};
 use super::Vocabularies;
 use super::config::ModelConfig;
 use super::layers::{pad_batch, pad_tokens};
-use super::net::{Inputs, LexiconInput, Stream, TextInput};
+use super::net::{Inputs, LexiconInput, MAX_CLAUSES, Stream, TextInput};
 use super::vocab::{ActionVocab, PAD, UNK};
 use crate::data::{Clip, DataError, read_manifest};
 use crate::features::npy::{self, Matrix};
+use crate::features::text::clause_indices;
 use crate::features::{FeatureError, LoadedFeatures, segment_rows};
 use crate::steps::Vocabulary;
 
@@ -262,6 +263,8 @@ pub fn batch_inputs(
                 let mut ids: Vec<Vec<u32>> = Vec::with_capacity(examples.len());
                 // With `text_lexicon`: per word the classes it names.
                 let mut classes: Vec<Vec<[u32; 2]>> = Vec::new();
+                // With `clause_positions`: per word its clause.
+                let mut clauses: Vec<Vec<u32>> = Vec::new();
                 for e in examples {
                     let text = e.subtitle.as_deref().unwrap_or("");
                     let mut words = vocab.subtitles.encode(text, false);
@@ -272,6 +275,14 @@ pub fn batch_inputs(
                         let mut c = lexicon.encode(text);
                         c.resize(words.len(), [PAD, PAD]);
                         classes.push(c);
+                    }
+                    if config.clause_positions {
+                        let mut c: Vec<u32> = clause_indices(text)
+                            .into_iter()
+                            .map(|i| i.min(MAX_CLAUSES - 1) as u32)
+                            .collect();
+                        c.resize(words.len(), 0);
+                        clauses.push(c);
                     }
                     ids.push(words);
                 }
@@ -286,10 +297,16 @@ pub fn batch_inputs(
                 } else {
                     None
                 };
+                let clauses = if config.clause_positions {
+                    Some(pad_tokens(&clauses, 0, device)?)
+                } else {
+                    None
+                };
                 Some(TextInput::Tokens {
                     ids: pad_tokens(&ids, PAD, device)?,
                     lens,
                     lexicon,
+                    clauses,
                 })
             }
         }

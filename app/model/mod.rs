@@ -157,20 +157,26 @@ pub fn smoothed_ce(logp: &Tensor, labels: &[Vec<u32>], smoothing: f32) -> Result
     (per_row * keep)?.sum_all()?.neg()? / f64::from(n)
 }
 
-/// What may follow the tokens so far in an action sequence: a verb first and after `<sep>`,
-/// then at least one noun, then nouns, `<sep>` or `</s>`; nouns outside the task knowledge
-/// never.
-pub fn grammar_mask(vocab: &ActionVocab, previous: u32, opts: &DecodeOptions, out: &mut [f32]) {
+/// What may follow the tokens written so far (`written`, without `<s>`) in an action
+/// sequence: a verb first and after `<sep>`, then at least one noun, then nouns, `<sep>` or
+/// `</s>`; never a noun the step already has (`mix pan pan`; EPIC-100 repeats a noun class
+/// in 19 of its 9,668 validation narrations), nor one outside the task knowledge.
+pub fn grammar_mask(vocab: &ActionVocab, written: &[u32], opts: &DecodeOptions, out: &mut [f32]) {
     let v = vocab.len();
     let allowed = opts.allowed_nouns.as_ref();
     let verbs = opts.allowed_verbs.as_ref();
+    let previous = written.last().copied().unwrap_or(BOS);
+    let step_start = written.iter().rposition(|&t| t == SEP).map_or(0, |i| i + 1);
+    let in_step = &written[step_start..];
+    let noun_ok = |n: usize| {
+        allowed.is_none_or(|a| a.contains(&n)) && !in_step.contains(&vocab.noun_token(n))
+    };
     for (t, slot) in out.iter_mut().enumerate().take(v) {
         let ok = match (vocab.kind(previous), vocab.kind(t as u32)) {
             (ActionToken::Special(BOS) | ActionToken::Special(SEP), ActionToken::Verb(w)) => {
                 verbs.is_none_or(|a| a.contains(&w))
             }
-            (ActionToken::Verb(_), ActionToken::Noun(n)) => allowed.is_none_or(|a| a.contains(&n)),
-            (ActionToken::Noun(_), ActionToken::Noun(n)) => allowed.is_none_or(|a| a.contains(&n)),
+            (ActionToken::Verb(_) | ActionToken::Noun(_), ActionToken::Noun(n)) => noun_ok(n),
             (ActionToken::Noun(_), ActionToken::Special(SEP) | ActionToken::Special(EOS)) => true,
             _ => false,
         };
@@ -261,7 +267,7 @@ impl Model {
                     .step_logits(&ids, &mut cache, memories, &ctx)?
                     .squeeze(0)?
                     .to_vec1::<f32>()?;
-                grammar_mask(&self.vocab.actions, previous, opts, &mut mask);
+                grammar_mask(&self.vocab.actions, &out, opts, &mut mask);
                 let best = logp
                     .iter()
                     .zip(&mask)
@@ -298,8 +304,7 @@ impl Model {
                 .to_vec2::<f32>()?;
             let mut candidates: Vec<(usize, u32, f32)> = Vec::new();
             for (r, (hyp, score)) in hyps.iter().enumerate().take(rows) {
-                grammar_mask(&self.vocab.actions, last[r], opts, &mut mask);
-                let _ = hyp;
+                grammar_mask(&self.vocab.actions, hyp, opts, &mut mask);
                 for (t, (l, m)) in logp[r].iter().zip(&mask).enumerate() {
                     let s = score + l + m;
                     if s.is_finite() {
@@ -406,9 +411,21 @@ mod tests {
         let verbs = opts.allowed_verbs.clone().unwrap();
         assert_eq!(verbs.len(), actions.verbs.len() - 1);
         let mut mask = vec![0.0; actions.len()];
-        grammar_mask(&actions, BOS, &opts, &mut mask);
+        grammar_mask(&actions, &[], &opts, &mut mask);
         let knead = actions.verb_token(actions.verbs.len() - 1) as usize;
         assert_eq!(mask[knead], f32::NEG_INFINITY);
         assert_eq!(mask[actions.verb_token(0) as usize], 0.0);
+        // A step never names a noun twice; the next step may name it again.
+        let (take, bowl, cup) = (
+            actions.verb_token(0),
+            actions.noun_token(bowl),
+            actions.noun_token(cup),
+        );
+        grammar_mask(&actions, &[take, bowl], &opts, &mut mask);
+        assert_eq!(mask[bowl as usize], f32::NEG_INFINITY);
+        assert_eq!(mask[cup as usize], 0.0);
+        assert_eq!(mask[SEP as usize], 0.0);
+        grammar_mask(&actions, &[take, bowl, SEP, take], &opts, &mut mask);
+        assert_eq!(mask[bowl as usize], 0.0);
     }
 }

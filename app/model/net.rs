@@ -9,7 +9,7 @@ use super::layers::{
     Ctx, Embedding, FeedForward, KvCache, LayerNorm, Linear, Mha, ParamStore, causal_mask,
     positional,
 };
-use super::vocab::PAD;
+use super::vocab::{PAD, SEP};
 use crate::features::npy::Matrix;
 
 /// Per-dimension mean and standard deviation of a feature stream over a model's training
@@ -78,6 +78,9 @@ pub struct InputStats {
 /// The most positions a stream or a decoder may have.
 pub const MAX_POSITIONS: usize = 2048;
 
+/// The clauses and steps `clause_positions` tells apart; later ones share the last index.
+pub const MAX_CLAUSES: usize = 32;
+
 /// A stream of a batch: `(B, T, d)` and the real length of each row.
 #[derive(Clone)]
 pub struct Stream {
@@ -119,6 +122,8 @@ pub enum TextInput {
         /// With `text_lexicon`: per word the verb and noun tokens it names, each `(B, L)`,
         /// with `(B, L, 1)` masks that are 0 where a word names none.
         lexicon: Option<LexiconInput>,
+        /// With `clause_positions`: per word its clause index `(B, L)`.
+        clauses: Option<Tensor>,
     },
 }
 
@@ -145,6 +150,41 @@ pub struct Memory {
     pub x: Tensor,
     pub mask: Option<Tensor>,
     lens: Vec<usize>,
+    /// The text memory of a `copy_lexicon` model: the classes each word names.
+    copy: Option<CopyTable>,
+}
+
+/// What the copy head may copy from the subtitle words: per word the distribution over
+/// action tokens of the classes it names `(B, S, V)` (one class: 1; a verb and a noun: half
+/// each), and an additive mask `(B, 1, S)`, 0 at words that name a class and -1e9 elsewhere.
+#[derive(Clone)]
+struct CopyTable {
+    classes: Tensor,
+    mask: Tensor,
+}
+
+impl CopyTable {
+    fn new(l: &LexiconInput, v: usize) -> Result<Self> {
+        let one_hot = |ids: &Tensor| {
+            candle_core::Result::Ok(
+                candle_nn::encoding::one_hot(ids.clone(), v, 1f32, 0f32)?
+                    .to_device(ids.device())?,
+            )
+        };
+        let named = (one_hot(&l.verbs)?.broadcast_mul(&l.verb_mask)?
+            + one_hot(&l.nouns)?.broadcast_mul(&l.noun_mask)?)?;
+        let count = (&l.verb_mask + &l.noun_mask)?;
+        let classes = named.broadcast_div(&count.clamp(1.0, f64::MAX)?)?;
+        let mask = ((count.squeeze(2)?.clamp(0.0, 1.0)? - 1.0)? * 1e9)?.unsqueeze(1)?;
+        Ok(Self { classes, mask })
+    }
+
+    fn select(&self, index: &Tensor) -> Result<Self> {
+        Ok(Self {
+            classes: self.classes.index_select(index, 0)?,
+            mask: self.mask.index_select(index, 0)?,
+        })
+    }
 }
 
 impl Memory {
@@ -163,10 +203,22 @@ impl Memory {
         }
         .select(index)?;
         let mask = s.mask()?;
+        let copy = match &self.copy {
+            Some(table) => {
+                let ids = Tensor::from_vec(
+                    index.iter().map(|&i| i as u32).collect::<Vec<_>>(),
+                    index.len(),
+                    self.x.device(),
+                )?;
+                Some(table.select(&ids)?)
+            }
+            None => None,
+        };
         Ok(Self {
             x: s.x,
             mask,
             lens: s.lens,
+            copy,
         })
     }
 
@@ -351,6 +403,8 @@ pub struct DecoderCache {
     self_kv: Vec<KvCache>,
     memory_kv: Vec<[Option<(Tensor, Tensor)>; 3]>,
     pub position: usize,
+    /// With `clause_positions`: per batch row the step being written (the `<sep>`s fed).
+    steps: Vec<u32>,
 }
 
 #[derive(Clone)]
@@ -448,14 +502,101 @@ impl DecoderLayer {
     }
 }
 
-/// A decoder: token embedding, layers, generator.
+/// The pointer-generator head of `copy_lexicon` (See et al. 2017, over the classes the
+/// subtitle words name): `p = g p_gen + (1 - g) sum_i a_i classes_i`, renormalised, where `a`
+/// attends from the decoder state to the words that name a class and `g = sigmoid(w x + b)`.
+#[derive(Clone)]
+struct CopyHead {
+    query: Linear,
+    key: Linear,
+    gate: Linear,
+    d: usize,
+}
+
+impl CopyHead {
+    fn new(p: &ParamStore, name: &str, c: &ModelConfig) -> Result<Self> {
+        Ok(Self {
+            query: Linear::new(p, &format!("{name}.query"), c.d_c, c.d_c)?,
+            key: Linear::new(p, &format!("{name}.key"), c.d_t, c.d_c)?,
+            gate: Linear::new(p, &format!("{name}.gate"), c.d_c, 1)?,
+            d: c.d_c,
+        })
+    }
+
+    /// Log-probabilities `(B, L, V)` from the decoder states `x` `(B, L, d)`, the generator's
+    /// `logits` `(B, L, V)` and the copy table.
+    fn log_probs(
+        &self,
+        x: &Tensor,
+        logits: &Tensor,
+        table: &CopyTable,
+        text: &Tensor,
+    ) -> Result<Tensor> {
+        let q = self.query.forward(x)?;
+        let k = self.key.forward(text)?;
+        let scores = (q.matmul(&k.transpose(1, 2)?.contiguous()?)? / (self.d as f64).sqrt())?
+            .broadcast_add(&table.mask)?;
+        let att = candle_nn::ops::softmax(&scores, D::Minus1)?;
+        let p_copy = att.matmul(&table.classes)?;
+        // Attention on words that name no class (a clip without any) copies nothing.
+        let copied = p_copy.sum_keepdim(D::Minus1)?;
+        // In log space, so that a gate near 0 or 1 and a clip with nothing to copy stay exact:
+        // log p = log(g p_gen + (1 - g) p_copy) - log(g + (1 - g) copied).
+        let z = self.gate.forward(x)?;
+        let log_g = softplus(&z.neg()?)?.neg()?;
+        let log_rest = softplus(&z)?.neg()?;
+        let log_gen = candle_nn::ops::log_softmax(logits, D::Minus1)?;
+        let log_copy = p_copy.clamp(1e-30, 1.0)?.log()?;
+        let log_copied = copied.clamp(1e-30, 1.0)?.log()?;
+        let num = log_add(
+            &log_gen.broadcast_add(&log_g)?,
+            &log_copy.broadcast_add(&log_rest)?,
+        )?;
+        let den = log_add(&log_g, &(log_rest + log_copied)?)?;
+        num.broadcast_sub(&den)
+    }
+}
+
+/// `log(1 + exp(x))`, stable for large `|x|`.
+fn softplus(x: &Tensor) -> Result<Tensor> {
+    x.relu()? + (x.abs()?.neg()?.exp()? + 1.0)?.log()?
+}
+
+/// `log(exp(a) + exp(b))`, stable (one of them finite).
+fn log_add(a: &Tensor, b: &Tensor) -> Result<Tensor> {
+    let m = a.maximum(b)?;
+    m.clone() + ((a - &m)?.exp()? + (b - &m)?.exp()?)?.log()?
+}
+
+/// A decoder: token embedding, layers, generator (and the copy head of `copy_lexicon`).
 #[derive(Clone)]
 pub struct Decoder {
     embed: Embedding,
     layers: Vec<DecoderLayer>,
     generator: Linear,
+    copy: Option<CopyHead>,
+    /// The clause table of `clause_positions` (the action decoder's), indexed by step.
+    clauses: Option<Embedding>,
     d: usize,
     pe: Tensor,
+}
+
+/// Per position of `(B, L)` ids the index of the step it belongs to: the `<sep>`s up to and
+/// including it, capped at the last clause.
+fn step_indices(ids: &Tensor) -> Result<Tensor> {
+    let rows: Vec<Vec<u32>> = ids.to_vec2()?;
+    let (b, l) = ids.dims2()?;
+    let mut out = Vec::with_capacity(b * l);
+    for row in rows {
+        let mut step = 0u32;
+        for t in row {
+            if t == SEP {
+                step = (step + 1).min(MAX_CLAUSES as u32 - 1);
+            }
+            out.push(step);
+        }
+    }
+    Tensor::from_vec(out, (b, l), ids.device())
 }
 
 impl Decoder {
@@ -466,14 +607,22 @@ impl Decoder {
                 .map(|i| DecoderLayer::new(p, &format!("{name}.layer{i}"), c))
                 .collect::<Result<_>>()?,
             generator: Linear::new(p, &format!("{name}.generator"), c.d_c, vocab)?,
+            copy: None,
+            clauses: None,
             d: c.d_c,
             pe: positional(MAX_POSITIONS, c.d_c, p.device())?,
         })
     }
 
-    fn embed_at(&self, ids: &Tensor, start: usize, ctx: &Ctx) -> Result<Tensor> {
+    /// Token embeddings at positions `start..`, with their steps' clause embeddings
+    /// (`steps` `(B, L)`) when the decoder has the clause table.
+    fn embed_at(&self, ids: &Tensor, start: usize, steps: &Tensor, ctx: &Ctx) -> Result<Tensor> {
         let l = ids.dim(1)?;
-        let x = (self.embed.forward(ids)? * (self.d as f64).sqrt())?;
+        let mut x = self.embed.forward(ids)?;
+        if let Some(clauses) = &self.clauses {
+            x = (x + clauses.forward(steps)?)?;
+        }
+        let x = (x * (self.d as f64).sqrt())?;
         ctx.dropout(&x.broadcast_add(&self.pe.narrow(0, start, l)?)?)
     }
 
@@ -487,11 +636,26 @@ impl Decoder {
     ) -> Result<Tensor> {
         let l = ids.dim(1)?;
         let mask = causal_mask(rows, l, PAD, ids.device())?;
-        let mut x = self.embed_at(ids, 0, ctx)?;
+        let mut x = self.embed_at(ids, 0, &step_indices(ids)?, ctx)?;
         for layer in &self.layers {
             x = layer.forward(&x, &mask, memories, ctx)?;
         }
-        candle_nn::ops::log_softmax(&self.generator.forward(&x)?, D::Minus1)
+        let logits = self.generator.forward(&x)?;
+        match self.copying(memories) {
+            Some((head, table, text)) => head.log_probs(&x, &logits, table, text),
+            None => candle_nn::ops::log_softmax(&logits, D::Minus1),
+        }
+    }
+
+    /// The copy head and what it copies from, when the decoder has one and the subtitles
+    /// are present.
+    fn copying<'a>(
+        &'a self,
+        memories: &'a Memories,
+    ) -> Option<(&'a CopyHead, &'a CopyTable, &'a Tensor)> {
+        let head = self.copy.as_ref()?;
+        let text = memories.text.as_ref()?;
+        Some((head, text.copy.as_ref()?, &text.x))
     }
 
     /// A fresh decoding state with the memories' keys and values computed once.
@@ -510,6 +674,7 @@ impl Decoder {
             self_kv: vec![KvCache::default(); self.layers.len()],
             memory_kv,
             position: 0,
+            steps: Vec::new(),
         })
     }
 
@@ -521,10 +686,16 @@ impl Decoder {
         memories: &Memories,
         ctx: &Ctx,
     ) -> Result<Tensor> {
-        candle_nn::ops::log_softmax(&self.step_logits(ids, cache, memories, ctx)?, D::Minus1)
+        let scores = self.step_logits(ids, cache, memories, ctx)?;
+        if self.copying(memories).is_some() {
+            return Ok(scores);
+        }
+        candle_nn::ops::log_softmax(&scores, D::Minus1)
     }
 
-    /// The generator's logits `(B, V)` of the next token (greedy decoding needs no softmax).
+    /// Scores `(B, V)` of the next token whose argmax is the most likely token: the
+    /// generator's logits (greedy decoding needs no softmax), or the log-probabilities
+    /// with the copy head.
     pub fn step_logits(
         &self,
         ids: &Tensor,
@@ -532,7 +703,15 @@ impl Decoder {
         memories: &Memories,
         ctx: &Ctx,
     ) -> Result<Tensor> {
-        let mut x = self.embed_at(ids, cache.position, ctx)?;
+        let fed: Vec<u32> = ids.flatten_all()?.to_vec1()?;
+        cache.steps.resize(fed.len(), 0);
+        for (step, &t) in cache.steps.iter_mut().zip(&fed) {
+            if t == SEP {
+                *step = (*step + 1).min(MAX_CLAUSES as u32 - 1);
+            }
+        }
+        let steps = Tensor::from_vec(cache.steps.clone(), (fed.len(), 1), ids.device())?;
+        let mut x = self.embed_at(ids, cache.position, &steps, ctx)?;
         for (i, layer) in self.layers.iter().enumerate() {
             x = layer.step(
                 &x,
@@ -543,11 +722,20 @@ impl Decoder {
             )?;
         }
         cache.position += 1;
-        self.generator.forward(&x.i((.., 0, ..))?.contiguous()?)
+        let logits = self.generator.forward(&x)?;
+        let scores = match self.copying(memories) {
+            Some((head, table, text)) => head.log_probs(&x, &logits, table, text)?,
+            None => logits,
+        };
+        scores.i((.., 0, ..))?.contiguous()
     }
 
     /// Reorders a beam's caches to the rows `index`.
     pub fn reorder(cache: &mut DecoderCache, index: &Tensor) -> Result<()> {
+        if !cache.steps.is_empty() {
+            let index: Vec<u32> = index.to_vec1()?;
+            cache.steps = index.iter().map(|&i| cache.steps[i as usize]).collect();
+        }
         for kv in &mut cache.self_kv {
             if let (Some(k), Some(v)) = (&kv.k, &kv.v) {
                 kv.k = Some(k.index_select(index, 0)?);
@@ -627,6 +815,8 @@ pub struct Network {
     pub classifier: Classifier,
     pe_av: Tensor,
     pe_t: Tensor,
+    /// The clause table of `clause_positions` (subtitle clauses and action steps).
+    clause_embed: Option<Embedding>,
     /// `memory_norm`: the layer norms of the audio and visual encoder outputs.
     memory_norms: Option<[LayerNorm; 2]>,
     /// `(mean, 1/std)` of the visual and audio streams.
@@ -681,6 +871,15 @@ impl Network {
                 ])
             })
             .transpose()?;
+        let mut actions = actions;
+        if c.copy_lexicon {
+            actions.copy = Some(CopyHead::new(params, "Dact.copy", c)?);
+        }
+        let clause_embed = c
+            .clause_positions
+            .then(|| Embedding::new(params, "T.clause", MAX_CLAUSES, c.d_t))
+            .transpose()?;
+        actions.clauses = clause_embed.clone();
         Ok(Self {
             config: c.clone(),
             visual_embed,
@@ -694,6 +893,7 @@ impl Network {
             memory_norms,
             pe_av: positional(MAX_POSITIONS, c.d_av, dev)?,
             pe_t: positional(MAX_POSITIONS, c.d_t, dev)?,
+            clause_embed,
             visual_stats: None,
             audio_stats: None,
         })
@@ -787,7 +987,12 @@ impl Network {
                         s.lens.clone(),
                     ),
                     (
-                        TextInput::Tokens { ids, lens, lexicon },
+                        TextInput::Tokens {
+                            ids,
+                            lens,
+                            lexicon,
+                            clauses,
+                        },
                         TextEmbed::Table(table, classes),
                     ) => {
                         let mut x = table.forward(ids)?;
@@ -806,6 +1011,15 @@ impl Network {
                             }
                             (None, _) => {}
                         }
+                        match (&self.clause_embed, clauses) {
+                            (Some(table), Some(clauses)) => x = (x + table.forward(clauses)?)?,
+                            (Some(_), None) => {
+                                return Err(candle_core::Error::Msg(
+                                    "the model reads the subtitles' clause positions, and the input has none".into(),
+                                ));
+                            }
+                            (None, _) => {}
+                        }
                         let x = (x * (c.d_t as f64).sqrt())?;
                         let t = x.dim(1)?;
                         (
@@ -819,6 +1033,12 @@ impl Network {
                         ));
                     }
                 };
+                let copy = match input {
+                    TextInput::Tokens {
+                        lexicon: Some(l), ..
+                    } if c.copy_lexicon => Some(CopyTable::new(l, c.v_act)?),
+                    _ => None,
+                };
                 let s = Stream { x, lens };
                 let mask = s.mask()?;
                 let mut x = s.x;
@@ -829,6 +1049,7 @@ impl Network {
                     x,
                     mask,
                     lens: s.lens,
+                    copy,
                 })
             }
             None => None,
@@ -839,7 +1060,12 @@ impl Network {
                     Some(n) => n.forward(&x, ctx)?,
                     None => x,
                 };
-                Ok::<_, candle_core::Error>(Memory { x, mask, lens })
+                Ok::<_, candle_core::Error>(Memory {
+                    x,
+                    mask,
+                    lens,
+                    copy: None,
+                })
             })
             .transpose()
         };

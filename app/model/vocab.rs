@@ -183,13 +183,15 @@ impl TokenLexicon {
     }
 
     /// Per subtitle word (as `WordVocab::encode` splits the text), the verb and the noun
-    /// token it names, `PAD` for none.
+    /// token it names in its context (`Lexicon::read_words`: `pick up`, `slow cooker`),
+    /// `PAD` for none.
     pub fn encode(&self, text: &str) -> Vec<[u32; 2]> {
-        tokenize(text)
-            .iter()
-            .map(|w| {
-                let verb = self.lexicon.verb(w).and_then(|v| self.verbs.get(&v.key));
-                let noun = self.lexicon.noun(w).and_then(|n| self.nouns.get(&n.key));
+        self.lexicon
+            .read_words(&tokenize(text))
+            .into_iter()
+            .map(|(verb, noun)| {
+                let verb = verb.and_then(|v| self.verbs.get(&v.key));
+                let noun = noun.and_then(|n| self.nouns.get(&n.key));
                 [verb.copied().unwrap_or(PAD), noun.copied().unwrap_or(PAD)]
             })
             .collect()

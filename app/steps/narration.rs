@@ -126,6 +126,63 @@ impl Lexicon {
         }
     }
 
+    /// Per word of `words`, the verb and the noun class it names in its context: a two-word
+    /// phrasal verb (`pick up`, `turn on`) names its verb on both words; a phrase of two or
+    /// three words that names a noun (`chopping board`, `slow cooker`), longest first, names
+    /// it on each of its words; any other word names what it names alone.
+    pub fn read_words(&self, words: &[String]) -> Vec<(Option<&VerbRef>, Option<&NounRef>)> {
+        let n = words.len();
+        let mut verbs: Vec<Option<&VerbRef>> = words.iter().map(|w| self.verb(w)).collect();
+        let mut phrasal = vec![false; n];
+        for i in 1..n {
+            if let Some(v) = self.verb(&format!("{}-{}", words[i - 1], words[i])) {
+                verbs[i - 1] = Some(v);
+                verbs[i] = Some(v);
+                phrasal[i - 1] = true;
+                phrasal[i] = true;
+            }
+        }
+        // A particle a few words later, before the next verb, as `parse_clause` reads it
+        // (`turn tap off`, `put potatoes in cupboard`).
+        for i in 0..n {
+            if phrasal[i] || verbs[i].is_none() {
+                continue;
+            }
+            for j in i + 1..n.min(i + 5) {
+                let particle = PARTICLES.contains(&words[j].as_str());
+                if let Some(v) = particle
+                    .then(|| self.verb(&format!("{}-{}", words[i], words[j])))
+                    .flatten()
+                {
+                    verbs[i] = Some(v);
+                    verbs[j] = Some(v);
+                    break;
+                }
+                if !particle && self.verb(&words[j]).is_some() {
+                    break;
+                }
+            }
+        }
+        let mut nouns: Vec<Option<&NounRef>> = vec![None; n];
+        let mut i = 0;
+        while i < n {
+            let phrase = (2..=3.min(n - i))
+                .rev()
+                .find_map(|k| self.noun_phrase(&words[i..i + k]).map(|noun| (k, noun)));
+            match phrase {
+                Some((k, noun)) => {
+                    nouns[i..i + k].fill(Some(noun));
+                    i += k;
+                }
+                None => {
+                    nouns[i] = self.noun(&words[i]);
+                    i += 1;
+                }
+            }
+        }
+        verbs.into_iter().zip(nouns).collect()
+    }
+
     /// Reads one clause as a step: the first word (or hyphenated phrase) that names a verb,
     /// joined with a later particle where that names a phrasal verb, then the nouns after it,
     /// longest phrases first. `None` when there is no verb or no noun.
@@ -221,5 +278,44 @@ mod tests {
         assert_eq!(text("take chopping board"), "take board:chopping");
         assert_eq!(text("put potatoes in cupboard"), "insert potato cupboard");
         assert_eq!(text("take lid off pan"), "remove lid pan");
+
+        // Word by word, in context (the model's lexicon input).
+        let read = |t: &str| -> Vec<(Option<String>, Option<String>)> {
+            lexicon
+                .read_words(&words(t))
+                .into_iter()
+                .map(|(v, n)| (v.map(|v| v.key.clone()), n.map(|n| n.key.clone())))
+                .collect()
+        };
+        let s = |k: &str| Some(k.to_string());
+        assert_eq!(
+            read("pick up slow cooker"),
+            [
+                (s("take"), None),
+                (s("take"), None),
+                (None, s("cooker:slow")),
+                (None, s("cooker:slow"))
+            ]
+        );
+        assert_eq!(
+            read("wash chopping board"),
+            [
+                (s("wash"), None),
+                (None, s("board:chopping")),
+                (None, s("board:chopping"))
+            ]
+        );
+        assert_eq!(read("cup"), [(None, s("cup"))]);
+        assert_eq!(
+            read("put potatoes in cupboard"),
+            [
+                (s("insert"), None),
+                (None, s("potato")),
+                (s("insert"), None),
+                (None, s("cupboard"))
+            ]
+        );
+        // Not past the next verb.
+        assert_eq!(read("put cup wash in sink")[0].0, s("put"));
     }
 }
