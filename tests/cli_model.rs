@@ -74,6 +74,8 @@ fn epic_narrations_train_evaluate_and_cross_validate_as_text_only_clips() {
                 "--lr",
                 "1e-3",
             ])
+            // The text path's additions: the lexicon input, the copy head, clause positions.
+            .args(["--lexicon", "--copy", "--clauses"])
             .args(["--epic-dir", &s(&epic), "--out", &s(&out), "--json"])
             .assert()
             .success()
@@ -81,6 +83,10 @@ fn epic_narrations_train_evaluate_and_cross_validate_as_text_only_clips() {
             .stdout,
     );
     assert_eq!(report["epochs"], 3);
+    let config = json_of(&std::fs::read(out.join("config.json")).unwrap());
+    for flag in ["text_lexicon", "copy_lexicon", "clause_positions"] {
+        assert_eq!(config["config"][flag], true, "{flag}");
+    }
     assert!(report["val"]["meteor"].as_f64().unwrap() >= 0.0);
     for f in [
         "model.safetensors",
@@ -183,6 +189,20 @@ fn epic_narrations_train_evaluate_and_cross_validate_as_text_only_clips() {
             .stdout,
     );
     assert_eq!(cv["folds"].as_array().unwrap().len(), 3);
+    // The copy head copies the lexicon's classes: without it, a usage error.
+    sous()
+        .args([
+            "train",
+            "--data",
+            &s(&train),
+            "--mode",
+            "baseline",
+            "--copy",
+        ])
+        .args(["--out", &s(&dir.path().join("no-lexicon"))])
+        .assert()
+        .failure()
+        .stderr(contains("--lexicon"));
     assert!(cv["mean"]["meteor"].is_number());
     assert!(dir.path().join("cv/fold-2/model.safetensors").is_file());
 }

@@ -166,10 +166,7 @@ struct CopyTable {
 impl CopyTable {
     fn new(l: &LexiconInput, v: usize) -> Result<Self> {
         let one_hot = |ids: &Tensor| {
-            candle_core::Result::Ok(
-                candle_nn::encoding::one_hot(ids.clone(), v, 1f32, 0f32)?
-                    .to_device(ids.device())?,
-            )
+            candle_nn::encoding::one_hot(ids.clone(), v, 1f32, 0f32)?.to_device(ids.device())
         };
         let named = (one_hot(&l.verbs)?.broadcast_mul(&l.verb_mask)?
             + one_hot(&l.nouns)?.broadcast_mul(&l.noun_mask)?)?;
