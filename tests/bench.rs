@@ -208,6 +208,35 @@ fn kitchen_bench_is_made_in_the_real_layouts_and_the_benchmark_runs_on_it() {
     );
     assert!(md.contains("subtitles as ASR (30.9 % WER)"), "{md}");
 
+    // A stopped run goes on with --resume: the models trained to the end are reused, one
+    // whose training was cut off (fewer epochs in its log) is trained again, and the table
+    // is the same.
+    let models = results_dir.join("models");
+    let reused = models.join("seed2-fold2/weak/train.jsonl");
+    let stamp = |p: &Path| std::fs::metadata(p).unwrap().modified().unwrap();
+    let before = stamp(&reused);
+    let cut = models.join("seed1-fold1/baseline/train.jsonl");
+    let log = std::fs::read_to_string(&cut).unwrap();
+    std::fs::write(&cut, log.lines().next().unwrap()).unwrap();
+    let again = run_json(&[
+        "bench",
+        "run",
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        results_dir.to_str().unwrap(),
+        "--seeds",
+        "1,2",
+        "--epochs",
+        "4",
+        "--quick",
+        "--resume",
+        "--json",
+    ]);
+    assert_eq!(again, results);
+    assert_eq!(stamp(&reused), before);
+    assert_eq!(std::fs::read_to_string(&cut).unwrap().lines().count(), 2);
+
     // The bundled model's recipe on it: kitchen-bench and the EPIC narrations with classes of
     // the built-in vocabulary, scored on held-out videos, with its card; `sous eval` runs it.
     let model_dir = dir.path().join("default");
@@ -332,8 +361,9 @@ fn the_epic_text_bench_scores_the_model_next_to_both_baselines_on_held_out_video
     assert_eq!(r["split"]["test_videos"], 3);
     assert_eq!(r["split"]["val_videos"], 2);
     assert_eq!(r["split"]["train_videos"], 10);
-    // Windows of the training videos: 16 starts in each 20-row video.
-    assert_eq!(r["split"]["train_clips"], 160);
+    // Windows of the training videos: one starting at each of the 20 rows of a video (the
+    // last four shorter).
+    assert_eq!(r["split"]["train_clips"], 200);
     let dictionary = r["dictionary"]["meteor"].as_f64().unwrap();
     let narrations = r["narrations"]["meteor"].as_f64().unwrap();
     assert!(
@@ -344,6 +374,9 @@ fn the_epic_text_bench_scores_the_model_next_to_both_baselines_on_held_out_video
     assert_eq!(model["runs"].as_array().unwrap().len(), 2);
     assert!(model["test"]["std"]["meteor"].as_f64().unwrap() >= 0.0);
     let md = std::fs::read_to_string(out.join("EPIC.md")).unwrap();
-    assert!(md.contains("| dictionary parser |") && md.contains("| model: words + lexicon |"));
+    assert!(
+        md.contains("| dictionary parser |")
+            && md.contains("| model: words + lexicon + copy + clauses |")
+    );
     assert!(out.join("data/test.jsonl").is_file());
 }

@@ -842,3 +842,20 @@ fn clause_positions_tell_the_decoder_which_step_it_writes() {
     assert!(loaded.config.clause_positions);
     assert_eq!(max_abs_diff(&text(&loaded, two), &text(&m, two)), 0.0);
 }
+
+#[test]
+fn the_shipped_configurations_load_and_fit_together() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let config: ModelConfig =
+            serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        config
+            .check()
+            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        n += 1;
+    }
+    assert!(n > 0);
+}

@@ -55,7 +55,28 @@ pub struct RunOptions {
     pub train_ablations: bool,
     /// Simulate the generated plans (task success by the simulator).
     pub simulate: bool,
+    /// Reuse the models an earlier run into the same folder trained to the end (see
+    /// [`finished`]); the rest are trained.
+    pub resume: bool,
     pub progress: bool,
+}
+
+/// Whether `dir` holds a model trained to the end: its checkpoint, and a `train.jsonl` whose
+/// last record is epoch `epochs` (a run stopped during training left fewer).
+pub fn finished(dir: &Path, epochs: usize) -> bool {
+    if !dir.join("model.safetensors").is_file() {
+        return false;
+    }
+    let Ok(text) = std::fs::read_to_string(dir.join("train.jsonl")) else {
+        return false;
+    };
+    text.lines().count() == epochs
+        && text
+            .lines()
+            .last()
+            .and_then(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+            .and_then(|v| v.get("epoch").and_then(|e| e.as_u64()))
+            == Some(epochs as u64)
 }
 
 /// One row: its scores per seed (each the mean over the folds) and their statistics.
@@ -215,6 +236,14 @@ pub fn run(vocab: &Vocabulary, opts: &RunOptions) -> Result<RunResults, BenchErr
             }
         };
 
+    let resumed = |dir: &Path, epochs: usize| {
+        let done = opts.resume && finished(dir, epochs);
+        if done {
+            tracing::info!(model = %dir.display(), "reused: trained to the end by an earlier run");
+        }
+        done
+    };
+
     // Per row name: the fold means per seed.
     let mut per_row: BTreeMap<String, Vec<Scores>> = BTreeMap::new();
     let mut sim_rows: BTreeMap<String, Vec<f64>> = BTreeMap::new();
@@ -228,20 +257,22 @@ pub fn run(vocab: &Vocabulary, opts: &RunOptions) -> Result<RunResults, BenchErr
             let dir = opts.out.join("models").join(format!("seed{seed}-fold{f}"));
             // The three models.
             let base_dir = dir.join("baseline");
-            let mut base =
-                fresh(seed, "baseline").build(vocab, &d.train_actions, &data_path, &device)?;
-            train(
-                &mut base,
-                &d.train_actions,
-                Some(&d.val),
-                &train_opts(
-                    Mode::Baseline,
-                    seed,
-                    base_dir.clone(),
-                    opts.epochs,
-                    none.clone(),
-                ),
-            )?;
+            if !resumed(&base_dir, opts.epochs) {
+                let mut base =
+                    fresh(seed, "baseline").build(vocab, &d.train_actions, &data_path, &device)?;
+                train(
+                    &mut base,
+                    &d.train_actions,
+                    Some(&d.val),
+                    &train_opts(
+                        Mode::Baseline,
+                        seed,
+                        base_dir.clone(),
+                        opts.epochs,
+                        none.clone(),
+                    ),
+                )?;
+            }
             let base = checkpoint::load_for(&base_dir, &device, vocab)?;
             scorer.score(&mut fold_rows, "baseline", &base, &d.test, &none, false)?;
             scorer.score(
@@ -254,20 +285,22 @@ pub fn run(vocab: &Vocabulary, opts: &RunOptions) -> Result<RunResults, BenchErr
             )?;
 
             let mt_dir = dir.join("multitask");
-            let mut mt =
-                fresh(seed, "multitask").build(vocab, &d.train_all, &data_path, &device)?;
-            train(
-                &mut mt,
-                &d.train_all,
-                Some(&d.val),
-                &train_opts(
-                    Mode::Multitask,
-                    seed,
-                    mt_dir.clone(),
-                    opts.epochs,
-                    none.clone(),
-                ),
-            )?;
+            if !resumed(&mt_dir, opts.epochs) {
+                let mut mt =
+                    fresh(seed, "multitask").build(vocab, &d.train_all, &data_path, &device)?;
+                train(
+                    &mut mt,
+                    &d.train_all,
+                    Some(&d.val),
+                    &train_opts(
+                        Mode::Multitask,
+                        seed,
+                        mt_dir.clone(),
+                        opts.epochs,
+                        none.clone(),
+                    ),
+                )?;
+            }
             let mut mt = checkpoint::load_for(&mt_dir, &device, vocab)?;
             scorer.score(&mut fold_rows, "multi-task", &mt, &d.test, &none, false)?;
             scorer.score(
@@ -291,27 +324,29 @@ pub fn run(vocab: &Vocabulary, opts: &RunOptions) -> Result<RunResults, BenchErr
             fold_captions.push(score_corpus(&meteor, &hyps, &refs).meteor);
 
             let weak_dir = dir.join("weak");
-            train_classifier(
-                &mut mt,
-                &d.pairs,
-                opts.epochs,
-                opts.batch_size,
-                opts.lr,
-                seed,
-            )?;
-            let mut weak = mt;
-            train(
-                &mut weak,
-                &d.train_all,
-                Some(&d.val),
-                &train_opts(
-                    Mode::Weak,
+            if !resumed(&weak_dir, opts.epochs.div_ceil(2)) {
+                train_classifier(
+                    &mut mt,
+                    &d.pairs,
+                    opts.epochs,
+                    opts.batch_size,
+                    opts.lr,
                     seed,
-                    weak_dir.clone(),
-                    opts.epochs.div_ceil(2),
-                    none.clone(),
-                ),
-            )?;
+                )?;
+                let mut weak = mt;
+                train(
+                    &mut weak,
+                    &d.train_all,
+                    Some(&d.val),
+                    &train_opts(
+                        Mode::Weak,
+                        seed,
+                        weak_dir.clone(),
+                        opts.epochs.div_ceil(2),
+                        none.clone(),
+                    ),
+                )?;
+            }
             let weak = checkpoint::load_for(&weak_dir, &device, vocab)?;
             let generated = scorer.score(
                 &mut fold_rows,
@@ -382,24 +417,26 @@ pub fn run(vocab: &Vocabulary, opts: &RunOptions) -> Result<RunResults, BenchErr
                 ] {
                     let drop = HashSet::from([stream]);
                     let ab_dir = dir.join(format!("without-{name}"));
-                    let mut m = fresh(seed, &format!("without-{name}")).build(
-                        vocab,
-                        &d.train_all,
-                        &data_path,
-                        &device,
-                    )?;
-                    train(
-                        &mut m,
-                        &d.train_all,
-                        Some(&d.val),
-                        &train_opts(
-                            Mode::Multitask,
-                            seed,
-                            ab_dir.clone(),
-                            opts.epochs,
-                            drop.clone(),
-                        ),
-                    )?;
+                    if !resumed(&ab_dir, opts.epochs) {
+                        let mut m = fresh(seed, &format!("without-{name}")).build(
+                            vocab,
+                            &d.train_all,
+                            &data_path,
+                            &device,
+                        )?;
+                        train(
+                            &mut m,
+                            &d.train_all,
+                            Some(&d.val),
+                            &train_opts(
+                                Mode::Multitask,
+                                seed,
+                                ab_dir.clone(),
+                                opts.epochs,
+                                drop.clone(),
+                            ),
+                        )?;
+                    }
                     let m = checkpoint::load_for(&ab_dir, &device, vocab)?;
                     scorer.score(
                         &mut fold_rows,

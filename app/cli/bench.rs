@@ -41,6 +41,10 @@ Writes OUT/results.json, OUT/RESULTS.md and the models (OUT/models)."
         /// A smaller run: half the epochs, no training-time ablations.
         #[arg(long)]
         quick: bool,
+        /// Go on with a stopped run into the same --out: reuse each model it trained to the
+        /// end (its train.jsonl holds every epoch), train the others.
+        #[arg(long)]
+        resume: bool,
         #[arg(long)]
         json: bool,
     },
@@ -155,6 +159,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
             batch_size,
             lr,
             quick,
+            resume,
             json,
         } => {
             let config = bench_config(&config, epochs, batch_size, lr)?;
@@ -168,6 +173,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
                 lr,
                 train_ablations: !quick,
                 simulate: true,
+                resume,
                 progress: !json && std::io::IsTerminal::is_terminal(&std::io::stderr()),
             };
             let results = kitchen_run::run(&Vocabulary::builtin(), &opts)?;
