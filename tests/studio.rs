@@ -1271,35 +1271,55 @@ fn corrections_fine_tune_the_model_in_the_background_and_a_better_model_is_switc
     h.get_by_label("current model");
     h.get_by_label("fine-tuned");
     snapshot(&mut h, "teacher_fine_tune");
-    if report.improved() {
-        h.get_by_label("Use the fine-tuned model").click();
-        h.run_steps(2);
-        assert_eq!(studio(&h).model_dir.as_deref(), Some(out.as_path()));
-        h.get_by_label_contains("model: sous-default+corrections: METEOR");
-        // The next start of the studio uses it.
-        assert_eq!(
-            sous::ui::finetune::remembered_model(&models),
-            Some(std::path::absolute(&out).unwrap())
-        );
-        // The Model menu switches back to the model the studio started with.
-        h.get_by_label("Model").click();
-        h.run_steps(2);
-        h.get_by_label_contains("finetuned-1: sous-default+corrections");
-        h.get_by_label_contains("default: sous-default: METEOR")
-            .click();
-        h.run_steps(2);
-        assert_eq!(studio(&h).model_dir.as_deref(), Some(base.as_path()));
-        assert_eq!(
-            sous::ui::finetune::remembered_model(&models),
-            Some(std::path::absolute(&base).unwrap())
-        );
-    } else {
+    // Whether the fine-tuned model scores better depends on the model in use: both answers
+    // are gone through, the one this run did not give with its scores set by hand.
+    if !report.improved() {
         assert!(h.query_by_label("Use the fine-tuned model").is_none());
-        h.get_by_label("Discard").click();
-        h.run_steps(1);
-        assert_eq!(studio(&h).model_dir.as_deref(), Some(base.as_path()));
-        assert!(!out.exists());
+        let mut better = report.clone();
+        better.new.meteor = better.old.meteor + 0.01;
+        h.state_mut().studio.finetune.outcome = Some(FineTuneOutcome::Done(better));
+        h.run_steps(2);
     }
+    h.get_by_label("Use the fine-tuned model").click();
+    h.run_steps(2);
+    assert_eq!(studio(&h).model_dir.as_deref(), Some(out.as_path()));
+    h.get_by_label_contains("model: sous-default+corrections: METEOR");
+    // The next start of the studio uses it.
+    assert_eq!(
+        sous::ui::finetune::remembered_model(&models),
+        Some(std::path::absolute(&out).unwrap())
+    );
+    // The Model menu switches back to the model the studio started with.
+    h.get_by_label("Model").click();
+    h.run_steps(2);
+    h.get_by_label_contains("finetuned-1: sous-default+corrections");
+    h.get_by_label_contains("default: sous-default: METEOR")
+        .click();
+    h.run_steps(2);
+    assert_eq!(studio(&h).model_dir.as_deref(), Some(base.as_path()));
+    assert_eq!(
+        sous::ui::finetune::remembered_model(&models),
+        Some(std::path::absolute(&base).unwrap())
+    );
+
+    // A model that is not better cannot be used, and Discard deletes it.
+    h.state_mut().studio.start_fine_tune();
+    h.state_mut().studio.poll_fine_tune(true);
+    h.run_steps(2);
+    let mut worse = match &studio(&h).finetune.outcome {
+        Some(FineTuneOutcome::Done(r)) => r.clone(),
+        other => panic!("{other:?}"),
+    };
+    let second = models.join("finetuned-2");
+    assert!(second.join("scores.json").is_file());
+    worse.new.meteor = worse.new.meteor.min(worse.old.meteor);
+    h.state_mut().studio.finetune.outcome = Some(FineTuneOutcome::Done(worse));
+    h.run_steps(2);
+    assert!(h.query_by_label("Use the fine-tuned model").is_none());
+    h.get_by_label("Discard").click();
+    h.run_steps(1);
+    assert_eq!(studio(&h).model_dir.as_deref(), Some(base.as_path()));
+    assert!(!second.exists());
     // Cancel stops a run and leaves nothing behind.
     let before: Vec<_> = std::fs::read_dir(&models).unwrap().collect();
     h.state_mut().studio.start_fine_tune();

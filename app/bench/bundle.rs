@@ -5,7 +5,7 @@
 //!
 //! The in-house videos are split as fold 0 of `sous bench run` (test: every third video of
 //! its seeded order, validation: the next third, the rest joins training), and EPIC by video
-//! as `sous bench epic` splits it; EPIC training reads every window of 5 consecutive steps.
+//! as `sous bench epic` splits it; EPIC training reads every window of 5 consecutive steps (shorter at the end of a video).
 
 use std::collections::{BTreeMap, HashSet};
 use std::path::PathBuf;
@@ -162,8 +162,13 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
     }
 
     let device = Device::Cpu;
+    // The text path's additions that let it read narrations about as well as the dictionary
+    // parser (docs/results.md): the copy head and clause positions, with the lexicon input.
+    let mut config = opts.config.clone();
+    config.copy_lexicon = true;
+    config.clause_positions = true;
     let mut model = FreshModel {
-        config: opts.config.clone(),
+        config,
         seed: opts.seed,
         lexicon: true,
         id: "default".into(),
@@ -255,8 +260,10 @@ pub fn markdown(c: &ModelCard) -> String {
          The model sous uses when no other is chosen (`sous studio`, `sous generate`, \
          `sous eval`). It reads a segment's video and audio features (the built-in \
          extractors) and its subtitle words, each word also through the classes the step \
-         vocabulary's instance lists give it, and writes the segment's steps in the built-in \
-         vocabulary's classes; a caption decoder was trained alongside (multi-task).\n\n\
+         vocabulary's instance lists give it and the index of its clause, and writes the \
+         segment's steps in the built-in vocabulary's classes, copying a class a word names \
+         where that is likelier (the copy head); a caption decoder was trained alongside \
+         (multi-task).\n\n\
          ## Configuration\n\n\
          `{name}` ({params} parameters): d_av {d_av}, d_t {d_t}, d_c {d_c}, {layers} layers, \
          {heads} heads, dropout {dropout}, label smoothing {ls}; visual input {vin}, audio \
@@ -295,7 +302,7 @@ pub fn markdown(c: &ModelCard) -> String {
          fold 0 of `sous bench run`; each kitchen-bench training clip is seen {} times an epoch \
          (a quarter of the EPIC windows). EPIC-100: the annotation rows whose verb and nouns the \
          built-in vocabulary has, split by video (10 % validation, 20 % test, split seed 0), \
-         training on every window of {EPIC_CLIP_STEPS} steps. The EPIC-KITCHENS-100 \
+         training on every window of {EPIC_CLIP_STEPS} steps (shorter at the end of a video). The EPIC-KITCHENS-100 \
          annotations are CC BY-NC 4.0: the weights learned from them are for non-commercial \
          use.\n\n## Scores\n\n| test set | clips | BLEU-1 | BLEU-2 | METEOR | WER | action error | task success |\n|---|---|---|---|---|---|---|---|\n",
         c.kitchen_bench_seed
