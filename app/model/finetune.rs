@@ -352,9 +352,14 @@ mod tests {
     #[test]
     fn the_status_bar_reads_the_bundled_models_card() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-        let s = model_summary(&root.join("models/default")).unwrap();
+        let dir = root.join("models/default");
+        let s = model_summary(&dir).unwrap();
+        let card: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("card.json")).unwrap()).unwrap();
+        let meteor = card["tests"][0]["scores"]["meteor"].as_f64().unwrap();
         assert!(
-            s.starts_with("sous-default: METEOR 0.38") && s.contains("kitchen-bench in-house"),
+            s.starts_with(&format!("sous-default: METEOR {meteor:.3}"))
+                && s.contains("kitchen-bench in-house"),
             "{s}"
         );
         assert_eq!(model_summary(Path::new("/nonexistent")), None);
