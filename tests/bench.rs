@@ -158,7 +158,7 @@ fn kitchen_bench_is_made_in_the_real_layouts_and_the_benchmark_runs_on_it() {
 
     // The benchmark on it, reduced to one seed and a few epochs.
     let results_dir = dir.path().join("results");
-    let results = run_json(&[
+    let bench_run = [
         "bench",
         "run",
         "--data",
@@ -171,7 +171,8 @@ fn kitchen_bench_is_made_in_the_real_layouts_and_the_benchmark_runs_on_it() {
         "4",
         "--quick",
         "--json",
-    ]);
+    ];
+    let results = run_json(&bench_run);
     let names: Vec<&str> = results["main"]
         .as_array()
         .unwrap()
@@ -218,21 +219,7 @@ fn kitchen_bench_is_made_in_the_real_layouts_and_the_benchmark_runs_on_it() {
     let cut = models.join("seed1-fold1/baseline/train.jsonl");
     let log = std::fs::read_to_string(&cut).unwrap();
     std::fs::write(&cut, log.lines().next().unwrap()).unwrap();
-    let again = run_json(&[
-        "bench",
-        "run",
-        "--data",
-        data.to_str().unwrap(),
-        "--out",
-        results_dir.to_str().unwrap(),
-        "--seeds",
-        "1,2",
-        "--epochs",
-        "4",
-        "--quick",
-        "--resume",
-        "--json",
-    ]);
+    let again = run_json(&[&bench_run[..], &["--resume"]].concat());
     assert_eq!(again, results);
     assert_eq!(stamp(&reused), before);
     assert_eq!(std::fs::read_to_string(&cut).unwrap().lines().count(), 2);

@@ -11,6 +11,7 @@ use sous::features::npy::Matrix;
 use sous::metrics::Meteor;
 use sous::model::data::{Example, batch_inputs};
 use sous::model::layers::Ctx;
+use sous::model::net::Memories;
 use sous::model::train::{Mode, TrainOptions, evaluate, train, train_classifier};
 use sous::model::vocab::{ActionVocab, BOS, SEP, WordVocab};
 use sous::model::{DecodeOptions, Model, ModelConfig, Vocabularies, checkpoint, smoothed_ce};
@@ -257,6 +258,35 @@ fn training_is_reproducible_for_a_seed() {
     assert_eq!(run(), run());
 }
 
+/// The action decoder's teacher-forced log-probabilities `(1, L, V)` of `tokens`, after
+/// checking that decoding them one by one through the KV cache scores the same.
+fn teacher_forced_as_cached(model: &Model, memories: &Memories, tokens: &[u32]) -> Tensor {
+    let ctx = Ctx::eval();
+    let ids = Tensor::from_vec(tokens.to_vec(), (1, tokens.len()), &Device::Cpu).unwrap();
+    let full = model
+        .net
+        .actions
+        .forward(&ids, &[tokens.to_vec()], memories, &ctx)
+        .unwrap();
+    let mut cache = model.net.actions.start(memories).unwrap();
+    for (i, &t) in tokens.iter().enumerate() {
+        let step = model
+            .net
+            .actions
+            .step(
+                &Tensor::from_vec(vec![t], (1, 1), &Device::Cpu).unwrap(),
+                &mut cache,
+                memories,
+                &ctx,
+            )
+            .unwrap();
+        let want = full.get(0).unwrap().get(i).unwrap();
+        let diff = max_abs_diff(&step.squeeze(0).unwrap(), &want);
+        assert!(diff < 1e-4, "position {i}: {diff}");
+    }
+    full
+}
+
 #[test]
 fn the_kv_cache_decodes_what_teacher_forcing_scores() {
     let (model, examples, _) = tiny_model(5);
@@ -268,31 +298,8 @@ fn the_kv_cache_decodes_what_teacher_forcing_scores() {
         &Device::Cpu,
     )
     .unwrap();
-    let ctx = Ctx::eval();
-    let memories = model.net.encode(&inputs, &ctx).unwrap();
-    let tokens = vec![BOS, 7, 30, 4, 9, 31];
-    let ids = Tensor::from_vec(tokens.clone(), (1, tokens.len()), &Device::Cpu).unwrap();
-    let full = model
-        .net
-        .actions
-        .forward(&ids, std::slice::from_ref(&tokens), &memories, &ctx)
-        .unwrap();
-    let mut cache = model.net.actions.start(&memories).unwrap();
-    for (i, &t) in tokens.iter().enumerate() {
-        let step = model
-            .net
-            .actions
-            .step(
-                &Tensor::from_vec(vec![t], (1, 1), &Device::Cpu).unwrap(),
-                &mut cache,
-                &memories,
-                &ctx,
-            )
-            .unwrap();
-        let want = full.get(0).unwrap().get(i).unwrap();
-        let diff = max_abs_diff(&step.squeeze(0).unwrap(), &want);
-        assert!(diff < 1e-4, "position {i}: {diff}");
-    }
+    let memories = model.net.encode(&inputs, &Ctx::eval()).unwrap();
+    teacher_forced_as_cached(&model, &memories, &[BOS, 7, 30, 4, 9, 31]);
 }
 
 #[test]
@@ -639,28 +646,13 @@ fn the_copy_head_copies_the_classes_the_words_name_and_keeps_a_distribution() {
         };
         let inputs =
             batch_inputs(&[&e], &m.config, &m.vocab, &HashSet::new(), &Device::Cpu).unwrap();
-        let ctx = Ctx::eval();
-        let memories = m.net.encode(&inputs, &ctx).unwrap();
-        let tokens = vec![BOS, 7, 30, SEP, 9];
-        let ids = Tensor::from_vec(tokens.clone(), (1, 5), &Device::Cpu).unwrap();
-        let full = m
-            .net
-            .actions
-            .forward(&ids, std::slice::from_ref(&tokens), &memories, &ctx)
-            .unwrap();
+        let memories = m.net.encode(&inputs, &Ctx::eval()).unwrap();
         // The cached steps score what teacher forcing does.
-        let mut cache = m.net.actions.start(&memories).unwrap();
-        for (i, &t) in tokens.iter().enumerate() {
-            let ids = Tensor::from_vec(vec![t], (1, 1), &Device::Cpu).unwrap();
-            let step = m
-                .net
-                .actions
-                .step(&ids, &mut cache, &memories, &ctx)
-                .unwrap();
-            let want = full.get(0).unwrap().get(i).unwrap();
-            assert!(max_abs_diff(&step.squeeze(0).unwrap(), &want) < 1e-4);
-        }
-        full.get(0).unwrap().to_vec2::<f32>().unwrap()
+        teacher_forced_as_cached(m, &memories, &[BOS, 7, 30, SEP, 9])
+            .get(0)
+            .unwrap()
+            .to_vec2::<f32>()
+            .unwrap()
     };
     let set_gate = |bias: f32| {
         for (name, var) in copy_model.params.named() {
@@ -784,26 +776,8 @@ fn clause_positions_tell_the_decoder_which_step_it_writes() {
 
     // The cached steps count the <sep>s as teacher forcing does.
     let memories = encode(&m, two);
-    let tokens = vec![BOS, 7, 30, SEP, 9, 31, SEP, 8];
-    let ids = Tensor::from_vec(tokens.clone(), (1, tokens.len()), &Device::Cpu).unwrap();
+    let full = teacher_forced_as_cached(&m, &memories, &[BOS, 7, 30, SEP, 9, 31, SEP, 8]);
     let ctx = Ctx::eval();
-    let full = m
-        .net
-        .actions
-        .forward(&ids, std::slice::from_ref(&tokens), &memories, &ctx)
-        .unwrap();
-    let mut cache = m.net.actions.start(&memories).unwrap();
-    for (i, &t) in tokens.iter().enumerate() {
-        let ids = Tensor::from_vec(vec![t], (1, 1), &Device::Cpu).unwrap();
-        let step = m
-            .net
-            .actions
-            .step(&ids, &mut cache, &memories, &ctx)
-            .unwrap();
-        let want = full.get(0).unwrap().get(i).unwrap();
-        let diff = max_abs_diff(&step.squeeze(0).unwrap(), &want);
-        assert!(diff < 1e-4, "position {i}: {diff}");
-    }
     // The step index changes what follows a <sep>: the same tokens scored as one step differ.
     let same = vec![BOS, 7, 30, 9, 31, 9, 8, 8];
     let ids = Tensor::from_vec(same.clone(), (1, same.len()), &Device::Cpu).unwrap();

@@ -244,6 +244,29 @@ pub fn run(vocab: &Vocabulary, opts: &RunOptions) -> Result<RunResults, BenchErr
         done
     };
 
+    // A fresh model trained into `dir` (unless a resumed run finished it there), loaded at
+    // its best epoch.
+    let train_fresh = |seed: u64,
+                       name: &str,
+                       mode: Mode,
+                       set: &[Example],
+                       val: &[Example],
+                       dir: &Path,
+                       drop: HashSet<Modality>|
+     -> Result<Model, BenchError> {
+        if !resumed(dir, opts.epochs) {
+            let mut m = fresh(seed, name).build(vocab, set, &data_path, &device)?;
+            let out = dir.to_path_buf();
+            train(
+                &mut m,
+                set,
+                Some(val),
+                &train_opts(mode, seed, out, opts.epochs, drop),
+            )?;
+        }
+        Ok(checkpoint::load_for(dir, &device, vocab)?)
+    };
+
     // Per row name: the fold means per seed.
     let mut per_row: BTreeMap<String, Vec<Scores>> = BTreeMap::new();
     let mut sim_rows: BTreeMap<String, Vec<f64>> = BTreeMap::new();
@@ -256,24 +279,15 @@ pub fn run(vocab: &Vocabulary, opts: &RunOptions) -> Result<RunResults, BenchErr
             let d = fold_data(f);
             let dir = opts.out.join("models").join(format!("seed{seed}-fold{f}"));
             // The three models.
-            let base_dir = dir.join("baseline");
-            if !resumed(&base_dir, opts.epochs) {
-                let mut base =
-                    fresh(seed, "baseline").build(vocab, &d.train_actions, &data_path, &device)?;
-                train(
-                    &mut base,
-                    &d.train_actions,
-                    Some(&d.val),
-                    &train_opts(
-                        Mode::Baseline,
-                        seed,
-                        base_dir.clone(),
-                        opts.epochs,
-                        none.clone(),
-                    ),
-                )?;
-            }
-            let base = checkpoint::load_for(&base_dir, &device, vocab)?;
+            let base = train_fresh(
+                seed,
+                "baseline",
+                Mode::Baseline,
+                &d.train_actions,
+                &d.val,
+                &dir.join("baseline"),
+                none.clone(),
+            )?;
             scorer.score(&mut fold_rows, "baseline", &base, &d.test, &none, false)?;
             scorer.score(
                 &mut fold_rows,
@@ -284,24 +298,15 @@ pub fn run(vocab: &Vocabulary, opts: &RunOptions) -> Result<RunResults, BenchErr
                 true,
             )?;
 
-            let mt_dir = dir.join("multitask");
-            if !resumed(&mt_dir, opts.epochs) {
-                let mut mt =
-                    fresh(seed, "multitask").build(vocab, &d.train_all, &data_path, &device)?;
-                train(
-                    &mut mt,
-                    &d.train_all,
-                    Some(&d.val),
-                    &train_opts(
-                        Mode::Multitask,
-                        seed,
-                        mt_dir.clone(),
-                        opts.epochs,
-                        none.clone(),
-                    ),
-                )?;
-            }
-            let mut mt = checkpoint::load_for(&mt_dir, &device, vocab)?;
+            let mut mt = train_fresh(
+                seed,
+                "multitask",
+                Mode::Multitask,
+                &d.train_all,
+                &d.val,
+                &dir.join("multitask"),
+                none.clone(),
+            )?;
             scorer.score(&mut fold_rows, "multi-task", &mt, &d.test, &none, false)?;
             scorer.score(
                 &mut fold_rows,
@@ -416,28 +421,16 @@ pub fn run(vocab: &Vocabulary, opts: &RunOptions) -> Result<RunResults, BenchErr
                     ("video", Modality::Video),
                 ] {
                     let drop = HashSet::from([stream]);
-                    let ab_dir = dir.join(format!("without-{name}"));
-                    if !resumed(&ab_dir, opts.epochs) {
-                        let mut m = fresh(seed, &format!("without-{name}")).build(
-                            vocab,
-                            &d.train_all,
-                            &data_path,
-                            &device,
-                        )?;
-                        train(
-                            &mut m,
-                            &d.train_all,
-                            Some(&d.val),
-                            &train_opts(
-                                Mode::Multitask,
-                                seed,
-                                ab_dir.clone(),
-                                opts.epochs,
-                                drop.clone(),
-                            ),
-                        )?;
-                    }
-                    let m = checkpoint::load_for(&ab_dir, &device, vocab)?;
+                    let without = format!("without-{name}");
+                    let m = train_fresh(
+                        seed,
+                        &without,
+                        Mode::Multitask,
+                        &d.train_all,
+                        &d.val,
+                        &dir.join(&without),
+                        drop.clone(),
+                    )?;
                     scorer.score(
                         &mut fold_rows,
                         &format!("without {name} (train and test, multi-task)"),
