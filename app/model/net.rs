@@ -587,13 +587,20 @@ fn step_indices(ids: &Tensor) -> Result<Tensor> {
     for row in rows {
         let mut step = 0u32;
         for t in row {
-            if t == SEP {
-                step = (step + 1).min(MAX_CLAUSES as u32 - 1);
-            }
+            step = step_after(step, t);
             out.push(step);
         }
     }
     Tensor::from_vec(out, (b, l), ids.device())
+}
+
+/// The step index once `token` is fed at step `step`: one more after a `<sep>`, capped.
+fn step_after(step: u32, token: u32) -> u32 {
+    if token == SEP {
+        (step + 1).min(MAX_CLAUSES as u32 - 1)
+    } else {
+        step
+    }
 }
 
 impl Decoder {
@@ -703,9 +710,7 @@ impl Decoder {
         let fed: Vec<u32> = ids.flatten_all()?.to_vec1()?;
         cache.steps.resize(fed.len(), 0);
         for (step, &t) in cache.steps.iter_mut().zip(&fed) {
-            if t == SEP {
-                *step = (*step + 1).min(MAX_CLAUSES as u32 - 1);
-            }
+            *step = step_after(*step, t);
         }
         let steps = Tensor::from_vec(cache.steps.clone(), (fed.len(), 1), ids.device())?;
         let mut x = self.embed_at(ids, cache.position, &steps, ctx)?;
