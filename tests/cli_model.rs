@@ -76,6 +76,7 @@ fn epic_narrations_train_evaluate_and_cross_validate_as_text_only_clips() {
             ])
             // The text path's additions: the lexicon input, the copy head, clause positions.
             .args(["--lexicon", "--copy", "--clauses"])
+            .args(["--warmup", "2", "--cosine"])
             .args(["--epic-dir", &s(&epic), "--out", &s(&out), "--json"])
             .assert()
             .success()
@@ -97,12 +98,16 @@ fn epic_narrations_train_evaluate_and_cross_validate_as_text_only_clips() {
     ] {
         assert!(out.join(f).is_file(), "{f}");
     }
-    assert_eq!(
-        std::fs::read_to_string(out.join("train.jsonl"))
-            .unwrap()
-            .lines()
-            .count(),
-        3
+    let rates: Vec<f64> = std::fs::read_to_string(out.join("train.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| json_of(l.as_bytes())["lr"].as_f64().unwrap())
+        .collect();
+    assert_eq!(rates.len(), 3);
+    // The cosine falls over the epochs, to nearly zero at the last batch.
+    assert!(
+        rates[0] <= 1e-3 && rates[0] > rates[1] && rates[1] > rates[2] && rates[2] < 1e-4,
+        "{rates:?}"
     );
 
     // Evaluation, with task knowledge from a noun list: both sets of metrics.
@@ -465,6 +470,20 @@ fn bad_model_input_is_a_clear_error() {
         train(&captions_only, &["--mode", "baseline"]).contains("no training clip has actions")
     );
     assert!(train(&mismatch, &[]).contains("clip 'b'"));
+    // Clause positions index the words of a learned table; text feature files have none.
+    let text_features = dir.path().join("text-features.jsonl");
+    std::fs::write(
+        &text_features,
+        r#"{"id":"a","video_id":"v","start_secs":0,"end_secs":1,"actions":"take cup","subtitle":"take the cup","domain":"x","features":{"text":"narrow.npy"}}"#,
+    )
+    .unwrap();
+    let err = train(&text_features, &["--clauses"]);
+    assert!(
+        err.contains("text-features.jsonl")
+            && err.contains("clause_positions")
+            && err.contains("text feature files"),
+        "{err}"
+    );
     assert!(train(&captions_only, &["--config", "huge"]).contains("--config"));
     assert!(train(&captions_only, &["--drop", "smell"]).contains("unknown stream 'smell'"));
     // A diverging run stops at the first non-finite loss and keeps the last good epoch.

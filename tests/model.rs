@@ -125,6 +125,7 @@ fn options(mode: Mode, epochs: usize, out: &std::path::Path) -> TrainOptions {
         epochs,
         batch_size: 3,
         lr: 1e-3,
+        schedule: sous::model::train::LrSchedule::CONSTANT,
         seed: 5,
         drop: HashSet::new(),
         out: out.to_path_buf(),

@@ -19,7 +19,7 @@ use crate::data::{Clip, EpicOptions, epic_clips, write_manifest};
 use crate::fsutil;
 use crate::metrics::{Meteor, Scores};
 use crate::model::data::{Example, load_examples};
-use crate::model::train::{FreshModel, Mode, TrainOptions, evaluate, train};
+use crate::model::train::{FreshModel, LrSchedule, Mode, TrainOptions, evaluate, train};
 use crate::model::vocab::ActionVocab;
 use crate::model::{DecodeOptions, ModelConfig, checkpoint};
 use crate::motion::skills::SkillLibrary;
@@ -183,6 +183,7 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
             epochs: opts.epochs,
             batch_size: opts.batch_size,
             lr: opts.lr,
+            schedule: LrSchedule::CONSTANT,
             seed: opts.seed,
             drop: HashSet::new(),
             out: opts.out.clone(),

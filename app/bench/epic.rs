@@ -19,7 +19,7 @@ use crate::model::DecodeOptions;
 use crate::model::ModelConfig;
 use crate::model::checkpoint;
 use crate::model::data::load_examples;
-use crate::model::train::{FreshModel, Mode, TrainOptions, evaluate, train};
+use crate::model::train::{FreshModel, LrSchedule, Mode, TrainOptions, evaluate, train};
 use crate::model::vocab::ActionVocab;
 use crate::steps::{Lexicon, Vocabulary, format_class_steps};
 
@@ -43,6 +43,7 @@ pub struct EpicBenchOptions {
     pub epochs: usize,
     pub batch_size: usize,
     pub lr: f64,
+    pub schedule: LrSchedule,
     /// Also train without the clause positions, without the copy head, and without the
     /// lexicon input (the learned word table alone).
     pub ablate_lexicon: bool,
@@ -94,6 +95,7 @@ pub struct EpicResults {
     pub epochs: usize,
     pub batch_size: usize,
     pub lr: f64,
+    pub schedule: LrSchedule,
     /// The narrations as the output.
     pub narrations: Scores,
     /// The dictionary parser.
@@ -238,6 +240,7 @@ pub fn run(vocab: &Vocabulary, opts: &EpicBenchOptions) -> Result<EpicResults, B
                     epochs: opts.epochs,
                     batch_size: opts.batch_size,
                     lr: opts.lr,
+                    schedule: opts.schedule,
                     seed,
                     drop: HashSet::new(),
                     out: dir.clone(),
@@ -288,6 +291,7 @@ pub fn run(vocab: &Vocabulary, opts: &EpicBenchOptions) -> Result<EpicResults, B
         epochs: opts.epochs,
         batch_size: opts.batch_size,
         lr: opts.lr,
+        schedule: opts.schedule,
         narrations,
         dictionary,
         models,
@@ -314,7 +318,7 @@ pub fn markdown(r: &EpicResults) -> String {
          Clips of {} consecutive steps from {file}, split by video (seed {}). Training: {} clips \
          (a window starting every {} rows) of {} videos; validation: {} clips of {} videos; \
          test: {} clips of {} held-out videos. Scores on the test clips; models as mean ± std \
-         over {} seeds (config `{}`, {} epochs, batch {}, lr {}).\n\n{TABLE_HEAD}\n",
+         over {} seeds (config `{}`, {} epochs, batch {}, lr {}{}).\n\n{TABLE_HEAD}\n",
         r.clip_steps,
         r.split_seed,
         r.split.train_clips,
@@ -329,6 +333,7 @@ pub fn markdown(r: &EpicResults) -> String {
         r.epochs,
         r.batch_size,
         r.lr,
+        r.schedule,
     );
     out.push_str(&table_row("narrations as output", &single(&r.narrations)));
     out.push('\n');

@@ -28,7 +28,9 @@ use super::{
 use crate::metrics::{Meteor, Scores, score_corpus};
 use crate::model::data::{Example, Modality};
 use crate::model::lesson_gen::task_knowledge;
-use crate::model::train::{FreshModel, Mode, TrainOptions, evaluate, train, train_classifier};
+use crate::model::train::{
+    FreshModel, LrSchedule, Mode, TrainOptions, evaluate, train, train_classifier,
+};
 use crate::model::vocab::ActionVocab;
 use crate::model::{DecodeOptions, Model, ModelConfig, checkpoint};
 use crate::motion::planner::{PlanOptions, plan_text};
@@ -228,6 +230,7 @@ pub fn run(vocab: &Vocabulary, opts: &RunOptions) -> Result<RunResults, BenchErr
                 epochs,
                 batch_size: opts.batch_size,
                 lr: opts.lr,
+                schedule: LrSchedule::CONSTANT,
                 seed,
                 drop,
                 out,

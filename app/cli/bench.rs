@@ -85,6 +85,8 @@ Writes OUT/epic.json, OUT/EPIC.md, the split's manifests (OUT/data) and the mode
         batch_size: usize,
         #[arg(long, default_value_t = 1e-3)]
         lr: f64,
+        #[command(flatten)]
+        schedule: super::model::ScheduleArgs,
         /// A shorter run (a third of the epochs) for a first look.
         #[arg(long)]
         quick: bool,
@@ -196,6 +198,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
             epochs,
             batch_size,
             lr,
+            schedule,
             quick,
             ablate_lexicon,
             json,
@@ -218,6 +221,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
                 epochs: if quick { epochs.div_ceil(3) } else { epochs },
                 batch_size,
                 lr,
+                schedule: schedule.schedule(),
                 ablate_lexicon,
                 progress: !json && std::io::IsTerminal::is_terminal(&std::io::stderr()),
             };

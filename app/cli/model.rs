@@ -14,7 +14,7 @@ use crate::lesson::LoadedLesson;
 use crate::metrics::{Meteor, Scores};
 use crate::model::data::{Example, Modality, check_widths, load_examples};
 use crate::model::train::{
-    ClipResult, FreshModel, Mode, TrainOptions, evaluate, train, train_classifier,
+    ClipResult, FreshModel, LrSchedule, Mode, TrainOptions, evaluate, train, train_classifier,
 };
 use crate::model::vocab::ActionVocab;
 use crate::model::{DecodeOptions, Model, ModelConfig, checkpoint, lesson_gen, net};
@@ -26,6 +26,26 @@ pub struct DeviceArgs {
     /// cpu, or cuda (a build with `--features cuda`).
     #[arg(long, default_value = "cpu")]
     device: String,
+}
+
+/// The learning-rate schedule of the commands that train.
+#[derive(Debug, Args)]
+pub struct ScheduleArgs {
+    /// Raise the learning rate linearly to --lr over this many batches.
+    #[arg(long, default_value_t = 0)]
+    warmup: usize,
+    /// Then let it fall along a cosine to zero at the last batch (else it stays at --lr).
+    #[arg(long)]
+    cosine: bool,
+}
+
+impl ScheduleArgs {
+    pub fn schedule(&self) -> LrSchedule {
+        LrSchedule {
+            warmup: self.warmup,
+            cosine: self.cosine,
+        }
+    }
 }
 
 impl DeviceArgs {
@@ -71,6 +91,8 @@ pub struct TrainArgs {
     batch_size: usize,
     #[arg(long, default_value_t = 5e-5)]
     lr: f64,
+    #[command(flatten)]
+    schedule: ScheduleArgs,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Leave streams out: audio, video, subtitle (comma-separated).
@@ -224,6 +246,7 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
         epochs: args.epochs,
         batch_size: args.batch_size,
         lr: args.lr,
+        schedule: args.schedule.schedule(),
         seed: args.seed,
         drop: drop.clone(),
         out,

@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use super::data::Example;
 use super::lesson_gen::{GenerateError, extract_lesson_features, has_person_steps, model_example};
-use super::train::{Mode, TrainControl, TrainError, TrainOptions, evaluate, train};
+use super::train::{LrSchedule, Mode, TrainControl, TrainError, TrainOptions, evaluate, train};
 use super::vocab::{ActionVocab, UNK};
 use super::{DecodeOptions, Model, checkpoint};
 use crate::fsutil::{AtomicOptions, write_atomic};
@@ -204,6 +204,7 @@ pub fn fine_tune(
             epochs: opts.epochs,
             batch_size: opts.batch_size,
             lr: opts.lr,
+            schedule: LrSchedule::CONSTANT,
             seed: opts.seed,
             drop: HashSet::new(),
             out: opts.out.clone(),

@@ -41,6 +41,8 @@ pub struct TrainOptions {
     pub epochs: usize,
     pub batch_size: usize,
     pub lr: f64,
+    /// How the learning rate moves over the run's batches.
+    pub schedule: LrSchedule,
     pub seed: u64,
     pub drop: HashSet<Modality>,
     /// Where the best checkpoint, train.jsonl and loss.png go.
@@ -48,6 +50,49 @@ pub struct TrainOptions {
     pub progress: bool,
     /// Lets another thread follow the batches and stop the run (the studio's fine-tuning).
     pub control: Option<TrainControl>,
+}
+
+/// The learning rate over a run: a linear warm-up over the first `warmup` batches, then
+/// either constant or a cosine decay to zero at the last batch (Loshchilov & Hutter 2017,
+/// without restarts).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct LrSchedule {
+    pub warmup: usize,
+    pub cosine: bool,
+}
+
+impl LrSchedule {
+    /// The constant rate of the earlier runs.
+    pub const CONSTANT: Self = Self {
+        warmup: 0,
+        cosine: false,
+    };
+
+    /// The rate for batch `step` (0-based) of `total`, the peak rate being `lr`.
+    pub fn rate(&self, lr: f64, step: usize, total: usize) -> f64 {
+        if step < self.warmup {
+            return lr * (step + 1) as f64 / self.warmup as f64;
+        }
+        if !self.cosine {
+            return lr;
+        }
+        let span = total.saturating_sub(self.warmup).max(1) as f64;
+        let t = ((step - self.warmup) as f64 / span).min(1.0);
+        0.5 * lr * (1.0 + (std::f64::consts::PI * t).cos())
+    }
+}
+
+/// How a report describes the schedule after the rate: nothing when constant.
+impl std::fmt::Display for LrSchedule {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.warmup > 0 {
+            write!(f, ", warm-up {} batches", self.warmup)?;
+        }
+        if self.cosine {
+            write!(f, ", cosine decay")?;
+        }
+        Ok(())
+    }
 }
 
 /// Progress and cancel of a training run shared with another thread.
@@ -109,7 +154,14 @@ impl FreshModel {
             }
             config.text_lexicon = true;
         }
-        config.check().map_err(TrainError::Data)?;
+        config.check().map_err(|e| {
+            let why = if config.text_in.is_some() {
+                " (the clips have text feature files)"
+            } else {
+                ""
+            };
+            TrainError::Data(format!("{}: {e}{why}", data_path.display()))
+        })?;
         let mut vocabularies = Vocabularies::new(actions, captions, subtitles);
         vocabularies.attach_lexicon(vocab);
         let visual_in = config.visual_in;
@@ -136,6 +188,8 @@ pub struct EpochLog {
     pub loss_actions: f64,
     pub loss_captions: f64,
     pub loss_weak: f64,
+    /// The learning rate of the epoch's last batch.
+    pub lr: f64,
     pub val: Option<Scores>,
     pub best: bool,
 }
@@ -474,7 +528,10 @@ pub fn train(
     let mut logs: Vec<EpochLog> = Vec::new();
     let mut best: Option<f64> = None;
     let batches_per_epoch = usable.len().div_ceil(opts.batch_size.max(1));
-    let bar = indicatif::ProgressBar::new((opts.epochs * batches_per_epoch) as u64);
+    let total_batches = opts.epochs * batches_per_epoch;
+    let mut step = 0usize;
+    let mut lr = opts.lr;
+    let bar = indicatif::ProgressBar::new(total_batches as u64);
     if opts.progress {
         bar.set_style(
             indicatif::ProgressStyle::with_template(
@@ -519,6 +576,9 @@ pub fn train(
                     saved: best.is_some(),
                 });
             }
+            lr = opts.schedule.rate(opts.lr, step, total_batches);
+            step += 1;
+            adam.set_learning_rate(lr);
             adam.backward_step(&loss.total)?;
             sum += value;
             sa += loss.actions;
@@ -552,6 +612,7 @@ pub fn train(
             loss_actions: sa / n,
             loss_captions: sc / n,
             loss_weak: sw / n,
+            lr,
             val: scores,
             best: is_best,
         });
@@ -636,4 +697,39 @@ pub fn train_classifier(
     }
     model.set_classifier_trained();
     Ok(losses)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::LrSchedule;
+
+    #[test]
+    fn the_schedule_warms_up_linearly_then_stays_or_falls_along_a_cosine() {
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
+        let constant = LrSchedule::CONSTANT;
+        assert!((0..10).all(|s| close(constant.rate(0.1, s, 10), 0.1)));
+        let warm = LrSchedule {
+            warmup: 4,
+            cosine: false,
+        };
+        let rates: Vec<f64> = (0..6).map(|s| warm.rate(0.1, s, 10)).collect();
+        for (r, want) in rates.iter().zip([0.025, 0.05, 0.075, 0.1, 0.1, 0.1]) {
+            assert!(close(*r, want), "{rates:?}");
+        }
+        let cosine = LrSchedule {
+            warmup: 2,
+            cosine: true,
+        };
+        // Batches 2..12 decay: the peak at the first, half at the middle, near zero at the last.
+        assert!(close(cosine.rate(0.1, 1, 12), 0.1));
+        assert!(close(cosine.rate(0.1, 2, 12), 0.1));
+        assert!(close(cosine.rate(0.1, 7, 12), 0.05));
+        assert!(cosine.rate(0.1, 11, 12) < 0.003);
+        let falling: Vec<f64> = (2..12).map(|s| cosine.rate(0.1, s, 12)).collect();
+        assert!(falling.windows(2).all(|w| w[1] < w[0]), "{falling:?}");
+        // Past the end (batches a run skipped) it stays at zero, never negative.
+        assert!(close(cosine.rate(0.1, 20, 12), 0.0));
+        assert_eq!(cosine.to_string(), ", warm-up 2 batches, cosine decay");
+        assert_eq!(constant.to_string(), "");
+    }
 }
