@@ -252,9 +252,29 @@ fn kitchen_bench_is_made_in_the_real_layouts_and_the_benchmark_runs_on_it() {
         [
             "kitchen-bench in-house",
             "kitchen-bench in-house + task knowledge",
+            "kitchen-bench in-house steps (one a clip, as lesson segments)",
             "EPIC-100 held-out videos (5-step clips)"
         ]
     );
+    // The steps of the training videos are clips of their own too, the test videos' steps a
+    // test set: one clip per annotated step, each with its stretch of the video's features.
+    let steps = card["clips"]["kitchen-bench steps (ego and in-house, one a clip)"]
+        .as_array()
+        .unwrap();
+    let step_manifest =
+        std::fs::read_to_string(model_dir.with_file_name("default-data/kitchen-steps-test.jsonl"))
+            .unwrap();
+    let step_clips: Vec<serde_json::Value> = step_manifest
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(steps[2].as_u64().unwrap() as usize, step_clips.len());
+    assert!(steps[0].as_u64().unwrap() > steps[2].as_u64().unwrap());
+    for c in &step_clips {
+        assert!(!c["actions"].as_str().unwrap().contains(','), "{c}");
+        assert!(c["subtitle"].as_str().is_some_and(|s| !s.is_empty()), "{c}");
+        assert!(c["end_secs"].as_f64().unwrap() > c["start_secs"].as_f64().unwrap());
+    }
     let epic_clips_used = card["clips"]["EPIC-100 narrations"].as_array().unwrap();
     assert!(
         epic_clips_used.iter().all(|n| n.as_u64().unwrap() > 0),

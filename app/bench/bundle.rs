@@ -8,15 +8,16 @@
 //! as `sous bench epic` splits it; EPIC training reads every window of 5 consecutive steps (shorter at the end of a video).
 
 use std::collections::{BTreeMap, HashSet};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use candle_core::Device;
 use serde::Serialize;
 
 use super::run::{Scorer, simulate_steps};
 use super::{BenchError, KitchenClips, VideoSplit, split_by_video};
-use crate::data::{Clip, EpicOptions, epic_clips, write_manifest};
+use crate::data::{Clip, EpicOptions, FeaturePaths, epic_clips, write_manifest};
 use crate::fsutil;
+use crate::lesson::LoadedLesson;
 use crate::metrics::{Meteor, Scores};
 use crate::model::data::{Example, load_examples};
 use crate::model::train::{FreshModel, LrSchedule, Mode, TrainOptions, evaluate, train};
@@ -81,6 +82,82 @@ pub struct ModelCard {
     pub command: String,
 }
 
+/// One clip per annotated step of the kitchen-bench videos `videos` (ids), as the studio
+/// cuts a lesson: the step's stretch of the video's features and the subtitle cues it
+/// overlaps. The clips of `ego.jsonl` and `inhouse.jsonl` hold whole videos of 1 to 3 steps,
+/// where a lesson's segments (the sample lessons') hold one step each. The manifest goes to
+/// `work/<name>.jsonl`.
+fn step_examples(
+    data: &Path,
+    vocab: &Vocabulary,
+    videos: &[String],
+    work: &Path,
+    name: &str,
+) -> Result<Vec<Example>, BenchError> {
+    let csv = data.join("annotations/EPIC_100_kitchen_bench.csv");
+    let rows = epic_clips(
+        &csv,
+        vocab,
+        &EpicOptions {
+            clip_steps: 1,
+            split: None,
+            stride: None,
+            known_only: false,
+        },
+    )?;
+    let root = std::path::absolute(data)
+        .map_err(|e| fsutil::FileError::new(data, "cannot find the folder", e))?;
+    let wanted: HashSet<&str> = videos.iter().map(String::as_str).collect();
+    let mut tracks = BTreeMap::new();
+    let mut clips = Vec::new();
+    for mut clip in rows {
+        if !wanted.contains(clip.video_id.as_str()) {
+            continue;
+        }
+        if !tracks.contains_key(&clip.video_id) {
+            let lesson_path = data
+                .join("lessons")
+                .join(&clip.video_id)
+                .join("lesson.json");
+            let lesson =
+                LoadedLesson::load(&lesson_path).map_err(|e| BenchError::Invalid(e.to_string()))?;
+            let track = lesson
+                .subtitle_track()
+                .map_err(|e| BenchError::Invalid(e.to_string()))?;
+            tracks.insert(clip.video_id.clone(), track);
+        }
+        clip.subtitle = tracks[&clip.video_id]
+            .as_ref()
+            .map(|t| t.text_between(clip.start_secs, clip.end_secs))
+            .filter(|t| !t.is_empty());
+        clip.features = Some(FeaturePaths {
+            dir: Some(
+                root.join("features")
+                    .join(&clip.video_id)
+                    .to_string_lossy()
+                    .into_owned(),
+            ),
+            ..Default::default()
+        });
+        clip.domain = "kitchen-bench-step".into();
+        clips.push(clip);
+    }
+    if clips.is_empty() {
+        return Err(BenchError::Invalid(format!(
+            "{}: none of its steps is of the videos {}",
+            csv.display(),
+            videos.join(", ")
+        )));
+    }
+    let path = work.join(format!("{name}.jsonl"));
+    write_manifest(&path, &clips)?;
+    Ok(load_examples(
+        &path,
+        vocab,
+        &ActionVocab::from_vocabulary(vocab),
+    )?)
+}
+
 /// Trains, scores and writes the model and its card.
 pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchError> {
     let actions = ActionVocab::from_vocabulary(vocab);
@@ -105,7 +182,35 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
         "kitchen-bench in-house".into(),
         [in_train.len(), in_val.len(), in_test.len()],
     );
-    let mut train_set: Vec<Example> = ego.iter().chain(&web).chain(&in_train).cloned().collect();
+    // Each step of the ego and in-house training videos also on its own, as a lesson's
+    // segment; the in-house test videos' steps are a test set of their own.
+    let ids = |set: &[Example]| -> Vec<String> { set.iter().map(|e| e.id.clone()).collect() };
+    let train_videos: Vec<String> = ids(&ego).into_iter().chain(ids(&in_train)).collect();
+    let steps_train = step_examples(
+        &opts.data,
+        vocab,
+        &train_videos,
+        &opts.work,
+        "kitchen-steps-train",
+    )?;
+    let steps_test = step_examples(
+        &opts.data,
+        vocab,
+        &ids(&in_test),
+        &opts.work,
+        "kitchen-steps-test",
+    )?;
+    clips.insert(
+        "kitchen-bench steps (ego and in-house, one a clip)".into(),
+        [steps_train.len(), 0, steps_test.len()],
+    );
+    let mut train_set: Vec<Example> = ego
+        .iter()
+        .chain(&web)
+        .chain(&in_train)
+        .chain(&steps_train)
+        .cloned()
+        .collect();
     let mut val_set = in_val.clone();
     let mut epic_test = Vec::new();
     let mut kitchen_repeat = 1;
@@ -212,6 +317,12 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
             scores: rows["knowledge"][0],
         },
     ];
+    let (scores, _) = evaluate(&best, &steps_test, &none, &plain, &meteor)?;
+    tests.push(TestScores {
+        name: "kitchen-bench in-house steps (one a clip, as lesson segments)".into(),
+        clips: steps_test.len(),
+        scores,
+    });
     let skills = SkillLibrary::bundled().map_err(|e| BenchError::Invalid(e.to_string()))?;
     let simulated = in_test
         .iter()
