@@ -254,9 +254,11 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
             "EPIC-100 narrations".into(),
             [e_train.len(), e_val.len(), epic_test.len()],
         );
-        // kitchen-bench's few videos are repeated to a quarter of the EPIC windows, so the
-        // audio-visual path is not drowned by the text-only clips.
-        let repeat = (e_train.len() / (4 * train_set.len().max(1))).max(1);
+        // kitchen-bench's few videos are repeated, as wholes, to a quarter of the EPIC
+        // windows (their steps as often), so the audio-visual path is not drowned by the
+        // text-only clips.
+        let whole = train_set.len() - steps_train.len();
+        let repeat = (e_train.len() / (4 * whole.max(1))).max(1);
         let kitchen = std::mem::take(&mut train_set);
         for _ in 0..repeat {
             train_set.extend(kitchen.iter().cloned());
@@ -412,7 +414,7 @@ pub fn markdown(c: &ModelCard) -> String {
     out.push_str(&format!(
         "\nkitchen-bench: `sous bench-data generate` with seed {}; in-house videos split as \
          fold 0 of `sous bench run`; each kitchen-bench training clip is seen {} times an epoch \
-         (a quarter of the EPIC windows). EPIC-100: the annotation rows whose verb and nouns the \
+         (the whole videos a quarter of the EPIC windows, their steps as many again). EPIC-100: the annotation rows whose verb and nouns the \
          built-in vocabulary has, split by video (10 % validation, 20 % test, split seed 0), \
          training on every window of {EPIC_CLIP_STEPS} steps (shorter at the end of a video). The EPIC-KITCHENS-100 \
          annotations are CC BY-NC 4.0: the weights learned from them are for non-commercial \
