@@ -11,6 +11,7 @@ use sous::features::npy::Matrix;
 use sous::metrics::Meteor;
 use sous::model::data::{Example, batch_inputs};
 use sous::model::layers::Ctx;
+use sous::model::net::Inputs;
 use sous::model::net::Memories;
 use sous::model::train::{Mode, TrainOptions, evaluate, train, train_classifier};
 use sous::model::vocab::{ActionVocab, BOS, SEP, WordVocab};
@@ -119,6 +120,17 @@ fn tiny_model(seed: u64) -> (Model, Vec<Example>, Vocabulary) {
     )
 }
 
+/// The network inputs of `example` alone, every stream kept, on the CPU.
+fn inputs_of(model: &Model, example: &Example) -> candle_core::Result<Inputs> {
+    batch_inputs(
+        &[example],
+        &model.config,
+        &model.vocab,
+        &HashSet::new(),
+        &Device::Cpu,
+    )
+}
+
 fn options(mode: Mode, epochs: usize, out: &std::path::Path) -> TrainOptions {
     TrainOptions {
         mode,
@@ -211,14 +223,7 @@ fn a_tiny_model_overfits_a_tiny_dataset_and_reloads_identically() {
     checkpoint::save(&model, &saved).unwrap();
     let loaded = checkpoint::load(&saved, &Device::Cpu).unwrap();
     for e in &examples {
-        let inputs = batch_inputs(
-            &[e],
-            &model.config,
-            &model.vocab,
-            &HashSet::new(),
-            &Device::Cpu,
-        )
-        .unwrap();
+        let inputs = inputs_of(&model, e).unwrap();
         let a = model.net.encode(&inputs, &Ctx::eval()).unwrap();
         let b = loaded.net.encode(&inputs, &Ctx::eval()).unwrap();
         assert_eq!(
@@ -291,14 +296,7 @@ fn teacher_forced_as_cached(model: &Model, memories: &Memories, tokens: &[u32]) 
 #[test]
 fn the_kv_cache_decodes_what_teacher_forcing_scores() {
     let (model, examples, _) = tiny_model(5);
-    let inputs = batch_inputs(
-        &[&examples[1]],
-        &model.config,
-        &model.vocab,
-        &HashSet::new(),
-        &Device::Cpu,
-    )
-    .unwrap();
+    let inputs = inputs_of(&model, &examples[1]).unwrap();
     let memories = model.net.encode(&inputs, &Ctx::eval()).unwrap();
     teacher_forced_as_cached(&model, &memories, &[BOS, 7, 30, 4, 9, 31]);
 }
@@ -323,14 +321,7 @@ fn task_knowledge_never_lets_a_masked_noun_through() {
         .collect();
     for e in &examples {
         for beam in [1, 4] {
-            let inputs = batch_inputs(
-                &[e],
-                &model.config,
-                &model.vocab,
-                &HashSet::new(),
-                &Device::Cpu,
-            )
-            .unwrap();
+            let inputs = inputs_of(&model, e).unwrap();
             let opts = DecodeOptions {
                 beam,
                 max_len: 12,
@@ -439,17 +430,14 @@ fn the_lexicon_input_reads_unseen_words_through_the_instances_and_needs_a_vocabu
         subtitle: Some("grab the mug".into()),
         ..examples[0].clone()
     };
-    let inputs = |m: &Model, e: &Example| {
-        batch_inputs(&[e], &m.config, &m.vocab, &HashSet::new(), &Device::Cpu)
-    };
-    let Err(err) = inputs(&lex_model, &unseen) else {
+    let Err(err) = inputs_of(&lex_model, &unseen) else {
         panic!("a lexicon model ran without a vocabulary");
     };
     assert!(err.to_string().contains("instance lists"), "{err}");
     lex_model.vocab.attach_lexicon(&vocab);
     let text = |m: &Model, e: &Example| {
         m.net
-            .encode(&inputs(m, e).unwrap(), &Ctx::eval())
+            .encode(&inputs_of(m, e).unwrap(), &Ctx::eval())
             .unwrap()
             .text
             .unwrap()
@@ -525,14 +513,7 @@ fn input_standardisation_is_fitted_kept_in_the_checkpoint_and_applied() {
         "8 stats for 12 columns"
     );
 
-    let inputs = batch_inputs(
-        &[&examples[0]],
-        &model.config,
-        &model.vocab,
-        &HashSet::new(),
-        &Device::Cpu,
-    )
-    .unwrap();
+    let inputs = inputs_of(&model, &examples[0]).unwrap();
     let encode = |m: &Model| {
         m.net
             .encode(&inputs, &Ctx::eval())
@@ -588,14 +569,7 @@ fn memory_norm_normalises_the_audio_visual_memories_and_keeps_the_seeded_paramet
         );
     }
     assert!(b.contains_key("E.ln_out_a.weight") && b.contains_key("E.ln_out_v.bias"));
-    let inputs = batch_inputs(
-        &[&examples[0]],
-        &normed.config,
-        &normed.vocab,
-        &HashSet::new(),
-        &Device::Cpu,
-    )
-    .unwrap();
+    let inputs = inputs_of(&normed, &examples[0]).unwrap();
     let m = normed.net.encode(&inputs, &Ctx::eval()).unwrap();
     for x in [m.audio.unwrap().x, m.visual.unwrap().x] {
         let rows = x.squeeze(0).unwrap().to_vec2::<f32>().unwrap();
@@ -645,8 +619,7 @@ fn the_copy_head_copies_the_classes_the_words_name_and_keeps_a_distribution() {
             subtitle: Some(subtitle.into()),
             ..examples[0].clone()
         };
-        let inputs =
-            batch_inputs(&[&e], &m.config, &m.vocab, &HashSet::new(), &Device::Cpu).unwrap();
+        let inputs = inputs_of(m, &e).unwrap();
         let memories = m.net.encode(&inputs, &Ctx::eval()).unwrap();
         // The cached steps score what teacher forcing does.
         teacher_forced_as_cached(m, &memories, &[BOS, 7, 30, SEP, 9])
@@ -765,8 +738,7 @@ fn clause_positions_tell_the_decoder_which_step_it_writes() {
             subtitle: Some(subtitle.into()),
             ..examples[0].clone()
         };
-        let inputs =
-            batch_inputs(&[&e], &m.config, &m.vocab, &HashSet::new(), &Device::Cpu).unwrap();
+        let inputs = inputs_of(m, &e).unwrap();
         m.net.encode(&inputs, &Ctx::eval()).unwrap()
     };
     // The same words in other clauses encode differently; without the flag they do not.
