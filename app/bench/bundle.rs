@@ -90,6 +90,7 @@ pub struct ModelCard {
 fn step_examples(
     data: &Path,
     vocab: &Vocabulary,
+    actions: &ActionVocab,
     videos: &[String],
     work: &Path,
     name: &str,
@@ -151,11 +152,7 @@ fn step_examples(
     }
     let path = work.join(format!("{name}.jsonl"));
     write_manifest(&path, &clips)?;
-    Ok(load_examples(
-        &path,
-        vocab,
-        &ActionVocab::from_vocabulary(vocab),
-    )?)
+    Ok(load_examples(&path, vocab, actions)?)
 }
 
 /// Trains, scores and writes the model and its card.
@@ -189,6 +186,7 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
     let steps_train = step_examples(
         &opts.data,
         vocab,
+        &actions,
         &train_videos,
         &opts.work,
         "kitchen-steps-train",
@@ -196,6 +194,7 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
     let steps_test = step_examples(
         &opts.data,
         vocab,
+        &actions,
         &ids(&in_test),
         &opts.work,
         "kitchen-steps-test",
