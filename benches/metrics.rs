@@ -20,8 +20,7 @@ use sous::steps::Vocabulary;
 const PAIRS: usize = 10_000;
 
 fn pairs() -> (Vec<String>, Vec<Vec<String>>) {
-    let epic = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/epic100");
-    let vocab = Vocabulary::load_epic(&epic).unwrap_or_else(|_| Vocabulary::builtin());
+    let vocab = Vocabulary::epic100();
     let keys = |l: &sous::steps::ClassList| {
         l.classes()
             .iter()

@@ -139,7 +139,7 @@ fn bench(c: &mut Criterion) {
 }
 
 fn bench_planning(c: &mut Criterion) {
-    let vocab = Vocabulary::builtin();
+    let vocab = Vocabulary::epic100();
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenes/kitchen.json");
     let scene = Scene::load(&path, &vocab).unwrap();
     let robot = Robot::load(&scene.robot_urdf(&path).unwrap(), &[]).unwrap();

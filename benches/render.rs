@@ -15,7 +15,7 @@ use sous::steps::Vocabulary;
 
 fn kitchen_frame() -> FrameDesc {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/scenes/kitchen.json");
-    let scene = Scene::load(&path, &Vocabulary::builtin()).expect("the bundled kitchen");
+    let scene = Scene::load(&path, &Vocabulary::epic100()).expect("the bundled kitchen");
     let urdf = scene
         .robot_urdf(&path)
         .expect("the kitchen names its robot");

@@ -14,7 +14,7 @@ use sous::steps::Vocabulary;
 
 fn bench(c: &mut Criterion) {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/scenes/kitchen.json");
-    let vocab = Vocabulary::builtin();
+    let vocab = Vocabulary::epic100();
     let scene = Scene::load(&path, &vocab).expect("the bundled kitchen");
     let robot = Robot::load(&scene.robot_urdf(&path).expect("a robot"), &[]).expect("the arm");
     let skills = SkillLibrary::bundled().expect("the bundled skills");

@@ -54,7 +54,7 @@ fn kitchen_bench_is_made_in_the_real_layouts_and_the_benchmark_runs_on_it() {
     let summary = generate(&data, "18", "4");
     let videos = summary["videos"].as_array().unwrap();
     assert!(videos.len() >= 16, "{summary}");
-    let vocab = Vocabulary::builtin();
+    let vocab = Vocabulary::epic100();
 
     // The manifests: one clip per video, features and labels as each style has them.
     let actions = ActionVocab::from_vocabulary(&vocab);
@@ -224,8 +224,9 @@ fn kitchen_bench_is_made_in_the_real_layouts_and_the_benchmark_runs_on_it() {
     assert_eq!(stamp(&reused), before);
     assert_eq!(std::fs::read_to_string(&cut).unwrap().lines().count(), 2);
 
-    // The bundled model's recipe on it: kitchen-bench and the EPIC narrations with classes of
-    // the built-in vocabulary, scored on held-out videos, with its card; `sous eval` runs it.
+    // The bundled model's recipe on it: kitchen-bench and EPIC narrations in all of EPIC's
+    // classes, scored on held-out videos next to the baselines, with its card; `sous eval`
+    // runs it.
     let model_dir = dir.path().join("default");
     let epic = epic_part(dir.path(), 30);
     let card = run_json(&[
@@ -253,9 +254,14 @@ fn kitchen_bench_is_made_in_the_real_layouts_and_the_benchmark_runs_on_it() {
             "kitchen-bench in-house",
             "kitchen-bench in-house + task knowledge",
             "kitchen-bench in-house steps (one a clip, as lesson segments)",
-            "EPIC-100 held-out videos (5-step clips)"
+            "EPIC-100 held-out videos (5-step clips)",
+            "EPIC-100 held-out videos, the network alone (no narration memory)"
         ]
     );
+    // The narration memory of the EPIC training narrations goes beside the weights, and the
+    // checkpoint loads with it.
+    assert!(card["memory_narrations"].as_u64().unwrap() > 50, "{card}");
+    assert!(model_dir.join("memory.json").is_file());
     // The steps of the training videos are clips of their own too, the test videos' steps a
     // test set: one clip per annotated step, each with its stretch of the video's features.
     let steps = card["clips"]["kitchen-bench steps (ego and in-house, one a clip)"]
@@ -281,13 +287,29 @@ fn kitchen_bench_is_made_in_the_real_layouts_and_the_benchmark_runs_on_it() {
         "{card}"
     );
     assert!(card["simulated_success"].is_number());
+    // The whole EPIC-100 vocabulary: 5 specials, 97 verbs, 300 nouns.
+    assert_eq!(card["config"]["v_act"], 402);
+    for baseline in ["narrations", "dictionary", "lookup"] {
+        assert!(
+            card["epic"]["baselines"][baseline]["meteor"].is_number(),
+            "{card}"
+        );
+    }
+    assert!(card["epic"]["lookup_narrations"].as_u64().unwrap() > 0);
     let md = std::fs::read_to_string(model_dir.join("MODEL.md")).unwrap();
     assert!(
-        md.contains("## Reproduce") && md.contains("sous bench model --data"),
+        md.contains("## Reproduce")
+            && md.contains("sous bench model --data")
+            && md.contains("dictionary parser (baseline)")
+            && md.contains("else the parser (baseline)"),
         "{md}"
     );
     let model = sous::model::checkpoint::load(&model_dir, &candle_core::Device::Cpu).unwrap();
     assert!(model.input_stats().visual.is_some() && model.input_stats().audio.is_some());
+    assert_eq!(
+        model.memory.as_ref().map(|m| m.len() as u64),
+        card["memory_narrations"].as_u64()
+    );
     let eval = run_json(&[
         "eval",
         "--model",
@@ -318,14 +340,16 @@ fn the_same_seed_makes_the_same_kitchen_bench() {
     assert_ne!(other["videos"], a["videos"], "another seed, other videos");
 }
 
+/// The class lists sous ships.
 fn epic_dir() -> PathBuf {
-    root().join("../shared/data/epic100")
+    root().join("assets/vocab/epic100")
 }
 
 /// A part of the EPIC-100 validation annotations in `dir`: the first 20 rows of `videos`
 /// videos.
 fn epic_part(dir: &Path, videos: usize) -> PathBuf {
-    let csv = std::fs::read_to_string(epic_dir().join("EPIC_100_validation.csv")).unwrap();
+    let csv =
+        std::fs::read_to_string(root().join("tests/data/epic100/EPIC_100_validation.csv")).unwrap();
     let mut lines = csv.lines();
     let header = lines.next().unwrap();
     let mut per_video: std::collections::BTreeMap<String, Vec<&str>> = Default::default();
@@ -377,12 +401,17 @@ fn the_epic_text_bench_scores_the_model_next_to_both_baselines_on_held_out_video
         dictionary > narrations + 0.1,
         "{dictionary} vs {narrations}"
     );
+    // The lookup table holds the training videos' distinct narrations and reads the test
+    // clips at least as well as the narrations themselves.
+    assert!(r["lookup_narrations"].as_u64().unwrap() > 50);
+    assert!(r["lookup"]["meteor"].as_f64().unwrap() > narrations + 0.1);
     let model = &r["models"][0];
     assert_eq!(model["runs"].as_array().unwrap().len(), 2);
     assert!(model["test"]["std"]["meteor"].as_f64().unwrap() >= 0.0);
     let md = std::fs::read_to_string(out.join("EPIC.md")).unwrap();
     assert!(
         md.contains("| dictionary parser |")
+            && md.contains("| lookup table (")
             && md.contains("| model: words + lexicon + copy + clauses |")
     );
     assert!(out.join("data/test.jsonl").is_file());

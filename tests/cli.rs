@@ -14,8 +14,14 @@ fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// The official class lists sous ships.
 fn epic_dir() -> PathBuf {
-    root().join("../shared/data/epic100")
+    root().join("assets/vocab/epic100")
+}
+
+/// 400 rows of EPIC_100_validation.csv (20 videos), with their licence.
+fn epic_excerpt() -> PathBuf {
+    root().join("tests/data/epic100/EPIC_100_validation.csv")
 }
 
 fn json(args: &[&str]) -> Value {
@@ -77,6 +83,12 @@ fn help_lists_commands_and_every_command_has_an_example() {
 fn vocab_on_the_official_epic_lists() {
     let epic = epic_dir();
     let e = epic.to_str().unwrap();
+    // The shipped EPIC-100 lists are the default; --epic-dir names another copy.
+    let default = json(&["vocab", "stats", "--json"]);
+    assert_eq!(
+        (default["verbs"].as_u64(), default["nouns"].as_u64()),
+        (Some(97), Some(300))
+    );
     let stats = json(&["vocab", "stats", "--epic-dir", e, "--json"]);
     assert_eq!(stats["verbs"], 97);
     assert_eq!(stats["nouns"], 300);
@@ -89,6 +101,7 @@ fn vocab_on_the_official_epic_lists() {
             .sum::<u64>(),
         97
     );
+    assert_eq!(default["verb_categories"], stats["verb_categories"]);
     let take = json(&["vocab", "lookup", "pick-up", "--epic-dir", e, "--json"]);
     assert_eq!(
         (
@@ -125,34 +138,105 @@ fn vocab_on_the_official_epic_lists() {
 }
 
 #[test]
-fn epic_validation_becomes_clips_of_all_138_videos() {
+fn sous_epic_dir_names_another_copy_of_the_class_lists_for_every_command() {
+    let dir = tempfile::tempdir().unwrap();
+    let lists = dir.path().join("lists");
+    std::fs::create_dir(&lists).unwrap();
+    std::fs::copy(
+        epic_dir().join("EPIC_100_verb_classes.csv"),
+        lists.join("EPIC_100_verb_classes.csv"),
+    )
+    .unwrap();
+    // A copy with the first ten noun classes only.
+    let nouns = std::fs::read_to_string(epic_dir().join("EPIC_100_noun_classes.csv")).unwrap();
+    let few: Vec<&str> = nouns.lines().take(11).collect();
+    std::fs::write(lists.join("EPIC_100_noun_classes.csv"), few.join("\n")).unwrap();
+    let out = sous()
+        .env("SOUS_EPIC_DIR", &lists)
+        .args(["vocab", "stats", "--json"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let stats: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(
+        (stats["verbs"].as_u64(), stats["nouns"].as_u64()),
+        (Some(97), Some(10))
+    );
+    // A class the copy lacks is unknown to the commands that read steps.
+    let hyp = dir.path().join("hyp.txt");
+    std::fs::write(&hyp, "take celery\n").unwrap();
+    let out = sous()
+        .env("SOUS_EPIC_DIR", &lists)
+        .args([
+            "metrics",
+            "--hyp",
+            hyp.to_str().unwrap(),
+            "--ref",
+            hyp.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("celery"));
+    // Without it, EPIC steps are scored by default.
+    let out = sous()
+        .env_remove("SOUS_EPIC_DIR")
+        .args([
+            "metrics",
+            "--hyp",
+            hyp.to_str().unwrap(),
+            "--ref",
+            hyp.to_str().unwrap(),
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // A folder without the lists: one line naming the file.
+    let out = sous()
+        .env("SOUS_EPIC_DIR", dir.path().join("nowhere"))
+        .args(["vocab", "stats"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("nowhere") && err.contains("EPIC_100_verb_classes.csv"),
+        "{err}"
+    );
+}
+
+#[test]
+fn epic_validation_becomes_clips_of_every_video() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("clips.jsonl");
-    let epic = epic_dir();
     let summary = json(&[
         "data",
         "epic",
         "--csv",
-        epic.join("EPIC_100_validation.csv").to_str().unwrap(),
-        "--epic-dir",
-        epic.to_str().unwrap(),
+        epic_excerpt().to_str().unwrap(),
         "--clip-steps",
         "5",
         "--jsonl",
         out.to_str().unwrap(),
         "--json",
     ]);
-    assert_eq!(summary["videos"], 138);
+    assert_eq!(summary["videos"], 20);
     let clips = sous::data::read_manifest(&out).unwrap();
     assert_eq!(clips.len(), summary["clips"].as_u64().unwrap() as usize);
+    // 20 actions of each video in chunks of five.
+    assert_eq!(clips.len(), 80);
     let videos: BTreeSet<_> = clips.iter().map(|c| c.video_id.as_str()).collect();
-    assert_eq!(videos.len(), 138);
-    // 9668 annotated actions in chunks of five per video.
+    assert_eq!(videos.len(), 20);
     let steps: usize = clips
         .iter()
         .map(|c| c.actions.as_ref().unwrap().split(", ").count())
         .sum();
-    assert_eq!(steps, 9668);
+    assert_eq!(steps, 400);
     assert!(
         clips
             .iter()
@@ -177,7 +261,7 @@ fn epic_validation_becomes_clips_of_all_138_videos() {
 #[test]
 fn sample_lessons_are_the_kitchen_tasks_with_the_bundled_models_steps_and_become_clips() {
     let lessons = root().join("assets/lessons");
-    let vocab = sous::steps::Vocabulary::builtin();
+    let vocab = sous::steps::Vocabulary::epic100();
     let kitchen = root()
         .join("assets/scenes/kitchen.json")
         .canonicalize()
@@ -678,4 +762,233 @@ fn generate_reads_speech_alone_with_streams_speech() {
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn nothing_in_the_product_or_its_tests_reads_the_folder_beside_the_repository() {
+    // What the tests need lives in the repository: a clone must pass on its own.
+    let needle = concat!("..", "/shared");
+    let mut offenders = Vec::new();
+    let mut stack: Vec<PathBuf> = ["app", "tests", "benches", "scripts"]
+        .iter()
+        .map(|d| root().join(d))
+        .collect();
+    while let Some(path) = stack.pop() {
+        if path.is_dir() {
+            for entry in std::fs::read_dir(&path).unwrap() {
+                stack.push(entry.unwrap().path());
+            }
+        } else if let Ok(text) = std::fs::read(&path)
+            && String::from_utf8_lossy(&text).contains(needle)
+        {
+            offenders.push(path.strip_prefix(root()).unwrap().display().to_string());
+        }
+    }
+    offenders.sort();
+    assert!(offenders.is_empty(), "{needle} is named in {offenders:?}");
+}
+
+fn run_ok(args: &[&str]) -> String {
+    let out = sous().args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+fn lesson_of(path: &Path) -> sous::lesson::Lesson {
+    sous::lesson::LoadedLesson::load(path).unwrap().lesson
+}
+
+#[test]
+fn an_epic_csv_export_imports_back_to_the_same_lesson() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    // A real EPIC file: one video's rows become a lesson, a segment a row.
+    let imported = json(&[
+        "lesson",
+        "import",
+        epic_excerpt().to_str().unwrap(),
+        "--format",
+        "epic-csv",
+        "--video-id",
+        "P01_11",
+        "--out",
+        &p("a"),
+        "--json",
+    ]);
+    assert_eq!(
+        (imported["segments"].as_u64(), imported["steps"].as_u64()),
+        (Some(20), Some(20))
+    );
+    let a = lesson_of(&dir.path().join("a"));
+    assert_eq!(a.segments[0].steps[0].step, "take plate");
+    assert_eq!(a.segments[0].subtitle.as_deref(), Some("take plate"));
+    run_ok(&[
+        "lesson",
+        "export",
+        &p("a"),
+        "--format",
+        "epic-csv",
+        "--fps",
+        "59.94",
+        "--video-id",
+        "P01_11",
+        "--out",
+        &p("a.csv"),
+    ]);
+    // Every column of EPIC's files, in their order, then sous's own.
+    let csv = std::fs::read_to_string(dir.path().join("a.csv")).unwrap();
+    let official = std::fs::read_to_string(epic_excerpt()).unwrap();
+    let header = csv.lines().next().unwrap();
+    assert!(
+        header.starts_with(official.lines().next().unwrap()),
+        "{header}"
+    );
+    assert_eq!(csv.lines().count(), 21);
+    // The first row as EPIC wrote it: participant, video, start and stop times, narration
+    // and classes (the narration time is the segment's start; frames come from the times).
+    let fields = |line: &str| {
+        let f: Vec<&str> = line.split(',').collect();
+        [1, 2, 4, 5, 8, 9, 10, 11, 12].map(|i| f[i].to_string())
+    };
+    let first_official = official.lines().nth(1).unwrap();
+    let first_export = csv.lines().nth(1).unwrap();
+    assert_eq!(fields(first_export), fields(first_official));
+    run_ok(&["lesson", "import", &p("a.csv"), "--out", &p("b")]);
+    assert_eq!(lesson_of(&dir.path().join("b")), a);
+    // sous data epic reads the export as it reads EPIC's files.
+    let summary = json(&[
+        "data",
+        "epic",
+        "--csv",
+        &p("a.csv"),
+        "--clip-steps",
+        "1",
+        "--jsonl",
+        &p("a.jsonl"),
+        "--json",
+    ]);
+    assert_eq!(summary["clips"], 20);
+
+    // A lesson of sous's own, with generated steps, several steps a segment, a caption: the
+    // same segments and steps, times to EPIC's hundredth of a second.
+    let mut cereal = lesson_of(&root().join("assets/lessons/cereal"));
+    (cereal.video, cereal.subtitles, cereal.scene) = (None, None, None);
+    cereal.segments[0].caption = Some("the bowl goes on the mat".into());
+    cereal.segments[1].steps.push(sous::lesson::StepEntry {
+        step: "open cupboard".into(),
+        provenance: sous::lesson::Provenance::Manual,
+        model: None,
+    });
+    let own = dir.path().join("own");
+    std::fs::create_dir(&own).unwrap();
+    let saved = sous::lesson::LoadedLesson {
+        path: own.join("lesson.json"),
+        lesson: cereal.clone(),
+    };
+    saved.save().unwrap();
+    run_ok(&[
+        "lesson",
+        "export",
+        &p("own"),
+        "--format",
+        "epic-csv",
+        "--out",
+        &p("own.csv"),
+    ]);
+    run_ok(&["lesson", "import", &p("own.csv"), "--out", &p("own-back")]);
+    let back = lesson_of(&dir.path().join("own-back"));
+    let with_steps: Vec<_> = cereal
+        .segments
+        .iter()
+        .filter(|s| !s.steps.is_empty())
+        .collect();
+    assert_eq!(back.segments.len(), with_steps.len());
+    for (b, c) in back.segments.iter().zip(with_steps) {
+        assert_eq!(b.steps, c.steps);
+        assert_eq!((&b.caption, &b.subtitle), (&c.caption, &c.subtitle));
+        assert!(
+            (b.start_secs - c.start_secs).abs() <= 0.005,
+            "{} {}",
+            b.start_secs,
+            c.start_secs
+        );
+        assert!((b.end_secs - c.end_secs).abs() <= 0.005);
+    }
+
+    // An existing lesson is never written over.
+    let before = std::fs::read(dir.path().join("b/lesson.json")).unwrap();
+    let out = sous()
+        .args(["lesson", "import", &p("a.csv"), "--out", &p("b")])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not written over"));
+    assert_eq!(
+        std::fs::read(dir.path().join("b/lesson.json")).unwrap(),
+        before
+    );
+
+    // The steps as subtitles, one cue a segment.
+    for (format, file) in [("srt", "steps.srt"), ("vtt", "steps.vtt")] {
+        run_ok(&[
+            "lesson",
+            "export",
+            &p("a"),
+            "--format",
+            format,
+            "--out",
+            &p(file),
+        ]);
+        let track = sous::media::subtitles::read(&dir.path().join(file)).unwrap();
+        assert_eq!(track.cues().len(), 20);
+        assert_eq!(track.cues()[0].text, "take plate");
+    }
+}
+
+#[test]
+fn the_bundled_model_scores_real_epic_clips_counting_classes_it_lacks_as_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let clips = dir.path().join("clips.jsonl");
+    run_ok(&[
+        "data",
+        "epic",
+        "--csv",
+        epic_excerpt().to_str().unwrap(),
+        "--clip-steps",
+        "5",
+        "--jsonl",
+        clips.to_str().unwrap(),
+    ]);
+    let out = sous()
+        .args(["eval", "--data", clips.to_str().unwrap(), "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["metrics"]["n"], 80);
+    let meteor = report["metrics"]["meteor"].as_f64().unwrap();
+    assert!(meteor > 0.2 && meteor <= 1.0, "{meteor}");
+    // Any reference class the model cannot write is counted, with one warning.
+    let outside = report["outside_vocabulary"].as_u64().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(
+        outside > 0,
+        stderr.contains("outside the model's action vocabulary"),
+        "{stderr}"
+    );
+    assert!(
+        stderr
+            .lines()
+            .filter(|l| l.contains("outside the model's"))
+            .count()
+            <= 1
+    );
 }

@@ -354,7 +354,7 @@ fn cases(root: &Path) -> Vec<Case> {
             "--jsonl".into(),
             s(&root.join("o.jsonl")),
         ],
-        &["epic2.csv", "line 2", "noun class 9999"],
+        &["epic2.csv", "line 2", "all_noun_classes", "9999"],
         1,
     );
     let e3 = root.join("epic3.csv");
@@ -392,6 +392,138 @@ fn cases(root: &Path) -> Vec<Case> {
             s(&root.join("o.jsonl")),
         ],
         &["epic4.csv", "line 2", "stop_timestamp"],
+        1,
+    );
+    // EPIC CSVs into a new lesson: every problem names the file, the line and the column.
+    let import = |name: &str, text: String| -> Vec<String> {
+        let csv = write(root, name, &text);
+        vec![
+            "lesson".into(),
+            "import".into(),
+            s(&csv),
+            "--format".into(),
+            "epic-csv".into(),
+            "--out".into(),
+            s(&root.join(format!("imported-{name}"))),
+        ]
+    };
+    add(
+        "import: unknown verb class id",
+        import(
+            "i1.csv",
+            format!(
+                "{EPIC_HEADER}{}",
+                EPIC_ROW.replace("take,0,plate", "take,500,plate")
+            ),
+        ),
+        &["i1.csv", "line 2", "verb_class 500", "ids 0 to 96"],
+        1,
+    );
+    add(
+        "import: a class id that disagrees with its key",
+        import(
+            "i2.csv",
+            format!(
+                "{EPIC_HEADER}{}",
+                EPIC_ROW.replace("take,0,plate", "wash,0,plate")
+            ),
+        ),
+        &[
+            "i2.csv",
+            "line 2",
+            "verb: 'wash' is the verb class 2 (wash)",
+            "class id is 0 (take)",
+        ],
+        1,
+    );
+    add(
+        "import: a noun that disagrees with its class",
+        import(
+            "i3.csv",
+            format!(
+                "{EPIC_HEADER}{}",
+                EPIC_ROW.replace("['plate'],[2]", "['bowl'],[2]")
+            ),
+        ),
+        &["i3.csv", "line 2", "all_nouns", "'bowl'", "(plate)"],
+        1,
+    );
+    add(
+        "import: all_nouns and all_noun_classes of different lengths",
+        import(
+            "i4.csv",
+            format!(
+                "{EPIC_HEADER}{}",
+                EPIC_ROW.replace("['plate'],[2]", "\"['plate', 'bowl']\",[2]")
+            ),
+        ),
+        &[
+            "i4.csv",
+            "line 2",
+            "all_nouns has 2 nouns but all_noun_classes 1",
+        ],
+        1,
+    );
+    add(
+        "import: a missing column",
+        import(
+            "i5.csv",
+            format!(
+                "{}\n{}",
+                EPIC_HEADER.trim_end().replace(",all_noun_classes", ""),
+                EPIC_ROW.replace(",[2]", "")
+            ),
+        ),
+        &["i5.csv", "line 1", "missing column 'all_noun_classes'"],
+        1,
+    );
+    let video = root
+        .parent()
+        .map(|_| Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/lessons/cereal/cereal.mp4"))
+        .unwrap();
+    let mut past = import(
+        "i6.csv",
+        format!(
+            "{EPIC_HEADER}{}",
+            EPIC_ROW
+                .replace("P01_1", "cereal")
+                .replace("00:00:02.00,60,120", "00:00:02.00,60,999999")
+        ),
+    );
+    past.extend(["--video".into(), s(&video)]);
+    add(
+        "import: frames past the video's end",
+        past,
+        &[
+            "i6.csv",
+            "line 2",
+            "stop_frame 999999 is past the end of the video",
+        ],
+        1,
+    );
+    add(
+        "import: two videos and none chosen",
+        import(
+            "i7.csv",
+            format!(
+                "{EPIC_HEADER}{EPIC_ROW}{}",
+                EPIC_ROW.replace("P01_1", "P02_1")
+            ),
+        ),
+        &["i7.csv", "holds 2 videos", "P01_1, P02_1"],
+        1,
+    );
+    add(
+        "import: unknown provenance in sous's columns",
+        import(
+            "i8.csv",
+            format!(
+                "{},segment,provenance\n{},0,typed\n",
+                EPIC_HEADER.trim_end(),
+                EPIC_ROW.trim_end()
+            ),
+        ),
+        &["i8.csv", "line 2", "provenance 'typed'"],
         1,
     );
     add(
@@ -889,6 +1021,8 @@ fn cases(root: &Path) -> Vec<Case> {
             "epic".into(),
             "--epic-dir".into(),
             s(&root.join("no-epic")),
+            "--csv".into(),
+            s(&e),
             "--out".into(),
             s(&root.join("e")),
         ],

@@ -8,8 +8,14 @@ use assert_cmd::cargo::cargo_bin_cmd;
 use predicates::str::contains;
 use serde_json::{Value, json};
 
+/// The class lists sous ships (passed with --epic-dir, as a user's own copy would be).
 fn epic_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/epic100")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/vocab/epic100")
+}
+
+/// 400 rows of EPIC_100_validation.csv, 20 videos (tests/data/epic100, CC BY-NC 4.0).
+fn epic_excerpt() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/epic100/EPIC_100_validation.csv")
 }
 
 fn s(p: &Path) -> String {
@@ -30,12 +36,7 @@ fn epic_narrations_train_evaluate_and_cross_validate_as_text_only_clips() {
     let epic = epic_dir();
     let all = dir.path().join("all.jsonl");
     sous()
-        .args([
-            "data",
-            "epic",
-            "--csv",
-            &s(&epic.join("EPIC_100_validation.csv")),
-        ])
+        .args(["data", "epic", "--csv", &s(&epic_excerpt())])
         .args([
             "--epic-dir",
             &s(&epic),

@@ -36,8 +36,7 @@ fn meteor_jar() -> PathBuf {
 }
 
 fn epic_keys() -> (Vec<String>, Vec<String>) {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/epic100");
-    let vocab = Vocabulary::load_epic(&dir).expect("the EPIC-100 class lists in ../shared");
+    let vocab = Vocabulary::epic100();
     let keys =
         |list: &sous::steps::ClassList| list.classes().iter().map(|c| c.key.clone()).collect();
     (keys(vocab.verbs()), keys(vocab.nouns()))

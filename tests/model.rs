@@ -99,7 +99,7 @@ fn dataset(vocab: &Vocabulary, actions: &ActionVocab) -> Vec<Example> {
 }
 
 fn tiny_model(seed: u64) -> (Model, Vec<Example>, Vocabulary) {
-    let vocab = Vocabulary::builtin();
+    let vocab = Vocabulary::epic100();
     let actions = ActionVocab::from_vocabulary(&vocab);
     let examples = dataset(&vocab, &actions);
     let captions = WordVocab::build(examples.iter().filter_map(|e| e.caption.as_deref()), 64);

@@ -11,7 +11,7 @@ use sous::steps::Vocabulary;
 
 fn kitchen() -> (Robot, Scene, SkillLibrary, Vocabulary) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let vocab = Vocabulary::builtin();
+    let vocab = Vocabulary::epic100();
     let path: PathBuf = root.join("assets/scenes/kitchen.json");
     let scene = Scene::load(&path, &vocab).unwrap();
     let robot = Robot::load(&scene.robot_urdf(&path).unwrap(), &[]).unwrap();

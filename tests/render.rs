@@ -37,7 +37,7 @@ fn kitchen() -> &'static Kitchen {
     static K: OnceLock<Kitchen> = OnceLock::new();
     K.get_or_init(|| {
         let path = root().join("assets/scenes/kitchen.json");
-        let scene = Scene::load(&path, &Vocabulary::builtin()).unwrap();
+        let scene = Scene::load(&path, &Vocabulary::epic100()).unwrap();
         let robot = Robot::load(&scene.robot_urdf(&path).unwrap(), &[]).unwrap();
         let visuals = RobotVisuals::new(&robot);
         let home = initial_state(&scene, &robot).unwrap();

@@ -21,7 +21,7 @@ struct Kitchen {
 
 fn kitchen() -> Kitchen {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenes/kitchen.json");
-    let vocab = Vocabulary::builtin();
+    let vocab = Vocabulary::epic100();
     let scene = Scene::load(&path, &vocab).unwrap();
     let robot = Robot::load(&scene.robot_urdf(&path).unwrap(), &[]).unwrap();
     Kitchen {

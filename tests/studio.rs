@@ -507,8 +507,28 @@ fn the_file_menu_exports_steps_and_the_plan_and_imports_epic_segments() {
         h.run_steps(2);
     }
     let text = std::fs::read_to_string(&csv).unwrap();
-    assert!(text.starts_with("narration_id,video_id,start_timestamp"));
+    assert!(text.starts_with(
+        "narration_id,participant_id,video_id,narration_timestamp,start_timestamp,stop_timestamp,start_frame,stop_frame,narration,verb,verb_class"
+    ));
     assert_eq!(text.lines().count(), 1 + 8);
+    // The export reads back into the same segments and steps.
+    let rows =
+        sous::data::read_epic_rows(&csv, &sous::steps::Vocabulary::epic100(), false).unwrap();
+    let all: Vec<_> = rows.iter().collect();
+    let back = sous::data::segments_from_rows(&all);
+    let here: Vec<_> = studio(&h)
+        .doc
+        .lesson()
+        .segments
+        .iter()
+        .filter(|s| !s.steps.is_empty())
+        .cloned()
+        .collect();
+    assert_eq!(back.len(), here.len());
+    for (b, s) in back.iter().zip(&here) {
+        assert_eq!(b.steps, s.steps);
+        assert!((b.start_secs - s.start_secs).abs() <= 0.005);
+    }
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert_eq!(v["segments"].as_array().unwrap().len(), 3);
@@ -525,6 +545,34 @@ fn the_file_menu_exports_steps_and_the_plan_and_imports_epic_segments() {
     assert_eq!(segs[3].start_secs, 20.0);
     assert_eq!(segs[3].steps[0].step, "take cup");
     assert!(answers.borrow().is_empty(), "every dialog was asked for");
+
+    // A real EPIC-KITCHENS-100 file (one video's rows, unchanged): every row a segment, its
+    // classes from the official lists, the narration as the segment's subtitle.
+    let official =
+        std::fs::read_to_string(root().join("tests/data/epic100/EPIC_100_validation.csv")).unwrap();
+    let mut lines = official.lines();
+    let mut real = format!("{}\n", lines.next().unwrap());
+    for line in lines.filter(|l| l.split(',').nth(2) == Some("P01_12")) {
+        real.push_str(line);
+        real.push('\n');
+    }
+    let real_path = dir.path().join("P01_12.csv");
+    std::fs::write(&real_path, real).unwrap();
+    answers.borrow_mut().push((Pick::ImportEpic, real_path));
+    h.get_by_label("File").click();
+    h.run_steps(2);
+    h.get_by_label("Import segments").hover();
+    h.run_steps(2);
+    h.get_by_label("EPIC-KITCHENS CSV…").click();
+    h.run_steps(2);
+    let s = studio(&h);
+    assert_eq!(s.doc.lesson().segments.len(), 4 + 20, "{:?}", s.notices);
+    let vocab = sous::steps::Vocabulary::epic100();
+    for seg in &s.doc.lesson().segments {
+        for step in &seg.steps {
+            sous::steps::Step::parse(&step.step, &vocab).unwrap();
+        }
+    }
 }
 
 #[test]
@@ -1222,7 +1270,7 @@ fn speech_alone_generates_steps_without_the_video() {
     }
     // The speech path reads no pictures: the same features as the narration alone.
     let loaded = LoadedLesson::load(&lesson).unwrap();
-    let vocab = sous::steps::Vocabulary::builtin();
+    let vocab = sous::steps::Vocabulary::epic100();
     let m = sous::model::checkpoint::load_for(&model, &candle_core::Device::Cpu, &vocab).unwrap();
     let subs = loaded.segment_subtitles().unwrap();
     let f = sous::model::lesson_gen::extract_stream_features(

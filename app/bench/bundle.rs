@@ -1,6 +1,7 @@
 //! `sous bench model`: trains the model sous bundles (models/default) on kitchen-bench and,
-//! when given, the EPIC-KITCHENS-100 narrations whose classes the built-in vocabulary has;
-//! scores it on held-out in-house videos and held-out EPIC videos, and writes its model card
+//! when given, EPIC-KITCHENS-100 narrations (every class of the official lists); scores it on
+//! held-out in-house videos and held-out EPIC videos, next to the dictionary parser and the
+//! lookup table of the training narrations on the same EPIC clips, and writes its model card
 //! (MODEL.md and card.json) beside the checkpoint.
 //!
 //! The in-house videos are split as fold 0 of `sous bench run` (test: every third video of
@@ -13,6 +14,7 @@ use std::path::{Path, PathBuf};
 use candle_core::Device;
 use serde::Serialize;
 
+use super::epic::{Baselines, baselines, file_names, read_epic_files, training_table};
 use super::run::{Scorer, simulate_steps};
 use super::{BenchError, KitchenClips, VideoSplit, split_by_video};
 use crate::data::{Clip, EpicOptions, FeaturePaths, epic_clips, write_manifest};
@@ -20,6 +22,7 @@ use crate::fsutil;
 use crate::lesson::LoadedLesson;
 use crate::metrics::{Meteor, Scores};
 use crate::model::data::{Example, load_examples};
+use crate::model::memory::NarrationMemory;
 use crate::model::train::{FreshModel, LrSchedule, Mode, TrainOptions, evaluate, train};
 use crate::model::vocab::ActionVocab;
 use crate::model::{DecodeOptions, ModelConfig, checkpoint};
@@ -34,8 +37,11 @@ const EPIC_CLIP_STEPS: usize = 5;
 pub struct BundleOptions {
     /// A `sous bench-data generate` folder.
     pub data: PathBuf,
-    /// An EPIC-100 annotation CSV (EPIC_100_validation.csv), or none.
-    pub epic_csv: Option<PathBuf>,
+    /// EPIC-100 annotation CSVs that share no video (EPIC_100_validation.csv and the UDA
+    /// source files), split together by video; none: kitchen-bench alone.
+    pub epic_csv: Vec<PathBuf>,
+    /// Rows between the starts of the EPIC training windows (1: every window).
+    pub epic_stride: usize,
     /// The checkpoint folder (models/default).
     pub out: PathBuf,
     /// Where the split's manifests go.
@@ -45,6 +51,11 @@ pub struct BundleOptions {
     pub batch_size: usize,
     pub lr: f64,
     pub seed: u64,
+    /// Keep the EPIC training narrations as the model's narration memory (`memory.json`).
+    pub memory: bool,
+    /// Reuse the model an earlier run trained to the end in `out` (its train.jsonl holds
+    /// every epoch): score it and write its card again.
+    pub resume: bool,
     pub progress: bool,
     /// The command line, for the card.
     pub command: String,
@@ -73,13 +84,28 @@ pub struct ModelCard {
     pub kitchen_bench_seed: Option<u64>,
     /// How often each kitchen-bench training clip is repeated per epoch.
     pub kitchen_repeat: usize,
+    /// Narrations in the model's narration memory (none: no memory).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub memory_narrations: Option<usize>,
     /// Training, validation and test clips per source.
     pub clips: BTreeMap<String, [usize; 3]>,
     pub tests: Vec<TestScores>,
     /// The share of in-house test videos whose generated steps plan and simulate to success
     /// in the video's own scene (with task knowledge).
     pub simulated_success: Option<f64>,
+    /// The EPIC annotation files (names) and the baselines on the same held-out EPIC clips.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub epic: Option<EpicCard>,
     pub command: String,
+}
+
+/// What the card says of the EPIC part.
+#[derive(Debug, Clone, Serialize)]
+pub struct EpicCard {
+    pub files: String,
+    pub stride: usize,
+    pub lookup_narrations: usize,
+    pub baselines: Baselines,
 }
 
 /// One clip per annotated step of the kitchen-bench videos `videos` (ids), as the studio
@@ -155,6 +181,46 @@ fn step_examples(
     Ok(load_examples(&path, vocab, actions)?)
 }
 
+/// The (epoch, best) of each epoch of a finished run's train.jsonl.
+fn read_logs(dir: &Path) -> Result<Vec<(usize, bool)>, BenchError> {
+    let path = dir.join("train.jsonl");
+    let text = fsutil::read_text(&path)?;
+    text.lines()
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| {
+            let v: serde_json::Value = serde_json::from_str(l)
+                .map_err(|e| BenchError::Invalid(format!("{}: {e}", path.display())))?;
+            let epoch = v["epoch"].as_u64().ok_or_else(|| {
+                BenchError::Invalid(format!("{}: a line without an epoch", path.display()))
+            })?;
+            Ok((epoch as usize, v["best"].as_bool().unwrap_or(false)))
+        })
+        .collect()
+}
+
+/// The narration memory of the training videos' EPIC rows.
+fn training_memory(
+    files: &[PathBuf],
+    vocab: &Vocabulary,
+    videos: &HashSet<&str>,
+) -> Result<NarrationMemory, BenchError> {
+    let rows = read_epic_files(
+        files,
+        vocab,
+        &EpicOptions {
+            clip_steps: 1,
+            split: None,
+            stride: None,
+            known_only: false,
+        },
+    )?;
+    Ok(NarrationMemory::from_pairs(
+        rows.iter()
+            .filter(|r| videos.contains(r.video_id.as_str()))
+            .filter_map(|r| Some((r.subtitle.as_deref()?, r.actions.as_deref()?))),
+    ))
+}
+
 /// Trains, scores and writes the model and its card.
 pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchError> {
     let actions = ActionVocab::from_vocabulary(vocab);
@@ -213,16 +279,19 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
     let mut val_set = in_val.clone();
     let mut epic_test = Vec::new();
     let mut kitchen_repeat = 1;
-    if let Some(csv) = &opts.epic_csv {
+    let mut epic_card = None;
+    let mut memory = None;
+    if !opts.epic_csv.is_empty() {
+        let files = &opts.epic_csv;
         let read = |stride: Option<usize>| {
-            epic_clips(
-                csv,
+            read_epic_files(
+                files,
                 vocab,
                 &EpicOptions {
                     clip_steps: EPIC_CLIP_STEPS,
                     split: None,
                     stride,
-                    known_only: true,
+                    known_only: false,
                 },
             )
         };
@@ -233,12 +302,22 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
         } = split_by_video(read(None)?, 0.1, 0.2, 0);
         if chunks.is_empty() || val.is_empty() || test.is_empty() {
             return Err(BenchError::Invalid(format!(
-                "{}: too few videos with classes of the built-in vocabulary for a train, validation and test split",
-                csv.display()
+                "{}: too few videos for a train, validation and test split",
+                file_names(files)
             )));
         }
         let videos: HashSet<&str> = chunks.iter().map(|c| c.video_id.as_str()).collect();
-        let windows: Vec<Clip> = read(Some(1))?
+        let table = training_table(files, vocab, &videos, false)?;
+        if opts.memory {
+            memory = Some(training_memory(files, vocab, &videos)?);
+        }
+        epic_card = Some(EpicCard {
+            files: file_names(files),
+            stride: opts.epic_stride.max(1),
+            lookup_narrations: table.len(),
+            baselines: baselines(vocab, &table, &test, &Meteor::english()),
+        });
+        let windows: Vec<Clip> = read(Some(opts.epic_stride.max(1)))?
             .into_iter()
             .filter(|c| videos.contains(c.video_id.as_str()))
             .collect();
@@ -273,37 +352,58 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
     let mut config = opts.config.clone();
     config.copy_lexicon = true;
     config.clause_positions = true;
-    let mut model = FreshModel {
-        config,
-        seed: opts.seed,
-        lexicon: true,
-        id: "default".into(),
-    }
-    .build(vocab, &train_set, &opts.data.join("ego.jsonl"), &device)?;
-    let logs = train(
-        &mut model,
-        &train_set,
-        Some(&val_set),
-        &TrainOptions {
-            mode: Mode::Multitask,
-            epochs: opts.epochs,
-            batch_size: opts.batch_size,
-            lr: opts.lr,
-            schedule: LrSchedule::CONSTANT,
+    let logs = if opts.resume && super::run::finished(&opts.out, opts.epochs) {
+        tracing::info!(model = %opts.out.display(), "reused: trained to the end by an earlier run");
+        read_logs(&opts.out)?
+    } else {
+        let mut model = FreshModel {
+            config,
             seed: opts.seed,
-            drop: HashSet::new(),
-            out: opts.out.clone(),
-            progress: opts.progress,
-            control: None,
-        },
-    )?;
-    let best = checkpoint::load_for(&opts.out, &device, vocab)?;
-
+            lexicon: true,
+            id: "default".into(),
+        }
+        .build(vocab, &train_set, &opts.data.join("ego.jsonl"), &device)?;
+        train(
+            &mut model,
+            &train_set,
+            Some(&val_set),
+            &TrainOptions {
+                mode: Mode::Multitask,
+                epochs: opts.epochs,
+                batch_size: opts.batch_size,
+                lr: opts.lr,
+                schedule: LrSchedule::CONSTANT,
+                seed: opts.seed,
+                drop: HashSet::new(),
+                out: opts.out.clone(),
+                progress: opts.progress,
+                control: None,
+            },
+        )?
+        .iter()
+        .map(|l| (l.epoch, l.best))
+        .collect()
+    };
+    let mut best = checkpoint::load_for(&opts.out, &device, vocab)?;
     let meteor = Meteor::english();
+    let none = HashSet::new();
+    // The network alone on the EPIC test clips, then with its narration memory (the model as
+    // it is bundled, scored on every test set).
+    let network_alone = if epic_test.is_empty() {
+        None
+    } else {
+        best.memory = None;
+        let plain = DecodeOptions::within(vocab, &best.vocab.actions, None);
+        Some(evaluate(&best, &epic_test, &none, &plain, &meteor)?.0)
+    };
+    if let Some(m) = &memory {
+        best.memory = Some(std::sync::Arc::new(m.clone()));
+    }
+    checkpoint::save(&best, &opts.out)?;
+
     let plain = DecodeOptions::within(vocab, &best.vocab.actions, None);
     let mut scorer = Scorer::new(vocab, &meteor, &plain, &opts.data);
     let mut rows = BTreeMap::new();
-    let none = HashSet::new();
     scorer.score(&mut rows, "plain", &best, &in_test, &none, false)?;
     let steps = scorer.score(&mut rows, "knowledge", &best, &in_test, &none, true)?;
     let mut tests = vec![
@@ -333,13 +433,20 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
             simulate_steps(&scene, vocab, &skills, s)
         })
         .count();
-    if !epic_test.is_empty() {
+    if let Some(alone) = network_alone {
         let (scores, _) = evaluate(&best, &epic_test, &none, &plain, &meteor)?;
         tests.push(TestScores {
             name: "EPIC-100 held-out videos (5-step clips)".into(),
             clips: epic_test.len(),
             scores,
         });
+        if best.memory.is_some() {
+            tests.push(TestScores {
+                name: "EPIC-100 held-out videos, the network alone (no narration memory)".into(),
+                clips: epic_test.len(),
+                scores: alone,
+            });
+        }
     }
     let kitchen_bench_seed = fsutil::read_text(&opts.data.join("bench-data.json"))
         .ok()
@@ -352,7 +459,8 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
         parameters: best.params.count(),
         seed: opts.seed,
         epochs: opts.epochs,
-        best_epoch: logs.iter().rfind(|l| l.best).map(|l| l.epoch),
+        best_epoch: logs.iter().rfind(|l| l.1).map(|l| l.0),
+        memory_narrations: best.memory.as_ref().map(|m| m.len()),
         batch_size: opts.batch_size,
         lr: opts.lr,
         kitchen_bench_seed,
@@ -360,6 +468,7 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
         clips,
         tests,
         simulated_success: (!in_test.is_empty()).then(|| simulated as f64 / in_test.len() as f64),
+        epic: epic_card,
         command: opts.command.clone(),
     };
     super::write_report(&opts.out, "card.json", "MODEL.md", &card, &markdown(&card))?;
@@ -368,15 +477,27 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
 
 /// The model card as Markdown.
 pub fn markdown(c: &ModelCard) -> String {
+    let memory = match c.memory_narrations {
+        Some(n) => format!(
+            " Beside the network it keeps a narration memory (`memory.json`): the steps of \
+             each of the {n} distinct EPIC training narrations (their most frequent ones); where \
+             a subtitle's parts (split at punctuation) are remembered narrations, their steps \
+             replace the network's (all of them, or one step a part when the network wrote as \
+             many), so annotators' conventions that the words do not give (`close tap` is \
+             `turn-off tap`) are kept exactly. The scores below are the model with its memory, \
+             and the network alone on the EPIC clips."
+        ),
+        None => String::new(),
+    };
     let mut out = format!(
         "# {id}\n\n\
          The model sous uses when no other is chosen (`sous studio`, `sous generate`, \
          `sous eval`). It reads a segment's video and audio features (the built-in \
          extractors) and its subtitle words, each word also through the classes the step \
          vocabulary's instance lists give it and the index of its clause, and writes the \
-         segment's steps in the built-in vocabulary's classes, copying a class a word names \
-         where that is likelier (the copy head); a caption decoder was trained alongside \
-         (multi-task).\n\n\
+         segment's steps in the classes of the EPIC-KITCHENS-100 lists sous ships (97 verbs, \
+         300 nouns), copying a class a word names where that is likelier (the copy head); a caption decoder was trained alongside \
+         (multi-task).{memory}\n\n\
          ## Configuration\n\n\
          `{name}` ({params} parameters): d_av {d_av}, d_t {d_t}, d_c {d_c}, {layers} layers, \
          {heads} heads, dropout {dropout}, label smoothing {ls}; visual input {vin}, audio \
@@ -410,23 +531,53 @@ pub fn markdown(c: &ModelCard) -> String {
     for (name, [train, val, test]) in &c.clips {
         out.push_str(&format!("| {name} | {train} | {val} | {test} |\n"));
     }
+    let epic_text = match &c.epic {
+        Some(e) => format!(
+            "EPIC-100: every annotation row of {}, split by video (10 % validation, 20 % test, \
+             split seed 0), training on the windows of {EPIC_CLIP_STEPS} steps starting every \
+             {} rows (shorter at the end of a video). ",
+            e.files, e.stride
+        ),
+        None => String::new(),
+    };
     out.push_str(&format!(
         "\nkitchen-bench: `sous bench-data generate` with seed {}; in-house videos split as \
          fold 0 of `sous bench run`; each kitchen-bench training clip is seen {} times an epoch \
-         (the whole videos a quarter of the EPIC windows, their steps as many again). EPIC-100: the annotation rows whose verb and nouns the \
-         built-in vocabulary has, split by video (10 % validation, 20 % test, split seed 0), \
-         training on every window of {EPIC_CLIP_STEPS} steps (shorter at the end of a video). The EPIC-KITCHENS-100 \
-         annotations are CC BY-NC 4.0: the weights learned from them are for non-commercial \
-         use.\n\n## Scores\n\n| test set | clips | BLEU-1 | BLEU-2 | METEOR | WER | action error | task success |\n|---|---|---|---|---|---|---|---|\n",
+         (the whole videos a quarter of the EPIC windows, their steps as many again). {epic_text}\
+         The EPIC-KITCHENS-100 annotations are CC BY-NC 4.0: the weights learned from them \
+         are for non-commercial use.\n\n## Scores\n\n| test set | clips | BLEU-1 | BLEU-2 | METEOR | WER | action error | task success |\n|---|---|---|---|---|---|---|---|\n",
         c.kitchen_bench_seed
             .map_or_else(|| "unknown".to_string(), |s| s.to_string()),
         c.kitchen_repeat
     ));
-    for t in &c.tests {
-        let s = &t.scores;
-        out.push_str(&format!(
+    let row = |name: &str, clips: usize, s: &Scores| {
+        format!(
             "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |\n",
-            t.name, t.clips, s.bleu1, s.bleu2, s.meteor, s.wer, s.action_error, s.task_success
+            name, clips, s.bleu1, s.bleu2, s.meteor, s.wer, s.action_error, s.task_success
+        )
+    };
+    for t in &c.tests {
+        out.push_str(&row(&t.name, t.clips, &t.scores));
+    }
+    if let Some(e) = &c.epic {
+        let clips = e.baselines.dictionary.n;
+        out.push_str(&row(
+            "EPIC-100 held-out: dictionary parser (baseline)",
+            clips,
+            &e.baselines.dictionary,
+        ));
+        out.push_str(&row(
+            &format!(
+                "EPIC-100 held-out: lookup table of {} training narrations, else the parser (baseline)",
+                e.lookup_narrations
+            ),
+            clips,
+            &e.baselines.lookup,
+        ));
+        out.push_str(&row(
+            "EPIC-100 held-out: the narrations as output (baseline)",
+            clips,
+            &e.baselines.narrations,
         ));
     }
     if let Some(s) = c.simulated_success {

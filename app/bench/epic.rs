@@ -1,9 +1,10 @@
 //! The text branch on real narrations: EPIC-KITCHENS-100 annotations cut into clips of
 //! consecutive steps, split by video; the model learns actions from the narrations alone and
-//! is scored on held-out videos next to two baselines on the same clips: the narrations
-//! themselves as output, and the dictionary parser (`steps::Lexicon`).
+//! is scored on held-out videos next to three baselines on the same clips: the narrations
+//! themselves as output, the dictionary parser (`steps::Lexicon`), and a lookup table of the
+//! training narrations (each one's most frequent class sequence, else the dictionary parser).
 
-use std::collections::HashSet;
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::{Path, PathBuf};
 
 use candle_core::Device;
@@ -23,11 +24,109 @@ use crate::model::train::{FreshModel, LrSchedule, Mode, TrainOptions, evaluate, 
 use crate::model::vocab::ActionVocab;
 use crate::steps::{Lexicon, Vocabulary, format_class_steps};
 
+/// Each training narration's most frequent class sequence (the lookup-table baseline).
+#[derive(Debug, Clone, Default)]
+pub struct NarrationTable {
+    table: HashMap<String, String>,
+}
+
+/// A narration as the table keys it: lower case, words separated by one space.
+fn narration_key(text: &str) -> String {
+    text.split_whitespace()
+        .map(str::to_lowercase)
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+impl NarrationTable {
+    /// Builds the table from clips of one annotation row each (`clip_steps` 1): their
+    /// subtitle is the narration, their actions its classes. Ties go to the sequence seen first.
+    pub fn from_rows(rows: &[Clip]) -> Self {
+        let mut counts: HashMap<String, Vec<(String, usize)>> = HashMap::new();
+        for row in rows {
+            let (Some(narration), Some(action)) = (&row.subtitle, &row.actions) else {
+                continue;
+            };
+            let seen = counts.entry(narration_key(narration)).or_default();
+            match seen.iter_mut().find(|(a, _)| a == action) {
+                Some((_, n)) => *n += 1,
+                None => seen.push((action.clone(), 1)),
+            }
+        }
+        let table = counts
+            .into_iter()
+            .filter_map(|(narration, seen)| {
+                // max_by_key keeps the last of equals: walk in reverse for the first seen.
+                let best = seen.iter().rev().max_by_key(|(_, n)| *n)?.0.clone();
+                Some((narration, best))
+            })
+            .collect();
+        Self { table }
+    }
+
+    pub fn len(&self) -> usize {
+        self.table.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.table.is_empty()
+    }
+
+    /// The class sequence of a narration seen in training.
+    pub fn get(&self, narration: &str) -> Option<&str> {
+        self.table
+            .get(&narration_key(narration))
+            .map(String::as_str)
+    }
+
+    /// Reads a clip's text, its narrations joined by ", ": each narration from the table
+    /// where it was seen in training, else through the dictionary parser.
+    pub fn read(&self, text: &str, lexicon: &Lexicon) -> String {
+        text.split(", ")
+            .filter(|n| !n.trim().is_empty())
+            .map(|n| match self.get(n) {
+                Some(action) => action.to_string(),
+                None => format_class_steps(&lexicon.parse(n)),
+            })
+            .filter(|a| !a.is_empty())
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+}
+
+/// Reads EPIC-100 annotation CSVs into clips, one file after the other. The files must not
+/// share a video (EPIC's train, validation and UDA files do not).
+pub fn read_epic_files(
+    files: &[PathBuf],
+    vocab: &Vocabulary,
+    options: &EpicOptions,
+) -> Result<Vec<Clip>, BenchError> {
+    let mut owner: BTreeMap<String, &Path> = BTreeMap::new();
+    let mut all = Vec::new();
+    for file in files {
+        let clips = epic_clips(file, vocab, options)?;
+        for clip in &clips {
+            if let Some(first) = owner.insert(clip.video_id.clone(), file)
+                && first != file.as_path()
+            {
+                return Err(BenchError::Invalid(format!(
+                    "{}: video {} is also in {}; the annotation files must not share a video",
+                    file.display(),
+                    clip.video_id,
+                    first.display()
+                )));
+            }
+        }
+        all.extend(clips);
+    }
+    Ok(all)
+}
+
 /// What to run.
 #[derive(Debug, Clone)]
 pub struct EpicBenchOptions {
-    /// An `EPIC_100_*.csv` annotation file.
-    pub csv: PathBuf,
+    /// `EPIC_100_*.csv` annotation files (sharing no video), split together by video.
+    pub csv: Vec<PathBuf>,
     pub out: PathBuf,
     pub clip_steps: usize,
     /// Rows between the starts of training clips (1: every window; `clip_steps`: the
@@ -86,7 +185,7 @@ pub struct ModelResult {
 #[derive(Debug, Clone, Serialize)]
 pub struct EpicResults {
     pub format: &'static str,
-    pub csv: PathBuf,
+    pub csv: Vec<PathBuf>,
     pub clip_steps: usize,
     pub train_stride: usize,
     pub split_seed: u64,
@@ -100,6 +199,10 @@ pub struct EpicResults {
     pub narrations: Scores,
     /// The dictionary parser.
     pub dictionary: Scores,
+    /// The training narrations' lookup table, else the dictionary parser.
+    pub lookup: Scores,
+    /// Distinct narrations in the lookup table.
+    pub lookup_narrations: usize,
     pub models: Vec<ModelResult>,
 }
 
@@ -120,14 +223,71 @@ fn score_outputs(meteor: &Meteor, clips: &[Clip], output: impl Fn(&Clip) -> Stri
     score_corpus(meteor, &hyps, &refs)
 }
 
-/// The narrations-as-output and dictionary baselines on a set of clips.
-pub fn baselines(vocab: &Vocabulary, clips: &[Clip], meteor: &Meteor) -> (Scores, Scores) {
+/// The three baselines on a set of clips.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Baselines {
+    /// The narrations as the output.
+    pub narrations: Scores,
+    /// The dictionary parser.
+    pub dictionary: Scores,
+    /// The lookup table of training narrations, else the dictionary parser.
+    pub lookup: Scores,
+}
+
+/// The narrations-as-output, dictionary and lookup-table baselines on a set of clips.
+pub fn baselines(
+    vocab: &Vocabulary,
+    table: &NarrationTable,
+    clips: &[Clip],
+    meteor: &Meteor,
+) -> Baselines {
     let lexicon = Lexicon::new(vocab);
-    let narrations = score_outputs(meteor, clips, |c| c.subtitle.clone().unwrap_or_default());
-    let dictionary = score_outputs(meteor, clips, |c| {
-        format_class_steps(&lexicon.parse(c.subtitle.as_deref().unwrap_or("")))
-    });
-    (narrations, dictionary)
+    let text = |c: &Clip| c.subtitle.clone().unwrap_or_default();
+    Baselines {
+        narrations: score_outputs(meteor, clips, text),
+        dictionary: score_outputs(meteor, clips, |c| {
+            format_class_steps(&lexicon.parse(&text(c)))
+        }),
+        lookup: score_outputs(meteor, clips, |c| table.read(&text(c), &lexicon)),
+    }
+}
+
+/// The lookup table of the training videos' narrations in `files`.
+pub fn training_table(
+    files: &[PathBuf],
+    vocab: &Vocabulary,
+    train_videos: &HashSet<&str>,
+    known_only: bool,
+) -> Result<NarrationTable, BenchError> {
+    let rows = read_epic_files(
+        files,
+        vocab,
+        &EpicOptions {
+            clip_steps: 1,
+            split: None,
+            stride: None,
+            known_only,
+        },
+    )?;
+    let rows: Vec<Clip> = rows
+        .into_iter()
+        .filter(|c| train_videos.contains(c.video_id.as_str()))
+        .collect();
+    Ok(NarrationTable::from_rows(&rows))
+}
+
+/// The files' names for a report: `a.csv + b.csv`.
+pub fn file_names(files: &[PathBuf]) -> String {
+    files
+        .iter()
+        .map(|p| {
+            p.file_name().map_or_else(
+                || p.display().to_string(),
+                |f| f.to_string_lossy().into_owned(),
+            )
+        })
+        .collect::<Vec<_>>()
+        .join(" + ")
 }
 
 /// Runs the benchmark: writes the split's manifests under `out/data`, each model under
@@ -138,8 +298,13 @@ pub fn run(vocab: &Vocabulary, opts: &EpicBenchOptions) -> Result<EpicResults, B
             "at least one training seed is needed".into(),
         ));
     }
+    if opts.csv.is_empty() {
+        return Err(BenchError::Invalid(
+            "at least one EPIC-100 annotation file is needed".into(),
+        ));
+    }
     let read = |stride: Option<usize>| {
-        epic_clips(
+        read_epic_files(
             &opts.csv,
             vocab,
             &EpicOptions {
@@ -164,7 +329,7 @@ pub fn run(vocab: &Vocabulary, opts: &EpicBenchOptions) -> Result<EpicResults, B
     if train_chunks.is_empty() || val_clips.is_empty() || test_clips.is_empty() {
         return Err(BenchError::Invalid(format!(
             "{}: too few videos for a train, validation and test split",
-            opts.csv.display()
+            file_names(&opts.csv)
         )));
     }
     // Training reads every window of consecutive steps of the training videos (stride 1):
@@ -193,7 +358,8 @@ pub fn run(vocab: &Vocabulary, opts: &EpicBenchOptions) -> Result<EpicResults, B
         manifest("test", test_clips)?,
     );
     let meteor = Meteor::english();
-    let (narrations, dictionary) = baselines(vocab, test_clips, &meteor);
+    let table = training_table(&opts.csv, vocab, &train_videos, false)?;
+    let base = baselines(vocab, &table, test_clips, &meteor);
     let actions = ActionVocab::from_vocabulary(vocab);
     let train_set = load_examples(&train_path, vocab, &actions)?;
     let val_set = load_examples(&val_path, vocab, &actions)?;
@@ -292,8 +458,10 @@ pub fn run(vocab: &Vocabulary, opts: &EpicBenchOptions) -> Result<EpicResults, B
         batch_size: opts.batch_size,
         lr: opts.lr,
         schedule: opts.schedule,
-        narrations,
-        dictionary,
+        narrations: base.narrations,
+        dictionary: base.dictionary,
+        lookup: base.lookup,
+        lookup_narrations: table.len(),
         models,
     };
     write_report(
@@ -309,10 +477,7 @@ pub fn run(vocab: &Vocabulary, opts: &EpicBenchOptions) -> Result<EpicResults, B
 /// The results as a Markdown table.
 pub fn markdown(r: &EpicResults) -> String {
     let single = |s: &Scores| ScoreStats::of(&[*s]).expect("one run");
-    let file = Path::new(&r.csv).file_name().map_or_else(
-        || r.csv.display().to_string(),
-        |f| f.to_string_lossy().into_owned(),
-    );
+    let file = file_names(&r.csv);
     let mut out = format!(
         "# The text branch on EPIC-KITCHENS-100 narrations\n\n\
          Clips of {} consecutive steps from {file}, split by video (seed {}). Training: {} clips \
@@ -338,6 +503,14 @@ pub fn markdown(r: &EpicResults) -> String {
     out.push_str(&table_row("narrations as output", &single(&r.narrations)));
     out.push('\n');
     out.push_str(&table_row("dictionary parser", &single(&r.dictionary)));
+    out.push('\n');
+    out.push_str(&table_row(
+        &format!(
+            "lookup table ({} training narrations), else the dictionary parser",
+            r.lookup_narrations
+        ),
+        &single(&r.lookup),
+    ));
     out.push('\n');
     for m in &r.models {
         if let Some(stats) = &m.test {

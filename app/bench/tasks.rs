@@ -258,7 +258,7 @@ mod tests {
     #[test]
     fn there_are_twenty_templates_over_the_kitchen_vocabulary() {
         assert!(TEMPLATES.len() >= 20);
-        let vocab = Vocabulary::builtin();
+        let vocab = Vocabulary::kitchen();
         let mut names = std::collections::HashSet::new();
         for t in TEMPLATES {
             assert!(names.insert(t.name), "{} twice", t.name);
@@ -269,7 +269,7 @@ mod tests {
     #[test]
     fn narrations_read_back_as_their_steps() {
         // The dictionary parser reads every short narration as the step it narrates.
-        let vocab = Vocabulary::builtin();
+        let vocab = Vocabulary::kitchen();
         let lexicon = Lexicon::new(&vocab);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         for t in TEMPLATES {

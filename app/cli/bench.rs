@@ -4,6 +4,7 @@ use anyhow::bail;
 use clap::Subcommand;
 
 use super::print_json;
+use super::vocab::VocabArgs;
 use crate::bench::bundle::{self, BundleOptions};
 use crate::bench::epic::{self, EpicBenchOptions};
 use crate::bench::kitchen::{self, GenerateOptions, SampleOptions};
@@ -50,18 +51,19 @@ Writes OUT/results.json, OUT/RESULTS.md and the models (OUT/models)."
     },
     /// The text branch on EPIC-KITCHENS-100 narrations: clips split by video, the model
     /// trained on the narrations of the training videos and scored on held-out ones, next to
-    /// the narrations-as-output and dictionary-parser baselines on the same clips.
+    /// the narrations-as-output, dictionary-parser and lookup-table baselines on the same clips.
     #[command(
-        after_help = "Example:\n  sous bench epic --epic-dir EPIC-KITCHENS/annotations --out results/epic\n\n\
+        after_help = "Examples:\n  sous bench epic --csv EPIC-KITCHENS/EPIC_100_validation.csv --out results/epic\n  sous bench epic --csv EPIC_100_validation.csv,EPIC_100_uda_source_train.csv,EPIC_100_uda_source_val.csv --out results/epic-all\n\n\
 Writes OUT/epic.json, OUT/EPIC.md, the split's manifests (OUT/data) and the models (OUT/models)."
     )]
     Epic {
-        /// The EPIC-100 annotations folder (the class lists, and EPIC_100_validation.csv).
-        #[arg(long)]
-        epic_dir: PathBuf,
-        /// The annotation file to use (default EPIC_100_validation.csv in --epic-dir).
-        #[arg(long)]
-        csv: Option<PathBuf>,
+        #[command(flatten)]
+        vocab: VocabArgs,
+        /// The EPIC-100 annotation files (comma-separated or repeated; files that share no
+        /// video, such as EPIC_100_validation.csv and the two UDA source files), split
+        /// together by video.
+        #[arg(long, required = true, value_delimiter = ',')]
+        csv: Vec<PathBuf>,
         #[arg(long)]
         out: PathBuf,
         /// Consecutive steps per clip.
@@ -96,22 +98,34 @@ Writes OUT/epic.json, OUT/EPIC.md, the split's manifests (OUT/data) and the mode
         #[arg(long)]
         json: bool,
     },
-    /// Train the model sous bundles (models/default): multi-task on kitchen-bench and the
-    /// EPIC-100 narrations whose classes the built-in vocabulary has, scored on held-out
-    /// in-house and EPIC videos, with its model card (MODEL.md, card.json).
+    /// Train the model sous bundles (models/default): multi-task on kitchen-bench and
+    /// EPIC-100 narrations (all 97 verbs and 300 nouns), scored on held-out in-house and EPIC
+    /// videos next to the dictionary parser and a lookup table of the training narrations,
+    /// with its model card (MODEL.md, card.json).
     #[command(after_help = "Example:
   sous bench-data generate --out kitchen-bench --seed 1 --videos 90
   \
-sous bench model --data kitchen-bench --epic-csv EPIC-KITCHENS/annotations/EPIC_100_validation.csv --out models/default\n\n\
+sous bench model --data kitchen-bench --epic-csv EPIC_100_validation.csv,EPIC_100_uda_source_train.csv,EPIC_100_uda_source_val.csv --out models/default\n\n\
 Writes OUT/model.safetensors, config.json, vocab.json, train.jsonl, MODEL.md and card.json,\n\
 and the EPIC split's manifests under --work.")]
     Model {
         /// A `sous bench-data generate` folder.
         #[arg(long)]
         data: PathBuf,
-        /// An EPIC-100 annotation CSV; without it the model learns from kitchen-bench alone.
+        /// EPIC-100 annotation CSVs that share no video (comma-separated or repeated); without
+        /// them the model learns from kitchen-bench alone.
+        #[arg(long, value_delimiter = ',')]
+        epic_csv: Vec<PathBuf>,
+        /// Rows between the starts of the EPIC training windows of 5 steps (1: every window).
+        #[arg(long, default_value_t = 1)]
+        epic_stride: usize,
+        /// No narration memory beside the network (memory.json of the EPIC training narrations).
         #[arg(long)]
-        epic_csv: Option<PathBuf>,
+        no_memory: bool,
+        /// Reuse the model an earlier run trained to the end in --out: score it and write its
+        /// card (and memory) again.
+        #[arg(long)]
+        resume: bool,
         #[arg(long)]
         out: PathBuf,
         /// Where the EPIC split's manifests are written (default OUT/../<name>-data).
@@ -178,7 +192,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
                 resume,
                 progress: !json && std::io::IsTerminal::is_terminal(&std::io::stderr()),
             };
-            let results = kitchen_run::run(&Vocabulary::builtin(), &opts)?;
+            let results = kitchen_run::run(&Vocabulary::epic100(), &opts)?;
             if json {
                 return print_json(&results);
             }
@@ -187,7 +201,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
             Ok(())
         }
         BenchCommand::Epic {
-            epic_dir,
+            vocab,
             csv,
             out,
             clip_steps,
@@ -203,13 +217,13 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
             ablate_lexicon,
             json,
         } => {
-            let vocab = Vocabulary::load_epic(&epic_dir)?;
+            let vocab = vocab.load()?;
             let config = bench_config(&config, epochs, batch_size, lr)?;
             if clip_steps == 0 {
                 bail!("--clip-steps must be at least 1");
             }
             let opts = EpicBenchOptions {
-                csv: csv.unwrap_or_else(|| epic_dir.join("EPIC_100_validation.csv")),
+                csv,
                 out,
                 clip_steps,
                 train_stride: train_stride.max(1),
@@ -236,6 +250,9 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Model {
             data,
             epic_csv,
+            epic_stride,
+            no_memory,
+            resume,
             out,
             work,
             config,
@@ -245,6 +262,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
             seed,
             json,
         } => {
+            let config_arg = config.clone();
             let config = bench_config(&config, epochs, batch_size, lr)?;
             let work = work.unwrap_or_else(|| {
                 let name = out
@@ -255,16 +273,27 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
             let command = format!(
                 "sous bench model --data {} {}--out {} --config {} --epochs {epochs} --batch-size {batch_size} --lr {lr} --seed {seed}",
                 data.display(),
-                epic_csv
-                    .as_ref()
-                    .map(|p| format!("--epic-csv {} ", p.display()))
-                    .unwrap_or_default(),
+                if epic_csv.is_empty() {
+                    String::new()
+                } else {
+                    format!(
+                        "--epic-csv {} --epic-stride {epic_stride} ",
+                        epic_csv
+                            .iter()
+                            .map(|p| p.display().to_string())
+                            .collect::<Vec<_>>()
+                            .join(",")
+                    )
+                },
                 out.display(),
-                config.name,
-            );
+                config_arg,
+            ) + if no_memory { " --no-memory" } else { "" };
             let opts = BundleOptions {
                 data,
                 epic_csv,
+                epic_stride,
+                memory: !no_memory,
+                resume,
                 out,
                 work,
                 config,
@@ -275,7 +304,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
                 progress: !json && std::io::IsTerminal::is_terminal(&std::io::stderr()),
                 command,
             };
-            let card = bundle::run(&Vocabulary::builtin(), &opts)?;
+            let card = bundle::run(&Vocabulary::epic100(), &opts)?;
             if json {
                 return print_json(&card);
             }
@@ -378,7 +407,7 @@ pub fn run_data(cmd: BenchDataCommand) -> anyhow::Result<()> {
                 physics_hz: 120.0,
                 particles: 40,
             };
-            let vocab = Vocabulary::builtin();
+            let vocab = Vocabulary::epic100();
             let summary = kitchen::generate(&vocab, &opts)?;
             if json {
                 return print_json(&summary);
@@ -414,7 +443,7 @@ pub fn run_data(cmd: BenchDataCommand) -> anyhow::Result<()> {
                 fps,
                 espeak,
             };
-            for dir in kitchen::sample_lessons(&Vocabulary::builtin(), &opts)? {
+            for dir in kitchen::sample_lessons(&Vocabulary::epic100(), &opts)? {
                 println!("wrote {}", dir.display());
             }
             Ok(())

@@ -1,12 +1,39 @@
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use clap::Subcommand;
+use anyhow::{Context, bail};
+use clap::{Subcommand, ValueEnum};
 use serde::Serialize;
 
 use super::print_json;
 use super::vocab::VocabArgs;
-use crate::lesson::{LoadedLesson, Provenance};
+use crate::fsutil::{AtomicOptions, write_atomic};
+use crate::lesson::export::{self, DEFAULT_FPS};
+use crate::lesson::{LESSON_FILE, Lesson, LoadedLesson, Provenance};
+use crate::media::subtitles::{self, Cue, SubtitleFormat, SubtitleTrack};
 use crate::steps::format_steps;
+
+/// What `sous lesson export` writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ExportFormat {
+    /// Every column of EPIC-KITCHENS-100's annotation files, one row a step, then sous's
+    /// own columns (`sous lesson import` and `sous data epic` read it back).
+    EpicCsv,
+    /// The segments and their steps with class ids (`sous.steps/1`).
+    Json,
+    /// The steps as subtitles: one cue a segment (SubRip).
+    Srt,
+    /// The steps as subtitles: one cue a segment (WebVTT).
+    Vtt,
+}
+
+/// What `sous lesson import` reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ImportFormat {
+    /// An EPIC-KITCHENS-100 annotation CSV, or sous's own EPIC CSV export.
+    EpicCsv,
+    /// YouCookII annotations (youcookii_annotations_trainval.json).
+    Youcook,
+}
 
 #[derive(Debug, Subcommand)]
 pub enum LessonCommand {
@@ -16,6 +43,58 @@ pub enum LessonCommand {
     Info {
         /// The lesson.json file or the folder that holds it.
         lesson: PathBuf,
+        #[command(flatten)]
+        vocab: VocabArgs,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write a lesson's segments and steps for other tools: EPIC-KITCHENS-100 CSV, JSON,
+    /// or the steps as SRT/WebVTT subtitles.
+    #[command(after_help = "Examples:
+  sous lesson export assets/lessons/cereal --format epic-csv --out cereal.csv
+  sous lesson export assets/lessons/cereal --format vtt --out cereal-steps.vtt
+
+EPIC CSV frames are counted at the lesson video's frame rate (--fps when it has none).")]
+    Export {
+        /// The lesson.json file or the folder that holds it.
+        lesson: PathBuf,
+        #[arg(long, value_enum, default_value = "epic-csv")]
+        format: ExportFormat,
+        #[arg(long)]
+        out: PathBuf,
+        /// The frame rate of the EPIC CSV's frames (default: the lesson video's, else 60).
+        #[arg(long)]
+        fps: Option<f64>,
+        /// The EPIC CSV's video_id (default: the video file's name without extension).
+        #[arg(long)]
+        video_id: Option<String>,
+        #[command(flatten)]
+        vocab: VocabArgs,
+    },
+    /// Make a new lesson from annotations: the rows of one video of an EPIC-KITCHENS-100 CSV
+    /// (or of sous's own export) or of YouCookII annotations become its segments and steps.
+    #[command(after_help = "Examples:
+  sous lesson import EPIC_100_validation.csv --format epic-csv --video P01_11.MP4 --out lessons/P01_11
+  sous lesson import cereal.csv --format epic-csv --out lessons/cereal-copy
+
+The video is the one whose file name (without extension) is the annotation's video_id, unless
+--video-id names another. An existing lesson is never written over.")]
+    Import {
+        /// The annotation file.
+        file: PathBuf,
+        #[arg(long, value_enum, default_value = "epic-csv")]
+        format: ImportFormat,
+        /// The video the annotations are of (its frames bound the rows).
+        #[arg(long)]
+        video: Option<PathBuf>,
+        /// The annotations' video id to import (default: the video's file name, or the only
+        /// video of the file).
+        #[arg(long)]
+        video_id: Option<String>,
+        /// The new lesson: a folder (lesson.json is written in it) or a .json file.
+        #[arg(long)]
+        out: PathBuf,
         #[command(flatten)]
         vocab: VocabArgs,
         /// Print JSON.
@@ -49,8 +128,237 @@ struct LessonOut {
     missing_files: Vec<String>,
 }
 
+/// The steps of each segment as subtitle cues.
+fn steps_track(lesson: &Lesson) -> SubtitleTrack {
+    SubtitleTrack::new(
+        lesson
+            .segments
+            .iter()
+            .filter(|s| !s.steps.is_empty())
+            .map(|s| Cue {
+                start_secs: s.start_secs,
+                end_secs: s.end_secs.max(s.start_secs),
+                text: s
+                    .steps
+                    .iter()
+                    .map(|e| e.step.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })
+            .collect(),
+    )
+}
+
+fn export(
+    lesson: &Path,
+    format: ExportFormat,
+    out: &Path,
+    fps: Option<f64>,
+    video_id: Option<String>,
+    vocab: &VocabArgs,
+) -> anyhow::Result<()> {
+    let vocab = vocab.load()?;
+    let loaded = LoadedLesson::load(lesson)?;
+    loaded.check_steps(&vocab)?;
+    let video = loaded.lesson.video.as_deref().map(|v| loaded.resolve(v));
+    let text = match format {
+        ExportFormat::EpicCsv => {
+            let fps = match fps {
+                Some(f) if f.is_finite() && f > 0.0 => f,
+                Some(f) => bail!("--fps {f} is not a positive number"),
+                None => match &video {
+                    Some(v) => crate::media::probe(v)?.fps,
+                    None => {
+                        tracing::warn!(
+                            "{}: the lesson has no video; frames are counted at {DEFAULT_FPS} fps (--fps sets the rate)",
+                            loaded.path.display()
+                        );
+                        DEFAULT_FPS
+                    }
+                },
+            };
+            let id = video_id
+                .or_else(|| {
+                    video
+                        .as_ref()
+                        .and_then(|v| v.file_stem())
+                        .map(|s| s.to_string_lossy().into_owned())
+                })
+                .unwrap_or_else(|| loaded.name());
+            let empty = loaded
+                .lesson
+                .segments
+                .iter()
+                .filter(|s| s.steps.is_empty())
+                .count();
+            if empty > 0 {
+                tracing::warn!(
+                    "{}: {empty} segment(s) without steps are not written (an EPIC row is a step)",
+                    loaded.path.display()
+                );
+            }
+            export::steps_csv(&loaded.lesson, &id, fps, &vocab)
+                .map_err(|m| anyhow::anyhow!("{}: {m}", loaded.path.display()))?
+        }
+        ExportFormat::Json => export::steps_json(&loaded.lesson, &vocab)
+            .map_err(|m| anyhow::anyhow!("{}: {m}", loaded.path.display()))?,
+        ExportFormat::Srt => {
+            subtitles::write_string(&steps_track(&loaded.lesson), SubtitleFormat::Srt)
+        }
+        ExportFormat::Vtt => {
+            subtitles::write_string(&steps_track(&loaded.lesson), SubtitleFormat::Vtt)
+        }
+    };
+    write_atomic(out, text.as_bytes(), AtomicOptions::default())?;
+    println!("wrote {}", out.display());
+    Ok(())
+}
+
+#[derive(Serialize)]
+struct ImportOut {
+    lesson: PathBuf,
+    video_id: String,
+    segments: usize,
+    steps: usize,
+}
+
+fn import(
+    file: &Path,
+    format: ImportFormat,
+    video: Option<&Path>,
+    video_id: Option<String>,
+    out: &Path,
+    vocab: &VocabArgs,
+    json: bool,
+) -> anyhow::Result<()> {
+    let vocab = vocab.load()?;
+    let lesson_path = if out.extension().is_some_and(|e| e == "json") {
+        out.to_path_buf()
+    } else {
+        out.join(LESSON_FILE)
+    };
+    if lesson_path.exists() {
+        bail!(
+            "{}: a lesson is already there; it is not written over (choose another --out)",
+            lesson_path.display()
+        );
+    }
+    let probe = video.map(crate::media::probe).transpose()?;
+    let wanted = video_id.or_else(|| {
+        video
+            .and_then(|v| v.file_stem())
+            .map(|s| s.to_string_lossy().into_owned())
+    });
+    let (id, segments) = match format {
+        ImportFormat::EpicCsv => {
+            let rows = crate::data::read_epic_rows(file, &vocab, false)?;
+            // A video named by its file alone need not be the annotation's id when the file
+            // holds one video.
+            let ids = crate::data::video_ids(rows.iter().map(|r| r.video_id.as_str()));
+            let pick = wanted.as_deref().filter(|w| ids.iter().any(|i| i == w));
+            let pick = match (pick, &wanted, ids.len()) {
+                (None, Some(w), n) if n != 1 => Some(w.as_str()),
+                (p, _, _) => p,
+            };
+            let chosen = crate::data::rows_of_video(&rows, pick, file)?;
+            if let Some(p) = &probe
+                && p.frames > 0
+            {
+                crate::data::check_rows_within(&chosen, file, p.frames, p.duration_secs)?;
+            }
+            let id = chosen
+                .first()
+                .map(|r| r.video_id.clone())
+                .unwrap_or_default();
+            (id, crate::data::segments_from_rows(&chosen))
+        }
+        ImportFormat::Youcook => {
+            let clips = crate::data::youcook_clips(file, None)?;
+            let ids = crate::data::video_ids(clips.iter().map(|c| c.video_id.as_str()));
+            let id = match (&wanted, ids.as_slice()) {
+                (Some(w), _) if ids.contains(w) => w.clone(),
+                (_, [only]) => only.clone(),
+                _ => bail!(
+                    "{}: holds {} videos; name the one to import with --video-id",
+                    file.display(),
+                    ids.len()
+                ),
+            };
+            let chosen: Vec<_> = clips.iter().filter(|c| c.video_id == id).collect();
+            (id, crate::data::segments_from_clips(&chosen))
+        }
+    };
+    if segments.is_empty() {
+        bail!("{}: no annotation of video {id}", file.display());
+    }
+    let mut lesson = Lesson::new();
+    lesson.metadata.title = Some(id.clone());
+    if let Some(v) = video {
+        let dir = lesson_path.parent().unwrap_or(Path::new("."));
+        let abs_video = std::path::absolute(v).with_context(|| v.display().to_string())?;
+        let abs_dir = std::path::absolute(dir).with_context(|| dir.display().to_string())?;
+        lesson.video = Some(match abs_video.strip_prefix(&abs_dir) {
+            Ok(rel) => rel.to_string_lossy().into_owned(),
+            Err(_) => abs_video.to_string_lossy().into_owned(),
+        });
+    }
+    lesson.segments = segments;
+    if let Some(dir) = lesson_path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("{}: cannot create the folder", dir.display()))?;
+    }
+    let loaded = LoadedLesson {
+        path: lesson_path,
+        lesson,
+    };
+    loaded.check_steps(&vocab)?;
+    loaded.save()?;
+    let report = ImportOut {
+        lesson: loaded.path.clone(),
+        video_id: id,
+        segments: loaded.lesson.segments.len(),
+        steps: loaded.lesson.segments.iter().map(|s| s.steps.len()).sum(),
+    };
+    if json {
+        return print_json(&report);
+    }
+    println!(
+        "wrote {} ({} segments, {} steps of video {})",
+        report.lesson.display(),
+        report.segments,
+        report.steps,
+        report.video_id
+    );
+    Ok(())
+}
+
 pub fn run(cmd: LessonCommand) -> anyhow::Result<()> {
     match cmd {
+        LessonCommand::Export {
+            lesson,
+            format,
+            out,
+            fps,
+            video_id,
+            vocab,
+        } => export(&lesson, format, &out, fps, video_id, &vocab),
+        LessonCommand::Import {
+            file,
+            format,
+            video,
+            video_id,
+            out,
+            vocab,
+            json,
+        } => import(
+            &file,
+            format,
+            video.as_deref(),
+            video_id,
+            &out,
+            &vocab,
+            json,
+        ),
         LessonCommand::Info {
             lesson,
             vocab,

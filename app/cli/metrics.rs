@@ -12,7 +12,7 @@ use crate::metrics::{Meteor, read_corpus, score_corpus, tokenize_line};
     after_help = "Files hold one sequence per line; line i of every file belongs together.\n\
 By default lines are action sequences (`take bowl, pour milk bowl`) checked against the\n\
 vocabulary and scored with class keys; --captions scores free text.\n\n\
-Examples:\n  sous metrics --hyp hyp.txt --ref ref.txt --epic-dir EPIC-KITCHENS/annotations --json\n  \
+Examples:\n  sous metrics --hyp hyp.txt --ref ref.txt --json\n  \
 sous metrics --hyp captions.txt --ref ref1.txt --ref ref2.txt --captions"
 )]
 pub struct MetricsArgs {

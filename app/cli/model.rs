@@ -9,10 +9,11 @@ use serde::Serialize;
 
 use super::print_json;
 use super::studio::model_or_default;
+use super::vocab::VocabArgs;
 use crate::features::{LoadedFeatures, Manifest};
 use crate::lesson::LoadedLesson;
 use crate::metrics::{Meteor, Scores};
-use crate::model::data::{Example, Modality, check_widths, load_examples};
+use crate::model::data::{Example, Modality, check_widths, load_examples, load_examples_to_score};
 use crate::model::train::{
     ClipResult, FreshModel, LrSchedule, Mode, TrainOptions, evaluate, train, train_classifier,
 };
@@ -82,9 +83,8 @@ pub struct TrainArgs {
     /// Continue from the checkpoint already in --out.
     #[arg(long, conflicts_with = "init")]
     resume: bool,
-    /// The EPIC-100 class lists; default the built-in vocabulary.
-    #[arg(long)]
-    epic_dir: Option<PathBuf>,
+    #[command(flatten)]
+    vocab: VocabArgs,
     #[arg(long, default_value_t = 30)]
     epochs: usize,
     #[arg(long, default_value_t = 32)]
@@ -210,7 +210,7 @@ fn mean_scores(all: &[Scores]) -> Option<Scores> {
 }
 
 pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
-    let vocab = Vocabulary::load_or_builtin(args.epic_dir.as_deref())?;
+    let vocab = args.vocab.load()?;
     let device = args.device.device()?;
     let actions = ActionVocab::from_vocabulary(&vocab);
     let train_set = load_examples(&args.data, &vocab, &actions)?;
@@ -364,8 +364,8 @@ pub struct TrainClassifierArgs {
     /// The model whose semantic classifier is trained (everything else stays as it is).
     #[arg(long)]
     model: PathBuf,
-    #[arg(long)]
-    epic_dir: Option<PathBuf>,
+    #[command(flatten)]
+    vocab: VocabArgs,
     #[arg(long, default_value_t = 20)]
     epochs: usize,
     #[arg(long, default_value_t = 32)]
@@ -383,7 +383,7 @@ pub struct TrainClassifierArgs {
 }
 
 pub fn run_train_classifier(args: TrainClassifierArgs) -> anyhow::Result<()> {
-    let vocab = Vocabulary::load_or_builtin(args.epic_dir.as_deref())?;
+    let vocab = args.vocab.load()?;
     let device = args.device.device()?;
     let mut model = checkpoint::load_for(&args.model, &device, &vocab)?;
     let examples = load_examples(&args.data, &vocab, &model.vocab.actions)?;
@@ -431,9 +431,8 @@ pub struct EvalArgs {
     beam: usize,
     #[arg(long)]
     max_len: Option<usize>,
-
-    #[arg(long)]
-    epic_dir: Option<PathBuf>,
+    #[command(flatten)]
+    vocab: VocabArgs,
     #[command(flatten)]
     device: DeviceArgs,
     #[arg(long)]
@@ -443,6 +442,8 @@ pub struct EvalArgs {
 #[derive(Debug, Serialize)]
 struct EvalReport {
     model: String,
+    /// Clips whose reference names a class outside the model's action vocabulary.
+    outside_vocabulary: usize,
     metrics: Scores,
     #[serde(skip_serializing_if = "Option::is_none")]
     metrics_without_task_knowledge: Option<Scores>,
@@ -450,11 +451,19 @@ struct EvalReport {
 }
 
 pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
-    let vocab = Vocabulary::load_or_builtin(args.epic_dir.as_deref())?;
+    let vocab = args.vocab.load()?;
     let device = args.device.device()?;
     let model_dir = model_or_default(args.model.clone())?;
     let model = checkpoint::load_for(&model_dir, &device, &vocab)?;
-    let examples = load_examples(&args.data, &vocab, &model.vocab.actions)?;
+    let (examples, outside) = load_examples_to_score(&args.data, &vocab, &model.vocab.actions)?;
+    if outside > 0 {
+        tracing::warn!(
+            "{}: {outside} of {} clips name a class outside the model's action vocabulary ({} tokens); the model cannot write them, so they count as errors",
+            args.data.display(),
+            examples.len(),
+            model.vocab.actions.len()
+        );
+    }
     check_widths(&examples, &model.config, &args.data)?;
     if !examples.iter().any(|e| e.action_text.is_some()) {
         bail!(
@@ -481,6 +490,7 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
             let (with, clips) = evaluate(&model, &examples, &drop, &opts, &meteor)?;
             EvalReport {
                 model: model.id.clone(),
+                outside_vocabulary: outside,
                 metrics: with,
                 metrics_without_task_knowledge: Some(without),
                 clips,
@@ -488,6 +498,7 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
         }
         None => EvalReport {
             model: model.id.clone(),
+            outside_vocabulary: outside,
             metrics: without,
             metrics_without_task_knowledge: None,
             clips: clips_without,
@@ -542,8 +553,8 @@ pub struct GenerateArgs {
     /// subtitles, without the pictures: the paper's no-camera path).
     #[arg(long, value_enum, default_value_t = lesson_gen::Streams::All, conflicts_with = "features")]
     streams: lesson_gen::Streams,
-    #[arg(long)]
-    epic_dir: Option<PathBuf>,
+    #[command(flatten)]
+    vocab: VocabArgs,
     #[command(flatten)]
     device: DeviceArgs,
     #[arg(long)]
@@ -575,7 +586,7 @@ fn load_segments(dir: &Path) -> anyhow::Result<Vec<LoadedFeatures>> {
 }
 
 pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
-    let vocab = Vocabulary::load_or_builtin(args.epic_dir.as_deref())?;
+    let vocab = args.vocab.load()?;
     let device = args.device.device()?;
     let model_dir = model_or_default(args.model.clone())?;
     let model = checkpoint::load_for(&model_dir, &device, &vocab)?;

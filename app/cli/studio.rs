@@ -78,8 +78,9 @@ struct CommonArgs {
     /// The model Generate uses (a `sous train` output); models/default when bundled.
     #[arg(long)]
     model: Option<PathBuf>,
-    /// The EPIC-KITCHENS-100 class lists (EPIC_100_verb_classes.csv, ...).
-    #[arg(long)]
+    /// Another copy of the EPIC-KITCHENS-100 class lists (a folder with
+    /// EPIC_100_verb_classes.csv and EPIC_100_noun_classes.csv); default: the shipped ones.
+    #[arg(long, value_name = "DIR", env = crate::steps::EPIC_DIR_ENV)]
     epic_dir: Option<PathBuf>,
     /// No sound output.
     #[arg(long)]
@@ -122,7 +123,7 @@ pub fn run_studio(args: Option<StudioArgs>, started: Instant) -> anyhow::Result<
         lesson: None,
         common: CommonArgs {
             model: None,
-            epic_dir: None,
+            epic_dir: crate::steps::Vocabulary::env_dir(),
             mute: false,
             whisper: None,
             models_dir: None,

@@ -41,15 +41,16 @@ pub enum VocabCommand {
 /// Where the vocabulary comes from.
 #[derive(Debug, Args)]
 pub struct VocabArgs {
-    /// Folder with EPIC_100_verb_classes.csv and EPIC_100_noun_classes.csv; default: the
-    /// built-in kitchen vocabulary.
-    #[arg(long, value_name = "DIR", env = "SOUS_EPIC_DIR")]
+    /// Another copy of the EPIC-KITCHENS-100 class lists: a folder with
+    /// EPIC_100_verb_classes.csv and EPIC_100_noun_classes.csv. Default: the lists sous ships
+    /// (assets/vocab/epic100: 97 verbs, 300 nouns).
+    #[arg(long, value_name = "DIR", env = crate::steps::EPIC_DIR_ENV)]
     pub epic_dir: Option<PathBuf>,
 }
 
 impl VocabArgs {
     pub fn load(&self) -> anyhow::Result<Vocabulary> {
-        Ok(Vocabulary::load_or_builtin(self.epic_dir.as_deref())?)
+        Ok(Vocabulary::load_or_default(self.epic_dir.as_deref())?)
     }
 }
 

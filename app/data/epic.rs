@@ -6,8 +6,8 @@ use std::path::Path;
 
 use super::manifest::{Clip, DataError};
 use crate::fsutil::read_text;
-use crate::steps::Vocabulary;
-use crate::steps::py_literal::parse_int_list;
+use crate::steps::py_literal::{parse_int_list, parse_str_list};
+use crate::steps::{VocabClass, Vocabulary, WordKind};
 
 /// How annotation rows become clips.
 #[derive(Debug, Clone)]
@@ -25,15 +25,47 @@ pub struct EpicOptions {
     pub known_only: bool,
 }
 
-struct Row {
-    line: u64,
-    start_frame: u64,
-    stop_frame: u64,
-    start_secs: f64,
-    stop_secs: f64,
-    narration: String,
-    action: String,
+/// One annotation row, checked against the vocabulary.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpicRow {
+    /// The row's line in the file (1 is the header).
+    pub line: u64,
+    pub narration_id: String,
+    pub video_id: String,
+    pub start_frame: u64,
+    pub stop_frame: u64,
+    pub start_secs: f64,
+    pub stop_secs: f64,
+    pub narration: String,
+    /// The step in class keys: `put plate top`.
+    pub action: String,
+    /// sous's own columns, present in its exports (`sous lesson export --format epic-csv`)
+    /// and absent from EPIC's files.
+    pub sous: Option<SousColumns>,
 }
+
+/// The columns sous writes after EPIC's, so that an export imports back to the same lesson.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct SousColumns {
+    /// The index of the lesson segment the step belongs to.
+    pub segment: usize,
+    /// `manual`, `generated` or `edited` (empty: manual).
+    pub provenance: String,
+    /// The model that generated the step.
+    pub model: Option<String>,
+    /// The segment's own subtitle text.
+    pub subtitle: Option<String>,
+    pub caption: Option<String>,
+}
+
+/// sous's columns after EPIC's 15, in the order its exports write them.
+pub const SOUS_COLUMNS: [&str; 5] = [
+    "segment",
+    "provenance",
+    "model",
+    "segment_subtitle",
+    "caption",
+];
 
 /// Parses `HH:MM:SS.ff` (EPIC timestamps) into seconds.
 fn parse_epic_time(text: &str) -> Result<f64, String> {
@@ -59,38 +91,32 @@ fn split_from_file_name(path: &Path) -> Option<String> {
         .map(str::to_string)
 }
 
-/// Reads an EPIC-100 annotation CSV (15 columns) and returns clips of `clip_steps` steps.
-/// Rows are ordered by start frame within each video (narration ids do not sort in time).
-pub fn epic_clips(
+/// Reads the rows of an EPIC-100 annotation CSV (columns found by name, in any order):
+/// class ids must be in `vocab` (or, with `known_only`, such rows are left out), and a row's
+/// `verb`, `noun` and `all_nouns` words must not name another class than its ids. Every error
+/// names the file, the line and the column.
+pub fn read_epic_rows(
     path: &Path,
     vocab: &Vocabulary,
-    options: &EpicOptions,
-) -> Result<Vec<Clip>, DataError> {
-    if options.clip_steps == 0 {
-        return Err(DataError::Invalid {
-            path: path.to_path_buf(),
-            message: "clip steps must be at least 1".into(),
-        });
-    }
+    known_only: bool,
+) -> Result<Vec<EpicRow>, DataError> {
     let text = read_text(path)?;
     let mut reader = csv::ReaderBuilder::new().from_reader(text.as_bytes());
     let headers = reader
         .headers()
         .map_err(|e| DataError::line(path, 1, e.to_string()))?
         .clone();
+    let find = |name: &str| headers.iter().position(|h| h.trim() == name);
     let column = |name: &str| {
-        headers
-            .iter()
-            .position(|h| h.trim() == name)
-            .ok_or_else(|| {
-                DataError::line(
-                    path,
-                    1,
-                    format!(
-                        "missing column '{name}' (is this an EPIC-100 train or validation CSV?)"
-                    ),
-                )
-            })
+        find(name).ok_or_else(|| {
+            DataError::line(
+                path,
+                1,
+                format!(
+                    "missing column '{name}' (is this an EPIC-100 annotation CSV? it needs video_id, start_timestamp, stop_timestamp, start_frame, stop_frame, narration, verb_class and all_noun_classes)"
+                ),
+            )
+        })
     };
     let video_col = column("video_id")?;
     let start_ts_col = column("start_timestamp")?;
@@ -100,8 +126,16 @@ pub fn epic_clips(
     let narration_col = column("narration")?;
     let verb_col = column("verb_class")?;
     let nouns_col = column("all_noun_classes")?;
+    let (id_col, verb_word_col, noun_word_col, noun_class_col, noun_words_col) = (
+        find("narration_id"),
+        find("verb"),
+        find("noun"),
+        find("noun_class"),
+        find("all_nouns"),
+    );
+    let sous_cols = SOUS_COLUMNS.map(find);
 
-    let mut videos: BTreeMap<String, Vec<Row>> = BTreeMap::new();
+    let mut rows = Vec::new();
     let mut unknown = 0usize;
     for record in reader.records() {
         let record = record.map_err(|e| {
@@ -143,31 +177,34 @@ pub fn epic_clips(
             return Err(err("all_noun_classes is empty".into()));
         }
         let Some(verb) = vocab.verbs().by_id(verb_id) else {
-            if options.known_only {
+            if known_only {
                 unknown += 1;
                 continue;
             }
             return Err(err(format!(
-                "verb_class {verb_id} is not in the vocabulary ({})",
-                vocab.source()
+                "verb_class {verb_id} is not a verb class of the vocabulary ({}, ids 0 to {})",
+                vocab.source(),
+                vocab.verbs().len().saturating_sub(1)
             )));
         };
-        let mut action = verb.key.clone();
+        if let Some(col) = verb_word_col {
+            check_word(vocab, WordKind::Verb, field(col), verb)
+                .map_err(|m| err(format!("verb: {m}")))?;
+        }
+        let mut nouns = Vec::with_capacity(noun_ids.len());
         let mut known = true;
-        for id in noun_ids {
-            match u32::try_from(id)
+        for id in &noun_ids {
+            match u32::try_from(*id)
                 .ok()
                 .and_then(|id| vocab.nouns().by_id(id))
             {
-                Some(noun) => {
-                    action.push(' ');
-                    action.push_str(&noun.key);
-                }
-                None if options.known_only => known = false,
+                Some(noun) => nouns.push(noun),
+                None if known_only => known = false,
                 None => {
                     return Err(err(format!(
-                        "noun class {id} is not in the vocabulary ({})",
-                        vocab.source()
+                        "all_noun_classes: {id} is not a noun class of the vocabulary ({}, ids 0 to {})",
+                        vocab.source(),
+                        vocab.nouns().len().saturating_sub(1)
                     )));
                 }
             }
@@ -176,23 +213,129 @@ pub fn epic_clips(
             unknown += 1;
             continue;
         }
-        videos.entry(video_id).or_default().push(Row {
+        if let Some(col) = noun_class_col.filter(|&c| !field(c).is_empty()) {
+            let first = noun_ids[0].to_string();
+            if field(col) != first {
+                return Err(err(format!(
+                    "noun_class {} is not the first of all_noun_classes ({first})",
+                    field(col)
+                )));
+            }
+        }
+        if let Some(col) = noun_word_col {
+            check_word(vocab, WordKind::Noun, field(col), nouns[0])
+                .map_err(|m| err(format!("noun: {m}")))?;
+        }
+        if let Some(col) = noun_words_col.filter(|&c| !field(c).is_empty()) {
+            let words = parse_str_list(field(col)).map_err(|m| err(format!("all_nouns: {m}")))?;
+            if words.len() != nouns.len() {
+                return Err(err(format!(
+                    "all_nouns has {} nouns but all_noun_classes {}",
+                    words.len(),
+                    nouns.len()
+                )));
+            }
+            for (word, class) in words.iter().zip(&nouns) {
+                check_word(vocab, WordKind::Noun, word, class)
+                    .map_err(|m| err(format!("all_nouns: {m}")))?;
+            }
+        }
+        let mut action = verb.key.clone();
+        for noun in &nouns {
+            action.push(' ');
+            action.push_str(&noun.key);
+        }
+        let sous = match sous_cols[0] {
+            Some(col) => {
+                let text = |i: usize| {
+                    sous_cols[i]
+                        .map(field)
+                        .filter(|t| !t.is_empty())
+                        .map(str::to_string)
+                };
+                let segment = field(col)
+                    .parse::<usize>()
+                    .map_err(|_| err(format!("segment '{}' is not a whole number", field(col))))?;
+                let provenance = text(1).unwrap_or_default();
+                if !["", "manual", "generated", "edited"].contains(&provenance.as_str()) {
+                    return Err(err(format!(
+                        "provenance '{provenance}' is not manual, generated or edited"
+                    )));
+                }
+                Some(SousColumns {
+                    segment,
+                    provenance,
+                    model: text(2),
+                    subtitle: text(3),
+                    caption: text(4),
+                })
+            }
+            None => None,
+        };
+        rows.push(EpicRow {
             line,
+            narration_id: id_col.map(field).unwrap_or_default().to_string(),
+            video_id,
             start_frame,
             stop_frame,
             start_secs,
             stop_secs,
             narration: field(narration_col).to_string(),
             action,
+            sous,
         });
     }
-
     if unknown > 0 {
         tracing::info!(
             file = %path.display(),
             rows = unknown,
             "left out rows naming classes the vocabulary lacks"
         );
+    }
+    Ok(rows)
+}
+
+/// Checks that the word a row writes for a class (`put-down` for verb class 1, `put`) does not
+/// name another class. A word that names no class at all is left to the id (EPIC has one such
+/// row in 30,785: `bring-into`, class 89).
+fn check_word(
+    vocab: &Vocabulary,
+    kind: WordKind,
+    word: &str,
+    class: &VocabClass,
+) -> Result<(), String> {
+    let lower = word.trim().to_lowercase();
+    if lower.is_empty()
+        || class.key.to_lowercase() == lower
+        || class.instances.iter().any(|i| i.to_lowercase() == lower)
+    {
+        return Ok(());
+    }
+    match vocab.classes(kind).find(&lower) {
+        Some(other) => Err(format!(
+            "'{word}' is the {kind} class {} ({}), but the row's class id is {} ({})",
+            other.class.id, other.class.key, class.id, class.key
+        )),
+        None => Ok(()),
+    }
+}
+
+/// Reads an EPIC-100 annotation CSV (15 columns) and returns clips of `clip_steps` steps.
+/// Rows are ordered by start frame within each video (narration ids do not sort in time).
+pub fn epic_clips(
+    path: &Path,
+    vocab: &Vocabulary,
+    options: &EpicOptions,
+) -> Result<Vec<Clip>, DataError> {
+    if options.clip_steps == 0 {
+        return Err(DataError::Invalid {
+            path: path.to_path_buf(),
+            message: "clip steps must be at least 1".into(),
+        });
+    }
+    let mut videos: BTreeMap<String, Vec<EpicRow>> = BTreeMap::new();
+    for row in read_epic_rows(path, vocab, options.known_only)? {
+        videos.entry(row.video_id.clone()).or_default().push(row);
     }
     let split = options.split.clone().or_else(|| split_from_file_name(path));
     let mut clips = Vec::new();
@@ -209,7 +352,7 @@ pub fn epic_clips(
                 .map(|r| r.start_secs)
                 .fold(f64::INFINITY, f64::min);
             let end_secs = chunk.iter().map(|r| r.stop_secs).fold(0.0, f64::max);
-            let join = |f: fn(&Row) -> &str| chunk.iter().map(f).collect::<Vec<_>>().join(", ");
+            let join = |f: fn(&EpicRow) -> &str| chunk.iter().map(f).collect::<Vec<_>>().join(", ");
             clips.push(Clip {
                 id: format!("{video_id}_c{n:04}"),
                 video_id: video_id.clone(),
@@ -250,7 +393,7 @@ mod tests {
         let path = write(dir.path(), rows);
         let clips = epic_clips(
             &path,
-            &Vocabulary::builtin(),
+            &Vocabulary::epic100(),
             &EpicOptions {
                 clip_steps: 2,
                 split: None,
@@ -283,10 +426,13 @@ mod tests {
             (good.replace("60,120", "x,120"), "line 3: start_frame 'x'"),
             (
                 good.replace(",0,plate", ",500,plate"),
-                "line 3: verb_class 500 is not in the vocabulary",
+                "line 3: verb_class 500 is not a verb class of the vocabulary",
             ),
             (good.replace("[2]\n", "[2\n"), "line 3: all_noun_classes"),
-            (good.replace("[2]\n", "[999]\n"), "line 3: noun class 999"),
+            (
+                good.replace("[2]\n", "[999]\n"),
+                "line 3: all_noun_classes: 999 is not a noun class",
+            ),
             (
                 good.replace("00:00:01.00,00:00:02", "00:00:01.00,00:0x:02"),
                 "line 3: stop_timestamp",
@@ -301,7 +447,7 @@ mod tests {
             let path = write(dir.path(), &format!("{good}{row}"));
             let err = epic_clips(
                 &path,
-                &Vocabulary::builtin(),
+                &Vocabulary::epic100(),
                 &EpicOptions {
                     clip_steps: 5,
                     split: None,
@@ -320,7 +466,7 @@ mod tests {
         std::fs::write(&path, "narration_id,video_id\nx,y\n").unwrap();
         let err = epic_clips(
             &path,
-            &Vocabulary::builtin(),
+            &Vocabulary::epic100(),
             &EpicOptions {
                 clip_steps: 5,
                 split: None,
@@ -350,7 +496,7 @@ mod tests {
         let clips = |stride| {
             epic_clips(
                 &path,
-                &Vocabulary::builtin(),
+                &Vocabulary::epic100(),
                 &EpicOptions {
                     clip_steps: 3,
                     split: None,
@@ -385,7 +531,7 @@ mod tests {
             stride: None,
             known_only,
         };
-        let vocab = Vocabulary::builtin();
+        let vocab = Vocabulary::epic100();
         let err = epic_clips(&path, &vocab, &options(false)).unwrap_err();
         assert!(err.to_string().contains("line 3: verb_class 500"), "{err}");
         let clips = epic_clips(&path, &vocab, &options(true)).unwrap();

@@ -2,11 +2,15 @@
 //! (EPIC-KITCHENS-100 annotations, YouCookII annotations, lessons).
 
 mod epic;
+mod import;
 mod lessons;
 mod manifest;
 mod youcook;
 
-pub use epic::{EpicOptions, epic_clips};
+pub use epic::{EpicOptions, EpicRow, SOUS_COLUMNS, SousColumns, epic_clips, read_epic_rows};
+pub use import::{
+    check_rows_within, rows_of_video, segments_from_clips, segments_from_rows, video_ids,
+};
 pub use lessons::{LessonSegments, find_lessons, lesson_clips};
 pub use manifest::{Clip, DataError, FeaturePaths, read_manifest, write_manifest};
 pub use youcook::youcook_clips;

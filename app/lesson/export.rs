@@ -1,10 +1,9 @@
-//! Exchanging a lesson's segments and steps with other tools: EPIC-style CSV and JSON out,
-//! EPIC-KITCHENS and YouCookII annotations in.
+//! A lesson's segments and steps for other tools: EPIC-KITCHENS-100 CSV (every column of
+//! EPIC's annotation files, then sous's own, so that `crate::data` imports it back) and JSON.
 
 use serde::Serialize;
 
-use super::{Lesson, LessonError, Provenance, Segment, StepEntry};
-use crate::data::Clip;
+use super::{Lesson, LessonError, Provenance};
 use crate::steps::{Step, Vocabulary};
 
 /// The steps of every segment parsed against `vocab`.
@@ -24,39 +23,81 @@ fn parsed(lesson: &Lesson, vocab: &Vocabulary) -> Result<Vec<Vec<Step>>, String>
         .collect()
 }
 
-/// One row per step in the columns of the EPIC-KITCHENS-100 annotations (`narration_id,
-/// video_id, start_timestamp, stop_timestamp, narration, verb, verb_class, noun, noun_class,
-/// all_nouns, all_noun_classes`) plus `segment` and `provenance`.
-pub fn steps_csv(lesson: &Lesson, video_id: &str, vocab: &Vocabulary) -> Result<String, String> {
+/// The columns of EPIC-KITCHENS-100's annotation files (`EPIC_100_validation.csv`), in order.
+pub const EPIC_COLUMNS: [&str; 15] = [
+    "narration_id",
+    "participant_id",
+    "video_id",
+    "narration_timestamp",
+    "start_timestamp",
+    "stop_timestamp",
+    "start_frame",
+    "stop_frame",
+    "narration",
+    "verb",
+    "verb_class",
+    "noun",
+    "noun_class",
+    "all_nouns",
+    "all_noun_classes",
+];
+
+/// sous's columns after EPIC's (the same names `crate::data` reads back).
+const SOUS_COLUMNS: [&str; 5] = [
+    "segment",
+    "provenance",
+    "model",
+    "segment_subtitle",
+    "caption",
+];
+
+/// The frame rate frames are counted at when a lesson has no video: EPIC-KITCHENS-100's
+/// most common one.
+pub const DEFAULT_FPS: f64 = 60.0;
+
+/// The frame of a time at `fps`, as EPIC numbers them (from 1).
+pub fn epic_frame(secs: f64, fps: f64) -> u64 {
+    ((secs.max(0.0) * fps).round() as u64).max(1)
+}
+
+/// One row per step in every column of EPIC-KITCHENS-100's annotation files, frames at the
+/// video's `fps`, then sous's columns (segment, provenance, model, the segment's subtitle and
+/// caption). The narration is the segment's subtitle where it has one step and a subtitle of
+/// its own, else the step in words. Segments without steps write no row (an EPIC row is a
+/// step). Every step must parse in `vocab`.
+pub fn steps_csv(
+    lesson: &Lesson,
+    video_id: &str,
+    fps: f64,
+    vocab: &Vocabulary,
+) -> Result<String, String> {
+    if !(fps.is_finite() && fps > 0.0) {
+        return Err(format!("the frame rate {fps} is not a positive number"));
+    }
     let steps = parsed(lesson, vocab)?;
+    let participant = video_id.split('_').next().unwrap_or(video_id);
     let mut w = csv::Writer::from_writer(Vec::new());
-    let header = [
-        "narration_id",
-        "video_id",
-        "start_timestamp",
-        "stop_timestamp",
-        "narration",
-        "verb",
-        "verb_class",
-        "noun",
-        "noun_class",
-        "all_nouns",
-        "all_noun_classes",
-        "segment",
-        "provenance",
-    ];
-    w.write_record(header).map_err(|e| e.to_string())?;
+    w.write_record(EPIC_COLUMNS.iter().chain(&SOUS_COLUMNS))
+        .map_err(|e| e.to_string())?;
     let mut n = 0;
     for (si, (segment, steps)) in lesson.segments.iter().zip(&steps).enumerate() {
         for (step, entry) in steps.iter().zip(&segment.steps) {
             let (nouns, classes) = epic_noun_lists(step);
             let first = step.nouns.first();
+            let narration = match (&segment.subtitle, steps.len()) {
+                (Some(s), 1) if !s.trim().is_empty() => s.clone(),
+                _ => step.to_string(),
+            };
             w.write_record([
                 format!("{video_id}_{n}"),
+                participant.to_string(),
                 video_id.to_string(),
+                epic_timestamp_ms(segment.start_secs),
                 epic_timestamp(segment.start_secs),
                 epic_timestamp(segment.end_secs),
-                step.to_string(),
+                epic_frame(segment.start_secs, fps).to_string(),
+                epic_frame(segment.end_secs, fps).to_string(),
+                narration,
                 step.verb.key.clone(),
                 step.verb.id.to_string(),
                 first.map(|n| n.key.clone()).unwrap_or_default(),
@@ -65,6 +106,9 @@ pub fn steps_csv(lesson: &Lesson, video_id: &str, vocab: &Vocabulary) -> Result<
                 classes,
                 si.to_string(),
                 provenance_name(entry.provenance).to_string(),
+                entry.model.clone().unwrap_or_default(),
+                segment.subtitle.clone().unwrap_or_default(),
+                segment.caption.clone().unwrap_or_default(),
             ])
             .map_err(|e| e.to_string())?;
             n += 1;
@@ -93,13 +137,29 @@ pub fn epic_noun_lists(step: &Step) -> (String, String) {
     )
 }
 
-/// `HH:MM:SS.ss`, as EPIC writes times.
+/// `HH:MM:SS.ss`, as EPIC writes start and stop times.
 pub fn epic_timestamp(secs: f64) -> String {
-    let secs = secs.max(0.0);
-    let h = (secs / 3600.0).floor();
-    let m = ((secs - h * 3600.0) / 60.0).floor();
-    let s = secs - h * 3600.0 - m * 60.0;
-    format!("{:02}:{:02}:{:05.2}", h as u64, m as u64, s)
+    clock(secs, 2)
+}
+
+/// `HH:MM:SS.sss`, as EPIC writes narration times.
+pub fn epic_timestamp_ms(secs: f64) -> String {
+    clock(secs, 3)
+}
+
+fn clock(secs: f64, decimals: i32) -> String {
+    // Round first, so that 59.999 s becomes 00:01:00.00 and not 00:00:60.00.
+    let scale = 10f64.powi(decimals);
+    let units = (secs.max(0.0) * scale).round() as u64;
+    let per_minute = 60 * scale as u64;
+    let (h, rest) = (units / (60 * per_minute), units % (60 * per_minute));
+    let (m, s) = (rest / per_minute, rest % per_minute);
+    let width = 3 + decimals as usize;
+    format!(
+        "{h:02}:{m:02}:{:0width$.prec$}",
+        s as f64 / scale,
+        prec = decimals as usize
+    )
 }
 
 #[derive(Serialize)]
@@ -151,48 +211,6 @@ pub fn steps_json(lesson: &Lesson, vocab: &Vocabulary) -> Result<String, String>
     .map_err(|e| e.to_string())
 }
 
-/// Segments made from annotation clips (EPIC or YouCookII) of one video: their times, their
-/// actions as manual steps and their sentences as captions, in time order.
-pub fn segments_from_clips(clips: &[&Clip]) -> Vec<Segment> {
-    let mut segments: Vec<Segment> = clips
-        .iter()
-        .map(|c| Segment {
-            start_secs: c.start_secs,
-            end_secs: c.end_secs,
-            steps: c
-                .actions
-                .as_deref()
-                .map(|a| {
-                    a.split(',')
-                        .map(str::trim)
-                        .filter(|s| !s.is_empty())
-                        .map(|s| StepEntry {
-                            step: s.to_string(),
-                            provenance: Provenance::Manual,
-                            model: None,
-                        })
-                        .collect()
-                })
-                .unwrap_or_default(),
-            caption: c.caption.clone(),
-            subtitle: c.subtitle.clone(),
-        })
-        .collect();
-    segments.sort_by(|a, b| a.start_secs.total_cmp(&b.start_secs));
-    segments
-}
-
-/// The video ids of clips, in first-seen order.
-pub fn video_ids(clips: &[Clip]) -> Vec<String> {
-    let mut out: Vec<String> = Vec::new();
-    for c in clips {
-        if !out.contains(&c.video_id) {
-            out.push(c.video_id.clone());
-        }
-    }
-    out
-}
-
 /// Checks that a lesson can be exported: every step must parse.
 pub fn check_exportable(
     lesson: &Lesson,
@@ -211,16 +229,21 @@ pub fn check_exportable(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::lesson::{Segment, StepEntry};
 
     #[test]
     fn timestamps_are_written_as_epic_writes_them() {
         assert_eq!(epic_timestamp(0.0), "00:00:00.00");
         assert_eq!(epic_timestamp(3723.456), "01:02:03.46");
+        assert_eq!(epic_timestamp(59.999), "00:01:00.00");
+        assert_eq!(epic_timestamp_ms(0.56), "00:00:00.560");
+        assert_eq!(epic_frame(1.89, 59.94), 113);
+        assert_eq!(epic_frame(0.0, 59.94), 1);
     }
 
     #[test]
     fn steps_export_with_class_ids() {
-        let vocab = Vocabulary::builtin();
+        let vocab = Vocabulary::epic100();
         let mut lesson = Lesson::new();
         lesson.segments.push(Segment {
             start_secs: 1.0,
@@ -233,22 +256,31 @@ mod tests {
             caption: None,
             subtitle: None,
         });
-        let csv = steps_csv(&lesson, "v1", &vocab).unwrap();
+        let csv = steps_csv(&lesson, "P01_3", 50.0, &vocab).unwrap();
         let mut lines = csv.lines();
-        assert!(lines.next().unwrap().starts_with("narration_id,video_id"));
+        assert_eq!(
+            lines.next().unwrap(),
+            "narration_id,participant_id,video_id,narration_timestamp,start_timestamp,stop_timestamp,start_frame,stop_frame,narration,verb,verb_class,noun,noun_class,all_nouns,all_noun_classes,segment,provenance,model,segment_subtitle,caption"
+        );
         let row = lines.next().unwrap();
         let milk = vocab.noun("milk").unwrap().id;
-        assert!(row.starts_with("v1_0,v1,00:00:01.00,00:00:02.50,pour milk bowl,pour,"));
+        assert!(
+            row.starts_with(
+                "P01_3_0,P01,P01_3,00:00:01.000,00:00:01.00,00:00:02.50,50,125,pour milk bowl,pour,"
+            ),
+            "{row}"
+        );
         assert!(row.contains(&format!(",milk,{milk},")), "{row}");
-        assert!(row.ends_with(",0,edited"));
+        assert!(row.ends_with(",0,edited,m,,"), "{row}");
         let json: serde_json::Value =
             serde_json::from_str(&steps_json(&lesson, &vocab).unwrap()).unwrap();
         assert_eq!(json["segments"][0]["steps"][0]["nouns"][1], "bowl");
         lesson.segments[0].steps[0].step = "pour nothingness".into();
         assert!(
-            steps_csv(&lesson, "v1", &vocab)
+            steps_csv(&lesson, "v1", 50.0, &vocab)
                 .unwrap_err()
                 .contains("nothingness")
         );
+        assert!(steps_csv(&lesson, "v1", f64::NAN, &vocab).is_err());
     }
 }

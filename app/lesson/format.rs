@@ -491,7 +491,7 @@ mod tests {
 
     #[test]
     fn steps_are_checked_against_the_vocabulary() {
-        let vocab = Vocabulary::builtin();
+        let vocab = Vocabulary::epic100();
         let mut loaded = LoadedLesson {
             path: PathBuf::from("x/lesson.json"),
             lesson: load(GOOD).unwrap(),

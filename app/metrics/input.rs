@@ -102,7 +102,7 @@ mod tests {
             std::fs::write(&p, text).unwrap();
             p
         };
-        let vocab = Vocabulary::builtin();
+        let vocab = Vocabulary::epic100();
         let hyp = write("hyp.txt", "take bowl\npick-up cup, pour milk cup\n");
         let good = write("ref.txt", "take bowl\ntake cup\n");
         let (hyps, refs) = read_corpus(&hyp, std::slice::from_ref(&good), Some(&vocab)).unwrap();

@@ -9,6 +9,7 @@ use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
 use super::layers::all_finite;
+use super::memory::{MEMORY_FILE, MemoryError, NarrationMemory};
 use super::net::{FeatureStats, InputStats};
 use super::{Model, ModelConfig, Vocabularies};
 use crate::fsutil::{self, AtomicOptions, FileError};
@@ -79,6 +80,16 @@ pub fn save(model: &Model, dir: &Path) -> Result<(), CheckpointError> {
     };
     write_json(&dir.join(CONFIG_FILE), &config)?;
     write_json(&dir.join(VOCAB_FILE), &model.vocab)?;
+    // The narration memory belongs to these weights: none is left from an earlier model.
+    let memory_path = dir.join(MEMORY_FILE);
+    match &model.memory {
+        Some(memory) => memory
+            .save(dir)
+            .map_err(|e| invalid(&memory_path, e.to_string()))?,
+        None if memory_path.exists() => std::fs::remove_file(&memory_path)
+            .map_err(|e| FileError::new(&memory_path, "cannot remove", e))?,
+        None => {}
+    }
     Ok(())
 }
 
@@ -212,5 +223,11 @@ pub fn load(dir: &Path, device: &Device) -> Result<Model, CheckpointError> {
         .map_err(|e| invalid(&weights, e.to_string()))?;
     model.id = file.id;
     model.classifier_trained = file.classifier_trained;
+    model.memory = NarrationMemory::load(dir)
+        .map_err(|e| match e {
+            MemoryError::File(f) => CheckpointError::File(f),
+            MemoryError::Invalid { path, message } => CheckpointError::Invalid { path, message },
+        })?
+        .map(std::sync::Arc::new);
     Ok(model)
 }

@@ -87,12 +87,33 @@ fn cut(m: &Matrix, duration: f64, clip: &Clip) -> Matrix {
     ))
 }
 
-/// Reads a manifest into examples, loading each clip's features.
+/// Reads a manifest into examples, loading each clip's features. A clip whose actions name
+/// a class outside `actions` (the model's action vocabulary) is an error: it cannot be learned.
 pub fn load_examples(
     path: &Path,
     vocab: &Vocabulary,
     actions: &ActionVocab,
 ) -> Result<Vec<Example>, ExampleError> {
+    read_examples(path, vocab, actions, false).map(|(examples, _)| examples)
+}
+
+/// Reads a manifest into examples to score a model on: a clip whose reference names a class
+/// outside the model's action vocabulary keeps its reference (the model cannot write it, so
+/// the scores count it as an error) and loses its tokens. Also returns how many clips did.
+pub fn load_examples_to_score(
+    path: &Path,
+    vocab: &Vocabulary,
+    actions: &ActionVocab,
+) -> Result<(Vec<Example>, usize), ExampleError> {
+    read_examples(path, vocab, actions, true)
+}
+
+fn read_examples(
+    path: &Path,
+    vocab: &Vocabulary,
+    actions: &ActionVocab,
+    score_unknown: bool,
+) -> Result<(Vec<Example>, usize), ExampleError> {
     let clips = read_manifest(path)?;
     if clips.is_empty() {
         return Err(ExampleError::Invalid {
@@ -103,6 +124,7 @@ pub fn load_examples(
     let base = path.parent().unwrap_or(Path::new("."));
     let mut folders: std::collections::HashMap<PathBuf, (f64, LoadedFeatures)> = Default::default();
     let mut out = Vec::with_capacity(clips.len());
+    let mut outside = 0;
     for clip in clips {
         let clip_error = |message: String| ExampleError::Clip {
             path: path.to_path_buf(),
@@ -134,15 +156,18 @@ pub fn load_examples(
         let (action_tokens, action_text) = match &clip.actions {
             Some(text) => {
                 let tokens = actions.encode_text(text, vocab).map_err(&clip_error)?;
+                let normalised = ActionVocab::normalise(text, vocab).map_err(&clip_error)?;
                 if tokens.contains(&UNK) {
-                    return Err(clip_error(format!(
-                        "'{text}' uses a class the model's action vocabulary lacks"
-                    )));
+                    if !score_unknown {
+                        return Err(clip_error(format!(
+                            "'{text}' uses a class the model's action vocabulary lacks"
+                        )));
+                    }
+                    outside += 1;
+                    (None, Some(normalised))
+                } else {
+                    (Some(tokens), Some(normalised))
                 }
-                (
-                    Some(tokens),
-                    Some(ActionVocab::normalise(text, vocab).map_err(&clip_error)?),
-                )
             }
             None => (None, None),
         };
@@ -157,7 +182,7 @@ pub fn load_examples(
             caption: clip.caption.clone().filter(|c| !c.trim().is_empty()),
         });
     }
-    Ok(out)
+    Ok((out, outside))
 }
 
 /// The widths the examples' streams have (all examples must agree), as

@@ -304,7 +304,7 @@ mod tests {
     #[test]
     fn only_segments_a_person_corrected_become_clips() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-        let vocab = Vocabulary::builtin();
+        let vocab = Vocabulary::epic100();
         let model = checkpoint::load_for(
             &root.join("models/default"),
             &candle_core::Device::Cpu,

@@ -192,7 +192,7 @@ impl Generator<'_> {
             &HashSet::new(),
             self.device,
         )?;
-        let text = model.generate(&inputs, self.opts)?;
+        let text = model.generate_for(&inputs, example.subtitle.as_deref(), self.opts)?;
         Ok(parse_steps(&text, self.vocab)?)
     }
 }

@@ -1,4 +1,4 @@
-//! The action-sequence model (Hori et al. 2023 on BMT; ../shared/model-spec.md): the network,
+//! The action-sequence model (Hori et al. 2023 on BMT; docs/model.md): the network,
 //! its losses, decoding (greedy or beam, with a KV cache, a step grammar and task-knowledge
 //! masks), checkpoints, training and evaluation.
 
@@ -9,6 +9,7 @@ pub mod finetune;
 pub mod flops;
 pub mod layers;
 pub mod lesson_gen;
+pub mod memory;
 pub mod net;
 mod plot;
 pub mod train;
@@ -86,6 +87,8 @@ pub struct Model {
     pub classifier_trained: bool,
     /// How the audio and visual streams are standardised (fitted on the training clips).
     input_stats: InputStats,
+    /// The narrations seen in training and their steps (`memory.json`), if the model has one.
+    pub memory: Option<Arc<memory::NarrationMemory>>,
 }
 
 /// Decoding settings.
@@ -211,6 +214,7 @@ impl Model {
             id,
             classifier_trained: false,
             input_stats: InputStats::default(),
+            memory: None,
         })
     }
 
@@ -383,6 +387,21 @@ impl Model {
         let tokens = self.decode_actions(&memories, opts)?;
         Ok(self.vocab.actions.decode(&tokens))
     }
+
+    /// The steps of one clip whose subtitle is `subtitle`: the network's, with the narration
+    /// memory's steps for the parts it remembers (when the model has a memory).
+    pub fn generate_for(
+        &self,
+        inputs: &Inputs,
+        subtitle: Option<&str>,
+        opts: &DecodeOptions,
+    ) -> Result<String> {
+        let written = self.generate(inputs, opts)?;
+        Ok(match &self.memory {
+            Some(memory) => memory.apply(subtitle, &written, &self.vocab.actions, opts),
+            None => written,
+        })
+    }
 }
 
 use net::Decoder;
@@ -393,13 +412,13 @@ mod tests {
 
     #[test]
     fn decoding_keeps_to_the_classes_of_the_vocabulary_in_use() {
-        let vocab = Vocabulary::builtin();
+        let vocab = Vocabulary::epic100();
         let mut actions = ActionVocab::from_vocabulary(&vocab);
         let full = DecodeOptions::within(&vocab, &actions, None);
         assert!(full.allowed_verbs.is_none() && full.allowed_nouns.is_none());
         // A model with classes the vocabulary lacks (as EPIC-100's against the built-in one).
-        actions.verbs.push("knead".into());
-        actions.nouns.push("dough".into());
+        actions.verbs.push("levitate".into());
+        actions.nouns.push("moonrock".into());
         let bowl = actions.nouns.iter().position(|n| n == "bowl").unwrap();
         let cup = actions.nouns.iter().position(|n| n == "cup").unwrap();
         let opts = DecodeOptions::within(

@@ -467,7 +467,7 @@ pub fn evaluate(
     let mut rows = Vec::new();
     for e in examples.iter().filter(|e| e.action_text.is_some()) {
         let inputs = batch_inputs(&[e], &model.config, &model.vocab, drop, model.device())?;
-        let hyp = model.generate(&inputs, opts)?;
+        let hyp = model.generate_for(&inputs, e.subtitle.as_deref(), opts)?;
         let reference = e.action_text.clone().unwrap_or_default();
         rows.push(ClipResult {
             id: e.id.clone(),

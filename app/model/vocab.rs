@@ -280,7 +280,7 @@ mod tests {
 
     #[test]
     fn actions_round_trip_through_tokens() {
-        let vocab = Vocabulary::builtin();
+        let vocab = Vocabulary::epic100();
         let actions = ActionVocab::from_vocabulary(&vocab);
         let tokens = actions
             .encode_text("take cup, pour milk cup", &vocab)
@@ -299,7 +299,7 @@ mod tests {
 
     #[test]
     fn subtitle_words_name_classes_through_the_instances() {
-        let vocab = Vocabulary::builtin();
+        let vocab = Vocabulary::epic100();
         let actions = ActionVocab::from_vocabulary(&vocab);
         let lexicon = TokenLexicon::new(&vocab, &actions);
         let take = actions.verb_token(actions.verbs.iter().position(|v| v == "take").unwrap());

@@ -25,6 +25,27 @@ const SIDE_TILT: f64 = 0.6;
 /// while a level hand would be at the edge of the arm's reach.
 const POUR_LEVEL: f64 = 0.35;
 
+/// Why the arm cannot perform a step in a scene at all, before any planning: its verb has no
+/// skill, or one of its nouns names nothing in the scene (by instance name, else class).
+/// `None` when the step may be planned (the planner can still fail on reach or room).
+pub fn unperformable(skills: &SkillLibrary, scene: &Scene, step: &Step) -> Option<String> {
+    if !skills.verbs.contains_key(&step.verb.key) {
+        return Some(format!(
+            "the arm has no skill for the verb '{}'",
+            step.verb.key
+        ));
+    }
+    step.nouns
+        .iter()
+        .find(|n| {
+            !scene
+                .objects
+                .iter()
+                .any(|o| o.instance.as_deref() == Some(n.name()) || o.class == n.key)
+        })
+        .map(|n| format!("no {} in the scene", n.name()))
+}
+
 /// One sample of the planned motion.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Sample {

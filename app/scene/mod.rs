@@ -533,9 +533,10 @@ mod tests {
     fn the_bundled_kitchen_holds_the_three_tasks() {
         let path = Path::new("assets/scenes/kitchen.json");
         for vocab in [
-            Vocabulary::builtin(),
+            Vocabulary::epic100(),
+            Vocabulary::kitchen(),
             Vocabulary::load_epic(
-                &Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/epic100"),
+                &Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/vocab/epic100"),
             )
             .unwrap(),
         ] {
@@ -561,7 +562,7 @@ mod tests {
 
     #[test]
     fn bad_scenes_name_the_field() {
-        let vocab = Vocabulary::builtin();
+        let vocab = Vocabulary::epic100();
         let good = kitchen();
         let cases = [
             (good.replace("\"class\": \"bowl\"", "\"class\": \"bowel\""), "objects[0].class: unknown noun 'bowel'"),

@@ -229,7 +229,7 @@ mod tests {
     fn kitchen() -> Scene {
         let path =
             std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenes/kitchen.json");
-        Scene::load(&path, &Vocabulary::builtin()).unwrap()
+        Scene::load(&path, &Vocabulary::epic100()).unwrap()
     }
 
     fn at_rest(pose: Isometry3<f64>) -> ObjectReading {

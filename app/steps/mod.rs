@@ -10,6 +10,6 @@ pub use step::{
     NounRef, Step, StepError, StepText, VerbRef, format_class_steps, format_steps, parse_steps,
 };
 pub use vocabulary::{
-    ClassList, EPIC_NOUN_FILE, EPIC_VERB_FILE, MatchVia, UnknownWord, VocabClass, VocabError,
-    VocabSource, Vocabulary, WordKind, WordMatch,
+    ClassList, EPIC_DIR_ENV, EPIC_NOUN_FILE, EPIC_VERB_FILE, MatchVia, UnknownWord, VocabClass,
+    VocabError, VocabSource, Vocabulary, WordKind, WordMatch,
 };

@@ -247,7 +247,7 @@ mod tests {
 
     #[test]
     fn narrations_read_as_steps_through_the_instances() {
-        let vocab = Vocabulary::builtin();
+        let vocab = Vocabulary::epic100();
         let lexicon = Lexicon::new(&vocab);
         let steps =
             lexicon.parse("First, grab a bowl and put it down. Pour some milk into the bowl");
@@ -264,11 +264,7 @@ mod tests {
 
     #[test]
     fn phrasal_verbs_and_compound_nouns_use_the_epic_instances() {
-        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/epic100");
-        let Ok(vocab) = Vocabulary::load_epic(&dir) else {
-            eprintln!("skipped: no EPIC class lists at {}", dir.display());
-            return;
-        };
+        let vocab = Vocabulary::epic100();
         let lexicon = Lexicon::new(&vocab);
         let text = |t: &str| format_class_steps(&lexicon.parse(t));
         assert_eq!(text("turn on tap"), "turn-on tap");

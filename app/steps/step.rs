@@ -178,7 +178,7 @@ mod tests {
 
     #[test]
     fn parses_and_formats_sequences() {
-        let v = Vocabulary::builtin();
+        let v = Vocabulary::epic100();
         let text = "turn-on tap, take celery, wash celery, turn-off tap, pour celery pan";
         let steps = parse_steps(text, &v).unwrap();
         assert_eq!(steps.len(), 5);
@@ -189,7 +189,7 @@ mod tests {
 
     #[test]
     fn synonyms_become_classes_and_instances_are_kept() {
-        let v = Vocabulary::builtin();
+        let v = Vocabulary::epic100();
         let steps = parse_steps("pick-up Juice:Orange, pour juice:apple glass", &v).unwrap();
         assert_eq!(steps[0].verb.key, "take");
         assert_eq!(steps[0].nouns[0].key, "juice");
@@ -212,7 +212,7 @@ mod tests {
 
     #[test]
     fn bad_steps_say_which_and_why() {
-        let v = Vocabulary::builtin();
+        let v = Vocabulary::epic100();
         let err = parse_steps("take bowl,, pour milk bowl", &v).unwrap_err();
         assert_eq!(err, StepError::Empty { index: 2 });
         let err = parse_steps("take bowl, pour", &v).unwrap_err();

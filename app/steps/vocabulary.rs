@@ -1,4 +1,6 @@
-//! The verb and noun classes: the EPIC-KITCHENS-100 class lists or the built-in kitchen list.
+//! The verb and noun classes: the EPIC-KITCHENS-100 class lists (shipped in
+//! `assets/vocab/epic100`, the default, or another copy in a folder) or the kitchen list of
+//! what the bundled robot's skills and scenes cover.
 
 use std::collections::{BTreeMap, HashMap};
 use std::fmt;
@@ -13,8 +15,13 @@ use crate::fsutil::{FileError, read_text};
 pub const EPIC_VERB_FILE: &str = "EPIC_100_verb_classes.csv";
 pub const EPIC_NOUN_FILE: &str = "EPIC_100_noun_classes.csv";
 
-const BUILTIN_VERBS: &str = include_str!("../../assets/vocabulary/verbs.csv");
-const BUILTIN_NOUNS: &str = include_str!("../../assets/vocabulary/nouns.csv");
+/// The environment variable that names another folder of EPIC class lists.
+pub const EPIC_DIR_ENV: &str = "SOUS_EPIC_DIR";
+
+const KITCHEN_VERBS: &str = include_str!("../../assets/vocabulary/verbs.csv");
+const KITCHEN_NOUNS: &str = include_str!("../../assets/vocabulary/nouns.csv");
+const EPIC100_VERBS: &str = include_str!("../../assets/vocab/epic100/EPIC_100_verb_classes.csv");
+const EPIC100_NOUNS: &str = include_str!("../../assets/vocab/epic100/EPIC_100_noun_classes.csv");
 
 /// Whether a word is a verb or a noun.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -295,8 +302,10 @@ impl ClassList {
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase", tag = "kind", content = "path")]
 pub enum VocabSource {
-    /// The kitchen vocabulary compiled into sous.
-    Builtin,
+    /// The official EPIC-KITCHENS-100 class lists that sous ships (the default).
+    Epic100,
+    /// The kitchen list compiled into sous: what the bundled skills and scenes cover.
+    Kitchen,
     /// The EPIC-KITCHENS-100 class CSVs in a folder.
     Epic(PathBuf),
 }
@@ -304,7 +313,8 @@ pub enum VocabSource {
 impl fmt::Display for VocabSource {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            VocabSource::Builtin => f.write_str("built-in"),
+            VocabSource::Epic100 => f.write_str("EPIC-KITCHENS-100 (shipped)"),
+            VocabSource::Kitchen => f.write_str("kitchen list"),
             VocabSource::Epic(dir) => write!(f, "{}", dir.display()),
         }
     }
@@ -319,17 +329,41 @@ pub struct Vocabulary {
 }
 
 impl Vocabulary {
-    /// The kitchen vocabulary sous ships: the verbs and nouns of its skills and sample lessons,
-    /// with EPIC-KITCHENS-100 class ids and keys so that data and checkpoints line up.
-    pub fn builtin() -> Self {
-        let parse = |kind, name: &str, text| {
+    /// The official EPIC-KITCHENS-100 class lists (97 verbs, 300 nouns) that sous ships in
+    /// `assets/vocab/epic100`: the default vocabulary.
+    pub fn epic100() -> Self {
+        Self::compiled(
+            VocabSource::Epic100,
+            (
+                "assets/vocab/epic100/EPIC_100_verb_classes.csv",
+                EPIC100_VERBS,
+            ),
+            (
+                "assets/vocab/epic100/EPIC_100_noun_classes.csv",
+                EPIC100_NOUNS,
+            ),
+        )
+    }
+
+    /// The kitchen list: the verbs and nouns of the bundled skills, scenes and kitchen-bench
+    /// tasks, with EPIC-KITCHENS-100 class ids and keys (a subset of `epic100`'s classes).
+    pub fn kitchen() -> Self {
+        Self::compiled(
+            VocabSource::Kitchen,
+            ("assets/vocabulary/verbs.csv", KITCHEN_VERBS),
+            ("assets/vocabulary/nouns.csv", KITCHEN_NOUNS),
+        )
+    }
+
+    fn compiled(source: VocabSource, verbs: (&str, &str), nouns: (&str, &str)) -> Self {
+        let parse = |kind, (name, text): (&str, &str)| {
             ClassList::from_csv(kind, Path::new(name), text)
-                .unwrap_or_else(|e| panic!("the built-in vocabulary is malformed: {e}"))
+                .unwrap_or_else(|e| panic!("a class list compiled into sous is malformed: {e}"))
         };
         Self {
-            source: VocabSource::Builtin,
-            verbs: parse(WordKind::Verb, "assets/vocabulary/verbs.csv", BUILTIN_VERBS),
-            nouns: parse(WordKind::Noun, "assets/vocabulary/nouns.csv", BUILTIN_NOUNS),
+            source,
+            verbs: parse(WordKind::Verb, verbs),
+            nouns: parse(WordKind::Noun, nouns),
         }
     }
 
@@ -347,12 +381,20 @@ impl Vocabulary {
         })
     }
 
-    /// The EPIC folder if one is given, else the built-in vocabulary.
-    pub fn load_or_builtin(epic_dir: Option<&Path>) -> Result<Self, VocabError> {
+    /// The class lists in `epic_dir` if one is given, else the shipped EPIC-KITCHENS-100
+    /// lists. Commands take `epic_dir` from `--epic-dir` or `SOUS_EPIC_DIR`.
+    pub fn load_or_default(epic_dir: Option<&Path>) -> Result<Self, VocabError> {
         match epic_dir {
             Some(dir) => Self::load_epic(dir),
-            None => Ok(Self::builtin()),
+            None => Ok(Self::epic100()),
         }
+    }
+
+    /// The folder `SOUS_EPIC_DIR` names, if it is set and not empty.
+    pub fn env_dir() -> Option<PathBuf> {
+        std::env::var_os(EPIC_DIR_ENV)
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
     }
 
     pub fn source(&self) -> &VocabSource {
@@ -443,8 +485,8 @@ impl Vocabulary {
             kind,
             suggestions: suggestions.into_iter().map(|(_, key)| key).collect(),
             scope: match self.source {
-                VocabSource::Builtin => " in the built-in vocabulary",
-                VocabSource::Epic(_) => "",
+                VocabSource::Kitchen => " in the kitchen list",
+                VocabSource::Epic100 | VocabSource::Epic(_) => "",
             },
         }
     }
@@ -455,8 +497,8 @@ mod tests {
     use super::*;
 
     #[test]
-    fn builtin_resolves_keys_ids_and_synonyms() {
-        let v = Vocabulary::builtin();
+    fn kitchen_list_resolves_keys_ids_and_synonyms() {
+        let v = Vocabulary::kitchen();
         assert_eq!(v.verb("pick-up").unwrap().key, "take");
         assert_eq!(v.verb("TAKE").unwrap().id, 0);
         assert_eq!(v.noun("saucer").unwrap().key, "plate");
@@ -467,12 +509,29 @@ mod tests {
     }
 
     #[test]
-    fn builtin_ids_agree_with_epic_where_both_name_a_class() {
-        let epic = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/epic100");
-        let epic = Vocabulary::load_epic(&epic).expect("the EPIC class lists in ../shared");
-        let builtin = Vocabulary::builtin();
+    fn the_shipped_epic_lists_hold_97_verbs_and_300_nouns() {
+        let v = Vocabulary::epic100();
+        assert_eq!((v.verbs().len(), v.nouns().len()), (97, 300));
+        assert_eq!(v.source(), &VocabSource::Epic100);
+        // Every id from 0 up, in file order.
         for kind in [WordKind::Verb, WordKind::Noun] {
-            for class in builtin.classes(kind).classes() {
+            for (i, class) in v.classes(kind).classes().iter().enumerate() {
+                assert_eq!(class.id as usize, i, "{kind} {}", class.key);
+            }
+        }
+        assert_eq!(v.noun("cutlery").unwrap().key, "cutlery");
+        assert_eq!(v.verb("pick-up").unwrap().key, "take");
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/vocab/epic100");
+        let loaded = Vocabulary::load_epic(&dir).unwrap();
+        assert_eq!(loaded.nouns().classes(), v.nouns().classes());
+    }
+
+    #[test]
+    fn kitchen_ids_agree_with_epic_where_both_name_a_class() {
+        let epic = Vocabulary::epic100();
+        let kitchen = Vocabulary::kitchen();
+        for kind in [WordKind::Verb, WordKind::Noun] {
+            for class in kitchen.classes(kind).classes() {
                 let official = epic.classes(kind).by_id(class.id).unwrap();
                 assert_eq!(official.key, class.key, "{kind} id {}", class.id);
                 assert_eq!(official.category, class.category, "{kind} {}", class.key);
@@ -482,11 +541,11 @@ mod tests {
 
     #[test]
     fn unknown_words_suggest_nearest_keys() {
-        let v = Vocabulary::builtin();
+        let v = Vocabulary::epic100();
         let err = v.noun("bowel").unwrap_err();
         assert_eq!(err.suggestions[0], "bowl");
         assert!(err.to_string().contains("did you mean bowl"), "{err}");
-        let err = v.lookup("tak", None).unwrap_err();
+        let err = v.lookup("takke", None).unwrap_err();
         assert_eq!(err.suggestions[0], "take");
     }
 

@@ -174,6 +174,7 @@ pub fn steps_ui(studio: &mut Studio, ui: &mut egui::Ui) {
     ui.separator();
 
     let vocab = std::sync::Arc::clone(&studio.vocab);
+    let workbench = studio.workbench.clone();
     let mut change: Option<(usize, String)> = None;
     let mut delete: Option<usize> = None;
     let mut moved: Option<(usize, usize)> = None;
@@ -195,6 +196,15 @@ pub fn steps_ui(studio: &mut Studio, ui: &mut egui::Ui) {
                         });
                     match Step::parse(&entry.step, &vocab) {
                         Ok(step) => {
+                            // A valid step the arm cannot perform here: say why.
+                            if let Some(reason) = workbench.as_deref().and_then(|wb| {
+                                crate::motion::planner::unperformable(&wb.skills, &wb.scene, &step)
+                            }) {
+                                ui.label(RichText::new("⚠").color(ui.visuals().warn_fg_color))
+                                    .on_hover_text(format!(
+                                        "the arm cannot perform this step: {reason}"
+                                    ));
+                            }
                             let mut verb = step.verb.key.clone();
                             let mut nouns: Vec<String> =
                                 step.nouns.iter().map(|n| n.name().to_string()).collect();
@@ -373,7 +383,7 @@ mod tests {
 
     #[test]
     fn pickers_find_classes_by_synonym() {
-        let vocab = Vocabulary::builtin();
+        let vocab = Vocabulary::epic100();
         let found = matches(&vocab, WordKind::Verb, "pick-up");
         assert!(
             found

@@ -148,11 +148,13 @@ impl Studio {
     /// message and an empty lesson.
     pub fn new(options: StudioOptions) -> Self {
         let mut notices = Notices::default();
-        let vocab = match Vocabulary::load_or_builtin(options.epic_dir.as_deref()) {
+        let vocab = match Vocabulary::load_or_default(options.epic_dir.as_deref()) {
             Ok(v) => v,
             Err(e) => {
-                notices.error(format!("{e}; using the built-in vocabulary"));
-                Vocabulary::builtin()
+                notices.error(format!(
+                    "{e}; using the shipped EPIC-KITCHENS-100 class lists"
+                ));
+                Vocabulary::epic100()
             }
         };
         let recent = Recent::load(options.recent_file.clone());
@@ -812,31 +814,9 @@ impl Studio {
         }
     }
 
-    /// Imports the segments of this lesson's video from annotations (EPIC CSV or YouCookII
-    /// JSON), appended as an undoable edit.
+    /// Imports the segments of this lesson's video from annotations (EPIC CSV, sous's own
+    /// EPIC CSV export, or YouCookII JSON), appended as an undoable edit.
     pub fn import_segments(&mut self, path: &Path, youcook: bool) {
-        let clips = if youcook {
-            crate::data::youcook_clips(path, None)
-        } else {
-            crate::data::epic_clips(
-                path,
-                &self.vocab,
-                &crate::data::EpicOptions {
-                    clip_steps: 1,
-                    split: None,
-                    stride: None,
-                    known_only: false,
-                },
-            )
-        };
-        let clips = match clips {
-            Ok(c) => c,
-            Err(e) => {
-                self.notices.error(format!("cannot import: {e}"));
-                return;
-            }
-        };
-        let ids = export::video_ids(&clips);
         let video_stem = self
             .doc
             .lesson()
@@ -844,23 +824,54 @@ impl Studio {
             .as_deref()
             .and_then(|v| Path::new(v).file_stem())
             .map(|s| s.to_string_lossy().into_owned());
-        let id = match (&video_stem, ids.as_slice()) {
-            (Some(stem), _) if ids.contains(stem) => stem.clone(),
-            (_, [only]) => only.clone(),
-            _ => {
-                self.notices.error(format!(
-                    "{}: holds {} videos ({}{}); none is this lesson's video ({})",
-                    path.display(),
-                    ids.len(),
-                    ids.iter().take(5).cloned().collect::<Vec<_>>().join(", "),
-                    if ids.len() > 5 { ", ..." } else { "" },
-                    video_stem.as_deref().unwrap_or("none")
-                ));
+        let imported = if youcook {
+            crate::data::youcook_clips(path, None).and_then(|clips| {
+                let ids = crate::data::video_ids(clips.iter().map(|c| c.video_id.as_str()));
+                let id = match (&video_stem, ids.as_slice()) {
+                    (Some(stem), _) if ids.contains(stem) => stem.clone(),
+                    (_, [only]) => only.clone(),
+                    _ => {
+                        return Err(crate::data::DataError::Invalid {
+                            path: path.to_path_buf(),
+                            message: format!(
+                                "holds {} videos; none is this lesson's video ({})",
+                                ids.len(),
+                                video_stem.as_deref().unwrap_or("none")
+                            ),
+                        });
+                    }
+                };
+                let chosen: Vec<_> = clips.iter().filter(|c| c.video_id == id).collect();
+                Ok((id, crate::data::segments_from_clips(&chosen)))
+            })
+        } else {
+            let probe = self
+                .video
+                .as_ref()
+                .map(|v| (v.probe.frames, v.probe.duration_secs));
+            crate::data::read_epic_rows(path, &self.vocab, false).and_then(|rows| {
+                let ids = crate::data::video_ids(rows.iter().map(|r| r.video_id.as_str()));
+                let wanted = video_stem.as_deref().filter(|s| ids.iter().any(|i| i == s));
+                let chosen = crate::data::rows_of_video(&rows, wanted, path)?;
+                // The rows are bounded by the lesson's video when they are of it.
+                if let Some((frames, duration)) = probe.filter(|(f, _)| *f > 0 && wanted.is_some())
+                {
+                    crate::data::check_rows_within(&chosen, path, frames, duration)?;
+                }
+                let id = chosen
+                    .first()
+                    .map(|r| r.video_id.clone())
+                    .unwrap_or_default();
+                Ok((id, crate::data::segments_from_rows(&chosen)))
+            })
+        };
+        let (id, segments) = match imported {
+            Ok(found) => found,
+            Err(e) => {
+                self.notices.error(format!("cannot import: {e}"));
                 return;
             }
         };
-        let chosen: Vec<_> = clips.iter().filter(|c| c.video_id == id).collect();
-        let segments = export::segments_from_clips(&chosen);
         let n = segments.len();
         self.edit("import segments", |l| {
             l.segments.extend(segments);
@@ -882,10 +893,16 @@ impl Studio {
             .and_then(|v| Path::new(v).file_stem())
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_else(|| self.doc.loaded.name());
+        let fps = self
+            .video
+            .as_ref()
+            .map(|v| v.probe.fps)
+            .filter(|f| f.is_finite() && *f > 0.0)
+            .unwrap_or(export::DEFAULT_FPS);
         let text = if json {
             export::steps_json(lesson, &self.vocab)
         } else {
-            export::steps_csv(lesson, &video_id, &self.vocab)
+            export::steps_csv(lesson, &video_id, fps, &self.vocab)
         };
         self.write_export(path, text);
     }

@@ -1,0 +1,169 @@
+//! Lesson segments made from annotations: EPIC-100 rows (an EPIC file, or a sous export with
+//! its own columns) and annotation clips (YouCookII).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use super::epic::EpicRow;
+use super::manifest::{Clip, DataError};
+use crate::lesson::{Provenance, Segment, StepEntry};
+
+/// The video ids of rows or clips, in first-seen order.
+pub fn video_ids<'a>(ids: impl IntoIterator<Item = &'a str>) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for id in ids {
+        if !out.iter().any(|o| o == id) {
+            out.push(id.to_string());
+        }
+    }
+    out
+}
+
+/// The rows of one video. `video` picks it; without it the file must hold one video.
+pub fn rows_of_video<'a>(
+    rows: &'a [EpicRow],
+    video: Option<&str>,
+    path: &Path,
+) -> Result<Vec<&'a EpicRow>, DataError> {
+    let ids = video_ids(rows.iter().map(|r| r.video_id.as_str()));
+    let id = match (video, ids.as_slice()) {
+        (Some(v), _) if ids.iter().any(|i| i == v) => v.to_string(),
+        (None, [only]) => only.clone(),
+        _ => {
+            return Err(DataError::Invalid {
+                path: path.to_path_buf(),
+                message: format!(
+                    "holds {} videos ({}{}); {}",
+                    ids.len(),
+                    ids.iter().take(5).cloned().collect::<Vec<_>>().join(", "),
+                    if ids.len() > 5 { ", ..." } else { "" },
+                    match video {
+                        Some(v) => format!("none is {v}"),
+                        None => "name the one to import".into(),
+                    }
+                ),
+            });
+        }
+    };
+    Ok(rows.iter().filter(|r| r.video_id == id).collect())
+}
+
+/// Checks that no row ends past the end of its video (`frames` frames at `fps`, lasting
+/// `duration_secs`): one error naming the line and the column.
+pub fn check_rows_within(
+    rows: &[&EpicRow],
+    path: &Path,
+    frames: u64,
+    duration_secs: f64,
+) -> Result<(), DataError> {
+    // EPIC counts frames from 1; a frame of slack for rounding.
+    let last = frames + 1;
+    for r in rows {
+        if r.stop_frame > last {
+            return Err(DataError::line(
+                path,
+                r.line,
+                format!(
+                    "stop_frame {} is past the end of the video ({frames} frames)",
+                    r.stop_frame
+                ),
+            ));
+        }
+        if r.stop_secs > duration_secs + 0.05 {
+            return Err(DataError::line(
+                path,
+                r.line,
+                format!(
+                    "stop_timestamp {:.2} s is past the end of the video ({duration_secs:.2} s)",
+                    r.stop_secs
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn provenance(text: &str) -> Provenance {
+    match text {
+        "generated" => Provenance::Generated,
+        "edited" => Provenance::Edited,
+        _ => Provenance::Manual,
+    }
+}
+
+/// Segments from the rows of one video. Rows that carry sous's columns (an export) go back
+/// into the segments they came from, with their provenance, model, subtitle and caption;
+/// otherwise (an EPIC file) each row is a segment of one manual step whose subtitle is the
+/// narration. Segments are in time order.
+pub fn segments_from_rows(rows: &[&EpicRow]) -> Vec<Segment> {
+    let mut grouped: BTreeMap<usize, Segment> = BTreeMap::new();
+    let mut single = Vec::new();
+    for r in rows {
+        match &r.sous {
+            Some(s) => {
+                let segment = grouped.entry(s.segment).or_insert_with(|| Segment {
+                    start_secs: r.start_secs,
+                    end_secs: r.stop_secs.max(r.start_secs),
+                    steps: Vec::new(),
+                    caption: s.caption.clone(),
+                    subtitle: s.subtitle.clone(),
+                });
+                let provenance = provenance(&s.provenance);
+                segment.steps.push(StepEntry {
+                    step: r.action.clone(),
+                    provenance,
+                    model: s.model.clone().filter(|_| provenance != Provenance::Manual),
+                });
+            }
+            None => single.push(Segment {
+                start_secs: r.start_secs,
+                end_secs: r.stop_secs.max(r.start_secs),
+                steps: vec![StepEntry {
+                    step: r.action.clone(),
+                    provenance: Provenance::Manual,
+                    model: None,
+                }],
+                caption: None,
+                subtitle: Some(r.narration.clone()).filter(|n| !n.trim().is_empty()),
+            }),
+        }
+    }
+    let mut segments: Vec<Segment> = grouped.into_values().chain(single).collect();
+    segments.sort_by(|a, b| {
+        a.start_secs
+            .total_cmp(&b.start_secs)
+            .then(a.end_secs.total_cmp(&b.end_secs))
+    });
+    segments
+}
+
+/// Segments made from annotation clips (EPIC or YouCookII) of one video: their times, their
+/// actions as manual steps and their sentences as captions, in time order.
+pub fn segments_from_clips(clips: &[&Clip]) -> Vec<Segment> {
+    let mut segments: Vec<Segment> = clips
+        .iter()
+        .map(|c| Segment {
+            start_secs: c.start_secs,
+            end_secs: c.end_secs,
+            steps: c
+                .actions
+                .as_deref()
+                .map(|a| {
+                    a.split(',')
+                        .map(str::trim)
+                        .filter(|s| !s.is_empty())
+                        .map(|s| StepEntry {
+                            step: s.to_string(),
+                            provenance: Provenance::Manual,
+                            model: None,
+                        })
+                        .collect()
+                })
+                .unwrap_or_default(),
+            caption: c.caption.clone(),
+            subtitle: c.subtitle.clone(),
+        })
+        .collect();
+    segments.sort_by(|a, b| a.start_secs.total_cmp(&b.start_secs));
+    segments
+}
