@@ -118,7 +118,7 @@ fn cases(root: &Path) -> Vec<Case> {
         &[
             "EPIC_100_noun_classes.csv",
             "line 3",
-            "already used on line 2",
+            "id: noun id 0 is already used on line 2",
         ],
         1,
     );

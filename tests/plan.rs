@@ -106,3 +106,24 @@ fn impossible_steps_are_reported_not_dropped() {
     );
     assert!(reasons[3].1, "{reasons:?}");
 }
+
+#[test]
+fn steps_of_the_whole_epic_vocabulary_say_before_planning_whether_the_arm_can_perform_them() {
+    let (_, scene, skills, vocab) = kitchen();
+    let why = |text: &str| {
+        let step = sous::steps::Step::parse(text, &vocab).unwrap();
+        sous::motion::planner::unperformable(&skills, &scene, &step)
+    };
+    // Valid EPIC steps, but no skill or no object for them.
+    assert_eq!(
+        why("peel potato").as_deref(),
+        Some("the arm has no skill for the verb 'peel'")
+    );
+    assert_eq!(
+        why("take celery").as_deref(),
+        Some("no celery in the scene")
+    );
+    // What the kitchen and the skills cover.
+    assert_eq!(why("take bowl"), None);
+    assert_eq!(why("pour milk bowl"), None);
+}

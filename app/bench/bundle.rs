@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use candle_core::Device;
 use serde::Serialize;
 
-use super::epic::{Baselines, baselines, file_names, read_epic_files, training_table};
+use super::epic::{Baselines, baselines, file_names, read_epic_files, training_memory};
 use super::run::{Scorer, simulate_steps};
 use super::{BenchError, KitchenClips, VideoSplit, split_by_video};
 use crate::data::{Clip, EpicOptions, FeaturePaths, epic_clips, write_manifest};
@@ -22,7 +22,6 @@ use crate::fsutil;
 use crate::lesson::LoadedLesson;
 use crate::metrics::{Meteor, Scores};
 use crate::model::data::{Example, load_examples};
-use crate::model::memory::NarrationMemory;
 use crate::model::train::{FreshModel, LrSchedule, Mode, TrainOptions, evaluate, train};
 use crate::model::vocab::ActionVocab;
 use crate::model::{DecodeOptions, ModelConfig, checkpoint};
@@ -198,29 +197,6 @@ fn read_logs(dir: &Path) -> Result<Vec<(usize, bool)>, BenchError> {
         .collect()
 }
 
-/// The narration memory of the training videos' EPIC rows.
-fn training_memory(
-    files: &[PathBuf],
-    vocab: &Vocabulary,
-    videos: &HashSet<&str>,
-) -> Result<NarrationMemory, BenchError> {
-    let rows = read_epic_files(
-        files,
-        vocab,
-        &EpicOptions {
-            clip_steps: 1,
-            split: None,
-            stride: None,
-            known_only: false,
-        },
-    )?;
-    Ok(NarrationMemory::from_pairs(
-        rows.iter()
-            .filter(|r| videos.contains(r.video_id.as_str()))
-            .filter_map(|r| Some((r.subtitle.as_deref()?, r.actions.as_deref()?))),
-    ))
-}
-
 /// Trains, scores and writes the model and its card.
 pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchError> {
     let actions = ActionVocab::from_vocabulary(vocab);
@@ -307,16 +283,14 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
             )));
         }
         let videos: HashSet<&str> = chunks.iter().map(|c| c.video_id.as_str()).collect();
-        let table = training_table(files, vocab, &videos, false)?;
-        if opts.memory {
-            memory = Some(training_memory(files, vocab, &videos)?);
-        }
+        let table = training_memory(files, vocab, &videos)?;
         epic_card = Some(EpicCard {
             files: file_names(files),
             stride: opts.epic_stride.max(1),
             lookup_narrations: table.len(),
             baselines: baselines(vocab, &table, &test, &Meteor::english()),
         });
+        memory = opts.memory.then_some(table);
         let windows: Vec<Clip> = read(Some(opts.epic_stride.max(1)))?
             .into_iter()
             .filter(|c| videos.contains(c.video_id.as_str()))

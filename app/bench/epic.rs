@@ -4,7 +4,7 @@
 //! themselves as output, the dictionary parser (`steps::Lexicon`), and a lookup table of the
 //! training narrations (each one's most frequent class sequence, else the dictionary parser).
 
-use std::collections::{BTreeMap, HashMap, HashSet};
+use std::collections::{BTreeMap, HashSet};
 use std::path::{Path, PathBuf};
 
 use candle_core::Device;
@@ -20,78 +20,23 @@ use crate::model::DecodeOptions;
 use crate::model::ModelConfig;
 use crate::model::checkpoint;
 use crate::model::data::load_examples;
+use crate::model::memory::NarrationMemory;
 use crate::model::train::{FreshModel, LrSchedule, Mode, TrainOptions, evaluate, train};
 use crate::model::vocab::ActionVocab;
 use crate::steps::{Lexicon, Vocabulary, format_class_steps};
 
-/// Each training narration's most frequent class sequence (the lookup-table baseline).
-#[derive(Debug, Clone, Default)]
-pub struct NarrationTable {
-    table: HashMap<String, String>,
-}
-
-/// A narration as the table keys it: lower case, words separated by one space.
-fn narration_key(text: &str) -> String {
-    text.split_whitespace()
-        .map(str::to_lowercase)
+/// The lookup-table baseline's reading of a clip's text (its narrations joined by ", "):
+/// each narration's most frequent class sequence in training, else the dictionary parser's.
+pub fn lookup_read(memory: &NarrationMemory, text: &str, lexicon: &Lexicon) -> String {
+    text.split(", ")
+        .filter(|n| !n.trim().is_empty())
+        .map(|n| match memory.get(n) {
+            Some(action) => action.to_string(),
+            None => format_class_steps(&lexicon.parse(n)),
+        })
+        .filter(|a| !a.is_empty())
         .collect::<Vec<_>>()
-        .join(" ")
-}
-
-impl NarrationTable {
-    /// Builds the table from clips of one annotation row each (`clip_steps` 1): their
-    /// subtitle is the narration, their actions its classes. Ties go to the sequence seen first.
-    pub fn from_rows(rows: &[Clip]) -> Self {
-        let mut counts: HashMap<String, Vec<(String, usize)>> = HashMap::new();
-        for row in rows {
-            let (Some(narration), Some(action)) = (&row.subtitle, &row.actions) else {
-                continue;
-            };
-            let seen = counts.entry(narration_key(narration)).or_default();
-            match seen.iter_mut().find(|(a, _)| a == action) {
-                Some((_, n)) => *n += 1,
-                None => seen.push((action.clone(), 1)),
-            }
-        }
-        let table = counts
-            .into_iter()
-            .filter_map(|(narration, seen)| {
-                // max_by_key keeps the last of equals: walk in reverse for the first seen.
-                let best = seen.iter().rev().max_by_key(|(_, n)| *n)?.0.clone();
-                Some((narration, best))
-            })
-            .collect();
-        Self { table }
-    }
-
-    pub fn len(&self) -> usize {
-        self.table.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.table.is_empty()
-    }
-
-    /// The class sequence of a narration seen in training.
-    pub fn get(&self, narration: &str) -> Option<&str> {
-        self.table
-            .get(&narration_key(narration))
-            .map(String::as_str)
-    }
-
-    /// Reads a clip's text, its narrations joined by ", ": each narration from the table
-    /// where it was seen in training, else through the dictionary parser.
-    pub fn read(&self, text: &str, lexicon: &Lexicon) -> String {
-        text.split(", ")
-            .filter(|n| !n.trim().is_empty())
-            .map(|n| match self.get(n) {
-                Some(action) => action.to_string(),
-                None => format_class_steps(&lexicon.parse(n)),
-            })
-            .filter(|a| !a.is_empty())
-            .collect::<Vec<_>>()
-            .join(", ")
-    }
+        .join(", ")
 }
 
 /// Reads EPIC-100 annotation CSVs into clips, one file after the other. The files must not
@@ -166,6 +111,8 @@ pub struct SeedRun {
     pub seed: u64,
     pub best_epoch: Option<usize>,
     pub test: Scores,
+    /// With the training narrations as the model's narration memory.
+    pub with_memory: Scores,
 }
 
 /// A model variant over its seeds.
@@ -179,6 +126,7 @@ pub struct ModelResult {
     pub clauses: bool,
     pub runs: Vec<SeedRun>,
     pub test: Option<ScoreStats>,
+    pub with_memory: Option<ScoreStats>,
 }
 
 /// Everything `sous bench epic` measured (`epic.json`).
@@ -237,7 +185,7 @@ pub struct Baselines {
 /// The narrations-as-output, dictionary and lookup-table baselines on a set of clips.
 pub fn baselines(
     vocab: &Vocabulary,
-    table: &NarrationTable,
+    table: &NarrationMemory,
     clips: &[Clip],
     meteor: &Meteor,
 ) -> Baselines {
@@ -248,17 +196,16 @@ pub fn baselines(
         dictionary: score_outputs(meteor, clips, |c| {
             format_class_steps(&lexicon.parse(&text(c)))
         }),
-        lookup: score_outputs(meteor, clips, |c| table.read(&text(c), &lexicon)),
+        lookup: score_outputs(meteor, clips, |c| lookup_read(table, &text(c), &lexicon)),
     }
 }
 
-/// The lookup table of the training videos' narrations in `files`.
-pub fn training_table(
+/// The narration memory (the lookup table) of the training videos' rows in `files`.
+pub fn training_memory(
     files: &[PathBuf],
     vocab: &Vocabulary,
     train_videos: &HashSet<&str>,
-    known_only: bool,
-) -> Result<NarrationTable, BenchError> {
+) -> Result<NarrationMemory, BenchError> {
     let rows = read_epic_files(
         files,
         vocab,
@@ -266,14 +213,14 @@ pub fn training_table(
             clip_steps: 1,
             split: None,
             stride: None,
-            known_only,
+            known_only: false,
         },
     )?;
-    let rows: Vec<Clip> = rows
-        .into_iter()
-        .filter(|c| train_videos.contains(c.video_id.as_str()))
-        .collect();
-    Ok(NarrationTable::from_rows(&rows))
+    Ok(NarrationMemory::from_pairs(
+        rows.iter()
+            .filter(|r| train_videos.contains(r.video_id.as_str()))
+            .filter_map(|r| Some((r.subtitle.as_deref()?, r.actions.as_deref()?))),
+    ))
 }
 
 /// The files' names for a report: `a.csv + b.csv`.
@@ -358,7 +305,7 @@ pub fn run(vocab: &Vocabulary, opts: &EpicBenchOptions) -> Result<EpicResults, B
         manifest("test", test_clips)?,
     );
     let meteor = Meteor::english();
-    let table = training_table(&opts.csv, vocab, &train_videos, false)?;
+    let table = training_memory(&opts.csv, vocab, &train_videos)?;
     let base = baselines(vocab, &table, test_clips, &meteor);
     let actions = ActionVocab::from_vocabulary(vocab);
     let train_set = load_examples(&train_path, vocab, &actions)?;
@@ -414,22 +361,28 @@ pub fn run(vocab: &Vocabulary, opts: &EpicBenchOptions) -> Result<EpicResults, B
                     control: None,
                 },
             )?;
-            let best = checkpoint::load_for(&dir, &device, vocab)?;
-            let (test, _) = evaluate(
-                &best,
-                &test_set,
-                &HashSet::new(),
-                &DecodeOptions::within(vocab, &best.vocab.actions, None),
-                &meteor,
-            )?;
-            tracing::info!(name, seed, meteor = test.meteor, "trained and scored");
+            let mut best = checkpoint::load_for(&dir, &device, vocab)?;
+            let decode = DecodeOptions::within(vocab, &best.vocab.actions, None);
+            let (test, _) = evaluate(&best, &test_set, &HashSet::new(), &decode, &meteor)?;
+            // The same network with the training narrations as its memory.
+            best.memory = Some(std::sync::Arc::new(table.clone()));
+            let (with_memory, _) = evaluate(&best, &test_set, &HashSet::new(), &decode, &meteor)?;
+            tracing::info!(
+                name,
+                seed,
+                meteor = test.meteor,
+                with_memory = with_memory.meteor,
+                "trained and scored"
+            );
             runs.push(SeedRun {
                 seed,
                 best_epoch: logs.iter().rfind(|l| l.best).map(|l| l.epoch),
                 test,
+                with_memory,
             });
         }
         let test = ScoreStats::of(&runs.iter().map(|r| r.test).collect::<Vec<_>>());
+        let with_memory = ScoreStats::of(&runs.iter().map(|r| r.with_memory).collect::<Vec<_>>());
         models.push(ModelResult {
             name: name.into(),
             lexicon,
@@ -437,6 +390,7 @@ pub fn run(vocab: &Vocabulary, opts: &EpicBenchOptions) -> Result<EpicResults, B
             clauses,
             runs,
             test,
+            with_memory,
         });
     }
     let results = EpicResults {
@@ -515,6 +469,13 @@ pub fn markdown(r: &EpicResults) -> String {
     for m in &r.models {
         if let Some(stats) = &m.test {
             out.push_str(&table_row(&format!("model: {}", m.name), stats));
+            out.push('\n');
+        }
+        if let Some(stats) = &m.with_memory {
+            out.push_str(&table_row(
+                &format!("model: {} + narration memory", m.name),
+                stats,
+            ));
             out.push('\n');
         }
     }

@@ -85,6 +85,12 @@ impl NarrationMemory {
         self.entries.len()
     }
 
+    /// The remembered steps of one narration (a single part), whatever decoding allows.
+    pub fn get(&self, narration: &str) -> Option<&str> {
+        let [key] = parts(narration).try_into().ok()?;
+        self.entries.get(&key).map(String::as_str)
+    }
+
     pub fn is_empty(&self) -> bool {
         self.entries.is_empty()
     }
@@ -208,6 +214,8 @@ mod tests {
         let m = memory();
         assert_eq!(m.len(), 2, "{m:?}");
         assert_eq!(m.entries["close tap"], "turn-off tap");
+        assert_eq!(m.get("Close  tap"), Some("turn-off tap"));
+        assert_eq!(m.get("close tap, take plate"), None);
         assert_eq!(
             parts("Put the plate, then; take cup!"),
             ["put the plate", "then", "take cup"]

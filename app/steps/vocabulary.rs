@@ -191,13 +191,13 @@ impl ClassList {
             if let Some(first) = seen_ids.insert(id, line) {
                 return Err(parse_err(
                     line,
-                    format!("{kind} id {id} is already used on line {first}"),
+                    format!("id: {kind} id {id} is already used on line {first}"),
                 ));
             }
             if let Some(first) = seen_keys.insert(key.to_lowercase(), line) {
                 return Err(parse_err(
                     line,
-                    format!("{kind} key '{key}' is already used on line {first}"),
+                    format!("key: {kind} key '{key}' is already used on line {first}"),
                 ));
             }
             classes.push(VocabClass {
