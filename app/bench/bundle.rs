@@ -121,16 +121,7 @@ fn step_examples(
     name: &str,
 ) -> Result<Vec<Example>, BenchError> {
     let csv = data.join("annotations/EPIC_100_kitchen_bench.csv");
-    let rows = epic_clips(
-        &csv,
-        vocab,
-        &EpicOptions {
-            clip_steps: 1,
-            split: None,
-            stride: None,
-            known_only: false,
-        },
-    )?;
+    let rows = epic_clips(&csv, vocab, &EpicOptions::one_step())?;
     let root = std::path::absolute(data)
         .map_err(|e| fsutil::FileError::new(data, "cannot find the folder", e))?;
     let wanted: HashSet<&str> = videos.iter().map(String::as_str).collect();

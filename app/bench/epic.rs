@@ -206,16 +206,7 @@ pub fn training_memory(
     vocab: &Vocabulary,
     train_videos: &HashSet<&str>,
 ) -> Result<NarrationMemory, BenchError> {
-    let rows = read_epic_files(
-        files,
-        vocab,
-        &EpicOptions {
-            clip_steps: 1,
-            split: None,
-            stride: None,
-            known_only: false,
-        },
-    )?;
+    let rows = read_epic_files(files, vocab, &EpicOptions::one_step())?;
     Ok(NarrationMemory::from_pairs(
         rows.iter()
             .filter(|r| train_videos.contains(r.video_id.as_str()))

@@ -1007,24 +1007,8 @@ struct EpicRow {
 fn write_epic_csv(path: &Path, rows: &[EpicRow]) -> Result<(), GenerateError> {
     let mut w = csv::Writer::from_writer(Vec::new());
     let fail = |e: csv::Error| stage(path.display().to_string())(e.to_string());
-    w.write_record([
-        "narration_id",
-        "participant_id",
-        "video_id",
-        "narration_timestamp",
-        "start_timestamp",
-        "stop_timestamp",
-        "start_frame",
-        "stop_frame",
-        "narration",
-        "verb",
-        "verb_class",
-        "noun",
-        "noun_class",
-        "all_nouns",
-        "all_noun_classes",
-    ])
-    .map_err(fail)?;
+    w.write_record(crate::lesson::export::EPIC_COLUMNS)
+        .map_err(fail)?;
     for r in rows {
         let (nouns, ids) = epic_noun_lists(&r.step);
         let first = &r.step.nouns[0];

@@ -6,6 +6,7 @@ use std::path::Path;
 
 use super::manifest::{Clip, DataError};
 use crate::fsutil::read_text;
+use crate::lesson::export::SOUS_COLUMNS;
 use crate::steps::py_literal::{parse_int_list, parse_str_list};
 use crate::steps::{VocabClass, Vocabulary, WordKind};
 
@@ -58,14 +59,17 @@ pub struct SousColumns {
     pub caption: Option<String>,
 }
 
-/// sous's columns after EPIC's 15, in the order its exports write them.
-pub const SOUS_COLUMNS: [&str; 5] = [
-    "segment",
-    "provenance",
-    "model",
-    "segment_subtitle",
-    "caption",
-];
+impl EpicOptions {
+    /// One clip a row: every annotated action on its own, with its own narration.
+    pub fn one_step() -> Self {
+        Self {
+            clip_steps: 1,
+            split: None,
+            stride: None,
+            known_only: false,
+        }
+    }
+}
 
 /// Parses `HH:MM:SS.ff` (EPIC timestamps) into seconds.
 fn parse_epic_time(text: &str) -> Result<f64, String> {

@@ -7,7 +7,7 @@ mod lessons;
 mod manifest;
 mod youcook;
 
-pub use epic::{EpicOptions, EpicRow, SOUS_COLUMNS, SousColumns, epic_clips, read_epic_rows};
+pub use epic::{EpicOptions, EpicRow, SousColumns, epic_clips, read_epic_rows};
 pub use import::{
     check_rows_within, rows_of_video, segments_from_clips, segments_from_rows, video_ids,
 };

@@ -42,8 +42,9 @@ pub const EPIC_COLUMNS: [&str; 15] = [
     "all_noun_classes",
 ];
 
-/// sous's columns after EPIC's (the same names `crate::data` reads back).
-const SOUS_COLUMNS: [&str; 5] = [
+/// sous's columns after EPIC's, so that an export imports back to the same lesson
+/// (`crate::data::read_epic_rows` reads them).
+pub const SOUS_COLUMNS: [&str; 5] = [
     "segment",
     "provenance",
     "model",

@@ -394,3 +394,37 @@ pub fn teacher_forcing(targets: &[Vec<u32>], device: &Device) -> CandleResult<Te
         labels: targets.to_vec(),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn references_outside_the_models_classes_are_refused_for_training_and_kept_for_scoring() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("clips.jsonl");
+        std::fs::write(
+            &path,
+            "{\"id\": \"a\", \"video_id\": \"v\", \"start_secs\": 0, \"end_secs\": 1, \"subtitle\": \"take the forks\", \"actions\": \"take cutlery\", \"domain\": \"epic\"}\n\
+             {\"id\": \"b\", \"video_id\": \"v\", \"start_secs\": 1, \"end_secs\": 2, \"subtitle\": \"take a bowl\", \"actions\": \"take bowl\", \"domain\": \"epic\"}\n",
+        )
+        .unwrap();
+        let vocab = Vocabulary::epic100();
+        // A model of the kitchen list's classes: it has no `cutlery`.
+        let actions = ActionVocab::from_vocabulary(&Vocabulary::kitchen());
+        let err = load_examples(&path, &vocab, &actions)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("clips.jsonl") && err.contains("lacks"),
+            "{err}"
+        );
+        let (examples, outside) = load_examples_to_score(&path, &vocab, &actions).unwrap();
+        assert_eq!((examples.len(), outside), (2, 1));
+        assert_eq!(examples[0].action_text.as_deref(), Some("take cutlery"));
+        assert!(examples[0].actions.is_none() && examples[1].actions.is_some());
+        // Every class is the model's own with the full vocabulary.
+        let all = ActionVocab::from_vocabulary(&vocab);
+        assert_eq!(load_examples_to_score(&path, &vocab, &all).unwrap().1, 0);
+    }
+}
