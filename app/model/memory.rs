@@ -15,6 +15,7 @@ use super::DecodeOptions;
 use super::vocab::ActionVocab;
 use crate::fsutil::{self, AtomicOptions, FileError};
 use crate::steps::narration::words;
+use crate::steps::{Lexicon, format_class_steps};
 
 /// The file name of the memory inside a checkpoint folder.
 pub const MEMORY_FILE: &str = "memory.json";
@@ -95,38 +96,55 @@ impl NarrationMemory {
         self.entries.is_empty()
     }
 
-    /// The remembered steps of one part, if decoding may write them (task knowledge and the
-    /// classes the vocabulary in use has).
-    fn recall(&self, part: &str, actions: &ActionVocab, opts: &DecodeOptions) -> Option<&str> {
-        let steps = self.entries.get(part)?;
-        let mut words = steps.split_whitespace();
-        let first = words.next()?;
-        let verb = actions.verbs.iter().position(|v| v == first)?;
-        if opts
-            .allowed_verbs
-            .as_ref()
-            .is_some_and(|a| !a.contains(&verb))
-        {
-            return None;
-        }
-        for noun in words {
-            let n = actions.nouns.iter().position(|k| k == noun)?;
-            if opts.allowed_nouns.as_ref().is_some_and(|a| !a.contains(&n)) {
-                return None;
+    /// Whether decoding may write `steps` (class keys, `take plate, put plate`): the classes
+    /// are the model's and pass task knowledge.
+    fn allowed(steps: &str, actions: &ActionVocab, opts: &DecodeOptions) -> bool {
+        steps.split(',').all(|step| {
+            let mut words = step.split_whitespace();
+            let Some(first) = words.next() else {
+                return true;
+            };
+            let Some(verb) = actions.verbs.iter().position(|v| v == first) else {
+                return false;
+            };
+            if opts
+                .allowed_verbs
+                .as_ref()
+                .is_some_and(|a| !a.contains(&verb))
+            {
+                return false;
             }
-        }
-        Some(steps)
+            words.all(|noun| {
+                actions
+                    .nouns
+                    .iter()
+                    .position(|k| k == noun)
+                    .is_some_and(|n| opts.allowed_nouns.as_ref().is_none_or(|a| a.contains(&n)))
+            })
+        })
     }
 
-    /// The steps for a subtitle, given what the network wrote for it. When every part of the
-    /// subtitle is remembered, the remembered steps; when the network wrote one step a part,
-    /// each remembered part's step in place of the network's; otherwise the network's.
+    /// The remembered steps of one part, if decoding may write them.
+    fn recall(&self, part: &str, actions: &ActionVocab, opts: &DecodeOptions) -> Option<&str> {
+        let steps = self.entries.get(part)?;
+        Self::allowed(steps, actions, opts).then_some(steps.as_str())
+    }
+
+    /// The steps for a subtitle, given what the network wrote for it:
+    /// - every part of the subtitle remembered: the remembered steps;
+    /// - the network wrote one step a part: each remembered part's step in place of the
+    ///   network's;
+    /// - some part remembered (the subtitle reads as narrations) but the network wrote another
+    ///   number of steps, so it lost its place: each part from the memory, else from the
+    ///   dictionary `parser` (when given, and when decoding may write what it reads);
+    /// - otherwise the network's.
     pub fn apply(
         &self,
         subtitle: Option<&str>,
         written: &str,
         actions: &ActionVocab,
         opts: &DecodeOptions,
+        parser: Option<&Lexicon>,
     ) -> String {
         let Some(subtitle) = subtitle else {
             return written.to_string();
@@ -151,15 +169,30 @@ impl NarrationMemory {
             .map(str::trim)
             .filter(|s| !s.is_empty())
             .collect();
-        if steps.len() != parts.len() {
-            return written.to_string();
+        if steps.len() == parts.len() {
+            return steps
+                .iter()
+                .zip(&recalled)
+                .map(|(step, r)| r.unwrap_or(step))
+                .collect::<Vec<_>>()
+                .join(", ");
         }
-        steps
-            .iter()
-            .zip(&recalled)
-            .map(|(step, r)| r.unwrap_or(step))
-            .collect::<Vec<_>>()
-            .join(", ")
+        if let Some(parser) = parser.filter(|_| recalled.iter().any(Option::is_some)) {
+            let read: Vec<String> = parts
+                .iter()
+                .zip(&recalled)
+                .map(|(part, r)| match r {
+                    Some(steps) => steps.to_string(),
+                    None => format_class_steps(&parser.parse(part)),
+                })
+                .filter(|s| !s.is_empty())
+                .collect();
+            let read = read.join(", ");
+            if !read.is_empty() && Self::allowed(&read, actions, opts) {
+                return read;
+            }
+        }
+        written.to_string()
     }
 
     /// Reads `memory.json` from a checkpoint folder; `None` when there is none.
@@ -228,7 +261,7 @@ mod tests {
         let actions = ActionVocab::from_vocabulary(&vocab);
         let opts = DecodeOptions::within(&vocab, &actions, None);
         let m = memory();
-        let apply = |sub: &str, written: &str| m.apply(Some(sub), written, &actions, &opts);
+        let apply = |sub: &str, written: &str| m.apply(Some(sub), written, &actions, &opts, None);
         // Every part remembered.
         assert_eq!(
             apply("close tap, take plate", "close tap"),
@@ -241,18 +274,41 @@ mod tests {
         );
         // Otherwise the network's.
         assert_eq!(apply("close tap, wash cup", "wash cup"), "wash cup");
-        assert_eq!(m.apply(None, "wash cup", &actions, &opts), "wash cup");
+        assert_eq!(m.apply(None, "wash cup", &actions, &opts, None), "wash cup");
+        // A remembered part, and the network lost its place: the memory, else the parser.
+        let parser = Lexicon::new(&vocab);
+        assert_eq!(
+            m.apply(
+                Some("close tap, wash cup"),
+                "wash cup",
+                &actions,
+                &opts,
+                Some(&parser)
+            ),
+            "turn-off tap, wash cup"
+        );
+        // Nothing remembered: the network's, whatever its count.
+        assert_eq!(
+            m.apply(
+                Some("rinse cup, wash cup"),
+                "wash cup",
+                &actions,
+                &opts,
+                Some(&parser)
+            ),
+            "wash cup"
+        );
         // Task knowledge: a remembered noun that is not on the workbench is not recalled.
         let plate = actions.nouns.iter().position(|n| n == "plate").unwrap();
         let cup = actions.nouns.iter().position(|n| n == "cup").unwrap();
         let tk = DecodeOptions::within(&vocab, &actions, Some([cup].into()));
         assert_eq!(
-            m.apply(Some("take plate"), "take cup", &actions, &tk),
+            m.apply(Some("take plate"), "take cup", &actions, &tk, None),
             "take cup"
         );
         let tk = DecodeOptions::within(&vocab, &actions, Some([plate].into()));
         assert_eq!(
-            m.apply(Some("take plate"), "take cup", &actions, &tk),
+            m.apply(Some("take plate"), "take cup", &actions, &tk, None),
             "take plate"
         );
     }

@@ -398,7 +398,13 @@ impl Model {
     ) -> Result<String> {
         let written = self.generate(inputs, opts)?;
         Ok(match &self.memory {
-            Some(memory) => memory.apply(subtitle, &written, &self.vocab.actions, opts),
+            Some(memory) => memory.apply(
+                subtitle,
+                &written,
+                &self.vocab.actions,
+                opts,
+                self.vocab.lexicon.as_deref().map(|l| l.parser()),
+            ),
             None => written,
         })
     }

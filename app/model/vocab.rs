@@ -168,6 +168,11 @@ pub struct TokenLexicon {
 }
 
 impl TokenLexicon {
+    /// The step vocabulary's reading of free text (the dictionary parser).
+    pub fn parser(&self) -> &Lexicon {
+        &self.lexicon
+    }
+
     pub fn new(vocab: &Vocabulary, actions: &ActionVocab) -> Self {
         let verbs = (actions.verbs.iter().enumerate())
             .map(|(i, k)| (k.clone(), actions.verb_token(i)))
