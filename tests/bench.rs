@@ -310,6 +310,30 @@ fn kitchen_bench_is_made_in_the_real_layouts_and_the_benchmark_runs_on_it() {
         model.memory.as_ref().map(|m| m.len() as u64),
         card["memory_narrations"].as_u64()
     );
+    // Training goes on from the checkpoint: one more epoch, a new card and memory.
+    let more = dir.path().join("more");
+    let again = run_json(&[
+        "bench",
+        "model",
+        "--data",
+        data.to_str().unwrap(),
+        "--epic-csv",
+        epic.to_str().unwrap(),
+        "--init",
+        model_dir.to_str().unwrap(),
+        "--out",
+        more.to_str().unwrap(),
+        "--epochs",
+        "1",
+        "--json",
+    ]);
+    assert!(
+        again["command"].as_str().unwrap().contains("--init"),
+        "{again}"
+    );
+    assert_eq!(again["memory_narrations"], card["memory_narrations"]);
+    let log = std::fs::read_to_string(more.join("train.jsonl")).unwrap();
+    assert_eq!(log.lines().count(), 1);
     let eval = run_json(&[
         "eval",
         "--model",

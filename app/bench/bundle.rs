@@ -55,6 +55,9 @@ pub struct BundleOptions {
     /// Reuse the model an earlier run trained to the end in `out` (its train.jsonl holds
     /// every epoch): score it and write its card again.
     pub resume: bool,
+    /// Start from this checkpoint (a model of this recipe) instead of a fresh one: `epochs`
+    /// more epochs of training.
+    pub init: Option<PathBuf>,
     pub progress: bool,
     /// The command line, for the card.
     pub command: String,
@@ -321,13 +324,31 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
         tracing::info!(model = %opts.out.display(), "reused: trained to the end by an earlier run");
         read_logs(&opts.out)?
     } else {
-        let mut model = FreshModel {
-            config,
-            seed: opts.seed,
-            lexicon: true,
-            id: "default".into(),
-        }
-        .build(vocab, &train_set, &opts.data.join("ego.jsonl"), &device)?;
+        let mut model = match &opts.init {
+            // Go on training a model of the same recipe (its vocabularies and widths).
+            Some(dir) => {
+                let mut m = checkpoint::load_for(dir, &device, vocab)?;
+                if m.vocab.actions != actions {
+                    return Err(BenchError::Invalid(format!(
+                        "{}: the model's action vocabulary differs from this one ({} tokens, here {})",
+                        dir.display(),
+                        m.vocab.actions.len(),
+                        actions.len()
+                    )));
+                }
+                crate::model::data::check_widths(&train_set, &m.config, &opts.data)?;
+                // The memory is made again from this run's training narrations.
+                m.memory = None;
+                m
+            }
+            None => FreshModel {
+                config,
+                seed: opts.seed,
+                lexicon: true,
+                id: "default".into(),
+            }
+            .build(vocab, &train_set, &opts.data.join("ego.jsonl"), &device)?,
+        };
         train(
             &mut model,
             &train_set,

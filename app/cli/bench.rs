@@ -124,8 +124,12 @@ and the EPIC split's manifests under --work.")]
         no_memory: bool,
         /// Reuse the model an earlier run trained to the end in --out: score it and write its
         /// card (and memory) again.
-        #[arg(long)]
+        #[arg(long, conflicts_with = "init")]
         resume: bool,
+        /// Go on training this checkpoint (a model of the same recipe, e.g. models/default) for
+        /// --epochs more epochs instead of starting afresh.
+        #[arg(long)]
+        init: Option<PathBuf>,
         #[arg(long)]
         out: PathBuf,
         /// Where the EPIC split's manifests are written (default OUT/../<name>-data).
@@ -253,6 +257,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
             epic_stride,
             no_memory,
             resume,
+            init,
             out,
             work,
             config,
@@ -287,13 +292,18 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
                 },
                 out.display(),
                 config_arg,
-            ) + if no_memory { " --no-memory" } else { "" };
+            ) + if no_memory { " --no-memory" } else { "" }
+                + &init
+                    .as_ref()
+                    .map(|d| format!(" --init {}", d.display()))
+                    .unwrap_or_default();
             let opts = BundleOptions {
                 data,
                 epic_csv,
                 epic_stride,
                 memory: !no_memory,
                 resume,
+                init: init.clone(),
                 out,
                 work,
                 config,
