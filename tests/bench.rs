@@ -229,19 +229,24 @@ fn kitchen_bench_is_made_in_the_real_layouts_and_the_benchmark_runs_on_it() {
     // runs it.
     let model_dir = dir.path().join("default");
     let epic = epic_part(dir.path(), 30);
-    let card = run_json(&[
-        "bench",
-        "model",
-        "--data",
-        data.to_str().unwrap(),
-        "--epic-csv",
-        epic.to_str().unwrap(),
-        "--out",
-        model_dir.to_str().unwrap(),
-        "--epochs",
-        "2",
-        "--json",
-    ]);
+    let bench_model = |out: &Path, epochs: &str, more: &[&str]| {
+        let mut args = vec![
+            "bench",
+            "model",
+            "--data",
+            data.to_str().unwrap(),
+            "--epic-csv",
+            epic.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--epochs",
+            epochs,
+            "--json",
+        ];
+        args.extend_from_slice(more);
+        run_json(&args)
+    };
+    let card = bench_model(&model_dir, "2", &[]);
     let tests: Vec<&str> = card["tests"]
         .as_array()
         .unwrap()
@@ -312,21 +317,7 @@ fn kitchen_bench_is_made_in_the_real_layouts_and_the_benchmark_runs_on_it() {
     );
     // Training goes on from the checkpoint: one more epoch, a new card and memory.
     let more = dir.path().join("more");
-    let again = run_json(&[
-        "bench",
-        "model",
-        "--data",
-        data.to_str().unwrap(),
-        "--epic-csv",
-        epic.to_str().unwrap(),
-        "--init",
-        model_dir.to_str().unwrap(),
-        "--out",
-        more.to_str().unwrap(),
-        "--epochs",
-        "1",
-        "--json",
-    ]);
+    let again = bench_model(&more, "1", &["--init", model_dir.to_str().unwrap()]);
     assert!(
         again["command"].as_str().unwrap().contains("--init"),
         "{again}"

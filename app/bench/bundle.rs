@@ -373,21 +373,18 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
     let mut best = checkpoint::load_for(&opts.out, &device, vocab)?;
     let meteor = Meteor::english();
     let none = HashSet::new();
-    // The network alone on the EPIC test clips, then with its narration memory (the model as
-    // it is bundled, scored on every test set).
+    let plain = DecodeOptions::within(vocab, &best.vocab.actions, None);
+    // The network alone on the EPIC test clips (whatever memory an earlier run left), then
+    // with this run's narration memory: the model as it is bundled, scored on every test set.
+    best.memory = None;
     let network_alone = if epic_test.is_empty() {
         None
     } else {
-        best.memory = None;
-        let plain = DecodeOptions::within(vocab, &best.vocab.actions, None);
         Some(evaluate(&best, &epic_test, &none, &plain, &meteor)?.0)
     };
-    if let Some(m) = &memory {
-        best.memory = Some(std::sync::Arc::new(m.clone()));
-    }
+    best.memory = memory.map(std::sync::Arc::new);
     checkpoint::save(&best, &opts.out)?;
 
-    let plain = DecodeOptions::within(vocab, &best.vocab.actions, None);
     let mut scorer = Scorer::new(vocab, &meteor, &plain, &opts.data);
     let mut rows = BTreeMap::new();
     scorer.score(&mut rows, "plain", &best, &in_test, &none, false)?;

@@ -252,39 +252,19 @@ fn import(
     let (id, segments) = match format {
         ImportFormat::EpicCsv => {
             let rows = crate::data::read_epic_rows(file, &vocab, false)?;
-            // A video named by its file alone need not be the annotation's id when the file
-            // holds one video.
-            let ids = crate::data::video_ids(rows.iter().map(|r| r.video_id.as_str()));
-            let pick = wanted.as_deref().filter(|w| ids.iter().any(|i| i == w));
-            let pick = match (pick, &wanted, ids.len()) {
-                (None, Some(w), n) if n != 1 => Some(w.as_str()),
-                (p, _, _) => p,
-            };
-            let chosen = crate::data::rows_of_video(&rows, pick, file)?;
+            let (id, chosen) =
+                crate::data::of_video(&rows, |r| r.video_id.as_str(), wanted.as_deref(), file)?;
             if let Some(p) = &probe
                 && p.frames > 0
             {
                 crate::data::check_rows_within(&chosen, file, p.frames, p.duration_secs)?;
             }
-            let id = chosen
-                .first()
-                .map(|r| r.video_id.clone())
-                .unwrap_or_default();
             (id, crate::data::segments_from_rows(&chosen))
         }
         ImportFormat::Youcook => {
             let clips = crate::data::youcook_clips(file, None)?;
-            let ids = crate::data::video_ids(clips.iter().map(|c| c.video_id.as_str()));
-            let id = match (&wanted, ids.as_slice()) {
-                (Some(w), _) if ids.contains(w) => w.clone(),
-                (_, [only]) => only.clone(),
-                _ => bail!(
-                    "{}: holds {} videos; name the one to import with --video-id",
-                    file.display(),
-                    ids.len()
-                ),
-            };
-            let chosen: Vec<_> = clips.iter().filter(|c| c.video_id == id).collect();
+            let (id, chosen) =
+                crate::data::of_video(&clips, |c| c.video_id.as_str(), wanted.as_deref(), file)?;
             (id, crate::data::segments_from_clips(&chosen))
         }
     };

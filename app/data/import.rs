@@ -9,7 +9,7 @@ use super::manifest::{Clip, DataError};
 use crate::lesson::{Provenance, Segment, StepEntry};
 
 /// The video ids of rows or clips, in first-seen order.
-pub fn video_ids<'a>(ids: impl IntoIterator<Item = &'a str>) -> Vec<String> {
+fn video_ids<'a>(ids: impl IntoIterator<Item = &'a str>) -> Vec<String> {
     let mut out: Vec<String> = Vec::new();
     for id in ids {
         if !out.iter().any(|o| o == id) {
@@ -19,16 +19,19 @@ pub fn video_ids<'a>(ids: impl IntoIterator<Item = &'a str>) -> Vec<String> {
     out
 }
 
-/// The rows of one video. `video` picks it; without it the file must hold one video.
-pub fn rows_of_video<'a>(
-    rows: &'a [EpicRow],
-    video: Option<&str>,
+/// The rows or clips of one video, and its id: `wanted` where the file has it, else the
+/// file's only video. A file of several videos none of which is `wanted` is an error that
+/// lists them.
+pub fn of_video<'a, T>(
+    items: &'a [T],
+    video_id: impl Fn(&T) -> &str,
+    wanted: Option<&str>,
     path: &Path,
-) -> Result<Vec<&'a EpicRow>, DataError> {
-    let ids = video_ids(rows.iter().map(|r| r.video_id.as_str()));
-    let id = match (video, ids.as_slice()) {
-        (Some(v), _) if ids.iter().any(|i| i == v) => v.to_string(),
-        (None, [only]) => only.clone(),
+) -> Result<(String, Vec<&'a T>), DataError> {
+    let ids = video_ids(items.iter().map(&video_id));
+    let id = match (wanted, ids.as_slice()) {
+        (Some(w), _) if ids.iter().any(|i| i == w) => w.to_string(),
+        (_, [only]) => only.clone(),
         _ => {
             return Err(DataError::Invalid {
                 path: path.to_path_buf(),
@@ -37,15 +40,16 @@ pub fn rows_of_video<'a>(
                     ids.len(),
                     ids.iter().take(5).cloned().collect::<Vec<_>>().join(", "),
                     if ids.len() > 5 { ", ..." } else { "" },
-                    match video {
-                        Some(v) => format!("none is {v}"),
+                    match wanted {
+                        Some(w) => format!("none is {w}"),
                         None => "name the one to import".into(),
                     }
                 ),
             });
         }
     };
-    Ok(rows.iter().filter(|r| r.video_id == id).collect())
+    let chosen = items.iter().filter(|t| video_id(t) == id).collect();
+    Ok((id, chosen))
 }
 
 /// Checks that no row ends past the end of its video (`frames` frames at `fps`, lasting

@@ -27,6 +27,15 @@ pub enum CheckpointError {
     Invalid { path: PathBuf, message: String },
 }
 
+impl From<MemoryError> for CheckpointError {
+    fn from(e: MemoryError) -> Self {
+        match e {
+            MemoryError::File(f) => CheckpointError::File(f),
+            MemoryError::Invalid { path, message } => CheckpointError::Invalid { path, message },
+        }
+    }
+}
+
 fn invalid(path: &Path, message: impl Into<String>) -> CheckpointError {
     CheckpointError::Invalid {
         path: path.to_path_buf(),
@@ -83,9 +92,7 @@ pub fn save(model: &Model, dir: &Path) -> Result<(), CheckpointError> {
     // The narration memory belongs to these weights: none is left from an earlier model.
     let memory_path = dir.join(MEMORY_FILE);
     match &model.memory {
-        Some(memory) => memory
-            .save(dir)
-            .map_err(|e| invalid(&memory_path, e.to_string()))?,
+        Some(memory) => memory.save(dir)?,
         None if memory_path.exists() => std::fs::remove_file(&memory_path)
             .map_err(|e| FileError::new(&memory_path, "cannot remove", e))?,
         None => {}
@@ -223,11 +230,6 @@ pub fn load(dir: &Path, device: &Device) -> Result<Model, CheckpointError> {
         .map_err(|e| invalid(&weights, e.to_string()))?;
     model.id = file.id;
     model.classifier_trained = file.classifier_trained;
-    model.memory = NarrationMemory::load(dir)
-        .map_err(|e| match e {
-            MemoryError::File(f) => CheckpointError::File(f),
-            MemoryError::Invalid { path, message } => CheckpointError::Invalid { path, message },
-        })?
-        .map(std::sync::Arc::new);
+    model.memory = NarrationMemory::load(dir)?.map(std::sync::Arc::new);
     Ok(model)
 }

@@ -50,6 +50,12 @@ pub fn parts(text: &str) -> Vec<String> {
         .collect()
 }
 
+/// The key of one narration: its only part, or none when it splits into several.
+fn key(narration: &str) -> Option<String> {
+    let [key] = parts(narration).try_into().ok()?;
+    Some(key)
+}
+
 impl NarrationMemory {
     /// Builds the memory from (narration, steps) pairs, one annotated action each. Each
     /// narration keeps its most frequent steps (ties: the first seen). A narration that splits
@@ -57,11 +63,11 @@ impl NarrationMemory {
     pub fn from_pairs<'a>(pairs: impl IntoIterator<Item = (&'a str, &'a str)>) -> Self {
         let mut counts: HashMap<String, Vec<(String, usize)>> = HashMap::new();
         for (narration, steps) in pairs {
-            let [key] = parts(narration).try_into().unwrap_or_default();
             let steps = steps.trim();
-            if key.is_empty() || steps.is_empty() || steps.contains(',') {
+            let Some(key) = key(narration).filter(|_| !steps.is_empty() && !steps.contains(','))
+            else {
                 continue;
-            }
+            };
             let seen = counts.entry(key).or_default();
             match seen.iter_mut().find(|(s, _)| s == steps) {
                 Some((_, n)) => *n += 1,
@@ -88,8 +94,7 @@ impl NarrationMemory {
 
     /// The remembered steps of one narration (a single part), whatever decoding allows.
     pub fn get(&self, narration: &str) -> Option<&str> {
-        let [key] = parts(narration).try_into().ok()?;
-        self.entries.get(&key).map(String::as_str)
+        self.entries.get(&key(narration)?).map(String::as_str)
     }
 
     pub fn is_empty(&self) -> bool {

@@ -824,24 +824,11 @@ impl Studio {
             .as_deref()
             .and_then(|v| Path::new(v).file_stem())
             .map(|s| s.to_string_lossy().into_owned());
+        let wanted = video_stem.as_deref();
         let imported = if youcook {
             crate::data::youcook_clips(path, None).and_then(|clips| {
-                let ids = crate::data::video_ids(clips.iter().map(|c| c.video_id.as_str()));
-                let id = match (&video_stem, ids.as_slice()) {
-                    (Some(stem), _) if ids.contains(stem) => stem.clone(),
-                    (_, [only]) => only.clone(),
-                    _ => {
-                        return Err(crate::data::DataError::Invalid {
-                            path: path.to_path_buf(),
-                            message: format!(
-                                "holds {} videos; none is this lesson's video ({})",
-                                ids.len(),
-                                video_stem.as_deref().unwrap_or("none")
-                            ),
-                        });
-                    }
-                };
-                let chosen: Vec<_> = clips.iter().filter(|c| c.video_id == id).collect();
+                let (id, chosen) =
+                    crate::data::of_video(&clips, |c| c.video_id.as_str(), wanted, path)?;
                 Ok((id, crate::data::segments_from_clips(&chosen)))
             })
         } else {
@@ -850,18 +837,14 @@ impl Studio {
                 .as_ref()
                 .map(|v| (v.probe.frames, v.probe.duration_secs));
             crate::data::read_epic_rows(path, &self.vocab, false).and_then(|rows| {
-                let ids = crate::data::video_ids(rows.iter().map(|r| r.video_id.as_str()));
-                let wanted = video_stem.as_deref().filter(|s| ids.iter().any(|i| i == s));
-                let chosen = crate::data::rows_of_video(&rows, wanted, path)?;
+                let (id, chosen) =
+                    crate::data::of_video(&rows, |r| r.video_id.as_str(), wanted, path)?;
                 // The rows are bounded by the lesson's video when they are of it.
-                if let Some((frames, duration)) = probe.filter(|(f, _)| *f > 0 && wanted.is_some())
+                if let Some((frames, duration)) =
+                    probe.filter(|(f, _)| *f > 0 && wanted == Some(id.as_str()))
                 {
                     crate::data::check_rows_within(&chosen, path, frames, duration)?;
                 }
-                let id = chosen
-                    .first()
-                    .map(|r| r.video_id.clone())
-                    .unwrap_or_default();
                 Ok((id, crate::data::segments_from_rows(&chosen)))
             })
         };
