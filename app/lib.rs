@@ -3,8 +3,10 @@
 //! The stages follow the data flow of ARCHITECTURE.md; each is usable headless.
 
 pub mod bench;
+pub mod bundle;
 pub mod cli;
 pub mod data;
+pub mod desktop;
 pub mod features;
 pub mod fsutil;
 pub mod lesson;
@@ -12,6 +14,7 @@ pub mod media;
 pub mod metrics;
 pub mod model;
 pub mod motion;
+pub mod progress;
 pub mod render;
 pub mod scene;
 pub mod sim;

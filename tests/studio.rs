@@ -781,6 +781,70 @@ fn the_real_window_runs_under_xvfb() {
 }
 
 #[test]
+fn the_quick_start_ends_in_the_studio_window_on_the_cereal_lesson() {
+    // scripts/quickstart ends with `scripts/open-studio target/release/sous`: the same command
+    // with this build's binary, on a virtual display, the window's own pixels captured.
+    let home = tempfile::tempdir().unwrap();
+    let window = home.path().join("window.png");
+    let out = std::process::Command::new("xvfb-run")
+        .args(["-a", "-s", "-screen 0 1600x1000x24"])
+        .arg(root().join("scripts/open-studio"))
+        .arg(assert_cmd::cargo::cargo_bin!("sous"))
+        .args(["--mute", "--json", "--capture"])
+        .arg(&window)
+        .env("HOME", home.path())
+        .env("XDG_CONFIG_HOME", home.path().join("config"))
+        .env("XDG_DATA_HOME", home.path().join("data"))
+        .env_remove("XDG_RUNTIME_DIR")
+        .output()
+        .expect("xvfb-run (scripts/setup installs xvfb)");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    // Quiet: nothing on stderr calls itself an error.
+    assert!(!err.to_lowercase().contains("error"), "{err}");
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(
+        (report["width"].as_u64(), report["height"].as_u64()),
+        (Some(1440), Some(900))
+    );
+    let messages = report["messages"].to_string();
+    assert!(
+        !messages.contains("failed") && !messages.contains("no model"),
+        "{messages}"
+    );
+    // The window shows what `sous screenshot` draws offscreen of the same lesson.
+    let offscreen = home.path().join("offscreen.png");
+    cargo_bin_cmd!("sous")
+        .args(["screenshot", "assets/lessons/cereal", "--out"])
+        .arg(&offscreen)
+        .current_dir(root())
+        .env("HOME", home.path())
+        .env("XDG_CONFIG_HOME", home.path().join("config"))
+        .assert()
+        .success();
+    let a = image::open(&window).unwrap().to_rgb8();
+    let b = image::open(&offscreen).unwrap().to_rgb8();
+    assert_eq!(a.dimensions(), b.dimensions());
+    let same = a
+        .pixels()
+        .zip(b.pixels())
+        .filter(|(p, q)| (0..3).all(|c| (p[c] as i32 - q[c] as i32).abs() <= 24))
+        .count();
+    let share = same as f64 / (a.width() * a.height()) as f64;
+    assert!(
+        share > 0.9,
+        "only {:.1} % of the pixels agree",
+        share * 100.0
+    );
+    // Opening a lesson changes nothing in it.
+    assert!(
+        !root()
+            .join("assets/lessons/cereal/lesson.json.autosave")
+            .exists()
+    );
+}
+
+#[test]
 fn the_file_menu_opens_saves_as_remembers_recent_lessons_and_imports_youcook_segments() {
     let (dir, cereal) = sample_copy("cereal");
     let (_d2, coffee) = sample_copy("coffee");

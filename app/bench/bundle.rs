@@ -22,10 +22,13 @@ use crate::fsutil;
 use crate::lesson::LoadedLesson;
 use crate::metrics::{Meteor, Scores};
 use crate::model::data::{Example, load_examples};
-use crate::model::train::{FreshModel, LrSchedule, Mode, TrainOptions, evaluate, train};
+use crate::model::train::{
+    FreshModel, LrSchedule, Mode, TrainOptions, evaluate, evaluate_with, train,
+};
 use crate::model::vocab::ActionVocab;
 use crate::model::{DecodeOptions, ModelConfig, checkpoint};
 use crate::motion::skills::SkillLibrary;
+use crate::progress::Progress;
 use crate::steps::Vocabulary;
 
 /// Steps per EPIC clip.
@@ -377,10 +380,27 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
     // The network alone on the EPIC test clips (whatever memory an earlier run left), then
     // with this run's narration memory: the model as it is bundled, scored on every test set.
     best.memory = None;
+    let progress = |what: &str, n: usize| {
+        if opts.progress {
+            Progress::new(what, n as u64, "clips")
+        } else {
+            Progress::hidden()
+        }
+    };
     let network_alone = if epic_test.is_empty() {
         None
     } else {
-        Some(evaluate(&best, &epic_test, &none, &plain, &meteor)?.0)
+        Some(
+            evaluate_with(
+                &best,
+                &epic_test,
+                &none,
+                &plain,
+                &meteor,
+                &progress("scoring the network alone on EPIC", epic_test.len()),
+            )?
+            .0,
+        )
     };
     best.memory = memory.map(std::sync::Arc::new);
     checkpoint::save(&best, &opts.out)?;
@@ -417,7 +437,14 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
         })
         .count();
     if let Some(alone) = network_alone {
-        let (scores, _) = evaluate(&best, &epic_test, &none, &plain, &meteor)?;
+        let (scores, _) = evaluate_with(
+            &best,
+            &epic_test,
+            &none,
+            &plain,
+            &meteor,
+            &progress("scoring on EPIC", epic_test.len()),
+        )?;
         tests.push(TestScores {
             name: "EPIC-100 held-out videos (5-step clips)".into(),
             clips: epic_test.len(),

@@ -23,6 +23,7 @@ use crate::model::data::load_examples;
 use crate::model::memory::NarrationMemory;
 use crate::model::train::{FreshModel, LrSchedule, Mode, TrainOptions, evaluate, train};
 use crate::model::vocab::ActionVocab;
+use crate::progress::Progress;
 use crate::steps::{Lexicon, Vocabulary, format_class_steps};
 
 /// The lookup-table baseline's reading of a clip's text (its narrations joined by ", "):
@@ -318,9 +319,19 @@ pub fn run(vocab: &Vocabulary, opts: &EpicBenchOptions) -> Result<EpicResults, B
     ];
     let variants = if opts.ablate_lexicon { all } else { &all[..1] };
     let mut models = Vec::new();
+    let progress = if opts.progress {
+        Progress::new(
+            "bench epic",
+            (variants.len() * opts.seeds.len()) as u64,
+            "models",
+        )
+    } else {
+        Progress::hidden()
+    };
     for &(name, dir_name, lexicon, copy, clauses) in variants {
         let mut runs = Vec::new();
         for &seed in &opts.seeds {
+            progress.println(format!("bench epic: training {name}, seed {seed}"));
             let dir = opts
                 .out
                 .join("models")
@@ -371,6 +382,7 @@ pub fn run(vocab: &Vocabulary, opts: &EpicBenchOptions) -> Result<EpicResults, B
                 test,
                 with_memory,
             });
+            progress.inc(1);
         }
         let test = ScoreStats::of(&runs.iter().map(|r| r.test).collect::<Vec<_>>());
         let with_memory = ScoreStats::of(&runs.iter().map(|r| r.with_memory).collect::<Vec<_>>());

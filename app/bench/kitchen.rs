@@ -37,6 +37,7 @@ use crate::media::subtitles::{Cue, SubtitleFormat, SubtitleTrack, write_string};
 use crate::motion::planner::{Plan, PlanOptions, plan_text};
 use crate::motion::robot::Robot;
 use crate::motion::skills::SkillLibrary;
+use crate::progress::Progress;
 use crate::render::{Camera, CameraPreset, Renderer, RobotVisuals, VideoWriter, frame_for};
 use crate::scene::Scene;
 use crate::sim::{SimOptions, StateRecord, simulate};
@@ -301,7 +302,6 @@ struct MadeVideo {
     attempts: usize,
     steps: Vec<crate::steps::Step>,
     spans: Vec<(f64, f64)>,
-    cues: Vec<Cue>,
     narrations: Vec<String>,
     captions: Vec<String>,
     duration: f64,
@@ -586,7 +586,6 @@ impl<'v> Maker<'v> {
             attempts,
             steps,
             spans,
-            cues,
             narrations,
             captions,
             duration,
@@ -661,6 +660,7 @@ pub fn generate(vocab: &Vocabulary, opts: &GenerateOptions) -> Result<Summary, G
     let mut epic_rows = Vec::new();
     let mut youcook = serde_json::Map::new();
     let mut manifests: BTreeMap<&'static str, Vec<Clip>> = BTreeMap::new();
+    let progress = Progress::new("making kitchen-bench", styles.len() as u64, "videos");
     for (index, &style) in styles.iter().enumerate() {
         if order.is_empty() {
             order = TEMPLATES.iter().collect();
@@ -690,6 +690,7 @@ pub fn generate(vocab: &Vocabulary, opts: &GenerateOptions) -> Result<Summary, G
         };
         let Some(made) = maker.make(&job, &mut vrng)? else {
             skipped.push(template.name.to_string());
+            progress.inc(1);
             continue;
         };
         let MadeVideo {
@@ -793,6 +794,7 @@ pub fn generate(vocab: &Vocabulary, opts: &GenerateOptions) -> Result<Summary, G
         )?;
 
         tracing::info!(id, template = template.name, duration, "made");
+        progress.inc(1);
         videos.push(VideoEntry {
             id,
             style,
@@ -910,6 +912,11 @@ pub fn sample_lessons(
         None,
     )?;
     let mut made = Vec::new();
+    let progress = Progress::new(
+        "making the sample lessons",
+        SAMPLE_TASKS.len() as u64,
+        "lessons",
+    );
     for (index, &(name, title)) in SAMPLE_TASKS.iter().enumerate() {
         let task = kitchen_scene.task(name).ok_or_else(|| {
             stage(opts.kitchen.display().to_string())(format!("has no task '{name}'"))
@@ -940,20 +947,26 @@ pub fn sample_lessons(
                 opts.kitchen.display()
             ))
         })?;
-        // A segment per step, from its cue's start to the next one's: every cue lies in
-        // exactly one segment.
+        // A segment per step, from its cue's start to the next one's, at the times the
+        // subtitle file holds (milliseconds): every cue lies in exactly one segment.
+        let cues = crate::media::subtitles::read(&job.srt)
+            .map_err(|e| stage(job.srt.display().to_string())(e.to_string()))?;
+        let cues = cues.cues();
         let n = video.steps.len();
+        if cues.len() != n {
+            return Err(stage(job.srt.display().to_string())(format!(
+                "{} cues for {n} steps",
+                cues.len()
+            )));
+        }
+        let duration = (video.duration * 1000.0).round() / 1000.0;
         let segments = (0..n)
             .map(|k| Segment {
-                start_secs: if k == 0 {
-                    0.0
-                } else {
-                    video.cues[k].start_secs
-                },
+                start_secs: if k == 0 { 0.0 } else { cues[k].start_secs },
                 end_secs: if k + 1 == n {
-                    video.duration
+                    duration.max(cues[k].end_secs)
                 } else {
-                    video.cues[k + 1].start_secs
+                    cues[k + 1].start_secs
                 },
                 steps: vec![StepEntry::manual(&video.steps[k])],
                 caption: Some(video.captions[k].clone()),
@@ -988,6 +1001,7 @@ pub fn sample_lessons(
             AtomicOptions::default(),
         )?;
         tracing::info!(name, duration = video.duration, "made");
+        progress.inc(1);
         made.push(dir);
     }
     Ok(made)

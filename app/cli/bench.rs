@@ -194,7 +194,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
                 train_ablations: !quick,
                 simulate: true,
                 resume,
-                progress: !json && std::io::IsTerminal::is_terminal(&std::io::stderr()),
+                progress: true,
             };
             let results = kitchen_run::run(&Vocabulary::epic100(), &opts)?;
             if json {
@@ -241,7 +241,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
                 lr,
                 schedule: schedule.schedule(),
                 ablate_lexicon,
-                progress: !json && std::io::IsTerminal::is_terminal(&std::io::stderr()),
+                progress: true,
             };
             let results = epic::run(&vocab, &opts)?;
             if json {
@@ -311,7 +311,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
                 batch_size,
                 lr,
                 seed,
-                progress: !json && std::io::IsTerminal::is_terminal(&std::io::stderr()),
+                progress: true,
                 command,
             };
             let card = bundle::run(&Vocabulary::epic100(), &opts)?;
@@ -409,7 +409,7 @@ pub fn run_data(cmd: BenchDataCommand) -> anyhow::Result<()> {
                 out,
                 seed,
                 videos,
-                kitchen: kitchen_or_default(kitchen),
+                kitchen: kitchen_or_default(kitchen)?,
                 width,
                 height,
                 fps,
@@ -446,7 +446,7 @@ pub fn run_data(cmd: BenchDataCommand) -> anyhow::Result<()> {
             check_fps(fps)?;
             let opts = SampleOptions {
                 out,
-                kitchen: kitchen_or_default(kitchen),
+                kitchen: kitchen_or_default(kitchen)?,
                 seed,
                 width,
                 height,
@@ -462,6 +462,9 @@ pub fn run_data(cmd: BenchDataCommand) -> anyhow::Result<()> {
 }
 
 /// `--kitchen`, else the bundled kitchen scene.
-fn kitchen_or_default(kitchen: Option<PathBuf>) -> PathBuf {
-    kitchen.unwrap_or_else(|| super::studio::assets_dir().join("scenes/kitchen.json"))
+fn kitchen_or_default(kitchen: Option<PathBuf>) -> anyhow::Result<PathBuf> {
+    match kitchen {
+        Some(k) => Ok(k),
+        None => Ok(super::studio::bundle()?.kitchen()),
+    }
 }

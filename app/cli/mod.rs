@@ -4,6 +4,7 @@
 
 mod bench;
 mod data;
+mod desktop;
 mod dmp;
 mod features;
 mod lesson;
@@ -39,6 +40,9 @@ pub struct Cli {
     /// More log output (-v info, -vv debug, -vvv trace); RUST_LOG overrides.
     #[arg(short, long, action = clap::ArgAction::Count, global = true)]
     verbose: u8,
+    /// No progress bars, and no progress lines off a terminal.
+    #[arg(short, long, global = true)]
+    quiet: bool,
     #[command(subcommand)]
     command: Option<Command>,
 }
@@ -97,11 +101,17 @@ enum Command {
     Studio(studio::StudioArgs),
     /// Draw the whole studio to a PNG, offscreen (no window).
     Screenshot(studio::ScreenshotArgs),
+    /// Add sous to the desktop's applications menu, as the opener of lesson files.
+    #[command(subcommand)]
+    Desktop(desktop::DesktopCommand),
+    /// Where sous finds its bundled lessons and model, and where it keeps its own files.
+    Paths(desktop::PathsArgs),
 }
 
 /// Parses the arguments, runs the command and maps the outcome to an exit code.
 pub fn run() -> ExitCode {
     let started = std::time::Instant::now();
+    quiet_device_selection();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(err) => {
@@ -114,6 +124,7 @@ pub fn run() -> ExitCode {
         }
     };
     init_logging(cli.verbose);
+    crate::progress::set_enabled(!cli.quiet);
     let Some(command) = cli.command else {
         return finish(studio::run_studio(None, started));
     };
@@ -122,6 +133,8 @@ pub fn run() -> ExitCode {
         Command::BenchData(cmd) => bench::run_data(cmd),
         Command::Studio(args) => studio::run_studio(Some(args), started),
         Command::Screenshot(args) => studio::run_screenshot(args),
+        Command::Desktop(cmd) => desktop::run(cmd),
+        Command::Paths(args) => desktop::run_paths(args),
         Command::Vocab(cmd) => vocab::run(cmd),
         Command::Lesson(cmd) => lesson::run(cmd),
         Command::Subtitles(args) => subtitles::run(args),
@@ -143,6 +156,20 @@ pub fn run() -> ExitCode {
     finish(result)
 }
 
+/// Mesa's Vulkan device-selection layer asks the Wayland compositor which GPU draws the
+/// desktop. Outside a desktop session (no `XDG_RUNTIME_DIR`: CI, ssh, a batch job) there is
+/// none to ask, and libwayland prints "error: XDG_RUNTIME_DIR is invalid or not set in the
+/// environment." for every Vulkan instance. There the layer has nothing to choose by, so it
+/// is switched off with its own switch (`NODEVICE_SELECT`); a desktop session keeps it.
+fn quiet_device_selection() {
+    let no_session =
+        std::env::var_os("XDG_RUNTIME_DIR").is_none_or(|dir| !std::path::Path::new(&dir).is_dir());
+    if no_session && std::env::var_os("NODEVICE_SELECT").is_none() {
+        // SAFETY: called first thing in `run`, before sous starts any thread.
+        unsafe { std::env::set_var("NODEVICE_SELECT", "1") };
+    }
+}
+
 fn finish(result: anyhow::Result<()>) -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -160,6 +187,13 @@ fn init_logging(verbose: u8) {
         1 => "info",
         2 => "debug",
         _ => "trace",
+    };
+    // egui-wgpu warns that a software rasteriser is "a loss of performance": on a machine without
+    // a GPU that is the expected adapter, so the warnings of wgpu and egui-wgpu need -v.
+    let default = if verbose == 0 {
+        "warn,wgpu_hal=error,wgpu_core=error,egui_wgpu=error,winit=error"
+    } else {
+        default
     };
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));

@@ -15,7 +15,7 @@ use crate::lesson::LoadedLesson;
 use crate::metrics::{Meteor, Scores};
 use crate::model::data::{Example, Modality, check_widths, load_examples, load_examples_to_score};
 use crate::model::train::{
-    ClipResult, FreshModel, LrSchedule, Mode, TrainOptions, evaluate, train, train_classifier,
+    ClipResult, FreshModel, LrSchedule, Mode, TrainOptions, evaluate_with, train, train_classifier,
 };
 use crate::model::vocab::ActionVocab;
 use crate::model::{DecodeOptions, Model, ModelConfig, checkpoint, lesson_gen, net};
@@ -250,7 +250,7 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
         seed: args.seed,
         drop: drop.clone(),
         out,
-        progress: !args.json && std::io::IsTerminal::is_terminal(&std::io::stderr()),
+        progress: true,
         control: None,
     };
     let report = if let Some(k) = args.folds {
@@ -478,7 +478,20 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
         max_len: args.max_len.unwrap_or(0),
         ..DecodeOptions::within(&vocab, &model.vocab.actions, None)
     };
-    let (without, clips_without) = evaluate(&model, &examples, &drop, &plain, &meteor)?;
+    let scored = examples.iter().filter(|e| e.action_text.is_some()).count() as u64;
+    let progress = |what: &str| crate::progress::Progress::new(what, scored, "clips");
+    let (without, clips_without) = evaluate_with(
+        &model,
+        &examples,
+        &drop,
+        &plain,
+        &meteor,
+        &progress(if args.task_knowledge.is_some() {
+            "scoring without task knowledge"
+        } else {
+            "scoring"
+        }),
+    )?;
     let report = match &args.task_knowledge {
         Some(path) => {
             let task_nouns = lesson_gen::task_knowledge(path, &vocab, &model.vocab.actions)?;
@@ -487,7 +500,14 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
                 max_len: plain.max_len,
                 ..DecodeOptions::within(&vocab, &model.vocab.actions, Some(task_nouns))
             };
-            let (with, clips) = evaluate(&model, &examples, &drop, &opts, &meteor)?;
+            let (with, clips) = evaluate_with(
+                &model,
+                &examples,
+                &drop,
+                &opts,
+                &meteor,
+                &progress("scoring with task knowledge"),
+            )?;
             EvalReport {
                 model: model.id.clone(),
                 outside_vocabulary: outside,
@@ -632,15 +652,19 @@ pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
         device: &device,
         source: &source,
     };
+    let progress = crate::progress::Progress::new("generating", subtitles.len() as u64, "segments");
     for (i, subtitle) in subtitles.iter().enumerate() {
         if lesson_gen::has_person_steps(&lesson.lesson.segments[i].steps) && !args.overwrite {
             report.push(serde_json::json!({"segment": i, "kept": true, "steps": lesson.lesson.segments[i].steps.iter().map(|s| s.step.clone()).collect::<Vec<_>>()}));
+            progress.inc(1);
             continue;
         }
         let steps = generator.segment(i, subtitle.clone(), features.get(i))?;
         lesson.lesson.segments[i].steps = lesson_gen::generated_entries(&steps, &model);
         report.push(serde_json::json!({"segment": i, "kept": false, "steps": steps.iter().map(|s| s.to_string()).collect::<Vec<_>>()}));
+        progress.inc(1);
     }
+    progress.finish();
     lesson.save()?;
     if args.json {
         return print_json(

@@ -148,6 +148,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let started = std::time::Instant::now();
     let mut writer = VideoWriter::create(video, width, height, args.fps)?;
     let mut warned = false;
+    let progress = crate::progress::Progress::new("rendering", frames, "frames");
     for i in 0..frames {
         let t = args.from_secs + i as f64 / args.fps;
         let (frame, warnings) = frame_for(&scene, &robot, &visuals, &state_at(t)?, camera);
@@ -158,10 +159,9 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
             warned = true;
         }
         writer.write_frame(&renderer.render_rgba(&frame, width, height)?)?;
-        if i % 30 == 29 {
-            tracing::info!("{} of {frames} frames", i + 1);
-        }
+        progress.inc(1);
     }
+    progress.finish();
     let path = writer.finish()?;
     let secs = started.elapsed().as_secs_f64();
     if args.json {

@@ -8,7 +8,7 @@ use super::print_json;
 use super::vocab::VocabArgs;
 use crate::motion::planner::Plan;
 use crate::scene::Scene;
-use crate::sim::{SimOptions, simulate};
+use crate::sim::{SimOptions, simulate_with_progress};
 
 #[derive(Debug, Args)]
 #[command(
@@ -71,13 +71,14 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
         .map(crate::fsutil::AtomicFile::create)
         .transpose()?;
     let mut writer = record.as_mut().map(|f| BufWriter::new(f.file()));
-    let report = simulate(
+    let report = simulate_with_progress(
         &scene,
         &robot,
         &plan,
         args.task.as_deref(),
         &options,
         writer.as_mut().map(|w| w as &mut dyn Write),
+        &crate::progress::Progress::new("simulating", 0, "physics steps"),
     )
     .map_err(|e| anyhow::anyhow!("{}: {e}", args.scene.display()))?;
     if let (Some(mut writer), Some(path)) = (writer, &args.record) {

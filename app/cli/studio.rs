@@ -5,52 +5,38 @@ use anyhow::bail;
 use clap::Args;
 
 use super::print_json;
+use crate::bundle::Bundle;
 use crate::ui::headless::HeadlessRenderer;
 use crate::ui::preview::Scope;
 use crate::ui::recent::default_recent_file;
 use crate::ui::{Studio, StudioOptions};
 
-/// Where the bundled assets are: `SOUS_ASSETS`, else `assets/` beside the executable's
-/// build folder (`target/<profile>/sous`), else the source tree's.
-pub fn assets_dir() -> PathBuf {
-    if let Some(dir) = std::env::var_os("SOUS_ASSETS") {
-        return PathBuf::from(dir);
-    }
-    if let Ok(exe) = std::env::current_exe()
-        && let Some(root) = exe.ancestors().nth(3)
-        && root.join("assets/lessons").is_dir()
-    {
-        return root.join("assets");
-    }
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets")
+/// The bundled lessons, scene and model (see [`crate::bundle`]).
+pub fn bundle() -> anyhow::Result<&'static Bundle> {
+    crate::bundle::get().map_err(|e| anyhow::anyhow!("{e}"))
 }
 
 /// Where fine-tuned models go by default: `models/` in sous's data folder.
 pub fn default_models_dir() -> Option<PathBuf> {
-    directories::ProjectDirs::from("", "", "sous").map(|d| d.data_dir().join("models"))
+    crate::bundle::data_dir().map(|d| d.join("models"))
 }
 
-/// The lesson `sous` opens without arguments.
-pub fn sample_lesson() -> PathBuf {
-    assets_dir().join("lessons/cereal")
-}
-
-/// The bundled model (`models/default` beside the assets), when there is one.
+/// The bundled model, when there is one.
 pub fn default_model() -> Option<PathBuf> {
-    let dir = assets_dir().parent()?.join("models/default");
-    dir.join("config.json").is_file().then_some(dir)
+    bundle().ok()?.model().map(Path::to_path_buf)
 }
 
 /// `--model`, else the bundled model.
 pub fn model_or_default(model: Option<PathBuf>) -> anyhow::Result<PathBuf> {
-    match model.or_else(default_model) {
-        Some(dir) => Ok(dir),
+    if let Some(dir) = model {
+        return Ok(dir);
+    }
+    let b = bundle()?;
+    match b.model() {
+        Some(dir) => Ok(dir.to_path_buf()),
         None => bail!(
             "no --model given and no bundled model at {}",
-            assets_dir()
-                .parent()
-                .map(|root| root.join("models/default").display().to_string())
-                .unwrap_or_else(|| "models/default".into())
+            b.model.display()
         ),
     }
 }
@@ -58,7 +44,8 @@ pub fn model_or_default(model: Option<PathBuf>) -> anyhow::Result<PathBuf> {
 #[derive(Debug, Args)]
 #[command(after_help = "Examples:\n  sous studio assets/lessons/cereal\n  \
 sous studio my-lesson/ --model models/mt\n  \
-sous studio assets/lessons/cereal --bench-frames 600 --json\n\n\
+sous studio assets/lessons/cereal --bench-frames 600 --json\n  \
+sous studio assets/lessons/cereal --capture window.png\n\n\
 Without a display (DISPLAY / WAYLAND_DISPLAY) the window cannot open: use `sous screenshot`.")]
 pub struct StudioArgs {
     /// The lesson (its folder or lesson.json); the bundled sample lesson by default.
@@ -68,8 +55,12 @@ pub struct StudioArgs {
     /// Play the video with the preview for N frames, print frame-time percentiles, close.
     #[arg(long)]
     bench_frames: Option<usize>,
-    /// Print the --bench-frames result as JSON.
-    #[arg(long, requires = "bench_frames")]
+    /// Once the lesson is drawn and its background work (planning, simulation) is done,
+    /// save the window's own pixels to this PNG and close.
+    #[arg(long, value_name = "PNG", conflicts_with = "bench_frames")]
+    capture: Option<PathBuf>,
+    /// Print the --bench-frames or --capture result as JSON.
+    #[arg(long)]
     json: bool,
 }
 
@@ -95,9 +86,13 @@ struct CommonArgs {
 }
 
 impl CommonArgs {
-    fn options(&self, lesson: Option<PathBuf>, recent: bool) -> StudioOptions {
-        StudioOptions {
-            lesson: lesson.unwrap_or_else(sample_lesson),
+    fn options(&self, lesson: Option<PathBuf>, recent: bool) -> anyhow::Result<StudioOptions> {
+        let lesson = match lesson {
+            Some(l) => l,
+            None => bundle()?.sample_lesson(),
+        };
+        Ok(StudioOptions {
+            lesson,
             // `--model`, else the model the studio last switched to, else the bundled one.
             model: self
                 .model
@@ -110,11 +105,11 @@ impl CommonArgs {
             audio: !self.mute,
             epic_dir: self.epic_dir.clone(),
             recent_file: if recent { default_recent_file() } else { None },
-            default_scene: Some(assets_dir().join("scenes/kitchen.json")),
+            default_scene: bundle().ok().map(Bundle::kitchen),
             whisper: self.whisper.clone(),
             models_dir: self.models_dir.clone().or_else(default_models_dir),
             bundled_model: default_model(),
-        }
+        })
     }
 }
 
@@ -129,6 +124,7 @@ pub fn run_studio(args: Option<StudioArgs>, started: Instant) -> anyhow::Result<
             models_dir: None,
         },
         bench_frames: None,
+        capture: None,
         json: false,
     });
     if std::env::var_os("DISPLAY").is_none() && std::env::var_os("WAYLAND_DISPLAY").is_none() {
@@ -140,10 +136,23 @@ pub fn run_studio(args: Option<StudioArgs>, started: Instant) -> anyhow::Result<
     if args.bench_frames == Some(0) {
         bail!("--bench-frames must be at least 1");
     }
-    let options = args.common.options(args.lesson, true);
-    let stats =
-        crate::ui::run_window(options, args.bench_frames, started).map_err(anyhow::Error::msg)?;
-    if let Some(s) = stats {
+    let options = args.common.options(args.lesson, true)?;
+    let outcome = crate::ui::run_window(options, args.bench_frames, args.capture, started)
+        .map_err(anyhow::Error::msg)?;
+    if let Some(c) = outcome.capture {
+        if args.json {
+            print_json(&c)?;
+        } else {
+            println!(
+                "wrote {} ({}x{}, the window drawn on {})",
+                c.out.display(),
+                c.width,
+                c.height,
+                c.adapter
+            );
+        }
+    }
+    if let Some(s) = outcome.frames {
         if args.json {
             print_json(&s)?;
         } else {
@@ -203,7 +212,7 @@ pub fn run_screenshot(args: ScreenshotArgs) -> anyhow::Result<()> {
     if !(args.at.is_finite() && args.at >= 0.0) {
         bail!("--at must be a time in seconds >= 0, got {}", args.at);
     }
-    let mut options = args.common.options(args.lesson, false);
+    let mut options = args.common.options(args.lesson, false)?;
     options.audio = false;
     let mut studio = Studio::new(options);
     let segments = studio.doc.lesson().segments.len();

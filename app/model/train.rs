@@ -20,6 +20,7 @@ use super::vocab::{ActionVocab, BOS, PAD, WordVocab};
 use super::{DecodeOptions, Model, ModelConfig, Vocabularies, checkpoint, smoothed_ce};
 use crate::fsutil::{self, AtomicOptions};
 use crate::metrics::{Meteor, Scores, score_corpus};
+use crate::progress::{Display, Progress};
 use crate::steps::Vocabulary;
 
 /// What is trained.
@@ -462,6 +463,18 @@ pub fn evaluate(
     opts: &DecodeOptions,
     meteor: &Meteor,
 ) -> CandleResult<(Scores, Vec<ClipResult>)> {
+    evaluate_with(model, examples, drop, opts, meteor, &Progress::hidden())
+}
+
+/// [`evaluate`], counting the clips on `progress`.
+pub fn evaluate_with(
+    model: &Model,
+    examples: &[Example],
+    drop: &HashSet<Modality>,
+    opts: &DecodeOptions,
+    meteor: &Meteor,
+    progress: &Progress,
+) -> CandleResult<(Scores, Vec<ClipResult>)> {
     let mut hyps = Vec::new();
     let mut refs = Vec::new();
     let mut rows = Vec::new();
@@ -476,8 +489,30 @@ pub fn evaluate(
         });
         hyps.push(hyp);
         refs.push(vec![reference]);
+        progress.inc(1);
     }
+    progress.finish();
     Ok((score_corpus(meteor, &hyps, &refs), rows))
+}
+
+/// The progress line of a finished epoch: its losses, validation scores and the time left.
+fn epoch_line(e: &EpochLog, epochs: usize, elapsed: std::time::Duration) -> String {
+    let mut s = format!("epoch {}/{epochs}: loss {:.4}", e.epoch, e.loss);
+    if let Some(v) = &e.val {
+        s.push_str(&format!(
+            ", validation METEOR {:.3} task success {:.3}",
+            v.meteor, v.task_success
+        ));
+    }
+    if e.best {
+        s.push_str(" (best so far, saved)");
+    }
+    s.push_str(&format!(", {} spent", indicatif::HumanDuration(elapsed)));
+    if e.epoch < epochs {
+        let left = elapsed.mul_f64((epochs - e.epoch) as f64 / e.epoch as f64);
+        s.push_str(&format!(", about {} left", indicatif::HumanDuration(left)));
+    }
+    s
 }
 
 fn write_log(path: &Path, logs: &[EpochLog]) -> Result<(), TrainError> {
@@ -531,18 +566,24 @@ pub fn train(
     let total_batches = opts.epochs * batches_per_epoch;
     let mut step = 0usize;
     let mut lr = opts.lr;
-    let bar = indicatif::ProgressBar::new(total_batches as u64);
-    if opts.progress {
-        bar.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{spinner} epoch {msg} [{bar:30}] {pos}/{len} ETA {eta}",
-            )
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-            .progress_chars("=> "),
-        );
+    // A bar over the batches on a terminal; off one (a batch scheduler's log), a line per
+    // epoch.
+    let display = if opts.progress {
+        Display::detect()
     } else {
-        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
-    }
+        Display::Hidden
+    };
+    let bar = Progress::with_display(
+        "training",
+        total_batches as u64,
+        "batches",
+        if display == Display::Lines {
+            Display::Hidden
+        } else {
+            display
+        },
+    );
+    let started = std::time::Instant::now();
     std::fs::create_dir_all(&opts.out)
         .map_err(|e| crate::fsutil::FileError::new(&opts.out, "cannot create the folder", e))?;
     if let Some(c) = &opts.control {
@@ -586,7 +627,7 @@ pub fn train(
             sw += loss.weak;
             n += 1;
             bar.set_message(format!(
-                "{epoch}/{} loss {:.4}",
+                "epoch {epoch}/{} loss {:.4}",
                 opts.epochs,
                 sum / n as f64
             ));
@@ -618,8 +659,16 @@ pub fn train(
         });
         write_log(&opts.out.join("train.jsonl"), &logs)?;
         super::plot::loss_curve(&opts.out.join("loss.png"), &logs)?;
+        if let Some(last) = logs.last() {
+            let line = epoch_line(last, opts.epochs, started.elapsed());
+            match display {
+                Display::Lines => eprintln!("{line}"),
+                Display::Bar => bar.println(line),
+                Display::Hidden => {}
+            }
+        }
     }
-    bar.finish_and_clear();
+    bar.finish();
     Ok(logs)
 }
 

@@ -29,6 +29,7 @@ pub use state::{
 
 use crate::motion::planner::Plan;
 use crate::motion::robot::Robot;
+use crate::progress::Progress;
 use crate::scene::{Goal, Scene};
 
 /// How the simulation runs.
@@ -156,7 +157,28 @@ pub fn simulate(
     plan: &Plan,
     task: Option<&str>,
     options: &SimOptions,
+    record: Option<&mut dyn Write>,
+) -> Result<SimReport, SimError> {
+    simulate_with_progress(
+        scene,
+        robot,
+        plan,
+        task,
+        options,
+        record,
+        &Progress::hidden(),
+    )
+}
+
+/// [`simulate`], counting the physics steps on a progress bar labelled `label`.
+pub fn simulate_with_progress(
+    scene: &Scene,
+    robot: &Robot,
+    plan: &Plan,
+    task: Option<&str>,
+    options: &SimOptions,
     mut record: Option<&mut dyn Write>,
+    progress: &Progress,
 ) -> Result<SimReport, SimError> {
     let setup = SimError::Setup;
     if !(options.hz.is_finite() && (30.0..=2000.0).contains(&options.hz)) {
@@ -237,6 +259,7 @@ pub fn simulate(
     let settle_steps = (options.settle_secs / dt).round() as i64;
     let plan_steps = (plan.duration_secs() / dt).ceil() as i64;
     let end_steps = (END_SETTLE_SECS.max(options.settle_secs) / dt).round() as i64;
+    progress.set_length((settle_steps + plan_steps + end_steps).max(0) as u64);
     let mut grasp: Option<Grasp> = None;
     let mut prev_gripper = plan.sample_at(0.0).1;
     let mut step_results: Vec<Option<StepOutcome>> = vec![None; plan.steps.len()];
@@ -308,6 +331,7 @@ pub fn simulate(
         }
         w.physics.step();
         physics_steps += 1;
+        progress.inc(1);
 
         if t_next >= 0.0 {
             while next_check < checks.len() && checks[next_check].0 <= t_next + 1e-9 {

@@ -19,6 +19,7 @@ pub mod teacher;
 mod timeline;
 pub mod transcribe;
 
+use std::path::PathBuf;
 use std::time::Instant;
 
 /// Gives a combo box an accessible name (screen readers, UI tests) beside its shown value.
@@ -85,10 +86,31 @@ struct Bench {
     out: std::sync::Arc<std::sync::Mutex<Option<FrameStats>>>,
 }
 
+/// Saves the window's own pixels once the lesson is drawn and its background work is done,
+/// then closes the window.
+struct Capture {
+    path: PathBuf,
+    frames: usize,
+    requested: bool,
+    shot: std::sync::Arc<std::sync::Mutex<Option<std::sync::Arc<egui::ColorImage>>>>,
+    out: std::sync::Arc<std::sync::Mutex<Option<Result<CaptureReport, String>>>>,
+}
+
+/// What `--capture` wrote.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct CaptureReport {
+    pub out: PathBuf,
+    pub width: u32,
+    pub height: u32,
+    pub adapter: String,
+    pub messages: Vec<String>,
+}
+
 /// The studio in an eframe window.
 pub struct StudioApp {
     pub studio: Studio,
     bench: Option<Bench>,
+    capture: Option<Capture>,
     adapter: String,
 }
 
@@ -106,7 +128,53 @@ impl StudioApp {
         Self {
             studio,
             bench: None,
+            capture: None,
             adapter,
+        }
+    }
+}
+
+impl StudioApp {
+    /// `--capture`: the first frames start the background work, which is then waited for;
+    /// a few frames later the window's pixels are asked for, saved, and the window closes.
+    fn capture_frame(&mut self, ctx: &egui::Context) {
+        let Some(c) = &mut self.capture else { return };
+        c.frames += 1;
+        ctx.request_repaint();
+        if c.frames == 3 {
+            self.studio.wait_background();
+            return;
+        }
+        let shot = c.shot.lock().ok().and_then(|mut s| s.take());
+        if let Some(image) = shot {
+            let [w, h] = image.size;
+            let bytes: Vec<u8> = image.pixels.iter().flat_map(|p| p.to_array()).collect();
+            let result = image::RgbaImage::from_raw(w as u32, h as u32, bytes)
+                .ok_or_else(|| "the window's pixels did not fill its size".to_string())
+                .and_then(|img| {
+                    crate::fsutil::write_png(&c.path, &img).map_err(|e| e.to_string())?;
+                    Ok(CaptureReport {
+                        out: c.path.clone(),
+                        width: img.width(),
+                        height: img.height(),
+                        adapter: self.adapter.clone(),
+                        messages: self.studio.notices.texts(),
+                    })
+                });
+            if let Ok(mut out) = c.out.lock() {
+                *out = Some(result);
+            }
+            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+        } else if c.frames >= 8 && !c.requested {
+            c.requested = true;
+            let to = c.shot.clone();
+            let again = ctx.clone();
+            ctx.request_screenshot(move |image| {
+                if let Ok(mut s) = to.lock() {
+                    *s = Some(image);
+                }
+                again.request_repaint();
+            });
         }
     }
 }
@@ -124,6 +192,7 @@ impl eframe::App for StudioApp {
             self.studio.preview.playing = true;
         }
         self.studio.ui(ui);
+        self.capture_frame(ui.ctx());
         if let Some(b) = &self.bench {
             ui.ctx().request_repaint();
             if self.studio.frame_secs.len() >= b.frames {
@@ -142,6 +211,12 @@ impl eframe::App for StudioApp {
     }
 
     fn on_exit(&mut self, _gl: Option<&eframe::glow::Context>) {
+        if let Some(c) = &self.capture
+            && let Ok(mut out) = c.out.lock()
+            && out.is_none()
+        {
+            *out = Some(Err("the window closed before it was captured".into()));
+        }
         // Nothing is lost on closing: a take being recorded becomes the narration, and
         // unsaved edits stay in the autosave.
         self.studio.stop_recording();
@@ -149,13 +224,22 @@ impl eframe::App for StudioApp {
     }
 }
 
+/// What the window measured or captured before it closed.
+#[derive(Debug, Clone, Default)]
+pub struct WindowOutcome {
+    pub frames: Option<FrameStats>,
+    pub capture: Option<CaptureReport>,
+}
+
 /// Opens the studio window and runs it until it is closed. With `bench_frames`, plays the
-/// video for that many frames, closes, and returns the frame times.
+/// video for that many frames, closes, and returns the frame times. With `capture`, saves
+/// the window's pixels there once the lesson is drawn, and closes.
 pub fn run_window(
     studio_options: StudioOptions,
     bench_frames: Option<usize>,
+    capture: Option<PathBuf>,
     started: Instant,
-) -> Result<Option<FrameStats>, String> {
+) -> Result<WindowOutcome, String> {
     let title = format!("sous studio: {}", studio_options.lesson.display());
     // wgpu when it finds an adapter; otherwise OpenGL, so that the studio still opens (the
     // arm preview then says why it cannot draw).
@@ -165,8 +249,12 @@ pub fn run_window(
         tracing::warn!("no wgpu adapter: the studio draws with OpenGL");
         eframe::Renderer::Glow
     };
+    let mut viewport = egui::ViewportBuilder::default();
+    if let Some(icon) = crate::desktop::window_icon() {
+        viewport = viewport.with_icon(std::sync::Arc::new(icon));
+    }
     let options = eframe::NativeOptions {
-        viewport: egui::ViewportBuilder::default()
+        viewport: viewport
             .with_title(title)
             .with_app_id("sous")
             .with_inner_size([1440.0, 900.0])
@@ -174,6 +262,11 @@ pub fn run_window(
         renderer,
         // Frame times are measured without waiting for the display's refresh.
         wgpu_options: egui_wgpu::WgpuConfiguration {
+            wgpu_setup: {
+                let mut setup = egui_wgpu::WgpuSetupCreateNew::without_display_handle();
+                setup.instance_descriptor.backends = window_backends();
+                egui_wgpu::WgpuSetup::CreateNew(setup)
+            },
             surface: egui_wgpu::SurfaceConfig {
                 present_mode: if bench_frames.is_some() {
                     egui_wgpu::wgpu::PresentMode::AutoNoVsync
@@ -188,6 +281,8 @@ pub fn run_window(
     };
     let out = std::sync::Arc::new(std::sync::Mutex::new(None));
     let result = out.clone();
+    let captured = std::sync::Arc::new(std::sync::Mutex::new(None));
+    let capture_out = captured.clone();
     eframe::run_native(
         "sous",
         options,
@@ -200,6 +295,13 @@ pub fn run_window(
                 first_frame_ms: None,
                 out,
             });
+            app.capture = capture.map(|path| Capture {
+                path,
+                frames: 0,
+                requested: false,
+                shot: Default::default(),
+                out: capture_out,
+            });
             Ok(Box::new(app))
         }),
     )
@@ -209,13 +311,27 @@ pub fn run_window(
 software Vulkan (Debian: mesa-vulkan-drivers) on machines without one"
         )
     })?;
-    Ok(result.lock().ok().and_then(|g| g.clone()))
+    let capture = match captured.lock().ok().and_then(|mut g| g.take()) {
+        Some(Ok(report)) => Some(report),
+        Some(Err(e)) => return Err(format!("could not capture the window: {e}")),
+        None => None,
+    };
+    Ok(WindowOutcome {
+        frames: result.lock().ok().and_then(|g| g.clone()),
+        capture,
+    })
 }
 
-/// Whether wgpu finds any adapter on the backends it would use for a window.
+/// The wgpu backends a window uses: `WGPU_BACKEND`, else the primary ones (Vulkan, Metal,
+/// DX12). wgpu's GL backend is left to eframe's own OpenGL renderer: probing it through EGL
+/// logs an error on every X server without a DRI driver (Xvfb).
+fn window_backends() -> egui_wgpu::wgpu::Backends {
+    egui_wgpu::wgpu::Backends::from_env().unwrap_or(egui_wgpu::wgpu::Backends::PRIMARY)
+}
+
+/// Whether wgpu finds any adapter on the backends a window uses.
 fn wgpu_adapter_available() -> bool {
-    let backends =
-        egui_wgpu::wgpu::Backends::from_env().unwrap_or(egui_wgpu::wgpu::Backends::all());
+    let backends = window_backends();
     let mut desc = egui_wgpu::wgpu::InstanceDescriptor::new_without_display_handle();
     desc.backends = backends;
     let instance = egui_wgpu::wgpu::Instance::new(desc);

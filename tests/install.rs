@@ -1,0 +1,164 @@
+//! sous installed: a binary away from its checkout finds its lessons and model (unpacked from
+//! the copy inside it), and its desktop entry and lesson file type pass the freedesktop.org
+//! tools.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use serde_json::Value;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// `sous` with a home of its own: nothing of this machine's data or config folders.
+fn sous_at(bin: &Path, home: &Path) -> Command {
+    let mut cmd = Command::new(bin);
+    cmd.env("HOME", home.join("home"))
+        .env("XDG_DATA_HOME", home.join("data"))
+        .env("XDG_CONFIG_HOME", home.join("config"))
+        .env_remove("SOUS_ASSETS")
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .current_dir(home);
+    cmd
+}
+
+fn run_json(cmd: &mut Command) -> Value {
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn a_sous_outside_its_checkout_unpacks_its_lessons_and_model_and_uses_them() {
+    // A folder outside the checkout, as ~/.cargo/bin is after `cargo install`.
+    let dir = tempfile::Builder::new()
+        .prefix("sous-installed-")
+        .tempdir_in(std::env::temp_dir())
+        .unwrap();
+    assert!(!dir.path().starts_with(root()));
+    let bin = dir.path().join("bin/sous");
+    std::fs::create_dir_all(bin.parent().unwrap()).unwrap();
+    let built = assert_cmd::cargo::cargo_bin!("sous");
+    if std::fs::hard_link(built, &bin).is_err() {
+        std::fs::copy(built, &bin).unwrap();
+    }
+    let paths = run_json(sous_at(&bin, dir.path()).args(["paths", "--json"]));
+    assert_eq!(paths["bundle"]["origin"], "unpacked", "{paths}");
+    let data = dir.path().join("data/sous");
+    let lesson = PathBuf::from(paths["sample_lesson"].as_str().unwrap());
+    assert!(lesson.starts_with(&data), "{paths}");
+    assert_eq!(
+        std::fs::read(lesson.join("lesson.json")).unwrap(),
+        std::fs::read(root().join("assets/lessons/cereal/lesson.json")).unwrap()
+    );
+    // The sample lesson, its scene and the bundled model work from there.
+    let info = run_json(
+        sous_at(&bin, dir.path())
+            .args(["lesson", "info"])
+            .arg(&lesson)
+            .arg("--json"),
+    );
+    assert_eq!(info["title"], "Cereal with milk", "{info}");
+    let shot = dir.path().join("studio.png");
+    let report = run_json(
+        sous_at(&bin, dir.path())
+            .args(["screenshot", "--at", "12", "--json", "--out"])
+            .arg(&shot),
+    );
+    let messages = report["messages"].to_string();
+    assert!(!messages.contains("no model"), "{messages}");
+    assert!(!messages.contains("cannot"), "{messages}");
+    assert!(shot.is_file());
+    // The steps of a copy of the sample lesson, written by the bundled model.
+    let copy = dir.path().join("my-lesson");
+    std::fs::create_dir_all(&copy).unwrap();
+    for f in ["lesson.json", "cereal.mp4", "subtitles.srt"] {
+        std::fs::copy(lesson.join(f), copy.join(f)).unwrap();
+    }
+    let generated = run_json(
+        sous_at(&bin, dir.path())
+            .args([
+                "generate",
+                "--no-task-knowledge",
+                "--overwrite",
+                "--json",
+                "--lesson",
+            ])
+            .arg(&copy),
+    );
+    assert_eq!(generated["model"], "sous-default", "{generated}");
+    // A second start finds the same folder and unpacks nothing.
+    let again = run_json(sous_at(&bin, dir.path()).args(["paths", "--json"]));
+    assert_eq!(again["bundle"], paths["bundle"]);
+    assert_eq!(std::fs::read_dir(&data).unwrap().count(), 1);
+}
+
+#[test]
+fn the_desktop_entry_and_the_lesson_file_type_pass_the_freedesktop_tools() {
+    let dir = tempfile::tempdir().unwrap();
+    let data_home = dir.path().join("share");
+    let sous = assert_cmd::cargo::cargo_bin!("sous");
+    let installed = run_json(
+        Command::new(sous)
+            .args([
+                "desktop",
+                "install",
+                "--json",
+                "--exe",
+                "/opt/my apps/sous",
+                "--data-home",
+            ])
+            .arg(&data_home),
+    );
+    let refreshed = installed["refreshed"].to_string();
+    // scripts/setup installs desktop-file-utils and shared-mime-info.
+    assert!(
+        refreshed.contains("update-mime-database") && refreshed.contains("update-desktop-database"),
+        "{installed}"
+    );
+    let entry = data_home.join("applications/sous.desktop");
+    let text = std::fs::read_to_string(&entry).unwrap();
+    assert!(
+        text.contains("Exec=\"/opt/my apps/sous\" studio %f\n"),
+        "{text}"
+    );
+    let check = Command::new("desktop-file-validate")
+        .arg(&entry)
+        .output()
+        .expect("desktop-file-validate (scripts/setup installs desktop-file-utils)");
+    let said = String::from_utf8_lossy(&check.stdout).to_string()
+        + &String::from_utf8_lossy(&check.stderr);
+    assert!(check.status.success() && said.trim().is_empty(), "{said}");
+    // The MIME database knows lesson.json, and the menu knows sous opens it.
+    let globs = std::fs::read_to_string(data_home.join("mime/globs2")).unwrap();
+    assert!(
+        globs.contains("application/x-sous-lesson:lesson.json"),
+        "{globs}"
+    );
+    let cache = std::fs::read_to_string(data_home.join("applications/mimeinfo.cache")).unwrap();
+    assert!(
+        cache.contains("application/x-sous-lesson=sous.desktop;"),
+        "{cache}"
+    );
+    assert!(
+        data_home
+            .join("icons/hicolor/scalable/apps/sous.svg")
+            .is_file()
+    );
+    let png = image::open(data_home.join("icons/hicolor/256x256/apps/sous.png")).unwrap();
+    assert_eq!((png.width(), png.height()), (256, 256));
+    // Uninstalling removes the four files.
+    let removed = run_json(
+        Command::new(sous)
+            .args(["desktop", "uninstall", "--json", "--data-home"])
+            .arg(&data_home),
+    );
+    assert_eq!(removed["files"].as_array().unwrap().len(), 4, "{removed}");
+    assert!(!entry.exists());
+}
