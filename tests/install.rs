@@ -162,3 +162,68 @@ fn the_desktop_entry_and_the_lesson_file_type_pass_the_freedesktop_tools() {
     assert_eq!(removed["files"].as_array().unwrap().len(), 4, "{removed}");
     assert!(!entry.exists());
 }
+
+#[test]
+fn each_bundled_lesson_segment_holds_exactly_its_own_cues_at_the_subtitle_files_times() {
+    let mut lessons = 0;
+    for entry in std::fs::read_dir(root().join("assets/lessons")).unwrap() {
+        let dir = entry.unwrap().path();
+        let lesson = sous::lesson::LoadedLesson::load(&dir).unwrap();
+        let track = lesson.subtitle_track().unwrap().expect("a sample lesson has subtitles");
+        let segments = &lesson.lesson.segments;
+        let name = dir.display();
+        // Times are on the subtitle file's milliseconds.
+        for s in segments {
+            for t in [s.start_secs, s.end_secs] {
+                assert!(((t * 1000.0).round() - t * 1000.0).abs() < 1e-6, "{name}: {t}");
+            }
+        }
+        let texts = lesson.segment_subtitles().unwrap();
+        for (k, s) in segments.iter().enumerate() {
+            let own: Vec<&str> = track
+                .cues()
+                .iter()
+                .filter(|c| c.start_secs >= s.start_secs && c.end_secs <= s.end_secs)
+                .map(|c| c.text.as_str())
+                .collect();
+            assert!(!own.is_empty(), "{name}: segment {} has no cue", k + 1);
+            assert_eq!(texts[k].as_deref(), Some(own.join(" ").as_str()), "{name}: segment {}", k + 1);
+        }
+        // Every cue lies inside exactly one segment.
+        for c in track.cues() {
+            let holders = segments
+                .iter()
+                .filter(|s| c.start_secs >= s.start_secs && c.end_secs <= s.end_secs)
+                .count();
+            assert_eq!(holders, 1, "{name}: the cue '{}' at {} s", c.text, c.start_secs);
+        }
+        lessons += 1;
+    }
+    assert_eq!(lessons, 3);
+}
+
+#[test]
+fn the_readme_states_the_model_cards_figures_and_the_licences_agree() {
+    let card: Value = serde_json::from_str(
+        &std::fs::read_to_string(root().join("models/default/card.json")).unwrap(),
+    )
+    .unwrap();
+    let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
+    let params = card["parameters"].as_f64().unwrap() / 1e6;
+    let stated = format!("{params:.1} M parameters");
+    assert!(readme.contains(&stated), "README should say {stated}");
+    let n = card["memory_narrations"].as_u64().unwrap();
+    let stated = format!("{},{:03} training narrations", n / 1000, n % 1000);
+    assert!(readme.contains(&stated), "README should say {stated}");
+    // Code MIT; the EPIC class lists and the weights learned from EPIC CC BY-NC 4.0.
+    let licence = std::fs::read_to_string(root().join("LICENSE")).unwrap();
+    let model = std::fs::read_to_string(root().join("models/default/MODEL.md")).unwrap();
+    assert!(licence.starts_with("MIT License"));
+    for (name, text) in [("README.md", &readme), ("LICENSE", &licence), ("MODEL.md", &model)] {
+        assert!(text.contains("CC BY-NC 4.0"), "{name}");
+        assert!(text.contains("models/default") || name == "MODEL.md", "{name}");
+    }
+    assert!(readme.contains("code is MIT") && model.contains("code is MIT"));
+    let manifest = std::fs::read_to_string(root().join("Cargo.toml")).unwrap();
+    assert!(manifest.contains("license = \"MIT AND CC-BY-NC-4.0\""));
+}

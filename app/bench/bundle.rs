@@ -554,8 +554,10 @@ pub fn markdown(c: &ModelCard) -> String {
         "\nkitchen-bench: `sous bench-data generate` with seed {}; in-house videos split as \
          fold 0 of `sous bench run`; each kitchen-bench training clip is seen {} times an epoch \
          (the whole videos a quarter of the EPIC windows, their steps as many again). {epic_text}\
-         The EPIC-KITCHENS-100 annotations are CC BY-NC 4.0: the weights learned from them \
-         are for non-commercial use.\n\n## Scores\n\n| test set | clips | BLEU-1 | BLEU-2 | METEOR | WER | action error | task success |\n|---|---|---|---|---|---|---|---|\n",
+         \n\n## Licence\n\nThe weights and the narration memory are learned from EPIC-KITCHENS-100 \
+         annotations, which are CC BY-NC 4.0, and are shared under the same licence: CC BY-NC \
+         4.0, for non-commercial use, attributing EPIC-KITCHENS-100 (Damen et al., IJCV 2022). \
+         sous's code is MIT.\n\n## Scores\n\n| test set | clips | BLEU-1 | BLEU-2 | METEOR | WER | action error | task success |\n|---|---|---|---|---|---|---|---|\n",
         c.kitchen_bench_seed
             .map_or_else(|| "unknown".to_string(), |s| s.to_string()),
         c.kitchen_repeat

@@ -319,10 +319,7 @@ fn extract_list(args: &ExtractArgs, list: &Path) -> anyhow::Result<()> {
     }
     let extractor = extractor(args, &texts)?;
     let mut written = Vec::new();
-    let bar = indicatif::ProgressBar::new(mine.len() as u64);
-    if args.json || !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
-        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
-    }
+    let bar = crate::progress::Progress::new("extracting features", mine.len() as u64, "videos");
     for ((video, name), text) in mine.iter().zip(&texts) {
         bar.set_message(name.clone());
         let out = args.out.join(name);
@@ -361,7 +358,7 @@ fn extract_list(args: &ExtractArgs, list: &Path) -> anyhow::Result<()> {
         }
         bar.inc(1);
     }
-    bar.finish_and_clear();
+    bar.finish();
     report(&written, &failures, args.json)?;
     if !failures.is_empty() {
         bail!(

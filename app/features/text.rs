@@ -316,6 +316,17 @@ fn read_word_list(path: &Path) -> Result<Vec<String>, TextError> {
         .collect())
 }
 
+#[cfg(not(feature = "parquet"))]
+fn read_parquet_words(path: &Path) -> Result<Vec<String>, TextError> {
+    Err(TextError::Format {
+        path: path.to_path_buf(),
+        message: "a parquet word list: this sous was built without parquet support; build it \
+with `--features parquet`, or write the words one per line to vocab.txt beside the .npy"
+            .into(),
+    })
+}
+
+#[cfg(feature = "parquet")]
 fn read_parquet_words(path: &Path) -> Result<Vec<String>, TextError> {
     use parquet::file::reader::{FileReader, SerializedFileReader};
     use parquet::record::RowAccessor;
