@@ -1,7 +1,8 @@
 //! Progress of long commands. On a terminal: a bar with the rate and the time left
 //! (indicatif). Otherwise (a batch scheduler's log, a pipe, CI): plain lines on stderr, one
 //! per item (epoch, video, clip) when there are few, else one per 5 % and at least one a
-//! minute, each with the time spent and the time left. `sous -q` turns both off.
+//! minute, each with the time spent and the time left (nothing for a job done within its
+//! first second). `sous -q` turns both off.
 
 use std::io::IsTerminal;
 use std::sync::Mutex;
@@ -21,6 +22,8 @@ pub fn set_enabled(on: bool) {
 const EVERY_ITEM: u64 = 100;
 /// Off a terminal, a line at least this often.
 const AT_LEAST_EVERY: Duration = Duration::from_secs(60);
+/// Off a terminal, nothing for a job's first second: one that is done by then needs no log.
+const QUIET_START: Duration = Duration::from_secs(1);
 
 /// How progress is shown.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -115,6 +118,9 @@ impl Progress {
     pub fn inc(&self, n: u64) {
         self.bar.inc(n);
         let Some(lines) = &self.lines else { return };
+        if lines.started.elapsed() < QUIET_START {
+            return;
+        }
         let pos = self.bar.position();
         let len = self.len.load(Ordering::Relaxed);
         let Ok(mut last) = lines.last.lock() else {

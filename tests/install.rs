@@ -169,13 +169,19 @@ fn each_bundled_lesson_segment_holds_exactly_its_own_cues_at_the_subtitle_files_
     for entry in std::fs::read_dir(root().join("assets/lessons")).unwrap() {
         let dir = entry.unwrap().path();
         let lesson = sous::lesson::LoadedLesson::load(&dir).unwrap();
-        let track = lesson.subtitle_track().unwrap().expect("a sample lesson has subtitles");
+        let track = lesson
+            .subtitle_track()
+            .unwrap()
+            .expect("a sample lesson has subtitles");
         let segments = &lesson.lesson.segments;
         let name = dir.display();
         // Times are on the subtitle file's milliseconds.
         for s in segments {
             for t in [s.start_secs, s.end_secs] {
-                assert!(((t * 1000.0).round() - t * 1000.0).abs() < 1e-6, "{name}: {t}");
+                assert!(
+                    ((t * 1000.0).round() - t * 1000.0).abs() < 1e-6,
+                    "{name}: {t}"
+                );
             }
         }
         let texts = lesson.segment_subtitles().unwrap();
@@ -187,7 +193,12 @@ fn each_bundled_lesson_segment_holds_exactly_its_own_cues_at_the_subtitle_files_
                 .map(|c| c.text.as_str())
                 .collect();
             assert!(!own.is_empty(), "{name}: segment {} has no cue", k + 1);
-            assert_eq!(texts[k].as_deref(), Some(own.join(" ").as_str()), "{name}: segment {}", k + 1);
+            assert_eq!(
+                texts[k].as_deref(),
+                Some(own.join(" ").as_str()),
+                "{name}: segment {}",
+                k + 1
+            );
         }
         // Every cue lies inside exactly one segment.
         for c in track.cues() {
@@ -195,7 +206,11 @@ fn each_bundled_lesson_segment_holds_exactly_its_own_cues_at_the_subtitle_files_
                 .iter()
                 .filter(|s| c.start_secs >= s.start_secs && c.end_secs <= s.end_secs)
                 .count();
-            assert_eq!(holders, 1, "{name}: the cue '{}' at {} s", c.text, c.start_secs);
+            assert_eq!(
+                holders, 1,
+                "{name}: the cue '{}' at {} s",
+                c.text, c.start_secs
+            );
         }
         lessons += 1;
     }
@@ -219,9 +234,16 @@ fn the_readme_states_the_model_cards_figures_and_the_licences_agree() {
     let licence = std::fs::read_to_string(root().join("LICENSE")).unwrap();
     let model = std::fs::read_to_string(root().join("models/default/MODEL.md")).unwrap();
     assert!(licence.starts_with("MIT License"));
-    for (name, text) in [("README.md", &readme), ("LICENSE", &licence), ("MODEL.md", &model)] {
+    for (name, text) in [
+        ("README.md", &readme),
+        ("LICENSE", &licence),
+        ("MODEL.md", &model),
+    ] {
         assert!(text.contains("CC BY-NC 4.0"), "{name}");
-        assert!(text.contains("models/default") || name == "MODEL.md", "{name}");
+        assert!(
+            text.contains("models/default") || name == "MODEL.md",
+            "{name}"
+        );
     }
     assert!(readme.contains("code is MIT") && model.contains("code is MIT"));
     let manifest = std::fs::read_to_string(root().join("Cargo.toml")).unwrap();

@@ -80,6 +80,7 @@ impl Microphone for SystemMicrophone {
         sink: Sender<InputEvent>,
     ) -> Result<(Box<dyn ActiveInput>, u32), RecordError> {
         use cpal::traits::{DeviceTrait, HostTrait, StreamTrait};
+        super::quiet_sound_library();
         let host = cpal::default_host();
         let device = host.default_input_device().ok_or(RecordError::NoDevice)?;
         let name = device

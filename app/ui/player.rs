@@ -170,6 +170,7 @@ pub struct AudioOut<B: Backend = DefaultBackend> {
 impl AudioOut<DefaultBackend> {
     /// Opens the default output device and loads `samples` (mono) paused at the start.
     pub fn new(samples: &[f32]) -> Result<Self, String> {
+        crate::media::quiet_sound_library();
         Self::with_settings(samples, AudioManagerSettings::default())
             .map_err(|e| format!("no audio output device ({e}); playing without sound"))
     }
