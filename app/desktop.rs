@@ -42,7 +42,7 @@ pub fn desktop_entry(exe: &Path) -> String {
     format!(
         "[Desktop Entry]
 Type=Application
-Version=1.5
+Version=1.4
 Name=sous
 GenericName=Robot teaching studio
 Comment=Turn cooking instruction videos into robot action sequences
@@ -50,7 +50,7 @@ Exec={} studio %f
 TryExec={}
 Icon=sous
 Terminal=false
-Categories=Education;Science;Robotics;
+Categories=Education;Robotics;
 Keywords=robot;cooking;lesson;video;EPIC-KITCHENS;
 MimeType={LESSON_MIME};
 StartupWMClass=sous

@@ -27,6 +27,47 @@ impl FileError {
 /// Reads a whole file as UTF-8 text, dropping a leading byte-order mark.
 pub fn read_text(path: &Path) -> Result<String, FileError> {
     let bytes = fs::read(path).map_err(|e| FileError::new(path, "cannot read", e))?;
+    decode_text(path, bytes)
+}
+
+/// [`read_text`] for a file that has a size limit: a FIFO, device or folder, or a file of more
+/// than `max_bytes` bytes, is an error before anything is read (reading `/dev/zero` or a pipe
+/// would never end).
+pub fn read_text_limited(path: &Path, max_bytes: u64, what: &str) -> Result<String, FileError> {
+    let mut file = File::open(path).map_err(|e| FileError::new(path, "cannot read", e))?;
+    let meta = file
+        .metadata()
+        .map_err(|e| FileError::new(path, "cannot read", e))?;
+    let refuse = |message: String| {
+        FileError::new(
+            path,
+            "cannot read",
+            io::Error::new(io::ErrorKind::InvalidInput, message),
+        )
+    };
+    if !meta.is_file() {
+        return Err(refuse(format!(
+            "not a regular file (a folder, pipe or device), so not {what}"
+        )));
+    }
+    if meta.len() > max_bytes {
+        return Err(refuse(format!(
+            "{} bytes, more than {what} may have ({max_bytes})",
+            meta.len()
+        )));
+    }
+    let mut bytes = Vec::new();
+    io::Read::read_to_end(&mut io::Read::take(&mut file, max_bytes + 1), &mut bytes)
+        .map_err(|e| FileError::new(path, "cannot read", e))?;
+    if bytes.len() as u64 > max_bytes {
+        return Err(refuse(format!(
+            "more than {what} may have ({max_bytes} bytes)"
+        )));
+    }
+    decode_text(path, bytes)
+}
+
+fn decode_text(path: &Path, bytes: Vec<u8>) -> Result<String, FileError> {
     let text = String::from_utf8(bytes).map_err(|e| {
         let at = e.utf8_error().valid_up_to();
         FileError::new(

@@ -489,6 +489,22 @@ fn dmp_fit_and_rollout_from_csv() {
         "--json",
     ]);
     assert_eq!(roll["rows"], 101);
+    // A negative or zero step is a range error naming the option, not a parse error.
+    for (flag, value) in [("--dt", "-0.01"), ("--dt", "0"), ("--time", "-2")] {
+        sous()
+            .args([
+                "dmp",
+                "rollout",
+                "--dmp",
+                dmp.to_str().unwrap(),
+                flag,
+                value,
+            ])
+            .args(["--out", traj.to_str().unwrap()])
+            .assert()
+            .code(1)
+            .stderr(predicates::str::contains(format!("{flag} must be")));
+    }
 }
 
 #[test]

@@ -286,6 +286,15 @@ fn broken_and_unsuitable_files_are_errors_that_name_the_file() {
         assert!(err.starts_with(&path.display().to_string()), "{err}");
         assert!(video::frame_at(path, 0.0).is_err());
     }
+    // A picture named .mp4 is said to be one, not a 0x0 video.
+    let mut png = Vec::new();
+    image::RgbImage::from_pixel(8, 6, image::Rgb([200, 40, 40]))
+        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .unwrap();
+    let picture = write("picture.mp4", &png);
+    let err = video::probe(&picture).unwrap_err();
+    assert!(matches!(err, MediaError::Still { .. }), "{err}");
+    assert!(err.to_string().contains("a still image"), "{err}");
     // A truncated file opens or not, but never panics or hangs.
     let _ = video::probe(&truncated);
     let _ = video::frame_at(&truncated, 1.5);

@@ -59,10 +59,10 @@ pub enum DmpCommand {
         #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
         goal: Option<Vec<f64>>,
         /// Execution time in seconds (default: the demonstration's duration).
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         time: Option<f64>,
         /// Time step in seconds.
-        #[arg(long, default_value_t = 0.01)]
+        #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
         dt: f64,
         /// Where to write the trajectory (CSV, the demonstration's layout).
         #[arg(long)]
@@ -174,6 +174,14 @@ pub fn run(cmd: DmpCommand) -> anyhow::Result<()> {
             out,
             json,
         } => {
+            if !(dt.is_finite() && dt > 0.0) {
+                anyhow::bail!("--dt must be a time step in seconds > 0, got {dt}");
+            }
+            if let Some(t) = time
+                && !(t.is_finite() && t > 0.0)
+            {
+                anyhow::bail!("--time must be a duration in seconds > 0, got {t}");
+            }
             let trajectory = match load_dmp(&dmp)? {
                 AnyDmp::Discrete(m) => m.rollout(
                     start.as_deref().unwrap_or(&m.start),

@@ -19,6 +19,8 @@ pub enum MediaError {
     Open { path: PathBuf, message: String },
     #[error("{}: has no video stream", path.display())]
     NoVideo { path: PathBuf },
+    #[error("{}: a still image ({format}), not a video", path.display())]
+    Still { path: PathBuf, format: String },
     #[error("{}: has no audio stream", path.display())]
     NoAudio { path: PathBuf },
     #[error("{}: {message}", path.display())]
@@ -93,6 +95,14 @@ fn seconds(ts: i64, base: ffmpeg::Rational) -> f64 {
 pub fn probe(path: &Path) -> Result<Probe, MediaError> {
     let mut input = open(path)?;
     let fail = decode_error(path);
+    // FFmpeg reads a PNG or JPEG (whatever it is named) as a one-picture stream.
+    let format = input.format().name().to_string();
+    if format == "image2" || format.ends_with("_pipe") {
+        return Err(MediaError::Still {
+            path: path.to_path_buf(),
+            format,
+        });
+    }
     let (index, width, height, fps, codec, mut frames) = {
         let stream = input
             .streams()
@@ -147,6 +157,12 @@ pub fn probe(path: &Path) -> Result<Probe, MediaError> {
     } else {
         0.0
     };
+    if width == 0 || height == 0 {
+        return Err(MediaError::Decode {
+            path: path.to_path_buf(),
+            message: format!("the video stream has no picture size ({width}x{height})"),
+        });
+    }
     Ok(Probe {
         duration_secs,
         width,

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use serde::Serialize;
 
-use crate::fsutil::{FileError, read_text};
+use crate::fsutil::FileError;
 
 /// A URDF that cannot be used.
 #[derive(Debug, thiserror::Error)]
@@ -171,10 +171,40 @@ pub fn resolve_mesh(filename: &str, urdf_dir: &Path, package_paths: &[PathBuf]) 
     full.is_file().then_some(full)
 }
 
+/// The largest URDF read (the biggest of pybullet_data's 1,095 is under 1 MB).
+pub const MAX_URDF_BYTES: u64 = 32 << 20;
+/// The deepest element nesting accepted: a URDF needs 5 (robot, link, visual, geometry,
+/// mesh); xacro output and vendor extensions add a few.
+pub const MAX_URDF_DEPTH: usize = 64;
+
+/// Refuses XML nested deeper than `max_depth` before urdf-rs parses it recursively (a deep
+/// file would overflow its stack). Syntax errors are left to urdf-rs, which names them.
+fn check_depth(text: &str, max_depth: usize) -> Result<(), String> {
+    use quick_xml::events::Event;
+    let mut reader = quick_xml::Reader::from_str(text);
+    let mut depth = 0usize;
+    loop {
+        match reader.read_event() {
+            Ok(Event::Start(_)) => {
+                depth += 1;
+                if depth > max_depth {
+                    return Err(format!(
+                        "elements nested more than {max_depth} deep (at byte {}); a URDF needs far fewer",
+                        reader.buffer_position()
+                    ));
+                }
+            }
+            Ok(Event::End(_)) => depth = depth.saturating_sub(1),
+            Ok(Event::Eof) | Err(_) => return Ok(()),
+            Ok(_) => {}
+        }
+    }
+}
+
 impl Robot {
     /// Reads a URDF file; meshes are looked up beside it and under `package_paths`.
     pub fn load(path: &Path, package_paths: &[PathBuf]) -> Result<Self, RobotError> {
-        let text = read_text(path)?;
+        let text = crate::fsutil::read_text_limited(path, MAX_URDF_BYTES, "a URDF")?;
         let dir = path
             .parent()
             .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
@@ -188,6 +218,10 @@ impl Robot {
         dir: &Path,
         package_paths: &[PathBuf],
     ) -> Result<Self, RobotError> {
+        check_depth(text, MAX_URDF_DEPTH).map_err(|message| RobotError::Urdf {
+            path: path.to_path_buf(),
+            message,
+        })?;
         let urdf = urdf_rs::read_from_string(text).map_err(|e| RobotError::Urdf {
             path: path.to_path_buf(),
             message: e.to_string(),
@@ -511,5 +545,40 @@ impl Robot {
                 })
             })
             .collect()
+    }
+}
+
+#[cfg(test)]
+mod limits {
+    use super::*;
+
+    #[test]
+    fn deeply_nested_xml_is_refused_before_parsing_and_a_pipe_is_not_read() {
+        let deep = format!(
+            "<robot name=\"r\"><link name=\"a\">{}{}</link></robot>",
+            "<x>".repeat(30_000),
+            "</x>".repeat(30_000)
+        );
+        let e = Robot::from_urdf_str(&deep, Path::new("deep.urdf"), Path::new("."), &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("deep.urdf: not a valid URDF: elements nested more than 64 deep"),
+            "{e}"
+        );
+        // Nesting within the limit still parses.
+        let fine = "<robot name=\"r\"><link name=\"a\"><visual><geometry><box size=\"1 1 1\"/></geometry></visual></link></robot>";
+        Robot::from_urdf_str(fine, Path::new("ok.urdf"), Path::new("."), &[]).unwrap();
+        // A folder (or pipe, or device) is refused before any read.
+        let dir = tempfile::tempdir().unwrap();
+        let e = Robot::load(dir.path(), &[]).unwrap_err().to_string();
+        assert!(e.contains("not a regular file"), "{e}");
+        #[cfg(unix)]
+        {
+            let e = Robot::load(Path::new("/dev/zero"), &[])
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("not a regular file"), "{e}");
+        }
     }
 }
