@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use assert_cmd::cargo::cargo_bin_cmd;
+use predicates::prelude::PredicateBooleanExt;
 use predicates::str::contains;
 use serde_json::{Value, json};
 
@@ -81,6 +82,10 @@ fn epic_narrations_train_evaluate_and_cross_validate_as_text_only_clips() {
             .args(["--epic-dir", &s(&epic), "--out", &s(&out), "--json"])
             .assert()
             .success()
+            // Off a terminal, one progress line an epoch on stderr (for batch schedulers).
+            .stderr(predicates::str::contains("epoch 1/3: loss "))
+            .stderr(predicates::str::contains("epoch 3/3: loss "))
+            .stderr(predicates::str::contains("validation METEOR"))
             .get_output()
             .stdout,
     );
@@ -188,9 +193,12 @@ fn epic_narrations_train_evaluate_and_cross_validate_as_text_only_clips() {
                 "--out",
                 &s(&dir.path().join("cv")),
                 "--json",
+                "-q",
             ])
             .assert()
             .success()
+            // -q: no progress lines.
+            .stderr(predicates::str::contains("epoch ").not())
             .get_output()
             .stdout,
     );
