@@ -127,3 +127,27 @@ fn steps_of_the_whole_epic_vocabulary_say_before_planning_whether_the_arm_can_pe
     assert_eq!(why("take bowl"), None);
     assert_eq!(why("pour milk bowl"), None);
 }
+
+#[test]
+fn an_arm_whose_chain_holds_a_joint_sous_cannot_plan_with_is_refused_naming_it() {
+    let (_, scene, skills, _) = kitchen();
+    // The bundled arm with its fourth joint made a ball joint (pybullet's `spherical`).
+    let urdf = sous::motion::robot::BUNDLED_ARM_URDF.replace(
+        "<joint name=\"joint4\" type=\"revolute\">",
+        "<joint name=\"joint4\" type=\"spherical\">",
+    );
+    assert_ne!(urdf, sous::motion::robot::BUNDLED_ARM_URDF);
+    let robot = Robot::from_urdf_str(&urdf, Path::new("arm.urdf"), Path::new("."), &[]).unwrap();
+    assert_eq!(
+        robot.dof(),
+        7,
+        "loaded, with the ball joint left out of the configuration"
+    );
+    let err = sous::motion::planner::Planner::new(&robot, &scene, &skills, PlanOptions::default())
+        .err()
+        .unwrap();
+    assert!(
+        err.contains("joint 'joint4'") && err.contains("spherical"),
+        "{err}"
+    );
+}

@@ -109,7 +109,8 @@ struct JointOut {
 #[derive(Serialize)]
 struct InfoOut {
     name: String,
-    root: String,
+    /// None for a URDF without links (a pybullet deformable body).
+    root: Option<String>,
     dof: usize,
     active_joints: Vec<String>,
     joints: Vec<JointOut>,
@@ -129,7 +130,7 @@ pub fn run(cmd: RobotCommand) -> anyhow::Result<()> {
                 .collect();
             let out = InfoOut {
                 name: robot.name.clone(),
-                root: link_name(robot.root),
+                root: robot.root.map(link_name),
                 dof: robot.dof(),
                 active_joints: robot
                     .active_joints()
@@ -147,7 +148,12 @@ pub fn run(cmd: RobotCommand) -> anyhow::Result<()> {
                         axis: [j.axis.x, j.axis.y, j.axis.z],
                         lower: j.limits.map(|l| l.0),
                         upper: j.limits.map(|l| l.1),
-                        mimic: j.mimic.map(|m| robot.joints[m.master].name.clone()),
+                        mimic: j.mimic.map(|m| {
+                            m.master.map_or_else(
+                                || "(none)".to_string(),
+                                |k| robot.joints[k].name.clone(),
+                            )
+                        }),
                     })
                     .collect(),
                 links: robot.links.iter().map(|l| l.name.clone()).collect(),
@@ -179,7 +185,7 @@ pub fn run(cmd: RobotCommand) -> anyhow::Result<()> {
                 out.links.len(),
                 out.joints.len(),
                 out.dof,
-                out.root
+                out.root.as_deref().unwrap_or("(none)")
             );
             for j in &out.joints {
                 let limits = match (j.lower, j.upper) {
@@ -190,8 +196,13 @@ pub fn run(cmd: RobotCommand) -> anyhow::Result<()> {
                     .mimic
                     .as_ref()
                     .map_or(String::new(), |m| format!(" mimics {m}"));
+                let planned = if j.kind.is_planned() || j.kind == JointKind::Fixed {
+                    ""
+                } else {
+                    " (shown at its origin; sous does not plan with it)"
+                };
                 println!(
-                    "  {:<16} {:<10} {} -> {} {limits}{mimic}",
+                    "  {:<16} {:<10} {} -> {} {limits}{mimic}{planned}",
                     j.name,
                     format!("{:?}", j.kind).to_lowercase(),
                     j.parent,

@@ -311,6 +311,18 @@ impl<'a> Planner<'a> {
         let grasp_link = robot
             .link(&scene.robot.grasp_frame)
             .ok_or_else(|| format!("the robot has no grasp frame '{}'", scene.robot.grasp_frame))?;
+        // The arm's chain may hold only joints sous plans with (and fixed ones).
+        if let Some(&j) = robot.chain(grasp_link).iter().find(|&&j| {
+            let kind = robot.joints[j].kind;
+            !kind.is_planned() && kind != super::robot::JointKind::Fixed
+        }) {
+            let joint = &robot.joints[j];
+            return Err(format!(
+                "joint '{}' on the way to the grasp frame is {}: sous plans with revolute, continuous, prismatic and fixed joints only",
+                joint.name,
+                format!("{:?}", joint.kind).to_lowercase()
+            ));
+        }
         let b = &scene.robot.base;
         let base = super::robot::pose_from_xyz_rpy(b.xyz, b.rpy);
         let finger = robot.active_joints().iter().position(|&j| {

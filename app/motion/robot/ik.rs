@@ -18,7 +18,8 @@ impl Robot {
             let joint = &self.joints[j];
             let (column, scale) = match joint.mimic {
                 Some(m) => (
-                    self.active_joints().iter().position(|&a| a == m.master),
+                    m.master
+                        .and_then(|k| self.active_joints().iter().position(|&a| a == k)),
                     m.multiplier,
                 ),
                 None => (self.active_joints().iter().position(|&a| a == j), 1.0),
@@ -31,7 +32,10 @@ impl Robot {
                     (z.cross(&(p.coords - frame.translation.vector)), z)
                 }
                 JointKind::Prismatic => (z, Vector3::zeros()),
-                JointKind::Fixed => continue,
+                JointKind::Fixed
+                | JointKind::Floating
+                | JointKind::Planar
+                | JointKind::Spherical => continue,
             };
             for r in 0..3 {
                 jac[(r, c)] += scale * lin[r];
@@ -113,7 +117,7 @@ impl Robot {
             .map(|a| {
                 chain
                     .iter()
-                    .any(|&j| j == *a || self.joints[j].mimic.is_some_and(|m| m.master == *a))
+                    .any(|&j| j == *a || self.joints[j].mimic.is_some_and(|m| m.master == Some(*a)))
             })
             .collect()
     }

@@ -3,6 +3,7 @@
 mod ik;
 mod mesh;
 mod model;
+mod normalize;
 
 pub use ik::{IkOptions, IkSolution};
 pub use mesh::{TriangleMesh, load_mesh};
@@ -135,18 +136,6 @@ mod tests {
             ),
             (
                 robot(
-                    "<link name=\"a\"/><link name=\"b\"/><joint name=\"j\" type=\"revolute\"><parent link=\"a\"/><child link=\"b\"/><axis xyz=\"0 0 1\"/><limit lower=\"-1\" upper=\"1\" effort=\"1\" velocity=\"1\"/><mimic joint=\"nope\"/></joint>",
-                ),
-                "mimics 'nope'",
-            ),
-            (
-                robot(
-                    "<link name=\"a\"/><link name=\"b\"/><joint name=\"j\" type=\"floating\"><parent link=\"a\"/><child link=\"b\"/></joint>",
-                ),
-                "not supported",
-            ),
-            (
-                robot(
                     "<link name=\"a\"/><link name=\"b\"/><joint name=\"j\" type=\"revolute\"><parent link=\"a\"/><child link=\"b\"/><axis xyz=\"0 0 0\"/><limit lower=\"-1\" upper=\"1\" effort=\"1\" velocity=\"1\"/></joint>",
                 ),
                 "axis is zero",
@@ -160,6 +149,23 @@ mod tests {
                 "link 'a': the name is used twice",
             ),
         ];
+        // What ROS tools read is read: a floating joint (shown at its origin, not planned), a
+        // fixed joint with a zero axis, a mimic of a joint that does not exist (it holds its
+        // offset), a <limit> without velocity and effort, a second <axis> (the first counts).
+        let ros = robot(
+            "<link name=\"a\"/><link name=\"b\"/><link name=\"c\"/><link name=\"d\"/>\
+             <joint name=\"float\" type=\"floating\"><parent link=\"a\"/><child link=\"b\"/></joint>\
+             <joint name=\"f\" type=\"fixed\"><parent link=\"b\"/><child link=\"c\"/><axis xyz=\"0 0 0\"/></joint>\
+             <joint name=\"m\" type=\"revolute\"><parent link=\"c\"/><child link=\"d\"/><axis xyz=\"0 0 1\"/><axis xyz=\"1 0 0\"/>\
+             <limit lower=\"-1\" upper=\"1\"/><mimic joint=\"nope\" offset=\"0.5\"/></joint>",
+        );
+        let r = Robot::from_urdf_str(&ros, p, dir, &[]).unwrap();
+        assert_eq!(r.dof(), 0);
+        assert_eq!(r.joints[0].kind, JointKind::Floating);
+        assert_eq!(r.joints[2].mimic.unwrap().master, None);
+        assert_eq!(r.joint_values(&[])[2], 0.5);
+        assert_eq!(r.joints[2].axis.into_inner(), Vector3::z());
+        assert_eq!(r.joints[2].velocity_limit, None);
         for (text, expected) in cases {
             let err = Robot::from_urdf_str(&text, p, dir, &[])
                 .unwrap_err()

@@ -34,12 +34,32 @@ pub enum JointKind {
     Continuous,
     Prismatic,
     Fixed,
+    /// Six degrees of freedom (a mobile base, a flying robot). Loaded and shown at its
+    /// origin; sous does not plan with it.
+    Floating,
+    /// Motion in a plane. Loaded and shown at its origin; sous does not plan with it.
+    Planar,
+    /// A ball joint (pybullet's extension). Loaded and shown at its origin; sous does not
+    /// plan with it.
+    Spherical,
+}
+
+impl JointKind {
+    /// Whether sous moves this joint when it plans (revolute, continuous, prismatic).
+    pub fn is_planned(self) -> bool {
+        matches!(
+            self,
+            JointKind::Revolute | JointKind::Continuous | JointKind::Prismatic
+        )
+    }
 }
 
 /// A joint that copies another: `q = multiplier * q_master + offset`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Mimic {
-    pub master: usize,
+    /// The joint copied; `None` when the URDF names one that does not exist or does not move
+    /// (a fixed or mimic joint): the joint then holds `offset`, as yourdfpy does.
+    pub master: Option<usize>,
     pub multiplier: f64,
     pub offset: f64,
 }
@@ -73,7 +93,9 @@ impl Joint {
                 Translation3::from(self.axis.into_inner() * q),
                 UnitQuaternion::identity(),
             ),
-            JointKind::Fixed => Isometry3::identity(),
+            JointKind::Fixed | JointKind::Floating | JointKind::Planar | JointKind::Spherical => {
+                Isometry3::identity()
+            }
         }
     }
 }
@@ -127,7 +149,8 @@ pub struct Robot {
     pub name: String,
     pub links: Vec<Link>,
     pub joints: Vec<Joint>,
-    pub root: usize,
+    /// The root link; `None` for a URDF without links (a pybullet deformable body).
+    pub root: Option<usize>,
     /// Joints ordered parents first.
     order: Vec<usize>,
     /// The joints that are moved directly (not fixed, not mimic), in URDF order.
@@ -222,7 +245,8 @@ impl Robot {
             path: path.to_path_buf(),
             message,
         })?;
-        let urdf = urdf_rs::read_from_string(text).map_err(|e| RobotError::Urdf {
+        let text = super::normalize::normalize(text);
+        let urdf = urdf_rs::read_from_string(&text).map_err(|e| RobotError::Urdf {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
@@ -284,9 +308,6 @@ impl Robot {
                 visuals,
             });
         }
-        if links.is_empty() {
-            return Err(invalid("robot".into(), "the URDF has no links".into()));
-        }
         let mut joint_index = HashMap::new();
         let mut joints = Vec::with_capacity(urdf.joints.len());
         for j in &urdf.joints {
@@ -309,18 +330,18 @@ impl Robot {
                 urdf_rs::JointType::Continuous => JointKind::Continuous,
                 urdf_rs::JointType::Prismatic => JointKind::Prismatic,
                 urdf_rs::JointType::Fixed => JointKind::Fixed,
-                other => {
-                    return Err(invalid(
-                        element,
-                        format!(
-                            "joint type {other:?} is not supported (revolute, continuous, prismatic, fixed)"
-                        ),
-                    ));
-                }
+                urdf_rs::JointType::Floating => JointKind::Floating,
+                urdf_rs::JointType::Planar => JointKind::Planar,
+                urdf_rs::JointType::Spherical => JointKind::Spherical,
             };
+            // Only a joint that moves along or about its axis needs one: ROS tools ignore
+            // the axis of the others (fixed joints written with `<axis xyz="0 0 0"/>`).
             let axis = Vector3::from(j.axis.xyz.0);
-            let axis = Unit::try_new(axis, 1e-12)
-                .ok_or_else(|| invalid(element.clone(), "the axis is zero".into()))?;
+            let axis = match Unit::try_new(axis, 1e-12) {
+                Some(a) => a,
+                None if !kind.is_planned() => Vector3::x_axis(),
+                None => return Err(invalid(element.clone(), "the axis is zero".into())),
+            };
             let (lower, upper) = (j.limit.lower, j.limit.upper);
             let limits = match kind {
                 JointKind::Revolute | JointKind::Prismatic if lower < upper => Some((lower, upper)),
@@ -353,17 +374,18 @@ impl Robot {
         }
         for (i, j) in urdf.joints.iter().enumerate() {
             if let Some(m) = &j.mimic {
-                let master = joint_index.get(&m.joint).copied().ok_or_else(|| {
-                    invalid(
-                        format!("joint '{}'", j.name),
-                        format!("it mimics '{}', which does not exist", m.joint),
-                    )
-                })?;
-                if urdf.joints[master].mimic.is_some() || master == i {
-                    return Err(invalid(
-                        format!("joint '{}'", j.name),
-                        format!("it mimics '{}', which is itself a mimic joint", m.joint),
-                    ));
+                // A master that is missing, does not move, or is itself a mimic joint: the
+                // joint holds its offset (yourdfpy reads such files the same way).
+                let master = joint_index.get(&m.joint).copied().filter(|&k| {
+                    k != i && urdf.joints[k].mimic.is_none() && joints[k].kind.is_planned()
+                });
+                if master.is_none() {
+                    tracing::debug!(
+                        "{}: joint '{}' mimics '{}', which does not exist or does not move: it holds its offset",
+                        path.display(),
+                        j.name,
+                        m.joint
+                    );
                 }
                 joints[i].mimic = Some(Mimic {
                     master,
@@ -376,7 +398,8 @@ impl Robot {
             .filter(|&l| links[l].parent_joint.is_none())
             .collect();
         let root = match roots.as_slice() {
-            [r] => *r,
+            [r] => Some(*r),
+            [] if links.is_empty() => None,
             [] => {
                 return Err(invalid(
                     "robot".into(),
@@ -400,7 +423,7 @@ impl Robot {
             children[j.parent].push(i);
         }
         let mut order = Vec::with_capacity(joints.len());
-        let mut stack = vec![root];
+        let mut stack: Vec<usize> = root.into_iter().collect();
         while let Some(l) = stack.pop() {
             for &j in children[l].iter().rev() {
                 order.push(j);
@@ -419,7 +442,7 @@ impl Robot {
             ));
         }
         let active = (0..joints.len())
-            .filter(|&i| joints[i].kind != JointKind::Fixed && joints[i].mimic.is_none())
+            .filter(|&i| joints[i].kind.is_planned() && joints[i].mimic.is_none())
             .collect();
         Ok(Self {
             name: urdf.name,
@@ -471,7 +494,10 @@ impl Robot {
         }
         for (j, joint) in self.joints.iter().enumerate() {
             if let Some(m) = joint.mimic {
-                all[j] = m.multiplier * all[m.master] + m.offset;
+                all[j] = match m.master {
+                    Some(k) => m.multiplier * all[k] + m.offset,
+                    None => m.offset,
+                };
             }
         }
         all
