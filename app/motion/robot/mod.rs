@@ -145,6 +145,10 @@ mod tests {
                 "not a valid URDF",
             ),
             (
+                "<robot><link name=\"a\"/></robot>".to_string(),
+                "it has no name",
+            ),
+            (
                 robot("<link name=\"a\"/><link name=\"a\"/>"),
                 "link 'a': the name is used twice",
             ),

@@ -255,6 +255,12 @@ impl Robot {
             element,
             message,
         };
+        if urdf.name.trim().is_empty() {
+            return Err(invalid(
+                "robot".into(),
+                "it has no name (<robot name=\"...\">), which URDF requires".into(),
+            ));
+        }
         let mut link_index = HashMap::new();
         let mut links = Vec::with_capacity(urdf.links.len());
         for l in &urdf.links {
