@@ -1,6 +1,8 @@
 //! The step planner on the bundled kitchen: the three paper tasks give valid joint
 //! trajectories; steps the robot cannot do are reported with their index and reason.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 
 use sous::motion::planner::{Plan, PlanOptions, plan_text};
@@ -148,6 +150,140 @@ fn an_arm_whose_chain_holds_a_joint_sous_cannot_plan_with_is_refused_naming_it()
         .unwrap();
     assert!(
         err.contains("joint 'joint4'") && err.contains("spherical"),
+        "{err}"
+    );
+}
+
+#[test]
+fn an_exported_trajectory_reads_back_in_the_ros_2_tools_value_for_value() {
+    let (robot, scene, skills, vocab) = kitchen();
+    let steps = &scene.task("cereal").unwrap().steps;
+    let plan = plan_text(
+        &robot,
+        &scene,
+        &skills,
+        &vocab,
+        steps,
+        PlanOptions::default(),
+    )
+    .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let plan_file = dir.path().join("plan.json");
+    std::fs::write(&plan_file, serde_json::to_string(&plan).unwrap()).unwrap();
+    let out = dir.path().join("robot");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let run = std::process::Command::new(assert_cmd::cargo::cargo_bin!("sous"))
+        .args(["export", "trajectory", "--json", "--plan"])
+        .arg(&plan_file)
+        .arg("--urdf")
+        .arg(root.join("assets/robots/sous_arm.urdf"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let exported: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("joint_trajectory.json")).unwrap())
+            .unwrap();
+    let ours = &exported["message"];
+    // The MCAP project's own reader and CDR decoder, and PyYAML on the ros2 topic pub YAML.
+    let read = common::python::run_reference(
+        "mcap_read.py",
+        &serde_json::json!({
+            "mcap": out.join("trajectory.mcap"),
+            "yaml": out.join("joint_trajectory.yaml"),
+        }),
+    );
+    assert_eq!(read["profile"], "ros2");
+    let messages = read["messages"].as_array().unwrap();
+    assert_eq!(messages[0]["topic"], "/joint_trajectory");
+    assert_eq!(
+        &messages[0]["message"], ours,
+        "the MCAP message equals the JSON, value for value"
+    );
+    assert_eq!(
+        &read["yaml"], ours,
+        "the YAML equals the JSON, value for value"
+    );
+    let gripper: Vec<&serde_json::Value> = messages[1..].iter().map(|m| &m["message"]).collect();
+    let commands = exported["gripper"]["commands"].as_array().unwrap();
+    assert_eq!(gripper.len(), commands.len());
+    for (m, c) in messages[1..].iter().zip(commands) {
+        assert_eq!(m["topic"], "/gripper_command");
+        assert_eq!(m["message"]["position"], c["position"]);
+    }
+    // The cereal task closes the gripper on the bowl, the cereal and the milk.
+    let closes = commands
+        .windows(2)
+        .filter(|w| w[1]["position"].as_f64().unwrap() < w[0]["position"].as_f64().unwrap());
+    assert_eq!(closes.count(), 3);
+    // Joint names from the URDF, the root link as the frame, time running forward, at rest at
+    // both ends, and speeds within the URDF's velocity limits.
+    let names: Vec<&str> = robot
+        .active_joints()
+        .iter()
+        .map(|&j| robot.joints[j].name.as_str())
+        .collect();
+    assert_eq!(ours["joint_names"], serde_json::json!(names));
+    assert_eq!(
+        ours["header"]["frame_id"],
+        robot.links[robot.root.unwrap()].name
+    );
+    let points = ours["points"].as_array().unwrap();
+    assert_eq!(points.len(), plan.trajectory.len());
+    let nanos = |p: &serde_json::Value| {
+        p["time_from_start"]["sec"].as_i64().unwrap() * 1_000_000_000
+            + p["time_from_start"]["nanosec"].as_i64().unwrap()
+    };
+    assert!(points.windows(2).all(|w| nanos(&w[1]) > nanos(&w[0])));
+    for end in [&points[0], points.last().unwrap()] {
+        assert!(
+            end["velocities"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .all(|v| v == 0.0)
+        );
+    }
+    for (c, &j) in robot.active_joints().iter().enumerate() {
+        let Some(limit) = robot.joints[j].velocity_limit else {
+            continue;
+        };
+        let fastest = points
+            .iter()
+            .map(|p| p["velocities"][c].as_f64().unwrap().abs())
+            .fold(0.0, f64::max);
+        assert!(fastest <= limit * 1.01, "{}: {fastest} > {limit}", names[c]);
+        assert!(
+            fastest > 0.0 || names[c].starts_with("finger"),
+            "{} never moves",
+            names[c]
+        );
+    }
+    // A URDF whose joints are not the plan's is refused, naming both.
+    let other = dir.path().join("other.urdf");
+    std::fs::write(
+        &other,
+        "<robot name=\"r\"><link name=\"a\"/><link name=\"b\"/><joint name=\"q\" type=\"continuous\"><parent link=\"a\"/><child link=\"b\"/><axis xyz=\"0 0 1\"/></joint></robot>",
+    )
+    .unwrap();
+    let refused = std::process::Command::new(assert_cmd::cargo::cargo_bin!("sous"))
+        .args(["export", "trajectory", "--plan"])
+        .arg(&plan_file)
+        .arg("--urdf")
+        .arg(&other)
+        .arg("--out")
+        .arg(dir.path().join("no"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("the plan moves joints [joint1") && err.contains("has [q]"),
         "{err}"
     );
 }

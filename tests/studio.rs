@@ -489,6 +489,7 @@ fn the_file_menu_exports_steps_and_the_plan_and_imports_epic_segments() {
         (Pick::ExportStepsCsv, csv.clone()),
         (Pick::ExportStepsJson, json.clone()),
         (Pick::ExportPlanCsv, plan.clone()),
+        (Pick::ExportPlanRobot, dir.path().join("robot")),
         (Pick::ImportEpic, epic.clone()),
     ]));
     let mut studio_ = Studio::new(options(&lesson, None));
@@ -498,6 +499,7 @@ fn the_file_menu_exports_steps_and_the_plan_and_imports_epic_segments() {
         "Steps as CSV (EPIC columns)…",
         "Steps as JSON…",
         "Plan: joint trajectory CSV…",
+        "Plan for the robot (ROS 2, MCAP)…",
     ] {
         h.get_by_label("File").click();
         h.run_steps(2);
@@ -534,6 +536,21 @@ fn the_file_menu_exports_steps_and_the_plan_and_imports_epic_segments() {
     assert_eq!(v["segments"].as_array().unwrap().len(), 3);
     let traj = std::fs::read_to_string(&plan).unwrap();
     assert!(traj.starts_with("t,joint1"), "{traj}");
+    // For the robot: the same CSV beside the ROS 2 files.
+    let robot = dir.path().join("robot");
+    assert_eq!(
+        std::fs::read_to_string(robot.join("trajectory.csv")).unwrap(),
+        traj
+    );
+    let ros: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(robot.join("joint_trajectory.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(ros["type"], "trajectory_msgs/msg/JointTrajectory");
+    assert_eq!(ros["message"]["joint_names"][0], "joint1");
+    assert!(
+        robot.join("trajectory.mcap").is_file() && robot.join("joint_trajectory.yaml").is_file()
+    );
     h.get_by_label("File").click();
     h.run_steps(2);
     h.get_by_label("Import segments").hover();

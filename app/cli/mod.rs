@@ -6,6 +6,7 @@ mod bench;
 mod data;
 mod desktop;
 mod dmp;
+mod export;
 mod features;
 mod lesson;
 mod media;
@@ -87,6 +88,9 @@ enum Command {
     Scene(scene::SceneCommand),
     /// Plan steps in a scene: skill calls and a joint trajectory for the robot.
     Plan(plan::PlanArgs),
+    /// Export a plan for the robot: ROS 2 JointTrajectory (YAML, JSON, MCAP) and CSV.
+    #[command(subcommand)]
+    Export(export::ExportCommand),
     /// Draw the kitchen (robot, objects, particles) to a PNG or an MP4, headless.
     Render(render::RenderArgs),
     /// Play a plan in the physics simulator and check whether its steps and task succeed.
@@ -152,6 +156,7 @@ pub fn run() -> ExitCode {
         Command::Plan(args) => plan::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::Render(args) => render::run(args),
+        Command::Export(cmd) => export::run(cmd),
     };
     finish(result)
 }

@@ -4,4 +4,5 @@
 pub mod dmp;
 pub mod planner;
 pub mod robot;
+pub mod ros;
 pub mod skills;

@@ -52,6 +52,8 @@ pub enum Pick {
     ExportStepsCsv,
     ExportStepsJson,
     ExportPlanCsv,
+    /// A folder for the plan as ROS 2 plays it (JointTrajectory YAML/JSON, MCAP) and CSV.
+    ExportPlanRobot,
     WhisperFolder,
 }
 
@@ -89,6 +91,9 @@ pub fn rfd_picker() -> Picker {
                 .add_filter("CSV", &["csv"])
                 .set_file_name("trajectory.csv")
                 .save_file(),
+            Pick::ExportPlanRobot => d
+                .set_title("A folder for the robot's trajectory (ROS 2 JointTrajectory, MCAP, CSV)")
+                .pick_folder(),
             Pick::WhisperFolder => d
                 .set_title(
                     "A folder with Whisper's config.json, model.safetensors and tokenizer.json",
@@ -898,6 +903,34 @@ impl Studio {
         self.write_export(path, text);
     }
 
+    /// The preview's plan for the robot: `trajectory.csv`, `joint_trajectory.yaml` and
+    /// `.json` (trajectory_msgs/msg/JointTrajectory) and `trajectory.mcap`, in `dir`.
+    pub fn export_plan_for_robot(&mut self, dir: &Path) {
+        let Some(plan) = &self.preview.plan else {
+            self.notices.error(format!(
+                "{}: not exported: there is no plan to export: the preview has not planned any steps",
+                dir.display()
+            ));
+            return;
+        };
+        let frame = self
+            .workbench
+            .as_ref()
+            .and_then(|w| w.robot.root.map(|r| w.robot.links[r].name.clone()))
+            .unwrap_or_default();
+        match crate::motion::ros::export(plan, &frame, dir) {
+            Ok(done) => self.notices.info(format!(
+                "exported {} trajectory points and {} gripper commands into {}",
+                done.points,
+                done.gripper_commands,
+                dir.display()
+            )),
+            Err(e) => self
+                .notices
+                .error(format!("{}: not exported: {e}", dir.display())),
+        }
+    }
+
     fn write_export(&mut self, path: &Path, text: Result<String, String>) {
         let result = text.and_then(|t| {
             crate::fsutil::write_atomic(path, t.as_bytes(), Default::default())
@@ -926,6 +959,7 @@ impl Studio {
             Pick::ExportStepsCsv => self.export_steps(&path, false),
             Pick::ExportStepsJson => self.export_steps(&path, true),
             Pick::ExportPlanCsv => self.export_plan(&path),
+            Pick::ExportPlanRobot => self.export_plan_for_robot(&path),
             Pick::WhisperFolder => self.set_whisper_dir(path),
         }
     }
@@ -1240,6 +1274,9 @@ impl Studio {
                     }
                     if ui.button("Plan: joint trajectory CSV…").clicked() {
                         self.pick(Pick::ExportPlanCsv);
+                    }
+                    if ui.button("Plan for the robot (ROS 2, MCAP)…").clicked() {
+                        self.pick(Pick::ExportPlanRobot);
                     }
                 });
             });
