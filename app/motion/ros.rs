@@ -242,7 +242,7 @@ impl Cdr {
         }
     }
     fn align(&mut self, n: usize) {
-        while (self.bytes.len() - 4) % n != 0 {
+        while !(self.bytes.len() - 4).is_multiple_of(n) {
             self.bytes.push(0);
         }
     }
