@@ -180,3 +180,92 @@ fn a_run_is_the_same_for_a_seed_and_the_record_reads_back() {
     assert_eq!(mid.particles[0].positions.len(), 30);
     let _ = &k.path;
 }
+
+#[test]
+fn every_segment_of_the_bundled_lessons_succeeds_from_where_the_segments_before_leave_the_kitchen()
+{
+    use sous::sim::lesson::{run_segment, start_of_segment};
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let vocab = sous::steps::Vocabulary::epic100();
+    let skills = sous::motion::skills::SkillLibrary::bundled().unwrap();
+    for name in ["cereal", "coffee", "drinks"] {
+        let lesson =
+            sous::lesson::LoadedLesson::load(&root.join("assets/lessons").join(name)).unwrap();
+        let scene_path = lesson.resolve(lesson.lesson.scene.as_deref().unwrap());
+        let scene = sous::scene::Scene::load(&scene_path, &vocab).unwrap();
+        let robot = scene.load_robot(&scene_path).unwrap();
+        // The task's correct steps, one a segment as the sample lessons are cut.
+        let task = scene.task(name).unwrap();
+        let segments: Vec<String> = task
+            .steps
+            .split(',')
+            .map(|s| s.trim().to_string())
+            .collect();
+        assert_eq!(segments.len(), lesson.lesson.segments.len(), "{name}");
+        let options = sous::sim::SimOptions::default();
+        for n in 0..segments.len() {
+            let start = start_of_segment(&scene, &robot, &skills, &vocab, &segments, n, &options);
+            assert!(
+                start.failure.is_none(),
+                "{name} segment {n}: {:?}",
+                start.failure
+            );
+            run_segment(
+                &start.scene,
+                &robot,
+                &skills,
+                &vocab,
+                &segments[n],
+                &options,
+            )
+            .unwrap_or_else(|e| panic!("{name} segment {n} ({}): {e}", segments[n]));
+        }
+        // From the kitchen's first state instead, the second step of the cereal task fails:
+        // the bowl is not where it will have been put.
+        if name == "cereal" {
+            assert!(run_segment(&scene, &robot, &skills, &vocab, &segments[1], &options).is_err());
+        }
+    }
+}
+
+#[test]
+fn plan_and_simulate_take_a_lesson_segment_from_where_the_earlier_ones_leave_the_kitchen() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let lesson = root.join("assets/lessons/cereal");
+    let dir = tempfile::tempdir().unwrap();
+    let sous = || std::process::Command::new(assert_cmd::cargo::cargo_bin!("sous"));
+    let out = sous()
+        .args(["simulate", "--json", "--segment", "2", "--lesson"])
+        .arg(&lesson)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["success"], true, "{report}");
+    assert_eq!(report["steps"][0]["step"], "pour milk bowl");
+    let plan = dir.path().join("plan.json");
+    let out = sous()
+        .args(["plan", "--segment", "1", "--lesson"])
+        .arg(&lesson)
+        .arg("--out")
+        .arg(&plan)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(plan.is_file());
+    let out = sous()
+        .args(["simulate", "--segment", "3", "--lesson"])
+        .arg(&lesson)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("has 3 segments (0 to 2)"));
+}

@@ -9,6 +9,7 @@ mod dmp;
 mod export;
 mod features;
 mod lesson;
+mod lesson_scope;
 mod media;
 mod metrics;
 mod model;

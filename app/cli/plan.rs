@@ -12,15 +12,23 @@ use crate::scene::Scene;
 #[derive(Debug, Args)]
 #[command(
     after_help = "Examples:\n  sous plan --scene assets/scenes/kitchen.json --task cereal --out plan.json --csv cereal.csv\n  \
-sous plan --scene assets/scenes/kitchen.json --steps \"take cup, put cup tray\" --out plan.json --json"
+sous plan --scene assets/scenes/kitchen.json --steps \"take cup, put cup tray\" --out plan.json --json\n  \
+sous plan --lesson assets/lessons/cereal --segment 1 --out plan.json"
 )]
 pub struct PlanArgs {
     /// The scene (sous.scene/1).
-    #[arg(long)]
-    scene: PathBuf,
+    #[arg(long, required_unless_present = "lesson")]
+    scene: Option<PathBuf>,
     /// The steps, `take bowl, pour milk bowl`.
-    #[arg(long, required_unless_present = "task", conflicts_with = "task")]
+    #[arg(long, required_unless_present_any = ["task", "lesson"], conflicts_with = "task")]
     steps: Option<String>,
+    /// Plan a lesson's steps in its scene instead: all of them, or with --segment one
+    /// segment's, from where the segments before it leave the kitchen.
+    #[arg(long, conflicts_with_all = ["scene", "steps", "task"])]
+    lesson: Option<PathBuf>,
+    /// The segment of --lesson (from 0, as `sous lesson info` lists them).
+    #[arg(long, requires = "lesson")]
+    segment: Option<usize>,
     /// Plan the correct steps of one of the scene's tasks.
     #[arg(long)]
     task: Option<String>,
@@ -48,16 +56,33 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
         anyhow::bail!("--dt must be in (0, 0.1] seconds, got {}", args.dt);
     }
     let vocab = args.vocab.load()?;
-    let scene = Scene::load(&args.scene, &vocab)?;
-    let robot = scene.load_robot(&args.scene)?;
-    for w in scene.warnings(&robot) {
-        eprintln!("warning: {}: {w}", args.scene.display());
-    }
     let skills = match &args.skills {
         Some(dir) => SkillLibrary::load(dir)?,
         None => SkillLibrary::bundled()?,
     };
+    let (scene_path, scene, robot, lesson_steps) = match &args.lesson {
+        Some(lesson) => {
+            let job = super::lesson_scope::lesson_job(
+                lesson,
+                args.segment,
+                &vocab,
+                &skills,
+                &crate::sim::SimOptions::default(),
+            )?;
+            (job.scene_path, job.scene, job.robot, Some(job.steps))
+        }
+        None => {
+            let path = args.scene.clone().unwrap_or_default();
+            let scene = Scene::load(&path, &vocab)?;
+            let robot = scene.load_robot(&path)?;
+            (path, scene, robot, None)
+        }
+    };
+    for w in scene.warnings(&robot) {
+        eprintln!("warning: {}: {w}", scene_path.display());
+    }
     let steps = match (&args.steps, &args.task) {
+        _ if lesson_steps.is_some() => lesson_steps.unwrap_or_default(),
         (Some(s), _) => s.clone(),
         (None, Some(task)) => {
             let names: Vec<&str> = scene.tasks.iter().map(|t| t.name.as_str()).collect();
@@ -66,7 +91,7 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
                 .ok_or_else(|| {
                     anyhow::anyhow!(
                         "{}: no task '{task}' (tasks: {})",
-                        args.scene.display(),
+                        scene_path.display(),
                         names.join(", ")
                     )
                 })?
@@ -83,7 +108,7 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
         &steps,
         PlanOptions { dt: args.dt },
     )
-    .map_err(|e| anyhow::anyhow!("{}: {e}", args.scene.display()))?;
+    .map_err(|e| anyhow::anyhow!("{}: {e}", scene_path.display()))?;
     write_atomic(
         &args.out,
         (serde_json::to_string_pretty(&plan)? + "\n").as_bytes(),
@@ -128,7 +153,7 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
             .collect();
         anyhow::bail!(
             "{}: steps the robot cannot do: {} (see {})",
-            args.scene.display(),
+            scene_path.display(),
             failed.join(", "),
             args.out.display()
         );

@@ -13,15 +13,24 @@ use crate::sim::{SimOptions, simulate_with_progress};
 #[derive(Debug, Args)]
 #[command(
     after_help = "Examples:\n  sous plan --scene assets/scenes/kitchen.json --task cereal --out plan.json\n  \
-sous simulate --scene assets/scenes/kitchen.json --plan plan.json --task cereal --record states.jsonl"
+sous simulate --scene assets/scenes/kitchen.json --plan plan.json --task cereal --record states.jsonl\n  \
+sous simulate --lesson assets/lessons/cereal --segment 1"
 )]
 pub struct SimulateArgs {
     /// The scene (sous.scene/1).
-    #[arg(long)]
-    scene: PathBuf,
+    #[arg(long, required_unless_present = "lesson")]
+    scene: Option<PathBuf>,
     /// The plan to play (written by `sous plan --out`).
-    #[arg(long)]
-    plan: PathBuf,
+    #[arg(long, required_unless_present = "lesson")]
+    plan: Option<PathBuf>,
+    /// Plan and play a lesson's steps in its scene instead: all of them (judged by the
+    /// lesson's task), or with --segment one segment's, from where the segments before it
+    /// leave the kitchen.
+    #[arg(long, conflicts_with_all = ["scene", "plan"])]
+    lesson: Option<PathBuf>,
+    /// The segment of --lesson (from 0, as `sous lesson info` lists them).
+    #[arg(long, requires = "lesson")]
+    segment: Option<usize>,
     /// Judge success by this task's goals (default: every step must succeed).
     #[arg(long)]
     task: Option<String>,
@@ -55,9 +64,6 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
         anyhow::bail!("--particles must be at least 1");
     }
     let vocab = args.vocab.load()?;
-    let scene = Scene::load(&args.scene, &vocab)?;
-    let robot = scene.load_robot(&args.scene)?;
-    let plan = Plan::load(&args.plan)?;
     let options = SimOptions {
         hz: args.hz,
         seed: args.seed,
@@ -65,6 +71,31 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
         record_hz: args.record_fps,
         ..SimOptions::default()
     };
+    let (scene_path, scene, robot, plan, lesson_task) = match &args.lesson {
+        Some(lesson) => {
+            let skills = crate::motion::skills::SkillLibrary::bundled()?;
+            let job =
+                super::lesson_scope::lesson_job(lesson, args.segment, &vocab, &skills, &options)?;
+            let plan = crate::motion::planner::plan_text(
+                &job.robot,
+                &job.scene,
+                &skills,
+                &vocab,
+                &job.steps,
+                crate::motion::planner::PlanOptions::default(),
+            )
+            .map_err(|e| anyhow::anyhow!("{}: {e}", lesson.display()))?;
+            (job.scene_path, job.scene, job.robot, plan, job.task)
+        }
+        None => {
+            let path = args.scene.clone().unwrap_or_default();
+            let scene = Scene::load(&path, &vocab)?;
+            let robot = scene.load_robot(&path)?;
+            let plan = Plan::load(&args.plan.clone().unwrap_or_default())?;
+            (path, scene, robot, plan, None)
+        }
+    };
+    let task = args.task.clone().or(lesson_task);
     let mut record = args
         .record
         .as_deref()
@@ -75,12 +106,12 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
         &scene,
         &robot,
         &plan,
-        args.task.as_deref(),
+        task.as_deref(),
         &options,
         writer.as_mut().map(|w| w as &mut dyn Write),
         &crate::progress::Progress::new("simulating", 0, "physics steps"),
     )
-    .map_err(|e| anyhow::anyhow!("{}: {e}", args.scene.display()))?;
+    .map_err(|e| anyhow::anyhow!("{}: {e}", scene_path.display()))?;
     if let (Some(mut writer), Some(path)) = (writer, &args.record) {
         writer
             .flush()
@@ -134,7 +165,12 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
                     .filter_map(|g| g.reason.as_ref().map(|r| format!("goal {}: {r}", g.goal))),
             )
             .collect();
-        anyhow::bail!("{}: {what}: {}", args.plan.display(), reasons.join("; "));
+        let source = args
+            .plan
+            .as_deref()
+            .or(args.lesson.as_deref())
+            .unwrap_or(&scene_path);
+        anyhow::bail!("{}: {what}: {}", source.display(), reasons.join("; "));
     }
     Ok(())
 }

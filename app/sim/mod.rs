@@ -10,6 +10,7 @@
 
 pub mod checks;
 pub mod convert;
+pub mod lesson;
 pub mod replay;
 pub mod state;
 pub mod world;
