@@ -1550,3 +1550,56 @@ fn cue_edits_survive_a_crash_through_the_autosave_beside_the_subtitle_file() {
             .contains("Take a bowl.")
     );
 }
+
+#[test]
+fn a_segment_preview_starts_where_the_segments_before_it_leave_the_kitchen() {
+    // The bundled cereal lesson: segment 2 pours cereal into the bowl that segment 1 put down.
+    let (_d, lesson) = bundled_sample("cereal");
+    let mut opts = options(&lesson, None);
+    opts.default_scene = None;
+    let mut h = harness(Studio::new(opts));
+    let s = studio(&h);
+    assert!(
+        s.preview.start.is_none(),
+        "segment 1 starts in the kitchen's first state"
+    );
+    h.state_mut().studio.selected = Some(1);
+    h.run_steps(2);
+    settle(&mut h);
+    let s = studio(&h);
+    assert_eq!(s.doc.lesson().segments[1].steps[0].step, "pour cereal bowl");
+    let start = s
+        .preview
+        .start
+        .as_ref()
+        .expect("a start scene after segment 1");
+    assert!(
+        s.preview.start_failure.is_none(),
+        "{:?}",
+        s.preview.start_failure
+    );
+    let wb = s.workbench.as_ref().unwrap();
+    let bowl = |scene: &sous::scene::Scene| {
+        scene
+            .objects
+            .iter()
+            .find(|o| o.class == "bowl")
+            .unwrap()
+            .pose
+            .xyz
+    };
+    let (was, is) = (bowl(&wb.scene), bowl(start));
+    let moved = ((was[0] - is[0]).powi(2) + (was[1] - is[1]).powi(2)).sqrt();
+    assert!(moved > 0.05, "the bowl was put somewhere else ({moved} m)");
+    let sim = s.preview.sim.as_ref().expect("simulated");
+    assert!(sim.success, "{:?}", sim.steps);
+    // Back to segment 1: from the first state again; segment 2 again: found in the cache.
+    h.state_mut().studio.selected = Some(0);
+    h.run_steps(2);
+    settle(&mut h);
+    assert!(studio(&h).preview.start.is_none());
+    h.state_mut().studio.selected = Some(1);
+    h.run_steps(2);
+    settle(&mut h);
+    assert!(studio(&h).preview.sim.as_ref().unwrap().success);
+}

@@ -13,6 +13,7 @@ use crate::motion::robot::Robot;
 use crate::motion::skills::SkillLibrary;
 use crate::render::{Camera, CameraPreset, Renderer, RobotVisuals, frame_for};
 use crate::scene::Scene;
+use crate::sim::lesson::{SegmentFailure, start_of_segment};
 use crate::sim::{SimOptions, SimReport, replay, simulate};
 use crate::steps::Vocabulary;
 
@@ -50,8 +51,13 @@ pub enum Scope {
     Lesson,
 }
 
+/// Where a segment starts: the scene the earlier segments leave (and which of them failed).
+type Start = (Arc<Scene>, Option<SegmentFailure>);
+
 /// The result of planning (and then simulating) a list of steps.
 enum JobMessage {
+    /// The scene the steps start in, when it is not the kitchen's first state.
+    Start(Start),
     Planned(Result<Box<Plan>, String>),
     Simulated(Result<Box<SimReport>, String>),
 }
@@ -68,8 +74,17 @@ pub struct Preview {
     pub sim: Option<SimReport>,
     pub sim_error: Option<String>,
     pub simulating: bool,
-    /// The steps text the current plan was made for (replanned when it changes).
+    /// The steps text the current plan was made for, with the earlier segments' steps
+    /// (replanned when either changes).
     planned_for: Option<String>,
+    /// The scene the current plan starts in: the earlier segments' end state in segment
+    /// scope, else the kitchen's first state (`None`).
+    pub start: Option<Arc<Scene>>,
+    /// Which earlier segment failed, when one did (the segment then starts before it).
+    pub start_failure: Option<SegmentFailure>,
+    /// Start scenes by the earlier segments' steps: computed once, found again after an edit
+    /// elsewhere, made anew after an edit before the segment (its key changes).
+    starts: Arc<std::sync::Mutex<std::collections::HashMap<String, Start>>>,
     job: Option<Receiver<JobMessage>>,
     renderer: Option<Result<Renderer, String>>,
     /// egui's wgpu device: when given, the kitchen is drawn on it into a texture egui samples
@@ -108,6 +123,9 @@ impl Preview {
             sim_error: None,
             simulating: false,
             planned_for: None,
+            start: None,
+            start_failure: None,
+            starts: Default::default(),
             job: None,
             renderer: None,
             gpu,
@@ -120,16 +138,27 @@ impl Preview {
         }
     }
 
-    /// Replans (in the background) when `steps` differ from the planned ones.
-    pub fn request(&mut self, workbench: &Arc<Workbench>, steps: &str, task: Option<String>) {
-        if self.planned_for.as_deref() == Some(steps) {
+    /// Replans (in the background) when `steps` differ from the planned ones. `before` are the
+    /// steps of the segments before this one (segment scope): the plan starts where they leave
+    /// the kitchen. Empty: from the kitchen's first state.
+    pub fn request(
+        &mut self,
+        workbench: &Arc<Workbench>,
+        steps: &str,
+        task: Option<String>,
+        before: &[String],
+    ) {
+        let key = format!("{steps}\u{1}{}", before.join("\u{2}"));
+        if self.planned_for.as_deref() == Some(key.as_str()) {
             return;
         }
-        self.planned_for = Some(steps.to_string());
+        self.planned_for = Some(key);
         self.plan = None;
         self.plan_error = None;
         self.sim = None;
         self.sim_error = None;
+        self.start = None;
+        self.start_failure = None;
         self.trail.clear();
         self.time_secs = 0.0;
         self.plan_generation += 1;
@@ -142,18 +171,46 @@ impl Preview {
         let (tx, rx) = channel();
         let wb = Arc::clone(workbench);
         let steps = steps.to_string();
+        let before: Vec<String> = before.to_vec();
+        let starts = Arc::clone(&self.starts);
         self.simulating = true;
         let spawned = std::thread::Builder::new()
             .name("plan and simulate".into())
             .spawn(move || {
+                let start = (!before.iter().all(|s| s.trim().is_empty())).then(|| {
+                    let key = before.join("\u{2}");
+                    let cached = starts.lock().ok().and_then(|m| m.get(&key).cloned());
+                    cached.unwrap_or_else(|| {
+                        let s = start_of_segment(
+                            &wb.scene,
+                            &wb.robot,
+                            &wb.skills,
+                            &wb.vocab,
+                            &before,
+                            before.len(),
+                            &SimOptions::default(),
+                        );
+                        let made = (Arc::new(s.scene), s.failure);
+                        if let Ok(mut m) = starts.lock() {
+                            m.insert(key, made.clone());
+                        }
+                        made
+                    })
+                });
+                let scene: &Scene = start.as_ref().map_or(&wb.scene, |(s, _)| s.as_ref());
                 let plan = plan_text(
                     &wb.robot,
-                    &wb.scene,
+                    scene,
                     &wb.skills,
                     &wb.vocab,
                     &steps,
                     PlanOptions::default(),
                 );
+                if let Some(s) = &start
+                    && tx.send(JobMessage::Start(s.clone())).is_err()
+                {
+                    return;
+                }
                 let plan = match plan {
                     Ok(p) => p,
                     Err(e) => {
@@ -167,9 +224,9 @@ impl Preview {
                 {
                     return;
                 }
-                let task = task.filter(|t| wb.scene.task(t).is_some());
+                let task = task.filter(|t| scene.task(t).is_some());
                 let report = simulate(
-                    &wb.scene,
+                    scene,
                     &wb.robot,
                     &plan,
                     task.as_deref(),
@@ -225,6 +282,11 @@ impl Preview {
 
     fn accept(&mut self, message: JobMessage, workbench: &Workbench) {
         match message {
+            JobMessage::Start((scene, failure)) => {
+                self.start = Some(scene);
+                self.start_failure = failure;
+                self.plan_generation += 1;
+            }
             JobMessage::Planned(Ok(plan)) => {
                 self.trail = trail(workbench, &plan);
                 self.plan = Some(*plan);
@@ -329,20 +391,22 @@ impl Preview {
         ];
         let key = (self.time_secs, cam_key, px, self.plan_generation);
         if self.rendered != Some(key) || (self.texture.is_none() && self.native.is_none()) {
+            let scene: &Scene = self.start.as_deref().unwrap_or(&workbench.scene);
             let state = match &self.plan {
                 Some(plan) => replay::state_at(
-                    &workbench.scene,
+                    scene,
                     &workbench.robot,
                     plan,
                     self.time_secs,
                     SimOptions::default().seed,
                 ),
-                None => crate::render::initial_state(&workbench.scene, &workbench.robot)
-                    .map_err(|e| e.to_string()),
+                None => {
+                    crate::render::initial_state(scene, &workbench.robot).map_err(|e| e.to_string())
+                }
             };
             let frame = state.map(|state| {
                 frame_for(
-                    &workbench.scene,
+                    scene,
                     &workbench.robot,
                     &workbench.visuals,
                     &state,

@@ -90,6 +90,16 @@ pub fn preview_ui(studio: &mut Studio, ui: &mut egui::Ui, height: f32) {
     if let Some(e) = &p.plan_error {
         ui.colored_label(ui.visuals().error_fg_color, format!("not planned: {e}"));
     }
+    if let Some(f) = &p.start_failure {
+        ui.colored_label(
+            ui.visuals().warn_fg_color,
+            format!(
+                "segment {} failed ({}): this segment starts from the state before it",
+                f.segment + 1,
+                f.reason
+            ),
+        );
+    }
     let lights = p.lights();
     if !lights.is_empty() {
         ui.horizontal_wrapped(|ui| {

@@ -1055,11 +1055,31 @@ impl Studio {
         (steps.join(", "), task)
     }
 
+    /// The steps of each segment before the selected one (segment scope): the preview starts
+    /// where they leave the kitchen.
+    fn preview_before(&self) -> Vec<String> {
+        match (self.preview.scope, self.selected) {
+            (Scope::Segment, Some(i)) => self.doc.lesson().segments
+                [..i.min(self.doc.lesson().segments.len())]
+                .iter()
+                .map(|s| {
+                    s.steps
+                        .iter()
+                        .map(|e| e.step.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                })
+                .collect(),
+            _ => Vec::new(),
+        }
+    }
+
     pub(super) fn request_preview(&mut self) {
         let (steps, task) = self.preview_steps();
+        let before = self.preview_before();
         if let Some(wb) = &self.workbench {
             let wb = Arc::clone(wb);
-            self.preview.request(&wb, &steps, task);
+            self.preview.request(&wb, &steps, task, &before);
         }
     }
 
