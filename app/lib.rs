@@ -17,6 +17,7 @@ pub mod motion;
 pub mod progress;
 pub mod render;
 pub mod scene;
+pub mod settings;
 pub mod sim;
 pub mod steps;
 pub mod ui;

@@ -40,6 +40,7 @@ fn options(lesson: &Path, model: Option<PathBuf>) -> StudioOptions {
         audio: false,
         epic_dir: None,
         recent_file: None,
+        settings_file: None,
         default_scene: Some(root().join("assets/scenes/kitchen.json")),
         whisper: None,
         models_dir: None,
@@ -1502,14 +1503,42 @@ fn the_narration_is_transcribed_into_cues_with_whisper_weights_in_the_background
         assert_eq!(studio(&h).doc.cues().unwrap().cues(), expected.as_slice());
         assert_eq!(studio(&h).doc.undo_label(), Some("transcribe"));
     }
-    // A folder that is not Whisper's is refused with what is missing.
+    // A folder that is not Whisper's is refused with what a Whisper folder holds.
     h.state_mut()
         .studio
         .set_whisper_dir(dir.path().join("talk"));
     h.run_steps(1);
-    h.get_all_by_label_contains("not a Whisper folder (missing config.json")
-        .next()
+    h.get_all_by_label_contains("not a Whisper folder")
+        .find(|n| format!("{n:?}").contains("model.safetensors"))
         .unwrap();
+    assert_eq!(studio(&h).teacher.whisper_dir.as_ref(), Some(&whisper));
+}
+
+#[test]
+fn the_whisper_folder_is_remembered_between_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let whisper = dir.path().join("whisper");
+    sous::features::whisper::write_tiny_random_ct2(&whisper).unwrap();
+    let settings = dir.path().join("config/settings.json");
+    let (_keep, lesson) = sample_copy("cereal");
+    let mut opts = options(&lesson, None);
+    opts.settings_file = Some(settings.clone());
+    let mut first = Studio::new(opts.clone());
+    assert_eq!(first.teacher.whisper_dir, None);
+    first.set_whisper_dir(whisper.clone());
+    assert_eq!(first.teacher.whisper_dir.as_ref(), Some(&whisper));
+    drop(first);
+    // The next run starts with it, in the studio and on the command line.
+    let second = Studio::new(opts.clone());
+    assert_eq!(second.teacher.whisper_dir.as_ref(), Some(&whisper));
+    assert_eq!(
+        sous::settings::Settings::load(Some(&settings)).whisper_dir,
+        Some(whisper.clone())
+    );
+    // A remembered folder that is gone is forgotten quietly.
+    std::fs::remove_dir_all(&whisper).unwrap();
+    let third = Studio::new(opts);
+    assert_eq!(third.teacher.whisper_dir, None);
 }
 
 #[test]

@@ -33,6 +33,9 @@ pub enum ImportFormat {
     EpicCsv,
     /// YouCookII annotations (youcookii_annotations_trainval.json).
     Youcook,
+    /// An SRT or WebVTT file (e.g. `sous transcribe`'s): one segment per cue, the file the
+    /// lesson's subtitles and --audio its narration (a lesson from speech alone).
+    Cues,
 }
 
 #[derive(Debug, Subcommand)]
@@ -77,6 +80,7 @@ EPIC CSV frames are counted at the lesson video's frame rate (--fps when it has 
     #[command(after_help = "Examples:
   sous lesson import EPIC_100_validation.csv --format epic-csv --video P01_11.MP4 --out lessons/P01_11
   sous lesson import cereal.csv --format epic-csv --out lessons/cereal-copy
+  sous lesson import narration.srt --format cues --audio narration.wav --task cereal --scene kitchen.json --out lessons/spoken
 
 The video is the one whose file name (without extension) is the annotation's video_id, unless
 --video-id names another. An existing lesson is never written over.")]
@@ -92,6 +96,15 @@ The video is the one whose file name (without extension) is the annotation's vid
         /// video of the file).
         #[arg(long)]
         video_id: Option<String>,
+        /// The lesson's narration (a recording), e.g. the audio the cues were transcribed from.
+        #[arg(long)]
+        audio: Option<PathBuf>,
+        /// The lesson's workbench scene.
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        /// The lesson's task (its success check in the scene), e.g. cereal.
+        #[arg(long)]
+        task: Option<String>,
         /// The new lesson: a folder (lesson.json is written in it) or a .json file.
         #[arg(long)]
         out: PathBuf,
@@ -222,15 +235,34 @@ struct ImportOut {
     steps: usize,
 }
 
+/// What `sous lesson import` puts beside the segments.
+struct ImportFiles<'a> {
+    video: Option<&'a Path>,
+    audio: Option<&'a Path>,
+    scene: Option<&'a Path>,
+    task: Option<String>,
+}
+
+/// `path` as a lesson in `dir` names it: relative when it is inside, else absolute.
+fn lesson_relative(dir: &Path, path: &Path) -> anyhow::Result<String> {
+    let abs = std::path::absolute(path).with_context(|| path.display().to_string())?;
+    let abs_dir = std::path::absolute(dir).with_context(|| dir.display().to_string())?;
+    Ok(match abs.strip_prefix(&abs_dir) {
+        Ok(rel) => rel.to_string_lossy().into_owned(),
+        Err(_) => abs.to_string_lossy().into_owned(),
+    })
+}
+
 fn import(
     file: &Path,
     format: ImportFormat,
-    video: Option<&Path>,
+    files: ImportFiles,
     video_id: Option<String>,
     out: &Path,
     vocab: &VocabArgs,
     json: bool,
 ) -> anyhow::Result<()> {
+    let video = files.video;
     let vocab = vocab.load()?;
     let lesson_path = if out.extension().is_some_and(|e| e == "json") {
         out.to_path_buf()
@@ -267,20 +299,43 @@ fn import(
                 crate::data::of_video(&clips, |c| c.video_id.as_str(), wanted.as_deref(), file)?;
             (id, crate::data::segments_from_clips(&chosen))
         }
+        ImportFormat::Cues => {
+            let track = crate::media::subtitles::read(file)?;
+            let id = file
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            (id, crate::lesson::segments_from_cues(track.cues()))
+        }
     };
     if segments.is_empty() {
-        bail!("{}: no annotation of video {id}", file.display());
+        match format {
+            ImportFormat::Cues => bail!("{}: no cue with text", file.display()),
+            _ => bail!("{}: no annotation of video {id}", file.display()),
+        }
     }
     let mut lesson = Lesson::new();
     lesson.metadata.title = Some(id.clone());
+    let dir = lesson_path.parent().unwrap_or(Path::new("."));
     if let Some(v) = video {
-        let dir = lesson_path.parent().unwrap_or(Path::new("."));
-        let abs_video = std::path::absolute(v).with_context(|| v.display().to_string())?;
-        let abs_dir = std::path::absolute(dir).with_context(|| dir.display().to_string())?;
-        lesson.video = Some(match abs_video.strip_prefix(&abs_dir) {
-            Ok(rel) => rel.to_string_lossy().into_owned(),
-            Err(_) => abs_video.to_string_lossy().into_owned(),
-        });
+        lesson.video = Some(lesson_relative(dir, v)?);
+    }
+    if let Some(a) = files.audio {
+        crate::media::audio_duration(a)?;
+        lesson.audio = Some(lesson_relative(dir, a)?);
+    }
+    if format == ImportFormat::Cues {
+        lesson.subtitles = Some(lesson_relative(dir, file)?);
+    }
+    if let Some(s) = files.scene {
+        crate::scene::Scene::load(s, &vocab)?;
+        lesson.scene = Some(lesson_relative(dir, s)?);
+    }
+    if let Some(task) = files.task {
+        lesson
+            .metadata
+            .extra
+            .insert("task".into(), serde_json::Value::String(task));
     }
     lesson.segments = segments;
     if let Some(dir) = lesson_path.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -327,13 +382,21 @@ pub fn run(cmd: LessonCommand) -> anyhow::Result<()> {
             format,
             video,
             video_id,
+            audio,
+            scene,
+            task,
             out,
             vocab,
             json,
         } => import(
             &file,
             format,
-            video.as_deref(),
+            ImportFiles {
+                video: video.as_deref(),
+                audio: audio.as_deref(),
+                scene: scene.as_deref(),
+                task,
+            },
             video_id,
             &out,
             &vocab,

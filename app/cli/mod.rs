@@ -20,6 +20,7 @@ mod scene;
 mod simulate;
 mod studio;
 mod subtitles;
+mod transcribe;
 mod vocab;
 
 use std::io::Write;
@@ -65,6 +66,8 @@ enum Command {
     Features(features::FeaturesCommand),
     /// List the cues of an SRT or WebVTT file, or convert between the two.
     Subtitles(subtitles::SubtitlesArgs),
+    /// Transcribe speech (a recording, a video's sound) into subtitle cues with Whisper.
+    Transcribe(transcribe::TranscribeArgs),
     /// Build clip manifests (JSONL) from annotations and lessons.
     #[command(subcommand)]
     Data(data::DataCommand),
@@ -143,6 +146,7 @@ pub fn run() -> ExitCode {
         Command::Vocab(cmd) => vocab::run(cmd),
         Command::Lesson(cmd) => lesson::run(cmd),
         Command::Subtitles(args) => subtitles::run(args),
+        Command::Transcribe(args) => transcribe::run(args),
         Command::Media(cmd) => media::run(cmd),
         Command::Features(cmd) => features::run(cmd),
         Command::Data(cmd) => data::run(cmd),

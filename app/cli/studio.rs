@@ -105,6 +105,11 @@ impl CommonArgs {
             audio: !self.mute,
             epic_dir: self.epic_dir.clone(),
             recent_file: if recent { default_recent_file() } else { None },
+            settings_file: if recent {
+                crate::settings::default_settings_file()
+            } else {
+                None
+            },
             default_scene: bundle().ok().map(Bundle::kitchen),
             whisper: self.whisper.clone(),
             models_dir: self.models_dir.clone().or_else(default_models_dir),

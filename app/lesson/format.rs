@@ -49,6 +49,24 @@ pub struct Segment {
     pub subtitle: Option<String>,
 }
 
+/// One segment per cue with text (a teacher's sentence becomes a segment to generate
+/// steps for), in time order.
+pub fn segments_from_cues(cues: &[crate::media::subtitles::Cue]) -> Vec<Segment> {
+    let mut segments: Vec<Segment> = cues
+        .iter()
+        .filter(|c| !c.text.trim().is_empty() && c.end_secs > c.start_secs)
+        .map(|c| Segment {
+            start_secs: c.start_secs,
+            end_secs: c.end_secs,
+            steps: Vec::new(),
+            caption: None,
+            subtitle: None,
+        })
+        .collect();
+    segments.sort_by(|a, b| a.start_secs.total_cmp(&b.start_secs));
+    segments
+}
+
 /// One step of a segment and where it came from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -7,5 +7,5 @@ mod format;
 
 pub use format::{
     LESSON_FILE, LESSON_FORMAT, Lesson, LessonError, LoadedLesson, Metadata, Provenance, Segment,
-    StepEntry, resolve_lesson_path,
+    StepEntry, resolve_lesson_path, segments_from_cues,
 };

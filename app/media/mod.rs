@@ -27,4 +27,7 @@ pub fn quiet_sound_library() {
     }
 }
 
-pub use video::{AudioInfo, Frame, MediaError, Probe, VideoReader, audio, frame_at, probe};
+pub use video::{
+    AudioInfo, Frame, MediaError, Probe, VideoReader, audio, audio_duration, audio_stream,
+    frame_at, probe,
+};

@@ -384,8 +384,45 @@ pub fn frame_at(path: &Path, t: f64) -> Result<Frame, MediaError> {
     VideoReader::open(path)?.frame_at(t)
 }
 
+/// The length of a file's audio track in seconds (0 when the container does not say), or
+/// [`MediaError::NoAudio`]. Audio-only files are fine.
+pub fn audio_duration(path: &Path) -> Result<f64, MediaError> {
+    let input = open(path)?;
+    let stream = input
+        .streams()
+        .best(Type::Audio)
+        .ok_or_else(|| MediaError::NoAudio {
+            path: path.to_path_buf(),
+        })?;
+    let own = stream.duration() as f64 * f64::from(stream.time_base());
+    Ok(if input.duration() > 0 {
+        input.duration() as f64 / f64::from(ffmpeg::ffi::AV_TIME_BASE)
+    } else if own > 0.0 {
+        own
+    } else {
+        0.0
+    })
+}
+
 /// The whole audio track as interleaved f32 PCM at `rate` with `channels` (1 or 2).
 pub fn audio(path: &Path, rate: u32, channels: u16) -> Result<Vec<f32>, MediaError> {
+    let mut out = Vec::new();
+    audio_stream(path, rate, channels, &mut |chunk| {
+        out.extend_from_slice(chunk);
+        Ok(())
+    })?;
+    Ok(out)
+}
+
+/// The audio track as it is decoded, in pieces of interleaved f32 PCM at `rate` with
+/// `channels` (1 or 2), each given to `sink` (an error from it stops the decoding): the
+/// memory used does not grow with the file's length.
+pub fn audio_stream(
+    path: &Path,
+    rate: u32,
+    channels: u16,
+    sink: &mut dyn FnMut(&[f32]) -> Result<(), MediaError>,
+) -> Result<(), MediaError> {
     if !(8_000..=192_000).contains(&rate) {
         return Err(MediaError::Argument(format!(
             "the sample rate must be 8000 to 192000 Hz, got {rate}"
@@ -452,12 +489,30 @@ pub fn audio(path: &Path, rate: u32, channels: u16) -> Result<Vec<f32>, MediaErr
             push_samples(&converted, channels, out);
             Ok(())
         };
+    let mut flush = |out: &mut Vec<f32>| -> Result<(), MediaError> {
+        if out.iter().any(|v| !v.is_finite()) {
+            return Err(MediaError::Decode {
+                path: path.to_path_buf(),
+                message: "the audio decodes to samples that are not finite numbers".into(),
+            });
+        }
+        if !out.is_empty() {
+            sink(out)?;
+        }
+        out.clear();
+        Ok(())
+    };
+    // About a second at a time.
+    let piece = rate as usize * channels as usize;
     for (stream, packet) in input.packets() {
         if stream.index() != index || decoder.send_packet(&packet).is_err() {
             continue;
         }
         while decoder.receive_frame(&mut decoded).is_ok() {
             take(&mut decoded, &mut out)?;
+        }
+        if out.len() >= piece {
+            flush(&mut out)?;
         }
     }
     let _ = decoder.send_eof();
@@ -474,13 +529,7 @@ pub fn audio(path: &Path, rate: u32, channels: u16) -> Result<Vec<f32>, MediaErr
             push_samples(&converted, channels, &mut out);
         }
     }
-    if out.iter().any(|v| !v.is_finite()) {
-        return Err(MediaError::Decode {
-            path: path.to_path_buf(),
-            message: "the audio decodes to samples that are not finite numbers".into(),
-        });
-    }
-    Ok(out)
+    flush(&mut out)
 }
 
 fn push_samples(frame: &ffmpeg::frame::Audio, channels: u16, out: &mut Vec<f32>) {

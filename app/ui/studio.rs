@@ -31,6 +31,8 @@ pub struct StudioOptions {
     pub epic_dir: Option<PathBuf>,
     /// Where recent lessons are remembered (None: not remembered).
     pub recent_file: Option<PathBuf>,
+    /// Where settings such as the Whisper folder are remembered (None: not remembered).
+    pub settings_file: Option<PathBuf>,
     /// The scene used when the lesson names none.
     pub default_scene: Option<PathBuf>,
     /// The Whisper weights for speech to text (a folder; optional).
@@ -198,7 +200,11 @@ impl Studio {
             last_frame: None,
             options,
         };
-        if let Some(dir) = studio.options.whisper.clone() {
+        // The Whisper folder given, else the one chosen last (if it is still one).
+        let remembered = crate::settings::Settings::load(studio.options.settings_file.as_deref())
+            .whisper_dir
+            .filter(|d| crate::features::whisper::Layout::of(d).is_ok());
+        if let Some(dir) = studio.options.whisper.clone().or(remembered) {
             studio.set_whisper_dir(dir);
         }
         let lesson = studio.options.lesson.clone();

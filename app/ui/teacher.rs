@@ -262,21 +262,15 @@ impl Studio {
         };
         let mut added = 0;
         self.edit("segments from cues", |l| {
-            for cue in cues.iter().filter(|c| !c.text.trim().is_empty()) {
+            for segment in crate::lesson::segments_from_cues(&cues) {
                 let taken = l
                     .segments
                     .iter()
-                    .any(|s| s.start_secs < cue.end_secs && s.end_secs > cue.start_secs);
+                    .any(|s| s.start_secs < segment.end_secs && s.end_secs > segment.start_secs);
                 if taken {
                     continue;
                 }
-                l.segments.push(crate::lesson::Segment {
-                    start_secs: cue.start_secs,
-                    end_secs: cue.end_secs,
-                    steps: Vec::new(),
-                    caption: None,
-                    subtitle: None,
-                });
+                l.segments.push(segment);
                 added += 1;
             }
             l.segments

@@ -7,13 +7,20 @@ use std::sync::mpsc::{Receiver, TryRecvError, channel};
 use egui::RichText;
 
 use super::studio::{Pick, Studio};
-use crate::features::whisper::{WHISPER_FILES, Whisper, transcribe_error};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use crate::features::whisper::{FOLDER_HELP, Layout, Whisper, transcribe_error};
 use crate::media::subtitles::Cue;
 
 /// A running transcription.
 pub struct TranscribeJob {
     rx: Receiver<Result<Vec<Cue>, String>>,
     pub audio: PathBuf,
+    /// Milliseconds of audio transcribed so far.
+    done_ms: Arc<AtomicU64>,
+    /// The audio's length in seconds (0: unknown).
+    pub total_secs: f64,
 }
 
 impl TranscribeJob {
@@ -21,13 +28,17 @@ impl TranscribeJob {
     pub fn start(whisper_dir: PathBuf, audio: PathBuf) -> Self {
         let (tx, rx) = channel();
         let source = audio.clone();
+        let done_ms = Arc::new(AtomicU64::new(0));
+        let done = done_ms.clone();
+        let total_secs = crate::media::audio_duration(&audio).unwrap_or(0.0);
         let run = move || -> Result<Vec<Cue>, String> {
             let device = candle_core::Device::Cpu;
             let mut model = Whisper::load(&whisper_dir, &device)
                 .map_err(|e| transcribe_error(&whisper_dir, &source, &e))?;
-            let pcm = crate::media::audio(&source, 16_000, 1).map_err(|e| e.to_string())?;
             model
-                .transcribe(&pcm)
+                .transcribe_file(&source, &mut |secs| {
+                    done.store((secs * 1000.0) as u64, Ordering::Relaxed);
+                })
                 .map_err(|e| transcribe_error(&whisper_dir, &source, &e))
         };
         let spawned = std::thread::Builder::new()
@@ -38,9 +49,24 @@ impl TranscribeJob {
         if let Err(e) = spawned {
             let (tx, rx) = channel();
             let _ = tx.send(Err(format!("cannot start transcribing: {e}")));
-            return Self { rx, audio };
+            return Self {
+                rx,
+                audio,
+                done_ms: Arc::new(AtomicU64::new(0)),
+                total_secs,
+            };
         }
-        Self { rx, audio }
+        Self {
+            rx,
+            audio,
+            done_ms,
+            total_secs,
+        }
+    }
+
+    /// Seconds of audio transcribed so far.
+    pub fn done_secs(&self) -> f64 {
+        self.done_ms.load(Ordering::Relaxed) as f64 / 1000.0
     }
 
     /// The result, once there is one (`block` waits for it).
@@ -65,18 +91,17 @@ impl TranscribeJob {
 impl Studio {
     /// Uses the Whisper weights in `dir` for speech to text (checked when transcribing).
     pub fn set_whisper_dir(&mut self, dir: PathBuf) {
-        let missing: Vec<&str> = WHISPER_FILES
-            .iter()
-            .copied()
-            .filter(|f| !dir.join(f).is_file())
-            .collect();
-        if !missing.is_empty() {
-            self.notices.warn(format!(
-                "{}: not a Whisper folder (missing {})",
-                dir.display(),
-                missing.join(", ")
-            ));
+        if let Err(e) = Layout::of(&dir) {
+            self.notices.warn(format!("not a Whisper folder: {e}"));
             return;
+        }
+        let dir = std::path::absolute(&dir).unwrap_or(dir);
+        // Remembered for the next run (and for `sous transcribe`).
+        let file = self.options.settings_file.clone();
+        let mut settings = crate::settings::Settings::load(file.as_deref());
+        if settings.whisper_dir.as_ref() != Some(&dir) {
+            settings.whisper_dir = Some(dir.clone());
+            settings.save(file.as_deref());
         }
         self.teacher.whisper_dir = Some(dir);
     }
@@ -146,8 +171,7 @@ pub fn transcribe_ui(studio: &mut Studio, ui: &mut egui::Ui) {
         None => {
             ui.label(
                 RichText::new(format!(
-                    "Needs Whisper weights, which sous does not ship: a folder with {} (the files of a Hugging Face Whisper checkpoint, e.g. openai/whisper-tiny.en).",
-                    WHISPER_FILES.join(", ")
+                    "Needs Whisper weights, which sous does not ship: {FOLDER_HELP}."
                 ))
                 .weak(),
             );
@@ -168,8 +192,15 @@ pub fn transcribe_ui(studio: &mut Studio, ui: &mut egui::Ui) {
         {
             studio.transcribe();
         }
-        if studio.teacher.transcription.is_some() {
+        if let Some(job) = &studio.teacher.transcription {
             ui.spinner();
+            if job.total_secs > 0.0 {
+                ui.label(format!(
+                    "{:.0} s of {:.0} s",
+                    job.done_secs().min(job.total_secs),
+                    job.total_secs
+                ));
+            }
         }
     });
 }

@@ -1,0 +1,275 @@
+//! Whisper's encoder and decoder (OpenAI's `model.py`), with the decoder's caches: the
+//! self-attention keys and values grow by one token per step, and the cross-attention keys
+//! and values are computed once per 30 s window.
+//!
+//! The weights come from either layout (see [`super::weights`]) in one form: fused q/k/v
+//! projections (the key has no bias in Whisper; a zero bias stands in), f32.
+
+use candle_core::{D, DType, Device, Tensor};
+
+/// The sizes of a Whisper model, read off its weights.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Dims {
+    pub n_mels: usize,
+    pub n_audio_ctx: usize,
+    pub n_audio_state: usize,
+    pub n_audio_head: usize,
+    pub n_audio_layer: usize,
+    pub n_vocab: usize,
+    pub n_text_ctx: usize,
+    pub n_text_state: usize,
+    pub n_text_head: usize,
+    pub n_text_layer: usize,
+}
+
+pub struct Linear {
+    /// `(out, in)`.
+    pub w: Tensor,
+    pub b: Option<Tensor>,
+}
+
+impl Linear {
+    pub fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        let dims = x.dims().to_vec();
+        let last = dims[dims.len() - 1];
+        let rows = x.elem_count() / last.max(1);
+        let y = x.reshape((rows, last))?.matmul(&self.w.t()?)?;
+        let y = match &self.b {
+            Some(b) => y.broadcast_add(b)?,
+            None => y,
+        };
+        let mut out = dims;
+        let n = out.len();
+        out[n - 1] = self.w.dim(0)?;
+        y.reshape(out)
+    }
+}
+
+pub struct Norm {
+    pub gamma: Tensor,
+    pub beta: Tensor,
+}
+
+impl Norm {
+    pub fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        candle_nn::ops::layer_norm(&x.contiguous()?, &self.gamma, &self.beta, 1e-5)
+    }
+}
+
+pub struct SelfAttention {
+    pub ln: Norm,
+    /// q, k and v in one `(3 d, d)` projection.
+    pub qkv: Linear,
+    pub out: Linear,
+}
+
+pub struct CrossAttention {
+    pub ln: Norm,
+    pub q: Linear,
+    /// k and v in one `(2 d, d)` projection.
+    pub kv: Linear,
+    pub out: Linear,
+}
+
+pub struct Mlp {
+    pub ln: Norm,
+    pub fc1: Linear,
+    pub fc2: Linear,
+}
+
+impl Mlp {
+    fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        let h = self.fc1.forward(&self.ln.forward(x)?)?.gelu_erf()?;
+        x + self.fc2.forward(&h)?
+    }
+}
+
+pub struct EncoderLayer {
+    pub attn: SelfAttention,
+    pub mlp: Mlp,
+}
+
+pub struct DecoderLayer {
+    pub attn: SelfAttention,
+    pub cross: CrossAttention,
+    pub mlp: Mlp,
+}
+
+pub struct Conv {
+    /// `(out, in, 3)`.
+    pub w: Tensor,
+    pub b: Tensor,
+}
+
+impl Conv {
+    fn forward(&self, x: &Tensor, stride: usize) -> candle_core::Result<Tensor> {
+        let y = x.conv1d(&self.w, 1, stride, 1, 1)?;
+        y.broadcast_add(&self.b.reshape((1, (), 1))?)
+    }
+}
+
+/// The whole model.
+pub struct Model {
+    pub dims: Dims,
+    pub conv1: Conv,
+    pub conv2: Conv,
+    /// `(n_audio_ctx, d)`.
+    pub audio_positions: Tensor,
+    pub encoder: Vec<EncoderLayer>,
+    pub encoder_ln: Norm,
+    /// `(n_vocab, d)`: the input embedding and, transposed, the output projection.
+    pub tokens: Tensor,
+    /// `(n_text_ctx, d)`.
+    pub text_positions: Tensor,
+    pub decoder: Vec<DecoderLayer>,
+    pub decoder_ln: Norm,
+    pub device: Device,
+}
+
+/// `(b, t, h * dh)` -> `(b, h, t, dh)`, contiguous.
+fn heads(x: &Tensor, n_head: usize) -> candle_core::Result<Tensor> {
+    let (b, t, d) = x.dims3()?;
+    x.reshape((b, t, n_head, d / n_head))?
+        .transpose(1, 2)?
+        .contiguous()
+}
+
+/// `(b, h, t, dh)` -> `(b, t, h * dh)`.
+fn merge(x: &Tensor) -> candle_core::Result<Tensor> {
+    let (b, h, t, dh) = x.dims4()?;
+    x.transpose(1, 2)?.reshape((b, t, h * dh))
+}
+
+fn attend(
+    q: &Tensor,
+    k: &Tensor,
+    v: &Tensor,
+    mask: Option<&Tensor>,
+) -> candle_core::Result<Tensor> {
+    let dh = q.dim(D::Minus1)?;
+    let scores = (q.matmul(&k.t()?)? * (1.0 / (dh as f64).sqrt()))?;
+    let scores = match mask {
+        Some(m) => scores.broadcast_add(m)?,
+        None => scores,
+    };
+    candle_nn::ops::softmax_last_dim(&scores)?.matmul(v)
+}
+
+/// The decoder's state for one window: the cross-attention keys and values of the audio,
+/// and the self-attention keys and values of the tokens so far.
+pub struct DecoderState {
+    cross: Vec<(Tensor, Tensor)>,
+    cache: Vec<Option<(Tensor, Tensor)>>,
+    /// Tokens already in the cache.
+    pub len: usize,
+}
+
+impl DecoderState {
+    /// Forgets the tokens (keeps the audio).
+    pub fn reset(&mut self) {
+        self.cache.iter_mut().for_each(|c| *c = None);
+        self.len = 0;
+    }
+}
+
+impl Model {
+    /// The encoder's output for a `(1, n_mels, 2 * n_audio_ctx)` log-mel window.
+    pub fn encode(&self, mel: &Tensor) -> candle_core::Result<Tensor> {
+        let x = self.conv1.forward(mel, 1)?.gelu_erf()?;
+        let x = self.conv2.forward(&x, 2)?.gelu_erf()?;
+        let x = x.transpose(1, 2)?;
+        let t = x.dim(1)?;
+        let mut x = x.broadcast_add(&self.audio_positions.narrow(0, 0, t)?)?;
+        let h = self.dims.n_audio_head;
+        let d = self.dims.n_audio_state;
+        for layer in &self.encoder {
+            let a = &layer.attn;
+            let qkv = a.qkv.forward(&a.ln.forward(&x)?)?;
+            let q = heads(&qkv.narrow(2, 0, d)?, h)?;
+            let k = heads(&qkv.narrow(2, d, d)?, h)?;
+            let v = heads(&qkv.narrow(2, 2 * d, d)?, h)?;
+            let o = merge(&attend(&q, &k, &v, None)?)?;
+            x = (x + a.out.forward(&o)?)?;
+            x = layer.mlp.forward(&x)?;
+        }
+        self.encoder_ln.forward(&x)
+    }
+
+    /// A decoder state for the encoder output `audio` (`(1, n_audio_ctx, d)`).
+    pub fn start(&self, audio: &Tensor) -> candle_core::Result<DecoderState> {
+        let d = self.dims.n_text_state;
+        let h = self.dims.n_text_head;
+        let mut cross = Vec::with_capacity(self.decoder.len());
+        for layer in &self.decoder {
+            let kv = layer.cross.kv.forward(audio)?;
+            cross.push((
+                heads(&kv.narrow(2, 0, d)?, h)?,
+                heads(&kv.narrow(2, d, d)?, h)?,
+            ));
+        }
+        Ok(DecoderState {
+            cross,
+            cache: (0..self.decoder.len()).map(|_| None).collect(),
+            len: 0,
+        })
+    }
+
+    /// Feeds `tokens` after those already in `state` and returns the logits after the new
+    /// tokens at the positions `at` (indices into `tokens`), `(at.len(), n_vocab)` f32.
+    pub fn step(
+        &self,
+        state: &mut DecoderState,
+        tokens: &[u32],
+        at: &[usize],
+    ) -> candle_core::Result<Tensor> {
+        let n = tokens.len();
+        let ids = Tensor::new(tokens, &self.device)?;
+        let pos = self.text_positions.narrow(0, state.len, n)?;
+        let mut x = self.tokens.index_select(&ids, 0)?.add(&pos)?.unsqueeze(0)?;
+        let d = self.dims.n_text_state;
+        let h = self.dims.n_text_head;
+        let mask = if n > 1 {
+            // Each new token sees the cache and the new tokens up to itself.
+            let base = state.len;
+            let total = base + n;
+            let m: Vec<f32> = (0..n)
+                .flat_map(|i| {
+                    (0..total).map(move |j| if j > base + i { f32::NEG_INFINITY } else { 0.0 })
+                })
+                .collect();
+            Some(Tensor::from_vec(m, (n, total), &self.device)?)
+        } else {
+            None
+        };
+        for (i, layer) in self.decoder.iter().enumerate() {
+            let a = &layer.attn;
+            let qkv = a.qkv.forward(&a.ln.forward(&x)?)?;
+            let q = heads(&qkv.narrow(2, 0, d)?, h)?;
+            let k = heads(&qkv.narrow(2, d, d)?, h)?;
+            let v = heads(&qkv.narrow(2, 2 * d, d)?, h)?;
+            let (k, v) = match state.cache[i].take() {
+                Some((pk, pv)) => (Tensor::cat(&[&pk, &k], 2)?, Tensor::cat(&[&pv, &v], 2)?),
+                None => (k, v),
+            };
+            let o = merge(&attend(&q, &k, &v, mask.as_ref())?)?;
+            state.cache[i] = Some((k, v));
+            x = (x + a.out.forward(&o)?)?;
+            let c = &layer.cross;
+            let q = heads(&c.q.forward(&c.ln.forward(&x)?)?, h)?;
+            let (ck, cv) = &state.cross[i];
+            let o = merge(&attend(&q, ck, cv, None)?)?;
+            x = (x + c.out.forward(&o)?)?;
+            x = layer.mlp.forward(&x)?;
+        }
+        state.len += n;
+        let x = x.reshape((n, d))?;
+        let rows = if at.len() == 1 {
+            x.narrow(0, at[0], 1)?
+        } else {
+            let idx: Vec<u32> = at.iter().map(|&i| i as u32).collect();
+            x.index_select(&Tensor::new(idx.as_slice(), &self.device)?, 0)?
+        };
+        let rows = self.decoder_ln.forward(&rows)?;
+        rows.matmul(&self.tokens.t()?)?.to_dtype(DType::F32)
+    }
+}

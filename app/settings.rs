@@ -1,0 +1,69 @@
+//! What sous remembers between runs, in the user's configuration folder
+//! (`$XDG_CONFIG_HOME/sous/settings.json`): the Whisper folder last chosen.
+//!
+//! It is only a convenience: a missing or unreadable file is no settings, and a setting that
+//! no longer holds (a folder that moved) is ignored.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+/// The remembered settings.
+#[derive(Debug, Default, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Settings {
+    /// The Whisper folder chosen last (studio or command line).
+    pub whisper_dir: Option<PathBuf>,
+}
+
+/// The default place: `$XDG_CONFIG_HOME/sous/settings.json` (or the platform's equivalent).
+pub fn default_settings_file() -> Option<PathBuf> {
+    directories::ProjectDirs::from("", "", "sous").map(|d| d.config_dir().join("settings.json"))
+}
+
+impl Settings {
+    /// Reads `file`; anything wrong with it gives the defaults.
+    pub fn load(file: Option<&Path>) -> Self {
+        file.and_then(|f| crate::fsutil::read_text_limited(f, 1 << 20, "settings").ok())
+            .and_then(|t| serde_json::from_str(&t).ok())
+            .unwrap_or_default()
+    }
+
+    /// Writes `file` atomically; a failure is logged, not fatal.
+    pub fn save(&self, file: Option<&Path>) {
+        let Some(file) = file else { return };
+        if let Some(dir) = file.parent() {
+            let _ = std::fs::create_dir_all(dir);
+        }
+        match serde_json::to_string_pretty(self) {
+            Ok(json) => {
+                if let Err(e) =
+                    crate::fsutil::write_atomic(file, json.as_bytes(), Default::default())
+                {
+                    tracing::warn!("settings not remembered: {e}");
+                }
+            }
+            Err(e) => tracing::warn!("settings not remembered: {e}"),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn settings_survive_a_round_trip_and_bad_files_are_defaults() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("sub/settings.json");
+        assert_eq!(Settings::load(Some(&file)), Settings::default());
+        let s = Settings {
+            whisper_dir: Some(PathBuf::from("/models/whisper-tiny.en")),
+        };
+        s.save(Some(&file));
+        assert_eq!(Settings::load(Some(&file)), s);
+        std::fs::write(&file, "{ not json").unwrap();
+        assert_eq!(Settings::load(Some(&file)), Settings::default());
+        assert_eq!(Settings::load(None), Settings::default());
+    }
+}
