@@ -511,8 +511,9 @@ fn bad_speech_inputs_are_clear_errors() {
     assert_eq!(code, Some(1));
     assert!(err.contains("silent.mp4") && err.contains("audio"), "{err}");
     // A folder of neither layout.
+    let clip = speak(dir.path(), &CLIPS[0]);
     let (code, err) = run(&[
-        video.as_os_str(),
+        clip.as_os_str(),
         "--whisper".as_ref(),
         dir.path().as_os_str(),
     ]);
@@ -533,7 +534,6 @@ fn bad_speech_inputs_are_clear_errors() {
     }
     let bytes = std::fs::read(whisper.join("model.bin")).unwrap();
     std::fs::write(cut.join("model.bin"), &bytes[..bytes.len() / 3]).unwrap();
-    let clip = speak(dir.path(), &CLIPS[0]);
     let (code, err) = run(&[clip.as_os_str(), "--whisper".as_ref(), cut.as_os_str()]);
     assert_eq!(code, Some(1));
     assert!(
@@ -651,7 +651,36 @@ fn a_lesson_from_speech_alone_is_transcribed_generated_planned_and_succeeds() {
             expected.join(", "),
             report["success"]
         );
-        rows.push(json!({"task": task, "wer": wer, "steps": generated, "expected": expected}));
+        // The steps against the task's own (the scene's), as `sous metrics` scores them.
+        let scene_json: Value =
+            serde_json::from_str(&std::fs::read_to_string(&scene).unwrap()).unwrap();
+        let reference = scene_json["tasks"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|t| t["name"] == task)
+            .unwrap()["steps"]
+            .as_str()
+            .unwrap()
+            .to_string();
+        let (hyp, refs) = (dir.path().join("hyp.txt"), dir.path().join("ref.txt"));
+        std::fs::write(&hyp, format!("{}\n", generated.join(", "))).unwrap();
+        std::fs::write(&refs, format!("{reference}\n")).unwrap();
+        let scores: Value = serde_json::from_slice(&ok(
+            sous()
+                .args(["metrics", "--json", "--hyp"])
+                .arg(&hyp)
+                .arg("--ref")
+                .arg(&refs)
+                .output()
+                .unwrap(),
+            "metrics",
+        ))
+        .unwrap();
+        rows.push(json!({
+            "task": task, "wer": wer, "steps": generated, "bundled": expected,
+            "reference": reference, "meteor": scores["meteor"], "success": report["success"]
+        }));
         assert_eq!(report["success"], true, "{task}: {report}");
     }
     eprintln!("{}", Value::Array(rows));

@@ -223,6 +223,7 @@ struct Held {
     picked_at: Point3<f64>,
 }
 
+#[derive(Clone)]
 struct State {
     q: Vec<f64>,
     gripper: f64,
@@ -518,17 +519,19 @@ impl<'a> Planner<'a> {
                         let top = state.centers[s].z + 0.5 * self.object(s).size[2];
                         let c = state.centers[s];
                         let half = [0.5 * self.object(s).size[0], 0.5 * self.object(s).size[1]];
-                        let (x, y) = self
-                            .free_spot(state, object, Some(s), [c.x, c.y], half)
-                            .ok_or_else(|| {
-                                format!(
-                                    "no room for the {} on the {}",
-                                    obj.name(),
-                                    self.object(s).name()
-                                )
-                            })?;
+                        let spots = self.free_spots(state, object, Some(s), [c.x, c.y], half);
+                        if spots.is_empty() {
+                            return Err(format!(
+                                "no room for the {} on the {}",
+                                obj.name(),
+                                self.object(s).name()
+                            ));
+                        }
                         (
-                            Point3::new(x, y, top + 0.5 * obj.size[2]),
+                            spots
+                                .iter()
+                                .map(|&(x, y)| Point3::new(x, y, top + 0.5 * obj.size[2]))
+                                .collect::<Vec<_>>(),
                             "place_on".to_string(),
                             Some(self.object(s).name().to_string()),
                         )
@@ -543,33 +546,50 @@ impl<'a> Planner<'a> {
                             .region(region_name)
                             .ok_or_else(|| format!("no region '{region_name}'"))?;
                         let z = self.table_top() + 0.5 * obj.size[2];
-                        let (x, y) = self
-                            .free_spot(
-                                state,
-                                object,
-                                None,
-                                [region.center[0], region.center[1]],
-                                [0.5 * region.size[0], 0.5 * region.size[1]],
-                            )
-                            .ok_or_else(|| {
-                                format!(
-                                    "no room for the {} in the region '{region_name}'",
-                                    obj.name()
-                                )
-                            })?;
+                        let spots = self.free_spots(
+                            state,
+                            object,
+                            None,
+                            [region.center[0], region.center[1]],
+                            [0.5 * region.size[0], 0.5 * region.size[1]],
+                        );
+                        if spots.is_empty() {
+                            return Err(format!(
+                                "no room for the {} in the region '{region_name}'",
+                                obj.name()
+                            ));
+                        }
                         let skill = match obj.grasp {
                             Some(GraspStyle::Side) => "side_place",
                             _ => "top_place",
                         };
                         (
-                            Point3::new(x, y, z),
+                            spots
+                                .iter()
+                                .map(|&(x, y)| Point3::new(x, y, z))
+                                .collect::<Vec<_>>(),
                             skill.to_string(),
                             Some(region_name.clone()),
                         )
                     }
                 };
                 self.ensure_held(state, index, object)?;
-                self.place(state, index, &skill, object, center, target)
+                // The free spot nearest the middle that the arm reaches: a spot out of reach
+                // (the far corner of a tray) gives way to the next.
+                let mut first_error = None;
+                for spot in center {
+                    let mut trial = state.clone();
+                    match self.place(&mut trial, index, &skill, object, spot, target.clone()) {
+                        Ok(()) => {
+                            *state = trial;
+                            return Ok(());
+                        }
+                        Err(e) => {
+                            first_error.get_or_insert(e);
+                        }
+                    }
+                }
+                Err(first_error.unwrap_or_else(|| "no place to put it".into()))
             }
             Action::Pour => {
                 let into = step.nouns.get(1).ok_or_else(|| {
@@ -789,24 +809,29 @@ impl<'a> Planner<'a> {
     }
 
     /// Where on an area (centre, half extents; a support object's top or a region of the
-    /// table) the object can stand without touching what already stands there: the free
-    /// spot nearest the centre, on a 1 cm grid, or `None` when there is no room.
-    fn free_spot(
+    /// table) the object can stand without touching what already stands there: free spots
+    /// on a 1 cm grid, nearest the centre first, at least `SPOT_GAP` apart and at most
+    /// `MAX_SPOTS` of them (empty when there is no room).
+    fn free_spots(
         &self,
         state: &State,
         object: usize,
         support: Option<usize>,
         center: [f64; 2],
         half: [f64; 2],
-    ) -> Option<(f64, f64)> {
+    ) -> Vec<(f64, f64)> {
+        const SPOT_GAP: f64 = 0.03;
+        const MAX_SPOTS: usize = 8;
         let footprint = |i: usize| 0.5 * self.object(i).size[0].max(self.object(i).size[1]);
         let r = footprint(object);
         let (hx, hy) = (half[0] - r, half[1] - r);
         if hx < -1e-9 || hy < -1e-9 {
             // Smaller than the object: only its middle will do.
-            return self
-                .spot_is_free(state, object, support, center, r)
-                .then_some((center[0], center[1]));
+            return if self.spot_is_free(state, object, support, center, r) {
+                vec![(center[0], center[1])]
+            } else {
+                Vec::new()
+            };
         }
         let step = 0.01;
         let (nx, ny) = ((hx / step).floor() as i64, (hy / step).floor() as i64);
@@ -814,11 +839,20 @@ impl<'a> Planner<'a> {
             .flat_map(|i| (-ny..=ny).map(move |j| (i as f64 * step, j as f64 * step)))
             .collect();
         spots.sort_by(|a, b| (a.0.hypot(a.1)).total_cmp(&b.0.hypot(b.1)));
-        spots
-            .into_iter()
-            .map(|(dx, dy)| [center[0] + dx, center[1] + dy])
-            .find(|p| self.spot_is_free(state, object, support, *p, r))
-            .map(|p| (p[0], p[1]))
+        let mut chosen: Vec<(f64, f64)> = Vec::new();
+        for (dx, dy) in spots {
+            let p = [center[0] + dx, center[1] + dy];
+            let apart = chosen
+                .iter()
+                .all(|c| (c.0 - p[0]).hypot(c.1 - p[1]) >= SPOT_GAP - 1e-9);
+            if apart && self.spot_is_free(state, object, support, p, r) {
+                chosen.push((p[0], p[1]));
+                if chosen.len() == MAX_SPOTS {
+                    break;
+                }
+            }
+        }
+        chosen
     }
 
     fn spot_is_free(
