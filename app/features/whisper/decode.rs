@@ -466,10 +466,23 @@ impl Transcription {
             0,
             frames.min(N_FRAMES),
         )?;
+        let started = std::time::Instant::now();
         let audio = model.encode(&mel)?;
         let mut state = model.start(&audio)?;
+        let encoded = started.elapsed();
         let prompt = self.all_tokens[self.prompt_reset_since..].to_vec();
         let result = decoder.decode(&mut state, &prompt, &mut self.rng)?;
+        tracing::debug!(
+            "window at {time_offset:.2} s: encoder {:.0} ms, decoder {:.0} ms ({} tokens at temperature {}, prompt {}, compression {:.2}, log-probability {:.2}, no speech {:.2})",
+            encoded.as_secs_f64() * 1e3,
+            (started.elapsed() - encoded).as_secs_f64() * 1e3,
+            result.tokens.len(),
+            result.temperature,
+            prompt.len(),
+            result.compression_ratio,
+            result.avg_logprob,
+            result.no_speech_prob
+        );
         let o = decoder.options;
         if let Some(th) = o.no_speech_threshold {
             let mut skip = result.no_speech_prob > f64::from(th);

@@ -450,6 +450,34 @@ mod tests {
     }
 
     #[test]
+    fn int8_ctranslate2_weights_are_scaled_back_close_to_the_float_ones() {
+        let f = tempfile::tempdir().unwrap();
+        let q = tempfile::tempdir().unwrap();
+        write_tiny_random_ct2(f.path()).unwrap();
+        tiny::tiny_whisper_as(q.path(), &SPECIALS, Layout::CTranslate2, true).unwrap();
+        let file = ct2::Ct2File::open(&q.path().join("model.bin")).unwrap();
+        let w = file.variable("encoder/conv1/weight").unwrap();
+        assert_eq!(w.dtype, ct2::Ct2Type::I8);
+        let a = load(f.path()).unwrap();
+        let b = load(q.path()).unwrap();
+        let mel = a.mel(&tone(2.0)).unwrap();
+        let window = Tensor::zeros((1, 80, 3000), candle_core::DType::F32, &Device::Cpu)
+            .unwrap()
+            .slice_assign(&[0..1, 0..80, 0..200], &mel)
+            .unwrap();
+        let tokens = [a.specials.sot_sequence[0], 1, 2, 3];
+        let la = a.logits(&window, &tokens).unwrap();
+        let lb = b.logits(&window, &tokens).unwrap();
+        let top = la.iter().fold(0f32, |m, v| m.max(v.abs()));
+        let diff = la
+            .iter()
+            .zip(&lb)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0f32, f32::max);
+        assert!(diff > 0.0 && diff < 0.05 * top, "{diff} of {top}");
+    }
+
+    #[test]
     fn the_decoder_cache_gives_the_logits_of_the_whole_sequence() {
         let dir = tempfile::tempdir().unwrap();
         write_tiny_random(dir.path()).unwrap();

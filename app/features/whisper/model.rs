@@ -140,19 +140,31 @@ fn merge(x: &Tensor) -> candle_core::Result<Tensor> {
     x.transpose(1, 2)?.reshape((b, t, h * dh))
 }
 
+/// Attention with `q` already scaled by `1 / sqrt(dh)` and the keys transposed,
+/// `kt`: `(b, h, dh, s)` (contiguous: the fast layout for the product).
 fn attend(
     q: &Tensor,
-    k: &Tensor,
+    kt: &Tensor,
     v: &Tensor,
     mask: Option<&Tensor>,
 ) -> candle_core::Result<Tensor> {
-    let dh = q.dim(D::Minus1)?;
-    let scores = (q.matmul(&k.t()?)? * (1.0 / (dh as f64).sqrt()))?;
+    let scores = q.matmul(kt)?;
     let scores = match mask {
         Some(m) => scores.broadcast_add(m)?,
         None => scores,
     };
     candle_nn::ops::softmax_last_dim(&scores)?.matmul(v)
+}
+
+/// `(b, h, t, dh)` scaled for attention.
+fn scaled(q: Tensor) -> candle_core::Result<Tensor> {
+    let dh = q.dim(D::Minus1)?;
+    q * (1.0 / (dh as f64).sqrt())
+}
+
+/// `(b, h, t, dh)` -> `(b, h, dh, t)`, contiguous.
+fn keys(k: &Tensor) -> candle_core::Result<Tensor> {
+    k.transpose(2, 3)?.contiguous()
 }
 
 /// The decoder's state for one window: the cross-attention keys and values of the audio,
@@ -185,10 +197,10 @@ impl Model {
         for layer in &self.encoder {
             let a = &layer.attn;
             let qkv = a.qkv.forward(&a.ln.forward(&x)?)?;
-            let q = heads(&qkv.narrow(2, 0, d)?, h)?;
-            let k = heads(&qkv.narrow(2, d, d)?, h)?;
+            let q = scaled(heads(&qkv.narrow(2, 0, d)?, h)?)?;
+            let kt = keys(&heads(&qkv.narrow(2, d, d)?, h)?)?;
             let v = heads(&qkv.narrow(2, 2 * d, d)?, h)?;
-            let o = merge(&attend(&q, &k, &v, None)?)?;
+            let o = merge(&attend(&q, &kt, &v, None)?)?;
             x = (x + a.out.forward(&o)?)?;
             x = layer.mlp.forward(&x)?;
         }
@@ -203,7 +215,7 @@ impl Model {
         for layer in &self.decoder {
             let kv = layer.cross.kv.forward(audio)?;
             cross.push((
-                heads(&kv.narrow(2, 0, d)?, h)?,
+                keys(&heads(&kv.narrow(2, 0, d)?, h)?)?,
                 heads(&kv.narrow(2, d, d)?, h)?,
             ));
         }
@@ -244,18 +256,19 @@ impl Model {
         for (i, layer) in self.decoder.iter().enumerate() {
             let a = &layer.attn;
             let qkv = a.qkv.forward(&a.ln.forward(&x)?)?;
-            let q = heads(&qkv.narrow(2, 0, d)?, h)?;
-            let k = heads(&qkv.narrow(2, d, d)?, h)?;
+            let q = scaled(heads(&qkv.narrow(2, 0, d)?, h)?)?;
+            let kt = keys(&heads(&qkv.narrow(2, d, d)?, h)?)?;
             let v = heads(&qkv.narrow(2, 2 * d, d)?, h)?;
-            let (k, v) = match state.cache[i].take() {
-                Some((pk, pv)) => (Tensor::cat(&[&pk, &k], 2)?, Tensor::cat(&[&pv, &v], 2)?),
-                None => (k, v),
+            // The cache holds the keys transposed, `(1, h, dh, t)`.
+            let (kt, v) = match state.cache[i].take() {
+                Some((pk, pv)) => (Tensor::cat(&[&pk, &kt], 3)?, Tensor::cat(&[&pv, &v], 2)?),
+                None => (kt, v),
             };
-            let o = merge(&attend(&q, &k, &v, mask.as_ref())?)?;
-            state.cache[i] = Some((k, v));
+            let o = merge(&attend(&q, &kt, &v, mask.as_ref())?)?;
+            state.cache[i] = Some((kt, v));
             x = (x + a.out.forward(&o)?)?;
             let c = &layer.cross;
-            let q = heads(&c.q.forward(&c.ln.forward(&x)?)?, h)?;
+            let q = scaled(heads(&c.q.forward(&c.ln.forward(&x)?)?, h)?)?;
             let (ck, cv) = &state.cross[i];
             let o = merge(&attend(&q, ck, cv, None)?)?;
             x = (x + c.out.forward(&o)?)?;

@@ -110,6 +110,16 @@ fn tensors(vocab: usize, d: usize) -> Result<Vec<(String, Tensor)>, WhisperError
 /// Writes a Whisper folder with the tiny model in `layout`, its tokenizer laid out like
 /// Whisper's (words, then `specials`, then 1,501 timestamps). Returns the vocabulary size.
 pub fn tiny_whisper(dir: &Path, specials: &[&str], layout: Layout) -> Result<usize, WhisperError> {
+    tiny_whisper_as(dir, specials, layout, false)
+}
+
+/// [`tiny_whisper`], with `int8` the CTranslate2 weights quantised to int8.
+pub fn tiny_whisper_as(
+    dir: &Path,
+    specials: &[&str],
+    layout: Layout,
+    int8: bool,
+) -> Result<usize, WhisperError> {
     let fail = |file: &str, e: &dyn std::fmt::Display| invalid(&dir.join(file), e.to_string());
     std::fs::create_dir_all(dir).map_err(|e| invalid(dir, e.to_string()))?;
     let mut vocab: HashMap<String, u32> = HashMap::new();
@@ -156,7 +166,7 @@ pub fn tiny_whisper(dir: &Path, specials: &[&str], layout: Layout) -> Result<usi
             });
             std::fs::write(dir.join("config.json"), config.to_string())
                 .map_err(|e| fail("config.json", &e))?;
-            write_ct2(&dir.join("model.bin"), &hf_to_ct2(weights)?, 2)
+            write_ct2(&dir.join("model.bin"), &hf_to_ct2(weights)?, 2, int8)
                 .map_err(|e| fail("model.bin", &e))?;
         }
     }
@@ -288,13 +298,15 @@ fn hf_to_ct2(weights: Vec<(String, Tensor)>) -> Result<Vec<(String, Tensor)>, Wh
     Ok(out)
 }
 
-/// Writes `weights` as CTranslate2 binary version 6 of WhisperSpec, weights as float16,
-/// with the head counts and the tied output projection as faster-whisper's converter
-/// writes them.
+/// Writes `weights` as CTranslate2 binary version 6 of WhisperSpec, weights as float16
+/// (with `int8`: weight matrices as int8 with a float32 scale per row, as CTranslate2's
+/// `quantization="int8"` does), with the head counts and the tied output projection as
+/// faster-whisper's converter writes them.
 pub fn write_ct2(
     path: &Path,
     weights: &[(String, Tensor)],
     heads: i16,
+    int8: bool,
 ) -> Result<(), Box<dyn std::error::Error>> {
     let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
     let string = |f: &mut dyn Write, s: &str| -> std::io::Result<()> {
@@ -308,6 +320,21 @@ pub fn write_ct2(
     let mut vars: Vec<(String, Vec<usize>, u8, Vec<u8>)> = Vec::new();
     for (name, t) in weights {
         let values: Vec<f32> = t.flatten_all()?.to_vec1()?;
+        if int8 && name.ends_with("/weight") && t.rank() >= 2 {
+            let rows = t.dim(0)?;
+            let per_row = values.len() / rows;
+            let mut q = Vec::with_capacity(values.len());
+            let mut scales = Vec::with_capacity(rows * 4);
+            for row in values.chunks(per_row) {
+                let amax = row.iter().fold(0f32, |m, v| m.max(v.abs()));
+                let scale = if amax == 0.0 { 1.0 } else { 127.0 / amax };
+                q.extend(row.iter().map(|v| (v * scale).round() as i8 as u8));
+                scales.extend(scale.to_le_bytes());
+            }
+            vars.push((name.clone(), t.dims().to_vec(), 1, q));
+            vars.push((format!("{name}_scale"), vec![rows], 0, scales));
+            continue;
+        }
         let bytes: Vec<u8> = values
             .iter()
             .flat_map(|v| half::f16::from_f32(*v).to_le_bytes())
