@@ -389,6 +389,27 @@ mod tests {
         Whisper::load(dir, &Device::Cpu).map_err(|e| e.to_string())
     }
 
+    fn max_diff(a: &[f32], b: &[f32]) -> f32 {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0f32, f32::max)
+    }
+
+    /// Both models' logits after the same tokens for a window holding 2 s of a tone.
+    fn both_logits(a: &Whisper, b: &Whisper) -> (Vec<f32>, Vec<f32>) {
+        let mel = a.mel(&tone(2.0)).unwrap();
+        let window = Tensor::zeros((1, 80, 3000), candle_core::DType::F32, &Device::Cpu)
+            .unwrap()
+            .slice_assign(&[0..1, 0..80, 0..200], &mel)
+            .unwrap();
+        let tokens = [a.specials.sot_sequence[0], 1, 2, 3];
+        (
+            a.logits(&window, &tokens).unwrap(),
+            b.logits(&window, &tokens).unwrap(),
+        )
+    }
+
     fn load_err(dir: &Path) -> String {
         match Whisper::load(dir, &Device::Cpu) {
             Ok(_) => panic!("{} loaded", dir.display()),
@@ -433,19 +454,8 @@ mod tests {
         let b = load(ct.path()).unwrap();
         assert_eq!(b.layout(), Layout::CTranslate2);
         assert_eq!(a.dims(), b.dims());
-        let mel = a.mel(&tone(2.0)).unwrap();
-        let window = Tensor::zeros((1, 80, 3000), candle_core::DType::F32, &Device::Cpu)
-            .unwrap()
-            .slice_assign(&[0..1, 0..80, 0..200], &mel)
-            .unwrap();
-        let tokens = [a.specials.sot_sequence[0], 1, 2, 3];
-        let la = a.logits(&window, &tokens).unwrap();
-        let lb = b.logits(&window, &tokens).unwrap();
-        let diff = la
-            .iter()
-            .zip(&lb)
-            .map(|(x, y)| (x - y).abs())
-            .fold(0f32, f32::max);
+        let (la, lb) = both_logits(&a, &b);
+        let diff = max_diff(&la, &lb);
         assert!(diff < 1e-4, "{diff}");
     }
 
@@ -460,20 +470,9 @@ mod tests {
         assert_eq!(w.dtype, ct2::Ct2Type::I8);
         let a = load(f.path()).unwrap();
         let b = load(q.path()).unwrap();
-        let mel = a.mel(&tone(2.0)).unwrap();
-        let window = Tensor::zeros((1, 80, 3000), candle_core::DType::F32, &Device::Cpu)
-            .unwrap()
-            .slice_assign(&[0..1, 0..80, 0..200], &mel)
-            .unwrap();
-        let tokens = [a.specials.sot_sequence[0], 1, 2, 3];
-        let la = a.logits(&window, &tokens).unwrap();
-        let lb = b.logits(&window, &tokens).unwrap();
+        let (la, lb) = both_logits(&a, &b);
         let top = la.iter().fold(0f32, |m, v| m.max(v.abs()));
-        let diff = la
-            .iter()
-            .zip(&lb)
-            .map(|(x, y)| (x - y).abs())
-            .fold(0f32, f32::max);
+        let diff = max_diff(&la, &lb);
         assert!(diff > 0.0 && diff < 0.05 * top, "{diff} of {top}");
     }
 
@@ -507,11 +506,7 @@ mod tests {
                 .to_vec1::<f32>()
                 .unwrap();
         }
-        let diff = whole
-            .iter()
-            .zip(&last)
-            .map(|(x, y)| (x - y).abs())
-            .fold(0f32, f32::max);
+        let diff = max_diff(&whole, &last);
         assert!(diff < 1e-4, "{diff}");
     }
 
