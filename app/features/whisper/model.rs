@@ -153,7 +153,90 @@ fn attend(
         Some(m) => scores.broadcast_add(m)?,
         None => scores,
     };
-    candle_nn::ops::softmax_last_dim(&scores)?.matmul(v)
+    let probs = if scores.device().is_cpu() && scores.is_contiguous() {
+        scores.inplace_op1(&SoftmaxInPlace)?;
+        scores
+    } else {
+        candle_nn::ops::softmax_last_dim(&scores)?
+    };
+    probs.matmul(v)
+}
+
+/// Softmax over the last dimension in place, f32 on the CPU: no second buffer of scores
+/// (54 MB per encoder layer of tiny.en), and an `exp` the compiler vectorises.
+struct SoftmaxInPlace;
+
+impl candle_core::InplaceOp1 for SoftmaxInPlace {
+    fn name(&self) -> &'static str {
+        "whisper-softmax-in-place"
+    }
+
+    fn cpu_fwd(
+        &self,
+        storage: &mut candle_core::CpuStorage,
+        layout: &candle_core::Layout,
+    ) -> candle_core::Result<()> {
+        use rayon::prelude::*;
+        let candle_core::CpuStorage::F32(values) = storage else {
+            candle_core::bail!("the in-place softmax takes f32");
+        };
+        let Some((start, end)) = layout.contiguous_offsets() else {
+            candle_core::bail!("the in-place softmax takes a contiguous tensor");
+        };
+        let n = layout.dims().last().copied().unwrap_or(1).max(1);
+        values[start..end].par_chunks_mut(n).for_each(|row| {
+            let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            if max == f32::NEG_INFINITY {
+                row.fill(0.0);
+                return;
+            }
+            let mut sum = 0f32;
+            for x in row.iter_mut() {
+                *x = exp_nonpositive(*x - max);
+                sum += *x;
+            }
+            let inv = 1.0 / sum;
+            for x in row.iter_mut() {
+                *x *= inv;
+            }
+        });
+        Ok(())
+    }
+}
+
+/// `exp(x)` for `x <= 0` (0 below -87), to about 1e-7 relative: `x = i ln 2 + r` (Cody and
+/// Waite's two-part ln 2), `exp(r)` by its Taylor series to the 10th term, times `2^i`.
+/// Branch-free, so a loop over it vectorises.
+#[inline(always)]
+fn exp_nonpositive(x: f32) -> f32 {
+    const LN2_HI: f32 = 0.693_359_4;
+    const LN2_LO: f32 = -2.121_944_4e-4;
+    let under = x < -87.0;
+    let x = x.max(-87.0);
+    let t = x * std::f32::consts::LOG2_E;
+    // floor(t) for t <= 0 without a libm call.
+    let i = t as i32;
+    let i = i - (t < i as f32) as i32;
+    let n = i as f32;
+    let r = (x - n * LN2_HI) - n * LN2_LO;
+    const C: [f32; 10] = [
+        1.0,
+        1.0,
+        0.5,
+        0.166_666_67,
+        0.041_666_668,
+        0.008_333_334,
+        0.001_388_888_9,
+        0.000_198_412_7,
+        0.000_024_801_59,
+        0.000_002_755_732,
+    ];
+    let mut p = C[9];
+    for c in C[..9].iter().rev() {
+        p = p * r + c;
+    }
+    let scale = f32::from_bits(((i + 127) as u32) << 23);
+    if under { 0.0 } else { p * scale }
 }
 
 /// `(b, h, t, dh)` scaled for attention.
@@ -284,5 +367,44 @@ impl Model {
         };
         let rows = self.decoder_ln.forward(&rows)?;
         rows.matmul(&self.tokens.t()?)?.to_dtype(DType::F32)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_fast_exp_is_exp_to_a_part_in_a_million() {
+        let mut worst = 0f64;
+        for k in 0..=200_000 {
+            let x = -87.0 * k as f32 / 200_000.0;
+            let e = f64::from(x).exp();
+            let got = f64::from(exp_nonpositive(x));
+            worst = worst.max((got - e).abs() / e);
+        }
+        assert!(worst < 1e-6, "{worst}");
+        assert_eq!(exp_nonpositive(0.0), 1.0);
+        assert_eq!(exp_nonpositive(-100.0), 0.0);
+        assert_eq!(exp_nonpositive(f32::NEG_INFINITY), 0.0);
+    }
+
+    #[test]
+    fn the_in_place_softmax_is_candles() {
+        let x = Tensor::randn(0f32, 3.0, (2, 3, 7, 50), &Device::Cpu).unwrap();
+        let expected = candle_nn::ops::softmax_last_dim(&x).unwrap();
+        let y = x.copy().unwrap();
+        y.inplace_op1(&SoftmaxInPlace).unwrap();
+        let d = (y - expected)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .max(0)
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
+        assert!(d < 1e-6, "{d}");
     }
 }
