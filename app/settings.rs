@@ -29,6 +29,17 @@ impl Settings {
             .unwrap_or_default()
     }
 
+    /// Remembers `dir` (made absolute) as the Whisper folder in `file`, writing it only
+    /// when it changed.
+    pub fn remember_whisper_dir(file: Option<&Path>, dir: &Path) {
+        let dir = std::path::absolute(dir).unwrap_or_else(|_| dir.to_path_buf());
+        let mut settings = Self::load(file);
+        if settings.whisper_dir.as_ref() != Some(&dir) {
+            settings.whisper_dir = Some(dir);
+            settings.save(file);
+        }
+    }
+
     /// Writes `file` atomically; a failure is logged, not fatal.
     pub fn save(&self, file: Option<&Path>) {
         let Some(file) = file else { return };

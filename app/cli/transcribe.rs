@@ -61,7 +61,7 @@ struct Report<'a> {
 
 pub fn run(args: TranscribeArgs) -> anyhow::Result<()> {
     let settings_file = default_settings_file();
-    let mut settings = Settings::load(settings_file.as_deref());
+    let settings = Settings::load(settings_file.as_deref());
     let whisper = match args
         .whisper
         .clone()
@@ -76,9 +76,8 @@ pub fn run(args: TranscribeArgs) -> anyhow::Result<()> {
     let audio_secs = crate::media::audio_duration(&args.audio)?;
     let started = Instant::now();
     let mut model = Whisper::load(&whisper, &candle_core::Device::Cpu)?;
-    if args.whisper.is_some() && settings.whisper_dir.as_ref() != Some(&whisper) {
-        settings.whisper_dir = Some(std::path::absolute(&whisper).unwrap_or(whisper.clone()));
-        settings.save(settings_file.as_deref());
+    if args.whisper.is_some() {
+        Settings::remember_whisper_dir(settings_file.as_deref(), &whisper);
     }
     if args.no_fallback {
         model.options.temperatures = vec![0.0];

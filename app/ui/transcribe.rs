@@ -97,12 +97,10 @@ impl Studio {
         }
         let dir = std::path::absolute(&dir).unwrap_or(dir);
         // Remembered for the next run (and for `sous transcribe`).
-        let file = self.options.settings_file.clone();
-        let mut settings = crate::settings::Settings::load(file.as_deref());
-        if settings.whisper_dir.as_ref() != Some(&dir) {
-            settings.whisper_dir = Some(dir.clone());
-            settings.save(file.as_deref());
-        }
+        crate::settings::Settings::remember_whisper_dir(
+            self.options.settings_file.as_deref(),
+            &dir,
+        );
         self.teacher.whisper_dir = Some(dir);
     }
 

@@ -263,7 +263,7 @@ impl Decoder<'_> {
                 pick as u32
             };
             sum_logprob += f64::from(logprobs[next as usize]);
-            if next == self.specials.eot || initial.len() + sampled.len() + 1 > n_ctx {
+            if next == self.specials.eot {
                 break;
             }
             sampled.push(next);

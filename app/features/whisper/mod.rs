@@ -317,16 +317,20 @@ impl Whisper {
         let mut stream = MelStream::new(&self.filters, n);
         let mut t = Transcription::new(n, first.max, self.options.seed);
         let mut samples = 0usize;
-        crate::media::audio_stream(path, SAMPLE_RATE as u32, 1, &mut |chunk| {
+        // A window that fails stops the decoding; its own error is the one reported.
+        let mut failed: Option<WhisperError> = None;
+        let decoded = crate::media::audio_stream(path, SAMPLE_RATE as u32, 1, &mut |chunk| {
             samples += chunk.len();
             stream.push(chunk, &mut |f| t.push(f));
-            self.run(&mut t, None, progress)
-                .map_err(|e| MediaError::Argument(e.to_string()))
-        })
-        .map_err(|e| match e {
-            MediaError::Argument(m) => WhisperError::Failed(m),
-            e => e.into(),
-        })?;
+            self.run(&mut t, None, progress).map_err(|e| {
+                failed = Some(e);
+                MediaError::Argument("speech to text stopped".into())
+            })
+        });
+        if let Some(e) = failed {
+            return Err(e);
+        }
+        decoded?;
         let content = stream.finish(&mut |f| t.push(f));
         self.run(&mut t, Some(content), progress)?;
         self.peak_frames = t.peak_frames;
