@@ -24,47 +24,142 @@ impl FileError {
     }
 }
 
-/// Reads a whole file as UTF-8 text, dropping a leading byte-order mark.
-pub fn read_text(path: &Path) -> Result<String, FileError> {
-    let bytes = fs::read(path).map_err(|e| FileError::new(path, "cannot read", e))?;
-    decode_text(path, bytes)
+/// A kind of input file and the most bytes sous reads of it (the limits are in
+/// [`crate::limits`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Limit {
+    /// What the file is, for errors: "a subtitle file".
+    pub what: &'static str,
+    pub max_bytes: u64,
 }
 
-/// [`read_text`] for a file that has a size limit: a FIFO, device or folder, or a file of more
-/// than `max_bytes` bytes, is an error before anything is read (reading `/dev/zero` or a pipe
-/// would never end).
-pub fn read_text_limited(path: &Path, max_bytes: u64, what: &str) -> Result<String, FileError> {
-    let mut file = File::open(path).map_err(|e| FileError::new(path, "cannot read", e))?;
+impl Limit {
+    pub const fn new(what: &'static str, max_bytes: u64) -> Self {
+        Self { what, max_bytes }
+    }
+}
+
+fn refused(path: &Path, message: String) -> FileError {
+    FileError::new(
+        path,
+        "cannot read",
+        io::Error::new(io::ErrorKind::InvalidInput, message),
+    )
+}
+
+fn check_metadata(path: &Path, meta: &fs::Metadata, limit: Limit) -> Result<u64, FileError> {
+    if !meta.is_file() {
+        let kind = if meta.is_dir() {
+            "a folder"
+        } else {
+            "a pipe, socket or device"
+        };
+        return Err(refused(
+            path,
+            format!("{kind}, not a regular file, so not {}", limit.what),
+        ));
+    }
+    if meta.len() > limit.max_bytes {
+        return Err(refused(
+            path,
+            format!(
+                "{} bytes, more than {} may have ({} bytes)",
+                meta.len(),
+                limit.what,
+                limit.max_bytes
+            ),
+        ));
+    }
+    Ok(meta.len())
+}
+
+/// Checks that `path` is a regular file (symbolic links followed) of at most
+/// `limit.max_bytes` bytes, without opening it (opening a FIFO would wait for a writer).
+/// For files handed to a library that opens them itself (FFmpeg, memory maps). Returns the
+/// size.
+pub fn check_input(path: &Path, limit: Limit) -> Result<u64, FileError> {
+    let meta = fs::metadata(path).map_err(|e| FileError::new(path, "cannot read", e))?;
+    check_metadata(path, &meta, limit)
+}
+
+/// Opens an input file for reading after [`check_input`]; the open does not block even if
+/// the path was swapped for a FIFO in between, and the opened file is checked again.
+pub fn open_input(path: &Path, limit: Limit) -> Result<File, FileError> {
+    check_input(path, limit)?;
+    let mut options = fs::OpenOptions::new();
+    options.read(true);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::OpenOptionsExt;
+        options.custom_flags(libc::O_NONBLOCK);
+    }
+    let file = options
+        .open(path)
+        .map_err(|e| FileError::new(path, "cannot read", e))?;
     let meta = file
         .metadata()
         .map_err(|e| FileError::new(path, "cannot read", e))?;
-    let refuse = |message: String| {
-        FileError::new(
-            path,
-            "cannot read",
-            io::Error::new(io::ErrorKind::InvalidInput, message),
-        )
-    };
-    if !meta.is_file() {
-        return Err(refuse(format!(
-            "not a regular file (a folder, pipe or device), so not {what}"
-        )));
-    }
-    if meta.len() > max_bytes {
-        return Err(refuse(format!(
-            "{} bytes, more than {what} may have ({max_bytes})",
-            meta.len()
-        )));
-    }
+    check_metadata(path, &meta, limit)?;
+    Ok(file)
+}
+
+/// Reads a whole input file (see [`open_input`]); a file that grew past the limit while
+/// being read is refused too.
+pub fn read_input(path: &Path, limit: Limit) -> Result<Vec<u8>, FileError> {
+    let file = open_input(path, limit)?;
     let mut bytes = Vec::new();
-    io::Read::read_to_end(&mut io::Read::take(&mut file, max_bytes + 1), &mut bytes)
+    io::Read::read_to_end(&mut io::Read::take(file, limit.max_bytes + 1), &mut bytes)
         .map_err(|e| FileError::new(path, "cannot read", e))?;
-    if bytes.len() as u64 > max_bytes {
-        return Err(refuse(format!(
-            "more than {what} may have ({max_bytes} bytes)"
-        )));
+    if bytes.len() as u64 > limit.max_bytes {
+        return Err(refused(
+            path,
+            format!(
+                "more than {} may have ({} bytes)",
+                limit.what, limit.max_bytes
+            ),
+        ));
     }
-    decode_text(path, bytes)
+    Ok(bytes)
+}
+
+/// Reads a whole input file (see [`open_input`]) as UTF-8 text, dropping a leading
+/// byte-order mark.
+pub fn read_text(path: &Path, limit: Limit) -> Result<String, FileError> {
+    decode_text(path, read_input(path, limit)?)
+}
+
+/// At most [`crate::limits::EXCERPT_CHARS`] characters of `text`, escaped (control and
+/// non-printing characters as `\n`, `\u{..}`), with `...` when cut:
+/// how error messages quote what a file holds.
+pub fn excerpt(text: &str) -> String {
+    let max = crate::limits::EXCERPT_CHARS;
+    let mut out = String::new();
+    for (n, c) in text.chars().enumerate() {
+        if n == max {
+            out.push_str("...");
+            break;
+        }
+        if c == '\'' || c == '"' || c == ' ' {
+            out.push(c);
+        } else {
+            out.extend(c.escape_debug());
+        }
+    }
+    out
+}
+
+/// `message` cut to a few hundred characters: serde's messages quote the offending value
+/// whole (an unknown variant's name, a bad string), which a hostile file can make megabytes
+/// long. A cut keeps the message's end (serde_json's " at line L column C").
+pub fn shorten_message(message: &str) -> String {
+    const MAX: usize = 4 * crate::limits::EXCERPT_CHARS;
+    if message.chars().count() <= MAX {
+        return message.to_string();
+    }
+    let head: String = message.chars().take(MAX - 40).collect();
+    let tail: Vec<char> = message.chars().rev().take(40).collect();
+    let tail: String = tail.into_iter().rev().collect();
+    format!("{head}...{tail}")
 }
 
 fn decode_text(path: &Path, bytes: Vec<u8>) -> Result<String, FileError> {
@@ -85,6 +180,32 @@ fn decode_text(path: &Path, bytes: Vec<u8>) -> Result<String, FileError> {
     })
 }
 
+/// A message as sous shows it (on stderr, in the studio's notices): control characters
+/// escaped (a file's bytes cannot move the terminal's cursor or recolour it), each line
+/// shortened by [`shorten_message`], at most 40 lines.
+pub fn printable_message(message: &str) -> String {
+    const MAX_LINES: usize = 40;
+    let mut lines = Vec::new();
+    for (n, line) in message.lines().enumerate() {
+        if n == MAX_LINES {
+            lines.push("...".to_string());
+            break;
+        }
+        let escaped: String = line
+            .chars()
+            .map(|c| {
+                if c.is_control() && c != '\t' {
+                    c.escape_default().collect()
+                } else {
+                    c.to_string()
+                }
+            })
+            .collect();
+        lines.push(shorten_message(&escaped));
+    }
+    lines.join("\n")
+}
+
 /// A JSON document that does not parse into the expected type, with the JSON path of the
 /// problem (`segments[2].end_secs`; empty at the top level).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -102,12 +223,12 @@ pub fn parse_json<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, JsonE
         JsonError {
             json_path: if path == "." { String::new() } else { path },
             // serde_json's message ends with " at line L column C", which is kept.
-            message: e.into_inner().to_string(),
+            message: shorten_message(&e.into_inner().to_string()),
         }
     })?;
     de.end().map_err(|e| JsonError {
         json_path: String::new(),
-        message: format!("trailing characters after the JSON value: {e}"),
+        message: shorten_message(&format!("trailing characters after the JSON value: {e}")),
     })?;
     Ok(value)
 }
@@ -133,15 +254,100 @@ pub fn write_atomic(path: &Path, contents: &[u8], options: AtomicOptions) -> Res
 /// A file written in pieces that appears at its path only when complete, as
 /// [`write_atomic`] writes one: write through [`AtomicFile::file`], then
 /// [`AtomicFile::commit`]. Dropped without a commit, it leaves the path as it was.
+///
+/// A path that is a symbolic link is written through to the file it names (the link stays).
+/// The temporary file is locked while it is written, so the temporary files that a killed
+/// writer left beside the same target (unlocked) are removed when the next one starts.
 pub struct AtomicFile {
     path: PathBuf,
     dir: PathBuf,
     tmp: tempfile::NamedTempFile,
 }
 
+/// The most symbolic links followed from a path to the file it names (as Linux's `ELOOP`).
+const MAX_SYMLINKS: usize = 40;
+
+/// The file a path names once its symbolic links are followed (the path itself when it is
+/// none, or does not exist yet). Only the last component is resolved: folders above it are
+/// left to the operating system.
+fn link_target(path: &Path) -> Result<PathBuf, FileError> {
+    let mut at = path.to_path_buf();
+    for _ in 0..MAX_SYMLINKS {
+        match fs::symlink_metadata(&at) {
+            Ok(meta) if meta.file_type().is_symlink() => {
+                let target =
+                    fs::read_link(&at).map_err(|e| FileError::new(path, "cannot follow", e))?;
+                at = match at.parent() {
+                    Some(dir) if target.is_relative() => dir.join(target),
+                    _ => target,
+                };
+            }
+            _ => return Ok(at),
+        }
+    }
+    Err(FileError::new(
+        path,
+        "cannot follow",
+        io::Error::new(
+            io::ErrorKind::InvalidInput,
+            format!("more than {MAX_SYMLINKS} symbolic links"),
+        ),
+    ))
+}
+
+/// The prefix of the temporary files written beside `file_name`: `.lesson.json.`.
+fn temp_prefix(file_name: &str) -> String {
+    format!(".{file_name}.")
+}
+
+/// Removes the temporary files that writers of `path` left behind when they were killed:
+/// files named `.<name>.*.tmp` beside it that no running writer holds locked. Errors are
+/// ignored (a read-only folder keeps its leftovers). Returns how many were removed.
+pub fn remove_stale_temps(path: &Path) -> usize {
+    let Ok(path) = link_target(path) else {
+        return 0;
+    };
+    let (Some(dir), Some(name)) = (path.parent(), path.file_name()) else {
+        return 0;
+    };
+    let dir = if dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        dir
+    };
+    let prefix = temp_prefix(&name.to_string_lossy());
+    let Ok(entries) = fs::read_dir(dir) else {
+        return 0;
+    };
+    let mut removed = 0;
+    for entry in entries.flatten() {
+        let file_name = entry.file_name();
+        let file_name = file_name.to_string_lossy();
+        if !(file_name.starts_with(&prefix) && file_name.ends_with(".tmp")) {
+            continue;
+        }
+        if !entry.file_type().is_ok_and(|t| t.is_file()) {
+            continue;
+        }
+        let Ok(file) = File::open(entry.path()) else {
+            continue;
+        };
+        // A writer that is still running holds its temporary file locked.
+        if file.try_lock().is_ok() && fs::remove_file(entry.path()).is_ok() {
+            tracing::debug!(
+                "removed {}, left by a writer that did not finish",
+                entry.path().display()
+            );
+            removed += 1;
+        }
+    }
+    removed
+}
+
 impl AtomicFile {
-    /// Starts the temporary file beside `path`.
+    /// Starts the temporary file beside `path` (beside the file it links to, for a link).
     pub fn create(path: &Path) -> Result<Self, FileError> {
+        let path = &link_target(path)?;
         let dir = match path.parent() {
             Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
             _ => PathBuf::from("."),
@@ -157,7 +363,7 @@ impl AtomicFile {
             })?
             .to_string_lossy()
             .into_owned();
-        let prefix = format!(".{file_name}.");
+        let prefix = temp_prefix(&file_name);
         let mut builder = tempfile::Builder::new();
         builder.prefix(&prefix).suffix(".tmp");
         // A new file gets the usual mode (0666 less the umask), not the temporary file's 0600.
@@ -169,6 +375,10 @@ impl AtomicFile {
         let tmp = builder
             .tempfile_in(&dir)
             .map_err(|e| FileError::new(path, "cannot create a temporary file beside", e))?;
+        // Held until the file is renamed or dropped: the mark of a writer still at work.
+        // Where the file system has no locks, leftovers are simply not cleaned.
+        let _ = tmp.as_file().try_lock();
+        remove_stale_temps(path);
         // A file written over keeps its permissions.
         if let Ok(meta) = fs::metadata(path) {
             tmp.as_file()
@@ -194,21 +404,48 @@ impl AtomicFile {
             .as_file()
             .sync_all()
             .map_err(|e| FileError::new(path, "cannot write", e))?;
-        if options.keep_backup && path.exists() {
-            let backup = backup_path(path);
-            fs::copy(path, &backup)
-                .and_then(|_| File::open(&backup)?.sync_all())
-                .map_err(|e| FileError::new(&backup, "cannot write the backup", e))?;
+        if options.keep_backup && path.is_file() {
+            keep_backup(path, &self.dir)?;
         }
         self.tmp
             .persist(path)
             .map_err(|e| FileError::new(path, "cannot replace", e.error))?;
-        // Sync the folder so the rename is durable; not every platform allows opening a folder.
+        // Sync the folder so the renames are durable; not every platform allows opening a
+        // folder.
         if let Ok(d) = File::open(&self.dir) {
             let _ = d.sync_all();
         }
         Ok(())
     }
+}
+
+/// Makes the file at `path` its own `.bak`, atomically: a hard link to it under a temporary
+/// name, renamed over the old backup (no copy, so nothing can be torn). Where hard links are
+/// not allowed, a copy is written as [`write_atomic`] writes.
+fn keep_backup(path: &Path, dir: &Path) -> Result<(), FileError> {
+    let backup = backup_path(path);
+    let fail = |e: io::Error| FileError::new(&backup, "cannot write the backup", e);
+    let name = path
+        .file_name()
+        .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+    // The same prefix as the lesson's temporary files: a leftover is cleaned the same way.
+    let link = tempfile::Builder::new()
+        .prefix(&format!("{}bak.", temp_prefix(&name)))
+        .suffix(".tmp")
+        .make_in(dir, |p| fs::hard_link(path, p));
+    match link {
+        Ok(link) => {
+            let link = link.into_temp_path();
+            link.persist(&backup).map_err(|e| fail(e.error))?;
+        }
+        Err(_) => {
+            let old = fs::read(path).map_err(|e| FileError::new(path, "cannot read", e))?;
+            let mut copy = AtomicFile::create(&backup)?;
+            copy.file().write_all(&old).map_err(fail)?;
+            copy.commit(AtomicOptions::default())?;
+        }
+    }
+    Ok(())
 }
 
 /// The backup kept beside `path` by [`write_atomic`]: `lesson.json` -> `lesson.json.bak`.
@@ -297,12 +534,129 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("t.txt");
         fs::write(&path, "\u{feff}hello").unwrap();
-        assert_eq!(read_text(&path).unwrap(), "hello");
+        let limit = Limit::new("a test file", 100);
+        assert_eq!(read_text(&path, limit).unwrap(), "hello");
         fs::write(&path, [0x66, 0xff, 0xfe]).unwrap();
-        let err = read_text(&path).unwrap_err().to_string();
+        let err = read_text(&path, limit).unwrap_err().to_string();
         assert!(err.contains("t.txt") && err.contains("UTF-8"), "{err}");
         let missing = dir.path().join("missing.txt");
-        let err = read_text(&missing).unwrap_err().to_string();
+        let err = read_text(&missing, limit).unwrap_err().to_string();
         assert!(err.contains("missing.txt"), "{err}");
+    }
+
+    #[test]
+    fn inputs_must_be_regular_files_within_their_limit() {
+        let dir = tempfile::tempdir().unwrap();
+        let limit = Limit::new("a test file", 10);
+        let path = dir.path().join("t.txt");
+        fs::write(&path, "0123456789").unwrap();
+        assert_eq!(read_input(&path, limit).unwrap().len(), 10);
+        fs::write(&path, "0123456789x").unwrap();
+        let err = read_input(&path, limit).unwrap_err().to_string();
+        assert!(
+            err.contains("t.txt")
+                && err.contains("11 bytes, more than a test file may have (10 bytes)"),
+            "{err}"
+        );
+        let err = read_input(dir.path(), limit).unwrap_err().to_string();
+        assert!(
+            err.contains("a folder, not a regular file, so not a test file"),
+            "{err}"
+        );
+        #[cfg(unix)]
+        {
+            let err = read_input(Path::new("/dev/null"), limit)
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains("a pipe, socket or device"), "{err}");
+            let fifo = dir.path().join("fifo");
+            assert!(
+                std::process::Command::new("mkfifo")
+                    .arg(&fifo)
+                    .status()
+                    .unwrap()
+                    .success()
+            );
+            // Refused before it is opened (an open would wait for a writer).
+            let err = read_input(&fifo, limit).unwrap_err().to_string();
+            assert!(err.contains("a pipe, socket or device"), "{err}");
+            assert!(check_input(&fifo, limit).is_err());
+        }
+    }
+
+    #[test]
+    fn excerpts_are_short_and_escaped() {
+        assert_eq!(excerpt("take the bowl"), "take the bowl");
+        assert_eq!(excerpt("a\tb\x1b[31m'q'"), "a\\tb\\u{1b}[31m'q'");
+        let long = "é".repeat(500);
+        let e = excerpt(&long);
+        assert_eq!(e.chars().count(), crate::limits::EXCERPT_CHARS + 3);
+        assert!(e.ends_with("..."));
+        let message = format!(
+            "unknown variant `{}` at line 1 column 9",
+            "x".repeat(100_000)
+        );
+        let short = shorten_message(&message);
+        assert!(short.len() < 400, "{}", short.len());
+        assert!(short.ends_with("at line 1 column 9"), "{short}");
+        let printable = printable_message("one\x1b[2J\ntwo\u{7}");
+        assert_eq!(printable, "one\\u{1b}[2J\ntwo\\u{7}");
+    }
+
+    #[test]
+    fn a_killed_writers_temporary_files_go_at_the_next_save() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.json");
+        write_atomic(&path, b"one", AtomicOptions { keep_backup: true }).unwrap();
+        let stale = dir.path().join(".a.json.k1ll3d.tmp");
+        fs::write(&stale, "torn").unwrap();
+        let stale_backup = dir.path().join(".a.json.bak.k1ll3d.tmp");
+        fs::write(&stale_backup, "torn").unwrap();
+        // Another file's leftovers, and files that only look alike, are not touched.
+        let other = dir.path().join(".b.json.k1ll3d.tmp");
+        fs::write(&other, "b").unwrap();
+        let busy = dir.path().join(".a.json.running.tmp");
+        let held = File::create(&busy).unwrap();
+        held.lock().unwrap();
+        write_atomic(&path, b"two", AtomicOptions { keep_backup: true }).unwrap();
+        assert!(!stale.exists() && !stale_backup.exists());
+        assert!(other.exists() && busy.exists());
+        drop(held);
+        assert_eq!(remove_stale_temps(&path), 1);
+        assert_eq!(fs::read(&path).unwrap(), b"two");
+        assert_eq!(fs::read(backup_path(&path)).unwrap(), b"one");
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn the_backup_is_the_old_file_itself_and_links_are_written_through() {
+        use std::os::unix::fs::MetadataExt;
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.json");
+        write_atomic(&path, b"one", AtomicOptions::default()).unwrap();
+        let old_inode = fs::metadata(&path).unwrap().ino();
+        write_atomic(&path, b"two", AtomicOptions { keep_backup: true }).unwrap();
+        // No copy that a kill could tear: the backup is the old file, renamed into place.
+        assert_eq!(fs::metadata(backup_path(&path)).unwrap().ino(), old_inode);
+        let link = dir.path().join("link.json");
+        std::os::unix::fs::symlink("a.json", &link).unwrap();
+        write_atomic(&link, b"three", AtomicOptions { keep_backup: true }).unwrap();
+        assert!(
+            fs::symlink_metadata(&link)
+                .unwrap()
+                .file_type()
+                .is_symlink()
+        );
+        assert_eq!(fs::read(&path).unwrap(), b"three");
+        assert_eq!(fs::read(backup_path(&path)).unwrap(), b"two");
+        assert!(!backup_path(&link).exists());
+        // A loop of links is an error, not a hang.
+        let (x, y) = (dir.path().join("x"), dir.path().join("y"));
+        std::os::unix::fs::symlink(&y, &x).unwrap();
+        std::os::unix::fs::symlink(&x, &y).unwrap();
+        let err = write_atomic(&x, b"z", AtomicOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("symbolic links"), "{err}");
     }
 }

@@ -10,6 +10,7 @@ pub mod desktop;
 pub mod features;
 pub mod fsutil;
 pub mod lesson;
+pub mod limits;
 pub mod media;
 pub mod metrics;
 pub mod model;

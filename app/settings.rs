@@ -1,9 +1,11 @@
 //! What sous remembers between runs, in the user's configuration folder
-//! (`$XDG_CONFIG_HOME/sous/settings.json`): the Whisper folder last chosen.
+//! (`$XDG_CONFIG_HOME/sous/settings.json`): the Whisper folder last chosen, and the files
+//! outside a lesson's folder that the user allowed it to name.
 //!
 //! It is only a convenience: a missing or unreadable file is no settings, and a setting that
 //! no longer holds (a folder that moved) is ignored.
 
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -14,6 +16,9 @@ use serde::{Deserialize, Serialize};
 pub struct Settings {
     /// The Whisper folder chosen last (studio or command line).
     pub whisper_dir: Option<PathBuf>,
+    /// Files outside a lesson's folder that the user allowed it to name, by lesson file
+    /// (all paths canonical; see `lesson::trust`).
+    pub outside_allowed: BTreeMap<PathBuf, BTreeSet<PathBuf>>,
 }
 
 /// The default place: `$XDG_CONFIG_HOME/sous/settings.json` (or the platform's equivalent).
@@ -24,7 +29,7 @@ pub fn default_settings_file() -> Option<PathBuf> {
 impl Settings {
     /// Reads `file`; anything wrong with it gives the defaults.
     pub fn load(file: Option<&Path>) -> Self {
-        file.and_then(|f| crate::fsutil::read_text_limited(f, 1 << 20, "settings").ok())
+        file.and_then(|f| crate::fsutil::read_text(f, crate::limits::CONFIG).ok())
             .and_then(|t| serde_json::from_str(&t).ok())
             .unwrap_or_default()
     }
@@ -70,6 +75,7 @@ mod tests {
         assert_eq!(Settings::load(Some(&file)), Settings::default());
         let s = Settings {
             whisper_dir: Some(PathBuf::from("/models/whisper-tiny.en")),
+            ..Settings::default()
         };
         s.save(Some(&file));
         assert_eq!(Settings::load(Some(&file)), s);

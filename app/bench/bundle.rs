@@ -180,7 +180,7 @@ fn step_examples(
 /// The (epoch, best) of each epoch of a finished run's train.jsonl.
 fn read_logs(dir: &Path) -> Result<Vec<(usize, bool)>, BenchError> {
     let path = dir.join("train.jsonl");
-    let text = fsutil::read_text(&path)?;
+    let text = fsutil::read_text(&path, crate::limits::DATA)?;
     text.lines()
         .filter(|l| !l.trim().is_empty())
         .map(|l| {
@@ -458,10 +458,11 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
             });
         }
     }
-    let kitchen_bench_seed = fsutil::read_text(&opts.data.join("bench-data.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .and_then(|v| v.get("seed").and_then(|s| s.as_u64()));
+    let kitchen_bench_seed =
+        fsutil::read_text(&opts.data.join("bench-data.json"), crate::limits::CONFIG)
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|v| v.get("seed").and_then(|s| s.as_u64()));
     let card = ModelCard {
         format: "sous.model-card/1",
         id: best.id.clone(),

@@ -602,7 +602,7 @@ pub fn generate(vocab: &Vocabulary, opts: &GenerateOptions) -> Result<Summary, G
     }
     // The TTS engine is checked before anything is rendered.
     speak(&opts.espeak, "ready", "en-us", 170)?;
-    let kitchen_text = fsutil::read_text(&opts.kitchen)?;
+    let kitchen_text = fsutil::read_text(&opts.kitchen, crate::limits::SCENE)?;
     let kitchen: serde_json::Value = fsutil::parse_json(&kitchen_text)
         .map_err(|e| stage(opts.kitchen.display().to_string())(e.to_string()))?;
     let dirs = [
@@ -634,7 +634,7 @@ pub fn generate(vocab: &Vocabulary, opts: &GenerateOptions) -> Result<Summary, G
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "robot.urdf".into());
     let urdf_dst = opts.out.join("robots").join(&urdf_name);
-    let urdf_text = fsutil::read_text(&urdf_src)?;
+    let urdf_text = fsutil::read_text(&urdf_src, crate::limits::URDF)?;
     fsutil::write_atomic(&urdf_dst, urdf_text.as_bytes(), AtomicOptions::default())?;
     if let Some(r) = scene_json.pointer_mut("/robot/urdf") {
         *r = serde_json::json!(format!("../robots/{urdf_name}"));
@@ -895,7 +895,7 @@ pub fn sample_lessons(
     opts: &SampleOptions,
 ) -> Result<Vec<PathBuf>, GenerateError> {
     speak(&opts.espeak, "ready", "en-us", 170)?;
-    let kitchen_text = fsutil::read_text(&opts.kitchen)?;
+    let kitchen_text = fsutil::read_text(&opts.kitchen, crate::limits::SCENE)?;
     let kitchen: serde_json::Value = fsutil::parse_json(&kitchen_text)
         .map_err(|e| stage(opts.kitchen.display().to_string())(e.to_string()))?;
     let kitchen_scene = Scene::load(&opts.kitchen, vocab)

@@ -69,7 +69,7 @@ pub fn finished(dir: &Path, epochs: usize) -> bool {
     if !dir.join("model.safetensors").is_file() {
         return false;
     }
-    let Ok(text) = std::fs::read_to_string(dir.join("train.jsonl")) else {
+    let Ok(text) = crate::fsutil::read_text(&dir.join("train.jsonl"), crate::limits::DATA) else {
         return false;
     };
     text.lines().count() == epochs

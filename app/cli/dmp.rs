@@ -95,7 +95,7 @@ fn load_dmp(path: &Path) -> Result<AnyDmp, DmpError> {
         path: path.to_path_buf(),
         message,
     };
-    let text = read_text(path)?;
+    let text = read_text(path, crate::limits::SKILLS)?;
     let value: serde_json::Value = parse_json(&text).map_err(|e| invalid(e.to_string()))?;
     let dmp = if value.get("format").and_then(|f| f.as_str()) == Some(CARTESIAN_DMP_FORMAT) {
         let dmp: CartesianDmp = parse_json(&text).map_err(|e| invalid(e.to_string()))?;

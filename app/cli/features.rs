@@ -228,7 +228,7 @@ fn extract_lesson(args: &ExtractArgs, path: &Path) -> anyhow::Result<Written> {
 
 /// The videos of a list file, resolved against its folder.
 fn read_list(path: &Path) -> anyhow::Result<Vec<PathBuf>> {
-    let text = crate::fsutil::read_text(path)?;
+    let text = crate::fsutil::read_text(path, crate::limits::DATA)?;
     let base = path.parent().unwrap_or(Path::new("."));
     let videos: Vec<PathBuf> = text
         .lines()

@@ -348,6 +348,11 @@ fn import(
     };
     loaded.check_steps(&vocab)?;
     loaded.save()?;
+    // The files were named on this command line: the user chose them, wherever they are.
+    crate::lesson::trust::allow_its_files(
+        crate::settings::default_settings_file().as_deref(),
+        &loaded,
+    );
     let report = ImportOut {
         lesson: loaded.path.clone(),
         video_id: id,

@@ -46,6 +46,10 @@ pub struct Cli {
     /// No progress bars, and no progress lines off a terminal.
     #[arg(short, long, global = true)]
     quiet: bool,
+    /// Let lessons name files outside their folder (only for lessons you trust: a lesson
+    /// could name any file of yours).
+    #[arg(long, global = true)]
+    allow_outside: bool,
     #[command(subcommand)]
     command: Option<Command>,
 }
@@ -133,6 +137,7 @@ pub fn run() -> ExitCode {
     };
     init_logging(cli.verbose);
     crate::progress::set_enabled(!cli.quiet);
+    crate::lesson::trust::set_allow_outside(cli.allow_outside);
     let Some(command) = cli.command else {
         return finish(studio::run_studio(None, started));
     };
@@ -185,7 +190,10 @@ fn finish(result: anyhow::Result<()>) -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
             tracing::debug!("{err:?}");
-            eprintln!("error: {err}");
+            eprintln!(
+                "error: {}",
+                crate::fsutil::printable_message(&err.to_string())
+            );
             ExitCode::from(1)
         }
     }

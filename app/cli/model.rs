@@ -141,7 +141,7 @@ pub(super) fn load_config(name: &str) -> anyhow::Result<ModelConfig> {
     if !path.is_file() {
         bail!("--config: '{name}' is neither paper, small, tiny nor a configuration file");
     }
-    let text = crate::fsutil::read_text(path)?;
+    let text = crate::fsutil::read_text(path, crate::limits::CONFIG)?;
     let c: ModelConfig =
         crate::fsutil::parse_json(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     c.check()

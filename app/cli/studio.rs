@@ -250,6 +250,13 @@ pub fn run_screenshot(args: ScreenshotArgs) -> anyhow::Result<()> {
         .screenshot(&mut studio, width, height, 3)
         .map_err(anyhow::Error::msg)?;
     super::write_png(&args.out, &image)?;
+    // The picture shows the studio's message; a script must still be able to tell.
+    if let Some(e) = &studio.open_error {
+        bail!(
+            "{e} (the lesson could not be opened; {} shows the studio's message)",
+            args.out.display()
+        );
+    }
     if args.json {
         print_json(&serde_json::json!({
             "out": args.out, "width": image.width(), "height": image.height(),

@@ -104,7 +104,7 @@ pub fn read_epic_rows(
     vocab: &Vocabulary,
     known_only: bool,
 ) -> Result<Vec<EpicRow>, DataError> {
-    let text = read_text(path)?;
+    let text = read_text(path, crate::limits::DATA)?;
     let mut reader = csv::ReaderBuilder::new().from_reader(text.as_bytes());
     let headers = reader
         .headers()
@@ -150,9 +150,12 @@ pub fn read_epic_rows(
         let field = |col: usize| record.get(col).unwrap_or("").trim();
         let err = |m: String| DataError::line(path, line, m);
         let number = |col: usize, name: &str| -> Result<u64, DataError> {
-            field(col)
-                .parse()
-                .map_err(|_| err(format!("{name} '{}' is not a whole number", field(col))))
+            field(col).parse().map_err(|_| {
+                err(format!(
+                    "{name} '{}' is not a whole number",
+                    crate::fsutil::excerpt(field(col))
+                ))
+            })
         };
         let video_id = field(video_col).to_string();
         if video_id.is_empty() {
@@ -172,7 +175,7 @@ pub fn read_epic_rows(
         let verb_id: u32 = field(verb_col).parse().map_err(|_| {
             err(format!(
                 "verb_class '{}' is not a class id",
-                field(verb_col)
+                crate::fsutil::excerpt(field(verb_col))
             ))
         })?;
         let noun_ids =
@@ -257,9 +260,12 @@ pub fn read_epic_rows(
                         .filter(|t| !t.is_empty())
                         .map(str::to_string)
                 };
-                let segment = field(col)
-                    .parse::<usize>()
-                    .map_err(|_| err(format!("segment '{}' is not a whole number", field(col))))?;
+                let segment = field(col).parse::<usize>().map_err(|_| {
+                    err(format!(
+                        "segment '{}' is not a whole number",
+                        crate::fsutil::excerpt(field(col))
+                    ))
+                })?;
                 let provenance = text(1).unwrap_or_default();
                 if !["", "manual", "generated", "edited"].contains(&provenance.as_str()) {
                     return Err(err(format!(

@@ -99,7 +99,7 @@ impl Clip {
 
 /// Reads a manifest; blank lines are skipped, a bad line is an error naming it.
 pub fn read_manifest(path: &Path) -> Result<Vec<Clip>, DataError> {
-    let text = read_text(path)?;
+    let text = read_text(path, crate::limits::DATA)?;
     let mut clips = Vec::new();
     let mut ids = std::collections::HashMap::new();
     for (i, line) in text.lines().enumerate() {

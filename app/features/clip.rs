@@ -124,7 +124,7 @@ fn from_openai_layout(
 
 fn heads_from_config(path: &Path) -> Option<usize> {
     let config = path.parent()?.join("config.json");
-    let text = std::fs::read_to_string(config).ok()?;
+    let text = crate::fsutil::read_text(&config, crate::limits::CONFIG).ok()?;
     let json: serde_json::Value = serde_json::from_str(&text).ok()?;
     let vision = json.get("vision_config").unwrap_or(&json);
     vision
@@ -140,9 +140,8 @@ impl ClipImageEncoder {
             path: path.to_path_buf(),
             message,
         };
-        if !path.is_file() {
-            return Err(fail("no such file".into()));
-        }
+        crate::fsutil::check_input(path, crate::limits::WEIGHTS)
+            .map_err(|e| fail(e.source.to_string()))?;
         let device = Device::Cpu;
         let raw = candle_core::safetensors::load(path, &device)
             .map_err(|e| fail(format!("not a readable safetensors file: {e}")))?;

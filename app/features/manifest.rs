@@ -77,7 +77,7 @@ impl Manifest {
     /// Reads `DIR/features.json`.
     pub fn load(dir: &Path) -> Result<Self, FeatureError> {
         let path = dir.join(MANIFEST_FILE);
-        let text = fsutil::read_text(&path)?;
+        let text = fsutil::read_text(&path, crate::limits::DATA)?;
         let manifest: Manifest = fsutil::parse_json(&text).map_err(|e| FeatureError::Invalid {
             path: path.clone(),
             message: e.to_string(),

@@ -93,7 +93,7 @@ fn format_error(path: &Path, message: impl Into<String>) -> NpyError {
 
 /// Reads a 2-D f32 or f16 array. NaN or infinite values are refused.
 pub fn read_matrix(path: &Path) -> Result<Matrix, NpyError> {
-    let bytes = std::fs::read(path).map_err(|e| FileError::new(path, "cannot read", e))?;
+    let bytes = crate::fsutil::read_input(path, crate::limits::NPY)?;
     let npy = npyz::NpyFile::new(&bytes[..])
         .map_err(|e| format_error(path, format!("not a NumPy .npy file: {e}")))?;
     let shape = npy.shape().to_vec();

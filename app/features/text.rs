@@ -133,7 +133,7 @@ impl GloveTable {
 
     /// Reads Stanford's text format.
     pub fn load_text(path: &Path, keep: Option<&HashSet<String>>) -> Result<Self, TextError> {
-        let file = std::fs::File::open(path).map_err(|e| FileError::new(path, "cannot read", e))?;
+        let file = crate::fsutil::open_input(path, crate::limits::WORD_VECTORS)?;
         let reader = std::io::BufReader::with_capacity(1 << 20, file);
         let mut dim = 0usize;
         let mut index = HashMap::new();
@@ -309,7 +309,7 @@ fn find_in(dir: &Path, wanted: impl Fn(&str) -> bool) -> Result<Option<PathBuf>,
 }
 
 fn read_word_list(path: &Path) -> Result<Vec<String>, TextError> {
-    let text = crate::fsutil::read_text(path)?;
+    let text = crate::fsutil::read_text(path, crate::limits::VOCABULARY)?;
     Ok(text
         .lines()
         .map(|l| l.trim_end_matches('\r').to_string())
@@ -334,7 +334,7 @@ fn read_parquet_words(path: &Path) -> Result<Vec<String>, TextError> {
         path: path.to_path_buf(),
         message,
     };
-    let file = std::fs::File::open(path).map_err(|e| FileError::new(path, "cannot read", e))?;
+    let file = crate::fsutil::open_input(path, crate::limits::WORD_VECTORS)?;
     let reader = SerializedFileReader::new(file)
         .map_err(|e| fail(format!("not a readable parquet file: {e}")))?;
     let columns = reader

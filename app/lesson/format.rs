@@ -139,6 +139,16 @@ pub enum LessonError {
         #[source]
         source: Box<StepError>,
     },
+    #[error(
+        "{}: names {} outside its folder ({}); open it with --allow-outside, or confirm in the studio, only if you trust where it came from",
+        path.display(),
+        if files.len() == 1 { "a file" } else { "files" },
+        files.iter().map(|o| format!("{} {}", o.field, o.path.display())).collect::<Vec<_>>().join(", ")
+    )]
+    Outside {
+        path: PathBuf,
+        files: Vec<super::trust::Outside>,
+    },
     #[error("{}: subtitles: {source}", path.display())]
     Subtitles {
         path: PathBuf,
@@ -282,10 +292,37 @@ pub struct LoadedLesson {
 }
 
 impl LoadedLesson {
-    /// Reads a lesson from its file or folder and checks its structure.
+    /// Reads a lesson from its file or folder and checks its structure, and that the files
+    /// it names lie where it may name them (see [`super::trust`]; the user's allowances are
+    /// read from the default settings file).
     pub fn load(path: &Path) -> Result<Self, LessonError> {
+        Self::load_with_settings(path, crate::settings::default_settings_file().as_deref())
+    }
+
+    /// [`Self::load`] with the allowances of `settings_file` (none without one).
+    pub fn load_with_settings(
+        path: &Path,
+        settings_file: Option<&Path>,
+    ) -> Result<Self, LessonError> {
+        let loaded = Self::load_unchecked(path)?;
+        let settings = crate::settings::Settings::load(settings_file);
+        let files = super::trust::outside_files(&loaded, &settings);
+        if !files.is_empty() {
+            return Err(LessonError::Outside {
+                path: loaded.path,
+                files,
+            });
+        }
+        Ok(loaded)
+    }
+
+    /// Reads a lesson without checking where its files are: only for a lesson whose files
+    /// the user has just allowed.
+    pub fn load_unchecked(path: &Path) -> Result<Self, LessonError> {
         let path = resolve_lesson_path(path)?;
-        let text = read_text(&path)?;
+        // What a save that was killed left beside the file goes, now that it is opened.
+        crate::fsutil::remove_stale_temps(&path);
+        let text = read_text(&path, crate::limits::LESSON)?;
         let lesson = Lesson::from_json(&text, &path)?;
         Ok(Self { path, lesson })
     }

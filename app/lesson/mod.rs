@@ -4,6 +4,7 @@
 
 pub mod export;
 mod format;
+pub mod trust;
 
 pub use format::{
     LESSON_FILE, LESSON_FORMAT, Lesson, LessonError, LoadedLesson, Metadata, Provenance, Segment,

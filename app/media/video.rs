@@ -68,10 +68,11 @@ fn init() {
 
 fn open(path: &Path) -> Result<ffmpeg::format::context::Input, MediaError> {
     init();
-    if let Err(e) = std::fs::metadata(path) {
+    // FFmpeg opens the path itself: a pipe or device is refused before it could block.
+    if let Err(e) = crate::fsutil::check_input(path, crate::limits::MEDIA) {
         return Err(MediaError::Open {
             path: path.to_path_buf(),
-            message: e.to_string(),
+            message: e.source.to_string(),
         });
     }
     ffmpeg::format::input(path).map_err(|e| MediaError::Open {

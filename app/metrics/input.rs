@@ -31,7 +31,7 @@ pub enum MetricsInputError {
 }
 
 fn read_lines(path: &Path, vocab: Option<&Vocabulary>) -> Result<Vec<String>, MetricsInputError> {
-    let text = read_text(path)?;
+    let text = read_text(path, crate::limits::DATA)?;
     let lines: Vec<&str> = text.lines().collect();
     if lines.is_empty() {
         return Err(MetricsInputError::Empty {

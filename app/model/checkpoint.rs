@@ -124,7 +124,7 @@ pub fn load_for(
 /// Loads a checkpoint folder onto `device` (without a lexicon: see `load_for`).
 pub fn load(dir: &Path, device: &Device) -> Result<Model, CheckpointError> {
     let config_path = dir.join(CONFIG_FILE);
-    let text = fsutil::read_text(&config_path)?;
+    let text = fsutil::read_text(&config_path, crate::limits::CONFIG)?;
     let file: ConfigFile =
         fsutil::parse_json(&text).map_err(|e| invalid(&config_path, e.to_string()))?;
     if file.format != FORMAT {
@@ -135,7 +135,7 @@ pub fn load(dir: &Path, device: &Device) -> Result<Model, CheckpointError> {
     }
     file.config.check().map_err(|e| invalid(&config_path, e))?;
     let vocab_path = dir.join(VOCAB_FILE);
-    let text = fsutil::read_text(&vocab_path)?;
+    let text = fsutil::read_text(&vocab_path, crate::limits::VOCABULARY)?;
     let vocab: Vocabularies = fsutil::parse_json::<Vocabularies>(&text)
         .map_err(|e| invalid(&vocab_path, e.to_string()))?
         .reindex();
@@ -153,9 +153,7 @@ pub fn load(dir: &Path, device: &Device) -> Result<Model, CheckpointError> {
         ));
     }
     let weights = dir.join(WEIGHTS_FILE);
-    if !weights.is_file() {
-        return Err(invalid(&weights, "no such file"));
-    }
+    fsutil::check_input(&weights, crate::limits::WEIGHTS)?;
     let raw = candle_core::safetensors::load(&weights, device)
         .map_err(|e| invalid(&weights, format!("not a readable safetensors file: {e}")))?;
     let mut tensors = BTreeMap::new();
@@ -219,12 +217,8 @@ pub fn load(dir: &Path, device: &Device) -> Result<Model, CheckpointError> {
             format!("has an unknown tensor '{STATS_PREFIX}{key}'"),
         ));
     }
-    let mut model = Model::for_loading(file.config, vocab, device)
-        .map_err(|e| invalid(&config_path, format!("cannot build the model: {e}")))?;
-    model
-        .params
-        .load(&tensors)
-        .map_err(|e| invalid(&weights, e))?;
+    let mut model = Model::for_loading(file.config, vocab, tensors, device)
+        .map_err(|e| invalid(&weights, format!("does not fit {CONFIG_FILE}: {e}")))?;
     model
         .set_input_stats(input_stats)
         .map_err(|e| invalid(&weights, e.to_string()))?;

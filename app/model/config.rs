@@ -121,6 +121,44 @@ impl ModelConfig {
                 return Err(format!("{what} must be at least 1"));
             }
         }
+        // Sizes are bounded before anything is built from them (a hostile or mistyped
+        // configuration would otherwise ask for gigabytes).
+        let width = crate::limits::MODEL_WIDTH;
+        for (what, v) in [
+            ("d_av", self.d_av),
+            ("d_att", self.d_att),
+            ("d_ff_av", self.d_ff_av),
+            ("d_t", self.d_t),
+            ("d_ff_t", self.d_ff_t),
+            ("d_c", self.d_c),
+            ("d_ff_c", self.d_ff_c),
+            ("d_s", self.d_s),
+            ("h_s", self.h_s),
+            ("heads", self.heads),
+            ("layers", self.layers),
+            ("visual_in", self.visual_in),
+            ("audio_in", self.audio_in),
+            ("text_in", self.text_in.unwrap_or(1)),
+            ("max_len", self.max_len),
+        ] {
+            if v > width {
+                return Err(format!(
+                    "{what} is {v}, more than any model sous builds may have ({width})"
+                ));
+            }
+        }
+        let vocab = crate::limits::MODEL_VOCAB;
+        for (what, v) in [
+            ("v_act", self.v_act),
+            ("v_cap", self.v_cap),
+            ("v_txt", self.v_txt),
+        ] {
+            if v > vocab {
+                return Err(format!(
+                    "{what} is {v}, more tokens than a vocabulary may have ({vocab})"
+                ));
+            }
+        }
         if !self.d_att.is_multiple_of(self.heads) || !self.d_t.is_multiple_of(self.heads) {
             return Err(format!(
                 "d_att ({}) and d_t ({}) must divide into {} heads",

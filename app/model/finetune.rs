@@ -238,7 +238,7 @@ pub fn fine_tune(
 /// What the status bar says about a model folder: its id and a score, from `scores.json`
 /// (a fine-tuned model) or `card.json` (the bundled model).
 pub fn model_summary(dir: &Path) -> Option<String> {
-    if let Ok(text) = std::fs::read_to_string(dir.join(SCORES_FILE))
+    if let Ok(text) = crate::fsutil::read_text(&dir.join(SCORES_FILE), crate::limits::CONFIG)
         && let Ok(r) = serde_json::from_str::<FineTuneReport>(&text)
     {
         return Some(format!(
@@ -246,7 +246,7 @@ pub fn model_summary(dir: &Path) -> Option<String> {
             r.id, r.new.meteor, r.held_out_clips, r.old.meteor
         ));
     }
-    let text = std::fs::read_to_string(dir.join("card.json")).ok()?;
+    let text = crate::fsutil::read_text(&dir.join("card.json"), crate::limits::CONFIG).ok()?;
     let card: serde_json::Value = serde_json::from_str(&text).ok()?;
     let id = card.get("id")?.as_str()?.to_string();
     let meteor = card

@@ -14,8 +14,10 @@ use rand_chacha::ChaCha8Rng;
 #[derive(Clone)]
 pub struct ParamStore {
     vars: Arc<Mutex<BTreeMap<String, Var>>>,
-    /// `None` for a store whose values are about to be loaded: parameters start at zero.
+    /// The seeded initialisation of new parameters (`None` for a loaded store).
     rng: Option<Arc<Mutex<ChaCha8Rng>>>,
+    /// For a store built from a weight file: the file's tensors not yet taken.
+    loaded: Option<Arc<Mutex<BTreeMap<String, Tensor>>>>,
     device: Device,
 }
 
@@ -36,16 +38,19 @@ impl ParamStore {
         Self {
             vars: Arc::default(),
             rng: Some(Arc::new(Mutex::new(ChaCha8Rng::seed_from_u64(seed)))),
+            loaded: None,
             device: device.clone(),
         }
     }
 
-    /// A store whose parameters start at zero, for values that [`Self::load`] brings in (no
-    /// random draws for weights that are overwritten anyway).
-    pub fn for_loading(device: &Device) -> Self {
+    /// A store whose parameters are the tensors of a weight file: each parameter the model
+    /// asks for must be there, with the shape asked for, so a configuration that does not fit
+    /// its weights fails at its first parameter, before anything is allocated for it.
+    pub fn from_tensors(tensors: BTreeMap<String, Tensor>, device: &Device) -> Self {
         Self {
             vars: Arc::default(),
             rng: None,
+            loaded: Some(Arc::new(Mutex::new(tensors))),
             device: device.clone(),
         }
     }
@@ -59,6 +64,21 @@ impl ParamStore {
         let mut vars = self.vars.lock().expect("parameter store lock");
         if let Some(v) = vars.get(name) {
             return Ok(v.as_tensor().clone());
+        }
+        if let Some(loaded) = &self.loaded {
+            let Some(t) = loaded.lock().expect("loaded tensors lock").remove(name) else {
+                candle_core::bail!("the weight file has no tensor '{name}'");
+            };
+            if t.dims() != shape {
+                candle_core::bail!(
+                    "tensor '{name}' has shape {:?} in the weight file, the configuration asks for {shape:?}",
+                    t.dims()
+                );
+            }
+            let var = Var::from_tensor(&t.to_dtype(DType::F32)?.to_device(&self.device)?)?;
+            let t = var.as_tensor().clone();
+            vars.insert(name.to_string(), var);
+            return Ok(t);
         }
         let n: usize = shape.iter().product();
         let values: Vec<f32> = match &self.rng {
@@ -105,26 +125,15 @@ impl ParamStore {
         self.named().iter().map(|(_, v)| v.elem_count()).sum()
     }
 
-    /// Copies saved values in, by name; every parameter must be present with its shape.
-    pub fn load(&self, tensors: &BTreeMap<String, Tensor>) -> std::result::Result<(), String> {
-        let vars = self.vars.lock().expect("parameter store lock");
-        for (name, var) in vars.iter() {
-            let Some(t) = tensors.get(name) else {
-                return Err(format!("has no tensor '{name}'"));
-            };
-            if t.dims() != var.dims() {
-                return Err(format!(
-                    "tensor '{name}' has shape {:?}, the model needs {:?}",
-                    t.dims(),
-                    var.dims()
-                ));
-            }
-            var.set(t).map_err(|e| format!("tensor '{name}': {e}"))?;
-        }
-        if let Some(extra) = tensors.keys().find(|k| !vars.contains_key(*k)) {
-            return Err(format!("has a tensor '{extra}' this model does not have"));
-        }
-        Ok(())
+    /// The weight file's tensors that no parameter took (see [`Self::from_tensors`]).
+    pub fn unused(&self) -> Vec<String> {
+        self.loaded.as_ref().map_or_else(Vec::new, |l| {
+            l.lock()
+                .expect("loaded tensors lock")
+                .keys()
+                .cloned()
+                .collect()
+        })
     }
 }
 

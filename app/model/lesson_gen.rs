@@ -129,7 +129,7 @@ pub fn task_knowledge(
         let scene = crate::scene::Scene::load(path, vocab)?;
         scene.objects.iter().map(|o| o.class.clone()).collect()
     } else {
-        let text = crate::fsutil::read_text(path)?;
+        let text = crate::fsutil::read_text(path, crate::limits::SCENE)?;
         let mut out = Vec::new();
         for (i, word) in text
             .split([',', '\n'])

@@ -206,7 +206,7 @@ impl NarrationMemory {
         if !path.exists() {
             return Ok(None);
         }
-        let text = fsutil::read_text(&path)?;
+        let text = fsutil::read_text(&path, crate::limits::DATA)?;
         let memory: Self = fsutil::parse_json(&text).map_err(|e| MemoryError::Invalid {
             path: path.clone(),
             message: e.to_string(),

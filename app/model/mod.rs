@@ -198,9 +198,20 @@ impl Model {
         Self::with_params(config, vocab, ParamStore::new(seed, device))
     }
 
-    /// A model whose parameters start at zero, for a checkpoint's values to be loaded into.
-    pub fn for_loading(config: ModelConfig, vocab: Vocabularies, device: &Device) -> Result<Self> {
-        Self::with_params(config, vocab, ParamStore::for_loading(device))
+    /// A model whose parameters are the tensors of a checkpoint's weight file, which must
+    /// fit the configuration exactly (see [`ParamStore::from_tensors`]).
+    pub fn for_loading(
+        config: ModelConfig,
+        vocab: Vocabularies,
+        tensors: std::collections::BTreeMap<String, Tensor>,
+        device: &Device,
+    ) -> Result<Self> {
+        let params = ParamStore::from_tensors(tensors, device);
+        let model = Self::with_params(config, vocab, params)?;
+        if let Some(extra) = model.params.unused().first() {
+            candle_core::bail!("the weight file has a tensor '{extra}' this model does not have");
+        }
+        Ok(model)
     }
 
     fn with_params(config: ModelConfig, vocab: Vocabularies, params: ParamStore) -> Result<Self> {

@@ -110,7 +110,7 @@ impl Plan {
     /// Reads a plan written by `sous plan --out` and checks that its trajectory can be played:
     /// at least one sample, one value per joint, finite numbers, time running forward.
     pub fn load(path: &std::path::Path) -> Result<Self, PlanFileError> {
-        let text = crate::fsutil::read_text(path)?;
+        let text = crate::fsutil::read_text(path, crate::limits::DATA)?;
         let plan: Plan =
             crate::fsutil::parse_json(&text).map_err(|source| PlanFileError::Json {
                 path: path.to_path_buf(),
@@ -927,6 +927,14 @@ impl<'a> Planner<'a> {
         let mut kept_any = false;
         let mut skipping_close = false;
         for (phase_index, phase) in skill.phases.iter().enumerate() {
+            let max = crate::limits::TRAJECTORY_SAMPLES;
+            if state.samples.len() as f64 + phase.duration_secs() / self.options.dt > max as f64 {
+                return Err(format!(
+                    "the plan would have more than {max} samples (dt {} s); plan fewer steps \
+                     or a larger dt",
+                    self.options.dt
+                ));
+            }
             // A move phase the caller skips also skips the gripper event that follows it.
             let goal_pose = match phase.target() {
                 Some(goal) if !keep(Some(goal)) => {

@@ -174,6 +174,15 @@ impl Phase {
             Phase::Gripper { .. } => None,
         }
     }
+
+    /// How long the phase lasts.
+    pub fn duration_secs(&self) -> f64 {
+        match self {
+            Phase::Transport { duration_secs, .. }
+            | Phase::Move { duration_secs, .. }
+            | Phase::Gripper { duration_secs, .. } => *duration_secs,
+        }
+    }
 }
 
 /// A named skill.
@@ -222,10 +231,10 @@ impl SkillLibrary {
 
     /// A library from a folder holding `skills.json`, `verbs.json` and the demonstrations.
     pub fn load(dir: &Path) -> Result<Self, SkillError> {
-        let skills = read_text(&dir.join("skills.json"))?;
-        let verbs = read_text(&dir.join("verbs.json"))?;
+        let skills = read_text(&dir.join("skills.json"), crate::limits::SKILLS)?;
+        let verbs = read_text(&dir.join("verbs.json"), crate::limits::SKILLS)?;
         Self::from_sources(dir, &skills, &verbs, &|name| {
-            Ok(read_text(&dir.join(name))?)
+            Ok(read_text(&dir.join(name), crate::limits::SKILLS)?)
         })
     }
 
@@ -273,10 +282,15 @@ impl SkillLibrary {
             let mut phases = Vec::new();
             for (k, p) in s.phases.iter().enumerate() {
                 let at = format!("skills[{i}].phases[{k}]");
-                if !(p.duration_secs.is_finite() && p.duration_secs > 0.0) {
+                let max = crate::limits::PHASE_SECS;
+                if !(p.duration_secs.is_finite() && p.duration_secs > 0.0 && p.duration_secs <= max)
+                {
                     return Err(invalid(
                         &skills_path,
-                        format!("{at}: duration_secs must be > 0"),
+                        format!(
+                            "{at}: duration_secs must be > 0 and at most {max} (got {})",
+                            p.duration_secs
+                        ),
                     ));
                 }
                 let phase = match (p.space, &p.demo, p.to, p.gripper) {

@@ -215,7 +215,7 @@ pub enum SceneError {
 impl Scene {
     /// Reads and checks a scene file against the vocabulary (object classes are nouns).
     pub fn load(path: &Path, vocab: &Vocabulary) -> Result<Self, SceneError> {
-        let text = read_text(path)?;
+        let text = read_text(path, crate::limits::SCENE)?;
         Self::from_json(&text, path, vocab)
     }
 

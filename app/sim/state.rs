@@ -95,7 +95,7 @@ pub struct StateRecord {
 impl StateRecord {
     /// Reads a record; an error names the file and the line.
     pub fn load(path: &std::path::Path) -> Result<Self, RecordError> {
-        let text = crate::fsutil::read_text(path)?;
+        let text = crate::fsutil::read_text(path, crate::limits::DATA)?;
         Self::parse(&text, path)
     }
 

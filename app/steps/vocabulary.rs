@@ -371,7 +371,7 @@ impl Vocabulary {
     pub fn load_epic(dir: &Path) -> Result<Self, VocabError> {
         let load = |kind, name: &str| -> Result<ClassList, VocabError> {
             let path = dir.join(name);
-            let text = read_text(&path)?;
+            let text = read_text(&path, crate::limits::VOCABULARY)?;
             ClassList::from_csv(kind, &path, &text)
         };
         Ok(Self {

@@ -395,7 +395,7 @@ pub fn pending_autosave(loaded: &LoadedLesson) -> Option<Result<Autosaved, Lesso
     if !path.is_file() {
         return None;
     }
-    let read = crate::fsutil::read_text(&path)
+    let read = crate::fsutil::read_text(&path, crate::limits::LESSON)
         .map_err(LessonError::from)
         .and_then(|text| Lesson::from_json(&text, &path));
     // Edited cues are autosaved beside the subtitle file the autosaved lesson names.

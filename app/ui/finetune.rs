@@ -291,7 +291,7 @@ fn remember_model(root: &Path, dir: &Path) -> Result<(), crate::fsutil::FileErro
 
 /// The model the studio last switched to, if its folder still holds a model.
 pub fn remembered_model(root: &Path) -> Option<PathBuf> {
-    let text = std::fs::read_to_string(root.join(IN_USE_FILE)).ok()?;
+    let text = crate::fsutil::read_text(&root.join(IN_USE_FILE), crate::limits::CONFIG).ok()?;
     let dir = PathBuf::from(text.trim());
     dir.join("config.json").is_file().then_some(dir)
 }

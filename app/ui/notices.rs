@@ -25,7 +25,7 @@ pub struct Notices {
 
 impl Notices {
     pub fn push(&mut self, level: Level, text: impl Into<String>) {
-        let text = text.into();
+        let text = crate::fsutil::printable_message(&text.into());
         match level {
             Level::Error => tracing::error!("{text}"),
             Level::Warning => tracing::warn!("{text}"),

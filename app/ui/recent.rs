@@ -22,7 +22,7 @@ impl Recent {
     pub fn load(file: Option<PathBuf>) -> Self {
         let paths = file
             .as_deref()
-            .and_then(|f| std::fs::read_to_string(f).ok())
+            .and_then(|f| crate::fsutil::read_text(f, crate::limits::CONFIG).ok())
             .and_then(|t| serde_json::from_str::<Vec<PathBuf>>(&t).ok())
             .unwrap_or_default();
         Self { file, paths }

@@ -13,7 +13,7 @@ use super::notices::Notices;
 use super::player::{AudioOut, Clock, DecodedAudio, VideoSource, decode_audio_in_background};
 use super::preview::{Preview, Scope, Workbench};
 use super::recent::Recent;
-use crate::lesson::{Lesson, LoadedLesson, Provenance, Segment, StepEntry, export};
+use crate::lesson::{Lesson, LessonError, LoadedLesson, Provenance, Segment, StepEntry, export};
 use crate::media::MediaError;
 use crate::model::lesson_gen::Streams;
 use crate::steps::Vocabulary;
@@ -148,6 +148,10 @@ pub struct Studio {
     /// Frame times of the last frames (seconds), for the status bar and `--bench-frames`.
     pub frame_secs: Vec<f64>,
     last_frame: Option<Instant>,
+    /// Why the last lesson asked for could not be opened (`None` once one is open).
+    pub open_error: Option<String>,
+    /// A lesson waiting for the user to allow the files it names outside its folder.
+    pub confirm_outside: Option<(PathBuf, Vec<crate::lesson::trust::Outside>)>,
 }
 
 impl Studio {
@@ -198,6 +202,8 @@ impl Studio {
             last_text_edit: None,
             frame_secs: Vec::new(),
             last_frame: None,
+            open_error: None,
+            confirm_outside: None,
             options,
         };
         // The Whisper folder given, else the one chosen last (if it is still one).
@@ -230,33 +236,102 @@ impl Studio {
     pub fn open_path(&mut self, path: &Path) {
         self.stop_recording();
         self.autosave_now();
-        match LoadedLesson::load(path) {
-            Ok(loaded) => {
-                self.pending_restore = match pending_autosave(&loaded) {
-                    Some(Ok(lesson)) => {
-                        // The path is in the status bar; the message stays the same wherever
-                        // the lesson lives.
-                        self.notices.warn(
-                            "This lesson has unsaved edits from an earlier session: restore or discard them (top right)",
-                        );
-                        Some(lesson)
-                    }
-                    Some(Err(e)) => {
-                        self.notices
-                            .warn(format!("an autosave was found but cannot be read: {e}"));
-                        None
-                    }
-                    None => None,
-                };
-                self.recent.add(&loaded.path);
-                self.set_document(Document::new(loaded));
+        self.confirm_outside = None;
+        match LoadedLesson::load_with_settings(path, self.options.settings_file.as_deref()) {
+            Ok(loaded) => self.open_loaded(loaded),
+            Err(LessonError::Outside { path, files }) => {
+                let message = LessonError::Outside {
+                    path: path.clone(),
+                    files: files.clone(),
+                }
+                .to_string();
+                self.notices.warn(format!("not opened yet: {message}"));
+                self.open_error = Some(message);
+                self.confirm_outside = Some((path, files));
             }
             Err(e) => {
                 self.notices.error(format!("cannot open the lesson: {e}"));
+                self.open_error = Some(e.to_string());
                 if self.doc.lesson().segments.is_empty() && self.workbench.is_none() {
                     self.attach_media();
                 }
             }
+        }
+    }
+
+    /// Opens a lesson that was read (its files' places checked or allowed).
+    fn open_loaded(&mut self, loaded: LoadedLesson) {
+        self.pending_restore = match pending_autosave(&loaded) {
+            Some(Ok(lesson)) => {
+                // The path is in the status bar; the message stays the same wherever the
+                // lesson lives.
+                self.notices.warn(
+                    "This lesson has unsaved edits from an earlier session: restore or discard them (top right)",
+                );
+                Some(lesson)
+            }
+            Some(Err(e)) => {
+                self.notices
+                    .warn(format!("an autosave was found but cannot be read: {e}"));
+                None
+            }
+            None => None,
+        };
+        self.recent.add(&loaded.path);
+        self.open_error = None;
+        self.set_document(Document::new(loaded));
+    }
+
+    /// The user's answer to "this lesson names files outside its folder": open it (and
+    /// remember that these files are allowed for it), or not.
+    pub fn answer_outside(&mut self, open: bool) {
+        let Some((path, files)) = self.confirm_outside.take() else {
+            return;
+        };
+        if !open {
+            return;
+        }
+        let allowed: Vec<PathBuf> = files.iter().map(|o| o.path.clone()).collect();
+        crate::lesson::trust::allow(self.options.settings_file.as_deref(), &path, &allowed);
+        match LoadedLesson::load_unchecked(&path) {
+            Ok(loaded) => self.open_loaded(loaded),
+            Err(e) => {
+                self.notices.error(format!("cannot open the lesson: {e}"));
+                self.open_error = Some(e.to_string());
+            }
+        }
+    }
+
+    /// The question asked by [`Self::answer_outside`], as a modal window.
+    fn outside_ui(&mut self, ctx: &egui::Context) {
+        let Some((path, files)) = &self.confirm_outside else {
+            return;
+        };
+        let mut answer = None;
+        egui::Modal::new(egui::Id::unique("sous").with("confirm outside")).show(ctx, |ui| {
+            ui.set_max_width(560.0);
+            ui.heading("Open a lesson that names files outside its folder?");
+            ui.label(path.display().to_string());
+            ui.add_space(6.0);
+            for o in files {
+                ui.label(format!("{}: {}", o.field, o.path.display()));
+            }
+            ui.add_space(6.0);
+            ui.label(
+                "A lesson can name any file you can read. Open it only if you trust where \
+                 it came from; these files are then allowed for this lesson.",
+            );
+            ui.horizontal(|ui| {
+                if ui.button("Open it").clicked() {
+                    answer = Some(true);
+                }
+                if ui.button("Cancel").clicked() {
+                    answer = Some(false);
+                }
+            });
+        });
+        if let Some(open) = answer {
+            self.answer_outside(open);
         }
     }
 
@@ -778,6 +853,11 @@ impl Studio {
     pub fn save_as(&mut self, path: &Path) {
         match self.doc.save_as(path) {
             Ok(()) => {
+                // Files the lesson named before it moved stay the user's choice.
+                crate::lesson::trust::allow_its_files(
+                    self.options.settings_file.as_deref(),
+                    &self.doc.loaded,
+                );
                 self.recent.add(path);
                 self.notices.info(format!("saved {}", path.display()));
             }
@@ -1237,6 +1317,7 @@ impl Studio {
             self.help_ui(&ctx);
         }
         super::finetune::fine_tune_ui(self, &ctx);
+        self.outside_ui(&ctx);
         // While an earlier session's autosave is on offer, it is not written over.
         if self.pending_restore.is_none()
             && let Err(e) = self.doc.autosave(false)

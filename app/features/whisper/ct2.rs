@@ -122,8 +122,8 @@ impl Reader<'_> {
 impl Ct2File {
     /// Reads the header and the table of variables (the weights stay in the mapped file).
     pub fn open(path: &Path) -> Result<Self, WhisperError> {
-        super::regular_file(path, "a model.bin")?;
-        let file = std::fs::File::open(path).map_err(|e| invalid(path, e.to_string()))?;
+        let file = crate::fsutil::open_input(path, crate::limits::WEIGHTS)
+            .map_err(|e| invalid(path, e.source.to_string()))?;
         // SAFETY: the file is mapped read-only; sous does not change it while it is mapped.
         let bytes = unsafe { memmap2::Mmap::map(&file) }
             .map_err(|e| invalid(path, format!("cannot map the file: {e}")))?;

@@ -61,16 +61,11 @@ fn invalid(path: &Path, message: impl Into<String>) -> WhisperError {
     }
 }
 
-/// `path` is a regular file (a pipe would block, a device never end).
-fn regular_file(path: &Path, what: &str) -> Result<(), WhisperError> {
-    let meta = std::fs::metadata(path).map_err(|e| invalid(path, e.to_string()))?;
-    if !meta.is_file() {
-        return Err(invalid(
-            path,
-            format!("not a regular file (a folder, pipe or device), so not {what}"),
-        ));
-    }
-    Ok(())
+/// `path` is a regular file within `limit` (a pipe would block, a device never end).
+fn regular_file(path: &Path, limit: crate::fsutil::Limit) -> Result<(), WhisperError> {
+    crate::fsutil::check_input(path, limit)
+        .map(|_| ())
+        .map_err(|e| invalid(path, e.source.to_string()))
 }
 
 /// The shipped mel filter bank for `n_mels` bins: `n_mels` rows of `N_FFT / 2 + 1` weights.
@@ -110,7 +105,7 @@ impl Whisper {
     pub fn load(dir: &Path, device: &Device) -> Result<Self, WhisperError> {
         let layout = Layout::of(dir)?;
         let tok_path = dir.join("tokenizer.json");
-        regular_file(&tok_path, "a tokenizer")?;
+        regular_file(&tok_path, crate::limits::VOCABULARY)?;
         let tokenizer = Tokenizer::from_file(&tok_path)
             .map_err(|e| invalid(&tok_path, format!("not a tokenizer: {e}")))?;
         let id = |token: &str| {

@@ -93,7 +93,7 @@ fn ids(value: Option<&serde_json::Value>) -> Vec<u32> {
 
 fn read_config(dir: &Path) -> Result<serde_json::Value, WhisperError> {
     let path = dir.join("config.json");
-    let text = crate::fsutil::read_text_limited(&path, 1 << 20, "a Whisper config")
+    let text = crate::fsutil::read_text(&path, crate::limits::CONFIG)
         .map_err(|e| invalid(&path, e.to_string()))?;
     let value: serde_json::Value = crate::fsutil::parse_json(&text)
         .map_err(|e| invalid(&path, format!("not a Whisper config: {e}")))?;
@@ -215,7 +215,7 @@ fn load_hf(
 ) -> Result<Loaded, WhisperError> {
     let path = dir.join("model.safetensors");
     let config_path = dir.join("config.json");
-    super::regular_file(&path, "model.safetensors")?;
+    super::regular_file(&path, crate::limits::WEIGHTS)?;
     // SAFETY: the file is mapped read-only; sous does not change it while it is mapped.
     let st = unsafe { MmapedSafetensors::new(&path) }
         .map_err(|e| invalid(&path, format!("cannot read the weights: {e}")))?;

@@ -89,7 +89,7 @@ pub fn parse(
 
 /// Reads an SRT or WebVTT file, the format taken from its extension or header.
 pub fn read(path: &Path) -> Result<SubtitleTrack, SubtitleError> {
-    let text = read_text(path)?;
+    let text = read_text(path, crate::limits::SUBTITLES)?;
     let format = SubtitleFormat::detect(path, &text);
     parse(&text, format, path)
 }

@@ -27,7 +27,7 @@ pub(super) fn parse(text: &str) -> Result<Vec<Cue>, LineError> {
                 i + 1,
                 format!(
                     "expected a cue number or a timing line, found '{}'",
-                    lines[i].trim()
+                    crate::fsutil::excerpt(lines[i].trim())
                 ),
             ));
         }

@@ -1,9 +1,11 @@
 //! Shared pieces of the SRT and WebVTT syntax: timestamps, timing lines and cue text.
 
+use crate::fsutil::excerpt;
+
 /// Parses `HH:MM:SS,mmm`, `HH:MM:SS.mmm` or `MM:SS.mmm` (hours of any width, 1 to 3
 /// fraction digits) into seconds.
 pub fn parse_timestamp(text: &str) -> Result<f64, String> {
-    let bad = || format!("bad timestamp '{text}' (expected HH:MM:SS,mmm)");
+    let bad = || format!("bad timestamp '{}' (expected HH:MM:SS,mmm)", excerpt(text));
     let (clock, fraction) = text.split_once([',', '.']).ok_or_else(bad)?;
     if fraction.is_empty() || fraction.len() > 3 || !fraction.bytes().all(|b| b.is_ascii_digit()) {
         return Err(bad());
@@ -28,7 +30,8 @@ pub fn parse_timestamp(text: &str) -> Result<f64, String> {
     let s = number(seconds, Some(2))?;
     if m >= 60 || s >= 60 {
         return Err(format!(
-            "bad timestamp '{text}' (minutes and seconds must be below 60)"
+            "bad timestamp '{}' (minutes and seconds must be below 60)",
+            excerpt(text)
         ));
     }
     let frac: f64 = format!("0.{fraction}").parse().map_err(|_| bad())?;
@@ -60,7 +63,7 @@ pub fn parse_timing(line: &str) -> Result<(f64, f64), String> {
     let Some((start, rest)) = line.split_once("-->") else {
         return Err(format!(
             "bad timing line '{}' (expected 'start --> end')",
-            line.trim()
+            excerpt(line.trim())
         ));
     };
     let start_secs = parse_timestamp(start.trim())?;
@@ -69,8 +72,8 @@ pub fn parse_timing(line: &str) -> Result<(f64, f64), String> {
     if end_secs < start_secs {
         return Err(format!(
             "cue ends at {} before it starts at {}",
-            end_text,
-            start.trim()
+            excerpt(end_text),
+            excerpt(start.trim())
         ));
     }
     Ok((start_secs, end_secs))

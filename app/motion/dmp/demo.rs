@@ -36,7 +36,7 @@ impl Trajectory {
     /// Reads a CSV with a `t,<names>` header; times must increase strictly and every value
     /// must be a finite number.
     pub fn read_csv(path: &Path) -> Result<Self, DmpError> {
-        let text = read_text(path)?;
+        let text = read_text(path, crate::limits::SKILLS)?;
         Self::parse_csv(&text, path)
     }
 
@@ -55,8 +55,8 @@ impl Trajectory {
             return Err(err(
                 1,
                 format!(
-                    "the header must start with 't', found {:?}",
-                    header.get(0).unwrap_or("")
+                    "the header must start with 't', found '{}'",
+                    crate::fsutil::excerpt(header.get(0).unwrap_or(""))
                 ),
             ));
         }
@@ -76,9 +76,10 @@ impl Trajectory {
             let mut values = Vec::with_capacity(record.len());
             for (col, field) in record.iter().enumerate() {
                 let name = if col == 0 { "t" } else { &names[col - 1] };
-                let v: f64 = field
-                    .parse()
-                    .map_err(|_| err(line, format!("{name}: '{field}' is not a number")))?;
+                let v: f64 = field.parse().map_err(|_| {
+                    let field = crate::fsutil::excerpt(field);
+                    err(line, format!("{name}: '{field}' is not a number"))
+                })?;
                 if !v.is_finite() {
                     return Err(err(line, format!("{name}: {field} is not a finite number")));
                 }
@@ -91,6 +92,15 @@ impl Trajectory {
                 return Err(err(
                     line,
                     format!("time {t} does not come after {last}; times must increase strictly"),
+                ));
+            }
+            if times.len() == crate::limits::DEMO_SAMPLES {
+                return Err(err(
+                    line,
+                    format!(
+                        "more than {} samples; a demonstration needs far fewer",
+                        crate::limits::DEMO_SAMPLES
+                    ),
                 ));
             }
             times.push(t);

@@ -116,6 +116,12 @@ pub(super) fn check_demo(demo: &Trajectory, n_weights: usize) -> Result<(), DmpE
             "a DMP needs at least 2 weights per dimension, got {n_weights}"
         )));
     }
+    let max = crate::limits::DMP_WEIGHTS;
+    if n_weights > max {
+        return Err(DmpError::Argument(format!(
+            "{n_weights} weights per dimension, more than a DMP may have ({max})"
+        )));
+    }
     if demo.times.len() < MIN_DEMO_ROWS {
         return Err(DmpError::Argument(format!(
             "a demonstration needs at least {MIN_DEMO_ROWS} samples, got {}",
@@ -231,6 +237,12 @@ impl Dmp {
         if !(dt > 0.0 && dt.is_finite() && execution_time > 0.0 && execution_time.is_finite()) {
             return Err(DmpError::Argument(format!(
                 "dt ({dt}) and the time ({execution_time}) must be > 0"
+            )));
+        }
+        let max = crate::limits::TRAJECTORY_SAMPLES;
+        if execution_time / dt > max as f64 {
+            return Err(DmpError::Argument(format!(
+                "{execution_time} s at dt {dt} s is more than {max} samples"
             )));
         }
         if start.iter().chain(goal).any(|v| !v.is_finite()) {

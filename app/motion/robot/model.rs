@@ -194,12 +194,6 @@ pub fn resolve_mesh(filename: &str, urdf_dir: &Path, package_paths: &[PathBuf]) 
     full.is_file().then_some(full)
 }
 
-/// The largest URDF read (the biggest of pybullet_data's 1,095 is under 1 MB).
-pub const MAX_URDF_BYTES: u64 = 32 << 20;
-/// The deepest element nesting accepted: a URDF needs 5 (robot, link, visual, geometry,
-/// mesh); xacro output and vendor extensions add a few.
-pub const MAX_URDF_DEPTH: usize = 64;
-
 /// Refuses XML nested deeper than `max_depth` before urdf-rs parses it recursively (a deep
 /// file would overflow its stack). Syntax errors are left to urdf-rs, which names them.
 fn check_depth(text: &str, max_depth: usize) -> Result<(), String> {
@@ -227,7 +221,7 @@ fn check_depth(text: &str, max_depth: usize) -> Result<(), String> {
 impl Robot {
     /// Reads a URDF file; meshes are looked up beside it and under `package_paths`.
     pub fn load(path: &Path, package_paths: &[PathBuf]) -> Result<Self, RobotError> {
-        let text = crate::fsutil::read_text_limited(path, MAX_URDF_BYTES, "a URDF")?;
+        let text = crate::fsutil::read_text(path, crate::limits::URDF)?;
         let dir = path
             .parent()
             .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
@@ -241,7 +235,7 @@ impl Robot {
         dir: &Path,
         package_paths: &[PathBuf],
     ) -> Result<Self, RobotError> {
-        check_depth(text, MAX_URDF_DEPTH).map_err(|message| RobotError::Urdf {
+        check_depth(text, crate::limits::XML_DEPTH).map_err(|message| RobotError::Urdf {
             path: path.to_path_buf(),
             message,
         })?;
@@ -259,6 +253,16 @@ impl Robot {
             return Err(invalid(
                 "robot".into(),
                 "it has no name (<robot name=\"...\">), which URDF requires".into(),
+            ));
+        }
+        let max_links = crate::limits::ROBOT_LINKS;
+        if urdf.links.len() > max_links {
+            return Err(invalid(
+                "robot".into(),
+                format!(
+                    "{} links, more than sous plans for ({max_links})",
+                    urdf.links.len()
+                ),
             ));
         }
         let mut link_index = HashMap::new();
@@ -447,9 +451,25 @@ impl Robot {
                 "it is on a cycle, not reachable from the root".into(),
             ));
         }
-        let active = (0..joints.len())
+        let active: Vec<usize> = (0..joints.len())
             .filter(|&i| joints[i].kind.is_planned() && joints[i].mimic.is_none())
             .collect();
+        // Inverse kinematics solves for every moving joint between the root and the tool.
+        let mut moving = vec![0usize; links.len()];
+        for &j in &order {
+            let joint = &joints[j];
+            moving[joint.child] = moving[joint.parent] + usize::from(active.contains(&j));
+            if moving[joint.child] > crate::limits::CHAIN_JOINTS {
+                return Err(invalid(
+                    format!("link '{}'", links[joint.child].name),
+                    format!(
+                        "more than {} moving joints between it and the root; inverse \
+                         kinematics is bounded to that many",
+                        crate::limits::CHAIN_JOINTS
+                    ),
+                ));
+            }
+        }
         Ok(Self {
             name: urdf.name,
             links,

@@ -1,0 +1,125 @@
+//! Which files a lesson may name. A lesson is a file people pass around; one that names
+//! `/etc/shadow` or `~/.ssh/id_rsa` as its subtitles must not get that file read, quoted in
+//! an error or exported. So a lesson's files must lie in its own folder tree, unless the
+//! user chose otherwise:
+//!
+//! - the lesson's folder, or, for a lesson in a `lessons/` folder (`PROJECT/lessons/NAME/`,
+//!   as sous's bundled lessons and kitchen-bench data sets are laid out), the whole project
+//!   folder (`PROJECT/videos`, `PROJECT/scenes`, ...);
+//! - sous's own assets folder (the bundled scenes and robots);
+//! - files the user allowed for this lesson: named on the command line when the lesson was
+//!   made (`sous lesson import`), chosen in the studio, or confirmed when it asked. These are
+//!   kept in the user's settings, never in the lesson, so a lesson cannot allow itself;
+//! - anything, for one run, with `--allow-outside`.
+//!
+//! Paths are compared after symbolic links are resolved, so a link inside the folder that
+//! points out of it counts as outside.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use super::LoadedLesson;
+use crate::settings::Settings;
+
+static ALLOW_OUTSIDE: AtomicBool = AtomicBool::new(false);
+
+/// `--allow-outside`: lessons of this run may name files anywhere.
+pub fn set_allow_outside(allow: bool) {
+    ALLOW_OUTSIDE.store(allow, Ordering::Relaxed);
+}
+
+fn allow_outside() -> bool {
+    ALLOW_OUTSIDE.load(Ordering::Relaxed)
+}
+
+/// The folder tree a lesson's files must lie in: its folder, or `PROJECT` for
+/// `PROJECT/lessons/NAME/lesson.json`.
+pub fn lesson_root(lesson_file: &Path) -> PathBuf {
+    let dir = match lesson_file.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let dir = dir.canonicalize().unwrap_or(dir);
+    match dir.parent() {
+        Some(lessons) if lessons.file_name().is_some_and(|n| n == "lessons") => lessons
+            .parent()
+            .map_or_else(|| dir.clone(), Path::to_path_buf),
+        _ => dir,
+    }
+}
+
+/// A file a lesson names outside the trees it may use.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Outside {
+    /// The lesson's field: "video", "audio", "subtitles" or "scene".
+    pub field: &'static str,
+    /// The path as resolved (symbolic links followed).
+    pub path: PathBuf,
+}
+
+/// The canonical form of a lesson's file; `None` when it does not exist (nothing would be
+/// read from it).
+fn canonical(path: &Path) -> Option<PathBuf> {
+    path.canonicalize().ok()
+}
+
+/// The files `loaded` names that lie outside its trees and that `settings` does not allow.
+/// Empty with `--allow-outside`.
+pub fn outside_files(loaded: &LoadedLesson, settings: &Settings) -> Vec<Outside> {
+    if allow_outside() {
+        return Vec::new();
+    }
+    let mut roots = vec![lesson_root(&loaded.path)];
+    if let Ok(bundle) = crate::bundle::get()
+        && let Some(assets) = canonical(&bundle.assets)
+    {
+        roots.push(assets);
+    }
+    let allowed = canonical(&loaded.path)
+        .and_then(|p| settings.outside_allowed.get(&p))
+        .cloned()
+        .unwrap_or_default();
+    let l = &loaded.lesson;
+    [
+        ("video", &l.video),
+        ("audio", &l.audio),
+        ("subtitles", &l.subtitles),
+        ("scene", &l.scene),
+    ]
+    .into_iter()
+    .filter_map(|(field, rel)| {
+        let path = canonical(&loaded.resolve(rel.as_deref()?))?;
+        let inside = roots.iter().any(|r| path.starts_with(r)) || allowed.contains(&path);
+        (!inside).then_some(Outside { field, path })
+    })
+    .collect()
+}
+
+/// Records that the user allowed `files` for the lesson at `lesson_file`, in the settings
+/// file (nothing is kept without one).
+pub fn allow(settings_file: Option<&Path>, lesson_file: &Path, files: &[PathBuf]) {
+    let Some(lesson) = canonical(lesson_file) else {
+        return;
+    };
+    let files: Vec<PathBuf> = files.iter().filter_map(|f| canonical(f)).collect();
+    if files.is_empty() {
+        return;
+    }
+    let mut settings = Settings::load(settings_file);
+    let entry = settings.outside_allowed.entry(lesson).or_default();
+    let before = entry.len();
+    entry.extend(files);
+    if entry.len() != before {
+        settings.save(settings_file);
+    }
+}
+
+/// Records, for a lesson just written, that its files outside its trees were the user's
+/// choice (they were named on the command line or picked in the studio).
+pub fn allow_its_files(settings_file: Option<&Path>, loaded: &LoadedLesson) {
+    let outside: Vec<PathBuf> = outside_files(loaded, &Settings::load(settings_file))
+        .into_iter()
+        .map(|o| o.path)
+        .collect();
+    allow(settings_file, &loaded.path, &outside);
+}

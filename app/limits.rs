@@ -1,0 +1,95 @@
+//! Every limit sous puts on what it reads, with its reason. A file or field beyond one is an
+//! error that names the file, the field and the limit; docs/limits.md lists them all (a test
+//! keeps that list complete).
+
+use crate::fsutil::Limit;
+
+// --- Input files: sous reads only regular files (a pipe, socket or device is an error, since
+// reading `/dev/zero` or a FIFO never ends), and at most this many bytes of each kind.
+
+/// A lesson (`lesson.json`): a two-hour video cut every two seconds, with captions and
+/// ten steps per segment, is about 3 MB.
+pub const LESSON: Limit = Limit::new("a lesson", 64 << 20);
+/// SRT or WebVTT subtitles: a three-hour film's subtitles are about 200 KB.
+pub const SUBTITLES: Limit = Limit::new("a subtitle file", 16 << 20);
+/// A URDF robot description: the largest of the 1,095 in pybullet_data is under 1 MB.
+pub const URDF: Limit = Limit::new("a URDF", 32 << 20);
+/// A workbench scene: a few hundred objects take a few hundred KB.
+pub const SCENE: Limit = Limit::new("a scene", 16 << 20);
+/// A skill library (`skills.json`, `verbs.json`) or one recorded skill demonstration.
+pub const SKILLS: Limit = Limit::new("a skill file", 64 << 20);
+/// A small settings or configuration file: a model's `config.json`, a Whisper
+/// `config.json`, the studio's settings and recent files, a model card.
+pub const CONFIG: Limit = Limit::new("a configuration file", 1 << 20);
+/// A vocabulary: class lists (EPIC-100's noun list is 60 KB), a model's token list.
+pub const VOCABULARY: Limit = Limit::new("a vocabulary file", 16 << 20);
+/// Annotations and data lists: EPIC-KITCHENS CSVs (the train split is 11 MB), YouCookII
+/// JSON (12 MB), clip lists (JSONL), feature manifests, hypothesis and reference files,
+/// plans and trajectories.
+pub const DATA: Limit = Limit::new("a data file", 1 << 30);
+/// A NumPy feature matrix, read whole: an hour of 2,048-wide features at 30 frames a
+/// second is 884 MB in float32.
+pub const NPY: Limit = Limit::new("a NumPy matrix", 4 << 30);
+/// Word vectors (GloVe text, .npy or parquet), read as a stream: glove.840B.300d is 5.6 GB.
+pub const WORD_VECTORS: Limit = Limit::new("a word-vector file", 16 << 30);
+/// Model weights (safetensors, CTranslate2 `model.bin`), mapped into memory rather than
+/// read: large-v3 Whisper in float32 is 6.2 GB.
+pub const WEIGHTS: Limit = Limit::new("a weight file", 64 << 30);
+/// Video and audio, decoded as a stream by FFmpeg.
+pub const MEDIA: Limit = Limit::new("a video or audio file", 1 << 40);
+
+// --- What a file may ask for.
+
+/// Element nesting in XML (URDF): a URDF needs 5 levels (robot, link, visual, geometry,
+/// mesh); xacro output and vendor extensions add a few. urdf-rs parses recursively, so a
+/// deeply nested file would overflow the stack.
+pub const XML_DEPTH: usize = 64;
+/// Links in a robot: the largest real arms and hands have under 100; forward and inverse
+/// kinematics walk every joint of a chain each iteration.
+pub const ROBOT_LINKS: usize = 1_000;
+/// Joints between the base and the tool: inverse kinematics builds a Jacobian of this many
+/// columns per iteration.
+pub const CHAIN_JOINTS: usize = 64;
+/// One phase of a skill (reach, grasp, pour, ...): no kitchen motion lasts longer.
+pub const PHASE_SECS: f64 = 600.0;
+/// Samples of one planned trajectory: an hour of motion at 100 Hz.
+pub const TRAJECTORY_SAMPLES: usize = 360_000;
+/// Samples of one recorded demonstration: 100 s at 1 kHz. Fitting builds a matrix of
+/// samples x weights.
+pub const DEMO_SAMPLES: usize = 100_000;
+/// Basis functions per dimension of a DMP: demonstrations are fitted with 10 to 100.
+pub const DMP_WEIGHTS: usize = 500;
+/// Any one width, depth or length in a model's `config.json` (d_att, d_ff_av, heads,
+/// layers, input widths, max_len): the paper's model is 768 wide; a positional table of
+/// 2,048 positions at this width is 128 MB. The weight file's tensor shapes must then match
+/// the configuration exactly, parameter by parameter, before each one is taken.
+pub const MODEL_WIDTH: usize = 16_384;
+/// Tokens of a model's vocabularies (v_act, v_cap, v_txt).
+pub const MODEL_VOCAB: usize = 1 << 20;
+
+// --- Error messages.
+
+/// Characters of a file's content quoted in an error message, escaped: enough to recognise
+/// the line, never a whole line of a huge or binary file.
+pub const EXCERPT_CHARS: usize = 80;
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn docs_list_every_limit() {
+        let source = include_str!("limits.rs");
+        let docs = include_str!("../docs/limits.md");
+        let names: Vec<&str> = source
+            .lines()
+            .filter_map(|l| l.strip_prefix("pub const "))
+            .filter_map(|l| l.split(':').next())
+            .collect();
+        assert!(names.len() >= 20, "{names:?}");
+        for name in names {
+            assert!(
+                docs.contains(&format!("| `{name}` |")),
+                "docs/limits.md does not list {name}"
+            );
+        }
+    }
+}
