@@ -425,6 +425,18 @@ impl AtomicFile {
 fn keep_backup(path: &Path, dir: &Path) -> Result<(), FileError> {
     let backup = backup_path(path);
     let fail = |e: io::Error| FileError::new(&backup, "cannot write the backup", e);
+    // A save killed after its backup was made but before the new file replaced the old one
+    // leaves the backup as a second name of the file itself: it already is the backup (and a
+    // rename between two names of one file does nothing, which would leave the link behind).
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        if let (Ok(a), Ok(b)) = (fs::metadata(path), fs::metadata(&backup))
+            && (a.dev(), a.ino()) == (b.dev(), b.ino())
+        {
+            return Ok(());
+        }
+    }
     let name = path
         .file_name()
         .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
@@ -650,6 +662,18 @@ mod tests {
         assert_eq!(fs::read(&path).unwrap(), b"three");
         assert_eq!(fs::read(backup_path(&path)).unwrap(), b"two");
         assert!(!backup_path(&link).exists());
+        // Killed after the backup was made, before the new file replaced the old one: the
+        // backup is a second name of the file; the next save leaves no link behind.
+        fs::remove_file(backup_path(&path)).unwrap();
+        fs::hard_link(&path, backup_path(&path)).unwrap();
+        write_atomic(&path, b"four", AtomicOptions { keep_backup: true }).unwrap();
+        assert_eq!(fs::read(backup_path(&path)).unwrap(), b"three");
+        let temps: Vec<_> = fs::read_dir(dir.path())
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+            .collect();
+        assert!(temps.is_empty(), "{temps:?}");
         // A loop of links is an error, not a hang.
         let (x, y) = (dir.path().join("x"), dir.path().join("y"));
         std::os::unix::fs::symlink(&y, &x).unwrap();

@@ -30,11 +30,19 @@ pub const DATA: Limit = Limit::new("a data file", 1 << 30);
 /// A NumPy feature matrix, read whole: an hour of 2,048-wide features at 30 frames a
 /// second is 884 MB in float32.
 pub const NPY: Limit = Limit::new("a NumPy matrix", 4 << 30);
+/// The header of a `.npy` file: numpy itself refuses headers over 10,000 bytes.
+pub const NPY_HEADER_BYTES: usize = 10_000;
+/// Bracket nesting in a `.npy` header: a plain array's is 2, a structured dtype's 4 or so;
+/// npyz's header parser takes exponential time on deep nesting.
+pub const NPY_HEADER_DEPTH: usize = 16;
 /// Word vectors (GloVe text, .npy or parquet), read as a stream: glove.840B.300d is 5.6 GB.
 pub const WORD_VECTORS: Limit = Limit::new("a word-vector file", 16 << 30);
 /// Model weights (safetensors, CTranslate2 `model.bin`), mapped into memory rather than
 /// read: large-v3 Whisper in float32 is 6.2 GB.
 pub const WEIGHTS: Limit = Limit::new("a weight file", 64 << 30);
+/// A robot's mesh (STL, OBJ and its material library, COLLADA), read whole: detailed
+/// vendor meshes are tens of MB.
+pub const MESH: Limit = Limit::new("a mesh", 512 << 20);
 /// Video and audio, decoded as a stream by FFmpeg.
 pub const MEDIA: Limit = Limit::new("a video or audio file", 1 << 40);
 
@@ -44,6 +52,9 @@ pub const MEDIA: Limit = Limit::new("a video or audio file", 1 << 40);
 /// mesh); xacro output and vendor extensions add a few. urdf-rs parses recursively, so a
 /// deeply nested file would overflow the stack.
 pub const XML_DEPTH: usize = 64;
+/// Element nesting in a COLLADA mesh, whose node tree mesh-loader walks recursively: a
+/// skeleton of a hundred bones nests a hundred deep.
+pub const MESH_XML_DEPTH: usize = 256;
 /// Links in a robot: the largest real arms and hands have under 100; forward and inverse
 /// kinematics walk every joint of a chain each iteration.
 pub const ROBOT_LINKS: usize = 1_000;
@@ -66,6 +77,10 @@ pub const DMP_WEIGHTS: usize = 500;
 pub const MODEL_WIDTH: usize = 16_384;
 /// Tokens of a model's vocabularies (v_act, v_cap, v_txt).
 pub const MODEL_VOCAB: usize = 1 << 20;
+
+/// Hours of a timestamp (subtitles, annotations): about a century; more is a damaged file,
+/// and would overflow the arithmetic (found by fuzzing).
+pub const TIMESTAMP_HOURS: u64 = 1_000_000;
 
 // --- Error messages.
 

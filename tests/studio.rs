@@ -754,6 +754,20 @@ fn sous_screenshot_draws_the_studio_without_a_window() {
         .assert()
         .code(1)
         .stderr(predicates::str::contains("the lesson has 3 segments"));
+    // A lesson that cannot be opened: the picture shows the studio's message, and the exit
+    // code says so too, for scripts.
+    let broken = dir.path().join("broken");
+    std::fs::create_dir_all(&broken).unwrap();
+    std::fs::write(broken.join("lesson.json"), "{ not a lesson").unwrap();
+    cargo_bin_cmd!("sous")
+        .env_remove("DISPLAY")
+        .args(["screenshot", broken.to_str().unwrap(), "--out"])
+        .arg(&out)
+        .assert()
+        .code(1)
+        .stderr(predicates::str::contains("lesson.json"))
+        .stderr(predicates::str::contains("the lesson could not be opened"));
+    assert!(out.is_file());
     // `sous` alone opens the studio on the sample lesson: without a display that is a clear
     // error, not a panic.
     cargo_bin_cmd!("sous")
@@ -882,6 +896,8 @@ fn the_file_menu_opens_saves_as_remembers_recent_lessons_and_imports_youcook_seg
     ]));
     let mut opts = options(&cereal, None);
     opts.recent_file = Some(dir.path().join("config/recent.json"));
+    let settings = dir.path().join("config/settings.json");
+    opts.settings_file = Some(settings.clone());
     let mut s = Studio::new(opts);
     s.picker = picker(answers.clone());
     let mut h = harness(s);
@@ -891,9 +907,14 @@ fn the_file_menu_opens_saves_as_remembers_recent_lessons_and_imports_youcook_seg
         h.get_by_label(item).click();
         h.run_steps(2);
     };
-    // Save as: the subtitles path is rewritten to still name the same file.
+    // Save as: the subtitles path is rewritten to still name the same file, which now lies
+    // outside the copy's folder: kept as the user's choice, in their settings.
     menu(&mut h, "Save as…");
-    let copy = LoadedLesson::load(&saved_as).unwrap();
+    assert!(matches!(
+        LoadedLesson::load_with_settings(&saved_as, None),
+        Err(sous::lesson::LessonError::Outside { .. })
+    ));
+    let copy = LoadedLesson::load_with_settings(&saved_as, Some(&settings)).unwrap();
     assert_eq!(
         copy.lesson.subtitles.as_deref(),
         Some("../cereal/subtitles.srt")

@@ -74,14 +74,19 @@ impl EpicOptions {
 /// Parses `HH:MM:SS.ff` (EPIC timestamps) into seconds.
 fn parse_epic_time(text: &str) -> Result<f64, String> {
     let parts: Vec<&str> = text.trim().split(':').collect();
-    let bad = || format!("bad timestamp '{text}' (expected HH:MM:SS.ff)");
+    let bad = || {
+        format!(
+            "bad timestamp '{}' (expected HH:MM:SS.ff)",
+            crate::fsutil::excerpt(text)
+        )
+    };
     let [h, m, s] = parts.as_slice() else {
         return Err(bad());
     };
     let h: u64 = h.parse().map_err(|_| bad())?;
     let m: u64 = m.parse().map_err(|_| bad())?;
     let s: f64 = s.parse().map_err(|_| bad())?;
-    if m >= 60 || !(0.0..60.0).contains(&s) {
+    if m >= 60 || !(0.0..60.0).contains(&s) || h > crate::limits::TIMESTAMP_HOURS {
         return Err(bad());
     }
     Ok((h * 3600 + m * 60) as f64 + s)

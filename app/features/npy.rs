@@ -91,9 +91,101 @@ fn format_error(path: &Path, message: impl Into<String>) -> NpyError {
     }
 }
 
+/// Checks the header of a `.npy` file before npyz parses it: its size (numpy's own limit)
+/// and the nesting of its brackets (npyz's parser takes exponential time on deep nesting; a
+/// header of 1,000 `{` ran for minutes).
+fn check_header(bytes: &[u8]) -> Result<(), String> {
+    const MAGIC: &[u8] = b"\x93NUMPY";
+    if bytes.len() < 10 || !bytes.starts_with(MAGIC) {
+        return Err("not a NumPy .npy file (no \\x93NUMPY at the start)".into());
+    }
+    let (len, start) = match bytes[6] {
+        1 => (usize::from(u16::from_le_bytes([bytes[8], bytes[9]])), 10),
+        2 | 3 if bytes.len() >= 12 => (
+            u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
+            12,
+        ),
+        v => return Err(format!("not a NumPy .npy file (format version {v})")),
+    };
+    let max = crate::limits::NPY_HEADER_BYTES;
+    if len > max {
+        return Err(format!(
+            "a header of {len} bytes, more than numpy writes or reads ({max})"
+        ));
+    }
+    let header = bytes
+        .get(start..start + len)
+        .ok_or("the header is cut short")?;
+    // npyz multiplies the numbers of each tuple (the shape, sub-array shapes) unchecked: an
+    // overflow would panic (or wrap), and a product beyond the file's size cannot be there.
+    let mut rest = header;
+    while let Some(open) = rest.iter().position(|&b| b == b'(') {
+        let after = &rest[open + 1..];
+        let close = after
+            .iter()
+            .position(|&b| b == b')' || b == b'(')
+            .unwrap_or(after.len());
+        let inner = String::from_utf8_lossy(&after[..close]);
+        let items: Vec<&str> = inner
+            .split(',')
+            .map(str::trim)
+            .filter(|s| !s.is_empty())
+            .collect();
+        // A tuple of numbers (not of names and types): each a plain count.
+        let numeric = !items.is_empty()
+            && items.iter().all(|s| {
+                s.bytes()
+                    .all(|b| b.is_ascii_digit() || b"+-L_ ".contains(&b))
+            });
+        if numeric {
+            let numbers: Option<Vec<u64>> = items
+                .iter()
+                .map(|s| s.strip_suffix('L').unwrap_or(s).parse().ok())
+                .collect();
+            let Some(numbers) = numbers else {
+                return Err(format!(
+                    "the shape ({}) is not a list of counts",
+                    crate::fsutil::excerpt(inner.trim())
+                ));
+            };
+            let product = numbers
+                .iter()
+                .try_fold(1u64, |acc, &n| acc.checked_mul(n))
+                .filter(|&p| p <= bytes.len() as u64);
+            if product.is_none() {
+                return Err(format!(
+                    "the shape ({}) holds more values than the file's {} bytes",
+                    crate::fsutil::excerpt(inner.trim()),
+                    bytes.len()
+                ));
+            }
+        }
+        // On from just after this bracket: a tuple may hold tuples.
+        rest = after;
+    }
+    let mut depth = 0usize;
+    for &b in header {
+        match b {
+            b'(' | b'[' | b'{' => {
+                depth += 1;
+                if depth > crate::limits::NPY_HEADER_DEPTH {
+                    return Err(format!(
+                        "brackets nested more than {} deep in the header",
+                        crate::limits::NPY_HEADER_DEPTH
+                    ));
+                }
+            }
+            b')' | b']' | b'}' => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
 /// Reads a 2-D f32 or f16 array. NaN or infinite values are refused.
 pub fn read_matrix(path: &Path) -> Result<Matrix, NpyError> {
     let bytes = crate::fsutil::read_input(path, crate::limits::NPY)?;
+    check_header(&bytes).map_err(|m| format_error(path, m))?;
     let npy = npyz::NpyFile::new(&bytes[..])
         .map_err(|e| format_error(path, format!("not a NumPy .npy file: {e}")))?;
     let shape = npy.shape().to_vec();

@@ -260,7 +260,27 @@ impl SkillLibrary {
         let mut fitted: BTreeMap<(String, bool), CartesianDmp> = BTreeMap::new();
         for (name, demo) in &lib.demos {
             let path = dir.join(&demo.file);
-            let mut trajectory = Trajectory::parse_csv(&demo_text(&demo.file)?, &path)?;
+            // A demonstration lies in the library's folder: a skills.json from elsewhere
+            // cannot get another file read (and quoted in an error).
+            let inside = Path::new(&demo.file).components().all(|c| {
+                matches!(
+                    c,
+                    std::path::Component::Normal(_) | std::path::Component::CurDir
+                )
+            });
+            if !inside {
+                return Err(invalid(
+                    &skills_path,
+                    format!(
+                        "demos.{name}.file: '{}' is not a path inside the skill library's folder",
+                        crate::fsutil::excerpt(&demo.file)
+                    ),
+                ));
+            }
+            let text = demo_text(&demo.file)
+                .map_err(|e| invalid(&skills_path, format!("demos.{name}.file: {e}")))?;
+            let mut trajectory = Trajectory::parse_csv(&text, &path)
+                .map_err(|e| invalid(&skills_path, format!("demos.{name}: {e}")))?;
             for reverse in [false, true] {
                 if reverse {
                     let end = *trajectory.times.last().unwrap_or(&0.0);
@@ -272,8 +292,12 @@ impl SkillLibrary {
                     amplitude_scaling: true,
                     ..FitOptions::default()
                 };
-                let dmp = CartesianDmp::fit(&trajectory, demo.weights, &options)
-                    .map_err(|e| invalid(&path, e.to_string()))?;
+                let dmp = CartesianDmp::fit(&trajectory, demo.weights, &options).map_err(|e| {
+                    invalid(
+                        &skills_path,
+                        format!("demos.{name} ({}): {e}", path.display()),
+                    )
+                })?;
                 fitted.insert((name.clone(), reverse), dmp);
             }
         }

@@ -2,6 +2,8 @@
 
 use crate::fsutil::excerpt;
 
+use crate::limits::TIMESTAMP_HOURS as MAX_HOURS;
+
 /// Parses `HH:MM:SS,mmm`, `HH:MM:SS.mmm` or `MM:SS.mmm` (hours of any width, 1 to 3
 /// fraction digits) into seconds.
 pub fn parse_timestamp(text: &str) -> Result<f64, String> {
@@ -35,6 +37,13 @@ pub fn parse_timestamp(text: &str) -> Result<f64, String> {
         ));
     }
     let frac: f64 = format!("0.{fraction}").parse().map_err(|_| bad())?;
+    // No cue is a century long; a bigger hour count is a damaged file (and would overflow).
+    if h > MAX_HOURS {
+        return Err(format!(
+            "bad timestamp '{}' (more than {MAX_HOURS} hours)",
+            excerpt(text)
+        ));
+    }
     Ok((h * 3600 + m * 60 + s) as f64 + frac)
 }
 

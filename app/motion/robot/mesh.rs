@@ -31,9 +31,21 @@ pub fn load_mesh(path: &Path, scale: [f64; 3]) -> Result<TriangleMesh, RobotErro
             "unsupported mesh format (STL, OBJ and COLLADA .dae are read)".into(),
         ));
     }
+    let bytes = crate::fsutil::read_input(path, crate::limits::MESH)
+        .map_err(|e| fail(e.source.to_string()))?;
+    if ext.as_deref() == Some("dae") {
+        // mesh-loader walks COLLADA's node tree recursively.
+        let text = String::from_utf8_lossy(&bytes);
+        super::model::check_depth(&text, crate::limits::MESH_XML_DEPTH).map_err(fail)?;
+    }
+    // An OBJ's material library is read with the same checks.
+    let reader = |p: &Path| {
+        crate::fsutil::read_input(p, crate::limits::MESH)
+            .map_err(|e| std::io::Error::new(e.source.kind(), e.to_string()))
+    };
     let scene = mesh_loader::Loader::default()
         .merge_meshes(true)
-        .load(path)
+        .load_from_slice_with_reader(&bytes, path, reader)
         .map_err(|e| fail(format!("cannot read the mesh: {e}")))?;
     let mut out = TriangleMesh::default();
     for mesh in scene.meshes {

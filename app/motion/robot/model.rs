@@ -196,7 +196,7 @@ pub fn resolve_mesh(filename: &str, urdf_dir: &Path, package_paths: &[PathBuf]) 
 
 /// Refuses XML nested deeper than `max_depth` before urdf-rs parses it recursively (a deep
 /// file would overflow its stack). Syntax errors are left to urdf-rs, which names them.
-fn check_depth(text: &str, max_depth: usize) -> Result<(), String> {
+pub(super) fn check_depth(text: &str, max_depth: usize) -> Result<(), String> {
     use quick_xml::events::Event;
     let mut reader = quick_xml::Reader::from_str(text);
     let mut depth = 0usize;
