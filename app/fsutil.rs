@@ -103,6 +103,16 @@ pub fn open_input(path: &Path, limit: Limit) -> Result<File, FileError> {
     Ok(file)
 }
 
+/// The first `n` bytes of an input file (fewer for a shorter file), checked as
+/// [`open_input`] checks it: to recognise a file's type before a library opens it.
+pub fn read_head(path: &Path, n: usize, limit: Limit) -> Result<Vec<u8>, FileError> {
+    let file = open_input(path, limit)?;
+    let mut head = Vec::with_capacity(n);
+    io::Read::read_to_end(&mut io::Read::take(file, n as u64), &mut head)
+        .map_err(|e| FileError::new(path, "cannot read", e))?;
+    Ok(head)
+}
+
 /// Reads a whole input file (see [`open_input`]); a file that grew past the limit while
 /// being read is refused too.
 pub fn read_input(path: &Path, limit: Limit) -> Result<Vec<u8>, FileError> {
@@ -238,13 +248,17 @@ pub fn parse_json<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, JsonE
 pub struct AtomicOptions {
     /// Keep the file being replaced as `<name>.bak`.
     pub keep_backup: bool,
+    /// When the path is a symbolic link, write the file it names (the link stays). Only for
+    /// a file the user named (a lesson); files sous derives from a name (autosaves, exports)
+    /// replace a link, so a link planted in a shared folder cannot redirect a write.
+    pub follow_link: bool,
 }
 
 /// Writes `contents` to `path` so that readers see either the old or the new file, never a
 /// torn one: a temporary file in the same folder is written, flushed to disk and renamed over
 /// the target, and the folder is synced so the rename itself survives a crash.
 pub fn write_atomic(path: &Path, contents: &[u8], options: AtomicOptions) -> Result<(), FileError> {
-    let mut file = AtomicFile::create(path)?;
+    let mut file = AtomicFile::create_with(path, options.follow_link)?;
     file.file()
         .write_all(contents)
         .map_err(|e| FileError::new(path, "cannot write", e))?;
@@ -255,8 +269,8 @@ pub fn write_atomic(path: &Path, contents: &[u8], options: AtomicOptions) -> Res
 /// [`write_atomic`] writes one: write through [`AtomicFile::file`], then
 /// [`AtomicFile::commit`]. Dropped without a commit, it leaves the path as it was.
 ///
-/// A path that is a symbolic link is written through to the file it names (the link stays).
-/// The temporary file is locked while it is written, so the temporary files that a killed
+/// A path that is a symbolic link is replaced, or, with [`AtomicFile::create_with`] and
+/// `follow_link`, written through to the file it names (the link stays). The temporary file is locked while it is written, so the temporary files that a killed
 /// writer left beside the same target (unlocked) are removed when the next one starts.
 pub struct AtomicFile {
     path: PathBuf,
@@ -300,6 +314,22 @@ fn temp_prefix(file_name: &str) -> String {
     format!(".{file_name}.")
 }
 
+/// The random part of a temporary file's name (tempfile's default length).
+const TEMP_RANDOM_CHARS: usize = 6;
+
+/// Whether `name` is a temporary file of the target whose prefix is `prefix`: exactly
+/// `<prefix>XXXXXX.tmp` or `<prefix>bak.XXXXXX.tmp` (so `a`'s leftovers never match
+/// `a.json`'s files).
+fn is_temp_of(name: &str, prefix: &str) -> bool {
+    let Some(rest) = name.strip_prefix(prefix) else {
+        return false;
+    };
+    let rest = rest.strip_prefix("bak.").unwrap_or(rest);
+    rest.strip_suffix(".tmp").is_some_and(|random| {
+        random.len() == TEMP_RANDOM_CHARS && random.bytes().all(|b| b.is_ascii_alphanumeric())
+    })
+}
+
 /// Removes the temporary files that writers of `path` left behind when they were killed:
 /// files named `.<name>.*.tmp` beside it that no running writer holds locked. Errors are
 /// ignored (a read-only folder keeps its leftovers). Returns how many were removed.
@@ -323,7 +353,7 @@ pub fn remove_stale_temps(path: &Path) -> usize {
     for entry in entries.flatten() {
         let file_name = entry.file_name();
         let file_name = file_name.to_string_lossy();
-        if !(file_name.starts_with(&prefix) && file_name.ends_with(".tmp")) {
+        if !is_temp_of(&file_name, &prefix) {
             continue;
         }
         if !entry.file_type().is_ok_and(|t| t.is_file()) {
@@ -345,9 +375,21 @@ pub fn remove_stale_temps(path: &Path) -> usize {
 }
 
 impl AtomicFile {
-    /// Starts the temporary file beside `path` (beside the file it links to, for a link).
+    /// Starts the temporary file beside `path`; a symbolic link there is replaced.
     pub fn create(path: &Path) -> Result<Self, FileError> {
-        let path = &link_target(path)?;
+        Self::create_with(path, false)
+    }
+
+    /// [`Self::create`]; with `follow_link`, a symbolic link at `path` is followed and the
+    /// file it names is written (the link stays).
+    pub fn create_with(path: &Path, follow_link: bool) -> Result<Self, FileError> {
+        let target;
+        let path = if follow_link {
+            target = link_target(path)?;
+            &target
+        } else {
+            path
+        };
         let dir = match path.parent() {
             Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
             _ => PathBuf::from("."),
@@ -365,7 +407,10 @@ impl AtomicFile {
             .into_owned();
         let prefix = temp_prefix(&file_name);
         let mut builder = tempfile::Builder::new();
-        builder.prefix(&prefix).suffix(".tmp");
+        builder
+            .prefix(&prefix)
+            .suffix(".tmp")
+            .rand_bytes(TEMP_RANDOM_CHARS);
         // A new file gets the usual mode (0666 less the umask), not the temporary file's 0600.
         #[cfg(unix)]
         {
@@ -444,10 +489,16 @@ fn keep_backup(path: &Path, dir: &Path) -> Result<(), FileError> {
     let link = tempfile::Builder::new()
         .prefix(&format!("{}bak.", temp_prefix(&name)))
         .suffix(".tmp")
+        .rand_bytes(TEMP_RANDOM_CHARS)
         .make_in(dir, |p| fs::hard_link(path, p));
     match link {
         Ok(link) => {
             let link = link.into_temp_path();
+            // Locked like any temporary file while it exists, so a cleanup leaves it alone.
+            let guard = File::open(&link).ok();
+            if let Some(g) = &guard {
+                let _ = g.try_lock();
+            }
             link.persist(&backup).map_err(|e| fail(e.error))?;
         }
         Err(_) => {
@@ -488,13 +539,18 @@ where
 mod tests {
     use super::*;
 
+    const BACKUP: AtomicOptions = AtomicOptions {
+        keep_backup: true,
+        follow_link: false,
+    };
+
     #[test]
     fn atomic_write_replaces_and_keeps_backup() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("a.json");
-        write_atomic(&path, b"one", AtomicOptions { keep_backup: true }).unwrap();
+        write_atomic(&path, b"one", BACKUP).unwrap();
         assert!(!backup_path(&path).exists());
-        write_atomic(&path, b"two", AtomicOptions { keep_backup: true }).unwrap();
+        write_atomic(&path, b"two", BACKUP).unwrap();
         assert_eq!(fs::read(&path).unwrap(), b"two");
         assert_eq!(fs::read(backup_path(&path)).unwrap(), b"one");
         // No temporary files are left behind.
@@ -619,7 +675,7 @@ mod tests {
     fn a_killed_writers_temporary_files_go_at_the_next_save() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("a.json");
-        write_atomic(&path, b"one", AtomicOptions { keep_backup: true }).unwrap();
+        write_atomic(&path, b"one", BACKUP).unwrap();
         let stale = dir.path().join(".a.json.k1ll3d.tmp");
         fs::write(&stale, "torn").unwrap();
         let stale_backup = dir.path().join(".a.json.bak.k1ll3d.tmp");
@@ -627,12 +683,22 @@ mod tests {
         // Another file's leftovers, and files that only look alike, are not touched.
         let other = dir.path().join(".b.json.k1ll3d.tmp");
         fs::write(&other, "b").unwrap();
-        let busy = dir.path().join(".a.json.running.tmp");
+        let busy = dir.path().join(".a.json.runn1g.tmp");
+        // Only a temporary file of this very name: not a.json.x's, not one of another shape.
+        let not_ours = [
+            ".a.json.x.k1ll3d.tmp",
+            ".a.json.k1ll3d.tmp.tmp",
+            ".a.json.short.tmp",
+        ];
+        for n in not_ours {
+            fs::write(dir.path().join(n), "x").unwrap();
+        }
         let held = File::create(&busy).unwrap();
         held.lock().unwrap();
-        write_atomic(&path, b"two", AtomicOptions { keep_backup: true }).unwrap();
+        write_atomic(&path, b"two", BACKUP).unwrap();
         assert!(!stale.exists() && !stale_backup.exists());
         assert!(other.exists() && busy.exists());
+        assert!(not_ours.iter().all(|n| dir.path().join(n).exists()));
         drop(held);
         assert_eq!(remove_stale_temps(&path), 1);
         assert_eq!(fs::read(&path).unwrap(), b"two");
@@ -647,12 +713,16 @@ mod tests {
         let path = dir.path().join("a.json");
         write_atomic(&path, b"one", AtomicOptions::default()).unwrap();
         let old_inode = fs::metadata(&path).unwrap().ino();
-        write_atomic(&path, b"two", AtomicOptions { keep_backup: true }).unwrap();
+        write_atomic(&path, b"two", BACKUP).unwrap();
         // No copy that a kill could tear: the backup is the old file, renamed into place.
         assert_eq!(fs::metadata(backup_path(&path)).unwrap().ino(), old_inode);
         let link = dir.path().join("link.json");
         std::os::unix::fs::symlink("a.json", &link).unwrap();
-        write_atomic(&link, b"three", AtomicOptions { keep_backup: true }).unwrap();
+        let through = AtomicOptions {
+            keep_backup: true,
+            follow_link: true,
+        };
+        write_atomic(&link, b"three", through).unwrap();
         assert!(
             fs::symlink_metadata(&link)
                 .unwrap()
@@ -666,7 +736,7 @@ mod tests {
         // backup is a second name of the file; the next save leaves no link behind.
         fs::remove_file(backup_path(&path)).unwrap();
         fs::hard_link(&path, backup_path(&path)).unwrap();
-        write_atomic(&path, b"four", AtomicOptions { keep_backup: true }).unwrap();
+        write_atomic(&path, b"four", BACKUP).unwrap();
         assert_eq!(fs::read(backup_path(&path)).unwrap(), b"three");
         let temps: Vec<_> = fs::read_dir(dir.path())
             .unwrap()
@@ -674,13 +744,23 @@ mod tests {
             .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
             .collect();
         assert!(temps.is_empty(), "{temps:?}");
+        // Without follow_link (files sous derives, such as autosaves), a link is replaced and
+        // the file it named is left alone.
+        let planted = dir.path().join("planted.autosave");
+        std::os::unix::fs::symlink("a.json", &planted).unwrap();
+        write_atomic(&planted, b"derived", AtomicOptions::default()).unwrap();
+        assert!(
+            !fs::symlink_metadata(&planted)
+                .unwrap()
+                .file_type()
+                .is_symlink()
+        );
+        assert_eq!(fs::read(&path).unwrap(), b"four");
         // A loop of links is an error, not a hang.
         let (x, y) = (dir.path().join("x"), dir.path().join("y"));
         std::os::unix::fs::symlink(&y, &x).unwrap();
         std::os::unix::fs::symlink(&x, &y).unwrap();
-        let err = write_atomic(&x, b"z", AtomicOptions::default())
-            .unwrap_err()
-            .to_string();
+        let err = write_atomic(&x, b"z", through).unwrap_err().to_string();
         assert!(err.contains("symbolic links"), "{err}");
     }
 }

@@ -37,9 +37,12 @@ pub const NPY_HEADER_BYTES: usize = 10_000;
 pub const NPY_HEADER_DEPTH: usize = 16;
 /// Word vectors (GloVe text, .npy or parquet), read as a stream: glove.840B.300d is 5.6 GB.
 pub const WORD_VECTORS: Limit = Limit::new("a word-vector file", 16 << 30);
-/// Model weights (safetensors, CTranslate2 `model.bin`), mapped into memory rather than
-/// read: large-v3 Whisper in float32 is 6.2 GB.
+/// Model weights that are mapped into memory rather than read (Whisper's safetensors and
+/// CTranslate2 `model.bin`): large-v3 Whisper in float32 is 6.2 GB.
 pub const WEIGHTS: Limit = Limit::new("a weight file", 64 << 30);
+/// Weights read whole into memory (sous's own checkpoints, CLIP image weights): the paper's
+/// configuration is 40 MB, CLIP ViT-L/14 in float32 1.2 GB.
+pub const CHECKPOINT: Limit = Limit::new("a checkpoint's weights", 4 << 30);
 /// A robot's mesh (STL, OBJ and its material library, COLLADA), read whole: detailed
 /// vendor meshes are tens of MB.
 pub const MESH: Limit = Limit::new("a mesh", 512 << 20);

@@ -34,6 +34,19 @@ impl Settings {
             .unwrap_or_default()
     }
 
+    /// Reads `file` for a change to be saved: the defaults when there is no file yet, `None`
+    /// when one exists but cannot be read (writing over it would lose what it holds).
+    pub fn load_existing(file: Option<&Path>) -> Option<Self> {
+        let Some(f) = file else {
+            return Some(Self::default());
+        };
+        if !f.exists() {
+            return Some(Self::default());
+        }
+        let text = crate::fsutil::read_text(f, crate::limits::CONFIG).ok()?;
+        serde_json::from_str(&text).ok()
+    }
+
     /// Remembers `dir` (made absolute) as the Whisper folder in `file`, writing it only
     /// when it changed.
     pub fn remember_whisper_dir(file: Option<&Path>, dir: &Path) {

@@ -215,8 +215,14 @@ fn fuzz(name: &str, seeds: &[Vec<u8>], path: &Path, check: Check<'_>) {
     let kept = root().join("tests/fuzz").join(name);
     if let Ok(entries) = fs::read_dir(&kept) {
         for entry in entries {
-            let data = fs::read(entry.unwrap().path()).unwrap();
+            let path = entry.unwrap().path();
+            let data = fs::read(&path).unwrap();
+            // Some of these once took minutes: each must now be answered quickly (a bound
+            // generous enough for a loaded CI machine).
+            let started = std::time::Instant::now();
             run(&data);
+            let secs = started.elapsed().as_secs_f64();
+            assert!(secs < 10.0, "{}: {secs:.1} s", path.display());
         }
     }
     for seed in seeds {

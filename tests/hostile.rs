@@ -299,6 +299,32 @@ fn skill_durations_and_demo_sizes_are_bounded() {
         &[&s(&demo), "more than 100000 samples"],
         dir.path(),
     );
+    // A skill library's demonstration must lie in its folder: one elsewhere is neither read
+    // nor quoted.
+    let secret = dir.path().join("secret.csv");
+    fs::write(&secret, "root:SECRET-HASH\n").unwrap();
+    let text = fs::read_to_string(root().join("assets/skills/skills.json")).unwrap();
+    fs::write(&path, text.replace("demos/reach.csv", "../secret.csv")).unwrap();
+    let stderr = refused(
+        &args(&[
+            "plan",
+            "--scene",
+            &s(&scene),
+            "--steps",
+            "take bowl",
+            "--skills",
+            &s(&skills),
+            "--out",
+            &s(&dir.path().join("p.json")),
+        ]),
+        &[
+            &s(&path),
+            "demos.reach.file",
+            "is not a path inside the skill library's folder",
+        ],
+        dir.path(),
+    );
+    assert!(!stderr.contains("SECRET"), "{stderr}");
     let small = dir.path().join("small.csv");
     fs::write(&small, "t,x\n0,0\n0.5,1\n1,0\n").unwrap();
     refused(
@@ -534,8 +560,8 @@ fn saves_keep_an_atomic_backup_clean_up_leftovers_and_write_through_links() {
         let link = elsewhere.join("lesson.json");
         std::os::unix::fs::symlink(&file, &link).unwrap();
         let mut through = LoadedLesson::load_with_settings(&link, None)
-            .map(|l| l.lesson)
-            .unwrap_or_else(|_| edited.lesson.clone());
+            .unwrap()
+            .lesson;
         through.metadata.title = Some("through the link".into());
         LoadedLesson {
             path: link.clone(),
@@ -557,4 +583,145 @@ fn saves_keep_an_atomic_backup_clean_up_leftovers_and_write_through_links() {
         assert!(!elsewhere.join("lesson.json.bak").exists());
         assert!(fs::read_to_string(&bak).unwrap().contains("edited"));
     }
+}
+
+#[test]
+fn playlists_named_as_videos_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let secret = dir.path().join("secret.txt");
+    fs::write(&secret, "SECRET").unwrap();
+    for (name, text, kind) in [
+        (
+            "list.m3u8",
+            format!("#EXTM3U\n#EXTINF:1.0,\n{}\n", secret.display()),
+            "an HLS or M3U playlist",
+        ),
+        (
+            "list.mp4",
+            format!("ffconcat version 1.0\nfile '{}'\n", secret.display()),
+            "an FFmpeg concat list",
+        ),
+    ] {
+        let path = dir.path().join(name);
+        fs::write(&path, text).unwrap();
+        let stderr = refused(
+            &args(&["media", "probe", &s(&path)]),
+            &[
+                &s(&path),
+                kind,
+                "sous reads only plain video and audio files",
+            ],
+            dir.path(),
+        );
+        assert!(!stderr.contains("SECRET"), "{stderr}");
+    }
+}
+
+#[test]
+fn a_scene_names_its_robot_inside_its_own_trees() {
+    let dir = tempfile::tempdir().unwrap();
+    let robot = dir.path().join("elsewhere/arm.urdf");
+    fs::create_dir_all(robot.parent().unwrap()).unwrap();
+    fs::copy(root().join("assets/robots/sous_arm.urdf"), &robot).unwrap();
+    let scene = dir.path().join("mine/kitchen.json");
+    fs::create_dir_all(scene.parent().unwrap()).unwrap();
+    let text = fs::read_to_string(root().join("assets/scenes/kitchen.json")).unwrap();
+    fs::write(&scene, text.replace("../robots/sous_arm.urdf", &s(&robot))).unwrap();
+    refused(
+        &args(&["scene", "info", &s(&scene)]),
+        &[&s(&scene), "robot.urdf", "lies outside the scene's folder"],
+        dir.path(),
+    );
+    sous()
+        .args(["scene", "info", &s(&scene), "--allow-outside"])
+        .env("XDG_CONFIG_HOME", dir.path().join("config"))
+        .assert()
+        .success();
+    // Beside the scene, it needs no permission.
+    fs::copy(&robot, dir.path().join("mine/arm.urdf")).unwrap();
+    fs::write(&scene, text.replace("../robots/sous_arm.urdf", "arm.urdf")).unwrap();
+    sous()
+        .args(["scene", "info", &s(&scene)])
+        .env("XDG_CONFIG_HOME", dir.path().join("config"))
+        .assert()
+        .success();
+}
+
+#[test]
+fn a_project_lends_its_media_folders_never_itself() {
+    let dir = tempfile::tempdir().unwrap();
+    let project = dir.path().join("downloads");
+    fs::create_dir_all(project.join("videos")).unwrap();
+    fs::copy(
+        root().join("assets/lessons/cereal/subtitles.srt"),
+        project.join("videos/cues.srt"),
+    )
+    .unwrap();
+    fs::write(project.join("private.srt"), "SECRET").unwrap();
+    for (subtitles, ok) in [
+        ("../../videos/cues.srt", true),
+        ("../../private.srt", false),
+    ] {
+        let lesson = project.join("lessons/l");
+        fs::create_dir_all(&lesson).unwrap();
+        let json = serde_json::json!({
+            "format": "sous.lesson/1",
+            "subtitles": subtitles,
+            "segments": [{"start_secs": 0.0, "end_secs": 2.0, "steps": [{"step": "take bowl"}]}],
+        });
+        fs::write(lesson.join("lesson.json"), json.to_string()).unwrap();
+        if ok {
+            sous()
+                .args(["lesson", "info", &s(&lesson)])
+                .env("XDG_CONFIG_HOME", dir.path().join("config"))
+                .assert()
+                .success();
+        } else {
+            let stderr = refused(
+                &args(&["lesson", "info", &s(&lesson)]),
+                &["names a file outside its folder", "private.srt"],
+                dir.path(),
+            );
+            assert!(!stderr.contains("SECRET"), "{stderr}");
+        }
+    }
+}
+
+#[cfg(unix)]
+#[test]
+fn an_autosave_that_is_a_link_or_names_other_files_is_not_offered() {
+    use sous::lesson::LoadedLesson;
+    use sous::ui::document::{autosave_path, pending_autosave};
+    let dir = tempfile::tempdir().unwrap();
+    let lesson = lesson_with_subtitles(dir.path(), "subtitles.srt");
+    let loaded = LoadedLesson::load_with_settings(&lesson, None).unwrap();
+    let autosave = autosave_path(&loaded.path);
+    // A link planted where the autosave goes: not read.
+    let secret = dir.path().join("secret.json");
+    fs::write(&secret, "{}").unwrap();
+    std::os::unix::fs::symlink(&secret, &autosave).unwrap();
+    let err = pending_autosave(&loaded, None)
+        .unwrap()
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("symbolic link"), "{err}");
+    fs::remove_file(&autosave).unwrap();
+    // An autosave that names a file outside the lesson's folder: not offered.
+    let mut other = loaded.lesson.clone();
+    other.subtitles = Some(s(&secret));
+    fs::write(&autosave, other.to_json().unwrap()).unwrap();
+    let err = pending_autosave(&loaded, None)
+        .unwrap()
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("outside its folder") && err.contains("secret.json"),
+        "{err}"
+    );
+    // An ordinary one is.
+    let mut edited = loaded.lesson.clone();
+    edited.metadata.title = Some("edited".into());
+    fs::write(&autosave, edited.to_json().unwrap()).unwrap();
+    let offered = pending_autosave(&loaded, None).unwrap().unwrap();
+    assert_eq!(offered.lesson.metadata.title.as_deref(), Some("edited"));
 }

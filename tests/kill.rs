@@ -171,6 +171,8 @@ fn kills_during_studio_saves_leave_the_old_or_the_new_lesson() {
     fs::write(&file, big.to_json().unwrap()).unwrap();
     let me = std::env::current_exe().unwrap();
     const KILLS: u64 = 60;
+    // How many kills came after at least one save had finished (the rest came before any).
+    let mut after_saves = 0;
     for k in 0..KILLS {
         let child = Command::new(&me)
             .args(["--exact", "studio_save_loop", "--ignored", "--nocapture"])
@@ -180,7 +182,11 @@ fn kills_during_studio_saves_leave_the_old_or_the_new_lesson() {
             .spawn()
             .unwrap();
         // From before the first save to several saves in.
-        kill_after(child, Duration::from_millis(20 + 7 * k));
+        kill_after(child, Duration::from_millis(20 + 20 * k));
+        let title = whole(&file, None, &format!("kill {k}")).metadata.title;
+        if title.as_deref() != Some("version 0") {
+            after_saves += 1;
+        }
         for (path, what) in [
             (&file, "lesson.json"),
             (&lesson.join("lesson.json.bak"), ".bak"),
@@ -193,5 +199,14 @@ fn kills_during_studio_saves_leave_the_old_or_the_new_lesson() {
             }
         }
         next_save_cleans_up(&lesson);
+        // The next child starts from the first version again.
+        let mut first = LoadedLesson::load_with_settings(&lesson, None).unwrap();
+        first.lesson.metadata.title = Some("version 0".into());
+        first.save().unwrap();
     }
+    // Kills land while the child saves, one version after another (here most of them).
+    assert!(
+        after_saves >= 10,
+        "only {after_saves} of {KILLS} kills came after a save"
+    );
 }

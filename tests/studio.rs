@@ -759,15 +759,16 @@ fn sous_screenshot_draws_the_studio_without_a_window() {
     let broken = dir.path().join("broken");
     std::fs::create_dir_all(&broken).unwrap();
     std::fs::write(broken.join("lesson.json"), "{ not a lesson").unwrap();
+    let broken_shot = dir.path().join("broken.png");
     cargo_bin_cmd!("sous")
         .env_remove("DISPLAY")
         .args(["screenshot", broken.to_str().unwrap(), "--out"])
-        .arg(&out)
+        .arg(&broken_shot)
         .assert()
         .code(1)
         .stderr(predicates::str::contains("lesson.json"))
         .stderr(predicates::str::contains("the lesson could not be opened"));
-    assert!(out.is_file());
+    assert!(broken_shot.is_file());
     // `sous` alone opens the studio on the sample lesson: without a display that is a clear
     // error, not a panic.
     cargo_bin_cmd!("sous")

@@ -140,7 +140,7 @@ impl ClipImageEncoder {
             path: path.to_path_buf(),
             message,
         };
-        crate::fsutil::check_input(path, crate::limits::WEIGHTS)
+        crate::fsutil::check_input(path, crate::limits::CHECKPOINT)
             .map_err(|e| fail(e.source.to_string()))?;
         let device = Device::Cpu;
         let raw = candle_core::safetensors::load(path, &device)

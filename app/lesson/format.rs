@@ -338,7 +338,10 @@ impl LoadedLesson {
         write_atomic(
             &self.path,
             text.as_bytes(),
-            AtomicOptions { keep_backup: true },
+            AtomicOptions {
+                keep_backup: true,
+                follow_link: true,
+            },
         )?;
         Ok(())
     }

@@ -3,9 +3,10 @@
 //! an error or exported. So a lesson's files must lie in its own folder tree, unless the
 //! user chose otherwise:
 //!
-//! - the lesson's folder, or, for a lesson in a `lessons/` folder (`PROJECT/lessons/NAME/`,
-//!   as sous's bundled lessons and kitchen-bench data sets are laid out), the whole project
-//!   folder (`PROJECT/videos`, `PROJECT/scenes`, ...);
+//! - the lesson's folder, and, for a lesson in a `lessons/` folder (`PROJECT/lessons/NAME/`,
+//!   as sous's bundled lessons and kitchen-bench data sets are laid out), the project's media
+//!   folders ([`PROJECT_FOLDERS`]: `PROJECT/videos`, `PROJECT/scenes`, ...), never the
+//!   project folder itself (which may be a home or downloads folder);
 //! - sous's own assets folder (the bundled scenes and robots);
 //! - files the user allowed for this lesson: named on the command line when the lesson was
 //!   made (`sous lesson import`), chosen in the studio, or confirmed when it asked. These are
@@ -32,20 +33,36 @@ fn allow_outside() -> bool {
     ALLOW_OUTSIDE.load(Ordering::Relaxed)
 }
 
-/// The folder tree a lesson's files must lie in: its folder, or `PROJECT` for
-/// `PROJECT/lessons/NAME/lesson.json`.
-pub fn lesson_root(lesson_file: &Path) -> PathBuf {
+/// The folders of a project (`PROJECT/lessons/NAME/lesson.json`) that its lessons may name
+/// files in, besides their own folder.
+pub const PROJECT_FOLDERS: &[&str] = &[
+    "lessons",
+    "videos",
+    "audio",
+    "subtitles",
+    "scenes",
+    "robots",
+    "skills",
+];
+
+/// The folder trees a lesson's files must lie in: its folder, and for
+/// `PROJECT/lessons/NAME/lesson.json` the [`PROJECT_FOLDERS`] of `PROJECT`.
+pub fn lesson_roots(lesson_file: &Path) -> Vec<PathBuf> {
     let dir = match lesson_file.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
     };
     let dir = dir.canonicalize().unwrap_or(dir);
-    match dir.parent() {
-        Some(lessons) if lessons.file_name().is_some_and(|n| n == "lessons") => lessons
-            .parent()
-            .map_or_else(|| dir.clone(), Path::to_path_buf),
-        _ => dir,
+    let project = dir
+        .parent()
+        .filter(|lessons| lessons.file_name().is_some_and(|n| n == "lessons"))
+        .and_then(Path::parent)
+        .map(Path::to_path_buf);
+    let mut roots = vec![dir];
+    if let Some(project) = project {
+        roots.extend(PROJECT_FOLDERS.iter().map(|f| project.join(f)));
     }
+    roots
 }
 
 /// A file a lesson names outside the trees it may use.
@@ -57,10 +74,22 @@ pub struct Outside {
     pub path: PathBuf,
 }
 
-/// The canonical form of a lesson's file; `None` when it does not exist (nothing would be
-/// read from it).
+/// The canonical form of a path; `None` when it does not exist.
 fn canonical(path: &Path) -> Option<PathBuf> {
     path.canonicalize().ok()
+}
+
+/// Where a lesson's file is, or would be once sous writes it (cues saved to a subtitles path
+/// that does not exist yet): the canonical file, else its canonical folder and its name;
+/// `None` when not even the folder exists (nothing can be read or written there).
+fn placed(path: &Path) -> Option<PathBuf> {
+    canonical(path).or_else(|| {
+        let dir = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => Path::new("."),
+        };
+        Some(canonical(dir)?.join(path.file_name()?))
+    })
 }
 
 /// The files `loaded` names that lie outside its trees and that `settings` does not allow.
@@ -69,7 +98,12 @@ pub fn outside_files(loaded: &LoadedLesson, settings: &Settings) -> Vec<Outside>
     if allow_outside() {
         return Vec::new();
     }
-    let mut roots = vec![lesson_root(&loaded.path)];
+    outside_trees(loaded, settings)
+}
+
+/// [`outside_files`], `--allow-outside` or not.
+fn outside_trees(loaded: &LoadedLesson, settings: &Settings) -> Vec<Outside> {
+    let mut roots = lesson_roots(&loaded.path);
     if let Ok(bundle) = crate::bundle::get()
         && let Some(assets) = canonical(&bundle.assets)
     {
@@ -88,11 +122,45 @@ pub fn outside_files(loaded: &LoadedLesson, settings: &Settings) -> Vec<Outside>
     ]
     .into_iter()
     .filter_map(|(field, rel)| {
-        let path = canonical(&loaded.resolve(rel.as_deref()?))?;
+        let path = placed(&loaded.resolve(rel.as_deref()?))?;
         let inside = roots.iter().any(|r| path.starts_with(r)) || allowed.contains(&path);
         (!inside).then_some(Outside { field, path })
     })
     .collect()
+}
+
+/// The trees a file that `owner` (a scene) names may lie in: the owner's folder, and for
+/// `PROJECT/F/...` with F one of [`PROJECT_FOLDERS`], the project's folders; sous's assets.
+fn owner_roots(owner: &Path) -> Vec<PathBuf> {
+    let dir = match owner.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let dir = dir.canonicalize().unwrap_or(dir);
+    let mut roots = vec![dir.clone()];
+    if dir
+        .file_name()
+        .is_some_and(|n| PROJECT_FOLDERS.iter().any(|f| n == *f))
+        && let Some(project) = dir.parent()
+    {
+        roots.extend(PROJECT_FOLDERS.iter().map(|f| project.join(f)));
+    }
+    if let Ok(bundle) = crate::bundle::get()
+        && let Some(assets) = canonical(&bundle.assets)
+    {
+        roots.push(assets);
+    }
+    roots
+}
+
+/// `Some(where it is)` when `file`, named by `owner` (a scene naming its robot), lies
+/// outside the trees `owner` may name files in, and `--allow-outside` is not given.
+pub fn outside_of_file(owner: &Path, file: &Path) -> Option<PathBuf> {
+    if allow_outside() {
+        return None;
+    }
+    let path = placed(file)?;
+    (!owner_roots(owner).iter().any(|r| path.starts_with(r))).then_some(path)
 }
 
 /// Records that the user allowed `files` for the lesson at `lesson_file`, in the settings
@@ -101,11 +169,18 @@ pub fn allow(settings_file: Option<&Path>, lesson_file: &Path, files: &[PathBuf]
     let Some(lesson) = canonical(lesson_file) else {
         return;
     };
-    let files: Vec<PathBuf> = files.iter().filter_map(|f| canonical(f)).collect();
+    let files: Vec<PathBuf> = files.iter().filter_map(|f| placed(f)).collect();
     if files.is_empty() {
         return;
     }
-    let mut settings = Settings::load(settings_file);
+    // A settings file that exists but cannot be read is not written over: that would lose
+    // what it holds.
+    let Some(mut settings) = Settings::load_existing(settings_file) else {
+        tracing::warn!("the allowance is not remembered: the settings file cannot be read");
+        return;
+    };
+    // Allowances of lessons that are gone are dropped, so the list does not only grow.
+    settings.outside_allowed.retain(|l, _| l.is_file());
     let entry = settings.outside_allowed.entry(lesson).or_default();
     let before = entry.len();
     entry.extend(files);
@@ -117,7 +192,7 @@ pub fn allow(settings_file: Option<&Path>, lesson_file: &Path, files: &[PathBuf]
 /// Records, for a lesson just written, that its files outside its trees were the user's
 /// choice (they were named on the command line or picked in the studio).
 pub fn allow_its_files(settings_file: Option<&Path>, loaded: &LoadedLesson) {
-    let outside: Vec<PathBuf> = outside_files(loaded, &Settings::load(settings_file))
+    let outside: Vec<PathBuf> = outside_trees(loaded, &Settings::load(settings_file))
         .into_iter()
         .map(|o| o.path)
         .collect();

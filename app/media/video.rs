@@ -75,10 +75,42 @@ fn open(path: &Path) -> Result<ffmpeg::format::context::Input, MediaError> {
             message: e.source.to_string(),
         });
     }
-    ffmpeg::format::input(path).map_err(|e| MediaError::Open {
+    let refuse = |message: String| MediaError::Open {
         path: path.to_path_buf(),
-        message: e.to_string(),
-    })
+        message,
+    };
+    // Playlists and session descriptions make FFmpeg open other files or the network (an
+    // HLS playlist's segments, a concat list's entries, an SDP's streams): a lesson's "video"
+    // could name any file through one. They are refused before FFmpeg sees them.
+    let head = crate::fsutil::read_head(path, 512, crate::limits::MEDIA)
+        .map_err(|e| refuse(e.source.to_string()))?;
+    let text = String::from_utf8_lossy(&head);
+    let text = text.trim_start_matches('\u{feff}').trim_start();
+    if let Some(kind) = [
+        ("#EXTM3U", "an HLS or M3U playlist"),
+        ("ffconcat", "an FFmpeg concat list"),
+        ("v=0", "an SDP session description"),
+    ]
+    .iter()
+    .find_map(|(start, kind)| text.starts_with(start).then_some(kind))
+    .or_else(|| text.contains("<MPD").then_some(&"a DASH manifest"))
+    {
+        return Err(refuse(format!(
+            "{kind}, which names other files or streams; sous reads only plain video and audio files"
+        )));
+    }
+    let mut options = ffmpeg::Dictionary::new();
+    // Only local files, whatever the container asks for.
+    options.set("protocol_whitelist", "file");
+    let input =
+        ffmpeg::format::input_with_dictionary(path, options).map_err(|e| refuse(e.to_string()))?;
+    let demuxer = input.format().name().to_string();
+    if ["hls", "concat", "dash", "sdp", "rtsp", "rtp"].contains(&demuxer.as_str()) {
+        return Err(refuse(format!(
+            "read by FFmpeg's {demuxer} demuxer, which opens other files or streams; sous reads only plain video and audio files"
+        )));
+    }
+    Ok(input)
 }
 
 fn decode_error(path: &Path) -> impl Fn(ffmpeg::Error) -> MediaError + '_ {

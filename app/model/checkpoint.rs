@@ -153,7 +153,7 @@ pub fn load(dir: &Path, device: &Device) -> Result<Model, CheckpointError> {
         ));
     }
     let weights = dir.join(WEIGHTS_FILE);
-    fsutil::check_input(&weights, crate::limits::WEIGHTS)?;
+    fsutil::check_input(&weights, crate::limits::CHECKPOINT)?;
     let raw = candle_core::safetensors::load(&weights, device)
         .map_err(|e| invalid(&weights, format!("not a readable safetensors file: {e}")))?;
     let mut tensors = BTreeMap::new();

@@ -974,6 +974,16 @@ impl<'a> Planner<'a> {
                             format!("unreachable: the {name} skill cannot reach its {goal:?} pose ({:.3}, {:.3}, {:.3}) for the {}", p.x, p.y, p.z, self.object(object).name())
                         })?;
                     let q0 = state.q.clone();
+                    // A joint's velocity limit stretches the move; a limit near zero (a
+                    // damaged URDF) would stretch it without bound.
+                    let needed = self.transport_duration(&q0, &q_goal, *duration_secs);
+                    let max = crate::limits::PHASE_SECS;
+                    if needed > max {
+                        return Err(format!(
+                            "skill '{name}': the joints' velocity limits make a move last {needed:.0} s, \
+                             more than a phase may ({max} s)"
+                        ));
+                    }
                     let path = self.transport_path(&q0, &q_goal, *duration_secs, 3);
                     let elapsed = path.last().map_or(0.0, |(t, _)| *t);
                     for (t, q) in path {

@@ -282,7 +282,21 @@ impl Scene {
         scene_path: &Path,
     ) -> Result<crate::motion::robot::Robot, crate::motion::robot::RobotError> {
         match self.robot_urdf(scene_path) {
-            Some(urdf) => crate::motion::robot::Robot::load(&urdf, &[]),
+            Some(urdf) => {
+                // A scene passed around with a lesson names its robot inside its own trees,
+                // as a lesson names its files (see lesson::trust).
+                if let Some(outside) = crate::lesson::trust::outside_of_file(scene_path, &urdf) {
+                    return Err(crate::motion::robot::RobotError::Invalid {
+                        path: scene_path.to_path_buf(),
+                        element: "robot.urdf".into(),
+                        message: format!(
+                            "{} lies outside the scene's folder; use --allow-outside only if you trust where the scene came from",
+                            outside.display()
+                        ),
+                    });
+                }
+                crate::motion::robot::Robot::load(&urdf, &[])
+            }
             None => Ok(crate::motion::robot::Robot::bundled_arm()),
         }
     }

@@ -273,7 +273,10 @@ impl Document {
             write_atomic(
                 &path,
                 cue_text(track, &path).as_bytes(),
-                AtomicOptions { keep_backup: true },
+                AtomicOptions {
+                    keep_backup: true,
+                    ..AtomicOptions::default()
+                },
             )?;
             self.cues_file = Some(path.clone());
             let _ = std::fs::remove_file(autosave_path(&path));
@@ -389,15 +392,48 @@ pub struct Autosaved {
 
 /// The autosave of a lesson when there is one that differs from the lesson: the edits of a
 /// session that ended without saving (the cues' autosave is read now, so later autosaves
-/// cannot change what is offered back).
-pub fn pending_autosave(loaded: &LoadedLesson) -> Option<Result<Autosaved, LessonError>> {
+/// cannot change what is offered back). An autosave may name no file outside the lesson's
+/// trees that the lesson itself (as opened, or allowed in `settings_file`) does not.
+pub fn pending_autosave(
+    loaded: &LoadedLesson,
+    settings_file: Option<&Path>,
+) -> Option<Result<Autosaved, LessonError>> {
     let path = autosave_path(&loaded.path);
     if !path.is_file() {
         return None;
     }
+    // sous writes autosaves as plain files; a link in their place was put there by someone.
+    if std::fs::symlink_metadata(&path).is_ok_and(|m| m.file_type().is_symlink()) {
+        return Some(Err(LessonError::Invalid {
+            path,
+            json_path: String::new(),
+            message: "is a symbolic link, which no autosave is; it is not read".into(),
+        }));
+    }
+    let settings = crate::settings::Settings::load(settings_file);
     let read = crate::fsutil::read_text(&path, crate::limits::LESSON)
         .map_err(LessonError::from)
-        .and_then(|text| Lesson::from_json(&text, &path));
+        .and_then(|text| Lesson::from_json(&text, &path))
+        .and_then(|lesson| {
+            use crate::lesson::trust::outside_files;
+            let accepted = outside_files(loaded, &settings);
+            let candidate = LoadedLesson {
+                path: loaded.path.clone(),
+                lesson,
+            };
+            let files: Vec<_> = outside_files(&candidate, &settings)
+                .into_iter()
+                .filter(|o| !accepted.iter().any(|a| a.path == o.path))
+                .collect();
+            if files.is_empty() {
+                Ok(candidate.lesson)
+            } else {
+                Err(LessonError::Outside {
+                    path: path.clone(),
+                    files,
+                })
+            }
+        });
     // Edited cues are autosaved beside the subtitle file the autosaved lesson names.
     let with_cues = read.and_then(|lesson| {
         let cue_path = lesson

@@ -261,7 +261,10 @@ impl Studio {
 
     /// Opens a lesson that was read (its files' places checked or allowed).
     fn open_loaded(&mut self, loaded: LoadedLesson) {
-        self.pending_restore = match pending_autosave(&loaded) {
+        self.pending_restore = match pending_autosave(
+            &loaded,
+            self.options.settings_file.as_deref(),
+        ) {
             Some(Ok(lesson)) => {
                 // The path is in the status bar; the message stays the same wherever the
                 // lesson lives.
@@ -294,7 +297,20 @@ impl Studio {
         let allowed: Vec<PathBuf> = files.iter().map(|o| o.path.clone()).collect();
         crate::lesson::trust::allow(self.options.settings_file.as_deref(), &path, &allowed);
         match LoadedLesson::load_unchecked(&path) {
-            Ok(loaded) => self.open_loaded(loaded),
+            Ok(loaded) => {
+                // The file may have changed since the question: only what was shown is allowed.
+                let settings =
+                    crate::settings::Settings::load(self.options.settings_file.as_deref());
+                let new: Vec<_> = crate::lesson::trust::outside_files(&loaded, &settings)
+                    .into_iter()
+                    .filter(|o| !allowed.contains(&o.path))
+                    .collect();
+                if new.is_empty() {
+                    self.open_loaded(loaded);
+                } else {
+                    self.confirm_outside = Some((path, new));
+                }
+            }
             Err(e) => {
                 self.notices.error(format!("cannot open the lesson: {e}"));
                 self.open_error = Some(e.to_string());
