@@ -24,20 +24,7 @@ impl FileError {
     }
 }
 
-/// A kind of input file and the most bytes sous reads of it (the limits are in
-/// [`crate::limits`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Limit {
-    /// What the file is, for errors: "a subtitle file".
-    pub what: &'static str,
-    pub max_bytes: u64,
-}
-
-impl Limit {
-    pub const fn new(what: &'static str, max_bytes: u64) -> Self {
-        Self { what, max_bytes }
-    }
-}
+pub use crate::limits::Limit;
 
 fn refused(path: &Path, message: String) -> FileError {
     FileError::new(

@@ -15,6 +15,7 @@ pub mod media;
 pub mod metrics;
 pub mod model;
 pub mod motion;
+pub mod paths;
 pub mod progress;
 pub mod render;
 pub mod scene;

@@ -2,7 +2,19 @@
 //! error that names the file, the field and the limit; docs/limits.md lists them all (a test
 //! keeps that list complete).
 
-use crate::fsutil::Limit;
+/// A kind of input file and the most bytes sous reads of it (the limits of this module).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Limit {
+    /// What the file is, for errors: "a subtitle file".
+    pub what: &'static str,
+    pub max_bytes: u64,
+}
+
+impl Limit {
+    pub const fn new(what: &'static str, max_bytes: u64) -> Self {
+        Self { what, max_bytes }
+    }
+}
 
 // --- Input files: sous reads only regular files (a pipe, socket or device is an error, since
 // reading `/dev/zero` or a FIFO never ends), and at most this many bytes of each kind.

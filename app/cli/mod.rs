@@ -137,7 +137,7 @@ pub fn run() -> ExitCode {
     };
     init_logging(cli.verbose);
     crate::progress::set_enabled(!cli.quiet);
-    crate::lesson::trust::set_allow_outside(cli.allow_outside);
+    crate::paths::set_allow_outside(cli.allow_outside);
     let Some(command) = cli.command else {
         return finish(studio::run_studio(None, started));
     };

@@ -17,33 +17,10 @@
 //! points out of it counts as outside.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
 
 use super::LoadedLesson;
+use crate::paths::{PROJECT_FOLDERS, allow_outside, canonical, placed};
 use crate::settings::Settings;
-
-static ALLOW_OUTSIDE: AtomicBool = AtomicBool::new(false);
-
-/// `--allow-outside`: lessons of this run may name files anywhere.
-pub fn set_allow_outside(allow: bool) {
-    ALLOW_OUTSIDE.store(allow, Ordering::Relaxed);
-}
-
-fn allow_outside() -> bool {
-    ALLOW_OUTSIDE.load(Ordering::Relaxed)
-}
-
-/// The folders of a project (`PROJECT/lessons/NAME/lesson.json`) that its lessons may name
-/// files in, besides their own folder.
-pub const PROJECT_FOLDERS: &[&str] = &[
-    "lessons",
-    "videos",
-    "audio",
-    "subtitles",
-    "scenes",
-    "robots",
-    "skills",
-];
 
 /// The folder trees a lesson's files must lie in: its folder, and for
 /// `PROJECT/lessons/NAME/lesson.json` the [`PROJECT_FOLDERS`] of `PROJECT`.
@@ -72,24 +49,6 @@ pub struct Outside {
     pub field: &'static str,
     /// The path as resolved (symbolic links followed).
     pub path: PathBuf,
-}
-
-/// The canonical form of a path; `None` when it does not exist.
-fn canonical(path: &Path) -> Option<PathBuf> {
-    path.canonicalize().ok()
-}
-
-/// Where a lesson's file is, or would be once sous writes it (cues saved to a subtitles path
-/// that does not exist yet): the canonical file, else its canonical folder and its name;
-/// `None` when not even the folder exists (nothing can be read or written there).
-fn placed(path: &Path) -> Option<PathBuf> {
-    canonical(path).or_else(|| {
-        let dir = match path.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p,
-            _ => Path::new("."),
-        };
-        Some(canonical(dir)?.join(path.file_name()?))
-    })
 }
 
 /// The files `loaded` names that lie outside its trees and that `settings` does not allow.
@@ -127,40 +86,6 @@ fn outside_trees(loaded: &LoadedLesson, settings: &Settings) -> Vec<Outside> {
         (!inside).then_some(Outside { field, path })
     })
     .collect()
-}
-
-/// The trees a file that `owner` (a scene) names may lie in: the owner's folder, and for
-/// `PROJECT/F/...` with F one of [`PROJECT_FOLDERS`], the project's folders; sous's assets.
-fn owner_roots(owner: &Path) -> Vec<PathBuf> {
-    let dir = match owner.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let dir = dir.canonicalize().unwrap_or(dir);
-    let mut roots = vec![dir.clone()];
-    if dir
-        .file_name()
-        .is_some_and(|n| PROJECT_FOLDERS.iter().any(|f| n == *f))
-        && let Some(project) = dir.parent()
-    {
-        roots.extend(PROJECT_FOLDERS.iter().map(|f| project.join(f)));
-    }
-    if let Ok(bundle) = crate::bundle::get()
-        && let Some(assets) = canonical(&bundle.assets)
-    {
-        roots.push(assets);
-    }
-    roots
-}
-
-/// `Some(where it is)` when `file`, named by `owner` (a scene naming its robot), lies
-/// outside the trees `owner` may name files in, and `--allow-outside` is not given.
-pub fn outside_of_file(owner: &Path, file: &Path) -> Option<PathBuf> {
-    if allow_outside() {
-        return None;
-    }
-    let path = placed(file)?;
-    (!owner_roots(owner).iter().any(|r| path.starts_with(r))).then_some(path)
 }
 
 /// Records that the user allowed `files` for the lesson at `lesson_file`, in the settings

@@ -285,7 +285,7 @@ impl Scene {
             Some(urdf) => {
                 // A scene passed around with a lesson names its robot inside its own trees,
                 // as a lesson names its files (see lesson::trust).
-                if let Some(outside) = crate::lesson::trust::outside_of_file(scene_path, &urdf) {
+                if let Some(outside) = crate::paths::outside_of_file(scene_path, &urdf) {
                     return Err(crate::motion::robot::RobotError::Invalid {
                         path: scene_path.to_path_buf(),
                         element: "robot.urdf".into(),
