@@ -34,27 +34,36 @@ pub fn canonical(path: &Path) -> Option<PathBuf> {
     path.canonicalize().ok()
 }
 
+/// The folder a file is in: its parent, or `.` for a bare file name.
+pub fn folder_of(file: &Path) -> &Path {
+    match file.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    }
+}
+
+/// [`folder_of`], canonical where it exists.
+pub fn canonical_folder(file: &Path) -> PathBuf {
+    let dir = folder_of(file);
+    canonical(dir).unwrap_or_else(|| dir.to_path_buf())
+}
+
+/// sous's own assets folder, canonical: the bundled scenes and robots, always allowed.
+pub fn assets_root() -> Option<PathBuf> {
+    canonical(&crate::bundle::get().ok()?.assets)
+}
+
 /// Where a lesson's file is, or would be once sous writes it (cues saved to a subtitles path
 /// that does not exist yet): the canonical file, else its canonical folder and its name;
 /// `None` when not even the folder exists (nothing can be read or written there).
 pub fn placed(path: &Path) -> Option<PathBuf> {
-    canonical(path).or_else(|| {
-        let dir = match path.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p,
-            _ => Path::new("."),
-        };
-        Some(canonical(dir)?.join(path.file_name()?))
-    })
+    canonical(path).or_else(|| Some(canonical(folder_of(path))?.join(path.file_name()?)))
 }
 
 /// The trees a file that `owner` (a scene) names may lie in: the owner's folder, and for
 /// `PROJECT/F/...` with F one of [`PROJECT_FOLDERS`], the project's folders; sous's assets.
 pub fn owner_roots(owner: &Path) -> Vec<PathBuf> {
-    let dir = match owner.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let dir = dir.canonicalize().unwrap_or(dir);
+    let dir = canonical_folder(owner);
     let mut roots = vec![dir.clone()];
     if dir
         .file_name()
@@ -63,11 +72,7 @@ pub fn owner_roots(owner: &Path) -> Vec<PathBuf> {
     {
         roots.extend(PROJECT_FOLDERS.iter().map(|f| project.join(f)));
     }
-    if let Ok(bundle) = crate::bundle::get()
-        && let Some(assets) = canonical(&bundle.assets)
-    {
-        roots.push(assets);
-    }
+    roots.extend(assets_root());
     roots
 }
 

@@ -348,27 +348,10 @@ fn fuzz_robots() {
     });
 }
 
-/// Writes each case to `name` in a folder of its own, for parsers that read a path.
-struct Scratch {
-    dir: tempfile::TempDir,
-}
-
-impl Scratch {
-    fn new() -> Self {
-        Self {
-            dir: tempfile::tempdir().unwrap(),
-        }
-    }
-
-    fn path(&self, name: &str) -> PathBuf {
-        self.dir.path().join(name)
-    }
-}
-
 #[test]
 fn fuzz_skills() {
-    let scratch = Scratch::new();
-    let skills = scratch.path("skills");
+    let scratch = tempfile::tempdir().unwrap();
+    let skills = scratch.path().join("skills");
     fs::create_dir_all(skills.join("demos")).unwrap();
     for f in [
         "verbs.json",
@@ -407,7 +390,7 @@ fn fuzz_demonstrations() {
 
 #[test]
 fn fuzz_epic_csv() {
-    let scratch = Scratch::new();
+    let scratch = tempfile::tempdir().unwrap();
     // Excerpts: the test fixture's 400 rows make each case slow to mutate; 60 are kept.
     let full = text(&read("tests/data/epic100/EPIC_100_validation.csv"));
     let seeds = vec![
@@ -421,7 +404,7 @@ fn fuzz_epic_csv() {
     fuzz(
         "epic_csv",
         &seeds,
-        &scratch.path("EPIC_100_validation.csv"),
+        &scratch.path().join("EPIC_100_validation.csv"),
         &|data, path| {
             fs::write(path, data).unwrap();
             sous::data::read_epic_rows(path, &vocab, false)
@@ -433,7 +416,7 @@ fn fuzz_epic_csv() {
 
 #[test]
 fn fuzz_youcook_json() {
-    let scratch = Scratch::new();
+    let scratch = tempfile::tempdir().unwrap();
     let seed = serde_json::json!({
         "database": {
             "GLd3aX16zBg": {"subset": "training", "duration": 241.62, "recipe_type": "113",
@@ -449,7 +432,7 @@ fn fuzz_youcook_json() {
     fuzz(
         "youcook",
         &seeds,
-        &scratch.path("youcookii_annotations.json"),
+        &scratch.path().join("youcookii_annotations.json"),
         &|data, path| {
             fs::write(path, data).unwrap();
             sous::data::youcook_clips(path, None)
@@ -480,19 +463,17 @@ fn fuzz_class_lists() {
 
 #[test]
 fn fuzz_npy() {
-    let scratch = Scratch::new();
-    let seed_path = scratch.path("seed.npy");
+    let scratch = tempfile::tempdir().unwrap();
     let m = sous::features::npy::Matrix {
         rows: 4,
         cols: 3,
         data: (0..12).map(|v| v as f32 * 0.5).collect(),
     };
-    sous::features::npy::write_matrix(&seed_path, &m).unwrap();
-    let seeds = vec![fs::read(&seed_path).unwrap()];
+    let seeds = vec![sous::features::npy::matrix_bytes(&m)];
     fuzz(
         "npy",
         &seeds,
-        &scratch.path("features.npy"),
+        &scratch.path().join("features.npy"),
         &|data, path| {
             fs::write(path, data).unwrap();
             sous::features::npy::read_matrix(path)
@@ -504,8 +485,8 @@ fn fuzz_npy() {
 
 #[test]
 fn fuzz_clip_lists() {
-    let scratch = Scratch::new();
-    let seed_path = scratch.path("seed.jsonl");
+    let scratch = tempfile::tempdir().unwrap();
+    let seed_path = scratch.path().join("seed.jsonl");
     let clips: Vec<sous::data::Clip> = (0..3)
         .map(|i| sous::data::Clip {
             id: format!("P01_11_{i}"),
@@ -525,7 +506,7 @@ fn fuzz_clip_lists() {
     fuzz(
         "clips",
         &seeds,
-        &scratch.path("clips.jsonl"),
+        &scratch.path().join("clips.jsonl"),
         &|data, path| {
             fs::write(path, data).unwrap();
             sous::data::read_manifest(path).err().map(|e| e.to_string())
@@ -535,8 +516,8 @@ fn fuzz_clip_lists() {
 
 #[test]
 fn fuzz_plans() {
-    let scratch = Scratch::new();
-    let seed_path = scratch.path("seed.json");
+    let scratch = tempfile::tempdir().unwrap();
+    let seed_path = scratch.path().join("seed.json");
     let status = std::process::Command::new(assert_cmd::cargo::cargo_bin("sous"))
         .args(["plan", "--scene"])
         .arg(root().join("assets/scenes/kitchen.json"))
@@ -554,18 +535,23 @@ fn fuzz_plans() {
         t.truncate(40);
     }
     let seeds = vec![serde_json::to_vec_pretty(&plan).unwrap()];
-    fuzz("plan", &seeds, &scratch.path("plan.json"), &|data, path| {
-        fs::write(path, data).unwrap();
-        sous::motion::planner::Plan::load(path)
-            .err()
-            .map(|e| e.to_string())
-    });
+    fuzz(
+        "plan",
+        &seeds,
+        &scratch.path().join("plan.json"),
+        &|data, path| {
+            fs::write(path, data).unwrap();
+            sous::motion::planner::Plan::load(path)
+                .err()
+                .map(|e| e.to_string())
+        },
+    );
 }
 
 /// The bundled model's folder in a scratch folder, for its `config.json` or weights to be
 /// replaced.
-fn model_copy(scratch: &Scratch) -> PathBuf {
-    let dir = scratch.path("model");
+fn model_copy(scratch: &Path) -> PathBuf {
+    let dir = scratch.join("model");
     fs::create_dir_all(&dir).unwrap();
     for f in [
         "config.json",
@@ -580,8 +566,8 @@ fn model_copy(scratch: &Scratch) -> PathBuf {
 
 #[test]
 fn fuzz_model_configs() {
-    let scratch = Scratch::new();
-    let dir = model_copy(&scratch);
+    let scratch = tempfile::tempdir().unwrap();
+    let dir = model_copy(scratch.path());
     let seeds = vec![read("models/default/config.json")];
     fuzz(
         "model_config",
@@ -598,8 +584,8 @@ fn fuzz_model_configs() {
 
 #[test]
 fn fuzz_safetensors_headers() {
-    let scratch = Scratch::new();
-    let dir = model_copy(&scratch);
+    let scratch = tempfile::tempdir().unwrap();
+    let dir = model_copy(scratch.path());
     let weights = read("models/default/model.safetensors");
     let header_len = u64::from_le_bytes(weights[..8].try_into().unwrap()) as usize;
     let (head, body) = weights.split_at(8 + header_len);

@@ -9,6 +9,8 @@ use std::time::{Duration, Instant};
 
 use assert_cmd::Command;
 
+mod common;
+
 fn sous() -> Command {
     let mut cmd = Command::cargo_bin("sous").unwrap();
     // Nothing waits: a command that would block on a FIFO fails the test instead of hanging.
@@ -172,6 +174,23 @@ fn a_huge_line_is_quoted_as_a_short_excerpt() {
     assert!(stderr.contains("\\u{1b}"), "{stderr}");
 }
 
+/// A robot of `links` links in one chain of revolute joints.
+fn snake_urdf(links: usize) -> String {
+    let mut text = String::from("<robot name=\"snake\">\n");
+    for i in 0..links {
+        text.push_str(&format!("<link name=\"l{i}\"/>\n"));
+    }
+    for i in 1..links {
+        text.push_str(&format!(
+            "<joint name=\"j{i}\" type=\"revolute\"><parent link=\"l{}\"/><child link=\"l{i}\"/>\
+             <axis xyz=\"0 0 1\"/><limit lower=\"-1\" upper=\"1\" effort=\"1\" velocity=\"1\"/></joint>\n",
+            i - 1
+        ));
+    }
+    text.push_str("</robot>\n");
+    text
+}
+
 #[test]
 fn deep_xml_and_huge_robots_are_refused() {
     let dir = tempfile::tempdir().unwrap();
@@ -188,19 +207,7 @@ fn deep_xml_and_huge_robots_are_refused() {
     );
     // A chain of 5,000 links: IK would build a 5,000-wide Jacobian each iteration.
     let chain = dir.path().join("chain.urdf");
-    let mut text = String::from("<robot name=\"snake\">\n");
-    for i in 0..5_000 {
-        text.push_str(&format!("<link name=\"l{i}\"/>\n"));
-    }
-    for i in 1..5_000 {
-        text.push_str(&format!(
-            "<joint name=\"j{i}\" type=\"revolute\"><parent link=\"l{}\"/><child link=\"l{i}\"/>\
-             <axis xyz=\"0 0 1\"/><limit lower=\"-1\" upper=\"1\" effort=\"1\" velocity=\"1\"/></joint>\n",
-            i - 1
-        ));
-    }
-    text.push_str("</robot>\n");
-    fs::write(&chain, text).unwrap();
+    fs::write(&chain, snake_urdf(5_000)).unwrap();
     refused(
         &args(&["robot", "info", "--urdf", &s(&chain)]),
         &[&s(&chain), "5000 links, more than sous plans for (1000)"],
@@ -208,19 +215,7 @@ fn deep_xml_and_huge_robots_are_refused() {
     );
     // 200 links in one chain: under the link limit, over the joints a chain may have.
     let long = dir.path().join("long.urdf");
-    let mut text = String::from("<robot name=\"snake\">\n");
-    for i in 0..200 {
-        text.push_str(&format!("<link name=\"l{i}\"/>\n"));
-    }
-    for i in 1..200 {
-        text.push_str(&format!(
-            "<joint name=\"j{i}\" type=\"revolute\"><parent link=\"l{}\"/><child link=\"l{i}\"/>\
-             <axis xyz=\"0 0 1\"/><limit lower=\"-1\" upper=\"1\" effort=\"1\" velocity=\"1\"/></joint>\n",
-            i - 1
-        ));
-    }
-    text.push_str("</robot>\n");
-    fs::write(&long, text).unwrap();
+    fs::write(&long, snake_urdf(200)).unwrap();
     refused(
         &args(&["robot", "info", "--urdf", &s(&long)]),
         &[&s(&long), "link 'l65'", "more than 64 moving joints"],
@@ -232,7 +227,7 @@ fn deep_xml_and_huge_robots_are_refused() {
 fn skill_durations_and_demo_sizes_are_bounded() {
     let dir = tempfile::tempdir().unwrap();
     let skills = dir.path().join("skills");
-    copy_dir(&root().join("assets/skills"), &skills);
+    common::copy_dir(&root().join("assets/skills"), &skills);
     let path = skills.join("skills.json");
     let text = fs::read_to_string(&path).unwrap();
     fs::write(
@@ -347,7 +342,7 @@ fn skill_durations_and_demo_sizes_are_bounded() {
 fn a_model_configuration_is_checked_before_anything_is_allocated() {
     let dir = tempfile::tempdir().unwrap();
     let model = dir.path().join("model");
-    copy_dir(&root().join("models/default"), &model);
+    common::copy_dir(&root().join("models/default"), &model);
     let config = model.join("config.json");
     let text = fs::read_to_string(&config).unwrap();
     // Far too wide: refused by name.
@@ -381,19 +376,6 @@ fn a_model_configuration_is_checked_before_anything_is_allocated() {
     // Unchanged, it loads.
     fs::write(&config, &text).unwrap();
     sous::model::checkpoint::load(&model, &candle_core::Device::Cpu).unwrap();
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    fs::create_dir_all(to).unwrap();
-    for entry in fs::read_dir(from).unwrap() {
-        let entry = entry.unwrap();
-        let target = to.join(entry.file_name());
-        if entry.file_type().unwrap().is_dir() {
-            copy_dir(&entry.path(), &target);
-        } else {
-            fs::copy(entry.path(), target).unwrap();
-        }
-    }
 }
 
 /// A lesson folder holding a copy of the cereal lesson's subtitles, with `lesson.json`.

@@ -10,18 +10,10 @@ use std::time::{Duration, Instant};
 
 use sous::lesson::{Lesson, LoadedLesson};
 
+mod common;
+
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    fs::create_dir_all(to).unwrap();
-    for entry in fs::read_dir(from).unwrap() {
-        let entry = entry.unwrap();
-        if entry.file_type().unwrap().is_file() {
-            fs::copy(entry.path(), to.join(entry.file_name())).unwrap();
-        }
-    }
 }
 
 fn temps(dir: &Path) -> Vec<String> {
@@ -75,7 +67,7 @@ fn next_save_cleans_up(dir: &Path) {
 fn kills_during_sous_generate_leave_the_old_or_the_new_lesson() {
     let dir = tempfile::tempdir().unwrap();
     let lesson = dir.path().join("cereal");
-    copy_dir(&root().join("assets/lessons/cereal"), &lesson);
+    common::copy_dir(&root().join("assets/lessons/cereal"), &lesson);
     // The bundled lesson names the bundled kitchen relative to the assets folder.
     // Its steps are replaced by a person's, which generate --overwrite writes over.
     let text = fs::read_to_string(lesson.join("lesson.json")).unwrap();

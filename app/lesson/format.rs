@@ -228,13 +228,8 @@ impl Lesson {
                 ),
             ));
         }
-        for (name, value) in [
-            ("video", &self.video),
-            ("audio", &self.audio),
-            ("subtitles", &self.subtitles),
-            ("scene", &self.scene),
-        ] {
-            if value.as_deref().is_some_and(|v| v.trim().is_empty()) {
+        for (name, value) in self.files() {
+            if value.is_some_and(|v| v.trim().is_empty()) {
                 return Err(invalid(name.into(), "the path is empty".into()));
             }
         }
@@ -267,6 +262,17 @@ impl Lesson {
             }
         }
         Ok(())
+    }
+
+    /// The files the lesson names, by field, as written (relative to its folder): video,
+    /// audio, subtitles, scene.
+    pub fn files(&self) -> [(&'static str, Option<&str>); 4] {
+        [
+            ("video", self.video.as_deref()),
+            ("audio", self.audio.as_deref()),
+            ("subtitles", self.subtitles.as_deref()),
+            ("scene", self.scene.as_deref()),
+        ]
     }
 
     /// The JSON text of the lesson, as saved.
@@ -348,10 +354,7 @@ impl LoadedLesson {
 
     /// The folder the lesson's relative paths start from.
     pub fn dir(&self) -> PathBuf {
-        match self.path.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-            _ => PathBuf::from("."),
-        }
+        crate::paths::folder_of(&self.path).to_path_buf()
     }
 
     /// A path of the lesson (video, subtitles, ...) made absolute against the lesson folder.
@@ -456,17 +459,12 @@ impl LoadedLesson {
 
     /// Files the lesson names that are not on disk, as (field, path).
     pub fn missing_files(&self) -> Vec<(&'static str, PathBuf)> {
-        let l = &self.lesson;
-        [
-            ("video", &l.video),
-            ("audio", &l.audio),
-            ("subtitles", &l.subtitles),
-            ("scene", &l.scene),
-        ]
-        .into_iter()
-        .filter_map(|(field, rel)| rel.as_ref().map(|r| (field, self.resolve(r))))
-        .filter(|(_, p)| !p.exists())
-        .collect()
+        self.lesson
+            .files()
+            .into_iter()
+            .filter_map(|(field, rel)| rel.map(|r| (field, self.resolve(r))))
+            .filter(|(_, p)| !p.exists())
+            .collect()
     }
 }
 

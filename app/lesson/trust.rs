@@ -19,17 +19,16 @@
 use std::path::{Path, PathBuf};
 
 use super::LoadedLesson;
-use crate::paths::{PROJECT_FOLDERS, allow_outside, canonical, placed};
+use crate::paths::{
+    PROJECT_FOLDERS, allow_outside, assets_root, canonical, canonical_folder, placed,
+};
 use crate::settings::Settings;
 
-/// The folder trees a lesson's files must lie in: its folder, and for
-/// `PROJECT/lessons/NAME/lesson.json` the [`PROJECT_FOLDERS`] of `PROJECT`.
+/// The folder trees a lesson's files must lie in: its folder, for
+/// `PROJECT/lessons/NAME/lesson.json` the [`PROJECT_FOLDERS`] of `PROJECT`, and sous's
+/// assets.
 pub fn lesson_roots(lesson_file: &Path) -> Vec<PathBuf> {
-    let dir = match lesson_file.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let dir = dir.canonicalize().unwrap_or(dir);
+    let dir = canonical_folder(lesson_file);
     let project = dir
         .parent()
         .filter(|lessons| lessons.file_name().is_some_and(|n| n == "lessons"))
@@ -39,6 +38,7 @@ pub fn lesson_roots(lesson_file: &Path) -> Vec<PathBuf> {
     if let Some(project) = project {
         roots.extend(PROJECT_FOLDERS.iter().map(|f| project.join(f)));
     }
+    roots.extend(assets_root());
     roots
 }
 
@@ -62,30 +62,21 @@ pub fn outside_files(loaded: &LoadedLesson, settings: &Settings) -> Vec<Outside>
 
 /// [`outside_files`], `--allow-outside` or not.
 fn outside_trees(loaded: &LoadedLesson, settings: &Settings) -> Vec<Outside> {
-    let mut roots = lesson_roots(&loaded.path);
-    if let Ok(bundle) = crate::bundle::get()
-        && let Some(assets) = canonical(&bundle.assets)
-    {
-        roots.push(assets);
-    }
+    let roots = lesson_roots(&loaded.path);
     let allowed = canonical(&loaded.path)
         .and_then(|p| settings.outside_allowed.get(&p))
         .cloned()
         .unwrap_or_default();
-    let l = &loaded.lesson;
-    [
-        ("video", &l.video),
-        ("audio", &l.audio),
-        ("subtitles", &l.subtitles),
-        ("scene", &l.scene),
-    ]
-    .into_iter()
-    .filter_map(|(field, rel)| {
-        let path = placed(&loaded.resolve(rel.as_deref()?))?;
-        let inside = roots.iter().any(|r| path.starts_with(r)) || allowed.contains(&path);
-        (!inside).then_some(Outside { field, path })
-    })
-    .collect()
+    loaded
+        .lesson
+        .files()
+        .into_iter()
+        .filter_map(|(field, rel)| {
+            let path = placed(&loaded.resolve(rel?))?;
+            let inside = roots.iter().any(|r| path.starts_with(r)) || allowed.contains(&path);
+            (!inside).then_some(Outside { field, path })
+        })
+        .collect()
 }
 
 /// Records that the user allowed `files` for the lesson at `lesson_file`, in the settings

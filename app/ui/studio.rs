@@ -239,22 +239,19 @@ impl Studio {
         self.confirm_outside = None;
         match LoadedLesson::load_with_settings(path, self.options.settings_file.as_deref()) {
             Ok(loaded) => self.open_loaded(loaded),
-            Err(LessonError::Outside { path, files }) => {
-                let message = LessonError::Outside {
-                    path: path.clone(),
-                    files: files.clone(),
-                }
-                .to_string();
-                self.notices.warn(format!("not opened yet: {message}"));
-                self.open_error = Some(message);
-                self.confirm_outside = Some((path, files));
-            }
             Err(e) => {
-                self.notices.error(format!("cannot open the lesson: {e}"));
-                self.open_error = Some(e.to_string());
-                if self.doc.lesson().segments.is_empty() && self.workbench.is_none() {
-                    self.attach_media();
+                let message = e.to_string();
+                if let LessonError::Outside { path, files } = e {
+                    self.notices.warn(format!("not opened yet: {message}"));
+                    self.confirm_outside = Some((path, files));
+                } else {
+                    self.notices
+                        .error(format!("cannot open the lesson: {message}"));
+                    if self.doc.lesson().segments.is_empty() && self.workbench.is_none() {
+                        self.attach_media();
+                    }
                 }
+                self.open_error = Some(message);
             }
         }
     }
