@@ -230,6 +230,8 @@ fn the_readme_states_the_model_cards_figures_and_the_licences_agree() {
     let n = card["memory_narrations"].as_u64().unwrap();
     let stated = format!("{},{:03} training narrations", n / 1000, n % 1000);
     assert!(readme.contains(&stated), "README should say {stated}");
+    let stated = format!("{} templates", card["memory_templates"].as_u64().unwrap());
+    assert!(readme.contains(&stated), "README should say {stated}");
     // Code MIT; the EPIC class lists and the weights learned from EPIC CC BY-NC 4.0.
     let licence = std::fs::read_to_string(root().join("LICENSE")).unwrap();
     let model = std::fs::read_to_string(root().join("models/default/MODEL.md")).unwrap();

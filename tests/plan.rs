@@ -77,6 +77,41 @@ fn the_three_paper_tasks_plan() {
 }
 
 #[test]
+fn fill_pours_its_second_noun_into_its_first_as_epic_annotates_it() {
+    let (robot, scene, skills, vocab) = kitchen();
+    let plan = |text: &str| {
+        plan_text(
+            &robot,
+            &scene,
+            &skills,
+            &vocab,
+            text,
+            PlanOptions::default(),
+        )
+        .unwrap()
+    };
+    let pour = plan("put bowl, pour cereal bowl");
+    let fill = plan("put bowl, fill bowl cereal");
+    assert!(pour.success && fill.success, "{:?}", fill.steps);
+    let calls = |p: &Plan| -> Vec<(String, String, Option<String>)> {
+        p.skill_calls
+            .iter()
+            .map(|c| (c.skill.clone(), c.object.clone(), c.target.clone()))
+            .collect()
+    };
+    assert_eq!(calls(&fill), calls(&pour));
+    let alone = plan("fill bowl");
+    assert!(
+        alone.steps[0]
+            .reason
+            .as_deref()
+            .is_some_and(|r| r.contains("fill needs what to fill it with")),
+        "{:?}",
+        alone.steps
+    );
+}
+
+#[test]
 fn impossible_steps_are_reported_not_dropped() {
     let (robot, scene, skills, vocab) = kitchen();
     let plan = plan_text(

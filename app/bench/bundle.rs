@@ -92,6 +92,9 @@ pub struct ModelCard {
     /// Narrations in the model's narration memory (none: no memory).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub memory_narrations: Option<usize>,
+    /// Templates in the narration memory.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub memory_templates: Option<usize>,
     /// Training, validation and test clips per source.
     pub clips: BTreeMap<String, [usize; 3]>,
     pub tests: Vec<TestScores>,
@@ -472,6 +475,7 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
         epochs: opts.epochs,
         best_epoch: logs.iter().rfind(|l| l.1).map(|l| l.0),
         memory_narrations: best.memory.as_ref().map(|m| m.len()),
+        memory_templates: best.memory.as_ref().map(|m| m.templates()),
         batch_size: opts.batch_size,
         lr: opts.lr,
         kitchen_bench_seed,
@@ -491,12 +495,23 @@ pub fn markdown(c: &ModelCard) -> String {
     let memory = match c.memory_narrations {
         Some(n) => format!(
             " Beside the network it keeps a narration memory (`memory.json`): the steps of \
-             each of the {n} distinct EPIC training narrations (their most frequent ones); where \
-             a subtitle's parts (split at punctuation) are remembered narrations, their steps \
+             each of the {n} distinct EPIC training narrations (their most frequent ones), and \
+             {t} templates: narrations with the phrases that name a noun left open and the \
+             other words stemmed (`take # from #` -> `take $0 $1`), each kept where at least \
+             {min} training narrations read through it and {share:.0}% of them have the same \
+             steps. Where a subtitle's parts (split \
+             at punctuation) are remembered narrations or read through a template, their steps \
              replace the network's (all of them, or one step a part when the network wrote as \
              many), so annotators' conventions that the words do not give (`close tap` is \
-             `turn-off tap`) are kept exactly. The scores below are the model with its memory, \
-             and the network alone on the EPIC clips."
+             `turn-off tap`) are kept exactly. For the other parts, where the dictionary \
+             parser reads a part as one step with at least as many nouns as the network's, \
+             its nouns replace the network's, and its verb too where the network gave its \
+             own a probability below {sure}. The scores below are the model with its memory, \
+             and the network alone on the EPIC clips.",
+            t = c.memory_templates.unwrap_or(0),
+            min = crate::model::memory::TEMPLATE_MIN_COUNT,
+            share = crate::model::memory::TEMPLATE_MIN_SHARE * 100.0,
+            sure = crate::model::memory::VERB_CONFIDENCE,
         ),
         None => String::new(),
     };
@@ -544,9 +559,9 @@ pub fn markdown(c: &ModelCard) -> String {
     }
     let epic_text = match &c.epic {
         Some(e) => format!(
-            "EPIC-100: every annotation row of {}, split by video (10 % validation, 20 % test, \
+            " EPIC-100: every annotation row of {}, split by video (10 % validation, 20 % test, \
              split seed 0), training on the windows of {EPIC_CLIP_STEPS} steps starting every \
-             {} rows (shorter at the end of a video). ",
+             {} rows (shorter at the end of a video).",
             e.files, e.stride
         ),
         None => String::new(),
@@ -554,7 +569,7 @@ pub fn markdown(c: &ModelCard) -> String {
     out.push_str(&format!(
         "\nkitchen-bench: `sous bench-data generate` with seed {}; in-house videos split as \
          fold 0 of `sous bench run`; each kitchen-bench training clip is seen {} times an epoch \
-         (the whole videos a quarter of the EPIC windows, their steps as many again). {epic_text}\
+         (the whole videos a quarter of the EPIC windows, their steps as many again).{epic_text}\
          \n\n## Licence\n\nThe weights and the narration memory are learned from EPIC-KITCHENS-100 \
          annotations, which are CC BY-NC 4.0, and are shared under the same licence: CC BY-NC \
          4.0, for non-commercial use, attributing EPIC-KITCHENS-100 (Damen et al., IJCV 2022). \

@@ -212,6 +212,7 @@ pub fn training_memory(
         rows.iter()
             .filter(|r| train_videos.contains(r.video_id.as_str()))
             .filter_map(|r| Some((r.subtitle.as_deref()?, r.actions.as_deref()?))),
+        Some(&Lexicon::new(vocab)),
     ))
 }
 

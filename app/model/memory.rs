@@ -5,10 +5,19 @@
 //! short narrations again and again (`take plate`, `open tap`) with conventions the words do
 //! not give (`close tap` is `turn-off tap`); the memory keeps those exactly, and the network
 //! reads everything else.
+//!
+//! It also keeps templates: narrations with the phrases that name a noun left open and the
+//! other words stemmed (`take # from #`), and the steps their narrations were annotated with,
+//! each noun written as the phrase it came from (`take $0 $1`). A template is kept only when
+//! enough training narrations agree on it (`TEMPLATE_MIN_COUNT`, `TEMPLATE_MIN_SHARE`), and it
+//! reads a part that is not remembered whole: `taking knife from drawer`, never seen, as
+//! `take knife drawer`.
 
+use std::borrow::Cow;
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
+use rust_stemmers::{Algorithm, Stemmer};
 use serde::{Deserialize, Serialize};
 
 use super::DecodeOptions;
@@ -20,14 +29,47 @@ use crate::steps::{Lexicon, format_class_steps};
 /// The file name of the memory inside a checkpoint folder.
 pub const MEMORY_FILE: &str = "memory.json";
 
-const FORMAT: &str = "sous.narration-memory/1";
+const FORMAT: &str = "sous.narration-memory/2";
+/// The format before templates; read as a memory without them.
+const FORMAT_V1: &str = "sous.narration-memory/1";
 
-/// Narrations and their steps (class keys, `turn-off tap`).
+/// Training narrations a template needs before it is kept.
+pub const TEMPLATE_MIN_COUNT: usize = 2;
+/// The share of a template's training narrations that must agree on its steps.
+pub const TEMPLATE_MIN_SHARE: f64 = 0.8;
+
+/// Narrations and their steps (class keys, `turn-off tap`), and templates of narrations.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct NarrationMemory {
     format: String,
     entries: BTreeMap<String, String>,
+    /// `take # from #` -> `take $0 $1`: each `#` a phrase that names a noun, each `$i` the
+    /// noun of the i-th phrase.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    templates: BTreeMap<String, String>,
 }
+
+/// What the network wrote for a clip: its steps, and with greedy decoding the probability of
+/// each step's verb (empty when not known).
+#[derive(Debug, Clone, Copy)]
+pub struct Written<'a> {
+    pub steps: &'a str,
+    pub verb_confidence: &'a [f32],
+}
+
+impl<'a> Written<'a> {
+    /// Steps without confidences.
+    pub fn plain(steps: &'a str) -> Self {
+        Self {
+            steps,
+            verb_confidence: &[],
+        }
+    }
+}
+
+/// Below this probability of the network's verb, a part that neither the memory nor a
+/// template reads takes the dictionary parser's verb (measured on the validation clips).
+pub const VERB_CONFIDENCE: f32 = 0.8;
 
 /// A memory that could not be read.
 #[derive(Debug, thiserror::Error)]
@@ -56,35 +98,122 @@ fn key(narration: &str) -> Option<String> {
     Some(key)
 }
 
+/// Words a template leaves out (`take the cup` reads as `take cup`).
+const DETERMINERS: &[&str] = &[
+    "a", "an", "the", "some", "my", "your", "this", "that", "its", "their",
+];
+
+/// A part with each phrase that names a noun replaced by `#`, its other words stemmed and
+/// its determiners left out (`taking the cups` reads as `take #`), and those nouns' class
+/// keys in order; `None` when no phrase names a noun.
+fn template_of<'l>(part: &str, lexicon: &'l Lexicon) -> Option<(String, Vec<&'l str>)> {
+    let words = words(part);
+    let spans = lexicon.noun_spans(&words);
+    if spans.is_empty() {
+        return None;
+    }
+    let stemmer = Stemmer::create(Algorithm::English);
+    let kept = |range: std::ops::Range<usize>| {
+        words[range]
+            .iter()
+            .filter(|w| !DETERMINERS.contains(&w.as_str()))
+            .map(|w| stemmer.stem(w))
+    };
+    let mut key: Vec<Cow<str>> = Vec::new();
+    let mut at = 0;
+    for (span, _) in &spans {
+        key.extend(kept(at..span.start));
+        key.push(Cow::Borrowed("#"));
+        at = span.end;
+    }
+    key.extend(kept(at..words.len()));
+    let nouns = spans.into_iter().map(|(_, n)| n.key.as_str()).collect();
+    Some((key.join(" "), nouns))
+}
+
+/// One step (`take plate drawer`) with each noun that one of `nouns` names written as its
+/// slot (`take $0 $1`); other nouns stay as they are.
+fn generalise(step: &str, nouns: &[&str]) -> String {
+    let mut words = step.split_whitespace();
+    let verb = words.next().unwrap_or_default();
+    std::iter::once(verb.to_string())
+        .chain(
+            words.map(|noun| match nouns.iter().position(|n| *n == noun) {
+                Some(i) => format!("${i}"),
+                None => noun.to_string(),
+            }),
+        )
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// A template's steps with its slots filled by `nouns`; `None` when a slot has no noun.
+fn fill(steps: &str, nouns: &[&str]) -> Option<String> {
+    steps
+        .split_whitespace()
+        .map(|w| match w.strip_prefix('$') {
+            Some(i) => nouns.get(i.parse::<usize>().ok()?).map(|n| n.to_string()),
+            None => Some(w.to_string()),
+        })
+        .collect::<Option<Vec<_>>>()
+        .map(|w| w.join(" "))
+}
+
+/// Counts of each key's values, in the order first seen.
+#[derive(Default)]
+struct Counts(HashMap<String, Vec<(String, usize)>>);
+
+impl Counts {
+    fn add(&mut self, key: String, value: String) {
+        let seen = self.0.entry(key).or_default();
+        match seen.iter_mut().find(|(s, _)| *s == value) {
+            Some((_, n)) => *n += 1,
+            None => seen.push((value, 1)),
+        }
+    }
+
+    /// Each key's most frequent value (ties: the first seen), where `keep(best, total)`.
+    fn most_frequent(self, keep: impl Fn(usize, usize) -> bool) -> BTreeMap<String, String> {
+        self.0
+            .into_iter()
+            .filter_map(|(key, seen)| {
+                let total = seen.iter().map(|(_, n)| n).sum();
+                // max_by_key keeps the last of equals: walk in reverse for the first seen.
+                let (best, n) = seen.into_iter().rev().max_by_key(|(_, n)| *n)?;
+                keep(n, total).then_some((key, best))
+            })
+            .collect()
+    }
+}
+
 impl NarrationMemory {
     /// Builds the memory from (narration, steps) pairs, one annotated action each. Each
     /// narration keeps its most frequent steps (ties: the first seen). A narration that splits
-    /// into several parts, or steps that are not one step, are left out.
-    pub fn from_pairs<'a>(pairs: impl IntoIterator<Item = (&'a str, &'a str)>) -> Self {
-        let mut counts: HashMap<String, Vec<(String, usize)>> = HashMap::new();
+    /// into several parts, or steps that are not one step, are left out. With a `lexicon`,
+    /// the templates the pairs agree on are kept too.
+    pub fn from_pairs<'a>(
+        pairs: impl IntoIterator<Item = (&'a str, &'a str)>,
+        lexicon: Option<&Lexicon>,
+    ) -> Self {
+        let mut entries = Counts::default();
+        let mut templates = Counts::default();
         for (narration, steps) in pairs {
             let steps = steps.trim();
             let Some(key) = key(narration).filter(|_| !steps.is_empty() && !steps.contains(','))
             else {
                 continue;
             };
-            let seen = counts.entry(key).or_default();
-            match seen.iter_mut().find(|(s, _)| s == steps) {
-                Some((_, n)) => *n += 1,
-                None => seen.push((steps.to_string(), 1)),
+            if let Some((template, nouns)) = lexicon.and_then(|l| template_of(&key, l)) {
+                templates.add(template, generalise(steps, &nouns));
             }
+            entries.add(key, steps.to_string());
         }
-        let entries = counts
-            .into_iter()
-            .filter_map(|(key, seen)| {
-                // max_by_key keeps the last of equals: walk in reverse for the first seen.
-                let best = seen.iter().rev().max_by_key(|(_, n)| *n)?.0.clone();
-                Some((key, best))
-            })
-            .collect();
         Self {
             format: FORMAT.into(),
-            entries,
+            entries: entries.most_frequent(|_, _| true),
+            templates: templates.most_frequent(|best, total| {
+                total >= TEMPLATE_MIN_COUNT && best as f64 >= TEMPLATE_MIN_SHARE * total as f64
+            }),
         }
     }
 
@@ -95,6 +224,11 @@ impl NarrationMemory {
     /// The remembered steps of one narration (a single part), whatever decoding allows.
     pub fn get(&self, narration: &str) -> Option<&str> {
         self.entries.get(&key(narration)?).map(String::as_str)
+    }
+
+    /// How many templates the memory keeps.
+    pub fn templates(&self) -> usize {
+        self.templates.len()
     }
 
     pub fn is_empty(&self) -> bool {
@@ -129,38 +263,52 @@ impl NarrationMemory {
         })
     }
 
-    /// The remembered steps of one part, if decoding may write them.
-    fn recall(&self, part: &str, actions: &ActionVocab, opts: &DecodeOptions) -> Option<&str> {
-        let steps = self.entries.get(part)?;
-        Self::allowed(steps, actions, opts).then_some(steps.as_str())
+    /// The steps of one part, if decoding may write them: remembered whole, else (with a
+    /// `lexicon`) read through a template.
+    fn recall(
+        &self,
+        part: &str,
+        actions: &ActionVocab,
+        opts: &DecodeOptions,
+        lexicon: Option<&Lexicon>,
+    ) -> Option<String> {
+        let steps = match self.entries.get(part) {
+            Some(steps) => steps.clone(),
+            None => {
+                let (template, nouns) = template_of(part, lexicon?)?;
+                fill(self.templates.get(&template)?, &nouns)?
+            }
+        };
+        Self::allowed(&steps, actions, opts).then_some(steps)
     }
 
-    /// The steps for a subtitle, given what the network wrote for it:
-    /// - every part of the subtitle remembered: the remembered steps;
-    /// - the network wrote one step a part: each remembered part's step in place of the
+    /// The steps for a subtitle, given what the network wrote for it. A part is recalled when
+    /// it is remembered whole or (with the `lexicon`) a template reads it:
+    /// - every part of the subtitle recalled: the recalled steps;
+    /// - the network wrote one step a part: each recalled part's step in place of the
     ///   network's;
-    /// - some part remembered (the subtitle reads as narrations) but the network wrote another
+    /// - some part recalled (the subtitle reads as narrations) but the network wrote another
     ///   number of steps, so it lost its place: each part from the memory, else from the
-    ///   dictionary `parser` (when given, and when decoding may write what it reads);
+    ///   lexicon's dictionary parser (when decoding may write what it reads);
     /// - otherwise the network's.
     pub fn apply(
         &self,
         subtitle: Option<&str>,
-        written: &str,
+        written: &Written,
         actions: &ActionVocab,
         opts: &DecodeOptions,
-        parser: Option<&Lexicon>,
+        lexicon: Option<&Lexicon>,
     ) -> String {
         let Some(subtitle) = subtitle else {
-            return written.to_string();
+            return written.steps.to_string();
         };
         let parts = parts(subtitle);
         if parts.is_empty() {
-            return written.to_string();
+            return written.steps.to_string();
         }
-        let recalled: Vec<Option<&str>> = parts
+        let recalled: Vec<Option<String>> = parts
             .iter()
-            .map(|p| self.recall(p, actions, opts))
+            .map(|p| self.recall(p, actions, opts, lexicon))
             .collect();
         if recalled.iter().all(Option::is_some) {
             return recalled
@@ -170,6 +318,7 @@ impl NarrationMemory {
                 .join(", ");
         }
         let steps: Vec<&str> = written
+            .steps
             .split(',')
             .map(str::trim)
             .filter(|s| !s.is_empty())
@@ -178,16 +327,24 @@ impl NarrationMemory {
             return steps
                 .iter()
                 .zip(&recalled)
-                .map(|(step, r)| r.unwrap_or(step))
+                .zip(&parts)
+                .enumerate()
+                .map(|(i, ((step, r), part))| match r {
+                    Some(r) => r.clone(),
+                    None => {
+                        let sure = written.verb_confidence.get(i).copied();
+                        Self::read_or(part, step, sure, actions, opts, lexicon)
+                    }
+                })
                 .collect::<Vec<_>>()
                 .join(", ");
         }
-        if let Some(parser) = parser.filter(|_| recalled.iter().any(Option::is_some)) {
+        if let Some(parser) = lexicon.filter(|_| recalled.iter().any(Option::is_some)) {
             let read: Vec<String> = parts
                 .iter()
                 .zip(&recalled)
                 .map(|(part, r)| match r {
-                    Some(steps) => steps.to_string(),
+                    Some(steps) => steps.clone(),
                     None => format_class_steps(&parser.parse(part)),
                 })
                 .filter(|s| !s.is_empty())
@@ -197,7 +354,50 @@ impl NarrationMemory {
                 return read;
             }
         }
-        written.to_string()
+        written.steps.to_string()
+    }
+
+    /// A part neither remembered nor templated, for which the network wrote `step`: where
+    /// the dictionary parser reads the part as one step that names every noun the network
+    /// wrote, the parser's nouns (the network tends to drop a narration's later nouns: `cut
+    /// lettuce into colander` -> `cut lettuce`), with the parser's verb where the network gave
+    /// its own a probability below `VERB_CONFIDENCE`; else the network's step (the parts the
+    /// parser cannot read, and nouns the words do not name: `fill a bowl with the milk
+    /// carton` stays `pour milk bowl`). A sure network keeps its verb: it knows conventions
+    /// the instance lists do not (`set the juice onto the tray` is a `put`). Measured on the
+    /// validation clips (docs/results.md).
+    fn read_or(
+        part: &str,
+        step: &str,
+        verb_confidence: Option<f32>,
+        actions: &ActionVocab,
+        opts: &DecodeOptions,
+        lexicon: Option<&Lexicon>,
+    ) -> String {
+        let mut written = step.split_whitespace();
+        let (Some(lexicon), Some(verb)) = (lexicon, written.next()) else {
+            return step.to_string();
+        };
+        let parsed = lexicon.parse(part);
+        match parsed.as_slice() {
+            [read] if written.all(|noun| read.nouns.iter().any(|n| n.key == noun)) => {
+                let nouns = read.nouns.iter().map(|n| n.key.as_str());
+                let verb = match verb_confidence {
+                    Some(p) if p < VERB_CONFIDENCE => read.verb.key.as_str(),
+                    _ => verb,
+                };
+                let read = std::iter::once(verb)
+                    .chain(nouns)
+                    .collect::<Vec<_>>()
+                    .join(" ");
+                if Self::allowed(&read, actions, opts) {
+                    read
+                } else {
+                    step.to_string()
+                }
+            }
+            _ => step.to_string(),
+        }
     }
 
     /// Reads `memory.json` from a checkpoint folder; `None` when there is none.
@@ -211,10 +411,13 @@ impl NarrationMemory {
             path: path.clone(),
             message: e.to_string(),
         })?;
-        if memory.format != FORMAT {
+        if memory.format != FORMAT && memory.format != FORMAT_V1 {
             return Err(MemoryError::Invalid {
                 path,
-                message: format!("format is '{}', this sous reads '{FORMAT}'", memory.format),
+                message: format!(
+                    "format is '{}', this sous reads '{FORMAT}' and '{FORMAT_V1}'",
+                    memory.format
+                ),
             });
         }
         Ok(Some(memory))
@@ -238,13 +441,16 @@ mod tests {
     use crate::steps::Vocabulary;
 
     fn memory() -> NarrationMemory {
-        NarrationMemory::from_pairs([
-            ("close tap", "turn-off tap"),
-            ("Close tap", "turn-off tap"),
-            ("close tap", "close tap"),
-            ("take plate", "take plate"),
-            ("put plate, take cup", "put plate"),
-        ])
+        NarrationMemory::from_pairs(
+            [
+                ("close tap", "turn-off tap"),
+                ("Close tap", "turn-off tap"),
+                ("close tap", "close tap"),
+                ("take plate", "take plate"),
+                ("put plate, take cup", "put plate"),
+            ],
+            None,
+        )
     }
 
     #[test]
@@ -266,7 +472,9 @@ mod tests {
         let actions = ActionVocab::from_vocabulary(&vocab);
         let opts = DecodeOptions::within(&vocab, &actions, None);
         let m = memory();
-        let apply = |sub: &str, written: &str| m.apply(Some(sub), written, &actions, &opts, None);
+        let apply = |sub: &str, written: &str| {
+            m.apply(Some(sub), &Written::plain(written), &actions, &opts, None)
+        };
         // Every part remembered.
         assert_eq!(
             apply("close tap, take plate", "close tap"),
@@ -279,13 +487,16 @@ mod tests {
         );
         // Otherwise the network's.
         assert_eq!(apply("close tap, wash cup", "wash cup"), "wash cup");
-        assert_eq!(m.apply(None, "wash cup", &actions, &opts, None), "wash cup");
+        assert_eq!(
+            m.apply(None, &Written::plain("wash cup"), &actions, &opts, None),
+            "wash cup"
+        );
         // A remembered part, and the network lost its place: the memory, else the parser.
         let parser = Lexicon::new(&vocab);
         assert_eq!(
             m.apply(
                 Some("close tap, wash cup"),
-                "wash cup",
+                &Written::plain("wash cup"),
                 &actions,
                 &opts,
                 Some(&parser)
@@ -296,7 +507,7 @@ mod tests {
         assert_eq!(
             m.apply(
                 Some("rinse cup, wash cup"),
-                "wash cup",
+                &Written::plain("wash cup"),
                 &actions,
                 &opts,
                 Some(&parser)
@@ -308,14 +519,181 @@ mod tests {
         let cup = actions.nouns.iter().position(|n| n == "cup").unwrap();
         let tk = DecodeOptions::within(&vocab, &actions, Some([cup].into()));
         assert_eq!(
-            m.apply(Some("take plate"), "take cup", &actions, &tk, None),
+            m.apply(
+                Some("take plate"),
+                &Written::plain("take cup"),
+                &actions,
+                &tk,
+                None
+            ),
             "take cup"
         );
         let tk = DecodeOptions::within(&vocab, &actions, Some([plate].into()));
         assert_eq!(
-            m.apply(Some("take plate"), "take cup", &actions, &tk, None),
+            m.apply(
+                Some("take plate"),
+                &Written::plain("take cup"),
+                &actions,
+                &tk,
+                None
+            ),
             "take plate"
         );
+    }
+
+    #[test]
+    fn templates_read_parts_the_memory_does_not_hold_whole() {
+        let vocab = Vocabulary::epic100();
+        let lexicon = Lexicon::new(&vocab);
+        let actions = ActionVocab::from_vocabulary(&vocab);
+        let opts = DecodeOptions::within(&vocab, &actions, None);
+        let m = NarrationMemory::from_pairs(
+            [
+                ("take spoon from drawer", "take spoon drawer"),
+                ("take fork from drawer", "take fork drawer"),
+                ("take plates from cupboard", "take plate cupboard"),
+                // Three narrations of `close #`, one of them another way: 2 of 3 < 0.8.
+                ("close tap", "turn-off tap"),
+                ("close drawer", "close drawer"),
+                ("close fridge", "close fridge"),
+                // A noun that the steps keep though the words do not name it.
+                ("turn on hob", "turn-on hob"),
+                ("turn on oven", "turn-on oven"),
+                ("turn on tap", "turn-on tap"),
+                ("wash up", "wash plate"),
+            ],
+            Some(&lexicon),
+        );
+        assert_eq!(m.templates(), 2, "{:?}", m.templates);
+        assert_eq!(m.templates["take # from #"], "take $0 $1");
+        assert_eq!(m.templates["turn on #"], "turn-on $0");
+        let apply = |sub: &str, written: &str, lexicon: Option<&Lexicon>| {
+            m.apply(
+                Some(sub),
+                &Written::plain(written),
+                &actions,
+                &opts,
+                lexicon,
+            )
+        };
+        // Never seen whole: read through a template (determiners left out), the chopping
+        // board as one phrase.
+        assert_eq!(
+            apply(
+                "Take the knife from the drawer",
+                "wash knife",
+                Some(&lexicon)
+            ),
+            "take knife drawer"
+        );
+        assert_eq!(
+            apply("taking knife from drawer", "wash knife", Some(&lexicon)),
+            "take knife drawer",
+            "the template's words are stemmed"
+        );
+        assert_eq!(
+            apply("take knife out of drawer", "take", Some(&lexicon)),
+            "take knife drawer",
+            "another template, none kept: the parser's nouns"
+        );
+        assert_eq!(
+            apply(
+                "take knife from drawer, turn on kettle",
+                "x",
+                Some(&lexicon)
+            ),
+            "take knife drawer, turn-on kettle"
+        );
+        assert_eq!(
+            apply(
+                "take chopping board from cupboard",
+                "take board:chopping",
+                Some(&lexicon)
+            ),
+            "take board:chopping cupboard"
+        );
+        // Neither remembered nor templated: the parser's nouns where it reads one step with
+        // as many nouns as the network's, else the network's step; the network's verb.
+        assert_eq!(
+            apply("cut lettuce into colander", "cut lettuce", Some(&lexicon)),
+            "cut lettuce colander"
+        );
+        assert_eq!(apply("stir it", "mix pan", Some(&lexicon)), "mix pan");
+        assert_eq!(
+            apply(
+                "move the juice over to the tray",
+                "put juice",
+                Some(&lexicon)
+            ),
+            "put juice tray"
+        );
+        assert_eq!(
+            apply(
+                "put onion there",
+                "put onion board:chopping",
+                Some(&lexicon)
+            ),
+            "put onion board:chopping"
+        );
+        assert_eq!(
+            apply("cut lettuce into colander", "cut lettuce", None),
+            "cut lettuce"
+        );
+        assert_eq!(
+            apply(
+                "fill a bowl with the milk carton",
+                "pour milk bowl",
+                Some(&lexicon)
+            ),
+            "pour milk bowl",
+            "the parser reads `package bowl`, without the network's milk"
+        );
+        // The parser's verb where the network was unsure of its own.
+        let unsure = |p: f32| {
+            m.apply(
+                Some("move the juice over to the tray"),
+                &Written {
+                    steps: "put juice",
+                    verb_confidence: &[p],
+                },
+                &actions,
+                &opts,
+                Some(&lexicon),
+            )
+        };
+        assert_eq!(unsure(0.5), "move juice tray");
+        assert_eq!(unsure(0.95), "put juice tray");
+        // A template the narrations do not agree on is not kept, nor one without a lexicon.
+        assert!(!m.templates.contains_key("close #"), "{:?}", m.templates);
+        assert_eq!(
+            apply("take knife from drawer", "take knife", None),
+            "take knife"
+        );
+        // The whole narration before its template; task knowledge holds for templates too.
+        assert_eq!(apply("close tap", "x", Some(&lexicon)), "turn-off tap");
+        let knife = actions.nouns.iter().position(|n| n == "knife").unwrap();
+        let tk = DecodeOptions::within(&vocab, &actions, Some([knife].into()));
+        assert_eq!(
+            m.apply(
+                Some("take knife from drawer"),
+                &Written::plain("take knife"),
+                &actions,
+                &tk,
+                Some(&lexicon)
+            ),
+            "take knife"
+        );
+        // Through the file, and a first-format memory reads without templates.
+        let dir = tempfile::tempdir().unwrap();
+        m.save(dir.path()).unwrap();
+        assert_eq!(NarrationMemory::load(dir.path()).unwrap(), Some(m.clone()));
+        std::fs::write(
+            dir.path().join(MEMORY_FILE),
+            r#"{"format": "sous.narration-memory/1", "entries": {"take plate": "take plate"}}"#,
+        )
+        .unwrap();
+        let old = NarrationMemory::load(dir.path()).unwrap().unwrap();
+        assert_eq!((old.len(), old.templates()), (1, 0));
     }
 
     #[test]

@@ -258,6 +258,51 @@ impl Model {
         self.net.encode(inputs, &Ctx::eval())
     }
 
+    /// Greedy decoding: each action token with its probability among the tokens decoding
+    /// allows at that place.
+    fn decode_greedy(
+        &self,
+        memories: &Memories,
+        opts: &DecodeOptions,
+        max_len: usize,
+    ) -> Result<Vec<(u32, f32)>> {
+        let decoder = &self.net.actions;
+        let ctx = Ctx::eval();
+        let dev = self.device().clone();
+        let mut mask = vec![0f32; self.vocab.actions.len()];
+        let mut cache = decoder.start(memories)?;
+        let mut out: Vec<(u32, f32)> = Vec::new();
+        let mut tokens = Vec::new();
+        let mut previous = BOS;
+        for _ in 0..max_len {
+            let ids = Tensor::from_vec(vec![previous], (1, 1), &dev)?;
+            let logits = decoder
+                .step_logits(&ids, &mut cache, memories, &ctx)?
+                .squeeze(0)?
+                .to_vec1::<f32>()?;
+            grammar_mask(&self.vocab.actions, &tokens, opts, &mut mask);
+            let allowed: Vec<(usize, f32)> = logits
+                .iter()
+                .zip(&mask)
+                .map(|(l, m)| l + m)
+                .enumerate()
+                .filter(|(_, s)| s.is_finite())
+                .collect();
+            let Some(&(best, top)) = allowed.iter().max_by(|a, b| a.1.total_cmp(&b.1)) else {
+                break;
+            };
+            if best as u32 == EOS {
+                break;
+            }
+            // The softmax over the allowed tokens, at the best one.
+            let sum: f32 = allowed.iter().map(|(_, s)| (s - top).exp()).sum();
+            out.push((best as u32, 1.0 / sum));
+            tokens.push(best as u32);
+            previous = best as u32;
+        }
+        Ok(out)
+    }
+
     /// The action tokens (without `<s>` and `</s>`) for one encoded clip.
     pub fn decode_actions(&self, memories: &Memories, opts: &DecodeOptions) -> Result<Vec<u32>> {
         let max_len = if opts.max_len == 0 {
@@ -272,33 +317,11 @@ impl Model {
         let dev = self.device().clone();
         let mut mask = vec![0f32; v];
         if beam == 1 {
-            let mut cache = decoder.start(memories)?;
-            let mut out = Vec::new();
-            let mut previous = BOS;
-            for _ in 0..max_len {
-                let ids = Tensor::from_vec(vec![previous], (1, 1), &dev)?;
-                // Greedy: the argmax of the logits is that of the log-probabilities.
-                let logp = decoder
-                    .step_logits(&ids, &mut cache, memories, &ctx)?
-                    .squeeze(0)?
-                    .to_vec1::<f32>()?;
-                grammar_mask(&self.vocab.actions, &out, opts, &mut mask);
-                let best = logp
-                    .iter()
-                    .zip(&mask)
-                    .enumerate()
-                    .map(|(i, (l, m))| (i, l + m))
-                    .filter(|(_, s)| s.is_finite())
-                    .max_by(|a, b| a.1.total_cmp(&b.1))
-                    .map(|(i, _)| i as u32);
-                let Some(token) = best else { break };
-                if token == EOS {
-                    break;
-                }
-                out.push(token);
-                previous = token;
-            }
-            return Ok(out);
+            return Ok(self
+                .decode_greedy(memories, opts, max_len)?
+                .into_iter()
+                .map(|(token, _)| token)
+                .collect());
         }
         // Beam search: rows of the batch are the live hypotheses.
         let memories = memories.repeat(beam)?;
@@ -407,17 +430,37 @@ impl Model {
         subtitle: Option<&str>,
         opts: &DecodeOptions,
     ) -> Result<String> {
-        let written = self.generate(inputs, opts)?;
-        Ok(match &self.memory {
-            Some(memory) => memory.apply(
-                subtitle,
-                &written,
-                &self.vocab.actions,
-                opts,
-                self.vocab.lexicon.as_deref().map(|l| l.parser()),
-            ),
-            None => written,
-        })
+        let Some(memory) = &self.memory else {
+            return self.generate(inputs, opts);
+        };
+        let memories = self.encode(inputs)?;
+        // With greedy decoding, how sure the network was of each step's verb.
+        let (tokens, verb_confidence): (Vec<u32>, Vec<f32>) = if opts.beam <= 1 {
+            let max_len = match opts.max_len {
+                0 => self.config.max_len,
+                n => n,
+            };
+            let scored = self.decode_greedy(&memories, opts, max_len)?;
+            let verbs = scored
+                .iter()
+                .filter(|(t, _)| matches!(self.vocab.actions.kind(*t), ActionToken::Verb(_)))
+                .map(|&(_, p)| p)
+                .collect();
+            (scored.into_iter().map(|(t, _)| t).collect(), verbs)
+        } else {
+            (self.decode_actions(&memories, opts)?, Vec::new())
+        };
+        let written = self.vocab.actions.decode(&tokens);
+        Ok(memory.apply(
+            subtitle,
+            &memory::Written {
+                steps: &written,
+                verb_confidence: &verb_confidence,
+            },
+            &self.vocab.actions,
+            opts,
+            self.vocab.lexicon.as_deref().map(|l| l.parser()),
+        ))
     }
 }
 

@@ -485,6 +485,23 @@ impl<'a> Planner<'a> {
             .get(&step.verb.key)
             .copied()
             .ok_or_else(|| format!("no skill for the verb '{}'", step.verb.key))?;
+        // `fill bowl cereal` is `pour cereal bowl`.
+        let swapped;
+        let (action, step) = match action {
+            Action::Fill => {
+                let mut pour = step.clone();
+                if pour.nouns.len() < 2 {
+                    return Err(format!(
+                        "fill needs what to fill it with: 'fill {} <what>'",
+                        pour.nouns[0].name()
+                    ));
+                }
+                pour.nouns.swap(0, 1);
+                swapped = pour;
+                (Action::Pour, &swapped)
+            }
+            other => (other, step),
+        };
         let first = &step.nouns[0];
         let fresh = state
             .held
@@ -591,7 +608,7 @@ impl<'a> Planner<'a> {
                 }
                 Err(first_error.unwrap_or_else(|| "no place to put it".into()))
             }
-            Action::Pour => {
+            Action::Pour | Action::Fill => {
                 let into = step.nouns.get(1).ok_or_else(|| {
                     format!("pour needs a container: 'pour {} <container>'", obj.name())
                 })?;

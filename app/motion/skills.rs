@@ -143,7 +143,11 @@ struct VerbFile {
 pub enum Action {
     Pick,
     Place,
+    /// Pour the first noun into the second: `pour cereal bowl`.
     Pour,
+    /// Pour the second noun into the first, as EPIC-KITCHENS annotates `fill the bowl with
+    /// cereal`: `fill bowl cereal`.
+    Fill,
 }
 
 /// One phase of a skill.

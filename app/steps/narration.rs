@@ -164,23 +164,31 @@ impl Lexicon {
             }
         }
         let mut nouns: Vec<Option<&NounRef>> = vec![None; n];
-        let mut i = 0;
-        while i < n {
-            let phrase = (2..=3.min(n - i))
-                .rev()
-                .find_map(|k| self.noun_phrase(&words[i..i + k]).map(|noun| (k, noun)));
-            match phrase {
-                Some((k, noun)) => {
-                    nouns[i..i + k].fill(Some(noun));
-                    i += k;
-                }
-                None => {
-                    nouns[i] = self.noun(&words[i]);
-                    i += 1;
-                }
-            }
+        for (span, noun) in self.noun_spans(words) {
+            nouns[span].fill(Some(noun));
         }
         verbs.into_iter().zip(nouns).collect()
+    }
+
+    /// The phrases of `words` that name a noun, in order: from each word, the longest phrase
+    /// of three, two or one words that names one (`chopping board`, `slow cooker`, `cup`).
+    pub fn noun_spans(&self, words: &[String]) -> Vec<(std::ops::Range<usize>, &NounRef)> {
+        let n = words.len();
+        let mut spans = Vec::new();
+        let mut i = 0;
+        while i < n {
+            match (1..=3.min(n - i))
+                .rev()
+                .find_map(|k| self.noun_phrase(&words[i..i + k]).map(|noun| (k, noun)))
+            {
+                Some((k, noun)) => {
+                    spans.push((i..i + k, noun));
+                    i += k;
+                }
+                None => i += 1,
+            }
+        }
+        spans
     }
 
     /// Reads one clause as a step: the first word (or hyphenated phrase) that names a verb,
