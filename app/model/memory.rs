@@ -357,15 +357,20 @@ impl NarrationMemory {
         written.steps.to_string()
     }
 
-    /// A part neither remembered nor templated, for which the network wrote `step`: where
-    /// the dictionary parser reads the part as one step that names every noun the network
-    /// wrote, the parser's nouns (the network tends to drop a narration's later nouns: `cut
-    /// lettuce into colander` -> `cut lettuce`), with the parser's verb where the network gave
-    /// its own a probability below `VERB_CONFIDENCE`; else the network's step (the parts the
-    /// parser cannot read, and nouns the words do not name: `fill a bowl with the milk
-    /// carton` stays `pour milk bowl`). A sure network keeps its verb: it knows conventions
-    /// the instance lists do not (`set the juice onto the tray` is a `put`). Measured on the
-    /// validation clips (docs/results.md).
+    /// A part neither remembered nor templated, for which the network wrote `step`, where the
+    /// dictionary parser reads the part as one step that names every noun the network wrote
+    /// (else the network's step: the parts the parser cannot read, and nouns the words do not
+    /// name, as `fill a bowl with the milk carton` stays `pour milk bowl`):
+    /// - the network gave its verb a probability below `VERB_CONFIDENCE`: the parser's step;
+    /// - the parser's nouns hold the network's in the same order: the network's verb with the
+    ///   parser's nouns (the network tends to drop a narration's later nouns: `cut lettuce
+    ///   into colander` -> `cut lettuce`);
+    /// - otherwise the network's step (`pour cereal bowl` beside the parser's `fill bowl
+    ///   cereal`: the order of the nouns belongs to the verb).
+    ///
+    /// A sure network keeps its verb: it knows conventions the instance lists do not (`set
+    /// the juice onto the tray` is a `put`). Measured on the validation clips
+    /// (docs/results.md).
     fn read_or(
         part: &str,
         step: &str,
@@ -378,25 +383,33 @@ impl NarrationMemory {
         let (Some(lexicon), Some(verb)) = (lexicon, written.next()) else {
             return step.to_string();
         };
+        let written: Vec<&str> = written.collect();
         let parsed = lexicon.parse(part);
-        match parsed.as_slice() {
-            [read] if written.all(|noun| read.nouns.iter().any(|n| n.key == noun)) => {
-                let nouns = read.nouns.iter().map(|n| n.key.as_str());
-                let verb = match verb_confidence {
-                    Some(p) if p < VERB_CONFIDENCE => read.verb.key.as_str(),
-                    _ => verb,
-                };
-                let read = std::iter::once(verb)
-                    .chain(nouns)
-                    .collect::<Vec<_>>()
-                    .join(" ");
-                if Self::allowed(&read, actions, opts) {
-                    read
-                } else {
-                    step.to_string()
-                }
+        let [read] = parsed.as_slice() else {
+            return step.to_string();
+        };
+        let nouns: Vec<&str> = read.nouns.iter().map(|n| n.key.as_str()).collect();
+        if !written.iter().all(|n| nouns.contains(n)) {
+            return step.to_string();
+        }
+        let verb = if verb_confidence.is_some_and(|p| p < VERB_CONFIDENCE) {
+            read.verb.key.as_str()
+        } else {
+            // The network's nouns as a subsequence of the parser's.
+            let mut rest = nouns.iter();
+            if !written.iter().all(|n| rest.any(|m| m == n)) {
+                return step.to_string();
             }
-            _ => step.to_string(),
+            verb
+        };
+        let read = std::iter::once(verb)
+            .chain(nouns)
+            .collect::<Vec<_>>()
+            .join(" ");
+        if Self::allowed(&read, actions, opts) {
+            read
+        } else {
+            step.to_string()
         }
     }
 
@@ -663,6 +676,15 @@ mod tests {
         };
         assert_eq!(unsure(0.5), "move juice tray");
         assert_eq!(unsure(0.95), "put juice tray");
+        // The order of the nouns belongs to the verb.
+        assert_eq!(
+            apply(
+                "now fill a bowl with some cereal",
+                "pour cereal bowl",
+                Some(&lexicon)
+            ),
+            "pour cereal bowl"
+        );
         // A template the narrations do not agree on is not kept, nor one without a lexicon.
         assert!(!m.templates.contains_key("close #"), "{:?}", m.templates);
         assert_eq!(
