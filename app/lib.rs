@@ -9,6 +9,7 @@ pub mod data;
 pub mod desktop;
 pub mod features;
 pub mod fsutil;
+pub mod geometry;
 pub mod lesson;
 pub mod limits;
 pub mod media;

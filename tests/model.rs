@@ -15,7 +15,9 @@ use sous::model::net::Inputs;
 use sous::model::net::Memories;
 use sous::model::train::{Mode, TrainOptions, evaluate, train, train_classifier};
 use sous::model::vocab::{ActionVocab, BOS, SEP, WordVocab};
-use sous::model::{DecodeOptions, Model, ModelConfig, Vocabularies, checkpoint, smoothed_ce};
+use sous::model::{
+    DecodeOptions, Model, ModelConfig, Vocabularies, checkpoint, grammar_mask, smoothed_ce,
+};
 use sous::steps::Vocabulary;
 
 fn params(name: &str) -> usize {
@@ -238,6 +240,41 @@ fn a_tiny_model_overfits_a_tiny_dataset_and_reloads_identically() {
             model.generate(&inputs, &opts).unwrap(),
             loaded.generate(&inputs, &opts).unwrap()
         );
+    }
+}
+
+#[test]
+fn greedy_decoding_gives_each_token_its_probability_among_the_tokens_allowed_there() {
+    let (model, examples, _) = tiny_model(5);
+    let opts = DecodeOptions::default();
+    for e in &examples[..3] {
+        let inputs = inputs_of(&model, e).unwrap();
+        let memories = model.encode(&inputs).unwrap();
+        let scored = model.decode_greedy(&memories, &opts).unwrap();
+        let tokens: Vec<u32> = scored.iter().map(|&(t, _)| t).collect();
+        assert!(!tokens.is_empty());
+        assert_eq!(tokens, model.decode_actions(&memories, &opts).unwrap());
+        // The teacher-forced log-probabilities, renormalised over what the grammar allows.
+        let fed: Vec<u32> = std::iter::once(BOS).chain(tokens.iter().copied()).collect();
+        let logp = teacher_forced_as_cached(&model, &memories, &fed);
+        let mut mask = vec![0f32; model.vocab.actions.len()];
+        for (i, &(token, p)) in scored.iter().enumerate() {
+            let lp: Vec<f32> = logp.get(0).unwrap().get(i).unwrap().to_vec1().unwrap();
+            grammar_mask(&model.vocab.actions, &tokens[..i], &opts, &mut mask);
+            let allowed: f32 = lp
+                .iter()
+                .zip(&mask)
+                .filter(|(_, m)| m.is_finite())
+                .map(|(l, _)| l.exp())
+                .sum();
+            let want = lp[token as usize].exp() / allowed;
+            assert!(
+                (p - want).abs() < 1e-4,
+                "{}: token {i}: {p} vs {want}",
+                e.id
+            );
+            assert!(p > 0.0 && p <= 1.0);
+        }
     }
 }
 

@@ -51,9 +51,9 @@ impl Kitchen {
 fn task_succeeds(task: &str) -> sous::sim::SimReport {
     let k = kitchen();
     assert!(
-        k.scene.warnings(&k.robot).is_empty(),
+        sous::motion::workbench::warnings(&k.scene, &k.robot).is_empty(),
         "{:?}",
-        k.scene.warnings(&k.robot)
+        sous::motion::workbench::warnings(&k.scene, &k.robot)
     );
     let plan = k.plan(&k.scene.task(task).unwrap().steps);
     assert!(plan.success, "{task}: {:?}", plan.steps);
@@ -193,7 +193,7 @@ fn every_segment_of_the_bundled_lessons_succeeds_from_where_the_segments_before_
             sous::lesson::LoadedLesson::load(&root.join("assets/lessons").join(name)).unwrap();
         let scene_path = lesson.resolve(lesson.lesson.scene.as_deref().unwrap());
         let scene = sous::scene::Scene::load(&scene_path, &vocab).unwrap();
-        let robot = scene.load_robot(&scene_path).unwrap();
+        let robot = sous::motion::workbench::load_robot(&scene, &scene_path).unwrap();
         // The task's correct steps, one a segment as the sample lessons are cut.
         let task = scene.task(name).unwrap();
         let segments: Vec<String> = task

@@ -346,8 +346,7 @@ impl<'v> Maker<'v> {
             .map_err(|e| stage(kitchen_path.display().to_string())(e.to_string()))?;
         let skills =
             SkillLibrary::bundled().map_err(|e| stage("the bundled skills")(e.to_string()))?;
-        let robot = kitchen_scene
-            .load_robot(kitchen_path)
+        let robot = crate::motion::workbench::load_robot(&kitchen_scene, kitchen_path)
             .map_err(|e| stage(kitchen_path.display().to_string())(e.to_string()))?;
         let visuals = RobotVisuals::new(&robot);
         let renderer =

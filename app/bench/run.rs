@@ -617,7 +617,7 @@ pub(super) fn simulate_steps(
     let Ok(scene) = Scene::load(scene_path, vocab) else {
         return false;
     };
-    let Ok(robot) = scene.load_robot(scene_path) else {
+    let Ok(robot) = crate::motion::workbench::load_robot(&scene, scene_path) else {
         return false;
     };
     let Ok(plan) = plan_text(&robot, &scene, skills, vocab, steps, PlanOptions::default()) else {

@@ -39,7 +39,7 @@ pub(super) fn lesson_job(
         .with_context(|| format!("{}: the lesson names no scene", lesson.path.display()))?;
     let scene_path = lesson.resolve(scene_rel);
     let scene = Scene::load(&scene_path, vocab)?;
-    let robot = scene.load_robot(&scene_path)?;
+    let robot = crate::motion::workbench::load_robot(&scene, &scene_path)?;
     let segments: Vec<String> = lesson
         .lesson
         .segments

@@ -74,11 +74,11 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
         None => {
             let path = args.scene.clone().unwrap_or_default();
             let scene = Scene::load(&path, &vocab)?;
-            let robot = scene.load_robot(&path)?;
+            let robot = crate::motion::workbench::load_robot(&scene, &path)?;
             (path, scene, robot, None)
         }
     };
-    for w in scene.warnings(&robot) {
+    for w in crate::motion::workbench::warnings(&scene, &robot) {
         eprintln!("warning: {}: {w}", scene_path.display());
     }
     let steps = match (&args.steps, &args.task) {

@@ -78,7 +78,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let (width, height) = parse_size(&args.size)?;
     let vocab = args.vocab.load()?;
     let scene = Scene::load(&args.scene, &vocab)?;
-    let robot = scene.load_robot(&args.scene)?;
+    let robot = crate::motion::workbench::load_robot(&scene, &args.scene)?;
     let camera = Camera::parse(&args.camera, &scene)?;
     let source = match (&args.plan, &args.sim) {
         (Some(p), _) => Source::Plan(Box::new(Plan::load(p)?)),

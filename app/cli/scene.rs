@@ -55,8 +55,8 @@ pub fn run(cmd: SceneCommand) -> anyhow::Result<()> {
         SceneCommand::Info { scene, vocab, json } => {
             let vocab = vocab.load()?;
             let s = Scene::load(&scene, &vocab)?;
-            let robot = s.load_robot(&scene)?;
-            let warnings = s.warnings(&robot);
+            let robot = crate::motion::workbench::load_robot(&s, &scene)?;
+            let warnings = crate::motion::workbench::warnings(&s, &robot);
             for w in &warnings {
                 eprintln!("warning: {}: {w}", scene.display());
             }

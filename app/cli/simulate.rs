@@ -90,7 +90,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
         None => {
             let path = args.scene.clone().unwrap_or_default();
             let scene = Scene::load(&path, &vocab)?;
-            let robot = scene.load_robot(&path)?;
+            let robot = crate::motion::workbench::load_robot(&scene, &path)?;
             let plan = Plan::load(&args.plan.clone().unwrap_or_default())?;
             (path, scene, robot, plan, None)
         }

@@ -258,14 +258,17 @@ impl Model {
         self.net.encode(inputs, &Ctx::eval())
     }
 
-    /// Greedy decoding: each action token with its probability among the tokens decoding
-    /// allows at that place.
-    fn decode_greedy(
+    /// Greedy decoding of one encoded clip: each action token (without `<s>` and `</s>`) with
+    /// its probability among the tokens decoding allows at that place.
+    pub fn decode_greedy(
         &self,
         memories: &Memories,
         opts: &DecodeOptions,
-        max_len: usize,
     ) -> Result<Vec<(u32, f32)>> {
+        let max_len = match opts.max_len {
+            0 => self.config.max_len,
+            n => n,
+        };
         let decoder = &self.net.actions;
         let ctx = Ctx::eval();
         let dev = self.device().clone();
@@ -318,7 +321,7 @@ impl Model {
         let mut mask = vec![0f32; v];
         if beam == 1 {
             return Ok(self
-                .decode_greedy(memories, opts, max_len)?
+                .decode_greedy(memories, opts)?
                 .into_iter()
                 .map(|(token, _)| token)
                 .collect());
@@ -436,11 +439,7 @@ impl Model {
         let memories = self.encode(inputs)?;
         // With greedy decoding, how sure the network was of each step's verb.
         let (tokens, verb_confidence): (Vec<u32>, Vec<f32>) = if opts.beam <= 1 {
-            let max_len = match opts.max_len {
-                0 => self.config.max_len,
-                n => n,
-            };
-            let scored = self.decode_greedy(&memories, opts, max_len)?;
+            let scored = self.decode_greedy(&memories, opts)?;
             let verbs = scored
                 .iter()
                 .filter(|(t, _)| matches!(self.vocab.actions.kind(*t), ActionToken::Verb(_)))

@@ -6,3 +6,4 @@ pub mod planner;
 pub mod robot;
 pub mod ros;
 pub mod skills;
+pub mod workbench;

@@ -403,7 +403,7 @@ impl<'a> Planner<'a> {
 
     /// Plans a sequence of steps from the robot's home configuration.
     pub fn plan(&self, steps: &[Step]) -> Result<Plan, String> {
-        let q = self.scene.home_configuration(self.robot)?;
+        let q = super::workbench::home_configuration(self.scene, self.robot)?;
         let mut state = State {
             gripper: self.finger.map_or(OPEN_FINGER, |f| q[f]),
             q,

@@ -132,7 +132,7 @@ impl RobotVisuals {
 /// The robot's resting configuration from `scene.robot.home`, in the order of
 /// `robot.active_joints()` (joints not named are 0).
 pub fn home_configuration(scene: &Scene, robot: &Robot) -> Result<Vec<f64>, RenderError> {
-    scene.home_configuration(robot).map_err(RenderError::Scene)
+    crate::motion::workbench::home_configuration(scene, robot).map_err(RenderError::Scene)
 }
 
 /// The world before anything moved: the robot at home, the objects at their scene poses,

@@ -25,7 +25,7 @@ pub struct Pose {
 impl Pose {
     /// The pose as an isometry (world from object).
     pub fn isometry(&self) -> nalgebra::Isometry3<f64> {
-        crate::motion::robot::pose_from_xyz_rpy(self.xyz, self.rpy)
+        crate::geometry::pose_from_xyz_rpy(self.xyz, self.rpy)
     }
 }
 
@@ -254,53 +254,6 @@ impl Scene {
         self.table.center[2] + 0.5 * self.table.size[2]
     }
 
-    /// The robot's resting configuration (`robot.home`) as values of its active joints;
-    /// joints not named are 0.
-    pub fn home_configuration(
-        &self,
-        robot: &crate::motion::robot::Robot,
-    ) -> Result<Vec<f64>, String> {
-        let mut q = vec![0.0; robot.dof()];
-        for (name, v) in &self.robot.home {
-            let j = robot.joint(name).ok_or_else(|| {
-                format!("robot.home names joint '{name}', which the robot does not have")
-            })?;
-            let slot = robot
-                .active_joints()
-                .iter()
-                .position(|&a| a == j)
-                .ok_or_else(|| format!("robot.home sets '{name}', which cannot move"))?;
-            q[slot] = *v;
-        }
-        Ok(q)
-    }
-
-    /// The scene's robot: its URDF resolved against the scene file's folder, or the bundled
-    /// arm for `builtin`.
-    pub fn load_robot(
-        &self,
-        scene_path: &Path,
-    ) -> Result<crate::motion::robot::Robot, crate::motion::robot::RobotError> {
-        match self.robot_urdf(scene_path) {
-            Some(urdf) => {
-                // A scene passed around with a lesson names its robot inside its own trees,
-                // as a lesson names its files (see lesson::trust).
-                if let Some(outside) = crate::paths::outside_of_file(scene_path, &urdf) {
-                    return Err(crate::motion::robot::RobotError::Invalid {
-                        path: scene_path.to_path_buf(),
-                        element: "robot.urdf".into(),
-                        message: format!(
-                            "{} lies outside the scene's folder; use --allow-outside only if you trust where the scene came from",
-                            outside.display()
-                        ),
-                    });
-                }
-                crate::motion::robot::Robot::load(&urdf, &[])
-            }
-            None => Ok(crate::motion::robot::Robot::bundled_arm()),
-        }
-    }
-
     pub fn region(&self, name: &str) -> Option<&Region> {
         self.regions.iter().find(|r| r.name == name)
     }
@@ -319,9 +272,10 @@ impl Scene {
         })
     }
 
-    /// Problems that do not stop a scene from loading but make a task unlikely to work:
-    /// objects that overlap (physics pushes them apart) and objects beyond the arm's reach.
-    pub fn warnings(&self, robot: &crate::motion::robot::Robot) -> Vec<String> {
+    /// Objects that overlap (physics pushes them apart): a problem that does not stop a scene
+    /// from loading but makes a task unlikely to work (`motion::workbench::warnings` adds
+    /// the robot's reach).
+    pub fn overlaps(&self) -> Vec<String> {
         let mut out = Vec::new();
         let boxes: Vec<([f64; 3], [f64; 3])> = self
             .objects
@@ -357,30 +311,6 @@ impl Scene {
                         self.objects[i].name(),
                         self.objects[j].name(),
                         100.0 * depth
-                    ));
-                }
-            }
-        }
-        let base = self.robot.base.isometry();
-        if let Some(grasp) = robot.link(&self.robot.grasp_frame) {
-            // An upper bound of the reach: the lengths of the chain's links laid end to end.
-            let chain = robot.chain(grasp);
-            let reach: f64 = chain
-                .iter()
-                .skip(1)
-                .map(|&j| robot.joints[j].origin.translation.vector.norm())
-                .sum::<f64>()
-                .max(1e-9);
-            let first = chain
-                .first()
-                .map(|&j| base * robot.joints[j].origin.translation.vector)
-                .unwrap_or_else(|| base.translation.vector);
-            for o in &self.objects {
-                let d = (nalgebra::Vector3::from(o.pose.xyz) - first).norm();
-                if d > reach {
-                    out.push(format!(
-                        "object '{}' is {d:.2} m from the arm's shoulder, beyond its reach ({reach:.2} m)",
-                        o.name()
                     ));
                 }
             }

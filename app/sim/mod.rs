@@ -219,7 +219,7 @@ pub fn simulate_with_progress(
         ))
     })?;
     let base = scene.robot.base.isometry();
-    let mut warnings = scene.warnings(robot);
+    let mut warnings = crate::motion::workbench::warnings(scene, robot);
     let (q0, _) = plan.sample_at(0.0);
     let mut w = world::build(scene, robot, &base, &q0, options, &mut warnings).map_err(setup)?;
     // The hand: the nearest link at or above the grasp frame that has a body.

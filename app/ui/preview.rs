@@ -30,7 +30,8 @@ pub struct Workbench {
 impl Workbench {
     pub fn load(scene_path: &Path, vocab: Arc<Vocabulary>) -> Result<Self, String> {
         let scene = Scene::load(scene_path, &vocab).map_err(|e| e.to_string())?;
-        let robot = scene.load_robot(scene_path).map_err(|e| e.to_string())?;
+        let robot =
+            crate::motion::workbench::load_robot(&scene, scene_path).map_err(|e| e.to_string())?;
         let skills = SkillLibrary::bundled().map_err(|e| e.to_string())?;
         let visuals = RobotVisuals::new(&robot);
         Ok(Self {

@@ -159,14 +159,7 @@ pub struct Robot {
     joint_index: HashMap<String, usize>,
 }
 
-/// Builds a pose from URDF `xyz` and `rpy` (roll about x, then pitch about y, then yaw about
-/// z, in the fixed frame).
-pub fn pose_from_xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Isometry3<f64> {
-    Isometry3::from_parts(
-        Translation3::new(xyz[0], xyz[1], xyz[2]),
-        UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2]),
-    )
-}
+pub use crate::geometry::pose_from_xyz_rpy;
 
 /// Resolves a mesh file name: `package://pkg/rest` against the package paths (`P/pkg/rest`,
 /// or `P/rest` when P itself is the package), `file://` and plain paths against the URDF folder.
