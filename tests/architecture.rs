@@ -1,6 +1,7 @@
 //! The layers of `app/` as ARCHITECTURE.md's table "What may depend on what" allows them: every
 //! `crate::...` path a module names must be one the table lets it use, the modules must not
-//! use each other in a circle, and the table must name every module there is.
+//! use each other in a circle, and the table must name every module there is. Inside a module,
+//! its files must not use each other in a circle either.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -183,4 +184,134 @@ fn the_table_and_the_import_reader_see_what_is_there() {
         "{:?}",
         imports["scene"]
     );
+}
+
+/// Inside each folder module of `app/`, which of its parts (files and sub-folders, the folder's
+/// own `mod.rs` left out: it declares them all) each part names through `super::` or
+/// `crate::<module>::`.
+fn parts_graph() -> BTreeMap<String, BTreeMap<String, BTreeSet<String>>> {
+    let app = root().join("app");
+    let mut out: BTreeMap<String, BTreeMap<String, BTreeSet<String>>> = BTreeMap::new();
+    for entry in std::fs::read_dir(&app).unwrap() {
+        let dir = entry.unwrap().path();
+        if !dir.is_dir() {
+            continue;
+        }
+        let module = dir.file_name().unwrap().to_string_lossy().into_owned();
+        let part_of = |name: &str| -> Option<String> {
+            (dir.join(format!("{name}.rs")).is_file() || dir.join(name).is_dir())
+                .then(|| name.to_string())
+        };
+        let mut files = Vec::new();
+        rust_files(&dir, &mut files);
+        let graph = out.entry(module.clone()).or_default();
+        for file in files {
+            let rel = file.strip_prefix(&dir).unwrap();
+            let depth = rel.components().count();
+            let part = rel
+                .components()
+                .next()
+                .unwrap()
+                .as_os_str()
+                .to_string_lossy()
+                .trim_end_matches(".rs")
+                .to_string();
+            if part == "mod" {
+                continue;
+            }
+            // `super::` of a file directly in the folder (or `super::super::` one level
+            // down, from a part folder's files) names the folder's parts.
+            let up = match depth {
+                1 => "super::",
+                2 if rel.ends_with("mod.rs") => "super::",
+                2 => "super::super::",
+                _ => "",
+            }
+            .to_string();
+            let absolute = format!("crate::{module}::");
+            let text = std::fs::read_to_string(&file).unwrap();
+            for line in text.lines() {
+                let code = line.split("//").next().unwrap_or_default();
+                let mut prefixes = vec![absolute.as_str()];
+                if !up.is_empty() {
+                    prefixes.push(up.as_str());
+                }
+                for prefix in prefixes {
+                    for (at, _) in code.match_indices(prefix) {
+                        // `super::super::x` is not `super::x` one level up.
+                        if prefix == "super::" && code[at + prefix.len()..].starts_with("super::") {
+                            continue;
+                        }
+                        if prefix == "super::" && at >= 7 && code[..at].ends_with("super::") {
+                            continue;
+                        }
+                        let name: String = code[at + prefix.len()..]
+                            .chars()
+                            .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+                            .collect();
+                        if let Some(used) = part_of(&name).filter(|u| *u != part) {
+                            graph.entry(part.clone()).or_default().insert(used);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+/// A circle in `graph`, if there is one.
+fn circle(graph: &BTreeMap<String, BTreeSet<String>>) -> Option<Vec<String>> {
+    fn walk(
+        m: &str,
+        graph: &BTreeMap<String, BTreeSet<String>>,
+        path: &mut Vec<String>,
+        done: &mut BTreeSet<String>,
+    ) -> Option<Vec<String>> {
+        if let Some(at) = path.iter().position(|p| p == m) {
+            let mut c = path[at..].to_vec();
+            c.push(m.to_string());
+            return Some(c);
+        }
+        if !done.insert(m.to_string()) {
+            return None;
+        }
+        path.push(m.to_string());
+        for used in graph.get(m).into_iter().flatten() {
+            if let Some(c) = walk(used, graph, path, done) {
+                return Some(c);
+            }
+        }
+        path.pop();
+        None
+    }
+    let mut done = BTreeSet::new();
+    graph
+        .keys()
+        .find_map(|m| walk(m, graph, &mut Vec::new(), &mut done))
+}
+
+/// Folder modules whose files still use each other in a circle: the studio's panels and
+/// `Studio` (until the studio's state moves into a session that panels only read).
+const KNOWN_CIRCLES: &[&str] = &["ui"];
+
+#[test]
+fn the_files_of_a_module_do_not_use_each_other_in_a_circle() {
+    let graphs = parts_graph();
+    assert!(
+        graphs["model"]["train"].contains("plot") && graphs["motion"]["planner"].contains("skills"),
+        "the reader of super:: paths finds nothing: {:?}",
+        graphs["model"]
+    );
+    for (module, graph) in &graphs {
+        let found = circle(graph);
+        if KNOWN_CIRCLES.contains(&module.as_str()) {
+            assert!(
+                found.is_some(),
+                "app/{module} has no circle any more: take it off KNOWN_CIRCLES"
+            );
+        } else if let Some(c) = found {
+            panic!("a circle of imports in app/{module}: {}", c.join(" -> "));
+        }
+    }
 }

@@ -5,6 +5,7 @@
 pub mod checkpoint;
 pub mod config;
 pub mod data;
+pub mod epoch;
 pub mod finetune;
 pub mod flops;
 pub mod layers;

@@ -7,7 +7,7 @@ use std::sync::OnceLock;
 
 use plotters::prelude::*;
 
-use super::train::EpochLog;
+use super::epoch::EpochLog;
 use crate::fsutil::{self, FileError};
 
 const W: u32 = 800;
@@ -136,7 +136,7 @@ pub fn loss_curve(path: &Path, logs: &[EpochLog]) -> Result<(), FileError> {
 mod tests {
     use super::*;
     use crate::metrics::Scores;
-    use crate::model::train::Mode;
+    use crate::model::epoch::Mode;
 
     fn log(epoch: usize, loss: f64, meteor: Option<f64>, best: bool) -> EpochLog {
         EpochLog {

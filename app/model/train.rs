@@ -13,6 +13,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
+pub use super::epoch::{EpochLog, Mode};
+
 use super::data::{Example, Modality, batch_inputs, input_widths, teacher_forcing};
 use super::layers::Ctx;
 use super::net::{FeatureStats, InputStats, Memories};
@@ -22,18 +24,6 @@ use crate::fsutil::{self, AtomicOptions};
 use crate::metrics::{Meteor, Scores, score_corpus};
 use crate::progress::{Display, Progress};
 use crate::steps::Vocabulary;
-
-/// What is trained.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum Mode {
-    /// The action decoder alone, on clips with actions.
-    Baseline,
-    /// Actions and captions (L_mt) on every clip that has either.
-    Multitask,
-    /// L_mt plus L_weak through the frozen semantic classifier.
-    Weak,
-}
 
 /// Training settings.
 #[derive(Debug, Clone)]
@@ -178,21 +168,6 @@ impl FreshModel {
         model.id = format!("sous-{}", self.id);
         Ok(model)
     }
-}
-
-/// One epoch's record in train.jsonl.
-#[derive(Debug, Clone, Serialize)]
-pub struct EpochLog {
-    pub epoch: usize,
-    pub mode: Mode,
-    pub loss: f64,
-    pub loss_actions: f64,
-    pub loss_captions: f64,
-    pub loss_weak: f64,
-    /// The learning rate of the epoch's last batch.
-    pub lr: f64,
-    pub val: Option<Scores>,
-    pub best: bool,
 }
 
 /// Why training stopped.
