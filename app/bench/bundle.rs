@@ -504,9 +504,10 @@ pub fn markdown(c: &ModelCard) -> String {
              replace the network's (all of them, or one step a part when the network wrote as \
              many), so annotators' conventions that the words do not give (`close tap` is \
              `turn-off tap`) are kept exactly. For the other parts, where the dictionary \
-             parser reads a part as one step with at least as many nouns as the network's, \
-             its nouns replace the network's, and its verb too where the network gave its \
-             own a probability below {sure}. The scores below are the model with its memory, \
+             parser reads a part as one step that names every noun the network wrote, its \
+             step replaces the network's where the network gave its verb a probability below \
+             {sure}, and otherwise its nouns do where they hold the network's in the same \
+             order (the network keeps its verb). The scores below are the model with its memory, \
              and the network alone on the EPIC clips.",
             t = c.memory_templates.unwrap_or(0),
             min = crate::model::memory::TEMPLATE_MIN_COUNT,

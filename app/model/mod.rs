@@ -309,6 +309,13 @@ impl Model {
 
     /// The action tokens (without `<s>` and `</s>`) for one encoded clip.
     pub fn decode_actions(&self, memories: &Memories, opts: &DecodeOptions) -> Result<Vec<u32>> {
+        if opts.beam <= 1 {
+            return Ok(self
+                .decode_greedy(memories, opts)?
+                .into_iter()
+                .map(|(token, _)| token)
+                .collect());
+        }
         let max_len = if opts.max_len == 0 {
             self.config.max_len
         } else {
@@ -320,13 +327,6 @@ impl Model {
         let v = self.vocab.actions.len();
         let dev = self.device().clone();
         let mut mask = vec![0f32; v];
-        if beam == 1 {
-            return Ok(self
-                .decode_greedy(memories, opts)?
-                .into_iter()
-                .map(|(token, _)| token)
-                .collect());
-        }
         // Beam search: rows of the batch are the live hypotheses.
         let memories = memories.repeat(beam)?;
         let mut cache = decoder.start(&memories)?;
