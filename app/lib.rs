@@ -20,6 +20,7 @@ pub mod paths;
 pub mod progress;
 pub mod render;
 pub mod scene;
+pub mod session;
 pub mod settings;
 pub mod sim;
 pub mod steps;

@@ -199,8 +199,9 @@ fn parts_graph() -> BTreeMap<String, BTreeMap<String, BTreeSet<String>>> {
         }
         let module = dir.file_name().unwrap().to_string_lossy().into_owned();
         let part_of = |name: &str| -> Option<String> {
-            (dir.join(format!("{name}.rs")).is_file() || dir.join(name).is_dir())
-                .then(|| name.to_string())
+            (!name.is_empty()
+                && (dir.join(format!("{name}.rs")).is_file() || dir.join(name).is_dir()))
+            .then(|| name.to_string())
         };
         let mut files = Vec::new();
         rust_files(&dir, &mut files);
@@ -291,10 +292,6 @@ fn circle(graph: &BTreeMap<String, BTreeSet<String>>) -> Option<Vec<String>> {
         .find_map(|m| walk(m, graph, &mut Vec::new(), &mut done))
 }
 
-/// Folder modules whose files still use each other in a circle: the studio's panels and
-/// `Studio` (until the studio's state moves into a session that panels only read).
-const KNOWN_CIRCLES: &[&str] = &["ui"];
-
 #[test]
 fn the_files_of_a_module_do_not_use_each_other_in_a_circle() {
     let graphs = parts_graph();
@@ -304,14 +301,33 @@ fn the_files_of_a_module_do_not_use_each_other_in_a_circle() {
         graphs["model"]
     );
     for (module, graph) in &graphs {
-        let found = circle(graph);
-        if KNOWN_CIRCLES.contains(&module.as_str()) {
-            assert!(
-                found.is_some(),
-                "app/{module} has no circle any more: take it off KNOWN_CIRCLES"
-            );
-        } else if let Some(c) = found {
+        if let Some(c) = circle(graph) {
             panic!("a circle of imports in app/{module}: {}", c.join(" -> "));
         }
+    }
+}
+
+/// The files of app/ui that put the panels together: the frame (`studio.rs`), which uses
+/// every panel, and what draws a whole studio offscreen.
+const UI_FRAME: &[&str] = &["studio", "headless"];
+
+#[test]
+fn no_panel_uses_another_panel_or_the_studio() {
+    let graphs = parts_graph();
+    let ui = &graphs["ui"];
+    assert!(
+        ui["studio"].contains("timeline") && ui["timeline"].contains("shared"),
+        "the reader of super:: paths finds nothing in app/ui: {ui:?}"
+    );
+    for (part, used) in ui {
+        if UI_FRAME.contains(&part.as_str()) {
+            continue;
+        }
+        let others: Vec<&String> = used.iter().filter(|u| *u != "shared").collect();
+        assert!(
+            others.is_empty(),
+            "app/ui/{part}.rs uses {others:?}: a panel reads the session and pushes commands, \
+             and shares only app/ui/shared.rs"
+        );
     }
 }

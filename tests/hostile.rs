@@ -673,7 +673,7 @@ fn a_project_lends_its_media_folders_never_itself() {
 #[test]
 fn an_autosave_that_is_a_link_or_names_other_files_is_not_offered() {
     use sous::lesson::LoadedLesson;
-    use sous::ui::document::{autosave_path, pending_autosave};
+    use sous::session::document::{autosave_path, pending_autosave};
     let dir = tempfile::tempdir().unwrap();
     let lesson = lesson_with_subtitles(dir.path(), "subtitles.srt");
     let loaded = LoadedLesson::load_with_settings(&lesson, None).unwrap();

@@ -127,7 +127,7 @@ fn studio_save_loop() {
         return;
     };
     let loaded = LoadedLesson::load_with_settings(Path::new(&path), None).unwrap();
-    let mut doc = sous::ui::document::Document::new(loaded);
+    let mut doc = sous::session::document::Document::new(loaded);
     for version in 1.. {
         doc.edit("retitle", |l| {
             l.metadata.title = Some(format!("version {version}"))

@@ -14,7 +14,9 @@ use egui_kittest::kittest::Queryable;
 use egui_kittest::{Harness, SnapshotOptions};
 use sous::lesson::{LoadedLesson, Provenance};
 use sous::media::record::FakeMicrophone;
-use sous::ui::finetune::FineTuneOutcome;
+use sous::session::finetune::FineTuneOutcome;
+use sous::session::job::Wait;
+use sous::session::{Command, Session};
 use sous::ui::{Pick, Studio, StudioApp, StudioOptions};
 
 fn root() -> PathBuf {
@@ -76,11 +78,11 @@ fn snapshot(h: &mut Harness<'static, StudioApp>, name: &str) {
 }
 
 fn s_video_none(h: &Harness<'static, StudioApp>) -> bool {
-    studio(h).video.is_none()
+    studio(h).video.is_none() && h.state().studio.video.is_none()
 }
 
-fn studio<'a>(h: &'a Harness<'static, StudioApp>) -> &'a Studio {
-    &h.state().studio
+fn studio<'a>(h: &'a Harness<'static, StudioApp>) -> &'a Session {
+    &h.state().studio.session
 }
 
 fn steps_of(h: &Harness<'static, StudioApp>, segment: usize) -> Vec<(String, Provenance)> {
@@ -100,12 +102,12 @@ fn the_sample_lesson_opens_with_its_segments_steps_and_the_arm_preview() {
     assert_eq!(s.selected, Some(0));
     assert!(s.workbench.is_some(), "{:?}", s.notices.items());
     let plan = s
-        .preview
+        .rehearsal
         .plan
         .as_ref()
         .expect("the first segment is planned");
     assert_eq!(plan.steps.len(), 2);
-    assert!(s.preview.sim.is_some(), "and simulated");
+    assert!(s.rehearsal.sim.is_some(), "and simulated");
     h.get_by_label("Segment 1 of 3");
     assert!(s_video_none(&h));
     // The message about the missing model is dismissible.
@@ -171,7 +173,7 @@ fn keys_select_segments_and_move_the_playhead() {
 fn a_step_is_edited_through_the_verb_picker_then_undone_and_redone() {
     let (_dir, lesson) = sample_copy("cereal");
     let mut h = harness(Studio::new(options(&lesson, None)));
-    h.state_mut().studio.select(2);
+    h.state_mut().studio.session.apply(Command::Select(2));
     settle(&mut h);
     assert_eq!(
         steps_of(&h, 2)[2],
@@ -230,7 +232,7 @@ fn a_step_is_edited_through_the_verb_picker_then_undone_and_redone() {
 fn steps_are_reordered_by_dragging_their_handle() {
     let (_dir, lesson) = sample_copy("cereal");
     let mut h = harness(Studio::new(options(&lesson, None)));
-    h.state_mut().studio.select(1);
+    h.state_mut().studio.session.apply(Command::Select(1));
     h.run_steps(2);
     let handles: Vec<Pos2> = h.get_all_by_label("☰").map(|n| n.rect().center()).collect();
     assert_eq!(handles.len(), 3);
@@ -249,8 +251,8 @@ fn segments_are_added_split_merged_deleted_and_their_edges_dragged_on_frames() {
     let (_dir, lesson) = sample_copy("cereal");
     let mut h = harness(Studio::new(options(&lesson, None)));
     // Split the second segment at 5 s, merge it back, delete it.
-    h.state_mut().studio.select(1);
-    h.state_mut().studio.clock.seek(5.0);
+    h.state_mut().studio.session.apply(Command::Select(1));
+    h.state_mut().studio.session.clock.seek(5.0);
     h.get_by_label("✂ Split").click();
     h.run_steps(1);
     let segs = |h: &Harness<'static, StudioApp>| -> Vec<(f64, f64)> {
@@ -271,7 +273,7 @@ fn segments_are_added_split_merged_deleted_and_their_edges_dragged_on_frames() {
     h.run_steps(1);
     assert_eq!(segs(&h), [(0.0, 3.9), (7.8, 14.0)]);
     // `a` adds a segment in the gap at the playhead, at most 3 s long.
-    h.state_mut().studio.clock.seek(4.0);
+    h.state_mut().studio.session.clock.seek(4.0);
     h.key_press(Key::A);
     h.run_steps(1);
     let added = segs(&h)[1];
@@ -281,7 +283,8 @@ fn segments_are_added_split_merged_deleted_and_their_edges_dragged_on_frames() {
     );
     assert_eq!(studio(&h).selected, Some(1));
     // Drag the end edge of the new segment towards 7.5 s: it snaps to a frame (1/30 s).
-    let (lane, duration) = studio(&h).timeline_lane.unwrap();
+    let lane = h.get_by_label("segment lane").rect();
+    let duration = studio(&h).duration_secs();
     let x = |t: f64| lane.left() + (t / duration) as f32 * lane.width();
     let y = lane.center().y;
     h.drag_at(Pos2::new(x(7.0), y));
@@ -319,38 +322,41 @@ fn the_preview_plays_the_whole_lesson_with_step_lights_and_scrubs() {
     h.get_by_label("lesson").click();
     settle(&mut h);
     let s = studio(&h);
-    let plan = s.preview.plan.as_ref().expect("the lesson is planned");
+    let plan = s.rehearsal.plan.as_ref().expect("the lesson is planned");
     assert_eq!(plan.steps.len(), 8);
-    let report = s.preview.sim.as_ref().expect("and simulated");
-    let lights = s.preview.lights();
+    let report = s.rehearsal.sim.as_ref().expect("and simulated");
+    let lights = s.rehearsal.lights();
     assert_eq!(lights.len(), 8);
     let _ = &report.goals;
     assert!(
         lights
             .iter()
-            .all(|l| l.1 != sous::ui::preview::Light::Pending),
+            .all(|l| l.1 != sous::session::rehearsal::Light::Pending),
         "{lights:?}"
     );
     // Play: the preview's own clock moves (the second ▶ is the preview's).
     h.get_all_by_label("▶").nth(1).unwrap().click();
     h.run_steps(4);
-    assert!(studio(&h).preview.playing);
-    let t = studio(&h).preview.time_secs;
+    assert!(studio(&h).rehearsal.playing);
+    let t = studio(&h).rehearsal.time_secs;
     assert!(t > 0.0);
     h.get_by_label("⏸").click();
     h.run_steps(1);
-    assert!(!studio(&h).preview.playing);
+    assert!(!studio(&h).rehearsal.playing);
     // Dragging on the view orbits the camera.
-    let yaw = studio(&h).preview.camera.yaw_deg;
+    let yaw = h.state().studio.preview.camera.yaw_deg;
     h.drag_at(Pos2::new(780.0, 260.0));
     h.run_steps(1);
     h.hover_at(Pos2::new(840.0, 250.0));
     h.run_steps(1);
     h.drop_at(Pos2::new(840.0, 250.0));
     h.run_steps(1);
-    assert_ne!(studio(&h).preview.camera.yaw_deg, yaw);
+    assert_ne!(h.state().studio.preview.camera.yaw_deg, yaw);
     // Scrub to the pour and orbit the camera to the side.
-    h.state_mut().studio.preview.time_secs = 19.0;
+    h.state_mut()
+        .studio
+        .session
+        .apply(Command::PreviewSeek(19.0));
     h.get_by_label("camera").click();
     h.run_steps(2);
     h.get_by_label("side").click();
@@ -395,12 +401,15 @@ fn generate_fills_a_segment_with_marked_steps_off_the_ui_thread_and_can_be_undon
         .assert()
         .success();
     let mut h = harness(Studio::new(options(&lesson, Some(model))));
-    h.state_mut().studio.select(0);
+    h.state_mut().studio.session.apply(Command::Select(0));
     h.run_steps(1);
     h.get_by_label("✨ Generate this segment").click();
     h.run_steps(1);
     assert!(studio(&h).generation.is_some(), "running in the background");
-    h.state_mut().studio.poll_generation(true);
+    h.state_mut()
+        .studio
+        .session
+        .poll_generation(Wait::UntilDone);
     h.run_steps(2);
     assert!(studio(&h).generation.is_none());
     let steps = steps_of(&h, 0);
@@ -415,7 +424,10 @@ fn generate_fills_a_segment_with_marked_steps_off_the_ui_thread_and_can_be_undon
     // one just generated).
     h.get_by_label("Generate all").click();
     h.run_steps(1);
-    h.state_mut().studio.poll_generation(true);
+    h.state_mut()
+        .studio
+        .session
+        .poll_generation(Wait::UntilDone);
     h.run_steps(1);
     assert_eq!(
         steps_of(&h, 2)[1],
@@ -424,13 +436,19 @@ fn generate_fills_a_segment_with_marked_steps_off_the_ui_thread_and_can_be_undon
     h.get_by_label_contains("kept 2 segment(s)");
     // Undo brings back the person's steps of segment 1.
     while studio(&h).doc.undo_label() == Some("generate steps") {
-        h.state_mut().studio.undo();
+        h.state_mut().studio.session.apply(Command::Undo);
     }
     assert_eq!(steps_of(&h, 0)[0], ("take bowl".into(), Provenance::Manual));
     // Cancel stops a running job.
-    h.state_mut().studio.generate(None);
-    h.state_mut().studio.generation.as_ref().unwrap().cancel();
-    h.state_mut().studio.poll_generation(true);
+    h.state_mut().studio.session.generate(None);
+    h.state_mut()
+        .studio
+        .session
+        .apply(Command::CancelGeneration);
+    h.state_mut()
+        .studio
+        .session
+        .poll_generation(Wait::UntilDone);
     assert!(studio(&h).generation.is_none());
 }
 
@@ -439,8 +457,8 @@ fn edits_survive_a_crash_through_the_autosave() {
     let (_dir, lesson) = sample_copy("cereal");
     {
         let mut h = harness(Studio::new(options(&lesson, None)));
-        h.state_mut().studio.delete_step(0, 0);
-        h.state_mut().studio.autosave_now();
+        h.state_mut().studio.session.delete_step(0, 0);
+        h.state_mut().studio.session.autosave_now();
         // The harness is dropped without saving: a crash.
     }
     assert_eq!(
@@ -624,7 +642,7 @@ fn bad_input_opens_the_studio_with_a_message_for_each_problem() {
     // A lesson that does not parse: an empty studio and the parse error.
     std::fs::write(lesson.join("lesson.json"), "{ not json").unwrap();
     let h2 = harness(Studio::new(options(&lesson, None)));
-    let texts = h2.state().studio.notices.texts();
+    let texts = h2.state().studio.session.notices.texts();
     assert!(
         texts
             .iter()
@@ -667,7 +685,7 @@ fn a_video_plays_on_the_frame_clock_with_its_subtitle_over_it() {
     )
     .unwrap();
     // Opening a video as if it were a lesson is refused with a message.
-    let s = Studio::new(options(&video, None));
+    let s = Session::new(options(&video, None));
     assert!(
         s.notices
             .items()
@@ -694,7 +712,7 @@ fn a_video_plays_on_the_frame_clock_with_its_subtitle_over_it() {
     assert!((st.duration_secs() - 4.0).abs() < 0.1);
     assert!(!st.waveform.is_empty(), "the waveform of the audio track");
     // Frame steps are the video's (25 fps); the subtitle shows at 1 s.
-    h.state_mut().studio.clock.seek(1.0);
+    h.state_mut().studio.session.clock.seek(1.0);
     h.key_press(Key::ArrowRight);
     h.run_steps(1);
     assert!((studio(&h).clock.position_secs() - 1.04).abs() < 1e-9);
@@ -707,13 +725,13 @@ fn a_video_plays_on_the_frame_clock_with_its_subtitle_over_it() {
     h.run_steps(5);
     assert!(studio(&h).clock.position_secs() > 1.04);
     h.key_press(Key::Space);
-    h.state_mut().studio.clock.seek(1.0);
+    h.state_mut().studio.session.clock.seek(1.0);
     h.run_steps(2);
     snapshot(&mut h, "studio_video");
     // Toggling the subtitle overlay.
-    h.state_mut().studio.show_subtitles = false;
+    h.state_mut().studio.view.show_subtitles = false;
     h.run_steps(1);
-    assert!(!studio(&h).show_subtitles);
+    assert!(!h.state().studio.view.show_subtitles);
 }
 
 #[test]
@@ -1034,7 +1052,7 @@ fn the_bundled_model_generates_in_the_studio_on_the_bundled_sample_lessons() {
             s.notices
                 .items()
                 .iter()
-                .all(|n| n.level != sous::ui::notices::Level::Error),
+                .all(|n| n.level != sous::session::notices::Level::Error),
             "{name}: {:?}",
             s.notices.items()
         );
@@ -1047,7 +1065,10 @@ fn the_bundled_model_generates_in_the_studio_on_the_bundled_sample_lessons() {
         assert!(segments >= 2, "{name}");
         h.get_by_label("Generate all").click();
         h.run_steps(1);
-        h.state_mut().studio.poll_generation(true);
+        h.state_mut()
+            .studio
+            .session
+            .poll_generation(Wait::UntilDone);
         h.run_steps(2);
         let s = studio(&h);
         assert!(s.generation.is_none());
@@ -1055,7 +1076,7 @@ fn the_bundled_model_generates_in_the_studio_on_the_bundled_sample_lessons() {
             s.notices
                 .items()
                 .iter()
-                .all(|n| n.level != sous::ui::notices::Level::Error),
+                .all(|n| n.level != sous::session::notices::Level::Error),
             "{name}: {:?}",
             s.notices.items()
         );
@@ -1078,11 +1099,11 @@ fn teacher_harness(
     mic: FakeMicrophone,
 ) -> Harness<'static, StudioApp> {
     let mut s = Studio::new(options(lesson, model));
-    s.teacher.microphone = Box::new(mic);
+    s.session.teacher.microphone = Box::new(mic);
     let mut h = harness(s);
     h.get_by_label("Teacher").click();
     h.run_steps(2);
-    assert!(studio(&h).teacher.enabled);
+    assert!(h.state().studio.view.teacher_mode);
     h
 }
 
@@ -1146,14 +1167,14 @@ fn a_teacher_records_a_narration_from_a_fake_microphone_stops_and_retakes() {
     assert!(lesson.join("narration.wav").exists());
     assert!(!lesson.join("narration-3.wav").exists());
     // Undo puts the first take back.
-    h.state_mut().studio.undo();
-    h.state_mut().studio.undo();
+    h.state_mut().studio.session.apply(Command::Undo);
+    h.state_mut().studio.session.apply(Command::Undo);
     assert_eq!(
         studio(&h).doc.lesson().audio.as_deref(),
         Some("narration.wav")
     );
-    h.state_mut().studio.redo();
-    h.state_mut().studio.redo();
+    h.state_mut().studio.session.apply(Command::Redo);
+    h.state_mut().studio.session.apply(Command::Redo);
     // Saved, the lesson names its narration.
     h.key_press_modifiers(Modifiers::COMMAND, Key::S);
     h.run_steps(1);
@@ -1218,7 +1239,7 @@ fn subtitle_cues_are_added_split_edited_dragged_undone_and_saved() {
     };
     assert_eq!(cues(&h).len(), 4);
     // A cue in the gap at 7.6 s (up to 2 s, before the next cue at 8 s).
-    h.state_mut().studio.clock.seek(7.6);
+    h.state_mut().studio.session.clock.seek(7.6);
     h.get_by_label("➕ Cue").click();
     h.run_steps(1);
     assert_eq!(cues(&h).len(), 5);
@@ -1230,14 +1251,15 @@ fn subtitle_cues_are_added_split_edited_dragged_undone_and_saved() {
     h.run_steps(1);
     assert_eq!(cues(&h)[2].2, "Enjoy your breakfast");
     // The keystrokes are one undo step.
-    h.state_mut().studio.undo();
+    h.state_mut().studio.session.apply(Command::Undo);
     h.run_steps(1);
     assert_eq!(cues(&h)[2].2, "");
-    h.state_mut().studio.redo();
+    h.state_mut().studio.session.apply(Command::Redo);
     h.run_steps(1);
     assert_eq!(cues(&h)[2].2, "Enjoy your breakfast");
     // Select the milk cue on the lane and split it at 10 s: the words are shared out.
-    let (lane, duration) = studio(&h).cue_lane.unwrap();
+    let lane = h.get_by_label("cue lane").rect();
+    let duration = studio(&h).duration_secs();
     let x = |t: f64| lane.left() + (t / duration) as f32 * lane.width();
     let y = lane.center().y;
     // A click: press and release on the cue.
@@ -1246,7 +1268,7 @@ fn subtitle_cues_are_added_split_edited_dragged_undone_and_saved() {
     h.drop_at(Pos2::new(x(9.0), y));
     h.run_steps(1);
     assert_eq!(studio(&h).teacher.selected_cue, Some(3));
-    h.state_mut().studio.clock.seek(10.0);
+    h.state_mut().studio.session.clock.seek(10.0);
     h.get_by_label("✂ Split cue").click();
     h.run_steps(1);
     let c = cues(&h);
@@ -1278,7 +1300,7 @@ fn subtitle_cues_are_added_split_edited_dragged_undone_and_saved() {
     assert_eq!(track.cues()[2].text, "Enjoy your breakfast");
     assert!((track.cues()[0].end_secs - end).abs() < 1e-3);
     // Delete the selected cue; undo brings it back.
-    h.state_mut().studio.teacher.selected_cue = Some(2);
+    h.state_mut().studio.session.teacher.selected_cue = Some(2);
     h.get_by_label("🗑 Delete cue").click();
     h.run_steps(1);
     assert_eq!(cues(&h).len(), 5);
@@ -1356,14 +1378,17 @@ fn speech_alone_generates_steps_without_the_video() {
     h.get_by_label("✨ Generate from speech").click();
     h.run_steps(1);
     assert!(studio(&h).generation.is_some());
-    h.state_mut().studio.poll_generation(true);
+    h.state_mut()
+        .studio
+        .session
+        .poll_generation(Wait::UntilDone);
     h.run_steps(2);
     assert!(
         studio(&h)
             .notices
             .items()
             .iter()
-            .all(|n| n.level != sous::ui::notices::Level::Error),
+            .all(|n| n.level != sous::session::notices::Level::Error),
         "{:?}",
         studio(&h).notices.items()
     );
@@ -1410,7 +1435,7 @@ fn corrections_fine_tune_the_model_in_the_background_and_a_better_model_is_switc
         studio(&h).finetune.job.is_some(),
         "training in the background"
     );
-    h.state_mut().studio.poll_fine_tune(true);
+    h.state_mut().studio.session.poll_fine_tune(Wait::UntilDone);
     h.run_steps(2);
     h.get_by_label("3 corrected segment(s) in 1 lesson(s)");
     let report = match &studio(&h).finetune.outcome {
@@ -1429,7 +1454,7 @@ fn corrections_fine_tune_the_model_in_the_background_and_a_better_model_is_switc
         assert!(h.query_by_label("Use the fine-tuned model").is_none());
         let mut better = report.clone();
         better.new.meteor = better.old.meteor + 0.01;
-        h.state_mut().studio.finetune.outcome = Some(FineTuneOutcome::Done(better));
+        h.state_mut().studio.session.finetune.outcome = Some(FineTuneOutcome::Done(better));
         h.run_steps(2);
     }
     h.get_by_label("Use the fine-tuned model").click();
@@ -1438,7 +1463,7 @@ fn corrections_fine_tune_the_model_in_the_background_and_a_better_model_is_switc
     h.get_by_label_contains("model: sous-default+corrections: METEOR");
     // The next start of the studio uses it.
     assert_eq!(
-        sous::ui::finetune::remembered_model(&models),
+        sous::session::finetune::remembered_model(&models),
         Some(std::path::absolute(&out).unwrap())
     );
     // The Model menu switches back to the model the studio started with.
@@ -1450,13 +1475,13 @@ fn corrections_fine_tune_the_model_in_the_background_and_a_better_model_is_switc
     h.run_steps(2);
     assert_eq!(studio(&h).model_dir.as_deref(), Some(base.as_path()));
     assert_eq!(
-        sous::ui::finetune::remembered_model(&models),
+        sous::session::finetune::remembered_model(&models),
         Some(std::path::absolute(&base).unwrap())
     );
 
     // A model that is not better cannot be used, and Discard deletes it.
-    h.state_mut().studio.start_fine_tune();
-    h.state_mut().studio.poll_fine_tune(true);
+    h.state_mut().studio.session.start_fine_tune();
+    h.state_mut().studio.session.poll_fine_tune(Wait::UntilDone);
     h.run_steps(2);
     let mut worse = match &studio(&h).finetune.outcome {
         Some(FineTuneOutcome::Done(r)) => r.clone(),
@@ -1465,7 +1490,7 @@ fn corrections_fine_tune_the_model_in_the_background_and_a_better_model_is_switc
     let second = models.join("finetuned-2");
     assert!(second.join("scores.json").is_file());
     worse.new.meteor = worse.new.meteor.min(worse.old.meteor);
-    h.state_mut().studio.finetune.outcome = Some(FineTuneOutcome::Done(worse));
+    h.state_mut().studio.session.finetune.outcome = Some(FineTuneOutcome::Done(worse));
     h.run_steps(2);
     assert!(h.query_by_label("Use the fine-tuned model").is_none());
     h.get_by_label("Discard").click();
@@ -1474,9 +1499,16 @@ fn corrections_fine_tune_the_model_in_the_background_and_a_better_model_is_switc
     assert!(!second.exists());
     // Cancel stops a run and leaves nothing behind.
     let before: Vec<_> = std::fs::read_dir(&models).unwrap().collect();
-    h.state_mut().studio.start_fine_tune();
-    h.state_mut().studio.finetune.job.as_ref().unwrap().cancel();
-    h.state_mut().studio.poll_fine_tune(true);
+    h.state_mut().studio.session.start_fine_tune();
+    h.state_mut()
+        .studio
+        .session
+        .finetune
+        .job
+        .as_ref()
+        .unwrap()
+        .cancel();
+    h.state_mut().studio.session.poll_fine_tune(Wait::UntilDone);
     assert!(matches!(
         studio(&h).finetune.outcome,
         Some(FineTuneOutcome::Cancelled)
@@ -1495,7 +1527,7 @@ fn the_narration_is_transcribed_into_cues_with_whisper_weights_in_the_background
     let mut opts = options(&lesson, None);
     opts.whisper = Some(whisper.clone());
     let mut s = Studio::new(opts);
-    s.teacher.microphone = Box::new(FakeMicrophone::tone(2.0, 16_000));
+    s.session.teacher.microphone = Box::new(FakeMicrophone::tone(2.0, 16_000));
     let mut h = harness(s);
     h.get_by_label("Teacher").click();
     h.run_steps(2);
@@ -1511,7 +1543,10 @@ fn the_narration_is_transcribed_into_cues_with_whisper_weights_in_the_background
         studio(&h).teacher.transcription.is_some(),
         "in the background"
     );
-    h.state_mut().studio.poll_transcription(true);
+    h.state_mut()
+        .studio
+        .session
+        .poll_transcription(Wait::UntilDone);
     h.run_steps(2);
     // The same cues as Whisper gives the narration file directly.
     let pcm = sous::media::audio(&lesson.join("narration.wav"), 16_000, 1).unwrap();
@@ -1528,6 +1563,7 @@ fn the_narration_is_transcribed_into_cues_with_whisper_weights_in_the_background
     // A folder that is not Whisper's is refused with what a Whisper folder holds.
     h.state_mut()
         .studio
+        .session
         .set_whisper_dir(dir.path().join("talk"));
     h.run_steps(1);
     h.get_all_by_label_contains("not a Whisper folder")
@@ -1545,13 +1581,13 @@ fn the_whisper_folder_is_remembered_between_runs() {
     let (_keep, lesson) = sample_copy("cereal");
     let mut opts = options(&lesson, None);
     opts.settings_file = Some(settings.clone());
-    let mut first = Studio::new(opts.clone());
+    let mut first = Session::new(opts.clone());
     assert_eq!(first.teacher.whisper_dir, None);
     first.set_whisper_dir(whisper.clone());
     assert_eq!(first.teacher.whisper_dir.as_ref(), Some(&whisper));
     drop(first);
     // The next run starts with it, in the studio and on the command line.
-    let second = Studio::new(opts.clone());
+    let second = Session::new(opts.clone());
     assert_eq!(second.teacher.whisper_dir.as_ref(), Some(&whisper));
     assert_eq!(
         sous::settings::Settings::load(Some(&settings)).whisper_dir,
@@ -1559,7 +1595,7 @@ fn the_whisper_folder_is_remembered_between_runs() {
     );
     // A remembered folder that is gone is forgotten quietly.
     std::fs::remove_dir_all(&whisper).unwrap();
-    let third = Studio::new(opts);
+    let third = Session::new(opts);
     assert_eq!(third.teacher.whisper_dir, None);
 }
 
@@ -1569,7 +1605,7 @@ fn cue_edits_survive_a_crash_through_the_autosave_beside_the_subtitle_file() {
     let original = std::fs::read_to_string(lesson.join("subtitles.srt")).unwrap();
     {
         let mut h = harness(Studio::new(options(&lesson, None)));
-        let s = &mut h.state_mut().studio;
+        let s = &mut h.state_mut().studio.session;
         s.teacher.selected_cue = Some(0);
         s.set_cue_text(0, "Take a bowl.".into());
         s.autosave_now();
@@ -1611,23 +1647,23 @@ fn a_segment_preview_starts_where_the_segments_before_it_leave_the_kitchen() {
     let mut h = harness(Studio::new(opts));
     let s = studio(&h);
     assert!(
-        s.preview.start.is_none(),
+        s.rehearsal.start.is_none(),
         "segment 1 starts in the kitchen's first state"
     );
-    h.state_mut().studio.selected = Some(1);
+    h.state_mut().studio.session.apply(Command::Select(1));
     h.run_steps(2);
     settle(&mut h);
     let s = studio(&h);
     assert_eq!(s.doc.lesson().segments[1].steps[0].step, "pour cereal bowl");
     let start = s
-        .preview
+        .rehearsal
         .start
         .as_ref()
         .expect("a start scene after segment 1");
     assert!(
-        s.preview.start_failure.is_none(),
+        s.rehearsal.start_failure.is_none(),
         "{:?}",
-        s.preview.start_failure
+        s.rehearsal.start_failure
     );
     let wb = s.workbench.as_ref().unwrap();
     let bowl = |scene: &sous::scene::Scene| {
@@ -1642,15 +1678,15 @@ fn a_segment_preview_starts_where_the_segments_before_it_leave_the_kitchen() {
     let (was, is) = (bowl(&wb.scene), bowl(start));
     let moved = ((was[0] - is[0]).powi(2) + (was[1] - is[1]).powi(2)).sqrt();
     assert!(moved > 0.05, "the bowl was put somewhere else ({moved} m)");
-    let sim = s.preview.sim.as_ref().expect("simulated");
+    let sim = s.rehearsal.sim.as_ref().expect("simulated");
     assert!(sim.success, "{:?}", sim.steps);
     // Back to segment 1: from the first state again; segment 2 again: found in the cache.
-    h.state_mut().studio.selected = Some(0);
+    h.state_mut().studio.session.apply(Command::Select(0));
     h.run_steps(2);
     settle(&mut h);
-    assert!(studio(&h).preview.start.is_none());
-    h.state_mut().studio.selected = Some(1);
+    assert!(studio(&h).rehearsal.start.is_none());
+    h.state_mut().studio.session.apply(Command::Select(1));
     h.run_steps(2);
     settle(&mut h);
-    assert!(studio(&h).preview.sim.as_ref().unwrap().success);
+    assert!(studio(&h).rehearsal.sim.as_ref().unwrap().success);
 }

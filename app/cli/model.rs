@@ -10,7 +10,6 @@ use serde::Serialize;
 use super::print_json;
 use super::studio::model_or_default;
 use super::vocab::VocabArgs;
-use crate::features::{LoadedFeatures, Manifest};
 use crate::lesson::LoadedLesson;
 use crate::metrics::{Meteor, Scores};
 use crate::model::data::{Example, Modality, check_widths, load_examples, load_examples_to_score};
@@ -581,30 +580,6 @@ pub struct GenerateArgs {
     json: bool,
 }
 
-fn lesson_features(
-    lesson: &LoadedLesson,
-    model: &Model,
-    features: Option<&Path>,
-    subtitles: &[Option<String>],
-    streams: lesson_gen::Streams,
-) -> anyhow::Result<Vec<LoadedFeatures>> {
-    match features {
-        Some(dir) => load_segments(dir),
-        None => Ok(lesson_gen::extract_stream_features(
-            lesson, model, subtitles, streams,
-        )?),
-    }
-}
-
-fn load_segments(dir: &Path) -> anyhow::Result<Vec<LoadedFeatures>> {
-    let manifest = Manifest::load(dir)?;
-    manifest
-        .segments
-        .iter()
-        .map(|s| LoadedFeatures::load_segment(dir, s).map_err(anyhow::Error::from))
-        .collect()
-}
-
 pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
     let vocab = args.vocab.load()?;
     let device = args.device.device()?;
@@ -612,57 +587,50 @@ pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
     let model = checkpoint::load_for(&model_dir, &device, &vocab)?;
     let mut lesson = LoadedLesson::load(&args.lesson)?;
     let subtitles = lesson.segment_subtitles()?;
-    let features = lesson_features(
-        &lesson,
-        &model,
-        args.features.as_deref(),
-        &subtitles,
-        args.streams,
-    )?;
-    if !features.is_empty() && features.len() != lesson.lesson.segments.len() {
-        bail!(
-            "the features hold {} segments but the lesson has {}: extract them again with --lesson",
-            features.len(),
-            lesson.lesson.segments.len()
-        );
-    }
-    let tk_path = match (
-        &args.task_knowledge,
-        args.no_task_knowledge,
-        &lesson.lesson.scene,
-    ) {
-        (Some(p), _, _) => Some(p.clone()),
-        (None, false, Some(scene)) => Some(lesson.resolve(scene)),
-        _ => None,
-    };
-    let allowed = tk_path
-        .as_deref()
-        .map(|p| lesson_gen::task_knowledge(p, &vocab, &model.vocab.actions))
-        .transpose()?;
-    let opts = DecodeOptions {
-        beam: args.beam.max(1),
-        ..DecodeOptions::within(&vocab, &model.vocab.actions, allowed)
-    };
-    let mut report = Vec::new();
-    let source = args.features.clone().unwrap_or_else(|| lesson.path.clone());
-    let generator = lesson_gen::Generator {
-        model: &model,
-        vocab: &vocab,
-        opts: &opts,
-        device: &device,
-        source: &source,
+    let request = lesson_gen::LessonRequest {
+        lesson: &lesson,
+        subtitles: &subtitles,
+        segments: None,
+        keep: if args.overwrite {
+            lesson_gen::Keep::Nothing
+        } else {
+            lesson_gen::Keep::PersonSteps
+        },
+        streams: args.streams,
+        features: args.features.as_deref(),
+        task_knowledge: match (&args.task_knowledge, args.no_task_knowledge) {
+            (Some(p), _) => lesson_gen::TaskKnowledge::Scene(p.clone()),
+            (None, true) => lesson_gen::TaskKnowledge::Off,
+            (None, false) => lesson_gen::TaskKnowledge::LessonScene,
+        },
+        beam: args.beam,
     };
     let progress = crate::progress::Progress::new("generating", subtitles.len() as u64, "segments");
-    for (i, subtitle) in subtitles.iter().enumerate() {
-        if lesson_gen::has_person_steps(&lesson.lesson.segments[i].steps) && !args.overwrite {
-            report.push(serde_json::json!({"segment": i, "kept": true, "steps": lesson.lesson.segments[i].steps.iter().map(|s| s.step.clone()).collect::<Vec<_>>()}));
-            progress.inc(1);
-            continue;
+    let mut generated: Vec<(usize, Option<Vec<crate::steps::Step>>)> = Vec::new();
+    lesson_gen::generate_lesson(&model, &vocab, &device, &request, &mut |event| {
+        match event {
+            lesson_gen::LessonEvent::Segment { index, steps } => {
+                progress.inc(1);
+                generated.push((index, Some(steps)));
+            }
+            lesson_gen::LessonEvent::Kept { index } => {
+                progress.inc(1);
+                generated.push((index, None));
+            }
+            lesson_gen::LessonEvent::Stage { .. } => {}
         }
-        let steps = generator.segment(i, subtitle.clone(), features.get(i))?;
-        lesson.lesson.segments[i].steps = lesson_gen::generated_entries(&steps, &model);
-        report.push(serde_json::json!({"segment": i, "kept": false, "steps": steps.iter().map(|s| s.to_string()).collect::<Vec<_>>()}));
-        progress.inc(1);
+        true
+    })?;
+    let mut report = Vec::new();
+    for (i, steps) in generated {
+        match steps {
+            Some(steps) => {
+                lesson.lesson.segments[i].steps = lesson_gen::generated_entries(&steps, &model);
+                let text: Vec<String> = steps.iter().map(|s| s.to_string()).collect();
+                report.push(serde_json::json!({"segment": i, "kept": false, "steps": text}));
+            }
+            None => report.push(serde_json::json!({"segment": i, "kept": true, "steps": lesson.lesson.segments[i].steps.iter().map(|s| s.step.clone()).collect::<Vec<_>>()})),
+        }
     }
     progress.finish();
     lesson.save()?;

@@ -6,9 +6,10 @@ use clap::Args;
 
 use super::print_json;
 use crate::bundle::Bundle;
+use crate::session::Command;
+use crate::session::recent::default_recent_file;
+use crate::session::rehearsal::Scope;
 use crate::ui::headless::HeadlessRenderer;
-use crate::ui::preview::Scope;
-use crate::ui::recent::default_recent_file;
 use crate::ui::{Studio, StudioOptions};
 
 /// The bundled lessons, scene and model (see [`crate::bundle`]).
@@ -99,7 +100,7 @@ impl CommonArgs {
                 .clone()
                 .or_else(|| {
                     let root = self.models_dir.clone().or_else(default_models_dir)?;
-                    crate::ui::finetune::remembered_model(&root)
+                    crate::session::finetune::remembered_model(&root)
                 })
                 .or_else(default_model),
             audio: !self.mute,
@@ -220,24 +221,27 @@ pub fn run_screenshot(args: ScreenshotArgs) -> anyhow::Result<()> {
     let mut options = args.common.options(args.lesson, false)?;
     options.audio = false;
     let mut studio = Studio::new(options);
-    let segments = studio.doc.lesson().segments.len();
+    let segments = studio.session.doc.lesson().segments.len();
     let selected = match args.segment {
         Some(0) => bail!("--segment counts from 1"),
         Some(n) if n > segments => bail!("--segment {n}: the lesson has {segments} segments"),
         Some(n) => Some(n - 1),
         None => studio
+            .session
             .doc
             .lesson()
             .segments
             .iter()
             .position(|s| args.at >= s.start_secs && args.at < s.end_secs)
-            .or(studio.selected),
+            .or(studio.session.selected),
     };
-    studio.selected = selected;
-    studio.clock.seek(args.at);
-    studio.show_help = args.help_overlay;
+    if let Some(i) = selected {
+        studio.session.apply(Command::Select(i));
+    }
+    studio.session.apply(Command::Seek(args.at));
+    studio.view.show_help = args.help_overlay;
     if args.whole_lesson {
-        studio.preview.scope = Scope::Lesson;
+        studio.session.apply(Command::SetScope(Scope::Lesson));
     }
     let mut renderer = HeadlessRenderer::new().map_err(anyhow::Error::msg)?;
     // A first pass starts the background work; the preview time is set once it is planned.
@@ -245,13 +249,13 @@ pub fn run_screenshot(args: ScreenshotArgs) -> anyhow::Result<()> {
         .screenshot(&mut studio, width, height, 2)
         .map_err(anyhow::Error::msg)?;
     studio.wait_background();
-    studio.preview.time_secs = args.preview_at.clamp(0.0, studio.preview.duration_secs());
+    studio.session.apply(Command::PreviewSeek(args.preview_at));
     let image = renderer
         .screenshot(&mut studio, width, height, 3)
         .map_err(anyhow::Error::msg)?;
     super::write_png(&args.out, &image)?;
     // The picture shows the studio's message; a script must still be able to tell.
-    if let Some(e) = &studio.open_error {
+    if let Some(e) = &studio.session.open_error {
         bail!(
             "{e} (the lesson could not be opened; {} shows the studio's message)",
             args.out.display()
@@ -261,7 +265,7 @@ pub fn run_screenshot(args: ScreenshotArgs) -> anyhow::Result<()> {
         print_json(&serde_json::json!({
             "out": args.out, "width": image.width(), "height": image.height(),
             "at_secs": args.at, "segment": selected.map(|s| s + 1),
-            "messages": studio.notices.texts(),
+            "messages": studio.session.notices.texts(),
         }))?;
     } else {
         println!(

@@ -246,3 +246,151 @@ pub fn generated_entries(steps: &[Step], model: &Model) -> Vec<StepEntry> {
 pub fn lesson_scene(lesson: &LoadedLesson) -> Option<PathBuf> {
     lesson.lesson.scene.as_ref().map(|s| lesson.resolve(s))
 }
+
+/// Where the task knowledge (the nouns of the objects on the workbench) comes from.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum TaskKnowledge {
+    /// The lesson's scene, if it names one.
+    LessonScene,
+    /// A scene file given by the user.
+    Scene(PathBuf),
+    /// No masking: every noun the model knows.
+    Off,
+}
+
+/// Whether segments whose steps a person wrote or edited are generated again.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Keep {
+    /// Kept as they are.
+    PersonSteps,
+    /// Replaced like the others.
+    Nothing,
+}
+
+/// What to generate: which segments of which lesson, from which inputs.
+pub struct LessonRequest<'a> {
+    pub lesson: &'a LoadedLesson,
+    /// The subtitle text of each segment (`LoadedLesson::segment_subtitles`, or with cues
+    /// being edited, `segment_subtitles_from`).
+    pub subtitles: &'a [Option<String>],
+    /// The segments, in order; `None`: every segment.
+    pub segments: Option<&'a [usize]>,
+    pub keep: Keep,
+    pub streams: Streams,
+    /// A features folder made for the lesson (`sous features extract --lesson`); else they
+    /// are extracted now with the built-in extractors.
+    pub features: Option<&'a Path>,
+    pub task_knowledge: TaskKnowledge,
+    /// Beam width (1: greedy).
+    pub beam: usize,
+}
+
+/// What generating reports as it goes.
+#[derive(Debug)]
+pub enum LessonEvent {
+    /// A stage begins (`done` of `total` units: the features, then one per segment).
+    Stage {
+        done: usize,
+        total: usize,
+        what: String,
+    },
+    /// New steps for segment `index`.
+    Segment { index: usize, steps: Vec<Step> },
+    /// Segment `index` kept: a person wrote or edited its steps.
+    Kept { index: usize },
+}
+
+/// How a generation ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ended {
+    Finished,
+    /// `on_event` asked to stop.
+    Cancelled,
+}
+
+/// Generates the steps of a lesson's segments with `model`: its features (from the folder
+/// given, else extracted now for the chosen streams), task knowledge, one decode per
+/// segment. Every result goes to `on_event`, which returns false to stop. The one
+/// orchestration behind `sous generate` and the studio's Generate.
+pub fn generate_lesson(
+    model: &Model,
+    vocab: &Vocabulary,
+    device: &candle_core::Device,
+    request: &LessonRequest<'_>,
+    on_event: &mut dyn FnMut(LessonEvent) -> bool,
+) -> Result<Ended, GenerateError> {
+    let lesson = request.lesson;
+    let all: Vec<usize> = (0..lesson.lesson.segments.len()).collect();
+    let segments = request.segments.unwrap_or(&all);
+    let total = segments.len() + 1;
+    let stage = |done, what: &str| LessonEvent::Stage {
+        done,
+        total,
+        what: what.to_string(),
+    };
+    if !on_event(stage(0, "extracting features")) {
+        return Ok(Ended::Cancelled);
+    }
+    let features = match request.features {
+        Some(dir) => load_feature_folder(dir)?,
+        None => extract_stream_features(lesson, model, request.subtitles, request.streams)?,
+    };
+    if !features.is_empty() && features.len() != lesson.lesson.segments.len() {
+        return Err(GenerateError::at(
+            request.features.unwrap_or(&lesson.path),
+            format!(
+                "the features hold {} segments but the lesson has {}: extract them again with --lesson",
+                features.len(),
+                lesson.lesson.segments.len()
+            ),
+        ));
+    }
+    let scene = match &request.task_knowledge {
+        TaskKnowledge::LessonScene => lesson_scene(lesson),
+        TaskKnowledge::Scene(p) => Some(p.clone()),
+        TaskKnowledge::Off => None,
+    };
+    let allowed = scene
+        .map(|p| task_knowledge(&p, vocab, &model.vocab.actions))
+        .transpose()?;
+    let opts = DecodeOptions {
+        beam: request.beam.max(1),
+        ..DecodeOptions::within(vocab, &model.vocab.actions, allowed)
+    };
+    let generator = Generator {
+        model,
+        vocab,
+        opts: &opts,
+        device,
+        source: request.features.unwrap_or(&lesson.path),
+    };
+    for (k, &i) in segments.iter().enumerate() {
+        if !on_event(stage(1 + k, &format!("segment {}", i + 1))) {
+            return Ok(Ended::Cancelled);
+        }
+        let Some(segment) = lesson.lesson.segments.get(i) else {
+            continue;
+        };
+        let event = if request.keep == Keep::PersonSteps && has_person_steps(&segment.steps) {
+            LessonEvent::Kept { index: i }
+        } else {
+            let subtitle = request.subtitles.get(i).cloned().flatten();
+            let steps = generator.segment(i, subtitle, features.get(i))?;
+            LessonEvent::Segment { index: i, steps }
+        };
+        if !on_event(event) {
+            return Ok(Ended::Cancelled);
+        }
+    }
+    Ok(Ended::Finished)
+}
+
+/// The segments of a features folder made for a lesson.
+fn load_feature_folder(dir: &Path) -> Result<Vec<LoadedFeatures>, GenerateError> {
+    let manifest = crate::features::Manifest::load(dir)?;
+    manifest
+        .segments
+        .iter()
+        .map(|s| LoadedFeatures::load_segment(dir, s).map_err(GenerateError::from))
+        .collect()
+}

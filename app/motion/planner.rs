@@ -403,7 +403,7 @@ impl<'a> Planner<'a> {
 
     /// Plans a sequence of steps from the robot's home configuration.
     pub fn plan(&self, steps: &[Step]) -> Result<Plan, String> {
-        let q = super::workbench::home_configuration(self.scene, self.robot)?;
+        let q = home_configuration(self.scene, self.robot)?;
         let mut state = State {
             gripper: self.finger.map_or(OPEN_FINGER, |f| q[f]),
             q,
@@ -1407,4 +1407,22 @@ pub fn plan_text(
 ) -> Result<Plan, String> {
     let steps = parse_steps(steps, vocab).map_err(|e| e.to_string())?;
     Planner::new(robot, scene, skills, options)?.plan(&steps)
+}
+
+/// The robot's resting configuration (`robot.home`) as values of its active joints;
+/// joints not named are 0.
+pub fn home_configuration(scene: &Scene, robot: &Robot) -> Result<Vec<f64>, String> {
+    let mut q = vec![0.0; robot.dof()];
+    for (name, v) in &scene.robot.home {
+        let j = robot.joint(name).ok_or_else(|| {
+            format!("robot.home names joint '{name}', which the robot does not have")
+        })?;
+        let slot = robot
+            .active_joints()
+            .iter()
+            .position(|&a| a == j)
+            .ok_or_else(|| format!("robot.home sets '{name}', which cannot move"))?;
+        q[slot] = *v;
+    }
+    Ok(q)
 }

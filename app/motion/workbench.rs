@@ -1,10 +1,97 @@
-//! A scene with its robot: the robot a scene names, its resting configuration, and the
-//! scene's warnings that need the robot (what lies beyond its reach).
+//! A scene with its robot: the robot a scene names, its resting configuration, the
+//! scene's warnings that need the robot (what lies beyond its reach), and the
+//! [`Workbench`]: scene, robot, skills and vocabulary loaded once, for planning steps in it
+//! (the studio's preview, `sous plan`, `sous simulate`, kitchen-bench).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
+pub use super::planner::home_configuration;
+use super::planner::{Plan, PlanOptions, plan_text};
 use super::robot::{Robot, RobotError};
-use crate::scene::Scene;
+use super::skills::{SkillError, SkillLibrary};
+use crate::scene::{Scene, SceneError};
+use crate::steps::Vocabulary;
+
+/// Why a workbench cannot be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum WorkbenchError {
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    #[error(transparent)]
+    Robot(#[from] RobotError),
+    #[error(transparent)]
+    Skills(#[from] SkillError),
+}
+
+/// The kitchen steps are planned in: a scene, its robot, the skill library and the
+/// vocabulary the steps are read with.
+pub struct Workbench {
+    pub scene_path: PathBuf,
+    pub scene: Scene,
+    pub robot: Robot,
+    pub skills: SkillLibrary,
+    pub vocab: Arc<Vocabulary>,
+}
+
+impl Workbench {
+    /// Loads the scene at `scene_path` with its robot, and the skills in `skills_dir` (else
+    /// the bundled library).
+    pub fn load(
+        scene_path: &Path,
+        vocab: Arc<Vocabulary>,
+        skills_dir: Option<&Path>,
+    ) -> Result<Self, WorkbenchError> {
+        let scene = Scene::load(scene_path, &vocab)?;
+        let skills = match skills_dir {
+            Some(dir) => SkillLibrary::load(dir)?,
+            None => SkillLibrary::bundled()?,
+        };
+        Self::new(scene_path, scene, skills, vocab)
+    }
+
+    /// A workbench of a scene already read (its robot loaded beside `scene_path`).
+    pub fn new(
+        scene_path: &Path,
+        scene: Scene,
+        skills: SkillLibrary,
+        vocab: Arc<Vocabulary>,
+    ) -> Result<Self, WorkbenchError> {
+        let robot = load_robot(&scene, scene_path)?;
+        Ok(Self {
+            scene_path: scene_path.to_path_buf(),
+            scene,
+            robot,
+            skills,
+            vocab,
+        })
+    }
+
+    /// Plans `steps` (their text form) from `start` (else the scene as loaded).
+    pub fn plan(
+        &self,
+        steps: &str,
+        start: Option<&Scene>,
+        options: PlanOptions,
+    ) -> Result<Plan, String> {
+        plan_text(
+            &self.robot,
+            start.unwrap_or(&self.scene),
+            &self.skills,
+            &self.vocab,
+            steps,
+            options,
+        )
+    }
+
+    /// The name of the robot's root link (the frame its trajectories are in).
+    pub fn root_frame(&self) -> String {
+        self.robot
+            .root
+            .map(|r| self.robot.links[r].name.clone())
+            .unwrap_or_default()
+    }
+}
 
 /// The scene's robot: its URDF resolved against the scene file's folder, or the bundled
 /// arm for `builtin`.
@@ -27,24 +114,6 @@ pub fn load_robot(scene: &Scene, scene_path: &Path) -> Result<Robot, RobotError>
         }
         None => Ok(Robot::bundled_arm()),
     }
-}
-
-/// The robot's resting configuration (`robot.home`) as values of its active joints;
-/// joints not named are 0.
-pub fn home_configuration(scene: &Scene, robot: &Robot) -> Result<Vec<f64>, String> {
-    let mut q = vec![0.0; robot.dof()];
-    for (name, v) in &scene.robot.home {
-        let j = robot.joint(name).ok_or_else(|| {
-            format!("robot.home names joint '{name}', which the robot does not have")
-        })?;
-        let slot = robot
-            .active_joints()
-            .iter()
-            .position(|&a| a == j)
-            .ok_or_else(|| format!("robot.home sets '{name}', which cannot move"))?;
-        q[slot] = *v;
-    }
-    Ok(q)
 }
 
 /// Problems that do not stop a scene from loading but make a task unlikely to work: objects

@@ -1,38 +1,32 @@
 //! The studio, the desktop app (egui + eframe): play a lesson's video, correct its steps
 //! segment by segment, preview them on the simulated arm and export the result.
 //!
-//! Everything a frame shows lives in [`Studio`]; [`StudioApp`] puts it in an eframe window and
-//! [`headless::HeadlessRenderer`] draws it offscreen.
+//! The state and logic live in [`crate::session::Session`]; [`Studio`] draws a session and
+//! turns what a person does into commands, [`StudioApp`] puts it in an eframe window and
+//! [`headless::HeadlessRenderer`] draws it offscreen. Each panel is a function of the
+//! session (read only) and its own widget state that pushes commands into an
+//! [`shared::Outbox`]; no panel uses another.
 
-pub mod document;
 pub mod finetune;
-pub mod generate;
 pub mod headless;
+pub mod menu;
 pub mod notices;
 pub mod player;
 pub mod preview;
-mod preview_panel;
-pub mod recent;
-mod steps_editor;
+pub mod shared;
+pub mod status;
+pub mod steps_editor;
 pub mod studio;
 pub mod teacher;
-mod timeline;
-pub mod transcribe;
+pub mod timeline;
 
 use std::path::PathBuf;
 use std::time::Instant;
 
-/// Gives a combo box an accessible name (screen readers, UI tests) beside its shown value.
-pub(crate) fn name_combo(response: &egui::Response, name: &str, value: &str) {
-    response.widget_info(|| {
-        let mut info = egui::WidgetInfo::new(egui::Role::ComboBox);
-        info.label = Some(name.to_string());
-        info.current_text_value = Some(value.to_string());
-        info
-    });
-}
-
-pub use studio::{Pick, Picker, SHORTCUTS, Studio, StudioOptions, clock_text};
+pub use crate::session::StudioOptions;
+pub use shared::{Pick, Picker, clock_text};
+pub use status::SHORTCUTS;
+pub use studio::Studio;
 
 /// Frame-time percentiles of a run of the studio (`sous studio --bench-frames N`).
 #[derive(Debug, Clone, serde::Serialize)]
@@ -158,7 +152,7 @@ impl StudioApp {
                         width: img.width(),
                         height: img.height(),
                         adapter: self.adapter.clone(),
-                        messages: self.studio.notices.texts(),
+                        messages: self.studio.session.notices.texts(),
                     })
                 });
             if let Ok(mut out) = c.out.lock() {
@@ -187,9 +181,9 @@ impl eframe::App for StudioApp {
             b.first_frame_ms = Some(b.started.elapsed().as_secs_f64() * 1e3);
             // The benchmark plays the video with the preview open, from the start.
             self.studio.frame_secs.clear();
-            self.studio.clock.seek(0.0);
-            self.studio.clock.set_playing(true);
-            self.studio.preview.playing = true;
+            self.studio.session.clock.seek(0.0);
+            self.studio.session.clock.set_playing(true);
+            self.studio.session.rehearsal.playing = true;
         }
         self.studio.ui(ui);
         self.capture_frame(ui.ctx());
@@ -202,7 +196,7 @@ impl eframe::App for StudioApp {
                         b.first_frame_ms.unwrap_or(0.0),
                         self.adapter.clone(),
                     );
-                    stats.messages = self.studio.notices.texts();
+                    stats.messages = self.studio.session.notices.texts();
                     *out = Some(stats);
                 }
                 ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
@@ -219,8 +213,8 @@ impl eframe::App for StudioApp {
         }
         // Nothing is lost on closing: a take being recorded becomes the narration, and
         // unsaved edits stay in the autosave.
-        self.studio.stop_recording();
-        self.studio.autosave_now();
+        self.studio.session.stop_recording();
+        self.studio.session.autosave_now();
     }
 }
 

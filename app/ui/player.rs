@@ -1,32 +1,14 @@
-//! The player: the lesson's video, its audio through kira, and the clock they share.
-//!
-//! When there is sound, kira's playback position is the master clock and video frames are
-//! pulled for that time; without sound (no audio track, no device, tests) the clock advances
-//! with egui's frame time.
+//! The player: the lesson's video decoded for display (the clock and the sound are the
+//! session's), and the video panel with its transport.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
-use std::sync::mpsc::{Receiver, channel};
 
-use egui::{ColorImage, TextureHandle, TextureOptions};
-use kira::backend::Backend;
-use kira::sound::static_sound::{StaticSoundData, StaticSoundHandle, StaticSoundSettings};
-use kira::{AudioManager, AudioManagerSettings, DefaultBackend, Tween};
+use egui::{Color32, ColorImage, RichText, TextureHandle, TextureOptions};
 
+use super::shared::{Outbox, clock_text, name_combo};
 use crate::media::{Frame, MediaError, Probe, VideoReader, probe};
-
-/// The playback speeds offered (J/K/L and the speed menu step through them).
-pub const SPEEDS: [f64; 6] = [0.25, 0.5, 0.75, 1.0, 1.5, 2.0];
-/// The rate the audio is decoded at for playback and the waveform.
-const AUDIO_RATE: u32 = 24_000;
-/// Waveform buckets per second.
-const WAVE_PER_SEC: usize = 50;
-
-/// Audio decoded off the UI thread: samples for kira and the waveform envelope.
-pub struct DecodedAudio {
-    pub samples: Vec<f32>,
-    pub waveform: Vec<[f32; 2]>,
-}
+use crate::session::clock::SPEEDS;
+use crate::session::{Command, Session};
 
 /// A video file open for display.
 pub struct VideoSource {
@@ -120,318 +102,144 @@ impl VideoSource {
     }
 }
 
-/// Starts decoding the audio of `path` on a worker thread.
-pub fn decode_audio_in_background(path: PathBuf) -> Receiver<Result<DecodedAudio, MediaError>> {
-    let (tx, rx) = channel();
-    std::thread::Builder::new()
-        .name("audio decode".into())
-        .spawn(move || {
-            let decoded = crate::media::audio(&path, AUDIO_RATE, 1).map(|samples| {
-                let waveform = waveform(&samples, AUDIO_RATE as usize / WAVE_PER_SEC);
-                DecodedAudio { samples, waveform }
+/// The video panel: the frame at the playhead with the subtitle over it, the transport and
+/// the time slider.
+pub fn player_ui(
+    session: &Session,
+    video: &mut Option<VideoSource>,
+    show_subtitles: bool,
+    ui: &mut egui::Ui,
+    height: f32,
+    out: &mut Outbox,
+) {
+    ui.strong("Video");
+    let t = session.clock.position_secs();
+    let width = ui.available_width();
+    let view_h = (height - 90.0).max(80.0);
+    let subtitle = session
+        .doc
+        .cues()
+        .filter(|_| show_subtitles)
+        .and_then(|s| s.text_at(t));
+    let ctx = ui.ctx().clone();
+    let shown = match video {
+        Some(v) => {
+            let (w, h) = (v.probe.width as f32, v.probe.height as f32);
+            let scale = (width / w).min(view_h / h);
+            let size = egui::vec2(w * scale, h * scale);
+            match v.texture(&ctx, t) {
+                Ok(tex) => {
+                    let r = ui.add(egui::Image::new((tex.id(), size)));
+                    Some(r.rect)
+                }
+                Err(e) => {
+                    out.push(Command::VideoFailed(format!(
+                        "cannot decode the video: {e}"
+                    )));
+                    *video = None;
+                    None
+                }
+            }
+        }
+        None => None,
+    };
+    let rect = match shown {
+        Some(r) => r,
+        None => {
+            let size = egui::vec2(width, (width * 9.0 / 16.0).min(view_h));
+            let (rect, _) = ui.allocate_exact_size(size, egui::Sense::hover());
+            ui.painter()
+                .rect_filled(rect, 4.0, ui.visuals().extreme_bg_color);
+            ui.painter().text(
+                rect.center(),
+                egui::Align2::CENTER_CENTER,
+                "No video in this lesson",
+                egui::FontId::proportional(14.0),
+                ui.visuals().weak_text_color(),
+            );
+            rect
+        }
+    };
+    if let Some(text) = subtitle {
+        let galley = ui.painter().layout(
+            text,
+            egui::FontId::proportional(16.0),
+            Color32::WHITE,
+            rect.width() - 24.0,
+        );
+        let pos = egui::pos2(
+            rect.center().x - galley.size().x / 2.0,
+            rect.bottom() - galley.size().y - 12.0,
+        );
+        ui.painter().rect_filled(
+            egui::Rect::from_min_size(pos, galley.size()).expand(4.0),
+            3.0,
+            Color32::from_black_alpha(170),
+        );
+        ui.painter().galley(pos, galley, Color32::WHITE);
+    }
+    ui.horizontal(|ui| {
+        let icon = if session.clock.playing { "⏸" } else { "▶" };
+        if ui
+            .button(icon)
+            .on_hover_text("Play / pause (Space)")
+            .clicked()
+        {
+            out.push(Command::TogglePlaying);
+        }
+        if ui
+            .button("⏴")
+            .on_hover_text("Previous frame (Left arrow)")
+            .clicked()
+        {
+            out.push(Command::StepFrames(-1));
+        }
+        if ui
+            .button("⏵")
+            .on_hover_text("Next frame (Right arrow)")
+            .clicked()
+        {
+            out.push(Command::StepFrames(1));
+        }
+        let mut speed = session.clock.speed;
+        let combo = egui::ComboBox::from_id_salt("speed")
+            .selected_text(format!("{speed}x"))
+            .width(60.0)
+            .show_ui(ui, |ui| {
+                for s in SPEEDS {
+                    ui.selectable_value(&mut speed, s, format!("{s}x"));
+                }
             });
-            let _ = tx.send(decoded);
-        })
-        .ok();
-    rx
-}
-
-/// The min and max of each bucket of `bucket` samples.
-pub fn waveform(samples: &[f32], bucket: usize) -> Vec<[f32; 2]> {
-    samples
-        .chunks(bucket.max(1))
-        .map(|c| {
-            c.iter()
-                .fold([0.0f32, 0.0f32], |[lo, hi], &s| [lo.min(s), hi.max(s)])
-        })
-        .collect()
-}
-
-/// The waveform buckets per second.
-pub fn waveform_rate() -> f64 {
-    WAVE_PER_SEC as f64
-}
-
-/// A sound whose playback position is the master clock.
-pub trait SoundClock {
-    /// Where playback is (seconds).
-    fn position_secs(&self) -> f64;
-    fn seek(&mut self, secs: f64);
-    fn set_playing(&mut self, playing: bool);
-    fn set_rate(&mut self, rate: f64);
-}
-
-/// Sound output through kira, on the default output device or any other backend.
-pub struct AudioOut<B: Backend = DefaultBackend> {
-    manager: AudioManager<B>,
-    handle: StaticSoundHandle,
-}
-
-impl AudioOut<DefaultBackend> {
-    /// Opens the default output device and loads `samples` (mono) paused at the start.
-    pub fn new(samples: &[f32]) -> Result<Self, String> {
-        crate::media::quiet_sound_library();
-        Self::with_settings(samples, AudioManagerSettings::default())
-            .map_err(|e| format!("no audio output device ({e}); playing without sound"))
-    }
-}
-
-impl<B: Backend> AudioOut<B> {
-    /// Loads `samples` (mono, at the decoding rate) paused at the start on a backend.
-    pub fn with_settings(samples: &[f32], settings: AudioManagerSettings<B>) -> Result<Self, String>
-    where
-        B::Error: std::fmt::Debug,
-    {
-        let mut manager = AudioManager::<B>::new(settings).map_err(|e| format!("{e:?}"))?;
-        let frames: Arc<[kira::Frame]> = samples
-            .iter()
-            .map(|&s| kira::Frame { left: s, right: s })
-            .collect();
-        let data = StaticSoundData {
-            sample_rate: AUDIO_RATE,
-            frames,
-            settings: StaticSoundSettings::new(),
-            slice: None,
-        };
-        let mut handle = manager
-            .play(data)
-            .map_err(|e| format!("the audio could not be played: {e}"))?;
-        // Paused at once: the default tween would let a few milliseconds play.
-        handle.pause(Tween {
-            duration: std::time::Duration::ZERO,
-            ..Default::default()
-        });
-        Ok(Self { manager, handle })
-    }
-
-    /// The backend (tests drive the mock backend's processing through it).
-    pub fn backend_mut(&mut self) -> &mut B {
-        self.manager.backend_mut()
-    }
-}
-
-impl<B: Backend> SoundClock for AudioOut<B> {
-    fn position_secs(&self) -> f64 {
-        self.handle.position()
-    }
-
-    fn seek(&mut self, secs: f64) {
-        self.handle.seek_to(secs);
-    }
-
-    fn set_playing(&mut self, playing: bool) {
-        if playing {
-            self.handle.resume(Tween::default());
-        } else {
-            self.handle.pause(Tween::default());
+        name_combo(&combo.response, "video speed", &format!("{speed}x"));
+        if speed != session.clock.speed {
+            out.push(Command::SetSpeed(speed));
         }
-    }
-
-    fn set_rate(&mut self, rate: f64) {
-        self.handle.set_playback_rate(rate, Tween::default());
-    }
-}
-
-/// Play state and the master clock.
-pub struct Clock {
-    position_secs: f64,
-    pub playing: bool,
-    pub speed: f64,
-    pub duration_secs: f64,
-    audio: Option<Box<dyn SoundClock>>,
-}
-
-impl Clock {
-    pub fn new(duration_secs: f64) -> Self {
-        Self {
-            position_secs: 0.0,
-            playing: false,
-            speed: 1.0,
-            duration_secs,
-            audio: None,
+        let mut pos = t;
+        let dur = session.duration_secs();
+        ui.spacing_mut().slider_width = (ui.available_width() - 110.0).max(40.0);
+        if ui
+            .add(
+                egui::Slider::new(&mut pos, 0.0..=dur)
+                    .show_value(false)
+                    .text("video time"),
+            )
+            .changed()
+        {
+            out.push(Command::Seek(pos));
         }
-    }
-
-    pub fn has_sound(&self) -> bool {
-        self.audio.is_some()
-    }
-
-    /// Plays through `audio` from now on, at the current position and state.
-    pub fn attach_audio(&mut self, mut audio: Box<dyn SoundClock>) {
-        audio.seek(self.position_secs);
-        audio.set_rate(self.speed);
-        audio.set_playing(self.playing);
-        self.audio = Some(audio);
-    }
-
-    /// Stops the sound and drops it (another track replaces it).
-    pub fn detach_audio(&mut self) {
-        if let Some(mut a) = self.audio.take() {
-            a.set_playing(false);
-        }
-    }
-
-    pub fn position_secs(&self) -> f64 {
-        self.position_secs
-    }
-
-    /// Advances the clock by a frame of `dt` seconds (ignored while sound drives it).
-    pub fn tick(&mut self, dt: f64) {
-        if !self.playing {
-            return;
-        }
-        match &self.audio {
-            Some(a) => self.position_secs = a.position_secs(),
-            None => self.position_secs += dt * self.speed,
-        }
-        if self.position_secs >= self.duration_secs {
-            self.position_secs = self.duration_secs;
-            self.set_playing(false);
-        }
-    }
-
-    pub fn seek(&mut self, t: f64) {
-        let t = if t.is_finite() { t } else { 0.0 };
-        self.position_secs = t.clamp(0.0, self.duration_secs.max(0.0));
-        if let Some(a) = &mut self.audio {
-            a.seek(self.position_secs);
-        }
-    }
-
-    pub fn set_playing(&mut self, playing: bool) {
-        if playing && self.position_secs >= self.duration_secs {
-            self.seek(0.0);
-        }
-        self.playing = playing;
-        if let Some(a) = &mut self.audio {
-            a.set_playing(playing);
-        }
-    }
-
-    pub fn set_speed(&mut self, speed: f64) {
-        self.speed = speed.clamp(SPEEDS[0], SPEEDS[SPEEDS.len() - 1]);
-        if let Some(a) = &mut self.audio {
-            a.set_rate(self.speed);
-        }
-    }
-
-    /// The next speed up (`faster`) or down in [`SPEEDS`].
-    pub fn step_speed(&mut self, faster: bool) {
-        let i = SPEEDS
-            .iter()
-            .position(|&s| (s - self.speed).abs() < 1e-9)
-            .unwrap_or(3);
-        let j = if faster {
-            (i + 1).min(SPEEDS.len() - 1)
-        } else {
-            i.saturating_sub(1)
-        };
-        self.set_speed(SPEEDS[j]);
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_clock_follows_frame_time_at_its_speed_and_stops_at_the_end() {
-        let mut c = Clock::new(2.0);
-        c.tick(1.0);
-        assert_eq!(c.position_secs(), 0.0, "paused");
-        c.set_playing(true);
-        c.set_speed(0.5);
-        c.tick(1.0);
-        assert!((c.position_secs() - 0.5).abs() < 1e-12);
-        c.step_speed(true);
-        c.step_speed(true);
-        assert_eq!(c.speed, 1.0);
-        c.tick(5.0);
-        assert_eq!(c.position_secs(), 2.0);
-        assert!(!c.playing);
-        c.set_speed(9.0);
-        assert_eq!(c.speed, 2.0);
-    }
-
-    /// Runs kira's mock backend for `blocks` blocks of 128 frames.
-    fn process(out: &mut AudioOut<kira::backend::mock::MockBackend>, blocks: usize) {
-        for _ in 0..blocks {
-            out.backend_mut().on_start_processing();
-            out.backend_mut().process();
-        }
-    }
-
-    #[test]
-    fn kira_plays_pauses_seeks_and_changes_rate_on_its_own_clock() {
-        use kira::backend::mock::{MockBackend, MockBackendSettings};
-        let samples = vec![0.1f32; AUDIO_RATE as usize * 10];
-        let settings = AudioManagerSettings::<MockBackend> {
-            backend_settings: MockBackendSettings {
-                sample_rate: AUDIO_RATE,
-            },
-            ..Default::default()
-        };
-        let mut out = AudioOut::with_settings(&samples, settings).unwrap();
-        process(&mut out, 10);
-        assert!(
-            out.position_secs() < 0.006,
-            "loaded paused: {}",
-            out.position_secs()
-        );
-        out.set_playing(true);
-        // 1 s of output: 24000 frames in blocks of 128.
-        process(&mut out, 188);
-        let t = out.position_secs();
-        assert!((t - 1.0).abs() < 0.02, "{t}");
-        out.set_rate(2.0);
-        process(&mut out, 94);
-        let t2 = out.position_secs();
-        assert!((t2 - t - 1.0).abs() < 0.02, "twice as fast: {t} -> {t2}");
-        out.seek(5.0);
-        // The position kira reports lags a block or two behind its commands.
-        process(&mut out, 3);
-        assert!(
-            (out.position_secs() - 5.0).abs() < 0.05,
-            "{}",
-            out.position_secs()
-        );
-        out.set_playing(false);
-        process(&mut out, 50);
-        let paused = out.position_secs();
-        process(&mut out, 50);
-        assert_eq!(out.position_secs(), paused);
-    }
-
-    /// A sound clock that a test moves by hand.
-    struct Fake(std::rc::Rc<std::cell::Cell<f64>>);
-
-    impl SoundClock for Fake {
-        fn position_secs(&self) -> f64 {
-            self.0.get()
-        }
-        fn seek(&mut self, secs: f64) {
-            self.0.set(secs);
-        }
-        fn set_playing(&mut self, _: bool) {}
-        fn set_rate(&mut self, _: f64) {}
-    }
-
-    #[test]
-    fn with_sound_the_clock_is_the_sound_position_not_the_frame_time() {
-        let pos = std::rc::Rc::new(std::cell::Cell::new(0.0));
-        let mut c = Clock::new(10.0);
-        c.attach_audio(Box::new(Fake(pos.clone())));
-        c.set_playing(true);
-        pos.set(2.5);
-        c.tick(0.016);
-        assert_eq!(c.position_secs(), 2.5);
-        c.seek(4.0);
-        assert_eq!(pos.get(), 4.0, "seeking moves the sound");
-    }
-
-    #[test]
-    fn waveform_buckets_hold_min_and_max() {
-        let w = waveform(&[0.1, -0.5, 0.3, 0.9, -0.2], 2);
-        assert_eq!(w, vec![[-0.5, 0.1], [0.0, 0.9], [-0.2, 0.0]]);
-    }
+    });
+    ui.label(
+        RichText::new(format!(
+            "{}  ·  {}",
+            clock_text(t),
+            match &session.video {
+                Some(v) => format!(
+                    "{}x{} {:.3} fps {}",
+                    v.probe.width, v.probe.height, v.probe.fps, v.probe.video_codec
+                ),
+                None => "no video".into(),
+            }
+        ))
+        .weak(),
+    );
 }

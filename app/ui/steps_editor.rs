@@ -3,8 +3,10 @@
 
 use egui::{Color32, RichText};
 
-use super::studio::{Studio, clock_text};
+use super::shared::{Outbox, clock_text};
 use crate::lesson::Provenance;
+use crate::model::lesson_gen::Streams;
+use crate::session::{Command, Session};
 use crate::steps::{Step, VocabClass, Vocabulary, WordKind};
 
 /// The most matches a picker lists.
@@ -83,7 +85,7 @@ fn word_combo(
     } else {
         "noun"
     };
-    super::name_combo(&combo.response, &format!("{name} {current}"), current);
+    super::shared::name_combo(&combo.response, &format!("{name} {current}"), current);
     picked
 }
 
@@ -104,39 +106,39 @@ fn badge(p: Provenance) -> (&'static str, Color32, &'static str) {
 }
 
 /// The offer to restore an earlier session's unsaved edits (above either panel).
-pub fn restore_prompt_ui(studio: &mut Studio, ui: &mut egui::Ui) {
-    if let Some(restore) = studio.pending_restore.clone() {
+pub fn restore_prompt_ui(session: &Session, ui: &mut egui::Ui, out: &mut Outbox) {
+    if session.pending_restore.is_some() {
         ui.group(|ui| {
             ui.label(RichText::new("Unsaved edits from an earlier session were found.").strong());
             ui.horizontal(|ui| {
                 if ui.button("Restore them").clicked() {
-                    studio.doc.restore(restore);
-                    studio.pending_restore = None;
+                    out.push(Command::RestoreAutosave);
                 }
                 if ui.button("Discard").clicked() {
-                    studio.doc.discard_autosave();
-                    studio.pending_restore = None;
+                    out.push(Command::DiscardAutosave);
                 }
             });
         });
     }
 }
 
-pub fn steps_ui(studio: &mut Studio, ui: &mut egui::Ui) {
-    let Some(si) = studio
+/// The steps of the selected segment: each step's verb and nouns, reordering, adding,
+/// deleting, and generating.
+pub fn steps_ui(session: &Session, ui: &mut egui::Ui, out: &mut Outbox) {
+    let Some(si) = session
         .selected
-        .filter(|&i| i < studio.doc.lesson().segments.len())
+        .filter(|&i| i < session.doc.lesson().segments.len())
     else {
         ui.heading("Steps");
         ui.label("Select a segment on the timeline (or add one with A).");
-        generate_ui(studio, ui, None);
+        generate_ui(session, ui, None, out);
         return;
     };
-    let seg = studio.doc.lesson().segments[si].clone();
+    let seg = session.doc.lesson().segments[si].clone();
     ui.heading(format!(
         "Segment {} of {}",
         si + 1,
-        studio.doc.lesson().segments.len()
+        session.doc.lesson().segments.len()
     ));
     ui.label(
         RichText::new(format!(
@@ -147,7 +149,7 @@ pub fn steps_ui(studio: &mut Studio, ui: &mut egui::Ui) {
         .weak(),
     );
     let subtitle = seg.subtitle.clone().or_else(|| {
-        studio
+        session
             .doc
             .cues()
             .map(|t| t.text_between(seg.start_secs, seg.end_secs))
@@ -167,14 +169,16 @@ pub fn steps_ui(studio: &mut Studio, ui: &mut egui::Ui) {
             )
             .changed()
         {
-            let c = (!caption.trim().is_empty()).then(|| caption.clone());
-            studio.text_edit("edit caption", si, |l| l.segments[si].caption = c);
+            out.push(Command::SetCaption {
+                segment: si,
+                caption: (!caption.trim().is_empty()).then(|| caption.clone()),
+            });
         }
     });
     ui.separator();
 
-    let vocab = std::sync::Arc::clone(&studio.vocab);
-    let workbench = studio.workbench.clone();
+    let vocab = &session.vocab;
+    let workbench = session.workbench.as_deref();
     let mut change: Option<(usize, String)> = None;
     let mut delete: Option<usize> = None;
     let mut moved: Option<(usize, usize)> = None;
@@ -194,10 +198,10 @@ pub fn steps_ui(studio: &mut Studio, ui: &mut egui::Ui) {
                             Some(m) => format!("{what} ({m})"),
                             None => what.to_string(),
                         });
-                    match Step::parse(&entry.step, &vocab) {
+                    match Step::parse(&entry.step, vocab) {
                         Ok(step) => {
                             // A valid step the arm cannot perform here: say why.
-                            if let Some(reason) = workbench.as_deref().and_then(|wb| {
+                            if let Some(reason) = workbench.and_then(|wb| {
                                 crate::motion::planner::unperformable(&wb.skills, &wb.scene, &step)
                             }) {
                                 ui.label(RichText::new("⚠").color(ui.visuals().warn_fg_color))
@@ -211,7 +215,7 @@ pub fn steps_ui(studio: &mut Studio, ui: &mut egui::Ui) {
                             let mut changed = false;
                             if let Some(v) = word_combo(
                                 ui,
-                                &vocab,
+                                vocab,
                                 WordKind::Verb,
                                 egui::Id::unique("sous").with(("verb", si, k)),
                                 &verb,
@@ -223,7 +227,7 @@ pub fn steps_ui(studio: &mut Studio, ui: &mut egui::Ui) {
                             for (j, noun) in nouns.iter_mut().enumerate() {
                                 if let Some(n) = word_combo(
                                     ui,
-                                    &vocab,
+                                    vocab,
                                     WordKind::Noun,
                                     egui::Id::unique("sous").with(("noun", si, k, j)),
                                     noun,
@@ -303,14 +307,22 @@ pub fn steps_ui(studio: &mut Studio, ui: &mut egui::Ui) {
                 ui.label(RichText::new("No steps yet.").weak());
             }
         });
-    if let Some((k, text)) = change {
-        studio.set_step(si, k, text);
+    if let Some((index, text)) = change {
+        out.push(Command::SetStep {
+            segment: si,
+            index,
+            text,
+        });
     }
-    if let Some(k) = delete {
-        studio.delete_step(si, k);
+    if let Some(index) = delete {
+        out.push(Command::DeleteStep { segment: si, index });
     }
     if let Some((from, to)) = moved {
-        studio.move_step(si, from, to);
+        out.push(Command::MoveStep {
+            segment: si,
+            from,
+            to,
+        });
     }
     ui.horizontal(|ui| {
         if ui.button("➕ Add step").clicked() {
@@ -319,7 +331,10 @@ pub fn steps_ui(studio: &mut Studio, ui: &mut egui::Ui) {
                 .last()
                 .map(|s| s.step.clone())
                 .unwrap_or_else(|| "take bowl".into());
-            studio.add_step(si, &default);
+            out.push(Command::AddStep {
+                segment: si,
+                text: default,
+            });
         }
         ui.label(
             RichText::new("G generated · E edited · M manual")
@@ -328,28 +343,28 @@ pub fn steps_ui(studio: &mut Studio, ui: &mut egui::Ui) {
         );
     });
     ui.separator();
-    generate_ui(studio, ui, Some(si));
+    generate_ui(session, ui, Some(si), out);
 }
 
 fn nouns_len_gt_one(step: &Step) -> bool {
     step.nouns.len() > 1
 }
 
-fn generate_ui(studio: &mut Studio, ui: &mut egui::Ui, segment: Option<usize>) {
-    if let Some(job) = &studio.generation {
-        let (done, total, what) = &job.progress;
+fn generate_ui(session: &Session, ui: &mut egui::Ui, segment: Option<usize>, out: &mut Outbox) {
+    if let Some(job) = &session.generation {
+        let progress = job.job.progress();
         ui.add(
-            egui::ProgressBar::new(*done as f32 / (*total).max(1) as f32)
-                .text(format!("generating: {what}"))
+            egui::ProgressBar::new(progress.fraction())
+                .text(format!("generating: {}", progress.what))
                 .animate(true),
         );
         if ui.button("Cancel").clicked() {
-            job.cancel();
+            out.push(Command::CancelGeneration);
         }
         return;
     }
     ui.horizontal(|ui| {
-        let has_model = studio.model_dir.is_some();
+        let has_model = session.model_dir.is_some();
         let tip = if has_model {
             ""
         } else {
@@ -361,18 +376,24 @@ fn generate_ui(studio: &mut Studio, ui: &mut egui::Ui, segment: Option<usize>) {
                 .on_disabled_hover_text(tip)
                 .clicked()
         {
-            studio.generate(Some(si));
+            out.push(Command::Generate {
+                segment: Some(si),
+                streams: Streams::All,
+            });
         }
         if ui
             .add_enabled(
-                has_model && !studio.doc.lesson().segments.is_empty(),
+                has_model && !session.doc.lesson().segments.is_empty(),
                 egui::Button::new("Generate all"),
             )
             .on_hover_text("segments with steps a person wrote or edited are kept")
             .on_disabled_hover_text(tip)
             .clicked()
         {
-            studio.generate(None);
+            out.push(Command::Generate {
+                segment: None,
+                streams: Streams::All,
+            });
         }
     });
 }

@@ -2,7 +2,9 @@
 
 use egui::{Align2, Color32, FontId, Pos2, Rect, Sense, Stroke, Vec2};
 
-use super::studio::{EdgeDrag, Studio};
+use super::shared::{Outbox, clock_text};
+use crate::session::clock::waveform_rate;
+use crate::session::{Command, Edge, EdgeDrag, Session, Span};
 
 const WAVE_H: f32 = 28.0;
 const RULER_H: f32 = 18.0;
@@ -10,6 +12,12 @@ const LANE_H: f32 = 44.0;
 /// The subtitle cue lane under the segments (teacher mode).
 pub const CUE_LANE_H: f32 = 26.0;
 const EDGE_GRAB_PX: f32 = 5.0;
+
+/// The timeline's own state: the edge being dragged.
+#[derive(Debug, Default)]
+pub struct TimelineState {
+    drag: Option<(Span, Edge)>,
+}
 
 /// A "nice" ruler step for `secs_per_px`.
 fn tick_step(secs_per_px: f64) -> f64 {
@@ -22,7 +30,15 @@ fn tick_step(secs_per_px: f64) -> f64 {
     .unwrap_or(1200.0)
 }
 
-pub fn timeline_ui(studio: &mut Studio, ui: &mut egui::Ui) {
+/// The timeline: clicking or dragging on the waveform or the ruler seeks, a click on a
+/// segment selects it, its edges drag; in teacher mode the cue lane below works alike.
+pub fn timeline_ui(
+    session: &Session,
+    teacher_mode: bool,
+    state: &mut TimelineState,
+    ui: &mut egui::Ui,
+    out: &mut Outbox,
+) {
     ui.horizontal(|ui| {
         ui.strong("Timeline");
         if ui
@@ -30,46 +46,42 @@ pub fn timeline_ui(studio: &mut Studio, ui: &mut egui::Ui) {
             .on_hover_text("Add a segment at the playhead (A)")
             .clicked()
         {
-            studio.add_segment();
+            out.push(Command::AddSegment);
         }
         if ui
             .button("✂ Split")
             .on_hover_text("Split the selected segment at the playhead")
             .clicked()
         {
-            studio.split_segment();
+            out.push(Command::SplitSegment);
         }
         if ui
             .button("⛓ Merge")
             .on_hover_text("Merge the selected segment with the next")
             .clicked()
         {
-            studio.merge_segment();
+            out.push(Command::MergeSegment);
         }
         if ui
             .button("🗑 Delete")
             .on_hover_text("Delete the selected segment (Backspace)")
             .clicked()
         {
-            studio.delete_segment();
+            out.push(Command::DeleteSegment);
         }
         ui.label(
-            egui::RichText::new(format!("{} segments", studio.doc.lesson().segments.len())).weak(),
+            egui::RichText::new(format!("{} segments", session.doc.lesson().segments.len())).weak(),
         );
     });
     let width = ui.available_width();
-    let cue_h = if studio.teacher.enabled {
-        CUE_LANE_H
-    } else {
-        0.0
-    };
+    let cue_h = if teacher_mode { CUE_LANE_H } else { 0.0 };
     let (rect, _) = ui.allocate_exact_size(
         Vec2::new(width, WAVE_H + RULER_H + LANE_H + cue_h),
         Sense::hover(),
     );
-    let duration = studio.duration_secs();
+    let duration = session.duration_secs();
     let to_x = |t: f64| rect.left() + (t / duration) as f32 * rect.width();
-    let to_t = |x: f32| f64::from((x - rect.left()) / rect.width()) * duration;
+    let to_t = move |x: f32| f64::from((x - rect.left()) / rect.width()) * duration;
     let painter = ui.painter_at(rect);
     let visuals = ui.visuals().clone();
 
@@ -84,12 +96,11 @@ pub fn timeline_ui(studio: &mut Studio, ui: &mut egui::Ui) {
     if (scrub.clicked() || scrub.dragged())
         && let Some(p) = scrub.interact_pointer_pos()
     {
-        let t = studio.snap(to_t(p.x));
-        studio.clock.seek(t);
+        out.push(Command::Seek(session.snap(to_t(p.x))));
     }
     painter.rect_filled(wave, 2.0, visuals.extreme_bg_color);
-    if !studio.waveform.is_empty() {
-        let rate = super::player::waveform_rate();
+    if !session.waveform.is_empty() {
+        let rate = waveform_rate();
         let mid = wave.center().y;
         let half = WAVE_H / 2.0 - 2.0;
         let color = visuals.widgets.inactive.fg_stroke.color.gamma_multiply(0.8);
@@ -101,9 +112,9 @@ pub fn timeline_ui(studio: &mut Studio, ui: &mut egui::Ui) {
                 (t0 * rate) as usize,
                 ((t1 * rate) as usize).max((t0 * rate) as usize + 1),
             );
-            let (lo, hi) = studio
+            let (lo, hi) = session
                 .waveform
-                .get(b0.min(studio.waveform.len())..b1.min(studio.waveform.len()))
+                .get(b0.min(session.waveform.len())..b1.min(session.waveform.len()))
                 .unwrap_or(&[])
                 .iter()
                 .fold((0.0f32, 0.0f32), |(lo, hi), [a, b]| {
@@ -138,7 +149,7 @@ pub fn timeline_ui(studio: &mut Studio, ui: &mut egui::Ui) {
         painter.text(
             Pos2::new(x + 2.0, ruler.top() + 4.0),
             Align2::LEFT_TOP,
-            super::studio::clock_text(t),
+            clock_text(t),
             FontId::monospace(9.5),
             visuals.weak_text_color(),
         );
@@ -148,8 +159,8 @@ pub fn timeline_ui(studio: &mut Studio, ui: &mut egui::Ui) {
     // The segments.
     let lane = Rect::from_min_size(ruler.left_bottom(), Vec2::new(width, LANE_H));
     painter.rect_filled(lane, 2.0, visuals.faint_bg_color);
-    studio.timeline_lane = Some((lane, duration));
-    let segments: Vec<(f64, f64, usize, bool)> = studio
+    lane_response(ui, lane, "segment lane");
+    let segments: Vec<(f64, f64, usize, bool)> = session
         .doc
         .lesson()
         .segments
@@ -162,20 +173,19 @@ pub fn timeline_ui(studio: &mut Studio, ui: &mut egui::Ui) {
             (s.start_secs, s.end_secs, s.steps.len(), person)
         })
         .collect();
-    let frame = studio.frame_step_secs();
     for (i, &(start, end, steps, person)) in segments.iter().enumerate() {
         let r = Rect::from_min_max(
             Pos2::new(to_x(start), lane.top() + 3.0),
             Pos2::new(to_x(end).max(to_x(start) + 2.0), lane.bottom() - 3.0),
         );
-        let selected = studio.selected == Some(i);
+        let selected = session.selected == Some(i);
         let body = ui.interact(
             r,
             egui::Id::unique("sous").with(("segment", i)),
             Sense::click(),
         );
         if body.clicked() {
-            studio.select(i);
+            out.push(Command::Select(i));
         }
         let fill = if selected {
             visuals.selection.bg_fill
@@ -203,56 +213,29 @@ pub fn timeline_ui(studio: &mut Studio, ui: &mut egui::Ui) {
         body.on_hover_text(format!(
             "segment {}: {} to {} ({steps} steps)",
             i + 1,
-            super::studio::clock_text(start),
-            super::studio::clock_text(end)
+            clock_text(start),
+            clock_text(end)
         ));
         let edge_id = egui::Id::unique("sous").with(("edge", i));
-        for (end_edge, event) in edge_events_ui(ui, &painter, r, edge_id) {
-            match event {
-                EdgeEvent::Started => {
-                    studio.doc.checkpoint("move segment edge");
-                    studio.drag = Some(EdgeDrag {
-                        segment: i,
-                        end: end_edge,
-                    });
-                    studio.select(i);
-                }
-                EdgeEvent::Moved(x)
-                    if studio
-                        .drag
-                        .is_some_and(|d| d.segment == i && d.end == end_edge) =>
-                {
-                    let t = studio.snap(to_t(x));
-                    let prev_end = if i > 0 { segments[i - 1].1 } else { 0.0 };
-                    let next_start = segments.get(i + 1).map_or(duration, |s| s.0);
-                    let l = studio.doc.lesson_mut_untracked();
-                    let seg = &mut l.segments[i];
-                    if end_edge {
-                        seg.end_secs = t.clamp(
-                            seg.start_secs + frame,
-                            next_start.max(seg.start_secs + frame),
-                        );
-                    } else {
-                        seg.start_secs =
-                            t.clamp(prev_end.min(seg.end_secs - frame), seg.end_secs - frame);
-                    }
-                }
-                EdgeEvent::Moved(_) => {}
-                EdgeEvent::Stopped => {
-                    studio.drag = None;
-                    studio.doc.end_gesture();
-                }
-            }
-        }
+        edge_drags(
+            ui,
+            &painter,
+            r,
+            edge_id,
+            Span::Segment(i),
+            &to_t,
+            state,
+            out,
+        );
     }
 
-    if studio.teacher.enabled {
+    if teacher_mode {
         let cues = Rect::from_min_size(lane.left_bottom(), Vec2::new(width, CUE_LANE_H));
-        cue_lane_ui(studio, ui, &painter, cues, duration);
+        cue_lane_ui(session, state, ui, &painter, cues, duration, out);
     }
 
     // The playhead.
-    let x = to_x(studio.clock.position_secs());
+    let x = to_x(session.clock.position_secs());
     painter.line_segment(
         [Pos2::new(x, rect.top()), Pos2::new(x, rect.bottom())],
         Stroke::new(1.5, Color32::from_rgb(235, 80, 60)),
@@ -261,18 +244,20 @@ pub fn timeline_ui(studio: &mut Studio, ui: &mut egui::Ui) {
 
 /// The subtitle cues: click selects one, its edges drag like segment edges.
 fn cue_lane_ui(
-    studio: &mut Studio,
+    session: &Session,
+    state: &mut TimelineState,
     ui: &mut egui::Ui,
     painter: &egui::Painter,
     lane: Rect,
     duration: f64,
+    out: &mut Outbox,
 ) {
     let visuals = ui.visuals().clone();
     let to_x = |t: f64| lane.left() + (t / duration) as f32 * lane.width();
-    let to_t = |x: f32| f64::from((x - lane.left()) / lane.width()) * duration;
+    let to_t = move |x: f32| f64::from((x - lane.left()) / lane.width()) * duration;
     painter.rect_filled(lane, 2.0, visuals.extreme_bg_color);
-    studio.cue_lane = Some((lane, duration));
-    let cues: Vec<(f64, f64, String)> = studio
+    lane_response(ui, lane, "cue lane");
+    let cues: Vec<(f64, f64, String)> = session
         .doc
         .cues()
         .map(|t| {
@@ -291,17 +276,15 @@ fn cue_lane_ui(
             visuals.weak_text_color(),
         );
     }
-    let frame = studio.frame_step_secs();
     for (i, (start, end, text)) in cues.iter().enumerate() {
         let r = Rect::from_min_max(
             Pos2::new(to_x(*start), lane.top() + 3.0),
             Pos2::new(to_x(*end).max(to_x(*start) + 2.0), lane.bottom() - 3.0),
         );
-        let selected = studio.teacher.selected_cue == Some(i);
+        let selected = session.teacher.selected_cue == Some(i);
         let body = ui.interact(r, egui::Id::unique("sous").with(("cue", i)), Sense::click());
         if body.clicked() {
-            studio.teacher.selected_cue = Some(i);
-            studio.end_text_merge();
+            out.push(Command::SelectCue(i));
         }
         let fill = if selected {
             visuals.selection.bg_fill
@@ -329,44 +312,50 @@ fn cue_lane_ui(
         body.on_hover_text(format!(
             "cue {}: {} to {}: {label}",
             i + 1,
-            super::studio::clock_text(*start),
-            super::studio::clock_text(*end)
+            clock_text(*start),
+            clock_text(*end)
         ));
         let edge_id = egui::Id::unique("sous").with(("cue edge", i));
-        for (end_edge, event) in edge_events_ui(ui, painter, r, edge_id) {
-            match event {
-                EdgeEvent::Started => {
-                    studio.doc.checkpoint("move cue edge");
-                    studio.teacher.drag = Some(super::teacher::CueDrag {
-                        cue: i,
-                        end: end_edge,
-                    });
-                    studio.teacher.selected_cue = Some(i);
-                }
-                EdgeEvent::Moved(x)
-                    if studio
-                        .teacher
-                        .drag
-                        .is_some_and(|d| d.cue == i && d.end == end_edge) =>
-                {
-                    let t = studio.snap(to_t(x));
-                    if let Some(c) = studio.doc.cues_mut_untracked().and_then(|c| c.get_mut(i)) {
-                        if end_edge {
-                            c.end_secs =
-                                t.clamp(c.start_secs + frame, duration.max(c.start_secs + frame));
-                        } else {
-                            c.start_secs = t.clamp(0.0, (c.end_secs - frame).max(0.0));
-                        }
-                    }
-                }
-                EdgeEvent::Moved(_) => {}
-                EdgeEvent::Stopped => {
-                    studio.teacher.drag = None;
-                    // A start dragged past another cue's: keep the order, and the selection.
-                    studio.teacher.selected_cue = studio.doc.sort_cues_untracked(i);
-                    studio.doc.end_gesture();
-                    studio.end_text_merge();
-                }
+        edge_drags(ui, painter, r, edge_id, Span::Cue(i), &to_t, state, out);
+    }
+}
+
+/// Gives a lane an accessible name, so that tests find where it is drawn.
+fn lane_response(ui: &egui::Ui, lane: Rect, name: &str) {
+    ui.interact(lane, egui::Id::unique("sous").with(name), Sense::hover())
+        .widget_info(|| egui::WidgetInfo::labeled(egui::Role::Group, true, name));
+}
+
+/// The edges of the span drawn at `r` turned into drag commands.
+#[allow(clippy::too_many_arguments)]
+fn edge_drags(
+    ui: &egui::Ui,
+    painter: &egui::Painter,
+    r: Rect,
+    id: egui::Id,
+    span: Span,
+    to_t: &dyn Fn(f32) -> f64,
+    state: &mut TimelineState,
+    out: &mut Outbox,
+) {
+    for (end_edge, event) in edge_events_ui(ui, painter, r, id) {
+        let edge = if end_edge { Edge::End } else { Edge::Start };
+        match event {
+            EdgeEvent::Started => {
+                state.drag = Some((span, edge));
+                out.push(Command::DragEdge(EdgeDrag::Begin { span, edge }));
+            }
+            EdgeEvent::Moved(x) if state.drag == Some((span, edge)) => {
+                out.push(Command::DragEdge(EdgeDrag::Move {
+                    span,
+                    edge,
+                    secs: to_t(x),
+                }));
+            }
+            EdgeEvent::Moved(_) => {}
+            EdgeEvent::Stopped => {
+                state.drag = None;
+                out.push(Command::DragEdge(EdgeDrag::End { span }));
             }
         }
     }

@@ -1,0 +1,172 @@
+//! Everything a person can do in the studio, as plain values: panels and keys push
+//! [`Command`]s, the frame hands them to [`super::Session::apply`] once.
+
+use std::path::PathBuf;
+
+use super::rehearsal::Scope;
+use crate::model::lesson_gen::Streams;
+
+/// The annotation files segments are imported from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ImportFormat {
+    /// EPIC-KITCHENS-100 CSV (also sous's own CSV export).
+    EpicCsv,
+    /// YouCookII JSON.
+    YouCookJson,
+}
+
+/// The forms the steps are exported in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepsFormat {
+    /// Every column of EPIC-100's annotation files, then sous's own.
+    EpicCsv,
+    Json,
+}
+
+/// The forms the preview's plan is exported in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlanFormat {
+    /// The joint trajectory as one CSV file.
+    Csv,
+    /// A folder for the robot: ROS 2 JointTrajectory (YAML, JSON), MCAP and CSV.
+    Robot,
+}
+
+/// A span on the timeline whose edges can be dragged.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Span {
+    Segment(usize),
+    Cue(usize),
+}
+
+/// Which edge of a span.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Edge {
+    Start,
+    End,
+}
+
+/// One step of dragging an edge: one undo step from `Begin` to `End`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum EdgeDrag {
+    Begin {
+        span: Span,
+        edge: Edge,
+    },
+    /// The edge is at `secs` (snapped to a frame, kept inside its neighbours).
+    Move {
+        span: Span,
+        edge: Edge,
+        secs: f64,
+    },
+    End {
+        span: Span,
+    },
+}
+
+/// What the studio is asked to do.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Command {
+    // ---- files
+    Open(PathBuf),
+    Save,
+    SaveAs(PathBuf),
+    /// A new lesson beside a video, opened at once.
+    NewFromVideo(PathBuf),
+    Import(PathBuf, ImportFormat),
+    ExportSteps(PathBuf, StepsFormat),
+    ExportPlan(PathBuf, PlanFormat),
+    /// The answer to "this lesson names files outside its folder": open it or not.
+    AnswerOutside(bool),
+    RestoreAutosave,
+    DiscardAutosave,
+    // ---- history
+    Undo,
+    Redo,
+    // ---- segments
+    AddSegment,
+    SplitSegment,
+    MergeSegment,
+    DeleteSegment,
+    Select(usize),
+    /// The next segment (wrapping), the playhead at its start.
+    SelectNext,
+    SelectPrevious,
+    SetCaption {
+        segment: usize,
+        caption: Option<String>,
+    },
+    DragEdge(EdgeDrag),
+    // ---- steps
+    SetStep {
+        segment: usize,
+        index: usize,
+        text: String,
+    },
+    AddStep {
+        segment: usize,
+        text: String,
+    },
+    DeleteStep {
+        segment: usize,
+        index: usize,
+    },
+    /// Moves a step to position `to` (before the step now there).
+    MoveStep {
+        segment: usize,
+        from: usize,
+        to: usize,
+    },
+    // ---- playback
+    SetPlaying(bool),
+    TogglePlaying,
+    /// L: play, or faster while playing.
+    Faster,
+    /// J: slower while fast, else two seconds back.
+    Slower,
+    /// Frames forward (positive) or back, pausing.
+    StepFrames(i32),
+    Seek(f64),
+    SetSpeed(f64),
+    SeekSegmentStart,
+    SeekSegmentEnd,
+    /// The video could not be decoded for display (the message, naming the file).
+    VideoFailed(String),
+    // ---- the arm preview
+    SetScope(Scope),
+    TogglePreviewPlaying,
+    PreviewSeek(f64),
+    PreviewSpeed(f64),
+    // ---- the model
+    Generate {
+        segment: Option<usize>,
+        streams: Streams,
+    },
+    CancelGeneration,
+    SetModel(PathBuf),
+    // ---- teacher mode
+    StartRecording,
+    StopRecording,
+    Retake,
+    AddCue,
+    SplitCue,
+    DeleteCue,
+    SelectCue(usize),
+    SetCueText {
+        index: usize,
+        text: String,
+    },
+    SegmentsFromCues,
+    Transcribe,
+    SetWhisperDir(PathBuf),
+    // ---- fine-tuning
+    OpenFineTune,
+    /// Closes the dialog, stopping a run.
+    CloseFineTune,
+    StartFineTune,
+    CancelFineTune,
+    AcceptFineTune,
+    DiscardFineTune,
+    // ---- messages
+    DismissNotice(usize),
+}

@@ -1,0 +1,1351 @@
+//! The studio's state and logic, with no egui in it: the lesson document with its undo
+//! history, the selection, the playback clock and sound, the rehearsal on the workbench, the
+//! background jobs, teacher mode, the models and the messages. Everything a person does
+//! arrives as a [`Command`] through [`Session::apply`]; the UI only draws a session and
+//! pushes commands, and tests drive a session directly, without a window or a GPU.
+
+pub mod clock;
+pub mod command;
+pub mod document;
+pub mod finetune;
+pub mod generate;
+pub mod job;
+pub mod notices;
+pub mod recent;
+pub mod rehearsal;
+pub mod teacher;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+pub use command::{Command, Edge, EdgeDrag, ImportFormat, PlanFormat, Span, StepsFormat};
+
+use self::clock::{AudioJob, AudioOut, Clock, decode_audio};
+use self::document::{Autosaved, Document, pending_autosave};
+use self::finetune::FineTune;
+use self::generate::{GenJob, GenMessage, GenRequest};
+use self::job::{Event, Wait};
+use self::notices::Notices;
+use self::recent::Recent;
+use self::rehearsal::{Rehearsal, Scope};
+use self::teacher::Teacher;
+use crate::lesson::{Lesson, LessonError, LoadedLesson, Provenance, Segment, StepEntry, export};
+use crate::media::Probe;
+use crate::model::lesson_gen::{Ended, Keep, Streams};
+use crate::motion::workbench::Workbench;
+use crate::steps::Vocabulary;
+
+/// What the studio is opened with.
+#[derive(Debug, Clone)]
+pub struct StudioOptions {
+    /// The lesson (file or folder).
+    pub lesson: PathBuf,
+    /// The model used by Generate (a `sous train` output folder).
+    pub model: Option<PathBuf>,
+    /// Play sound through the default output device.
+    pub audio: bool,
+    /// The EPIC-KITCHENS-100 class lists (else the built-in vocabulary).
+    pub epic_dir: Option<PathBuf>,
+    /// Where recent lessons are remembered (None: not remembered).
+    pub recent_file: Option<PathBuf>,
+    /// Where settings such as the Whisper folder are remembered (None: not remembered).
+    pub settings_file: Option<PathBuf>,
+    /// The scene used when the lesson names none.
+    pub default_scene: Option<PathBuf>,
+    /// The Whisper weights for speech to text (a folder; optional).
+    pub whisper: Option<PathBuf>,
+    /// Where fine-tuned models are written (None: fine-tuning is off).
+    pub models_dir: Option<PathBuf>,
+    /// The bundled model, offered in the Model menu beside the others.
+    pub bundled_model: Option<PathBuf>,
+}
+
+/// The lesson's video as the session knows it (the UI decodes its frames).
+#[derive(Debug, Clone)]
+pub struct VideoInfo {
+    pub path: PathBuf,
+    pub probe: Probe,
+}
+
+impl VideoInfo {
+    /// The duration of one frame.
+    pub fn frame_secs(&self) -> f64 {
+        if self.probe.fps > 0.0 {
+            1.0 / self.probe.fps
+        } else {
+            1.0 / 30.0
+        }
+    }
+}
+
+/// The whole studio, without its drawing.
+pub struct Session {
+    pub doc: Document,
+    pub vocab: Arc<Vocabulary>,
+    pub selected: Option<usize>,
+    pub clock: Clock,
+    pub video: Option<VideoInfo>,
+    audio: Option<AudioJob>,
+    pub waveform: Vec<[f32; 2]>,
+    pub workbench: Option<Arc<Workbench>>,
+    pub rehearsal: Rehearsal,
+    /// Counts the lessons' media opened (the UI reopens its video and preview on a change).
+    pub media_generation: u64,
+    pub notices: Notices,
+    pub model_dir: Option<PathBuf>,
+    /// The model in use and its scores, for the status bar.
+    pub model_summary: Option<String>,
+    pub generation: Option<GenJob>,
+    pub teacher: Teacher,
+    pub finetune: FineTune,
+    pub options: StudioOptions,
+    pub recent: Recent,
+    pub pending_restore: Option<Autosaved>,
+    /// The last text edit (label, segment or cue, time) for merging keystrokes into one undo.
+    last_text_edit: Option<(String, usize, Instant)>,
+    /// Why the last lesson asked for could not be opened (`None` once one is open).
+    pub open_error: Option<String>,
+    /// A lesson waiting for the user to allow the files it names outside its folder.
+    pub confirm_outside: Option<(PathBuf, Vec<crate::lesson::trust::Outside>)>,
+}
+
+impl Session {
+    /// Opens a session on `options.lesson`. Never fails: what cannot be opened becomes a
+    /// message and an empty lesson.
+    pub fn new(options: StudioOptions) -> Self {
+        let mut notices = Notices::default();
+        let vocab = match Vocabulary::load_or_default(options.epic_dir.as_deref()) {
+            Ok(v) => v,
+            Err(e) => {
+                notices.error(format!(
+                    "{e}; using the shipped EPIC-KITCHENS-100 class lists"
+                ));
+                Vocabulary::epic100()
+            }
+        };
+        let recent = Recent::load(options.recent_file.clone());
+        let model_dir = options.model.clone();
+        let empty = LoadedLesson {
+            path: options.lesson.clone(),
+            lesson: Lesson::new(),
+        };
+        let mut session = Self {
+            doc: Document::new(empty),
+            vocab: Arc::new(vocab),
+            selected: None,
+            clock: Clock::new(1.0),
+            video: None,
+            audio: None,
+            waveform: Vec::new(),
+            workbench: None,
+            rehearsal: Rehearsal::default(),
+            media_generation: 0,
+            notices,
+            model_summary: None,
+            model_dir,
+            generation: None,
+            teacher: Teacher::default(),
+            finetune: FineTune::default(),
+            recent,
+            pending_restore: None,
+            last_text_edit: None,
+            open_error: None,
+            confirm_outside: None,
+            options,
+        };
+        // The Whisper folder given, else the one chosen last (if it is still one).
+        let remembered = crate::settings::Settings::load(session.options.settings_file.as_deref())
+            .whisper_dir
+            .filter(|d| crate::features::whisper::Layout::of(d).is_ok());
+        if let Some(dir) = session.options.whisper.clone().or(remembered) {
+            session.set_whisper_dir(dir);
+        }
+        let lesson = session.options.lesson.clone();
+        session.open_path(&lesson);
+        match &session.model_dir {
+            Some(dir) if !dir.join("config.json").is_file() => {
+                session.notices.warn(format!(
+                    "{}: no model there (config.json is missing); Generate is off until one is chosen",
+                    dir.display()
+                ));
+                session.model_dir = None;
+            }
+            None => session.notices.info(
+                "No model loaded: Generate needs one (`sous studio --model DIR`, a `sous train` output)",
+            ),
+            Some(dir) => session.model_summary = crate::model::finetune::model_summary(dir),
+        }
+        session
+    }
+
+    /// Opens a lesson, replacing the current one (which is autosaved first, with a take
+    /// being recorded stopped and kept as its narration).
+    pub fn open_path(&mut self, path: &Path) {
+        self.stop_recording();
+        self.autosave_now();
+        self.confirm_outside = None;
+        match LoadedLesson::load_with_settings(path, self.options.settings_file.as_deref()) {
+            Ok(loaded) => self.open_loaded(loaded),
+            Err(e) => {
+                let message = e.to_string();
+                if let LessonError::Outside { path, files } = e {
+                    self.notices.warn(format!("not opened yet: {message}"));
+                    self.confirm_outside = Some((path, files));
+                } else {
+                    self.notices
+                        .error(format!("cannot open the lesson: {message}"));
+                    if self.doc.lesson().segments.is_empty() && self.workbench.is_none() {
+                        self.attach_media();
+                    }
+                }
+                self.open_error = Some(message);
+            }
+        }
+    }
+
+    /// Opens a lesson that was read (its files' places checked or allowed).
+    fn open_loaded(&mut self, loaded: LoadedLesson) {
+        self.pending_restore = match pending_autosave(
+            &loaded,
+            self.options.settings_file.as_deref(),
+        ) {
+            Some(Ok(lesson)) => {
+                // The path is in the status bar; the message stays the same wherever the
+                // lesson lives.
+                self.notices.warn(
+                    "This lesson has unsaved edits from an earlier session: restore or discard them (top right)",
+                );
+                Some(lesson)
+            }
+            Some(Err(e)) => {
+                self.notices
+                    .warn(format!("an autosave was found but cannot be read: {e}"));
+                None
+            }
+            None => None,
+        };
+        self.recent.add(&loaded.path);
+        self.open_error = None;
+        self.set_document(Document::new(loaded));
+    }
+
+    /// The user's answer to "this lesson names files outside its folder": open it (and
+    /// remember that these files are allowed for it), or not.
+    pub fn answer_outside(&mut self, open: bool) {
+        let Some((path, files)) = self.confirm_outside.take() else {
+            return;
+        };
+        if !open {
+            return;
+        }
+        let allowed: Vec<PathBuf> = files.iter().map(|o| o.path.clone()).collect();
+        crate::lesson::trust::allow(self.options.settings_file.as_deref(), &path, &allowed);
+        match LoadedLesson::load_unchecked(&path) {
+            Ok(loaded) => {
+                // The file may have changed since the question: only what was shown is allowed.
+                let settings =
+                    crate::settings::Settings::load(self.options.settings_file.as_deref());
+                let new: Vec<_> = crate::lesson::trust::outside_files(&loaded, &settings)
+                    .into_iter()
+                    .filter(|o| !allowed.contains(&o.path))
+                    .collect();
+                if new.is_empty() {
+                    self.open_loaded(loaded);
+                } else {
+                    self.confirm_outside = Some((path, new));
+                }
+            }
+            Err(e) => {
+                self.notices.error(format!("cannot open the lesson: {e}"));
+                self.open_error = Some(e.to_string());
+            }
+        }
+    }
+
+    fn set_document(&mut self, doc: Document) {
+        // Work on the previous lesson must not land in this one.
+        if let Some(job) = self.generation.take() {
+            job.job.cancel();
+            self.notices
+                .info("generation stopped: another lesson was opened");
+        }
+        if self.teacher.transcription.take().is_some() {
+            self.notices
+                .info("speech to text stopped: another lesson was opened");
+        }
+        self.doc = doc;
+        self.selected = (!self.doc.lesson().segments.is_empty()).then_some(0);
+        self.last_text_edit = None;
+        self.teacher.selected_cue = None;
+        self.teacher.last_take = None;
+        if let Some(e) = self.doc.cues_error() {
+            self.notices.warn(format!("no subtitles: {e}"));
+        }
+        self.attach_media();
+    }
+
+    /// Opens the lesson's video, audio, subtitles and scene, each failure a message.
+    fn attach_media(&mut self) {
+        self.video = None;
+        self.audio = None;
+        self.waveform.clear();
+        self.media_generation += 1;
+        let loaded = self.doc.loaded.clone();
+        let lesson = &loaded.lesson;
+        if let Some(rel) = &lesson.video {
+            let path = loaded.resolve(rel);
+            match crate::media::probe(&path) {
+                Ok(probe) => {
+                    if probe.audio.is_some() && lesson.audio.is_none() {
+                        self.audio = Some(decode_audio(path.clone()));
+                    }
+                    self.video = Some(VideoInfo { path, probe });
+                }
+                Err(e) => self.notices.error(format!("cannot play the video: {e}")),
+            }
+        }
+        if let Some(rel) = &lesson.audio {
+            self.audio = Some(decode_audio(loaded.resolve(rel)));
+        }
+        let scene = lesson
+            .scene
+            .as_ref()
+            .map(|s| loaded.resolve(s))
+            .or_else(|| self.options.default_scene.clone());
+        self.workbench = match scene {
+            Some(path) => match Workbench::load(&path, Arc::clone(&self.vocab), None) {
+                Ok(w) => Some(Arc::new(w)),
+                Err(e) => {
+                    self.notices
+                        .warn(format!("no arm preview: the scene cannot be loaded: {e}"));
+                    None
+                }
+            },
+            None => {
+                self.notices
+                    .info("The lesson names no scene: the arm preview is off");
+                None
+            }
+        };
+        self.rehearsal = Rehearsal::default();
+        let duration = self.duration_secs();
+        self.clock = Clock::new(duration);
+    }
+
+    /// The length of the timeline: the video's, else the end of the last segment or cue.
+    pub fn duration_secs(&self) -> f64 {
+        if let Some(v) = &self.video
+            && v.probe.duration_secs > 0.0
+        {
+            return v.probe.duration_secs;
+        }
+        let seg = self
+            .doc
+            .lesson()
+            .segments
+            .iter()
+            .map(|s| s.end_secs)
+            .fold(0.0, f64::max);
+        let cue = self
+            .doc
+            .cues()
+            .and_then(|t| t.cues().iter().map(|c| c.end_secs).reduce(f64::max))
+            .unwrap_or(0.0);
+        let sound = self.waveform.len() as f64 / clock::waveform_rate();
+        seg.max(cue).max(sound).max(1.0)
+    }
+
+    /// The duration of a video frame (the snapping step of the timeline).
+    pub fn frame_step_secs(&self) -> f64 {
+        self.video
+            .as_ref()
+            .map_or(1.0 / 30.0, VideoInfo::frame_secs)
+    }
+
+    /// `t` snapped to the nearest frame.
+    pub fn snap(&self, t: f64) -> f64 {
+        let step = self.frame_step_secs();
+        ((t / step).round() * step).clamp(0.0, self.duration_secs())
+    }
+
+    // ---- edits -------------------------------------------------------------------------
+
+    /// A text edit merged with the previous keystrokes of the same field into one undo step.
+    pub(crate) fn text_edit(&mut self, label: &str, segment: usize, f: impl FnOnce(&mut Lesson)) {
+        let merge = self.merges_text_edit(label, segment) && self.doc.undo_label() == Some(label);
+        if merge {
+            f(self.doc.lesson_mut_untracked());
+        } else {
+            self.doc.edit(label, f);
+        }
+        self.note_text_edit(label, segment);
+    }
+
+    /// Whether a keystroke in field `label` of item `index` continues the last text edit.
+    pub(crate) fn merges_text_edit(&self, label: &str, index: usize) -> bool {
+        self.last_text_edit
+            .as_ref()
+            .is_some_and(|(l, s, at)| l == label && *s == index && at.elapsed().as_secs_f64() < 2.0)
+    }
+
+    pub(crate) fn note_text_edit(&mut self, label: &str, index: usize) {
+        self.last_text_edit = Some((label.to_string(), index, Instant::now()));
+    }
+
+    /// The next text edit starts a new undo step.
+    pub(crate) fn end_text_merge(&mut self) {
+        self.last_text_edit = None;
+    }
+
+    pub(crate) fn edit(&mut self, label: &str, f: impl FnOnce(&mut Lesson)) {
+        self.last_text_edit = None;
+        self.doc.edit(label, f);
+    }
+
+    pub fn undo(&mut self) {
+        self.last_text_edit = None;
+        let audio = self.doc.lesson().audio.clone();
+        if !self.doc.undo() {
+            return;
+        }
+        self.after_history_step(audio);
+    }
+
+    pub fn redo(&mut self) {
+        self.last_text_edit = None;
+        let audio = self.doc.lesson().audio.clone();
+        if !self.doc.redo() {
+            return;
+        }
+        self.after_history_step(audio);
+    }
+
+    /// After undo or redo: the selections stay in range, and a narration that changed plays.
+    fn after_history_step(&mut self, audio_before: Option<String>) {
+        self.clamp_selection();
+        let n = self.doc.cues().map_or(0, |c| c.cues().len());
+        self.teacher.selected_cue = self.teacher.selected_cue.filter(|&i| i < n);
+        if self.doc.lesson().audio != audio_before {
+            self.reattach_sound();
+        }
+    }
+
+    /// Plays and draws the lesson's narration, else the video's own sound.
+    pub(crate) fn reattach_sound(&mut self) {
+        self.waveform.clear();
+        let loaded = &self.doc.loaded;
+        let source = match (&loaded.lesson.audio, &self.video) {
+            (Some(rel), _) => Some(loaded.resolve(rel)),
+            (None, Some(v)) if v.probe.audio.is_some() => Some(v.path.clone()),
+            _ => None,
+        };
+        match source {
+            Some(path) => self.set_audio_source(decode_audio(path)),
+            None => {
+                self.clock.detach_audio();
+                self.audio = None;
+            }
+        }
+    }
+
+    fn clamp_selection(&mut self) {
+        let n = self.doc.lesson().segments.len();
+        self.selected = match self.selected {
+            _ if n == 0 => None,
+            Some(i) => Some(i.min(n - 1)),
+            None => Some(0),
+        };
+    }
+
+    /// Where a new span (segment or cue) fits at the playhead: from it, at most `max_secs`,
+    /// up to the next of `spans` (start, end) or the end of the timeline, on frames.
+    /// `Err(Some(i))`: the playhead is inside span `i`; `Err(None)`: there is no room.
+    pub(crate) fn room_at_playhead(
+        &self,
+        spans: &[(f64, f64)],
+        max_secs: f64,
+    ) -> Result<(f64, f64), Option<usize>> {
+        let t = self.snap(self.clock.position_secs());
+        if let Some(i) = spans.iter().position(|&(s, e)| t >= s && t < e) {
+            return Err(Some(i));
+        }
+        let next = spans
+            .iter()
+            .map(|&(s, _)| s)
+            .filter(|&s| s > t)
+            .fold(self.duration_secs(), f64::min);
+        let end = self.snap((t + max_secs).min(next));
+        if end - t < self.frame_step_secs() * 0.5 {
+            return Err(None);
+        }
+        Ok((t, end))
+    }
+
+    /// Adds a segment at the playhead: up to 3 s long, in the gap it falls in.
+    pub fn add_segment(&mut self) {
+        let spans: Vec<(f64, f64)> = (self.doc.lesson().segments.iter())
+            .map(|s| (s.start_secs, s.end_secs))
+            .collect();
+        let (t, end) = match self.room_at_playhead(&spans, 3.0) {
+            Ok(room) => room,
+            Err(Some(i)) => {
+                self.notices.info(format!(
+                    "the playhead is inside segment {}: split it (Edit > Split) or move the playhead",
+                    i + 1
+                ));
+                return;
+            }
+            Err(None) => {
+                self.notices.info("no room for a segment at the playhead");
+                return;
+            }
+        };
+        let segment = Segment {
+            start_secs: t,
+            end_secs: end,
+            steps: Vec::new(),
+            caption: None,
+            subtitle: None,
+        };
+        let mut index = 0;
+        self.edit("add segment", |l| {
+            index = l.segments.iter().filter(|s| s.start_secs < t).count();
+            l.segments.insert(index, segment);
+        });
+        self.selected = Some(index);
+    }
+
+    /// Splits the selected segment at the playhead; the steps stay with the first part.
+    pub fn split_segment(&mut self) {
+        let Some(i) = self.selected else { return };
+        let t = self.snap(self.clock.position_secs());
+        let Some(s) = self.doc.lesson().segments.get(i) else {
+            return;
+        };
+        if !(t > s.start_secs && t < s.end_secs) {
+            self.notices
+                .info("move the playhead inside the selected segment to split it");
+            return;
+        }
+        self.edit("split segment", |l| {
+            let mut second = l.segments[i].clone();
+            l.segments[i].end_secs = t;
+            second.start_secs = t;
+            second.steps.clear();
+            second.caption = None;
+            second.subtitle = None;
+            l.segments.insert(i + 1, second);
+        });
+    }
+
+    /// Merges the selected segment with the next one.
+    pub fn merge_segment(&mut self) {
+        let Some(i) = self.selected else { return };
+        if i + 1 >= self.doc.lesson().segments.len() {
+            self.notices
+                .info("the selected segment has no next segment to merge with");
+            return;
+        }
+        self.edit("merge segments", |l| {
+            let next = l.segments.remove(i + 1);
+            let seg = &mut l.segments[i];
+            seg.end_secs = seg.end_secs.max(next.end_secs);
+            seg.steps.extend(next.steps);
+            seg.caption = match (seg.caption.take(), next.caption) {
+                (Some(a), Some(b)) => Some(format!("{a}; {b}")),
+                (a, b) => a.or(b),
+            };
+            seg.subtitle = match (seg.subtitle.take(), next.subtitle) {
+                (Some(a), Some(b)) => Some(format!("{a} {b}")),
+                (a, b) => a.or(b),
+            };
+        });
+    }
+
+    pub fn delete_segment(&mut self) {
+        let Some(i) = self.selected else { return };
+        if i >= self.doc.lesson().segments.len() {
+            return;
+        }
+        self.edit("delete segment", |l| {
+            l.segments.remove(i);
+        });
+        self.clamp_selection();
+    }
+
+    pub fn select(&mut self, index: usize) {
+        if index < self.doc.lesson().segments.len() {
+            self.selected = Some(index);
+        }
+    }
+
+    pub fn select_next(&mut self, forward: bool) {
+        let n = self.doc.lesson().segments.len();
+        if n == 0 {
+            return;
+        }
+        self.selected = Some(match self.selected {
+            None => 0,
+            Some(i) if forward => (i + 1) % n,
+            Some(i) => (i + n - 1) % n,
+        });
+        if let Some(i) = self.selected {
+            let t = self.doc.lesson().segments[i].start_secs;
+            self.clock.seek(t);
+        }
+    }
+
+    /// Sets the steps of a segment from the editor; a generated step that is changed
+    /// becomes `edited`.
+    pub fn set_step(&mut self, segment: usize, index: usize, text: String) {
+        self.edit("edit step", |l| {
+            if let Some(e) = l
+                .segments
+                .get_mut(segment)
+                .and_then(|s| s.steps.get_mut(index))
+                && e.step != text
+            {
+                e.step = text;
+                if e.provenance == Provenance::Generated {
+                    e.provenance = Provenance::Edited;
+                }
+            }
+        });
+    }
+
+    pub fn add_step(&mut self, segment: usize, text: &str) {
+        self.edit("add step", |l| {
+            if let Some(s) = l.segments.get_mut(segment) {
+                s.steps.push(StepEntry {
+                    step: text.to_string(),
+                    provenance: Provenance::Manual,
+                    model: None,
+                });
+            }
+        });
+    }
+
+    pub fn delete_step(&mut self, segment: usize, index: usize) {
+        self.edit("delete step", |l| {
+            if let Some(s) = l.segments.get_mut(segment)
+                && index < s.steps.len()
+            {
+                s.steps.remove(index);
+            }
+        });
+    }
+
+    /// Moves step `from` of a segment to position `to` (before the step now there).
+    pub fn move_step(&mut self, segment: usize, from: usize, to: usize) {
+        self.edit("reorder steps", |l| {
+            if let Some(s) = l.segments.get_mut(segment)
+                && from < s.steps.len()
+            {
+                let step = s.steps.remove(from);
+                let to = if to > from { to - 1 } else { to };
+                s.steps.insert(to.min(s.steps.len()), step);
+            }
+        });
+    }
+
+    // ---- generation --------------------------------------------------------------------
+
+    /// Starts generating the steps of one segment (`Some`, replacing its steps) or of all
+    /// (keeping segments a person wrote or edited).
+    pub fn generate(&mut self, segment: Option<usize>) {
+        self.generate_streams(segment, Streams::All);
+    }
+
+    /// [`Self::generate`] reading only `streams` of the lesson.
+    pub fn generate_streams(&mut self, segment: Option<usize>, streams: Streams) {
+        if self.generation.is_some() {
+            return;
+        }
+        let Some(model) = self.model_dir.clone() else {
+            self.notices.warn(
+                "no model: start the studio with `--model DIR` (a `sous train` output folder)",
+            );
+            return;
+        };
+        // Generation replaces steps: keep an autosave of the lesson as it was.
+        self.autosave_now();
+        let (segments, keep) = match segment {
+            Some(i) => (vec![i], Keep::Nothing),
+            None => (
+                (0..self.doc.lesson().segments.len()).collect(),
+                Keep::PersonSteps,
+            ),
+        };
+        self.generation = Some(GenJob::start(
+            GenRequest {
+                model_dir: model,
+                lesson: self.doc.loaded.clone(),
+                cues: self.doc.cues().cloned(),
+                segments,
+                keep,
+                streams,
+            },
+            Arc::clone(&self.vocab),
+        ));
+    }
+
+    /// Applies what the generation job has finished (`Wait::UntilDone`: all of it).
+    pub fn poll_generation(&mut self, wait: Wait) {
+        let Some(job) = &mut self.generation else {
+            return;
+        };
+        for event in job.job.poll(wait) {
+            match event {
+                Event::Message(GenMessage::Segment { index, steps }) => {
+                    if let Some(job) = &mut self.generation {
+                        job.generated += 1;
+                    }
+                    self.edit("generate steps", |l| {
+                        if let Some(s) = l.segments.get_mut(index) {
+                            s.steps = steps;
+                        }
+                    });
+                }
+                Event::Message(GenMessage::Kept { .. }) => {
+                    if let Some(job) = &mut self.generation {
+                        job.kept += 1;
+                    }
+                }
+                Event::Message(GenMessage::Ended(Ok(Ended::Finished))) => {
+                    if let Some(job) = &self.generation {
+                        let kept = if job.kept > 0 {
+                            format!(
+                                "; kept {} segment(s) with steps a person wrote or edited",
+                                job.kept
+                            )
+                        } else {
+                            String::new()
+                        };
+                        self.notices.info(format!(
+                            "generated the steps of {} segment(s){kept}",
+                            job.generated
+                        ));
+                    }
+                }
+                Event::Message(GenMessage::Ended(Ok(Ended::Cancelled))) => {
+                    self.notices.info("generation cancelled");
+                }
+                Event::Message(GenMessage::Ended(Err(e))) => {
+                    self.notices.error(format!("generation failed: {e}"));
+                }
+                Event::Done => {}
+                Event::Lost(why) => self.notices.error(format!("generation failed: {why}")),
+            }
+        }
+        if self.generation.as_ref().is_some_and(|j| j.job.has_ended()) {
+            self.generation = None;
+        }
+    }
+
+    // ---- files -------------------------------------------------------------------------
+
+    pub fn save(&mut self) {
+        match self.doc.save() {
+            Ok(()) => self
+                .notices
+                .info(format!("saved {}", self.doc.path().display())),
+            Err(e) => self.notices.error(format!("not saved: {e}")),
+        }
+    }
+
+    pub fn save_as(&mut self, path: &Path) {
+        match self.doc.save_as(path) {
+            Ok(()) => {
+                // Files the lesson named before it moved stay the user's choice.
+                crate::lesson::trust::allow_its_files(
+                    self.options.settings_file.as_deref(),
+                    &self.doc.loaded,
+                );
+                self.recent.add(path);
+                self.notices.info(format!("saved {}", path.display()));
+            }
+            Err(e) => self.notices.error(format!("not saved: {e}")),
+        }
+    }
+
+    /// Writes the autosave now (before anything risky). Failures are messages.
+    pub fn autosave_now(&mut self) {
+        // An earlier session's autosave on offer is kept until the user chooses.
+        if self.pending_restore.is_some() {
+            return;
+        }
+        if let Err(e) = self.doc.autosave(true) {
+            self.notices.error(format!("autosave failed: {e}"));
+        }
+    }
+
+    /// A new lesson beside a video (`<video>.lesson.json`), opened at once.
+    pub fn new_from_video(&mut self, video: &Path) {
+        let stem = video.file_stem().unwrap_or_default().to_string_lossy();
+        let path = video.with_file_name(format!("{stem}.lesson.json"));
+        if path.exists() {
+            self.notices.warn(format!(
+                "{} exists: opened it instead of making a new lesson",
+                path.display()
+            ));
+            self.open_path(&path);
+            return;
+        }
+        let mut lesson = Lesson::new();
+        lesson.video = video.file_name().map(|n| n.to_string_lossy().into_owned());
+        for ext in ["srt", "vtt"] {
+            let subs = video.with_extension(ext);
+            if subs.is_file() {
+                lesson.subtitles = subs.file_name().map(|n| n.to_string_lossy().into_owned());
+                break;
+            }
+        }
+        lesson.metadata.title = Some(stem.to_string());
+        let loaded = LoadedLesson { path, lesson };
+        match loaded.save() {
+            Ok(()) => self.open_path(&loaded.path),
+            Err(e) => self.notices.error(format!("cannot create the lesson: {e}")),
+        }
+    }
+
+    /// Imports the segments of this lesson's video from annotations (EPIC CSV, sous's own
+    /// EPIC CSV export, or YouCookII JSON), appended as an undoable edit.
+    pub fn import_segments(&mut self, path: &Path, format: ImportFormat) {
+        let video_stem = self
+            .doc
+            .lesson()
+            .video
+            .as_deref()
+            .and_then(|v| Path::new(v).file_stem())
+            .map(|s| s.to_string_lossy().into_owned());
+        let wanted = video_stem.as_deref();
+        let imported = if format == ImportFormat::YouCookJson {
+            crate::data::youcook_clips(path, None).and_then(|clips| {
+                let (id, chosen) =
+                    crate::data::of_video(&clips, |c| c.video_id.as_str(), wanted, path)?;
+                Ok((id, crate::data::segments_from_clips(&chosen)))
+            })
+        } else {
+            let probe = self
+                .video
+                .as_ref()
+                .map(|v| (v.probe.frames, v.probe.duration_secs));
+            crate::data::read_epic_rows(path, &self.vocab, false).and_then(|rows| {
+                let (id, chosen) =
+                    crate::data::of_video(&rows, |r| r.video_id.as_str(), wanted, path)?;
+                // The rows are bounded by the lesson's video when they are of it.
+                if let Some((frames, duration)) =
+                    probe.filter(|(f, _)| *f > 0 && wanted == Some(id.as_str()))
+                {
+                    crate::data::check_rows_within(&chosen, path, frames, duration)?;
+                }
+                Ok((id, crate::data::segments_from_rows(&chosen)))
+            })
+        };
+        let (id, segments) = match imported {
+            Ok(found) => found,
+            Err(e) => {
+                self.notices.error(format!("cannot import: {e}"));
+                return;
+            }
+        };
+        let n = segments.len();
+        self.edit("import segments", |l| {
+            l.segments.extend(segments);
+            l.segments
+                .sort_by(|a, b| a.start_secs.total_cmp(&b.start_secs));
+        });
+        self.clamp_selection();
+        self.notices.info(format!(
+            "imported {n} segment(s) of video {id} from {}",
+            path.display()
+        ));
+    }
+
+    pub fn export_steps(&mut self, path: &Path, format: StepsFormat) {
+        let lesson = self.doc.lesson();
+        let video_id = lesson
+            .video
+            .as_deref()
+            .and_then(|v| Path::new(v).file_stem())
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| self.doc.loaded.name());
+        let fps = self
+            .video
+            .as_ref()
+            .map(|v| v.probe.fps)
+            .filter(|f| f.is_finite() && *f > 0.0)
+            .unwrap_or(export::DEFAULT_FPS);
+        let text = match format {
+            StepsFormat::Json => export::steps_json(lesson, &self.vocab),
+            StepsFormat::EpicCsv => export::steps_csv(lesson, &video_id, fps, &self.vocab),
+        };
+        self.write_export(path, text);
+    }
+
+    pub fn export_plan(&mut self, path: &Path) {
+        let text = match &self.rehearsal.plan {
+            Some(plan) => Ok(plan.to_csv()),
+            None => Err("there is no plan to export: the preview has not planned any steps".into()),
+        };
+        self.write_export(path, text);
+    }
+
+    /// The preview's plan for the robot: `trajectory.csv`, `joint_trajectory.yaml` and
+    /// `.json` (trajectory_msgs/msg/JointTrajectory) and `trajectory.mcap`, in `dir`.
+    pub fn export_plan_for_robot(&mut self, dir: &Path) {
+        let Some(plan) = &self.rehearsal.plan else {
+            self.notices.error(format!(
+                "{}: not exported: there is no plan to export: the preview has not planned any steps",
+                dir.display()
+            ));
+            return;
+        };
+        let frame = self
+            .workbench
+            .as_ref()
+            .map(|w| w.root_frame())
+            .unwrap_or_default();
+        match crate::motion::ros::export(plan, &frame, dir) {
+            Ok(done) => self.notices.info(format!(
+                "exported {} trajectory points and {} gripper commands into {}",
+                done.points,
+                done.gripper_commands,
+                dir.display()
+            )),
+            Err(e) => self
+                .notices
+                .error(format!("{}: not exported: {e}", dir.display())),
+        }
+    }
+
+    fn write_export(&mut self, path: &Path, text: Result<String, String>) {
+        let result = text.and_then(|t| {
+            crate::fsutil::write_atomic(path, t.as_bytes(), Default::default())
+                .map_err(|e| e.to_string())
+        });
+        match result {
+            Ok(()) => self.notices.info(format!("exported {}", path.display())),
+            Err(e) => self
+                .notices
+                .error(format!("{}: not exported: {e}", path.display())),
+        }
+    }
+
+    /// The steps the preview should play, and the task that decides success.
+    fn preview_steps(&self) -> (String, Option<String>) {
+        let lesson = self.doc.lesson();
+        let task = lesson
+            .metadata
+            .extra
+            .get("task")
+            .and_then(|v| v.as_str())
+            .map(str::to_string);
+        let steps: Vec<&str> = match (self.rehearsal.scope, self.selected) {
+            (Scope::Segment, Some(i)) => lesson
+                .segments
+                .get(i)
+                .map(|s| s.steps.iter().map(|e| e.step.as_str()).collect())
+                .unwrap_or_default(),
+            (Scope::Segment, None) => Vec::new(),
+            (Scope::Lesson, _) => lesson
+                .segments
+                .iter()
+                .flat_map(|s| s.steps.iter().map(|e| e.step.as_str()))
+                .collect(),
+        };
+        let task = (self.rehearsal.scope == Scope::Lesson)
+            .then_some(task)
+            .flatten();
+        (steps.join(", "), task)
+    }
+
+    /// The steps of each segment before the selected one (segment scope): the preview starts
+    /// where they leave the kitchen.
+    fn preview_before(&self) -> Vec<String> {
+        match (self.rehearsal.scope, self.selected) {
+            (Scope::Segment, Some(i)) => self.doc.lesson().segments
+                [..i.min(self.doc.lesson().segments.len())]
+                .iter()
+                .map(|s| {
+                    s.steps
+                        .iter()
+                        .map(|e| e.step.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                })
+                .collect(),
+            _ => Vec::new(),
+        }
+    }
+
+    pub fn request_preview(&mut self) {
+        let (steps, task) = self.preview_steps();
+        let before = self.preview_before();
+        if let Some(wb) = &self.workbench {
+            let wb = Arc::clone(wb);
+            self.rehearsal.request(&wb, &steps, task, &before);
+        }
+    }
+
+    /// The models the Model menu offers: the one the studio was started with, and those
+    /// fine-tuned into `models_dir`, each with its summary.
+    pub fn model_choices(&self) -> Vec<(String, PathBuf)> {
+        let mut dirs: Vec<PathBuf> = Vec::new();
+        for d in self.options.model.iter().chain(&self.options.bundled_model) {
+            if d.join("config.json").is_file() && !dirs.contains(d) {
+                dirs.push(d.clone());
+            }
+        }
+        if let Some(root) = &self.options.models_dir
+            && let Ok(entries) = std::fs::read_dir(root)
+        {
+            let mut tuned: Vec<PathBuf> = entries
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.join("config.json").is_file())
+                .collect();
+            tuned.sort();
+            for t in tuned {
+                let abs = std::path::absolute(&t).unwrap_or_else(|_| t.clone());
+                let known = dirs
+                    .iter()
+                    .any(|d| std::path::absolute(d).ok().as_ref() == Some(&abs));
+                if !known {
+                    dirs.push(t);
+                }
+            }
+        }
+        if let Some(current) = &self.model_dir
+            && !dirs.contains(current)
+        {
+            dirs.push(current.clone());
+        }
+        dirs.into_iter()
+            .map(|d| {
+                let name = d
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default();
+                let label = match crate::model::finetune::model_summary(&d) {
+                    Some(s) => format!("{name}: {s}"),
+                    None => name,
+                };
+                (label, d)
+            })
+            .collect()
+    }
+
+    /// Does what a command asks. Problems become messages; nothing here panics or loses
+    /// the lesson.
+    pub fn apply(&mut self, command: Command) {
+        match command {
+            Command::Open(path) => self.open_path(&path),
+            Command::Save => self.save(),
+            Command::SaveAs(path) => self.save_as(&path),
+            Command::NewFromVideo(path) => self.new_from_video(&path),
+            Command::Import(path, format) => self.import_segments(&path, format),
+            Command::ExportSteps(path, format) => self.export_steps(&path, format),
+            Command::ExportPlan(path, PlanFormat::Csv) => self.export_plan(&path),
+            Command::ExportPlan(dir, PlanFormat::Robot) => self.export_plan_for_robot(&dir),
+            Command::AnswerOutside(open) => self.answer_outside(open),
+            Command::RestoreAutosave => {
+                if let Some(restore) = self.pending_restore.take() {
+                    self.doc.restore(restore);
+                }
+            }
+            Command::DiscardAutosave => {
+                if self.pending_restore.take().is_some() {
+                    self.doc.discard_autosave();
+                }
+            }
+            Command::Undo => self.undo(),
+            Command::Redo => self.redo(),
+            Command::AddSegment => self.add_segment(),
+            Command::SplitSegment => self.split_segment(),
+            Command::MergeSegment => self.merge_segment(),
+            Command::DeleteSegment => self.delete_segment(),
+            Command::Select(i) => self.select(i),
+            Command::SelectNext => self.select_next(true),
+            Command::SelectPrevious => self.select_next(false),
+            Command::SetCaption { segment, caption } => {
+                if segment < self.doc.lesson().segments.len() {
+                    self.text_edit("edit caption", segment, |l| {
+                        l.segments[segment].caption = caption
+                    });
+                }
+            }
+            Command::DragEdge(drag) => self.drag_edge(drag),
+            Command::SetStep {
+                segment,
+                index,
+                text,
+            } => self.set_step(segment, index, text),
+            Command::AddStep { segment, text } => self.add_step(segment, &text),
+            Command::DeleteStep { segment, index } => self.delete_step(segment, index),
+            Command::MoveStep { segment, from, to } => self.move_step(segment, from, to),
+            Command::SetPlaying(playing) => self.clock.set_playing(playing),
+            Command::TogglePlaying => {
+                let playing = !self.clock.playing;
+                self.clock.set_playing(playing);
+            }
+            Command::Faster => {
+                if self.clock.playing {
+                    self.clock.step_speed(true);
+                } else {
+                    self.clock.set_speed(1.0);
+                    self.clock.set_playing(true);
+                }
+            }
+            Command::Slower => {
+                if self.clock.playing && self.clock.speed > 1.0 {
+                    self.clock.step_speed(false);
+                } else {
+                    // Shuttle back: two seconds at a press.
+                    let t = self.clock.position_secs();
+                    self.clock.seek(t - 2.0);
+                }
+            }
+            Command::StepFrames(n) => {
+                self.clock.set_playing(false);
+                let t = self.snap(self.clock.position_secs());
+                self.clock.seek(t + f64::from(n) * self.frame_step_secs());
+            }
+            Command::Seek(t) => self.clock.seek(t),
+            Command::SetSpeed(speed) => self.clock.set_speed(speed),
+            Command::SeekSegmentStart | Command::SeekSegmentEnd => {
+                if let Some(s) = self
+                    .selected
+                    .and_then(|i| self.doc.lesson().segments.get(i))
+                {
+                    let t = if command == Command::SeekSegmentStart {
+                        s.start_secs
+                    } else {
+                        s.end_secs
+                    };
+                    self.clock.seek(t);
+                }
+            }
+            Command::VideoFailed(message) => {
+                self.notices.error(message);
+                self.video = None;
+            }
+            Command::SetScope(scope) => self.rehearsal.scope = scope,
+            Command::TogglePreviewPlaying => {
+                if self.rehearsal.plan.is_some() {
+                    self.rehearsal.toggle_playing();
+                }
+            }
+            Command::PreviewSeek(t) => {
+                // Past the end shows the end (the plan's last state).
+                self.rehearsal.time_secs = if t.is_finite() { t.max(0.0) } else { 0.0 };
+                self.rehearsal.playing = false;
+            }
+            Command::PreviewSpeed(speed) => {
+                self.rehearsal.speed = speed.clamp(clock::SPEEDS[0], clock::SPEEDS[5]);
+            }
+            Command::Generate { segment, streams } => self.generate_streams(segment, streams),
+            Command::CancelGeneration => {
+                if let Some(job) = &self.generation {
+                    job.job.cancel();
+                }
+            }
+            Command::SetModel(dir) => {
+                if self.model_dir.as_ref() != Some(&dir) {
+                    self.notices
+                        .info(format!("now generating with {}", dir.display()));
+                    self.set_model(dir);
+                }
+            }
+            Command::StartRecording => self.start_recording(),
+            Command::StopRecording => self.stop_recording(),
+            Command::Retake => self.retake(),
+            Command::AddCue => self.add_cue(),
+            Command::SplitCue => self.split_cue(),
+            Command::DeleteCue => self.delete_cue(),
+            Command::SelectCue(i) => {
+                self.teacher.selected_cue = Some(i);
+                self.end_text_merge();
+            }
+            Command::SetCueText { index, text } => self.set_cue_text(index, text),
+            Command::SegmentsFromCues => self.segments_from_cues(),
+            Command::Transcribe => self.transcribe(),
+            Command::SetWhisperDir(dir) => self.set_whisper_dir(dir),
+            Command::OpenFineTune => self.finetune.open = true,
+            Command::CloseFineTune => {
+                if let Some(job) = &self.finetune.job {
+                    job.cancel();
+                }
+                self.finetune.open = false;
+            }
+            Command::StartFineTune => self.start_fine_tune(),
+            Command::CancelFineTune => {
+                if let Some(job) = &self.finetune.job {
+                    job.cancel();
+                }
+            }
+            Command::AcceptFineTune => self.accept_fine_tune(),
+            Command::DiscardFineTune => self.discard_fine_tune(),
+            Command::DismissNotice(i) => self.notices.dismiss(i),
+        }
+    }
+
+    /// One step of dragging a segment's or a cue's edge.
+    fn drag_edge(&mut self, drag: EdgeDrag) {
+        match drag {
+            EdgeDrag::Begin { span, .. } => match span {
+                Span::Segment(i) => {
+                    self.doc.checkpoint("move segment edge");
+                    self.select(i);
+                }
+                Span::Cue(i) => {
+                    self.doc.checkpoint("move cue edge");
+                    self.teacher.selected_cue = Some(i);
+                }
+            },
+            EdgeDrag::Move { span, edge, secs } => {
+                let t = self.snap(secs);
+                let frame = self.frame_step_secs();
+                let duration = self.duration_secs();
+                match span {
+                    Span::Segment(i) => {
+                        let l = self.doc.lesson_mut_untracked();
+                        let prev_end = if i > 0 {
+                            l.segments.get(i - 1).map_or(0.0, |s| s.end_secs)
+                        } else {
+                            0.0
+                        };
+                        let next_start = l.segments.get(i + 1).map_or(duration, |s| s.start_secs);
+                        let Some(seg) = l.segments.get_mut(i) else {
+                            return;
+                        };
+                        match edge {
+                            Edge::End => {
+                                seg.end_secs = t.clamp(
+                                    seg.start_secs + frame,
+                                    next_start.max(seg.start_secs + frame),
+                                )
+                            }
+                            Edge::Start => {
+                                seg.start_secs = t
+                                    .clamp(prev_end.min(seg.end_secs - frame), seg.end_secs - frame)
+                            }
+                        }
+                    }
+                    Span::Cue(i) => {
+                        if let Some(c) = self.doc.cues_mut_untracked().and_then(|c| c.get_mut(i)) {
+                            match edge {
+                                Edge::End => {
+                                    c.end_secs = t.clamp(
+                                        c.start_secs + frame,
+                                        duration.max(c.start_secs + frame),
+                                    )
+                                }
+                                Edge::Start => {
+                                    c.start_secs = t.clamp(0.0, (c.end_secs - frame).max(0.0))
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            EdgeDrag::End { span } => {
+                if let Span::Cue(i) = span {
+                    // A start dragged past another cue's: keep the order, and the selection.
+                    self.teacher.selected_cue = self.doc.sort_cues_untracked(i);
+                    self.end_text_merge();
+                }
+                self.doc.end_gesture();
+            }
+        }
+    }
+
+    /// The start of a frame: background work taken in, the clocks advanced by `dt` seconds.
+    pub fn begin_frame(&mut self, dt: f64) {
+        self.poll_background(Wait::No);
+        self.clock.tick(dt);
+        self.rehearsal.tick(dt);
+        self.request_preview();
+    }
+
+    /// The end of a frame, after its commands: the preview asked to plan what is selected
+    /// now, the autosave written when due. Returns whether something is still playing or
+    /// running (the UI keeps drawing then).
+    pub fn end_frame(&mut self) -> bool {
+        self.request_preview();
+        // While an earlier session's autosave is on offer, it is not written over.
+        if self.pending_restore.is_none()
+            && let Err(e) = self.doc.autosave(false)
+        {
+            self.notices.error(format!("autosave failed: {e}"));
+        }
+        self.is_busy()
+    }
+
+    /// Whether anything is playing or running in the background.
+    pub fn is_busy(&self) -> bool {
+        self.clock.playing
+            || self.rehearsal.playing
+            || self.rehearsal.simulating
+            || self.generation.is_some()
+            || self.teacher_busy()
+            || self.finetune.job.is_some()
+            || self.audio.is_some()
+            || self.doc.autosave_pending()
+    }
+
+    /// Background work: decoded sound, the preview's plan and simulation, generation,
+    /// teacher mode, fine-tuning (`Wait::UntilDone`: waits for all of it).
+    pub fn poll_background(&mut self, wait: Wait) {
+        if let Some(job) = &mut self.audio {
+            let mut decoded = None;
+            for event in job.poll(wait) {
+                match event {
+                    Event::Message(d) => decoded = Some(d),
+                    Event::Done => {}
+                    Event::Lost(why) => self.notices.warn(format!("no sound: {why}")),
+                }
+            }
+            if job.has_ended() {
+                self.audio = None;
+            }
+            match decoded {
+                Some(Ok(audio)) => {
+                    if self.options.audio && wait == Wait::No {
+                        match AudioOut::new(&audio.samples) {
+                            Ok(out) => self.clock.attach_audio(Box::new(out)),
+                            Err(e) => self.notices.warn(e),
+                        }
+                    }
+                    self.waveform = audio.waveform;
+                    // A narration may be longer than the video or the cues.
+                    self.clock.duration_secs = self.duration_secs();
+                }
+                Some(Err(e)) => self.notices.warn(format!("no sound: {e}")),
+                None => {}
+            }
+        }
+        if wait == Wait::UntilDone {
+            self.request_preview();
+        }
+        if let Some(wb) = &self.workbench {
+            let wb = Arc::clone(wb);
+            self.rehearsal.poll(&wb, wait);
+        }
+        self.poll_generation(wait);
+        self.poll_recording();
+        self.poll_transcription(wait);
+        self.poll_fine_tune(wait);
+    }
+
+    /// Waits for all background work (screenshots, tests).
+    pub fn wait_background(&mut self) {
+        self.poll_background(Wait::UntilDone);
+    }
+
+    /// Plays and draws the sound that `job` decodes (the video's, or a narration).
+    pub(crate) fn set_audio_source(&mut self, job: AudioJob) {
+        self.clock.detach_audio();
+        self.audio = Some(job);
+    }
+}

@@ -1,0 +1,140 @@
+//! The menu bar: every action of the studio, as commands, file dialogs and view options.
+
+use egui::RichText;
+
+use super::shared::{Outbox, Pick, ViewOptions};
+use crate::session::rehearsal::Scope;
+use crate::session::{Command, Session};
+
+/// The menu bar: File, Edit, View, Model, Help.
+pub fn menu_ui(session: &Session, view: &mut ViewOptions, ui: &mut egui::Ui, out: &mut Outbox) {
+    egui::MenuBar::new().ui(ui, |ui| {
+        ui.menu_button("File", |ui| {
+            if ui.button("Open lesson…").clicked() {
+                out.pick(Pick::OpenLesson);
+            }
+            if ui.button("Save  (Ctrl+S)").clicked() {
+                out.push(Command::Save);
+            }
+            if ui.button("Save as…").clicked() {
+                out.pick(Pick::SaveLessonAs);
+            }
+            ui.menu_button("Recent lessons", |ui| {
+                let recent = session.recent.paths();
+                if recent.is_empty() {
+                    ui.label("none yet");
+                }
+                for p in recent {
+                    if ui.button(p.display().to_string()).clicked() {
+                        out.push(Command::Open(p.clone()));
+                    }
+                }
+            });
+            ui.separator();
+            if ui.button("New lesson from a video…").clicked() {
+                out.pick(Pick::NewFromVideo);
+            }
+            ui.menu_button("Import segments", |ui| {
+                if ui.button("EPIC-KITCHENS CSV…").clicked() {
+                    out.pick(Pick::ImportEpic);
+                }
+                if ui.button("YouCookII JSON…").clicked() {
+                    out.pick(Pick::ImportYouCook);
+                }
+            });
+            ui.menu_button("Export", |ui| {
+                if ui.button("Steps as CSV (EPIC columns)…").clicked() {
+                    out.pick(Pick::ExportStepsCsv);
+                }
+                if ui.button("Steps as JSON…").clicked() {
+                    out.pick(Pick::ExportStepsJson);
+                }
+                if ui.button("Plan: joint trajectory CSV…").clicked() {
+                    out.pick(Pick::ExportPlanCsv);
+                }
+                if ui.button("Plan for the robot (ROS 2, MCAP)…").clicked() {
+                    out.pick(Pick::ExportPlanRobot);
+                }
+            });
+        });
+        ui.menu_button("Edit", |ui| {
+            let undo = session
+                .doc
+                .undo_label()
+                .map(|l| format!("Undo {l}  (Ctrl+Z)"));
+            if ui
+                .add_enabled(
+                    undo.is_some(),
+                    egui::Button::new(undo.unwrap_or("Undo".into())),
+                )
+                .clicked()
+            {
+                out.push(Command::Undo);
+            }
+            let redo = session
+                .doc
+                .redo_label()
+                .map(|l| format!("Redo {l}  (Ctrl+Shift+Z)"));
+            if ui
+                .add_enabled(
+                    redo.is_some(),
+                    egui::Button::new(redo.unwrap_or("Redo".into())),
+                )
+                .clicked()
+            {
+                out.push(Command::Redo);
+            }
+            ui.separator();
+            if ui.button("Add segment at the playhead  (A)").clicked() {
+                out.push(Command::AddSegment);
+            }
+            if ui.button("Split segment at the playhead").clicked() {
+                out.push(Command::SplitSegment);
+            }
+            if ui.button("Merge with the next segment").clicked() {
+                out.push(Command::MergeSegment);
+            }
+            if ui.button("Delete segment  (Backspace)").clicked() {
+                out.push(Command::DeleteSegment);
+            }
+        });
+        ui.menu_button("View", |ui| {
+            ui.checkbox(&mut view.show_subtitles, "Subtitles on the video");
+            ui.separator();
+            let scope = session.rehearsal.scope;
+            for (s, name) in [
+                (Scope::Segment, "Preview the segment"),
+                (Scope::Lesson, "Preview the lesson"),
+            ] {
+                if ui.radio(scope == s, name).clicked() && scope != s {
+                    out.push(Command::SetScope(s));
+                }
+            }
+            ui.separator();
+            ui.checkbox(&mut view.teacher_mode, "Teacher mode");
+        });
+        ui.menu_button("Model", |ui| {
+            if ui.button("Fine-tune on my corrections…").clicked() {
+                out.push(Command::OpenFineTune);
+            }
+            ui.separator();
+            ui.label(RichText::new("Generate with").weak());
+            for (label, dir) in session.model_choices() {
+                let current = session.model_dir.as_ref() == Some(&dir);
+                if ui
+                    .radio(current, label)
+                    .on_hover_text(dir.display().to_string())
+                    .clicked()
+                    && !current
+                {
+                    out.push(Command::SetModel(dir));
+                }
+            }
+        });
+        ui.menu_button("Help", |ui| {
+            if ui.button("Keyboard shortcuts  (F1)").clicked() {
+                view.show_help = true;
+            }
+        });
+    });
+}

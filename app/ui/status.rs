@@ -1,0 +1,121 @@
+//! The status bar and the studio's dialogs: keyboard shortcuts and the question about
+//! files outside a lesson's folder.
+
+use super::shared::{Outbox, ViewOptions, clock_text};
+use crate::session::{Command, Session};
+
+/// The status bar: the lesson and whether it is saved, the model, the sound, the time.
+pub fn status_ui(session: &Session, ui: &mut egui::Ui) {
+    ui.horizontal(|ui| {
+        let dirty = if session.doc.is_dirty() { " •" } else { "" };
+        let title = session
+            .doc
+            .lesson()
+            .metadata
+            .title
+            .clone()
+            .unwrap_or_else(|| session.doc.loaded.name());
+        ui.label(format!("{title}{dirty}")).on_hover_text(format!(
+            "{}: {}",
+            session.doc.path().display(),
+            if dirty.is_empty() {
+                "saved"
+            } else {
+                "unsaved edits (autosaved beside the lesson)"
+            }
+        ));
+        ui.separator();
+        let model = session
+            .model_summary
+            .clone()
+            .or_else(|| session.model_dir.as_ref().map(|m| m.display().to_string()))
+            .map(|m| format!("model: {m}"))
+            .unwrap_or_else(|| "no model".into());
+        let shown = ui.label(model);
+        if let Some(dir) = &session.model_dir {
+            shown.on_hover_text(dir.display().to_string());
+        }
+        ui.separator();
+        ui.label(if session.clock.has_sound() {
+            "sound on"
+        } else {
+            "no sound"
+        });
+        ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
+            ui.label(format!(
+                "{} / {}",
+                clock_text(session.clock.position_secs()),
+                clock_text(session.duration_secs())
+            ));
+        });
+    });
+}
+
+/// The keyboard shortcuts (F1).
+pub fn help_ui(view: &mut ViewOptions, ctx: &egui::Context) {
+    let mut open = view.show_help;
+    egui::Window::new("Keyboard shortcuts")
+        .open(&mut open)
+        .collapsible(false)
+        .resizable(false)
+        .anchor(egui::Align2::CENTER_CENTER, egui::Vec2::ZERO)
+        .show(ctx, |ui| {
+            egui::Grid::new("keys").striped(true).show(ui, |ui| {
+                for (k, what) in SHORTCUTS {
+                    ui.strong(*k);
+                    ui.label(*what);
+                    ui.end_row();
+                }
+            });
+        });
+    view.show_help = open;
+}
+
+/// Every shortcut, as the help overlay lists it.
+pub const SHORTCUTS: &[(&str, &str)] = &[
+    ("Space", "play / pause"),
+    ("J", "shuttle back (2 s; slower while fast-forwarding)"),
+    ("K", "pause"),
+    ("L", "play; faster while playing (up to 2x)"),
+    ("Left / Right", "previous / next frame (arrow keys)"),
+    ("A", "add a segment at the playhead"),
+    ("Tab / Shift+Tab", "next / previous segment"),
+    ("Backspace", "delete the selected segment"),
+    ("S / E", "jump to the selected segment's start / end"),
+    ("Ctrl+Z / Ctrl+Shift+Z", "undo / redo"),
+    ("Ctrl+S", "save"),
+    ("F1", "this help"),
+];
+
+/// The question "open a lesson that names files outside its folder?", as a modal window.
+pub fn outside_ui(session: &Session, ctx: &egui::Context, out: &mut Outbox) {
+    let Some((path, files)) = &session.confirm_outside else {
+        return;
+    };
+    let mut answer = None;
+    egui::Modal::new(egui::Id::unique("sous").with("confirm outside")).show(ctx, |ui| {
+        ui.set_max_width(560.0);
+        ui.heading("Open a lesson that names files outside its folder?");
+        ui.label(path.display().to_string());
+        ui.add_space(6.0);
+        for o in files {
+            ui.label(format!("{}: {}", o.field, o.path.display()));
+        }
+        ui.add_space(6.0);
+        ui.label(
+            "A lesson can name any file you can read. Open it only if you trust where \
+             it came from; these files are then allowed for this lesson.",
+        );
+        ui.horizontal(|ui| {
+            if ui.button("Open it").clicked() {
+                answer = Some(true);
+            }
+            if ui.button("Cancel").clicked() {
+                answer = Some(false);
+            }
+        });
+    });
+    if let Some(open) = answer {
+        out.push(Command::AnswerOutside(open));
+    }
+}
