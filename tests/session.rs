@@ -1,0 +1,310 @@
+//! The studio's logic driven through `Session::apply(Command)`, with no window, no frame and
+//! no GPU: edits and their undo steps, edge drags on frames, steps and their provenance,
+//! the rehearsal in both scopes, files in and out, and bad input as messages.
+
+use std::path::{Path, PathBuf};
+
+use sous::lesson::{LoadedLesson, Provenance};
+use sous::session::notices::Level;
+use sous::session::rehearsal::Scope;
+use sous::session::{
+    Command, Edge, EdgeDrag, ImportFormat, Session, Span, StepsFormat, StudioOptions,
+};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A copy of a test lesson in a temporary folder.
+fn lesson_copy(name: &str) -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let lesson = dir.path().join(name);
+    std::fs::create_dir_all(&lesson).unwrap();
+    for entry in std::fs::read_dir(root().join("tests/data/lessons").join(name)).unwrap() {
+        let entry = entry.unwrap();
+        std::fs::copy(entry.path(), lesson.join(entry.file_name())).unwrap();
+    }
+    (dir, lesson)
+}
+
+fn session(lesson: &Path) -> Session {
+    Session::new(StudioOptions {
+        lesson: lesson.to_path_buf(),
+        model: None,
+        audio: false,
+        epic_dir: None,
+        recent_file: None,
+        settings_file: None,
+        default_scene: Some(root().join("assets/scenes/kitchen.json")),
+        whisper: None,
+        models_dir: None,
+        bundled_model: None,
+    })
+}
+
+fn spans(s: &Session) -> Vec<(f64, f64)> {
+    s.doc
+        .lesson()
+        .segments
+        .iter()
+        .map(|g| (g.start_secs, g.end_secs))
+        .collect()
+}
+
+fn steps(s: &Session, segment: usize) -> Vec<(String, Provenance)> {
+    s.doc.lesson().segments[segment]
+        .steps
+        .iter()
+        .map(|e| (e.step.clone(), e.provenance))
+        .collect()
+}
+
+fn has_message(s: &Session, level: Level, text: &str) -> bool {
+    s.notices
+        .items()
+        .iter()
+        .any(|n| n.level == level && n.text.contains(text))
+}
+
+#[test]
+fn segments_are_split_merged_deleted_added_and_each_edit_is_one_undo_step() {
+    let (_dir, lesson) = lesson_copy("cereal");
+    let mut s = session(&lesson);
+    assert_eq!(spans(&s), [(0.0, 3.9), (3.9, 7.8), (7.8, 14.0)]);
+    assert_eq!(s.selected, Some(0));
+    for c in [
+        Command::Select(1),
+        Command::Seek(5.0),
+        Command::SplitSegment,
+    ] {
+        s.apply(c);
+    }
+    assert_eq!(spans(&s), [(0.0, 3.9), (3.9, 5.0), (5.0, 7.8), (7.8, 14.0)]);
+    assert!(
+        steps(&s, 2).is_empty(),
+        "the steps stay with the first part"
+    );
+    s.apply(Command::MergeSegment);
+    assert_eq!(spans(&s), [(0.0, 3.9), (3.9, 7.8), (7.8, 14.0)]);
+    assert_eq!(steps(&s, 1).len(), 3);
+    s.apply(Command::DeleteSegment);
+    assert_eq!(spans(&s), [(0.0, 3.9), (7.8, 14.0)]);
+    // A segment in the gap at the playhead: at most 3 s, selected.
+    s.apply(Command::Seek(4.0));
+    s.apply(Command::AddSegment);
+    assert_eq!(spans(&s), [(0.0, 3.9), (4.0, 7.0), (7.8, 14.0)]);
+    assert_eq!(s.selected, Some(1));
+    // Inside a segment there is no room: a message, no edit.
+    s.apply(Command::Seek(1.0));
+    s.apply(Command::AddSegment);
+    assert_eq!(spans(&s).len(), 3);
+    assert!(has_message(
+        &s,
+        Level::Info,
+        "the playhead is inside segment 1"
+    ));
+    // Undo walks back one edit at a time, redo forward.
+    for expected in [
+        vec![(0.0, 3.9), (7.8, 14.0)],
+        vec![(0.0, 3.9), (3.9, 7.8), (7.8, 14.0)],
+        vec![(0.0, 3.9), (3.9, 5.0), (5.0, 7.8), (7.8, 14.0)],
+        vec![(0.0, 3.9), (3.9, 7.8), (7.8, 14.0)],
+    ] {
+        s.apply(Command::Undo);
+        assert_eq!(spans(&s), expected);
+    }
+    assert_eq!(s.doc.undo_label(), None);
+    assert!(!s.doc.is_dirty());
+    s.apply(Command::Redo);
+    assert_eq!(spans(&s).len(), 4);
+    assert!(s.doc.is_dirty());
+}
+
+#[test]
+fn an_edge_drag_snaps_to_frames_stops_at_the_neighbour_and_is_one_undo_step() {
+    let (_dir, lesson) = lesson_copy("cereal");
+    let mut s = session(&lesson);
+    let span = Span::Segment(0);
+    s.apply(Command::Select(2));
+    s.apply(Command::DragEdge(EdgeDrag::Begin {
+        span,
+        edge: Edge::End,
+    }));
+    assert_eq!(s.selected, Some(0), "dragging an edge selects its segment");
+    for secs in [3.0, 3.2, 3.51] {
+        s.apply(Command::DragEdge(EdgeDrag::Move {
+            span,
+            edge: Edge::End,
+            secs,
+        }));
+    }
+    let end = spans(&s)[0].1;
+    assert!(
+        (end - 3.5).abs() < 1e-9,
+        "3.51 s is nearest frame 105: {end}"
+    );
+    assert!(
+        ((end * 30.0).round() - end * 30.0).abs() < 1e-9,
+        "on a frame: {end}"
+    );
+    // The end cannot pass the next segment's start, nor the start the end.
+    s.apply(Command::DragEdge(EdgeDrag::Move {
+        span,
+        edge: Edge::End,
+        secs: 9.0,
+    }));
+    assert_eq!(spans(&s)[0].1, 3.9);
+    s.apply(Command::DragEdge(EdgeDrag::End { span }));
+    s.apply(Command::DragEdge(EdgeDrag::Begin {
+        span,
+        edge: Edge::Start,
+    }));
+    s.apply(Command::DragEdge(EdgeDrag::Move {
+        span,
+        edge: Edge::Start,
+        secs: 8.0,
+    }));
+    s.apply(Command::DragEdge(EdgeDrag::End { span }));
+    let (start, end) = spans(&s)[0];
+    assert!((end - start - 1.0 / 30.0).abs() < 1e-9, "{start} {end}");
+    assert_eq!(s.doc.undo_label(), Some("move segment edge"));
+    s.apply(Command::Undo);
+    assert_eq!(spans(&s)[0], (0.0, 3.9));
+    s.apply(Command::Undo);
+    assert_eq!(spans(&s)[0], (0.0, 3.9));
+    assert_eq!(s.doc.undo_label(), None, "one undo step per drag");
+}
+
+#[test]
+fn steps_are_edited_added_moved_and_deleted_and_a_changed_generated_step_becomes_edited() {
+    let (_dir, lesson) = lesson_copy("cereal");
+    let mut s = session(&lesson);
+    s.apply(Command::SetStep {
+        segment: 2,
+        index: 0,
+        text: "take milk:oat".into(),
+    });
+    assert_eq!(
+        steps(&s, 2)[0],
+        ("take milk:oat".to_string(), Provenance::Edited)
+    );
+    // The same text again changes nothing.
+    s.apply(Command::SetStep {
+        segment: 2,
+        index: 2,
+        text: "put milk".into(),
+    });
+    assert_eq!(steps(&s, 2)[2].1, Provenance::Generated);
+    s.apply(Command::AddStep {
+        segment: 0,
+        text: "wash bowl".into(),
+    });
+    assert_eq!(
+        steps(&s, 0)[2],
+        ("wash bowl".to_string(), Provenance::Manual)
+    );
+    s.apply(Command::MoveStep {
+        segment: 0,
+        from: 2,
+        to: 0,
+    });
+    let order: Vec<String> = steps(&s, 0).into_iter().map(|e| e.0).collect();
+    assert_eq!(order, ["wash bowl", "take bowl", "put bowl top"]);
+    s.apply(Command::DeleteStep {
+        segment: 0,
+        index: 1,
+    });
+    assert_eq!(steps(&s, 0).len(), 2);
+    // Out of range: nothing happens, nothing panics.
+    s.apply(Command::DeleteStep {
+        segment: 9,
+        index: 0,
+    });
+    s.apply(Command::MoveStep {
+        segment: 0,
+        from: 7,
+        to: 0,
+    });
+    assert_eq!(steps(&s, 0).len(), 2);
+    // Keystrokes in the caption are one undo step.
+    for caption in ["p", "po", "pou", "pour"] {
+        s.apply(Command::SetCaption {
+            segment: 1,
+            caption: Some(caption.into()),
+        });
+    }
+    assert_eq!(s.doc.lesson().segments[1].caption.as_deref(), Some("pour"));
+    s.apply(Command::Undo);
+    assert_eq!(
+        s.doc.lesson().segments[1].caption.as_deref(),
+        Some("pour cereal into the bowl")
+    );
+}
+
+#[test]
+fn the_rehearsal_plans_and_simulates_the_selected_segment_then_the_whole_lesson() {
+    let (_dir, lesson) = lesson_copy("cereal");
+    let mut s = session(&lesson);
+    assert!(s.workbench.is_some(), "{:?}", s.notices.items());
+    s.wait_background();
+    let plan = s.rehearsal.plan.as_ref().expect("segment 1 is planned");
+    assert_eq!(plan.steps.len(), 2);
+    assert!(s.rehearsal.sim.is_some(), "and simulated");
+    s.apply(Command::SetScope(Scope::Lesson));
+    s.wait_background();
+    assert_eq!(s.rehearsal.plan.as_ref().unwrap().steps.len(), 8);
+    assert_eq!(s.rehearsal.lights().len(), 8);
+    // The preview's clock: play, run to the end, stop there.
+    s.apply(Command::TogglePreviewPlaying);
+    let end = s.rehearsal.duration_secs();
+    s.begin_frame(0.1);
+    assert!(s.rehearsal.time_secs > 0.0);
+    s.apply(Command::PreviewSpeed(2.0));
+    for _ in 0..(end / 0.2) as usize + 2 {
+        s.begin_frame(0.1);
+    }
+    assert!(!s.rehearsal.playing);
+    assert_eq!(s.rehearsal.time_secs, end);
+}
+
+#[test]
+fn steps_are_exported_the_lesson_saved_and_bad_files_become_messages() {
+    let (dir, lesson) = lesson_copy("cereal");
+    let mut s = session(&lesson);
+    let json = dir.path().join("steps.json");
+    s.apply(Command::ExportSteps(json.clone(), StepsFormat::Json));
+    let exported: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert!(
+        exported.to_string().contains("pour cereal bowl"),
+        "{exported}"
+    );
+    // An import that is not a CSV: a message naming the file, the lesson unchanged.
+    let bad = dir.path().join("bad.csv");
+    std::fs::write(&bad, "not,an,epic\nfile\n").unwrap();
+    s.apply(Command::Import(bad.clone(), ImportFormat::EpicCsv));
+    assert!(has_message(&s, Level::Error, "cannot import"));
+    assert!(has_message(&s, Level::Error, &bad.display().to_string()));
+    assert_eq!(spans(&s).len(), 3);
+    // Save writes the edits; the file reads back.
+    s.apply(Command::AddStep {
+        segment: 0,
+        text: "wash bowl".into(),
+    });
+    s.apply(Command::Save);
+    assert!(!s.doc.is_dirty());
+    let saved = LoadedLesson::load(&lesson).unwrap();
+    assert_eq!(saved.lesson.segments[0].steps.len(), 3);
+    // A lesson that is not there: the message, and the lesson open before stays.
+    s.apply(Command::Open(dir.path().join("missing")));
+    assert!(has_message(&s, Level::Error, "cannot open the lesson"));
+    assert!(s.open_error.is_some());
+    assert_eq!(spans(&s).len(), 3);
+    // Generate without a model: a warning, no job.
+    s.apply(Command::Generate {
+        segment: None,
+        streams: Default::default(),
+    });
+    assert!(s.generation.is_none());
+    assert!(has_message(&s, Level::Warning, "no model"));
+}
