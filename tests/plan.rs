@@ -182,7 +182,8 @@ fn an_arm_whose_chain_holds_a_joint_sous_cannot_plan_with_is_refused_naming_it()
     );
     let err = sous::motion::planner::Planner::new(&robot, &scene, &skills, PlanOptions::default())
         .err()
-        .unwrap();
+        .unwrap()
+        .to_string();
     assert!(
         err.contains("joint 'joint4'") && err.contains("spherical"),
         "{err}"

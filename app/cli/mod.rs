@@ -9,7 +9,6 @@ mod dmp;
 mod export;
 mod features;
 mod lesson;
-mod lesson_scope;
 mod media;
 mod metrics;
 mod model;

@@ -1,13 +1,14 @@
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use clap::Args;
 
 use super::print_json;
 use super::vocab::VocabArgs;
 use crate::fsutil::{AtomicOptions, write_atomic};
-use crate::motion::planner::{PlanOptions, plan_text};
-use crate::motion::skills::SkillLibrary;
-use crate::scene::Scene;
+use crate::motion::planner::PlanOptions;
+use crate::motion::workbench::Workbench;
+use crate::sim::lesson::rehearse_lesson;
 
 #[derive(Debug, Args)]
 #[command(
@@ -55,30 +56,31 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
     if !(args.dt > 0.0 && args.dt <= 0.1) {
         anyhow::bail!("--dt must be in (0, 0.1] seconds, got {}", args.dt);
     }
-    let vocab = args.vocab.load()?;
-    let skills = match &args.skills {
-        Some(dir) => SkillLibrary::load(dir)?,
-        None => SkillLibrary::bundled()?,
-    };
-    let (scene_path, scene, robot, lesson_steps) = match &args.lesson {
+    let vocab = Arc::new(args.vocab.load()?);
+    let (workbench, start, lesson_steps) = match &args.lesson {
         Some(lesson) => {
-            let job = super::lesson_scope::lesson_job(
+            let r = rehearse_lesson(
                 lesson,
                 args.segment,
-                &vocab,
-                &skills,
+                vocab,
+                args.skills.as_deref(),
                 &crate::sim::SimOptions::default(),
             )?;
-            (job.scene_path, job.scene, job.robot, Some(job.steps))
+            warn_start_failure(lesson, args.segment, r.start_failure.as_ref());
+            (r.workbench, Some(r.start), Some(r.steps))
         }
         None => {
             let path = args.scene.clone().unwrap_or_default();
-            let scene = Scene::load(&path, &vocab)?;
-            let robot = crate::motion::workbench::load_robot(&scene, &path)?;
-            (path, scene, robot, None)
+            (
+                Workbench::load(&path, vocab, args.skills.as_deref())?,
+                None,
+                None,
+            )
         }
     };
-    for w in crate::motion::workbench::warnings(&scene, &robot) {
+    let scene = start.as_ref().unwrap_or(&workbench.scene);
+    let scene_path = &workbench.scene_path;
+    for w in crate::motion::workbench::warnings(scene, &workbench.robot) {
         eprintln!("warning: {}: {w}", scene_path.display());
     }
     let steps = match (&args.steps, &args.task) {
@@ -100,15 +102,9 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
         }
         (None, None) => anyhow::bail!("give --steps or --task"),
     };
-    let plan = plan_text(
-        &robot,
-        &scene,
-        &skills,
-        &vocab,
-        &steps,
-        PlanOptions { dt: args.dt },
-    )
-    .map_err(|e| anyhow::anyhow!("{}: {e}", scene_path.display()))?;
+    let plan = workbench
+        .plan(&steps, Some(scene), PlanOptions { dt: args.dt })
+        .map_err(|e| anyhow::anyhow!("{}: {e}", scene_path.display()))?;
     write_atomic(
         &args.out,
         (serde_json::to_string_pretty(&plan)? + "\n").as_bytes(),
@@ -159,4 +155,20 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// Says on stderr that an earlier segment failed, so this one starts before it.
+pub(super) fn warn_start_failure(
+    lesson: &std::path::Path,
+    segment: Option<usize>,
+    failure: Option<&crate::sim::lesson::SegmentFailure>,
+) {
+    if let (Some(n), Some(f)) = (segment, failure) {
+        eprintln!(
+            "warning: {}: segment {} failed ({}); segment {n} starts from the state before it",
+            lesson.display(),
+            f.segment,
+            f.reason
+        );
+    }
 }

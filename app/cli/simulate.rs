@@ -1,13 +1,15 @@
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use anyhow::Context;
 use clap::Args;
 
 use super::print_json;
 use super::vocab::VocabArgs;
-use crate::motion::planner::Plan;
+use crate::motion::planner::{Plan, PlanOptions};
 use crate::scene::Scene;
+use crate::sim::lesson::rehearse_lesson;
 use crate::sim::{SimOptions, simulate_with_progress};
 
 #[derive(Debug, Args)]
@@ -73,19 +75,14 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
     };
     let (scene_path, scene, robot, plan, lesson_task) = match &args.lesson {
         Some(lesson) => {
-            let skills = crate::motion::skills::SkillLibrary::bundled()?;
-            let job =
-                super::lesson_scope::lesson_job(lesson, args.segment, &vocab, &skills, &options)?;
-            let plan = crate::motion::planner::plan_text(
-                &job.robot,
-                &job.scene,
-                &skills,
-                &vocab,
-                &job.steps,
-                crate::motion::planner::PlanOptions::default(),
-            )
-            .map_err(|e| anyhow::anyhow!("{}: {e}", lesson.display()))?;
-            (job.scene_path, job.scene, job.robot, plan, job.task)
+            let r = rehearse_lesson(lesson, args.segment, Arc::new(vocab), None, &options)?;
+            super::plan::warn_start_failure(lesson, args.segment, r.start_failure.as_ref());
+            let plan = r
+                .workbench
+                .plan(&r.steps, Some(&r.start), PlanOptions::default())
+                .map_err(|e| anyhow::anyhow!("{}: {e}", lesson.display()))?;
+            let wb = r.workbench;
+            (wb.scene_path, r.start, wb.robot, plan, r.task)
         }
         None => {
             let path = args.scene.clone().unwrap_or_default();

@@ -12,6 +12,24 @@ use super::skills::{Action, GripperEvent, Phase, SkillLibrary, Target};
 use crate::scene::{GraspStyle, Scene, SceneObject};
 use crate::steps::{Step, Vocabulary, parse_steps};
 
+/// Why a list of steps cannot be planned at all (a step that cannot be performed is not an
+/// error: the plan reports it, with its reason, and goes on).
+#[derive(Debug, thiserror::Error)]
+pub enum PlanError {
+    #[error("the robot has no grasp frame '{0}'")]
+    NoGraspFrame(String),
+    #[error(
+        "joint '{joint}' on the way to the grasp frame is {kind}: sous plans with revolute, continuous, prismatic and fixed joints only"
+    )]
+    UnplannedJoint { joint: String, kind: String },
+    #[error("robot.home names joint '{0}', which the robot does not have")]
+    UnknownHomeJoint(String),
+    #[error("robot.home sets '{0}', which cannot move")]
+    FixedHomeJoint(String),
+    #[error(transparent)]
+    Steps(#[from] crate::steps::StepError),
+}
+
 /// The finger opening of a free gripper (metres per finger).
 const OPEN_FINGER: f64 = 0.04;
 /// How far past an object's surface the fingers close (metres per finger).
@@ -308,21 +326,20 @@ impl<'a> Planner<'a> {
         scene: &'a Scene,
         skills: &'a SkillLibrary,
         options: PlanOptions,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, PlanError> {
         let grasp_link = robot
             .link(&scene.robot.grasp_frame)
-            .ok_or_else(|| format!("the robot has no grasp frame '{}'", scene.robot.grasp_frame))?;
+            .ok_or_else(|| PlanError::NoGraspFrame(scene.robot.grasp_frame.clone()))?;
         // The arm's chain may hold only joints sous plans with (and fixed ones).
         if let Some(&j) = robot.chain(grasp_link).iter().find(|&&j| {
             let kind = robot.joints[j].kind;
             !kind.is_planned() && kind != super::robot::JointKind::Fixed
         }) {
             let joint = &robot.joints[j];
-            return Err(format!(
-                "joint '{}' on the way to the grasp frame is {}: sous plans with revolute, continuous, prismatic and fixed joints only",
-                joint.name,
-                format!("{:?}", joint.kind).to_lowercase()
-            ));
+            return Err(PlanError::UnplannedJoint {
+                joint: joint.name.clone(),
+                kind: format!("{:?}", joint.kind).to_lowercase(),
+            });
         }
         let b = &scene.robot.base;
         let base = super::robot::pose_from_xyz_rpy(b.xyz, b.rpy);
@@ -402,7 +419,7 @@ impl<'a> Planner<'a> {
     }
 
     /// Plans a sequence of steps from the robot's home configuration.
-    pub fn plan(&self, steps: &[Step]) -> Result<Plan, String> {
+    pub fn plan(&self, steps: &[Step]) -> Result<Plan, PlanError> {
         let q = home_configuration(self.scene, self.robot)?;
         let mut state = State {
             gripper: self.finger.map_or(OPEN_FINGER, |f| q[f]),
@@ -1404,24 +1421,24 @@ pub fn plan_text(
     vocab: &Vocabulary,
     steps: &str,
     options: PlanOptions,
-) -> Result<Plan, String> {
-    let steps = parse_steps(steps, vocab).map_err(|e| e.to_string())?;
+) -> Result<Plan, PlanError> {
+    let steps = parse_steps(steps, vocab)?;
     Planner::new(robot, scene, skills, options)?.plan(&steps)
 }
 
 /// The robot's resting configuration (`robot.home`) as values of its active joints;
 /// joints not named are 0.
-pub fn home_configuration(scene: &Scene, robot: &Robot) -> Result<Vec<f64>, String> {
+pub fn home_configuration(scene: &Scene, robot: &Robot) -> Result<Vec<f64>, PlanError> {
     let mut q = vec![0.0; robot.dof()];
     for (name, v) in &scene.robot.home {
-        let j = robot.joint(name).ok_or_else(|| {
-            format!("robot.home names joint '{name}', which the robot does not have")
-        })?;
+        let j = robot
+            .joint(name)
+            .ok_or_else(|| PlanError::UnknownHomeJoint(name.clone()))?;
         let slot = robot
             .active_joints()
             .iter()
             .position(|&a| a == j)
-            .ok_or_else(|| format!("robot.home sets '{name}', which cannot move"))?;
+            .ok_or_else(|| PlanError::FixedHomeJoint(name.clone()))?;
         q[slot] = *v;
     }
     Ok(q)

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 pub use super::planner::home_configuration;
-use super::planner::{Plan, PlanOptions, plan_text};
+use super::planner::{Plan, PlanError, PlanOptions, plan_text};
 use super::robot::{Robot, RobotError};
 use super::skills::{SkillError, SkillLibrary};
 use crate::scene::{Scene, SceneError};
@@ -73,7 +73,7 @@ impl Workbench {
         steps: &str,
         start: Option<&Scene>,
         options: PlanOptions,
-    ) -> Result<Plan, String> {
+    ) -> Result<Plan, PlanError> {
         plan_text(
             &self.robot,
             start.unwrap_or(&self.scene),

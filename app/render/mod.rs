@@ -49,8 +49,8 @@ pub enum RenderError {
     #[error("{0}")]
     Camera(String),
     /// The scene does not fit the robot (a home joint it lacks).
-    #[error("{0}")]
-    Scene(String),
+    #[error(transparent)]
+    Scene(#[from] crate::motion::planner::PlanError),
     /// The GPU reported an error (validation, out of memory, a lost device).
     #[error("GPU error while {during}: {message}")]
     Gpu { during: String, message: String },

@@ -159,7 +159,9 @@ impl Rehearsal {
                     })
                 });
                 let scene: &Scene = start.as_ref().map_or(&wb.scene, |(s, _)| s.as_ref());
-                let plan = wb.plan(&steps, Some(scene), PlanOptions::default());
+                let plan = wb
+                    .plan(&steps, Some(scene), PlanOptions::default())
+                    .map_err(|e| e.to_string());
                 if let Some(s) = &start
                     && !h.send(Message::Start(s.clone()))
                 {

@@ -54,7 +54,8 @@ pub fn run_segment(
     steps: &str,
     options: &SimOptions,
 ) -> Result<Scene, String> {
-    let plan = plan_text(robot, scene, skills, vocab, steps, PlanOptions::default())?;
+    let plan = plan_text(robot, scene, skills, vocab, steps, PlanOptions::default())
+        .map_err(|e| e.to_string())?;
     if let Some(s) = plan.steps.iter().find(|s| !s.ok) {
         return Err(format!(
             "'{}' cannot be planned: {}",
@@ -103,4 +104,123 @@ pub fn start_of_segment(
         scene: current,
         failure: None,
     }
+}
+
+/// Why a lesson cannot be rehearsed.
+#[derive(Debug, thiserror::Error)]
+pub enum RehearseError {
+    #[error(transparent)]
+    Lesson(#[from] crate::lesson::LessonError),
+    #[error("{0}: the lesson names no scene")]
+    NoScene(std::path::PathBuf),
+    #[error(transparent)]
+    Workbench(#[from] crate::motion::workbench::WorkbenchError),
+    #[error("--segment {segment}: {path} has {count} segments (0 to {})", count.saturating_sub(1))]
+    NoSegment {
+        path: std::path::PathBuf,
+        segment: usize,
+        count: usize,
+    },
+    #[error("{path}: segment {segment} has no steps")]
+    EmptySegment {
+        path: std::path::PathBuf,
+        segment: usize,
+    },
+}
+
+/// A lesson (or one of its segments) ready to plan: the workbench of its scene, the scene
+/// the steps start in, the steps, and the task that judges them.
+pub struct LessonRehearsal {
+    pub workbench: crate::motion::workbench::Workbench,
+    /// The scene the steps start in: the earlier segments' end state for a segment.
+    pub start: Scene,
+    /// An earlier segment that failed (the segment then starts from the state before it).
+    pub start_failure: Option<SegmentFailure>,
+    pub steps: String,
+    /// The lesson's task, which judges the whole lesson (not a segment).
+    pub task: Option<String>,
+}
+
+/// The lesson at `path`, whole (`segment` None) or one segment (from 0), in its own scene
+/// with the skills in `skills_dir` (else the bundled ones). What `sous plan --lesson` and
+/// `sous simulate --lesson` run.
+pub fn rehearse_lesson(
+    path: &std::path::Path,
+    segment: Option<usize>,
+    vocab: std::sync::Arc<Vocabulary>,
+    skills_dir: Option<&std::path::Path>,
+    options: &SimOptions,
+) -> Result<LessonRehearsal, RehearseError> {
+    let lesson = crate::lesson::LoadedLesson::load(path)?;
+    let scene_rel = lesson
+        .lesson
+        .scene
+        .as_deref()
+        .ok_or_else(|| RehearseError::NoScene(lesson.path.clone()))?;
+    let workbench =
+        crate::motion::workbench::Workbench::load(&lesson.resolve(scene_rel), vocab, skills_dir)?;
+    let segments: Vec<String> = lesson
+        .lesson
+        .segments
+        .iter()
+        .map(|s| {
+            s.steps
+                .iter()
+                .map(|e| e.step.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        })
+        .collect();
+    let Some(n) = segment else {
+        let task = lesson
+            .lesson
+            .metadata
+            .extra
+            .get("task")
+            .and_then(|v| v.as_str())
+            .filter(|t| workbench.scene.task(t).is_some())
+            .map(str::to_string);
+        let steps = segments
+            .iter()
+            .filter(|s| !s.is_empty())
+            .cloned()
+            .collect::<Vec<_>>()
+            .join(", ");
+        return Ok(LessonRehearsal {
+            start: workbench.scene.clone(),
+            workbench,
+            start_failure: None,
+            steps,
+            task,
+        });
+    };
+    if n >= segments.len() {
+        return Err(RehearseError::NoSegment {
+            path: lesson.path.clone(),
+            segment: n,
+            count: segments.len(),
+        });
+    }
+    if segments[n].is_empty() {
+        return Err(RehearseError::EmptySegment {
+            path: lesson.path.clone(),
+            segment: n,
+        });
+    }
+    let start = start_of_segment(
+        &workbench.scene,
+        &workbench.robot,
+        &workbench.skills,
+        &workbench.vocab,
+        &segments,
+        n,
+        options,
+    );
+    Ok(LessonRehearsal {
+        start: start.scene,
+        start_failure: start.failure,
+        workbench,
+        steps: segments[n].clone(),
+        task: None,
+    })
 }
