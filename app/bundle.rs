@@ -80,6 +80,43 @@ pub enum BundleError {
         #[source]
         source: std::io::Error,
     },
+    #[error("no --model given and no bundled model at {}", .0.display())]
+    NoModel(PathBuf),
+}
+
+/// The model to use: the one asked for, else the bundled model.
+pub fn model_or_bundled(model: Option<PathBuf>) -> Result<PathBuf, BundleError> {
+    if let Some(dir) = model {
+        return Ok(dir);
+    }
+    let b = get().map_err(BundleError::again)?;
+    b.model()
+        .map(Path::to_path_buf)
+        .ok_or_else(|| BundleError::NoModel(b.model.clone()))
+}
+
+/// The bundled model, when there is one.
+pub fn bundled_model() -> Option<PathBuf> {
+    get().ok()?.model().map(Path::to_path_buf)
+}
+
+/// Where fine-tuned models go by default: `models/` in sous's data folder.
+pub fn default_models_dir() -> Option<PathBuf> {
+    data_dir().map(|d| d.join("models"))
+}
+
+impl BundleError {
+    /// An owned copy of the error [`get`] keeps for the whole process.
+    pub fn again(e: &BundleError) -> BundleError {
+        match e {
+            BundleError::NotAFolder(p) => BundleError::NotAFolder(p.clone()),
+            BundleError::Unpack { dir, source } => BundleError::Unpack {
+                dir: dir.clone(),
+                source: std::io::Error::new(source.kind(), source.to_string()),
+            },
+            BundleError::NoModel(p) => BundleError::NoModel(p.clone()),
+        }
+    }
 }
 
 /// The bundle of this process, found (or unpacked) on first use.

@@ -92,7 +92,7 @@ fn kitchen_bench_is_made_in_the_real_layouts_and_the_benchmark_runs_on_it() {
             clip_steps: 5,
             split: None,
             stride: None,
-            known_only: false,
+            unknown: sous::data::UnknownClasses::Refuse,
         },
     )
     .unwrap();

@@ -407,7 +407,7 @@ fn fuzz_epic_csv() {
         &scratch.path().join("EPIC_100_validation.csv"),
         &|data, path| {
             fs::write(path, data).unwrap();
-            sous::data::read_epic_rows(path, &vocab, false)
+            sous::data::read_epic_rows(path, &vocab, sous::data::UnknownClasses::Refuse)
                 .err()
                 .map(|e| e.to_string())
         },

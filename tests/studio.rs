@@ -533,8 +533,12 @@ fn the_file_menu_exports_steps_and_the_plan_and_imports_epic_segments() {
     ));
     assert_eq!(text.lines().count(), 1 + 8);
     // The export reads back into the same segments and steps.
-    let rows =
-        sous::data::read_epic_rows(&csv, &sous::steps::Vocabulary::epic100(), false).unwrap();
+    let rows = sous::data::read_epic_rows(
+        &csv,
+        &sous::steps::Vocabulary::epic100(),
+        sous::data::UnknownClasses::Refuse,
+    )
+    .unwrap();
     let all: Vec<_> = rows.iter().collect();
     let back = sous::data::segments_from_rows(&all);
     let here: Vec<_> = studio(&h)

@@ -267,7 +267,7 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
                     clip_steps: EPIC_CLIP_STEPS,
                     split: None,
                     stride,
-                    known_only: false,
+                    unknown: crate::data::UnknownClasses::Refuse,
                 },
             )
         };

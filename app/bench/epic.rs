@@ -251,7 +251,7 @@ pub fn run(vocab: &Vocabulary, opts: &EpicBenchOptions) -> Result<EpicResults, B
                 clip_steps: opts.clip_steps,
                 split: None,
                 stride,
-                known_only: false,
+                unknown: crate::data::UnknownClasses::Refuse,
             },
         )
     };

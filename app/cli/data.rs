@@ -130,7 +130,11 @@ pub fn run(cmd: DataCommand) -> anyhow::Result<()> {
                 clip_steps: clip_steps as usize,
                 split,
                 stride: stride.map(|s| s as usize),
-                known_only,
+                unknown: if known_only {
+                    data::UnknownClasses::Skip
+                } else {
+                    data::UnknownClasses::Refuse
+                },
             };
             let clips = data::epic_clips(&csv, &vocab, &options)?;
             finish(&clips, jsonl, json)

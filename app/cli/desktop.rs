@@ -101,7 +101,7 @@ pub fn run_paths(args: PathsArgs) -> anyhow::Result<()> {
         "bundle": bundle,
         "sample_lesson": bundle.sample_lesson(),
         "data": crate::bundle::data_dir(),
-        "fine_tuned_models": super::studio::default_models_dir(),
+        "fine_tuned_models": crate::bundle::default_models_dir(),
         "recent_lessons": crate::session::recent::default_recent_file(),
         "config": dirs.as_ref().map(|d| d.config_dir().to_path_buf()),
     });

@@ -283,7 +283,8 @@ fn import(
     });
     let (id, segments) = match format {
         ImportFormat::EpicCsv => {
-            let rows = crate::data::read_epic_rows(file, &vocab, false)?;
+            let rows =
+                crate::data::read_epic_rows(file, &vocab, crate::data::UnknownClasses::Refuse)?;
             let (id, chosen) =
                 crate::data::of_video(&rows, |r| r.video_id.as_str(), wanted.as_deref(), file)?;
             if let Some(p) = &probe

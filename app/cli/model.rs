@@ -1,15 +1,12 @@
-use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
 use anyhow::bail;
 use clap::Args;
-use rand::SeedableRng;
-use rand::seq::SliceRandom;
 use serde::Serialize;
 
 use super::print_json;
-use super::studio::model_or_default;
 use super::vocab::VocabArgs;
+use crate::bundle::model_or_bundled;
 use crate::lesson::LoadedLesson;
 use crate::metrics::{Meteor, Scores};
 use crate::model::data::{Example, Modality, check_widths, load_examples, load_examples_to_score};
@@ -191,23 +188,6 @@ struct TrainReport {
     mean: Option<Scores>,
 }
 
-fn mean_scores(all: &[Scores]) -> Option<Scores> {
-    if all.is_empty() {
-        return None;
-    }
-    let n = all.len() as f64;
-    let avg = |f: fn(&Scores) -> f64| all.iter().map(f).sum::<f64>() / n;
-    Some(Scores {
-        bleu1: avg(|s| s.bleu1),
-        bleu2: avg(|s| s.bleu2),
-        meteor: avg(|s| s.meteor),
-        wer: avg(|s| s.wer),
-        action_error: avg(|s| s.action_error),
-        task_success: avg(|s| s.task_success),
-        n: all.iter().map(|s| s.n).sum(),
-    })
-}
-
 pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
     let vocab = args.vocab.load()?;
     let device = args.device.device()?;
@@ -253,44 +233,17 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
         control: None,
     };
     let report = if let Some(k) = args.folds {
-        if k < 2 || k > train_set.len() {
-            bail!(
-                "--folds must be between 2 and the number of clips ({})",
-                train_set.len()
-            );
-        }
-        let mut order: Vec<usize> = (0..train_set.len()).collect();
-        order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(args.seed));
-        let mut folds = Vec::new();
-        let mut scores = Vec::new();
-        for f in 0..k {
-            let held: HashSet<usize> = order
-                .iter()
-                .enumerate()
-                .filter(|(i, _)| i % k == f)
-                .map(|(_, &c)| c)
-                .collect();
-            let (train_part, val_part): (Vec<Example>, Vec<Example>) = {
-                let mut t = Vec::new();
-                let mut v = Vec::new();
-                for (i, e) in train_set.iter().enumerate() {
-                    if held.contains(&i) {
-                        v.push(e.clone())
-                    } else {
-                        t.push(e.clone())
-                    }
-                }
-                (t, v)
-            };
-            let mut model = start(&train_part)?;
-            let out = args.out.join(format!("fold-{f}"));
-            let logs = train(&mut model, &train_part, Some(&val_part), &options(out))?;
-            let best = logs.iter().rfind(|l| l.best).and_then(|l| l.val);
-            if let Some(s) = &best {
-                scores.push(*s);
-            }
-            folds.push(best);
-        }
+        let mut start_fold = |part: &[Example]| {
+            start(part).map_err(|e| crate::model::train::TrainError::Data(format!("{e:#}")))
+        };
+        let cv = crate::model::train::cross_validate(
+            &train_set,
+            k,
+            args.seed,
+            &args.out,
+            &mut start_fold,
+            &options,
+        )?;
         TrainReport {
             out: args.out.clone(),
             mode: args.mode,
@@ -298,8 +251,8 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
             best_epoch: None,
             final_loss: None,
             val: None,
-            folds,
-            mean: mean_scores(&scores),
+            folds: cv.folds,
+            mean: cv.mean,
         }
     } else {
         let mut model = start(&train_set)?;
@@ -452,7 +405,7 @@ struct EvalReport {
 pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
     let vocab = args.vocab.load()?;
     let device = args.device.device()?;
-    let model_dir = model_or_default(args.model.clone())?;
+    let model_dir = model_or_bundled(args.model.clone())?;
     let model = checkpoint::load_for(&model_dir, &device, &vocab)?;
     let (examples, outside) = load_examples_to_score(&args.data, &vocab, &model.vocab.actions)?;
     if outside > 0 {
@@ -583,7 +536,7 @@ pub struct GenerateArgs {
 pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
     let vocab = args.vocab.load()?;
     let device = args.device.device()?;
-    let model_dir = model_or_default(args.model.clone())?;
+    let model_dir = model_or_bundled(args.model.clone())?;
     let model = checkpoint::load_for(&model_dir, &device, &vocab)?;
     let mut lesson = LoadedLesson::load(&args.lesson)?;
     let subtitles = lesson.segment_subtitles()?;

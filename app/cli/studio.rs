@@ -1,11 +1,11 @@
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::bail;
 use clap::Args;
 
 use super::print_json;
-use crate::bundle::Bundle;
+use crate::bundle::{Bundle, bundled_model, default_models_dir};
 use crate::session::Command;
 use crate::session::recent::default_recent_file;
 use crate::session::rehearsal::Scope;
@@ -14,32 +14,7 @@ use crate::ui::{Studio, StudioOptions};
 
 /// The bundled lessons, scene and model (see [`crate::bundle`]).
 pub fn bundle() -> anyhow::Result<&'static Bundle> {
-    crate::bundle::get().map_err(|e| anyhow::anyhow!("{e}"))
-}
-
-/// Where fine-tuned models go by default: `models/` in sous's data folder.
-pub fn default_models_dir() -> Option<PathBuf> {
-    crate::bundle::data_dir().map(|d| d.join("models"))
-}
-
-/// The bundled model, when there is one.
-pub fn default_model() -> Option<PathBuf> {
-    bundle().ok()?.model().map(Path::to_path_buf)
-}
-
-/// `--model`, else the bundled model.
-pub fn model_or_default(model: Option<PathBuf>) -> anyhow::Result<PathBuf> {
-    if let Some(dir) = model {
-        return Ok(dir);
-    }
-    let b = bundle()?;
-    match b.model() {
-        Some(dir) => Ok(dir.to_path_buf()),
-        None => bail!(
-            "no --model given and no bundled model at {}",
-            b.model.display()
-        ),
-    }
+    crate::bundle::get().map_err(|e| crate::bundle::BundleError::again(e).into())
 }
 
 #[derive(Debug, Args)]
@@ -102,7 +77,7 @@ impl CommonArgs {
                     let root = self.models_dir.clone().or_else(default_models_dir)?;
                     crate::session::finetune::remembered_model(&root)
                 })
-                .or_else(default_model),
+                .or_else(bundled_model),
             audio: !self.mute,
             epic_dir: self.epic_dir.clone(),
             recent_file: if recent { default_recent_file() } else { None },
@@ -114,7 +89,7 @@ impl CommonArgs {
             default_scene: bundle().ok().map(Bundle::kitchen),
             whisper: self.whisper.clone(),
             models_dir: self.models_dir.clone().or_else(default_models_dir),
-            bundled_model: default_model(),
+            bundled_model: bundled_model(),
         })
     }
 }

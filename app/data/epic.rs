@@ -21,9 +21,19 @@ pub struct EpicOptions {
     /// into consecutive clips; less gives overlapping windows (more training clips) of
     /// `clip_steps` rows, and shorter ones at the end of each video.
     pub stride: Option<usize>,
-    /// Leave out rows that name a class the vocabulary lacks (a smaller vocabulary than
-    /// EPIC-100's, such as the built-in one) instead of refusing the file.
-    pub known_only: bool,
+    /// What to do with rows that name a class the vocabulary lacks.
+    pub unknown: UnknownClasses,
+}
+
+/// Rows that name a class the vocabulary lacks (a smaller vocabulary than EPIC-100's, such
+/// as the built-in one).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum UnknownClasses {
+    /// The file is refused, with the line and the column.
+    #[default]
+    Refuse,
+    /// Those rows are left out.
+    Skip,
 }
 
 /// One annotation row, checked against the vocabulary.
@@ -66,7 +76,7 @@ impl EpicOptions {
             clip_steps: 1,
             split: None,
             stride: None,
-            known_only: false,
+            unknown: UnknownClasses::Refuse,
         }
     }
 }
@@ -101,14 +111,15 @@ fn split_from_file_name(path: &Path) -> Option<String> {
 }
 
 /// Reads the rows of an EPIC-100 annotation CSV (columns found by name, in any order):
-/// class ids must be in `vocab` (or, with `known_only`, such rows are left out), and a row's
+/// class ids must be in `vocab` (or, with [`UnknownClasses::Skip`], such rows are left out), and a row's
 /// `verb`, `noun` and `all_nouns` words must not name another class than its ids. Every error
 /// names the file, the line and the column.
 pub fn read_epic_rows(
     path: &Path,
     vocab: &Vocabulary,
-    known_only: bool,
+    unknown: UnknownClasses,
 ) -> Result<Vec<EpicRow>, DataError> {
+    let known_only = unknown == UnknownClasses::Skip;
     let text = read_text(path, crate::limits::DATA)?;
     let mut reader = csv::ReaderBuilder::new().from_reader(text.as_bytes());
     let headers = reader
@@ -349,7 +360,7 @@ pub fn epic_clips(
         });
     }
     let mut videos: BTreeMap<String, Vec<EpicRow>> = BTreeMap::new();
-    for row in read_epic_rows(path, vocab, options.known_only)? {
+    for row in read_epic_rows(path, vocab, options.unknown)? {
         videos.entry(row.video_id.clone()).or_default().push(row);
     }
     let split = options.split.clone().or_else(|| split_from_file_name(path));
@@ -413,7 +424,7 @@ mod tests {
                 clip_steps: 2,
                 split: None,
                 stride: None,
-                known_only: false,
+                unknown: UnknownClasses::Refuse,
             },
         )
         .unwrap();
@@ -467,7 +478,7 @@ mod tests {
                     clip_steps: 5,
                     split: None,
                     stride: None,
-                    known_only: false,
+                    unknown: UnknownClasses::Refuse,
                 },
             )
             .unwrap_err()
@@ -486,7 +497,7 @@ mod tests {
                 clip_steps: 5,
                 split: None,
                 stride: None,
-                known_only: false,
+                unknown: UnknownClasses::Refuse,
             },
         )
         .unwrap_err();
@@ -516,7 +527,7 @@ mod tests {
                     clip_steps: 3,
                     split: None,
                     stride,
-                    known_only: false,
+                    unknown: UnknownClasses::Refuse,
                 },
             )
             .unwrap()
@@ -540,16 +551,16 @@ mod tests {
                     P01_1_3,P01,P01_1,00:00:05.00,00:00:05.00,00:00:06.00,300,360,wash plate and grater,wash,2,plate,2,\"['plate', 'grater']\",\"[2, 999]\"\n\
                     P01_1_4,P01,P01_1,00:00:07.00,00:00:07.00,00:00:08.00,420,480,wash plate,wash,2,plate,2,['plate'],[2]\n";
         let path = write(dir.path(), rows);
-        let options = |known_only| EpicOptions {
+        let options = |unknown| EpicOptions {
             clip_steps: 5,
             split: None,
             stride: None,
-            known_only,
+            unknown,
         };
         let vocab = Vocabulary::epic100();
-        let err = epic_clips(&path, &vocab, &options(false)).unwrap_err();
+        let err = epic_clips(&path, &vocab, &options(UnknownClasses::Refuse)).unwrap_err();
         assert!(err.to_string().contains("line 3: verb_class 500"), "{err}");
-        let clips = epic_clips(&path, &vocab, &options(true)).unwrap();
+        let clips = epic_clips(&path, &vocab, &options(UnknownClasses::Skip)).unwrap();
         assert_eq!(clips.len(), 1);
         assert_eq!(clips[0].actions.as_deref(), Some("take plate, wash plate"));
         assert_eq!(clips[0].subtitle.as_deref(), Some("take plate, wash plate"));

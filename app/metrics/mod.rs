@@ -32,6 +32,26 @@ pub struct Scores {
     pub n: usize,
 }
 
+impl Scores {
+    /// The mean of each score over `all` (the clip counts summed); None for no scores.
+    pub fn mean(all: &[Scores]) -> Option<Scores> {
+        if all.is_empty() {
+            return None;
+        }
+        let n = all.len() as f64;
+        let avg = |f: fn(&Scores) -> f64| all.iter().map(f).sum::<f64>() / n;
+        Some(Scores {
+            bleu1: avg(|s| s.bleu1),
+            bleu2: avg(|s| s.bleu2),
+            meteor: avg(|s| s.meteor),
+            wer: avg(|s| s.wer),
+            action_error: avg(|s| s.action_error),
+            task_success: avg(|s| s.task_success),
+            n: all.iter().map(|s| s.n).sum(),
+        })
+    }
+}
+
 /// Scores of one hypothesis against its references.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct SentenceScores {

@@ -757,3 +757,63 @@ mod tests {
         assert_eq!(constant.to_string(), "");
     }
 }
+
+/// What k-fold cross-validation found: each fold's best validation scores and their mean.
+#[derive(Debug, Clone, Serialize)]
+pub struct CrossValidation {
+    pub folds: Vec<Option<Scores>>,
+    pub mean: Option<Scores>,
+}
+
+/// k-fold cross-validation over `examples` (the paper's in-house protocol): the clips are
+/// shuffled with `seed` and dealt into `k` folds; each fold is held out once while a model
+/// made by `start` from the other folds trains with `options` (given the fold's own folder,
+/// `out/fold-F`).
+pub fn cross_validate(
+    examples: &[Example],
+    k: usize,
+    seed: u64,
+    out: &Path,
+    start: &mut dyn FnMut(&[Example]) -> Result<Model, TrainError>,
+    options: &dyn Fn(PathBuf) -> TrainOptions,
+) -> Result<CrossValidation, TrainError> {
+    if k < 2 || k > examples.len() {
+        return Err(TrainError::Data(format!(
+            "--folds must be between 2 and the number of clips ({})",
+            examples.len()
+        )));
+    }
+    let mut order: Vec<usize> = (0..examples.len()).collect();
+    order.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
+    let mut folds = Vec::new();
+    for f in 0..k {
+        let held: HashSet<usize> = order
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| i % k == f)
+            .map(|(_, &c)| c)
+            .collect();
+        let mut train_part = Vec::new();
+        let mut val_part = Vec::new();
+        for (i, e) in examples.iter().enumerate() {
+            if held.contains(&i) {
+                val_part.push(e.clone());
+            } else {
+                train_part.push(e.clone());
+            }
+        }
+        let mut model = start(&train_part)?;
+        let logs = train(
+            &mut model,
+            &train_part,
+            Some(&val_part),
+            &options(out.join(format!("fold-{f}"))),
+        )?;
+        folds.push(logs.iter().rfind(|l| l.best).and_then(|l| l.val));
+    }
+    let scores: Vec<Scores> = folds.iter().flatten().copied().collect();
+    Ok(CrossValidation {
+        mean: Scores::mean(&scores),
+        folds,
+    })
+}

@@ -40,6 +40,15 @@ pub struct Document {
     autosave_due: Option<Instant>,
 }
 
+/// When the autosave is written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum When {
+    /// Once the oldest unsaved edit is [`AUTOSAVE_DELAY`] old.
+    Due,
+    /// Now (before anything risky).
+    Now,
+}
+
 /// The autosave file of a lesson: `lesson.json` -> `lesson.json.autosave`.
 pub fn autosave_path(lesson: &Path) -> PathBuf {
     let mut name = lesson.file_name().unwrap_or_default().to_os_string();
@@ -309,9 +318,10 @@ impl Document {
         self.save()
     }
 
-    /// Writes the autosave if an edit is older than [`AUTOSAVE_DELAY`] (or `force`).
-    /// Returns whether it wrote.
-    pub fn autosave(&mut self, force: bool) -> Result<bool, LessonError> {
+    /// Writes the autosave if an edit is older than [`AUTOSAVE_DELAY`] (or now, with
+    /// [`When::Now`]). Returns whether it wrote.
+    pub fn autosave(&mut self, when: When) -> Result<bool, LessonError> {
+        let force = when == When::Now;
         let Some(since) = self.autosave_due else {
             return Ok(false);
         };

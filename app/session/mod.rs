@@ -22,7 +22,7 @@ use std::time::Instant;
 pub use command::{Command, Edge, EdgeDrag, ImportFormat, PlanFormat, Span, StepsFormat};
 
 use self::clock::{AudioJob, AudioOut, Clock, decode_audio};
-use self::document::{Autosaved, Document, pending_autosave};
+use self::document::{Autosaved, Document, When, pending_autosave};
 use self::finetune::FineTune;
 use self::generate::{GenJob, GenMessage, GenRequest};
 use self::job::{Event, Wait};
@@ -30,6 +30,7 @@ use self::notices::Notices;
 use self::recent::Recent;
 use self::rehearsal::{Rehearsal, Scope};
 use self::teacher::Teacher;
+use crate::data::UnknownClasses;
 use crate::lesson::{Lesson, LessonError, LoadedLesson, Provenance, Segment, StepEntry, export};
 use crate::media::Probe;
 use crate::model::lesson_gen::{Ended, Keep, Streams};
@@ -580,7 +581,7 @@ impl Session {
         }
     }
 
-    pub fn select_next(&mut self, forward: bool) {
+    fn select_next(&mut self, forward: bool) {
         let n = self.doc.lesson().segments.len();
         if n == 0 {
             return;
@@ -775,7 +776,7 @@ impl Session {
         if self.pending_restore.is_some() {
             return;
         }
-        if let Err(e) = self.doc.autosave(true) {
+        if let Err(e) = self.doc.autosave(When::Now) {
             self.notices.error(format!("autosave failed: {e}"));
         }
     }
@@ -831,17 +832,19 @@ impl Session {
                 .video
                 .as_ref()
                 .map(|v| (v.probe.frames, v.probe.duration_secs));
-            crate::data::read_epic_rows(path, &self.vocab, false).and_then(|rows| {
-                let (id, chosen) =
-                    crate::data::of_video(&rows, |r| r.video_id.as_str(), wanted, path)?;
-                // The rows are bounded by the lesson's video when they are of it.
-                if let Some((frames, duration)) =
-                    probe.filter(|(f, _)| *f > 0 && wanted == Some(id.as_str()))
-                {
-                    crate::data::check_rows_within(&chosen, path, frames, duration)?;
-                }
-                Ok((id, crate::data::segments_from_rows(&chosen)))
-            })
+            crate::data::read_epic_rows(path, &self.vocab, UnknownClasses::Refuse).and_then(
+                |rows| {
+                    let (id, chosen) =
+                        crate::data::of_video(&rows, |r| r.video_id.as_str(), wanted, path)?;
+                    // The rows are bounded by the lesson's video when they are of it.
+                    if let Some((frames, duration)) =
+                        probe.filter(|(f, _)| *f > 0 && wanted == Some(id.as_str()))
+                    {
+                        crate::data::check_rows_within(&chosen, path, frames, duration)?;
+                    }
+                    Ok((id, crate::data::segments_from_rows(&chosen)))
+                },
+            )
         };
         let (id, segments) = match imported {
             Ok(found) => found,
@@ -1275,7 +1278,7 @@ impl Session {
         self.request_preview();
         // While an earlier session's autosave is on offer, it is not written over.
         if self.pending_restore.is_none()
-            && let Err(e) = self.doc.autosave(false)
+            && let Err(e) = self.doc.autosave(When::Due)
         {
             self.notices.error(format!("autosave failed: {e}"));
         }
