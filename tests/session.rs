@@ -8,7 +8,7 @@ use sous::lesson::{LoadedLesson, Provenance};
 use sous::session::notices::Level;
 use sous::session::rehearsal::Scope;
 use sous::session::{
-    Command, Edge, EdgeDrag, ImportFormat, Session, Span, StepsFormat, StudioOptions,
+    Annotations, Command, Edge, EdgeDrag, Session, Span, StepsFormat, StudioOptions,
 };
 
 fn root() -> PathBuf {
@@ -282,7 +282,7 @@ fn steps_are_exported_the_lesson_saved_and_bad_files_become_messages() {
     // An import that is not a CSV: a message naming the file, the lesson unchanged.
     let bad = dir.path().join("bad.csv");
     std::fs::write(&bad, "not,an,epic\nfile\n").unwrap();
-    s.apply(Command::Import(bad.clone(), ImportFormat::EpicCsv));
+    s.apply(Command::Import(bad.clone(), Annotations::EpicCsv));
     assert!(has_message(&s, Level::Error, "cannot import"));
     assert!(has_message(&s, Level::Error, &bad.display().to_string()));
     assert_eq!(spans(&s).len(), 3);

@@ -282,24 +282,17 @@ fn import(
             .map(|s| s.to_string_lossy().into_owned())
     });
     let (id, segments) = match format {
-        ImportFormat::EpicCsv => {
-            let rows =
-                crate::data::read_epic_rows(file, &vocab, crate::data::UnknownClasses::Refuse)?;
-            let (id, chosen) =
-                crate::data::of_video(&rows, |r| r.video_id.as_str(), wanted.as_deref(), file)?;
-            if let Some(p) = &probe
-                && p.frames > 0
-            {
-                crate::data::check_rows_within(&chosen, file, p.frames, p.duration_secs)?;
-            }
-            (id, crate::data::segments_from_rows(&chosen))
-        }
-        ImportFormat::Youcook => {
-            let clips = crate::data::youcook_clips(file, None)?;
-            let (id, chosen) =
-                crate::data::of_video(&clips, |c| c.video_id.as_str(), wanted.as_deref(), file)?;
-            (id, crate::data::segments_from_clips(&chosen))
-        }
+        ImportFormat::EpicCsv | ImportFormat::Youcook => crate::data::segments_of_video(
+            file,
+            if format == ImportFormat::Youcook {
+                crate::data::Annotations::YouCookJson
+            } else {
+                crate::data::Annotations::EpicCsv
+            },
+            &vocab,
+            wanted.as_deref(),
+            probe.as_ref().map(|p| (p.frames, p.duration_secs)),
+        )?,
         ImportFormat::Cues => {
             let track = crate::media::subtitles::read(file)?;
             let id = file

@@ -171,3 +171,42 @@ pub fn segments_from_clips(clips: &[&Clip]) -> Vec<Segment> {
     segments.sort_by(|a, b| a.start_secs.total_cmp(&b.start_secs));
     segments
 }
+
+/// The annotation files a video's segments are imported from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Annotations {
+    /// An EPIC-KITCHENS-100 annotation CSV, or sous's own EPIC CSV export.
+    EpicCsv,
+    /// YouCookII annotations (youcookii_annotations_trainval.json).
+    YouCookJson,
+}
+
+/// The segments of one video in an annotation file: the video `wanted` (a file stem), else
+/// the file's only video. EPIC rows of that video must lie within `video` (its frame count
+/// and duration) when it is given. Returns the video id and its segments, in time order.
+pub fn segments_of_video(
+    path: &Path,
+    format: Annotations,
+    vocab: &crate::steps::Vocabulary,
+    wanted: Option<&str>,
+    video: Option<(u64, f64)>,
+) -> Result<(String, Vec<Segment>), DataError> {
+    match format {
+        Annotations::EpicCsv => {
+            let rows = super::read_epic_rows(path, vocab, super::UnknownClasses::Refuse)?;
+            let (id, chosen) = of_video(&rows, |r| r.video_id.as_str(), wanted, path)?;
+            // The rows are bounded by the video when they are of it.
+            if let Some((frames, duration)) =
+                video.filter(|(f, _)| *f > 0 && wanted.is_none_or(|w| w == id))
+            {
+                check_rows_within(&chosen, path, frames, duration)?;
+            }
+            Ok((id, segments_from_rows(&chosen)))
+        }
+        Annotations::YouCookJson => {
+            let clips = super::youcook_clips(path, None)?;
+            let (id, chosen) = of_video(&clips, |c| c.video_id.as_str(), wanted, path)?;
+            Ok((id, segments_from_clips(&chosen)))
+        }
+    }
+}

@@ -8,7 +8,10 @@ mod manifest;
 mod youcook;
 
 pub use epic::{EpicOptions, EpicRow, SousColumns, UnknownClasses, epic_clips, read_epic_rows};
-pub use import::{check_rows_within, of_video, segments_from_clips, segments_from_rows};
+pub use import::{
+    Annotations, check_rows_within, of_video, segments_from_clips, segments_from_rows,
+    segments_of_video,
+};
 pub use lessons::{LessonSegments, find_lessons, lesson_clips};
 pub use manifest::{Clip, DataError, FeaturePaths, read_manifest, write_manifest};
 pub use youcook::youcook_clips;

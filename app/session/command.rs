@@ -4,16 +4,8 @@
 use std::path::PathBuf;
 
 use super::rehearsal::Scope;
+use crate::data::Annotations;
 use crate::model::lesson_gen::Streams;
-
-/// The annotation files segments are imported from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ImportFormat {
-    /// EPIC-KITCHENS-100 CSV (also sous's own CSV export).
-    EpicCsv,
-    /// YouCookII JSON.
-    YouCookJson,
-}
 
 /// The forms the steps are exported in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -73,7 +65,7 @@ pub enum Command {
     SaveAs(PathBuf),
     /// A new lesson beside a video, opened at once.
     NewFromVideo(PathBuf),
-    Import(PathBuf, ImportFormat),
+    Import(PathBuf, Annotations),
     ExportSteps(PathBuf, StepsFormat),
     ExportPlan(PathBuf, PlanFormat),
     /// The answer to "this lesson names files outside its folder": open it or not.

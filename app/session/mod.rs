@@ -19,7 +19,8 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-pub use command::{Command, Edge, EdgeDrag, ImportFormat, PlanFormat, Span, StepsFormat};
+pub use crate::data::Annotations;
+pub use command::{Command, Edge, EdgeDrag, PlanFormat, Span, StepsFormat};
 
 use self::clock::{AudioJob, AudioOut, Clock, decode_audio};
 use self::document::{Autosaved, Document, When, pending_autosave};
@@ -30,7 +31,7 @@ use self::notices::Notices;
 use self::recent::Recent;
 use self::rehearsal::{Rehearsal, Scope};
 use self::teacher::Teacher;
-use crate::data::UnknownClasses;
+use crate::data::segments_of_video;
 use crate::lesson::{Lesson, LessonError, LoadedLesson, Provenance, Segment, StepEntry, export};
 use crate::media::Probe;
 use crate::model::lesson_gen::{Ended, Keep, Streams};
@@ -812,7 +813,7 @@ impl Session {
 
     /// Imports the segments of this lesson's video from annotations (EPIC CSV, sous's own
     /// EPIC CSV export, or YouCookII JSON), appended as an undoable edit.
-    pub fn import_segments(&mut self, path: &Path, format: ImportFormat) {
+    pub fn import_segments(&mut self, path: &Path, format: Annotations) {
         let video_stem = self
             .doc
             .lesson()
@@ -821,31 +822,11 @@ impl Session {
             .and_then(|v| Path::new(v).file_stem())
             .map(|s| s.to_string_lossy().into_owned());
         let wanted = video_stem.as_deref();
-        let imported = if format == ImportFormat::YouCookJson {
-            crate::data::youcook_clips(path, None).and_then(|clips| {
-                let (id, chosen) =
-                    crate::data::of_video(&clips, |c| c.video_id.as_str(), wanted, path)?;
-                Ok((id, crate::data::segments_from_clips(&chosen)))
-            })
-        } else {
-            let probe = self
-                .video
-                .as_ref()
-                .map(|v| (v.probe.frames, v.probe.duration_secs));
-            crate::data::read_epic_rows(path, &self.vocab, UnknownClasses::Refuse).and_then(
-                |rows| {
-                    let (id, chosen) =
-                        crate::data::of_video(&rows, |r| r.video_id.as_str(), wanted, path)?;
-                    // The rows are bounded by the lesson's video when they are of it.
-                    if let Some((frames, duration)) =
-                        probe.filter(|(f, _)| *f > 0 && wanted == Some(id.as_str()))
-                    {
-                        crate::data::check_rows_within(&chosen, path, frames, duration)?;
-                    }
-                    Ok((id, crate::data::segments_from_rows(&chosen)))
-                },
-            )
-        };
+        let video = self
+            .video
+            .as_ref()
+            .map(|v| (v.probe.frames, v.probe.duration_secs));
+        let imported = segments_of_video(path, format, &self.vocab, wanted, video);
         let (id, segments) = match imported {
             Ok(found) => found,
             Err(e) => {

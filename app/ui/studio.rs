@@ -16,7 +16,7 @@ use super::status::{help_ui, outside_ui, status_ui};
 use super::steps_editor::{restore_prompt_ui, steps_ui};
 use super::teacher::teacher_ui;
 use super::timeline::{CUE_LANE_H, TimelineState, timeline_ui};
-use crate::session::{Command, ImportFormat, PlanFormat, Session, StepsFormat, StudioOptions};
+use crate::session::{Annotations, Command, PlanFormat, Session, StepsFormat, StudioOptions};
 
 /// A file dialog through rfd (the desktop's portal).
 pub fn rfd_picker() -> Picker {
@@ -155,8 +155,8 @@ impl Studio {
             Pick::OpenLesson => Command::Open(path),
             Pick::SaveLessonAs => Command::SaveAs(path),
             Pick::NewFromVideo => Command::NewFromVideo(path),
-            Pick::ImportEpic => Command::Import(path, ImportFormat::EpicCsv),
-            Pick::ImportYouCook => Command::Import(path, ImportFormat::YouCookJson),
+            Pick::ImportEpic => Command::Import(path, Annotations::EpicCsv),
+            Pick::ImportYouCook => Command::Import(path, Annotations::YouCookJson),
             Pick::ExportStepsCsv => Command::ExportSteps(path, StepsFormat::EpicCsv),
             Pick::ExportStepsJson => Command::ExportSteps(path, StepsFormat::Json),
             Pick::ExportPlanCsv => Command::ExportPlan(path, PlanFormat::Csv),
