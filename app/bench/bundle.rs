@@ -430,13 +430,16 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
         clips: steps_test.len(),
         scores,
     });
-    let skills = SkillLibrary::bundled().map_err(|e| BenchError::Invalid(e.to_string()))?;
+    let skills = std::sync::Arc::new(
+        SkillLibrary::bundled().map_err(|e| BenchError::Invalid(e.to_string()))?,
+    );
+    let shared_vocab = std::sync::Arc::new(vocab.clone());
     let simulated = in_test
         .iter()
         .zip(&steps)
         .filter(|(e, s)| {
             let scene = opts.data.join("scenes").join(format!("{}.json", e.id));
-            simulate_steps(&scene, vocab, &skills, s)
+            simulate_steps(&scene, &shared_vocab, &skills, s)
         })
         .count();
     if let Some(alone) = network_alone {

@@ -15,6 +15,7 @@
 
 use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use candle_core::Device;
 use rand::{Rng, SeedableRng};
@@ -33,8 +34,9 @@ use crate::model::train::{
 };
 use crate::model::vocab::ActionVocab;
 use crate::model::{DecodeOptions, Model, ModelConfig, checkpoint};
-use crate::motion::planner::{PlanOptions, plan_text};
+use crate::motion::planner::PlanOptions;
 use crate::motion::skills::SkillLibrary;
+use crate::motion::workbench::Workbench;
 use crate::scene::Scene;
 use crate::sim::{SimOptions, simulate};
 use crate::steps::Vocabulary;
@@ -210,7 +212,8 @@ pub fn run(vocab: &Vocabulary, opts: &RunOptions) -> Result<RunResults, BenchErr
 
     let device = Device::Cpu;
     let meteor = Meteor::english();
-    let skills = SkillLibrary::bundled().map_err(|e| BenchError::Invalid(e.to_string()))?;
+    let skills = Arc::new(SkillLibrary::bundled().map_err(|e| BenchError::Invalid(e.to_string()))?);
+    let shared_vocab = Arc::new(vocab.clone());
     let data_path = opts.data.join("ego.jsonl");
     let none = HashSet::new();
     let plain = DecodeOptions::within(vocab, &actions, None);
@@ -457,7 +460,12 @@ pub fn run(vocab: &Vocabulary, opts: &RunOptions) -> Result<RunResults, BenchErr
                         let success = match sim_cache.get(&key) {
                             Some(&s) => s,
                             None => {
-                                let s = simulate_steps(&scene_path(&e.id), vocab, &skills, steps);
+                                let s = simulate_steps(
+                                    &scene_path(&e.id),
+                                    &shared_vocab,
+                                    &skills,
+                                    steps,
+                                );
                                 sim_cache.insert(key, s);
                                 s
                             }
@@ -610,20 +618,23 @@ impl<'a> Scorer<'a> {
 /// Plans steps in a scene and simulates them: true when every step and the plan succeed.
 pub(super) fn simulate_steps(
     scene_path: &Path,
-    vocab: &Vocabulary,
-    skills: &SkillLibrary,
+    vocab: &Arc<Vocabulary>,
+    skills: &Arc<SkillLibrary>,
     steps: &str,
 ) -> bool {
+    if steps.trim().is_empty() {
+        return false;
+    }
     let Ok(scene) = Scene::load(scene_path, vocab) else {
         return false;
     };
-    let Ok(robot) = crate::motion::workbench::load_robot(&scene, scene_path) else {
+    let Ok(wb) = Workbench::new(scene_path, scene, Arc::clone(skills), Arc::clone(vocab)) else {
         return false;
     };
-    let Ok(plan) = plan_text(&robot, &scene, skills, vocab, steps, PlanOptions::default()) else {
+    let Ok(plan) = wb.plan(steps, None, PlanOptions::default()) else {
         return false;
     };
-    if !plan.success || steps.trim().is_empty() {
+    if !plan.success {
         return false;
     }
     let options = SimOptions {
@@ -631,7 +642,7 @@ pub(super) fn simulate_steps(
         particles: Some(40),
         ..SimOptions::default()
     };
-    simulate(&scene, &robot, &plan, None, &options, None)
+    simulate(&wb.scene, &wb.robot, &plan, None, &options, None)
         .map(|r| r.success && r.steps.iter().all(|s| s.success))
         .unwrap_or(false)
 }

@@ -30,7 +30,8 @@ pub struct Workbench {
     pub scene_path: PathBuf,
     pub scene: Scene,
     pub robot: Robot,
-    pub skills: SkillLibrary,
+    /// Shared: workbenches of many scenes use one library (fitting its DMPs takes a while).
+    pub skills: Arc<SkillLibrary>,
     pub vocab: Arc<Vocabulary>,
 }
 
@@ -47,14 +48,14 @@ impl Workbench {
             Some(dir) => SkillLibrary::load(dir)?,
             None => SkillLibrary::bundled()?,
         };
-        Self::new(scene_path, scene, skills, vocab)
+        Self::new(scene_path, scene, Arc::new(skills), vocab)
     }
 
     /// A workbench of a scene already read (its robot loaded beside `scene_path`).
     pub fn new(
         scene_path: &Path,
         scene: Scene,
-        skills: SkillLibrary,
+        skills: Arc<SkillLibrary>,
         vocab: Arc<Vocabulary>,
     ) -> Result<Self, WorkbenchError> {
         let robot = load_robot(&scene, scene_path)?;
