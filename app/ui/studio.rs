@@ -244,15 +244,23 @@ impl Studio {
     /// One frame of the whole studio.
     pub fn ui(&mut self, ui: &mut egui::Ui) {
         let ctx = ui.ctx().clone();
+        // A second pass of the same frame (after commands) draws again; time does not move.
+        let first_pass = ctx.current_pass_index() == 0;
         let now = Instant::now();
-        if let Some(last) = self.last_frame {
-            self.frame_secs.push(now.duration_since(last).as_secs_f64());
-            if self.frame_secs.len() > 100_000 {
-                self.frame_secs.drain(..50_000);
+        if first_pass {
+            if let Some(last) = self.last_frame {
+                self.frame_secs.push(now.duration_since(last).as_secs_f64());
+                if self.frame_secs.len() > 100_000 {
+                    self.frame_secs.drain(..50_000);
+                }
             }
+            self.last_frame = Some(now);
         }
-        self.last_frame = Some(now);
-        let dt = f64::from(ctx.input(|i| i.stable_dt)).clamp(0.0, 0.1);
+        let dt = if first_pass {
+            f64::from(ctx.input(|i| i.stable_dt)).clamp(0.0, 0.1)
+        } else {
+            0.0
+        };
         self.session.begin_frame(dt);
         self.follow_media();
         let mut out = Outbox::default();
