@@ -3,6 +3,7 @@
 //! docs/features.md for the extractors and the layout.
 
 pub mod audio;
+pub mod batch;
 pub mod clip;
 mod extract;
 mod folder;

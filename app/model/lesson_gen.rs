@@ -394,3 +394,41 @@ fn load_feature_folder(dir: &Path) -> Result<Vec<LoadedFeatures>, GenerateError>
         .map(|s| LoadedFeatures::load_segment(dir, s).map_err(GenerateError::from))
         .collect()
 }
+
+/// Extracts a lesson's features into `out` (`sous features extract --lesson`): its video (else
+/// its narration) whole and each of its segments, with their subtitles.
+pub fn extract_lesson_folder(
+    path: &Path,
+    options: &crate::features::batch::ExtractorOptions,
+    out: &Path,
+) -> Result<crate::features::Manifest, GenerateError> {
+    let lesson = LoadedLesson::load(path)?;
+    let track = lesson.subtitle_track()?;
+    let whole = track
+        .as_ref()
+        .map(|t| t.text_between(f64::NEG_INFINITY, f64::INFINITY))
+        .filter(|t| !t.is_empty());
+    let segment_texts = lesson.segment_subtitles()?;
+    let segments = segment_specs(&lesson, &segment_texts);
+    let mut texts = segment_texts;
+    texts.push(whole.clone());
+    let extractor = options.extractor(&texts)?;
+    let (source, features) = match (&lesson.lesson.video, &lesson.lesson.audio) {
+        (Some(video), _) => (video.clone(), extractor.video(&lesson.resolve(video))?),
+        (None, Some(audio)) => (audio.clone(), extractor.audio_file(&lesson.resolve(audio))?),
+        (None, None) => {
+            return Err(GenerateError::at(
+                &lesson.path,
+                "the lesson has neither a video nor an audio file to take features from",
+            ));
+        }
+    };
+    Ok(crate::features::write_folder(
+        out,
+        &source,
+        &features,
+        &extractor,
+        whole.as_deref(),
+        &segments,
+    )?)
+}
