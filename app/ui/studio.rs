@@ -177,13 +177,6 @@ impl Studio {
         }
     }
 
-    /// Asks the picker for `pick` and applies the answer (what the menus do).
-    pub fn pick_and_apply(&mut self, pick: Pick) {
-        if let Some(command) = self.pick(pick) {
-            self.session.apply(command);
-        }
-    }
-
     /// Keyboard shortcuts (not while a text field has the keyboard), as commands.
     fn keys(&mut self, ctx: &egui::Context, out: &mut Outbox) {
         let undo = KeyboardShortcut::new(Modifiers::COMMAND, Key::Z);
