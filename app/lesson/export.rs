@@ -7,7 +7,25 @@ use super::{Lesson, LessonError, Provenance};
 use crate::steps::{Step, Vocabulary};
 
 /// The steps of every segment parsed against `vocab`.
-fn parsed(lesson: &Lesson, vocab: &Vocabulary) -> Result<Vec<Vec<Step>>, String> {
+/// Why steps cannot be exported.
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    #[error("segment {segment}: {source}")]
+    Step {
+        /// The segment, from 1.
+        segment: usize,
+        #[source]
+        source: crate::steps::StepError,
+    },
+    #[error("the frame rate {0} is not a positive number")]
+    FrameRate(f64),
+    #[error("cannot write the CSV: {0}")]
+    Csv(String),
+    #[error("cannot write the JSON: {0}")]
+    Json(#[from] serde_json::Error),
+}
+
+fn parsed(lesson: &Lesson, vocab: &Vocabulary) -> Result<Vec<Vec<Step>>, ExportError> {
     lesson
         .segments
         .iter()
@@ -16,7 +34,10 @@ fn parsed(lesson: &Lesson, vocab: &Vocabulary) -> Result<Vec<Vec<Step>>, String>
             s.steps
                 .iter()
                 .map(|e| {
-                    Step::parse(&e.step, vocab).map_err(|err| format!("segment {}: {err}", si + 1))
+                    Step::parse(&e.step, vocab).map_err(|source| ExportError::Step {
+                        segment: si + 1,
+                        source,
+                    })
                 })
                 .collect()
         })
@@ -71,15 +92,16 @@ pub fn steps_csv(
     video_id: &str,
     fps: f64,
     vocab: &Vocabulary,
-) -> Result<String, String> {
+) -> Result<String, ExportError> {
     if !(fps.is_finite() && fps > 0.0) {
-        return Err(format!("the frame rate {fps} is not a positive number"));
+        return Err(ExportError::FrameRate(fps));
     }
     let steps = parsed(lesson, vocab)?;
     let participant = video_id.split('_').next().unwrap_or(video_id);
     let mut w = csv::Writer::from_writer(Vec::new());
+    let csv_error = |e: csv::Error| ExportError::Csv(e.to_string());
     w.write_record(EPIC_COLUMNS.iter().chain(&SOUS_COLUMNS))
-        .map_err(|e| e.to_string())?;
+        .map_err(csv_error)?;
     let mut n = 0;
     for (si, (segment, steps)) in lesson.segments.iter().zip(&steps).enumerate() {
         for (step, entry) in steps.iter().zip(&segment.steps) {
@@ -111,12 +133,14 @@ pub fn steps_csv(
                 segment.subtitle.clone().unwrap_or_default(),
                 segment.caption.clone().unwrap_or_default(),
             ])
-            .map_err(|e| e.to_string())?;
+            .map_err(csv_error)?;
             n += 1;
         }
     }
-    let bytes = w.into_inner().map_err(|e| e.to_string())?;
-    String::from_utf8(bytes).map_err(|e| e.to_string())
+    let bytes = w
+        .into_inner()
+        .map_err(|e| ExportError::Csv(e.to_string()))?;
+    String::from_utf8(bytes).map_err(|e| ExportError::Csv(e.to_string()))
 }
 
 fn provenance_name(p: Provenance) -> &'static str {
@@ -181,7 +205,7 @@ struct JsonSegment {
 }
 
 /// The segments and their steps, with class ids, as JSON.
-pub fn steps_json(lesson: &Lesson, vocab: &Vocabulary) -> Result<String, String> {
+pub fn steps_json(lesson: &Lesson, vocab: &Vocabulary) -> Result<String, ExportError> {
     let steps = parsed(lesson, vocab)?;
     let segments: Vec<JsonSegment> = lesson
         .segments
@@ -209,7 +233,7 @@ pub fn steps_json(lesson: &Lesson, vocab: &Vocabulary) -> Result<String, String>
         "title": lesson.metadata.title,
         "segments": segments,
     }))
-    .map_err(|e| e.to_string())
+    .map_err(ExportError::from)
 }
 
 /// Checks that a lesson can be exported: every step must parse.
@@ -220,10 +244,10 @@ pub fn check_exportable(
 ) -> Result<(), LessonError> {
     parsed(lesson, vocab)
         .map(|_| ())
-        .map_err(|message| LessonError::Invalid {
+        .map_err(|e| LessonError::Invalid {
             path: path.to_path_buf(),
             json_path: String::new(),
-            message,
+            message: e.to_string(),
         })
 }
 
@@ -280,6 +304,7 @@ mod tests {
         assert!(
             steps_csv(&lesson, "v1", 50.0, &vocab)
                 .unwrap_err()
+                .to_string()
                 .contains("nothingness")
         );
         assert!(steps_csv(&lesson, "v1", f64::NAN, &vocab).is_err());

@@ -76,22 +76,34 @@ pub struct AudioOut<B: Backend = DefaultBackend> {
     handle: StaticSoundHandle,
 }
 
+/// Why the sound cannot be played.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum SoundError {
+    #[error("no audio output device ({0}); playing without sound")]
+    NoDevice(String),
+    #[error("the audio could not be played: {0}")]
+    Play(String),
+}
+
 impl AudioOut<DefaultBackend> {
     /// Opens the default output device and loads `samples` (mono) paused at the start.
-    pub fn new(samples: &[f32]) -> Result<Self, String> {
+    pub fn new(samples: &[f32]) -> Result<Self, SoundError> {
         crate::media::quiet_sound_library();
         Self::with_settings(samples, AudioManagerSettings::default())
-            .map_err(|e| format!("no audio output device ({e}); playing without sound"))
     }
 }
 
 impl<B: Backend> AudioOut<B> {
     /// Loads `samples` (mono, at the decoding rate) paused at the start on a backend.
-    pub fn with_settings(samples: &[f32], settings: AudioManagerSettings<B>) -> Result<Self, String>
+    pub fn with_settings(
+        samples: &[f32],
+        settings: AudioManagerSettings<B>,
+    ) -> Result<Self, SoundError>
     where
         B::Error: std::fmt::Debug,
     {
-        let mut manager = AudioManager::<B>::new(settings).map_err(|e| format!("{e:?}"))?;
+        let mut manager =
+            AudioManager::<B>::new(settings).map_err(|e| SoundError::NoDevice(format!("{e:?}")))?;
         let frames: Arc<[kira::Frame]> = samples
             .iter()
             .map(|&s| kira::Frame { left: s, right: s })
@@ -104,7 +116,7 @@ impl<B: Backend> AudioOut<B> {
         };
         let mut handle = manager
             .play(data)
-            .map_err(|e| format!("the audio could not be played: {e}"))?;
+            .map_err(|e| SoundError::Play(e.to_string()))?;
         // Paused at once: the default tween would let a few milliseconds play.
         handle.pause(Tween {
             duration: std::time::Duration::ZERO,

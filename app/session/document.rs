@@ -40,6 +40,11 @@ pub struct Document {
     autosave_due: Option<Instant>,
 }
 
+/// The cues cannot be edited: the lesson's subtitle file could not be read (why).
+#[derive(Debug, Clone, thiserror::Error)]
+#[error("the subtitles cannot be edited: {0}")]
+pub struct CuesLocked(pub String);
+
 /// When the autosave is written.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum When {
@@ -127,9 +132,13 @@ impl Document {
     /// Edits the cues (kept sorted by start); the first cue of a lesson without subtitles
     /// gives it `subtitles.srt`. Refused, with the reason, when the subtitle file cannot be
     /// read.
-    pub fn edit_cues(&mut self, label: &str, f: impl FnOnce(&mut Vec<Cue>)) -> Result<(), String> {
+    pub fn edit_cues(
+        &mut self,
+        label: &str,
+        f: impl FnOnce(&mut Vec<Cue>),
+    ) -> Result<(), CuesLocked> {
         if let Some(e) = &self.cues_error {
-            return Err(format!("the subtitles cannot be edited: {e}"));
+            return Err(CuesLocked(e.clone()));
         }
         let before = self.snapshot();
         let track = self.cues.get_or_insert_with(SubtitleTrack::default);

@@ -864,7 +864,8 @@ impl Session {
         let text = match format {
             StepsFormat::Json => export::steps_json(lesson, &self.vocab),
             StepsFormat::EpicCsv => export::steps_csv(lesson, &video_id, fps, &self.vocab),
-        };
+        }
+        .map_err(|e| e.to_string());
         self.write_export(path, text);
     }
 
@@ -1298,7 +1299,7 @@ impl Session {
                     if self.options.audio && wait == Wait::No {
                         match AudioOut::new(&audio.samples) {
                             Ok(out) => self.clock.attach_audio(Box::new(out)),
-                            Err(e) => self.notices.warn(e),
+                            Err(e) => self.notices.warn(e.to_string()),
                         }
                     }
                     self.waveform = audio.waveform;

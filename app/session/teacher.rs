@@ -138,7 +138,7 @@ impl Session {
         match self.doc.edit_cues(label, f) {
             Ok(()) => true,
             Err(e) => {
-                self.notices.warn(e);
+                self.notices.warn(e.to_string());
                 false
             }
         }
@@ -240,7 +240,7 @@ impl Session {
                 c.text = text;
             }
         }) {
-            self.notices.warn(e);
+            self.notices.warn(e.to_string());
         }
         self.note_text_edit("edit cue", i);
     }
@@ -403,7 +403,7 @@ impl Session {
                 let n = cues.len();
                 let old = self.doc.cues().map_or(0, |c| c.cues().len());
                 if let Err(e) = self.doc.edit_cues("transcribe", |c| *c = cues) {
-                    self.notices.warn(e);
+                    self.notices.warn(e.to_string());
                     return;
                 }
                 self.teacher.selected_cue = Some(0);
