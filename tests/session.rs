@@ -2,44 +2,17 @@
 //! no GPU: edits and their undo steps, edge drags on frames, steps and their provenance,
 //! the rehearsal in both scopes, files in and out, and bad input as messages.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use std::path::Path;
 
 use sous::lesson::{LoadedLesson, Provenance};
 use sous::session::notices::Level;
 use sous::session::rehearsal::Scope;
-use sous::session::{
-    Annotations, Command, Edge, EdgeDrag, Session, Span, StepsFormat, StudioOptions,
-};
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-/// A copy of a test lesson in a temporary folder.
-fn lesson_copy(name: &str) -> (tempfile::TempDir, PathBuf) {
-    let dir = tempfile::tempdir().unwrap();
-    let lesson = dir.path().join(name);
-    std::fs::create_dir_all(&lesson).unwrap();
-    for entry in std::fs::read_dir(root().join("tests/data/lessons").join(name)).unwrap() {
-        let entry = entry.unwrap();
-        std::fs::copy(entry.path(), lesson.join(entry.file_name())).unwrap();
-    }
-    (dir, lesson)
-}
+use sous::session::{Annotations, Command, Edge, EdgeDrag, Session, Span, StepsFormat};
 
 fn session(lesson: &Path) -> Session {
-    Session::new(StudioOptions {
-        lesson: lesson.to_path_buf(),
-        model: None,
-        audio: false,
-        epic_dir: None,
-        recent_file: None,
-        settings_file: None,
-        default_scene: Some(root().join("assets/scenes/kitchen.json")),
-        whisper: None,
-        models_dir: None,
-        bundled_model: None,
-    })
+    Session::new(common::studio_options(lesson, None))
 }
 
 fn spans(s: &Session) -> Vec<(f64, f64)> {
@@ -68,7 +41,7 @@ fn has_message(s: &Session, level: Level, text: &str) -> bool {
 
 #[test]
 fn segments_are_split_merged_deleted_added_and_each_edit_is_one_undo_step() {
-    let (_dir, lesson) = lesson_copy("cereal");
+    let (_dir, lesson) = common::lesson_copy("cereal");
     let mut s = session(&lesson);
     assert_eq!(spans(&s), [(0.0, 3.9), (3.9, 7.8), (7.8, 14.0)]);
     assert_eq!(s.selected, Some(0));
@@ -122,7 +95,7 @@ fn segments_are_split_merged_deleted_added_and_each_edit_is_one_undo_step() {
 
 #[test]
 fn an_edge_drag_snaps_to_frames_stops_at_the_neighbour_and_is_one_undo_step() {
-    let (_dir, lesson) = lesson_copy("cereal");
+    let (_dir, lesson) = common::lesson_copy("cereal");
     let mut s = session(&lesson);
     let span = Span::Segment(0);
     s.apply(Command::Select(2));
@@ -177,7 +150,7 @@ fn an_edge_drag_snaps_to_frames_stops_at_the_neighbour_and_is_one_undo_step() {
 
 #[test]
 fn steps_are_edited_added_moved_and_deleted_and_a_changed_generated_step_becomes_edited() {
-    let (_dir, lesson) = lesson_copy("cereal");
+    let (_dir, lesson) = common::lesson_copy("cereal");
     let mut s = session(&lesson);
     s.apply(Command::SetStep {
         segment: 2,
@@ -243,7 +216,7 @@ fn steps_are_edited_added_moved_and_deleted_and_a_changed_generated_step_becomes
 
 #[test]
 fn the_rehearsal_plans_and_simulates_the_selected_segment_then_the_whole_lesson() {
-    let (_dir, lesson) = lesson_copy("cereal");
+    let (_dir, lesson) = common::lesson_copy("cereal");
     let mut s = session(&lesson);
     assert!(s.workbench.is_some(), "{:?}", s.notices.items());
     s.wait_background();
@@ -269,7 +242,7 @@ fn the_rehearsal_plans_and_simulates_the_selected_segment_then_the_whole_lesson(
 
 #[test]
 fn steps_are_exported_the_lesson_saved_and_bad_files_become_messages() {
-    let (dir, lesson) = lesson_copy("cereal");
+    let (dir, lesson) = common::lesson_copy("cereal");
     let mut s = session(&lesson);
     let json = dir.path().join("steps.json");
     s.apply(Command::ExportSteps(json.clone(), StepsFormat::Json));

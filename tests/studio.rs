@@ -23,31 +23,13 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// A copy of a sample lesson in a temporary folder (edits and saves stay there).
+/// A copy of a test lesson in a temporary folder (edits and saves stay there).
 fn sample_copy(name: &str) -> (tempfile::TempDir, PathBuf) {
-    let dir = tempfile::tempdir().unwrap();
-    let lesson = dir.path().join(name);
-    std::fs::create_dir_all(&lesson).unwrap();
-    for entry in std::fs::read_dir(root().join("tests/data/lessons").join(name)).unwrap() {
-        let entry = entry.unwrap();
-        std::fs::copy(entry.path(), lesson.join(entry.file_name())).unwrap();
-    }
-    (dir, lesson)
+    common::lesson_copy(name)
 }
 
 fn options(lesson: &Path, model: Option<PathBuf>) -> StudioOptions {
-    StudioOptions {
-        lesson: lesson.to_path_buf(),
-        model,
-        audio: false,
-        epic_dir: None,
-        recent_file: None,
-        settings_file: None,
-        default_scene: Some(root().join("assets/scenes/kitchen.json")),
-        whisper: None,
-        models_dir: None,
-        bundled_model: None,
-    }
+    common::studio_options(lesson, model)
 }
 
 fn harness(studio: Studio) -> Harness<'static, StudioApp> {

@@ -151,12 +151,7 @@ fn steps_track(lesson: &Lesson) -> SubtitleTrack {
             .map(|s| Cue {
                 start_secs: s.start_secs,
                 end_secs: s.end_secs.max(s.start_secs),
-                text: s
-                    .steps
-                    .iter()
-                    .map(|e| e.step.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", "),
+                text: s.steps_text(),
             })
             .collect(),
     )

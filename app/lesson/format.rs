@@ -49,6 +49,18 @@ pub struct Segment {
     pub subtitle: Option<String>,
 }
 
+impl Segment {
+    /// The segment's steps in their text form, `take bowl, put bowl top` (what the planner
+    /// reads).
+    pub fn steps_text(&self) -> String {
+        self.steps
+            .iter()
+            .map(|e| e.step.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+}
+
 /// One segment per cue with text (a teacher's sentence becomes a segment to generate
 /// steps for), in time order.
 pub fn segments_from_cues(cues: &[crate::media::subtitles::Cue]) -> Vec<Segment> {

@@ -953,13 +953,7 @@ impl Session {
             (Scope::Segment, Some(i)) => self.doc.lesson().segments
                 [..i.min(self.doc.lesson().segments.len())]
                 .iter()
-                .map(|s| {
-                    s.steps
-                        .iter()
-                        .map(|e| e.step.as_str())
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                })
+                .map(Segment::steps_text)
                 .collect(),
             _ => Vec::new(),
         }

@@ -163,13 +163,7 @@ pub fn rehearse_lesson(
         .lesson
         .segments
         .iter()
-        .map(|s| {
-            s.steps
-                .iter()
-                .map(|e| e.step.as_str())
-                .collect::<Vec<_>>()
-                .join(", ")
-        })
+        .map(crate::lesson::Segment::steps_text)
         .collect();
     let Some(n) = segment else {
         let task = lesson

@@ -21,3 +21,37 @@ pub fn copy_dir(from: &Path, to: &Path) {
         }
     }
 }
+
+/// The project's folder.
+pub fn root() -> std::path::PathBuf {
+    std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A copy of a hand-written test lesson (`tests/data/lessons/NAME`) in a temporary folder, so
+/// that edits and saves stay there.
+pub fn lesson_copy(name: &str) -> (tempfile::TempDir, std::path::PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let lesson = dir.path().join(name);
+    copy_dir(&root().join("tests/data/lessons").join(name), &lesson);
+    (dir, lesson)
+}
+
+/// What the studio's tests open a lesson with: no sound, nothing remembered between runs,
+/// the bundled kitchen as the scene of lessons that name none.
+pub fn studio_options(
+    lesson: &Path,
+    model: Option<std::path::PathBuf>,
+) -> sous::session::StudioOptions {
+    sous::session::StudioOptions {
+        lesson: lesson.to_path_buf(),
+        model,
+        audio: false,
+        epic_dir: None,
+        recent_file: None,
+        settings_file: None,
+        default_scene: Some(root().join("assets/scenes/kitchen.json")),
+        whisper: None,
+        models_dir: None,
+        bundled_model: None,
+    }
+}
