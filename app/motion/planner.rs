@@ -30,6 +30,74 @@ pub enum PlanError {
     Steps(#[from] crate::steps::StepError),
 }
 
+/// Why one step cannot be performed. The plan goes on without it and reports the reason
+/// (`StepReport::reason`).
+#[derive(Debug, thiserror::Error)]
+pub enum StepFailure {
+    #[error("no skill for the verb '{0}'")]
+    NoSkillFor(String),
+    #[error("the skill library has no '{0}'")]
+    NoSkill(String),
+    #[error("skill '{skill}' needs a {target} pose")]
+    NoTarget { skill: String, target: String },
+    #[error("fill needs what to fill it with: 'fill {0} <what>'")]
+    FillWithWhat(String),
+    #[error("pour needs a container: 'pour {0} <container>'")]
+    PourIntoWhat(String),
+    #[error("no {0} in the scene")]
+    NotInScene(String),
+    #[error("no {support} in the scene to put the {object} on")]
+    NoSupport { support: String, object: String },
+    #[error("no {0} in the scene to pour into")]
+    NoContainer(String),
+    #[error("cannot put the {0} on itself")]
+    OnItself(String),
+    #[error("no room for the {object} on the {support}")]
+    NoRoomOn { object: String, support: String },
+    #[error("the step names no place for the {0} and the scene gives it no place_region")]
+    NoPlace(String),
+    #[error("no region '{0}'")]
+    NoRegion(String),
+    #[error("no room for the {object} in the region '{region}'")]
+    NoRoomIn { object: String, region: String },
+    #[error("no place to put it")]
+    Nowhere,
+    #[error("the {0} is not a container")]
+    NotAContainer(String),
+    #[error("the {0} holds nothing to pour")]
+    NothingToPour(String),
+    #[error("nothing is held")]
+    NothingHeld,
+    #[error("the gripper holds the {0}; put it down first")]
+    HandFull(String),
+    #[error("the {0} cannot be grasped")]
+    NotGraspable(String),
+    #[error("the {object} is {across_cm:.1} cm across; the gripper opens to {open_cm:.1} cm")]
+    TooWide {
+        object: String,
+        across_cm: f64,
+        open_cm: f64,
+    },
+    #[error("unreachable: the {skill} skill cannot {what} ({:.3}, {:.3}, {:.3}) for the {object}", at[0], at[1], at[2])]
+    Unreachable {
+        skill: String,
+        /// `reach its Grasp pose`, `bring the gripper to`.
+        what: String,
+        at: [f64; 3],
+        object: String,
+    },
+    #[error(
+        "the plan would have more than {max} samples (dt {dt} s); plan fewer steps or a larger dt"
+    )]
+    TooManySamples { max: usize, dt: f64 },
+    #[error(
+        "skill '{skill}': the joints' velocity limits make a move last {secs:.0} s, more than a phase may ({max} s)"
+    )]
+    TooSlow { skill: String, secs: f64, max: f64 },
+    #[error(transparent)]
+    Dmp(#[from] super::dmp::DmpError),
+}
+
 /// The finger opening of a free gripper (metres per finger).
 const OPEN_FINGER: f64 = 0.04;
 /// How far past an object's surface the fingers close (metres per finger).
@@ -277,13 +345,12 @@ fn phase_path(
     relative: bool,
     duration_secs: f64,
     dt: f64,
-) -> Result<(Vec<f64>, Vec<Isometry3<f64>>), String> {
+) -> Result<(Vec<f64>, Vec<Isometry3<f64>>), StepFailure> {
     let path = if relative {
         dmp.rollout(&dmp.start, &dmp.goal, duration_secs, dt)
     } else {
         dmp.rollout(&pose7(start), &pose7(goal), duration_secs, dt)
-    }
-    .map_err(|e| e.to_string())?;
+    }?;
     let first = pose_of(&path.rows[0]).inverse();
     let poses = path
         .rows
@@ -471,7 +538,7 @@ impl<'a> Planner<'a> {
                 index,
                 step: step.to_string(),
                 ok: outcome.is_ok(),
-                reason: outcome.err(),
+                reason: outcome.err().map(|e| e.to_string()),
             });
         }
         self.retime(&mut state.samples, &mut state.calls);
@@ -495,23 +562,20 @@ impl<'a> Planner<'a> {
         &self.scene.objects[i]
     }
 
-    fn plan_step(&self, state: &mut State, index: usize, step: &Step) -> Result<(), String> {
+    fn plan_step(&self, state: &mut State, index: usize, step: &Step) -> Result<(), StepFailure> {
         let action = self
             .skills
             .verbs
             .get(&step.verb.key)
             .copied()
-            .ok_or_else(|| format!("no skill for the verb '{}'", step.verb.key))?;
+            .ok_or_else(|| StepFailure::NoSkillFor(step.verb.key.clone()))?;
         // `fill bowl cereal` is `pour cereal bowl`.
         let swapped;
         let (action, step) = match action {
             Action::Fill => {
                 let mut pour = step.clone();
                 if pour.nouns.len() < 2 {
-                    return Err(format!(
-                        "fill needs what to fill it with: 'fill {} <what>'",
-                        pour.nouns[0].name()
-                    ));
+                    return Err(StepFailure::FillWithWhat(pour.nouns[0].name().to_string()));
                 }
                 pour.nouns.swap(0, 1);
                 swapped = pour;
@@ -530,7 +594,7 @@ impl<'a> Planner<'a> {
             }
             _ => self
                 .resolve(state, first.name(), &first.key, fresh)
-                .ok_or_else(|| format!("no {} in the scene", first.name()))?,
+                .ok_or_else(|| StepFailure::NotInScene(first.name().to_string()))?,
         };
         let obj = self.object(object);
         match action {
@@ -540,26 +604,22 @@ impl<'a> Planner<'a> {
                     Some(support) => {
                         let s = self
                             .resolve(state, support.name(), &support.key, false)
-                            .ok_or_else(|| {
-                                format!(
-                                    "no {} in the scene to put the {} on",
-                                    support.name(),
-                                    obj.name()
-                                )
+                            .ok_or_else(|| StepFailure::NoSupport {
+                                support: support.name().to_string(),
+                                object: obj.name().to_string(),
                             })?;
                         if s == object {
-                            return Err(format!("cannot put the {} on itself", obj.name()));
+                            return Err(StepFailure::OnItself(obj.name().to_string()));
                         }
                         let top = state.centers[s].z + 0.5 * self.object(s).size[2];
                         let c = state.centers[s];
                         let half = [0.5 * self.object(s).size[0], 0.5 * self.object(s).size[1]];
                         let spots = self.free_spots(state, object, Some(s), [c.x, c.y], half);
                         if spots.is_empty() {
-                            return Err(format!(
-                                "no room for the {} on the {}",
-                                obj.name(),
-                                self.object(s).name()
-                            ));
+                            return Err(StepFailure::NoRoomOn {
+                                object: obj.name().to_string(),
+                                support: self.object(s).name().to_string(),
+                            });
                         }
                         (
                             spots
@@ -574,11 +634,11 @@ impl<'a> Planner<'a> {
                         let region_name = obj
                             .place_region
                             .as_ref()
-                            .ok_or_else(|| format!("the step names no place for the {} and the scene gives it no place_region", obj.name()))?;
+                            .ok_or_else(|| StepFailure::NoPlace(obj.name().to_string()))?;
                         let region = self
                             .scene
                             .region(region_name)
-                            .ok_or_else(|| format!("no region '{region_name}'"))?;
+                            .ok_or_else(|| StepFailure::NoRegion(region_name.clone()))?;
                         let z = self.table_top() + 0.5 * obj.size[2];
                         let spots = self.free_spots(
                             state,
@@ -588,10 +648,10 @@ impl<'a> Planner<'a> {
                             [0.5 * region.size[0], 0.5 * region.size[1]],
                         );
                         if spots.is_empty() {
-                            return Err(format!(
-                                "no room for the {} in the region '{region_name}'",
-                                obj.name()
-                            ));
+                            return Err(StepFailure::NoRoomIn {
+                                object: obj.name().to_string(),
+                                region: region_name.clone(),
+                            });
                         }
                         let skill = match obj.grasp {
                             Some(GraspStyle::Side) => "side_place",
@@ -623,23 +683,23 @@ impl<'a> Planner<'a> {
                         }
                     }
                 }
-                Err(first_error.unwrap_or_else(|| "no place to put it".into()))
+                Err(first_error.unwrap_or(StepFailure::Nowhere))
             }
             Action::Pour | Action::Fill => {
-                let into = step.nouns.get(1).ok_or_else(|| {
-                    format!("pour needs a container: 'pour {} <container>'", obj.name())
-                })?;
+                let into = step
+                    .nouns
+                    .get(1)
+                    .ok_or_else(|| StepFailure::PourIntoWhat(obj.name().to_string()))?;
                 let container = self
                     .resolve(state, into.name(), &into.key, false)
-                    .ok_or_else(|| format!("no {} in the scene to pour into", into.name()))?;
+                    .ok_or_else(|| StepFailure::NoContainer(into.name().to_string()))?;
                 if !self.object(container).container {
-                    return Err(format!(
-                        "the {} is not a container",
-                        self.object(container).name()
+                    return Err(StepFailure::NotAContainer(
+                        self.object(container).name().to_string(),
                     ));
                 }
                 if obj.contents.is_none() {
-                    return Err(format!("the {} holds nothing to pour", obj.name()));
+                    return Err(StepFailure::NothingToPour(obj.name().to_string()));
                 }
                 self.pour(state, index, object, container)
             }
@@ -647,19 +707,23 @@ impl<'a> Planner<'a> {
     }
 
     /// Picks the object unless it is already held.
-    fn ensure_held(&self, state: &mut State, index: usize, object: usize) -> Result<(), String> {
+    fn ensure_held(
+        &self,
+        state: &mut State,
+        index: usize,
+        object: usize,
+    ) -> Result<(), StepFailure> {
         if let Some(h) = &state.held {
             if h.object == object {
                 return Ok(());
             }
-            return Err(format!(
-                "the gripper holds the {}; put it down first",
-                self.object(h.object).name()
+            return Err(StepFailure::HandFull(
+                self.object(h.object).name().to_string(),
             ));
         }
         let obj = self.object(object);
         if !obj.graspable {
-            return Err(format!("the {} cannot be grasped", obj.name()));
+            return Err(StepFailure::NotGraspable(obj.name().to_string()));
         }
         let style = obj.grasp.unwrap_or(GraspStyle::Top);
         let c = state.centers[object];
@@ -702,12 +766,11 @@ impl<'a> Planner<'a> {
         };
         let across = obj.size[0].min(obj.size[1]);
         if !rim_grasp && across > 2.0 * (OPEN_FINGER - SQUEEZE) {
-            return Err(format!(
-                "the {} is {:.1} cm across; the gripper opens to {:.1} cm",
-                obj.name(),
-                100.0 * across,
-                200.0 * OPEN_FINGER
-            ));
+            return Err(StepFailure::TooWide {
+                object: obj.name().to_string(),
+                across_cm: 100.0 * across,
+                open_cm: 200.0 * OPEN_FINGER,
+            });
         }
         // The fingers close a little past the surface: they press on what they hold.
         let width = if rim_grasp {
@@ -757,8 +820,8 @@ impl<'a> Planner<'a> {
         object: usize,
         center: Point3<f64>,
         target: Option<String>,
-    ) -> Result<(), String> {
-        let held = state.held.clone().ok_or("nothing is held")?;
+    ) -> Result<(), StepFailure> {
+        let held = state.held.clone().ok_or(StepFailure::NothingHeld)?;
         let mut targets = BTreeMap::new();
         self.place_targets(&held, center, &mut targets);
         self.run_skill(
@@ -782,13 +845,13 @@ impl<'a> Planner<'a> {
         index: usize,
         object: usize,
         container: usize,
-    ) -> Result<(), String> {
+    ) -> Result<(), StepFailure> {
         let already_held = state.held.as_ref().is_some_and(|h| h.object == object);
         if !already_held {
             self.ensure_held(state, index, object)?;
             // ensure_held ran the pick; the pour below continues from the lift.
         }
-        let held = state.held.clone().ok_or("nothing is held")?;
+        let held = state.held.clone().ok_or(StepFailure::NothingHeld)?;
         let obj = self.object(object);
         // After pouring, the object goes back where it was picked up.
         let back = held.picked_at;
@@ -911,11 +974,11 @@ impl<'a> Planner<'a> {
 
     /// The gripper's motion (relative to where it starts) at the steepest sample of the
     /// skill's relative move to the pour pose: the tilt.
-    fn steepest_tilt(&self, skill: &str) -> Result<Isometry3<f64>, String> {
+    fn steepest_tilt(&self, skill: &str) -> Result<Isometry3<f64>, StepFailure> {
         let skill = self
             .skills
             .skill(skill)
-            .ok_or_else(|| format!("the skill library has no '{skill}'"))?;
+            .ok_or_else(|| StepFailure::NoSkill(skill.to_string()))?;
         let Some((dmp, duration)) = skill.phases.iter().find_map(|p| match p {
             Phase::Move {
                 dmp,
@@ -927,9 +990,7 @@ impl<'a> Planner<'a> {
         }) else {
             return Ok(Isometry3::identity());
         };
-        let path = dmp
-            .rollout(&dmp.start, &dmp.goal, duration, self.options.dt)
-            .map_err(|e| e.to_string())?;
+        let path = dmp.rollout(&dmp.start, &dmp.goal, duration, self.options.dt)?;
         let first = pose_of(&path.rows[0]).inverse();
         Ok(path
             .rows
@@ -952,22 +1013,21 @@ impl<'a> Planner<'a> {
         targets: &BTreeMap<Target, Isometry3<f64>>,
         gripper_width: f64,
         keep: impl Fn(Option<Target>) -> bool,
-    ) -> Result<(), String> {
+    ) -> Result<(), StepFailure> {
         let skill = self
             .skills
             .skill(name)
-            .ok_or_else(|| format!("the skill library has no '{name}'"))?;
+            .ok_or_else(|| StepFailure::NoSkill(name.to_string()))?;
         let start = state.t;
         let mut kept_any = false;
         let mut skipping_close = false;
         for (phase_index, phase) in skill.phases.iter().enumerate() {
             let max = crate::limits::TRAJECTORY_SAMPLES;
             if state.samples.len() as f64 + phase.duration_secs() / self.options.dt > max as f64 {
-                return Err(format!(
-                    "the plan would have more than {max} samples (dt {} s); plan fewer steps \
-                     or a larger dt",
-                    self.options.dt
-                ));
+                return Err(StepFailure::TooManySamples {
+                    max,
+                    dt: self.options.dt,
+                });
             }
             // A move phase the caller skips also skips the gripper event that follows it.
             let goal_pose = match phase.target() {
@@ -978,11 +1038,10 @@ impl<'a> Planner<'a> {
                 Some(goal) => {
                     skipping_close = false;
                     kept_any = true;
-                    Some(
-                        targets
-                            .get(&goal)
-                            .ok_or_else(|| format!("skill '{name}' needs a {goal:?} pose"))?,
-                    )
+                    Some(targets.get(&goal).ok_or_else(|| StepFailure::NoTarget {
+                        skill: name.to_string(),
+                        target: format!("{goal:?}"),
+                    })?)
                 }
                 None => None,
             };
@@ -1005,7 +1064,12 @@ impl<'a> Planner<'a> {
                         .cloned()
                         .ok_or_else(|| {
                             let p = goal_pose.translation.vector;
-                            format!("unreachable: the {name} skill cannot reach its {goal:?} pose ({:.3}, {:.3}, {:.3}) for the {}", p.x, p.y, p.z, self.object(object).name())
+                            StepFailure::Unreachable {
+                                skill: name.to_string(),
+                                what: format!("reach its {goal:?} pose"),
+                                at: [p.x, p.y, p.z],
+                                object: self.object(object).name().to_string(),
+                            }
                         })?;
                     let q0 = state.q.clone();
                     // A joint's velocity limit stretches the move; a limit near zero (a
@@ -1013,10 +1077,11 @@ impl<'a> Planner<'a> {
                     let needed = self.transport_duration(&q0, &q_goal, *duration_secs);
                     let max = crate::limits::PHASE_SECS;
                     if needed > max {
-                        return Err(format!(
-                            "skill '{name}': the joints' velocity limits make a move last {needed:.0} s, \
-                             more than a phase may ({max} s)"
-                        ));
+                        return Err(StepFailure::TooSlow {
+                            skill: name.to_string(),
+                            secs: needed,
+                            max,
+                        });
                     }
                     let path = self.transport_path(&q0, &q_goal, *duration_secs, 3);
                     let elapsed = path.last().map_or(0.0, |(t, _)| *t);
@@ -1047,16 +1112,17 @@ impl<'a> Planner<'a> {
                         self.options.dt,
                     )?;
                     for (t, world) in times.iter().zip(&poses) {
-                        let q = self.solve_near(&state.q, &(self.base.inverse() * world)).ok_or_else(|| {
-                            let p = world.translation.vector;
-                            format!(
-                                "unreachable: the {name} skill cannot bring the gripper to ({:.3}, {:.3}, {:.3}) for the {}",
-                                p.x,
-                                p.y,
-                                p.z,
-                                self.object(object).name()
-                            )
-                        })?;
+                        let q = self
+                            .solve_near(&state.q, &(self.base.inverse() * world))
+                            .ok_or_else(|| {
+                                let p = world.translation.vector;
+                                StepFailure::Unreachable {
+                                    skill: name.to_string(),
+                                    what: "bring the gripper to".into(),
+                                    at: [p.x, p.y, p.z],
+                                    object: self.object(object).name().to_string(),
+                                }
+                            })?;
                         state.q = q;
                         state.samples.push(Sample {
                             t: state.t + t,
