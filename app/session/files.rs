@@ -1,0 +1,184 @@
+//! The session's files: save, save as, the autosave, a new lesson from a video, segments
+//! imported from annotations, steps and the plan exported.
+
+use std::path::Path;
+
+use super::document::When;
+use super::{Session, StepsFormat};
+use crate::data::{Annotations, segments_of_video};
+use crate::lesson::{Lesson, LoadedLesson, export};
+
+impl Session {
+    // ---- files -------------------------------------------------------------------------
+
+    pub fn save(&mut self) {
+        match self.doc.save() {
+            Ok(()) => self
+                .notices
+                .info(format!("saved {}", self.doc.path().display())),
+            Err(e) => self.notices.error(format!("not saved: {e}")),
+        }
+    }
+
+    pub fn save_as(&mut self, path: &Path) {
+        match self.doc.save_as(path) {
+            Ok(()) => {
+                // Files the lesson named before it moved stay the user's choice.
+                crate::lesson::trust::allow_its_files(
+                    self.options.settings_file.as_deref(),
+                    &self.doc.loaded,
+                );
+                self.recent.add(path);
+                self.notices.info(format!("saved {}", path.display()));
+            }
+            Err(e) => self.notices.error(format!("not saved: {e}")),
+        }
+    }
+
+    /// Writes the autosave now (before anything risky). Failures are messages.
+    pub fn autosave_now(&mut self) {
+        // An earlier session's autosave on offer is kept until the user chooses.
+        if self.pending_restore.is_some() {
+            return;
+        }
+        if let Err(e) = self.doc.autosave(When::Now) {
+            self.notices.error(format!("autosave failed: {e}"));
+        }
+    }
+
+    /// A new lesson beside a video (`<video>.lesson.json`), opened at once.
+    pub fn new_from_video(&mut self, video: &Path) {
+        let stem = video.file_stem().unwrap_or_default().to_string_lossy();
+        let path = video.with_file_name(format!("{stem}.lesson.json"));
+        if path.exists() {
+            self.notices.warn(format!(
+                "{} exists: opened it instead of making a new lesson",
+                path.display()
+            ));
+            self.open_path(&path);
+            return;
+        }
+        let mut lesson = Lesson::new();
+        lesson.video = video.file_name().map(|n| n.to_string_lossy().into_owned());
+        for ext in ["srt", "vtt"] {
+            let subs = video.with_extension(ext);
+            if subs.is_file() {
+                lesson.subtitles = subs.file_name().map(|n| n.to_string_lossy().into_owned());
+                break;
+            }
+        }
+        lesson.metadata.title = Some(stem.to_string());
+        let loaded = LoadedLesson { path, lesson };
+        match loaded.save() {
+            Ok(()) => self.open_path(&loaded.path),
+            Err(e) => self.notices.error(format!("cannot create the lesson: {e}")),
+        }
+    }
+
+    /// Imports the segments of this lesson's video from annotations (EPIC CSV, sous's own
+    /// EPIC CSV export, or YouCookII JSON), appended as an undoable edit.
+    pub fn import_segments(&mut self, path: &Path, format: Annotations) {
+        let video_stem = self
+            .doc
+            .lesson()
+            .video
+            .as_deref()
+            .and_then(|v| Path::new(v).file_stem())
+            .map(|s| s.to_string_lossy().into_owned());
+        let wanted = video_stem.as_deref();
+        let video = self
+            .video
+            .as_ref()
+            .map(|v| (v.probe.frames, v.probe.duration_secs));
+        let imported = segments_of_video(path, format, &self.vocab, wanted, video);
+        let (id, segments) = match imported {
+            Ok(found) => found,
+            Err(e) => {
+                self.notices.error(format!("cannot import: {e}"));
+                return;
+            }
+        };
+        let n = segments.len();
+        self.edit("import segments", |l| {
+            l.segments.extend(segments);
+            l.segments
+                .sort_by(|a, b| a.start_secs.total_cmp(&b.start_secs));
+        });
+        self.clamp_selection();
+        self.notices.info(format!(
+            "imported {n} segment(s) of video {id} from {}",
+            path.display()
+        ));
+    }
+
+    pub fn export_steps(&mut self, path: &Path, format: StepsFormat) {
+        let lesson = self.doc.lesson();
+        let video_id = lesson
+            .video
+            .as_deref()
+            .and_then(|v| Path::new(v).file_stem())
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| self.doc.loaded.name());
+        let fps = self
+            .video
+            .as_ref()
+            .map(|v| v.probe.fps)
+            .filter(|f| f.is_finite() && *f > 0.0)
+            .unwrap_or(export::DEFAULT_FPS);
+        let text = match format {
+            StepsFormat::Json => export::steps_json(lesson, &self.vocab),
+            StepsFormat::EpicCsv => export::steps_csv(lesson, &video_id, fps, &self.vocab),
+        }
+        .map_err(|e| e.to_string());
+        self.write_export(path, text);
+    }
+
+    pub fn export_plan(&mut self, path: &Path) {
+        let text = match &self.rehearsal.plan {
+            Some(plan) => Ok(plan.to_csv()),
+            None => Err("there is no plan to export: the preview has not planned any steps".into()),
+        };
+        self.write_export(path, text);
+    }
+
+    /// The preview's plan for the robot: `trajectory.csv`, `joint_trajectory.yaml` and
+    /// `.json` (trajectory_msgs/msg/JointTrajectory) and `trajectory.mcap`, in `dir`.
+    pub fn export_plan_for_robot(&mut self, dir: &Path) {
+        let Some(plan) = &self.rehearsal.plan else {
+            self.notices.error(format!(
+                "{}: not exported: there is no plan to export: the preview has not planned any steps",
+                dir.display()
+            ));
+            return;
+        };
+        let frame = self
+            .workbench
+            .as_ref()
+            .map(|w| w.root_frame())
+            .unwrap_or_default();
+        match crate::motion::ros::export(plan, &frame, dir) {
+            Ok(done) => self.notices.info(format!(
+                "exported {} trajectory points and {} gripper commands into {}",
+                done.points,
+                done.gripper_commands,
+                dir.display()
+            )),
+            Err(e) => self
+                .notices
+                .error(format!("{}: not exported: {e}", dir.display())),
+        }
+    }
+
+    fn write_export(&mut self, path: &Path, text: Result<String, String>) {
+        let result = text.and_then(|t| {
+            crate::fsutil::write_atomic(path, t.as_bytes(), Default::default())
+                .map_err(|e| e.to_string())
+        });
+        match result {
+            Ok(()) => self.notices.info(format!("exported {}", path.display())),
+            Err(e) => self
+                .notices
+                .error(format!("{}: not exported: {e}", path.display())),
+        }
+    }
+}
