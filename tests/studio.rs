@@ -422,7 +422,10 @@ fn generate_fills_a_segment_with_marked_steps_off_the_ui_thread_and_can_be_undon
     }
     assert_eq!(steps_of(&h, 0)[0], ("take bowl".into(), Provenance::Manual));
     // Cancel stops a running job.
-    h.state_mut().studio.session.generate(None);
+    h.state_mut().studio.session.apply(Command::Generate {
+        segment: None,
+        streams: Default::default(),
+    });
     h.state_mut()
         .studio
         .session

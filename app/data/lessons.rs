@@ -67,12 +67,7 @@ pub fn lesson_clips(
     let steps = lesson.check_steps(vocab)?;
     let subtitles = lesson.segment_subtitles()?;
     let name = lesson.name();
-    let video_id = lesson
-        .lesson
-        .video
-        .as_deref()
-        .and_then(|v| Path::new(v).file_stem())
-        .map_or_else(|| name.clone(), |s| s.to_string_lossy().into_owned());
+    let video_id = lesson.lesson.video_stem().unwrap_or_else(|| name.clone());
     let split = lesson
         .lesson
         .metadata

@@ -31,15 +31,6 @@ pub struct ExtractorOptions {
 impl ExtractorOptions {
     /// The extractor, its GloVe table holding the words of `texts` (the subtitles to embed).
     pub fn extractor(&self, texts: &[Option<String>]) -> Result<Extractor, FeatureError> {
-        if !(self.rate.is_finite() && self.rate > 0.0 && self.rate <= 100.0) {
-            return Err(FeatureError::Invalid {
-                path: PathBuf::from("--rate"),
-                message: format!(
-                    "must be a number of rows per second in (0, 100], got {}",
-                    self.rate
-                ),
-            });
-        }
         let text = match &self.glove {
             Some(path) => {
                 let mut keep: HashSet<String> =

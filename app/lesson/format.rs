@@ -200,6 +200,30 @@ pub fn resolve_lesson_path(path: &Path) -> Result<PathBuf, LessonError> {
 }
 
 impl Lesson {
+    /// The scene task that judges the whole lesson (`metadata.task`), if it names one.
+    pub fn task(&self) -> Option<&str> {
+        self.metadata.extra.get("task").and_then(|v| v.as_str())
+    }
+
+    /// The stem of the lesson's video file (`P01_01` for `P01_01.mp4`): the video id its
+    /// annotations use.
+    pub fn video_stem(&self) -> Option<String> {
+        self.video
+            .as_deref()
+            .and_then(|v| Path::new(v).file_stem())
+            .map(|s| s.to_string_lossy().into_owned())
+    }
+
+    /// Every step of every segment in their text form, in order (what the planner reads for
+    /// the whole lesson).
+    pub fn steps_text(&self) -> String {
+        self.segments
+            .iter()
+            .flat_map(|s| s.steps.iter().map(|e| e.step.as_str()))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
     /// An empty lesson of the current format.
     pub fn new() -> Self {
         Self {

@@ -78,13 +78,7 @@ impl Session {
     /// Imports the segments of this lesson's video from annotations (EPIC CSV, sous's own
     /// EPIC CSV export, or YouCookII JSON), appended as an undoable edit.
     pub fn import_segments(&mut self, path: &Path, format: Annotations) {
-        let video_stem = self
-            .doc
-            .lesson()
-            .video
-            .as_deref()
-            .and_then(|v| Path::new(v).file_stem())
-            .map(|s| s.to_string_lossy().into_owned());
+        let video_stem = self.doc.lesson().video_stem();
         let wanted = video_stem.as_deref();
         let video = self
             .video
@@ -114,10 +108,7 @@ impl Session {
     pub fn export_steps(&mut self, path: &Path, format: StepsFormat) {
         let lesson = self.doc.lesson();
         let video_id = lesson
-            .video
-            .as_deref()
-            .and_then(|v| Path::new(v).file_stem())
-            .map(|s| s.to_string_lossy().into_owned())
+            .video_stem()
             .unwrap_or_else(|| self.doc.loaded.name());
         let fps = self
             .video

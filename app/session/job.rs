@@ -77,11 +77,6 @@ impl<M> Handle<M> {
         self.cancel.load(Ordering::Relaxed)
     }
 
-    /// The flag [`Job::cancel`] sets (for code that polls an `AtomicBool` of its own).
-    pub fn cancel_flag(&self) -> Arc<AtomicBool> {
-        Arc::clone(&self.cancel)
-    }
-
     pub fn progress(&self, done: usize, total: usize, what: impl Into<String>) {
         if let Ok(mut p) = self.progress.lock() {
             *p = Progress {
@@ -144,15 +139,6 @@ impl<M> Job<M> {
         self.cancel.store(true, Ordering::Relaxed);
     }
 
-    pub fn is_cancelled(&self) -> bool {
-        self.cancel.load(Ordering::Relaxed)
-    }
-
-    /// The flag [`Self::cancel`] sets.
-    pub fn cancel_flag(&self) -> Arc<AtomicBool> {
-        Arc::clone(&self.cancel)
-    }
-
     /// The progress the job last reported.
     pub fn progress(&self) -> Progress {
         self.progress.lock().map(|p| p.clone()).unwrap_or_default()
@@ -195,23 +181,6 @@ impl<M> Job<M> {
             });
         }
         out
-    }
-
-    /// Waits for the next event (`None` once the job has ended and every event was taken).
-    pub fn wait_event(&mut self) -> Option<Event<M>> {
-        if self.ended {
-            return None;
-        }
-        let event = match self.rx.recv() {
-            Ok(Wire::Message(m)) => Event::Message(m),
-            Ok(Wire::Done) => Event::Done,
-            Ok(Wire::Lost(why)) => Event::Lost(why),
-            Err(_) => Event::Lost(self.lost()),
-        };
-        if !matches!(event, Event::Message(_)) {
-            self.ended = true;
-        }
-        Some(event)
     }
 
     fn lost(&self) -> String {
@@ -267,7 +236,6 @@ mod tests {
         assert!(job.has_ended());
         assert_eq!(job.progress().done, 2);
         assert!(job.poll(Wait::UntilDone).is_empty());
-        assert!(job.wait_event().is_none());
     }
 
     #[test]

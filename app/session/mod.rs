@@ -375,12 +375,7 @@ impl Session {
     // ---- generation --------------------------------------------------------------------
 
     /// Starts generating the steps of one segment (`Some`, replacing its steps) or of all
-    /// (keeping segments a person wrote or edited).
-    pub fn generate(&mut self, segment: Option<usize>) {
-        self.generate_streams(segment, Streams::All);
-    }
-
-    /// [`Self::generate`] reading only `streams` of the lesson.
+    /// (keeping segments a person wrote or edited), reading `streams` of the lesson.
     pub fn generate_streams(&mut self, segment: Option<usize>, streams: Streams) {
         if self.generation.is_some() {
             return;
@@ -469,29 +464,18 @@ impl Session {
     /// The steps the preview should play, and the task that decides success.
     fn preview_steps(&self) -> (String, Option<String>) {
         let lesson = self.doc.lesson();
-        let task = lesson
-            .metadata
-            .extra
-            .get("task")
-            .and_then(|v| v.as_str())
-            .map(str::to_string);
-        let steps: Vec<&str> = match (self.rehearsal.scope, self.selected) {
-            (Scope::Segment, Some(i)) => lesson
-                .segments
-                .get(i)
-                .map(|s| s.steps.iter().map(|e| e.step.as_str()).collect())
-                .unwrap_or_default(),
-            (Scope::Segment, None) => Vec::new(),
-            (Scope::Lesson, _) => lesson
-                .segments
-                .iter()
-                .flat_map(|s| s.steps.iter().map(|e| e.step.as_str()))
-                .collect(),
-        };
-        let task = (self.rehearsal.scope == Scope::Lesson)
-            .then_some(task)
-            .flatten();
-        (steps.join(", "), task)
+        match (self.rehearsal.scope, self.selected) {
+            (Scope::Segment, Some(i)) => (
+                lesson
+                    .segments
+                    .get(i)
+                    .map(Segment::steps_text)
+                    .unwrap_or_default(),
+                None,
+            ),
+            (Scope::Segment, None) => (String::new(), None),
+            (Scope::Lesson, _) => (lesson.steps_text(), lesson.task().map(str::to_string)),
+        }
     }
 
     /// The steps of each segment before the selected one (segment scope): the preview starts

@@ -92,14 +92,6 @@ impl Default for Rehearsal {
 }
 
 impl Rehearsal {
-    /// A rehearsal in `scope` with nothing planned yet.
-    pub fn in_scope(scope: Scope) -> Self {
-        Self {
-            scope,
-            ..Self::default()
-        }
-    }
-
     /// Replans (in the background) when `steps` differ from the planned ones. `before` are the
     /// steps of the segments before this one (segment scope): the plan starts where they leave
     /// the kitchen. Empty: from the kitchen's first state.

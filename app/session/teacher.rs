@@ -9,7 +9,6 @@ use super::job::{Event, Handle, Job, Wait};
 use crate::features::whisper::{Layout, Whisper, transcribe_error};
 use crate::media::record::{Microphone, Recorder, SystemMicrophone, Take, fresh_wav_path};
 use crate::media::subtitles::Cue;
-use crate::model::lesson_gen::Streams;
 
 /// The file names of recordings: `narration.wav`, `narration-2.wav`, ...
 pub const NARRATION_STEM: &str = "narration";
@@ -276,12 +275,6 @@ impl Session {
         } else {
             format!("added {added} segment(s), one per cue")
         });
-    }
-
-    /// Generates every segment's steps from speech alone: the narration (or the video's
-    /// sound) and the subtitles, without the video's pictures.
-    pub fn generate_from_speech(&mut self) {
-        self.generate_streams(None, Streams::Speech);
     }
 
     pub fn teacher_busy(&self) -> bool {

@@ -168,12 +168,10 @@ pub fn rehearse_lesson(
     let Some(n) = segment else {
         let task = lesson
             .lesson
-            .metadata
-            .extra
-            .get("task")
-            .and_then(|v| v.as_str())
+            .task()
             .filter(|t| workbench.scene.task(t).is_some())
             .map(str::to_string);
+        // Segments without steps are left out (not an empty step between commas).
         let steps = segments
             .iter()
             .filter(|s| !s.is_empty())

@@ -36,15 +36,6 @@ impl VideoSource {
         })
     }
 
-    /// The duration of one frame.
-    pub fn frame_secs(&self) -> f64 {
-        if self.probe.fps > 0.0 {
-            1.0 / self.probe.fps
-        } else {
-            1.0 / 30.0
-        }
-    }
-
     /// The frame shown at `t`: decoded forward when `t` is a little ahead, sought otherwise.
     fn frame_at(&mut self, t: f64) -> Result<(), MediaError> {
         let t = t.max(0.0);
