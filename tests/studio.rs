@@ -471,8 +471,10 @@ fn edits_survive_a_crash_through_the_autosave() {
 fn picker(answers: Rc<RefCell<Vec<(Pick, PathBuf)>>>) -> sous::ui::Picker {
     Box::new(move |pick, _dir| {
         let mut a = answers.borrow_mut();
-        let i = a.iter().position(|(p, _)| *p == pick)?;
-        Some(a.remove(i).1)
+        match a.iter().position(|(p, _)| *p == pick) {
+            Some(i) => sous::ui::Picked::Chosen(a.remove(i).1),
+            None => sous::ui::Picked::Cancelled,
+        }
     })
 }
 

@@ -22,6 +22,44 @@ const AUDIO_RATE: u32 = 24_000;
 /// Waveform buckets per second.
 const WAVE_PER_SEC: usize = 50;
 
+/// `m:ss.cc`, as the studio shows times.
+pub fn clock_text(secs: f64) -> String {
+    let secs = secs.max(0.0);
+    let m = (secs / 60.0).floor();
+    format!("{}:{:05.2}", m as u64, secs - m * 60.0)
+}
+
+/// A time that cannot be read.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("`{0}` is not a time: write seconds (83.5) or minutes and seconds (1:23.5, 0:01:23.5)")]
+pub struct BadTime(pub String);
+
+/// A typed time in seconds: `83.5`, `83.5s`, `1:23.5` or `0:01:23.5` (what [`clock_text`]
+/// writes reads back).
+pub fn parse_clock(text: &str) -> Result<f64, BadTime> {
+    let bad = || BadTime(text.trim().to_string());
+    let t = text.trim();
+    let t = t.strip_suffix('s').unwrap_or(t).trim();
+    let parts: Vec<&str> = t.split(':').collect();
+    if parts.is_empty() || parts.len() > 3 || parts.iter().any(|p| p.trim().is_empty()) {
+        return Err(bad());
+    }
+    let (last, whole) = parts.split_last().ok_or_else(bad)?;
+    let secs: f64 = last.trim().parse().map_err(|_| bad())?;
+    if !secs.is_finite() || secs < 0.0 || (!whole.is_empty() && secs >= 60.0) {
+        return Err(bad());
+    }
+    let mut total = 0.0;
+    for p in whole {
+        let n: u32 = p.trim().parse().map_err(|_| bad())?;
+        total = total * 60.0 + f64::from(n);
+    }
+    if parts.len() == 3 && whole[1].trim().parse::<u32>().is_ok_and(|m| m >= 60) {
+        return Err(bad());
+    }
+    Ok(total * 60.0 + secs)
+}
+
 /// Audio decoded off the UI thread: samples for kira and the waveform envelope.
 pub struct DecodedAudio {
     pub samples: Vec<f32>,
@@ -153,12 +191,22 @@ impl<B: Backend> SoundClock for AudioOut<B> {
     }
 }
 
+/// A stretch of time played on its own: once (stopping at its end) or over and over.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlayRange {
+    pub start_secs: f64,
+    pub end_secs: f64,
+    pub looping: bool,
+}
+
 /// Play state and the master clock.
 pub struct Clock {
     position_secs: f64,
     pub playing: bool,
     pub speed: f64,
     pub duration_secs: f64,
+    /// What is being played on its own (a segment), if anything.
+    range: Option<PlayRange>,
     audio: Option<Box<dyn SoundClock>>,
 }
 
@@ -169,8 +217,29 @@ impl Clock {
             playing: false,
             speed: 1.0,
             duration_secs,
+            range: None,
             audio: None,
         }
+    }
+
+    /// The stretch being played on its own, if any.
+    pub fn range(&self) -> Option<PlayRange> {
+        self.range
+    }
+
+    /// Plays `range` from its start: it stops at its end, or starts again when it loops.
+    /// Seeking outside it or pausing ends it.
+    pub fn play_range(&mut self, range: PlayRange) {
+        let end = range.end_secs.min(self.duration_secs);
+        if !(range.start_secs.is_finite() && end > range.start_secs) {
+            return;
+        }
+        self.seek(range.start_secs);
+        self.range = Some(PlayRange {
+            end_secs: end,
+            ..range
+        });
+        self.set_playing(true);
     }
 
     pub fn has_sound(&self) -> bool {
@@ -205,6 +274,20 @@ impl Clock {
             Some(a) => self.position_secs = a.position_secs(),
             None => self.position_secs += dt * self.speed,
         }
+        if let Some(r) = self.range
+            && self.position_secs >= r.end_secs
+        {
+            if r.looping {
+                self.seek(r.start_secs);
+            } else {
+                self.position_secs = r.end_secs;
+                if let Some(a) = &mut self.audio {
+                    a.seek(r.end_secs);
+                }
+                self.set_playing(false);
+            }
+            return;
+        }
         if self.position_secs >= self.duration_secs {
             self.position_secs = self.duration_secs;
             self.set_playing(false);
@@ -214,6 +297,11 @@ impl Clock {
     pub fn seek(&mut self, t: f64) {
         let t = if t.is_finite() { t } else { 0.0 };
         self.position_secs = t.clamp(0.0, self.duration_secs.max(0.0));
+        if let Some(r) = self.range
+            && !(self.position_secs >= r.start_secs - 1e-9 && self.position_secs <= r.end_secs)
+        {
+            self.range = None;
+        }
         if let Some(a) = &mut self.audio {
             a.seek(self.position_secs);
         }
@@ -224,6 +312,9 @@ impl Clock {
             self.seek(0.0);
         }
         self.playing = playing;
+        if !playing {
+            self.range = None;
+        }
         if let Some(a) = &mut self.audio {
             a.set_playing(playing);
         }
@@ -348,6 +439,53 @@ mod tests {
         assert_eq!(c.position_secs(), 2.5);
         c.seek(4.0);
         assert_eq!(pos.get(), 4.0, "seeking moves the sound");
+    }
+
+    #[test]
+    fn a_range_plays_once_to_its_end_or_loops_until_paused() {
+        let mut c = Clock::new(10.0);
+        let once = PlayRange {
+            start_secs: 2.0,
+            end_secs: 3.0,
+            looping: false,
+        };
+        c.play_range(once);
+        assert!(c.playing);
+        assert_eq!(c.position_secs(), 2.0);
+        c.tick(0.6);
+        c.tick(0.6);
+        assert_eq!(c.position_secs(), 3.0, "stopped at the end");
+        assert!(!c.playing);
+        assert_eq!(c.range(), None);
+        c.play_range(PlayRange {
+            looping: true,
+            ..once
+        });
+        c.tick(0.6);
+        c.tick(0.6);
+        assert_eq!(c.position_secs(), 2.0, "back to the start");
+        assert!(c.playing && c.range().is_some());
+        c.seek(7.0);
+        assert_eq!(c.range(), None, "a seek outside ends the loop");
+        c.play_range(PlayRange {
+            start_secs: 4.0,
+            end_secs: 4.0,
+            looping: true,
+        });
+        assert_eq!(c.range(), None, "an empty range plays nothing");
+    }
+
+    #[test]
+    fn typed_times_read_seconds_minutes_and_hours_and_what_the_studio_writes() {
+        assert_eq!(parse_clock("83.5"), Ok(83.5));
+        assert_eq!(parse_clock(" 83.5s "), Ok(83.5));
+        assert_eq!(parse_clock("1:23.5"), Ok(83.5));
+        assert_eq!(parse_clock("1:01:00"), Ok(3660.0));
+        assert_eq!(parse_clock(&clock_text(83.25)), Ok(83.25));
+        for bad in ["", "1:75", "-3", "a:10", "1::2", "nan", "inf", "1:61:00", "1:2:3:4"] {
+            assert!(parse_clock(bad).is_err(), "{bad}");
+        }
+        assert!(parse_clock("x1").unwrap_err().to_string().contains("`x1`"));
     }
 
     #[test]

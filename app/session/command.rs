@@ -68,6 +68,8 @@ pub enum Command {
     Import(PathBuf, Annotations),
     ExportSteps(PathBuf, StepsFormat),
     ExportPlan(PathBuf, PlanFormat),
+    /// A file dropped on the window (see [`super::Session::open_dropped`]).
+    Dropped(PathBuf),
     /// The answer to "this lesson names files outside its folder": open it or not.
     AnswerOutside(bool),
     RestoreAutosave,
@@ -89,6 +91,19 @@ pub enum Command {
         caption: Option<String>,
     },
     DragEdge(EdgeDrag),
+    /// The selected segment's start and end, typed (seconds; snapped to frames).
+    SetSegmentSpan {
+        segment: usize,
+        start: f64,
+        end: f64,
+    },
+    /// The selected segment's start or end moved to the playhead.
+    EdgeToPlayhead(Edge),
+    /// The selected segment's start or end moved by whole frames (negative: earlier).
+    NudgeEdge {
+        edge: Edge,
+        frames: i32,
+    },
     // ---- steps
     SetStep {
         segment: usize,
@@ -102,6 +117,12 @@ pub enum Command {
     DeleteStep {
         segment: usize,
         index: usize,
+    },
+    /// All the steps of a segment, typed (`pour milk bowl, put bowl`): a step that stays as
+    /// it was keeps its provenance.
+    SetSteps {
+        segment: usize,
+        steps: Vec<String>,
     },
     /// Moves a step to position `to` (before the step now there).
     MoveStep {
@@ -122,6 +143,10 @@ pub enum Command {
     SetSpeed(f64),
     SeekSegmentStart,
     SeekSegmentEnd,
+    /// Plays the selected segment from its start and stops at its end.
+    PlaySegment,
+    /// Plays the selected segment over and over; again to stop.
+    LoopSegment,
     /// The video could not be decoded for display (the message, naming the file).
     VideoFailed(String),
     // ---- the arm preview

@@ -157,6 +157,19 @@ impl Document {
         Ok(())
     }
 
+    /// The lesson's subtitles become the file at `path` (named `name` in the lesson) with
+    /// its cues `track`, as one undo step.
+    pub fn use_subtitles(&mut self, name: String, path: PathBuf, track: SubtitleTrack) {
+        let before = self.snapshot();
+        self.loaded.lesson.subtitles = Some(name);
+        self.cues = Some(track);
+        self.cues_file = Some(path);
+        self.cues_error = None;
+        if !self.is(&before) {
+            self.push_undo("use subtitles", before);
+        }
+    }
+
     /// A subtitle file name for a lesson that has none: `subtitles.srt` beside `lesson.json`,
     /// `<name>.srt` beside `<name>.lesson.json`, numbered when taken.
     fn new_subtitles_name(&self) -> String {

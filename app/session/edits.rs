@@ -213,10 +213,146 @@ impl Session {
         self.clamp_selection();
     }
 
+    /// Selects a segment; the video moves to its start unless the playhead is inside it.
     pub fn select(&mut self, index: usize) {
-        if index < self.doc.lesson().segments.len() {
-            self.selected = Some(index);
+        let Some(s) = self.doc.lesson().segments.get(index) else {
+            return;
+        };
+        let (start, end) = (s.start_secs, s.end_secs);
+        self.selected = Some(index);
+        let t = self.clock.position_secs();
+        if !(t >= start && t < end) {
+            self.clock.seek(start);
         }
+    }
+
+    /// Where edge `edge` of segment `i` goes when it is put at `t` (on a frame): at least a
+    /// frame from its other edge and not across its neighbours. A neighbour it already
+    /// overlaps (EPIC's segments do) only keeps the order of the starts. None: no segment `i`.
+    pub(crate) fn segment_edge_bound(&self, i: usize, edge: Edge, t: f64) -> Option<f64> {
+        let segments = &self.doc.lesson().segments;
+        let seg = segments.get(i)?;
+        let frame = self.frame_step_secs();
+        let duration = self.duration_secs();
+        Some(match edge {
+            Edge::End => {
+                let next = segments.get(i + 1).map_or(duration, |n| {
+                    if n.start_secs >= seg.end_secs - 1e-9 {
+                        n.start_secs
+                    } else {
+                        duration
+                    }
+                });
+                t.clamp(seg.start_secs + frame, next.max(seg.start_secs + frame))
+            }
+            Edge::Start => {
+                let prev = match i.checked_sub(1).and_then(|p| segments.get(p)) {
+                    Some(p) if p.end_secs <= seg.start_secs + 1e-9 => p.end_secs,
+                    Some(p) => p.start_secs,
+                    None => 0.0,
+                };
+                t.clamp(prev.min(seg.end_secs - frame), seg.end_secs - frame)
+            }
+        })
+    }
+
+    /// Moves an edge of the selected segment to `t` (within its bounds), one undo step.
+    fn move_selected_edge(&mut self, edge: Edge, t: f64, label: &str) {
+        let Some(i) = self.selected else {
+            self.notices.info("select a segment first");
+            return;
+        };
+        let Some(t) = self.segment_edge_bound(i, edge, self.snap(t)) else {
+            return;
+        };
+        self.edit(label, |l| {
+            let seg = &mut l.segments[i];
+            match edge {
+                Edge::Start => seg.start_secs = t,
+                Edge::End => seg.end_secs = t,
+            }
+        });
+    }
+
+    /// The selected segment's start or end at the playhead.
+    pub(super) fn edge_to_playhead(&mut self, edge: Edge) {
+        let t = self.clock.position_secs();
+        if let Some(s) = self.selected.and_then(|i| self.doc.lesson().segments.get(i)) {
+            let ok = match edge {
+                Edge::Start => self.snap(t) < s.end_secs,
+                Edge::End => self.snap(t) > s.start_secs,
+            };
+            if !ok {
+                self.notices.info(match edge {
+                    Edge::Start => "the playhead is after the segment's end: it cannot start there",
+                    Edge::End => "the playhead is before the segment's start: it cannot end there",
+                });
+                return;
+            }
+        }
+        let label = match edge {
+            Edge::Start => "set segment start",
+            Edge::End => "set segment end",
+        };
+        self.move_selected_edge(edge, t, label);
+    }
+
+    /// Moves the selected segment's start or end by whole frames.
+    pub(super) fn nudge_edge(&mut self, edge: Edge, frames: i32) {
+        let Some(s) = self.selected.and_then(|i| self.doc.lesson().segments.get(i)) else {
+            return;
+        };
+        let at = match edge {
+            Edge::Start => s.start_secs,
+            Edge::End => s.end_secs,
+        };
+        let t = at + f64::from(frames) * self.frame_step_secs();
+        self.move_selected_edge(edge, t, "nudge segment edge");
+    }
+
+    /// A segment's start and end as typed: on frames, inside the video, the start before
+    /// the end. The segments stay in the order of their starts (the selection follows).
+    pub(super) fn set_segment_span(&mut self, segment: usize, start: f64, end: f64) {
+        if segment >= self.doc.lesson().segments.len() {
+            return;
+        }
+        let (start, end) = (self.snap(start), self.snap(end));
+        if !(start.is_finite() && end.is_finite()) || end - start < self.frame_step_secs() * 0.5
+        {
+            self.notices.info(format!(
+                "a segment's end ({}) must come after its start ({})",
+                super::clock::clock_text(end),
+                super::clock::clock_text(start)
+            ));
+            return;
+        }
+        let mut moved_to = segment;
+        self.edit("set segment times", |l| {
+            let mut seg = l.segments.remove(segment);
+            seg.start_secs = start;
+            seg.end_secs = end;
+            moved_to = l.segments.iter().filter(|s| s.start_secs <= start).count();
+            l.segments.insert(moved_to, seg);
+        });
+        self.selected = Some(moved_to);
+    }
+
+    /// Plays the selected segment, once or looping; looping again stops.
+    pub(super) fn play_segment(&mut self, looping: bool) {
+        let Some(s) = self.selected.and_then(|i| self.doc.lesson().segments.get(i)) else {
+            self.notices.info("select a segment to play it");
+            return;
+        };
+        let range = super::clock::PlayRange {
+            start_secs: s.start_secs,
+            end_secs: s.end_secs,
+            looping,
+        };
+        if looping && self.clock.range().is_some_and(|r| r.looping) {
+            self.clock.set_playing(false);
+            return;
+        }
+        self.clock.play_range(range);
     }
 
     pub(super) fn select_next(&mut self, forward: bool) {
@@ -251,6 +387,45 @@ impl Session {
                 }
             }
         });
+    }
+
+    /// All the steps of a segment at once (typed). A step left as it was keeps its entry
+    /// (provenance, model); a generated step in the place of one that changed becomes
+    /// `edited`; the rest are `manual`.
+    pub fn set_steps(&mut self, segment: usize, steps: Vec<String>) {
+        let Some(old) = self.doc.lesson().segments.get(segment).map(|s| s.steps.clone()) else {
+            return;
+        };
+        let mut unused: Vec<Option<StepEntry>> = old.iter().cloned().map(Some).collect();
+        let mut entries: Vec<StepEntry> = Vec::with_capacity(steps.len());
+        for (k, text) in steps.iter().enumerate() {
+            let text = text.trim().to_string();
+            // The same step anywhere (a reorder keeps it), else the one in this place.
+            let same = unused
+                .iter_mut()
+                .find(|e| e.as_ref().is_some_and(|e| e.step == text))
+                .and_then(Option::take);
+            let entry = match same {
+                Some(e) => e,
+                None => match old.get(k).map(|e| e.provenance) {
+                    Some(Provenance::Generated | Provenance::Edited) => StepEntry {
+                        step: text,
+                        provenance: Provenance::Edited,
+                        model: old[k].model.clone(),
+                    },
+                    _ => StepEntry {
+                        step: text,
+                        provenance: Provenance::Manual,
+                        model: None,
+                    },
+                },
+            };
+            entries.push(entry);
+        }
+        if entries == old {
+            return;
+        }
+        self.edit("edit steps", |l| l.segments[segment].steps = entries);
     }
 
     pub fn add_step(&mut self, segment: usize, text: &str) {
@@ -307,26 +482,12 @@ impl Session {
                 let duration = self.duration_secs();
                 match span {
                     Span::Segment(i) => {
-                        let l = self.doc.lesson_mut_untracked();
-                        let prev_end = if i > 0 {
-                            l.segments.get(i - 1).map_or(0.0, |s| s.end_secs)
-                        } else {
-                            0.0
-                        };
-                        let next_start = l.segments.get(i + 1).map_or(duration, |s| s.start_secs);
-                        let Some(seg) = l.segments.get_mut(i) else {
-                            return;
-                        };
-                        match edge {
-                            Edge::End => {
-                                seg.end_secs = t.clamp(
-                                    seg.start_secs + frame,
-                                    next_start.max(seg.start_secs + frame),
-                                )
-                            }
-                            Edge::Start => {
-                                seg.start_secs = t
-                                    .clamp(prev_end.min(seg.end_secs - frame), seg.end_secs - frame)
+                        if let Some(t) = self.segment_edge_bound(i, edge, t)
+                            && let Some(seg) = self.doc.lesson_mut_untracked().segments.get_mut(i)
+                        {
+                            match edge {
+                                Edge::Start => seg.start_secs = t,
+                                Edge::End => seg.end_secs = t,
                             }
                         }
                     }

@@ -75,6 +75,43 @@ impl Session {
         }
     }
 
+    /// A file dropped on the window: a lesson (its file or folder) opens, a video becomes a
+    /// new lesson, subtitles become the lesson's, EPIC-KITCHENS CSV or YouCookII JSON
+    /// annotations are imported. Anything else is a message naming the file.
+    pub fn open_dropped(&mut self, path: &Path) {
+        match dropped_kind(path) {
+            Some(Dropped::Lesson) => self.open_path(path),
+            Some(Dropped::Video) => self.new_from_video(path),
+            Some(Dropped::Subtitles) => self.use_subtitles(path),
+            Some(Dropped::Annotations(format)) => self.import_segments(path, format),
+            None => self.notices.error(format!(
+                "cannot open {}: drop a lesson (lesson.json or its folder), a video ({}), \
+                 subtitles (.srt, .vtt) or annotations (EPIC-KITCHENS .csv, YouCookII .json)",
+                path.display(),
+                VIDEO_EXTENSIONS.join(", ")
+            )),
+        }
+    }
+
+    /// The lesson's subtitles become the file at `path`, as an undoable edit.
+    pub fn use_subtitles(&mut self, path: &Path) {
+        let track = match crate::media::subtitles::read(path) {
+            Ok(t) => t,
+            Err(e) => {
+                self.notices.error(format!("cannot use the subtitles: {e}"));
+                return;
+            }
+        };
+        let absolute = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
+        let name = super::document::relative_to(&absolute, &self.doc.loaded.dir());
+        let n = track.cues().len();
+        self.doc
+            .use_subtitles(name.to_string_lossy().into_owned(), absolute, track);
+        self.teacher.selected_cue = None;
+        self.notices
+            .info(format!("subtitles: {} ({n} cues)", path.display()));
+    }
+
     /// Imports the segments of this lesson's video from annotations (EPIC CSV, sous's own
     /// EPIC CSV export, or YouCookII JSON), appended as an undoable edit.
     pub fn import_segments(&mut self, path: &Path, format: Annotations) {
@@ -172,4 +209,45 @@ impl Session {
                 .error(format!("{}: not exported: {e}", path.display())),
         }
     }
+}
+
+/// The video files the studio opens.
+pub const VIDEO_EXTENSIONS: [&str; 5] = ["mp4", "mkv", "webm", "mov", "avi"];
+
+/// What a dropped file is taken for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Dropped {
+    Lesson,
+    Video,
+    Subtitles,
+    Annotations(Annotations),
+}
+
+/// What a dropped file is, by its name (and, for JSON, whether it is YouCookII's).
+pub fn dropped_kind(path: &Path) -> Option<Dropped> {
+    if path.is_dir() {
+        return path.join("lesson.json").is_file().then_some(Dropped::Lesson);
+    }
+    let ext = path.extension()?.to_string_lossy().to_lowercase();
+    Some(match ext.as_str() {
+        "srt" | "vtt" => Dropped::Subtitles,
+        "csv" => Dropped::Annotations(Annotations::EpicCsv),
+        "json" if is_youcook(path) => Dropped::Annotations(Annotations::YouCookJson),
+        "json" => Dropped::Lesson,
+        e if VIDEO_EXTENSIONS.contains(&e) => Dropped::Video,
+        _ => return None,
+    })
+}
+
+/// YouCookII's annotation file holds a `database` of videos at its top; a lesson does not.
+fn is_youcook(path: &Path) -> bool {
+    use std::io::Read;
+    let mut head = [0u8; 4096];
+    let n = std::fs::File::open(path)
+        .and_then(|mut f| f.read(&mut head))
+        .unwrap_or(0);
+    let text = String::from_utf8_lossy(&head[..n]);
+    text.trim_start()
+        .strip_prefix('{')
+        .is_some_and(|rest| rest.trim_start().starts_with("\"database\""))
 }

@@ -8,7 +8,7 @@ pub mod clock;
 pub mod command;
 pub mod document;
 mod edits;
-mod files;
+pub mod files;
 pub mod finetune;
 pub mod generate;
 pub mod job;
@@ -559,6 +559,7 @@ impl Session {
             Command::ExportSteps(path, format) => self.export_steps(&path, format),
             Command::ExportPlan(path, PlanFormat::Csv) => self.export_plan(&path),
             Command::ExportPlan(dir, PlanFormat::Robot) => self.export_plan_for_robot(&dir),
+            Command::Dropped(path) => self.open_dropped(&path),
             Command::AnswerOutside(open) => self.answer_outside(open),
             Command::RestoreAutosave => {
                 if let Some(restore) = self.pending_restore.take() {
@@ -587,6 +588,14 @@ impl Session {
                 }
             }
             Command::DragEdge(drag) => self.drag_edge(drag),
+            Command::SetSegmentSpan {
+                segment,
+                start,
+                end,
+            } => self.set_segment_span(segment, start, end),
+            Command::EdgeToPlayhead(edge) => self.edge_to_playhead(edge),
+            Command::NudgeEdge { edge, frames } => self.nudge_edge(edge, frames),
+            Command::SetSteps { segment, steps } => self.set_steps(segment, steps),
             Command::SetStep {
                 segment,
                 index,
@@ -637,6 +646,8 @@ impl Session {
                     self.clock.seek(t);
                 }
             }
+            Command::PlaySegment => self.play_segment(false),
+            Command::LoopSegment => self.play_segment(true),
             Command::VideoFailed(message) => {
                 self.notices.error(message);
                 self.video = None;

@@ -1,5 +1,6 @@
 //! Vocabulary (EPIC-KITCHENS-100 verb and noun classes) and action steps.
 
+pub mod complete;
 pub mod narration;
 pub mod py_literal;
 mod step;

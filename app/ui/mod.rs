@@ -24,9 +24,9 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 pub use crate::session::StudioOptions;
-pub use shared::{Pick, Picker, clock_text};
+pub use shared::{Pick, Picked, Picker, clock_text};
 pub use status::SHORTCUTS;
-pub use studio::Studio;
+pub use studio::{Closing, Studio};
 
 /// Frame-time percentiles of a run of the studio (`sous studio --bench-frames N`).
 #[derive(Debug, Clone, serde::Serialize)]
@@ -214,7 +214,9 @@ impl eframe::App for StudioApp {
         // Nothing is lost on closing: a take being recorded becomes the narration, and
         // unsaved edits stay in the autosave.
         self.studio.session.stop_recording();
-        self.studio.session.autosave_now();
+        if self.studio.closing != Closing::Discarded {
+            self.studio.session.autosave_now();
+        }
     }
 }
 
@@ -247,7 +249,15 @@ pub fn run_window(
     if let Some(icon) = crate::desktop::window_icon() {
         viewport = viewport.with_icon(std::sync::Arc::new(icon));
     }
+    // The window's size and place and the panels' sizes are remembered beside the settings.
+    let persistence_path = studio_options
+        .settings_file
+        .as_ref()
+        .and_then(|f| f.parent())
+        .map(|d| d.join("window.ron"));
     let options = eframe::NativeOptions {
+        persist_window: persistence_path.is_some(),
+        persistence_path,
         viewport: viewport
             .with_title(title)
             .with_app_id("sous")

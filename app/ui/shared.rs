@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
+pub use crate::session::clock::{clock_text, parse_clock};
 use crate::session::Command;
 
 /// The file dialogs the studio asks for.
@@ -21,8 +22,83 @@ pub enum Pick {
     WhisperFolder,
 }
 
-/// Answers a file dialog: the path chosen, or None when cancelled.
-pub type Picker = Box<dyn FnMut(Pick, &Path) -> Option<PathBuf>>;
+impl Pick {
+    /// The dialog's title.
+    pub fn title(self) -> &'static str {
+        match self {
+            Pick::OpenLesson => "Open a lesson",
+            Pick::SaveLessonAs => "Save the lesson as",
+            Pick::NewFromVideo => "New lesson from a video",
+            Pick::ImportEpic => "Import EPIC-KITCHENS segments (CSV)",
+            Pick::ImportYouCook => "Import YouCookII segments (JSON)",
+            Pick::ExportStepsCsv => "Export the steps (CSV)",
+            Pick::ExportStepsJson => "Export the steps (JSON)",
+            Pick::ExportPlanCsv => "Export the joint trajectory (CSV)",
+            Pick::ExportPlanRobot => {
+                "A folder for the robot's trajectory (ROS 2 JointTrajectory, MCAP, CSV)"
+            }
+            Pick::WhisperFolder => {
+                "A folder with Whisper's config.json, model.safetensors and tokenizer.json"
+            }
+        }
+    }
+
+    /// What the dialog asks for.
+    pub fn wants(self) -> Wants {
+        match self {
+            Pick::OpenLesson | Pick::NewFromVideo | Pick::ImportEpic | Pick::ImportYouCook => {
+                Wants::File
+            }
+            Pick::SaveLessonAs
+            | Pick::ExportStepsCsv
+            | Pick::ExportStepsJson
+            | Pick::ExportPlanCsv => Wants::NewFile,
+            Pick::ExportPlanRobot | Pick::WhisperFolder => Wants::Folder,
+        }
+    }
+
+    /// The file name offered when saving.
+    pub fn file_name(self) -> Option<&'static str> {
+        match self {
+            Pick::SaveLessonAs => Some("lesson.json"),
+            Pick::ExportStepsCsv => Some("steps.csv"),
+            Pick::ExportStepsJson => Some("steps.json"),
+            Pick::ExportPlanCsv => Some("trajectory.csv"),
+            _ => None,
+        }
+    }
+
+    /// The extensions of the files it lists (none: any).
+    pub fn extensions(self) -> &'static [&'static str] {
+        match self {
+            Pick::OpenLesson | Pick::SaveLessonAs | Pick::ImportYouCook => &["json"],
+            Pick::NewFromVideo => &crate::session::files::VIDEO_EXTENSIONS,
+            Pick::ImportEpic | Pick::ExportStepsCsv | Pick::ExportPlanCsv => &["csv"],
+            Pick::ExportStepsJson => &["json"],
+            Pick::ExportPlanRobot | Pick::WhisperFolder => &[],
+        }
+    }
+}
+
+/// An existing file, a file to write, or a folder.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wants {
+    File,
+    NewFile,
+    Folder,
+}
+
+/// What a file dialog gave.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Picked {
+    Chosen(PathBuf),
+    Cancelled,
+    /// No dialog could be shown (no desktop portal and no zenity): the studio shows its own.
+    NoDialog,
+}
+
+/// Answers a file dialog.
+pub type Picker = Box<dyn FnMut(Pick, &Path) -> Picked>;
 
 /// What the panels of one frame ask for, applied once when the frame is drawn.
 #[derive(Debug, Default)]
@@ -69,11 +145,4 @@ pub fn name_combo(response: &egui::Response, name: &str, value: &str) {
         info.current_text_value = Some(value.to_string());
         info
     });
-}
-
-/// `m:ss.cc`.
-pub fn clock_text(secs: f64) -> String {
-    let secs = secs.max(0.0);
-    let m = (secs / 60.0).floor();
-    format!("{}:{:05.2}", m as u64, secs - m * 60.0)
 }

@@ -82,6 +82,15 @@ pub const SHORTCUTS: &[(&str, &str)] = &[
     ("Tab / Shift+Tab", "next / previous segment"),
     ("Backspace", "delete the selected segment"),
     ("S / E", "jump to the selected segment's start / end"),
+    ("X", "split the selected segment at the playhead"),
+    ("M", "merge the selected segment with the next"),
+    ("I / O", "set the selected segment's start / end at the playhead"),
+    ("Alt+Left / Alt+Right", "move the selected segment's start a frame"),
+    ("Alt+Shift+Left / Right", "move the selected segment's end a frame"),
+    ("P", "play the selected segment"),
+    ("Shift+P", "loop the selected segment (again: stop)"),
+    ("+ / -", "zoom the timeline in / out (also Ctrl+wheel; the wheel scrolls)"),
+    ("Z / Shift+Z", "fit the selected segment / the whole video on the timeline"),
     ("Ctrl+Z / Ctrl+Shift+Z", "undo / redo"),
     ("Ctrl+S", "save"),
     ("F1", "this help"),
@@ -118,4 +127,43 @@ pub fn outside_ui(session: &Session, ctx: &egui::Context, out: &mut Outbox) {
     if let Some(open) = answer {
         out.push(Command::AnswerOutside(open));
     }
+}
+
+/// The answer to "save the edits before closing?".
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CloseAnswer {
+    Save,
+    Discard,
+    Cancel,
+}
+
+/// Asks what to do with unsaved edits when the window is closed, as a modal window.
+pub fn close_prompt_ui(session: &Session, ctx: &egui::Context) -> Option<CloseAnswer> {
+    let mut answer = None;
+    let modal = egui::Modal::new(egui::Id::unique("sous").with("close prompt")).show(ctx, |ui| {
+        ui.set_max_width(480.0);
+        ui.heading("Save the changes before closing?");
+        ui.label(session.doc.path().display().to_string());
+        ui.add_space(6.0);
+        ui.label("The lesson has edits that are not saved.");
+        ui.horizontal(|ui| {
+            if ui.button("Save").clicked() {
+                answer = Some(CloseAnswer::Save);
+            }
+            if ui
+                .button("Discard")
+                .on_hover_text("close without saving; the edits are lost")
+                .clicked()
+            {
+                answer = Some(CloseAnswer::Discard);
+            }
+            if ui.button("Cancel").clicked() {
+                answer = Some(CloseAnswer::Cancel);
+            }
+        });
+    });
+    if modal.should_close() && answer.is_none() {
+        answer = Some(CloseAnswer::Cancel);
+    }
+    answer
 }

@@ -3,11 +3,11 @@
 
 use egui::{Color32, RichText};
 
-use super::shared::{Outbox, clock_text};
+use super::shared::{Outbox, clock_text, parse_clock};
 use crate::lesson::Provenance;
 use crate::model::lesson_gen::Streams;
 use crate::session::{Command, Session};
-use crate::steps::{Step, VocabClass, Vocabulary, WordKind};
+use crate::steps::{Step, VocabClass, Vocabulary, WordKind, complete, parse_steps};
 
 /// The most matches a picker lists.
 const MAX_MATCHES: usize = 80;
@@ -140,14 +140,7 @@ pub fn steps_ui(session: &Session, ui: &mut egui::Ui, out: &mut Outbox) {
         si + 1,
         session.doc.lesson().segments.len()
     ));
-    ui.label(
-        RichText::new(format!(
-            "{} – {}",
-            clock_text(seg.start_secs),
-            clock_text(seg.end_secs)
-        ))
-        .weak(),
-    );
+    span_fields_ui(ui, si, seg.start_secs, seg.end_secs, out);
     let subtitle = seg.subtitle.clone().or_else(|| {
         session
             .doc
@@ -176,6 +169,7 @@ pub fn steps_ui(session: &Session, ui: &mut egui::Ui, out: &mut Outbox) {
         }
     });
     ui.separator();
+    typed_steps_ui(&session.vocab, ui, si, &seg.steps_text(), out);
 
     let vocab = &session.vocab;
     let workbench = session.workbench.as_deref();
@@ -344,6 +338,155 @@ pub fn steps_ui(session: &Session, ui: &mut egui::Ui, out: &mut Outbox) {
     });
     ui.separator();
     generate_ui(session, ui, Some(si), out);
+}
+
+/// The most completions offered for a word.
+const MAX_COMPLETIONS: usize = 8;
+
+/// The segment's steps as one line of text (`pour milk bowl, put bowl`) with completion of
+/// verbs and nouns (Tab or Enter accepts, Escape closes). Leaving the field or Enter sets
+/// the steps; a step that does not parse is said under the field and the text is kept.
+fn typed_steps_ui(vocab: &Vocabulary, ui: &mut egui::Ui, si: usize, current: &str, out: &mut Outbox) {
+    let id = egui::Id::unique("sous").with(("typed steps", si));
+    let draft_id = id.with("draft");
+    let error_id = id.with("error");
+    let mut text: String = ui
+        .data(|d| d.get_temp(draft_id))
+        .unwrap_or_else(|| current.to_string());
+    let edit = egui::TextEdit::singleline(&mut text)
+        .hint_text("type the steps: pour milk bowl, put bowl")
+        .desired_width(f32::INFINITY);
+    let output = egui::CompletionPopup::new(id)
+        .word_boundary(|c| c.is_whitespace() || c == ',')
+        .show(ui, edit, |query| {
+            let start = (query.text.char_indices())
+                .nth(query.word_range.start.0)
+                .map_or(query.text.len(), |(b, _)| b);
+            let kind = complete::kind_at(query.text, start);
+            let found = complete::complete(vocab, kind, query.word, MAX_COMPLETIONS);
+            // A word that is a key already needs no popup (Enter then sets the steps).
+            if found
+                .first()
+                .is_some_and(|c| c.class.key == query.word.to_lowercase())
+            {
+                return Vec::new();
+            }
+            found
+                .into_iter()
+                .map(|c| {
+                    let about = match c.via {
+                        Some(via) => format!("{via} · {}", c.class.category),
+                        None => c.class.category.clone(),
+                    };
+                    egui::Suggestion::new(format!("{} ", c.class.key)).description(about)
+                })
+                .collect()
+        });
+    let response = output.text_edit.response.response;
+    response.widget_info(|| {
+        let mut info = egui::WidgetInfo::text_edit(true, current, &text, "");
+        info.label = Some("typed steps".into());
+        info
+    });
+    if response.has_focus() {
+        ui.data_mut(|d| d.insert_temp(draft_id, text.clone()));
+    }
+    if response.lost_focus() {
+        if ui.input(|i| i.key_pressed(egui::Key::Escape)) {
+            ui.data_mut(|d| {
+                d.remove::<String>(draft_id);
+                d.remove::<String>(error_id);
+            });
+            return;
+        }
+        match parse_steps(&text, vocab) {
+            Ok(steps) => {
+                ui.data_mut(|d| {
+                    d.remove::<String>(draft_id);
+                    d.remove::<String>(error_id);
+                });
+                let steps: Vec<String> = steps.iter().map(Step::to_string).collect();
+                if steps.join(", ") != current {
+                    out.push(Command::SetSteps { segment: si, steps });
+                }
+            }
+            Err(e) => ui.data_mut(|d| {
+                d.insert_temp(draft_id, text.clone());
+                d.insert_temp(error_id, e.to_string());
+            }),
+        }
+    }
+    if let Some(e) = ui.data(|d| d.get_temp::<String>(error_id)) {
+        ui.horizontal_wrapped(|ui| {
+            ui.label(RichText::new(e).color(ui.visuals().error_fg_color));
+            if ui
+                .small_button("discard")
+                .on_hover_text("forget the typed text")
+                .clicked()
+            {
+                ui.data_mut(|d| {
+                    d.remove::<String>(draft_id);
+                    d.remove::<String>(error_id);
+                });
+            }
+        });
+    }
+}
+
+/// The segment's start and end as text fields: a time typed there (`1:23.5`, `83.5`) moves
+/// the edge when the field is left or Enter is pressed; what cannot be read is said beside it.
+fn span_fields_ui(ui: &mut egui::Ui, si: usize, start: f64, end: f64, out: &mut Outbox) {
+    let error_id = egui::Id::unique("sous").with(("span error", si));
+    let mut typed = [None, None];
+    ui.horizontal(|ui| {
+        for (k, (name, value)) in [("start", start), ("end", end)].into_iter().enumerate() {
+            ui.label(RichText::new(name).weak());
+            let id = egui::Id::unique("sous").with(("span field", si, k));
+            let mut text: String = ui.data_mut(|d| d.get_temp(id).unwrap_or_else(|| clock_text(value)));
+            let r = ui.add(
+                egui::TextEdit::singleline(&mut text)
+                    .id(id.with("edit"))
+                    .desired_width(64.0)
+                    .font(egui::TextStyle::Monospace),
+            );
+            r.widget_info(|| {
+                let mut info = egui::WidgetInfo::text_edit(true, clock_text(value), &text, "");
+                info.label = Some(format!("segment {name}"));
+                info
+            });
+            if r.has_focus() || r.changed() {
+                ui.data_mut(|d| d.insert_temp(id, text.clone()));
+            }
+            if r.lost_focus() {
+                ui.data_mut(|d| d.remove::<String>(id));
+                if text.trim() != clock_text(value) {
+                    typed[k] = Some(parse_clock(&text));
+                }
+            }
+        }
+    });
+    let (new_start, new_end) = match typed {
+        [None, None] => {
+            if let Some(e) = ui.data(|d| d.get_temp::<String>(error_id)) {
+                ui.label(RichText::new(e).color(ui.visuals().error_fg_color));
+            }
+            return;
+        }
+        [a, b] => (a.unwrap_or(Ok(start)), b.unwrap_or(Ok(end))),
+    };
+    match (new_start, new_end) {
+        (Ok(start), Ok(end)) => {
+            ui.data_mut(|d| d.remove::<String>(error_id));
+            out.push(Command::SetSegmentSpan {
+                segment: si,
+                start,
+                end,
+            });
+        }
+        (Err(e), _) | (_, Err(e)) => {
+            ui.data_mut(|d| d.insert_temp(error_id, e.to_string()));
+        }
+    }
 }
 
 fn nouns_len_gt_one(step: &Step) -> bool {

@@ -2,7 +2,8 @@
 //! session's background work, lets every panel draw the session and push commands, and
 //! applies the commands once.
 
-use std::time::Instant;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
 use egui::{Key, KeyboardShortcut, Modifiers};
 
@@ -11,54 +12,98 @@ use super::menu::menu_ui;
 use super::notices::notices_ui;
 use super::player::{VideoSource, player_ui};
 use super::preview::{PreviewView, preview_ui};
-use super::shared::{Outbox, Pick, Picker, ViewOptions};
-use super::status::{help_ui, outside_ui, status_ui};
+use super::shared::{Outbox, Pick, Picked, Picker, ViewOptions, Wants};
+use super::status::{CloseAnswer, close_prompt_ui, help_ui, outside_ui, status_ui};
 use super::steps_editor::{restore_prompt_ui, steps_ui};
 use super::teacher::teacher_ui;
-use super::timeline::{CUE_LANE_H, TimelineState, timeline_ui};
-use crate::session::{Annotations, Command, PlanFormat, Session, StepsFormat, StudioOptions};
+use super::timeline::{TimelineState, timeline_height, timeline_ui};
+use crate::session::{
+    Annotations, Command, Edge, PlanFormat, Session, StepsFormat, StudioOptions,
+};
 
-/// A file dialog through rfd (the desktop's portal).
+/// A file dialog through rfd: the desktop's portal, else zenity. When neither answers (rfd
+/// then returns at once, sooner than a person can), the answer is [`Picked::NoDialog`].
 pub fn rfd_picker() -> Picker {
     Box::new(|pick, dir| {
-        let d = rfd::FileDialog::new().set_directory(dir);
-        match pick {
-            Pick::OpenLesson => d
-                .add_filter("Lesson", &["json"])
-                .set_title("Open a lesson")
-                .pick_file(),
-            Pick::SaveLessonAs => d
-                .add_filter("Lesson", &["json"])
-                .set_file_name("lesson.json")
-                .save_file(),
-            Pick::NewFromVideo => d
-                .add_filter("Video", &["mp4", "mkv", "webm", "mov", "avi"])
-                .set_title("New lesson from a video")
-                .pick_file(),
-            Pick::ImportEpic => d.add_filter("EPIC-KITCHENS CSV", &["csv"]).pick_file(),
-            Pick::ImportYouCook => d.add_filter("YouCookII JSON", &["json"]).pick_file(),
-            Pick::ExportStepsCsv => d
-                .add_filter("CSV", &["csv"])
-                .set_file_name("steps.csv")
-                .save_file(),
-            Pick::ExportStepsJson => d
-                .add_filter("JSON", &["json"])
-                .set_file_name("steps.json")
-                .save_file(),
-            Pick::ExportPlanCsv => d
-                .add_filter("CSV", &["csv"])
-                .set_file_name("trajectory.csv")
-                .save_file(),
-            Pick::ExportPlanRobot => d
-                .set_title("A folder for the robot's trajectory (ROS 2 JointTrajectory, MCAP, CSV)")
-                .pick_folder(),
-            Pick::WhisperFolder => d
-                .set_title(
-                    "A folder with Whisper's config.json, model.safetensors and tokenizer.json",
-                )
-                .pick_folder(),
+        let mut d = rfd::FileDialog::new()
+            .set_directory(dir)
+            .set_title(pick.title());
+        let ext = pick.extensions();
+        if !ext.is_empty() {
+            d = d.add_filter(pick.title(), ext);
+        }
+        if let Some(name) = pick.file_name() {
+            d = d.set_file_name(name);
+        }
+        let asked = Instant::now();
+        let chosen = match pick.wants() {
+            Wants::File => d.pick_file(),
+            Wants::NewFile => d.save_file(),
+            Wants::Folder => d.pick_folder(),
+        };
+        match chosen {
+            Some(path) => Picked::Chosen(path),
+            None if asked.elapsed() < NO_DIALOG_WITHIN => Picked::NoDialog,
+            None => Picked::Cancelled,
         }
     })
+}
+
+/// A dialog that is answered sooner than this was never shown.
+const NO_DIALOG_WITHIN: Duration = Duration::from_millis(250);
+
+/// The studio's own file dialog (egui_file), for desktops without a dialog service.
+fn builtin_dialog(pick: Pick, dir: &Path) -> egui_file::FileDialog {
+    let dialog = match pick.wants() {
+        Wants::File => egui_file::FileDialog::open_file(),
+        Wants::NewFile => egui_file::FileDialog::save_file(),
+        Wants::Folder => egui_file::FileDialog::select_folder(),
+    };
+    let mut dialog = dialog
+        .title(pick.title())
+        .initial_path(dir)
+        .id(egui::Id::unique("sous").with("file dialog"));
+    if let Some(name) = pick.file_name() {
+        dialog = dialog.default_filename(name);
+    }
+    let ext = pick.extensions();
+    if !ext.is_empty() {
+        dialog = dialog.show_files_filter(Box::new(move |p: &Path| {
+            p.extension()
+                .is_some_and(|e| ext.iter().any(|x| e.eq_ignore_ascii_case(x)))
+        }));
+    }
+    dialog.open();
+    dialog
+}
+
+/// Where closing the window stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Closing {
+    #[default]
+    No,
+    /// Asking "save, discard or cancel?" about unsaved edits.
+    Asking,
+    /// Closing: the edits were saved, or there were none.
+    Approved,
+    /// Closing, and the unsaved edits are thrown away (their autosave too).
+    Discarded,
+}
+
+/// The command a path chosen in a file dialog gives.
+fn command_for(pick: Pick, path: PathBuf) -> Command {
+    match pick {
+        Pick::OpenLesson => Command::Open(path),
+        Pick::SaveLessonAs => Command::SaveAs(path),
+        Pick::NewFromVideo => Command::NewFromVideo(path),
+        Pick::ImportEpic => Command::Import(path, Annotations::EpicCsv),
+        Pick::ImportYouCook => Command::Import(path, Annotations::YouCookJson),
+        Pick::ExportStepsCsv => Command::ExportSteps(path, StepsFormat::EpicCsv),
+        Pick::ExportStepsJson => Command::ExportSteps(path, StepsFormat::Json),
+        Pick::ExportPlanCsv => Command::ExportPlan(path, PlanFormat::Csv),
+        Pick::ExportPlanRobot => Command::ExportPlan(path, PlanFormat::Robot),
+        Pick::WhisperFolder => Command::SetWhisperDir(path),
+    }
 }
 
 /// The whole studio: the session and how it is shown.
@@ -66,12 +111,18 @@ pub struct Studio {
     pub session: Session,
     pub view: ViewOptions,
     pub picker: Picker,
+    /// False once the desktop showed no dialog: the studio's own is used from then on.
+    pub native_dialogs: bool,
+    /// The studio's own file dialog while it is open.
+    builtin: Option<(Pick, egui_file::FileDialog)>,
+    /// Where closing the window stands.
+    pub closing: Closing,
     /// The lesson's video decoded for display, for the session's media it was opened for.
     pub video: Option<VideoSource>,
     video_for: Option<u64>,
     pub preview: PreviewView,
     preview_for: Option<u64>,
-    timeline: TimelineState,
+    pub timeline: TimelineState,
     /// egui's wgpu device, which the preview draws on when there is one.
     gpu: Option<egui_wgpu::RenderState>,
     /// Frame times of the last frames (seconds), for the status bar and `--bench-frames`.
@@ -92,6 +143,9 @@ impl Studio {
             session,
             view: ViewOptions::default(),
             picker: rfd_picker(),
+            native_dialogs: true,
+            builtin: None,
+            closing: Closing::No,
             video: None,
             video_for: None,
             preview: PreviewView::new(None, None),
@@ -147,22 +201,48 @@ impl Studio {
         }
     }
 
-    /// Asks the picker for a path and turns the answer into a command.
+    /// Asks for a path: the desktop's dialog, or the studio's own when there is none (it
+    /// answers in a later frame).
     fn pick(&mut self, pick: Pick) -> Option<Command> {
         let dir = self.session.doc.loaded.dir();
-        let path = (self.picker)(pick, &dir)?;
-        Some(match pick {
-            Pick::OpenLesson => Command::Open(path),
-            Pick::SaveLessonAs => Command::SaveAs(path),
-            Pick::NewFromVideo => Command::NewFromVideo(path),
-            Pick::ImportEpic => Command::Import(path, Annotations::EpicCsv),
-            Pick::ImportYouCook => Command::Import(path, Annotations::YouCookJson),
-            Pick::ExportStepsCsv => Command::ExportSteps(path, StepsFormat::EpicCsv),
-            Pick::ExportStepsJson => Command::ExportSteps(path, StepsFormat::Json),
-            Pick::ExportPlanCsv => Command::ExportPlan(path, PlanFormat::Csv),
-            Pick::ExportPlanRobot => Command::ExportPlan(path, PlanFormat::Robot),
-            Pick::WhisperFolder => Command::SetWhisperDir(path),
-        })
+        if self.native_dialogs {
+            match (self.picker)(pick, &dir) {
+                Picked::Chosen(path) => return Some(command_for(pick, path)),
+                Picked::Cancelled => return None,
+                Picked::NoDialog => {
+                    self.native_dialogs = false;
+                    self.session.notices.info(
+                        "the desktop shows no file dialog (no xdg-desktop-portal, no zenity): \
+                         using the studio's own",
+                    );
+                }
+            }
+        }
+        self.builtin = Some((pick, builtin_dialog(pick, &dir)));
+        None
+    }
+
+    /// The studio's own file dialog, while it is open; the path chosen becomes a command.
+    fn builtin_dialog_ui(&mut self, ctx: &egui::Context, out: &mut Outbox) {
+        let Some((pick, dialog)) = &mut self.builtin else {
+            return;
+        };
+        dialog.show(ctx);
+        match dialog.state() {
+            egui_file::State::Open => {}
+            egui_file::State::Selected => {
+                if let Some(path) = dialog.path() {
+                    out.push(command_for(*pick, path.to_path_buf()));
+                }
+                self.builtin = None;
+            }
+            egui_file::State::Closed | egui_file::State::Cancelled => self.builtin = None,
+        }
+    }
+
+    /// Whether the studio's own file dialog is open (tests).
+    pub fn builtin_dialog_open(&self) -> Option<Pick> {
+        self.builtin.as_ref().map(|(p, _)| *p)
     }
 
     /// Applies what the frame's panels asked for, in order.
@@ -174,6 +254,75 @@ impl Studio {
         }
         for command in out.commands {
             self.session.apply(command);
+        }
+    }
+
+    /// Files dropped on the window become commands; while files are dragged over it, it
+    /// says what dropping them does.
+    fn drops(&mut self, ctx: &egui::Context, out: &mut Outbox) {
+        let (dropped, hovered): (Vec<PathBuf>, Vec<PathBuf>) = ctx.input(|i| {
+            (
+                i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).collect(),
+                i.raw.hovered_files.iter().filter_map(|f| f.path.clone()).collect(),
+            )
+        });
+        for path in dropped {
+            out.push(Command::Dropped(path));
+        }
+        if !hovered.is_empty() {
+            let names: Vec<String> = hovered
+                .iter()
+                .map(|p| p.file_name().unwrap_or_default().to_string_lossy().into_owned())
+                .collect();
+            let painter = ctx.layer_painter(egui::LayerId::new(
+                egui::Order::Foreground,
+                egui::Id::unique("sous").with("drop"),
+            ));
+            let screen = ctx.content_rect();
+            painter.rect_filled(screen, 0.0, egui::Color32::from_black_alpha(160));
+            painter.text(
+                screen.center(),
+                egui::Align2::CENTER_CENTER,
+                format!(
+                    "Drop to open {}\n(a lesson, a video, subtitles or annotations)",
+                    names.join(", ")
+                ),
+                egui::FontId::proportional(20.0),
+                egui::Color32::WHITE,
+            );
+        }
+    }
+
+    /// Closing the window with unsaved edits asks first: save, discard or cancel.
+    fn close_requests(&mut self, ctx: &egui::Context) {
+        if ctx.input(|i| i.viewport().close_requested())
+            && self.closing == Closing::No
+            && self.session.doc.is_dirty()
+        {
+            ctx.send_viewport_cmd(egui::ViewportCommand::CancelClose);
+            self.closing = Closing::Asking;
+        }
+        if self.closing != Closing::Asking {
+            return;
+        }
+        match close_prompt_ui(&self.session, ctx) {
+            None => {}
+            Some(CloseAnswer::Cancel) => self.closing = Closing::No,
+            Some(CloseAnswer::Save) => {
+                self.session.apply(Command::Save);
+                if self.session.doc.is_dirty() {
+                    // Not saved: the message says why, and the window stays.
+                    self.closing = Closing::No;
+                } else {
+                    self.closing = Closing::Approved;
+                    ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+                }
+            }
+            Some(CloseAnswer::Discard) => {
+                self.session.doc.discard_autosave();
+                self.closing = Closing::Discarded;
+                ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+            }
         }
     }
 
@@ -232,6 +381,57 @@ impl Studio {
         if pressed(Key::E) {
             out.push(Command::SeekSegmentEnd);
         }
+        let editing = [
+            (Key::X, Command::SplitSegment),
+            (Key::M, Command::MergeSegment),
+            (Key::I, Command::EdgeToPlayhead(Edge::Start)),
+            (Key::O, Command::EdgeToPlayhead(Edge::End)),
+            (Key::P, Command::PlaySegment),
+        ];
+        for (key, command) in editing {
+            if pressed(key) {
+                out.push(command);
+            }
+        }
+        let (shift, alt, alt_shift) = ctx.input(|i| {
+            let m = i.modifiers;
+            (
+                m.shift_only(),
+                m.alt && !m.shift && !m.command && !m.ctrl,
+                m.alt && m.shift && !m.command && !m.ctrl,
+            )
+        });
+        let key = |k: Key| ctx.input(|i| i.key_pressed(k));
+        if shift && key(Key::P) {
+            out.push(Command::LoopSegment);
+        }
+        for (k, frames) in [(Key::ArrowLeft, -1), (Key::ArrowRight, 1)] {
+            if key(k) && (alt || alt_shift) {
+                let edge = if alt { Edge::Start } else { Edge::End };
+                out.push(Command::NudgeEdge { edge, frames });
+            }
+        }
+        // The timeline's zoom is the view's, not the lesson's.
+        let duration = self.session.duration_secs();
+        let playhead = self.session.clock.position_secs();
+        let plain_or_shift = ctx.input(|i| i.modifiers.is_none() || i.modifiers.shift_only());
+        if plain_or_shift && (key(Key::Plus) || key(Key::Equals)) {
+            self.timeline.zoom_step(true, playhead, duration);
+        }
+        if pressed(Key::Minus) {
+            self.timeline.zoom_step(false, playhead, duration);
+        }
+        if pressed(Key::Z) {
+            if let Some(s) = self
+                .session
+                .selected
+                .and_then(|i| self.session.doc.lesson().segments.get(i))
+            {
+                self.timeline.fit(s.start_secs, s.end_secs, duration);
+            }
+        } else if shift && key(Key::Z) {
+            self.timeline.fit_all();
+        }
     }
 
     /// One frame of the whole studio.
@@ -257,6 +457,7 @@ impl Studio {
         self.session.begin_frame(dt);
         self.follow_media();
         let mut out = Outbox::default();
+        self.drops(&ctx, &mut out);
         self.keys(&ctx, &mut out);
         // The keys act before the panels draw, as they did when they were pressed.
         self.apply(std::mem::take(&mut out));
@@ -266,11 +467,7 @@ impl Studio {
         egui::Panel::top("menu").show(ui, |ui| menu_ui(session, &mut self.view, ui, &mut out));
         egui::Panel::bottom("status").show(ui, |ui| status_ui(session, ui));
         let teacher_mode = self.view.teacher_mode;
-        let timeline_h = if teacher_mode {
-            132.0 + CUE_LANE_H
-        } else {
-            132.0
-        };
+        let timeline_h = timeline_height(session, teacher_mode);
         egui::Panel::bottom("timeline")
             .resizable(false)
             .exact_size(timeline_h)
@@ -317,6 +514,8 @@ impl Studio {
         }
         fine_tune_ui(session, &ctx, &mut out);
         outside_ui(session, &ctx, &mut out);
+        self.builtin_dialog_ui(&ctx, &mut out);
+        self.close_requests(&ctx);
         if let Some(e) = self.preview.renderer_error.take() {
             self.session.notices.error(e);
         }

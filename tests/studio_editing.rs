@@ -1,0 +1,581 @@
+//! The studio for real work, driven through its UI with egui_kittest: the timeline zooms,
+//! scrolls, follows the playhead and shows overlapping segments in rows; keys edit the
+//! segments; steps are typed with completion; times are typed; files are dropped on the
+//! window; closing with unsaved edits asks first; without a desktop file dialog the studio
+//! shows its own.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use egui::{Key, Modifiers, Pos2, Vec2};
+use egui_kittest::kittest::Queryable;
+use egui_kittest::{Harness, SnapshotOptions};
+use sous::lesson::{Lesson, LoadedLesson, Provenance, Segment, StepEntry};
+use sous::session::{Command, Session};
+use sous::ui::{Closing, Pick, Picked, Studio, StudioApp};
+
+fn harness(studio: Studio) -> Harness<'static, StudioApp> {
+    let mut h = Harness::builder()
+        .with_size(Vec2::new(1440.0, 900.0))
+        .with_max_steps(50)
+        .wgpu()
+        .build_eframe(move |cc| StudioApp::new(cc, studio));
+    settle(&mut h);
+    h
+}
+
+fn settle(h: &mut Harness<'static, StudioApp>) {
+    h.run_steps(2);
+    h.state_mut().studio.wait_background();
+    h.run_steps(3);
+}
+
+fn session<'a>(h: &'a Harness<'static, StudioApp>) -> &'a Session {
+    &h.state().studio.session
+}
+
+fn open(lesson: &Path) -> Harness<'static, StudioApp> {
+    harness(Studio::new(common::studio_options(lesson, None)))
+}
+
+fn spans(h: &Harness<'static, StudioApp>) -> Vec<(f64, f64)> {
+    (session(h).doc.lesson().segments.iter())
+        .map(|s| (s.start_secs, s.end_secs))
+        .collect()
+}
+
+fn step(text: &str) -> StepEntry {
+    StepEntry {
+        step: text.into(),
+        provenance: Provenance::Manual,
+        model: None,
+    }
+}
+
+/// A lesson of an hour: `n` segments of 4 s, one every 3600/n s, one step each, in the
+/// bundled kitchen.
+fn long_lesson(dir: &Path, n: usize) -> PathBuf {
+    let mut lesson = Lesson::new();
+    let every = 3600.0 / n as f64;
+    lesson.segments = (0..n)
+        .map(|k| Segment {
+            start_secs: k as f64 * every,
+            end_secs: k as f64 * every + 4.0,
+            steps: vec![step(if k % 2 == 0 { "take bowl" } else { "put bowl top" })],
+            caption: None,
+            subtitle: None,
+        })
+        .collect();
+    let path = dir.join("lesson.json");
+    LoadedLesson {
+        path: path.clone(),
+        lesson,
+    }
+    .save()
+    .unwrap();
+    path
+}
+
+/// The x of time `t` on the segment lane as the timeline shows it now.
+fn x_of(h: &Harness<'static, StudioApp>, t: f64) -> f32 {
+    let lane = h.get_by_label("segment lane").rect();
+    let (start, span) = h
+        .state()
+        .studio
+        .timeline
+        .visible(session(h).duration_secs());
+    lane.left() + ((t - start) / span) as f32 * lane.width()
+}
+
+fn visible(h: &Harness<'static, StudioApp>) -> (f64, f64) {
+    h.state()
+        .studio
+        .timeline
+        .visible(session(h).duration_secs())
+}
+
+#[test]
+fn the_timeline_zooms_scrolls_follows_the_playhead_and_its_minimap_moves_the_view() {
+    let dir = tempfile::tempdir().unwrap();
+    let lesson = long_lesson(dir.path(), 600);
+    let mut h = open(&lesson);
+    let duration = session(&h).duration_secs();
+    assert!((duration - 3600.0).abs() < 6.0, "{duration}");
+    assert_eq!(visible(&h), (0.0, duration), "the whole video at first");
+
+    // + and - zoom around the playhead.
+    h.state_mut().studio.session.apply(Command::Seek(1800.0));
+    h.run_steps(1);
+    h.key_press(Key::Plus);
+    h.run_steps(1);
+    let (start, span) = visible(&h);
+    assert!((span - duration / 2.0).abs() < 1e-6, "{span}");
+    assert!(start < 1800.0 && 1800.0 < start + span);
+    h.key_press(Key::Minus);
+    h.run_steps(1);
+    assert_eq!(visible(&h).1, duration);
+
+    // Z fits the selected segment, Shift+Z the whole video.
+    h.state_mut().studio.session.apply(Command::Select(300));
+    h.run_steps(1);
+    h.key_press(Key::Z);
+    h.run_steps(1);
+    let (start, span) = visible(&h);
+    let (a, b) = spans(&h)[300];
+    assert!(start < a && b < start + span && span < 6.0, "{start} {span}");
+    h.key_press_modifiers(Modifiers::SHIFT, Key::Z);
+    h.run_steps(1);
+    assert_eq!(visible(&h).1, duration);
+
+    // Ctrl+wheel zooms in around the pointer; the wheel scrolls.
+    let lane = h.get_by_label("segment lane").rect();
+    let at = Pos2::new(x_of(&h, 900.0), lane.center().y);
+    h.hover_at(at);
+    h.run_steps(1);
+    for _ in 0..4 {
+        h.event(egui::Event::MouseWheel {
+            unit: egui::MouseWheelUnit::Line,
+            delta: Vec2::new(0.0, 10.0),
+            phase: egui::TouchPhase::Move,
+            modifiers: Modifiers::COMMAND,
+            source: egui::MouseWheelSource::Wheel,
+        });
+        h.run_steps(1);
+    }
+    h.run_steps(20);
+    let (start, span) = visible(&h);
+    assert!(span < duration / 4.0, "zoomed in: {span}");
+    assert!(
+        (x_of(&h, 900.0) - at.x).abs() < 3.0,
+        "the time under the pointer stays there"
+    );
+    h.event(egui::Event::MouseWheel {
+        unit: egui::MouseWheelUnit::Line,
+        delta: Vec2::new(0.0, -5.0),
+        phase: egui::TouchPhase::Move,
+        modifiers: Modifiers::NONE,
+        source: egui::MouseWheelSource::Wheel,
+    });
+    h.run_steps(20);
+    let (scrolled, same_span) = visible(&h);
+    assert!((same_span - span).abs() < 1e-6);
+    assert!(scrolled > start, "scrolled later: {start} -> {scrolled}");
+
+    // The minimap moves the view to where it is clicked.
+    let minimap = h.get_by_label("minimap").rect();
+    h.get_by_label("minimap").hover();
+    h.run_steps(1);
+    let p = Pos2::new(
+        minimap.left() + minimap.width() * 0.75,
+        minimap.center().y,
+    );
+    h.drag_at(p);
+    h.run_steps(1);
+    h.drop_at(p);
+    h.run_steps(1);
+    let (start, span) = visible(&h);
+    assert!(
+        ((start + span / 2.0) - 0.75 * duration).abs() < duration * 0.01,
+        "centred on the click: {start} {span}"
+    );
+
+    // While playing, the view turns the page when the playhead leaves it.
+    h.state_mut().studio.timeline.fit(100.0, 110.0, duration);
+    h.state_mut().studio.session.apply(Command::Seek(111.0));
+    h.state_mut().studio.session.apply(Command::SetPlaying(true));
+    for _ in 0..30 {
+        h.run_steps(1);
+    }
+    h.state_mut().studio.session.apply(Command::SetPlaying(false));
+    h.run_steps(1);
+    let (start, span) = visible(&h);
+    let t = session(&h).clock.position_secs();
+    assert!(t > 111.0, "{t}");
+    assert!(start <= t && t <= start + span, "the playhead is on screen: {t} in {start}+{span}");
+
+    // 10 s on screen, as a demonstrator works on an hour-long video.
+    h.state_mut().studio.session.apply(Command::Select(301));
+    let (a, _) = spans(&h)[301];
+    h.state_mut().studio.session.apply(Command::Seek(a + 1.0));
+    h.state_mut().studio.timeline.fit(a - 3.0, a + 5.0, duration);
+    settle(&mut h);
+    assert!((visible(&h).1 - 10.0).abs() < 0.5, "{:?}", visible(&h));
+    h.snapshot_options(
+        "studio_timeline_zoomed",
+        &SnapshotOptions::new()
+            .output_path(common::root().join("screenshots"))
+            .threshold(2.0)
+            .max_failed_pixels(400),
+    );
+}
+
+#[test]
+fn overlapping_segments_are_drawn_in_rows_and_keep_their_order_when_edges_move() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("lesson.json");
+    let mut lesson = Lesson::new();
+    lesson.segments = [(0.0, 4.0), (2.0, 6.0), (3.0, 8.0), (9.0, 10.0)]
+        .into_iter()
+        .map(|(a, b)| Segment {
+            start_secs: a,
+            end_secs: b,
+            steps: vec![step("take bowl")],
+            caption: None,
+            subtitle: None,
+        })
+        .collect();
+    LoadedLesson {
+        path: path.clone(),
+        lesson,
+    }
+    .save()
+    .unwrap();
+    let mut h = open(&path);
+    let lane = h.get_by_label("segment lane").rect();
+    assert!(lane.height() >= 3.0 * 24.0 - 0.5, "three rows: {lane:?}");
+    // Segment 3's start is dragged left; it overlaps segment 2, which only keeps the order.
+    h.state_mut().studio.session.apply(Command::Select(2));
+    h.run_steps(1);
+    h.key_press_modifiers(Modifiers::ALT, Key::ArrowLeft);
+    h.run_steps(1);
+    assert!((spans(&h)[2].0 - (3.0 - 1.0 / 30.0)).abs() < 1e-9, "{:?}", spans(&h));
+    for _ in 0..40 {
+        h.state_mut().studio.session.apply(Command::NudgeEdge {
+            edge: sous::session::Edge::Start,
+            frames: -1,
+        });
+    }
+    assert!((spans(&h)[2].0 - 2.0).abs() < 1e-9, "stops at the start before it");
+}
+
+#[test]
+fn keys_split_merge_set_edges_nudge_play_and_loop_the_selected_segment_each_undoable() {
+    let (_dir, lesson) = common::lesson_copy("cereal");
+    let mut h = open(&lesson);
+    let undo = |h: &mut Harness<'static, StudioApp>| {
+        h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+        h.run_steps(1);
+    };
+    let original = spans(&h);
+    // Selecting a segment moves the video to it.
+    h.state_mut().studio.session.apply(Command::Seek(12.0));
+    h.key_press(Key::Tab);
+    h.run_steps(1);
+    assert_eq!(session(&h).selected, Some(1));
+    assert_eq!(session(&h).clock.position_secs(), 3.9);
+    // X splits at the playhead, M merges back.
+    h.state_mut().studio.session.apply(Command::Seek(5.0));
+    h.key_press(Key::X);
+    h.run_steps(1);
+    assert_eq!(spans(&h)[1..3], [(3.9, 5.0), (5.0, 7.8)]);
+    h.key_press(Key::M);
+    h.run_steps(1);
+    assert_eq!(spans(&h), original);
+    undo(&mut h);
+    assert_eq!(spans(&h).len(), 4, "the merge is undone");
+    undo(&mut h);
+    assert_eq!(spans(&h), original, "the split is undone");
+    // I and O set the start and the end at the playhead (on a frame).
+    h.state_mut().studio.session.apply(Command::Select(1));
+    h.state_mut().studio.session.apply(Command::Seek(4.51));
+    h.key_press(Key::I);
+    h.run_steps(1);
+    assert!((spans(&h)[1].0 - 4.5).abs() < 1e-9, "{:?}", spans(&h));
+    h.state_mut().studio.session.apply(Command::Seek(7.0));
+    h.key_press(Key::O);
+    h.run_steps(1);
+    assert!((spans(&h)[1].1 - 7.0).abs() < 1e-9);
+    // A start after the end is refused, with a message.
+    h.state_mut().studio.session.apply(Command::Seek(7.5));
+    h.key_press(Key::I);
+    h.run_steps(1);
+    assert!((spans(&h)[1].0 - 4.5).abs() < 1e-9);
+    assert!(
+        session(&h)
+            .notices
+            .texts()
+            .iter()
+            .any(|m| m.contains("after the segment's end")),
+        "{:?}",
+        session(&h).notices.texts()
+    );
+    // Alt+arrows nudge the start, Alt+Shift+arrows the end, a frame a press.
+    h.key_press_modifiers(Modifiers::ALT, Key::ArrowRight);
+    h.run_steps(1);
+    h.key_press_modifiers(Modifiers::ALT | Modifiers::SHIFT, Key::ArrowLeft);
+    h.run_steps(1);
+    let (a, b) = spans(&h)[1];
+    assert!((a - (4.5 + 1.0 / 30.0)).abs() < 1e-9 && (b - (7.0 - 1.0 / 30.0)).abs() < 1e-9);
+    for _ in 0..4 {
+        undo(&mut h);
+    }
+    assert_eq!(spans(&h), original, "each edit was one undo step");
+    // P plays the segment and stops at its end; Shift+P loops it.
+    h.key_press(Key::P);
+    h.run_steps(1);
+    assert!(session(&h).clock.playing);
+    for _ in 0..400 {
+        h.run_steps(1);
+        if !session(&h).clock.playing {
+            break;
+        }
+    }
+    assert!(!session(&h).clock.playing);
+    assert!((session(&h).clock.position_secs() - 7.8).abs() < 1e-9);
+    h.key_press_modifiers(Modifiers::SHIFT, Key::P);
+    h.run_steps(1);
+    let mut wrapped = false;
+    let mut last = session(&h).clock.position_secs();
+    for _ in 0..400 {
+        h.run_steps(1);
+        let t = session(&h).clock.position_secs();
+        wrapped |= t < last;
+        last = t;
+        assert!((3.9..=7.8).contains(&t), "{t}");
+    }
+    assert!(wrapped && session(&h).clock.playing, "it loops");
+    h.key_press_modifiers(Modifiers::SHIFT, Key::P);
+    h.run_steps(1);
+    assert!(!session(&h).clock.playing, "again stops");
+    // The keys are in the F1 list.
+    for k in ["X", "M", "I / O", "P", "Shift+P", "+ / -", "Z / Shift+Z"] {
+        assert!(sous::ui::SHORTCUTS.iter().any(|(key, _)| *key == k), "{k}");
+    }
+}
+
+#[test]
+fn steps_are_typed_with_completion_of_verbs_and_nouns_and_errors_are_shown_inline() {
+    let (_dir, lesson) = common::lesson_copy("cereal");
+    let mut h = open(&lesson);
+    h.state_mut().studio.session.apply(Command::Select(0));
+    h.run_steps(1);
+    let field = h.get_by_label("typed steps");
+    assert_eq!(field.value().as_deref(), Some("take bowl, put bowl top"));
+    field.click();
+    h.run_steps(1);
+    h.key_press_modifiers(Modifiers::COMMAND, Key::A);
+    h.get_by_label("typed steps").type_text("pick");
+    h.run_steps(2);
+    // "pick" is a synonym of take: offered, and Tab accepts the class key.
+    assert!(h.query_by_label_contains("pick-up").is_some(), "the popup lists take (pick-up)");
+    h.key_press(Key::Tab);
+    h.run_steps(1);
+    h.get_by_label("typed steps").type_text("bo");
+    h.run_steps(2);
+    h.key_press(Key::Enter);
+    h.run_steps(1);
+    h.get_by_label("typed steps").type_text(", pour mil");
+    h.run_steps(2);
+    h.key_press(Key::Tab);
+    h.run_steps(1);
+    h.get_by_label("typed steps").type_text("bowl");
+    h.run_steps(2);
+    assert_eq!(
+        h.get_by_label("typed steps").value().as_deref(),
+        Some("take bowl , pour milk bowl")
+    );
+    // Enter sets the steps: the first is unchanged and keeps its entry, the second is new.
+    h.key_press(Key::Enter);
+    h.run_steps(2);
+    let steps: Vec<(String, Provenance)> = session(&h).doc.lesson().segments[0]
+        .steps
+        .iter()
+        .map(|s| (s.step.clone(), s.provenance))
+        .collect();
+    assert_eq!(
+        steps,
+        [
+            ("take bowl".to_string(), Provenance::Manual),
+            ("pour milk bowl".to_string(), Provenance::Manual)
+        ]
+    );
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    h.run_steps(1);
+    assert_eq!(session(&h).doc.lesson().segments[0].steps.len(), 2);
+    assert_eq!(session(&h).doc.lesson().segments[0].steps[1].step, "put bowl top");
+    // A word that is not in the vocabulary: said under the field, the steps stay.
+    h.get_by_label("typed steps").click();
+    h.run_steps(1);
+    h.key_press_modifiers(Modifiers::COMMAND, Key::A);
+    h.get_by_label("typed steps").type_text("pour milk zzzq");
+    h.run_steps(1);
+    h.key_press(Key::Enter);
+    h.run_steps(2);
+    assert!(
+        h.query_by_label_contains("unknown noun 'zzzq'").is_some(),
+        "the error is shown"
+    );
+    assert_eq!(session(&h).doc.lesson().segments[0].steps[1].step, "put bowl top");
+    assert_eq!(
+        h.get_by_label("typed steps").value().as_deref(),
+        Some("pour milk zzzq"),
+        "the typed text is kept"
+    );
+
+    // The segment's times are typed too.
+    h.get_by_label("segment end").click();
+    h.run_steps(1);
+    h.key_press_modifiers(Modifiers::COMMAND, Key::A);
+    h.get_by_label("segment end").type_text("0:03.50");
+    h.key_press(Key::Enter);
+    h.run_steps(2);
+    assert_eq!(spans(&h)[0], (0.0, 3.5));
+    h.get_by_label("segment start").click();
+    h.run_steps(1);
+    h.key_press_modifiers(Modifiers::COMMAND, Key::A);
+    h.get_by_label("segment start").type_text("soon");
+    h.key_press(Key::Enter);
+    h.run_steps(2);
+    assert_eq!(spans(&h)[0], (0.0, 3.5));
+    assert!(h.query_by_label_contains("`soon` is not a time").is_some());
+}
+
+/// A file dropped on the window, as egui-winit hands it over.
+#[derive(Debug)]
+struct Dropped(PathBuf);
+
+impl egui::DroppedFile for Dropped {
+    fn path(&self) -> &Path {
+        &self.0
+    }
+    fn bytes(&self) -> Result<Vec<u8>, String> {
+        std::fs::read(&self.0).map_err(|e| e.to_string())
+    }
+}
+
+#[test]
+fn files_dropped_on_the_window_open_import_or_are_refused_by_name() {
+    let (dir, lesson) = common::lesson_copy("cereal");
+    let mut h = open(&lesson);
+    let drop = |h: &mut Harness<'static, StudioApp>, path: &Path| {
+        h.input_mut()
+            .dropped_files
+            .push(std::sync::Arc::new(Dropped(path.to_path_buf())));
+        h.run_steps(2);
+    };
+    // Subtitles become the lesson's (undoable).
+    let srt = dir.path().join("other.srt");
+    std::fs::write(&srt, "1\n00:00:01,000 --> 00:00:02,000\nhello\n\n2\n00:00:03,000 --> 00:00:04,000\nagain\n").unwrap();
+    drop(&mut h, &srt);
+    let cues = session(&h).doc.cues().unwrap().cues().len();
+    assert_eq!(cues, 2);
+    assert!(session(&h).doc.lesson().subtitles.as_deref().unwrap().ends_with("other.srt"));
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    h.run_steps(1);
+    assert_eq!(session(&h).doc.lesson().subtitles.as_deref(), Some("subtitles.srt"));
+    // A file that is none of the kinds: a message naming it.
+    let odd = dir.path().join("notes.txt");
+    std::fs::write(&odd, "x").unwrap();
+    drop(&mut h, &odd);
+    assert!(
+        session(&h)
+            .notices
+            .texts()
+            .iter()
+            .any(|m| m.contains("notes.txt") && m.contains("drop a lesson")),
+        "{:?}",
+        session(&h).notices.texts()
+    );
+    // Broken subtitles: a message naming the file, the lesson's stay.
+    let bad = dir.path().join("bad.srt");
+    std::fs::write(&bad, "1\nnot a time\nhello\n").unwrap();
+    drop(&mut h, &bad);
+    assert!(session(&h).notices.texts().iter().any(|m| m.contains("bad.srt")));
+    assert_eq!(session(&h).doc.lesson().subtitles.as_deref(), Some("subtitles.srt"));
+    // Another lesson's folder opens it.
+    let (_other_dir, other) = common::lesson_copy("coffee");
+    drop(&mut h, &other);
+    assert!(session(&h).doc.path().starts_with(&other), "{:?}", session(&h).doc.path());
+    // A video becomes a new lesson beside it.
+    let video = dir.path().join("clip.mp4");
+    common::media::ffmpeg(&[
+        "-f", "lavfi", "-i", "testsrc2=size=160x90:rate=30:duration=1",
+        "-pix_fmt", "yuv420p", video.to_str().unwrap(),
+    ]);
+    drop(&mut h, &video);
+    settle(&mut h);
+    assert_eq!(session(&h).doc.path(), dir.path().join("clip.lesson.json"));
+    assert!(session(&h).video.is_some());
+}
+
+#[test]
+fn closing_with_unsaved_edits_asks_to_save_discard_or_cancel() {
+    let (_dir, lesson) = common::lesson_copy("cereal");
+    let mut h = open(&lesson);
+    let close = |h: &mut Harness<'static, StudioApp>| {
+        h.input_mut()
+            .viewports
+            .entry(egui::ViewportId::ROOT)
+            .or_default()
+            .events
+            .push(egui::ViewportEvent::Close);
+        h.run_steps(1);
+    };
+    // Nothing to save: the window closes.
+    close(&mut h);
+    assert_eq!(h.state().studio.closing, Closing::No);
+    assert!(h.query_by_label("Save the changes before closing?").is_none());
+    // An edit: closing asks; Cancel keeps the window and the edit.
+    h.state_mut().studio.session.apply(Command::Select(0));
+    h.key_press(Key::Backspace);
+    h.run_steps(1);
+    close(&mut h);
+    assert_eq!(h.state().studio.closing, Closing::Asking);
+    h.get_by_label("Save the changes before closing?");
+    h.get_by_label("Cancel").click();
+    h.run_steps(2);
+    assert_eq!(h.state().studio.closing, Closing::No);
+    assert!(session(&h).doc.is_dirty());
+    // Save writes the lesson, then closes.
+    close(&mut h);
+    h.get_by_label("Save").click();
+    h.run_steps(2);
+    assert_eq!(h.state().studio.closing, Closing::Approved);
+    assert!(!session(&h).doc.is_dirty());
+    let saved = LoadedLesson::load(&lesson).unwrap();
+    assert_eq!(saved.lesson.segments.len(), 2);
+
+    // Discard closes without saving and leaves no autosave to restore.
+    let (_dir2, lesson2) = common::lesson_copy("cereal");
+    let mut h = open(&lesson2);
+    h.state_mut().studio.session.apply(Command::Select(0));
+    h.key_press(Key::Backspace);
+    h.run_steps(1);
+    h.state_mut().studio.session.autosave_now();
+    let autosave = lesson2.join("lesson.json.autosave");
+    assert!(autosave.exists());
+    close(&mut h);
+    h.get_by_label("Discard").click();
+    h.run_steps(2);
+    assert_eq!(h.state().studio.closing, Closing::Discarded);
+    assert!(!autosave.exists());
+    assert_eq!(LoadedLesson::load(&lesson2).unwrap().lesson.segments.len(), 3);
+}
+
+#[test]
+fn without_a_desktop_file_dialog_the_studio_shows_its_own() {
+    let (_dir, lesson) = common::lesson_copy("cereal");
+    let mut studio = Studio::new(common::studio_options(&lesson, None));
+    studio.picker = Box::new(|_, _| Picked::NoDialog);
+    let mut h = harness(studio);
+    h.get_by_label("File").click();
+    h.run_steps(1);
+    h.get_by_label("Open lesson…").click();
+    h.run_steps(2);
+    assert_eq!(h.state().studio.builtin_dialog_open(), Some(Pick::OpenLesson));
+    assert!(!h.state().studio.native_dialogs);
+    assert!(
+        session(&h)
+            .notices
+            .texts()
+            .iter()
+            .any(|m| m.contains("no file dialog")),
+        "{:?}",
+        session(&h).notices.texts()
+    );
+    h.get_by_label("Open a lesson");
+    h.get_by_label("Cancel").click();
+    h.run_steps(2);
+    assert_eq!(h.state().studio.builtin_dialog_open(), None);
+}
