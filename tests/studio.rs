@@ -146,7 +146,8 @@ fn keys_select_segments_and_move_the_playhead() {
     h.run_steps(2);
     h.get_by_label("Keyboard shortcuts");
     for (k, _) in sous::ui::SHORTCUTS {
-        h.get_by_label(k);
+        // A key's letter may also be a label elsewhere (M, the manual-step badge).
+        assert!(h.query_all_by_label(k).next().is_some(), "{k}");
     }
     snapshot(&mut h, "studio_help");
 }

@@ -53,7 +53,7 @@ fn step(text: &str) -> StepEntry {
     }
 }
 
-/// A lesson of an hour: `n` segments of 4 s, one every 3600/n s, one step each, in the
+/// A lesson of an hour: `n` segments of 4 s, one every 3600/n s, two steps each, in the
 /// bundled kitchen.
 fn long_lesson(dir: &Path, n: usize) -> PathBuf {
     let mut lesson = Lesson::new();
@@ -62,7 +62,7 @@ fn long_lesson(dir: &Path, n: usize) -> PathBuf {
         .map(|k| Segment {
             start_secs: k as f64 * every,
             end_secs: k as f64 * every + 4.0,
-            steps: vec![step(if k % 2 == 0 { "take bowl" } else { "put bowl top" })],
+            steps: vec![step("take bowl"), step("put bowl top")],
             caption: None,
             subtitle: None,
         })
@@ -123,7 +123,10 @@ fn the_timeline_zooms_scrolls_follows_the_playhead_and_its_minimap_moves_the_vie
     h.run_steps(1);
     let (start, span) = visible(&h);
     let (a, b) = spans(&h)[300];
-    assert!(start < a && b < start + span && span < 6.0, "{start} {span}");
+    assert!(
+        start < a && b < start + span && span < 6.0,
+        "{start} {span}"
+    );
     h.key_press_modifiers(Modifiers::SHIFT, Key::Z);
     h.run_steps(1);
     assert_eq!(visible(&h).1, duration);
@@ -166,10 +169,7 @@ fn the_timeline_zooms_scrolls_follows_the_playhead_and_its_minimap_moves_the_vie
     let minimap = h.get_by_label("minimap").rect();
     h.get_by_label("minimap").hover();
     h.run_steps(1);
-    let p = Pos2::new(
-        minimap.left() + minimap.width() * 0.75,
-        minimap.center().y,
-    );
+    let p = Pos2::new(minimap.left() + minimap.width() * 0.75, minimap.center().y);
     h.drag_at(p);
     h.run_steps(1);
     h.drop_at(p);
@@ -183,22 +183,34 @@ fn the_timeline_zooms_scrolls_follows_the_playhead_and_its_minimap_moves_the_vie
     // While playing, the view turns the page when the playhead leaves it.
     h.state_mut().studio.timeline.fit(100.0, 110.0, duration);
     h.state_mut().studio.session.apply(Command::Seek(111.0));
-    h.state_mut().studio.session.apply(Command::SetPlaying(true));
+    h.state_mut()
+        .studio
+        .session
+        .apply(Command::SetPlaying(true));
     for _ in 0..30 {
         h.run_steps(1);
     }
-    h.state_mut().studio.session.apply(Command::SetPlaying(false));
+    h.state_mut()
+        .studio
+        .session
+        .apply(Command::SetPlaying(false));
     h.run_steps(1);
     let (start, span) = visible(&h);
     let t = session(&h).clock.position_secs();
     assert!(t > 111.0, "{t}");
-    assert!(start <= t && t <= start + span, "the playhead is on screen: {t} in {start}+{span}");
+    assert!(
+        start <= t && t <= start + span,
+        "the playhead is on screen: {t} in {start}+{span}"
+    );
 
     // 10 s on screen, as a demonstrator works on an hour-long video.
     h.state_mut().studio.session.apply(Command::Select(301));
     let (a, _) = spans(&h)[301];
     h.state_mut().studio.session.apply(Command::Seek(a + 1.0));
-    h.state_mut().studio.timeline.fit(a - 3.0, a + 5.0, duration);
+    h.state_mut()
+        .studio
+        .timeline
+        .fit(a - 3.0, a + 5.0, duration);
     settle(&mut h);
     assert!((visible(&h).1 - 10.0).abs() < 0.5, "{:?}", visible(&h));
     h.snapshot_options(
@@ -239,14 +251,21 @@ fn overlapping_segments_are_drawn_in_rows_and_keep_their_order_when_edges_move()
     h.run_steps(1);
     h.key_press_modifiers(Modifiers::ALT, Key::ArrowLeft);
     h.run_steps(1);
-    assert!((spans(&h)[2].0 - (3.0 - 1.0 / 30.0)).abs() < 1e-9, "{:?}", spans(&h));
+    assert!(
+        (spans(&h)[2].0 - (3.0 - 1.0 / 30.0)).abs() < 1e-9,
+        "{:?}",
+        spans(&h)
+    );
     for _ in 0..40 {
         h.state_mut().studio.session.apply(Command::NudgeEdge {
             edge: sous::session::Edge::Start,
             frames: -1,
         });
     }
-    assert!((spans(&h)[2].0 - 2.0).abs() < 1e-9, "stops at the start before it");
+    assert!(
+        (spans(&h)[2].0 - 2.0).abs() < 1e-9,
+        "stops at the start before it"
+    );
 }
 
 #[test]
@@ -358,7 +377,10 @@ fn steps_are_typed_with_completion_of_verbs_and_nouns_and_errors_are_shown_inlin
     h.get_by_label("typed steps").type_text("pick");
     h.run_steps(2);
     // "pick" is a synonym of take: offered, and Tab accepts the class key.
-    assert!(h.query_by_label_contains("pick-up").is_some(), "the popup lists take (pick-up)");
+    assert!(
+        h.query_by_label_contains("pick · retrieve").is_some(),
+        "the popup lists take, found by its synonym pick"
+    );
     h.key_press(Key::Tab);
     h.run_steps(1);
     h.get_by_label("typed steps").type_text("bo");
@@ -393,7 +415,10 @@ fn steps_are_typed_with_completion_of_verbs_and_nouns_and_errors_are_shown_inlin
     h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
     h.run_steps(1);
     assert_eq!(session(&h).doc.lesson().segments[0].steps.len(), 2);
-    assert_eq!(session(&h).doc.lesson().segments[0].steps[1].step, "put bowl top");
+    assert_eq!(
+        session(&h).doc.lesson().segments[0].steps[1].step,
+        "put bowl top"
+    );
     // A word that is not in the vocabulary: said under the field, the steps stay.
     h.get_by_label("typed steps").click();
     h.run_steps(1);
@@ -406,7 +431,10 @@ fn steps_are_typed_with_completion_of_verbs_and_nouns_and_errors_are_shown_inlin
         h.query_by_label_contains("unknown noun 'zzzq'").is_some(),
         "the error is shown"
     );
-    assert_eq!(session(&h).doc.lesson().segments[0].steps[1].step, "put bowl top");
+    assert_eq!(
+        session(&h).doc.lesson().segments[0].steps[1].step,
+        "put bowl top"
+    );
     assert_eq!(
         h.get_by_label("typed steps").value().as_deref(),
         Some("pour milk zzzq"),
@@ -456,14 +484,29 @@ fn files_dropped_on_the_window_open_import_or_are_refused_by_name() {
     };
     // Subtitles become the lesson's (undoable).
     let srt = dir.path().join("other.srt");
-    std::fs::write(&srt, "1\n00:00:01,000 --> 00:00:02,000\nhello\n\n2\n00:00:03,000 --> 00:00:04,000\nagain\n").unwrap();
+    std::fs::write(
+        &srt,
+        "1\n00:00:01,000 --> 00:00:02,000\nhello\n\n2\n00:00:03,000 --> 00:00:04,000\nagain\n",
+    )
+    .unwrap();
     drop(&mut h, &srt);
     let cues = session(&h).doc.cues().unwrap().cues().len();
     assert_eq!(cues, 2);
-    assert!(session(&h).doc.lesson().subtitles.as_deref().unwrap().ends_with("other.srt"));
+    assert!(
+        session(&h)
+            .doc
+            .lesson()
+            .subtitles
+            .as_deref()
+            .unwrap()
+            .ends_with("other.srt")
+    );
     h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
     h.run_steps(1);
-    assert_eq!(session(&h).doc.lesson().subtitles.as_deref(), Some("subtitles.srt"));
+    assert_eq!(
+        session(&h).doc.lesson().subtitles.as_deref(),
+        Some("subtitles.srt")
+    );
     // A file that is none of the kinds: a message naming it.
     let odd = dir.path().join("notes.txt");
     std::fs::write(&odd, "x").unwrap();
@@ -481,17 +524,35 @@ fn files_dropped_on_the_window_open_import_or_are_refused_by_name() {
     let bad = dir.path().join("bad.srt");
     std::fs::write(&bad, "1\nnot a time\nhello\n").unwrap();
     drop(&mut h, &bad);
-    assert!(session(&h).notices.texts().iter().any(|m| m.contains("bad.srt")));
-    assert_eq!(session(&h).doc.lesson().subtitles.as_deref(), Some("subtitles.srt"));
+    assert!(
+        session(&h)
+            .notices
+            .texts()
+            .iter()
+            .any(|m| m.contains("bad.srt"))
+    );
+    assert_eq!(
+        session(&h).doc.lesson().subtitles.as_deref(),
+        Some("subtitles.srt")
+    );
     // Another lesson's folder opens it.
     let (_other_dir, other) = common::lesson_copy("coffee");
     drop(&mut h, &other);
-    assert!(session(&h).doc.path().starts_with(&other), "{:?}", session(&h).doc.path());
+    assert!(
+        session(&h).doc.path().starts_with(&other),
+        "{:?}",
+        session(&h).doc.path()
+    );
     // A video becomes a new lesson beside it.
     let video = dir.path().join("clip.mp4");
     common::media::ffmpeg(&[
-        "-f", "lavfi", "-i", "testsrc2=size=160x90:rate=30:duration=1",
-        "-pix_fmt", "yuv420p", video.to_str().unwrap(),
+        "-f",
+        "lavfi",
+        "-i",
+        "testsrc2=size=160x90:rate=30:duration=1",
+        "-pix_fmt",
+        "yuv420p",
+        video.to_str().unwrap(),
     ]);
     drop(&mut h, &video);
     settle(&mut h);
@@ -510,12 +571,15 @@ fn closing_with_unsaved_edits_asks_to_save_discard_or_cancel() {
             .or_default()
             .events
             .push(egui::ViewportEvent::Close);
-        h.run_steps(1);
+        h.run_steps(2);
     };
     // Nothing to save: the window closes.
     close(&mut h);
     assert_eq!(h.state().studio.closing, Closing::No);
-    assert!(h.query_by_label("Save the changes before closing?").is_none());
+    assert!(
+        h.query_by_label("Save the changes before closing?")
+            .is_none()
+    );
     // An edit: closing asks; Cancel keeps the window and the edit.
     h.state_mut().studio.session.apply(Command::Select(0));
     h.key_press(Key::Backspace);
@@ -550,7 +614,10 @@ fn closing_with_unsaved_edits_asks_to_save_discard_or_cancel() {
     h.run_steps(2);
     assert_eq!(h.state().studio.closing, Closing::Discarded);
     assert!(!autosave.exists());
-    assert_eq!(LoadedLesson::load(&lesson2).unwrap().lesson.segments.len(), 3);
+    assert_eq!(
+        LoadedLesson::load(&lesson2).unwrap().lesson.segments.len(),
+        3
+    );
 }
 
 #[test]
@@ -560,10 +627,13 @@ fn without_a_desktop_file_dialog_the_studio_shows_its_own() {
     studio.picker = Box::new(|_, _| Picked::NoDialog);
     let mut h = harness(studio);
     h.get_by_label("File").click();
-    h.run_steps(1);
+    h.run_steps(2);
     h.get_by_label("Open lesson…").click();
     h.run_steps(2);
-    assert_eq!(h.state().studio.builtin_dialog_open(), Some(Pick::OpenLesson));
+    assert_eq!(
+        h.state().studio.builtin_dialog_open(),
+        Some(Pick::OpenLesson)
+    );
     assert!(!h.state().studio.native_dialogs);
     assert!(
         session(&h)
@@ -574,7 +644,7 @@ fn without_a_desktop_file_dialog_the_studio_shows_its_own() {
         "{:?}",
         session(&h).notices.texts()
     );
-    h.get_by_label("Open a lesson");
+    h.get_by_label("Open");
     h.get_by_label("Cancel").click();
     h.run_steps(2);
     assert_eq!(h.state().studio.builtin_dialog_open(), None);

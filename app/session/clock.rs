@@ -482,7 +482,9 @@ mod tests {
         assert_eq!(parse_clock("1:23.5"), Ok(83.5));
         assert_eq!(parse_clock("1:01:00"), Ok(3660.0));
         assert_eq!(parse_clock(&clock_text(83.25)), Ok(83.25));
-        for bad in ["", "1:75", "-3", "a:10", "1::2", "nan", "inf", "1:61:00", "1:2:3:4"] {
+        for bad in [
+            "", "1:75", "-3", "a:10", "1::2", "nan", "inf", "1:61:00", "1:2:3:4",
+        ] {
             assert!(parse_clock(bad).is_err(), "{bad}");
         }
         assert!(parse_clock("x1").unwrap_err().to_string().contains("`x1`"));

@@ -277,7 +277,10 @@ impl Session {
     /// The selected segment's start or end at the playhead.
     pub(super) fn edge_to_playhead(&mut self, edge: Edge) {
         let t = self.clock.position_secs();
-        if let Some(s) = self.selected.and_then(|i| self.doc.lesson().segments.get(i)) {
+        if let Some(s) = self
+            .selected
+            .and_then(|i| self.doc.lesson().segments.get(i))
+        {
             let ok = match edge {
                 Edge::Start => self.snap(t) < s.end_secs,
                 Edge::End => self.snap(t) > s.start_secs,
@@ -299,7 +302,10 @@ impl Session {
 
     /// Moves the selected segment's start or end by whole frames.
     pub(super) fn nudge_edge(&mut self, edge: Edge, frames: i32) {
-        let Some(s) = self.selected.and_then(|i| self.doc.lesson().segments.get(i)) else {
+        let Some(s) = self
+            .selected
+            .and_then(|i| self.doc.lesson().segments.get(i))
+        else {
             return;
         };
         let at = match edge {
@@ -317,8 +323,7 @@ impl Session {
             return;
         }
         let (start, end) = (self.snap(start), self.snap(end));
-        if !(start.is_finite() && end.is_finite()) || end - start < self.frame_step_secs() * 0.5
-        {
+        if !(start.is_finite() && end.is_finite()) || end - start < self.frame_step_secs() * 0.5 {
             self.notices.info(format!(
                 "a segment's end ({}) must come after its start ({})",
                 super::clock::clock_text(end),
@@ -339,7 +344,10 @@ impl Session {
 
     /// Plays the selected segment, once or looping; looping again stops.
     pub(super) fn play_segment(&mut self, looping: bool) {
-        let Some(s) = self.selected.and_then(|i| self.doc.lesson().segments.get(i)) else {
+        let Some(s) = self
+            .selected
+            .and_then(|i| self.doc.lesson().segments.get(i))
+        else {
             self.notices.info("select a segment to play it");
             return;
         };
@@ -393,7 +401,13 @@ impl Session {
     /// (provenance, model); a generated step in the place of one that changed becomes
     /// `edited`; the rest are `manual`.
     pub fn set_steps(&mut self, segment: usize, steps: Vec<String>) {
-        let Some(old) = self.doc.lesson().segments.get(segment).map(|s| s.steps.clone()) else {
+        let Some(old) = self
+            .doc
+            .lesson()
+            .segments
+            .get(segment)
+            .map(|s| s.steps.clone())
+        else {
             return;
         };
         let mut unused: Vec<Option<StepEntry>> = old.iter().cloned().map(Some).collect();

@@ -226,7 +226,10 @@ pub enum Dropped {
 /// What a dropped file is, by its name (and, for JSON, whether it is YouCookII's).
 pub fn dropped_kind(path: &Path) -> Option<Dropped> {
     if path.is_dir() {
-        return path.join("lesson.json").is_file().then_some(Dropped::Lesson);
+        return path
+            .join("lesson.json")
+            .is_file()
+            .then_some(Dropped::Lesson);
     }
     let ext = path.extension()?.to_string_lossy().to_lowercase();
     Some(match ext.as_str() {

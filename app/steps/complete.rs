@@ -91,10 +91,14 @@ mod tests {
         // put (1) and pour (9) start with p; EPIC lists put as the more frequent.
         assert_eq!(keys(&verbs)[..2], ["put", "pour"]);
         assert!(verbs.iter().all(|c| c.class.key.starts_with('p')));
-        // "pick-up" is an instance of take: a synonym match comes after the keys.
+        // "pick" is an instance of take: a synonym match comes after the keys.
         let pick = complete(&vocab, WordKind::Verb, "pick", 10);
         let take = pick.iter().find(|c| c.class.key == "take").unwrap();
-        assert_eq!(take.via, Some("pick-up"));
+        assert_eq!(
+            take.via,
+            Some("pick"),
+            "the first synonym that starts with the word"
+        );
         assert!(
             pick.iter()
                 .position(|c| c.class.key == "take")

@@ -3,8 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
-pub use crate::session::clock::{clock_text, parse_clock};
 use crate::session::Command;
+pub use crate::session::clock::{clock_text, parse_clock};
 
 /// The file dialogs the studio asks for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -84,13 +84,28 @@ pub const SHORTCUTS: &[(&str, &str)] = &[
     ("S / E", "jump to the selected segment's start / end"),
     ("X", "split the selected segment at the playhead"),
     ("M", "merge the selected segment with the next"),
-    ("I / O", "set the selected segment's start / end at the playhead"),
-    ("Alt+Left / Alt+Right", "move the selected segment's start a frame"),
-    ("Alt+Shift+Left / Right", "move the selected segment's end a frame"),
+    (
+        "I / O",
+        "set the selected segment's start / end at the playhead",
+    ),
+    (
+        "Alt+Left / Alt+Right",
+        "move the selected segment's start a frame",
+    ),
+    (
+        "Alt+Shift+Left / Right",
+        "move the selected segment's end a frame",
+    ),
     ("P", "play the selected segment"),
     ("Shift+P", "loop the selected segment (again: stop)"),
-    ("+ / -", "zoom the timeline in / out (also Ctrl+wheel; the wheel scrolls)"),
-    ("Z / Shift+Z", "fit the selected segment / the whole video on the timeline"),
+    (
+        "+ / -",
+        "zoom the timeline in / out (also Ctrl+wheel; the wheel scrolls)",
+    ),
+    (
+        "Z / Shift+Z",
+        "fit the selected segment / the whole video on the timeline",
+    ),
     ("Ctrl+Z / Ctrl+Shift+Z", "undo / redo"),
     ("Ctrl+S", "save"),
     ("F1", "this help"),

@@ -346,7 +346,13 @@ const MAX_COMPLETIONS: usize = 8;
 /// The segment's steps as one line of text (`pour milk bowl, put bowl`) with completion of
 /// verbs and nouns (Tab or Enter accepts, Escape closes). Leaving the field or Enter sets
 /// the steps; a step that does not parse is said under the field and the text is kept.
-fn typed_steps_ui(vocab: &Vocabulary, ui: &mut egui::Ui, si: usize, current: &str, out: &mut Outbox) {
+fn typed_steps_ui(
+    vocab: &Vocabulary,
+    ui: &mut egui::Ui,
+    si: usize,
+    current: &str,
+    out: &mut Outbox,
+) {
     let id = egui::Id::unique("sous").with(("typed steps", si));
     let draft_id = id.with("draft");
     let error_id = id.with("error");
@@ -442,11 +448,12 @@ fn span_fields_ui(ui: &mut egui::Ui, si: usize, start: f64, end: f64, out: &mut 
         for (k, (name, value)) in [("start", start), ("end", end)].into_iter().enumerate() {
             ui.label(RichText::new(name).weak());
             let id = egui::Id::unique("sous").with(("span field", si, k));
-            let mut text: String = ui.data_mut(|d| d.get_temp(id).unwrap_or_else(|| clock_text(value)));
+            let mut text: String =
+                ui.data_mut(|d| d.get_temp(id).unwrap_or_else(|| clock_text(value)));
             let r = ui.add(
                 egui::TextEdit::singleline(&mut text)
                     .id(id.with("edit"))
-                    .desired_width(64.0)
+                    .desired_width(76.0)
                     .font(egui::TextStyle::Monospace),
             );
             r.widget_info(|| {

@@ -17,9 +17,7 @@ use super::status::{CloseAnswer, close_prompt_ui, help_ui, outside_ui, status_ui
 use super::steps_editor::{restore_prompt_ui, steps_ui};
 use super::teacher::teacher_ui;
 use super::timeline::{TimelineState, timeline_height, timeline_ui};
-use crate::session::{
-    Annotations, Command, Edge, PlanFormat, Session, StepsFormat, StudioOptions,
-};
+use crate::session::{Annotations, Command, Edge, PlanFormat, Session, StepsFormat, StudioOptions};
 
 /// A file dialog through rfd: the desktop's portal, else zenity. When neither answers (rfd
 /// then returns at once, sooner than a person can), the answer is [`Picked::NoDialog`].
@@ -262,8 +260,16 @@ impl Studio {
     fn drops(&mut self, ctx: &egui::Context, out: &mut Outbox) {
         let (dropped, hovered): (Vec<PathBuf>, Vec<PathBuf>) = ctx.input(|i| {
             (
-                i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).collect(),
-                i.raw.hovered_files.iter().filter_map(|f| f.path.clone()).collect(),
+                i.raw
+                    .dropped_files
+                    .iter()
+                    .map(|f| f.path().to_path_buf())
+                    .collect(),
+                i.raw
+                    .hovered_files
+                    .iter()
+                    .filter_map(|f| f.path.clone())
+                    .collect(),
             )
         });
         for path in dropped {
@@ -272,7 +278,12 @@ impl Studio {
         if !hovered.is_empty() {
             let names: Vec<String> = hovered
                 .iter()
-                .map(|p| p.file_name().unwrap_or_default().to_string_lossy().into_owned())
+                .map(|p| {
+                    p.file_name()
+                        .unwrap_or_default()
+                        .to_string_lossy()
+                        .into_owned()
+                })
                 .collect();
             let painter = ctx.layer_painter(egui::LayerId::new(
                 egui::Order::Foreground,

@@ -36,9 +36,7 @@ impl TimelineState {
     pub fn visible(&self, duration: f64) -> (f64, f64) {
         let duration = duration.max(MIN_SPAN_SECS);
         match self.view {
-            Some((start, span)) if span < duration => {
-                (start.clamp(0.0, duration - span), span)
-            }
+            Some((start, span)) if span < duration => (start.clamp(0.0, duration - span), span),
             _ => (0.0, duration),
         }
     }
@@ -286,7 +284,10 @@ pub fn timeline_ui(
         }
         let along = if scroll.x != 0.0 { scroll.x } else { scroll.y };
         if along != 0.0 {
-            state.scroll(-f64::from(along) * view_span / f64::from(width.max(1.0)), duration);
+            state.scroll(
+                -f64::from(along) * view_span / f64::from(width.max(1.0)),
+                duration,
+            );
         }
     }
 
@@ -322,9 +323,9 @@ pub fn timeline_ui(
             if buckets.is_empty() {
                 continue;
             }
-            let (lo, hi) = buckets
-                .iter()
-                .fold((0.0f32, 0.0f32), |(lo, hi), [a, b]| (lo.min(*a), hi.max(*b)));
+            let (lo, hi) = buckets.iter().fold((0.0f32, 0.0f32), |(lo, hi), [a, b]| {
+                (lo.min(*a), hi.max(*b))
+            });
             let x = rect.left() + i as f32 + 0.5;
             painter.line_segment(
                 [
@@ -419,14 +420,16 @@ pub fn timeline_ui(
                 egui::StrokeKind::Inside,
             );
         }
-        if r.width() > 24.0 {
-            let label = if r.width() > 70.0 {
+        // The label stays on screen while the segment's start is scrolled off it.
+        let shown = r.intersect(lane);
+        if shown.width() > 24.0 {
+            let label = if shown.width() > 70.0 {
                 format!("{} · {steps} steps", i + 1)
             } else {
                 format!("{}", i + 1)
             };
-            painter.with_clip_rect(r.intersect(lane)).text(
-                r.left_top() + Vec2::new(4.0, 3.0),
+            painter.with_clip_rect(shown).text(
+                shown.left_top() + Vec2::new(4.0, 3.0),
                 Align2::LEFT_TOP,
                 label,
                 FontId::proportional(11.0),
@@ -445,7 +448,16 @@ pub fn timeline_ui(
             to_x: &to_x,
             to_t: &to_t,
         };
-        edge_drags(ui, &painter, r, edge_id, Span::Segment(i), &snap, state, out);
+        edge_drags(
+            ui,
+            &painter,
+            r,
+            edge_id,
+            Span::Segment(i),
+            &snap,
+            state,
+            out,
+        );
     }
 
     if teacher_mode {
@@ -493,11 +505,7 @@ fn minimap_ui(
             Color32::from_rgb(80, 90, 120),
         );
     }
-    if let Some((a, b)) = session
-        .selected
-        .and_then(|i| spans.get(i))
-        .copied()
-    {
+    if let Some((a, b)) = session.selected.and_then(|i| spans.get(i)).copied() {
         painter.rect_filled(
             Rect::from_min_max(
                 Pos2::new(to_x(a), strip.top() + 2.0),
@@ -757,7 +765,10 @@ mod tests {
         v.zoom(0.5, 900.0, 3600.0);
         let (start, span) = v.visible(3600.0);
         assert_eq!(span, 1800.0);
-        assert!((900.0 - start) / span - 0.25 < 1e-12, "the anchor stays put");
+        assert!(
+            (900.0 - start) / span - 0.25 < 1e-12,
+            "the anchor stays put"
+        );
         v.fit(100.0, 110.0, 3600.0);
         assert_eq!(v.visible(3600.0), (99.0, 12.0));
         v.scroll(-500.0, 3600.0);
@@ -767,7 +778,10 @@ mod tests {
         v.zoom(1e-6, 3590.0, 3600.0);
         assert_eq!(v.visible(3600.0).1, MIN_SPAN_SECS);
         v.follow(10.0, 3600.0);
-        assert!((v.visible(3600.0).0 - 9.95).abs() < 1e-9, "the page turns to the playhead");
+        assert!(
+            (v.visible(3600.0).0 - 9.95).abs() < 1e-9,
+            "the page turns to the playhead"
+        );
         v.zoom(1e9, 0.0, 3600.0);
         assert!(v.shows_all(3600.0));
         v.zoom(f64::NAN, 0.0, 3600.0);
