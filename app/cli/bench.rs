@@ -149,6 +149,35 @@ and the EPIC split's manifests under --work.")]
         #[arg(long)]
         json: bool,
     },
+    /// The studio on a long video, drawn offscreen at the pace of a 60 Hz display: time to
+    /// open, frame times while playing (whole video and 10 s on the timeline), seek latency
+    /// to random times, peak memory.
+    #[command(after_help = "Example:
+  scripts/bench-long-video   (makes a 60-minute 1280x720 video and runs this on it)
+  sous bench studio --video long.mp4 --segments 600 --json")]
+    Studio {
+        /// A video: a lesson of --segments segments is written beside it and opened.
+        #[arg(long, conflicts_with = "lesson", required_unless_present = "lesson")]
+        video: Option<PathBuf>,
+        #[arg(long, default_value_t = 600)]
+        segments: usize,
+        /// A lesson to open instead.
+        #[arg(long)]
+        lesson: Option<PathBuf>,
+        /// Frames played in each view.
+        #[arg(long, default_value_t = 300)]
+        frames: usize,
+        #[arg(long, default_value_t = 20)]
+        seeks: usize,
+        #[arg(long, default_value_t = 1440)]
+        width: u32,
+        #[arg(long, default_value_t = 900)]
+        height: u32,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 /// A benchmark's model configuration, its training settings checked. BMT's label smoothing
@@ -249,6 +278,66 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
             }
             print!("{}", epic::markdown(&results));
             println!("\nwrote {}", opts.out.join("EPIC.md").display());
+            Ok(())
+        }
+        BenchCommand::Studio {
+            video,
+            segments,
+            lesson,
+            frames,
+            seeks,
+            width,
+            height,
+            seed,
+            json,
+        } => {
+            use crate::ui::long_bench::{self, LongBenchOptions};
+            let lesson = match (lesson, video) {
+                (Some(l), _) => l,
+                (None, Some(v)) => long_bench::write_long_lesson(&v, segments)?,
+                (None, None) => bail!("give --video or --lesson"),
+            };
+            let result = long_bench::run(&LongBenchOptions {
+                lesson,
+                frames,
+                seeks,
+                width,
+                height,
+                seed,
+                scene: super::studio::bundle().ok().map(|b| b.kitchen()),
+            })?;
+            if json {
+                return print_json(&result);
+            }
+            println!("{}", result.lesson.display());
+            if let Some(v) = &result.video {
+                println!("video: {v}");
+            }
+            println!(
+                "{:.0} s, {} segments, drawn on {}",
+                result.duration_secs, result.segments, result.adapter
+            );
+            println!("open to first frame: {:.0} ms", result.open_ms);
+            if let Some(ms) = result.waveform_ms {
+                println!("waveform of the whole sound read: {:.1} s", ms / 1e3);
+            }
+            for (name, t) in [
+                ("playing, whole video", &result.playing),
+                ("playing, 10 s on screen", &result.zoomed),
+                ("seek to a random time", &result.seek),
+            ] {
+                println!(
+                    "{name}: p50 {:.1} ms, p90 {:.1} ms, max {:.1} ms ({})",
+                    t.p50_ms, t.p90_ms, t.max_ms, t.count
+                );
+            }
+            println!(
+                "video frames shown while playing: {} of {}",
+                result.video_frames_shown, result.video_frames_due
+            );
+            if let Some(mb) = result.peak_rss_mb {
+                println!("peak RSS: {mb:.0} MB");
+            }
             Ok(())
         }
         BenchCommand::Model {

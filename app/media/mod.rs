@@ -1,5 +1,6 @@
 //! Media: subtitles, video and audio decoding, and recording from a microphone.
 
+pub mod frame_worker;
 pub mod record;
 pub mod subtitles;
 pub mod video;
@@ -28,6 +29,6 @@ pub fn quiet_sound_library() {
 }
 
 pub use video::{
-    AudioInfo, Frame, MediaError, Probe, VideoReader, audio, audio_duration, audio_stream,
-    frame_at, probe,
+    AudioInfo, AudioReader, Frame, MediaError, Probe, VideoReader, audio, audio_duration,
+    audio_stream, frame_at, probe,
 };

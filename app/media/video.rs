@@ -302,6 +302,12 @@ impl VideoReader {
     /// The frame shown at `t`: the last frame whose presentation time is at or before `t`
     /// (the first frame for a time before it, the last one for a time after the end).
     pub fn frame_at(&mut self, t: f64) -> Result<Frame, MediaError> {
+        self.frame_at_and_next(t).map(|(shown, _)| shown)
+    }
+
+    /// The frame shown at `t` (see [`Self::frame_at`]) and the one after it, which finding
+    /// it decoded (None at the end): playing on from `t` loses no frame.
+    pub fn frame_at_and_next(&mut self, t: f64) -> Result<(Frame, Option<Frame>), MediaError> {
         if !t.is_finite() || t < 0.0 {
             return Err(MediaError::Argument(format!(
                 "the time must be a number of seconds >= 0, got {t}"
@@ -309,8 +315,10 @@ impl VideoReader {
         }
         self.seek(t)?;
         let mut shown: Option<(f64, ffmpeg::frame::Video)> = None;
+        let mut next = None;
         while let Some((time, raw)) = self.next_raw() {
             if time > t + 1e-9 && shown.is_some() {
+                next = Some((time, raw));
                 break;
             }
             let past = time > t + 1e-9;
@@ -323,10 +331,18 @@ impl VideoReader {
             path: self.path.clone(),
             message: "no video frame could be decoded".into(),
         })?;
-        Ok(Frame {
+        let shown = Frame {
             time_secs,
             image: self.convert_rgb(&raw, None)?,
-        })
+        };
+        let next = match next {
+            Some((time_secs, raw)) => Some(Frame {
+                time_secs,
+                image: self.convert_rgb(&raw, None)?,
+            }),
+            None => None,
+        };
+        Ok((shown, next))
     }
 
     /// Decodes the stream once, from where the reader stands, and hands `visit` the frame
@@ -456,113 +472,232 @@ pub fn audio_stream(
     channels: u16,
     sink: &mut dyn FnMut(&[f32]) -> Result<(), MediaError>,
 ) -> Result<(), MediaError> {
-    if !(8_000..=192_000).contains(&rate) {
-        return Err(MediaError::Argument(format!(
-            "the sample rate must be 8000 to 192000 Hz, got {rate}"
-        )));
+    let mut reader = AudioReader::open(path, rate, channels)?;
+    while let Some(piece) = reader.read()? {
+        sink(&piece)?;
     }
-    let layout = match channels {
-        1 => ChannelLayout::MONO,
-        2 => ChannelLayout::STEREO,
-        _ => {
+    Ok(())
+}
+
+/// A file's audio track decoded on demand, in pieces of interleaved f32 PCM at a chosen
+/// rate and channel count, with seeking: what plays a long file without holding it.
+pub struct AudioReader {
+    path: PathBuf,
+    input: ffmpeg::format::context::Input,
+    index: usize,
+    base: ffmpeg::Rational,
+    decoder: ffmpeg::decoder::Audio,
+    resampler: Option<resampling::Context>,
+    rate: u32,
+    channels: u16,
+    layout: ChannelLayout,
+    /// Decoded samples not handed out yet.
+    pending: Vec<f32>,
+    /// The time of `pending`'s first sample, once a frame said it.
+    clock: Option<f64>,
+    /// After a seek: samples before this time are dropped.
+    skip_to: Option<f64>,
+    eof: bool,
+    done: bool,
+}
+
+impl AudioReader {
+    /// Opens the best audio stream of `path` for `rate` Hz (8000 to 192000) and `channels`
+    /// (1 or 2).
+    pub fn open(path: &Path, rate: u32, channels: u16) -> Result<Self, MediaError> {
+        if !(8_000..=192_000).contains(&rate) {
             return Err(MediaError::Argument(format!(
-                "1 or 2 channels, got {channels}"
+                "the sample rate must be 8000 to 192000 Hz, got {rate}"
             )));
         }
-    };
-    let mut input = open(path)?;
-    let fail = decode_error(path);
-    let index = input
-        .streams()
-        .best(Type::Audio)
-        .map(|s| s.index())
-        .ok_or_else(|| MediaError::NoAudio {
-            path: path.to_path_buf(),
-        })?;
-    let parameters =
-        input
-            .stream(index)
-            .map(|s| s.parameters())
+        let layout = match channels {
+            1 => ChannelLayout::MONO,
+            2 => ChannelLayout::STEREO,
+            _ => {
+                return Err(MediaError::Argument(format!(
+                    "1 or 2 channels, got {channels}"
+                )));
+            }
+        };
+        let input = open(path)?;
+        let fail = decode_error(path);
+        let stream = input
+            .streams()
+            .best(Type::Audio)
             .ok_or_else(|| MediaError::NoAudio {
                 path: path.to_path_buf(),
             })?;
-    let mut decoder = ffmpeg::codec::context::Context::from_parameters(parameters)
-        .map_err(&fail)?
-        .decoder()
-        .audio()
-        .map_err(&fail)?;
-    let mut resampler: Option<resampling::Context> = None;
-    let mut out = Vec::new();
-    let mut decoded = ffmpeg::frame::Audio::empty();
-    let target = Sample::F32(sample::Type::Packed);
-    let mut take =
-        |frame: &mut ffmpeg::frame::Audio, out: &mut Vec<f32>| -> Result<(), MediaError> {
-            if frame.channel_layout().is_empty() {
-                frame.set_channel_layout(ChannelLayout::default(frame.channels() as i32));
-            }
-            let r = match &mut resampler {
-                Some(r) => r,
-                None => resampler.insert(
-                    resampling::Context::get(
-                        frame.format(),
-                        frame.channel_layout(),
-                        frame.rate(),
-                        target,
-                        layout,
-                        rate,
-                    )
-                    .map_err(decode_error(path))?,
-                ),
-            };
-            // Room for all the input gives at the new rate: ffmpeg-next would allocate only
-            // as many samples as came in, and an upsampler would fall behind.
-            let room = frame.samples() * rate as usize / frame.rate().max(1) as usize + 64;
-            let mut converted = ffmpeg::frame::Audio::new(target, room, layout);
-            r.run(frame, &mut converted).map_err(decode_error(path))?;
-            push_samples(&converted, channels, out);
-            Ok(())
-        };
-    let mut flush = |out: &mut Vec<f32>| -> Result<(), MediaError> {
+        let (index, base) = (stream.index(), stream.time_base());
+        let decoder = ffmpeg::codec::context::Context::from_parameters(stream.parameters())
+            .map_err(&fail)?
+            .decoder()
+            .audio()
+            .map_err(&fail)?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            input,
+            index,
+            base,
+            decoder,
+            resampler: None,
+            rate,
+            channels,
+            layout,
+            pending: Vec::new(),
+            clock: None,
+            skip_to: None,
+            eof: false,
+            done: false,
+        })
+    }
+
+    /// The rate the samples come at.
+    pub fn rate(&self) -> u32 {
+        self.rate
+    }
+
+    /// Moves to `t` seconds: the packet at or before it, then what comes before `t` is
+    /// dropped, so that the next samples read start at `t`.
+    pub fn seek(&mut self, t: f64) -> Result<(), MediaError> {
+        let t = if t.is_finite() { t.max(0.0) } else { 0.0 };
+        let target = (t * f64::from(ffmpeg::ffi::AV_TIME_BASE)) as i64;
+        if self.input.seek(target, ..target).is_err() {
+            self.input.seek(0, ..1).map_err(decode_error(&self.path))?;
+        }
+        self.decoder.flush();
+        // The resampler holds samples from before the seek.
+        self.resampler = None;
+        self.pending.clear();
+        self.clock = None;
+        self.skip_to = Some(t);
+        self.eof = false;
+        self.done = false;
+        Ok(())
+    }
+
+    /// The next piece (about a tenth of a second, interleaved), or `None` at the end.
+    pub fn read(&mut self) -> Result<Option<Vec<f32>>, MediaError> {
+        let piece = (self.rate as usize / 10).max(1) * self.channels as usize;
+        while self.pending.len() < piece && !self.done {
+            self.decode_more()?;
+        }
+        if self.pending.is_empty() {
+            return Ok(None);
+        }
+        let n = piece.min(self.pending.len());
+        let out: Vec<f32> = self.pending.drain(..n).collect();
         if out.iter().any(|v| !v.is_finite()) {
             return Err(MediaError::Decode {
-                path: path.to_path_buf(),
+                path: self.path.clone(),
                 message: "the audio decodes to samples that are not finite numbers".into(),
             });
         }
-        if !out.is_empty() {
-            sink(out)?;
+        if let Some(c) = &mut self.clock {
+            *c += (n / self.channels as usize) as f64 / f64::from(self.rate);
         }
-        out.clear();
-        Ok(())
-    };
-    // About a second at a time.
-    let piece = rate as usize * channels as usize;
-    for (stream, packet) in input.packets() {
-        if stream.index() != index || decoder.send_packet(&packet).is_err() {
-            continue;
-        }
-        while decoder.receive_frame(&mut decoded).is_ok() {
-            take(&mut decoded, &mut out)?;
-        }
-        if out.len() >= piece {
-            flush(&mut out)?;
-        }
+        Ok(Some(out))
     }
-    let _ = decoder.send_eof();
-    while decoder.receive_frame(&mut decoded).is_ok() {
-        take(&mut decoded, &mut out)?;
-    }
-    // What the resampler still holds.
-    if let Some(r) = &mut resampler {
-        for _ in 0..64 {
-            let mut converted = ffmpeg::frame::Audio::new(target, 4096, layout);
-            if r.flush(&mut converted).is_err() || converted.samples() == 0 {
-                break;
+
+    /// Decodes one packet's worth (or flushes at the end) into `pending`.
+    fn decode_more(&mut self) -> Result<(), MediaError> {
+        let mut decoded = ffmpeg::frame::Audio::empty();
+        if self.decoder.receive_frame(&mut decoded).is_ok() {
+            return self.take(&mut decoded);
+        }
+        if self.eof {
+            // What the resampler still holds, then the end.
+            let mut out = Vec::new();
+            if let Some(r) = &mut self.resampler {
+                let target = Sample::F32(sample::Type::Packed);
+                for _ in 0..64 {
+                    let mut converted = ffmpeg::frame::Audio::new(target, 4096, self.layout);
+                    if r.flush(&mut converted).is_err() || converted.samples() == 0 {
+                        break;
+                    }
+                    push_samples(&converted, self.channels, &mut out);
+                }
             }
-            push_samples(&converted, channels, &mut out);
+            self.push(None, out);
+            self.done = true;
+            return Ok(());
         }
+        match self.input.packets().next() {
+            Some((stream, packet)) => {
+                // A damaged packet is skipped: the decoder resumes at what it can use.
+                if stream.index() == self.index {
+                    let _ = self.decoder.send_packet(&packet);
+                }
+            }
+            None => {
+                let _ = self.decoder.send_eof();
+                self.eof = true;
+            }
+        }
+        Ok(())
     }
-    flush(&mut out)
+
+    /// Converts one decoded frame and queues its samples.
+    fn take(&mut self, frame: &mut ffmpeg::frame::Audio) -> Result<(), MediaError> {
+        if frame.channel_layout().is_empty() {
+            frame.set_channel_layout(ChannelLayout::default(frame.channels() as i32));
+        }
+        let time = frame
+            .timestamp()
+            .or(frame.pts())
+            .map(|ts| seconds(ts, self.base));
+        let target = Sample::F32(sample::Type::Packed);
+        let r = match &mut self.resampler {
+            Some(r) => r,
+            None => self.resampler.insert(
+                resampling::Context::get(
+                    frame.format(),
+                    frame.channel_layout(),
+                    frame.rate(),
+                    target,
+                    self.layout,
+                    self.rate,
+                )
+                .map_err(decode_error(&self.path))?,
+            ),
+        };
+        // Room for all the input gives at the new rate: ffmpeg-next would allocate only as
+        // many samples as came in, and an upsampler would fall behind.
+        let room = frame.samples() * self.rate as usize / frame.rate().max(1) as usize + 64;
+        let mut converted = ffmpeg::frame::Audio::new(target, room, self.layout);
+        r.run(frame, &mut converted)
+            .map_err(decode_error(&self.path))?;
+        let mut out = Vec::new();
+        push_samples(&converted, self.channels, &mut out);
+        self.push(time, out);
+        Ok(())
+    }
+
+    /// Queues converted samples that start at `time` (when the frame said), dropping what
+    /// lies before a seek's target.
+    fn push(&mut self, time: Option<f64>, mut samples: Vec<f32>) {
+        if self.clock.is_none() && self.pending.is_empty() {
+            self.clock = time.or(self.skip_to).or(Some(0.0));
+        }
+        if let (Some(target), Some(clock)) = (self.skip_to, self.clock) {
+            let queued =
+                (self.pending.len() / self.channels as usize) as f64 / f64::from(self.rate);
+            let behind = target - (clock + queued);
+            if behind > 0.0 {
+                let drop = ((behind * f64::from(self.rate)).round() as usize
+                    * self.channels as usize)
+                    .min(samples.len());
+                samples.drain(..drop);
+                if self.pending.is_empty() {
+                    self.clock =
+                        Some(clock + (drop / self.channels as usize) as f64 / f64::from(self.rate));
+                }
+            }
+            if !samples.is_empty() {
+                self.skip_to = None;
+            }
+        }
+        self.pending.extend_from_slice(&samples);
+    }
 }
 
 fn push_samples(frame: &ffmpeg::frame::Audio, channels: u16, out: &mut Vec<f32>) {

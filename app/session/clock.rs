@@ -6,10 +6,9 @@
 //! with the frame time it is given.
 
 use std::path::PathBuf;
-use std::sync::Arc;
 
 use kira::backend::Backend;
-use kira::sound::static_sound::{StaticSoundData, StaticSoundHandle, StaticSoundSettings};
+use kira::sound::streaming::{StreamingSoundData, StreamingSoundHandle};
 use kira::{AudioManager, AudioManagerSettings, DefaultBackend, Tween};
 
 use super::job::{Handle, Job};
@@ -60,43 +59,226 @@ pub fn parse_clock(text: &str) -> Result<f64, BadTime> {
     Ok(total * 60.0 + secs)
 }
 
-/// Audio decoded off the UI thread: samples for kira and the waveform envelope.
+/// The waveform of a sound, decoded off the UI thread without keeping the samples.
 pub struct DecodedAudio {
-    pub samples: Vec<f32>,
     pub waveform: Vec<[f32; 2]>,
 }
 
-/// Decoding the sound of a file, in the background.
+/// Drawing the waveform of a file, in the background; the envelope so far comes as it grows.
 pub type AudioJob = Job<Result<DecodedAudio, MediaError>>;
 
-/// Starts decoding the audio of `path` (mono, at the playback rate) with its waveform.
+/// How much sound between two updates of the waveform being drawn.
+const WAVE_UPDATE_SECS: usize = 120;
+
+/// Starts reading the audio of `path` (mono, at the playback rate) for its waveform. The
+/// samples are not kept: an hour of sound is its envelope, about 1.4 MB.
 pub fn decode_audio(path: PathBuf) -> AudioJob {
     Job::spawn(
         "audio decoding",
         move |h: &Handle<Result<DecodedAudio, MediaError>>| {
-            let decoded = crate::media::audio(&path, AUDIO_RATE, 1).map(|samples| {
-                let waveform = waveform(&samples, AUDIO_RATE as usize / WAVE_PER_SEC);
-                DecodedAudio { samples, waveform }
+            let bucket = AUDIO_RATE as usize / WAVE_PER_SEC;
+            let mut envelope = Envelope::new(bucket);
+            let mut since_update = 0;
+            let read = crate::media::audio_stream(&path, AUDIO_RATE, 1, &mut |piece| {
+                if h.cancelled() {
+                    return Err(MediaError::Argument("cancelled".into()));
+                }
+                envelope.push(piece);
+                since_update += piece.len();
+                if since_update >= WAVE_UPDATE_SECS * AUDIO_RATE as usize {
+                    since_update = 0;
+                    h.send(Ok(DecodedAudio {
+                        waveform: envelope.buckets.clone(),
+                    }));
+                }
+                Ok(())
             });
-            h.send(decoded);
+            h.send(read.map(|()| DecodedAudio {
+                waveform: envelope.finish(),
+            }));
         },
     )
 }
 
+/// The min and max of each bucket of samples, built as the samples come.
+struct Envelope {
+    bucket: usize,
+    buckets: Vec<[f32; 2]>,
+    open: Option<([f32; 2], usize)>,
+}
+
+impl Envelope {
+    fn new(bucket: usize) -> Self {
+        Self {
+            bucket: bucket.max(1),
+            buckets: Vec::new(),
+            open: None,
+        }
+    }
+
+    fn push(&mut self, samples: &[f32]) {
+        for &s in samples {
+            let ([lo, hi], n) = self.open.take().unwrap_or(([0.0, 0.0], 0));
+            let next = ([lo.min(s), hi.max(s)], n + 1);
+            if next.1 == self.bucket {
+                self.buckets.push(next.0);
+            } else {
+                self.open = Some(next);
+            }
+        }
+    }
+
+    fn finish(mut self) -> Vec<[f32; 2]> {
+        if let Some((b, _)) = self.open.take() {
+            self.buckets.push(b);
+        }
+        self.buckets
+    }
+}
+
 /// The min and max of each bucket of `bucket` samples.
 pub fn waveform(samples: &[f32], bucket: usize) -> Vec<[f32; 2]> {
-    samples
-        .chunks(bucket.max(1))
-        .map(|c| {
-            c.iter()
-                .fold([0.0f32, 0.0f32], |[lo, hi], &s| [lo.min(s), hi.max(s)])
-        })
-        .collect()
+    let mut e = Envelope::new(bucket);
+    e.push(samples);
+    e.finish()
 }
 
 /// The waveform buckets per second.
 pub fn waveform_rate() -> f64 {
     WAVE_PER_SEC as f64
+}
+
+/// Frames a stretched block holds.
+const STRETCH_BLOCK: usize = 2048;
+
+/// A file's sound for kira, decoded on kira's own decoding thread as it plays, so that an
+/// hour of sound is never in memory. At a speed other than 1 the sound is time-stretched
+/// (Signalsmith Stretch) so that its pitch stays: frame `i` of the stream is the sound at
+/// `i * speed / rate` seconds of the file.
+pub struct FileDecoder {
+    reader: crate::media::AudioReader,
+    speed: f64,
+    frames: usize,
+    stretch: Option<signalsmith_stretch::Stretch>,
+    /// Samples read from the file and not yet stretched.
+    input: Vec<f32>,
+    /// Stretched frames still to drop: the stretcher's output latency after a seek.
+    discard: usize,
+    ended: bool,
+}
+
+impl FileDecoder {
+    /// The sound of `path` (`duration_secs` long) at `speed`, from the start.
+    pub fn open(
+        path: &std::path::Path,
+        duration_secs: f64,
+        speed: f64,
+    ) -> Result<Self, MediaError> {
+        let speed = speed.clamp(SPEEDS[0], SPEEDS[SPEEDS.len() - 1]);
+        let reader = crate::media::AudioReader::open(path, AUDIO_RATE, 1)?;
+        let stretch = ((speed - 1.0).abs() > 1e-9)
+            .then(|| signalsmith_stretch::Stretch::preset_default(1, AUDIO_RATE));
+        let mut d = Self {
+            reader,
+            speed,
+            frames: (duration_secs.max(0.0) * f64::from(AUDIO_RATE) / speed).ceil() as usize,
+            stretch,
+            input: Vec::new(),
+            discard: 0,
+            ended: false,
+        };
+        d.restart(0.0)?;
+        Ok(d)
+    }
+
+    /// The next samples of the file; silence past its end.
+    fn read_into_input(&mut self, need: usize) -> Result<(), MediaError> {
+        while self.input.len() < need && !self.ended {
+            match self.reader.read()? {
+                Some(piece) => self.input.extend_from_slice(&piece),
+                None => self.ended = true,
+            }
+        }
+        if self.input.len() < need {
+            self.input.resize(need, 0.0);
+        }
+        Ok(())
+    }
+
+    /// Plays on from `t` seconds of the file. The stretcher is given the sound just before
+    /// `t` and its latency is dropped, so the stream stays on the file's time.
+    fn restart(&mut self, t: f64) -> Result<(), MediaError> {
+        self.input.clear();
+        self.ended = false;
+        self.discard = 0;
+        let rate = f64::from(AUDIO_RATE);
+        match &mut self.stretch {
+            None => self.reader.seek(t),
+            Some(stretch) => {
+                stretch.reset();
+                let pre = stretch.input_latency();
+                let from = (t - pre as f64 / rate).max(0.0);
+                self.reader.seek(from)?;
+                let preroll_len = ((t - from) * rate).round() as usize;
+                self.read_into_input(preroll_len)?;
+                let preroll: Vec<f32> = self.input.drain(..preroll_len).collect();
+                let stretch = self.stretch.as_mut().expect("matched above");
+                stretch.seek(&preroll, self.speed);
+                self.discard = stretch.output_latency();
+                Ok(())
+            }
+        }
+    }
+
+    /// The next block of samples (mono), never empty.
+    fn next_block(&mut self) -> Result<Vec<f32>, MediaError> {
+        if self.stretch.is_none() {
+            return Ok(match self.reader.read()? {
+                Some(piece) => piece,
+                None => vec![0.0; STRETCH_BLOCK],
+            });
+        }
+        loop {
+            let need = (STRETCH_BLOCK as f64 * self.speed).round() as usize;
+            self.read_into_input(need)?;
+            let input: Vec<f32> = self.input.drain(..need).collect();
+            let mut out = vec![0.0f32; STRETCH_BLOCK];
+            if let Some(stretch) = &mut self.stretch {
+                stretch.process(&input, &mut out);
+            }
+            let skip = self.discard.min(out.len());
+            self.discard -= skip;
+            if skip < out.len() {
+                out.drain(..skip);
+                return Ok(out);
+            }
+        }
+    }
+}
+
+impl kira::sound::streaming::Decoder for FileDecoder {
+    type Error = MediaError;
+
+    fn sample_rate(&self) -> u32 {
+        AUDIO_RATE
+    }
+
+    fn num_frames(&self) -> usize {
+        self.frames
+    }
+
+    fn decode(&mut self) -> Result<Vec<kira::Frame>, MediaError> {
+        Ok(self
+            .next_block()?
+            .into_iter()
+            .map(|s| kira::Frame { left: s, right: s })
+            .collect())
+    }
+
+    fn seek(&mut self, index: usize) -> Result<usize, MediaError> {
+        self.restart(index as f64 * self.speed / f64::from(AUDIO_RATE))?;
+        Ok(index)
+    }
 }
 
 /// A sound whose playback position is the master clock.
@@ -108,10 +290,15 @@ pub trait SoundClock {
     fn set_rate(&mut self, rate: f64);
 }
 
-/// Sound output through kira, on the default output device or any other backend.
+/// Sound output through kira, on the default output device or any other backend: a file
+/// streamed as it plays, at any speed with its pitch kept.
 pub struct AudioOut<B: Backend = DefaultBackend> {
     manager: AudioManager<B>,
-    handle: StaticSoundHandle,
+    handle: StreamingSoundHandle<MediaError>,
+    path: PathBuf,
+    duration_secs: f64,
+    speed: f64,
+    playing: bool,
 }
 
 /// Why the sound cannot be played.
@@ -124,17 +311,18 @@ pub enum SoundError {
 }
 
 impl AudioOut<DefaultBackend> {
-    /// Opens the default output device and loads `samples` (mono) paused at the start.
-    pub fn new(samples: &[f32]) -> Result<Self, SoundError> {
+    /// Opens the default output device and the sound of `path`, paused at the start.
+    pub fn open(path: &std::path::Path, duration_secs: f64) -> Result<Self, SoundError> {
         crate::media::quiet_sound_library();
-        Self::with_settings(samples, AudioManagerSettings::default())
+        Self::with_settings(path, duration_secs, AudioManagerSettings::default())
     }
 }
 
 impl<B: Backend> AudioOut<B> {
-    /// Loads `samples` (mono, at the decoding rate) paused at the start on a backend.
+    /// The sound of `path` (`duration_secs` long) on a backend, paused at the start.
     pub fn with_settings(
-        samples: &[f32],
+        path: &std::path::Path,
+        duration_secs: f64,
         settings: AudioManagerSettings<B>,
     ) -> Result<Self, SoundError>
     where
@@ -142,16 +330,28 @@ impl<B: Backend> AudioOut<B> {
     {
         let mut manager =
             AudioManager::<B>::new(settings).map_err(|e| SoundError::NoDevice(format!("{e:?}")))?;
-        let frames: Arc<[kira::Frame]> = samples
-            .iter()
-            .map(|&s| kira::Frame { left: s, right: s })
-            .collect();
-        let data = StaticSoundData {
-            sample_rate: AUDIO_RATE,
-            frames,
-            settings: StaticSoundSettings::new(),
-            slice: None,
-        };
+        let handle = Self::play(&mut manager, path, duration_secs, 1.0, 0.0)?;
+        Ok(Self {
+            manager,
+            handle,
+            path: path.to_path_buf(),
+            duration_secs,
+            speed: 1.0,
+            playing: false,
+        })
+    }
+
+    /// A paused stream of the file at `speed`, at `secs` of the file.
+    fn play(
+        manager: &mut AudioManager<B>,
+        path: &std::path::Path,
+        duration_secs: f64,
+        speed: f64,
+        secs: f64,
+    ) -> Result<StreamingSoundHandle<MediaError>, SoundError> {
+        let decoder = FileDecoder::open(path, duration_secs, speed)
+            .map_err(|e| SoundError::Play(e.to_string()))?;
+        let data = StreamingSoundData::from_decoder(decoder).start_position(secs / speed);
         let mut handle = manager
             .play(data)
             .map_err(|e| SoundError::Play(e.to_string()))?;
@@ -160,7 +360,7 @@ impl<B: Backend> AudioOut<B> {
             duration: std::time::Duration::ZERO,
             ..Default::default()
         });
-        Ok(Self { manager, handle })
+        Ok(handle)
     }
 
     /// The backend (tests drive the mock backend's processing through it).
@@ -171,14 +371,21 @@ impl<B: Backend> AudioOut<B> {
 
 impl<B: Backend> SoundClock for AudioOut<B> {
     fn position_secs(&self) -> f64 {
-        self.handle.position()
+        self.handle.position() * self.speed
     }
 
+    /// Paused, kira drops what it had decoded ahead and seeks; playing, it would first play
+    /// out what it holds (16384 frames, 0.7 s), so the stream starts anew at `secs`.
     fn seek(&mut self, secs: f64) {
-        self.handle.seek_to(secs);
+        if self.playing {
+            self.restart(secs, self.speed);
+        } else {
+            self.handle.seek_to(secs / self.speed);
+        }
     }
 
     fn set_playing(&mut self, playing: bool) {
+        self.playing = playing;
         if playing {
             self.handle.resume(Tween::default());
         } else {
@@ -186,8 +393,41 @@ impl<B: Backend> SoundClock for AudioOut<B> {
         }
     }
 
+    /// A new speed is a new stream (the stretch is set when it starts), from where the
+    /// sound is now.
     fn set_rate(&mut self, rate: f64) {
-        self.handle.set_playback_rate(rate, Tween::default());
+        if (rate - self.speed).abs() < 1e-9 {
+            return;
+        }
+        let at = self.position_secs();
+        self.restart(at, rate);
+    }
+}
+
+impl<B: Backend> AudioOut<B> {
+    /// Replaces the stream with one at `speed` from `secs` of the file, playing if the
+    /// sound was.
+    fn restart(&mut self, secs: f64, speed: f64) {
+        match Self::play(
+            &mut self.manager,
+            &self.path,
+            self.duration_secs,
+            speed,
+            secs,
+        ) {
+            Ok(handle) => {
+                self.handle.stop(Tween {
+                    duration: std::time::Duration::ZERO,
+                    ..Default::default()
+                });
+                self.handle = handle;
+                self.speed = speed;
+                if self.playing {
+                    self.handle.resume(Tween::default());
+                }
+            }
+            Err(e) => tracing::warn!("the sound could not start at {secs:.2} s: {e}"),
+        }
     }
 }
 
@@ -365,25 +605,100 @@ mod tests {
         assert_eq!(c.speed, 2.0);
     }
 
-    /// Runs kira's mock backend for `blocks` blocks of 128 frames.
+    /// A mono WAV at the playback rate holding `f(t)` for `secs`.
+    fn wav(dir: &std::path::Path, secs: f64, f: impl Fn(f64) -> f32) -> PathBuf {
+        let path = dir.join("sound.wav");
+        let spec = hound::WavSpec {
+            channels: 1,
+            sample_rate: AUDIO_RATE,
+            bits_per_sample: 32,
+            sample_format: hound::SampleFormat::Float,
+        };
+        let mut w = hound::WavWriter::create(&path, spec).unwrap();
+        for i in 0..(secs * f64::from(AUDIO_RATE)) as usize {
+            w.write_sample(f(i as f64 / f64::from(AUDIO_RATE))).unwrap();
+        }
+        w.finalize().unwrap();
+        path
+    }
+
+    /// `secs` of output from the decoder, after its first `skip_secs`.
+    fn decoded(d: &mut FileDecoder, skip_secs: f64, secs: f64) -> Vec<f32> {
+        use kira::sound::streaming::Decoder;
+        let rate = f64::from(AUDIO_RATE);
+        let mut out = Vec::new();
+        while (out.len() as f64) < (skip_secs + secs) * rate {
+            out.extend(d.decode().unwrap().into_iter().map(|f| f.left));
+        }
+        out[(skip_secs * rate) as usize..((skip_secs + secs) * rate) as usize].to_vec()
+    }
+
+    /// The frequency of a tone by its zero crossings.
+    fn frequency(samples: &[f32]) -> f64 {
+        let crossings = samples
+            .windows(2)
+            .filter(|w| (w[0] < 0.0) != (w[1] < 0.0))
+            .count();
+        crossings as f64 / 2.0 / (samples.len() as f64 / f64::from(AUDIO_RATE))
+    }
+
+    #[test]
+    fn a_file_streams_at_any_speed_with_its_pitch_and_seeks_to_the_sample() {
+        let dir = tempfile::tempdir().unwrap();
+        let tone = wav(dir.path(), 4.0, |t| {
+            0.5 * (2.0 * std::f64::consts::PI * 440.0 * t).sin() as f32
+        });
+        for speed in [0.5, 1.0, 2.0] {
+            let mut d = FileDecoder::open(&tone, 4.0, speed).unwrap();
+            assert_eq!(
+                kira::sound::streaming::Decoder::num_frames(&d),
+                (4.0 * f64::from(AUDIO_RATE) / speed) as usize
+            );
+            let f = frequency(&decoded(&mut d, 0.2, 1.0));
+            assert!((f - 440.0).abs() < 440.0 * 0.02, "{speed}x: {f} Hz");
+        }
+        // A ramp tells where the stream is: a seek lands on its sample.
+        let ramp = wav(dir.path(), 3.0, |t| (t / 3.0) as f32);
+        let mut d = FileDecoder::open(&ramp, 3.0, 1.0).unwrap();
+        let at = kira::sound::streaming::Decoder::seek(&mut d, 36_000).unwrap();
+        assert_eq!(at, 36_000);
+        let first = decoded(&mut d, 0.0, 0.01)[0];
+        assert!((first - 0.5).abs() < 0.002, "{first}");
+        // Past the end there is silence, never an empty block.
+        kira::sound::streaming::Decoder::seek(&mut d, 100_000).unwrap();
+        assert!(decoded(&mut d, 0.0, 0.5).iter().all(|&v| v == 0.0));
+        // A file without sound cannot be streamed: the error names it.
+        let none = dir.path().join("none.wav");
+        std::fs::write(&none, b"RIFF").unwrap();
+        let e = FileDecoder::open(&none, 1.0, 1.0).err().unwrap();
+        assert!(e.to_string().contains("none.wav"), "{e}");
+    }
+
+    /// Runs kira's mock backend for `blocks` blocks of 128 frames, giving its decoding
+    /// thread time to keep up.
     fn process(out: &mut AudioOut<kira::backend::mock::MockBackend>, blocks: usize) {
         for _ in 0..blocks {
+            std::thread::sleep(std::time::Duration::from_micros(300));
             out.backend_mut().on_start_processing();
             out.backend_mut().process();
         }
     }
 
     #[test]
-    fn kira_plays_pauses_seeks_and_changes_rate_on_its_own_clock() {
+    fn kira_streams_pauses_seeks_and_changes_speed_on_its_own_clock() {
         use kira::backend::mock::{MockBackend, MockBackendSettings};
-        let samples = vec![0.1f32; AUDIO_RATE as usize * 10];
+        let dir = tempfile::tempdir().unwrap();
+        let tone = wav(dir.path(), 10.0, |t| {
+            0.3 * (2.0 * std::f64::consts::PI * 220.0 * t).sin() as f32
+        });
         let settings = AudioManagerSettings::<MockBackend> {
             backend_settings: MockBackendSettings {
                 sample_rate: AUDIO_RATE,
             },
             ..Default::default()
         };
-        let mut out = AudioOut::with_settings(&samples, settings).unwrap();
+        let mut out = AudioOut::with_settings(&tone, 10.0, settings).unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(50));
         process(&mut out, 10);
         assert!(
             out.position_secs() < 0.006,
@@ -394,13 +709,21 @@ mod tests {
         // 1 s of output: 24000 frames in blocks of 128.
         process(&mut out, 188);
         let t = out.position_secs();
-        assert!((t - 1.0).abs() < 0.02, "{t}");
+        assert!((t - 1.0).abs() < 0.03, "{t}");
+        // Twice the speed: a new stream from the same place, the position in the file's time.
         out.set_rate(2.0);
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        process(&mut out, 2);
+        let t1 = out.position_secs();
+        assert!(
+            (t1 - t).abs() < 0.05,
+            "the speed change keeps the place: {t} -> {t1}"
+        );
         process(&mut out, 94);
         let t2 = out.position_secs();
-        assert!((t2 - t - 1.0).abs() < 0.02, "twice as fast: {t} -> {t2}");
+        assert!((t2 - t1 - 1.0).abs() < 0.05, "twice as fast: {t1} -> {t2}");
         out.seek(5.0);
-        // The position kira reports lags a block or two behind its commands.
+        std::thread::sleep(std::time::Duration::from_millis(50));
         process(&mut out, 3);
         assert!(
             (out.position_secs() - 5.0).abs() < 0.05,
@@ -412,6 +735,17 @@ mod tests {
         let paused = out.position_secs();
         process(&mut out, 50);
         assert_eq!(out.position_secs(), paused);
+        // Paused, a seek (scrubbing) moves the same stream.
+        out.seek(2.0);
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        process(&mut out, 3);
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        process(&mut out, 3);
+        assert!(
+            (out.position_secs() - 2.0).abs() < 0.05,
+            "{}",
+            out.position_secs()
+        );
     }
 
     /// A sound clock that a test moves by hand.
@@ -491,8 +825,13 @@ mod tests {
     }
 
     #[test]
-    fn waveform_buckets_hold_min_and_max() {
+    fn waveform_buckets_hold_min_and_max_however_the_samples_come() {
         let w = waveform(&[0.1, -0.5, 0.3, 0.9, -0.2], 2);
         assert_eq!(w, vec![[-0.5, 0.1], [0.0, 0.9], [-0.2, 0.0]]);
+        let mut e = Envelope::new(2);
+        e.push(&[0.1]);
+        e.push(&[-0.5, 0.3]);
+        e.push(&[0.9, -0.2]);
+        assert_eq!(e.finish(), w);
     }
 }

@@ -3,7 +3,6 @@
 
 use std::time::Instant;
 
-use super::clock::decode_audio;
 use super::{Edge, EdgeDrag, Session, Span};
 use crate::lesson::{Lesson, Provenance, Segment, StepEntry};
 
@@ -80,10 +79,11 @@ impl Session {
             _ => None,
         };
         match source {
-            Some(path) => self.set_audio_source(decode_audio(path)),
+            Some(path) => self.set_sound(path),
             None => {
                 self.clock.detach_audio();
                 self.audio = None;
+                self.sound_from = None;
             }
         }
     }

@@ -90,6 +90,8 @@ pub struct Session {
     pub clock: Clock,
     pub video: Option<VideoInfo>,
     audio: Option<AudioJob>,
+    /// The sound to stream from the next frame on (the video's, or a narration).
+    sound_from: Option<PathBuf>,
     pub waveform: Vec<[f32; 2]>,
     pub workbench: Option<Arc<Workbench>>,
     pub rehearsal: Rehearsal,
@@ -140,6 +142,7 @@ impl Session {
             clock: Clock::new(1.0),
             video: None,
             audio: None,
+            sound_from: None,
             waveform: Vec::new(),
             workbench: None,
             rehearsal: Rehearsal::default(),
@@ -292,6 +295,7 @@ impl Session {
     fn attach_media(&mut self) {
         self.video = None;
         self.audio = None;
+        self.sound_from = None;
         self.waveform.clear();
         self.media_generation += 1;
         let loaded = self.doc.loaded.clone();
@@ -302,6 +306,7 @@ impl Session {
                 Ok(probe) => {
                     if probe.audio.is_some() && lesson.audio.is_none() {
                         self.audio = Some(decode_audio(path.clone()));
+                        self.sound_from = Some(path.clone());
                     }
                     self.video = Some(VideoInfo { path, probe });
                 }
@@ -310,6 +315,7 @@ impl Session {
         }
         if let Some(rel) = &lesson.audio {
             self.audio = Some(decode_audio(loaded.resolve(rel)));
+            self.sound_from = Some(loaded.resolve(rel));
         }
         let scene = lesson
             .scene
@@ -749,6 +755,19 @@ impl Session {
     /// Background work: decoded sound, the preview's plan and simulation, generation,
     /// teacher mode, fine-tuning (`Wait::UntilDone`: waits for all of it).
     pub fn poll_background(&mut self, wait: Wait) {
+        if self.options.audio
+            && wait == Wait::No
+            && let Some(path) = self.sound_from.take()
+        {
+            let duration = crate::media::audio_duration(&path)
+                .ok()
+                .filter(|d| *d > 0.0)
+                .unwrap_or(self.clock.duration_secs);
+            match AudioOut::open(&path, duration) {
+                Ok(out) => self.clock.attach_audio(Box::new(out)),
+                Err(e) => self.notices.warn(e.to_string()),
+            }
+        }
         if let Some(job) = &mut self.audio {
             let mut decoded = None;
             for event in job.poll(wait) {
@@ -763,17 +782,14 @@ impl Session {
             }
             match decoded {
                 Some(Ok(audio)) => {
-                    if self.options.audio && wait == Wait::No {
-                        match AudioOut::new(&audio.samples) {
-                            Ok(out) => self.clock.attach_audio(Box::new(out)),
-                            Err(e) => self.notices.warn(e.to_string()),
-                        }
-                    }
                     self.waveform = audio.waveform;
                     // A narration may be longer than the video or the cues.
                     self.clock.duration_secs = self.duration_secs();
                 }
-                Some(Err(e)) => self.notices.warn(format!("no sound: {e}")),
+                Some(Err(e)) => {
+                    self.notices.warn(format!("no sound: {e}"));
+                    self.clock.detach_audio();
+                }
                 None => {}
             }
         }
@@ -795,9 +811,12 @@ impl Session {
         self.poll_background(Wait::UntilDone);
     }
 
-    /// Plays and draws the sound that `job` decodes (the video's, or a narration).
-    pub(crate) fn set_audio_source(&mut self, job: AudioJob) {
+    /// Plays and draws the sound of `path` (the video's, or a narration): the waveform is
+    /// read in the background, the sound streams from the file from the next frame.
+    pub(crate) fn set_sound(&mut self, path: PathBuf) {
         self.clock.detach_audio();
-        self.audio = Some(job);
+        self.waveform.clear();
+        self.audio = Some(decode_audio(path.clone()));
+        self.sound_from = Some(path);
     }
 }

@@ -14,6 +14,8 @@ pub struct HeadlessRenderer {
     state: RenderState,
     ctx: egui::Context,
     frames: u64,
+    /// The input time of [`Self::frame`]'s frames.
+    time: f64,
 }
 
 impl HeadlessRenderer {
@@ -60,7 +62,14 @@ impl HeadlessRenderer {
             state,
             ctx: egui::Context::default(),
             frames: 0,
+            time: 0.0,
         })
+    }
+
+    /// The adapter drawn on, in words.
+    pub fn adapter(&self) -> String {
+        let i = self.state.adapter.get_info();
+        format!("{} ({:?})", i.name, i.backend)
     }
 
     /// Runs `frames` passes of `studio` at `width` x `height` logical pixels, waiting for the
@@ -96,7 +105,37 @@ impl HeadlessRenderer {
             output = Some(out);
         }
         let output = output.ok_or("no frame was drawn")?;
-        self.draw(&ctx, output, width, height)
+        self.draw(&ctx, output, width, height, true)?
+            .ok_or_else(|| "the screenshot was not read back".into())
+    }
+
+    /// One frame of `studio` at `width` x `height`, drawn to an offscreen texture and
+    /// waited for, `dt` seconds after the last one (what a window does each frame).
+    pub fn frame(
+        &mut self,
+        studio: &mut Studio,
+        width: u32,
+        height: u32,
+        dt: f64,
+    ) -> Result<(), String> {
+        if !studio.has_gpu() {
+            studio.set_gpu(Some(self.state.clone()));
+        }
+        self.time += dt;
+        let input = egui::RawInput {
+            screen_rect: Some(egui::Rect::from_min_size(
+                egui::Pos2::ZERO,
+                egui::vec2(width as f32, height as f32),
+            )),
+            time: Some(self.time),
+            predicted_dt: dt as f32,
+            ..Default::default()
+        };
+        self.frames += 1;
+        let ctx = self.ctx.clone();
+        let mut out = ctx.run_ui(input, |ui| studio.ui(ui));
+        self.apply_textures(&mut out.textures_delta);
+        self.draw(&ctx, out, width, height, false).map(|_| ())
     }
 
     fn apply_textures(&mut self, delta: &mut egui::TexturesDelta) {
@@ -117,7 +156,8 @@ impl HeadlessRenderer {
         output: egui::FullOutput,
         width: u32,
         height: u32,
-    ) -> Result<image::RgbaImage, String> {
+        read_back: bool,
+    ) -> Result<Option<image::RgbaImage>, String> {
         let device = &self.state.device;
         let queue = &self.state.queue;
         let ppp = output.pixels_per_point;
@@ -164,6 +204,16 @@ impl HeadlessRenderer {
                 })
                 .forget_lifetime();
             renderer.render(&mut pass, &tessellated, &screen);
+        }
+        if !read_back {
+            let index = queue.submit(user.into_iter().chain(once(encoder.finish())));
+            device
+                .poll(wgpu::PollType::Wait {
+                    submission_index: Some(index),
+                    timeout: Some(Duration::from_secs(30)),
+                })
+                .map_err(|e| format!("the GPU did not finish the frame: {e}"))?;
+            return Ok(None);
         }
         let (w, h) = (screen.size_in_pixels[0], screen.size_in_pixels[1]);
         let row = (w * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
@@ -221,6 +271,7 @@ impl HeadlessRenderer {
             }
         }
         image::RgbaImage::from_raw(w, h, pixels)
+            .map(Some)
             .ok_or_else(|| "the screenshot has the wrong size".into())
     }
 }

@@ -2,83 +2,63 @@
 //! session's), and the video panel with its transport.
 
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 use egui::{Color32, ColorImage, RichText, TextureHandle, TextureOptions};
 
 use super::shared::{Outbox, clock_text, name_combo};
-use crate::media::{Frame, MediaError, Probe, VideoReader, probe};
+use crate::media::frame_worker::FrameWorker;
+use crate::media::{MediaError, Probe, probe};
 use crate::session::clock::SPEEDS;
 use crate::session::{Command, Session};
 
-/// A video file open for display.
+/// A video file open for display: its frames come from a decoding thread.
 pub struct VideoSource {
     pub path: PathBuf,
     pub probe: Probe,
-    reader: VideoReader,
-    current: Option<Frame>,
-    lookahead: Option<Frame>,
+    worker: FrameWorker,
     texture: Option<TextureHandle>,
-    shown_secs: f64,
+    /// Frames shown so far (benchmarks: does decoding keep up with playing?).
+    pub frames_shown: u64,
 }
+
+/// How long a screenshot or a test waits for the frame at the playhead.
+const SETTLE: Duration = Duration::from_secs(10);
 
 impl VideoSource {
     pub fn open(path: &Path) -> Result<Self, MediaError> {
         let probe = probe(path)?;
-        let reader = VideoReader::open(path)?;
+        let worker = FrameWorker::open(path)?;
         Ok(Self {
             path: path.to_path_buf(),
             probe,
-            reader,
-            current: None,
-            lookahead: None,
+            worker,
             texture: None,
-            shown_secs: f64::NAN,
+            frames_shown: 0,
         })
     }
 
-    /// The frame shown at `t`: decoded forward when `t` is a little ahead, sought otherwise.
-    fn frame_at(&mut self, t: f64) -> Result<(), MediaError> {
-        let t = t.max(0.0);
-        let fresh = match &self.current {
-            Some(cur) => {
-                let next_time = self.lookahead.as_ref().map(|f| f.time_secs);
-                if t + 1e-9 >= cur.time_secs && next_time.is_none_or(|n| t + 1e-9 < n) {
-                    false
-                } else if t > cur.time_secs && t < cur.time_secs + 2.0 {
-                    // Decode forward: cheaper than a seek for playback.
-                    while let Some(next) = self.lookahead.take() {
-                        if next.time_secs > t + 1e-9 {
-                            self.lookahead = Some(next);
-                            break;
-                        }
-                        self.current = Some(next);
-                        self.lookahead = self.reader.next_frame()?;
-                    }
-                    false
-                } else {
-                    true
-                }
-            }
-            None => true,
-        };
-        if fresh {
-            self.current = Some(self.reader.frame_at(t)?);
-            self.lookahead = self.reader.next_frame()?;
-        }
-        Ok(())
+    /// Waits until the frame for `t` is there (screenshots, tests).
+    pub fn settle(&mut self, t: f64) -> Result<(), MediaError> {
+        self.worker.settle(t, SETTLE).map(|_| ())
     }
 
-    /// The texture of the frame at `t`, uploaded when the frame changed.
-    pub fn texture(&mut self, ctx: &egui::Context, t: f64) -> Result<&TextureHandle, MediaError> {
-        self.frame_at(t)?;
-        let Some(frame) = &self.current else {
-            return Err(MediaError::Decode {
-                path: self.path.clone(),
-                message: "no video frame could be decoded".into(),
-            });
+    /// The texture of the frame due at `t`, uploaded when the frame changed; None while the
+    /// first frame is being decoded.
+    pub fn texture(
+        &mut self,
+        ctx: &egui::Context,
+        t: f64,
+    ) -> Result<Option<&TextureHandle>, MediaError> {
+        let changed = self.worker.show(t)?;
+        let Some(frame) = self.worker.frame() else {
+            ctx.request_repaint_after(Duration::from_millis(5));
+            return Ok(None);
         };
-        let time = frame.time_secs;
-        if self.texture.is_none() || time != self.shown_secs {
+        if changed {
+            self.frames_shown += 1;
+        }
+        if changed || self.texture.is_none() {
             let img = &frame.image;
             let color = ColorImage::from_rgb([img.width() as usize, img.height() as usize], img);
             match &mut self.texture {
@@ -87,9 +67,12 @@ impl VideoSource {
                     self.texture = Some(ctx.load_texture("video", color, TextureOptions::LINEAR))
                 }
             }
-            self.shown_secs = time;
         }
-        Ok(self.texture.as_ref().expect("set above"))
+        if frame.time_secs + 1.0 < t {
+            // Far behind (a seek in progress): look again soon.
+            ctx.request_repaint_after(Duration::from_millis(5));
+        }
+        Ok(self.texture.as_ref())
     }
 }
 
@@ -119,9 +102,15 @@ pub fn player_ui(
             let scale = (width / w).min(view_h / h);
             let size = egui::vec2(w * scale, h * scale);
             match v.texture(&ctx, t) {
-                Ok(tex) => {
+                Ok(Some(tex)) => {
                     let r = ui.add(egui::Image::new((tex.id(), size)));
                     Some(r.rect)
+                }
+                Ok(None) => {
+                    let (rect, _) = ui.allocate_exact_size(size, egui::Sense::hover());
+                    ui.painter()
+                        .rect_filled(rect, 4.0, ui.visuals().extreme_bg_color);
+                    Some(rect)
                 }
                 Err(e) => {
                     out.push(Command::VideoFailed(format!(

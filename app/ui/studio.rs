@@ -170,9 +170,26 @@ impl Studio {
         self.gpu.is_some()
     }
 
-    /// Waits for all background work (screenshots, tests).
+    /// Waits for all background work (screenshots, tests), and for the video's frame at
+    /// the playhead.
     pub fn wait_background(&mut self) {
         self.session.wait_background();
+        self.wait_video();
+    }
+
+    /// Waits for the video's frame at the playhead (not for the rest of the background
+    /// work).
+    pub fn wait_video(&mut self) {
+        self.follow_media();
+        let t = self.session.clock.position_secs();
+        if let Some(v) = &mut self.video
+            && let Err(e) = v.settle(t)
+        {
+            self.video = None;
+            self.session.apply(Command::VideoFailed(format!(
+                "cannot decode the video: {e}"
+            )));
+        }
     }
 
     /// Reopens the video and the preview's view when the session opened other media.
