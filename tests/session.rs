@@ -281,3 +281,94 @@ fn steps_are_exported_the_lesson_saved_and_bad_files_become_messages() {
     assert!(s.generation.is_none());
     assert!(has_message(&s, Level::Warning, "no model"));
 }
+
+#[test]
+fn typed_steps_keep_the_entries_that_stay_and_mark_what_changed() {
+    let (_dir, lesson) = common::lesson_copy("cereal");
+    let mut s = session(&lesson);
+    // Segment 3: take milk (generated), pour milk bowl (edited), put milk (generated).
+    s.apply(Command::SetSteps {
+        segment: 2,
+        steps: vec![
+            "pour milk bowl".into(),
+            "take milk".into(),
+            "put milk top".into(),
+            "wash bowl".into(),
+        ],
+    });
+    assert_eq!(
+        steps(&s, 2),
+        [
+            ("pour milk bowl".to_string(), Provenance::Edited),
+            ("take milk".to_string(), Provenance::Generated),
+            ("put milk top".to_string(), Provenance::Edited),
+            ("wash bowl".to_string(), Provenance::Manual),
+        ],
+        "reordered steps keep their entries; a generated step changed in place is edited"
+    );
+    assert_eq!(s.doc.undo_label(), Some("edit steps"));
+    s.apply(Command::Undo);
+    assert_eq!(steps(&s, 2).len(), 3);
+    // The same steps again change nothing and leave no undo step.
+    let same: Vec<String> = steps(&s, 2).into_iter().map(|(t, _)| t).collect();
+    let before = s.doc.undo_label().map(str::to_string);
+    s.apply(Command::SetSteps {
+        segment: 2,
+        steps: same,
+    });
+    assert_eq!(s.doc.undo_label().map(str::to_string), before);
+}
+
+#[test]
+fn typed_segment_times_land_on_frames_keep_the_order_and_refuse_an_end_before_the_start() {
+    let (_dir, lesson) = common::lesson_copy("cereal");
+    let mut s = session(&lesson);
+    s.apply(Command::SetSegmentSpan {
+        segment: 0,
+        start: 8.01,
+        end: 9.0,
+    });
+    assert_eq!(spans(&s), [(3.9, 7.8), (7.8, 14.0), (8.0, 9.0)]);
+    assert_eq!(s.selected, Some(2), "the selection follows the segment");
+    s.apply(Command::SetSegmentSpan {
+        segment: 2,
+        start: 9.0,
+        end: 8.0,
+    });
+    assert_eq!(spans(&s)[2], (8.0, 9.0));
+    assert!(has_message(&s, Level::Info, "must come after its start"));
+    s.apply(Command::Undo);
+    assert_eq!(spans(&s), [(0.0, 3.9), (3.9, 7.8), (7.8, 14.0)]);
+}
+
+#[test]
+fn dropped_files_are_taken_by_what_they_are() {
+    use sous::session::files::{Dropped, dropped_kind};
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, text: &str| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    let youcook = write("youcookii_annotations.json", "{ \"database\": {} }");
+    let lesson = write("my.lesson.json", "{ \"format\": \"sous.lesson/1\" }");
+    assert_eq!(
+        dropped_kind(&youcook),
+        Some(Dropped::Annotations(Annotations::YouCookJson))
+    );
+    assert_eq!(dropped_kind(&lesson), Some(Dropped::Lesson));
+    assert_eq!(
+        dropped_kind(&write("a.CSV", "")),
+        Some(Dropped::Annotations(Annotations::EpicCsv))
+    );
+    assert_eq!(dropped_kind(&write("a.vtt", "")), Some(Dropped::Subtitles));
+    assert_eq!(dropped_kind(&write("a.MKV", "")), Some(Dropped::Video));
+    assert_eq!(dropped_kind(&write("a.txt", "")), None);
+    assert_eq!(
+        dropped_kind(dir.path()),
+        None,
+        "a folder without lesson.json"
+    );
+    std::fs::write(dir.path().join("lesson.json"), "{}").unwrap();
+    assert_eq!(dropped_kind(dir.path()), Some(Dropped::Lesson));
+}

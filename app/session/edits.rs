@@ -483,7 +483,10 @@ impl Session {
             EdgeDrag::Begin { span, .. } => match span {
                 Span::Segment(i) => {
                     self.doc.checkpoint("move segment edge");
-                    self.select(i);
+                    // Selected without moving the video: the edge is what is being placed.
+                    if i < self.doc.lesson().segments.len() {
+                        self.selected = Some(i);
+                    }
                 }
                 Span::Cue(i) => {
                     self.doc.checkpoint("move cue edge");
