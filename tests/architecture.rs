@@ -308,8 +308,9 @@ fn the_files_of_a_module_do_not_use_each_other_in_a_circle() {
 }
 
 /// The files of app/ui that put the panels together: the frame (`studio.rs`), which uses
-/// every panel, and what draws a whole studio offscreen.
-const UI_FRAME: &[&str] = &["studio", "headless"];
+/// every panel, and what draws a whole studio offscreen (`headless.rs`, and the long-video
+/// benchmark on it, `long_bench.rs`).
+const UI_FRAME: &[&str] = &["studio", "headless", "long_bench"];
 
 #[test]
 fn no_panel_uses_another_panel_or_the_studio() {

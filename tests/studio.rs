@@ -4,14 +4,16 @@
 
 mod common;
 
+use common::kittest::{harness, settle, snapshot};
+
 use std::cell::RefCell;
 use std::path::{Path, PathBuf};
 use std::rc::Rc;
 
 use assert_cmd::cargo::cargo_bin_cmd;
 use egui::{Key, Modifiers, Pos2, Vec2};
+use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
-use egui_kittest::{Harness, SnapshotOptions};
 use sous::lesson::{LoadedLesson, Provenance};
 use sous::media::record::FakeMicrophone;
 use sous::session::finetune::FineTuneOutcome;
@@ -30,33 +32,6 @@ fn sample_copy(name: &str) -> (tempfile::TempDir, PathBuf) {
 
 fn options(lesson: &Path, model: Option<PathBuf>) -> StudioOptions {
     common::studio_options(lesson, model)
-}
-
-fn harness(studio: Studio) -> Harness<'static, StudioApp> {
-    let mut h = Harness::builder()
-        .with_size(Vec2::new(1440.0, 900.0))
-        .with_max_steps(50)
-        .wgpu()
-        .build_eframe(move |cc| StudioApp::new(cc, studio));
-    settle(&mut h);
-    h
-}
-
-/// Runs frames until the studio's background work (planning, simulating) is done.
-fn settle(h: &mut Harness<'static, StudioApp>) {
-    h.run_steps(2);
-    h.state_mut().studio.wait_background();
-    h.run_steps(3);
-}
-
-fn snapshot(h: &mut Harness<'static, StudioApp>, name: &str) {
-    h.snapshot_options(
-        name,
-        &SnapshotOptions::new()
-            .output_path(root().join("screenshots"))
-            .threshold(2.0)
-            .max_failed_pixels(400),
-    );
 }
 
 fn s_video_none(h: &Harness<'static, StudioApp>) -> bool {

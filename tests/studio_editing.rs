@@ -6,30 +6,16 @@
 
 mod common;
 
+use common::kittest::{harness, settle, snapshot};
+
 use std::path::{Path, PathBuf};
 
 use egui::{Key, Modifiers, Pos2, Vec2};
+use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
-use egui_kittest::{Harness, SnapshotOptions};
 use sous::lesson::{Lesson, LoadedLesson, Provenance, Segment, StepEntry};
 use sous::session::{Command, Session};
 use sous::ui::{Closing, Pick, Picked, Studio, StudioApp};
-
-fn harness(studio: Studio) -> Harness<'static, StudioApp> {
-    let mut h = Harness::builder()
-        .with_size(Vec2::new(1440.0, 900.0))
-        .with_max_steps(50)
-        .wgpu()
-        .build_eframe(move |cc| StudioApp::new(cc, studio));
-    settle(&mut h);
-    h
-}
-
-fn settle(h: &mut Harness<'static, StudioApp>) {
-    h.run_steps(2);
-    h.state_mut().studio.wait_background();
-    h.run_steps(3);
-}
 
 fn session<'a>(h: &'a Harness<'static, StudioApp>) -> &'a Session {
     &h.state().studio.session
@@ -57,6 +43,8 @@ fn step(text: &str) -> StepEntry {
 /// bundled kitchen.
 fn long_lesson(dir: &Path, n: usize) -> PathBuf {
     let mut lesson = Lesson::new();
+    // A title of its own: the status bar would show the temporary folder's random name.
+    lesson.metadata.title = Some(format!("An hour of {n} segments"));
     let every = 3600.0 / n as f64;
     lesson.segments = (0..n)
         .map(|k| Segment {
@@ -213,13 +201,7 @@ fn the_timeline_zooms_scrolls_follows_the_playhead_and_its_minimap_moves_the_vie
         .fit(a - 3.0, a + 5.0, duration);
     settle(&mut h);
     assert!((visible(&h).1 - 10.0).abs() < 0.5, "{:?}", visible(&h));
-    h.snapshot_options(
-        "studio_timeline_zoomed",
-        &SnapshotOptions::new()
-            .output_path(common::root().join("screenshots"))
-            .threshold(2.0)
-            .max_failed_pixels(400),
-    );
+    snapshot(&mut h, "studio_timeline_zoomed");
 }
 
 #[test]

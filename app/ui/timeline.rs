@@ -789,6 +789,31 @@ mod tests {
     }
 
     #[test]
+    fn a_dragged_edge_lands_on_another_lanes_edge_within_a_few_pixels() {
+        // 100 px a second.
+        let to_x = |t: f64| (t * 100.0) as f32;
+        let to_t = |x: f32| f64::from(x) / 100.0;
+        let targets = [2.0, 5.0];
+        let snap = Snap {
+            targets: &targets,
+            to_x: &to_x,
+            to_t: &to_t,
+        };
+        assert_eq!(snap.secs(204.0), 2.0, "4 px from a cue's edge");
+        assert!(
+            (snap.secs(210.0) - 2.1).abs() < 1e-6,
+            "10 px away: where it is"
+        );
+        assert_eq!(snap.secs(497.0), 5.0);
+        let none = Snap {
+            targets: &[],
+            to_x: &to_x,
+            to_t: &to_t,
+        };
+        assert!((none.secs(204.0) - 2.04).abs() < 1e-6);
+    }
+
+    #[test]
     fn ruler_steps_are_round_and_about_80_px_apart() {
         assert_eq!(tick_step(0.01), 1.0);
         assert_eq!(tick_step(0.1), 10.0);

@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod corpus;
+pub mod kittest;
 pub mod media;
 pub mod python;
 
