@@ -288,6 +288,10 @@ pub trait SoundClock {
     fn seek(&mut self, secs: f64);
     fn set_playing(&mut self, playing: bool);
     fn set_rate(&mut self, rate: f64);
+    /// Why the sound stopped, once (a file that cannot be decoded further).
+    fn take_error(&mut self) -> Option<String> {
+        None
+    }
 }
 
 /// Sound output through kira, on the default output device or any other backend: a file
@@ -393,6 +397,10 @@ impl<B: Backend> SoundClock for AudioOut<B> {
         }
     }
 
+    fn take_error(&mut self) -> Option<String> {
+        self.handle.pop_error().map(|e| e.to_string())
+    }
+
     /// A new speed is a new stream (the stretch is set when it starts), from where the
     /// sound is now.
     fn set_rate(&mut self, rate: f64) {
@@ -484,6 +492,14 @@ impl Clock {
 
     pub fn has_sound(&self) -> bool {
         self.audio.is_some()
+    }
+
+    /// Why the sound stopped, if it did since the last call; it is dropped then, and the
+    /// clock goes on with the frame time.
+    pub fn take_sound_error(&mut self) -> Option<String> {
+        let e = self.audio.as_mut()?.take_error()?;
+        self.audio = None;
+        Some(e)
     }
 
     /// Plays through `audio` from now on, at the current position and state.
@@ -735,6 +751,7 @@ mod tests {
         let paused = out.position_secs();
         process(&mut out, 50);
         assert_eq!(out.position_secs(), paused);
+        assert_eq!(out.take_error(), None);
         // Paused, a seek (scrubbing) moves the same stream.
         out.seek(2.0);
         std::thread::sleep(std::time::Duration::from_millis(50));
@@ -746,6 +763,60 @@ mod tests {
             "{}",
             out.position_secs()
         );
+    }
+
+    #[test]
+    fn a_sound_that_cannot_be_decoded_further_says_why() {
+        use kira::backend::mock::{MockBackend, MockBackendSettings};
+        let dir = tempfile::tempdir().unwrap();
+        // Half a second of sound, then samples that are not numbers.
+        let broken = wav(dir.path(), 2.0, |t| if t < 0.5 { 0.1 } else { f32::NAN });
+        let settings = AudioManagerSettings::<MockBackend> {
+            backend_settings: MockBackendSettings {
+                sample_rate: AUDIO_RATE,
+            },
+            ..Default::default()
+        };
+        let mut out = AudioOut::with_settings(&broken, 2.0, settings).unwrap();
+        out.set_playing(true);
+        let mut error = None;
+        for _ in 0..200 {
+            process(&mut out, 10);
+            error = out.take_error();
+            if error.is_some() {
+                break;
+            }
+        }
+        let error = error.expect("the decoding error comes back");
+        assert!(
+            error.contains("not finite") && error.contains("sound.wav"),
+            "{error}"
+        );
+        // The clock hands the reason on once and goes on without the sound.
+        struct Broken(Option<String>);
+        impl SoundClock for Broken {
+            fn position_secs(&self) -> f64 {
+                0.0
+            }
+            fn seek(&mut self, _: f64) {}
+            fn set_playing(&mut self, _: bool) {}
+            fn set_rate(&mut self, _: f64) {}
+            fn take_error(&mut self) -> Option<String> {
+                self.0.take()
+            }
+        }
+        let mut clock = Clock::new(2.0);
+        clock.attach_audio(Box::new(Broken(Some(error))));
+        assert!(
+            clock
+                .take_sound_error()
+                .is_some_and(|e| e.contains("not finite"))
+        );
+        assert!(!clock.has_sound());
+        assert_eq!(clock.take_sound_error(), None);
+        clock.set_playing(true);
+        clock.tick(0.5);
+        assert_eq!(clock.position_secs(), 0.5, "on the frame time");
     }
 
     /// A sound clock that a test moves by hand.

@@ -721,6 +721,10 @@ impl Session {
     /// The start of a frame: background work taken in, the clocks advanced by `dt` seconds.
     pub fn begin_frame(&mut self, dt: f64) {
         self.poll_background(Wait::No);
+        if let Some(e) = self.clock.take_sound_error() {
+            self.notices
+                .warn(format!("the sound stopped: {e}; playing on without it"));
+        }
         self.clock.tick(dt);
         self.rehearsal.tick(dt);
         self.request_preview();
