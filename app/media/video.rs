@@ -120,6 +120,44 @@ fn decode_error(path: &Path) -> impl Fn(ffmpeg::Error) -> MediaError + '_ {
     }
 }
 
+/// The best stream of `kind` in the file at `path`: the open input, the stream's index and
+/// time base, and a decoder for it; None when the file has no such stream.
+fn open_stream(
+    path: &Path,
+    kind: Type,
+) -> Result<
+    Option<(
+        ffmpeg::format::context::Input,
+        usize,
+        ffmpeg::Rational,
+        ffmpeg::decoder::Decoder,
+    )>,
+    MediaError,
+> {
+    let input = open(path)?;
+    let Some(stream) = input.streams().best(kind) else {
+        return Ok(None);
+    };
+    let (index, base) = (stream.index(), stream.time_base());
+    let decoder = ffmpeg::codec::context::Context::from_parameters(stream.parameters())
+        .map_err(decode_error(path))?
+        .decoder();
+    Ok(Some((input, index, base, decoder)))
+}
+
+/// Moves `input` to the packet at or before `t` seconds (the start when there is none).
+fn seek_input(
+    input: &mut ffmpeg::format::context::Input,
+    t: f64,
+    path: &Path,
+) -> Result<(), MediaError> {
+    let target = (t.max(0.0) * f64::from(ffmpeg::ffi::AV_TIME_BASE)) as i64;
+    if input.seek(target, ..target).is_err() {
+        input.seek(0, ..1).map_err(decode_error(path))?;
+    }
+    Ok(())
+}
+
 fn seconds(ts: i64, base: ffmpeg::Rational) -> f64 {
     ts as f64 * f64::from(base)
 }
@@ -225,20 +263,11 @@ type ScalerKey = (Pixel, u32, u32, u32, u32);
 impl VideoReader {
     /// Opens the best video stream of a file.
     pub fn open(path: &Path) -> Result<Self, MediaError> {
-        let input = open(path)?;
-        let fail = decode_error(path);
-        let stream = input
-            .streams()
-            .best(Type::Video)
-            .ok_or_else(|| MediaError::NoVideo {
+        let (input, index, base, decoder) =
+            open_stream(path, Type::Video)?.ok_or_else(|| MediaError::NoVideo {
                 path: path.to_path_buf(),
             })?;
-        let (index, base) = (stream.index(), stream.time_base());
-        let decoder = ffmpeg::codec::context::Context::from_parameters(stream.parameters())
-            .map_err(&fail)?
-            .decoder()
-            .video()
-            .map_err(&fail)?;
+        let decoder = decoder.video().map_err(decode_error(path))?;
         Ok(Self {
             path: path.to_path_buf(),
             input,
@@ -253,10 +282,7 @@ impl VideoReader {
     /// Moves to the key frame at or before `t` (the start when there is none); the next
     /// frames decoded follow from there.
     pub fn seek(&mut self, t: f64) -> Result<(), MediaError> {
-        let target = (t.max(0.0) * f64::from(ffmpeg::ffi::AV_TIME_BASE)) as i64;
-        if self.input.seek(target, ..target).is_err() {
-            self.input.seek(0, ..1).map_err(decode_error(&self.path))?;
-        }
+        seek_input(&mut self.input, t, &self.path)?;
         self.decoder.flush();
         self.eof = false;
         Ok(())
@@ -519,20 +545,11 @@ impl AudioReader {
                 )));
             }
         };
-        let input = open(path)?;
-        let fail = decode_error(path);
-        let stream = input
-            .streams()
-            .best(Type::Audio)
-            .ok_or_else(|| MediaError::NoAudio {
+        let (input, index, base, decoder) =
+            open_stream(path, Type::Audio)?.ok_or_else(|| MediaError::NoAudio {
                 path: path.to_path_buf(),
             })?;
-        let (index, base) = (stream.index(), stream.time_base());
-        let decoder = ffmpeg::codec::context::Context::from_parameters(stream.parameters())
-            .map_err(&fail)?
-            .decoder()
-            .audio()
-            .map_err(&fail)?;
+        let decoder = decoder.audio().map_err(decode_error(path))?;
         Ok(Self {
             path: path.to_path_buf(),
             input,
@@ -551,19 +568,11 @@ impl AudioReader {
         })
     }
 
-    /// The rate the samples come at.
-    pub fn rate(&self) -> u32 {
-        self.rate
-    }
-
     /// Moves to `t` seconds: the packet at or before it, then what comes before `t` is
     /// dropped, so that the next samples read start at `t`.
     pub fn seek(&mut self, t: f64) -> Result<(), MediaError> {
         let t = if t.is_finite() { t.max(0.0) } else { 0.0 };
-        let target = (t * f64::from(ffmpeg::ffi::AV_TIME_BASE)) as i64;
-        if self.input.seek(target, ..target).is_err() {
-            self.input.seek(0, ..1).map_err(decode_error(&self.path))?;
-        }
+        seek_input(&mut self.input, t, &self.path)?;
         self.decoder.flush();
         // The resampler holds samples from before the seek.
         self.resampler = None;

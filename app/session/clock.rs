@@ -104,7 +104,9 @@ pub fn decode_audio(path: PathBuf) -> AudioJob {
 struct Envelope {
     bucket: usize,
     buckets: Vec<[f32; 2]>,
-    open: Option<([f32; 2], usize)>,
+    /// The bucket being filled and how many samples it holds.
+    open: [f32; 2],
+    filled: usize,
 }
 
 impl Envelope {
@@ -112,25 +114,26 @@ impl Envelope {
         Self {
             bucket: bucket.max(1),
             buckets: Vec::new(),
-            open: None,
+            open: [0.0, 0.0],
+            filled: 0,
         }
     }
 
     fn push(&mut self, samples: &[f32]) {
         for &s in samples {
-            let ([lo, hi], n) = self.open.take().unwrap_or(([0.0, 0.0], 0));
-            let next = ([lo.min(s), hi.max(s)], n + 1);
-            if next.1 == self.bucket {
-                self.buckets.push(next.0);
-            } else {
-                self.open = Some(next);
+            self.open = [self.open[0].min(s), self.open[1].max(s)];
+            self.filled += 1;
+            if self.filled == self.bucket {
+                self.buckets.push(self.open);
+                self.open = [0.0, 0.0];
+                self.filled = 0;
             }
         }
     }
 
     fn finish(mut self) -> Vec<[f32; 2]> {
-        if let Some((b, _)) = self.open.take() {
-            self.buckets.push(b);
+        if self.filled > 0 {
+            self.buckets.push(self.open);
         }
         self.buckets
     }

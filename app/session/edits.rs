@@ -277,10 +277,7 @@ impl Session {
     /// The selected segment's start or end at the playhead.
     pub(super) fn edge_to_playhead(&mut self, edge: Edge) {
         let t = self.clock.position_secs();
-        if let Some(s) = self
-            .selected
-            .and_then(|i| self.doc.lesson().segments.get(i))
-        {
+        if let Some(s) = self.selected_segment() {
             let ok = match edge {
                 Edge::Start => self.snap(t) < s.end_secs,
                 Edge::End => self.snap(t) > s.start_secs,
@@ -302,10 +299,7 @@ impl Session {
 
     /// Moves the selected segment's start or end by whole frames.
     pub(super) fn nudge_edge(&mut self, edge: Edge, frames: i32) {
-        let Some(s) = self
-            .selected
-            .and_then(|i| self.doc.lesson().segments.get(i))
-        else {
+        let Some(s) = self.selected_segment() else {
             return;
         };
         let at = match edge {
@@ -344,10 +338,7 @@ impl Session {
 
     /// Plays the selected segment, once or looping; looping again stops.
     pub(super) fn play_segment(&mut self, looping: bool) {
-        let Some(s) = self
-            .selected
-            .and_then(|i| self.doc.lesson().segments.get(i))
-        else {
+        let Some(s) = self.selected_segment() else {
             self.notices.info("select a segment to play it");
             return;
         };

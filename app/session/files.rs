@@ -243,13 +243,11 @@ pub fn dropped_kind(path: &Path) -> Option<Dropped> {
 }
 
 /// YouCookII's annotation file holds a `database` of videos at its top; a lesson does not.
+/// Its head is read as every input file is (a pipe in its place cannot block; a file that
+/// cannot be read is taken for a lesson, whose loading then names the problem).
 fn is_youcook(path: &Path) -> bool {
-    use std::io::Read;
-    let mut head = [0u8; 4096];
-    let n = std::fs::File::open(path)
-        .and_then(|mut f| f.read(&mut head))
-        .unwrap_or(0);
-    let text = String::from_utf8_lossy(&head[..n]);
+    let head = crate::fsutil::read_head(path, 4096, crate::limits::DATA).unwrap_or_default();
+    let text = String::from_utf8_lossy(&head);
     text.trim_start()
         .strip_prefix('{')
         .is_some_and(|rest| rest.trim_start().starts_with("\"database\""))

@@ -305,8 +305,7 @@ impl Session {
             match crate::media::probe(&path) {
                 Ok(probe) => {
                     if probe.audio.is_some() && lesson.audio.is_none() {
-                        self.audio = Some(decode_audio(path.clone()));
-                        self.sound_from = Some(path.clone());
+                        self.set_sound(path.clone());
                     }
                     self.video = Some(VideoInfo { path, probe });
                 }
@@ -314,8 +313,7 @@ impl Session {
             }
         }
         if let Some(rel) = &lesson.audio {
-            self.audio = Some(decode_audio(loaded.resolve(rel)));
-            self.sound_from = Some(loaded.resolve(rel));
+            self.set_sound(loaded.resolve(rel));
         }
         let scene = lesson
             .scene
@@ -340,6 +338,12 @@ impl Session {
         self.rehearsal = Rehearsal::default();
         let duration = self.duration_secs();
         self.clock = Clock::new(duration);
+    }
+
+    /// The selected segment, if one is.
+    pub fn selected_segment(&self) -> Option<&crate::lesson::Segment> {
+        self.selected
+            .and_then(|i| self.doc.lesson().segments.get(i))
     }
 
     /// The length of the timeline: the video's, else the end of the last segment or cue.
@@ -640,10 +644,7 @@ impl Session {
             Command::Seek(t) => self.clock.seek(t),
             Command::SetSpeed(speed) => self.clock.set_speed(speed),
             Command::SeekSegmentStart | Command::SeekSegmentEnd => {
-                if let Some(s) = self
-                    .selected
-                    .and_then(|i| self.doc.lesson().segments.get(i))
-                {
+                if let Some(s) = self.selected_segment() {
                     let t = if command == Command::SeekSegmentStart {
                         s.start_secs
                     } else {

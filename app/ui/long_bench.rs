@@ -39,13 +39,8 @@ pub struct Times {
 
 impl Times {
     fn of(secs: &[f64]) -> Self {
-        let mut v: Vec<f64> = secs.iter().map(|s| s * 1e3).collect();
-        v.sort_by(f64::total_cmp);
-        let pick = |q: f64| {
-            v.get(((v.len().max(1) - 1) as f64 * q).round() as usize)
-                .copied()
-                .unwrap_or(0.0)
-        };
+        let v = super::sorted_ms(secs);
+        let pick = |q: f64| super::quantile(&v, q);
         Self {
             count: v.len(),
             p50_ms: pick(0.5),

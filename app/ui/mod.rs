@@ -44,17 +44,26 @@ pub struct FrameStats {
     pub messages: Vec<String>,
 }
 
+/// Times in seconds as milliseconds, sorted.
+pub(crate) fn sorted_ms(secs: &[f64]) -> Vec<f64> {
+    let mut v: Vec<f64> = secs.iter().map(|s| s * 1e3).collect();
+    v.sort_by(f64::total_cmp);
+    v
+}
+
+/// The `q` quantile (0 to 1) of sorted values, the nearest rank; 0 when there are none.
+pub(crate) fn quantile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        0.0
+    } else {
+        sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+    }
+}
+
 /// Percentiles of frame times (seconds) in milliseconds.
 pub fn frame_stats(frame_secs: &[f64], startup_ms: f64, adapter: String) -> FrameStats {
-    let mut v: Vec<f64> = frame_secs.iter().map(|s| s * 1e3).collect();
-    v.sort_by(f64::total_cmp);
-    let pick = |q: f64| {
-        if v.is_empty() {
-            0.0
-        } else {
-            v[((v.len() - 1) as f64 * q).round() as usize]
-        }
-    };
+    let v = sorted_ms(frame_secs);
+    let pick = |q: f64| quantile(&v, q);
     let total: f64 = v.iter().sum();
     FrameStats {
         frames: v.len(),

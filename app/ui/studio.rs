@@ -450,11 +450,7 @@ impl Studio {
             self.timeline.zoom_step(false, playhead, duration);
         }
         if pressed(Key::Z) {
-            if let Some(s) = self
-                .session
-                .selected
-                .and_then(|i| self.session.doc.lesson().segments.get(i))
-            {
+            if let Some(s) = self.session.selected_segment() {
                 self.timeline.fit(s.start_secs, s.end_secs, duration);
             }
         } else if shift && key(Key::Z) {

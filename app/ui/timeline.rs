@@ -225,8 +225,7 @@ pub fn timeline_ui(
                 state.fit_all();
             }
             let selected = session
-                .selected
-                .and_then(|i| session.doc.lesson().segments.get(i))
+                .selected_segment()
                 .map(|s| (s.start_secs, s.end_secs));
             if ui
                 .add_enabled(selected.is_some(), egui::Button::new("Fit segment"))
