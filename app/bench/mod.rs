@@ -5,6 +5,7 @@ pub mod bundle;
 pub mod epic;
 pub mod kitchen;
 pub mod run;
+pub mod speed;
 pub mod tasks;
 
 use std::collections::BTreeSet;

@@ -149,6 +149,31 @@ and the EPIC split's manifests under --work.")]
         #[arg(long)]
         json: bool,
     },
+    /// The model's speed in the reference's setting (model-spec.md), timed as the PyTorch
+    /// reference times itself: a 768x768 matrix multiply, one segment decoded greedily for 30
+    /// tokens with the KV cache, the encoder alone, a multi-task and a weak-supervision
+    /// training step at batch 32. Medians of --reps runs after --warmup.
+    #[command(after_help = "Examples:
+  sous bench speed
+  sous bench speed --only infer_cached,train_step --reps 5 --json
+  scripts/bench-peer PEERS_DIR   (the same cases in PyTorch, in the same run, with the ratios)")]
+    Speed {
+        /// A configuration preset: paper, small or tiny.
+        #[arg(long, default_value = "paper")]
+        config: String,
+        #[arg(long, default_value_t = 10)]
+        reps: usize,
+        #[arg(long, default_value_t = 3)]
+        warmup: usize,
+        /// Cases to run, comma-separated: matmul_768, infer_cached, encode_only, train_step,
+        /// weak_step (all when left out).
+        #[arg(long, value_delimiter = ',')]
+        only: Vec<String>,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long)]
+        json: bool,
+    },
     /// The studio on a long video, drawn offscreen at the pace of a 60 Hz display: time to
     /// open, frame times while playing (whole video and 10 s on the timeline), seek latency
     /// to random times, peak memory.
@@ -278,6 +303,53 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
             }
             print!("{}", epic::markdown(&results));
             println!("\nwrote {}", opts.out.join("EPIC.md").display());
+            Ok(())
+        }
+        BenchCommand::Speed {
+            config,
+            reps,
+            warmup,
+            only,
+            seed,
+            json,
+        } => {
+            use crate::bench::speed::{self, SpeedOptions};
+            let opts = SpeedOptions {
+                config,
+                reps,
+                warmup,
+                only,
+                seed,
+            };
+            let report = speed::run(&opts, |name, t| {
+                if !json {
+                    let rate = t
+                        .gflops_median
+                        .map(|g| format!(" ({g:.0} GFLOP/s)"))
+                        .unwrap_or_default();
+                    println!(
+                        "{name}: median {:.1} ms, min {:.1} ms{rate}",
+                        t.median_ms, t.min_ms
+                    );
+                }
+            })?;
+            if json {
+                return print_json(&report);
+            }
+            println!(
+                "{} configuration, {} parameters, {} threads, features: {}",
+                report.config,
+                report.params,
+                report.threads,
+                if report.features.is_empty() {
+                    "none".to_string()
+                } else {
+                    report.features.join(", ")
+                }
+            );
+            if let Some(mb) = report.peak_rss_mb {
+                println!("peak RSS: {mb:.0} MB");
+            }
             Ok(())
         }
         BenchCommand::Studio {

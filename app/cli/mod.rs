@@ -123,6 +123,7 @@ enum Command {
 pub fn run() -> ExitCode {
     let started = std::time::Instant::now();
     quiet_device_selection();
+    crate::model::cpu::configure_threads();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(err) => {
@@ -140,6 +141,10 @@ pub fn run() -> ExitCode {
     let Some(command) = cli.command else {
         return finish(studio::run_studio(None, started));
     };
+    if !matches!(command, Command::Studio(_) | Command::Screenshot(_)) {
+        // Batch work: the studio runs for hours and should give memory back.
+        crate::model::cpu::keep_freed_memory();
+    }
     let result = match command {
         Command::Bench(cmd) => bench::run(cmd),
         Command::BenchData(cmd) => bench::run_data(cmd),

@@ -110,14 +110,6 @@ pub fn write_long_lesson(video: &Path, segments: usize) -> anyhow::Result<PathBu
     Ok(path)
 }
 
-/// The process's peak resident memory in MB (Linux), if known.
-pub fn peak_rss_mb() -> Option<f64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb / 1024.0)
-}
-
 /// Runs the benchmark.
 pub fn run(opts: &LongBenchOptions) -> anyhow::Result<LongBench> {
     const DT: f64 = 1.0 / 60.0;
@@ -217,6 +209,6 @@ pub fn run(opts: &LongBenchOptions) -> anyhow::Result<LongBench> {
         video_frames_due: (played * fps).round() as u64,
         zoomed: Times::of(&zoomed),
         seek: Times::of(&seeks),
-        peak_rss_mb: peak_rss_mb(),
+        peak_rss_mb: crate::progress::peak_rss_mb(),
     })
 }
