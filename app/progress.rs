@@ -178,6 +178,15 @@ impl Drop for Progress {
     }
 }
 
+/// The process's peak resident memory in MB (Linux), if known: what a benchmark reports
+/// beside its times.
+pub fn peak_rss_mb() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -204,13 +213,4 @@ mod tests {
         assert!(p.lines.is_none());
         assert_eq!(p.bar.position(), 3);
     }
-}
-
-/// The process's peak resident memory in MB (Linux), if known: what a benchmark reports
-/// beside its times.
-pub fn peak_rss_mb() -> Option<f64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb / 1024.0)
 }

@@ -28,7 +28,7 @@ pub const CASES: [&str; 5] = [
     "matmul_768",
     "infer_cached",
     "encode_only",
-    "train_step",
+    "train_multitask",
     "weak_step",
 ];
 
@@ -262,7 +262,7 @@ pub fn run(
             })?,
         );
     }
-    if wanted("train_step") {
+    if wanted("train_multitask") {
         let batch: Vec<Example> = (0..32)
             .map(|i| reference_example(&mut rng, i, true))
             .collect();
@@ -271,10 +271,10 @@ pub fn run(
         let mut step = 0u64;
         let g = flops::train_step(c, 32, 32, 32, 20, 30, 20) / 1e9;
         record(
-            "train_step",
+            "train_multitask",
             time(opts.warmup, opts.reps, Some(g), || {
                 step += 1;
-                let ctx = Ctx::train(c.dropout as f32, step);
+                let ctx = Ctx::train(c.dropout, step);
                 let mut rng = ChaCha8Rng::seed_from_u64(step);
                 let loss = batch_loss_for_tests(&model, &refs, Mode::Multitask, &ctx, &mut rng)?;
                 adam.backward_step(&loss)
@@ -292,7 +292,7 @@ pub fn run(
             "weak_step",
             time(opts.warmup, opts.reps, None, || {
                 step += 1;
-                let ctx = Ctx::train(c.dropout as f32, step);
+                let ctx = Ctx::train(c.dropout, step);
                 let mut rng = ChaCha8Rng::seed_from_u64(step);
                 let loss = weak_loss_for_tests(&model, &refs, &ctx, &mut rng)?;
                 adam.backward_step(&loss)

@@ -155,7 +155,7 @@ and the EPIC split's manifests under --work.")]
     /// training step at batch 32. Medians of --reps runs after --warmup.
     #[command(after_help = "Examples:
   sous bench speed
-  sous bench speed --only infer_cached,train_step --reps 5 --json
+  sous bench speed --only infer_cached,train_multitask --reps 5 --json
   scripts/bench-peer PEERS_DIR   (the same cases in PyTorch, in the same run, with the ratios)")]
     Speed {
         /// A configuration preset: paper, small or tiny.
@@ -165,7 +165,7 @@ and the EPIC split's manifests under --work.")]
         reps: usize,
         #[arg(long, default_value_t = 3)]
         warmup: usize,
-        /// Cases to run, comma-separated: matmul_768, infer_cached, encode_only, train_step,
+        /// Cases to run, comma-separated: matmul_768, infer_cached, encode_only, train_multitask,
         /// weak_step (all when left out).
         #[arg(long, value_delimiter = ',')]
         only: Vec<String>,

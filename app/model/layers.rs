@@ -138,7 +138,8 @@ impl ParamStore {
 }
 
 /// Whether dropout is on (with its seeded masks), and whether gradients are needed: without,
-/// the fused softmax and layer-norm kernels run, which have no backward pass.
+/// candle's fused softmax and layer-norm kernels run, which have no backward pass; with,
+/// sous's own (`kernels.rs`) on the CPU, and candle's composed operations elsewhere.
 pub struct Ctx {
     pub train: bool,
     pub grad: bool,
@@ -238,7 +239,8 @@ impl Linear {
     }
 }
 
-/// Layer norm over the last dimension, affine, built from differentiable ops.
+/// Layer norm over the last dimension, affine: fused on the CPU (`kernels.rs`), built from
+/// differentiable ops elsewhere.
 #[derive(Clone)]
 pub struct LayerNorm {
     w: Tensor,
@@ -258,6 +260,9 @@ impl LayerNorm {
     pub fn forward(&self, x: &Tensor, ctx: &Ctx) -> Result<Tensor> {
         if !ctx.grad {
             return candle_nn::ops::layer_norm(&x.contiguous()?, &self.w, &self.b, self.eps as f32);
+        }
+        if super::kernels::fusable(x) {
+            return super::kernels::layer_norm(x, &self.w, &self.b, self.eps as f32);
         }
         let mean = x.mean_keepdim(D::Minus1)?;
         let centred = x.broadcast_sub(&mean)?;
@@ -390,7 +395,7 @@ impl Mha {
             scores = scores.broadcast_add(mask)?;
         }
         let weights = if ctx.grad {
-            candle_nn::ops::softmax(&scores, D::Minus1)?
+            super::kernels::softmax(&scores)?
         } else {
             candle_nn::ops::softmax_last_dim(&scores.contiguous()?)?
         };

@@ -9,6 +9,7 @@ pub mod data;
 pub mod epoch;
 pub mod finetune;
 pub mod flops;
+mod kernels;
 pub mod layers;
 pub mod lesson_gen;
 pub mod memory;

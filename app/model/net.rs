@@ -533,7 +533,7 @@ impl CopyHead {
         let k = self.key.forward(text)?;
         let scores = (q.matmul(&k.transpose(1, 2)?.contiguous()?)? / (self.d as f64).sqrt())?
             .broadcast_add(&table.mask)?;
-        let att = candle_nn::ops::softmax(&scores, D::Minus1)?;
+        let att = super::kernels::softmax(&scores)?;
         let p_copy = att.matmul(&table.classes)?;
         // Attention on words that name no class (a clip without any) copies nothing.
         let copied = p_copy.sum_keepdim(D::Minus1)?;
@@ -542,7 +542,7 @@ impl CopyHead {
         let z = self.gate.forward(x)?;
         let log_g = softplus(&z.neg()?)?.neg()?;
         let log_rest = softplus(&z)?.neg()?;
-        let log_gen = candle_nn::ops::log_softmax(logits, D::Minus1)?;
+        let log_gen = super::kernels::log_softmax(logits)?;
         let log_copy = p_copy.clamp(1e-30, 1.0)?.log()?;
         let log_copied = copied.clamp(1e-30, 1.0)?.log()?;
         let num = log_add(
@@ -647,7 +647,7 @@ impl Decoder {
         let logits = self.generator.forward(&x)?;
         match self.copying(memories) {
             Some((head, table, text)) => head.log_probs(&x, &logits, table, text),
-            None => candle_nn::ops::log_softmax(&logits, D::Minus1),
+            None => super::kernels::log_softmax(&logits),
         }
     }
 
@@ -694,7 +694,7 @@ impl Decoder {
         if self.copying(memories).is_some() {
             return Ok(scores);
         }
-        candle_nn::ops::log_softmax(&scores, D::Minus1)
+        super::kernels::log_softmax(&scores)
     }
 
     /// Scores `(B, V)` of the next token whose argmax is the most likely token: the

@@ -309,7 +309,7 @@ fn weak_loss(
     let ids = super::layers::pad_tokens(&inputs, PAD, dev)?;
     // The sampled sequences hold no padding: the mask is purely causal.
     let logp = model.net.actions.forward(&ids, &inputs, &memories, ctx)?;
-    let y_soft = candle_nn::ops::softmax(&(logp + &g)?, D::Minus1)?;
+    let y_soft = super::kernels::softmax(&(logp + &g)?)?;
     let caption_ids = super::layers::pad_tokens(&captions, PAD, dev)?;
     let logits = model.net.classifier.logits_soft(&y_soft, &caption_ids)?;
     bce_with_logits(&logits, &logits.ones_like()?)
