@@ -284,8 +284,10 @@ impl Dmp {
             vec![0.0; dims],
         );
         let exec = execution_time;
+        // A multiplication instead of four divisions per dimension and step.
+        let inv_exec2 = 1.0 / (exec * exec);
         let acc = |y: f64, v: f64, g: f64, f: f64| {
-            (p.alpha_y * (p.beta_y * (g - y) - exec * v) + f) / (exec * exec)
+            (p.alpha_y * (p.beta_y * (g - y) - exec * v) + f) * inv_exec2
         };
         // The forcing term at the end of one step is the one at the start of the next (their
         // times differ at most in the last bits, as i dt and (i - 1) dt + dt may).

@@ -69,14 +69,81 @@ impl Basis {
     }
 
     /// `z * W psi(z)` for each dimension (`weights[d]` holds one row per dimension).
+    ///
+    /// A rollout evaluates this twice a step, so it is written for speed: the activations are
+    /// normalised once, in the factor `z / sum`, and each dot product runs over the active
+    /// basis functions only, in four independent sums. Results differ from
+    /// [`Self::activations`]-then-dot in the last bits only.
     pub fn forcing(&self, z: f64, weights: &[Vec<f64>], scratch: &mut [f64], out: &mut [f64]) {
-        self.activations(z, scratch);
-        for (o, w) in out.iter_mut().zip(weights) {
-            *o = z * w
-                .iter()
-                .zip(scratch.iter())
-                .map(|(a, b)| a * b)
-                .sum::<f64>();
+        let mut sum = 0.0;
+        let (mut first, mut end) = (usize::MAX, 0);
+        for (i, ((a, c), h)) in scratch
+            .iter_mut()
+            .zip(&self.centers)
+            .zip(&self.widths)
+            .enumerate()
+        {
+            let d = z - c;
+            let x = h * (d * d);
+            if x > 40.0 {
+                *a = 0.0;
+            } else {
+                *a = (-x).exp();
+                sum += *a;
+                first = first.min(i);
+                end = i + 1;
+            }
         }
+        let first = first.min(end);
+        let active = &scratch[first..end];
+        let factor = if sum > 0.0 { z / sum } else { 0.0 };
+        for (o, w) in out.iter_mut().zip(weights) {
+            let w = &w[first..end];
+            let mut acc = [0.0f64; 4];
+            let (wc, wr) = w.split_at(w.len() / 4 * 4);
+            let (ac, ar) = active.split_at(wc.len());
+            for (w4, a4) in wc.chunks_exact(4).zip(ac.chunks_exact(4)) {
+                for k in 0..4 {
+                    acc[k] += w4[k] * a4[k];
+                }
+            }
+            let tail: f64 = wr.iter().zip(ar).map(|(a, b)| a * b).sum();
+            *o = factor * ((acc[0] + acc[1]) + (acc[2] + acc[3]) + tail);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Basis;
+
+    #[test]
+    fn the_forcing_term_is_the_dot_product_of_the_normalised_activations() {
+        let basis = Basis::new(21, 2.0, 0.0, 0.8, super::canonical_alpha(0.01));
+        let weights: Vec<Vec<f64>> = (0..3)
+            .map(|d| {
+                (0..21)
+                    .map(|i| ((i * 7 + d * 3) % 11) as f64 - 5.0)
+                    .collect()
+            })
+            .collect();
+        let (mut act, mut scratch, mut out) = (vec![0.0; 21], vec![0.0; 21], vec![0.0; 3]);
+        for k in 0..=50 {
+            let z = super::phase(k as f64 * 0.04, basis_alpha(), 2.0, 0.0);
+            basis.activations(z, &mut act);
+            basis.forcing(z, &weights, &mut scratch, &mut out);
+            for (d, w) in weights.iter().enumerate() {
+                let expected: f64 = z * w.iter().zip(&act).map(|(a, b)| a * b).sum::<f64>();
+                assert!(
+                    (out[d] - expected).abs() <= 1e-12 * expected.abs().max(1.0),
+                    "z {z}, dimension {d}: {} against {expected}",
+                    out[d]
+                );
+            }
+        }
+    }
+
+    fn basis_alpha() -> f64 {
+        super::canonical_alpha(0.01)
     }
 }
