@@ -7,70 +7,19 @@
 use std::collections::HashSet;
 
 // As in the sous binary: a large tensor per op would otherwise be a fresh mmap and page
-// faults each time.
+// faults each time (and `main` below keeps freed memory, as the binary's batch commands do).
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
-use candle_core::{D, Device, Tensor};
+use candle_core::{Device, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
-use criterion::{Criterion, criterion_group, criterion_main};
-use rand::{Rng, SeedableRng};
-use sous::features::npy::Matrix;
+use criterion::{Criterion, criterion_group};
+use rand::SeedableRng;
+use sous::bench::speed;
 use sous::model::data::{Example, batch_inputs};
+use sous::model::flops;
 use sous::model::layers::Ctx;
 use sous::model::train::{Mode, batch_loss_for_tests};
-use sous::model::vocab::{ActionVocab, BOS, EOS, WordVocab};
-use sous::model::{Model, ModelConfig, Vocabularies, flops};
-
-fn paper_model() -> Model {
-    let c = ModelConfig::preset("paper").expect("the paper preset");
-    let vocab = Vocabularies {
-        actions: ActionVocab {
-            verbs: (0..97).map(|i| format!("v{i}")).collect(),
-            nouns: (0..300).map(|i| format!("n{i}")).collect(),
-        },
-        captions: WordVocab::from_words(
-            sous::model::vocab::SPECIALS
-                .iter()
-                .map(|s| s.to_string())
-                .chain((5..5000).map(|i| format!("w{i}")))
-                .collect(),
-        ),
-        subtitles: WordVocab::from_words(vec![]),
-        lexicon: None,
-    };
-    Model::new(c, vocab, 1, &Device::Cpu).expect("the model")
-}
-
-fn matrix(rng: &mut impl Rng, rows: usize, cols: usize) -> Matrix {
-    Matrix {
-        rows,
-        cols,
-        data: (0..rows * cols)
-            .map(|_| rng.random_range(-1.0f32..1.0))
-            .collect(),
-    }
-}
-
-fn example(rng: &mut impl Rng, i: usize) -> Example {
-    let mut actions: Vec<u32> = (0..29)
-        .map(|k| 5 + ((i * 7 + k * 13) % 397) as u32)
-        .collect();
-    actions.push(EOS);
-    let caption: Vec<String> = (0..19)
-        .map(|k| format!("w{}", 5 + (i * 31 + k * 17) % 4995))
-        .collect();
-    Example {
-        id: format!("clip{i}"),
-        visual: Some(matrix(rng, 32, 1024)),
-        audio: Some(matrix(rng, 32, 768)),
-        text_vectors: Some(matrix(rng, 20, 300)),
-        subtitle: None,
-        actions: Some(actions),
-        action_text: None,
-        caption: Some(caption.join(" ")),
-    }
-}
 
 fn bench(c: &mut Criterion) {
     let dev = Device::Cpu;
@@ -100,9 +49,9 @@ fn bench(c: &mut Criterion) {
         bench.iter(|| one.matmul(&w).expect("matmul"))
     });
 
-    let model = paper_model();
+    let model = speed::reference_model("paper", 1, &dev).expect("the paper model");
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-    let one = example(&mut rng, 0);
+    let one = speed::reference_example(&mut rng, 0, true);
     let inputs =
         batch_inputs(&[&one], &model.config, &model.vocab, &HashSet::new(), &dev).expect("inputs");
     eprintln!(
@@ -111,32 +60,15 @@ fn bench(c: &mut Criterion) {
         flops::train_step(&model.config, 32, 32, 32, 20, 30, 20) / 1e9
     );
     g.bench_function("infer_paper_greedy30_kv", |bench| {
-        bench.iter(|| {
-            let ctx = Ctx::eval();
-            let memories = model.net.encode(&inputs, &ctx).expect("encode");
-            let mut cache = model.net.actions.start(&memories).expect("cache");
-            let mut token = BOS;
-            for _ in 0..30 {
-                let ids = Tensor::from_vec(vec![token], (1, 1), &dev).expect("ids");
-                let logp = model
-                    .net
-                    .actions
-                    .step_logits(&ids, &mut cache, &memories, &ctx)
-                    .expect("step");
-                token = logp
-                    .argmax(D::Minus1)
-                    .expect("argmax")
-                    .to_vec1::<u32>()
-                    .expect("token")[0];
-            }
-            token
-        })
+        bench.iter(|| speed::infer_greedy(&model, &inputs, 30).expect("decode"))
     });
     g.bench_function("encode_paper", |bench| {
         bench.iter(|| model.net.encode(&inputs, &Ctx::eval()).expect("encode"))
     });
 
-    let batch: Vec<Example> = (0..32).map(|i| example(&mut rng, i)).collect();
+    let batch: Vec<Example> = (0..32)
+        .map(|i| speed::reference_example(&mut rng, i, true))
+        .collect();
     let refs: Vec<&Example> = batch.iter().collect();
     let mut adam = AdamW::new(
         model.params.vars(&["E.", "T.", "Dact.", "Dcap."]),
@@ -164,4 +96,10 @@ fn bench(c: &mut Criterion) {
 }
 
 criterion_group!(benches, bench);
-criterion_main!(benches);
+// criterion_main!, with the thread and memory settings of the sous binary first.
+fn main() {
+    sous::model::cpu::configure_threads();
+    sous::model::cpu::keep_freed_memory();
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}

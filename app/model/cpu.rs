@@ -52,10 +52,10 @@ pub fn purge_delay() -> i64 {
 mod tests {
     #[test]
     fn the_purge_delay_option_is_the_one_meant() {
-        // mimalloc's default purge delay is 10 ms; another option at this place would not
-        // read 10 (the neighbours are a deprecated 0 and the NUMA node count 0).
+        // mimalloc v3's default purge delay is 1000 ms (its options.c); the options beside it
+        // (a deprecated one and the NUMA node count) do not start at 1000.
         if std::env::var_os("MIMALLOC_PURGE_DELAY").is_none() {
-            assert_eq!(super::purge_delay(), 10);
+            assert_eq!(super::purge_delay(), 1000);
         }
     }
 }
