@@ -1008,3 +1008,43 @@ fn the_bundled_model_scores_real_epic_clips_counting_classes_it_lacks_as_errors(
             <= 1
     );
 }
+
+#[test]
+fn bench_speed_times_the_reference_cases_and_names_an_unknown_one() {
+    let report = json(&[
+        "bench",
+        "speed",
+        "--config",
+        "tiny",
+        "--reps",
+        "2",
+        "--warmup",
+        "0",
+        "--only",
+        "infer_cached,train_multitask,weak_step",
+        "--json",
+    ]);
+    let results = report["results"].as_object().unwrap();
+    let names: BTreeSet<&str> = results.keys().map(String::as_str).collect();
+    assert_eq!(
+        names,
+        BTreeSet::from(["infer_cached", "train_multitask", "weak_step"])
+    );
+    for (name, t) in results {
+        let median = t["median_ms"].as_f64().unwrap();
+        assert!(median > 0.0 && median.is_finite(), "{name}: {median}");
+        assert_eq!(t["all_ms"].as_array().unwrap().len(), 2, "{name}");
+        assert!(t["min_ms"].as_f64().unwrap() <= median);
+    }
+    assert_eq!(report["config"], "tiny");
+    assert!(report["params"].as_u64().unwrap() > 1_000_000);
+
+    let out = sous()
+        .args(["bench", "speed", "--only", "infer,nope"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("unknown case 'infer'"), "{err}");
+    assert!(err.contains("infer_cached"), "{err}");
+}

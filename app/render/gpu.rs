@@ -96,10 +96,13 @@ struct Targets {
     padded_row: u32,
 }
 
-/// 4 (MSAA) where the adapter can multisample and resolve the image and depth formats, else 1.
+/// The MSAA sample count: 4 where the adapter can multisample and resolve the image and depth
+/// formats, but 1 on a CPU (software) adapter such as Mesa's lavapipe, where 4x took 82 of a
+/// 1280x720 frame's milliseconds against 50 without (docs/benchmarks.md). `SOUS_MSAA=4` or
+/// `SOUS_MSAA=1` chooses instead (4 only where supported).
 fn msaa_sample_count(adapter: &wgpu::Adapter) -> u32 {
     let x4 = wgpu::TextureFormatFeatureFlags::MULTISAMPLE_X4;
-    let msaa = adapter
+    let supported = adapter
         .get_texture_format_features(IMAGE_FORMAT)
         .flags
         .contains(x4 | wgpu::TextureFormatFeatureFlags::MULTISAMPLE_RESOLVE)
@@ -107,7 +110,18 @@ fn msaa_sample_count(adapter: &wgpu::Adapter) -> u32 {
             .get_texture_format_features(DEPTH_FORMAT)
             .flags
             .contains(x4);
-    if msaa { 4 } else { 1 }
+    let software = adapter.get_info().device_type == wgpu::DeviceType::Cpu;
+    let wanted = match std::env::var("SOUS_MSAA").ok().as_deref() {
+        Some("4") => 4,
+        Some("1") => 1,
+        Some(other) => {
+            tracing::warn!("SOUS_MSAA={other}: give 1 or 4; using the default");
+            if software { 1 } else { 4 }
+        }
+        None if software => 1,
+        None => 4,
+    };
+    if wanted == 4 && supported { 4 } else { 1 }
 }
 
 /// Draws `FrameDesc`s with wgpu. Meshes are uploaded once and kept between frames.
@@ -172,7 +186,8 @@ impl Scopes {
 
 impl Renderer {
     /// A renderer with its own device: the first adapter over Vulkan or GL, else a fallback
-    /// (software) adapter. Draws with 4x MSAA where the adapter supports it.
+    /// (software) adapter. Draws with 4x MSAA on a GPU that supports it (see
+    /// `msaa_sample_count`).
     pub fn new_headless() -> Result<Self, RenderError> {
         // Vulkan alone first: setting up GL probes the display server (EGL), which has
         // nothing to offer headless and complains on stderr when there is none.
@@ -480,7 +495,7 @@ impl Renderer {
         self.info.clone()
     }
 
-    /// The MSAA sample count of the colour pipelines (4 where supported headless, else 1).
+    /// The MSAA sample count of the colour pipelines (4 on a GPU that supports it, else 1).
     pub fn sample_count(&self) -> u32 {
         self.sample_count
     }
@@ -886,7 +901,7 @@ impl Renderer {
     }
 
     /// A renderer on a caller's device that draws into textures of its own for the caller
-    /// to sample (an egui image): sRGB RGBA, with 4x MSAA where the adapter supports it.
+    /// to sample (an egui image): sRGB RGBA, with 4x MSAA on a GPU that supports it.
     pub fn for_textures(
         device: wgpu::Device,
         queue: wgpu::Queue,
