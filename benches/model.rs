@@ -12,7 +12,7 @@ use std::collections::HashSet;
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 use candle_core::{Device, Tensor};
-use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use candle_nn::Optimizer;
 use criterion::{Criterion, criterion_group};
 use rand::SeedableRng;
 use sous::bench::speed;
@@ -70,17 +70,7 @@ fn bench(c: &mut Criterion) {
         .map(|i| speed::reference_example(&mut rng, i, true))
         .collect();
     let refs: Vec<&Example> = batch.iter().collect();
-    let mut adam = AdamW::new(
-        model.params.vars(&["E.", "T.", "Dact.", "Dcap."]),
-        ParamsAdamW {
-            lr: 1e-4,
-            beta1: 0.9,
-            beta2: 0.999,
-            eps: 1e-8,
-            weight_decay: 0.0,
-        },
-    )
-    .expect("the optimizer");
+    let mut adam = speed::adam(&model, &["E.", "T.", "Dact.", "Dcap."]).expect("the optimizer");
     let mut step = 0u64;
     g.bench_function("train_step_paper_b32", |bench| {
         bench.iter(|| {

@@ -163,7 +163,9 @@ pub fn infer_greedy(
     Ok(token)
 }
 
-fn adam(model: &Model, prefixes: &[&str]) -> candle_core::Result<AdamW> {
+/// Adam as the reference steps it (lr 1e-4, betas 0.9 and 0.999, eps 1e-8, no weight decay)
+/// over the parameters whose names start with one of `prefixes`.
+pub fn adam(model: &Model, prefixes: &[&str]) -> candle_core::Result<AdamW> {
     AdamW::new(
         model.params.vars(prefixes),
         ParamsAdamW {

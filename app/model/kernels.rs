@@ -14,6 +14,43 @@ fn rows_per_task(d: usize) -> usize {
     (16 * 1024 / d.max(1)).max(1)
 }
 
+/// `f(row_in, row_out)` for every row of `d` values of `x`, rows split over rayon's threads.
+fn map_rows(x: &[f32], d: usize, f: impl Fn(&[f32], &mut [f32]) + Sync) -> Vec<f32> {
+    let mut y = vec![0f32; x.len()];
+    let chunk = rows_per_task(d) * d;
+    y.par_chunks_mut(chunk)
+        .zip(x.par_chunks(chunk))
+        .for_each(|(ys, xs)| {
+            for (yr, xr) in ys.chunks_exact_mut(d).zip(xs.chunks_exact(d)) {
+                f(xr, yr);
+            }
+        });
+    y
+}
+
+/// `f(row_a, row_b, row_out)` for every row of `d` values of `a` and `b`.
+fn map_rows2(
+    a: &[f32],
+    b: &[f32],
+    d: usize,
+    f: impl Fn(&[f32], &[f32], &mut [f32]) + Sync,
+) -> Vec<f32> {
+    let mut y = vec![0f32; a.len()];
+    let chunk = rows_per_task(d) * d;
+    y.par_chunks_mut(chunk)
+        .zip(a.par_chunks(chunk).zip(b.par_chunks(chunk)))
+        .for_each(|(ys, (as_, bs))| {
+            for ((yr, ar), br) in ys
+                .chunks_exact_mut(d)
+                .zip(as_.chunks_exact(d))
+                .zip(bs.chunks_exact(d))
+            {
+                f(ar, br, yr);
+            }
+        });
+    y
+}
+
 fn f32_slice<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> Result<&'a [f32]> {
     let CpuStorage::F32(v) = s else {
         bail!("{what}: f32 only")
@@ -62,18 +99,12 @@ impl CustomOp3 for LayerNormOp {
         if d == 0 || x.len() % d != 0 || b.len() != d {
             bail!("layer norm: {} values do not make rows of {d}", x.len());
         }
-        let mut y = vec![0f32; x.len()];
-        let chunk = rows_per_task(d) * d;
-        y.par_chunks_mut(chunk)
-            .zip(x.par_chunks(chunk))
-            .for_each(|(ys, xs)| {
-                for (yr, xr) in ys.chunks_exact_mut(d).zip(xs.chunks_exact(d)) {
-                    let (mean, rstd) = mean_rstd(xr, self.eps);
-                    for i in 0..d {
-                        yr[i] = (xr[i] - mean) * rstd * w[i] + b[i];
-                    }
-                }
-            });
+        let y = map_rows(x, d, |xr, yr| {
+            let (mean, rstd) = mean_rstd(xr, self.eps);
+            for i in 0..d {
+                yr[i] = (xr[i] - mean) * rstd * w[i] + b[i];
+            }
+        });
         Ok((CpuStorage::F32(y), l1.shape().clone()))
     }
 
@@ -190,27 +221,21 @@ impl candle_core::CustomOp1 for SoftmaxOp {
         if d == 0 {
             return Ok((CpuStorage::F32(vec![]), l.shape().clone()));
         }
-        let mut y = vec![0f32; x.len()];
-        let chunk = rows_per_task(d) * d;
-        y.par_chunks_mut(chunk)
-            .zip(x.par_chunks(chunk))
-            .for_each(|(ys, xs)| {
-                for (yr, xr) in ys.chunks_exact_mut(d).zip(xs.chunks_exact(d)) {
-                    let max = xr.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-                    if max == f32::NEG_INFINITY {
-                        // A row masked everywhere: NaN, as exp(-inf - -inf) gives.
-                        yr.fill(f32::NAN);
-                        continue;
-                    }
-                    let mut sum = 0f32;
-                    for (yv, xv) in yr.iter_mut().zip(xr) {
-                        *yv = (xv - max).exp();
-                        sum += *yv;
-                    }
-                    let inv = 1.0 / sum;
-                    yr.iter_mut().for_each(|v| *v *= inv);
-                }
-            });
+        let y = map_rows(x, d, |xr, yr| {
+            let max = xr.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            if max == f32::NEG_INFINITY {
+                // A row masked everywhere: NaN, as exp(-inf - -inf) gives.
+                yr.fill(f32::NAN);
+                return;
+            }
+            let mut sum = 0f32;
+            for (yv, xv) in yr.iter_mut().zip(xr) {
+                *yv = (xv - max).exp();
+                sum += *yv;
+            }
+            let inv = 1.0 / sum;
+            yr.iter_mut().for_each(|v| *v *= inv);
+        });
         Ok((CpuStorage::F32(y), l.shape().clone()))
     }
 
@@ -242,22 +267,12 @@ impl CustomOp2 for SoftmaxGradOp {
         if d == 0 || dy.len() != y.len() {
             bail!("softmax gradient: the shapes differ");
         }
-        let mut dx = vec![0f32; y.len()];
-        let chunk = rows_per_task(d) * d;
-        dx.par_chunks_mut(chunk)
-            .zip(y.par_chunks(chunk).zip(dy.par_chunks(chunk)))
-            .for_each(|(dxs, (ys, dys))| {
-                for ((dxr, yr), dyr) in dxs
-                    .chunks_exact_mut(d)
-                    .zip(ys.chunks_exact(d))
-                    .zip(dys.chunks_exact(d))
-                {
-                    let dot: f32 = yr.iter().zip(dyr).map(|(a, b)| a * b).sum();
-                    for i in 0..d {
-                        dxr[i] = yr[i] * (dyr[i] - dot);
-                    }
-                }
-            });
+        let dx = map_rows2(y, dy, d, |yr, dyr, dxr| {
+            let dot: f32 = yr.iter().zip(dyr).map(|(a, b)| a * b).sum();
+            for i in 0..d {
+                dxr[i] = yr[i] * (dyr[i] - dot);
+            }
+        });
         Ok((CpuStorage::F32(dx), l1.shape().clone()))
     }
 }
@@ -290,20 +305,14 @@ impl candle_core::CustomOp1 for LogSoftmaxOp {
         if d == 0 {
             return Ok((CpuStorage::F32(vec![]), l.shape().clone()));
         }
-        let mut y = vec![0f32; x.len()];
-        let chunk = rows_per_task(d) * d;
-        y.par_chunks_mut(chunk)
-            .zip(x.par_chunks(chunk))
-            .for_each(|(ys, xs)| {
-                for (yr, xr) in ys.chunks_exact_mut(d).zip(xs.chunks_exact(d)) {
-                    let max = xr.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-                    let sum: f32 = xr.iter().map(|v| (v - max).exp()).sum();
-                    let shift = max + sum.ln();
-                    for (yv, xv) in yr.iter_mut().zip(xr) {
-                        *yv = xv - shift;
-                    }
-                }
-            });
+        let y = map_rows(x, d, |xr, yr| {
+            let max = xr.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            let sum: f32 = xr.iter().map(|v| (v - max).exp()).sum();
+            let shift = max + sum.ln();
+            for (yv, xv) in yr.iter_mut().zip(xr) {
+                *yv = xv - shift;
+            }
+        });
         Ok((CpuStorage::F32(y), l.shape().clone()))
     }
 
@@ -336,22 +345,12 @@ impl CustomOp2 for LogSoftmaxGradOp {
         if d == 0 || dy.len() != y.len() {
             bail!("log-softmax gradient: the shapes differ");
         }
-        let mut dx = vec![0f32; y.len()];
-        let chunk = rows_per_task(d) * d;
-        dx.par_chunks_mut(chunk)
-            .zip(y.par_chunks(chunk).zip(dy.par_chunks(chunk)))
-            .for_each(|(dxs, (ys, dys))| {
-                for ((dxr, yr), dyr) in dxs
-                    .chunks_exact_mut(d)
-                    .zip(ys.chunks_exact(d))
-                    .zip(dys.chunks_exact(d))
-                {
-                    let sum: f32 = dyr.iter().sum();
-                    for i in 0..d {
-                        dxr[i] = dyr[i] - yr[i].exp() * sum;
-                    }
-                }
-            });
+        let dx = map_rows2(y, dy, d, |yr, dyr, dxr| {
+            let sum: f32 = dyr.iter().sum();
+            for i in 0..d {
+                dxr[i] = dyr[i] - yr[i].exp() * sum;
+            }
+        });
         Ok((CpuStorage::F32(dx), l1.shape().clone()))
     }
 }

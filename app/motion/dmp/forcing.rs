@@ -42,6 +42,15 @@ impl Basis {
     /// changes no result beyond the last bits, and it saves most of the `exp` calls.
     /// Returns the range of the basis functions that are not 0.
     pub fn activations(&self, z: f64, out: &mut [f64]) -> std::ops::Range<usize> {
+        let (range, sum) = self.unnormalised(z, out);
+        for a in &mut out[range.clone()] {
+            *a /= sum;
+        }
+        range
+    }
+
+    /// The activations before normalisation, their range (as [`Self::activations`]) and sum.
+    fn unnormalised(&self, z: f64, out: &mut [f64]) -> (std::ops::Range<usize>, f64) {
         let mut sum = 0.0;
         let (mut first, mut end) = (usize::MAX, 0);
         for (i, ((a, c), h)) in out
@@ -61,11 +70,7 @@ impl Basis {
                 end = i + 1;
             }
         }
-        let first = first.min(end);
-        for a in &mut out[first..end] {
-            *a /= sum;
-        }
-        first..end
+        (first.min(end)..end, sum)
     }
 
     /// `z * W psi(z)` for each dimension (`weights[d]` holds one row per dimension).
@@ -75,26 +80,8 @@ impl Basis {
     /// basis functions only, in four independent sums. Results differ from
     /// [`Self::activations`]-then-dot in the last bits only.
     pub fn forcing(&self, z: f64, weights: &[Vec<f64>], scratch: &mut [f64], out: &mut [f64]) {
-        let mut sum = 0.0;
-        let (mut first, mut end) = (usize::MAX, 0);
-        for (i, ((a, c), h)) in scratch
-            .iter_mut()
-            .zip(&self.centers)
-            .zip(&self.widths)
-            .enumerate()
-        {
-            let d = z - c;
-            let x = h * (d * d);
-            if x > 40.0 {
-                *a = 0.0;
-            } else {
-                *a = (-x).exp();
-                sum += *a;
-                first = first.min(i);
-                end = i + 1;
-            }
-        }
-        let first = first.min(end);
+        let (range, sum) = self.unnormalised(z, scratch);
+        let (first, end) = (range.start, range.end);
         let active = &scratch[first..end];
         let factor = if sum > 0.0 { z / sum } else { 0.0 };
         for (o, w) in out.iter_mut().zip(weights) {
