@@ -2,9 +2,10 @@
 //! the measurements behind each choice; every setting yields to the environment variable of
 //! the same name, so a user can still choose):
 //!
-//! - `RAYON_NUM_THREADS` is set to the number of cores the process may use. Without it,
-//!   candle works the number out again for every matrix multiply, reading `/proc/cpuinfo`
-//!   each time (about a tenth of a decoding step).
+//! - `RAYON_NUM_THREADS` is set to the number of threads candle would choose itself (the
+//!   physical cores the process may use). Without it, candle works the number out again for
+//!   every matrix multiply, reading `/proc/cpuinfo` each time (about a tenth of a decoding
+//!   step).
 //! - `CANDLE_NUM_THREADS` is set to 1: candle's element-wise operations then run on the
 //!   calling thread, instead of a second pool whose spinning workers compete with rayon's
 //!   matrix-multiply threads for the same cores.
@@ -21,7 +22,8 @@ const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
 /// Sets the thread counts (see the module). Call it first thing in `main`, before any thread
 /// exists: it changes the process's environment.
 pub fn configure_threads() {
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    // candle's own choice (physical cores, within the process's CPU mask), worked out once.
+    let cores = candle_core::utils::get_num_threads();
     for (name, value) in [
         ("RAYON_NUM_THREADS", cores.to_string()),
         ("CANDLE_NUM_THREADS", "1".to_string()),
