@@ -44,12 +44,6 @@ pub fn keep_freed_memory() {
     }
 }
 
-/// mimalloc's purge delay now, in ms.
-pub fn purge_delay() -> i64 {
-    // SAFETY: reads an option.
-    unsafe { libmimalloc_sys::mi_option_get(MI_OPTION_PURGE_DELAY) as i64 }
-}
-
 #[cfg(test)]
 mod tests {
     #[test]
@@ -57,7 +51,9 @@ mod tests {
         // mimalloc v3's default purge delay is 1000 ms (its options.c); the options beside it
         // (a deprecated one and the NUMA node count) do not start at 1000.
         if std::env::var_os("MIMALLOC_PURGE_DELAY").is_none() {
-            assert_eq!(super::purge_delay(), 1000);
+            // SAFETY: reads an option.
+            let delay = unsafe { libmimalloc_sys::mi_option_get(super::MI_OPTION_PURGE_DELAY) };
+            assert_eq!(delay, 1000);
         }
     }
 }

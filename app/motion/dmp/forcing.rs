@@ -81,11 +81,10 @@ impl Basis {
     /// [`Self::activations`]-then-dot in the last bits only.
     pub fn forcing(&self, z: f64, weights: &[Vec<f64>], scratch: &mut [f64], out: &mut [f64]) {
         let (range, sum) = self.unnormalised(z, scratch);
-        let (first, end) = (range.start, range.end);
-        let active = &scratch[first..end];
+        let active = &scratch[range.clone()];
         let factor = if sum > 0.0 { z / sum } else { 0.0 };
         for (o, w) in out.iter_mut().zip(weights) {
-            let w = &w[first..end];
+            let w = &w[range.clone()];
             let mut acc = [0.0f64; 4];
             let (wc, wr) = w.split_at(w.len() / 4 * 4);
             let (ac, ar) = active.split_at(wc.len());
@@ -106,7 +105,8 @@ mod tests {
 
     #[test]
     fn the_forcing_term_is_the_dot_product_of_the_normalised_activations() {
-        let basis = Basis::new(21, 2.0, 0.0, 0.8, super::canonical_alpha(0.01));
+        let alpha = super::canonical_alpha(0.01);
+        let basis = Basis::new(21, 2.0, 0.0, 0.8, alpha);
         let weights: Vec<Vec<f64>> = (0..3)
             .map(|d| {
                 (0..21)
@@ -116,7 +116,7 @@ mod tests {
             .collect();
         let (mut act, mut scratch, mut out) = (vec![0.0; 21], vec![0.0; 21], vec![0.0; 3]);
         for k in 0..=50 {
-            let z = super::phase(k as f64 * 0.04, basis_alpha(), 2.0, 0.0);
+            let z = super::phase(k as f64 * 0.04, alpha, 2.0, 0.0);
             basis.activations(z, &mut act);
             basis.forcing(z, &weights, &mut scratch, &mut out);
             for (d, w) in weights.iter().enumerate() {
@@ -128,9 +128,5 @@ mod tests {
                 );
             }
         }
-    }
-
-    fn basis_alpha() -> f64 {
-        super::canonical_alpha(0.01)
     }
 }
