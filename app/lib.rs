@@ -24,4 +24,5 @@ pub mod session;
 pub mod settings;
 pub mod sim;
 pub mod steps;
+pub mod tags;
 pub mod ui;

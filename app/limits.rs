@@ -26,6 +26,10 @@ pub const LESSON: Limit = Limit::new("a lesson", 64 << 20);
 pub const SUBTITLES: Limit = Limit::new("a subtitle file", 16 << 20);
 /// A URDF robot description: the largest of the 1,095 in pybullet_data is under 1 MB.
 pub const URDF: Limit = Limit::new("a URDF", 32 << 20);
+/// A photo of the workbench (PNG or JPEG): a 24-megapixel PNG is about 70 MB.
+pub const IMAGE: Limit = Limit::new("an image", 256 << 20);
+/// The most pixels a photo may have on a side: 8K video frames and phone photos fit.
+pub const IMAGE_PIXELS: u32 = 16_384;
 /// A workbench scene: a few hundred objects take a few hundred KB.
 pub const SCENE: Limit = Limit::new("a scene", 16 << 20);
 /// A skill library (`skills.json`, `verbs.json`) or one recorded skill demonstration.

@@ -19,6 +19,7 @@ mod scene;
 mod simulate;
 mod studio;
 mod subtitles;
+mod tags;
 mod transcribe;
 mod vocab;
 
@@ -93,6 +94,9 @@ enum Command {
     /// Check and list a workbench scene: objects, regions, the robot and the tasks.
     #[command(subcommand)]
     Scene(scene::SceneCommand),
+    /// Find AprilTags in a photo (ids, corners, poses), and draw tags for printing.
+    #[command(subcommand)]
+    Tags(tags::TagsCommand),
     /// Plan steps in a scene: skill calls and a joint trajectory for the robot.
     Plan(plan::PlanArgs),
     /// Export a plan for the robot: ROS 2 JointTrajectory (YAML, JSON, MCAP) and CSV.
@@ -167,6 +171,7 @@ pub fn run() -> ExitCode {
         Command::Dmp(cmd) => dmp::run(cmd),
         Command::Robot(cmd) => robot::run(cmd),
         Command::Scene(cmd) => scene::run(cmd),
+        Command::Tags(cmd) => tags::run(cmd),
         Command::Plan(args) => plan::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::Render(args) => render::run(args),

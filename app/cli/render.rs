@@ -13,6 +13,7 @@ use crate::sim::{StateRecord, WorldState, replay};
 #[command(
     after_help = "Examples:\n  sous render --scene assets/scenes/kitchen.json --camera front --size 1280x720 --out kitchen.png\n  \
 sous render --scene assets/scenes/kitchen.json --plan plan.json --at 12.5 --camera head --out frame.png\n  \
+sous render --scene assets/scenes/kitchen.json --camera workbench --size 1920x1080 --out photo.png --camera-out cam.json\n  \
 sous render --scene assets/scenes/kitchen.json --sim states.jsonl --camera side --size 640x360 --video cereal.mp4 --fps 30\n\n\
 Without --plan or --sim the robot stands at its home configuration. Headless machines render on\n\
 Mesa's software Vulkan (Debian: mesa-vulkan-drivers); WGPU_BACKEND=vulkan|gl picks the backend."
@@ -39,6 +40,10 @@ pub struct RenderArgs {
     /// Write a still image (PNG).
     #[arg(long, required_unless_present = "video", conflicts_with = "video")]
     out: Option<PathBuf>,
+    /// Also write the camera (`sous.camera/1`: intrinsics for the image size, and the
+    /// camera's pose), for `sous tags detect` and `sous scene locate`.
+    #[arg(long, value_name = "CAM.json")]
+    camera_out: Option<PathBuf>,
     /// Write a video (MP4, H.264 through the ffmpeg program).
     #[arg(long)]
     video: Option<PathBuf>,
@@ -93,6 +98,9 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
             Source::Record(record) => record.at(t).clone(),
         })
     };
+    if let Some(path) = &args.camera_out {
+        camera.model(width, height).save(path)?;
+    }
     let visuals = RobotVisuals::new(&robot);
     for w in visuals.warnings() {
         eprintln!("warning: {w}");

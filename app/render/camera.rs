@@ -38,9 +38,16 @@ pub enum CameraPreset {
     /// An egocentric view from behind and above the robot base, like a demonstrator's head
     /// camera looking down at the workbench.
     Head,
+    /// The robot's camera over the workbench: above the table's far edge, looking down at
+    /// it, with a known lens (`Camera::model` gives its intrinsics); what `sous scene
+    /// locate` reads tags from.
+    Workbench,
 }
 
-const PRESET_NAMES: &str = "front, side, top, head";
+const PRESET_NAMES: &str = "front, side, top, head, workbench";
+
+/// The vertical field of view of the workbench camera (degrees).
+pub const WORKBENCH_FOV_Y_DEG: f64 = 60.0;
 
 impl FromStr for CameraPreset {
     type Err = RenderError;
@@ -51,6 +58,7 @@ impl FromStr for CameraPreset {
             "side" => Ok(Self::Side),
             "top" => Ok(Self::Top),
             "head" => Ok(Self::Head),
+            "workbench" => Ok(Self::Workbench),
             _ => Err(RenderError::Camera(format!(
                 "unknown camera preset '{s}' (presets: {PRESET_NAMES})"
             ))),
@@ -60,7 +68,13 @@ impl FromStr for CameraPreset {
 
 impl CameraPreset {
     /// Every preset, in a fixed order.
-    pub const ALL: [CameraPreset; 4] = [Self::Front, Self::Side, Self::Top, Self::Head];
+    pub const ALL: [CameraPreset; 5] = [
+        Self::Front,
+        Self::Side,
+        Self::Top,
+        Self::Head,
+        Self::Workbench,
+    ];
 
     /// The preset's name, as `FromStr` reads it.
     pub fn name(self) -> &'static str {
@@ -69,6 +83,7 @@ impl CameraPreset {
             Self::Side => "side",
             Self::Top => "top",
             Self::Head => "head",
+            Self::Workbench => "workbench",
         }
     }
 
@@ -97,6 +112,16 @@ impl CameraPreset {
                 let table = scene.table.center;
                 // A wider lens than the orbit views, as head cameras have.
                 Camera::look_at(eye, [table[0], table[1], top], 60.0)
+            }
+            Self::Workbench => {
+                // Mounted 1.1 m over the table, a little towards its far side (away from
+                // the robot), looking down at its middle: tall boxes hide little of what
+                // stands behind them.
+                let t = &scene.table;
+                let top = scene.table_top();
+                let eye = [t.center[0] + 0.15, t.center[1], top + 1.1];
+                let target = [t.center[0] - 0.05, t.center[1], top];
+                Camera::look_at(eye, target, WORKBENCH_FOV_Y_DEG)
             }
         }
     }
@@ -251,6 +276,37 @@ impl Camera {
             ((x + 1.0) * 0.5 * width as f64) as f32,
             ((1.0 - y) * 0.5 * height as f64) as f32,
         ])
+    }
+}
+
+impl Camera {
+    /// The pinhole model of this camera for `width` x `height` images: the intrinsics the
+    /// renderer's projection has (square pixels, the principal point in the middle) and the
+    /// camera's pose (its frame: +z forward, +y down in the image).
+    pub fn model(&self, width: u32, height: u32) -> crate::tags::CameraModel {
+        let f = 0.5 * height as f64 / (0.5 * self.fov_y_deg.to_radians()).tan();
+        let mut m = crate::tags::CameraModel::new(
+            width,
+            height,
+            f,
+            f,
+            0.5 * width as f64,
+            0.5 * height as f64,
+        );
+        m.world_from_camera = Some(crate::tags::locate::camera_pose(&self.world_from_camera()));
+        m
+    }
+
+    /// The camera's frame in the world, as a pinhole camera's: +z forward, +x right, +y down.
+    pub fn world_from_camera(&self) -> nalgebra::Isometry3<f64> {
+        let view = self.view();
+        let gl_from_world = nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::new(view[(0, 3)], view[(1, 3)], view[(2, 3)]),
+            nalgebra::UnitQuaternion::from_matrix(&view.fixed_view::<3, 3>(0, 0).into_owned()),
+        );
+        let flip =
+            nalgebra::UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+        gl_from_world.inverse() * flip
     }
 }
 

@@ -4,7 +4,7 @@
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, OnceLock};
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
@@ -12,7 +12,7 @@ use super::RenderError;
 use super::camera::Camera;
 use super::frame::{DrawItem, FrameDesc, ItemShape, ParticleInstance};
 use crate::motion::robot::{JointKind, Robot, Shape, TriangleMesh, load_mesh, pose_from_xyz_rpy};
-use crate::scene::{ObjectShape, Scene, SceneObject};
+use crate::scene::{ObjectShape, Scene, SceneObject, Tag, TagFamily};
 use crate::sim::{ObjectState, WorldState};
 
 /// How far below the table top the floor lies (a kitchen counter is about 75 cm tall).
@@ -35,6 +35,85 @@ const MAT_RGBA: [[f32; 4]; 4] = [
     [0.8, 0.3, 0.8, 0.25],
 ];
 const BACKGROUND: [f32; 4] = [0.80, 0.84, 0.89, 1.0];
+/// A printed tag: white paper, black ink (sRGB).
+const TAG_WHITE_RGBA: [f32; 4] = [0.96, 0.96, 0.94, 1.0];
+const TAG_BLACK_RGBA: [f32; 4] = [0.04, 0.04, 0.05, 1.0];
+/// How far a tag's paper and its ink stand off the surface it is stuck on (metres): enough
+/// for the depth buffer to tell them apart.
+const TAG_PAPER_M: f64 = 0.0004;
+const TAG_INK_M: f64 = 0.0007;
+
+/// The black cells of a tag as one mesh in the tag's frame (metres, face +z, at z = 0), and
+/// the edge of the whole bitmap (its paper); made once per tag and size and shared, so the
+/// renderer uploads it once.
+fn tag_ink(tag: &Tag) -> Option<(Arc<TriangleMesh>, f64)> {
+    type Cache = Mutex<BTreeMap<(TagFamily, u32, u64), (Arc<TriangleMesh>, f64)>>;
+    static CACHE: OnceLock<Cache> = OnceLock::new();
+    let key = (tag.family, tag.id, tag.size.to_bits());
+    let mut cache = CACHE
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap_or_else(|p| p.into_inner());
+    if let Some(m) = cache.get(&key) {
+        return Some(m.clone());
+    }
+    let bitmap = crate::tags::TagBitmap::new(tag.family, tag.id)?;
+    let cell = tag.size / bitmap.border as f64;
+    let half = 0.5 * bitmap.total as f64;
+    let mut mesh = TriangleMesh {
+        vertices: Vec::new(),
+        normals: Vec::new(),
+        triangles: Vec::new(),
+    };
+    for row in 0..bitmap.total {
+        let mut col = 0;
+        while col < bitmap.total {
+            if bitmap.white(row, col) {
+                col += 1;
+                continue;
+            }
+            let start = col;
+            while col < bitmap.total && !bitmap.white(row, col) {
+                col += 1;
+            }
+            // Row 0 is the top of the tag (+y), column 0 its left (-x).
+            let (x0, x1) = ((start as f64 - half) * cell, (col as f64 - half) * cell);
+            let (y1, y0) = ((half - row as f64) * cell, (half - row as f64 - 1.0) * cell);
+            let base = mesh.vertices.len() as u32;
+            for (x, y) in [(x0, y0), (x1, y0), (x1, y1), (x0, y1)] {
+                mesh.vertices.push([x as f32, y as f32, 0.0]);
+                mesh.normals.push([0.0, 0.0, 1.0]);
+            }
+            mesh.triangles.push([base, base + 1, base + 2]);
+            mesh.triangles.push([base, base + 2, base + 3]);
+        }
+    }
+    let ink = (Arc::new(mesh), cell * bitmap.total as f64);
+    cache.insert(key, ink.clone());
+    Some(ink)
+}
+
+/// A tag stuck at `world_from_tag`: its white paper (the whole bitmap's square) and its ink.
+fn push_tag(items: &mut Vec<DrawItem>, label: &str, tag: &Tag, world_from_tag: Isometry3<f64>) {
+    let Some((ink, total)) = tag_ink(tag) else {
+        return;
+    };
+    let lift = |z: f64| world_from_tag * Translation3::new(0.0, 0.0, z);
+    items.push(DrawItem {
+        label: format!("{label} tag paper"),
+        shape: ItemShape::Box {
+            size: [total, total, TAG_PAPER_M],
+        },
+        world_from_local: lift(0.5 * TAG_PAPER_M),
+        rgba: TAG_WHITE_RGBA,
+    });
+    items.push(DrawItem {
+        label: format!("{label} tag"),
+        shape: ItemShape::Mesh(ink),
+        world_from_local: lift(TAG_INK_M),
+        rgba: TAG_BLACK_RGBA,
+    });
+}
 
 /// One visual of one link, ready to be posed.
 #[derive(Debug, Clone)]
@@ -286,6 +365,13 @@ pub fn frame_for(
         ));
     }
 
+    // Tags fixed on the table.
+    for t in &scene.tags {
+        if let Some(p) = &t.pose {
+            push_tag(&mut frame.items, "table", t, p.isometry());
+        }
+    }
+
     // Objects at their state poses.
     for o in &scene.objects {
         let pose = match state.objects.iter().find(|s| s.name == o.name()) {
@@ -300,6 +386,14 @@ pub fn frame_for(
                 scene_pose(o)
             }
         };
+        if let Some(tag) = &o.tag {
+            push_tag(
+                &mut frame.items,
+                &format!("object {}", o.name()),
+                tag,
+                pose * tag.on_object(o),
+            );
+        }
         frame.items.push(DrawItem {
             label: format!("object {}", o.name()),
             shape: object_shape(o),

@@ -134,6 +134,76 @@ pub struct SceneObject {
     pub place_region: Option<String>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rgba: Option<[f64; 4]>,
+    /// The AprilTag stuck on the object, by which a camera finds it (`sous scene locate`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tag: Option<Tag>,
+}
+
+/// An AprilTag family sous prints, renders and detects.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum TagFamily {
+    #[serde(rename = "tag36h11")]
+    Tag36h11,
+    #[serde(rename = "tagStandard41h12")]
+    TagStandard41h12,
+}
+
+impl TagFamily {
+    pub const ALL: [TagFamily; 2] = [Self::Tag36h11, Self::TagStandard41h12];
+
+    /// The family's name as AprilTag's libraries write it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Tag36h11 => "tag36h11",
+            Self::TagStandard41h12 => "tagStandard41h12",
+        }
+    }
+
+    /// How many tags (ids `0..count`) the family has.
+    pub fn count(self) -> u32 {
+        match self {
+            Self::Tag36h11 => 587,
+            Self::TagStandard41h12 => 2115,
+        }
+    }
+
+    /// A family from its name (`tag36h11`, `tagStandard41h12`; case is ignored).
+    pub fn parse(text: &str) -> Option<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|f| f.name().eq_ignore_ascii_case(text.trim()))
+    }
+}
+
+impl std::fmt::Display for TagFamily {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// An AprilTag: its family and id, its size (the edge of the black square, metres, as
+/// AprilTag's pose estimation takes it) and where it is stuck. The tag's frame has +z out of
+/// its printed face, +x to its right and +y up as it is read; its centre is the origin.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Tag {
+    pub family: TagFamily,
+    pub id: u32,
+    pub size: f64,
+    /// On an object: the tag in the object's frame (default: face up, centred on the top
+    /// face; a container says where, its top being open). On the table: the tag in the world.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pose: Option<Pose>,
+}
+
+impl Tag {
+    /// The tag's place in its object's frame: its pose, else centred on the top face.
+    pub fn on_object(&self, object: &SceneObject) -> nalgebra::Isometry3<f64> {
+        match &self.pose {
+            Some(p) => p.isometry(),
+            None => nalgebra::Isometry3::translation(0.0, 0.0, 0.5 * object.size[2]),
+        }
+    }
 }
 
 impl SceneObject {
@@ -197,6 +267,9 @@ pub struct Scene {
     pub objects: Vec<SceneObject>,
     #[serde(default)]
     pub tasks: Vec<Task>,
+    /// AprilTags fixed on the table at known places: from them a camera's pose is found.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub tags: Vec<Tag>,
 }
 
 /// A scene file that cannot be used.
@@ -234,6 +307,26 @@ impl Scene {
                 message,
             })?;
         Ok(scene)
+    }
+
+    /// The scene as it is written to a file at `to`, having been read from `from`: the robot's
+    /// URDF named relative to the new file's folder.
+    pub fn rebased(&self, from: &Path, to: &Path) -> Scene {
+        let mut out = self.clone();
+        if let Some(urdf) = self.robot_urdf(from) {
+            let folder = crate::paths::folder_of(to);
+            out.robot.urdf = crate::paths::relative_to(&urdf, folder)
+                .to_string_lossy()
+                .replace('\\', "/");
+        }
+        out
+    }
+
+    /// Writes the scene as pretty JSON, atomically.
+    pub fn save(&self, path: &Path) -> Result<(), FileError> {
+        let mut text = serde_json::to_string_pretty(self).expect("a scene serialises");
+        text.push('\n');
+        crate::fsutil::write_atomic(path, text.as_bytes(), Default::default())
     }
 
     /// The object a step names: by instance name, else by class (the first of that class).
@@ -316,6 +409,89 @@ impl Scene {
             }
         }
         out
+    }
+
+    /// Every tag of the scene with where it is written: the table's (`tags[i]`), then the
+    /// objects' (`objects[i].tag`).
+    pub fn all_tags(&self) -> Vec<(String, &Tag)> {
+        let table = self
+            .tags
+            .iter()
+            .enumerate()
+            .map(|(i, t)| (format!("tags[{i}]"), t));
+        let objects = self
+            .objects
+            .iter()
+            .enumerate()
+            .filter_map(|(i, o)| o.tag.as_ref().map(|t| (format!("objects[{i}].tag"), t)));
+        table.chain(objects).collect()
+    }
+
+    /// What carries the tag `family`/`id`: `Some(None)` the table, `Some(Some(i))` object `i`.
+    pub fn tag_owner(&self, family: TagFamily, id: u32) -> Option<Option<usize>> {
+        if self.tags.iter().any(|t| t.family == family && t.id == id) {
+            return Some(None);
+        }
+        self.objects
+            .iter()
+            .position(|o| o.tag.is_some_and(|t| t.family == family && t.id == id))
+            .map(Some)
+    }
+
+    fn check_tags(&self) -> Result<(), (String, String)> {
+        let finite = |p: &Pose| p.xyz.iter().chain(&p.rpy).all(|x| x.is_finite());
+        let mut seen: std::collections::HashMap<(TagFamily, u32), String> = Default::default();
+        for (at, t) in self.all_tags() {
+            if t.id >= t.family.count() {
+                return Err((
+                    format!("{at}.id"),
+                    format!(
+                        "{} has ids 0 to {}, not {}",
+                        t.family,
+                        t.family.count() - 1,
+                        t.id
+                    ),
+                ));
+            }
+            if !(t.size.is_finite() && t.size > 0.0 && t.size <= 2.0) {
+                return Err((
+                    format!("{at}.size"),
+                    format!(
+                        "a tag's size is its black square's edge in metres (0 to 2), not {}",
+                        t.size
+                    ),
+                ));
+            }
+            if t.pose.as_ref().is_some_and(|p| !finite(p)) {
+                return Err((format!("{at}.pose"), "every number must be finite".into()));
+            }
+            if let Some(first) = seen.insert((t.family, t.id), at.clone()) {
+                return Err((
+                    at,
+                    format!(
+                        "tag {} {} is also at {first}: every tag must be unique",
+                        t.family, t.id
+                    ),
+                ));
+            }
+        }
+        for (i, t) in self.tags.iter().enumerate() {
+            if t.pose.is_none() {
+                return Err((
+                    format!("tags[{i}].pose"),
+                    "a table tag says where it is (its pose in the world)".into(),
+                ));
+            }
+        }
+        for (i, o) in self.objects.iter().enumerate() {
+            if o.container && o.tag.is_some_and(|t| t.pose.is_none()) {
+                return Err((
+                    format!("objects[{i}].tag.pose"),
+                    "a container's top is open: say where its tag is stuck".into(),
+                ));
+            }
+        }
+        Ok(())
     }
 
     fn check(&self, vocab: &Vocabulary) -> Result<(), (String, String)> {
@@ -416,6 +592,7 @@ impl Scene {
                 return err(at("place_region"), format!("no region '{r}'"));
             }
         }
+        self.check_tags()?;
         for (i, t) in self.tasks.iter().enumerate() {
             if let Err(e) = crate::steps::parse_steps(&t.steps, vocab) {
                 return err(format!("tasks[{i}].steps"), e.to_string());
