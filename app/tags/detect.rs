@@ -14,7 +14,7 @@ use crate::scene::TagFamily;
 /// An 8-bit grey image, row by row.
 pub type GrayImage = image::GrayImage;
 
-/// Reads a PNG or JPEG photo as grey (ITU-R 601 luma), checking its size.
+/// Reads a PNG or JPEG photo as grey (the image crate's Rec. 709 luma), checking its size.
 pub fn load_gray(path: &Path) -> Result<GrayImage, TagError> {
     let bytes = crate::fsutil::read_input(path, crate::limits::IMAGE)?;
     let bad = |message: String| TagError::Image {
