@@ -68,6 +68,12 @@ pub enum Command {
     Import(PathBuf, Annotations),
     ExportSteps(PathBuf, StepsFormat),
     ExportPlan(PathBuf, PlanFormat),
+    /// Moves the scene's tagged objects to where a photo of the workbench shows them (the
+    /// camera in `PHOTO.camera.json` or `camera.json` beside it): a new scene beside the
+    /// lesson, made the lesson's scene in one undoable edit.
+    LocateObjects(PathBuf),
+    /// Closes the window of what the photo showed.
+    CloseLocated,
     /// A file dropped on the window (see [`super::Session::open_dropped`]).
     Dropped(PathBuf),
     /// The answer to "this lesson names files outside its folder": open it or not.

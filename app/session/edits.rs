@@ -43,24 +43,36 @@ impl Session {
 
     pub fn undo(&mut self) {
         self.last_text_edit = None;
-        let audio = self.doc.lesson().audio.clone();
+        let before = self.history_sensitive();
         if !self.doc.undo() {
             return;
         }
-        self.after_history_step(audio);
+        self.after_history_step(before);
     }
 
     pub fn redo(&mut self) {
         self.last_text_edit = None;
-        let audio = self.doc.lesson().audio.clone();
+        let before = self.history_sensitive();
         if !self.doc.redo() {
             return;
         }
-        self.after_history_step(audio);
+        self.after_history_step(before);
     }
 
-    /// After undo or redo: the selections stay in range, and a narration that changed plays.
-    pub(super) fn after_history_step(&mut self, audio_before: Option<String>) {
+    /// What an undo or redo may change that needs more than a redraw: the narration and the
+    /// scene.
+    pub(super) fn history_sensitive(&self) -> (Option<String>, Option<String>) {
+        let l = self.doc.lesson();
+        (l.audio.clone(), l.scene.clone())
+    }
+
+    /// After undo or redo: the selections stay in range, a narration that changed plays and
+    /// a scene that changed is loaded.
+    pub(super) fn after_history_step(&mut self, before: (Option<String>, Option<String>)) {
+        let (audio_before, scene_before) = before;
+        if self.doc.lesson().scene != scene_before {
+            self.attach_workbench();
+        }
         self.clamp_selection();
         let n = self.doc.cues().map_or(0, |c| c.cues().len());
         self.teacher.selected_cue = self.teacher.selected_cue.filter(|&i| i < n);

@@ -12,6 +12,7 @@ pub mod files;
 pub mod finetune;
 pub mod generate;
 pub mod job;
+pub mod locate;
 pub mod notices;
 pub mod recent;
 pub mod rehearsal;
@@ -113,6 +114,8 @@ pub struct Session {
     pub open_error: Option<String>,
     /// A lesson waiting for the user to allow the files it names outside its folder.
     pub confirm_outside: Option<(PathBuf, Vec<crate::lesson::trust::Outside>)>,
+    /// What the last photo of the workbench showed (File > "Locate objects from a photo").
+    pub located: Option<Arc<locate::LocatedPhoto>>,
 }
 
 impl Session {
@@ -147,6 +150,7 @@ impl Session {
             workbench: None,
             rehearsal: Rehearsal::default(),
             media_generation: 0,
+            located: None,
             notices,
             model_summary: None,
             model_dir,
@@ -315,7 +319,17 @@ impl Session {
         if let Some(rel) = &lesson.audio {
             self.set_sound(loaded.resolve(rel));
         }
-        let scene = lesson
+        self.attach_workbench();
+        let duration = self.duration_secs();
+        self.clock = Clock::new(duration);
+    }
+
+    /// Loads the workbench of the lesson's scene (else the default scene), each failure a
+    /// message; the rehearsal starts again.
+    pub(crate) fn attach_workbench(&mut self) {
+        let loaded = &self.doc.loaded;
+        let scene = loaded
+            .lesson
             .scene
             .as_ref()
             .map(|s| loaded.resolve(s))
@@ -336,8 +350,6 @@ impl Session {
             }
         };
         self.rehearsal = Rehearsal::default();
-        let duration = self.duration_secs();
-        self.clock = Clock::new(duration);
     }
 
     /// The selected segment, if one is.
@@ -701,6 +713,8 @@ impl Session {
             Command::Transcribe => self.transcribe(),
             Command::SetWhisperDir(dir) => self.set_whisper_dir(dir),
             Command::OpenFineTune => self.finetune.open = true,
+            Command::LocateObjects(photo) => self.locate_objects(&photo),
+            Command::CloseLocated => self.located = None,
             Command::CloseFineTune => {
                 if let Some(job) = &self.finetune.job {
                     job.cancel();

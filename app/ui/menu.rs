@@ -42,6 +42,18 @@ pub fn menu_ui(session: &Session, view: &mut ViewOptions, ui: &mut egui::Ui, out
                     out.pick(Pick::ImportYouCook);
                 }
             });
+            if ui
+                .add_enabled(
+                    session.workbench.is_some(),
+                    egui::Button::new("Locate objects from a photo…"),
+                )
+                .on_hover_text(
+                    "Moves the scene's tagged objects to where a photo of the workbench shows them",
+                )
+                .clicked()
+            {
+                out.pick(Pick::LocatePhoto);
+            }
             ui.menu_button("Export", |ui| {
                 if ui.button("Steps as CSV (EPIC columns)…").clicked() {
                     out.pick(Pick::ExportStepsCsv);

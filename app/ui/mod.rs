@@ -9,6 +9,7 @@
 
 pub mod finetune;
 pub mod headless;
+pub mod locate;
 pub mod long_bench;
 pub mod menu;
 pub mod notices;

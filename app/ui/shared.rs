@@ -20,6 +20,8 @@ pub enum Pick {
     /// A folder for the plan as ROS 2 plays it (JointTrajectory YAML/JSON, MCAP) and CSV.
     ExportPlanRobot,
     WhisperFolder,
+    /// A photo of the workbench to locate the scene's tagged objects in.
+    LocatePhoto,
 }
 
 impl Pick {
@@ -40,15 +42,18 @@ impl Pick {
             Pick::WhisperFolder => {
                 "A folder with Whisper's config.json, model.safetensors and tokenizer.json"
             }
+            Pick::LocatePhoto => "A photo of the workbench (its camera in PHOTO.camera.json)",
         }
     }
 
     /// What the dialog asks for.
     pub fn wants(self) -> Wants {
         match self {
-            Pick::OpenLesson | Pick::NewFromVideo | Pick::ImportEpic | Pick::ImportYouCook => {
-                Wants::File
-            }
+            Pick::OpenLesson
+            | Pick::NewFromVideo
+            | Pick::ImportEpic
+            | Pick::ImportYouCook
+            | Pick::LocatePhoto => Wants::File,
             Pick::SaveLessonAs
             | Pick::ExportStepsCsv
             | Pick::ExportStepsJson
@@ -75,6 +80,7 @@ impl Pick {
             Pick::NewFromVideo => &crate::session::files::VIDEO_EXTENSIONS,
             Pick::ImportEpic | Pick::ExportStepsCsv | Pick::ExportPlanCsv => &["csv"],
             Pick::ExportStepsJson => &["json"],
+            Pick::LocatePhoto => &["png", "jpg", "jpeg"],
             Pick::ExportPlanRobot | Pick::WhisperFolder => &[],
         }
     }

@@ -8,6 +8,7 @@ use std::time::{Duration, Instant};
 use egui::{Key, KeyboardShortcut, Modifiers};
 
 use super::finetune::fine_tune_ui;
+use super::locate::{LocateView, locate_ui};
 use super::menu::menu_ui;
 use super::notices::notices_ui;
 use super::player::{VideoSource, player_ui};
@@ -101,6 +102,7 @@ fn command_for(pick: Pick, path: PathBuf) -> Command {
         Pick::ExportPlanCsv => Command::ExportPlan(path, PlanFormat::Csv),
         Pick::ExportPlanRobot => Command::ExportPlan(path, PlanFormat::Robot),
         Pick::WhisperFolder => Command::SetWhisperDir(path),
+        Pick::LocatePhoto => Command::LocateObjects(path),
     }
 }
 
@@ -120,6 +122,7 @@ pub struct Studio {
     video_for: Option<u64>,
     pub preview: PreviewView,
     preview_for: Option<u64>,
+    locate: LocateView,
     pub timeline: TimelineState,
     /// egui's wgpu device, which the preview draws on when there is one.
     gpu: Option<egui_wgpu::RenderState>,
@@ -148,6 +151,7 @@ impl Studio {
             video_for: None,
             preview: PreviewView::new(None, None),
             preview_for: None,
+            locate: LocateView::default(),
             timeline: TimelineState::default(),
             gpu: None,
             frame_secs: Vec::new(),
@@ -537,6 +541,7 @@ impl Studio {
             help_ui(&mut self.view, &ctx);
         }
         fine_tune_ui(session, &ctx, &mut out);
+        locate_ui(session, &mut self.locate, &ctx, &mut out);
         outside_ui(session, &ctx, &mut out);
         self.builtin_dialog_ui(&ctx, &mut out);
         self.close_requests(&ctx);

@@ -1,0 +1,119 @@
+//! File > "Locate objects from a photo": the lesson's scene with its tagged objects moved to
+//! where a photo of the workbench shows them, written beside the lesson and made the
+//! lesson's scene in one undoable edit; what the photo showed, for the studio to draw.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use super::Session;
+use crate::tags::{CameraModel, Detection, LocatedObject};
+
+/// What the last photo showed: the photo (for drawing), the tags found in it and what was
+/// made of them.
+#[derive(Debug, Clone)]
+pub struct LocatedPhoto {
+    pub photo: PathBuf,
+    pub image: image::RgbaImage,
+    pub detections: Vec<Detection>,
+    pub objects: Vec<LocatedObject>,
+    pub not_seen: Vec<String>,
+    pub warnings: Vec<String>,
+    /// The scene file written.
+    pub scene: PathBuf,
+    /// Counts the photos located (the UI makes its texture again on a change).
+    pub generation: u64,
+}
+
+/// The camera a photo was taken with: `PHOTO.camera.json` beside it (`photo.png` ->
+/// `photo.camera.json`), else `camera.json` in its folder.
+pub fn camera_file(photo: &Path) -> Option<PathBuf> {
+    let own = photo.with_extension("camera.json");
+    let shared = crate::paths::folder_of(photo).join("camera.json");
+    [own, shared].into_iter().find(|p| p.is_file())
+}
+
+/// Where the located scene of `photo` is written: beside the lesson, `PHOTO.scene.json`.
+pub fn located_scene_path(lesson: &Path, photo: &Path) -> PathBuf {
+    let stem = photo.file_stem().map_or_else(|| "photo".into(), |s| s.to_string_lossy().into_owned());
+    crate::paths::folder_of(lesson).join(format!("{stem}.scene.json"))
+}
+
+impl Session {
+    /// Locates the scene's tagged objects in `photo`; each failure a message, nothing changed.
+    pub fn locate_objects(&mut self, photo: &Path) {
+        match self.try_locate(photo) {
+            Ok(()) => {}
+            Err(message) => self.notices.error(message),
+        }
+    }
+
+    fn try_locate(&mut self, photo: &Path) -> Result<(), String> {
+        let workbench = self.workbench.clone().ok_or_else(|| {
+            "no scene to locate objects in: the lesson names no scene that loads".to_string()
+        })?;
+        let camera_path = camera_file(photo).ok_or_else(|| {
+            format!(
+                "{}: no camera beside the photo: write its intrinsics (sous.camera/1) to {} or \
+                 camera.json in its folder (`sous render --camera-out` writes one)",
+                photo.display(),
+                photo.with_extension("camera.json").display()
+            )
+        })?;
+        let camera = CameraModel::load(&camera_path).map_err(|e| e.to_string())?;
+        let gray = crate::tags::load_gray(photo).map_err(|e| e.to_string())?;
+        let found = crate::tags::locate(
+            &workbench.scene,
+            &workbench.scene_path,
+            &gray,
+            photo,
+            &camera,
+        )
+        .map_err(|e| e.to_string())?;
+        let lesson_path = self.doc.path().to_path_buf();
+        let out = located_scene_path(&lesson_path, photo);
+        found
+            .scene
+            .rebased(&workbench.scene_path, &out)
+            .save(&out)
+            .map_err(|e| e.to_string())?;
+        let rel = crate::paths::relative_to(&out, crate::paths::folder_of(&lesson_path))
+            .to_string_lossy()
+            .replace('\\', "/");
+        self.edit("locate objects", |l| l.scene = Some(rel));
+        self.attach_workbench();
+        let mut summary = format!(
+            "{} objects located from {}",
+            found.objects.len(),
+            photo.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned())
+        );
+        if !found.not_seen.is_empty() {
+            summary.push_str(&format!(
+                "; not seen (left where they were): {}",
+                found.not_seen.join(", ")
+            ));
+        }
+        if found.not_seen.is_empty() {
+            self.notices.info(summary);
+        } else {
+            self.notices.warn(summary);
+        }
+        for w in &found.warnings {
+            self.notices.warn(w.clone());
+        }
+        let image = image::open(photo)
+            .map(|i| i.to_rgba8())
+            .unwrap_or_else(|_| image::DynamicImage::ImageLuma8(gray).to_rgba8());
+        let generation = self.located.as_ref().map_or(1, |l| l.generation + 1);
+        self.located = Some(Arc::new(LocatedPhoto {
+            photo: photo.to_path_buf(),
+            image,
+            detections: found.detections,
+            objects: found.objects,
+            not_seen: found.not_seen,
+            warnings: found.warnings,
+            scene: out,
+            generation,
+        }));
+        Ok(())
+    }
+}
