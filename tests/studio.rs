@@ -1657,3 +1657,77 @@ fn a_segment_preview_starts_where_the_segments_before_it_leave_the_kitchen() {
     settle(&mut h);
     assert!(studio(&h).rehearsal.sim.as_ref().unwrap().success);
 }
+
+#[test]
+fn objects_are_located_from_a_photo_of_the_workbench_undone_and_redone() {
+    let (dir, lesson) = sample_copy("cereal");
+    // The kitchen with the bowl and the milk moved, photographed by the workbench camera.
+    let kitchen = root().join("assets/scenes/kitchen.json");
+    let mut truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&kitchen).unwrap()).unwrap();
+    truth["robot"]["urdf"] = serde_json::json!("builtin");
+    for o in truth["objects"].as_array_mut().unwrap() {
+        match o["class"].as_str().unwrap() {
+            "bowl" => o["pose"] = serde_json::json!({ "xyz": [0.42, -0.17, 0.03], "rpy": [0.0, 0.0, 0.4] }),
+            "milk" => o["pose"] = serde_json::json!({ "xyz": [0.5, 0.19, 0.1], "rpy": [0.0, 0.0, -0.3] }),
+            _ => {}
+        }
+    }
+    let truth_path = dir.path().join("truth.json");
+    std::fs::write(&truth_path, truth.to_string()).unwrap();
+    let photo = dir.path().join("photo.png");
+    cargo_bin_cmd!("sous")
+        .args(["render", "--camera", "workbench", "--size", "1920x1080", "--scene"])
+        .arg(&truth_path)
+        .arg("--out")
+        .arg(&photo)
+        .arg("--camera-out")
+        .arg(dir.path().join("photo.camera.json"))
+        .assert()
+        .success();
+
+    let answers = Rc::new(RefCell::new(vec![(Pick::LocatePhoto, photo.clone())]));
+    let mut studio_ = Studio::new(options(&lesson, None));
+    studio_.picker = picker(answers.clone());
+    let mut h = harness(studio_);
+    let bowl_at = |h: &Harness<'static, StudioApp>| {
+        studio(h).workbench.as_ref().unwrap().scene.object("bowl").unwrap().pose.xyz
+    };
+    assert_eq!(bowl_at(&h), [0.36, -0.3, 0.03]);
+    h.get_by_label("File").click();
+    h.run_steps(2);
+    h.get_by_label("Locate objects from a photo…").click();
+    settle(&mut h);
+    assert!(answers.borrow().is_empty());
+    assert_eq!(studio(&h).doc.lesson().scene.as_deref(), Some("photo.scene.json"));
+    let at = bowl_at(&h);
+    assert!((at[0] - 0.42).abs() < 0.005 && (at[1] + 0.17).abs() < 0.005, "{at:?}");
+    let located = studio(&h).located.clone().unwrap();
+    assert!(located.not_seen.is_empty(), "{:?}", located.not_seen);
+    assert_eq!(located.objects.len(), 7);
+    assert!(lesson.join("photo.scene.json").is_file());
+    // The window shows the photo with the tags drawn over it.
+    h.get_by_label("Objects located from photo.png");
+    snapshot(&mut h, "studio_located");
+
+    // Undo puts the lesson's scene back (and the bowl where it was); redo moves it again.
+    h.get_by_label("Close").click();
+    h.run_steps(2);
+    assert!(studio(&h).located.is_none());
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    settle(&mut h);
+    assert_eq!(studio(&h).doc.lesson().scene, None);
+    assert_eq!(bowl_at(&h), [0.36, -0.3, 0.03]);
+    h.key_press_modifiers(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z);
+    settle(&mut h);
+    assert_eq!(studio(&h).doc.lesson().scene.as_deref(), Some("photo.scene.json"));
+    assert!((bowl_at(&h)[0] - 0.42).abs() < 0.005);
+
+    // A photo without its camera beside it: a message naming the file, nothing changed.
+    let lone = dir.path().join("lone.png");
+    std::fs::copy(&photo, &lone).unwrap();
+    h.state_mut().studio.session.apply(Command::LocateObjects(lone));
+    let last = studio(&h).notices.items().last().unwrap().text.clone();
+    assert!(last.contains("lone.png: no camera beside the photo"), "{last}");
+    assert_eq!(studio(&h).doc.lesson().scene.as_deref(), Some("photo.scene.json"));
+}

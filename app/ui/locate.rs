@@ -128,8 +128,11 @@ fn photo_and_report(
     }
     ui.label(
         RichText::new(format!(
-            "The lesson's scene is now {} (Edit > Undo goes back).",
-            found.scene.display()
+            "The lesson's scene is now {}, beside it (Edit > Undo goes back).",
+            found
+                .scene
+                .file_name()
+                .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
         ))
         .weak(),
     );
