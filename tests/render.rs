@@ -144,6 +144,49 @@ fn screenshot_head() {
     screenshot(CameraPreset::Head);
 }
 
+#[test]
+fn screenshot_workbench() {
+    screenshot(CameraPreset::Workbench);
+}
+
+/// The workbench camera's pinhole model (what `render --camera-out` writes) puts world points
+/// where the renderer's projection does, and the tags of the kitchen where they are drawn.
+#[test]
+fn the_workbench_camera_model_projects_as_the_renderer_does() {
+    let k = kitchen();
+    let camera = CameraPreset::Workbench.camera(&k.scene);
+    let (w, h) = (1920, 1080);
+    let model = camera.model(w, h);
+    let camera_from_world = camera.world_from_camera().inverse();
+    let pose = model.world_from_camera.unwrap();
+    let stored = sous::geometry::pose_from_xyz_rpy(pose.xyz, pose.rpy);
+    assert!(
+        (stored.translation.vector - camera.world_from_camera().translation.vector).norm() < 1e-9
+    );
+    for p in [
+        [0.5, 0.0, 0.0],
+        [0.2, -0.6, 0.0],
+        [0.8, 0.6, 0.0],
+        [0.36, -0.3, 0.06],
+        [0.7, 0.2, 0.2],
+    ] {
+        let renderer = camera.project(p, w, h).unwrap();
+        let pinhole = model
+            .project(camera_from_world * nalgebra::Point3::from(p))
+            .unwrap();
+        let stored_px = model
+            .project(stored.inverse() * nalgebra::Point3::from(p))
+            .unwrap();
+        for i in 0..2 {
+            assert!(
+                (renderer[i] as f64 - pinhole[i]).abs() < 1e-2,
+                "{p:?}: {renderer:?} vs {pinhole:?}"
+            );
+            assert!((stored_px[i] - pinhole[i]).abs() < 1e-6);
+        }
+    }
+}
+
 fn differs(a: &image::Rgba<u8>, b: &image::Rgba<u8>) -> bool {
     (0..3).any(|c| a[c].abs_diff(b[c]) > 12)
 }

@@ -1668,8 +1668,13 @@ fn objects_are_located_from_a_photo_of_the_workbench_undone_and_redone() {
     truth["robot"]["urdf"] = serde_json::json!("builtin");
     for o in truth["objects"].as_array_mut().unwrap() {
         match o["class"].as_str().unwrap() {
-            "bowl" => o["pose"] = serde_json::json!({ "xyz": [0.42, -0.17, 0.03], "rpy": [0.0, 0.0, 0.4] }),
-            "milk" => o["pose"] = serde_json::json!({ "xyz": [0.5, 0.19, 0.1], "rpy": [0.0, 0.0, -0.3] }),
+            "bowl" => {
+                o["pose"] =
+                    serde_json::json!({ "xyz": [0.42, -0.17, 0.03], "rpy": [0.0, 0.0, 0.4] })
+            }
+            "milk" => {
+                o["pose"] = serde_json::json!({ "xyz": [0.5, 0.19, 0.1], "rpy": [0.0, 0.0, -0.3] })
+            }
             _ => {}
         }
     }
@@ -1677,7 +1682,14 @@ fn objects_are_located_from_a_photo_of_the_workbench_undone_and_redone() {
     std::fs::write(&truth_path, truth.to_string()).unwrap();
     let photo = dir.path().join("photo.png");
     cargo_bin_cmd!("sous")
-        .args(["render", "--camera", "workbench", "--size", "1920x1080", "--scene"])
+        .args([
+            "render",
+            "--camera",
+            "workbench",
+            "--size",
+            "1920x1080",
+            "--scene",
+        ])
         .arg(&truth_path)
         .arg("--out")
         .arg(&photo)
@@ -1691,7 +1703,15 @@ fn objects_are_located_from_a_photo_of_the_workbench_undone_and_redone() {
     studio_.picker = picker(answers.clone());
     let mut h = harness(studio_);
     let bowl_at = |h: &Harness<'static, StudioApp>| {
-        studio(h).workbench.as_ref().unwrap().scene.object("bowl").unwrap().pose.xyz
+        studio(h)
+            .workbench
+            .as_ref()
+            .unwrap()
+            .scene
+            .object("bowl")
+            .unwrap()
+            .pose
+            .xyz
     };
     assert_eq!(bowl_at(&h), [0.36, -0.3, 0.03]);
     h.get_by_label("File").click();
@@ -1699,9 +1719,15 @@ fn objects_are_located_from_a_photo_of_the_workbench_undone_and_redone() {
     h.get_by_label("Locate objects from a photo…").click();
     settle(&mut h);
     assert!(answers.borrow().is_empty());
-    assert_eq!(studio(&h).doc.lesson().scene.as_deref(), Some("photo.scene.json"));
+    assert_eq!(
+        studio(&h).doc.lesson().scene.as_deref(),
+        Some("photo.scene.json")
+    );
     let at = bowl_at(&h);
-    assert!((at[0] - 0.42).abs() < 0.005 && (at[1] + 0.17).abs() < 0.005, "{at:?}");
+    assert!(
+        (at[0] - 0.42).abs() < 0.005 && (at[1] + 0.17).abs() < 0.005,
+        "{at:?}"
+    );
     let located = studio(&h).located.clone().unwrap();
     assert!(located.not_seen.is_empty(), "{:?}", located.not_seen);
     assert_eq!(located.objects.len(), 7);
@@ -1720,14 +1746,26 @@ fn objects_are_located_from_a_photo_of_the_workbench_undone_and_redone() {
     assert_eq!(bowl_at(&h), [0.36, -0.3, 0.03]);
     h.key_press_modifiers(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z);
     settle(&mut h);
-    assert_eq!(studio(&h).doc.lesson().scene.as_deref(), Some("photo.scene.json"));
+    assert_eq!(
+        studio(&h).doc.lesson().scene.as_deref(),
+        Some("photo.scene.json")
+    );
     assert!((bowl_at(&h)[0] - 0.42).abs() < 0.005);
 
     // A photo without its camera beside it: a message naming the file, nothing changed.
     let lone = dir.path().join("lone.png");
     std::fs::copy(&photo, &lone).unwrap();
-    h.state_mut().studio.session.apply(Command::LocateObjects(lone));
+    h.state_mut()
+        .studio
+        .session
+        .apply(Command::LocateObjects(lone));
     let last = studio(&h).notices.items().last().unwrap().text.clone();
-    assert!(last.contains("lone.png: no camera beside the photo"), "{last}");
-    assert_eq!(studio(&h).doc.lesson().scene.as_deref(), Some("photo.scene.json"));
+    assert!(
+        last.contains("lone.png: no camera beside the photo"),
+        "{last}"
+    );
+    assert_eq!(
+        studio(&h).doc.lesson().scene.as_deref(),
+        Some("photo.scene.json")
+    );
 }

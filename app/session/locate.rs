@@ -34,7 +34,9 @@ pub fn camera_file(photo: &Path) -> Option<PathBuf> {
 
 /// Where the located scene of `photo` is written: beside the lesson, `PHOTO.scene.json`.
 pub fn located_scene_path(lesson: &Path, photo: &Path) -> PathBuf {
-    let stem = photo.file_stem().map_or_else(|| "photo".into(), |s| s.to_string_lossy().into_owned());
+    let stem = photo
+        .file_stem()
+        .map_or_else(|| "photo".into(), |s| s.to_string_lossy().into_owned());
     crate::paths::folder_of(lesson).join(format!("{stem}.scene.json"))
 }
 
@@ -60,7 +62,8 @@ impl Session {
             )
         })?;
         let camera = CameraModel::load(&camera_path).map_err(|e| e.to_string())?;
-        let gray = crate::tags::load_gray(photo).map_err(|e| e.to_string())?;
+        let picture = crate::tags::load_image(photo).map_err(|e| e.to_string())?;
+        let gray = picture.to_luma8();
         let found = crate::tags::locate(
             &workbench.scene,
             &workbench.scene_path,
@@ -84,7 +87,9 @@ impl Session {
         let mut summary = format!(
             "{} objects located from {}",
             found.objects.len(),
-            photo.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned())
+            photo
+                .file_name()
+                .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
         );
         if !found.not_seen.is_empty() {
             summary.push_str(&format!(
@@ -100,9 +105,7 @@ impl Session {
         for w in &found.warnings {
             self.notices.warn(w.clone());
         }
-        let image = image::open(photo)
-            .map(|i| i.to_rgba8())
-            .unwrap_or_else(|_| image::DynamicImage::ImageLuma8(gray).to_rgba8());
+        let image = picture.into_rgba8();
         let generation = self.located.as_ref().map_or(1, |l| l.generation + 1);
         self.located = Some(Arc::new(LocatedPhoto {
             photo: photo.to_path_buf(),

@@ -16,6 +16,11 @@ pub type GrayImage = image::GrayImage;
 
 /// Reads a PNG or JPEG photo as grey (the image crate's Rec. 709 luma), checking its size.
 pub fn load_gray(path: &Path) -> Result<GrayImage, TagError> {
+    Ok(load_image(path)?.into_luma8())
+}
+
+/// Reads a PNG or JPEG photo, checking its size before decoding it.
+pub fn load_image(path: &Path) -> Result<image::DynamicImage, TagError> {
     let bytes = crate::fsutil::read_input(path, crate::limits::IMAGE)?;
     let bad = |message: String| TagError::Image {
         path: path.to_path_buf(),
@@ -36,8 +41,7 @@ pub fn load_gray(path: &Path) -> Result<GrayImage, TagError> {
             "{w}x{h} pixels; sous reads photos of 1 to {max} pixels a side"
         )));
     }
-    let decoded = image::load_from_memory(&bytes).map_err(|e| bad(e.to_string()))?;
-    Ok(decoded.into_luma8())
+    image::load_from_memory(&bytes).map_err(|e| bad(e.to_string()))
 }
 
 /// A tag found in an image.

@@ -14,7 +14,7 @@ pub mod locate;
 mod solve;
 
 pub use camera::CameraModel;
-pub use detect::{Detection, Detector, GrayImage, load_gray};
+pub use detect::{Detection, Detector, GrayImage, load_gray, load_image};
 pub use family::TagBitmap;
 pub use locate::{Located, LocatedObject, locate};
 

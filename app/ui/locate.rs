@@ -47,7 +47,9 @@ pub fn locate_ui(session: &Session, view: &mut LocateView, ctx: &egui::Context, 
         .open(&mut open)
         .collapsible(false)
         .default_width(660.0)
-        .show(ctx, |ui| photo_and_report(session, found, &texture, ui, out));
+        .show(ctx, |ui| {
+            photo_and_report(session, found, &texture, ui, out)
+        });
     if !open {
         out.push(Command::CloseLocated);
     }
@@ -94,26 +96,32 @@ fn photo_and_report(
         );
     }
     ui.horizontal(|ui| {
-        for (colour, what) in [(TABLE, "table tags"), (OBJECT, "objects"), (UNKNOWN, "not in the scene")] {
+        for (colour, what) in [
+            (TABLE, "table tags"),
+            (OBJECT, "objects"),
+            (UNKNOWN, "not in the scene"),
+        ] {
             ui.label(RichText::new("■").color(colour));
             ui.label(what);
         }
     });
     ui.separator();
-    egui::Grid::new("located objects").striped(true).show(ui, |ui| {
-        ui.strong("object");
-        ui.strong("moved");
-        ui.strong("to (x, y)");
-        ui.strong("heading");
-        ui.end_row();
-        for o in &found.objects {
-            ui.label(&o.name);
-            ui.label(format!("{:.1} cm", 100.0 * o.moved_m));
-            ui.label(format!("({:.3}, {:.3}) m", o.after.xyz[0], o.after.xyz[1]));
-            ui.label(format!("{:.1}°", o.after.rpy[2].to_degrees()));
+    egui::Grid::new("located objects")
+        .striped(true)
+        .show(ui, |ui| {
+            ui.strong("object");
+            ui.strong("moved");
+            ui.strong("to (x, y)");
+            ui.strong("heading");
             ui.end_row();
-        }
-    });
+            for o in &found.objects {
+                ui.label(&o.name);
+                ui.label(format!("{:.1} cm", 100.0 * o.moved_m));
+                ui.label(format!("({:.3}, {:.3}) m", o.after.xyz[0], o.after.xyz[1]));
+                ui.label(format!("{:.1}°", o.after.rpy[2].to_degrees()));
+                ui.end_row();
+            }
+        });
     if !found.not_seen.is_empty() {
         ui.label(
             RichText::new(format!(
