@@ -149,7 +149,8 @@ mod tests {
     fn absurd_cameras_are_refused_with_the_field() {
         let good = CameraModel::new(640, 480, 600.0, 600.0, 320.0, 240.0);
         assert!(good.check().is_ok());
-        let cases: [(fn(&mut CameraModel), &str); 6] = [
+        type Change = fn(&mut CameraModel);
+        let cases: [(Change, &str); 6] = [
             (|c| c.fx = 0.0, "fx = 0"),
             (|c| c.fy = f64::NAN, "fy = NaN"),
             (|c| c.fx = 1e9, "fx = 1000000000"),
