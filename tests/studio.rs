@@ -1661,23 +1661,10 @@ fn a_segment_preview_starts_where_the_segments_before_it_leave_the_kitchen() {
 #[test]
 fn objects_are_located_from_a_photo_of_the_workbench_undone_and_redone() {
     let (dir, lesson) = sample_copy("cereal");
-    // The kitchen with the bowl and the milk moved, photographed by the workbench camera.
-    let kitchen = root().join("assets/scenes/kitchen.json");
-    let mut truth: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&kitchen).unwrap()).unwrap();
+    // The kitchen with the bowl, the cereal and the milk moved, photographed by the workbench
+    // camera.
+    let mut truth = common::moved_kitchen();
     truth["robot"]["urdf"] = serde_json::json!("builtin");
-    for o in truth["objects"].as_array_mut().unwrap() {
-        match o["class"].as_str().unwrap() {
-            "bowl" => {
-                o["pose"] =
-                    serde_json::json!({ "xyz": [0.42, -0.17, 0.03], "rpy": [0.0, 0.0, 0.4] })
-            }
-            "milk" => {
-                o["pose"] = serde_json::json!({ "xyz": [0.5, 0.19, 0.1], "rpy": [0.0, 0.0, -0.3] })
-            }
-            _ => {}
-        }
-    }
     let truth_path = dir.path().join("truth.json");
     std::fs::write(&truth_path, truth.to_string()).unwrap();
     let photo = dir.path().join("photo.png");

@@ -45,19 +45,12 @@ impl Bench {
             &dir.path().join("lessons/cereal"),
         );
         std::fs::create_dir_all(dir.path().join("scenes")).unwrap();
-        let kitchen = root.join("assets/scenes/kitchen.json");
-        std::fs::copy(&kitchen, dir.path().join("scenes/kitchen.json")).unwrap();
-        let mut truth: Value =
-            serde_json::from_str(&std::fs::read_to_string(&kitchen).unwrap()).unwrap();
-        for o in truth["objects"].as_array_mut().unwrap() {
-            let pose = match o["class"].as_str().unwrap() {
-                "bowl" => json!({ "xyz": [0.42, -0.17, 0.03], "rpy": [0.0, 0.0, 0.4] }),
-                "cereal" => json!({ "xyz": [0.5, -0.38, 0.125], "rpy": [0.0, 0.0, 0.15] }),
-                "milk" => json!({ "xyz": [0.5, 0.19, 0.1], "rpy": [0.0, 0.0, -0.3] }),
-                _ => continue,
-            };
-            o["pose"] = pose;
-        }
+        std::fs::copy(
+            root.join("assets/scenes/kitchen.json"),
+            dir.path().join("scenes/kitchen.json"),
+        )
+        .unwrap();
+        let truth = common::moved_kitchen();
         let bench = Self { dir };
         bench.write("scenes/truth.json", &truth);
         bench
@@ -95,6 +88,20 @@ impl Bench {
             .success();
         (png, cam)
     }
+}
+
+/// `sous scene locate` of `scene` from `image` taken with `camera`, written to `out`.
+fn locate_command(scene: &Path, image: &Path, camera: &Path, out: &Path) -> Command {
+    let mut c = sous();
+    c.args(["scene", "locate", "--json", "--scene"])
+        .arg(scene)
+        .arg("--image")
+        .arg(image)
+        .arg("--camera")
+        .arg(camera)
+        .arg("--out")
+        .arg(out);
+    c
 }
 
 fn scene(path: &Path) -> Scene {
@@ -393,17 +400,14 @@ fn error_of(located: &Scene, truth: &Scene, name: &str) -> (f64, f64) {
 fn the_moved_kitchen_is_located_from_a_photo_and_the_cereal_lesson_succeeds_there() {
     let bench = Bench::new();
     let (photo, cam) = bench.photo("scenes/truth.json", "photo");
-    let out = sous()
-        .args(["scene", "locate", "--json", "--scene"])
-        .arg(bench.path("scenes/kitchen.json"))
-        .arg("--image")
-        .arg(&photo)
-        .arg("--camera")
-        .arg(&cam)
-        .arg("--out")
-        .arg(bench.path("scenes/located.json"))
-        .output()
-        .unwrap();
+    let out = locate_command(
+        &bench.path("scenes/kitchen.json"),
+        &photo,
+        &cam,
+        &bench.path("scenes/located.json"),
+    )
+    .output()
+    .unwrap();
     let report = stdout_json(&out);
     assert_eq!(
         report["table_tags"].as_array().unwrap().len(),
@@ -511,17 +515,14 @@ fn noise_blur_and_a_half_hidden_tag() {
     }
     let hidden_png = bench.path("hidden.png");
     gray_png(&hidden, &hidden_png);
-    let out = sous()
-        .args(["scene", "locate", "--json", "--scene"])
-        .arg(bench.path("scenes/kitchen.json"))
-        .arg("--image")
-        .arg(&hidden_png)
-        .arg("--camera")
-        .arg(&cam)
-        .arg("--out")
-        .arg(bench.path("scenes/located.json"))
-        .output()
-        .unwrap();
+    let out = locate_command(
+        &bench.path("scenes/kitchen.json"),
+        &hidden_png,
+        &cam,
+        &bench.path("scenes/located.json"),
+    )
+    .output()
+    .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr).to_string();
     let report = stdout_json(&out);
     assert_eq!(report["not_seen"], json!(["milk"]), "{report}");
@@ -552,18 +553,9 @@ fn bad_photos_cameras_and_tags_get_clear_errors() {
     let bench = Bench::new();
     let (photo, cam) = bench.photo("scenes/truth.json", "photo");
     let kitchen = bench.path("scenes/kitchen.json");
-    let locate_cmd = |image: &Path, camera: &Path, scene: &Path| {
-        let mut c = sous();
-        c.args(["scene", "locate", "--scene"])
-            .arg(scene)
-            .arg("--image")
-            .arg(image)
-            .arg("--camera")
-            .arg(camera)
-            .arg("--out")
-            .arg(bench.path("scenes/out.json"));
-        c
-    };
+    let out_json = bench.path("scenes/out.json");
+    let locate_cmd =
+        |image: &Path, camera: &Path, scene: &Path| locate_command(scene, image, camera, &out_json);
 
     // Not an image; a PNG cut short; a missing file.
     let text = bench.path("notes.png");

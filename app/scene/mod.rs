@@ -687,11 +687,17 @@ mod tests {
         let good = kitchen();
         let cases = [
             (good.replace("\"class\": \"bowl\"", "\"class\": \"bowel\""), "objects[0].class: unknown noun 'bowel'"),
-            (good.replace("\"place_region\": \"workbench\", \"rgba\": [0.9", "\"place_region\": \"nowhere\", \"rgba\": [0.9"), "objects[1].place_region: no region 'nowhere'"),
+            (good.replace("\"place_region\": \"workbench\", \"tag\": { \"family\": \"tag36h11\", \"id\": 11", "\"place_region\": \"nowhere\", \"tag\": { \"family\": \"tag36h11\", \"id\": 11"), "objects[1].place_region: no region 'nowhere'"),
             (good.replace("\"support\": \"tray\" },", "\"support\": \"plate\" },"), "tasks[2].goals[0]: no object 'plate'"),
             (good.replace("\"min_share\": 0.5 },\n        { \"type\": \"poured\", \"from\": \"milk\", \"into\": \"bowl\"", "\"min_share\": 5 },\n        { \"type\": \"poured\", \"from\": \"milk\", \"into\": \"bowl\""), "tasks[0].goals[1]: min_share"),
             (good.replace("sous.scene/1", "sous.scene/2"), "format: unsupported"),
-            (good.replace("\"grasp\": \"top\", \"container\": true, \"place_region\": \"workbench\",\n      \"rgba\": [0.85", "\"container\": true, \"place_region\": \"workbench\",\n      \"rgba\": [0.85"), "objects[0].grasp"),
+            (good.replace("\"grasp\": \"top\", \"container\": true, \"place_region\": \"workbench\",\n      \"tag\": { \"family\": \"tag36h11\", \"id\": 10", "\"container\": true, \"place_region\": \"workbench\",\n      \"tag\": { \"family\": \"tag36h11\", \"id\": 10"), "objects[0].grasp"),
+            (good.replace("\"id\": 12, \"size\": 0.05", "\"id\": 11, \"size\": 0.05"), "objects[2].tag: tag tag36h11 11 is also at objects[1].tag"),
+            (good.replace("\"id\": 12, \"size\": 0.05", "\"id\": 3, \"size\": 0.05"), "objects[2].tag: tag tag36h11 3 is also at tags[3]"),
+            (good.replace("\"id\": 12, \"size\": 0.05", "\"id\": 12, \"size\": 0.0"), "objects[2].tag.size"),
+            (good.replace("\"id\": 10, \"size\": 0.06, \"pose\": { \"xyz\": [0.0, 0.0, -0.026] } }", "\"id\": 10, \"size\": 0.06 }"), "objects[0].tag.pose: a container's top is open"),
+            (good.replace("{ \"family\": \"tag36h11\", \"id\": 1, \"size\": 0.06, \"pose\": { \"xyz\": [0.2, 0.6, 0.0] } }", "{ \"family\": \"tag36h11\", \"id\": 1, \"size\": 0.06 }"), "tags[1].pose: a table tag says where it is"),
+            (good.replace("\"family\": \"tag36h11\", \"id\": 2,", "\"family\": \"tagStandard41h12\", \"id\": 2115,"), "tags[2].id: tagStandard41h12 has ids 0 to 2114, not 2115"),
             (good.replace("\"steps\": \"pour coffee cup, pour milk cup\"", "\"steps\": \"pour\""), "tasks[1].steps"),
             (good.replace("\"shape\": \"cylinder\", \"size\": [0.14", "\"shape\": \"cone\", \"size\": [0.14"), "objects[0].shape"),
         ];

@@ -56,3 +56,20 @@ pub fn studio_options(
         bundled_model: None,
     }
 }
+
+/// The bundled kitchen (as JSON) with the bowl, the cereal and the milk moved and turned: the
+/// truth the AprilTag tests render and locate.
+pub fn moved_kitchen() -> serde_json::Value {
+    let text = fs::read_to_string(root().join("assets/scenes/kitchen.json")).unwrap();
+    let mut scene: serde_json::Value = serde_json::from_str(&text).unwrap();
+    for o in scene["objects"].as_array_mut().unwrap() {
+        let pose = match o["class"].as_str().unwrap() {
+            "bowl" => serde_json::json!({ "xyz": [0.42, -0.17, 0.03], "rpy": [0.0, 0.0, 0.4] }),
+            "cereal" => serde_json::json!({ "xyz": [0.5, -0.38, 0.125], "rpy": [0.0, 0.0, 0.15] }),
+            "milk" => serde_json::json!({ "xyz": [0.5, 0.19, 0.1], "rpy": [0.0, 0.0, -0.3] }),
+            _ => continue,
+        };
+        o["pose"] = pose;
+    }
+    scene
+}
