@@ -575,6 +575,17 @@ fn bad_photos_cameras_and_tags_get_clear_errors() {
         &["nowhere.png"],
     );
 
+    // Wider than a photo may be: refused from its header, before it is decoded.
+    let wide = bench.path("wide.png");
+    gray_png(
+        &image::GrayImage::from_pixel(20_000, 1, image::Luma([0])),
+        &wide,
+    );
+    fails_with(
+        sous().args(["tags", "detect"]).arg(&wide),
+        &["wide.png", "20000x1 pixels", "1 to 16384 pixels a side"],
+    );
+
     // No tags at all: detect says so; locate cannot place the camera.
     let blank = bench.path("blank.png");
     gray_png(
