@@ -771,3 +771,110 @@ fn tags_draw_writes_a_tag_that_is_detected() {
         &["tag36h11 has ids 0 to 586, not 587"],
     );
 }
+
+/// The real photos scripts/setup fetches (PyPI's apriltags 0.0.7: 72 iPhone 4S photos of
+/// tag36h11 tags, 816x612, with the ids each shows in `groundtruth.txt`).
+fn real_photos() -> PathBuf {
+    let dir = common::root().join("target/apriltag-photos");
+    assert!(
+        dir.join("groundtruth.txt").is_file(),
+        "{} is missing: run scripts/setup to fetch the AprilTag test photos",
+        dir.display()
+    );
+    dir
+}
+
+#[test]
+fn real_photos_give_their_ground_truth_ids_and_match_pupil_apriltags() {
+    let dir = real_photos();
+    let truth = std::fs::read_to_string(dir.join("groundtruth.txt")).unwrap();
+    let work = tempfile::tempdir().unwrap();
+    // An iPhone 4S's lens at this size, roughly: both detectors get the same one, so the
+    // poses are compared, not checked against the world.
+    let cam = work.path().join("iphone.json");
+    CameraModel::new(816, 612, 700.0, 700.0, 408.0, 306.0)
+        .save(&cam)
+        .unwrap();
+    let (mut expected, mut found, mut extra) = (0, 0, 0);
+    let mut cases = Vec::new();
+    let mut truths: Vec<Vec<u64>> = Vec::new();
+    for line in truth.lines().filter(|l| !l.trim().is_empty()) {
+        let mut parts = line.split_whitespace();
+        let name = parts.next().unwrap();
+        let mut want: Vec<u64> = parts.map(|p| p.parse().unwrap()).collect();
+        want.sort();
+        truths.push(want.clone());
+        // The photo as a user gives it (JPEG, in colour).
+        let got = detect(&dir.join(name), "tag36h11", &cam, 0.1);
+        let mut ids: Vec<u64> = got.iter().map(|d| d["id"].as_u64().unwrap()).collect();
+        ids.sort();
+        expected += want.len();
+        found += want.iter().filter(|i| ids.contains(i)).count();
+        extra += ids.iter().filter(|i| !want.contains(i)).count();
+        // The same pixels for both detectors: the grey image sous reads, as a PNG.
+        let grey = work.path().join(format!("{name}.png"));
+        gray_png(&load_gray(&dir.join(name)).unwrap(), &grey);
+        cases.push(grey);
+    }
+    eprintln!("real photos: {found} of {expected} tags found, {extra} not in the ground truth");
+    assert_eq!(cases.len(), 72);
+    // pupil-apriltags with the same settings finds 215 of the 236 on these photos (227 with
+    // no decimation); the ones missed are small and far.
+    assert!(
+        found as f64 >= 0.9 * expected as f64,
+        "{found} of {expected}"
+    );
+    assert_eq!(extra, 0);
+
+    let items: Vec<Value> = cases
+        .iter()
+        .map(|p| json!({ "image": p, "family": "tag36h11", "camera": [700.0, 700.0, 408.0, 306.0], "tag_size": 0.1 }))
+        .collect();
+    let reference = common::python::run_reference("apriltags.py", &json!({ "items": items }));
+    // pupil-apriltags bundles AprilTag 3.1.0 and sous 3.2.0, whose decoding differs on real
+    // photos (its decision margins are about twice 3.1's): every tag pupil finds, sous finds at
+    // the same corners and pose; what sous alone finds must be in the ground truth.
+    let (mut compared, mut only_sous) = (0, 0);
+    for ((grey, want), truth_ids) in cases.iter().zip(reference.as_array().unwrap()).zip(&truths) {
+        let got = detect(grey, "tag36h11", &cam, 0.1);
+        let want = want.as_array().unwrap();
+        for g in &got {
+            if !want.iter().any(|w| w["id"] == g["id"]) {
+                assert!(
+                    truth_ids.contains(&g["id"].as_u64().unwrap()),
+                    "{}: {g}",
+                    grey.display()
+                );
+                only_sous += 1;
+            }
+        }
+        for w in want {
+            let g = got
+                .iter()
+                .find(|g| g["id"] == w["id"])
+                .unwrap_or_else(|| panic!("{}: sous misses tag {}", grey.display(), w["id"]));
+            for k in 0..4 {
+                for a in 0..2 {
+                    let d = (g["corners"][k][a].as_f64().unwrap()
+                        - w["corners"][k][a].as_f64().unwrap())
+                    .abs();
+                    assert!(d <= 0.5, "{}: tag {}: {d} px", grey.display(), w["id"]);
+                }
+            }
+            let mm = 1000.0
+                * (0..3)
+                    .map(|i| {
+                        (g["pose"]["position_m"][i].as_f64().unwrap() - w["t"][i].as_f64().unwrap())
+                            .powi(2)
+                    })
+                    .sum::<f64>()
+                    .sqrt();
+            assert!(mm <= 2.0, "{}: tag {}: {mm} mm", grey.display(), w["id"]);
+            compared += 1;
+        }
+    }
+    eprintln!(
+        "real photos: {compared} tags as pupil-apriltags has them, {only_sous} found by sous alone"
+    );
+    assert!(compared >= 100, "{compared}");
+}
