@@ -252,6 +252,14 @@ pub fn write_atomic(path: &Path, contents: &[u8], options: AtomicOptions) -> Res
     file.commit(options)
 }
 
+/// Writes a value as pretty JSON with a final newline, atomically (see [`write_atomic`]).
+pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), FileError> {
+    let mut text = serde_json::to_string_pretty(value)
+        .map_err(|e| FileError::new(path, "cannot write", io::Error::other(e)))?;
+    text.push('\n');
+    write_atomic(path, text.as_bytes(), AtomicOptions::default())
+}
+
 /// A file written in pieces that appears at its path only when complete, as
 /// [`write_atomic`] writes one: write through [`AtomicFile::file`], then
 /// [`AtomicFile::commit`]. Dropped without a commit, it leaves the path as it was.

@@ -1668,22 +1668,7 @@ fn objects_are_located_from_a_photo_of_the_workbench_undone_and_redone() {
     let truth_path = dir.path().join("truth.json");
     std::fs::write(&truth_path, truth.to_string()).unwrap();
     let photo = dir.path().join("photo.png");
-    cargo_bin_cmd!("sous")
-        .args([
-            "render",
-            "--camera",
-            "workbench",
-            "--size",
-            "1920x1080",
-            "--scene",
-        ])
-        .arg(&truth_path)
-        .arg("--out")
-        .arg(&photo)
-        .arg("--camera-out")
-        .arg(dir.path().join("photo.camera.json"))
-        .assert()
-        .success();
+    common::render_workbench_photo(&truth_path, &photo, &dir.path().join("photo.camera.json"));
 
     let answers = Rc::new(RefCell::new(vec![(Pick::LocatePhoto, photo.clone())]));
     let mut studio_ = Studio::new(options(&lesson, None));
@@ -1716,8 +1701,12 @@ fn objects_are_located_from_a_photo_of_the_workbench_undone_and_redone() {
         "{at:?}"
     );
     let located = studio(&h).located.clone().unwrap();
-    assert!(located.not_seen.is_empty(), "{:?}", located.not_seen);
-    assert_eq!(located.objects.len(), 7);
+    assert!(
+        located.report.not_seen.is_empty(),
+        "{:?}",
+        located.report.not_seen
+    );
+    assert_eq!(located.report.objects.len(), 7);
     assert!(lesson.join("photo.scene.json").is_file());
     // The window shows the photo with the tags drawn over it.
     h.get_by_label("Objects located from photo.png");

@@ -70,22 +70,7 @@ impl Bench {
             self.path(&format!("{name}.png")),
             self.path(&format!("{name}.json")),
         );
-        sous()
-            .args([
-                "render",
-                "--camera",
-                "workbench",
-                "--size",
-                "1920x1080",
-                "--scene",
-            ])
-            .arg(self.path(scene))
-            .arg("--out")
-            .arg(&png)
-            .arg("--camera-out")
-            .arg(&cam)
-            .assert()
-            .success();
+        common::render_workbench_photo(&self.path(scene), &png, &cam);
         (png, cam)
     }
 }

@@ -125,7 +125,7 @@ pub fn run(cmd: SceneCommand) -> anyhow::Result<()> {
                 );
             }
             found.scene.rebased(&scene, &out).save(&out)?;
-            let pose = crate::tags::locate::camera_pose(&found.world_from_camera);
+            let pose = crate::scene::Pose::from_isometry(&found.world_from_camera);
             let report = LocateOut {
                 out: out.clone(),
                 camera_xyz: pose.xyz,

@@ -293,16 +293,17 @@ impl Camera {
             0.5 * width as f64,
             0.5 * height as f64,
         );
-        m.world_from_camera = Some(crate::tags::locate::camera_pose(&self.world_from_camera()));
+        m.world_from_camera = Some(crate::scene::Pose::from_isometry(&self.world_from_camera()));
         m
     }
 
     /// The camera's frame in the world, as a pinhole camera's: +z forward, +x right, +y down.
     pub fn world_from_camera(&self) -> nalgebra::Isometry3<f64> {
-        let view = self.view();
-        let gl_from_world = nalgebra::Isometry3::from_parts(
-            nalgebra::Translation3::new(view[(0, 3)], view[(1, 3)], view[(2, 3)]),
-            nalgebra::UnitQuaternion::from_matrix(&view.fixed_view::<3, 3>(0, 0).into_owned()),
+        // The view's own transform (`view`), its frame turned from y up, looking down -z.
+        let gl_from_world = nalgebra::Isometry3::look_at_rh(
+            &Point3::from(self.eye()),
+            &Point3::from(self.target),
+            &Vector3::z(),
         );
         let flip =
             nalgebra::UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);

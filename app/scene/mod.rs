@@ -27,6 +27,17 @@ impl Pose {
     pub fn isometry(&self) -> nalgebra::Isometry3<f64> {
         crate::geometry::pose_from_xyz_rpy(self.xyz, self.rpy)
     }
+
+    /// The pose of an isometry: its translation, and roll, pitch, yaw as [`Self::isometry`]
+    /// reads them.
+    pub fn from_isometry(iso: &nalgebra::Isometry3<f64>) -> Self {
+        let t = iso.translation.vector;
+        let (roll, pitch, yaw) = iso.rotation.euler_angles();
+        Self {
+            xyz: [t.x, t.y, t.z],
+            rpy: [roll, pitch, yaw],
+        }
+    }
 }
 
 /// An axis-aligned box: its centre and full size.
@@ -324,9 +335,7 @@ impl Scene {
 
     /// Writes the scene as pretty JSON, atomically.
     pub fn save(&self, path: &Path) -> Result<(), FileError> {
-        let mut text = serde_json::to_string_pretty(self).expect("a scene serialises");
-        text.push('\n');
-        crate::fsutil::write_atomic(path, text.as_bytes(), Default::default())
+        crate::fsutil::write_json(path, self)
     }
 
     /// The object a step names: by instance name, else by class (the first of that class).

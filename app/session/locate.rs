@@ -6,18 +6,14 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use super::Session;
-use crate::tags::{CameraModel, Detection, LocatedObject};
+use crate::tags::{CameraModel, Located};
 
-/// What the last photo showed: the photo (for drawing), the tags found in it and what was
-/// made of them.
+/// What the last photo showed: the photo (for drawing), and what `tags::locate` made of it.
 #[derive(Debug, Clone)]
 pub struct LocatedPhoto {
     pub photo: PathBuf,
     pub image: image::RgbaImage,
-    pub detections: Vec<Detection>,
-    pub objects: Vec<LocatedObject>,
-    pub not_seen: Vec<String>,
-    pub warnings: Vec<String>,
+    pub report: Located,
     /// The scene file written.
     pub scene: PathBuf,
     /// Counts the photos located (the UI makes its texture again on a change).
@@ -84,23 +80,20 @@ impl Session {
             .replace('\\', "/");
         self.edit("locate objects", |l| l.scene = Some(rel));
         self.attach_workbench();
-        let mut summary = format!(
+        let summary = format!(
             "{} objects located from {}",
             found.objects.len(),
             photo
                 .file_name()
                 .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
         );
-        if !found.not_seen.is_empty() {
-            summary.push_str(&format!(
-                "; not seen (left where they were): {}",
-                found.not_seen.join(", ")
-            ));
-        }
         if found.not_seen.is_empty() {
             self.notices.info(summary);
         } else {
-            self.notices.warn(summary);
+            self.notices.warn(format!(
+                "{summary}; not seen (left where they were): {}",
+                found.not_seen.join(", ")
+            ));
         }
         for w in &found.warnings {
             self.notices.warn(w.clone());
@@ -110,10 +103,7 @@ impl Session {
         self.located = Some(Arc::new(LocatedPhoto {
             photo: photo.to_path_buf(),
             image,
-            detections: found.detections,
-            objects: found.objects,
-            not_seen: found.not_seen,
-            warnings: found.warnings,
+            report: found,
             scene: out,
             generation,
         }));

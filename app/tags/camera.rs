@@ -135,9 +135,7 @@ impl CameraModel {
 
     /// Writes the camera file atomically.
     pub fn save(&self, path: &Path) -> Result<(), crate::fsutil::FileError> {
-        let mut text = serde_json::to_string_pretty(self).expect("a camera serialises");
-        text.push('\n');
-        crate::fsutil::write_atomic(path, text.as_bytes(), Default::default())
+        crate::fsutil::write_json(path, self)
     }
 }
 

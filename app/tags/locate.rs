@@ -10,7 +10,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 use super::TagError;
 use super::camera::CameraModel;
@@ -54,19 +54,6 @@ pub struct Located {
     pub detections: Vec<Detection>,
     /// Tags the scene does not know, doubtful fits: one line each, naming the tag.
     pub warnings: Vec<String>,
-}
-
-fn iso_of(p: &Pose) -> Isometry3<f64> {
-    p.isometry()
-}
-
-fn pose_of(iso: &Isometry3<f64>) -> Pose {
-    let t = iso.translation.vector;
-    let (r, p, y) = iso.rotation.euler_angles();
-    Pose {
-        xyz: [t.x, t.y, t.z],
-        rpy: [r, p, y],
-    }
 }
 
 /// The pose of a 6-vector: a translation and a rotation vector applied after `base`.
@@ -177,7 +164,11 @@ pub fn locate(
         let Some(d) = seen(t.family, t.id) else {
             continue;
         };
-        let world_from_tag = iso_of(t.pose.as_ref().expect("table tags have a pose (checked)"));
+        let world_from_tag = t
+            .pose
+            .as_ref()
+            .expect("table tags have a pose (checked)")
+            .isometry();
         for (c, s) in tag_corners(t.size).iter().zip(&d.corners) {
             world_pts.push(world_from_tag * Point3::from(*c));
             image_pts.push(*s);
@@ -245,15 +236,12 @@ pub fn locate(
             .iter()
             .map(|c| mount * Point3::from(*c))
             .collect();
+        // Its height, roll and pitch stay; its place and heading are fitted.
         let [roll, pitch, _] = o.pose.rpy;
         let z = o.pose.xyz[2];
-        let object_at = |x: f64, y: f64, yaw: f64| {
-            Isometry3::from_parts(
-                Translation3::new(x, y, z),
-                UnitQuaternion::from_rotation_matrix(&Rotation3::from_euler_angles(
-                    roll, pitch, yaw,
-                )),
-            )
+        let object_at = |q: &[f64]| Pose {
+            xyz: [q[0], q[1], z],
+            rpy: [roll, pitch, wrap(q[2])],
         };
         // The start: the tag's own pose, else the scene's place.
         let guess = d
@@ -264,17 +252,13 @@ pub fn locate(
         let heading = guess.rotation * Vector3::x();
         let mut q = [g.x, g.y, heading.y.atan2(heading.x)];
         let rms = least_squares(&mut q, &|q| {
-            let obj = object_at(q[0], q[1], q[2]);
+            let obj = object_at(q).isometry();
             let world: Vec<Point3<f64>> = corners.iter().map(|c| obj * c).collect();
             let mut r = Vec::with_capacity(8);
             reprojection(camera, &camera_from_world, &world, &d.corners, &mut r);
             r
         });
-        let mut after = pose_of(&object_at(q[0], q[1], q[2]));
-        after.xyz[2] = z;
-        after.rpy[0] = roll;
-        after.rpy[1] = pitch;
-        after.rpy[2] = wrap(q[2]);
+        let after = object_at(&q);
         if rms > DOUBTFUL_PX {
             warnings.push(format!(
                 "{}: tag {} {} of '{}' fits only to {rms:.1} px: does the object stand on the \
@@ -330,9 +314,4 @@ fn wrap(a: f64) -> f64 {
     } else {
         w
     }
-}
-
-/// The pose of a camera for a scene file: xyz and roll-pitch-yaw.
-pub fn camera_pose(world_from_camera: &Isometry3<f64>) -> Pose {
-    pose_of(world_from_camera)
 }

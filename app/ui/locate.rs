@@ -75,7 +75,7 @@ fn photo_and_report(
     );
     let scene = session.workbench.as_ref().map(|w| &w.scene);
     let at = |p: [f64; 2]| rect.min + egui::vec2(p[0] as f32 * scale, p[1] as f32 * scale);
-    for d in &found.detections {
+    for d in &found.report.detections {
         let owner = scene.and_then(|s| s.tag_owner(d.family, d.id));
         let (colour, label) = match owner {
             Some(None) => (TABLE, format!("table {}", d.id)),
@@ -114,7 +114,7 @@ fn photo_and_report(
             ui.strong("to (x, y)");
             ui.strong("heading");
             ui.end_row();
-            for o in &found.objects {
+            for o in &found.report.objects {
                 ui.label(&o.name);
                 ui.label(format!("{:.1} cm", 100.0 * o.moved_m));
                 ui.label(format!("({:.3}, {:.3}) m", o.after.xyz[0], o.after.xyz[1]));
@@ -122,16 +122,16 @@ fn photo_and_report(
                 ui.end_row();
             }
         });
-    if !found.not_seen.is_empty() {
+    if !found.report.not_seen.is_empty() {
         ui.label(
             RichText::new(format!(
                 "Not seen, left where they were: {}",
-                found.not_seen.join(", ")
+                found.report.not_seen.join(", ")
             ))
             .color(ui.visuals().warn_fg_color),
         );
     }
-    for w in &found.warnings {
+    for w in &found.report.warnings {
         ui.label(RichText::new(w).color(ui.visuals().warn_fg_color));
     }
     ui.label(

@@ -73,3 +73,24 @@ pub fn moved_kitchen() -> serde_json::Value {
     }
     scene
 }
+
+/// The workbench camera's 1920x1080 picture of `scene` (`sous render`), and its camera file.
+pub fn render_workbench_photo(scene: &Path, png: &Path, camera: &Path) {
+    assert_cmd::Command::cargo_bin("sous")
+        .unwrap()
+        .args([
+            "render",
+            "--camera",
+            "workbench",
+            "--size",
+            "1920x1080",
+            "--scene",
+        ])
+        .arg(scene)
+        .arg("--out")
+        .arg(png)
+        .arg("--camera-out")
+        .arg(camera)
+        .assert()
+        .success();
+}
