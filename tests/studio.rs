@@ -691,9 +691,14 @@ fn a_video_plays_on_the_frame_clock_with_its_subtitle_over_it() {
     h.key_press(Key::Space);
     h.run_steps(5);
     assert!(studio(&h).clock.position_secs() > 1.04);
+    // The pause is handled before the seek, so the playhead stays at 1 s however slow the
+    // frames are; settle waits for the video's frame there.
     h.key_press(Key::Space);
+    h.run_steps(1);
+    assert!(!studio(&h).clock.playing);
     h.state_mut().studio.session.clock.seek(1.0);
-    h.run_steps(2);
+    settle(&mut h);
+    assert!((studio(&h).clock.position_secs() - 1.0).abs() < 1e-9);
     snapshot(&mut h, "studio_video");
     // Toggling the subtitle overlay.
     h.state_mut().studio.view.show_subtitles = false;

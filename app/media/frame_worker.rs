@@ -63,6 +63,8 @@ pub struct FrameWorker {
     shown: Option<Frame>,
     /// The time the frame shown was sought for, if it was.
     shown_for: Option<f64>,
+    /// Frames taken from the worker so far (the frame shown changes with it).
+    taken: u64,
 }
 
 impl FrameWorker {
@@ -107,6 +109,7 @@ impl FrameWorker {
             thread: Some(thread),
             shown: None,
             shown_for: None,
+            taken: 0,
         })
     }
 
@@ -120,6 +123,9 @@ impl FrameWorker {
         }
         if (state.want - t).abs() > EPS {
             state.want = t;
+            // A seek answers only the time it was for while that time is shown: once the
+            // playhead moves, coming back to it (after playing on) is sought again.
+            state.sought = None;
             self.shared.wake.notify_all();
         }
         let mut changed = false;
@@ -132,6 +138,7 @@ impl FrameWorker {
             state.shown = Some(d.frame.time_secs);
             self.shown = Some(d.frame);
             self.shown_for = d.sought_for;
+            self.taken += 1;
             changed = true;
         }
         if changed {
@@ -143,6 +150,12 @@ impl FrameWorker {
     /// The frame shown now.
     pub fn frame(&self) -> Option<&Frame> {
         self.shown.as_ref()
+    }
+
+    /// How many frames have been taken for showing: a display that drew the frame when this
+    /// was `n` is out of date while it is not `n`, whoever (`show` or `settle`) took them.
+    pub fn frames_taken(&self) -> u64 {
+        self.taken
     }
 
     /// Waits (at most `timeout`) until the frame shown is the one for `t`: screenshots and
@@ -328,6 +341,26 @@ mod tests {
         // Past the end: the last frame.
         assert!(w.settle(100.0, Duration::from_secs(10)).unwrap());
         assert!((w.frame().unwrap().time_secs - 5.96).abs() < 1e-6);
+    }
+
+    #[test]
+    fn seeking_back_to_the_time_last_sought_after_playing_on_shows_its_frame_again() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = clip(dir.path(), 6, 50);
+        let mut w = FrameWorker::open(&path).unwrap();
+        assert!(w.settle(0.0, Duration::from_secs(10)).unwrap());
+        // A seek far ahead, then playing on from there.
+        assert!(w.settle(4.3, Duration::from_secs(10)).unwrap());
+        for k in 1..=15 {
+            let t = 4.3 + f64::from(k) * 0.04;
+            assert!(w.settle(t, Duration::from_secs(10)).unwrap(), "{t}");
+        }
+        assert!(w.frame().unwrap().time_secs > 4.8);
+        // Back to the same time: its frame, not the one played to, and counted as taken.
+        let taken = w.frames_taken();
+        assert!(w.settle(4.3, Duration::from_secs(10)).unwrap());
+        assert!(w.frames_taken() > taken);
+        assert!((w.frame().unwrap().time_secs - 4.28).abs() < 1e-6);
     }
 
     #[test]

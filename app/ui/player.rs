@@ -18,6 +18,8 @@ pub struct VideoSource {
     pub probe: Probe,
     worker: FrameWorker,
     texture: Option<TextureHandle>,
+    /// The worker's frame count when the texture was uploaded.
+    uploaded: u64,
     /// Frames shown so far (benchmarks: does decoding keep up with playing?).
     pub frames_shown: u64,
 }
@@ -34,6 +36,7 @@ impl VideoSource {
             probe,
             worker,
             texture: None,
+            uploaded: 0,
             frames_shown: 0,
         })
     }
@@ -50,7 +53,11 @@ impl VideoSource {
         ctx: &egui::Context,
         t: f64,
     ) -> Result<Option<&TextureHandle>, MediaError> {
-        let changed = self.worker.show(t)?;
+        // `settle` may have taken frames since the last upload: the texture follows the
+        // frame count, not only what this call took.
+        self.worker.show(t)?;
+        let taken = self.worker.frames_taken();
+        let changed = taken != self.uploaded;
         let Some(frame) = self.worker.frame() else {
             ctx.request_repaint_after(Duration::from_millis(5));
             return Ok(None);
@@ -58,6 +65,7 @@ impl VideoSource {
         if changed {
             self.frames_shown += 1;
         }
+        self.uploaded = taken;
         if changed || self.texture.is_none() {
             let img = &frame.image;
             let color = ColorImage::from_rgb([img.width() as usize, img.height() as usize], img);
