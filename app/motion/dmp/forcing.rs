@@ -1,6 +1,8 @@
 //! The canonical system and the forcing term: normalised radial basis functions over the
 //! phase, as movement_primitives defines them.
 
+use super::expneg::{exp_neg_cut, exp_neg_cut_libm, has_avx2_fma};
+
 /// The phase `z(t) = exp(-alpha_z (t - start) / (goal - start))`.
 pub fn phase(t: f64, alpha_z: f64, goal_t: f64, start_t: f64) -> f64 {
     (-alpha_z * (t - start_t) / (goal_t - start_t)).exp()
@@ -51,20 +53,30 @@ impl Basis {
 
     /// The activations before normalisation, their range (as [`Self::activations`]) and sum.
     fn unnormalised(&self, z: f64, out: &mut [f64]) -> (std::ops::Range<usize>, f64) {
+        self.unnormalised_with(z, out, exp_neg_cut)
+    }
+
+    /// [`Self::unnormalised`] with the given `exp_neg_cut`; inlined, so that in
+    /// [`Self::forcing`]'s AVX2 copy all of it is compiled for AVX2.
+    #[inline(always)]
+    fn unnormalised_with(
+        &self,
+        z: f64,
+        out: &mut [f64],
+        exp_neg_cut: impl Fn(&mut [f64]),
+    ) -> (std::ops::Range<usize>, f64) {
+        let n = self.centers.len().min(out.len());
+        let out = &mut out[..n];
+        for ((a, c), h) in out.iter_mut().zip(&self.centers).zip(&self.widths) {
+            let d = z - c;
+            *a = h * (d * d);
+        }
+        exp_neg_cut(out);
         let mut sum = 0.0;
         let (mut first, mut end) = (usize::MAX, 0);
-        for (i, ((a, c), h)) in out
-            .iter_mut()
-            .zip(&self.centers)
-            .zip(&self.widths)
-            .enumerate()
-        {
-            let d = z - c;
-            let x = h * (d * d);
-            if x > 40.0 {
-                *a = 0.0;
-            } else {
-                *a = (-x).exp();
+        for (i, a) in out.iter().enumerate() {
+            // exp(-CUT_OFF) is not 0, so the cut-off ones are exactly those at 0.
+            if *a != 0.0 {
                 sum += *a;
                 first = first.min(i);
                 end = i + 1;
@@ -77,10 +89,41 @@ impl Basis {
     ///
     /// A rollout evaluates this twice a step, so it is written for speed: the activations are
     /// normalised once, in the factor `z / sum`, and each dot product runs over the active
-    /// basis functions only, in four independent sums. Results differ from
-    /// [`Self::activations`]-then-dot in the last bits only.
+    /// basis functions only, in four independent sums. On a CPU with AVX2 and FMA all of it
+    /// runs in code compiled for them (`expneg`'s `exp` kernel, four-lane sums). Results
+    /// differ from [`Self::activations`]-then-dot in the last bits only.
     pub fn forcing(&self, z: f64, weights: &[Vec<f64>], scratch: &mut [f64], out: &mut [f64]) {
-        let (range, sum) = self.unnormalised(z, scratch);
+        #[cfg(target_arch = "x86_64")]
+        if has_avx2_fma() {
+            // SAFETY: the CPU has the features the function is compiled for (checked above).
+            unsafe { self.forcing_avx2(z, weights, scratch, out) };
+            return;
+        }
+        self.forcing_with(z, weights, scratch, out, exp_neg_cut_libm);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn forcing_avx2(
+        &self,
+        z: f64,
+        weights: &[Vec<f64>],
+        scratch: &mut [f64],
+        out: &mut [f64],
+    ) {
+        self.forcing_with(z, weights, scratch, out, super::expneg::exp_neg_cut_fma);
+    }
+
+    #[inline(always)]
+    fn forcing_with(
+        &self,
+        z: f64,
+        weights: &[Vec<f64>],
+        scratch: &mut [f64],
+        out: &mut [f64],
+        exp_neg_cut: impl Fn(&mut [f64]),
+    ) {
+        let (range, sum) = self.unnormalised_with(z, scratch, exp_neg_cut);
         let active = &scratch[range.clone()];
         let factor = if sum > 0.0 { z / sum } else { 0.0 };
         for (o, w) in out.iter_mut().zip(weights) {

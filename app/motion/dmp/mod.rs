@@ -4,6 +4,7 @@
 mod cartesian;
 mod demo;
 mod discrete;
+mod expneg;
 mod forcing;
 
 pub use cartesian::{
