@@ -1,6 +1,7 @@
 //! Renderer benchmarks: one warm offscreen 1280x720 frame of the bundled kitchen (draw and
 //! read back), and a 60-frame 640x360 video (draw, read back and encode with ffmpeg; skipped
-//! when ffmpeg is missing). Numbers depend on the adapter: it is printed first.
+//! when ffmpeg is missing). Numbers depend on the adapter: it is printed first, with whether
+//! the C heap is kept as the sous commands keep it.
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -33,6 +34,10 @@ fn kitchen_frame() -> FrameDesc {
 }
 
 fn bench_render(c: &mut Criterion) {
+    // As every sous command does first (render::heap); `MALLOC_TRIM_THRESHOLD_=131072`
+    // measures glibc's default instead.
+    let kept = sous::render::heap::keep_c_heap();
+    eprintln!("glibc heap kept (render::heap): {kept}");
     let mut renderer = match Renderer::new_headless() {
         Ok(r) => r,
         Err(e) => {

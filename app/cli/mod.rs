@@ -128,6 +128,7 @@ pub fn run() -> ExitCode {
     let started = std::time::Instant::now();
     quiet_device_selection();
     crate::model::cpu::configure_threads();
+    crate::render::heap::keep_c_heap();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(err) => {

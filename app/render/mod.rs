@@ -12,6 +12,7 @@
 pub mod camera;
 pub mod frame;
 mod gpu;
+pub mod heap;
 pub mod mesh;
 pub mod scene_frame;
 pub mod video;
