@@ -460,6 +460,35 @@ fn meshes_are_uploaded_once() {
     assert_eq!(r.cached_meshes(), n);
 }
 
+/// Particles a few pixels wide are drawn with the coarse sphere, larger ones with the fine
+/// one: each is a mesh of its own, uploaded when first needed.
+#[test]
+fn particles_get_the_sphere_their_size_on_screen_needs() {
+    let k = kitchen();
+    let camera = CameraPreset::Front.camera(&k.scene);
+    let with_particle = |radius_m: f32| {
+        let mut state = k.home.clone();
+        state.particles.push(ParticleGroup {
+            source: "juice:orange".into(),
+            class: "juice".into(),
+            radius_m: radius_m.into(),
+            positions: vec![[0.5, 0.0, 0.3]],
+        });
+        frame_for(&k.scene, &k.robot, &k.visuals, &state, camera).0
+    };
+    let mut r = renderer();
+    r.render_rgba(&home_frame(camera), 320, 180).unwrap();
+    let plain = r.cached_meshes();
+    // 5 mm at this distance is about a pixel at 320x180: the coarse sphere.
+    r.render_rgba(&with_particle(0.005), 320, 180).unwrap();
+    assert_eq!(r.cached_meshes(), plain + 1);
+    r.render_rgba(&with_particle(0.005), 320, 180).unwrap();
+    assert_eq!(r.cached_meshes(), plain + 1, "the coarse sphere is reused");
+    // 10 cm covers many pixels: the fine sphere too.
+    r.render_rgba(&with_particle(0.1), 320, 180).unwrap();
+    assert_eq!(r.cached_meshes(), plain + 2);
+}
+
 /// What an embedding UI does: its own device, its own pass, `prepare` then `paint`.
 #[test]
 fn paints_into_a_callers_render_pass() {

@@ -20,6 +20,8 @@ pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 const IMAGE_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 /// Shadow map resolution: about 1 mm per texel over the kitchen.
 const SHADOW_SIZE: u32 = 2048;
+/// A particle whose radius covers fewer pixels than this on screen is drawn coarse.
+const COARSE_PARTICLE_PX: f64 = 3.0;
 /// Meshes in the cache beyond which ones the last frame did not use are dropped.
 const MESH_CACHE_SOFT_LIMIT: usize = 256;
 /// The floor quad reaches this far from the origin (metres).
@@ -56,6 +58,8 @@ enum MeshKey {
     Shape(u8, Vec<u64>),
     File(usize),
     Particle,
+    /// The particle sphere with fewer triangles, for particles a few pixels wide.
+    ParticleCoarse,
     Floor,
 }
 
@@ -613,27 +617,43 @@ impl Renderer {
             }
         }
         if !frame.particles.is_empty() {
-            self.upload(&MeshKey::Particle, || Ok((mesh::sphere(1.0, 10, 5), None)))?;
-            let insts = frame
-                .particles
-                .iter()
-                .map(|p| {
-                    let [x, y, z] = p.position.map(f64::from);
-                    bounds.add(Vector3::new(x, y, z), p.radius as f64);
-                    let r = p.radius;
-                    Instance {
-                        model: [
-                            [r, 0.0, 0.0, 0.0],
-                            [0.0, r, 0.0, 0.0],
-                            [0.0, 0.0, r, 0.0],
-                            [p.position[0], p.position[1], p.position[2], 1.0],
-                        ],
-                        color: p.rgba,
-                        params: [0.0; 4],
-                    }
-                })
-                .collect();
-            groups.push((MeshKey::Particle, insts));
+            // Particles are small: one that covers a few pixels gets a sphere of 24
+            // triangles instead of 80 (lavapipe's time follows the triangles; a record has
+            // hundreds of particles, drawn in both passes).
+            let px_per_m = 0.5 * height as f64 / (0.5 * frame.camera.fov_y_deg.to_radians()).tan();
+            let (mut fine, mut coarse) = (Vec::new(), Vec::new());
+            for p in &frame.particles {
+                let [x, y, z] = p.position.map(f64::from);
+                let centre = Vector3::new(x, y, z);
+                bounds.add(centre, p.radius as f64);
+                let r = p.radius;
+                let inst = Instance {
+                    model: [
+                        [r, 0.0, 0.0, 0.0],
+                        [0.0, r, 0.0, 0.0],
+                        [0.0, 0.0, r, 0.0],
+                        [p.position[0], p.position[1], p.position[2], 1.0],
+                    ],
+                    color: p.rgba,
+                    params: [0.0; 4],
+                };
+                let distance = (centre - eye).norm().max(1e-6);
+                if f64::from(r) * px_per_m / distance < COARSE_PARTICLE_PX {
+                    coarse.push(inst);
+                } else {
+                    fine.push(inst);
+                }
+            }
+            if !fine.is_empty() {
+                self.upload(&MeshKey::Particle, || Ok((mesh::sphere(1.0, 10, 5), None)))?;
+                groups.push((MeshKey::Particle, fine));
+            }
+            if !coarse.is_empty() {
+                self.upload(&MeshKey::ParticleCoarse, || {
+                    Ok((mesh::sphere(1.0, 6, 3), None))
+                })?;
+                groups.push((MeshKey::ParticleCoarse, coarse));
+            }
         }
         let caster_groups = groups.len();
         if frame.grid {
