@@ -113,9 +113,9 @@ impl FrameWorker {
         })
     }
 
-    /// Shows time `t`: the newest frame due by then, if one came since the last call.
-    /// Returns whether the frame shown changed.
-    pub fn show(&mut self, t: f64) -> Result<bool, MediaError> {
+    /// Shows time `t`: the newest frame due by then, if one came since the last call
+    /// ([`Self::frames_taken`] counts the changes).
+    pub fn show(&mut self, t: f64) -> Result<(), MediaError> {
         let t = if t.is_finite() { t.max(0.0) } else { 0.0 };
         let mut state = self.shared.lock();
         if let Some(e) = state.error.take() {
@@ -128,7 +128,7 @@ impl FrameWorker {
             state.sought = None;
             self.shared.wake.notify_all();
         }
-        let mut changed = false;
+        let taken_before = self.taken;
         while let Some(front) = state.queue.front() {
             let sought_here = front.sought_for.is_some_and(|w| (w - t).abs() <= EPS);
             if !(sought_here || front.frame.time_secs <= t + EPS) {
@@ -139,12 +139,11 @@ impl FrameWorker {
             self.shown = Some(d.frame);
             self.shown_for = d.sought_for;
             self.taken += 1;
-            changed = true;
         }
-        if changed {
+        if self.taken != taken_before {
             self.shared.wake.notify_all();
         }
-        Ok(changed)
+        Ok(())
     }
 
     /// The frame shown now.

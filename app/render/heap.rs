@@ -7,7 +7,7 @@
 //! zeroed them again: perf put a fifth of `render --video`'s main thread in page faults and
 //! `madvise`. Keeping up to 256 MiB free at the top (and serving blocks of up to 32 MiB from
 //! the heap rather than from fresh mappings) took the cereal record at 640x360 from
-//! 10.2-11.9 to 16.7-18.8 frames/s with the same peak memory (docs/benchmarks.md). At 32 and
+//! 10.2-11.3 to 16.5-18.8 frames/s with the same peak memory (docs/benchmarks.md). At 32 and
 //! 64 MiB most of the gain was lost: a frame frees more than that at once.
 //!
 //! Rust's own memory is mimalloc's and is not affected.
@@ -25,11 +25,7 @@ const MMAP_THRESHOLD: libc::c_int = 32 << 20;
 pub fn keep_c_heap() -> bool {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     {
-        let chosen = ["MALLOC_TRIM_THRESHOLD_", "MALLOC_MMAP_THRESHOLD_"]
-            .iter()
-            .any(|v| std::env::var_os(v).is_some())
-            || std::env::var("GLIBC_TUNABLES").is_ok_and(|t| t.contains("glibc.malloc."));
-        if chosen {
+        if environment_chooses() {
             return false;
         }
         // SAFETY: mallopt only stores the values (under glibc's arena lock); glibc reads
@@ -45,16 +41,22 @@ pub fn keep_c_heap() -> bool {
     }
 }
 
+/// Whether the environment sets glibc's malloc thresholds itself.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+fn environment_chooses() -> bool {
+    ["MALLOC_TRIM_THRESHOLD_", "MALLOC_MMAP_THRESHOLD_"]
+        .iter()
+        .any(|v| std::env::var_os(v).is_some())
+        || std::env::var("GLIBC_TUNABLES").is_ok_and(|t| t.contains("glibc.malloc."))
+}
+
 #[cfg(test)]
 mod tests {
     #[test]
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     fn glibc_takes_both_thresholds() {
-        // The test process's environment does not set them (scripts/test does not).
-        if std::env::var_os("GLIBC_TUNABLES").is_none()
-            && std::env::var_os("MALLOC_TRIM_THRESHOLD_").is_none()
-            && std::env::var_os("MALLOC_MMAP_THRESHOLD_").is_none()
-        {
+        // scripts/test sets neither; where a user's environment does, sous leaves it.
+        if !super::environment_chooses() {
             assert!(super::keep_c_heap(), "glibc refused a threshold");
         }
     }
