@@ -150,13 +150,56 @@ pub fn excerpt(text: &str) -> String {
 /// long. A cut keeps the message's end (serde_json's " at line L column C").
 pub fn shorten_message(message: &str) -> String {
     const MAX: usize = 4 * crate::limits::EXCERPT_CHARS;
+    let message = shorten_quotes(message);
     if message.chars().count() <= MAX {
-        return message.to_string();
+        return message;
     }
     let head: String = message.chars().take(MAX - 40).collect();
     let tail: Vec<char> = message.chars().rev().take(40).collect();
     let tail: String = tail.into_iter().rev().collect();
     format!("{head}...{tail}")
+}
+
+/// Each span of `message` between double quotes or backticks (how serde quotes a value it
+/// could not take: `invalid type: string "..."`, ``unknown field `...` ``) cut to
+/// [`crate::limits::EXCERPT_CHARS`] characters, so a message quotes no more of a file than
+/// [`excerpt`] does.
+fn shorten_quotes(message: &str) -> String {
+    let max = crate::limits::EXCERPT_CHARS;
+    let mut out = String::with_capacity(message.len().min(1024));
+    let mut open: Option<char> = None;
+    let mut quoted = 0usize;
+    let mut escaped = false;
+    for c in message.chars() {
+        match open {
+            Some(q) if c == q && !escaped => {
+                if quoted > max {
+                    out.push_str("...");
+                }
+                out.push(c);
+                open = None;
+            }
+            Some(_) => {
+                // serde quotes a string as Rust's Debug does: `\"` is inside the quotes.
+                escaped = c == '\\' && !escaped;
+                quoted += 1;
+                if quoted <= max {
+                    out.push(c);
+                }
+            }
+            None => {
+                if c == '"' || c == '`' {
+                    open = Some(c);
+                    quoted = 0;
+                }
+                out.push(c);
+            }
+        }
+    }
+    if open.is_some() && quoted > max {
+        out.push_str("...");
+    }
+    out
 }
 
 fn decode_text(path: &Path, bytes: Vec<u8>) -> Result<String, FileError> {
@@ -175,6 +218,29 @@ fn decode_text(path: &Path, bytes: Vec<u8>) -> Result<String, FileError> {
         Some(rest) => rest.to_string(),
         None => text,
     })
+}
+
+/// Text from a file as sous prints it on a terminal: control characters (C0 and C1, ESC and
+/// CSI among them) and the bidirectional overrides escaped (`\u{1b}`), so that a title or
+/// a cue cannot move the cursor, recolour the terminal or reorder what is shown. Nothing is
+/// cut; tabs stay.
+pub fn printable(text: &str) -> std::borrow::Cow<'_, str> {
+    let escape = |c: char| {
+        (c.is_control() && c != '\t')
+            || matches!(c, '\u{202a}'..='\u{202e}' | '\u{2066}'..='\u{2069}')
+    };
+    if !text.chars().any(escape) {
+        return std::borrow::Cow::Borrowed(text);
+    }
+    let mut out = String::with_capacity(text.len() + 8);
+    for c in text.chars() {
+        if escape(c) {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    std::borrow::Cow::Owned(out)
 }
 
 /// A message as sous shows it (on stderr, in the studio's notices): control characters
@@ -304,6 +370,35 @@ fn link_target(path: &Path) -> Result<PathBuf, FileError> {
     ))
 }
 
+/// Refuses to write over anything but a regular file (or a symbolic link, which is replaced
+/// unless it is followed): renaming a new file over a device node or a FIFO would destroy it
+/// (`--out /dev/full` as root would replace the system's device), and a folder cannot be
+/// replaced by a file.
+pub fn refuse_special(path: &Path) -> Result<(), FileError> {
+    let Ok(meta) = fs::symlink_metadata(path) else {
+        return Ok(());
+    };
+    let kind = meta.file_type();
+    if kind.is_file() || kind.is_symlink() {
+        return Ok(());
+    }
+    let what = if kind.is_dir() {
+        "a folder"
+    } else {
+        "a pipe, socket or device"
+    };
+    Err(FileError::new(
+        path,
+        "cannot write",
+        io::Error::new(
+            io::ErrorKind::InvalidInput,
+            format!(
+                "{what}, not a regular file; sous writes only regular files and will not replace it"
+            ),
+        ),
+    ))
+}
+
 /// The prefix of the temporary files written beside `file_name`: `.lesson.json.`.
 fn temp_prefix(file_name: &str) -> String {
     format!(".{file_name}.")
@@ -315,12 +410,12 @@ const TEMP_RANDOM_CHARS: usize = 6;
 /// Whether `name` is a temporary file of the target whose prefix is `prefix`: exactly
 /// `<prefix>XXXXXX.tmp` or `<prefix>bak.XXXXXX.tmp` (so `a`'s leftovers never match
 /// `a.json`'s files).
-fn is_temp_of(name: &str, prefix: &str) -> bool {
+fn is_temp_of(name: &str, prefix: &str, suffix: &str) -> bool {
     let Some(rest) = name.strip_prefix(prefix) else {
         return false;
     };
     let rest = rest.strip_prefix("bak.").unwrap_or(rest);
-    rest.strip_suffix(".tmp").is_some_and(|random| {
+    rest.strip_suffix(suffix).is_some_and(|random| {
         random.len() == TEMP_RANDOM_CHARS && random.bytes().all(|b| b.is_ascii_alphanumeric())
     })
 }
@@ -329,6 +424,12 @@ fn is_temp_of(name: &str, prefix: &str) -> bool {
 /// files named `.<name>.*.tmp` beside it that no running writer holds locked. Errors are
 /// ignored (a read-only folder keeps its leftovers). Returns how many were removed.
 pub fn remove_stale_temps(path: &Path) -> usize {
+    remove_stale_with_suffix(path, ".tmp")
+}
+
+/// [`remove_stale_temps`] for temporary files named `.<name>.XXXXXX<suffix>` (a video being
+/// encoded is `.<name>.XXXXXX.part`).
+pub fn remove_stale_with_suffix(path: &Path, suffix: &str) -> usize {
     let Ok(path) = link_target(path) else {
         return 0;
     };
@@ -348,7 +449,7 @@ pub fn remove_stale_temps(path: &Path) -> usize {
     for entry in entries.flatten() {
         let file_name = entry.file_name();
         let file_name = file_name.to_string_lossy();
-        if !is_temp_of(&file_name, &prefix) {
+        if !is_temp_of(&file_name, &prefix, suffix) {
             continue;
         }
         if !entry.file_type().is_ok_and(|t| t.is_file()) {
@@ -400,6 +501,7 @@ impl AtomicFile {
             })?
             .to_string_lossy()
             .into_owned();
+        refuse_special(path)?;
         let prefix = temp_prefix(&file_name);
         let mut builder = tempfile::Builder::new();
         builder
@@ -513,6 +615,45 @@ pub fn backup_path(path: &Path) -> PathBuf {
     PathBuf::from(name)
 }
 
+/// A folder that an output is written into, made with its missing parents by
+/// [`OutputDir::create`]. Dropped before [`OutputDir::keep`], the folders it made are removed
+/// again with what was written into them, so a command that fails leaves no empty or half
+/// filled output folder; a folder that was there before is left as it was.
+#[derive(Debug)]
+pub struct OutputDir {
+    /// The outermost folder this made, if any.
+    made: Option<PathBuf>,
+}
+
+impl OutputDir {
+    pub fn create(dir: &Path) -> Result<Self, FileError> {
+        let mut made = None;
+        let mut at = Some(dir);
+        while let Some(p) = at.filter(|p| !p.as_os_str().is_empty()) {
+            if fs::symlink_metadata(p).is_ok() {
+                break;
+            }
+            made = Some(p.to_path_buf());
+            at = p.parent();
+        }
+        fs::create_dir_all(dir).map_err(|e| FileError::new(dir, "cannot create the folder", e))?;
+        Ok(Self { made })
+    }
+
+    /// The output is complete: the folder stays.
+    pub fn keep(mut self) {
+        self.made = None;
+    }
+}
+
+impl Drop for OutputDir {
+    fn drop(&mut self) {
+        if let Some(made) = self.made.take() {
+            let _ = fs::remove_dir_all(&made);
+        }
+    }
+}
+
 /// Writes an 8-bit image as a PNG file, atomically (nothing at `path` until it is complete).
 pub fn write_png<P>(path: &Path, image: &image::ImageBuffer<P, Vec<u8>>) -> Result<(), FileError>
 where
@@ -533,11 +674,74 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
+    #[cfg(unix)]
+    use std::os::unix::fs::FileTypeExt;
 
     const BACKUP: AtomicOptions = AtomicOptions {
         keep_backup: true,
         follow_link: false,
     };
+
+    #[test]
+    fn printed_text_has_its_control_characters_escaped() {
+        assert_eq!(printable("take\tbowl"), "take\tbowl");
+        assert_eq!(
+            printable("a\u{1b}[2Jb\rc\u{9b}1m"),
+            "a\\u{1b}[2Jb\\rc\\u{9b}1m"
+        );
+        assert_eq!(printable("x\u{202e}y"), "x\\u{202e}y");
+    }
+
+    #[test]
+    fn messages_quote_at_most_an_excerpt_of_each_value() {
+        let long = "SECRET".repeat(100);
+        let m = format!(
+            "segments: invalid type: string \"{long}\", expected a sequence at line 1 column 700"
+        );
+        let short = shorten_message(&m);
+        assert!(short.len() < 200, "{short}");
+        assert!(short.ends_with("at line 1 column 700"), "{short}");
+        assert!(short.contains("...\", expected"), "{short}");
+        let m = format!("unknown field `{long}`, expected one of `a`, `b`");
+        let short = shorten_message(&m);
+        assert!(short.contains("...`, expected one of `a`, `b`"), "{short}");
+        // An escaped quote does not end the value; short messages are kept as they are.
+        let m = format!("string \"a\\\"{long}\" x");
+        assert!(shorten_message(&m).len() < 120);
+        assert_eq!(shorten_message("unknown field `x`"), "unknown field `x`");
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn writers_refuse_to_replace_pipes_devices_and_folders() {
+        let dir = tempfile::tempdir().unwrap();
+        let fifo = dir.path().join("fifo");
+        let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+        if !made.is_ok_and(|s| s.success()) {
+            eprintln!("skipped: mkfifo is not allowed here");
+            return;
+        }
+        let e = write_atomic(&fifo, b"x", AtomicOptions::default()).unwrap_err();
+        assert!(e.to_string().contains("not a regular file"), "{e}");
+        assert!(fs::symlink_metadata(&fifo).unwrap().file_type().is_fifo());
+        let folder = dir.path().join("folder");
+        fs::create_dir(&folder).unwrap();
+        let e = write_atomic(&folder, b"x", AtomicOptions::default()).unwrap_err();
+        assert!(e.to_string().contains("a folder"), "{e}");
+        // A link to the FIFO, followed, is refused too; replaced, the link goes and the FIFO stays.
+        let link = dir.path().join("link");
+        std::os::unix::fs::symlink(&fifo, &link).unwrap();
+        let follow = AtomicOptions {
+            follow_link: true,
+            ..AtomicOptions::default()
+        };
+        assert!(write_atomic(&link, b"x", follow).is_err());
+        write_atomic(&link, b"x", AtomicOptions::default()).unwrap();
+        assert!(fs::symlink_metadata(&fifo).unwrap().file_type().is_fifo());
+        // No temporary file is left.
+        let names: Vec<_> = fs::read_dir(dir.path()).unwrap().collect();
+        assert_eq!(names.len(), 3);
+    }
 
     #[test]
     fn atomic_write_replaces_and_keeps_backup() {

@@ -30,8 +30,17 @@ pub const URDF: Limit = Limit::new("a URDF", 32 << 20);
 pub const IMAGE: Limit = Limit::new("an image", 256 << 20);
 /// The most pixels a photo may have on a side: 8K video frames and phone photos fit.
 pub const IMAGE_PIXELS: u32 = 16_384;
+/// The most pixels a photo may have: a 100-megapixel camera's pictures fit (phones take 12 to
+/// 50), and decoding one as RGBA takes 400 MB.
+pub const IMAGE_MEGAPIXELS: u64 = 100;
+/// The most a photo's decoder may allocate (pixels, colour profiles and other metadata):
+/// the largest photo's RGBA pixels and room for its metadata.
+pub const IMAGE_DECODE_BYTES: u64 = 512 << 20;
 /// A workbench scene: a few hundred objects take a few hundred KB.
 pub const SCENE: Limit = Limit::new("a scene", 16 << 20);
+/// Regions, objects or tasks of one scene: a kitchen has tens; checks and planning compare
+/// objects with one another.
+pub const SCENE_ITEMS: usize = 10_000;
 /// A skill library (`skills.json`, `verbs.json`) or one recorded skill demonstration.
 pub const SKILLS: Limit = Limit::new("a skill file", 64 << 20);
 /// A small settings or configuration file: a model's `config.json`, a Whisper
@@ -100,6 +109,33 @@ pub const MODEL_VOCAB: usize = 1 << 20;
 /// Hours of a timestamp (subtitles, annotations): about a century; more is a damaged file,
 /// and would overflow the arithmetic (found by fuzzing).
 pub const TIMESTAMP_HOURS: u64 = 1_000_000;
+
+/// Characters of one piece of text in a lesson or subtitle file: a cue, a segment's
+/// subtitle or caption, a lesson's title, author or language, a line of a caption file
+/// for `sous metrics`. A minute of fast speech is about 1,000 characters; what the model
+/// reads of it is further cut to [`MODEL_WORDS`].
+pub const TEXT_CHARS: usize = 16_384;
+/// Words of a segment's subtitle the model reads (its positional tables have 2,048
+/// positions); a longer subtitle is cut, with a warning that names the segment.
+pub const MODEL_WORDS: usize = 2_048;
+/// Seconds any time in a lesson may reach, and the most a video or audio file may say it
+/// lasts: a day. A recorded cooking class is a few hours; a header claiming more is damaged
+/// (an MP4 whose header says 2^32 - 1 s would have work sized by it).
+pub const MEDIA_SECS: f64 = 86_400.0;
+/// Steps of one segment: a segment is seconds to minutes of video, a few steps.
+pub const SEGMENT_STEPS: usize = 200;
+/// Segments of one lesson: an hour-long video cut every 2 s has 1,800; a two-hour one cut
+/// every 1.5 s, 4,800.
+pub const LESSON_SEGMENTS: usize = 5_000;
+/// Steps planned as one trajectory (`sous plan`, a whole lesson's plan): a pick-and-place
+/// takes the arm about 5 s, so 500 steps are about 40 minutes of motion (the trajectory
+/// itself may last an hour, [`TRAJECTORY_SAMPLES`]); planning takes about 40 ms a step.
+pub const PLAN_STEPS: usize = 500;
+/// Steps of the earlier segments replayed (planned and simulated) to find the world a
+/// segment starts in (the studio's preview, `sous plan --lesson L --segment N`): each
+/// segment takes a second or two to simulate, so 200 steps are minutes at most. Past them,
+/// the segment starts from the world after the last replayed one, and says so.
+pub const REPLAY_STEPS: usize = 200;
 
 // --- Error messages.
 

@@ -34,6 +34,26 @@ pub fn canonical(path: &Path) -> Option<PathBuf> {
     path.canonicalize().ok()
 }
 
+/// Whether `file`, with every symbolic link on its way followed, lies in the tree of `root`
+/// (also followed): the check a folder rule needs, since a path's text can stay inside a
+/// folder while a link in it leads anywhere. A file that does not exist is inside (reading
+/// it fails with its own error).
+pub fn resolves_inside(file: &Path, root: &Path) -> bool {
+    if fs_exists_no_follow(file) && canonical(file).is_none() {
+        // A dangling or looping link: where it leads cannot be told.
+        return false;
+    }
+    match (canonical(file), canonical(root)) {
+        (Some(f), Some(r)) => f.starts_with(r),
+        (None, _) => true,
+        (Some(_), None) => false,
+    }
+}
+
+fn fs_exists_no_follow(path: &Path) -> bool {
+    std::fs::symlink_metadata(path).is_ok()
+}
+
 /// The folder a file is in: its parent, or `.` for a bare file name.
 pub fn folder_of(file: &Path) -> &Path {
     match file.parent() {

@@ -901,10 +901,7 @@ fn an_epic_csv_export_imports_back_to_the_same_lesson() {
     });
     let own = dir.path().join("own");
     std::fs::create_dir(&own).unwrap();
-    let saved = sous::lesson::LoadedLesson {
-        path: own.join("lesson.json"),
-        lesson: cereal.clone(),
-    };
+    let mut saved = sous::lesson::LoadedLesson::new(own.join("lesson.json"), cereal.clone());
     saved.save().unwrap();
     run_ok(&[
         "lesson",

@@ -305,13 +305,10 @@ fn fuzz_lessons() {
         Path::new("dir/lesson.json"),
         &|data, path| match sous::lesson::Lesson::from_json(&text(data), path) {
             Err(e) => Some(e.to_string()),
-            Ok(lesson) => sous::lesson::LoadedLesson {
-                path: path.to_path_buf(),
-                lesson,
-            }
-            .check_steps(&vocab)
-            .err()
-            .map(|e| e.to_string()),
+            Ok(lesson) => sous::lesson::LoadedLesson::new(path.to_path_buf(), lesson)
+                .check_steps(&vocab)
+                .err()
+                .map(|e| e.to_string()),
         },
     );
 }

@@ -545,12 +545,7 @@ fn saves_keep_an_atomic_backup_clean_up_leftovers_and_write_through_links() {
             .unwrap()
             .lesson;
         through.metadata.title = Some("through the link".into());
-        LoadedLesson {
-            path: link.clone(),
-            lesson: through,
-        }
-        .save()
-        .unwrap();
+        LoadedLesson::new(link.clone(), through).save().unwrap();
         assert!(
             fs::symlink_metadata(&link)
                 .unwrap()

@@ -56,12 +56,7 @@ fn long_lesson(dir: &Path, n: usize) -> PathBuf {
         })
         .collect();
     let path = dir.join("lesson.json");
-    LoadedLesson {
-        path: path.clone(),
-        lesson,
-    }
-    .save()
-    .unwrap();
+    LoadedLesson::new(path.clone(), lesson).save().unwrap();
     path
 }
 
@@ -219,12 +214,7 @@ fn overlapping_segments_are_drawn_in_rows_and_keep_their_order_when_edges_move()
             subtitle: None,
         })
         .collect();
-    LoadedLesson {
-        path: path.clone(),
-        lesson,
-    }
-    .save()
-    .unwrap();
+    LoadedLesson::new(path.clone(), lesson).save().unwrap();
     let mut h = open(&path);
     let lane = h.get_by_label("segment lane").rect();
     assert!(lane.height() >= 3.0 * 24.0 - 0.5, "three rows: {lane:?}");

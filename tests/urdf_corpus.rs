@@ -50,6 +50,14 @@ fn every_urdf_that_yourdfpy_loads_sous_loads_with_the_same_forward_kinematics() 
                 c.both += 1;
                 robot
             }
+            // A robot without a link (pybullet_data's deformable torus): yourdfpy takes it,
+            // urdfdom and sous refuse it.
+            (true, Err(e))
+                if f["links"].as_array().is_some_and(|l| l.is_empty())
+                    && e.to_string().contains("no link") =>
+            {
+                continue;
+            }
             (true, Err(e)) => {
                 refused.push(format!("{collection}/{name}: {e}"));
                 continue;

@@ -327,16 +327,13 @@ fn import(
             .insert("task".into(), serde_json::Value::String(task));
     }
     lesson.segments = segments;
-    if let Some(dir) = lesson_path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("{}: cannot create the folder", dir.display()))?;
-    }
-    let loaded = LoadedLesson {
-        path: lesson_path,
-        lesson,
-    };
+    let mut loaded = LoadedLesson::new(lesson_path, lesson);
     loaded.check_steps(&vocab)?;
+    // Made for the lesson, and removed again if it cannot be saved.
+    let output = crate::paths::folder_of(&loaded.path).to_path_buf();
+    let output = crate::fsutil::OutputDir::create(&output)?;
     loaded.save()?;
+    output.keep();
     // The files were named on this command line: the user chose them, wherever they are.
     crate::lesson::trust::allow_its_files(
         crate::settings::default_settings_file().as_deref(),
@@ -441,12 +438,17 @@ pub fn run(cmd: LessonCommand) -> anyhow::Result<()> {
             if json {
                 return print_json(&out);
             }
+            // What the file says is printed with its control characters escaped.
+            use crate::fsutil::printable;
             println!(
-                "{} ({}): {} segments, {} steps",
-                out.title.as_deref().unwrap_or(&out.name),
-                out.path.display(),
-                out.segments.len(),
-                out.steps
+                "{}",
+                printable(&format!(
+                    "{} ({}): {} segments, {} steps",
+                    out.title.as_deref().unwrap_or(&out.name),
+                    out.path.display(),
+                    out.segments.len(),
+                    out.steps
+                ))
             );
             for (i, seg) in out.segments.iter().enumerate() {
                 println!(
@@ -454,11 +456,11 @@ pub fn run(cmd: LessonCommand) -> anyhow::Result<()> {
                     seg.start_secs, seg.end_secs, seg.steps
                 );
                 if let Some(sub) = &seg.subtitle {
-                    println!("      \"{sub}\"");
+                    println!("      \"{}\"", printable(sub));
                 }
             }
             for missing in &out.missing_files {
-                println!("  missing {missing}");
+                println!("  missing {}", printable(missing));
             }
             Ok(())
         }

@@ -133,6 +133,8 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let Some(video) = &args.video else {
         anyhow::bail!("give --out or --video");
     };
+    /// How long a clip may go on past the end of what it shows.
+    const HOLD_SECS: f64 = 60.0;
     if !(args.fps.is_finite() && args.fps > 0.0 && args.fps <= 240.0) {
         anyhow::bail!("--fps must be in (0, 240], got {}", args.fps);
     }
@@ -150,6 +152,14 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         anyhow::bail!(
             "--from {} --to {to}: the clip needs 0 <= from < to (the source lasts {end:.2} s)",
             args.from_secs
+        );
+    }
+    // Past its end the source holds still: a minute of that is the most a clip may add, so
+    // a mistyped --to cannot start hours of rendering.
+    let latest = end + HOLD_SECS;
+    if to > latest {
+        anyhow::bail!(
+            "--to {to}: the source lasts {end:.2} s, and a clip may go on at most {HOLD_SECS} s past its end"
         );
     }
     let frames = ((to - args.from_secs) * args.fps).round().max(1.0) as u64;

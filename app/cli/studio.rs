@@ -190,6 +190,10 @@ pub struct ScreenshotArgs {
 
 pub fn run_screenshot(args: ScreenshotArgs) -> anyhow::Result<()> {
     let (width, height) = super::render::parse_size(&args.size)?;
+    let max = crate::render::MAX_FRAME_SIZE;
+    if width > max || height > max {
+        bail!("--size {width}x{height}: the window may be at most {max} pixels on a side");
+    }
     if !(args.at.is_finite() && args.at >= 0.0) {
         bail!("--at must be a time in seconds >= 0, got {}", args.at);
     }
@@ -197,6 +201,9 @@ pub fn run_screenshot(args: ScreenshotArgs) -> anyhow::Result<()> {
     options.audio = false;
     let mut studio = Studio::new(options);
     let segments = studio.session.doc.lesson().segments.len();
+    if let (Some(e), Some(_)) = (&studio.session.open_error, args.segment) {
+        bail!("{e}");
+    }
     let selected = match args.segment {
         Some(0) => bail!("--segment counts from 1"),
         Some(n) if n > segments => bail!("--segment {n}: the lesson has {segments} segments"),

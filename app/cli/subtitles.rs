@@ -52,7 +52,7 @@ pub fn run(args: SubtitlesArgs) -> anyhow::Result<()> {
             "{:>9.3} {:>9.3}  {}",
             cue.start_secs,
             cue.end_secs,
-            cue.text.replace('\n', " / ")
+            crate::fsutil::printable(&cue.text.replace('\n', " / "))
         );
     }
     Ok(())

@@ -87,6 +87,20 @@ impl Clip {
                 self.end_secs, self.start_secs
             ));
         }
+        let max = crate::limits::TEXT_CHARS;
+        for (field, text) in [
+            ("id", Some(&self.id)),
+            ("subtitle", self.subtitle.as_ref()),
+            ("caption", self.caption.as_ref()),
+            ("actions", self.actions.as_ref()),
+        ] {
+            let n = text.map_or(0, |t| t.chars().count());
+            if n > max {
+                return Err(format!(
+                    "{field}: {n} characters, more than a clip's text may have ({max})"
+                ));
+            }
+        }
         if self.actions.is_none() && self.caption.is_none() {
             return Err(format!(
                 "clip '{}' has neither actions nor a caption",

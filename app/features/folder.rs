@@ -62,7 +62,7 @@ pub fn write_folder(
     text: Option<&str>,
     segments: &[SegmentSpec],
 ) -> Result<Manifest, FeatureError> {
-    create_dir(dir)?;
+    let output = crate::fsutil::OutputDir::create(dir)?;
     let duration = features.duration_secs;
     let visual = match &features.visual {
         Some(v) => {
@@ -129,5 +129,6 @@ pub fn write_folder(
         segments: entries,
     };
     manifest.save(dir)?;
+    output.keep();
     Ok(manifest)
 }

@@ -181,14 +181,39 @@ fn at(json_path: &str) -> String {
 pub fn resolve_lesson_path(path: &Path) -> Result<PathBuf, LessonError> {
     if path.is_dir() {
         let file = path.join(LESSON_FILE);
-        if file.is_file() {
-            Ok(file)
-        } else {
-            Err(LessonError::NotFound {
+        let not_found = |message: String| LessonError::NotFound {
+            path: file.clone(),
+            message,
+        };
+        let Ok(own) = std::fs::symlink_metadata(&file) else {
+            return Err(LessonError::NotFound {
                 path: path.to_path_buf(),
                 message: format!("the folder has no {LESSON_FILE}"),
-            })
+            });
+        };
+        let Ok(meta) = std::fs::metadata(&file) else {
+            return Err(not_found(
+                "a symbolic link that leads to no file (or to itself)".into(),
+            ));
+        };
+        if !meta.is_file() {
+            return Err(not_found(
+                if meta.is_dir() {
+                    "a folder, not a lesson file"
+                } else {
+                    "a pipe, socket or device, not a regular file"
+                }
+                .into(),
+            ));
         }
+        // A lesson folder's own file: a link in it that leads out of the folder would have
+        // another file read (and its values quoted in errors) as this lesson.
+        if own.file_type().is_symlink() && !crate::paths::resolves_inside(&file, path) {
+            return Err(not_found(
+                "a symbolic link to a file outside the lesson's folder; open that file itself if you trust it".into(),
+            ));
+        }
+        Ok(file)
     } else if path.exists() {
         Ok(path.to_path_buf())
     } else {
@@ -269,8 +294,68 @@ impl Lesson {
                 return Err(invalid(name.into(), "the path is empty".into()));
             }
         }
+        let max_chars = crate::limits::TEXT_CHARS;
+        let too_long = |json_path: String, text: &str| {
+            let n = text.chars().count();
+            (n > max_chars).then(|| {
+                invalid(
+                    json_path,
+                    format!("{n} characters, more than a lesson's text may have ({max_chars})"),
+                )
+            })
+        };
+        let meta = &self.metadata;
+        for (name, value) in [
+            ("title", &meta.title),
+            ("author", &meta.author),
+            ("language", &meta.language),
+            ("created", &meta.created),
+        ] {
+            if let Some(e) = value
+                .as_deref()
+                .and_then(|v| too_long(format!("metadata.{name}"), v))
+            {
+                return Err(e);
+            }
+        }
+        let max_segments = crate::limits::LESSON_SEGMENTS;
+        if self.segments.len() > max_segments {
+            return Err(invalid(
+                "segments".into(),
+                format!(
+                    "{} segments, more than a lesson may have ({max_segments}); cut the video into several lessons",
+                    self.segments.len()
+                ),
+            ));
+        }
+        let max_secs = crate::limits::MEDIA_SECS;
+        let max_steps = crate::limits::SEGMENT_STEPS;
         for (i, seg) in self.segments.iter().enumerate() {
             let p = |field: &str| format!("segments[{i}].{field}");
+            for (field, t) in [("start_secs", seg.start_secs), ("end_secs", seg.end_secs)] {
+                if t > max_secs {
+                    return Err(invalid(
+                        p(field),
+                        format!(
+                            "{t:e} s is later than a lesson's times may be ({max_secs} s, a day)"
+                        ),
+                    ));
+                }
+            }
+            for (field, text) in [("subtitle", &seg.subtitle), ("caption", &seg.caption)] {
+                if let Some(e) = text.as_deref().and_then(|t| too_long(p(field), t)) {
+                    return Err(e);
+                }
+            }
+            if seg.steps.len() > max_steps {
+                return Err(invalid(
+                    p("steps"),
+                    format!(
+                        "{} steps, more than a segment may have ({max_steps}); cut the segment into shorter ones",
+                        seg.steps.len()
+                    ),
+                ));
+            }
             if !seg.start_secs.is_finite() || seg.start_secs < 0.0 {
                 return Err(invalid(
                     p("start_secs"),
@@ -287,6 +372,9 @@ impl Lesson {
                 ));
             }
             for (j, entry) in seg.steps.iter().enumerate() {
+                if let Some(e) = too_long(format!("segments[{i}].steps[{j}].step"), &entry.step) {
+                    return Err(e);
+                }
                 let needs_model =
                     matches!(entry.provenance, Provenance::Generated | Provenance::Edited);
                 if needs_model && entry.model.as_deref().is_none_or(|m| m.trim().is_empty()) {
@@ -331,6 +419,59 @@ pub struct LoadedLesson {
     /// The `lesson.json` path.
     pub path: PathBuf,
     pub lesson: Lesson,
+    /// What the file held when it was read or last saved from here; `None` for a lesson
+    /// that did not come from its file (a new one, or one saved under a new name). A save
+    /// that finds the file changed since (another program saved it) keeps that version
+    /// beside it ([`LoadedLesson::save`]).
+    pub on_disk: Option<Fingerprint>,
+}
+
+/// The length and a hash of a lesson file's text: enough to tell that another writer
+/// changed it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Fingerprint {
+    len: usize,
+    hash: u64,
+}
+
+impl Fingerprint {
+    pub fn of(text: &str) -> Self {
+        use std::hash::{Hash, Hasher};
+        // SipHash with fixed keys: the same text gives the same value in every process.
+        let mut h = std::hash::DefaultHasher::new();
+        text.hash(&mut h);
+        Self {
+            len: text.len(),
+            hash: h.finish(),
+        }
+    }
+}
+
+/// Where [`LoadedLesson::save`] kept another writer's version of `path`:
+/// `lesson.json` -> `lesson.conflict-20261224-113005.json` (`-2`, `-3`, ... if taken).
+fn conflict_path(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map_or_else(|| LESSON_FILE.into(), |n| n.to_string_lossy().into_owned());
+    let stem = name.strip_suffix(".json").unwrap_or(&name).to_string();
+    let stamp = chrono::Local::now().format("%Y%m%d-%H%M%S");
+    let dir = crate::paths::folder_of(path);
+    let mut candidate = dir.join(format!("{stem}.conflict-{stamp}.json"));
+    let mut n = 2;
+    while std::fs::symlink_metadata(&candidate).is_ok() {
+        candidate = dir.join(format!("{stem}.conflict-{stamp}-{n}.json"));
+        n += 1;
+    }
+    candidate
+}
+
+/// An exclusive lock on the folder of `path`, held while a save reads, compares and
+/// replaces the file, so that two writers' saves follow one another. Best effort: a folder
+/// that cannot be opened or locked (another platform, a network share) is not locked.
+fn lock_folder(path: &Path) -> Option<std::fs::File> {
+    let dir = std::fs::File::open(crate::paths::folder_of(path)).ok()?;
+    dir.lock().ok()?;
+    Some(dir)
 }
 
 impl LoadedLesson {
@@ -366,26 +507,63 @@ impl LoadedLesson {
         crate::fsutil::remove_stale_temps(&path);
         let text = read_text(&path, crate::limits::LESSON)?;
         let lesson = Lesson::from_json(&text, &path)?;
-        Ok(Self { path, lesson })
+        Ok(Self {
+            path,
+            lesson,
+            on_disk: Some(Fingerprint::of(&text)),
+        })
+    }
+
+    /// A lesson that is not (yet) its file's: saving it replaces whatever is there.
+    pub fn new(path: PathBuf, lesson: Lesson) -> Self {
+        Self {
+            path,
+            lesson,
+            on_disk: None,
+        }
     }
 
     /// Saves atomically (temp file, fsync, rename), keeping the previous file as `.bak`.
-    pub fn save(&self) -> Result<(), LessonError> {
+    ///
+    /// Two writers (the studio and a `sous generate`, say) never lose what the file held:
+    /// the save holds a lock on the folder while it compares and replaces, and when the file
+    /// is no longer what this lesson was read from, that other version is kept beside it
+    /// (`lesson.conflict-DATE-TIME.json`, returned) and the `.bak` is left alone, so the
+    /// lesson as it was before either writer stays there too.
+    pub fn save(&mut self) -> Result<Option<PathBuf>, LessonError> {
         self.lesson.check_structure(&self.path)?;
         let text = self.lesson.to_json().map_err(|e| LessonError::Invalid {
             path: self.path.clone(),
             json_path: String::new(),
             message: format!("cannot be written as JSON: {e}"),
         })?;
+        let _lock = lock_folder(&self.path);
+        let mut kept = None;
+        if let Some(read) = self.on_disk
+            && let Ok(now) = read_text(&self.path, crate::limits::LESSON)
+            && Fingerprint::of(&now) != read
+        {
+            let other = conflict_path(&self.path);
+            write_atomic(&other, now.as_bytes(), AtomicOptions::default())?;
+            tracing::warn!(
+                "{} was changed by another program since it was read; that version is kept as {}",
+                self.path.display(),
+                other.display()
+            );
+            kept = Some(other);
+        }
         write_atomic(
             &self.path,
             text.as_bytes(),
             AtomicOptions {
-                keep_backup: true,
+                // After another writer's save, the backup still holds the lesson as it was
+                // before both.
+                keep_backup: kept.is_none(),
                 follow_link: true,
             },
         )?;
-        Ok(())
+        self.on_disk = Some(Fingerprint::of(&text));
+        Ok(kept)
     }
 
     /// The folder the lesson's relative paths start from.
@@ -584,10 +762,7 @@ mod tests {
     #[test]
     fn steps_are_checked_against_the_vocabulary() {
         let vocab = Vocabulary::epic100();
-        let mut loaded = LoadedLesson {
-            path: PathBuf::from("x/lesson.json"),
-            lesson: load(GOOD).unwrap(),
-        };
+        let mut loaded = LoadedLesson::new(PathBuf::from("x/lesson.json"), load(GOOD).unwrap());
         let steps = loaded.check_steps(&vocab).unwrap();
         assert_eq!(steps[1][0].to_string(), "pour milk bowl");
         loaded.lesson.segments[1].steps[0].step = "pour milk bowel".into();
@@ -605,10 +780,7 @@ mod tests {
     #[test]
     fn saves_atomically_and_loads_from_the_folder() {
         let dir = tempfile::tempdir().unwrap();
-        let mut loaded = LoadedLesson {
-            path: dir.path().join(LESSON_FILE),
-            lesson: load(GOOD).unwrap(),
-        };
+        let mut loaded = LoadedLesson::new(dir.path().join(LESSON_FILE), load(GOOD).unwrap());
         loaded.save().unwrap();
         loaded.lesson.metadata.title = Some("Changed".into());
         loaded.save().unwrap();

@@ -7,6 +7,6 @@ mod format;
 pub mod trust;
 
 pub use format::{
-    LESSON_FILE, LESSON_FORMAT, Lesson, LessonError, LoadedLesson, Metadata, Provenance, Segment,
-    StepEntry, resolve_lesson_path, segments_from_cues,
+    Fingerprint, LESSON_FILE, LESSON_FORMAT, Lesson, LessonError, LoadedLesson, Metadata,
+    Provenance, Segment, StepEntry, resolve_lesson_path, segments_from_cues,
 };

@@ -234,6 +234,25 @@ pub fn probe(path: &Path) -> Result<Probe, MediaError> {
             message: format!("the video stream has no picture size ({width}x{height})"),
         });
     }
+    let max_side = crate::limits::IMAGE_PIXELS;
+    if width > max_side || height > max_side {
+        return Err(MediaError::Decode {
+            path: path.to_path_buf(),
+            message: format!(
+                "the video's pictures are {width}x{height}, more than {max_side} on a side"
+            ),
+        });
+    }
+    let duration_secs = declared_duration(path, duration_secs)?;
+    // A day at 240 frames a second: a frame count past it is a damaged header.
+    if frames as f64 > crate::limits::MEDIA_SECS * 240.0 {
+        return Err(MediaError::Decode {
+            path: path.to_path_buf(),
+            message: format!(
+                "the video says it has {frames} frames, more than a day's at 240 frames a second: a damaged header?"
+            ),
+        });
+    }
     Ok(Probe {
         duration_secs,
         width,
@@ -459,6 +478,22 @@ pub fn frame_at(path: &Path, t: f64) -> Result<Frame, MediaError> {
     VideoReader::open(path)?.frame_at(t)
 }
 
+/// A duration a file declares, refused past [`crate::limits::MEDIA_SECS`]: work and memory
+/// are sized by it (features, the waveform, the timeline), so a damaged header claiming
+/// 136 years must stop here rather than in an allocation.
+fn declared_duration(path: &Path, secs: f64) -> Result<f64, MediaError> {
+    let max = crate::limits::MEDIA_SECS;
+    if !secs.is_finite() || secs > max {
+        return Err(MediaError::Decode {
+            path: path.to_path_buf(),
+            message: format!(
+                "the file says it lasts {secs:.0} s, more than a video or audio file may ({max} s, a day): a damaged header?"
+            ),
+        });
+    }
+    Ok(secs.max(0.0))
+}
+
 /// The length of a file's audio track in seconds (0 when the container does not say), or
 /// [`MediaError::NoAudio`]. Audio-only files are fine.
 pub fn audio_duration(path: &Path) -> Result<f64, MediaError> {
@@ -470,13 +505,14 @@ pub fn audio_duration(path: &Path) -> Result<f64, MediaError> {
             path: path.to_path_buf(),
         })?;
     let own = stream.duration() as f64 * f64::from(stream.time_base());
-    Ok(if input.duration() > 0 {
+    let secs = if input.duration() > 0 {
         input.duration() as f64 / f64::from(ffmpeg::ffi::AV_TIME_BASE)
     } else if own > 0.0 {
         own
     } else {
         0.0
-    })
+    };
+    declared_duration(path, secs)
 }
 
 /// The whole audio track as interleaved f32 PCM at `rate` with `channels` (1 or 2).

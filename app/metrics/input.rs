@@ -28,6 +28,13 @@ pub enum MetricsInputError {
     },
     #[error("{}: the file has no lines", path.display())]
     Empty { path: PathBuf },
+    #[error("{}: line {line}: {chars} characters, more than a line may have ({max}); one caption or action sequence a line", path.display())]
+    LongLine {
+        path: PathBuf,
+        line: usize,
+        chars: usize,
+        max: usize,
+    },
 }
 
 fn read_lines(path: &Path, vocab: Option<&Vocabulary>) -> Result<Vec<String>, MetricsInputError> {
@@ -47,6 +54,17 @@ fn read_lines(path: &Path, vocab: Option<&Vocabulary>) -> Result<Vec<String>, Me
                 return Err(MetricsInputError::EmptyLine {
                     path: path.to_path_buf(),
                     line: line_no,
+                });
+            }
+            // Scoring aligns every pair of words of a line: its length is bounded first.
+            let max = crate::limits::TEXT_CHARS;
+            let chars = line.chars().count();
+            if chars > max {
+                return Err(MetricsInputError::LongLine {
+                    path: path.to_path_buf(),
+                    line: line_no,
+                    chars,
+                    max,
                 });
             }
             match vocab {

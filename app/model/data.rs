@@ -249,6 +249,31 @@ pub fn check_widths(
 
 /// Builds network inputs for a batch. A stream is used when some example has it (and it is
 /// not dropped); examples without it get one zero row.
+/// The part of a subtitle the model reads: its first [`crate::limits::MODEL_WORDS`] words
+/// (the positional tables have [`super::net::MAX_POSITIONS`] rows). A slice of `text`.
+pub fn model_text(text: &str) -> &str {
+    let mut words = 0;
+    let mut in_word = false;
+    for (i, c) in text.char_indices() {
+        if c.is_whitespace() {
+            in_word = false;
+        } else if !in_word {
+            in_word = true;
+            words += 1;
+            if words > crate::limits::MODEL_WORDS {
+                return text[..i].trim_end();
+            }
+        }
+    }
+    text
+}
+
+/// How many words of `text` the model leaves unread ([`model_text`]): 0 for most subtitles.
+pub fn words_past_model(text: &str) -> usize {
+    let kept = model_text(text).len();
+    text[kept..].split_whitespace().count()
+}
+
 pub fn batch_inputs(
     examples: &[&Example],
     config: &ModelConfig,
@@ -291,8 +316,10 @@ pub fn batch_inputs(
                 // With `clause_positions`: per word its clause.
                 let mut clauses: Vec<Vec<u32>> = Vec::new();
                 for e in examples {
-                    let text = e.subtitle.as_deref().unwrap_or("");
+                    let text = model_text(e.subtitle.as_deref().unwrap_or(""));
                     let mut words = vocab.subtitles.encode(text, false);
+                    // Punctuation makes tokens of its own: the table's rows are the bound.
+                    words.truncate(super::net::MAX_POSITIONS);
                     if words.is_empty() {
                         words.push(UNK);
                     }

@@ -374,7 +374,19 @@ pub fn generate_lesson(
         let event = if request.keep == Keep::PersonSteps && has_person_steps(&segment.steps) {
             LessonEvent::Kept { index: i }
         } else {
-            let subtitle = request.subtitles.get(i).cloned().flatten();
+            let subtitle = request.subtitles.get(i).cloned().flatten().map(|text| {
+                let past = super::data::words_past_model(&text);
+                if past == 0 {
+                    return text;
+                }
+                tracing::warn!(
+                    "{}: segment {}: the model reads the first {} words of its subtitle; {past} more are left out",
+                    lesson.path.display(),
+                    i + 1,
+                    crate::limits::MODEL_WORDS
+                );
+                super::data::model_text(&text).to_string()
+            });
             let steps = generator.segment(i, subtitle, features.get(i))?;
             LessonEvent::Segment { index: i, steps }
         };

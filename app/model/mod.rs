@@ -439,6 +439,7 @@ impl Model {
         let Some(memory) = &self.memory else {
             return self.generate(inputs, opts);
         };
+        let subtitle = subtitle.map(data::model_text);
         let memories = self.encode(inputs)?;
         // With greedy decoding, how sure the network was of each step's verb.
         let (tokens, verb_confidence): (Vec<u32>, Vec<f32>) = if opts.beam <= 1 {

@@ -28,6 +28,10 @@ pub enum PlanError {
     FixedHomeJoint(String),
     #[error(transparent)]
     Steps(#[from] crate::steps::StepError),
+    #[error(
+        "{steps} steps, more than one plan may hold ({max}, about 40 minutes of motion); plan the lesson a segment at a time"
+    )]
+    TooManySteps { steps: usize, max: usize },
 }
 
 /// Why one step cannot be performed. The plan goes on without it and reports the reason
@@ -487,6 +491,13 @@ impl<'a> Planner<'a> {
 
     /// Plans a sequence of steps from the robot's home configuration.
     pub fn plan(&self, steps: &[Step]) -> Result<Plan, PlanError> {
+        let max = crate::limits::PLAN_STEPS;
+        if steps.len() > max {
+            return Err(PlanError::TooManySteps {
+                steps: steps.len(),
+                max,
+            });
+        }
         let q = home_configuration(self.scene, self.robot)?;
         let mut state = State {
             gripper: self.finger.map_or(OPEN_FINGER, |f| q[f]),
@@ -509,7 +520,19 @@ impl<'a> Planner<'a> {
             gripper: state.gripper,
         });
         let mut reports = Vec::new();
+        // Once the trajectory is full, no later step fits either: they are reported unplanned
+        // at once instead of each being worked out only to be refused.
+        let mut full: Option<String> = None;
         for (index, step) in steps.iter().enumerate() {
+            if let Some(reason) = &full {
+                reports.push(StepReport {
+                    index,
+                    step: step.to_string(),
+                    ok: false,
+                    reason: Some(format!("not planned: {reason}")),
+                });
+                continue;
+            }
             let saved = (
                 state.q.clone(),
                 state.gripper,
@@ -533,6 +556,9 @@ impl<'a> Planner<'a> {
                 state.samples.truncate(n_samples);
                 state.calls.truncate(n_calls);
                 tracing::info!("step {index} '{step}': {reason}");
+                if matches!(reason, StepFailure::TooManySamples { .. }) {
+                    full = Some(reason.to_string());
+                }
             }
             reports.push(StepReport {
                 index,

@@ -365,7 +365,7 @@ pub struct Exported {
 /// Writes `trajectory.csv`, `joint_trajectory.yaml`, `joint_trajectory.json` and
 /// `trajectory.mcap` into `dir` (created if needed), each atomically.
 pub fn export(plan: &Plan, frame_id: &str, dir: &Path) -> Result<Exported, FileError> {
-    std::fs::create_dir_all(dir).map_err(|e| FileError::new(dir, "cannot create the folder", e))?;
+    let output = crate::fsutil::OutputDir::create(dir)?;
     let trajectory = JointTrajectory::from_plan(plan, frame_id);
     let gripper = gripper_commands(plan);
     let json = serde_json::json!({
@@ -398,6 +398,7 @@ pub fn export(plan: &Plan, frame_id: &str, dir: &Path) -> Result<Exported, FileE
         .map_err(|e| FileError::new(&path, "cannot write", std::io::Error::other(e.to_string())))?;
     file.commit(AtomicOptions::default())?;
     written.push(path);
+    output.keep();
     Ok(Exported {
         files: written,
         points: trajectory.points.len(),

@@ -238,7 +238,18 @@ impl SkillLibrary {
         let skills = read_text(&dir.join("skills.json"), crate::limits::SKILLS)?;
         let verbs = read_text(&dir.join("verbs.json"), crate::limits::SKILLS)?;
         Self::from_sources(dir, &skills, &verbs, &|name| {
-            Ok(read_text(&dir.join(name), crate::limits::SKILLS)?)
+            let path = dir.join(name);
+            // The path's text is inside the folder (checked by the caller); a link in it
+            // must not lead out of it either, or the error could quote any file.
+            if !crate::paths::resolves_inside(&path, dir) {
+                return Err(SkillError::Invalid {
+                    path,
+                    message: "a symbolic link to a file outside the skill library's folder; \
+                              copy the demonstration into the folder instead"
+                        .into(),
+                });
+            }
+            Ok(read_text(&path, crate::limits::SKILLS)?)
         })
     }
 

@@ -121,6 +121,20 @@ pub fn load_robot(scene: &Scene, scene_path: &Path) -> Result<Robot, RobotError>
 /// that overlap (physics pushes them apart) and objects beyond the arm's reach.
 pub fn warnings(scene: &Scene, robot: &Robot) -> Vec<String> {
     let mut out = scene.overlaps();
+    for name in scene.robot.home.keys() {
+        if robot.joint(name).is_none() {
+            out.push(format!(
+                "robot.home names the joint '{}', which the robot does not have: nothing can be planned",
+                crate::fsutil::excerpt(name)
+            ));
+        }
+    }
+    if robot.link(&scene.robot.grasp_frame).is_none() {
+        out.push(format!(
+            "robot.grasp_frame '{}' is not a link of the robot: nothing can be grasped",
+            crate::fsutil::excerpt(&scene.robot.grasp_frame)
+        ));
+    }
     let base = scene.robot.base.isometry();
     if let Some(grasp) = robot.link(&scene.robot.grasp_frame) {
         // An upper bound of the reach: the lengths of the chain's links laid end to end.

@@ -9,9 +9,11 @@
 //! destination only when ffmpeg succeeds, so a failed or interrupted encode never leaves a
 //! truncated file at the destination.
 
-use std::io::{Read, Write};
+use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 
 /// The ffmpeg program (looked up on PATH).
@@ -59,8 +61,23 @@ pub struct VideoWriter {
     child: Option<Child>,
     stdin: Option<ChildStdin>,
     stderr: Option<JoinHandle<Vec<u8>>>,
-    temp: Option<tempfile::TempPath>,
+    /// Set by the stderr thread when ffmpeg reports that it cannot write the file (a full
+    /// disk): ffmpeg itself reads on to the end, so the failure is taken from its words.
+    write_failed: Arc<AtomicBool>,
+    /// The file ffmpeg encodes into, held open and locked while this writer lives: a
+    /// killed run's leftover (unlocked) is removed by the next writer of the same video.
+    temp: Option<tempfile::NamedTempFile>,
 }
+
+/// What ffmpeg prints when writing its output fails: the encode cannot succeed any more.
+const WRITE_FAILURES: &[&str] = &[
+    "No space left on device",
+    "Disk quota exceeded",
+    "File too large",
+    "Input/output error",
+    "av_interleaved_write_frame()",
+    "Error writing trailer",
+];
 
 /// Which H.264-or-fallback encoder ffmpeg offers.
 fn pick_encoder() -> Result<&'static str, VideoError> {
@@ -127,6 +144,7 @@ impl VideoWriter {
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_else(|| "video".into());
+        crate::fsutil::refuse_special(path).map_err(|e| io(e.source.to_string()))?;
         let prefix = format!(".{stem}.");
         let mut builder = tempfile::Builder::new();
         builder.prefix(&prefix).suffix(".part");
@@ -139,8 +157,11 @@ impl VideoWriter {
         }
         let temp = builder
             .tempfile_in(dir)
-            .map_err(|e| io(format!("cannot create a temporary file next to it: {e}")))?
-            .into_temp_path();
+            .map_err(|e| io(format!("cannot create a temporary file next to it: {e}")))?;
+        // Locked while this writer lives (the lock is on this process's open file, which
+        // ffmpeg does not inherit); what killed runs left beside the video goes now.
+        let _ = temp.as_file().try_lock();
+        crate::fsutil::remove_stale_with_suffix(path, ".part");
         let mut cmd = Command::new(FFMPEG);
         cmd.args(["-hide_banner", "-loglevel", "error", "-f", "rawvideo"])
             .args(["-pix_fmt", "rgba", "-s", &format!("{width}x{height}")])
@@ -164,7 +185,7 @@ impl VideoWriter {
             "mp4",
             "-y",
         ])
-        .arg(temp.as_os_str())
+        .arg(temp.path())
         .stdin(Stdio::piped())
         .stdout(Stdio::null())
         .stderr(Stdio::piped());
@@ -175,10 +196,24 @@ impl VideoWriter {
         let stdin = child.stdin.take();
         // ffmpeg's stderr is drained on a thread so that a chatty ffmpeg cannot block on a
         // full pipe while this side blocks writing frames.
-        let stderr = child.stderr.take().map(|mut s| {
+        let write_failed = Arc::new(AtomicBool::new(false));
+        let failed = write_failed.clone();
+        let stderr = child.stderr.take().map(|s| {
             std::thread::spawn(move || {
                 let mut buf = Vec::new();
-                let _ = s.read_to_end(&mut buf);
+                let mut reader = std::io::BufReader::new(s);
+                let mut line = Vec::new();
+                while reader.read_until(b'\n', &mut line).is_ok_and(|n| n > 0) {
+                    let text = String::from_utf8_lossy(&line);
+                    if WRITE_FAILURES.iter().any(|w| text.contains(w)) {
+                        failed.store(true, Ordering::Relaxed);
+                    }
+                    // Only the tail is ever shown: the buffer stays small.
+                    if buf.len() < 1 << 20 {
+                        buf.extend_from_slice(&line);
+                    }
+                    line.clear();
+                }
                 buf
             })
         });
@@ -191,6 +226,7 @@ impl VideoWriter {
             child: Some(child),
             stdin,
             stderr,
+            write_failed,
             temp: Some(temp),
         })
     }
@@ -215,6 +251,16 @@ impl VideoWriter {
                 width: self.width,
                 height: self.height,
             });
+        }
+        if self.write_failed.load(Ordering::Relaxed) {
+            // The first frame after ffmpeg could not write: stop it rather than render the
+            // rest of the video for nothing.
+            self.stdin = None;
+            if let Some(c) = self.child.as_mut() {
+                let _ = c.kill();
+                let _ = c.wait();
+            }
+            return Err(self.failure("could not write the video".into()));
         }
         let Some(stdin) = self.stdin.as_mut() else {
             return Err(self.failure("ffmpeg's input is closed".into()));
@@ -266,6 +312,10 @@ impl VideoWriter {
         let temp = self.temp.take().ok_or_else(|| VideoError::Io {
             path: self.path.clone(),
             message: "the temporary file is gone".into(),
+        })?;
+        crate::fsutil::refuse_special(&self.path).map_err(|e| VideoError::Io {
+            path: self.path.clone(),
+            message: e.source.to_string(),
         })?;
         temp.persist(&self.path).map_err(|e| VideoError::Io {
             path: self.path.clone(),

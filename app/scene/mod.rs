@@ -522,6 +522,20 @@ impl Scene {
                 "the size must be positive and every number finite".into(),
             );
         }
+        let max = crate::limits::SCENE_ITEMS;
+        for (field, n) in [
+            ("regions", self.regions.len()),
+            ("objects", self.objects.len()),
+            ("tasks", self.tasks.len()),
+        ] {
+            if n > max {
+                return err(
+                    field.into(),
+                    format!("{n} of them, more than a scene may have ({max})"),
+                );
+            }
+        }
+        let mut region_names = std::collections::HashSet::new();
         for (i, r) in self.regions.iter().enumerate() {
             if !positive(&r.size) || !finite(&r.center) {
                 return err(
@@ -529,7 +543,7 @@ impl Scene {
                     "the size must be positive and every number finite".into(),
                 );
             }
-            if self.regions[..i].iter().any(|o| o.name == r.name) {
+            if !region_names.insert(r.name.as_str()) {
                 return err(
                     format!("regions[{i}].name"),
                     format!("region '{}' is defined twice", r.name),

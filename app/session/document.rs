@@ -288,7 +288,9 @@ impl Document {
 
     /// Saves the lesson (atomically, keeping a `.bak`) and removes the autosave. Edited
     /// cues are written to the subtitle file first (atomically too).
-    pub fn save(&mut self) -> Result<(), LessonError> {
+    /// Returns where another program's version was kept, if the file had changed since it
+    /// was read ([`LoadedLesson::save`]).
+    pub fn save(&mut self) -> Result<Option<PathBuf>, LessonError> {
         // The lesson is checked before anything is written.
         self.loaded.lesson.check_structure(&self.loaded.path)?;
         if self.cues_dirty()
@@ -312,16 +314,16 @@ impl Document {
             self.cues_file = Some(path.clone());
             let _ = std::fs::remove_file(autosave_path(&path));
         }
-        self.loaded.save()?;
+        let kept = self.loaded.save()?;
         self.saved = self.snapshot();
         self.autosave_due = None;
         let _ = std::fs::remove_file(autosave_path(&self.loaded.path));
-        Ok(())
+        Ok(kept)
     }
 
     /// Saves the lesson under a new path. Relative media paths are rewritten so that they
     /// still name the same files.
-    pub fn save_as(&mut self, path: &Path) -> Result<(), LessonError> {
+    pub fn save_as(&mut self, path: &Path) -> Result<Option<PathBuf>, LessonError> {
         let old_dir = self.loaded.dir();
         let new_dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
         let rebase = |p: &mut Option<String>| {
@@ -336,6 +338,8 @@ impl Document {
         rebase(&mut lesson.subtitles);
         rebase(&mut lesson.scene);
         let old = std::mem::replace(&mut self.loaded.path, path.to_path_buf());
+        // The file at the new path (if any) is what the user chose to replace.
+        self.loaded.on_disk = None;
         let _ = std::fs::remove_file(autosave_path(&old));
         self.save()
     }
@@ -449,10 +453,7 @@ pub fn pending_autosave(
         .and_then(|lesson| {
             use crate::lesson::trust::outside_files;
             let accepted = outside_files(loaded, &settings);
-            let candidate = LoadedLesson {
-                path: loaded.path.clone(),
-                lesson,
-            };
+            let candidate = LoadedLesson::new(loaded.path.clone(), lesson);
             let files: Vec<_> = outside_files(&candidate, &settings)
                 .into_iter()
                 .filter(|o| !accepted.iter().any(|a| a.path == o.path))

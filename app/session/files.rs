@@ -13,16 +13,21 @@ impl Session {
 
     pub fn save(&mut self) {
         match self.doc.save() {
-            Ok(()) => self
+            Ok(None) => self
                 .notices
                 .info(format!("saved {}", self.doc.path().display())),
+            Ok(Some(other)) => self.notices.warn(format!(
+                "saved {}; another program had changed it since it was opened, and its version is kept as {}",
+                self.doc.path().display(),
+                other.display()
+            )),
             Err(e) => self.notices.error(format!("not saved: {e}")),
         }
     }
 
     pub fn save_as(&mut self, path: &Path) {
         match self.doc.save_as(path) {
-            Ok(()) => {
+            Ok(_) => {
                 // Files the lesson named before it moved stay the user's choice.
                 crate::lesson::trust::allow_its_files(
                     self.options.settings_file.as_deref(),
@@ -68,9 +73,9 @@ impl Session {
             }
         }
         lesson.metadata.title = Some(stem.to_string());
-        let loaded = LoadedLesson { path, lesson };
+        let mut loaded = LoadedLesson::new(path, lesson);
         match loaded.save() {
-            Ok(()) => self.open_path(&loaded.path),
+            Ok(_) => self.open_path(&loaded.path),
             Err(e) => self.notices.error(format!("cannot create the lesson: {e}")),
         }
     }

@@ -134,10 +134,7 @@ impl Session {
         };
         let recent = Recent::load(options.recent_file.clone());
         let model_dir = options.model.clone();
-        let empty = LoadedLesson {
-            path: options.lesson.clone(),
-            lesson: Lesson::new(),
-        };
+        let empty = LoadedLesson::new(options.lesson.clone(), Lesson::new());
         let mut session = Self {
             doc: Document::new(empty),
             vocab: Arc::new(vocab),

@@ -86,9 +86,23 @@ pub fn start_of_segment(
     options: &SimOptions,
 ) -> SegmentStart {
     let mut current = scene.clone();
+    let mut replayed = 0;
     for (i, steps) in segments.iter().take(n).enumerate() {
         if steps.trim().is_empty() {
             continue;
+        }
+        replayed += steps.split(',').count();
+        let max = crate::limits::REPLAY_STEPS;
+        if replayed > max {
+            return SegmentStart {
+                scene: current,
+                failure: Some(SegmentFailure {
+                    segment: i,
+                    reason: format!(
+                        "not replayed: the segments before it hold more than {max} steps, so the preview starts from the world the earlier ones leave"
+                    ),
+                }),
+            };
         }
         match run_segment(&current, robot, skills, vocab, steps, options) {
             Ok(next) => current = next,

@@ -421,8 +421,18 @@ pub(crate) fn fill_positions(
     }
     let pose = o.pose.isometry();
     let top = bottom + 0.9 * (rim - bottom);
-    let mut out = Vec::with_capacity(count as usize);
     let mut z = bottom + r * 1.05;
+    // What the container holds, layer by layer as filled below, is counted before anything
+    // is reserved: a count past it is refused without allocating for it.
+    let layers = if top >= z {
+        ((top - z) / spacing).floor() as usize + 1
+    } else {
+        0
+    };
+    if (count as usize) > layers.saturating_mul(layer.len()) {
+        return None;
+    }
+    let mut out = Vec::with_capacity(count as usize);
     'fill: loop {
         if z > top {
             return None;

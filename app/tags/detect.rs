@@ -41,7 +41,24 @@ pub fn load_image(path: &Path) -> Result<image::DynamicImage, TagError> {
             "{w}x{h} pixels; sous reads photos of 1 to {max} pixels a side"
         )));
     }
-    image::load_from_memory(&bytes).map_err(|e| bad(e.to_string()))
+    let most = crate::limits::IMAGE_MEGAPIXELS * 1_000_000;
+    if u64::from(w) * u64::from(h) > most {
+        return Err(bad(format!(
+            "{w}x{h} pixels, more than the {} megapixels sous reads of a photo",
+            crate::limits::IMAGE_MEGAPIXELS
+        )));
+    }
+    // What the decoder may allocate, metadata included (a PNG's compressed colour profile
+    // can inflate to gigabytes): the largest picture's pixels with room to spare.
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(max);
+    limits.max_image_height = Some(max);
+    limits.max_alloc = Some(crate::limits::IMAGE_DECODE_BYTES);
+    let mut reader = image::ImageReader::new(std::io::Cursor::new(&bytes))
+        .with_guessed_format()
+        .map_err(|e| bad(e.to_string()))?;
+    reader.limits(limits);
+    reader.decode().map_err(|e| bad(e.to_string()))
 }
 
 /// A tag found in an image.

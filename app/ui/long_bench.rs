@@ -102,11 +102,7 @@ pub fn write_long_lesson(video: &Path, segments: usize) -> anyhow::Result<PathBu
         .collect();
     let stem = video.file_stem().unwrap_or_default().to_string_lossy();
     let path = video.with_file_name(format!("{stem}.bench.lesson.json"));
-    LoadedLesson {
-        path: path.clone(),
-        lesson,
-    }
-    .save()?;
+    LoadedLesson::new(path.clone(), lesson).save()?;
     Ok(path)
 }
 

@@ -157,6 +157,7 @@ pub fn steps_ui(session: &Session, ui: &mut egui::Ui, out: &mut Outbox) {
         if ui
             .add(
                 egui::TextEdit::singleline(&mut caption)
+                    .char_limit(crate::limits::TEXT_CHARS)
                     .hint_text("what happens, in words")
                     .desired_width(f32::INFINITY),
             )
@@ -360,6 +361,7 @@ fn typed_steps_ui(
         .data(|d| d.get_temp(draft_id))
         .unwrap_or_else(|| current.to_string());
     let edit = egui::TextEdit::singleline(&mut text)
+        .char_limit(crate::limits::TEXT_CHARS)
         .hint_text("type the steps: pour milk bowl, put bowl")
         .desired_width(f32::INFINITY);
     let output = egui::CompletionPopup::new(id)

@@ -127,6 +127,7 @@ pub fn teacher_ui(session: &Session, ui: &mut egui::Ui, out: &mut Outbox) {
             let mut text = cue.text.clone();
             let edit = ui.add(
                 egui::TextEdit::multiline(&mut text)
+                    .char_limit(crate::limits::TEXT_CHARS)
                     .hint_text("what is said")
                     .desired_rows(2)
                     .desired_width(f32::INFINITY),

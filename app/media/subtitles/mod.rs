@@ -72,6 +72,22 @@ impl LineError {
     }
 }
 
+/// A cue's text within [`crate::limits::TEXT_CHARS`]: what everything after reading (the
+/// model's input, the player's overlay, the cue editor) may be given.
+fn check_cue_length(text: &str, line: usize) -> Result<(), LineError> {
+    let max = crate::limits::TEXT_CHARS;
+    let n = text.chars().count();
+    if n > max {
+        return Err(LineError::new(
+            line,
+            format!(
+                "the cue's text has {n} characters, more than a cue may have ({max}); split it into shorter cues"
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Parses subtitle text in the given format; `path` names the source in errors.
 pub fn parse(
     text: &str,

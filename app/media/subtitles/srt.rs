@@ -45,10 +45,12 @@ pub(super) fn parse(text: &str) -> Result<Vec<Cue>, LineError> {
             }
             i += 1;
         }
+        let text = cue_text(&lines[first..i]);
+        super::check_cue_length(&text, first + 1)?;
         cues.push(Cue {
             start_secs,
             end_secs,
-            text: cue_text(&lines[first..i]),
+            text,
         });
     }
     Ok(cues)

@@ -114,6 +114,7 @@ impl CartesianDmp {
         options: &FitOptions,
     ) -> Result<Self, DmpError> {
         check_demo(demo, n_weights)?;
+        options.check()?;
         if demo.dims() != 7 {
             return Err(DmpError::Argument(format!(
                 "a Cartesian demonstration has 7 columns after t (x, y, z, qw, qx, qy, qz), found {}",
@@ -170,7 +171,7 @@ impl CartesianDmp {
             params: p,
             position_weights: pos.weights,
             position_amplitude: pos.amplitude,
-            rotation_weights: ridge(&x, &f, options.regularization),
+            rotation_weights: ridge(&x, &f, options.regularization)?,
             start,
             goal: goal_pose,
         })

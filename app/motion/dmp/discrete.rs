@@ -22,6 +22,48 @@ pub struct DmpParams {
     pub overlap: f64,
 }
 
+impl DmpParams {
+    /// The gains must be positive, finite and of a size a DMP can have (the defaults are 25,
+    /// 6.25 and 4.6; a gain of 1e308 or below zero makes the rollout NaN), the overlap
+    /// between 0 and 1.
+    pub fn check(&self) -> Result<(), String> {
+        const MAX_GAIN: f64 = 1e4;
+        for (name, v) in [
+            ("alpha_y", self.alpha_y),
+            ("beta_y", self.beta_y),
+            ("alpha_z", self.alpha_z),
+        ] {
+            if !(v > 0.0 && v <= MAX_GAIN) {
+                return Err(format!(
+                    "params.{name} must be > 0 and at most {MAX_GAIN}, got {v}"
+                ));
+            }
+        }
+        if !(self.overlap > 0.0 && self.overlap < 1.0) {
+            return Err(format!(
+                "params.overlap must be between 0 and 1, got {}",
+                self.overlap
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl FitOptions {
+    /// The parameters' checks, and a regularisation that is a finite number >= 0 (a NaN
+    /// would never let the solver settle).
+    pub fn check(&self) -> Result<(), DmpError> {
+        self.params.check().map_err(DmpError::Argument)?;
+        let r = self.regularization;
+        if !(r.is_finite() && r >= 0.0) {
+            return Err(DmpError::Argument(format!(
+                "the regularization must be a finite number >= 0, got {r}"
+            )));
+        }
+        Ok(())
+    }
+}
+
 impl Default for DmpParams {
     fn default() -> Self {
         Self {
@@ -79,18 +121,38 @@ const MIN_AMPLITUDE: f64 = 1e-10;
 
 /// Least-squares weights `pinv(X X^T + lambda I) X F` (X: weights x samples, F: samples x dims),
 /// one row per dimension.
-pub(super) fn ridge(x: &DMatrix<f64>, f: &DMatrix<f64>, lambda: f64) -> Vec<Vec<f64>> {
+pub(super) fn ridge(
+    x: &DMatrix<f64>,
+    f: &DMatrix<f64>,
+    lambda: f64,
+) -> Result<Vec<Vec<f64>>, DmpError> {
     let n = x.nrows();
     let gram = x * x.transpose() + DMatrix::identity(n, n) * lambda;
-    let svd = gram.svd(true, true);
+    let overflow = || {
+        DmpError::Argument(
+            "the demonstration's values are too large to fit (the least-squares problem overflows)"
+                .into(),
+        )
+    };
+    // An SVD of infinities never settles: they are refused, and its iterations bounded.
+    if gram.iter().chain(f.iter()).any(|v| !v.is_finite()) {
+        return Err(overflow());
+    }
+    const MAX_SVD_ITERATIONS: usize = 10_000;
+    let svd = gram
+        .try_svd(true, true, f64::EPSILON, MAX_SVD_ITERATIONS)
+        .ok_or_else(overflow)?;
     let max_sv = svd.singular_values.max();
     let pinv = svd
         .pseudo_inverse(1e-15 * max_sv)
         .unwrap_or_else(|_| DMatrix::zeros(n, n));
     let w = pinv * x * f; // weights x dims
-    (0..w.ncols())
+    if w.iter().any(|v| !v.is_finite()) {
+        return Err(overflow());
+    }
+    Ok((0..w.ncols())
         .map(|d| w.column(d).iter().copied().collect())
-        .collect()
+        .collect())
 }
 
 /// The design matrix `z psi(z)` over the demonstration times.
@@ -140,6 +202,7 @@ impl Dmp {
         options: &FitOptions,
     ) -> Result<Self, DmpError> {
         check_demo(demo, n_weights)?;
+        options.check()?;
         let p = options.params;
         let t0 = demo.times[0];
         let times: Vec<f64> = demo.times.iter().map(|t| t - t0).collect();
@@ -172,7 +235,7 @@ impl Dmp {
             names: demo.names.clone(),
             execution_time: exec,
             params: p,
-            weights: ridge(&x, &f, options.regularization),
+            weights: ridge(&x, &f, options.regularization)?,
             start,
             goal,
             amplitude,
@@ -201,6 +264,13 @@ impl Dmp {
         if n < 2 || self.weights.iter().any(|w| w.len() != n) {
             return Err("every dimension needs the same number (>= 2) of weights".into());
         }
+        let max = crate::limits::DMP_WEIGHTS;
+        if n > max {
+            return Err(format!(
+                "{n} weights per dimension, more than a DMP may have ({max})"
+            ));
+        }
+        self.params.check()?;
         let numbers = self
             .weights
             .iter()

@@ -184,7 +184,50 @@ pub fn resolve_mesh(filename: &str, urdf_dir: &Path, package_paths: &[PathBuf]) 
     } else {
         urdf_dir.join(p)
     };
-    full.is_file().then_some(full)
+    if !full.is_file() {
+        return None;
+    }
+    if !mesh_inside(&full, urdf_dir) {
+        tracing::warn!(
+            "{}: the mesh '{}' lies outside the robot's folder and is not read (--allow-outside reads it)",
+            urdf_dir.display(),
+            crate::fsutil::excerpt(filename)
+        );
+        return None;
+    }
+    Some(full)
+}
+
+/// Whether a mesh named by path (not `package://`) lies where a robot's files may: in the
+/// URDF's folder tree, in the package around it (the nearest folder above holding a ROS
+/// `package.xml`), or in the folder above a `urdf/` folder (`robot/urdf/arm.urdf` naming
+/// `../meshes/link.stl`); links followed. A URDF from elsewhere cannot get `/etc/shadow`
+/// opened as a mesh. `--allow-outside` lifts the rule.
+fn mesh_inside(mesh: &Path, urdf_dir: &Path) -> bool {
+    if crate::paths::allow_outside() {
+        return true;
+    }
+    let Some(dir) = crate::paths::canonical(urdf_dir) else {
+        return false;
+    };
+    let mut roots = vec![dir.clone()];
+    if dir
+        .file_name()
+        .is_some_and(|n| n == "urdf" || n == "robots")
+        && let Some(up) = dir.parent()
+    {
+        roots.push(up.to_path_buf());
+    }
+    if let Some(package) = dir
+        .ancestors()
+        .take(6)
+        .find(|a| a.join("package.xml").is_file())
+    {
+        roots.push(package.to_path_buf());
+    }
+    roots
+        .iter()
+        .any(|root| crate::paths::resolves_inside(mesh, root))
 }
 
 /// Refuses XML nested deeper than `max_depth` before urdf-rs parses it recursively (a deep
@@ -247,6 +290,35 @@ impl Robot {
                 "robot".into(),
                 "it has no name (<robot name=\"...\">), which URDF requires".into(),
             ));
+        }
+        if urdf.links.is_empty() {
+            return Err(invalid(
+                "robot".into(),
+                "it has no link (urdfdom refuses such a file too)".into(),
+            ));
+        }
+        let finite = |element: &str, what: &str, values: &[f64]| {
+            if values.iter().all(|v| v.is_finite()) {
+                Ok(())
+            } else {
+                Err(invalid(
+                    element.to_string(),
+                    format!("its {what} must be finite numbers, got {values:?}"),
+                ))
+            }
+        };
+        for l in &urdf.links {
+            for v in &l.visual {
+                let element = format!("link '{}'", l.name);
+                finite(&element, "visual origin", &v.origin.xyz.0)?;
+                finite(&element, "visual origin", &v.origin.rpy.0)?;
+            }
+        }
+        for j in &urdf.joints {
+            let element = format!("joint '{}'", j.name);
+            finite(&element, "origin xyz", &j.origin.xyz.0)?;
+            finite(&element, "origin rpy", &j.origin.rpy.0)?;
+            finite(&element, "axis", &j.axis.xyz.0)?;
         }
         let max_links = crate::limits::ROBOT_LINKS;
         if urdf.links.len() > max_links {
