@@ -683,6 +683,25 @@ mod tests {
     };
 
     #[test]
+    fn a_failed_output_leaves_no_folder_and_a_folder_that_was_there_stays() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("a/b/c");
+        {
+            let made = OutputDir::create(&out).unwrap();
+            fs::write(out.join("half.npy"), b"x").unwrap();
+            drop(made);
+        }
+        assert!(!dir.path().join("a").exists());
+        let kept = OutputDir::create(&out).unwrap();
+        kept.keep();
+        assert!(out.is_dir());
+        // Already there: a failure leaves it, and what it held, alone.
+        fs::write(out.join("mine"), b"x").unwrap();
+        drop(OutputDir::create(&out).unwrap());
+        assert!(out.join("mine").is_file());
+    }
+
+    #[test]
     fn printed_text_has_its_control_characters_escaped() {
         assert_eq!(printable("take\tbowl"), "take\tbowl");
         assert_eq!(

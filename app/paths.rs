@@ -145,3 +145,31 @@ fn normalise(path: &Path) -> PathBuf {
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[cfg(unix)]
+    #[test]
+    fn a_link_is_inside_only_where_it_leads() {
+        let dir = tempfile::tempdir().unwrap();
+        let root = dir.path().join("library");
+        std::fs::create_dir_all(root.join("demos")).unwrap();
+        let secret = dir.path().join("secret");
+        std::fs::write(&secret, "x").unwrap();
+        std::fs::write(root.join("demos/own.csv"), "t,x").unwrap();
+        std::os::unix::fs::symlink(&secret, root.join("demos/out.csv")).unwrap();
+        std::os::unix::fs::symlink("own.csv", root.join("demos/in.csv")).unwrap();
+        std::os::unix::fs::symlink("loop", root.join("demos/loop")).unwrap();
+        assert!(resolves_inside(&root.join("demos/own.csv"), &root));
+        assert!(resolves_inside(&root.join("demos/in.csv"), &root));
+        assert!(!resolves_inside(&root.join("demos/out.csv"), &root));
+        assert!(!resolves_inside(&root.join("demos/loop"), &root));
+        // Not there: reading it gives its own error.
+        assert!(resolves_inside(&root.join("demos/none.csv"), &root));
+        // A folder that is a link out of the tree.
+        std::os::unix::fs::symlink(dir.path(), root.join("up")).unwrap();
+        assert!(!resolves_inside(&root.join("up/secret"), &root));
+    }
+}

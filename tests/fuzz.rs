@@ -15,6 +15,8 @@ use std::path::{Path, PathBuf};
 
 use arbtest::arbitrary::{Result as ArbResult, Unstructured};
 
+mod common;
+
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
@@ -603,4 +605,59 @@ fn fuzz_safetensors_headers() {
             .err()
             .map(|e| e.to_string())
     });
+}
+
+/// The studio opening mutated lessons (in a copy of a sample lesson's folder, so its media
+/// are there), as `sous studio` and `sous screenshot` open them: no panic, and a lesson that
+/// cannot be opened is a message naming it. Every fifth is also drawn, headless, as
+/// `sous screenshot` draws it (where the machine has a software or real GPU adapter).
+/// `SOUS_FUZZ_STUDIO_CASES` sets how many (default 20: each opens a studio).
+#[test]
+fn fuzz_studio_lessons_and_screenshots() {
+    use sous::ui::Studio;
+    use sous::ui::headless::HeadlessRenderer;
+    let vocab_lessons = lessons();
+    let seeds: Vec<Vec<u8>> = vocab_lessons
+        .iter()
+        .map(|l| read(&format!("assets/lessons/{l}/lesson.json")))
+        .collect();
+    let cases = env_u64("SOUS_FUZZ_STUDIO_CASES", 20);
+    let mut renderer = HeadlessRenderer::new().ok();
+    if renderer.is_none() {
+        eprintln!("no adapter: the mutants are opened but not drawn");
+    }
+    for i in 0..cases {
+        let random = (i.wrapping_add(7).wrapping_mul(0x9e37_79b9) as u32).max(1);
+        let seed = (u64::from(random) << 32) | u64::from(256 + (i % 16) as u32 * 64);
+        let mut mutant = None;
+        arbtest::arbtest(|u| {
+            let which = u.choose_index(seeds.len())?;
+            mutant = Some((which, mutate(&seeds[which], u)?));
+            Ok(())
+        })
+        .seed(seed)
+        .run();
+        let (which, data) = mutant.unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let folder = dir.path().join("lessons").join(&vocab_lessons[which]);
+        fs::create_dir_all(&folder).unwrap();
+        let source = root().join("assets/lessons").join(&vocab_lessons[which]);
+        for entry in fs::read_dir(&source).unwrap() {
+            let entry = entry.unwrap();
+            fs::copy(entry.path(), folder.join(entry.file_name())).unwrap();
+        }
+        fs::write(folder.join("lesson.json"), &data).unwrap();
+        let mut options = common::studio_options(&folder, None);
+        options.settings_file = Some(dir.path().join("settings.json"));
+        let mut studio = Studio::new(options);
+        if let Some(e) = &studio.session.open_error {
+            assert!(e.contains("lesson.json"), "case {i}: {e}");
+        }
+        if i % 5 == 0
+            && let Some(r) = renderer.as_mut()
+        {
+            let shot = r.screenshot(&mut studio, 640, 400, 2);
+            assert!(shot.is_ok(), "case {i}: {:?}", shot.err());
+        }
+    }
 }

@@ -702,3 +702,1015 @@ fn an_autosave_that_is_a_link_or_names_other_files_is_not_offered() {
     let offered = pending_autosave(&loaded, None).unwrap().unwrap();
     assert_eq!(offered.lesson.metadata.title.as_deref(), Some("edited"));
 }
+
+// ---- The campaign of 2026-12-24: each class of its findings as a case, every child's peak
+// memory measured (an address-space cap would also kill wgpu's and mimalloc's reservations,
+// which are not memory in use).
+
+/// How a child run ended.
+#[cfg(unix)]
+struct Measured {
+    code: Option<i32>,
+    stdout: String,
+    stderr: String,
+    secs: f64,
+    /// Peak resident memory, MB.
+    peak_mb: f64,
+}
+
+/// Runs sous with `args` (in `dir`, with its own settings), waits for it with `wait4` to
+/// read its peak resident memory, and kills it after `limit` seconds.
+#[cfg(unix)]
+fn measured(args: &[String], dir: &Path, limit: f64) -> Measured {
+    use std::os::unix::process::ExitStatusExt;
+    let out = tempfile::tempdir().unwrap();
+    let (o, e) = (out.path().join("out"), out.path().join("err"));
+    let started = Instant::now();
+    let child = std::process::Command::new(assert_cmd::cargo::cargo_bin("sous"))
+        .args(args)
+        .current_dir(root())
+        .env("XDG_CONFIG_HOME", dir.join("config"))
+        .env("XDG_DATA_HOME", dir.join("data"))
+        .stdin(std::process::Stdio::null())
+        .stdout(fs::File::create(&o).unwrap())
+        .stderr(fs::File::create(&e).unwrap())
+        .spawn()
+        .unwrap();
+    let pid = child.id() as libc::pid_t;
+    let mut status = 0;
+    // SAFETY: rusage is plain data that wait4 fills in.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    loop {
+        // SAFETY: waiting for our own child, with valid pointers.
+        let r = unsafe { libc::wait4(pid, &mut status, libc::WNOHANG, &mut usage) };
+        if r == pid {
+            break;
+        }
+        assert!(r == 0, "wait4 failed");
+        if started.elapsed().as_secs_f64() > limit {
+            // SAFETY: a signal to our own child.
+            unsafe { libc::kill(pid, libc::SIGKILL) };
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let status = std::process::ExitStatus::from_raw(status);
+    Measured {
+        code: status.code(),
+        stdout: fs::read_to_string(&o).unwrap_or_default(),
+        stderr: fs::read_to_string(&e).unwrap_or_default(),
+        secs: started.elapsed().as_secs_f64(),
+        // Linux gives kilobytes.
+        peak_mb: usage.ru_maxrss as f64 / 1024.0,
+    }
+}
+
+/// Runs `args`: it must end (exit 0 or 1, never a signal or a panic) within the time a
+/// loaded debug build needs, under 1 GB of memory, with a short stderr holding `expect`.
+#[cfg(unix)]
+#[track_caller]
+fn bounded(args: &[String], expect: &[&str], dir: &Path) -> Measured {
+    let m = measured(args, dir, 120.0);
+    let what = format!("{args:.200?}");
+    assert!(
+        matches!(m.code, Some(0 | 1)),
+        "{what}: ended with {:?} after {:.1} s, {:.0} MB:\n{}",
+        m.code,
+        m.secs,
+        m.peak_mb,
+        m.stderr
+    );
+    assert!(!m.stderr.contains("panicked"), "{what}: {}", m.stderr);
+    assert!(
+        m.stderr.len() < 4_000,
+        "{what}: {} bytes of stderr",
+        m.stderr.len()
+    );
+    assert!(
+        m.peak_mb < 1024.0,
+        "{what}: {:.0} MB at its peak",
+        m.peak_mb
+    );
+    // Release builds take well under 10 s (docs/limits.md); a debug build on a loaded CI
+    // machine is allowed more.
+    assert!(m.secs < 60.0, "{what}: {:.1} s", m.secs);
+    for e in expect {
+        assert!(
+            m.stderr.contains(e),
+            "{what}: stderr lacks {e:?}:\n{}",
+            m.stderr
+        );
+    }
+    m
+}
+
+/// A lesson folder with `lesson.json` made of `json`.
+fn lesson_dir(dir: &Path, name: &str, json: serde_json::Value) -> PathBuf {
+    let lesson = dir.join(name);
+    fs::create_dir_all(&lesson).unwrap();
+    fs::write(lesson.join("lesson.json"), json.to_string()).unwrap();
+    lesson
+}
+
+fn one_segment(extra: serde_json::Value) -> serde_json::Value {
+    let mut segment =
+        serde_json::json!({"start_secs": 0.0, "end_secs": 10.0, "steps": [{"step": "put bowl"}]});
+    for (k, v) in extra.as_object().unwrap() {
+        segment[k] = v.clone();
+    }
+    serde_json::json!({"format": "sous.lesson/1", "segments": [segment]})
+}
+
+/// The cereal video with its `mvhd` duration rewritten to 2^32 - 1 s (timescale 1).
+fn video_claiming_136_years(path: &Path) {
+    let mut bytes = fs::read(root().join("assets/lessons/cereal/cereal.mp4")).unwrap();
+    let at = bytes.windows(4).position(|w| w == b"mvhd").unwrap();
+    bytes[at + 16..at + 20].copy_from_slice(&1u32.to_be_bytes());
+    bytes[at + 20..at + 24].copy_from_slice(&u32::MAX.to_be_bytes());
+    fs::write(path, bytes).unwrap();
+}
+
+#[cfg(unix)]
+#[test]
+fn lessons_within_the_limits_end_with_a_message_not_out_of_memory() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // One 15 MB cue (the subtitle file is within its size limit).
+    let big = lesson_dir(
+        d,
+        "big-cue",
+        serde_json::json!({"format": "sous.lesson/1", "subtitles": "subtitles.srt",
+            "segments": [{"start_secs": 0.0, "end_secs": 10.0}]}),
+    );
+    fs::write(
+        big.join("subtitles.srt"),
+        format!(
+            "1\n00:00:00,000 --> 00:00:10,000\n{}\n",
+            "pour milk ".repeat(1_500_000)
+        ),
+    )
+    .unwrap();
+    bounded(
+        &args(&["generate", "--lesson", &s(&big), "--no-task-knowledge"]),
+        &[
+            "subtitles.srt",
+            "line 3",
+            "more than a cue may have (16384)",
+        ],
+        d,
+    );
+    bounded(
+        &args(&[
+            "screenshot",
+            &s(&big),
+            "--size",
+            "800x500",
+            "--out",
+            &s(&d.join("a.png")),
+        ]),
+        &[],
+        d,
+    );
+    // The same through a segment's own subtitle, and a 10 MB caption (once a panic in wgpu).
+    for (name, field, chars) in [
+        ("subtitle", "subtitle", 15_000_000),
+        ("caption", "caption", 10_000_000),
+    ] {
+        let lesson = lesson_dir(
+            d,
+            name,
+            one_segment(serde_json::json!({ field: "a".repeat(chars) })),
+        );
+        bounded(
+            &args(&["lesson", "info", &s(&lesson)]),
+            &[
+                &format!("segments[0].{field}"),
+                "more than a lesson's text may have",
+            ],
+            d,
+        );
+        let m = bounded(
+            &args(&["screenshot", &s(&lesson), "--out", &s(&d.join("b.png"))]),
+            &["more than a lesson's text may have"],
+            d,
+        );
+        assert_eq!(m.code, Some(1));
+    }
+    // Segment times of a billion seconds, and of 1e300.
+    for (name, start, end) in [("late", 0.0, 1e9), ("later", 1e299, 1e300)] {
+        let lesson = lesson_dir(
+            d,
+            name,
+            serde_json::json!({"format": "sous.lesson/1",
+                "segments": [{"start_secs": start, "end_secs": end, "steps": [{"step": "put bowl"}]}]}),
+        );
+        let m = bounded(
+            &args(&["lesson", "info", &s(&lesson)]),
+            &["later than a lesson's times may be"],
+            d,
+        );
+        assert_eq!(m.code, Some(1));
+        bounded(
+            &args(&["screenshot", &s(&lesson), "--out", &s(&d.join("c.png"))]),
+            &["later than a lesson's times may be"],
+            d,
+        );
+    }
+    // An MP4 whose header says it lasts 2^32 - 1 s, alone and as a lesson's video.
+    let video = d.join("forever.mp4");
+    video_claiming_136_years(&video);
+    let out = d.join("features");
+    bounded(
+        &args(&[
+            "features",
+            "extract",
+            "--video",
+            &s(&video),
+            "--out",
+            &s(&out),
+        ]),
+        &["forever.mp4", "a damaged header"],
+        d,
+    );
+    assert!(!out.exists(), "a failed extraction left its folder");
+    let lesson = lesson_dir(
+        d,
+        "forever",
+        serde_json::json!({"format": "sous.lesson/1", "video": "forever.mp4",
+            "segments": [{"start_secs": 0.0, "end_secs": 10.0}]}),
+    );
+    fs::copy(&video, lesson.join("forever.mp4")).unwrap();
+    bounded(
+        &args(&["generate", "--lesson", &s(&lesson), "--no-task-knowledge"]),
+        &["a damaged header"],
+        d,
+    );
+    bounded(
+        &args(&["screenshot", &s(&lesson), "--out", &s(&d.join("d.png"))]),
+        &[],
+        d,
+    );
+    // A billion particles: refused before anything is reserved for them.
+    let scenes = d.join("project/scenes");
+    fs::create_dir_all(&scenes).unwrap();
+    let mut scene: serde_json::Value = serde_json::from_str(
+        &fs::read_to_string(root().join("assets/scenes/kitchen.json")).unwrap(),
+    )
+    .unwrap();
+    for o in scene["objects"].as_array_mut().unwrap() {
+        if o.get("contents").is_some() {
+            o["contents"]["particles"] = serde_json::json!(1_000_000_000u32);
+        }
+    }
+    scene["robot"]["urdf"] = serde_json::json!(s(&root().join("assets/robots/sous_arm.urdf")));
+    let crowded = scenes.join("crowded.json");
+    fs::write(&crowded, scene.to_string()).unwrap();
+    let plan = d.join("plan.json");
+    sous()
+        .args([
+            "plan",
+            "--scene",
+            "assets/scenes/kitchen.json",
+            "--task",
+            "cereal",
+            "--out",
+            &s(&plan),
+        ])
+        .current_dir(root())
+        .assert()
+        .success();
+    bounded(
+        &args(&[
+            "simulate",
+            "--scene",
+            &s(&crowded),
+            "--plan",
+            &s(&plan),
+            "--allow-outside",
+        ]),
+        &["cannot hold 1000000000 particles"],
+        d,
+    );
+    bounded(
+        &args(&[
+            "simulate",
+            "--scene",
+            "assets/scenes/kitchen.json",
+            "--plan",
+            &s(&plan),
+            "--particles",
+            "1000000000",
+        ]),
+        &["cannot hold 1000000000 particles"],
+        d,
+    );
+    // A caption file with one 4 MB line.
+    let captions = d.join("captions.txt");
+    fs::write(&captions, format!("{}\n", "the ".repeat(1_000_000))).unwrap();
+    bounded(
+        &args(&[
+            "metrics",
+            "--captions",
+            "--hyp",
+            &s(&captions),
+            "--ref",
+            &s(&captions),
+        ]),
+        &["captions.txt", "line 1", "more than a line may have"],
+        d,
+    );
+    // A window larger than any texture.
+    bounded(
+        &args(&[
+            "screenshot",
+            "assets/lessons/cereal",
+            "--size",
+            "100000x100000",
+            "--out",
+            &s(&d.join("e.png")),
+        ]),
+        &["at most 8192 pixels"],
+        d,
+    );
+}
+
+#[cfg(unix)]
+#[test]
+fn links_out_of_a_library_or_lesson_folder_get_nothing_read_or_quoted() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let secret = d.join("credentials");
+    fs::write(&secret, "https://user:TOKEN-1234567890@example.com\n").unwrap();
+    // A demonstration that is a link to a file outside the skill library, and a demos/
+    // folder that is a link.
+    for case in ["file", "folder"] {
+        let skills = d.join(format!("skills-{case}"));
+        copy_tree(&root().join("assets/skills"), &skills);
+        if case == "file" {
+            fs::remove_file(skills.join("demos/reach.csv")).unwrap();
+            std::os::unix::fs::symlink(&secret, skills.join("demos/reach.csv")).unwrap();
+        } else {
+            let outside = d.join("outside-demos");
+            fs::rename(skills.join("demos"), &outside).unwrap();
+            fs::remove_file(outside.join("reach.csv")).unwrap();
+            fs::copy(&secret, outside.join("reach.csv")).unwrap();
+            std::os::unix::fs::symlink(&outside, skills.join("demos")).unwrap();
+        }
+        let m = bounded(
+            &args(&[
+                "plan",
+                "--scene",
+                "assets/scenes/kitchen.json",
+                "--skills",
+                &s(&skills),
+                "--task",
+                "cereal",
+                "--out",
+                &s(&d.join("p.json")),
+            ]),
+            &["reach.csv", "outside the skill library's folder"],
+            d,
+        );
+        assert_eq!(m.code, Some(1));
+        assert!(!m.stderr.contains("TOKEN"), "{case}: {}", m.stderr);
+    }
+    // A lesson folder whose lesson.json is a link to a JSON file elsewhere: its values are
+    // not quoted.
+    let other = d.join("other.json");
+    fs::write(
+        &other,
+        r#"{"format": "sous.lesson/1", "segments": "TOKEN-1234567890"}"#,
+    )
+    .unwrap();
+    let lesson = d.join("linked-lesson");
+    fs::create_dir_all(&lesson).unwrap();
+    std::os::unix::fs::symlink(&other, lesson.join("lesson.json")).unwrap();
+    let m = bounded(
+        &args(&["lesson", "info", &s(&lesson)]),
+        &["lesson.json", "outside the lesson's folder"],
+        d,
+    );
+    assert_eq!(m.code, Some(1));
+    assert!(!m.stderr.contains("TOKEN"), "{}", m.stderr);
+    // A mesh named by an absolute path outside the robot's folder is not opened.
+    let robot = d.join("robot");
+    fs::create_dir_all(&robot).unwrap();
+    let urdf = fs::read_to_string(root().join("assets/robots/sous_arm.urdf")).unwrap();
+    let with_mesh = urdf.replacen(
+        "<geometry>",
+        &format!(
+            "<geometry><mesh filename=\"{}\"/></geometry><geometry>",
+            s(&secret)
+        ),
+        1,
+    );
+    // Only the first visual gets the mesh; the rest of the robot is as it was.
+    let with_mesh = with_mesh.replacen(
+        "</geometry><geometry>",
+        "</geometry></visual><visual><geometry>",
+        1,
+    );
+    fs::write(robot.join("arm.urdf"), with_mesh).unwrap();
+    let m = measured(
+        &args(&["robot", "info", "--urdf", &s(&robot.join("arm.urdf"))]),
+        d,
+        60.0,
+    );
+    assert_eq!(m.code, Some(0), "{}", m.stderr);
+    assert!(
+        m.stderr
+            .contains("lies outside the robot's folder and is not read"),
+        "{}",
+        m.stderr
+    );
+    assert!(
+        !m.stderr.contains("TOKEN") && !m.stdout.contains("TOKEN"),
+        "{}",
+        m.stderr
+    );
+}
+
+fn copy_tree(from: &Path, to: &Path) {
+    fs::create_dir_all(to).unwrap();
+    for entry in fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            copy_tree(&entry.path(), &target);
+        } else {
+            fs::copy(entry.path(), target).unwrap();
+        }
+    }
+}
+
+/// A character device like /dev/null (1, 3) at `path`, made inside a temporary folder;
+/// `false` where the container does not allow it (not root, or no CAP_MKNOD).
+#[cfg(unix)]
+fn mknod_null(path: &Path) -> bool {
+    std::process::Command::new("mknod")
+        .arg(path)
+        .args(["c", "1", "3"])
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+#[cfg(unix)]
+#[test]
+fn writers_never_replace_a_pipe_or_a_device() {
+    use std::os::unix::fs::FileTypeExt;
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let fifo = d.join("fifo");
+    mkfifo(&fifo);
+    let device = d.join("null");
+    let have_device = mknod_null(&device);
+    if !have_device {
+        eprintln!("skipped the device cases: mknod is not allowed here");
+    }
+    let plan = d.join("plan.json");
+    sous()
+        .args([
+            "plan",
+            "--scene",
+            "assets/scenes/kitchen.json",
+            "--task",
+            "cereal",
+            "--out",
+            &s(&plan),
+        ])
+        .current_dir(root())
+        .assert()
+        .success();
+    let demo = d.join("demo.csv");
+    let mut csv = String::from("t,x\n");
+    for i in 0..=100 {
+        csv.push_str(&format!(
+            "{},{}\n",
+            i as f64 / 100.0,
+            (i * i) as f64 / 10_000.0
+        ));
+    }
+    fs::write(&demo, csv).unwrap();
+    let dmp = d.join("dmp.json");
+    sous()
+        .args([
+            "dmp",
+            "fit",
+            "--demo",
+            &s(&demo),
+            "--weights",
+            "10",
+            "--out",
+            &s(&dmp),
+        ])
+        .assert()
+        .success();
+    let mut targets = vec![fifo.clone()];
+    if have_device {
+        targets.push(device.clone());
+    }
+    for target in &targets {
+        let t = s(target);
+        let writers: Vec<Vec<String>> = vec![
+            args(&[
+                "subtitles",
+                "assets/lessons/cereal/subtitles.srt",
+                "--to",
+                "vtt",
+                "--out",
+                &t,
+            ]),
+            args(&["lesson", "export", "assets/lessons/cereal", "--out", &t]),
+            args(&[
+                "plan",
+                "--scene",
+                "assets/scenes/kitchen.json",
+                "--task",
+                "cereal",
+                "--out",
+                &t,
+            ]),
+            args(&[
+                "render",
+                "--scene",
+                "assets/scenes/kitchen.json",
+                "--size",
+                "64x64",
+                "--out",
+                &t,
+            ]),
+            args(&[
+                "render",
+                "--scene",
+                "assets/scenes/kitchen.json",
+                "--plan",
+                &s(&plan),
+                "--size",
+                "64x64",
+                "--fps",
+                "5",
+                "--to",
+                "0.4",
+                "--video",
+                &t,
+            ]),
+            args(&[
+                "media",
+                "frame",
+                "assets/lessons/cereal/cereal.mp4",
+                "--at",
+                "1",
+                "--out",
+                &t,
+            ]),
+            args(&["dmp", "rollout", "--dmp", &s(&dmp), "--out", &t]),
+        ];
+        for w in writers {
+            let m = bounded(&w, &["not a regular file"], d);
+            assert_eq!(m.code, Some(1), "{w:?}");
+            let kind = fs::symlink_metadata(target).unwrap().file_type();
+            assert!(
+                kind.is_fifo() || kind.is_char_device(),
+                "{w:?} replaced {t} with a regular file"
+            );
+        }
+    }
+}
+
+#[cfg(unix)]
+#[test]
+fn work_that_no_input_can_finish_is_refused_at_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let steps = vec!["put bowl"; 1000].join(", ");
+    bounded(
+        &args(&[
+            "plan",
+            "--scene",
+            "assets/scenes/kitchen.json",
+            "--steps",
+            &steps,
+            "--out",
+            &s(&d.join("x.json")),
+        ]),
+        &["1000 steps, more than one plan may hold (500"],
+        d,
+    );
+    // A lesson of 10,000 segments, and one of 1,000 steps in a segment.
+    let project = d.join("project");
+    copy_tree(&root().join("assets/scenes"), &project.join("scenes"));
+    copy_tree(&root().join("assets/robots"), &project.join("robots"));
+    let many: Vec<serde_json::Value> = (0..10_000)
+        .map(|i| serde_json::json!({"start_secs": i, "end_secs": i + 1, "steps": [{"step": "put bowl"}]}))
+        .collect();
+    let lesson = lesson_dir(
+        &project.join("lessons"),
+        "many",
+        serde_json::json!({"format": "sous.lesson/1", "scene": "../../scenes/kitchen.json", "segments": many}),
+    );
+    bounded(
+        &args(&[
+            "plan",
+            "--lesson",
+            &s(&lesson),
+            "--out",
+            &s(&d.join("y.json")),
+        ]),
+        &["10000 segments, more than a lesson may have"],
+        d,
+    );
+    bounded(
+        &args(&[
+            "screenshot",
+            &s(&lesson),
+            "--segment",
+            "5000",
+            "--out",
+            &s(&d.join("y.png")),
+        ]),
+        &["more than a lesson may have"],
+        d,
+    );
+    let steps: Vec<serde_json::Value> = (0..1000)
+        .map(|_| serde_json::json!({"step": "put bowl"}))
+        .collect();
+    let lesson = lesson_dir(
+        &project.join("lessons"),
+        "long",
+        serde_json::json!({"format": "sous.lesson/1", "scene": "../../scenes/kitchen.json",
+            "segments": [{"start_secs": 0, "end_secs": 60, "steps": steps}]}),
+    );
+    bounded(
+        &args(&["screenshot", &s(&lesson), "--out", &s(&d.join("z.png"))]),
+        &["1000 steps, more than a segment may have"],
+        d,
+    );
+    // A NaN regularisation (the solver never settled), and a clip to 1e9 s.
+    let demo = d.join("ok.csv");
+    let mut csv = String::from("t,x\n");
+    for i in 0..=100 {
+        csv.push_str(&format!(
+            "{},{}\n",
+            i as f64 / 100.0,
+            (i * i) as f64 / 10_000.0
+        ));
+    }
+    fs::write(&demo, csv).unwrap();
+    bounded(
+        &args(&[
+            "dmp",
+            "fit",
+            "--demo",
+            &s(&demo),
+            "--weights",
+            "10",
+            "--regularization",
+            "NaN",
+            "--out",
+            &s(&d.join("o.json")),
+        ]),
+        &["regularization must be a finite number"],
+        d,
+    );
+    let plan = d.join("plan.json");
+    sous()
+        .args([
+            "plan",
+            "--scene",
+            "assets/scenes/kitchen.json",
+            "--task",
+            "cereal",
+            "--out",
+            &s(&plan),
+        ])
+        .current_dir(root())
+        .assert()
+        .success();
+    bounded(
+        &args(&[
+            "render",
+            "--scene",
+            "assets/scenes/kitchen.json",
+            "--plan",
+            &s(&plan),
+            "--size",
+            "64x64",
+            "--fps",
+            "240",
+            "--to",
+            "1e9",
+            "--video",
+            &s(&d.join("v.mp4")),
+        ]),
+        &["a clip may go on at most 60 s past its end"],
+        d,
+    );
+}
+
+#[cfg(unix)]
+#[test]
+fn two_writers_of_one_lesson_keep_the_lesson_as_it_was() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let lesson = d.join("cereal");
+    copy_tree(&root().join("assets/lessons/cereal"), &lesson);
+    // Without its scene (outside this copy's folder); generating needs only the media.
+    let file = lesson.join("lesson.json");
+    let mut json: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(&file).unwrap()).unwrap();
+    json.as_object_mut().unwrap().remove("scene");
+    let original = serde_json::to_string_pretty(&json).unwrap();
+    for round in 0..3 {
+        fs::write(&file, &original).unwrap();
+        for entry in fs::read_dir(&lesson).unwrap() {
+            let name = entry.unwrap().file_name().to_string_lossy().into_owned();
+            if name.ends_with(".bak") || name.contains(".conflict-") {
+                fs::remove_file(lesson.join(name)).unwrap();
+            }
+        }
+        let runs: Vec<_> = [
+            args(&[
+                "generate",
+                "--lesson",
+                &s(&lesson),
+                "--overwrite",
+                "--no-task-knowledge",
+                "-q",
+            ]),
+            args(&[
+                "generate",
+                "--lesson",
+                &s(&lesson),
+                "--overwrite",
+                "--beam",
+                "4",
+                "-q",
+            ]),
+        ]
+        .into_iter()
+        .map(|a| {
+            let d = d.to_path_buf();
+            std::thread::spawn(move || measured(&a, &d, 300.0))
+        })
+        .collect();
+        for run in runs {
+            let m = run.join().unwrap();
+            assert_eq!(m.code, Some(0), "round {round}: {}", m.stderr);
+        }
+        // The lesson as it was is in one of the files beside it, whichever save came first.
+        let kept: Vec<String> = fs::read_dir(&lesson)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| fs::read_to_string(p).is_ok_and(|t| t == original))
+            .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+            .collect();
+        assert!(
+            !kept.is_empty(),
+            "round {round}: the original lesson is in no file"
+        );
+        sous::lesson::LoadedLesson::load_with_settings(&lesson, None).unwrap();
+    }
+}
+
+#[cfg(unix)]
+#[test]
+fn renders_and_failed_outputs_leave_nothing_behind() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let plan = d.join("plan.json");
+    sous()
+        .args([
+            "plan",
+            "--scene",
+            "assets/scenes/kitchen.json",
+            "--task",
+            "cereal",
+            "--out",
+            &s(&plan),
+        ])
+        .current_dir(root())
+        .assert()
+        .success();
+    // What a killed render left: its part file, which nobody holds any more.
+    let video = d.join("out.mp4");
+    let stale = d.join(".out.mp4.AbC123.part");
+    fs::write(&stale, b"half a video").unwrap();
+    let render = args(&[
+        "render",
+        "--scene",
+        "assets/scenes/kitchen.json",
+        "--plan",
+        &s(&plan),
+        "--size",
+        "64x64",
+        "--fps",
+        "5",
+        "--to",
+        "0.4",
+        "--video",
+        &s(&video),
+    ]);
+    let m = bounded(&render, &[], d);
+    assert_eq!(m.code, Some(0), "{}", m.stderr);
+    assert!(video.is_file());
+    assert!(
+        !stale.exists(),
+        "a killed render's part file survived the next render"
+    );
+    // A full disk is reported as soon as ffmpeg cannot write, not after every frame: a
+    // small tmpfs, where this machine lets root mount one.
+    let tiny = d.join("tiny");
+    fs::create_dir(&tiny).unwrap();
+    let mounted = std::process::Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=8k", "tmpfs"])
+        .arg(&tiny)
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if mounted {
+        let full = args(&[
+            "render",
+            "--scene",
+            "assets/scenes/kitchen.json",
+            "--plan",
+            &s(&plan),
+            "--size",
+            "320x180",
+            "--fps",
+            "30",
+            "--to",
+            "3",
+            "--video",
+            &s(&tiny.join("v.mp4")),
+        ]);
+        let m = measured(&full, d, 300.0);
+        let left: Vec<_> = fs::read_dir(&tiny)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        let _ = std::process::Command::new("umount").arg(&tiny).status();
+        assert_eq!(m.code, Some(1), "{}", m.stderr);
+        assert!(m.stderr.contains("No space left on device"), "{}", m.stderr);
+        assert!(left.is_empty(), "a failed render left {left:?}");
+    } else {
+        eprintln!("skipped the full-disk case: mounting a tmpfs is not allowed here");
+    }
+}
+
+#[cfg(unix)]
+#[test]
+fn what_files_say_is_printed_escaped_and_quoted_short() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // Terminal escapes in a title, a subtitle and a cue are printed escaped.
+    let lesson = lesson_dir(
+        d,
+        "escapes",
+        serde_json::json!({"format": "sous.lesson/1", "subtitles": "s.srt",
+            "metadata": {"title": "Cereal\u{1b}]0;owned\u{7}\u{1b}[2J"},
+            "segments": [{"start_secs": 0, "end_secs": 2, "subtitle": "take\u{9b}31m the bowl\r"}]}),
+    );
+    fs::write(
+        lesson.join("s.srt"),
+        "1\n00:00:00,000 --> 00:00:02,000\nhi\u{1b}[31m there\n",
+    )
+    .unwrap();
+    let m = bounded(&args(&["lesson", "info", &s(&lesson)]), &[], d);
+    assert_eq!(m.code, Some(0), "{}", m.stderr);
+    assert!(
+        !m.stdout.contains('\u{1b}') && !m.stdout.contains('\u{9b}') && !m.stdout.contains('\r')
+    );
+    assert!(m.stdout.contains("\\u{1b}[2J"), "{}", m.stdout);
+    let m = bounded(&args(&["subtitles", &s(&lesson.join("s.srt"))]), &[], d);
+    assert!(
+        !m.stdout.contains('\u{1b}') && m.stdout.contains("\\u{1b}[31m"),
+        "{}",
+        m.stdout
+    );
+    // serde's messages quote at most an excerpt of a value.
+    let long = "x".repeat(500);
+    let lesson = lesson_dir(
+        d,
+        "quoted",
+        serde_json::json!({"format": "sous.lesson/1", "segments": long}),
+    );
+    let m = bounded(&args(&["lesson", "info", &s(&lesson)]), &["segments"], d);
+    assert!(!m.stderr.contains(&"x".repeat(81)), "{}", m.stderr);
+    // A lesson.json that is a FIFO, or a link to itself, says what it is.
+    let fifo_lesson = d.join("fifo-lesson");
+    fs::create_dir(&fifo_lesson).unwrap();
+    mkfifo(&fifo_lesson.join("lesson.json"));
+    bounded(
+        &args(&["lesson", "info", &s(&fifo_lesson)]),
+        &["a pipe, socket or device"],
+        d,
+    );
+    let looping = d.join("loop-lesson");
+    fs::create_dir(&looping).unwrap();
+    std::os::unix::fs::symlink("lesson.json", looping.join("lesson.json")).unwrap();
+    bounded(
+        &args(&["lesson", "info", &s(&looping)]),
+        &["leads to no file"],
+        d,
+    );
+    // A subtitle longer than the model reads: cut, with a warning naming the segment.
+    let words: Vec<&str> = ["pour", "milk"].into_iter().cycle().take(3000).collect();
+    let lesson = lesson_dir(
+        d,
+        "wordy",
+        serde_json::json!({"format": "sous.lesson/1",
+            "segments": [{"start_secs": 0, "end_secs": 2, "subtitle": words.join(" ")}]}),
+    );
+    let m = bounded(
+        &args(&[
+            "generate",
+            "--lesson",
+            &s(&lesson),
+            "--no-task-knowledge",
+            "--overwrite",
+        ]),
+        &["segment 1", "the model reads the first 2048 words"],
+        d,
+    );
+    assert_eq!(m.code, Some(0), "{}", m.stderr);
+    // Robots: NaN origins and an empty robot are refused.
+    let urdf = fs::read_to_string(root().join("assets/robots/sous_arm.urdf")).unwrap();
+    let at = urdf.find("<joint").unwrap();
+    let origin = at + urdf[at..].find("<origin").unwrap();
+    let end = origin + urdf[origin..].find("/>").unwrap();
+    let nan = format!(
+        "{}<origin xyz=\"NaN 0 0\" rpy=\"0 0 0\"{}",
+        &urdf[..origin],
+        &urdf[end..]
+    );
+    fs::write(d.join("nan.urdf"), nan).unwrap();
+    bounded(
+        &args(&["robot", "info", "--urdf", &s(&d.join("nan.urdf"))]),
+        &["must be finite"],
+        d,
+    );
+    fs::write(d.join("empty.urdf"), "<robot name=\"empty\"/>").unwrap();
+    bounded(
+        &args(&["robot", "info", "--urdf", &s(&d.join("empty.urdf"))]),
+        &["no link"],
+        d,
+    );
+    // DMPs with more weights than a DMP may have, or a gain that makes the rollout NaN.
+    let demo = d.join("ok.csv");
+    let mut csv = String::from("t,x\n");
+    for i in 0..=100 {
+        csv.push_str(&format!(
+            "{},{}\n",
+            i as f64 / 100.0,
+            (i * i) as f64 / 10_000.0
+        ));
+    }
+    fs::write(&demo, csv).unwrap();
+    let dmp = d.join("dmp.json");
+    sous()
+        .args([
+            "dmp",
+            "fit",
+            "--demo",
+            &s(&demo),
+            "--weights",
+            "10",
+            "--out",
+            &s(&dmp),
+        ])
+        .assert()
+        .success();
+    let fitted: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(&dmp).unwrap()).unwrap();
+    let mut wide = fitted.clone();
+    wide["weights"] = serde_json::json!([vec![0.0; 100_000]]);
+    fs::write(d.join("wide.json"), wide.to_string()).unwrap();
+    bounded(
+        &args(&[
+            "dmp",
+            "rollout",
+            "--dmp",
+            &s(&d.join("wide.json")),
+            "--out",
+            &s(&d.join("r.csv")),
+        ]),
+        &["more than a DMP may have (500)"],
+        d,
+    );
+    let mut gain = fitted;
+    gain["params"]["alpha_z"] = serde_json::json!(-1e308);
+    fs::write(d.join("gain.json"), gain.to_string()).unwrap();
+    bounded(
+        &args(&[
+            "dmp",
+            "rollout",
+            "--dmp",
+            &s(&d.join("gain.json")),
+            "--out",
+            &s(&d.join("r.csv")),
+        ]),
+        &["alpha_z must be > 0"],
+        d,
+    );
+    assert!(!d.join("r.csv").exists());
+}

@@ -54,7 +54,7 @@ fn kill_after(mut child: Child, delay: Duration) {
 /// The next save of the lesson (as the studio opens and saves it) leaves nothing behind.
 #[track_caller]
 fn next_save_cleans_up(dir: &Path) {
-    let loaded = LoadedLesson::load_with_settings(dir, None).unwrap();
+    let mut loaded = LoadedLesson::load_with_settings(dir, None).unwrap();
     loaded.save().unwrap();
     assert_eq!(
         temps(dir),

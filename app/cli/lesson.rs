@@ -432,7 +432,14 @@ pub fn run(cmd: LessonCommand) -> anyhow::Result<()> {
                 missing_files: loaded
                     .missing_files()
                     .into_iter()
-                    .map(|(field, p)| format!("{field}: {}", p.display()))
+                    .map(|(field, p)| {
+                        let what = if p.exists() {
+                            " (not a regular file)"
+                        } else {
+                            ""
+                        };
+                        format!("{field}: {}{what}", p.display())
+                    })
                     .collect(),
             };
             if json {

@@ -671,13 +671,14 @@ impl LoadedLesson {
             .collect()
     }
 
-    /// Files the lesson names that are not on disk, as (field, path).
+    /// Files the lesson names that are not on disk as regular files (missing, or a folder,
+    /// FIFO or device, which sous does not read), as (field, path).
     pub fn missing_files(&self) -> Vec<(&'static str, PathBuf)> {
         self.lesson
             .files()
             .into_iter()
             .filter_map(|(field, rel)| rel.map(|r| (field, self.resolve(r))))
-            .filter(|(_, p)| !p.exists())
+            .filter(|(_, p)| !p.is_file())
             .collect()
     }
 }
@@ -700,6 +701,42 @@ mod tests {
 
     fn load(text: &str) -> Result<Lesson, LessonError> {
         Lesson::from_json(text, Path::new("dir/lesson.json"))
+    }
+
+    #[test]
+    fn a_save_after_another_writers_keeps_both_versions_and_the_original() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join(LESSON_FILE);
+        std::fs::write(&path, GOOD).unwrap();
+        let original = std::fs::read_to_string(&path).unwrap();
+        let mut studio = LoadedLesson::load_unchecked(dir.path()).unwrap();
+        let mut cli = LoadedLesson::load_unchecked(dir.path()).unwrap();
+        cli.lesson.metadata.title = Some("from the command line".into());
+        assert_eq!(cli.save().unwrap(), None);
+        studio.lesson.metadata.title = Some("from the studio".into());
+        let kept = studio.save().unwrap().expect("the other version is kept");
+        let name = kept.file_name().unwrap().to_string_lossy().into_owned();
+        assert!(
+            name.starts_with("lesson.conflict-") && name.ends_with(".json"),
+            "{name}"
+        );
+        let read = |p: &Path| std::fs::read_to_string(p).unwrap();
+        assert!(read(&kept).contains("from the command line"));
+        assert!(read(&path).contains("from the studio"));
+        // The lesson as it was before either is still the backup.
+        assert_eq!(read(&crate::fsutil::backup_path(&path)), original);
+        // The studio's next save is its own again: no conflict.
+        studio.lesson.metadata.title = Some("again".into());
+        assert_eq!(studio.save().unwrap(), None);
+        assert!(read(&crate::fsutil::backup_path(&path)).contains("from the studio"));
+        // A second conflict in the same second gets a name of its own.
+        let mut third = LoadedLesson::load_unchecked(dir.path()).unwrap();
+        studio.lesson.metadata.title = Some("once more".into());
+        studio.save().unwrap();
+        third.lesson.metadata.title = Some("third".into());
+        let other = third.save().unwrap().unwrap();
+        assert_ne!(other, kept);
+        assert!(read(&other).contains("once more"));
     }
 
     #[test]

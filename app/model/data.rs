@@ -427,6 +427,19 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_model_reads_the_first_words_of_a_long_subtitle() {
+        let max = crate::limits::MODEL_WORDS;
+        let words: Vec<String> = (0..max + 10).map(|i| format!("w{i}")).collect();
+        let text = format!("  {}\n", words.join(" \t"));
+        let read = model_text(&text);
+        assert_eq!(read.split_whitespace().count(), max);
+        assert!(read.ends_with(&format!("w{}", max - 1)));
+        assert_eq!(words_past_model(&text), 10);
+        assert_eq!(model_text("take the bowl"), "take the bowl");
+        assert_eq!(words_past_model("take the bowl"), 0);
+    }
+
+    #[test]
     fn references_outside_the_models_classes_are_refused_for_training_and_kept_for_scoring() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("clips.jsonl");

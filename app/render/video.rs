@@ -77,6 +77,7 @@ const WRITE_FAILURES: &[&str] = &[
     "Input/output error",
     "av_interleaved_write_frame()",
     "Error writing trailer",
+    "Error closing file",
 ];
 
 /// Which H.264-or-fallback encoder ffmpeg offers.
@@ -306,8 +307,15 @@ impl VideoWriter {
         if !status.success() {
             return Err(self.failure(status.to_string()));
         }
-        if let Some(h) = self.stderr.take() {
-            let _ = h.join();
+        // ffmpeg can exit 0 with a file it could not finish writing (a full disk while its
+        // last buffer and trailer are written): its words say so.
+        let stderr = self.stderr.take().and_then(|h| h.join().ok());
+        if self.write_failed.load(Ordering::Relaxed) {
+            return Err(VideoError::Ffmpeg {
+                path: self.path.clone(),
+                status: "could not write the video".into(),
+                stderr: stderr.map(|b| tail(&b)).unwrap_or_default(),
+            });
         }
         let temp = self.temp.take().ok_or_else(|| VideoError::Io {
             path: self.path.clone(),
