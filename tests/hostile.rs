@@ -726,6 +726,8 @@ fn measured(args: &[String], dir: &Path, limit: f64) -> Measured {
     let out = tempfile::tempdir().unwrap();
     let (o, e) = (out.path().join("out"), out.path().join("err"));
     let started = Instant::now();
+    // Waited for below with wait4, which gives its rusage (Child::wait does not).
+    #[allow(clippy::zombie_processes)]
     let child = std::process::Command::new(assert_cmd::cargo::cargo_bin("sous"))
         .args(args)
         .current_dir(root())
