@@ -1716,3 +1716,162 @@ fn what_files_say_is_printed_escaped_and_quoted_short() {
     );
     assert!(!d.join("r.csv").exists());
 }
+
+/// What real users have stays within the limits: an hour-long lesson of 600 segments with
+/// captions, subtitles of a two-hour film (2,400 cues), generated and planned a segment at a
+/// time.
+#[cfg(unix)]
+#[test]
+fn an_hour_long_lesson_and_a_two_hour_film_stay_within_the_limits() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let project = d.join("project");
+    copy_tree(&root().join("assets/scenes"), &project.join("scenes"));
+    copy_tree(&root().join("assets/robots"), &project.join("robots"));
+    let lesson = project.join("lessons/hour");
+    fs::create_dir_all(&lesson).unwrap();
+    let mut srt = String::new();
+    for i in 0..2400u32 {
+        let (a, b) = (i * 3, i * 3 + 2);
+        let t = |s: u32| format!("{:02}:{:02}:{:02},000", s / 3600, s / 60 % 60, s % 60);
+        srt.push_str(&format!(
+            "{}\n{} --> {}\nokay so now we take the bowl and put it down by the sink, number {i}\n\n",
+            i + 1,
+            t(a),
+            t(b)
+        ));
+    }
+    fs::write(lesson.join("subtitles.srt"), srt).unwrap();
+    let segments: Vec<serde_json::Value> = (0..600)
+        .map(|i| {
+            serde_json::json!({"start_secs": i * 6, "end_secs": i * 6 + 6,
+                "steps": [{"step": "take bowl"}, {"step": "put bowl"}],
+                "caption": "the cook takes the bowl and puts it back where it was"})
+        })
+        .collect();
+    let json = serde_json::json!({"format": "sous.lesson/1", "subtitles": "subtitles.srt",
+        "scene": "../../scenes/kitchen.json", "metadata": {"title": "An hour of cooking"},
+        "segments": segments});
+    fs::write(lesson.join("lesson.json"), json.to_string()).unwrap();
+    let m = bounded(&args(&["lesson", "info", &s(&lesson)]), &[], d);
+    assert_eq!(m.code, Some(0), "{}", m.stderr);
+    assert!(
+        m.stdout.contains("600 segments, 1200 steps"),
+        "{}",
+        m.stdout
+    );
+    let m = bounded(
+        &args(&["subtitles", &s(&lesson.join("subtitles.srt"))]),
+        &[],
+        d,
+    );
+    assert_eq!(m.code, Some(0), "{}", m.stderr);
+    assert_eq!(m.stdout.lines().count(), 2400);
+    // One segment of it is planned on its own.
+    let m = bounded(
+        &args(&[
+            "plan",
+            "--lesson",
+            &s(&lesson),
+            "--segment",
+            "0",
+            "--out",
+            &s(&d.join("p.json")),
+        ]),
+        &[],
+        d,
+    );
+    assert_eq!(m.code, Some(0), "{}", m.stderr);
+}
+
+/// A zlib stream of `1 + 258 * matches` zero bytes, written with deflate's fixed codes: a
+/// literal 0, then `matches` copies of (length 258, distance 1). 13 bits per 258 bytes, so
+/// a gigabyte takes 6 MB and a moment to make.
+fn zlib_of_zeros(matches: usize) -> Vec<u8> {
+    let mut out = vec![0x78, 0x01];
+    let (mut acc, mut n) = (0u64, 0u32);
+    let mut put = |value: u32, bits: u32, out: &mut Vec<u8>| {
+        acc |= u64::from(value) << n;
+        n += bits;
+        while n >= 8 {
+            out.push(acc as u8);
+            acc >>= 8;
+            n -= 8;
+        }
+    };
+    // Huffman codes go most significant bit first.
+    let code = |c: u32, bits: u32| c.reverse_bits() >> (32 - bits);
+    put(1, 1, &mut out); // the last block
+    put(1, 2, &mut out); // fixed codes
+    put(code(0x30, 8), 8, &mut out); // literal 0
+    for _ in 0..matches {
+        put(code(0xc5, 8), 8, &mut out); // length 258 (symbol 285)
+        put(0, 5, &mut out); // distance 1
+    }
+    put(0, 7, &mut out); // end of block
+    put(0, 7, &mut out); // pad to a byte
+    let len = 1 + 258 * matches as u64;
+    // Adler-32 of zeros: a stays 1, b counts the bytes.
+    let adler = (((len % 65_521) as u32) << 16) | 1;
+    out.extend_from_slice(&adler.to_be_bytes());
+    out
+}
+
+fn png_chunk(kind: &[u8; 4], data: &[u8]) -> Vec<u8> {
+    let mut crc = flate2::Crc::new();
+    crc.update(kind);
+    crc.update(data);
+    let mut out = (data.len() as u32).to_be_bytes().to_vec();
+    out.extend_from_slice(kind);
+    out.extend_from_slice(data);
+    out.extend_from_slice(&crc.sum().to_be_bytes());
+    out
+}
+
+#[cfg(unix)]
+#[test]
+fn photos_that_inflate_or_are_tiny_end_with_a_message() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // A 64x64 grey PNG whose colour profile inflates to 1.3 GB.
+    let (w, h) = (64u32, 64u32);
+    let mut header = w.to_be_bytes().to_vec();
+    header.extend_from_slice(&h.to_be_bytes());
+    header.extend_from_slice(&[8, 0, 0, 0, 0]);
+    let mut profile = b"icc\0\0".to_vec();
+    profile.extend(zlib_of_zeros(5_000_000));
+    let mut rows = Vec::new();
+    for _ in 0..h {
+        rows.push(0u8);
+        rows.extend(std::iter::repeat_n(128u8, w as usize));
+    }
+    let mut pixels = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::default());
+    std::io::Write::write_all(&mut pixels, &rows).unwrap();
+    let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
+    png.extend(png_chunk(b"IHDR", &header));
+    png.extend(png_chunk(b"iCCP", &profile));
+    png.extend(png_chunk(b"IDAT", &pixels.finish().unwrap()));
+    png.extend(png_chunk(b"IEND", &[]));
+    let bomb = d.join("bomb.png");
+    fs::write(&bomb, png).unwrap();
+    let m = bounded(&args(&["tags", "detect", &s(&bomb)]), &[], d);
+    assert!(
+        m.stdout.contains("no tags") || m.stderr.contains("no tags"),
+        "{}{}",
+        m.stdout,
+        m.stderr
+    );
+    // Pictures a few pixels high once crashed AprilTag's detector.
+    for (w, h) in [(1, 1), (100, 4), (4, 100)] {
+        let tiny = d.join(format!("tiny-{w}x{h}.png"));
+        image::GrayImage::from_pixel(w, h, image::Luma([128]))
+            .save(&tiny)
+            .unwrap();
+        let m = bounded(
+            &args(&["tags", "detect", &s(&tiny)]),
+            &["at least 16 pixels a side"],
+            d,
+        );
+        assert_eq!(m.code, Some(1));
+    }
+}

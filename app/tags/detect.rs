@@ -11,6 +11,48 @@ use super::TagError;
 use super::camera::CameraModel;
 use crate::scene::TagFamily;
 
+/// The smallest width and height a picture is searched for tags in.
+pub const MIN_SIDE: usize = 16;
+
+/// The chunks of a PNG file that its pixels need (header, palette, transparency, image data,
+/// end): what is decoded. The others are metadata a tag detector has no use for, and some
+/// are compressed without a bound: a 1.3 MB colour profile (iCCP) inflated to 1.3 GB.
+const PNG_PIXEL_CHUNKS: [&[u8; 4]; 5] = [b"IHDR", b"PLTE", b"tRNS", b"IDAT", b"IEND"];
+
+/// A PNG file's bytes with only [`PNG_PIXEL_CHUNKS`] kept (each chunk as it was, with its
+/// CRC); anything else (a JPEG, a damaged PNG) is returned as it is, for the decoder to judge.
+fn png_pixels_only(bytes: &[u8]) -> std::borrow::Cow<'_, [u8]> {
+    const SIGNATURE: &[u8] = b"\x89PNG\r\n\x1a\n";
+    if !bytes.starts_with(SIGNATURE) {
+        return std::borrow::Cow::Borrowed(bytes);
+    }
+    let mut out = SIGNATURE.to_vec();
+    let mut at = SIGNATURE.len();
+    let mut dropped = false;
+    while at + 12 <= bytes.len() {
+        let len =
+            u32::from_be_bytes([bytes[at], bytes[at + 1], bytes[at + 2], bytes[at + 3]]) as usize;
+        let Some(end) = at.checked_add(12 + len).filter(|&e| e <= bytes.len()) else {
+            break;
+        };
+        let kind = &bytes[at + 4..at + 8];
+        if PNG_PIXEL_CHUNKS.iter().any(|k| k.as_slice() == kind) {
+            out.extend_from_slice(&bytes[at..end]);
+        } else {
+            dropped = true;
+        }
+        at = end;
+        if kind == b"IEND" {
+            break;
+        }
+    }
+    if dropped {
+        std::borrow::Cow::Owned(out)
+    } else {
+        std::borrow::Cow::Borrowed(bytes)
+    }
+}
+
 /// An 8-bit grey image, row by row.
 pub type GrayImage = image::GrayImage;
 
@@ -26,7 +68,10 @@ pub fn load_image(path: &Path) -> Result<image::DynamicImage, TagError> {
         path: path.to_path_buf(),
         message,
     };
-    let reader = image::ImageReader::new(std::io::Cursor::new(&bytes))
+    // Metadata is dropped first: reading even the dimensions parses every chunk before the
+    // pixels.
+    let pixels = png_pixels_only(&bytes);
+    let reader = image::ImageReader::new(std::io::Cursor::new(&*pixels))
         .with_guessed_format()
         .map_err(|e| bad(e.to_string()))?;
     if reader.format().is_none() {
@@ -54,7 +99,7 @@ pub fn load_image(path: &Path) -> Result<image::DynamicImage, TagError> {
     limits.max_image_width = Some(max);
     limits.max_image_height = Some(max);
     limits.max_alloc = Some(crate::limits::IMAGE_DECODE_BYTES);
-    let mut reader = image::ImageReader::new(std::io::Cursor::new(&bytes))
+    let mut reader = image::ImageReader::new(std::io::Cursor::new(&*pixels))
         .with_guessed_format()
         .map_err(|e| bad(e.to_string()))?;
     reader.limits(limits);
@@ -153,6 +198,13 @@ impl Detector {
         size_of: &dyn Fn(TagFamily, u32) -> Option<f64>,
     ) -> Result<Vec<Detection>, String> {
         let (w, h) = (image.width() as usize, image.height() as usize);
+        // AprilTag's C detector reads out of bounds on pictures a few pixels high (a 100x4
+        // picture crashed the process); no tag can be read in one that small anyway.
+        if w < MIN_SIDE || h < MIN_SIDE {
+            return Err(format!(
+                "the picture is {w}x{h} pixels; tags are looked for in pictures of at least {MIN_SIDE} pixels a side"
+            ));
+        }
         let mut buf =
             apriltag::Image::zeros_with_alignment(w, h, apriltag::image_buf::DEFAULT_ALIGNMENT_U8)
                 .map_err(|e| e.to_string())?;
