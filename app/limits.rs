@@ -20,8 +20,9 @@ impl Limit {
 // reading `/dev/zero` or a FIFO never ends), and at most this many bytes of each kind.
 
 /// A lesson (`lesson.json`): a two-hour video cut every two seconds, with captions and
-/// ten steps per segment, is about 3 MB.
-pub const LESSON: Limit = Limit::new("a lesson", 64 << 20);
+/// ten steps per segment, is about 3 MB. Parsed, JSON takes up to 20 times its size (12 MB
+/// of numbers in `metadata` took 240 MB), so this keeps the largest under 1 GB.
+pub const LESSON: Limit = Limit::new("a lesson", 32 << 20);
 /// SRT or WebVTT subtitles: a three-hour film's subtitles are about 200 KB.
 pub const SUBTITLES: Limit = Limit::new("a subtitle file", 16 << 20);
 /// A URDF robot description: the largest of the 1,095 in pybullet_data is under 1 MB.
@@ -48,10 +49,13 @@ pub const SKILLS: Limit = Limit::new("a skill file", 64 << 20);
 pub const CONFIG: Limit = Limit::new("a configuration file", 1 << 20);
 /// A vocabulary: class lists (EPIC-100's noun list is 60 KB), a model's token list.
 pub const VOCABULARY: Limit = Limit::new("a vocabulary file", 16 << 20);
-/// Annotations and data lists: EPIC-KITCHENS CSVs (the train split is 11 MB), YouCookII
-/// JSON (12 MB), clip lists (JSONL), feature manifests, hypothesis and reference files,
-/// plans and trajectories.
+/// Data lists: clip lists (JSONL), feature manifests, hypothesis and reference files,
+/// plans and trajectories, state records.
 pub const DATA: Limit = Limit::new("a data file", 1 << 30);
+/// Annotations read whole and parsed into rows: EPIC-KITCHENS CSVs (the train split is
+/// 11 MB, 67,217 rows) and YouCookII JSON (12 MB). Parsed, a CSV takes about 10 times its
+/// size (a 100 MB one took 964 MB), so this keeps the largest under 1 GB.
+pub const ANNOTATIONS: Limit = Limit::new("an annotation file", 64 << 20);
 /// A NumPy feature matrix, read whole: an hour of 2,048-wide features at 30 frames a
 /// second is 884 MB in float32.
 pub const NPY: Limit = Limit::new("a NumPy matrix", 4 << 30);

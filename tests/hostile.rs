@@ -1005,6 +1005,34 @@ fn lessons_within_the_limits_end_with_a_message_not_out_of_memory() {
         &["cannot hold 1000000000 particles"],
         d,
     );
+    // A 100 MB EPIC-KITCHENS CSV (sparse: its size alone is refused) and a lesson of 12 MB of
+    // numbers in its metadata (parsed, within the memory bound).
+    let csv = d.join("EPIC_100_train.csv");
+    fs::File::create(&csv).unwrap().set_len(100 << 20).unwrap();
+    bounded(
+        &args(&[
+            "data",
+            "epic",
+            "--csv",
+            &s(&csv),
+            "--jsonl",
+            &s(&d.join("clips.jsonl")),
+        ]),
+        &[
+            "EPIC_100_train.csv",
+            "more than an annotation file may have",
+        ],
+        d,
+    );
+    let numbers: Vec<u32> = (0..1_500_000).collect();
+    let lesson = lesson_dir(
+        d,
+        "numbers",
+        serde_json::json!({"format": "sous.lesson/1", "metadata": {"numbers": numbers},
+            "segments": [{"start_secs": 0, "end_secs": 1}]}),
+    );
+    let m = bounded(&args(&["lesson", "info", &s(&lesson)]), &[], d);
+    assert_eq!(m.code, Some(0), "{}", m.stderr);
     // A caption file with one 4 MB line.
     let captions = d.join("captions.txt");
     fs::write(&captions, format!("{}\n", "the ".repeat(1_000_000))).unwrap();

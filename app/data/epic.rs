@@ -120,7 +120,7 @@ pub fn read_epic_rows(
     unknown: UnknownClasses,
 ) -> Result<Vec<EpicRow>, DataError> {
     let known_only = unknown == UnknownClasses::Skip;
-    let text = read_text(path, crate::limits::DATA)?;
+    let text = read_text(path, crate::limits::ANNOTATIONS)?;
     let mut reader = csv::ReaderBuilder::new().from_reader(text.as_bytes());
     let headers = reader
         .headers()

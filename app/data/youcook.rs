@@ -31,7 +31,7 @@ struct YouCookSegment {
 /// Reads YouCookII annotations (`database -> video id -> annotations [segment, sentence]`);
 /// `subset` keeps only one subset (`training`, `validation`).
 pub fn youcook_clips(path: &Path, subset: Option<&str>) -> Result<Vec<Clip>, DataError> {
-    let text = read_text(path, crate::limits::DATA)?;
+    let text = read_text(path, crate::limits::ANNOTATIONS)?;
     let file: YouCookFile = parse_json(&text).map_err(|e| DataError::Invalid {
         path: path.to_path_buf(),
         message: e.to_string(),
