@@ -378,8 +378,16 @@ pub fn refuse_special(path: &Path) -> Result<(), FileError> {
     let Ok(meta) = fs::symlink_metadata(path) else {
         return Ok(());
     };
-    let kind = meta.file_type();
-    if kind.is_file() || kind.is_symlink() {
+    let mut kind = meta.file_type();
+    if kind.is_symlink() {
+        // A link is replaced, unless it leads to a device or a FIFO (`--out /dev/stdout`,
+        // whose link in /dev would be replaced for the whole system): that is refused too.
+        match fs::metadata(path) {
+            Ok(target) if !target.is_file() && !target.is_dir() => kind = target.file_type(),
+            _ => return Ok(()),
+        }
+    }
+    if kind.is_file() {
         return Ok(());
     }
     let what = if kind.is_dir() {
@@ -755,11 +763,26 @@ mod tests {
             ..AtomicOptions::default()
         };
         assert!(write_atomic(&link, b"x", follow).is_err());
-        write_atomic(&link, b"x", AtomicOptions::default()).unwrap();
+        // Not followed, a link to a FIFO or device is not replaced either (`/dev/stdout`).
+        assert!(write_atomic(&link, b"x", AtomicOptions::default()).is_err());
+        assert!(
+            fs::symlink_metadata(&link)
+                .unwrap()
+                .file_type()
+                .is_symlink()
+        );
         assert!(fs::symlink_metadata(&fifo).unwrap().file_type().is_fifo());
+        // A link to a regular file is replaced (a derived file in a shared folder).
+        let plain = dir.path().join("plain");
+        fs::write(&plain, b"mine").unwrap();
+        let to_plain = dir.path().join("to-plain");
+        std::os::unix::fs::symlink(&plain, &to_plain).unwrap();
+        write_atomic(&to_plain, b"x", AtomicOptions::default()).unwrap();
+        assert!(fs::symlink_metadata(&to_plain).unwrap().is_file());
+        assert_eq!(fs::read(&plain).unwrap(), b"mine");
         // No temporary file is left.
         let names: Vec<_> = fs::read_dir(dir.path()).unwrap().collect();
-        assert_eq!(names.len(), 3);
+        assert_eq!(names.len(), 5);
     }
 
     #[test]

@@ -1235,7 +1235,10 @@ fn writers_never_replace_a_pipe_or_a_device() {
         ])
         .assert()
         .success();
-    let mut targets = vec![fifo.clone()];
+    // A link to a FIFO, as /dev/stdout is a link to the process's output.
+    let stdout_like = d.join("stdout");
+    std::os::unix::fs::symlink(&fifo, &stdout_like).unwrap();
+    let mut targets = vec![fifo.clone(), stdout_like.clone()];
     if have_device {
         targets.push(device.clone());
     }
@@ -1300,7 +1303,7 @@ fn writers_never_replace_a_pipe_or_a_device() {
             assert_eq!(m.code, Some(1), "{w:?}");
             let kind = fs::symlink_metadata(target).unwrap().file_type();
             assert!(
-                kind.is_fifo() || kind.is_char_device(),
+                kind.is_fifo() || kind.is_char_device() || kind.is_symlink(),
                 "{w:?} replaced {t} with a regular file"
             );
         }
