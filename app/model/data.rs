@@ -281,19 +281,30 @@ pub fn batch_inputs(
     drop: &HashSet<Modality>,
     device: &Device,
 ) -> CandleResult<Inputs> {
-    let stream =
-        |get: &dyn Fn(&Example) -> Option<&Matrix>, width: usize| -> CandleResult<Option<Stream>> {
-            if !examples.iter().any(|e| get(e).is_some()) {
-                return Ok(None);
-            }
-            let zero = Matrix::zeros(1, width);
-            let rows: Vec<&Matrix> = examples
-                .iter()
-                .map(|e| get(e).filter(|m| m.rows > 0).unwrap_or(&zero))
-                .collect();
-            let (x, lens) = pad_batch(&rows, device)?;
-            Ok(Some(Stream { x, lens }))
-        };
+    let stream = |get: &dyn Fn(&Example) -> Option<&Matrix>,
+                  width: usize|
+     -> CandleResult<Option<Stream>> {
+        if !examples.iter().any(|e| get(e).is_some()) {
+            return Ok(None);
+        }
+        let max = super::net::MAX_POSITIONS;
+        if let Some((e, m)) = examples
+            .iter()
+            .find_map(|e| get(e).filter(|m| m.rows > max).map(|m| (e, m)))
+        {
+            return Err(candle_core::Error::Msg(format!(
+                "{}: a feature stream of {} rows, more than the model's {max} positions: cut it into shorter segments",
+                e.id, m.rows
+            )));
+        }
+        let zero = Matrix::zeros(1, width);
+        let rows: Vec<&Matrix> = examples
+            .iter()
+            .map(|e| get(e).filter(|m| m.rows > 0).unwrap_or(&zero))
+            .collect();
+        let (x, lens) = pad_batch(&rows, device)?;
+        Ok(Some(Stream { x, lens }))
+    };
     let visual = if drop.contains(&Modality::Video) {
         None
     } else {
