@@ -185,6 +185,13 @@ pub fn resolve_mesh(filename: &str, urdf_dir: &Path, package_paths: &[PathBuf]) 
         urdf_dir.join(p)
     };
     if !full.is_file() {
+        if full.exists() {
+            tracing::warn!(
+                "{}: the mesh '{}' is a folder, FIFO or device, not a regular file, and is not read",
+                urdf_dir.display(),
+                crate::fsutil::excerpt(filename)
+            );
+        }
         return None;
     }
     if !mesh_inside(&full, urdf_dir) {
