@@ -166,38 +166,51 @@ pub fn shorten_message(message: &str) -> String {
 /// [`excerpt`] does.
 fn shorten_quotes(message: &str) -> String {
     let max = crate::limits::EXCERPT_CHARS;
+    let chars: Vec<char> = message.chars().collect();
+    // Where the span opened at `start` closes: the next unescaped `"` (serde writes strings
+    // as Rust's Debug does), or the next backtick.
+    let close = |start: usize| {
+        let q = chars[start];
+        let mut escaped = false;
+        for (k, &c) in chars.iter().enumerate().skip(start + 1) {
+            if c == q && !escaped {
+                return Some(k);
+            }
+            escaped = q == '"' && c == '\\' && !escaped;
+        }
+        None
+    };
     let mut out = String::with_capacity(message.len().min(1024));
-    let mut open: Option<char> = None;
-    let mut quoted = 0usize;
-    let mut escaped = false;
-    for c in message.chars() {
-        match open {
-            Some(q) if c == q && !escaped => {
-                if quoted > max {
+    let mut i = 0;
+    // Once a quote of a kind is found never to close, none after it will (one scan each).
+    let (mut open_dq, mut open_bt) = (true, true);
+    while i < chars.len() {
+        let c = chars[i];
+        let may_close = (c == '"' && open_dq) || (c == '`' && open_bt);
+        if may_close {
+            // A quote that never closes (`12" pan`) is a character like any other.
+            let end = close(i);
+            if end.is_none() {
+                if c == '"' {
+                    open_dq = false;
+                } else {
+                    open_bt = false;
+                }
+            }
+            if let Some(end) = end {
+                out.push(c);
+                let inner = &chars[i + 1..end];
+                out.extend(inner.iter().take(max));
+                if inner.len() > max {
                     out.push_str("...");
                 }
-                out.push(c);
-                open = None;
-            }
-            Some(_) => {
-                // serde quotes a string as Rust's Debug does: `\"` is inside the quotes.
-                escaped = c == '\\' && !escaped;
-                quoted += 1;
-                if quoted <= max {
-                    out.push(c);
-                }
-            }
-            None => {
-                if c == '"' || c == '`' {
-                    open = Some(c);
-                    quoted = 0;
-                }
-                out.push(c);
+                out.push(chars[end]);
+                i = end + 1;
+                continue;
             }
         }
-    }
-    if open.is_some() && quoted > max {
-        out.push_str("...");
+        out.push(c);
+        i += 1;
     }
     out
 }
@@ -379,6 +392,18 @@ pub fn refuse_special(path: &Path) -> Result<(), FileError> {
         return Ok(());
     };
     let mut kind = meta.file_type();
+    if kind.is_symlink() && in_system_folder(path) {
+        // `/dev/stdout` leads through `/proc/self/fd/1` to wherever the output goes, a
+        // regular file too: the system's links are never replaced, whatever they lead to.
+        return Err(FileError::new(
+            path,
+            "cannot write",
+            io::Error::new(
+                io::ErrorKind::InvalidInput,
+                "a link of the system's (/dev, /proc, /sys); sous will not replace it",
+            ),
+        ));
+    }
     if kind.is_symlink() {
         // A link is replaced, unless it leads to a device or a FIFO (`--out /dev/stdout`,
         // whose link in /dev would be replaced for the whole system): that is refused too.
@@ -407,6 +432,16 @@ pub fn refuse_special(path: &Path) -> Result<(), FileError> {
     ))
 }
 
+/// Whether `path`'s folder is one of the system's virtual ones, where nothing is a file of
+/// the user's.
+fn in_system_folder(path: &Path) -> bool {
+    let dir = crate::paths::folder_of(path);
+    let dir = dir.canonicalize().unwrap_or_else(|_| dir.to_path_buf());
+    ["/dev", "/proc", "/sys"]
+        .iter()
+        .any(|root| dir.starts_with(root))
+}
+
 /// The prefix of the temporary files written beside `file_name`: `.lesson.json.`.
 fn temp_prefix(file_name: &str) -> String {
     format!(".{file_name}.")
@@ -432,15 +467,16 @@ fn is_temp_of(name: &str, prefix: &str, suffix: &str) -> bool {
 /// files named `.<name>.*.tmp` beside it that no running writer holds locked. Errors are
 /// ignored (a read-only folder keeps its leftovers). Returns how many were removed.
 pub fn remove_stale_temps(path: &Path) -> usize {
-    remove_stale_with_suffix(path, ".tmp")
-}
-
-/// [`remove_stale_temps`] for temporary files named `.<name>.XXXXXX<suffix>` (a video being
-/// encoded is `.<name>.XXXXXX.part`).
-pub fn remove_stale_with_suffix(path: &Path, suffix: &str) -> usize {
     let Ok(path) = link_target(path) else {
         return 0;
     };
+    remove_stale_with_suffix(&path, ".tmp")
+}
+
+/// [`remove_stale_temps`] for temporary files named `.<name>.XXXXXX<suffix>` beside `path`
+/// itself (a link is not followed: a video being encoded, `.<name>.XXXXXX.part`, is written
+/// beside the path it replaces).
+pub fn remove_stale_with_suffix(path: &Path, suffix: &str) -> usize {
     let (Some(dir), Some(name)) = (path.parent(), path.file_name()) else {
         return 0;
     };
@@ -557,6 +593,8 @@ impl AtomicFile {
         if options.keep_backup && path.is_file() {
             keep_backup(path, &self.dir)?;
         }
+        // Checked again: the path may have been swapped for a FIFO while the file was written.
+        refuse_special(path)?;
         self.tmp
             .persist(path)
             .map_err(|e| FileError::new(path, "cannot replace", e.error))?;
@@ -574,6 +612,7 @@ impl AtomicFile {
 /// not allowed, a copy is written as [`write_atomic`] writes.
 fn keep_backup(path: &Path, dir: &Path) -> Result<(), FileError> {
     let backup = backup_path(path);
+    refuse_special(&backup)?;
     let fail = |e: io::Error| FileError::new(&backup, "cannot write the backup", e);
     // A save killed after its backup was made but before the new file replaced the old one
     // leaves the backup as a second name of the file itself: it already is the backup (and a
@@ -736,6 +775,9 @@ mod tests {
         let m = format!("string \"a\\\"{long}\" x");
         assert!(shorten_message(&m).len() < 120);
         assert_eq!(shorten_message("unknown field `x`"), "unknown field `x`");
+        // A quote that never closes cuts nothing; the message's end is kept.
+        let m = format!("expected `,` 12\" pan {long} at line 3 column 9");
+        assert!(shorten_message(&m).ends_with("at line 3 column 9"));
     }
 
     #[cfg(unix)]

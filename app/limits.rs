@@ -42,6 +42,9 @@ pub const SCENE: Limit = Limit::new("a scene", 16 << 20);
 /// Regions, objects or tasks of one scene: a kitchen has tens; checks and planning compare
 /// objects with one another.
 pub const SCENE_ITEMS: usize = 10_000;
+/// Particles in one container (a scene's `contents.particles`, `--particles`): the kitchen's
+/// cereal is a few hundred; each is a rigid body the physics steps every 1/240 s.
+pub const PARTICLES: usize = 20_000;
 /// A skill library (`skills.json`, `verbs.json`) or one recorded skill demonstration.
 pub const SKILLS: Limit = Limit::new("a skill file", 64 << 20);
 /// A small settings or configuration file: a model's `config.json`, a Whisper

@@ -989,7 +989,7 @@ fn lessons_within_the_limits_end_with_a_message_not_out_of_memory() {
             &s(&plan),
             "--allow-outside",
         ]),
-        &["cannot hold 1000000000 particles"],
+        &["1000000000 particles, more than the simulator takes in one container (20000)"],
         d,
     );
     bounded(
@@ -1002,7 +1002,21 @@ fn lessons_within_the_limits_end_with_a_message_not_out_of_memory() {
             "--particles",
             "1000000000",
         ]),
-        &["cannot hold 1000000000 particles"],
+        &["--particles 1000000000: the simulator takes at most 20000"],
+        d,
+    );
+    // Within that bound, more than the container holds: refused from its capacity.
+    bounded(
+        &args(&[
+            "simulate",
+            "--scene",
+            "assets/scenes/kitchen.json",
+            "--plan",
+            &s(&plan),
+            "--particles",
+            "20000",
+        ]),
+        &["cannot hold 20000 particles"],
         d,
     );
     // A 100 MB EPIC-KITCHENS CSV (sparse: its size alone is refused) and a lesson of 12 MB of

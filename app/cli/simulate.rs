@@ -65,6 +65,10 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
     if args.particles == Some(0) {
         anyhow::bail!("--particles must be at least 1");
     }
+    let max = crate::limits::PARTICLES;
+    if let Some(n) = args.particles.filter(|&n| n as usize > max) {
+        anyhow::bail!("--particles {n}: the simulator takes at most {max} in one container");
+    }
     let vocab = args.vocab.load()?;
     let options = SimOptions {
         hz: args.hz,

@@ -209,9 +209,10 @@ impl VideoWriter {
                     if WRITE_FAILURES.iter().any(|w| text.contains(w)) {
                         failed.store(true, Ordering::Relaxed);
                     }
-                    // Only the tail is ever shown: the buffer stays small.
-                    if buf.len() < 1 << 20 {
-                        buf.extend_from_slice(&line);
+                    // Only the tail is ever shown: the buffer keeps the last of it.
+                    buf.extend_from_slice(&line);
+                    if buf.len() > 1 << 20 {
+                        buf.drain(..buf.len() - (1 << 19));
                     }
                     line.clear();
                 }

@@ -608,6 +608,16 @@ impl Scene {
                 if c.particles == 0 {
                     return err(at("contents.particles"), "at least one particle".into());
                 }
+                let max = crate::limits::PARTICLES;
+                if c.particles as usize > max {
+                    return err(
+                        at("contents.particles"),
+                        format!(
+                            "{} particles, more than the simulator takes in one container ({max})",
+                            c.particles
+                        ),
+                    );
+                }
             }
             if let Some(r) = &o.place_region
                 && self.region(r).is_none()

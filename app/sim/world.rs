@@ -400,11 +400,24 @@ pub(crate) fn fill_positions(
     if hx < 0.0 || hy < 0.0 {
         return None;
     }
-    let mut layer = Vec::new();
+    if count as usize > crate::limits::PARTICLES {
+        return None;
+    }
     let nx = (2.0 * hx / spacing).floor() as i64;
     let ny = (2.0 * hy / spacing).floor() as i64;
-    for i in 0..=nx {
+    // A container kilometres wide is not walked cell by cell.
+    const MAX_GRID: i64 = 10_000_000;
+    if nx.saturating_add(1).saturating_mul(ny.saturating_add(1)) > MAX_GRID {
+        return None;
+    }
+    // One layer of places; no more of them than particles (the first layer is filled in
+    // this order, so the places past `count` would never be used).
+    let mut layer = Vec::new();
+    'grid: for i in 0..=nx {
         for j in 0..=ny {
+            if layer.len() == count as usize {
+                break 'grid;
+            }
             let x = -hx + i as f64 * spacing;
             let y = -hy + j as f64 * spacing;
             let fits = match o.shape {
@@ -425,7 +438,7 @@ pub(crate) fn fill_positions(
     // What the container holds, layer by layer as filled below, is counted before anything
     // is reserved: a count past it is refused without allocating for it.
     let layers = if top >= z {
-        ((top - z) / spacing).floor() as usize + 1
+        (((top - z) / spacing).floor() as usize).saturating_add(1)
     } else {
         0
     };
@@ -434,6 +447,9 @@ pub(crate) fn fill_positions(
     }
     let mut out = Vec::with_capacity(count as usize);
     'fill: loop {
+        if out.len() == count as usize {
+            break;
+        }
         if z > top {
             return None;
         }

@@ -170,7 +170,11 @@ pub fn resolve_mesh(filename: &str, urdf_dir: &Path, package_paths: &[PathBuf]) 
             let candidates = [base.join(pkg).join(path), base.join(path)];
             let is_pkg = base.file_name().is_some_and(|n| n == pkg);
             for (i, c) in candidates.into_iter().enumerate() {
-                if (i == 0 || is_pkg) && c.is_file() {
+                // `package://p/../../etc/shadow` stays inside the package folder it names.
+                if (i == 0 || is_pkg)
+                    && c.is_file()
+                    && (crate::paths::allow_outside() || crate::paths::resolves_inside(&c, base))
+                {
                     return Some(c);
                 }
             }
@@ -214,6 +218,12 @@ fn mesh_inside(mesh: &Path, urdf_dir: &Path) -> bool {
     if crate::paths::allow_outside() {
         return true;
     }
+    // A URDF named by a bare file name is in the current folder.
+    let urdf_dir = if urdf_dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        urdf_dir
+    };
     let Some(dir) = crate::paths::canonical(urdf_dir) else {
         return false;
     };
@@ -704,5 +714,32 @@ mod limits {
                 .to_string();
             assert!(e.contains("not a regular file"), "{e}");
         }
+    }
+}
+
+#[cfg(test)]
+mod mesh_rule {
+    use super::*;
+
+    #[test]
+    fn meshes_resolve_inside_the_robots_folders_only() {
+        // A URDF named by a bare file name lies in the current folder (the crate's, in tests).
+        assert!(resolve_mesh("Cargo.toml", Path::new(""), &[]).is_some());
+        let dir = tempfile::tempdir().unwrap();
+        let robot = dir.path().join("robot");
+        std::fs::create_dir_all(robot.join("urdf")).unwrap();
+        std::fs::create_dir_all(robot.join("meshes")).unwrap();
+        std::fs::write(robot.join("meshes/link.stl"), b"solid x\nendsolid x\n").unwrap();
+        let secret = dir.path().join("secret");
+        std::fs::write(&secret, b"TOKEN").unwrap();
+        let urdf_dir = robot.join("urdf");
+        // `urdf/arm.urdf` naming `../meshes/link.stl`, the ROS layout.
+        assert!(resolve_mesh("../meshes/link.stl", &urdf_dir, &[]).is_some());
+        assert!(resolve_mesh(&secret.display().to_string(), &urdf_dir, &[]).is_none());
+        assert!(resolve_mesh("../../secret", &urdf_dir, &[]).is_none());
+        // package:// stays inside the package folder it resolves in.
+        let packages = [dir.path().join("robot")];
+        assert!(resolve_mesh("package://robot/meshes/link.stl", &urdf_dir, &packages).is_some());
+        assert!(resolve_mesh("package://robot/../secret", &urdf_dir, &packages).is_none());
     }
 }
