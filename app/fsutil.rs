@@ -435,7 +435,10 @@ pub fn refuse_special(path: &Path) -> Result<(), FileError> {
 /// Whether `path`'s folder is one of the system's virtual ones, where nothing is a file of
 /// the user's.
 fn in_system_folder(path: &Path) -> bool {
-    let dir = crate::paths::folder_of(path);
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
     let dir = dir.canonicalize().unwrap_or_else(|_| dir.to_path_buf());
     ["/dev", "/proc", "/sys"]
         .iter()
