@@ -805,6 +805,48 @@ fn bounded(args: &[String], expect: &[&str], dir: &Path) -> Measured {
     m
 }
 
+/// The cereal task planned in the bundled kitchen, written to `dir/plan.json`.
+fn cereal_plan(dir: &Path) -> PathBuf {
+    let plan = dir.join("plan.json");
+    sous()
+        .args([
+            "plan",
+            "--scene",
+            "assets/scenes/kitchen.json",
+            "--task",
+            "cereal",
+        ])
+        .arg("--out")
+        .arg(&plan)
+        .current_dir(root())
+        .assert()
+        .success();
+    plan
+}
+
+/// A one-dimensional demonstration of 101 samples (`t,x`), `dir/demo.csv`.
+fn demo_csv(dir: &Path) -> PathBuf {
+    let demo = dir.join("demo.csv");
+    let rows: String = (0..=100)
+        .map(|i| format!("{},{}\n", i as f64 / 100.0, (i * i) as f64 / 10_000.0))
+        .collect();
+    fs::write(&demo, format!("t,x\n{rows}")).unwrap();
+    demo
+}
+
+/// A DMP of 10 weights fitted to `demo`, `dir/dmp.json`.
+fn fitted_dmp(dir: &Path, demo: &Path) -> PathBuf {
+    let dmp = dir.join("dmp.json");
+    sous()
+        .args(["dmp", "fit", "--weights", "10", "--demo"])
+        .arg(demo)
+        .arg("--out")
+        .arg(&dmp)
+        .assert()
+        .success();
+    dmp
+}
+
 /// A lesson folder with `lesson.json` made of `json`.
 fn lesson_dir(dir: &Path, name: &str, json: serde_json::Value) -> PathBuf {
     let lesson = dir.join(name);
@@ -966,20 +1008,7 @@ fn lessons_within_the_limits_end_with_a_message_not_out_of_memory() {
     scene["robot"]["urdf"] = serde_json::json!(s(&root().join("assets/robots/sous_arm.urdf")));
     let crowded = scenes.join("crowded.json");
     fs::write(&crowded, scene.to_string()).unwrap();
-    let plan = d.join("plan.json");
-    sous()
-        .args([
-            "plan",
-            "--scene",
-            "assets/scenes/kitchen.json",
-            "--task",
-            "cereal",
-            "--out",
-            &s(&plan),
-        ])
-        .current_dir(root())
-        .assert()
-        .success();
+    let plan = cereal_plan(d);
     bounded(
         &args(&[
             "simulate",
@@ -1088,7 +1117,7 @@ fn links_out_of_a_library_or_lesson_folder_get_nothing_read_or_quoted() {
     // folder that is a link.
     for case in ["file", "folder"] {
         let skills = d.join(format!("skills-{case}"));
-        copy_tree(&root().join("assets/skills"), &skills);
+        common::copy_dir(&root().join("assets/skills"), &skills);
         if case == "file" {
             fs::remove_file(skills.join("demos/reach.csv")).unwrap();
             std::os::unix::fs::symlink(&secret, skills.join("demos/reach.csv")).unwrap();
@@ -1173,19 +1202,6 @@ fn links_out_of_a_library_or_lesson_folder_get_nothing_read_or_quoted() {
     );
 }
 
-fn copy_tree(from: &Path, to: &Path) {
-    fs::create_dir_all(to).unwrap();
-    for entry in fs::read_dir(from).unwrap() {
-        let entry = entry.unwrap();
-        let target = to.join(entry.file_name());
-        if entry.file_type().unwrap().is_dir() {
-            copy_tree(&entry.path(), &target);
-        } else {
-            fs::copy(entry.path(), target).unwrap();
-        }
-    }
-}
-
 /// A character device like /dev/null (1, 3) at `path`, made inside a temporary folder;
 /// `false` where the container does not allow it (not root, or no CAP_MKNOD).
 #[cfg(unix)]
@@ -1211,44 +1227,9 @@ fn writers_never_replace_a_pipe_or_a_device() {
     if !have_device {
         eprintln!("skipped the device cases: mknod is not allowed here");
     }
-    let plan = d.join("plan.json");
-    sous()
-        .args([
-            "plan",
-            "--scene",
-            "assets/scenes/kitchen.json",
-            "--task",
-            "cereal",
-            "--out",
-            &s(&plan),
-        ])
-        .current_dir(root())
-        .assert()
-        .success();
-    let demo = d.join("demo.csv");
-    let mut csv = String::from("t,x\n");
-    for i in 0..=100 {
-        csv.push_str(&format!(
-            "{},{}\n",
-            i as f64 / 100.0,
-            (i * i) as f64 / 10_000.0
-        ));
-    }
-    fs::write(&demo, csv).unwrap();
-    let dmp = d.join("dmp.json");
-    sous()
-        .args([
-            "dmp",
-            "fit",
-            "--demo",
-            &s(&demo),
-            "--weights",
-            "10",
-            "--out",
-            &s(&dmp),
-        ])
-        .assert()
-        .success();
+    let plan = cereal_plan(d);
+    let demo = demo_csv(d);
+    let dmp = fitted_dmp(d, &demo);
     // A link to a FIFO, as /dev/stdout is a link to the process's output.
     let stdout_like = d.join("stdout");
     std::os::unix::fs::symlink(&fifo, &stdout_like).unwrap();
@@ -1345,8 +1326,8 @@ fn work_that_no_input_can_finish_is_refused_at_once() {
     );
     // A lesson of 10,000 segments, and one of 1,000 steps in a segment.
     let project = d.join("project");
-    copy_tree(&root().join("assets/scenes"), &project.join("scenes"));
-    copy_tree(&root().join("assets/robots"), &project.join("robots"));
+    common::copy_dir(&root().join("assets/scenes"), &project.join("scenes"));
+    common::copy_dir(&root().join("assets/robots"), &project.join("robots"));
     let many: Vec<serde_json::Value> = (0..10_000)
         .map(|i| serde_json::json!({"start_secs": i, "end_secs": i + 1, "steps": [{"step": "put bowl"}]}))
         .collect();
@@ -1393,16 +1374,7 @@ fn work_that_no_input_can_finish_is_refused_at_once() {
         d,
     );
     // A NaN regularisation (the solver never settled), and a clip to 1e9 s.
-    let demo = d.join("ok.csv");
-    let mut csv = String::from("t,x\n");
-    for i in 0..=100 {
-        csv.push_str(&format!(
-            "{},{}\n",
-            i as f64 / 100.0,
-            (i * i) as f64 / 10_000.0
-        ));
-    }
-    fs::write(&demo, csv).unwrap();
+    let demo = demo_csv(d);
     bounded(
         &args(&[
             "dmp",
@@ -1419,20 +1391,7 @@ fn work_that_no_input_can_finish_is_refused_at_once() {
         &["regularization must be a finite number"],
         d,
     );
-    let plan = d.join("plan.json");
-    sous()
-        .args([
-            "plan",
-            "--scene",
-            "assets/scenes/kitchen.json",
-            "--task",
-            "cereal",
-            "--out",
-            &s(&plan),
-        ])
-        .current_dir(root())
-        .assert()
-        .success();
+    let plan = cereal_plan(d);
     bounded(
         &args(&[
             "render",
@@ -1460,7 +1419,7 @@ fn two_writers_of_one_lesson_keep_the_lesson_as_it_was() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let lesson = d.join("cereal");
-    copy_tree(&root().join("assets/lessons/cereal"), &lesson);
+    common::copy_dir(&root().join("assets/lessons/cereal"), &lesson);
     // Without its scene (outside this copy's folder); generating needs only the media.
     let file = lesson.join("lesson.json");
     let mut json: serde_json::Value =
@@ -1524,20 +1483,7 @@ fn two_writers_of_one_lesson_keep_the_lesson_as_it_was() {
 fn renders_and_failed_outputs_leave_nothing_behind() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let plan = d.join("plan.json");
-    sous()
-        .args([
-            "plan",
-            "--scene",
-            "assets/scenes/kitchen.json",
-            "--task",
-            "cereal",
-            "--out",
-            &s(&plan),
-        ])
-        .current_dir(root())
-        .assert()
-        .success();
+    let plan = cereal_plan(d);
     // What a killed render left: its part file, which nobody holds any more.
     let video = d.join("out.mp4");
     let stale = d.join(".out.mp4.AbC123.part");
@@ -1703,30 +1649,8 @@ fn what_files_say_is_printed_escaped_and_quoted_short() {
         d,
     );
     // DMPs with more weights than a DMP may have, or a gain that makes the rollout NaN.
-    let demo = d.join("ok.csv");
-    let mut csv = String::from("t,x\n");
-    for i in 0..=100 {
-        csv.push_str(&format!(
-            "{},{}\n",
-            i as f64 / 100.0,
-            (i * i) as f64 / 10_000.0
-        ));
-    }
-    fs::write(&demo, csv).unwrap();
-    let dmp = d.join("dmp.json");
-    sous()
-        .args([
-            "dmp",
-            "fit",
-            "--demo",
-            &s(&demo),
-            "--weights",
-            "10",
-            "--out",
-            &s(&dmp),
-        ])
-        .assert()
-        .success();
+    let demo = demo_csv(d);
+    let dmp = fitted_dmp(d, &demo);
     let fitted: serde_json::Value =
         serde_json::from_str(&fs::read_to_string(&dmp).unwrap()).unwrap();
     let mut wide = fitted.clone();
@@ -1771,8 +1695,8 @@ fn an_hour_long_lesson_and_a_two_hour_film_stay_within_the_limits() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let project = d.join("project");
-    copy_tree(&root().join("assets/scenes"), &project.join("scenes"));
-    copy_tree(&root().join("assets/robots"), &project.join("robots"));
+    common::copy_dir(&root().join("assets/scenes"), &project.join("scenes"));
+    common::copy_dir(&root().join("assets/robots"), &project.join("robots"));
     let lesson = project.join("lessons/hour");
     fs::create_dir_all(&lesson).unwrap();
     let mut srt = String::new();
