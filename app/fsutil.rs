@@ -267,17 +267,7 @@ pub fn printable_message(message: &str) -> String {
             lines.push("...".to_string());
             break;
         }
-        let escaped: String = line
-            .chars()
-            .map(|c| {
-                if c.is_control() && c != '\t' {
-                    c.escape_default().collect()
-                } else {
-                    c.to_string()
-                }
-            })
-            .collect();
-        lines.push(shorten_message(&escaped));
+        lines.push(shorten_message(&printable(line)));
     }
     lines.join("\n")
 }
@@ -392,21 +382,21 @@ pub fn refuse_special(path: &Path) -> Result<(), FileError> {
         return Ok(());
     };
     let mut kind = meta.file_type();
-    if kind.is_symlink() && in_system_folder(path) {
-        // `/dev/stdout` leads through `/proc/self/fd/1` to wherever the output goes, a
-        // regular file too: the system's links are never replaced, whatever they lead to.
-        return Err(FileError::new(
-            path,
-            "cannot write",
-            io::Error::new(
-                io::ErrorKind::InvalidInput,
-                "a link of the system's (/dev, /proc, /sys); sous will not replace it",
-            ),
-        ));
-    }
     if kind.is_symlink() {
-        // A link is replaced, unless it leads to a device or a FIFO (`--out /dev/stdout`,
-        // whose link in /dev would be replaced for the whole system): that is refused too.
+        if in_system_folder(path) {
+            // `/dev/stdout` leads through `/proc/self/fd/1` to wherever the output goes, a
+            // regular file too: the system's links are never replaced, whatever they lead to.
+            return Err(FileError::new(
+                path,
+                "cannot write",
+                io::Error::new(
+                    io::ErrorKind::InvalidInput,
+                    "a link of the system's (/dev, /proc, /sys); sous will not replace it",
+                ),
+            ));
+        }
+        // Elsewhere a link is replaced, unless it leads to a device or a FIFO: that is
+        // refused too.
         match fs::metadata(path) {
             Ok(target) if !target.is_file() && !target.is_dir() => kind = target.file_type(),
             _ => return Ok(()),
@@ -432,13 +422,19 @@ pub fn refuse_special(path: &Path) -> Result<(), FileError> {
     ))
 }
 
+/// The folder a file is in: its parent, or `.` for a bare file name (as `paths::folder_of`,
+/// which this layer below `paths` cannot use).
+fn parent_dir(path: &Path) -> &Path {
+    match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    }
+}
+
 /// Whether `path`'s folder is one of the system's virtual ones, where nothing is a file of
 /// the user's.
 fn in_system_folder(path: &Path) -> bool {
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
+    let dir = parent_dir(path);
     let dir = dir.canonicalize().unwrap_or_else(|_| dir.to_path_buf());
     ["/dev", "/proc", "/sys"]
         .iter()
@@ -480,14 +476,10 @@ pub fn remove_stale_temps(path: &Path) -> usize {
 /// itself (a link is not followed: a video being encoded, `.<name>.XXXXXX.part`, is written
 /// beside the path it replaces).
 pub fn remove_stale_with_suffix(path: &Path, suffix: &str) -> usize {
-    let (Some(dir), Some(name)) = (path.parent(), path.file_name()) else {
+    let Some(name) = path.file_name() else {
         return 0;
     };
-    let dir = if dir.as_os_str().is_empty() {
-        Path::new(".")
-    } else {
-        dir
-    };
+    let dir = parent_dir(path);
     let prefix = temp_prefix(&name.to_string_lossy());
     let Ok(entries) = fs::read_dir(dir) else {
         return 0;
@@ -533,10 +525,7 @@ impl AtomicFile {
         } else {
             path
         };
-        let dir = match path.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-            _ => PathBuf::from("."),
-        };
+        let dir = parent_dir(path).to_path_buf();
         let file_name = path
             .file_name()
             .ok_or_else(|| {

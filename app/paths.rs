@@ -39,19 +39,12 @@ pub fn canonical(path: &Path) -> Option<PathBuf> {
 /// folder while a link in it leads anywhere. A file that does not exist is inside (reading
 /// it fails with its own error).
 pub fn resolves_inside(file: &Path, root: &Path) -> bool {
-    if fs_exists_no_follow(file) && canonical(file).is_none() {
-        // A dangling or looping link: where it leads cannot be told.
-        return false;
-    }
-    match (canonical(file), canonical(root)) {
-        (Some(f), Some(r)) => f.starts_with(r),
-        (None, _) => true,
-        (Some(_), None) => false,
-    }
-}
-
-fn fs_exists_no_follow(path: &Path) -> bool {
-    std::fs::symlink_metadata(path).is_ok()
+    let Some(file) = canonical(file) else {
+        // Not there at all is inside; a dangling or looping link, whose end cannot be
+        // told, is not.
+        return std::fs::symlink_metadata(file).is_err();
+    };
+    canonical(root).is_some_and(|root| file.starts_with(root))
 }
 
 /// The folder a file is in: its parent, or `.` for a bare file name.

@@ -330,8 +330,7 @@ fn import(
     let mut loaded = LoadedLesson::new(lesson_path, lesson);
     loaded.check_steps(&vocab)?;
     // Made for the lesson, and removed again if it cannot be saved.
-    let output = crate::paths::folder_of(&loaded.path).to_path_buf();
-    let output = crate::fsutil::OutputDir::create(&output)?;
+    let output = crate::fsutil::OutputDir::create(crate::paths::folder_of(&loaded.path))?;
     loaded.save()?;
     output.keep();
     // The files were named on this command line: the user chose them, wherever they are.

@@ -247,8 +247,6 @@ pub fn check_widths(
     Ok(())
 }
 
-/// Builds network inputs for a batch. A stream is used when some example has it (and it is
-/// not dropped); examples without it get one zero row.
 /// The part of a subtitle the model reads: its first [`crate::limits::MODEL_WORDS`] words
 /// (the positional tables have [`super::net::MAX_POSITIONS`] rows). A slice of `text`.
 pub fn model_text(text: &str) -> &str {
@@ -274,6 +272,8 @@ pub fn words_past_model(text: &str) -> usize {
     text[kept..].split_whitespace().count()
 }
 
+/// Builds network inputs for a batch. A stream is used when some example has it (and it is
+/// not dropped); examples without it get one zero row.
 pub fn batch_inputs(
     examples: &[&Example],
     config: &ModelConfig,
