@@ -303,17 +303,29 @@ fn tags_detect_matches_pupil_apriltags_on_rendered_and_synthetic_images() {
         .collect();
     let reference = common::python::run_reference("apriltags.py", &json!({ "items": items }));
     let (mut worst_px, mut worst_mm, mut worst_deg, mut total) = (0.0f64, 0.0f64, 0.0f64, 0);
+    // Where pupil-apriltags' own pose code kills it (see apriltags.py), it gives no pose, or
+    // nothing for the picture; sous's detections there are still counted.
+    let (mut posed, mut unreferenced) = (0, 0);
     for ((img, cam, family, size, at_least), want) in
         cases.iter().zip(reference.as_array().unwrap())
     {
         let got = detect(img, family, cam, *size);
-        let want = want.as_array().unwrap();
+        let name = img.file_name().unwrap().to_string_lossy();
+        let Some(want) = want.as_array() else {
+            eprintln!("{name} {family}: pupil-apriltags died on it");
+            unreferenced += 1;
+            assert!(
+                got.len() >= *at_least,
+                "{name} {family}: only {} tags found",
+                got.len()
+            );
+            continue;
+        };
         let ids = |v: &[Value]| {
             let mut ids: Vec<u64> = v.iter().map(|d| d["id"].as_u64().unwrap()).collect();
             ids.sort();
             ids
         };
-        let name = img.file_name().unwrap().to_string_lossy();
         assert_eq!(ids(&got), ids(want), "{name} {family}: the ids differ");
         assert!(
             got.len() >= *at_least,
@@ -331,6 +343,11 @@ fn tags_detect_matches_pupil_apriltags_on_rendered_and_synthetic_images() {
                     worst_px = worst_px.max(d);
                 }
             }
+            total += 1;
+            if w["t"].is_null() {
+                continue;
+            }
+            posed += 1;
             let pose = &g["pose"];
             let t: Vec<f64> = (0..3)
                 .map(|i| pose["position_m"][i].as_f64().unwrap())
@@ -359,14 +376,17 @@ fn tags_detect_matches_pupil_apriltags_on_rendered_and_synthetic_images() {
                     .collect::<Vec<_>>(),
             );
             worst_deg = worst_deg.max(rotation_angle_deg(&ours, &theirs));
-            total += 1;
         }
     }
     eprintln!(
-        "{total} tags: corners within {worst_px:.2e} px, positions {worst_mm:.2e} mm, \
-         rotations {worst_deg:.2e} degrees of pupil-apriltags"
+        "{total} tags: corners within {worst_px:.2e} px; {posed} with pupil-apriltags' pose: \
+         positions {worst_mm:.2e} mm, rotations {worst_deg:.2e} degrees of it \
+         ({unreferenced} pictures without a reference)"
     );
-    assert!(total >= 50, "{total}");
+    assert!(
+        total >= 50 && posed >= 40 && unreferenced <= 2,
+        "{total} {posed} {unreferenced}"
+    );
     assert!(worst_px <= 0.5 && worst_mm <= 2.0 && worst_deg <= 1.0);
 }
 
@@ -820,9 +840,16 @@ fn real_photos_give_their_ground_truth_ids_and_match_pupil_apriltags() {
     // photos (its decision margins are about twice 3.1's): every tag pupil finds, sous finds at
     // the same corners and pose; what sous alone finds must be in the ground truth.
     let (mut compared, mut only_sous) = (0, 0);
+    let (mut posed, mut unreferenced) = (0, 0);
     for ((grey, want), truth_ids) in cases.iter().zip(reference.as_array().unwrap()).zip(&truths) {
         let got = detect(grey, "tag36h11", &cam, 0.1);
-        let want = want.as_array().unwrap();
+        // Where pupil-apriltags' own pose code kills it (see apriltags.py), it gives no pose,
+        // or nothing for the photo.
+        let Some(want) = want.as_array() else {
+            eprintln!("{}: pupil-apriltags died on it", grey.display());
+            unreferenced += 1;
+            continue;
+        };
         for g in &got {
             if !want.iter().any(|w| w["id"] == g["id"]) {
                 assert!(
@@ -846,6 +873,11 @@ fn real_photos_give_their_ground_truth_ids_and_match_pupil_apriltags() {
                     assert!(d <= 0.5, "{}: tag {}: {d} px", grey.display(), w["id"]);
                 }
             }
+            compared += 1;
+            if w["t"].is_null() {
+                continue;
+            }
+            posed += 1;
             let mm = 1000.0
                 * (0..3)
                     .map(|i| {
@@ -855,11 +887,14 @@ fn real_photos_give_their_ground_truth_ids_and_match_pupil_apriltags() {
                     .sum::<f64>()
                     .sqrt();
             assert!(mm <= 2.0, "{}: tag {}: {mm} mm", grey.display(), w["id"]);
-            compared += 1;
         }
     }
     eprintln!(
-        "real photos: {compared} tags as pupil-apriltags has them, {only_sous} found by sous alone"
+        "real photos: {compared} tags as pupil-apriltags has them ({posed} with its pose, \
+         {unreferenced} photos without a reference), {only_sous} found by sous alone"
     );
-    assert!(compared >= 100, "{compared}");
+    assert!(
+        compared >= 100 && posed >= 90 && unreferenced <= 3,
+        "{compared} {posed} {unreferenced}"
+    );
 }

@@ -29,6 +29,7 @@ pub fn run_reference(script: &str, request: &Value) -> Value {
         .arg(&path)
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
         .spawn()
         .expect("start the reference python");
     child
@@ -38,6 +39,17 @@ pub fn run_reference(script: &str, request: &Value) -> Value {
         .write_all(request.to_string().as_bytes())
         .unwrap();
     let out = child.wait_with_output().unwrap();
-    assert!(out.status.success(), "{script} failed");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    // Shown with the test's output when it fails.
+    eprint!("{stderr}");
+    let tail: String = {
+        let lines: Vec<&str> = stderr.lines().collect();
+        lines[lines.len().saturating_sub(30)..].join("\n")
+    };
+    assert!(
+        out.status.success(),
+        "{script} failed ({}); its last lines on stderr:\n{tail}",
+        out.status
+    );
     serde_json::from_slice(&out.stdout).expect("reference JSON")
 }
