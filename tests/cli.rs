@@ -259,6 +259,96 @@ fn epic_validation_becomes_clips_of_every_video() {
 }
 
 #[test]
+fn epic_clips_can_be_said_as_speech_with_the_same_steps() {
+    let dir = tempfile::tempdir().unwrap();
+    let excerpt = epic_excerpt();
+    let excerpt = excerpt.to_str().unwrap();
+    let bad_out = dir.path().join("bad.jsonl");
+    let bad_out = bad_out.to_str().unwrap();
+    let clips_with = |name: &str, extra: &[&str]| {
+        let out = dir.path().join(name);
+        let mut args = vec![
+            "data",
+            "epic",
+            "--csv",
+            excerpt,
+            "--clip-steps",
+            "5",
+            "--jsonl",
+            out.to_str().unwrap(),
+        ];
+        args.extend(extra);
+        run_ok(&args);
+        sous::data::read_manifest(&out).unwrap()
+    };
+    let plain = clips_with("plain.jsonl", &[]);
+    let run_on = clips_with("run-on.jsonl", &["--spoken", "none"]);
+    let spoken = clips_with(
+        "spoken.jsonl",
+        &["--spoken", "training", "--spoken-seed", "4"],
+    );
+    let again = clips_with(
+        "again.jsonl",
+        &["--spoken", "training", "--spoken-seed", "4"],
+    );
+    let other = clips_with(
+        "other.jsonl",
+        &["--spoken", "training", "--spoken-seed", "5"],
+    );
+    assert_eq!(spoken, again, "the same seed says the same");
+    assert_ne!(spoken, other);
+    for (a, b) in plain.iter().zip(&spoken) {
+        assert_eq!((&a.id, &a.actions), (&b.id, &b.actions), "the steps stay");
+    }
+    assert!(
+        plain
+            .iter()
+            .all(|c| c.subtitle.as_deref().unwrap().contains(", "))
+    );
+    // Run-on speech: no step punctuation, lower case.
+    for c in &run_on {
+        let t = c.subtitle.as_deref().unwrap();
+        assert!(!t.contains(',') && t == t.to_lowercase(), "{t}");
+    }
+    // The held-out family is not in the training style.
+    for c in &spoken {
+        let t = c.subtitle.as_deref().unwrap().to_lowercase();
+        assert!(
+            !t.contains("going to") && !t.contains("go ahead and"),
+            "{t}"
+        );
+    }
+    let changed = plain
+        .iter()
+        .zip(&spoken)
+        .filter(|(a, b)| {
+            a.subtitle.as_deref().unwrap().replace(", ", " and ") != b.subtitle.as_deref().unwrap()
+        })
+        .count();
+    assert!(changed >= 70, "{changed} of 80 reworded");
+
+    for (args, wanted) in [
+        (
+            vec!["--spoken", "mumbling"],
+            "'mumbling' is not a spoken-style family",
+        ),
+        (
+            vec!["--spoken", "fillers", "--spoken-rate", "2"],
+            "'2' is not a probability",
+        ),
+        (vec!["--spoken-seed", "3"], "--spoken"),
+    ] {
+        let mut all = vec!["data", "epic", "--csv", excerpt, "--jsonl", bad_out];
+        all.extend(args);
+        let out = sous().args(&all).output().unwrap();
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(wanted), "{err}");
+        assert!(!dir.path().join("bad.jsonl").exists());
+    }
+}
+
+#[test]
 fn sample_lessons_are_the_kitchen_tasks_with_the_bundled_models_steps_and_become_clips() {
     let lessons = root().join("assets/lessons");
     let vocab = sous::steps::Vocabulary::epic100();

@@ -33,6 +33,7 @@ fn params(name: &str) -> usize {
         captions: WordVocab::from_words((0..5000).map(|i| format!("w{i}")).collect()),
         subtitles: WordVocab::from_words(vec![]),
         lexicon: None,
+        text_states: None,
     };
     Model::new(c, vocab, 0, &Device::Cpu)
         .unwrap()

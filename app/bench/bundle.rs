@@ -268,6 +268,7 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
                     split: None,
                     stride,
                     unknown: crate::data::UnknownClasses::Refuse,
+                    subtitles: crate::data::ClipText::Narrations,
                 },
             )
         };

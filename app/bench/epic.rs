@@ -252,6 +252,7 @@ pub fn run(vocab: &Vocabulary, opts: &EpicBenchOptions) -> Result<EpicResults, B
                 split: None,
                 stride,
                 unknown: crate::data::UnknownClasses::Refuse,
+                subtitles: crate::data::ClipText::Narrations,
             },
         )
     };

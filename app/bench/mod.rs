@@ -6,6 +6,7 @@ pub mod epic;
 pub mod kitchen;
 pub mod run;
 pub mod speed;
+pub mod spoken;
 pub mod tasks;
 
 use std::collections::BTreeSet;

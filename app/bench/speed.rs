@@ -103,6 +103,7 @@ pub fn reference_model(config: &str, seed: u64, dev: &Device) -> Result<Model, s
         ),
         subtitles: WordVocab::from_words(vec![]),
         lexicon: None,
+        text_states: None,
     };
     Ok(Model::new(c, vocab, seed, dev)?)
 }

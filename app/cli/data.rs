@@ -35,6 +35,8 @@ pub enum DataCommand {
         /// smaller than EPIC-100's) instead of stopping at the first.
         #[arg(long)]
         known_only: bool,
+        #[command(flatten)]
+        spoken: SpokenArgs,
         /// The manifest to write.
         #[arg(long)]
         jsonl: PathBuf,
@@ -77,6 +79,47 @@ pub enum DataCommand {
         #[arg(long)]
         json: bool,
     },
+}
+
+/// How EPIC clips' subtitles are said (`sous data epic`, `sous bench epic`).
+#[derive(Debug, clap::Args)]
+pub struct SpokenArgs {
+    /// Say each clip's narrations as one run of speech (lower case, no step punctuation)
+    /// with these spoken-style families: comma-separated names (fillers, frames,
+    /// tense-person, articles, quantities, joins, restarts, pronouns, afterthoughts,
+    /// punctuation), `training` (all but the held-out `frames`), `all`, or `none` (run-on
+    /// joins only). Without it the narrations are joined by ", ".
+    #[arg(long, value_name = "FAMILIES")]
+    pub spoken: Option<String>,
+    /// The probability that each family changes a step.
+    #[arg(long, default_value_t = data::spoken::DEFAULT_RATE, value_parser = rate, requires = "spoken")]
+    pub spoken_rate: f64,
+    /// The seed of the spoken wording (with each clip's id).
+    #[arg(long, default_value_t = 0, requires = "spoken")]
+    pub spoken_seed: u64,
+}
+
+fn rate(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(r) if (0.0..=1.0).contains(&r) => Ok(r),
+        _ => Err(format!("'{s}' is not a probability from 0 to 1")),
+    }
+}
+
+impl SpokenArgs {
+    pub fn clip_text(&self) -> anyhow::Result<data::ClipText> {
+        Ok(match &self.spoken {
+            None => data::ClipText::Narrations,
+            Some(list) => data::ClipText::Spoken {
+                style: data::spoken::SpokenStyle::new(
+                    &data::spoken::parse_families(list)
+                        .map_err(|e| anyhow::anyhow!("--spoken: {e}"))?,
+                    self.spoken_rate,
+                ),
+                seed: self.spoken_seed,
+            },
+        })
+    }
 }
 
 #[derive(Serialize)]
@@ -122,6 +165,7 @@ pub fn run(cmd: DataCommand) -> anyhow::Result<()> {
             split,
             stride,
             known_only,
+            spoken,
             jsonl,
             json,
         } => {
@@ -135,6 +179,7 @@ pub fn run(cmd: DataCommand) -> anyhow::Result<()> {
                 } else {
                     data::UnknownClasses::Refuse
                 },
+                subtitles: spoken.clip_text()?,
             };
             let clips = data::epic_clips(&csv, &vocab, &options)?;
             finish(&clips, jsonl, json)

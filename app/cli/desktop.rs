@@ -104,6 +104,9 @@ pub fn run_paths(args: PathsArgs) -> anyhow::Result<()> {
         "fine_tuned_models": crate::bundle::default_models_dir(),
         "recent_lessons": crate::session::recent::default_recent_file(),
         "config": dirs.as_ref().map(|d| d.config_dir().to_path_buf()),
+        "text_encoder": crate::features::minilm::chosen_dir(),
+        "text_encoder_installed": crate::features::minilm::chosen_dir()
+            .is_some_and(|d| d.join("model.safetensors").is_file()),
     });
     if args.json {
         return print_json(&paths);
@@ -119,5 +122,14 @@ pub fn run_paths(args: PathsArgs) -> anyhow::Result<()> {
     println!("data folder:       {}", show(&paths["data"]));
     println!("fine-tuned models: {}", show(&paths["fine_tuned_models"]));
     println!("recent lessons:    {}", show(&paths["recent_lessons"]));
+    println!(
+        "text encoder:      {}{}",
+        show(&paths["text_encoder"]),
+        if paths["text_encoder_installed"] == true {
+            ""
+        } else {
+            " (not installed: scripts/setup installs it)"
+        }
+    );
     Ok(())
 }

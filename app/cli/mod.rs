@@ -50,6 +50,11 @@ pub struct Cli {
     /// could name any file of yours).
     #[arg(long, global = true)]
     allow_outside: bool,
+    /// The pretrained text encoder's folder (all-MiniLM-L6-v2 in the Hugging Face layout)
+    /// for models that read one; default SOUS_TEXT_ENCODER, else the data folder's
+    /// text-encoder/all-MiniLM-L6-v2, where scripts/setup installs it (`sous paths`).
+    #[arg(long, global = true, value_name = "DIR")]
+    text_encoder: Option<std::path::PathBuf>,
     #[command(subcommand)]
     command: Option<Command>,
 }
@@ -143,6 +148,7 @@ pub fn run() -> ExitCode {
     init_logging(cli.verbose);
     crate::progress::set_enabled(!cli.quiet);
     crate::paths::set_allow_outside(cli.allow_outside);
+    crate::features::minilm::set_dir(cli.text_encoder.clone());
     let Some(command) = cli.command else {
         return finish(studio::run_studio(None, started));
     };

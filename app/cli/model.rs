@@ -113,6 +113,11 @@ pub struct TrainArgs {
     /// models on little data learn from the subtitles and the features only with it.
     #[arg(long)]
     memory_norm: bool,
+    /// Add to each subtitle word the pretrained text encoder's state of it, read in its
+    /// sentence (all-MiniLM-L6-v2, frozen; `text_states`; not in the paper). Needs the
+    /// learned word table (clips without text feature files); see --text-encoder.
+    #[arg(long)]
+    text_states: bool,
     #[arg(long)]
     out: PathBuf,
     #[command(flatten)]
@@ -155,6 +160,9 @@ fn new_model(
     config.memory_norm |= args.memory_norm;
     config.copy_lexicon |= args.copy;
     config.clause_positions |= args.clauses;
+    if args.text_states {
+        config.text_states = Some(crate::features::minilm::shared()?.encoder.dim());
+    }
     let fresh = FreshModel {
         seed: args.seed,
         lexicon: args.lexicon,

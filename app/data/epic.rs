@@ -4,7 +4,11 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
 use super::manifest::{Clip, DataError};
+use super::spoken::SpokenStyle;
 use crate::fsutil::read_text;
 use crate::lesson::export::SOUS_COLUMNS;
 use crate::steps::py_literal::{parse_int_list, parse_str_list};
@@ -23,6 +27,39 @@ pub struct EpicOptions {
     pub stride: Option<usize>,
     /// What to do with rows that name a class the vocabulary lacks.
     pub unknown: UnknownClasses,
+    /// How a clip's narrations become its subtitle.
+    pub subtitles: ClipText,
+}
+
+/// How a clip's narrations become its subtitle.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub enum ClipText {
+    /// The narrations joined by `, ` (one step a comma-separated part).
+    #[default]
+    Narrations,
+    /// Said as one run of speech in a spoken style; each clip's words come from `seed` and
+    /// the clip's id, so a clip reads the same whatever else is in the file.
+    Spoken { style: SpokenStyle, seed: u64 },
+}
+
+impl ClipText {
+    /// The subtitle of a clip of these narrations.
+    pub fn text(&self, clip_id: &str, narrations: &[&str]) -> String {
+        match self {
+            ClipText::Narrations => narrations.join(", "),
+            ClipText::Spoken { style, seed } => {
+                let mut rng = ChaCha8Rng::seed_from_u64(seed ^ fnv1a(clip_id.as_bytes()));
+                style.speak(narrations, &mut rng)
+            }
+        }
+    }
+}
+
+/// FNV-1a, a stable hash of a clip id (std's hasher may change between releases).
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ u64::from(*b)).wrapping_mul(0x0100_0000_01b3)
+    })
 }
 
 /// Rows that name a class the vocabulary lacks (a smaller vocabulary than EPIC-100's, such
@@ -77,6 +114,7 @@ impl EpicOptions {
             split: None,
             stride: None,
             unknown: UnknownClasses::Refuse,
+            subtitles: ClipText::Narrations,
         }
     }
 }
@@ -378,15 +416,17 @@ pub fn epic_clips(
                 .map(|r| r.start_secs)
                 .fold(f64::INFINITY, f64::min);
             let end_secs = chunk.iter().map(|r| r.stop_secs).fold(0.0, f64::max);
-            let join = |f: fn(&EpicRow) -> &str| chunk.iter().map(f).collect::<Vec<_>>().join(", ");
+            let id = format!("{video_id}_c{n:04}");
+            let narrations: Vec<&str> = chunk.iter().map(|r| r.narration.as_str()).collect();
+            let actions: Vec<&str> = chunk.iter().map(|r| r.action.as_str()).collect();
             clips.push(Clip {
-                id: format!("{video_id}_c{n:04}"),
+                subtitle: Some(options.subtitles.text(&id, &narrations)),
+                actions: Some(actions.join(", ")),
+                id,
                 video_id: video_id.clone(),
                 start_secs,
                 end_secs: end_secs.max(start_secs),
                 features: None,
-                subtitle: Some(join(|r| r.narration.as_str())),
-                actions: Some(join(|r| r.action.as_str())),
                 caption: None,
                 split: split.clone(),
                 domain: "epic".into(),
@@ -425,6 +465,7 @@ mod tests {
                 split: None,
                 stride: None,
                 unknown: UnknownClasses::Refuse,
+                subtitles: ClipText::Narrations,
             },
         )
         .unwrap();
@@ -479,6 +520,7 @@ mod tests {
                     split: None,
                     stride: None,
                     unknown: UnknownClasses::Refuse,
+                    subtitles: ClipText::Narrations,
                 },
             )
             .unwrap_err()
@@ -498,6 +540,7 @@ mod tests {
                 split: None,
                 stride: None,
                 unknown: UnknownClasses::Refuse,
+                subtitles: ClipText::Narrations,
             },
         )
         .unwrap_err();
@@ -528,6 +571,7 @@ mod tests {
                     split: None,
                     stride,
                     unknown: UnknownClasses::Refuse,
+                    subtitles: ClipText::Narrations,
                 },
             )
             .unwrap()
@@ -556,6 +600,7 @@ mod tests {
             split: None,
             stride: None,
             unknown,
+            subtitles: ClipText::Narrations,
         };
         let vocab = Vocabulary::epic100();
         let err = epic_clips(&path, &vocab, &options(UnknownClasses::Refuse)).unwrap_err();

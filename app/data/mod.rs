@@ -5,9 +5,12 @@ mod epic;
 mod import;
 mod lessons;
 mod manifest;
+pub mod spoken;
 mod youcook;
 
-pub use epic::{EpicOptions, EpicRow, SousColumns, UnknownClasses, epic_clips, read_epic_rows};
+pub use epic::{
+    ClipText, EpicOptions, EpicRow, SousColumns, UnknownClasses, epic_clips, read_epic_rows,
+};
 pub use import::{
     Annotations, check_rows_within, of_video, segments_from_clips, segments_from_rows,
     segments_of_video,

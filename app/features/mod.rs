@@ -8,6 +8,7 @@ pub mod clip;
 mod extract;
 mod folder;
 mod manifest;
+pub mod minilm;
 pub mod npy;
 pub mod text;
 pub mod visual;

@@ -118,6 +118,14 @@ pub fn load_for(
 ) -> Result<Model, CheckpointError> {
     let mut model = load(dir, device)?;
     model.vocab.attach_lexicon(vocab);
+    // A model that reads a pretrained text encoder gets the one installed; without it the
+    // model loads, and reading a subtitle says how to install it.
+    if model.config.text_states.is_some() {
+        match crate::features::minilm::shared() {
+            Ok(states) => model.vocab.attach_text_encoder(states),
+            Err(e) => tracing::warn!("{}: {e}", dir.display()),
+        }
+    }
     Ok(model)
 }
 

@@ -55,6 +55,12 @@ pub struct ModelConfig {
     /// small models trained on little data learn nothing from either (docs/results.md).
     #[serde(default)]
     pub memory_norm: bool,
+    /// With a learned word table: the width of a pretrained sentence encoder's per-word
+    /// states (all-MiniLM-L6-v2: 384), projected and added to each subtitle word's
+    /// embedding, so the word is also read in its sentence's context. The encoder is frozen
+    /// and lives beside the model (`features::minilm`); not in the paper.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub text_states: Option<usize>,
     pub v_act: usize,
     pub v_cap: usize,
     pub v_txt: usize,
@@ -94,6 +100,7 @@ impl ModelConfig {
             copy_lexicon: false,
             clause_positions: false,
             memory_norm: false,
+            text_states: None,
             v_act: 402,
             v_cap: 5000,
             v_txt: 5000,

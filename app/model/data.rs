@@ -13,7 +13,7 @@ use super::net::{Inputs, LexiconInput, MAX_CLAUSES, Stream, TextInput};
 use super::vocab::{ActionVocab, PAD, UNK};
 use crate::data::{Clip, DataError, read_manifest};
 use crate::features::npy::{self, Matrix};
-use crate::features::text::clause_indices;
+use crate::features::text::{clause_indices, tokenize};
 use crate::features::{FeatureError, LoadedFeatures, segment_rows};
 use crate::steps::Vocabulary;
 
@@ -326,11 +326,42 @@ pub fn batch_inputs(
                 let mut classes: Vec<Vec<[u32; 2]>> = Vec::new();
                 // With `clause_positions`: per word its clause.
                 let mut clauses: Vec<Vec<u32>> = Vec::new();
+                // With `text_states`: per word the pretrained encoder's state.
+                let mut states: Vec<std::sync::Arc<Matrix>> = Vec::new();
+                let encoder = match (config.text_states, &vocab.text_states) {
+                    (Some(d), Some(s)) if s.encoder.dim() == d => Some(s),
+                    (Some(d), Some(s)) => {
+                        return Err(candle_core::Error::Msg(format!(
+                            "the model reads {d}-d text encoder states and {} gives {}-d ones",
+                            s.encoder.dir().display(),
+                            s.encoder.dim()
+                        )));
+                    }
+                    (Some(_), None) => {
+                        return Err(candle_core::Error::Msg(format!(
+                            "the model reads subtitles through a pretrained text encoder and none is loaded: {}",
+                            crate::features::minilm::INSTALL_HINT
+                        )));
+                    }
+                    (None, _) => None,
+                };
                 for e in examples {
                     let text = model_text(e.subtitle.as_deref().unwrap_or(""));
                     let mut words = vocab.subtitles.encode(text, false);
                     // Punctuation makes tokens of its own: the table's rows are the bound.
                     words.truncate(super::net::MAX_POSITIONS);
+                    if let Some(encoder) = encoder {
+                        let mut tokens = tokenize(text);
+                        tokens.truncate(words.len());
+                        let m = if tokens.is_empty() {
+                            std::sync::Arc::new(Matrix::zeros(1, encoder.encoder.dim()))
+                        } else {
+                            encoder
+                                .of(&tokens)
+                                .map_err(|e| candle_core::Error::Msg(e.to_string()))?
+                        };
+                        states.push(m);
+                    }
                     if words.is_empty() {
                         words.push(UNK);
                     }
@@ -365,11 +396,18 @@ pub fn batch_inputs(
                 } else {
                     None
                 };
+                let states = if encoder.is_some() {
+                    let rows: Vec<&Matrix> = states.iter().map(|m| m.as_ref()).collect();
+                    Some(pad_batch(&rows, device)?.0)
+                } else {
+                    None
+                };
                 Some(TextInput::Tokens {
                     ids: pad_tokens(&ids, PAD, device)?,
                     lens,
                     lexicon,
                     clauses,
+                    states,
                 })
             }
         }

@@ -282,6 +282,27 @@ impl NarrationMemory {
         Self::allowed(&steps, actions, opts).then_some(steps)
     }
 
+    /// The steps for a subtitle with no network: each part (split at punctuation) as the
+    /// memory or a template reads it, else as the dictionary parser does. The strongest
+    /// reading of a subtitle that learns nothing beyond a lookup.
+    pub fn read_without_network(
+        &self,
+        subtitle: &str,
+        actions: &ActionVocab,
+        opts: &DecodeOptions,
+        lexicon: &Lexicon,
+    ) -> String {
+        parts(subtitle)
+            .iter()
+            .map(|part| {
+                self.recall(part, actions, opts, Some(lexicon))
+                    .unwrap_or_else(|| format_class_steps(&lexicon.parse(part)))
+            })
+            .filter(|s| !s.is_empty())
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
     /// The steps for a subtitle, given what the network wrote for it. A part is recalled when
     /// it is remembered whole or (with the `lexicon`) a template reads it:
     /// - every part of the subtitle recalled: the recalled steps;

@@ -41,6 +41,10 @@ pub struct Vocabularies {
     /// a model with `text_lexicon` needs it to read subtitles.
     #[serde(skip)]
     pub lexicon: Option<Arc<TokenLexicon>>,
+    /// The pretrained text encoder a `text_states` model reads subtitles through
+    /// (`attach_text_encoder`); not stored in the checkpoint.
+    #[serde(skip)]
+    pub text_states: Option<Arc<crate::features::minilm::TextStates>>,
 }
 
 /// Equal when the stored vocabularies are; the lexicon comes from the session's vocabulary.
@@ -59,6 +63,7 @@ impl Vocabularies {
             captions,
             subtitles,
             lexicon: None,
+            text_states: None,
         }
     }
 
@@ -68,7 +73,13 @@ impl Vocabularies {
             captions: self.captions.reindex(),
             subtitles: self.subtitles.reindex(),
             lexicon: self.lexicon,
+            text_states: self.text_states,
         }
+    }
+
+    /// Reads subtitles through this pretrained encoder too (models with `text_states`).
+    pub fn attach_text_encoder(&mut self, states: Arc<crate::features::minilm::TextStates>) {
+        self.text_states = Some(states);
     }
 
     /// Reads subtitle words through this step vocabulary's instance lists.

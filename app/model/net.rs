@@ -124,6 +124,8 @@ pub enum TextInput {
         lexicon: Option<LexiconInput>,
         /// With `clause_positions`: per word its clause index `(B, L)`.
         clauses: Option<Tensor>,
+        /// With `text_states`: per word the pretrained encoder's state `(B, L, D)`.
+        states: Option<Tensor>,
     },
 }
 
@@ -821,6 +823,8 @@ pub struct Network {
     clause_embed: Option<Embedding>,
     /// `memory_norm`: the layer norms of the audio and visual encoder outputs.
     memory_norms: Option<[LayerNorm; 2]>,
+    /// `text_states`: the projection of the pretrained encoder's word states.
+    states_embed: Option<Linear>,
     /// `(mean, 1/std)` of the visual and audio streams.
     visual_stats: Option<(Tensor, Tensor)>,
     audio_stats: Option<(Tensor, Tensor)>,
@@ -882,7 +886,17 @@ impl Network {
             .then(|| Embedding::new(params, "T.clause", MAX_CLAUSES, c.d_t))
             .transpose()?;
         actions.clauses = clause_embed.clone();
+        let states_embed = match (c.text_states, c.text_in) {
+            (Some(d), None) => Some(Linear::new(params, "T.states", d, c.d_t)?),
+            (Some(_), Some(_)) => {
+                return Err(candle_core::Error::Msg(
+                    "text_states needs the learned word table (text_in null)".into(),
+                ));
+            }
+            (None, _) => None,
+        };
         Ok(Self {
+            states_embed,
             config: c.clone(),
             visual_embed,
             audio_embed,
@@ -994,10 +1008,20 @@ impl Network {
                             lens,
                             lexicon,
                             clauses,
+                            states,
                         },
                         TextEmbed::Table(table, classes),
                     ) => {
                         let mut x = table.forward(ids)?;
+                        match (&self.states_embed, states) {
+                            (Some(proj), Some(states)) => x = (x + proj.forward(states)?)?,
+                            (Some(_), None) => {
+                                return Err(candle_core::Error::Msg(
+                                    "the model reads the text encoder's word states, and the input has none".into(),
+                                ));
+                            }
+                            (None, _) => {}
+                        }
                         match (classes, lexicon) {
                             (Some(classes), Some(l)) => {
                                 let verbs =

@@ -155,6 +155,18 @@ impl FreshModel {
         })?;
         let mut vocabularies = Vocabularies::new(actions, captions, subtitles);
         vocabularies.attach_lexicon(vocab);
+        if let Some(d) = config.text_states {
+            let states =
+                crate::features::minilm::shared().map_err(|e| TrainError::Data(e.to_string()))?;
+            if states.encoder.dim() != d {
+                return Err(TrainError::Data(format!(
+                    "{}: {}-d states, the configuration asks for {d}",
+                    states.encoder.dir().display(),
+                    states.encoder.dim()
+                )));
+            }
+            vocabularies.attach_text_encoder(states);
+        }
         let visual_in = config.visual_in;
         let audio_in = config.audio_in;
         let mut model = Model::new(config, vocabularies, self.seed, device)?;
