@@ -32,7 +32,8 @@ pub fn default_dir(explicit: Option<&Path>) -> Option<PathBuf> {
     if let Some(p) = std::env::var_os(ENV) {
         return Some(PathBuf::from(p));
     }
-    crate::bundle::data_dir().map(|d| d.join(FOLDER))
+    // sous's data folder (`$XDG_DATA_HOME/sous`, `~/.local/share/sous`), as the bundle's.
+    directories::ProjectDirs::from("", "", "sous").map(|d| d.data_dir().join(FOLDER))
 }
 
 static CHOSEN: std::sync::Mutex<Option<PathBuf>> = std::sync::Mutex::new(None);
