@@ -665,22 +665,55 @@ pub fn run(vocab: &Vocabulary, opts: &SpokenBenchOptions) -> Result<SpokenResult
             }
             let mut best = checkpoint::load_for(&dir, &device, vocab)?;
             let decode = DecodeOptions::within(vocab, &best.vocab.actions, None);
+            // What this model wrote for each test set, kept beside it: a rerun into the same
+            // `out` scores only the sets (or models) that are new.
+            let scored_path = dir.join("scored.json");
+            let mut scored: BTreeMap<String, Scored> =
+                fsutil::read_text(&scored_path, crate::limits::DATA)
+                    .ok()
+                    .and_then(|t| serde_json::from_str(&t).ok())
+                    .unwrap_or_default();
             for (i, t) in tests.iter().enumerate() {
-                let set = load_examples(&t.path, vocab, &actions)?;
-                best.memory = None;
-                let (s, rows) = evaluate(&best, &set, &HashSet::new(), &decode, &meteor)?;
-                net[i].0.push(outputs_in_order(
-                    &t.clips,
-                    rows.into_iter().map(|r| (r.id, r.hypothesis)),
-                ));
-                net[i].1.push(s);
-                best.memory = Some(std::sync::Arc::new(table.clone()));
-                let (s, rows) = evaluate(&best, &set, &HashSet::new(), &decode, &meteor)?;
-                with_memory[i].0.push(outputs_in_order(
-                    &t.clips,
-                    rows.into_iter().map(|r| (r.id, r.hypothesis)),
-                ));
-                with_memory[i].1.push(s);
+                let ids: Vec<String> = t.clips.iter().map(|c| c.id.clone()).collect();
+                let kept = scored.get(&t.name).filter(|k| k.ids == ids).cloned();
+                let k = match kept {
+                    Some(k) => k,
+                    None => {
+                        let set = load_examples(&t.path, vocab, &actions)?;
+                        best.memory = None;
+                        let (net_scores, rows) =
+                            evaluate(&best, &set, &HashSet::new(), &decode, &meteor)?;
+                        let net_out = outputs_in_order(
+                            &t.clips,
+                            rows.into_iter().map(|r| (r.id, r.hypothesis)),
+                        );
+                        best.memory = Some(std::sync::Arc::new(table.clone()));
+                        let (memory_scores, rows) =
+                            evaluate(&best, &set, &HashSet::new(), &decode, &meteor)?;
+                        let memory_out = outputs_in_order(
+                            &t.clips,
+                            rows.into_iter().map(|r| (r.id, r.hypothesis)),
+                        );
+                        let k = Scored {
+                            ids,
+                            net: (net_out, net_scores),
+                            memory: (memory_out, memory_scores),
+                        };
+                        scored.insert(t.name.clone(), k.clone());
+                        let json = serde_json::to_string(&scored)
+                            .map_err(|e| BenchError::Invalid(e.to_string()))?;
+                        fsutil::write_atomic(
+                            &scored_path,
+                            json.as_bytes(),
+                            fsutil::AtomicOptions::default(),
+                        )?;
+                        k
+                    }
+                };
+                net[i].0.push(k.net.0);
+                net[i].1.push(k.net.1);
+                with_memory[i].0.push(k.memory.0);
+                with_memory[i].1.push(k.memory.1);
             }
             progress.inc(1);
         }
@@ -746,6 +779,15 @@ pub fn run(vocab: &Vocabulary, opts: &SpokenBenchOptions) -> Result<SpokenResult
         &markdown(&results),
     )?;
     Ok(results)
+}
+
+/// What a model wrote for a test set's clips (`ids`), and its scores, without and with the
+/// narration memory.
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
+struct Scored {
+    ids: Vec<String>,
+    net: (Vec<String>, Scores),
+    memory: (Vec<String>, Scores),
 }
 
 /// The hypotheses of `rows` (id, text) in the order of `clips`.
