@@ -17,7 +17,7 @@
 //!   draws, seed 0); a model's per-clip value is the share of its seeds that got it right.
 
 use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use candle_core::Device;
 use rand::seq::SliceRandom;
@@ -32,6 +32,7 @@ use crate::data::{Clip, ClipText, EpicOptions, write_manifest};
 use crate::fsutil;
 use crate::metrics::{Meteor, Scores, score_corpus};
 use crate::model::data::load_examples;
+use crate::model::memory::MemoryRule;
 use crate::model::train::{FreshModel, LrSchedule, Mode, TrainOptions, evaluate, train};
 use crate::model::vocab::ActionVocab;
 use crate::model::{DecodeOptions, ModelConfig, checkpoint};
@@ -229,7 +230,8 @@ pub struct SetScore {
     pub scores: Scores,
     /// Per seed, for a model.
     pub seeds: Vec<Scores>,
-    /// Clips where the output repeats a step the reference does not repeat.
+    /// Outputs (over clips and seeds) that repeat a step more often than the reference
+    /// does: a step doubled because of a filler.
     pub doubled: usize,
 }
 
@@ -238,6 +240,9 @@ pub struct SetScore {
 pub struct SystemResult {
     pub name: String,
     pub sets: Vec<SetScore>,
+    /// For a model with the memory: per seed, the rule chosen on validation.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub memory_rules: Vec<String>,
 }
 
 /// Everything `sous bench spoken` measured (`spoken.json`).
@@ -542,6 +547,37 @@ pub fn run(vocab: &Vocabulary, opts: &SpokenBenchOptions) -> Result<SpokenResult
         let path = manifest("participants--rows-asr", &clips)?;
         tests.push(TestSet { name, clips, path });
     }
+    // Validation sets, for the memory's rule: the validation videos' rows and 5-row clips,
+    // as narrated and as spoken (wording seeds of their own).
+    let mut vals: Vec<TestSet> = Vec::new();
+    let val_sets: [(&str, usize, usize, SaidAs); 4] = [
+        ("rows original", 1, 3, Box::new(narrations)),
+        ("rows spoken", 1, 3, Box::new(spoken(&training, 2001))),
+        ("clips comma", WINDOW, WINDOW, Box::new(narrations)),
+        (
+            "clips run-on",
+            WINDOW,
+            WINDOW,
+            Box::new(spoken(&plain, 2003)),
+        ),
+    ];
+    for (name, k, stride, text) in val_sets {
+        let clips = windows(
+            &videos,
+            &val,
+            k,
+            stride,
+            if k == 1 { "r" } else { "w" },
+            "val",
+            &*text,
+        );
+        let path = manifest(&format!("val--{}", name.replace(' ', "-")), &clips)?;
+        vals.push(TestSet {
+            name: name.into(),
+            clips,
+            path,
+        });
+    }
     let mut examples: BTreeMap<String, Vec<String>> = BTreeMap::new();
     for t in &tests {
         examples.insert(
@@ -567,6 +603,7 @@ pub fn run(vocab: &Vocabulary, opts: &SpokenBenchOptions) -> Result<SpokenResult
     let mut systems: Vec<SystemResult> = Vec::new();
     let fixed = |name: &str, read: &dyn Fn(&str) -> String| SystemResult {
         name: name.into(),
+        memory_rules: Vec::new(),
         sets: tests
             .iter()
             .map(|t| {
@@ -625,6 +662,8 @@ pub fn run(vocab: &Vocabulary, opts: &SpokenBenchOptions) -> Result<SpokenResult
         // Per test set: per seed, the outputs and the scores, with and without the memory.
         let mut net: Vec<(Vec<Vec<String>>, Vec<Scores>)> = vec![Default::default(); tests.len()];
         let mut with_memory = net.clone();
+        // Per seed, the memory rule chosen on validation.
+        let mut rules: Vec<String> = Vec::new();
         for &seed in &opts.seeds {
             progress.println(format!("bench spoken: training {variant}, seed {seed}"));
             let dir = opts
@@ -665,60 +704,62 @@ pub fn run(vocab: &Vocabulary, opts: &SpokenBenchOptions) -> Result<SpokenResult
             }
             let mut best = checkpoint::load_for(&dir, &device, vocab)?;
             let decode = DecodeOptions::within(vocab, &best.vocab.actions, None);
-            // What this model wrote for each test set, kept beside it: a rerun into the same
-            // `out` scores only the sets (or models) that are new.
-            let scored_path = dir.join("scored.json");
-            let mut scored: BTreeMap<String, Scored> =
-                fsutil::read_text(&scored_path, crate::limits::DATA)
-                    .ok()
-                    .and_then(|t| serde_json::from_str(&t).ok())
-                    .unwrap_or_default();
+            let mut outputs = Outputs::load(&dir);
+            let mut run = |key: String,
+                           clips: &[Clip],
+                           path: &Path,
+                           memory: Option<MemoryRule>|
+             -> Result<Written, BenchError> {
+                let ids: Vec<String> = clips.iter().map(|c| c.id.clone()).collect();
+                if let Some(w) = outputs.get(&key, &ids) {
+                    return Ok(w);
+                }
+                let set = load_examples(path, vocab, &actions)?;
+                best.memory = memory.map(|rule| std::sync::Arc::new(table.clone().with_rule(rule)));
+                let (scores, rows) = evaluate(&best, &set, &HashSet::new(), &decode, &meteor)?;
+                let hyps = outputs_in_order(clips, rows.into_iter().map(|r| (r.id, r.hypothesis)));
+                let w = Written { ids, hyps, scores };
+                outputs.put(&dir, key, w.clone())?;
+                Ok(w)
+            };
+            // The memory's rule: the one whose validation clips (as narrated and spoken, rows
+            // and 5-row clips) come out right most often.
+            let mut best_rule = (MemoryRule::Parts, f64::MIN);
+            for rule in MemoryRule::ALL {
+                let mut right = 0.0;
+                for v in &vals {
+                    let w = run(
+                        format!("val memory-{}: {}", rule.name(), v.name),
+                        &v.clips,
+                        &v.path,
+                        Some(rule),
+                    )?;
+                    right += exact_share(&v.clips, &w.hyps);
+                }
+                let mean = right / vals.len() as f64;
+                if mean > best_rule.1 {
+                    best_rule = (rule, mean);
+                }
+            }
+            rules.push(best_rule.0.name().to_string());
             for (i, t) in tests.iter().enumerate() {
-                let ids: Vec<String> = t.clips.iter().map(|c| c.id.clone()).collect();
-                let kept = scored.get(&t.name).filter(|k| k.ids == ids).cloned();
-                let k = match kept {
-                    Some(k) => k,
-                    None => {
-                        let set = load_examples(&t.path, vocab, &actions)?;
-                        best.memory = None;
-                        let (net_scores, rows) =
-                            evaluate(&best, &set, &HashSet::new(), &decode, &meteor)?;
-                        let net_out = outputs_in_order(
-                            &t.clips,
-                            rows.into_iter().map(|r| (r.id, r.hypothesis)),
-                        );
-                        best.memory = Some(std::sync::Arc::new(table.clone()));
-                        let (memory_scores, rows) =
-                            evaluate(&best, &set, &HashSet::new(), &decode, &meteor)?;
-                        let memory_out = outputs_in_order(
-                            &t.clips,
-                            rows.into_iter().map(|r| (r.id, r.hypothesis)),
-                        );
-                        let k = Scored {
-                            ids,
-                            net: (net_out, net_scores),
-                            memory: (memory_out, memory_scores),
-                        };
-                        scored.insert(t.name.clone(), k.clone());
-                        let json = serde_json::to_string(&scored)
-                            .map_err(|e| BenchError::Invalid(e.to_string()))?;
-                        fsutil::write_atomic(
-                            &scored_path,
-                            json.as_bytes(),
-                            fsutil::AtomicOptions::default(),
-                        )?;
-                        k
-                    }
-                };
-                net[i].0.push(k.net.0);
-                net[i].1.push(k.net.1);
-                with_memory[i].0.push(k.memory.0);
-                with_memory[i].1.push(k.memory.1);
+                let w = run(format!("network: {}", t.name), &t.clips, &t.path, None)?;
+                net[i].0.push(w.hyps);
+                net[i].1.push(w.scores);
+                let key = format!("memory-{}: {}", best_rule.0.name(), t.name);
+                let w = run(key, &t.clips, &t.path, Some(best_rule.0))?;
+                with_memory[i].0.push(w.hyps);
+                with_memory[i].1.push(w.scores);
             }
             progress.inc(1);
         }
         for (label, runs) in [("network", net), ("network + memory", with_memory)] {
             systems.push(SystemResult {
+                memory_rules: if label == "network" {
+                    Vec::new()
+                } else {
+                    rules.clone()
+                },
                 name: format!("model trained on {variant} text: {label}"),
                 sets: tests
                     .iter()
@@ -781,13 +822,81 @@ pub fn run(vocab: &Vocabulary, opts: &SpokenBenchOptions) -> Result<SpokenResult
     Ok(results)
 }
 
-/// What a model wrote for a test set's clips (`ids`), and its scores, without and with the
-/// narration memory.
+/// What a model wrote for a set's clips (`ids`), and its scores.
 #[derive(Debug, Clone, Serialize, serde::Deserialize)]
-struct Scored {
+struct Written {
     ids: Vec<String>,
-    net: (Vec<String>, Scores),
-    memory: (Vec<String>, Scores),
+    hyps: Vec<String>,
+    scores: Scores,
+}
+
+/// What a model wrote for each set (`network: SET`, `memory-RULE: SET`, `val ...`), kept in
+/// `outputs.json` beside it: a rerun into the same `out` scores only new sets and models.
+#[derive(Debug, Default)]
+struct Outputs {
+    sets: BTreeMap<String, Written>,
+}
+
+impl Outputs {
+    const FILE: &'static str = "outputs.json";
+
+    fn load(dir: &Path) -> Self {
+        let read = |name: &str| fsutil::read_text(&dir.join(name), crate::limits::DATA).ok();
+        let mut sets: BTreeMap<String, Written> = read(Self::FILE)
+            .and_then(|t| serde_json::from_str(&t).ok())
+            .unwrap_or_default();
+        // The earlier `scored.json`: per test set, the network's and the part-by-part
+        // memory's outputs.
+        type Pair = (Vec<String>, Scores);
+        #[derive(serde::Deserialize)]
+        struct Old {
+            ids: Vec<String>,
+            net: Pair,
+            memory: Pair,
+        }
+        let old: BTreeMap<String, Old> = read("scored.json")
+            .and_then(|t| serde_json::from_str(&t).ok())
+            .unwrap_or_default();
+        for (set, o) in old {
+            for (key, (hyps, scores)) in [
+                (format!("network: {set}"), o.net),
+                (format!("memory-parts: {set}"), o.memory),
+            ] {
+                sets.entry(key).or_insert(Written {
+                    ids: o.ids.clone(),
+                    hyps,
+                    scores,
+                });
+            }
+        }
+        Self { sets }
+    }
+
+    fn get(&self, key: &str, ids: &[String]) -> Option<Written> {
+        self.sets.get(key).filter(|w| w.ids == ids).cloned()
+    }
+
+    fn put(&mut self, dir: &Path, key: String, w: Written) -> Result<(), BenchError> {
+        self.sets.insert(key, w);
+        let json =
+            serde_json::to_string(&self.sets).map_err(|e| BenchError::Invalid(e.to_string()))?;
+        fsutil::write_atomic(
+            &dir.join(Self::FILE),
+            json.as_bytes(),
+            fsutil::AtomicOptions::default(),
+        )?;
+        Ok(())
+    }
+}
+
+/// The share of `clips` whose output in `hyps` is exactly their steps.
+fn exact_share(clips: &[Clip], hyps: &[String]) -> f64 {
+    let right = clips
+        .iter()
+        .zip(hyps)
+        .filter(|(c, h)| steps_of(c.actions.as_deref().unwrap_or_default()) == steps_of(h))
+        .count();
+    right as f64 / clips.len().max(1) as f64
 }
 
 /// The hypotheses of `rows` (id, text) in the order of `clips`.

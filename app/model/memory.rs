@@ -47,6 +47,37 @@ pub struct NarrationMemory {
     /// noun of the i-th phrase.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     templates: BTreeMap<String, String>,
+    /// When the memory's steps replace the network's.
+    #[serde(default, skip_serializing_if = "MemoryRule::is_parts")]
+    rule: MemoryRule,
+}
+
+/// When a memory's steps replace the network's (chosen on validation clips).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MemoryRule {
+    /// Part by part, as [`NarrationMemory::apply`] says: right for narrations joined by
+    /// punctuation, one step a part.
+    #[default]
+    Parts,
+    /// Only where every part of the subtitle is recalled; otherwise the network's steps
+    /// stand. Speech, whose punctuation falls anywhere, is then left to the network.
+    Whole,
+}
+
+impl MemoryRule {
+    pub const ALL: [MemoryRule; 2] = [MemoryRule::Parts, MemoryRule::Whole];
+
+    fn is_parts(&self) -> bool {
+        *self == MemoryRule::Parts
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            MemoryRule::Parts => "parts",
+            MemoryRule::Whole => "whole",
+        }
+    }
 }
 
 /// What the network wrote for a clip: its steps, and with greedy decoding the probability of
@@ -214,11 +245,22 @@ impl NarrationMemory {
             templates: templates.most_frequent(|best, total| {
                 total >= TEMPLATE_MIN_COUNT && best as f64 >= TEMPLATE_MIN_SHARE * total as f64
             }),
+            rule: MemoryRule::Parts,
         }
     }
 
     pub fn len(&self) -> usize {
         self.entries.len()
+    }
+
+    /// This memory applied by `rule`.
+    pub fn with_rule(mut self, rule: MemoryRule) -> Self {
+        self.rule = rule;
+        self
+    }
+
+    pub fn rule(&self) -> MemoryRule {
+        self.rule
     }
 
     /// The remembered steps of one narration (a single part), whatever decoding allows.
@@ -337,6 +379,9 @@ impl NarrationMemory {
                 .flatten()
                 .collect::<Vec<_>>()
                 .join(", ");
+        }
+        if self.rule == MemoryRule::Whole {
+            return written.steps.to_string();
         }
         let steps: Vec<&str> = written
             .steps
@@ -498,6 +543,41 @@ mod tests {
             parts("Put the plate, then; take cup!"),
             ["put the plate", "then", "take cup"]
         );
+    }
+
+    #[test]
+    fn the_whole_rule_replaces_only_a_subtitle_remembered_in_every_part() {
+        let vocab = Vocabulary::epic100();
+        let actions = ActionVocab::from_vocabulary(&vocab);
+        let opts = DecodeOptions::within(&vocab, &actions, None);
+        let m = memory().with_rule(MemoryRule::Whole);
+        let apply = |sub: &str, written: &str| {
+            m.apply(Some(sub), &Written::plain(written), &actions, &opts, None)
+        };
+        assert_eq!(
+            apply("close tap, take plate", "close tap"),
+            "turn-off tap, take plate"
+        );
+        // A transcriber's comma inside speech: the network's steps stand.
+        assert_eq!(
+            apply(
+                "okay, close tap and, um, wash cup",
+                "turn-off tap, wash cup"
+            ),
+            "turn-off tap, wash cup"
+        );
+        assert_eq!(
+            apply("close tap, wash cup", "close tap, wash cup"),
+            "close tap, wash cup"
+        );
+        // The rule is kept in memory.json.
+        let dir = tempfile::tempdir().unwrap();
+        m.save(dir.path()).unwrap();
+        let back = NarrationMemory::load(dir.path()).unwrap().unwrap();
+        assert_eq!(back.rule(), MemoryRule::Whole);
+        memory().save(dir.path()).unwrap();
+        let text = std::fs::read_to_string(dir.path().join("memory.json")).unwrap();
+        assert!(!text.contains("rule"), "the default is not written");
     }
 
     #[test]
