@@ -6,7 +6,7 @@ use candle_core::{D, Device, IndexOp, Result, Tensor};
 
 use super::config::ModelConfig;
 use super::layers::{
-    Ctx, Embedding, FeedForward, KvCache, LayerNorm, Linear, Mha, ParamStore, causal_mask,
+    Ctx, Embedding, FeedForward, Init, KvCache, LayerNorm, Linear, Mha, ParamStore, causal_mask,
     positional,
 };
 use super::vocab::{PAD, SEP};
@@ -823,8 +823,9 @@ pub struct Network {
     clause_embed: Option<Embedding>,
     /// `memory_norm`: the layer norms of the audio and visual encoder outputs.
     memory_norms: Option<[LayerNorm; 2]>,
-    /// `text_states`: the projection of the pretrained encoder's word states.
-    states_embed: Option<Linear>,
+    /// `text_states`: the projection of the pretrained encoder's word states, and its gate
+    /// (one scalar, starting at 0: the states enter as the model learns to use them).
+    states_embed: Option<(Linear, Tensor)>,
     /// `(mean, 1/std)` of the visual and audio streams.
     visual_stats: Option<(Tensor, Tensor)>,
     audio_stats: Option<(Tensor, Tensor)>,
@@ -887,7 +888,10 @@ impl Network {
             .transpose()?;
         actions.clauses = clause_embed.clone();
         let states_embed = match (c.text_states, c.text_in) {
-            (Some(d), None) => Some(Linear::new(params, "T.states", d, c.d_t)?),
+            (Some(d), None) => Some((
+                Linear::new(params, "T.states", d, c.d_t)?,
+                params.get("T.states.gate", &[1], Init::Const(0.0))?,
+            )),
             (Some(_), Some(_)) => {
                 return Err(candle_core::Error::Msg(
                     "text_states needs the learned word table (text_in null)".into(),
@@ -1014,7 +1018,9 @@ impl Network {
                     ) => {
                         let mut x = table.forward(ids)?;
                         match (&self.states_embed, states) {
-                            (Some(proj), Some(states)) => x = (x + proj.forward(states)?)?,
+                            (Some((proj, gate)), Some(states)) => {
+                                x = (x + proj.forward(states)?.broadcast_mul(gate)?)?
+                            }
                             (Some(_), None) => {
                                 return Err(candle_core::Error::Msg(
                                     "the model reads the text encoder's word states, and the input has none".into(),
