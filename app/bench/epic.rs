@@ -11,7 +11,8 @@ use candle_core::Device;
 use serde::Serialize;
 
 use super::{
-    BenchError, ScoreStats, TABLE_HEAD, VideoSplit, split_by_video, table_row, write_report,
+    BenchError, ScoreStats, TABLE_HEAD, TextTraining, VideoSplit, split_by_video, table_row,
+    write_report,
 };
 use crate::data::{Clip, EpicOptions, epic_clips, write_manifest};
 use crate::fsutil;
@@ -21,7 +22,7 @@ use crate::model::ModelConfig;
 use crate::model::checkpoint;
 use crate::model::data::load_examples;
 use crate::model::memory::NarrationMemory;
-use crate::model::train::{FreshModel, LrSchedule, Mode, TrainOptions, evaluate, train};
+use crate::model::train::{FreshModel, LrSchedule, evaluate};
 use crate::model::vocab::ActionVocab;
 use crate::progress::Progress;
 use crate::steps::{Lexicon, Vocabulary, format_class_steps};
@@ -320,6 +321,13 @@ pub fn run(vocab: &Vocabulary, opts: &EpicBenchOptions) -> Result<EpicResults, B
         ("words", "words", false, false, false),
     ];
     let variants = if opts.ablate_lexicon { all } else { &all[..1] };
+    let training = TextTraining {
+        epochs: opts.epochs,
+        batch_size: opts.batch_size,
+        lr: opts.lr,
+        schedule: opts.schedule,
+        progress: opts.progress,
+    };
     let mut models = Vec::new();
     let progress = if opts.progress {
         Progress::new(
@@ -341,29 +349,17 @@ pub fn run(vocab: &Vocabulary, opts: &EpicBenchOptions) -> Result<EpicResults, B
             let mut config = opts.config.clone();
             config.copy_lexicon = copy;
             config.clause_positions = clauses;
-            let mut model = FreshModel {
-                config,
-                seed,
-                lexicon,
-                id: format!("{}-epic-text", opts.config.name),
-            }
-            .build(vocab, &train_set, &train_path, &device)?;
-            let logs = train(
-                &mut model,
-                &train_set,
-                Some(&val_set),
-                &TrainOptions {
-                    mode: Mode::Baseline,
-                    epochs: opts.epochs,
-                    batch_size: opts.batch_size,
-                    lr: opts.lr,
-                    schedule: opts.schedule,
+            let logs = training.train(
+                FreshModel {
+                    config,
                     seed,
-                    drop: HashSet::new(),
-                    out: dir.clone(),
-                    progress: opts.progress,
-                    control: None,
+                    lexicon,
+                    id: format!("{}-epic-text", opts.config.name),
                 },
+                vocab,
+                (&train_set, &train_path),
+                &val_set,
+                &dir,
             )?;
             let mut best = checkpoint::load_for(&dir, &device, vocab)?;
             let decode = DecodeOptions::within(vocab, &best.vocab.actions, None);

@@ -42,6 +42,50 @@ pub enum BenchError {
     Invalid(String),
 }
 
+/// How the text-branch benchmarks (`epic`, `spoken`) train a model: the action decoder alone,
+/// the best epoch on the validation clips kept.
+#[derive(Debug, Clone, Copy)]
+pub struct TextTraining {
+    pub epochs: usize,
+    pub batch_size: usize,
+    pub lr: f64,
+    pub schedule: crate::model::train::LrSchedule,
+    pub progress: bool,
+}
+
+impl TextTraining {
+    /// Builds `fresh` from the training clips and trains it into `dir`; its epochs' records.
+    pub fn train(
+        &self,
+        fresh: crate::model::train::FreshModel,
+        vocab: &crate::steps::Vocabulary,
+        (train_set, train_path): (&[crate::model::data::Example], &std::path::Path),
+        val_set: &[crate::model::data::Example],
+        dir: &std::path::Path,
+    ) -> Result<Vec<crate::model::epoch::EpochLog>, BenchError> {
+        use crate::model::train::{Mode, TrainOptions, train};
+        let seed = fresh.seed;
+        let mut model = fresh.build(vocab, train_set, train_path, &candle_core::Device::Cpu)?;
+        Ok(train(
+            &mut model,
+            train_set,
+            Some(val_set),
+            &TrainOptions {
+                mode: Mode::Baseline,
+                epochs: self.epochs,
+                batch_size: self.batch_size,
+                lr: self.lr,
+                schedule: self.schedule,
+                seed,
+                drop: std::collections::HashSet::new(),
+                out: dir.to_path_buf(),
+                progress: self.progress,
+                control: None,
+            },
+        )?)
+    }
+}
+
 /// Clips split by video, so no video of the test set was seen in training.
 #[derive(Debug, Clone, Default)]
 pub struct VideoSplit {

@@ -26,14 +26,14 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use super::epic::{file_names, lookup_read, read_epic_files, training_memory};
-use super::{BenchError, write_report};
+use super::{BenchError, TextTraining, write_report};
 use crate::data::spoken::{Family, SpokenStyle};
 use crate::data::{Clip, ClipText, EpicOptions, write_manifest};
 use crate::fsutil;
 use crate::metrics::{Meteor, Scores, score_corpus};
 use crate::model::data::load_examples;
-use crate::model::memory::MemoryRule;
-use crate::model::train::{FreshModel, LrSchedule, Mode, TrainOptions, evaluate, train};
+use crate::model::memory::{MemoryRule, NarrationMemory};
+use crate::model::train::{FreshModel, LrSchedule, evaluate};
 use crate::model::vocab::ActionVocab;
 use crate::model::{DecodeOptions, ModelConfig, checkpoint};
 use crate::progress::Progress;
@@ -628,6 +628,18 @@ pub fn run(vocab: &Vocabulary, opts: &SpokenBenchOptions) -> Result<SpokenResult
     ));
 
     let device = Device::Cpu;
+    let trainer = TextTraining {
+        epochs: opts.epochs,
+        batch_size: opts.batch_size,
+        lr: opts.lr,
+        schedule: opts.schedule,
+        progress: opts.progress,
+    };
+    // The training narrations as a model's memory, under each rule.
+    let memories: BTreeMap<MemoryRule, std::sync::Arc<NarrationMemory>> = MemoryRule::ALL
+        .into_iter()
+        .map(|rule| (rule, std::sync::Arc::new(table.clone().with_rule(rule))))
+        .collect();
     let progress = if opts.progress {
         Progress::new(
             "bench spoken",
@@ -677,29 +689,17 @@ pub fn run(vocab: &Vocabulary, opts: &SpokenBenchOptions) -> Result<SpokenResult
             config.text_states = states;
             // A model trained to the end by an earlier run into `out` is kept.
             if !super::run::finished(&dir, opts.epochs) {
-                let mut model = FreshModel {
-                    config,
-                    seed,
-                    lexicon: true,
-                    id: format!("{}-epic-{variant}", opts.config.name),
-                }
-                .build(vocab, &train_set, &train_path, &device)?;
-                train(
-                    &mut model,
-                    &train_set,
-                    Some(&val_set),
-                    &TrainOptions {
-                        mode: Mode::Baseline,
-                        epochs: opts.epochs,
-                        batch_size: opts.batch_size,
-                        lr: opts.lr,
-                        schedule: opts.schedule,
+                trainer.train(
+                    FreshModel {
+                        config,
                         seed,
-                        drop: HashSet::new(),
-                        out: dir.clone(),
-                        progress: opts.progress,
-                        control: None,
+                        lexicon: true,
+                        id: format!("{}-epic-{variant}", opts.config.name),
                     },
+                    vocab,
+                    (&train_set, &train_path),
+                    &val_set,
+                    &dir,
                 )?;
             }
             let mut best = checkpoint::load_for(&dir, &device, vocab)?;
@@ -715,7 +715,7 @@ pub fn run(vocab: &Vocabulary, opts: &SpokenBenchOptions) -> Result<SpokenResult
                     return Ok(w);
                 }
                 let set = load_examples(path, vocab, &actions)?;
-                best.memory = memory.map(|rule| std::sync::Arc::new(table.clone().with_rule(rule)));
+                best.memory = memory.map(|rule| memories[&rule].clone());
                 let (scores, rows) = evaluate(&best, &set, &HashSet::new(), &decode, &meteor)?;
                 let hyps = outputs_in_order(clips, rows.into_iter().map(|r| (r.id, r.hypothesis)));
                 let w = Written { ids, hyps, scores };
@@ -841,34 +841,10 @@ impl Outputs {
     const FILE: &'static str = "outputs.json";
 
     fn load(dir: &Path) -> Self {
-        let read = |name: &str| fsutil::read_text(&dir.join(name), crate::limits::DATA).ok();
-        let mut sets: BTreeMap<String, Written> = read(Self::FILE)
+        let sets = fsutil::read_text(&dir.join(Self::FILE), crate::limits::DATA)
+            .ok()
             .and_then(|t| serde_json::from_str(&t).ok())
             .unwrap_or_default();
-        // The earlier `scored.json`: per test set, the network's and the part-by-part
-        // memory's outputs.
-        type Pair = (Vec<String>, Scores);
-        #[derive(serde::Deserialize)]
-        struct Old {
-            ids: Vec<String>,
-            net: Pair,
-            memory: Pair,
-        }
-        let old: BTreeMap<String, Old> = read("scored.json")
-            .and_then(|t| serde_json::from_str(&t).ok())
-            .unwrap_or_default();
-        for (set, o) in old {
-            for (key, (hyps, scores)) in [
-                (format!("network: {set}"), o.net),
-                (format!("memory-parts: {set}"), o.memory),
-            ] {
-                sets.entry(key).or_insert(Written {
-                    ids: o.ids.clone(),
-                    hyps,
-                    scores,
-                });
-            }
-        }
         Self { sets }
     }
 

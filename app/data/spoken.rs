@@ -181,7 +181,7 @@ impl SpokenStyle {
         if self.has(Family::Punctuation) {
             punctuate(&text, rng)
         } else {
-            text.replace(" ,", ",")
+            text
         }
     }
 

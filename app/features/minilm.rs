@@ -220,36 +220,35 @@ impl TextEncoder {
         &self.dir
     }
 
+    /// The last-layer state of each piece of `ids` (at most the 512 positions), row by row.
+    fn states(&self, ids: &[u32]) -> Result<Vec<Vec<f32>>, TextEncoderError> {
+        let run = |e: candle_core::Error| TextEncoderError::Run(e.to_string());
+        let input = Tensor::new(&ids[..ids.len().min(512)], &self.device)
+            .and_then(|t| t.unsqueeze(0))
+            .map_err(run)?;
+        let types = input.zeros_like().map_err(run)?;
+        self.model
+            .forward(&input, &types, None)
+            .and_then(|s| s.squeeze(0)?.to_vec2::<f32>())
+            .map_err(run)
+    }
+
     /// One row per word of `words`: the mean of its word pieces' last-layer states, read in
     /// windows of [`WINDOW_WORDS`] words. A word the tokenizer makes no piece of is zeros.
     pub fn word_states(&self, words: &[String]) -> Result<Matrix, TextEncoderError> {
         let mut out = Matrix::zeros(words.len(), self.dim);
         for (w, window) in words.chunks(WINDOW_WORDS).enumerate() {
             let first = w * WINDOW_WORDS;
-            let enc = self
-                .tokenizer
-                .encode(window, true)
-                .map_err(|e| TextEncoderError::Run(e.to_string()))?;
-            let ids = enc.get_ids();
-            let n = ids.len().min(512);
-            let run = |e: candle_core::Error| TextEncoderError::Run(e.to_string());
-            let input = Tensor::new(&ids[..n], &self.device)
-                .and_then(|t| t.unsqueeze(0))
-                .map_err(run)?;
-            let types = input.zeros_like().map_err(run)?;
-            let states = self
-                .model
-                .forward(&input, &types, None)
-                .and_then(|s| s.squeeze(0)?.to_vec2::<f32>())
-                .map_err(run)?;
+            let (ids, word_ids) = self.pieces(window)?;
+            let states = self.states(&ids)?;
             let mut counts = vec![0usize; window.len()];
-            for (piece, word) in enc.get_word_ids()[..n].iter().enumerate() {
+            for (state, word) in states.iter().zip(&word_ids) {
                 let Some(word) = word.map(|i| i as usize).filter(|&i| i < window.len()) else {
                     continue;
                 };
                 counts[word] += 1;
                 let row = &mut out.data[(first + word) * self.dim..(first + word + 1) * self.dim];
-                for (r, s) in row.iter_mut().zip(&states[piece]) {
+                for (r, s) in row.iter_mut().zip(state) {
                     *r += s;
                 }
             }
@@ -264,21 +263,15 @@ impl TextEncoder {
     /// The sentence embedding sentence-transformers gives: the mean of every piece's state
     /// (with [CLS] and [SEP]), L2-normalised. What the reference comparison checks.
     pub fn sentence(&self, text: &str) -> Result<Vec<f32>, TextEncoderError> {
-        let run = |e: candle_core::Error| TextEncoderError::Run(e.to_string());
-        let enc = self
-            .tokenizer
-            .encode(text, true)
-            .map_err(|e| TextEncoderError::Run(e.to_string()))?;
-        let ids = &enc.get_ids()[..enc.get_ids().len().min(512)];
-        let input = Tensor::new(ids, &self.device)
-            .and_then(|t| t.unsqueeze(0))
-            .map_err(run)?;
-        let types = input.zeros_like().map_err(run)?;
-        let mean = self
-            .model
-            .forward(&input, &types, None)
-            .and_then(|s| s.squeeze(0)?.mean(0)?.to_vec1::<f32>())
-            .map_err(run)?;
+        let states = self.states(&self.token_ids(text)?)?;
+        let mut mean = vec![0f32; self.dim];
+        for state in &states {
+            for (m, s) in mean.iter_mut().zip(state) {
+                *m += s;
+            }
+        }
+        let n = states.len().max(1) as f32;
+        mean.iter_mut().for_each(|m| *m /= n);
         let norm = mean.iter().map(|x| x * x).sum::<f32>().sqrt().max(1e-12);
         Ok(mean.iter().map(|x| x / norm).collect())
     }

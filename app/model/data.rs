@@ -347,12 +347,11 @@ pub fn batch_inputs(
                 };
                 for e in examples {
                     let text = model_text(e.subtitle.as_deref().unwrap_or(""));
-                    let mut words = vocab.subtitles.encode(text, false);
+                    let mut tokens = tokenize(text);
                     // Punctuation makes tokens of its own: the table's rows are the bound.
-                    words.truncate(super::net::MAX_POSITIONS);
+                    tokens.truncate(super::net::MAX_POSITIONS);
+                    let mut words = vocab.subtitles.encode_words(&tokens, false);
                     if let Some(encoder) = encoder {
-                        let mut tokens = tokenize(text);
-                        tokens.truncate(words.len());
                         let m = if tokens.is_empty() {
                             std::sync::Arc::new(Matrix::zeros(1, encoder.encoder.dim()))
                         } else {

@@ -53,7 +53,7 @@ pub struct NarrationMemory {
 }
 
 /// When a memory's steps replace the network's (chosen on validation clips).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum MemoryRule {
     /// Part by part, as [`NarrationMemory::apply`] says: right for narrations joined by

@@ -257,7 +257,12 @@ impl WordVocab {
 
     /// Words to ids (unknown words are `<unk>`), ending with `</s>` when `eos`.
     pub fn encode(&self, text: &str, eos: bool) -> Vec<u32> {
-        let mut out: Vec<u32> = tokenize(text)
+        self.encode_words(&tokenize(text), eos)
+    }
+
+    /// [`Self::encode`] of words already cut by `tokenize`.
+    pub fn encode_words(&self, words: &[String], eos: bool) -> Vec<u32> {
+        let mut out: Vec<u32> = words
             .iter()
             .map(|w| self.index.get(w).copied().unwrap_or(UNK))
             .collect();
