@@ -253,4 +253,89 @@ fn a_model_reads_subtitles_through_the_encoder_and_says_when_it_is_missing() {
         err.contains("scripts/setup") && err.contains("text encoder"),
         "{err}"
     );
+    // Generating a lesson's steps without it still gives steps: the dictionary parser's
+    // reading of each segment's subtitle, marked as the parser's, with a message that says
+    // how to install the encoder.
+    let (_lessons, lesson) = common::lesson_copy("cereal");
+    let out = sous()
+        .args([
+            "--text-encoder",
+            tmp.path().join("nowhere").to_str().unwrap(),
+            "generate",
+            "--model",
+            model.to_str().unwrap(),
+            "--lesson",
+            lesson.to_str().unwrap(),
+            "--overwrite",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("scripts/setup") && err.contains("dictionary parser"),
+        "{err}"
+    );
+    let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["model"], "dictionary-parser", "{report}");
+    let loaded = sous::lesson::LoadedLesson::load(&lesson.join("lesson.json")).unwrap();
+    let vocab = sous::steps::Vocabulary::epic100();
+    let parser = sous::steps::Lexicon::new(&vocab);
+    let subtitles = loaded.segment_subtitles().unwrap();
+    let mut written = 0;
+    for (segment, subtitle) in loaded.lesson.segments.iter().zip(&subtitles) {
+        let want: Vec<String> =
+            sous::model::lesson_gen::parser_steps(&parser, &vocab, subtitle.as_deref())
+                .unwrap()
+                .iter()
+                .map(|s| s.to_string())
+                .collect();
+        let got: Vec<String> = segment.steps.iter().map(|s| s.step.clone()).collect();
+        assert_eq!(got, want, "{subtitle:?}");
+        assert!(
+            segment
+                .steps
+                .iter()
+                .all(|s| s.model.as_deref() == Some("dictionary-parser")),
+            "{:?}",
+            segment.steps
+        );
+        written += got.len();
+    }
+    assert!(written > 0, "the parser read no step of {subtitles:?}");
+    // The studio's Generate: the same steps, and a warning that says how to install it.
+    sous::features::minilm::set_dir(Some(tmp.path().join("nowhere")));
+    let (_studio_lesson, lesson) = common::lesson_copy("cereal");
+    // Without steps of a person's, which generating keeps.
+    let file = lesson.join("lesson.json");
+    let mut json: Value = serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    for segment in json["segments"].as_array_mut().unwrap() {
+        segment["steps"] = json!([]);
+    }
+    std::fs::write(&file, json.to_string()).unwrap();
+    let mut session =
+        sous::session::Session::new(common::studio_options(&lesson, Some(model.clone())));
+    session.apply(sous::session::Command::Generate {
+        segment: None,
+        streams: Default::default(),
+    });
+    session.poll_generation(sous::session::job::Wait::UntilDone);
+    let notices = session.notices.texts();
+    assert!(
+        notices
+            .iter()
+            .any(|n| n.contains("scripts/setup") && n.contains("dictionary parser")),
+        "{notices:?}"
+    );
+    for (segment, subtitle) in session.doc.lesson().segments.iter().zip(&subtitles) {
+        let want: Vec<String> =
+            sous::model::lesson_gen::parser_steps(&parser, &vocab, subtitle.as_deref())
+                .unwrap()
+                .iter()
+                .map(|s| s.to_string())
+                .collect();
+        let got: Vec<String> = segment.steps.iter().map(|s| s.step.clone()).collect();
+        assert_eq!(got, want, "{notices:?}");
+    }
 }

@@ -378,6 +378,8 @@ pub struct EvalArgs {
     /// The checkpoint folder; default the bundled model (models/default).
     #[arg(long)]
     model: Option<PathBuf>,
+    /// The clips to score: a manifest (`sous data epic --jsonl`, `sous data lessons`), with
+    /// the actions each should give.
     #[arg(long)]
     data: PathBuf,
     /// Mask nouns of objects that are not on the workbench: a scene file, or a list of nouns.
@@ -389,12 +391,14 @@ pub struct EvalArgs {
     /// Beam width (1 = greedy).
     #[arg(long, default_value_t = 1)]
     beam: usize,
+    /// The most action tokens written per clip (default: the model's max_len).
     #[arg(long)]
     max_len: Option<usize>,
     #[command(flatten)]
     vocab: VocabArgs,
     #[command(flatten)]
     device: DeviceArgs,
+    /// Print the report (scores and every clip's output) as JSON.
     #[arg(long)]
     json: bool,
 }
@@ -514,16 +518,22 @@ pub struct GenerateArgs {
     /// The checkpoint folder; default the bundled model (models/default).
     #[arg(long)]
     model: Option<PathBuf>,
+    /// The lesson: its folder or its lesson.json. Its steps are written back into it (the
+    /// one before kept as lesson.json.bak).
     #[arg(long)]
     lesson: PathBuf,
     /// The lesson's features (`sous features extract --lesson`); else they are extracted now
     /// with the built-in extractors.
     #[arg(long)]
     features: Option<PathBuf>,
+    /// Mask nouns of objects that are not on this workbench (a scene file) instead of the
+    /// lesson's own scene.
     #[arg(long)]
     task_knowledge: Option<PathBuf>,
+    /// No masking: every noun the model knows may be written.
     #[arg(long, conflicts_with = "task_knowledge")]
     no_task_knowledge: bool,
+    /// Beam width (1 = greedy).
     #[arg(long, default_value_t = 1)]
     beam: usize,
     /// Replace steps a person wrote or edited too.
@@ -537,6 +547,7 @@ pub struct GenerateArgs {
     vocab: VocabArgs,
     #[command(flatten)]
     device: DeviceArgs,
+    /// Print the generated steps as JSON (lesson, model, segments) instead of lines.
     #[arg(long)]
     json: bool,
 }
@@ -568,10 +579,23 @@ pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
     };
     let progress = crate::progress::Progress::new("generating", subtitles.len() as u64, "segments");
     let mut generated: Vec<(usize, Option<Vec<crate::steps::Step>>)> = Vec::new();
+    // What wrote the steps: the model, or the dictionary parser where the model cannot run.
+    let mut by = model.id.clone();
     lesson_gen::generate_lesson(&model, &vocab, &device, &request, &mut |event| {
         match event {
-            lesson_gen::LessonEvent::Segment { index, steps } => {
+            lesson_gen::LessonEvent::Fallback { why } => {
+                // The first event, before the bar has moved.
+                eprintln!(
+                    "warning: {why}; the steps are the dictionary parser's reading of the subtitles"
+                );
+            }
+            lesson_gen::LessonEvent::Segment {
+                index,
+                steps,
+                by: b,
+            } => {
                 progress.inc(1);
+                by = b;
                 generated.push((index, Some(steps)));
             }
             lesson_gen::LessonEvent::Kept { index } => {
@@ -586,7 +610,7 @@ pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
     for (i, steps) in generated {
         match steps {
             Some(steps) => {
-                lesson.lesson.segments[i].steps = lesson_gen::generated_entries(&steps, &model);
+                lesson.lesson.segments[i].steps = lesson_gen::generated_entries(&steps, &by);
                 let text: Vec<String> = steps.iter().map(|s| s.to_string()).collect();
                 report.push(serde_json::json!({"segment": i, "kept": false, "steps": text}));
             }
@@ -597,7 +621,7 @@ pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
     lesson.save()?;
     if args.json {
         return print_json(
-            &serde_json::json!({"lesson": lesson.path, "model": model.id, "segments": report}),
+            &serde_json::json!({"lesson": lesson.path, "model": by, "segments": report}),
         );
     }
     for r in &report {

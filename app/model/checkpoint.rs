@@ -119,11 +119,12 @@ pub fn load_for(
     let mut model = load(dir, device)?;
     model.vocab.attach_lexicon(vocab);
     // A model that reads a pretrained text encoder gets the one installed; without it the
-    // model loads, and reading a subtitle says how to install it.
+    // model loads, reading a subtitle says how to install it, and generating a lesson falls
+    // back to the dictionary parser (`Model::missing_text_encoder`).
     if model.config.text_states.is_some() {
         match crate::features::minilm::shared() {
             Ok(states) => model.vocab.attach_text_encoder(states),
-            Err(e) => tracing::warn!("{}: {e}", dir.display()),
+            Err(e) => tracing::info!("{}: {e}", dir.display()),
         }
     }
     Ok(model)

@@ -230,16 +230,32 @@ pub fn model_example(
     }
 }
 
-/// Generated steps as lesson entries marked with the model that made them.
-pub fn generated_entries(steps: &[Step], model: &Model) -> Vec<StepEntry> {
+/// Generated steps as lesson entries marked with what made them (a model's id, or
+/// [`PARSER_ID`]).
+pub fn generated_entries(steps: &[Step], by: &str) -> Vec<StepEntry> {
     steps
         .iter()
         .map(|s| StepEntry {
             step: s.to_string(),
             provenance: Provenance::Generated,
-            model: Some(model.id.clone()),
+            model: Some(by.to_string()),
         })
         .collect()
+}
+
+/// What generated steps are marked with when the dictionary parser wrote them (a model that
+/// cannot run, see [`LessonEvent::Fallback`]).
+pub const PARSER_ID: &str = "dictionary-parser";
+
+/// The dictionary parser's steps for a subtitle, in the vocabulary's canonical form (as a
+/// model's steps are).
+pub fn parser_steps(
+    parser: &crate::steps::Lexicon,
+    vocab: &Vocabulary,
+    subtitle: Option<&str>,
+) -> Result<Vec<Step>, GenerateError> {
+    let text = crate::steps::format_class_steps(&parser.parse(subtitle.unwrap_or_default()));
+    Ok(parse_steps(&text, vocab)?)
 }
 
 /// The file task knowledge comes from by default: the lesson's scene, if it names one.
@@ -294,8 +310,16 @@ pub enum LessonEvent {
         total: usize,
         what: String,
     },
-    /// New steps for segment `index`.
-    Segment { index: usize, steps: Vec<Step> },
+    /// The model cannot read subtitles as it was trained to (a model that reads them through
+    /// a pretrained text encoder that is not installed): every segment's steps are the
+    /// dictionary parser's instead. `why` says how to install what is missing.
+    Fallback { why: String },
+    /// New steps for segment `index`, written by `by` (the model's id, or [`PARSER_ID`]).
+    Segment {
+        index: usize,
+        steps: Vec<Step>,
+        by: String,
+    },
     /// Segment `index` kept: a person wrote or edited its steps.
     Kept { index: usize },
 }
@@ -328,12 +352,20 @@ pub fn generate_lesson(
         total,
         what: what.to_string(),
     };
+    let fallback = model.missing_text_encoder();
+    if let Some(why) = &fallback
+        && !on_event(LessonEvent::Fallback { why: why.clone() })
+    {
+        return Ok(Ended::Cancelled);
+    }
     if !on_event(stage(0, "extracting features")) {
         return Ok(Ended::Cancelled);
     }
-    let features = match request.features {
-        Some(dir) => load_feature_folder(dir)?,
-        None => extract_stream_features(lesson, model, request.subtitles, request.streams)?,
+    let features = match (request.features, &fallback) {
+        // The parser reads the subtitles alone.
+        (_, Some(_)) => Vec::new(),
+        (Some(dir), None) => load_feature_folder(dir)?,
+        (None, None) => extract_stream_features(lesson, model, request.subtitles, request.streams)?,
     };
     if !features.is_empty() && features.len() != lesson.lesson.segments.len() {
         return Err(GenerateError::at(
@@ -357,6 +389,7 @@ pub fn generate_lesson(
         beam: request.beam.max(1),
         ..DecodeOptions::within(vocab, &model.vocab.actions, allowed)
     };
+    let parser = fallback.as_ref().map(|_| crate::steps::Lexicon::new(vocab));
     let generator = Generator {
         model,
         vocab,
@@ -387,8 +420,18 @@ pub fn generate_lesson(
                 );
                 super::data::model_text(&text).to_string()
             });
-            let steps = generator.segment(i, subtitle, features.get(i))?;
-            LessonEvent::Segment { index: i, steps }
+            match &parser {
+                Some(parser) => LessonEvent::Segment {
+                    index: i,
+                    steps: parser_steps(parser, vocab, subtitle.as_deref())?,
+                    by: PARSER_ID.to_string(),
+                },
+                None => LessonEvent::Segment {
+                    index: i,
+                    steps: generator.segment(i, subtitle, features.get(i))?,
+                    by: model.id.clone(),
+                },
+            }
         };
         if !on_event(event) {
             return Ok(Ended::Cancelled);

@@ -243,6 +243,22 @@ impl Model {
         })
     }
 
+    /// Why this model cannot read subtitles as it was trained to: a `text_states` model
+    /// whose pretrained text encoder is not installed (the message says how to install it).
+    pub fn missing_text_encoder(&self) -> Option<String> {
+        if self.config.text_states.is_none() || self.vocab.text_states.is_some() {
+            return None;
+        }
+        Some(match crate::features::minilm::shared() {
+            Err(e) => e.to_string(),
+            Ok(_) => format!(
+                "the text encoder was not attached to the model '{}' ({})",
+                self.id,
+                crate::features::minilm::INSTALL_HINT
+            ),
+        })
+    }
+
     /// The standardisation of the audio and visual streams.
     pub fn input_stats(&self) -> &InputStats {
         &self.input_stats

@@ -19,6 +19,9 @@ use crate::steps::Vocabulary;
 pub enum GenMessage {
     /// New steps for a segment.
     Segment { index: usize, steps: Vec<StepEntry> },
+    /// The model cannot run as trained and the dictionary parser writes the steps (why, and
+    /// how to install what is missing).
+    Fallback(String),
     /// A segment kept because a person wrote or edited its steps.
     Kept { index: usize },
     /// How it ended.
@@ -87,9 +90,10 @@ fn run(
                 h.progress(done + 1, total, what);
                 true
             }
-            LessonEvent::Segment { index, steps } => h.send(GenMessage::Segment {
+            LessonEvent::Fallback { why } => h.send(GenMessage::Fallback(why)),
+            LessonEvent::Segment { index, steps, by } => h.send(GenMessage::Segment {
                 index,
-                steps: lesson_gen::generated_entries(&steps, &model),
+                steps: lesson_gen::generated_entries(&steps, &by),
             }),
             LessonEvent::Kept { index } => h.send(GenMessage::Kept { index }),
         };

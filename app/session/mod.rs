@@ -444,6 +444,11 @@ impl Session {
                         }
                     });
                 }
+                Event::Message(GenMessage::Fallback(why)) => {
+                    self.notices.warn(format!(
+                        "{why}. The steps are the dictionary parser's reading of the subtitles."
+                    ));
+                }
                 Event::Message(GenMessage::Kept { .. }) => {
                     if let Some(job) = &mut self.generation {
                         job.kept += 1;
