@@ -8,7 +8,7 @@
 //! its seeded order, validation: the next third, the rest joins training), and EPIC by video
 //! as `sous bench epic` splits it; EPIC training reads every window of 5 consecutive steps (shorter at the end of a video).
 
-use std::collections::{BTreeMap, HashSet};
+use std::collections::{BTreeMap, BTreeSet, HashSet};
 use std::path::{Path, PathBuf};
 
 use candle_core::Device;
@@ -16,12 +16,15 @@ use serde::Serialize;
 
 use super::epic::{Baselines, baselines, file_names, read_epic_files, training_memory};
 use super::run::{Scorer, simulate_steps};
+use super::spoken::{by_video, mixed, windows as spoken_windows};
 use super::{BenchError, KitchenClips, VideoSplit, split_by_video};
-use crate::data::{Clip, EpicOptions, FeaturePaths, epic_clips, write_manifest};
+use crate::data::spoken::{HELD_OUT, SpokenStyle};
+use crate::data::{Clip, ClipText, EpicOptions, FeaturePaths, epic_clips, write_manifest};
 use crate::fsutil;
 use crate::lesson::LoadedLesson;
 use crate::metrics::{Meteor, Scores};
 use crate::model::data::{Example, load_examples};
+use crate::model::memory::MemoryRule;
 use crate::model::train::{
     FreshModel, LrSchedule, Mode, TrainOptions, evaluate, evaluate_with, train,
 };
@@ -55,6 +58,13 @@ pub struct BundleOptions {
     pub seed: u64,
     /// Keep the EPIC training narrations as the model's narration memory (`memory.json`).
     pub memory: bool,
+    /// Say the EPIC training text as people talk (`sous bench spoken`'s mix): the windows
+    /// and every row alone, each as the comma-joined narrations, one run of speech or in the
+    /// training families of spoken style; the held-out videos are also scored as rows as
+    /// narrated, rows spoken, rows in the held-out family and 5-step clips run on.
+    pub spoken: bool,
+    /// Read subtitles through the pretrained text encoder too (`text_states`).
+    pub text_states: bool,
     /// Reuse the model an earlier run trained to the end in `out` (its train.jsonl holds
     /// every epoch): score it and write its card again.
     pub resume: bool,
@@ -95,6 +105,12 @@ pub struct ModelCard {
     /// Templates in the narration memory.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub memory_templates: Option<usize>,
+    /// How the memory replaces the network's steps (`parts` or `whole`), chosen on the EPIC
+    /// validation clips.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub memory_rule: Option<String>,
+    /// Whether the EPIC training text was said as people talk (`--spoken`).
+    pub spoken: bool,
     /// Training, validation and test clips per source.
     pub clips: BTreeMap<String, [usize; 3]>,
     pub tests: Vec<TestScores>,
@@ -257,6 +273,10 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
     let mut kitchen_repeat = 1;
     let mut epic_card = None;
     let mut memory = None;
+    let mut epic_val = Vec::new();
+    // With `spoken`: (name, file, clips) of the spoken test sets, then their examples.
+    let mut spoken_tests: Vec<(String, &str, Vec<Clip>)> = Vec::new();
+    let mut spoken_examples: Vec<(String, Vec<Example>)> = Vec::new();
     if !opts.epic_csv.is_empty() {
         let files = &opts.epic_csv;
         let read = |stride: Option<usize>| {
@@ -292,26 +312,111 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
             baselines: baselines(vocab, &table, &test, &Meteor::english()),
         });
         memory = opts.memory.then_some(table);
-        let windows: Vec<Clip> = read(Some(opts.epic_stride.max(1)))?
-            .into_iter()
-            .filter(|c| videos.contains(c.video_id.as_str()))
-            .collect();
+        let stride = opts.epic_stride.max(1);
+        let (windows, window_count, spoken_val) = if opts.spoken {
+            let rows = by_video(read_epic_files(files, vocab, &EpicOptions::one_step())?);
+            let set = |clips: &[Clip]| -> BTreeSet<String> {
+                clips.iter().map(|c| c.video_id.clone()).collect()
+            };
+            let training = SpokenStyle::training();
+            let mix = mixed(&training, 1);
+            let mut w = spoken_windows(
+                &rows,
+                &set(&chunks),
+                EPIC_CLIP_STEPS,
+                stride,
+                "w",
+                "train",
+                &mix,
+            );
+            let count = w.len();
+            w.extend(spoken_windows(
+                &rows,
+                &set(&chunks),
+                1,
+                1,
+                "r",
+                "train",
+                &mix,
+            ));
+            let v = spoken_windows(&rows, &set(&val), 1, 3, "r", "val", &mix);
+            // Test wording from seeds training never used.
+            let said = |style: SpokenStyle, seed: u64| {
+                move |_: &str| ClipText::Spoken {
+                    style: style.clone(),
+                    seed,
+                }
+            };
+            type SaidAs = Box<dyn Fn(&str) -> ClipText>;
+            let sets: [(&str, &str, usize, SaidAs); 4] = [
+                (
+                    "rows-narrated",
+                    "one row a clip, as narrated",
+                    1,
+                    Box::new(|_: &str| ClipText::Narrations),
+                ),
+                (
+                    "rows-spoken",
+                    "one row a clip, spoken",
+                    1,
+                    Box::new(said(training.clone(), 1001)),
+                ),
+                (
+                    "rows-held-out",
+                    "one row a clip, the held-out spoken family on every step",
+                    1,
+                    Box::new(said(SpokenStyle::new(&[HELD_OUT], 1.0), 1002)),
+                ),
+                (
+                    "clips-run-on",
+                    "5-step clips run on",
+                    EPIC_CLIP_STEPS,
+                    Box::new(said(SpokenStyle::new(&[], 0.0), 1003)),
+                ),
+            ];
+            for (file, name, k, text) in sets {
+                let clips = spoken_windows(
+                    &rows,
+                    &set(&test),
+                    k,
+                    k,
+                    if k == 1 { "r" } else { "w" },
+                    "test",
+                    &*text,
+                );
+                spoken_tests.push((format!("EPIC-100 held-out videos: {name}"), file, clips));
+            }
+            (w, count, v)
+        } else {
+            let w: Vec<Clip> = read(Some(stride))?
+                .into_iter()
+                .filter(|c| videos.contains(c.video_id.as_str()))
+                .collect();
+            let count = w.len();
+            (w, count, Vec::new())
+        };
         let manifest = |name: &str, clips: &[Clip]| -> Result<Vec<Example>, BenchError> {
             let path = opts.work.join(format!("epic-{name}.jsonl"));
             write_manifest(&path, clips)?;
             Ok(load_examples(&path, vocab, &actions)?)
         };
+        let mut val = val;
+        val.extend(spoken_val);
         let (e_train, e_val) = (manifest("train", &windows)?, manifest("val", &val)?);
         epic_test = manifest("test", &test)?;
+        for (name, file, clips) in std::mem::take(&mut spoken_tests) {
+            spoken_examples.push((name, manifest(&format!("test-{file}"), &clips)?));
+        }
+        epic_val = e_val.clone();
         clips.insert(
             "EPIC-100 narrations".into(),
             [e_train.len(), e_val.len(), epic_test.len()],
         );
         // kitchen-bench's few videos are repeated, as wholes, to a quarter of the EPIC
-        // windows (their steps as often), so the audio-visual path is not drowned by the
-        // text-only clips.
+        // windows of 5 steps (their steps as often), so the audio-visual path is not drowned
+        // by the text-only clips.
         let whole = train_set.len() - steps_train.len();
-        let repeat = (e_train.len() / (4 * whole.max(1))).max(1);
+        let repeat = (window_count / (4 * whole.max(1))).max(1);
         let kitchen = std::mem::take(&mut train_set);
         for _ in 0..repeat {
             train_set.extend(kitchen.iter().cloned());
@@ -326,7 +431,16 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
     // parser (docs/results.md): the copy head and clause positions, with the lexicon input.
     let mut config = opts.config.clone();
     config.copy_lexicon = true;
-    config.clause_positions = true;
+    // Commas mark the steps only where every subtitle is comma-joined narrations.
+    config.clause_positions = !opts.spoken;
+    if opts.text_states {
+        config.text_states = Some(
+            crate::features::minilm::shared()
+                .map_err(|e| BenchError::Invalid(e.to_string()))?
+                .encoder
+                .dim(),
+        );
+    }
     let logs = if opts.resume && super::run::finished(&opts.out, opts.epochs) {
         tracing::info!(model = %opts.out.display(), "reused: trained to the end by an earlier run");
         read_logs(&opts.out)?
@@ -406,7 +520,35 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
             .0,
         )
     };
-    best.memory = memory.map(std::sync::Arc::new);
+    // The memory's rule: the one whose EPIC validation clips come out right most often.
+    let memory_rule = match memory {
+        Some(table) if !epic_val.is_empty() => {
+            let mut chosen = (MemoryRule::Parts, f64::MIN);
+            for rule in MemoryRule::ALL {
+                best.memory = Some(std::sync::Arc::new(table.clone().with_rule(rule)));
+                let (s, _) = evaluate_with(
+                    &best,
+                    &epic_val,
+                    &none,
+                    &plain,
+                    &meteor,
+                    &progress(
+                        &format!("validation, memory rule {}", rule.name()),
+                        epic_val.len(),
+                    ),
+                )?;
+                if s.task_success > chosen.1 {
+                    chosen = (rule, s.task_success);
+                }
+            }
+            best.memory = Some(std::sync::Arc::new(table.with_rule(chosen.0)));
+            Some(chosen.0)
+        }
+        table => {
+            best.memory = table.map(std::sync::Arc::new);
+            best.memory.as_ref().map(|m| m.rule())
+        }
+    };
     checkpoint::save(&best, &opts.out)?;
 
     let mut scorer = Scorer::new(vocab, &meteor, &plain, &opts.data);
@@ -464,6 +606,21 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
                 scores: alone,
             });
         }
+        for (name, set) in &spoken_examples {
+            let (scores, _) = evaluate_with(
+                &best,
+                set,
+                &none,
+                &plain,
+                &meteor,
+                &progress(name, set.len()),
+            )?;
+            tests.push(TestScores {
+                name: name.clone(),
+                clips: set.len(),
+                scores,
+            });
+        }
     }
     let kitchen_bench_seed =
         fsutil::read_text(&opts.data.join("bench-data.json"), crate::limits::CONFIG)
@@ -480,6 +637,8 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
         best_epoch: logs.iter().rfind(|l| l.1).map(|l| l.0),
         memory_narrations: best.memory.as_ref().map(|m| m.len()),
         memory_templates: best.memory.as_ref().map(|m| m.templates()),
+        memory_rule: memory_rule.map(|r| r.name().to_string()),
+        spoken: opts.spoken,
         batch_size: opts.batch_size,
         lr: opts.lr,
         kitchen_bench_seed,
@@ -520,15 +679,24 @@ pub fn markdown(c: &ModelCard) -> String {
         ),
         None => String::new(),
     };
+    let encoder = match c.config.text_states {
+        Some(d) => format!(
+            " Each subtitle word is also read through the {d}-d token states of the pretrained \
+             text encoder all-MiniLM-L6-v2 (frozen, gated; Apache-2.0), which `scripts/setup` \
+             installs beside sous (`sous paths`); without it, `sous generate` and the studio \
+             say how to install it and write the dictionary parser's steps."
+        ),
+        None => String::new(),
+    };
     let mut out = format!(
         "# {id}\n\n\
          The model sous uses when no other is chosen (`sous studio`, `sous generate`, \
          `sous eval`). It reads a segment's video and audio features (the built-in \
          extractors) and its subtitle words, each word also through the classes the step \
-         vocabulary's instance lists give it and the index of its clause, and writes the \
+         vocabulary's instance lists give it{clause}, and writes the \
          segment's steps in the classes of the EPIC-KITCHENS-100 lists sous ships (97 verbs, \
          300 nouns), copying a class a word names where that is likelier (the copy head); a caption decoder was trained alongside \
-         (multi-task).{memory}\n\n\
+         (multi-task).{encoder}{memory}\n\n\
          ## Configuration\n\n\
          `{name}` ({params} parameters): d_av {d_av}, d_t {d_t}, d_c {d_c}, {layers} layers, \
          {heads} heads, dropout {dropout}, label smoothing {ls}; visual input {vin}, audio \
@@ -537,6 +705,11 @@ pub fn markdown(c: &ModelCard) -> String {
          {batch}, learning rate {lr}, seed {seed}.\n\n\
          ## Data\n\n| source | training | validation | test |\n|---|---|---|---|\n",
         id = c.id,
+        clause = if c.config.clause_positions {
+            " and the index of its clause"
+        } else {
+            ""
+        },
         name = c.config.name,
         params = c.parameters,
         d_av = c.config.d_av,
@@ -566,8 +739,23 @@ pub fn markdown(c: &ModelCard) -> String {
         Some(e) => format!(
             " EPIC-100: every annotation row of {}, split by video (10 % validation, 20 % test, \
              split seed 0), training on the windows of {EPIC_CLIP_STEPS} steps starting every \
-             {} rows (shorter at the end of a video).",
-            e.files, e.stride
+             {} rows (shorter at the end of a video){}.{}",
+            e.files,
+            e.stride,
+            if c.spoken {
+                " and on every row alone, each clip said, by its id, as the comma-joined \
+                 narrations (a quarter), one run of speech with plain joins (a quarter) or in \
+                 the spoken-style families of `sous bench spoken` (half; the held-out family, \
+                 frames, never)"
+            } else {
+                ""
+            },
+            match &c.memory_rule {
+                Some(rule) => format!(
+                    " The memory's rule (`{rule}`) was chosen on the EPIC validation clips."
+                ),
+                None => String::new(),
+            }
         ),
         None => String::new(),
     };

@@ -272,7 +272,7 @@ fn participant(video: &str) -> &str {
 }
 
 /// Rows (one clip each, in time order) grouped by video.
-fn by_video(rows: Vec<Clip>) -> BTreeMap<String, Vec<Clip>> {
+pub(crate) fn by_video(rows: Vec<Clip>) -> BTreeMap<String, Vec<Clip>> {
     let mut out: BTreeMap<String, Vec<Clip>> = BTreeMap::new();
     for r in rows {
         out.entry(r.video_id.clone()).or_default().push(r);
@@ -282,7 +282,7 @@ fn by_video(rows: Vec<Clip>) -> BTreeMap<String, Vec<Clip>> {
 
 /// Clips of `k` consecutive rows starting every `stride` rows (shorter at a video's end),
 /// their subtitles said by `text(id)`.
-fn windows(
+pub(crate) fn windows(
     videos: &BTreeMap<String, Vec<Clip>>,
     keep: &BTreeSet<String>,
     k: usize,
@@ -317,7 +317,7 @@ fn windows(
 }
 
 /// The three ways a training clip is said, chosen by its id.
-fn mixed(training: &SpokenStyle, seed: u64) -> impl Fn(&str) -> ClipText + '_ {
+pub(crate) fn mixed(training: &SpokenStyle, seed: u64) -> impl Fn(&str) -> ClipText + '_ {
     move |id: &str| {
         let h = id
             .bytes()

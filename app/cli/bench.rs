@@ -183,6 +183,16 @@ and the EPIC split's manifests under --work.")]
         /// No narration memory beside the network (memory.json of the EPIC training narrations).
         #[arg(long)]
         no_memory: bool,
+        /// Say the EPIC training text as people talk, as `sous bench spoken` does: the windows
+        /// and every row alone, each as the comma-joined narrations, one run of speech, or in
+        /// the spoken-style families (all but the held-out one); the held-out videos are also
+        /// scored as spoken rows, rows in the held-out family and run-on clips.
+        #[arg(long)]
+        spoken: bool,
+        /// Read subtitles through the pretrained text encoder too (all-MiniLM-L6-v2, frozen;
+        /// installed by scripts/setup, or --text-encoder DIR).
+        #[arg(long)]
+        text_states: bool,
         /// Reuse the model an earlier run trained to the end in --out: score it and write its
         /// card (and memory) again.
         #[arg(long, conflicts_with = "init")]
@@ -539,6 +549,8 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
             epic_csv,
             epic_stride,
             no_memory,
+            spoken,
+            text_states,
             resume,
             init,
             out,
@@ -576,6 +588,8 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
                 out.display(),
                 config_arg,
             ) + if no_memory { " --no-memory" } else { "" }
+                + if spoken { " --spoken" } else { "" }
+                + if text_states { " --text-states" } else { "" }
                 + &init
                     .as_ref()
                     .map(|d| format!(" --init {}", d.display()))
@@ -585,6 +599,8 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
                 epic_csv,
                 epic_stride,
                 memory: !no_memory,
+                spoken,
+                text_states,
                 resume,
                 init: init.clone(),
                 out,
