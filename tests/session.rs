@@ -317,6 +317,42 @@ fn typed_steps_keep_the_entries_that_stay_and_mark_what_changed() {
         steps: same,
     });
     assert_eq!(s.doc.undo_label().map(str::to_string), before);
+    // Retyped with other spaces, a generated step is the same step: still generated.
+    s.apply(Command::SetSteps {
+        segment: 2,
+        steps: vec![
+            "take  milk".into(),
+            "pour milk bowl".into(),
+            "put milk".into(),
+        ],
+    });
+    assert_eq!(s.doc.undo_label().map(str::to_string), before);
+    s.apply(Command::SetStep {
+        segment: 2,
+        index: 0,
+        text: " take milk".into(),
+    });
+    assert_eq!(steps(&s, 2)[0].1, Provenance::Generated);
+    assert_eq!(s.doc.undo_label().map(str::to_string), before);
+    // A step typed before the others is the person's: the ones that moved keep theirs.
+    s.apply(Command::SetSteps {
+        segment: 2,
+        steps: vec![
+            "take cereal".into(),
+            "take milk".into(),
+            "pour milk bowl".into(),
+            "put milk".into(),
+        ],
+    });
+    assert_eq!(
+        steps(&s, 2),
+        [
+            ("take cereal".to_string(), Provenance::Manual),
+            ("take milk".to_string(), Provenance::Generated),
+            ("pour milk bowl".to_string(), Provenance::Edited),
+            ("put milk".to_string(), Provenance::Generated),
+        ]
+    );
 }
 
 #[test]

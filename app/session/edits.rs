@@ -1,6 +1,7 @@
 //! Edits of the lesson through the session: segments, steps, captions, edge drags, undo
 //! and redo, each an undo step (keystrokes in one field merged into one).
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use super::{Edge, EdgeDrag, Session, Span};
@@ -383,14 +384,23 @@ impl Session {
     }
 
     /// Sets the steps of a segment from the editor; a generated step that is changed
-    /// becomes `edited`.
+    /// becomes `edited` (the same step retyped, however it is spelled, changes nothing).
     pub fn set_step(&mut self, segment: usize, index: usize, text: String) {
+        let unchanged = self
+            .doc
+            .lesson()
+            .segments
+            .get(segment)
+            .and_then(|s| s.steps.get(index))
+            .is_none_or(|e| same_step(&self.vocab, &e.step, &text));
+        if unchanged {
+            return;
+        }
         self.edit("edit step", |l| {
             if let Some(e) = l
                 .segments
                 .get_mut(segment)
                 .and_then(|s| s.steps.get_mut(index))
-                && e.step != text
             {
                 e.step = text;
                 if e.provenance == Provenance::Generated {
@@ -400,9 +410,10 @@ impl Session {
         });
     }
 
-    /// All the steps of a segment at once (typed). A step left as it was keeps its entry
-    /// (provenance, model); a generated step in the place of one that changed becomes
-    /// `edited`; the rest are `manual`.
+    /// All the steps of a segment at once (typed). A step left as it was (the same step,
+    /// however it is spelled) keeps its entry (provenance, model), wherever it moved; a new
+    /// step in the place of a generated one that is no longer there is that step `edited`;
+    /// the rest are `manual`.
     pub fn set_steps(&mut self, segment: usize, steps: Vec<String>) {
         let Some(old) = self
             .doc
@@ -413,32 +424,45 @@ impl Session {
         else {
             return;
         };
-        let mut unused: Vec<Option<StepEntry>> = old.iter().cloned().map(Some).collect();
-        let mut entries: Vec<StepEntry> = Vec::with_capacity(steps.len());
+        let vocab = Arc::clone(&self.vocab);
+        let canonical = |text: &str| canonical_step(&vocab, text);
+        let old_keys: Vec<String> = old.iter().map(|e| canonical(&e.step)).collect();
+        let mut used = vec![false; old.len()];
+        // First the steps that stayed, then what took another's place.
+        let mut entries: Vec<Option<StepEntry>> = steps
+            .iter()
+            .map(|text| {
+                let key = canonical(text);
+                let at = (0..old.len()).find(|&j| !used[j] && old_keys[j] == key)?;
+                used[at] = true;
+                Some(old[at].clone())
+            })
+            .collect();
         for (k, text) in steps.iter().enumerate() {
+            if entries[k].is_some() {
+                continue;
+            }
             let text = text.trim().to_string();
-            // The same step anywhere (a reorder keeps it), else the one in this place.
-            let same = unused
-                .iter_mut()
-                .find(|e| e.as_ref().is_some_and(|e| e.step == text))
-                .and_then(Option::take);
-            let entry = match same {
-                Some(e) => e,
-                None => match old.get(k).map(|e| e.provenance) {
-                    Some(Provenance::Generated | Provenance::Edited) => StepEntry {
+            let replaced = old.get(k).filter(|e| {
+                !used[k] && matches!(e.provenance, Provenance::Generated | Provenance::Edited)
+            });
+            entries[k] = Some(match replaced {
+                Some(e) => {
+                    used[k] = true;
+                    StepEntry {
                         step: text,
                         provenance: Provenance::Edited,
-                        model: old[k].model.clone(),
-                    },
-                    _ => StepEntry {
-                        step: text,
-                        provenance: Provenance::Manual,
-                        model: None,
-                    },
+                        model: e.model.clone(),
+                    }
+                }
+                None => StepEntry {
+                    step: text,
+                    provenance: Provenance::Manual,
+                    model: None,
                 },
-            };
-            entries.push(entry);
+            });
         }
+        let entries: Vec<StepEntry> = entries.into_iter().flatten().collect();
         if entries == old {
             return;
         }
@@ -538,4 +562,18 @@ impl Session {
             }
         }
     }
+}
+
+/// A step as the vocabulary reads it, so `put  bowl` and `put bowl` are one step; text that
+/// does not read as one step, with its spaces made single.
+fn canonical_step(vocab: &crate::steps::Vocabulary, text: &str) -> String {
+    match crate::steps::parse_steps(text, vocab) {
+        Ok(parsed) if parsed.len() == 1 => parsed[0].to_string(),
+        _ => text.split_whitespace().collect::<Vec<_>>().join(" "),
+    }
+}
+
+/// Whether two texts are the same step.
+fn same_step(vocab: &crate::steps::Vocabulary, a: &str, b: &str) -> bool {
+    a == b || canonical_step(vocab, a) == canonical_step(vocab, b)
 }
