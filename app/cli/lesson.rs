@@ -205,7 +205,8 @@ fn export(
                     loaded.path.display()
                 );
             }
-            export::steps_csv(&loaded.lesson, &id, fps, &vocab)
+            let subtitles = loaded.segment_subtitles()?;
+            export::steps_csv(&loaded.lesson, &subtitles, &id, fps, &vocab)
                 .map_err(|m| anyhow::anyhow!("{}: {m}", loaded.path.display()))?
         }
         ExportFormat::Json => export::steps_json(&loaded.lesson, &vocab)
@@ -348,10 +349,10 @@ fn import(
         return print_json(&report);
     }
     println!(
-        "wrote {} ({} segments, {} steps of video {})",
+        "wrote {} ({}, {} of video {})",
         report.lesson.display(),
-        report.segments,
-        report.steps,
+        crate::fsutil::counted(report.segments, "segment"),
+        crate::fsutil::counted(report.steps, "step"),
         report.video_id
     );
     Ok(())
@@ -449,11 +450,11 @@ pub fn run(cmd: LessonCommand) -> anyhow::Result<()> {
             println!(
                 "{}",
                 printable(&format!(
-                    "{} ({}): {} segments, {} steps",
+                    "{} ({}): {}, {}",
                     out.title.as_deref().unwrap_or(&out.name),
                     out.path.display(),
-                    out.segments.len(),
-                    out.steps
+                    crate::fsutil::counted(out.segments.len(), "segment"),
+                    crate::fsutil::counted(out.steps, "step")
                 ))
             );
             for (i, seg) in out.segments.iter().enumerate() {

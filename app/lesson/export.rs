@@ -77,18 +77,28 @@ pub const SOUS_COLUMNS: [&str; 5] = [
 /// most common one.
 pub const DEFAULT_FPS: f64 = 60.0;
 
-/// The frame of a time at `fps`, as EPIC numbers them (from 1).
-pub fn epic_frame(secs: f64, fps: f64) -> u64 {
-    ((secs.max(0.0) * fps).round() as u64).max(1)
+/// The frame a segment starting at `secs` starts on, frames numbered from 1 as EPIC numbers
+/// them (frame `f` shows `[(f - 1) / fps, f / fps)`): the frame that shows `secs`.
+pub fn epic_start_frame(secs: f64, fps: f64) -> u64 {
+    (secs.max(0.0) * fps).floor() as u64 + 1
+}
+
+/// The last frame of a segment ending at `secs` (and starting on `start`): the one before the
+/// frame a segment starting at `secs` starts on, so segments that meet share no frame; at
+/// least `start`.
+pub fn epic_stop_frame(secs: f64, fps: f64, start: u64) -> u64 {
+    (epic_start_frame(secs, fps) - 1).max(start)
 }
 
 /// One row per step in every column of EPIC-KITCHENS-100's annotation files, frames at the
 /// video's `fps`, then sous's columns (segment, provenance, model, the segment's subtitle and
-/// caption). The narration is the segment's subtitle where it has one step and a subtitle of
-/// its own, else the step in words. Segments without steps write no row (an EPIC row is a
-/// step). Every step must parse in `vocab`.
+/// caption). `subtitles` are the segments' subtitle texts, their own or the cues of the
+/// lesson's subtitle file they overlap (`LoadedLesson::segment_subtitles`). The narration is
+/// the segment's subtitle where it has one step, else the step in words. Segments without
+/// steps write no row (an EPIC row is a step). Every step must parse in `vocab`.
 pub fn steps_csv(
     lesson: &Lesson,
+    subtitles: &[Option<String>],
     video_id: &str,
     fps: f64,
     vocab: &Vocabulary,
@@ -104,11 +114,19 @@ pub fn steps_csv(
         .map_err(csv_error)?;
     let mut n = 0;
     for (si, (segment, steps)) in lesson.segments.iter().zip(&steps).enumerate() {
+        let subtitle = subtitles
+            .get(si)
+            .cloned()
+            .flatten()
+            .or_else(|| segment.subtitle.clone())
+            .filter(|s| !s.trim().is_empty());
+        let start_frame = epic_start_frame(segment.start_secs, fps);
+        let stop_frame = epic_stop_frame(segment.end_secs, fps, start_frame);
         for (step, entry) in steps.iter().zip(&segment.steps) {
             let (nouns, classes) = epic_noun_lists(step);
             let first = step.nouns.first();
-            let narration = match (&segment.subtitle, steps.len()) {
-                (Some(s), 1) if !s.trim().is_empty() => s.clone(),
+            let narration = match (&subtitle, steps.len()) {
+                (Some(s), 1) => s.clone(),
                 _ => step.to_string(),
             };
             w.write_record([
@@ -118,8 +136,8 @@ pub fn steps_csv(
                 epic_timestamp_ms(segment.start_secs),
                 epic_timestamp(segment.start_secs),
                 epic_timestamp(segment.end_secs),
-                epic_frame(segment.start_secs, fps).to_string(),
-                epic_frame(segment.end_secs, fps).to_string(),
+                start_frame.to_string(),
+                stop_frame.to_string(),
                 narration,
                 step.verb.key.clone(),
                 step.verb.id.to_string(),
@@ -130,7 +148,7 @@ pub fn steps_csv(
                 si.to_string(),
                 provenance_name(entry.provenance).to_string(),
                 entry.model.clone().unwrap_or_default(),
-                segment.subtitle.clone().unwrap_or_default(),
+                subtitle.clone().unwrap_or_default(),
                 segment.caption.clone().unwrap_or_default(),
             ])
             .map_err(csv_error)?;
@@ -262,8 +280,19 @@ mod tests {
         assert_eq!(epic_timestamp(3723.456), "01:02:03.46");
         assert_eq!(epic_timestamp(59.999), "00:01:00.00");
         assert_eq!(epic_timestamp_ms(0.56), "00:00:00.560");
-        assert_eq!(epic_frame(1.89, 59.94), 113);
-        assert_eq!(epic_frame(0.0, 59.94), 1);
+        // EPIC's P01_11_0: 0.00 s to 1.89 s at 59.94 fps is frames 1 to 113.
+        assert_eq!(epic_start_frame(0.0, 59.94), 1);
+        assert_eq!(epic_stop_frame(1.89, 59.94, 1), 113);
+        // Segments that meet share no frame: 0-10 s is 1-100 at 10 fps, 10-20 s from 101.
+        assert_eq!(epic_stop_frame(10.0, 10.0, 1), 100);
+        assert_eq!(epic_start_frame(10.0, 10.0), 101);
+        assert_eq!(epic_stop_frame(10.0, 30_000.0 / 1001.0, 1), 299);
+        assert_eq!(epic_start_frame(10.0, 30_000.0 / 1001.0), 300);
+        // A segment shorter than a frame is one frame.
+        assert_eq!(
+            epic_stop_frame(1.001, 10.0, epic_start_frame(1.0, 10.0)),
+            11
+        );
     }
 
     #[test]
@@ -281,7 +310,7 @@ mod tests {
             caption: None,
             subtitle: None,
         });
-        let csv = steps_csv(&lesson, "P01_3", 50.0, &vocab).unwrap();
+        let csv = steps_csv(&lesson, &[], "P01_3", 50.0, &vocab).unwrap();
         let mut lines = csv.lines();
         assert_eq!(
             lines.next().unwrap(),
@@ -291,7 +320,7 @@ mod tests {
         let milk = vocab.noun("milk").unwrap().id;
         assert!(
             row.starts_with(
-                "P01_3_0,P01,P01_3,00:00:01.000,00:00:01.00,00:00:02.50,50,125,pour milk bowl,pour,"
+                "P01_3_0,P01,P01_3,00:00:01.000,00:00:01.00,00:00:02.50,51,125,pour milk bowl,pour,"
             ),
             "{row}"
         );
@@ -302,11 +331,11 @@ mod tests {
         assert_eq!(json["segments"][0]["steps"][0]["nouns"][1], "bowl");
         lesson.segments[0].steps[0].step = "pour nothingness".into();
         assert!(
-            steps_csv(&lesson, "v1", 50.0, &vocab)
+            steps_csv(&lesson, &[], "v1", 50.0, &vocab)
                 .unwrap_err()
                 .to_string()
                 .contains("nothingness")
         );
-        assert!(steps_csv(&lesson, "v1", f64::NAN, &vocab).is_err());
+        assert!(steps_csv(&lesson, &[], "v1", f64::NAN, &vocab).is_err());
     }
 }

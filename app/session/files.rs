@@ -160,7 +160,10 @@ impl Session {
             .unwrap_or(export::DEFAULT_FPS);
         let text = match format {
             StepsFormat::Json => export::steps_json(lesson, &self.vocab),
-            StepsFormat::EpicCsv => export::steps_csv(lesson, &video_id, fps, &self.vocab),
+            StepsFormat::EpicCsv => {
+                let subtitles = self.doc.loaded.segment_subtitles_from(self.doc.cues());
+                export::steps_csv(lesson, &subtitles, &video_id, fps, &self.vocab)
+            }
         }
         .map_err(|e| e.to_string());
         self.write_export(path, text);
@@ -189,9 +192,17 @@ impl Session {
             .as_ref()
             .map(|w| w.root_frame())
             .unwrap_or_default();
+        // The preview plans one segment or the whole lesson; say which was exported.
+        let scope = match (self.rehearsal.scope, self.selected) {
+            (super::rehearsal::Scope::Segment, Some(i)) => format!(
+                " (the plan of segment {} only: preview the whole lesson to export all of it)",
+                i + 1
+            ),
+            _ => " (the whole lesson)".to_string(),
+        };
         match crate::motion::ros::export(plan, &frame, dir) {
             Ok(done) => self.notices.info(format!(
-                "exported {} trajectory points and {} gripper commands into {}",
+                "exported {} trajectory points and {} gripper commands into {}{scope}",
                 done.points,
                 done.gripper_commands,
                 dir.display()
