@@ -269,6 +269,28 @@ fn an_exported_trajectory_reads_back_in_the_ros_2_tools_value_for_value() {
         ours["header"]["frame_id"],
         robot.links[robot.root.unwrap()].name
     );
+    // Without --urdf the frame is the root link of the robot the plan was made for, as the
+    // studio's export writes it.
+    let bare = dir.path().join("bare");
+    let run = std::process::Command::new(assert_cmd::cargo::cargo_bin!("sous"))
+        .args(["export", "trajectory", "--plan"])
+        .arg(&plan_file)
+        .arg("--out")
+        .arg(&bare)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let bare: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(bare.join("joint_trajectory.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        bare["message"]["header"]["frame_id"],
+        ours["header"]["frame_id"]
+    );
     let points = ours["points"].as_array().unwrap();
     assert_eq!(points.len(), plan.trajectory.len());
     let nanos = |p: &serde_json::Value| {

@@ -29,7 +29,8 @@ Play it with ROS 2: `ros2 bag play robot/trajectory.mcap`, or\n\
         /// the header's frame_id.
         #[arg(long)]
         urdf: Option<PathBuf>,
-        /// The header's frame_id (default: the URDF's root link, else empty).
+        /// The header's frame_id (default: the URDF's root link, else the root link of the
+        /// robot the plan was made for).
         #[arg(long)]
         frame_id: Option<String>,
         /// The folder to write into (created if needed).
@@ -51,7 +52,7 @@ pub fn run(cmd: ExportCommand) -> anyhow::Result<()> {
             json,
         } => {
             let p = Plan::load(&plan)?;
-            let mut frame = frame_id.clone().unwrap_or_default();
+            let mut frame = frame_id.clone().unwrap_or_else(|| p.frame_id.clone());
             if let Some(u) = &urdf {
                 let robot = Robot::load(u, &[])?;
                 let names: Vec<&str> = robot

@@ -177,6 +177,10 @@ pub struct Plan {
     pub joints: Vec<String>,
     pub trajectory: Vec<Sample>,
     pub warnings: Vec<String>,
+    /// The robot's root link, the frame the trajectory is in (an exported message's
+    /// `header.frame_id`); empty in plans written before it was kept.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub frame_id: String,
 }
 
 /// A plan file that cannot be used.
@@ -581,6 +585,11 @@ impl<'a> Planner<'a> {
                 .collect(),
             trajectory: state.samples,
             warnings,
+            frame_id: self
+                .robot
+                .root
+                .map(|r| self.robot.links[r].name.clone())
+                .unwrap_or_default(),
         })
     }
 
