@@ -256,6 +256,16 @@ pub fn printable(text: &str) -> std::borrow::Cow<'_, str> {
     std::borrow::Cow::Owned(out)
 }
 
+/// A count with its noun, singular for one: `1 segment`, `3 segments` (nouns whose plural
+/// adds an `s`).
+pub fn counted(n: usize, noun: &str) -> String {
+    if n == 1 {
+        format!("1 {noun}")
+    } else {
+        format!("{n} {noun}s")
+    }
+}
+
 /// A message as sous shows it (on stderr, in the studio's notices): control characters
 /// escaped (a file's bytes cannot move the terminal's cursor or recolour it), each line
 /// shortened by [`shorten_message`], at most 40 lines.

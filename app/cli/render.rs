@@ -31,7 +31,8 @@ pub struct RenderArgs {
     /// The time shown in a still (seconds).
     #[arg(long, default_value_t = 0.0, conflicts_with = "video")]
     at: f64,
-    /// A preset (front, side, top, head) or an orbit `YAW,PITCH,DIST` (degrees, degrees, metres).
+    /// A preset (front, side, top, head, or workbench: the robot's camera above the table's
+    /// far edge, looking down at it) or an orbit `YAW,PITCH,DIST` (degrees, degrees, metres).
     #[arg(long, default_value = "front", allow_hyphen_values = true)]
     camera: String,
     /// Image size, `WIDTHxHEIGHT`.

@@ -321,7 +321,11 @@ impl AudioOut<DefaultBackend> {
     /// Opens the default output device and the sound of `path`, paused at the start.
     pub fn open(path: &std::path::Path, duration_secs: f64) -> Result<Self, SoundError> {
         crate::media::quiet_sound_library();
-        Self::with_settings(path, duration_secs, AudioManagerSettings::default())
+        // The device's own words (`The requested device is no longer available`), not the
+        // error's debug form.
+        let manager = AudioManager::<DefaultBackend>::new(AudioManagerSettings::default())
+            .map_err(|e| SoundError::NoDevice(e.to_string()))?;
+        Self::with_manager(manager, path, duration_secs)
     }
 }
 
@@ -335,8 +339,16 @@ impl<B: Backend> AudioOut<B> {
     where
         B::Error: std::fmt::Debug,
     {
-        let mut manager =
+        let manager =
             AudioManager::<B>::new(settings).map_err(|e| SoundError::NoDevice(format!("{e:?}")))?;
+        Self::with_manager(manager, path, duration_secs)
+    }
+
+    fn with_manager(
+        mut manager: AudioManager<B>,
+        path: &std::path::Path,
+        duration_secs: f64,
+    ) -> Result<Self, SoundError> {
         let handle = Self::play(&mut manager, path, duration_secs, 1.0, 0.0)?;
         Ok(Self {
             manager,

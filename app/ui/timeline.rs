@@ -214,7 +214,11 @@ pub fn timeline_ui(
             out.push(Command::DeleteSegment);
         }
         ui.label(
-            egui::RichText::new(format!("{} segments", session.doc.lesson().segments.len())).weak(),
+            egui::RichText::new(crate::fsutil::counted(
+                session.doc.lesson().segments.len(),
+                "segment",
+            ))
+            .weak(),
         );
         ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
             if ui
@@ -423,7 +427,7 @@ pub fn timeline_ui(
         let shown = r.intersect(lane);
         if shown.width() > 24.0 {
             let label = if shown.width() > 70.0 {
-                format!("{} · {steps} steps", i + 1)
+                format!("{} · {}", i + 1, crate::fsutil::counted(steps, "step"))
             } else {
                 format!("{}", i + 1)
             };
@@ -436,10 +440,11 @@ pub fn timeline_ui(
             );
         }
         body.on_hover_text(format!(
-            "segment {}: {} to {} ({steps} steps)",
+            "segment {}: {} to {} ({})",
             i + 1,
             clock_text(start),
-            clock_text(end)
+            clock_text(end),
+            crate::fsutil::counted(steps, "step")
         ));
         let edge_id = egui::Id::unique("sous").with(("edge", i));
         let snap = Snap {
