@@ -316,6 +316,66 @@ fn kitchen_bench_is_made_in_the_real_layouts_and_the_benchmark_runs_on_it() {
         model.memory.as_ref().map(|m| m.len() as u64),
         card["memory_narrations"].as_u64()
     );
+    // The recipe for speech: the EPIC text also said as people talk, read through the
+    // pretrained text encoder, scored on spoken rows, rows in the held-out family and run-on
+    // clips of the same held-out videos.
+    let spoken = bench_model(
+        &dir.path().join("spoken"),
+        "1",
+        &["--spoken", "--text-states"],
+    );
+    assert_eq!(spoken["spoken"], true, "{spoken}");
+    assert_eq!(spoken["config"]["text_states"], 384, "{spoken}");
+    assert_eq!(spoken["config"]["clause_positions"], false, "{spoken}");
+    assert!(
+        ["parts", "whole"].contains(&spoken["memory_rule"].as_str().unwrap()),
+        "{spoken}"
+    );
+    let sets: Vec<(String, u64)> = spoken["tests"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| {
+            (
+                t["name"].as_str().unwrap().to_string(),
+                t["clips"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    let clips = |name: &str| {
+        sets.iter()
+            .find(|(n, _)| n == &format!("EPIC-100 held-out videos: {name}"))
+            .unwrap_or_else(|| panic!("{name}: {sets:?}"))
+            .1
+    };
+    let rows = clips("one row a clip, as narrated");
+    assert!(rows > 0);
+    assert_eq!(clips("one row a clip, spoken"), rows);
+    assert_eq!(
+        clips("one row a clip, the held-out spoken family on every step"),
+        rows
+    );
+    assert_eq!(
+        clips("5-step clips run on"),
+        card["clips"]["EPIC-100 narrations"][2].as_u64().unwrap()
+    );
+    // More training clips than the comma windows alone: every row on its own too.
+    assert!(
+        spoken["clips"]["EPIC-100 narrations"][0].as_u64().unwrap()
+            > card["clips"]["EPIC-100 narrations"][0].as_u64().unwrap()
+    );
+    let spoken_data = dir.path().join("spoken-data");
+    let said = std::fs::read_to_string(spoken_data.join("epic-test-rows-spoken.jsonl")).unwrap();
+    let narrated =
+        std::fs::read_to_string(spoken_data.join("epic-test-rows-narrated.jsonl")).unwrap();
+    let subtitle = |l: &str| serde_json::from_str::<Value>(l).unwrap()["subtitle"].clone();
+    let differ = said
+        .lines()
+        .zip(narrated.lines())
+        .filter(|(a, b)| subtitle(a) != subtitle(b))
+        .count();
+    assert!(differ > 0, "the spoken rows are said otherwise");
+
     // Training goes on from the checkpoint: one more epoch, a new card and memory.
     let more = dir.path().join("more");
     let again = bench_model(&more, "1", &["--init", model_dir.to_str().unwrap()]);
