@@ -283,16 +283,31 @@ fn a_model_reads_subtitles_through_the_encoder_and_says_when_it_is_missing() {
     let vocab = sous::steps::Vocabulary::epic100();
     let parser = sous::steps::Lexicon::new(&vocab);
     let subtitles = loaded.segment_subtitles().unwrap();
+    // Each segment's steps against the parser's reading of its subtitle.
+    let parsed = |segments: &[sous::lesson::Segment]| {
+        segments
+            .iter()
+            .zip(&subtitles)
+            .map(|(segment, subtitle)| {
+                let want: Vec<String> =
+                    sous::model::lesson_gen::parser_steps(&parser, &vocab, subtitle.as_deref())
+                        .unwrap()
+                        .iter()
+                        .map(|s| s.to_string())
+                        .collect();
+                let got: Vec<String> = segment.steps.iter().map(|s| s.step.clone()).collect();
+                (got, want)
+            })
+            .collect::<Vec<_>>()
+    };
     let mut written = 0;
-    for (segment, subtitle) in loaded.lesson.segments.iter().zip(&subtitles) {
-        let want: Vec<String> =
-            sous::model::lesson_gen::parser_steps(&parser, &vocab, subtitle.as_deref())
-                .unwrap()
-                .iter()
-                .map(|s| s.to_string())
-                .collect();
-        let got: Vec<String> = segment.steps.iter().map(|s| s.step.clone()).collect();
-        assert_eq!(got, want, "{subtitle:?}");
+    for (segment, (got, want)) in loaded
+        .lesson
+        .segments
+        .iter()
+        .zip(parsed(&loaded.lesson.segments))
+    {
+        assert_eq!(got, want, "{:?}", segment.steps);
         assert!(
             segment
                 .steps
@@ -328,14 +343,7 @@ fn a_model_reads_subtitles_through_the_encoder_and_says_when_it_is_missing() {
             .any(|n| n.contains("scripts/setup") && n.contains("dictionary parser")),
         "{notices:?}"
     );
-    for (segment, subtitle) in session.doc.lesson().segments.iter().zip(&subtitles) {
-        let want: Vec<String> =
-            sous::model::lesson_gen::parser_steps(&parser, &vocab, subtitle.as_deref())
-                .unwrap()
-                .iter()
-                .map(|s| s.to_string())
-                .collect();
-        let got: Vec<String> = segment.steps.iter().map(|s| s.step.clone()).collect();
+    for (got, want) in parsed(&session.doc.lesson().segments) {
         assert_eq!(got, want, "{notices:?}");
     }
 }
