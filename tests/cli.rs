@@ -848,6 +848,29 @@ fn generate_reads_speech_alone_with_streams_speech() {
         a.extend(extra.iter().map(|s| s.to_string()));
         a
     };
+    // A dry run prints the steps and leaves the lesson as it was.
+    let before = std::fs::read(lesson.join("lesson.json")).unwrap();
+    let dry = sous()
+        .args(args(&["--streams", "speech", "--dry-run", "--json"]))
+        .output()
+        .unwrap();
+    assert!(
+        dry.status.success(),
+        "{}",
+        String::from_utf8_lossy(&dry.stderr)
+    );
+    let report: Value = serde_json::from_slice(&dry.stdout).unwrap();
+    assert_eq!(report["saved"], false, "{report}");
+    assert!(
+        report["segments"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|s| !s["steps"].as_array().unwrap().is_empty()),
+        "{report}"
+    );
+    assert_eq!(std::fs::read(lesson.join("lesson.json")).unwrap(), before);
+    assert!(!lesson.join("lesson.json.bak").exists());
     sous()
         .args(args(&["--streams", "speech"]))
         .assert()

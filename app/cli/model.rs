@@ -539,6 +539,9 @@ pub struct GenerateArgs {
     /// Replace steps a person wrote or edited too.
     #[arg(long)]
     overwrite: bool,
+    /// Print the steps that would be written and leave the lesson as it is.
+    #[arg(long)]
+    dry_run: bool,
     /// The streams read: `all`, or `speech` (the narration or the video's sound and the
     /// subtitles, without the pictures: the paper's no-camera path).
     #[arg(long, value_enum, default_value_t = lesson_gen::Streams::All, conflicts_with = "features")]
@@ -618,11 +621,13 @@ pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
         }
     }
     progress.finish();
-    lesson.save()?;
+    if !args.dry_run {
+        lesson.save()?;
+    }
     if args.json {
-        return print_json(
-            &serde_json::json!({"lesson": lesson.path, "model": by, "segments": report}),
-        );
+        return print_json(&serde_json::json!({
+            "lesson": lesson.path, "model": by, "segments": report, "saved": !args.dry_run
+        }));
     }
     for r in &report {
         let steps: Vec<&str> = r["steps"]
@@ -636,6 +641,13 @@ pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
         };
         println!("segment {}: {how}: {}", r["segment"], steps.join(", "));
     }
-    println!("saved {}", lesson.path.display());
+    if args.dry_run {
+        println!(
+            "not saved (--dry-run): {} is as it was",
+            lesson.path.display()
+        );
+    } else {
+        println!("saved {}", lesson.path.display());
+    }
     Ok(())
 }
