@@ -462,9 +462,13 @@ impl Vocabulary {
             }
         }
         if found.is_empty() {
+            // Only names a slip of the keys away (about one edit in four letters, at least
+            // one): a word like no class gets no suggestion rather than three unrelated ones.
+            let near = (trimmed.chars().count() + 2) / 4;
             let mut suggestions: Vec<(usize, String)> = kinds
                 .iter()
                 .flat_map(|&k| self.classes(k).nearest_keys(trimmed, 3))
+                .filter(|(d, _)| *d <= near.max(1))
                 .collect();
             suggestions.sort();
             suggestions.dedup_by(|a, b| a.1 == b.1);
@@ -547,6 +551,12 @@ mod tests {
         assert!(err.to_string().contains("did you mean bowl"), "{err}");
         let err = v.lookup("takke", None).unwrap_err();
         assert_eq!(err.suggestions[0], "take");
+        let err = v.noun("kettel").unwrap_err();
+        assert_eq!(err.suggestions[0], "kettle");
+        // A word far from every name gets no suggestion.
+        let err = v.lookup("flurb", None).unwrap_err();
+        assert!(err.suggestions.is_empty(), "{err}");
+        assert!(!err.to_string().contains("did you mean"), "{err}");
     }
 
     #[test]
