@@ -55,6 +55,8 @@ struct Lines {
 /// The progress of one job of `len` items.
 pub struct Progress {
     label: String,
+    /// What the items are (`frames`), after the count in log lines.
+    unit: String,
     len: AtomicU64,
     bar: ProgressBar,
     lines: Option<Lines>,
@@ -84,6 +86,7 @@ impl Progress {
         let now = Instant::now();
         Self {
             label,
+            unit: unit.to_string(),
             len: AtomicU64::new(len),
             bar,
             lines: (display == Display::Lines).then(|| Lines {
@@ -143,6 +146,10 @@ impl Progress {
     fn line(&self, pos: u64, elapsed: Duration) -> String {
         let len = self.len.load(Ordering::Relaxed);
         let mut s = format!("{} {pos}/{len}", self.label);
+        if !self.unit.is_empty() {
+            s.push(' ');
+            s.push_str(&self.unit);
+        }
         if let Ok(m) = self.message.lock()
             && !m.is_empty()
         {
@@ -197,11 +204,11 @@ mod tests {
         p.set_message("loss 1.25");
         assert_eq!(
             p.line(1, Duration::from_secs(30)),
-            "training 1/4 loss 1.25, 30 seconds spent, about 2 minutes left"
+            "training 1/4 epochs loss 1.25, 30 seconds spent, about 2 minutes left"
         );
         assert_eq!(
             p.line(4, Duration::from_secs(120)),
-            "training 4/4 loss 1.25, 2 minutes spent"
+            "training 4/4 epochs loss 1.25, 2 minutes spent"
         );
     }
 
