@@ -585,11 +585,7 @@ impl<'a> Planner<'a> {
                 .collect(),
             trajectory: state.samples,
             warnings,
-            frame_id: self
-                .robot
-                .root
-                .map(|r| self.robot.links[r].name.clone())
-                .unwrap_or_default(),
+            frame_id: self.robot.root_frame(),
         })
     }
 

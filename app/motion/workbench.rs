@@ -87,10 +87,7 @@ impl Workbench {
 
     /// The name of the robot's root link (the frame its trajectories are in).
     pub fn root_frame(&self) -> String {
-        self.robot
-            .root
-            .map(|r| self.robot.links[r].name.clone())
-            .unwrap_or_default()
+        self.robot.root_frame()
     }
 }
 

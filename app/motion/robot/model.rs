@@ -272,6 +272,13 @@ pub(super) fn check_depth(text: &str, max_depth: usize) -> Result<(), String> {
 }
 
 impl Robot {
+    /// The name of the root link (the frame its trajectories are in); empty without one.
+    pub fn root_frame(&self) -> String {
+        self.root
+            .map(|r| self.links[r].name.clone())
+            .unwrap_or_default()
+    }
+
     /// Reads a URDF file; meshes are looked up beside it and under `package_paths`.
     pub fn load(path: &Path, package_paths: &[PathBuf]) -> Result<Self, RobotError> {
         let text = crate::fsutil::read_text(path, crate::limits::URDF)?;
