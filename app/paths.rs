@@ -66,6 +66,75 @@ pub fn assets_root() -> Option<PathBuf> {
     canonical(&crate::bundle::get().ok()?.assets)
 }
 
+/// How a lesson or a command names one of sous's bundled scenes: `sous:kitchen` is the
+/// bundled `assets/scenes/kitchen.json`, wherever sous's assets are and wherever the lesson
+/// was copied to.
+pub const BUNDLED_SCENE_PREFIX: &str = "sous:";
+
+/// The name of the bundled scene `reference` names (`sous:NAME`), if it is such a name.
+pub fn bundled_scene_name(reference: &str) -> Option<&str> {
+    reference.strip_prefix(BUNDLED_SCENE_PREFIX)
+}
+
+/// The names of the scenes sous ships (`assets/scenes/NAME.json`), sorted.
+pub fn bundled_scene_names() -> Vec<String> {
+    let Ok(bundle) = crate::bundle::get() else {
+        return Vec::new();
+    };
+    let mut names: Vec<String> = std::fs::read_dir(bundle.assets.join("scenes"))
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| {
+            let path = e.path();
+            (path.extension()? == "json")
+                .then(|| path.file_stem().map(|s| s.to_string_lossy().into_owned()))?
+        })
+        .collect();
+    names.sort();
+    names
+}
+
+/// The file of the bundled scene `name` (`assets/scenes/NAME.json`), when sous ships one.
+pub fn bundled_scene(name: &str) -> Option<PathBuf> {
+    let plain = !name.is_empty()
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+    if !plain {
+        return None;
+    }
+    let file = crate::bundle::get()
+        .ok()?
+        .assets
+        .join("scenes")
+        .join(format!("{name}.json"));
+    file.is_file().then_some(file)
+}
+
+/// A scene as a command line or a lesson names it: `sous:NAME` is the bundled scene NAME
+/// (its file in sous's assets; a name sous does not ship stays as written, so that reading
+/// it fails naming it), anything else a path.
+pub fn scene_file(reference: &Path) -> PathBuf {
+    reference
+        .to_str()
+        .and_then(bundled_scene_name)
+        .and_then(bundled_scene)
+        .unwrap_or_else(|| reference.to_path_buf())
+}
+
+/// The `sous:NAME` reference of `file` when it is one of sous's bundled scenes (the same
+/// file, links followed), so a lesson can name it in a way that survives being copied.
+pub fn bundled_reference(file: &Path) -> Option<String> {
+    let file = canonical(file)?;
+    let scenes = canonical(&crate::bundle::get().ok()?.assets.join("scenes"))?;
+    if file.parent()? != scenes || file.extension()? != "json" {
+        return None;
+    }
+    let name = file.file_stem()?.to_str()?;
+    bundled_scene(name).map(|_| format!("{BUNDLED_SCENE_PREFIX}{name}"))
+}
+
 /// Where a lesson's file is, or would be once sous writes it (cues saved to a subtitles path
 /// that does not exist yet): the canonical file, else its canonical folder and its name;
 /// `None` when not even the folder exists (nothing can be read or written there).

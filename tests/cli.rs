@@ -1158,3 +1158,221 @@ fn bench_speed_times_the_reference_cases_and_names_an_unknown_one() {
     assert!(err.contains("unknown case 'infer'"), "{err}");
     assert!(err.contains("infer_cached"), "{err}");
 }
+
+/// A copy of a sample lesson, written as sous's own assets named their kitchen before
+/// (`../../scenes/kitchen.json`) or as they do now (`sous:kitchen`).
+fn copied_cereal(dir: &Path, scene: &str) -> PathBuf {
+    let lesson = dir.join(format!("copy-{}", scene.len()));
+    std::fs::create_dir_all(&lesson).unwrap();
+    for entry in std::fs::read_dir(root().join("assets/lessons/cereal")).unwrap() {
+        let entry = entry.unwrap();
+        std::fs::copy(entry.path(), lesson.join(entry.file_name())).unwrap();
+    }
+    let text = std::fs::read_to_string(lesson.join("lesson.json")).unwrap();
+    assert!(text.contains("\"scene\": \"sous:kitchen\""), "{text}");
+    std::fs::write(
+        lesson.join("lesson.json"),
+        text.replace("\"sous:kitchen\"", &format!("\"{scene}\"")),
+    )
+    .unwrap();
+    lesson
+}
+
+#[test]
+fn a_copied_sample_lesson_keeps_its_kitchen_and_scene_overrides_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for scene in ["sous:kitchen", "../../scenes/kitchen.json"] {
+        let lesson = copied_cereal(d, scene);
+        let l = s_(&lesson);
+        let info = json(&["lesson", "info", &l, "--json"]);
+        assert_eq!(info["segments"].as_array().unwrap().len(), 3, "{info}");
+        let plan = json(&[
+            "plan",
+            "--lesson",
+            &l,
+            "--out",
+            &s_(&d.join("p.json")),
+            "--json",
+        ]);
+        assert_eq!(plan["success"], true, "{scene}: {plan}");
+        let sim = json(&["simulate", "--lesson", &l, "--segment", "0", "--json"]);
+        assert_eq!(sim["success"], true, "{scene}: {sim}");
+        run_ok(&["generate", "--lesson", &l, "--dry-run"]);
+        run_ok(&[
+            "data",
+            "lessons",
+            &l,
+            "--jsonl",
+            &s_(&d.join("clips.jsonl")),
+        ]);
+        // Saved, the lesson names the bundled kitchen so.
+        run_ok(&["generate", "--lesson", &l, "--overwrite"]);
+        assert_eq!(lesson_of(&lesson).scene.as_deref(), Some("sous:kitchen"));
+    }
+    let lesson = s_(&copied_cereal(d, "sous:kitchen"));
+    // --scene is used instead of the lesson's: a scene that cannot be read is named.
+    let bad = d.join("broken.json");
+    std::fs::write(&bad, "{ not a scene").unwrap();
+    for args in [
+        vec!["plan", "--lesson", &lesson, "--out", "x.json"],
+        vec!["simulate", "--lesson", &lesson],
+        vec!["generate", "--lesson", &lesson, "--dry-run"],
+    ] {
+        let out = sous()
+            .current_dir(d)
+            .args(&args)
+            .args(["--scene", &s_(&bad)])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains("broken.json"),
+            "{args:?}: {err}"
+        );
+    }
+    let plan = json(&[
+        "plan",
+        "--lesson",
+        &lesson,
+        "--scene",
+        "sous:kitchen",
+        "--out",
+        &s_(&d.join("p.json")),
+        "--json",
+    ]);
+    assert_eq!(plan["success"], true, "{plan}");
+    // A bundled name sous does not ship, on the command line and in a lesson.
+    let out = sous()
+        .args([
+            "plan",
+            "--lesson",
+            &lesson,
+            "--scene",
+            "sous:garage",
+            "--out",
+            "x.json",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("no scene 'garage'") && err.contains("sous:kitchen"),
+        "{err}"
+    );
+    let odd = copied_cereal(d, "sous:garage");
+    let out = sous().args(["lesson", "info", &s_(&odd)]).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("lesson.json: scene:") && err.contains("'garage'"),
+        "{err}"
+    );
+    // A lesson with no scene says how to give one.
+    let none = copied_cereal(d, "x");
+    let text = std::fs::read_to_string(none.join("lesson.json")).unwrap();
+    std::fs::write(
+        none.join("lesson.json"),
+        text.replace("  \"scene\": \"x\",\n", ""),
+    )
+    .unwrap();
+    let out = sous()
+        .args([
+            "plan",
+            "--lesson",
+            &s_(&none),
+            "--out",
+            &s_(&d.join("p.json")),
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("names no scene") && err.contains("--scene"),
+        "{err}"
+    );
+}
+
+#[test]
+fn lesson_new_makes_a_folder_every_command_finds() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let video = d.join("pancakes.mp4");
+    let status = std::process::Command::new("ffmpeg")
+        .args([
+            "-hide_banner",
+            "-loglevel",
+            "error",
+            "-y",
+            "-f",
+            "lavfi",
+            "-i",
+        ])
+        .args([
+            "testsrc2=size=160x90:rate=25:duration=2",
+            "-pix_fmt",
+            "yuv420p",
+        ])
+        .arg(&video)
+        .status()
+        .expect("the ffmpeg program (scripts/setup installs it)");
+    assert!(status.success());
+    std::fs::write(
+        d.join("pancakes.srt"),
+        "1\n00:00:00,000 --> 00:00:01,500\nopen the fridge and take out the milk\n",
+    )
+    .unwrap();
+    let out = d.join("lessons/pancakes");
+    let made = sous()
+        .env("XDG_CONFIG_HOME", d.join("config"))
+        .args(["lesson", "new", &s_(&video), "--out", &s_(&out), "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        made.status.success(),
+        "{}",
+        String::from_utf8_lossy(&made.stderr)
+    );
+    let made: Value = serde_json::from_slice(&made.stdout).unwrap();
+    assert_eq!(made["scene"], "sous:kitchen", "{made}");
+    assert_eq!(made["video"], "pancakes.mp4");
+    assert_eq!(made["subtitles"], "pancakes.srt");
+    for f in ["lesson.json", "pancakes.mp4", "pancakes.srt"] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    // The folder of lessons finds it; a second `new` there is refused.
+    let found = json(&[
+        "data",
+        "lessons",
+        &s_(&d.join("lessons")),
+        "--jsonl",
+        &s_(&d.join("c.jsonl")),
+        "--json",
+    ]);
+    assert_eq!(found["lessons"], 1, "{found}");
+    let again = sous()
+        .args(["lesson", "new", &s_(&video), "--out", &s_(&out)])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert!(!again.status.success() && err.contains("already"), "{err}");
+    // Not a video: named, and no folder is left.
+    let text = d.join("notes.mp4");
+    std::fs::write(&text, "not a video").unwrap();
+    let bad = sous()
+        .args([
+            "lesson",
+            "new",
+            &s_(&text),
+            "--out",
+            &s_(&d.join("lessons/notes")),
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(!bad.status.success() && err.contains("notes.mp4"), "{err}");
+    assert!(!d.join("lessons/notes").exists());
+}
+
+fn s_(p: &Path) -> String {
+    p.to_string_lossy().into_owned()
+}

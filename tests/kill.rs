@@ -68,13 +68,12 @@ fn kills_during_sous_generate_leave_the_old_or_the_new_lesson() {
     let dir = tempfile::tempdir().unwrap();
     let lesson = dir.path().join("cereal");
     common::copy_dir(&root().join("assets/lessons/cereal"), &lesson);
-    // The bundled lesson names the bundled kitchen relative to the assets folder.
-    // Its steps are replaced by a person's, which generate --overwrite writes over.
+    // The bundled lesson names the bundled kitchen as `sous:kitchen`, which holds wherever
+    // it is copied. Its steps are replaced by a person's, which generate --overwrite writes
+    // over.
     let text = fs::read_to_string(lesson.join("lesson.json")).unwrap();
-    let kitchen = root().join("assets/scenes/kitchen.json");
-    let text = text
-        .replace("../../scenes/kitchen.json", &kitchen.display().to_string())
-        .replace("\"put bowl\"", "\"take spoon\"");
+    assert!(text.contains("\"sous:kitchen\""), "{text}");
+    let text = text.replace("\"put bowl\"", "\"take spoon\"");
     fs::write(lesson.join("lesson.json"), text).unwrap();
     let old = fs::read_to_string(lesson.join("lesson.json")).unwrap();
     let sous = assert_cmd::cargo::cargo_bin("sous");

@@ -660,20 +660,39 @@ fn a_video_plays_on_the_frame_clock_with_its_subtitle_over_it() {
             .any(|n| n.text.contains("cannot open the lesson"))
     );
     drop(s);
-    // File > New lesson from a video makes one beside it, with the subtitles found there.
+    // File > New lesson from a video asks for the video, then where the lesson goes, and
+    // makes the folder every command expects there: lesson.json, the video, its subtitles,
+    // the bundled kitchen as its scene. The window's title follows.
     let (_d, cereal) = sample_copy("cereal");
     let mut s = Studio::new(options(&cereal, None));
-    s.picker = picker(Rc::new(RefCell::new(vec![(
-        Pick::NewFromVideo,
-        video.clone(),
-    )])));
+    let lessons = dir.path().join("my lessons");
+    std::fs::create_dir_all(&lessons).unwrap();
+    s.picker = picker(Rc::new(RefCell::new(vec![
+        (Pick::NewFromVideo, video.clone()),
+        (Pick::NewLessonFolder, lessons.clone()),
+    ])));
+    assert!(
+        s.window_title().starts_with("cereal ("),
+        "{}",
+        s.window_title()
+    );
     let mut h = harness(s);
     h.get_by_label("File").click();
     h.run_steps(2);
     h.get_by_label("New lesson from a video…").click();
     settle(&mut h);
     let st = studio(&h);
-    assert!(st.doc.path().ends_with("clip.lesson.json"));
+    assert_eq!(st.doc.path(), lessons.join("clip/lesson.json"));
+    for f in ["clip.mp4", "clip.srt"] {
+        assert!(lessons.join("clip").join(f).is_file(), "{f}");
+    }
+    assert_eq!(st.doc.lesson().scene.as_deref(), Some("sous:kitchen"));
+    assert!(st.workbench.is_some(), "the lesson previews in its kitchen");
+    assert!(
+        h.state().studio.window_title().starts_with("clip ("),
+        "{}",
+        h.state().studio.window_title()
+    );
     let v = st.video.as_ref().expect("the video opened");
     assert_eq!((v.probe.width, v.probe.height), (320, 180));
     assert!((st.duration_secs() - 4.0).abs() < 0.1);
@@ -1691,7 +1710,7 @@ fn objects_are_located_from_a_photo_of_the_workbench_undone_and_redone() {
             .xyz
     };
     assert_eq!(bowl_at(&h), [0.36, -0.3, 0.03]);
-    h.get_by_label("File").click();
+    h.get_by_label("Scene").click();
     h.run_steps(2);
     h.get_by_label("Locate objects from a photo…").click();
     settle(&mut h);

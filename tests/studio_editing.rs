@@ -515,7 +515,8 @@ fn files_dropped_on_the_window_open_import_or_are_refused_by_name() {
         "{:?}",
         session(&h).doc.path()
     );
-    // A video becomes a new lesson beside it.
+    // A video becomes a new lesson in a folder of its own, in the folder the user picks (the
+    // test's picker picks none: nothing is made).
     let video = dir.path().join("clip.mp4");
     common::media::ffmpeg(&[
         "-f",
@@ -526,9 +527,22 @@ fn files_dropped_on_the_window_open_import_or_are_refused_by_name() {
         "yuv420p",
         video.to_str().unwrap(),
     ]);
+    let before = session(&h).doc.path().to_path_buf();
+    h.state_mut().studio.picker = Box::new(|_, _| sous::ui::Picked::Cancelled);
+    drop(&mut h, &video);
+    assert_eq!(session(&h).doc.path(), before);
+    let lessons = dir.path().join("lessons");
+    std::fs::create_dir_all(&lessons).unwrap();
+    let chosen = lessons.clone();
+    h.state_mut().studio.picker = Box::new(move |pick, dir| {
+        assert_eq!(pick, sous::ui::Pick::NewLessonFolder);
+        // Offered beside the video.
+        assert!(dir.join("clip.mp4").is_file(), "{}", dir.display());
+        sous::ui::Picked::Chosen(chosen.clone())
+    });
     drop(&mut h, &video);
     settle(&mut h);
-    assert_eq!(session(&h).doc.path(), dir.path().join("clip.lesson.json"));
+    assert_eq!(session(&h).doc.path(), lessons.join("clip/lesson.json"));
     assert!(session(&h).video.is_some());
 }
 
@@ -620,4 +634,87 @@ fn without_a_desktop_file_dialog_the_studio_shows_its_own() {
     h.get_by_label("Cancel").click();
     h.run_steps(2);
     assert_eq!(h.state().studio.builtin_dialog_open(), None);
+}
+
+#[test]
+fn the_scene_menu_chooses_the_bundled_kitchen_or_a_scene_file() {
+    let (dir, lesson) = common::lesson_copy("cereal");
+    let mut h = open(&lesson);
+    assert_eq!(session(&h).doc.lesson().scene, None);
+    let menu = |h: &mut Harness<'static, StudioApp>, item: &str| {
+        h.get_by_label("Scene").click();
+        h.run_steps(2);
+        h.get_by_label(item).click();
+        h.run_steps(2);
+    };
+    menu(&mut h, "The bundled kitchen");
+    assert_eq!(
+        session(&h).doc.lesson().scene.as_deref(),
+        Some("sous:kitchen")
+    );
+    assert!(session(&h).workbench.is_some());
+    // One undo step.
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    h.run_steps(1);
+    assert_eq!(session(&h).doc.lesson().scene, None);
+    // A scene file: named relative to the lesson, its objects where it puts them.
+    let moved = lesson.join("scenes/moved.json");
+    std::fs::create_dir_all(moved.parent().unwrap()).unwrap();
+    let mut scene = common::moved_kitchen();
+    scene["robot"]["urdf"] = "builtin".into();
+    std::fs::write(&moved, scene.to_string()).unwrap();
+    let answer = moved.clone();
+    h.state_mut().studio.picker = Box::new(move |pick, _| {
+        assert_eq!(pick, Pick::SceneFile);
+        Picked::Chosen(answer.clone())
+    });
+    menu(&mut h, "Choose a scene file…");
+    assert_eq!(
+        session(&h).doc.lesson().scene.as_deref(),
+        Some("scenes/moved.json")
+    );
+    let bowl = |h: &Harness<'static, StudioApp>| {
+        session(h)
+            .workbench
+            .as_ref()
+            .unwrap()
+            .scene
+            .object("bowl")
+            .unwrap()
+            .pose
+            .xyz
+    };
+    let kitchen = sous::scene::Scene::load(
+        &common::root().join("assets/scenes/kitchen.json"),
+        &session(&h).vocab,
+    )
+    .unwrap();
+    assert_ne!(bowl(&h), kitchen.object("bowl").unwrap().pose.xyz);
+    // Saved and opened again, it is the lesson's scene.
+    h.key_press_modifiers(Modifiers::COMMAND, Key::S);
+    h.run_steps(1);
+    let again = LoadedLesson::load(&lesson).unwrap();
+    assert_eq!(
+        again.scene_path().unwrap(),
+        lesson.join("scenes/moved.json")
+    );
+    // A file that is no scene: a message naming it, the scene stays.
+    let broken = dir.path().join("broken.json");
+    std::fs::write(&broken, "{ not a scene").unwrap();
+    let answer = broken.clone();
+    h.state_mut().studio.picker = Box::new(move |_, _| Picked::Chosen(answer.clone()));
+    menu(&mut h, "Choose a scene file…");
+    assert_eq!(
+        session(&h).doc.lesson().scene.as_deref(),
+        Some("scenes/moved.json")
+    );
+    assert!(
+        session(&h)
+            .notices
+            .texts()
+            .iter()
+            .any(|m| m.contains("cannot use the scene") && m.contains("broken.json")),
+        "{:?}",
+        session(&h).notices.texts()
+    );
 }

@@ -887,7 +887,7 @@ fn relative_path(from: &Path, to: &Path) -> Option<String> {
 /// (planned, simulated, rendered from the front camera, narrated by espeak-ng with free
 /// captions): `out/<task>/` holds `<task>.mp4` (with its sound), `subtitles.srt` and
 /// `lesson.json`, a segment per step with its caption and its step as written by a person,
-/// the kitchen's scene named relative to the lesson. `sous generate` then writes the model's
+/// the kitchen's scene named `sous:kitchen` (another kitchen relative to the lesson). `sous generate` then writes the model's
 /// steps. Returns the lesson folders.
 pub fn sample_lessons(
     vocab: &Vocabulary,
@@ -972,12 +972,16 @@ pub fn sample_lessons(
                 subtitle: None,
             })
             .collect();
-        let scene = relative_path(&dir, &opts.kitchen).ok_or_else(|| {
-            stage(dir.display().to_string())(format!(
-                "cannot name {} relative to the lesson",
-                opts.kitchen.display()
-            ))
-        })?;
+        // sous's own kitchen by its name (`sous:kitchen`), which holds wherever the lesson is
+        // copied; another kitchen relative to the lesson.
+        let scene = crate::paths::bundled_reference(&opts.kitchen)
+            .map_or_else(|| relative_path(&dir, &opts.kitchen), Some)
+            .ok_or_else(|| {
+                stage(dir.display().to_string())(format!(
+                    "cannot name {} relative to the lesson",
+                    opts.kitchen.display()
+                ))
+            })?;
         let lesson = Lesson {
             format: LESSON_FORMAT.into(),
             video: Some(format!("{name}.mp4")),

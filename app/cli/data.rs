@@ -128,12 +128,25 @@ struct Summary {
     videos: usize,
     with_actions: usize,
     with_captions: usize,
+    /// The lessons read (`sous data lessons`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    lessons: Option<usize>,
     out: PathBuf,
 }
 
 fn finish(clips: &[Clip], out: PathBuf, json: bool) -> anyhow::Result<()> {
+    finish_of(clips, None, out, json)
+}
+
+fn finish_of(
+    clips: &[Clip],
+    lessons: Option<usize>,
+    out: PathBuf,
+    json: bool,
+) -> anyhow::Result<()> {
     data::write_manifest(&out, clips)?;
     let summary = Summary {
+        lessons,
         clips: clips.len(),
         videos: clips
             .iter()
@@ -147,10 +160,13 @@ fn finish(clips: &[Clip], out: PathBuf, json: bool) -> anyhow::Result<()> {
     if json {
         return print_json(&summary);
     }
+    let from = lessons.map_or_else(String::new, |n| {
+        format!(" from {}", crate::fsutil::counted(n, "lesson"))
+    });
     println!(
-        "wrote {} clips of {} videos to {}",
-        summary.clips,
-        summary.videos,
+        "wrote {} of {}{from} to {}",
+        crate::fsutil::counted(summary.clips, "clip"),
+        crate::fsutil::counted(summary.videos, "video"),
         summary.out.display()
     );
     Ok(())
@@ -207,11 +223,12 @@ pub fn run(cmd: DataCommand) -> anyhow::Result<()> {
                 data::LessonSegments::All
             };
             let mut clips = Vec::new();
-            for path in data::find_lessons(&dir)? {
-                let lesson = LoadedLesson::load(&path)?;
+            let found = data::find_lessons(&dir)?;
+            for path in &found {
+                let lesson = LoadedLesson::load(path)?;
                 clips.extend(data::lesson_clips(&lesson, &vocab, which)?);
             }
-            finish(&clips, jsonl, json)
+            finish_of(&clips, Some(found.len()), jsonl, json)
         }
     }
 }

@@ -75,6 +75,29 @@ EPIC CSV frames are counted at the lesson video's frame rate (--fps when it has 
         #[command(flatten)]
         vocab: VocabArgs,
     },
+    /// Make a new lesson of a video: a folder with lesson.json, the video and the subtitles
+    /// beside it (VIDEO.srt or VIDEO.vtt), and a scene (default the bundled kitchen).
+    #[command(after_help = "Examples:
+  sous lesson new pancakes.mp4 --out lessons/pancakes
+  sous lesson new clip.mp4 --out lessons/clip --scene my-kitchen.json
+
+The video and the subtitles are hard-linked into the folder where the file system allows,
+else copied. Segments come next: `sous segment`, the studio, or `sous lesson import`.")]
+    New {
+        /// The video.
+        video: PathBuf,
+        /// The new lesson's folder (made; it must not hold a lesson yet).
+        #[arg(long)]
+        out: PathBuf,
+        /// The lesson's workbench scene: a file, or `sous:NAME` for one sous ships.
+        #[arg(long, default_value = "sous:kitchen", value_parser = super::scene_arg)]
+        scene: PathBuf,
+        #[command(flatten)]
+        vocab: VocabArgs,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Make a new lesson from annotations: the rows of one video of an EPIC-KITCHENS-100 CSV
     /// (or of sous's own export) or of YouCookII annotations become its segments and steps.
     #[command(after_help = "Examples:
@@ -99,8 +122,9 @@ The video is the one whose file name (without extension) is the annotation's vid
         /// The lesson's narration (a recording), e.g. the audio the cues were transcribed from.
         #[arg(long)]
         audio: Option<PathBuf>,
-        /// The lesson's workbench scene.
-        #[arg(long)]
+        /// The lesson's workbench scene: a file, or `sous:kitchen` for the bundled kitchen
+        /// (which the lesson then names so, wherever it is copied).
+        #[arg(long, value_parser = super::scene_arg)]
         scene: Option<PathBuf>,
         /// The lesson's task (its success check in the scene), e.g. cereal.
         #[arg(long)]
@@ -249,6 +273,53 @@ fn lesson_relative(dir: &Path, path: &Path) -> anyhow::Result<String> {
     })
 }
 
+fn new_lesson(
+    video: &Path,
+    out: &Path,
+    scene: &Path,
+    vocab: &VocabArgs,
+    json: bool,
+) -> anyhow::Result<()> {
+    let vocab = vocab.load()?;
+    if out.join(LESSON_FILE).exists() {
+        bail!(
+            "{}: a lesson is there already",
+            out.join(LESSON_FILE).display()
+        );
+    }
+    crate::media::probe(video)?;
+    crate::scene::Scene::load(scene, &vocab)?;
+    let written = match crate::paths::bundled_reference(scene) {
+        Some(named) => named,
+        None => crate::paths::relative_to(scene, out)
+            .to_string_lossy()
+            .replace('\\', "/"),
+    };
+    let made = crate::lesson::new::make_lesson_folder(video, out, Some(&written))?;
+    // The scene was named on this command line: the user chose it, wherever it is.
+    let loaded = LoadedLesson::load_unchecked(&made.lesson)?;
+    crate::lesson::trust::allow_its_files(
+        crate::settings::default_settings_file().as_deref(),
+        &loaded,
+    );
+    if json {
+        print_json(&serde_json::json!({
+            "lesson": made.lesson,
+            "video": loaded.lesson.video,
+            "subtitles": loaded.lesson.subtitles,
+            "scene": loaded.lesson.scene,
+        }))?;
+    } else {
+        println!(
+            "made {} with {}; scene {}",
+            made.lesson.display(),
+            made.copied.join(" and "),
+            written
+        );
+    }
+    Ok(())
+}
+
 fn import(
     file: &Path,
     format: ImportFormat,
@@ -319,7 +390,10 @@ fn import(
     }
     if let Some(s) = files.scene {
         crate::scene::Scene::load(s, &vocab)?;
-        lesson.scene = Some(lesson_relative(dir, s)?);
+        lesson.scene = Some(match crate::paths::bundled_reference(s) {
+            Some(named) => named,
+            None => lesson_relative(dir, s)?,
+        });
     }
     if let Some(task) = files.task {
         lesson
@@ -393,6 +467,13 @@ pub fn run(cmd: LessonCommand) -> anyhow::Result<()> {
             &vocab,
             json,
         ),
+        LessonCommand::New {
+            video,
+            out,
+            scene,
+            vocab,
+            json,
+        } => new_lesson(&video, &out, &scene, &vocab, json),
         LessonCommand::Info {
             lesson,
             vocab,

@@ -257,3 +257,24 @@ fn print_json<T: Serialize>(value: &T) -> anyhow::Result<()> {
     writeln!(out)?;
     Ok(())
 }
+
+/// A `--scene` value: a scene file, or `sous:NAME` for a scene sous ships (`sous:kitchen`).
+fn scene_arg(value: &str) -> Result<std::path::PathBuf, String> {
+    let Some(name) = crate::paths::bundled_scene_name(value) else {
+        return Ok(std::path::PathBuf::from(value));
+    };
+    crate::paths::bundled_scene(name).ok_or_else(|| {
+        let shipped: Vec<String> = crate::paths::bundled_scene_names()
+            .iter()
+            .map(|n| format!("{}{n}", crate::paths::BUNDLED_SCENE_PREFIX))
+            .collect();
+        format!(
+            "sous ships no scene '{name}' (it ships {})",
+            if shipped.is_empty() {
+                "none here".to_string()
+            } else {
+                shipped.join(", ")
+            }
+        )
+    })
+}

@@ -382,8 +382,9 @@ pub struct EvalArgs {
     /// the actions each should give.
     #[arg(long)]
     data: PathBuf,
-    /// Mask nouns of objects that are not on the workbench: a scene file, or a list of nouns.
-    #[arg(long)]
+    /// Mask nouns of objects that are not on the workbench: a scene file (`sous:kitchen`, the
+    /// bundled kitchen), or a list of nouns.
+    #[arg(long, visible_alias = "scene", value_parser = super::scene_arg)]
     task_knowledge: Option<PathBuf>,
     /// Leave streams out: audio, video, subtitle (comma-separated).
     #[arg(long, default_value = "")]
@@ -526,9 +527,9 @@ pub struct GenerateArgs {
     /// with the built-in extractors.
     #[arg(long)]
     features: Option<PathBuf>,
-    /// Mask nouns of objects that are not on this workbench (a scene file) instead of the
-    /// lesson's own scene.
-    #[arg(long)]
+    /// Mask nouns of objects that are not on this workbench (a scene file, or `sous:kitchen`
+    /// for the bundled kitchen) instead of the lesson's own scene.
+    #[arg(long, visible_alias = "scene", value_parser = super::scene_arg)]
     task_knowledge: Option<PathBuf>,
     /// No masking: every noun the model knows may be written.
     #[arg(long, conflicts_with = "task_knowledge")]

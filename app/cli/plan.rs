@@ -17,15 +17,16 @@ sous plan --scene assets/scenes/kitchen.json --steps \"take cup, put cup tray\" 
 sous plan --lesson assets/lessons/cereal --segment 1 --out plan.json"
 )]
 pub struct PlanArgs {
-    /// The scene (sous.scene/1).
-    #[arg(long, required_unless_present = "lesson")]
+    /// The scene (sous.scene/1), or `sous:kitchen` for the bundled kitchen; with --lesson,
+    /// instead of the lesson's own.
+    #[arg(long, required_unless_present = "lesson", value_parser = super::scene_arg)]
     scene: Option<PathBuf>,
     /// The steps, `take bowl, pour milk bowl`.
     #[arg(long, required_unless_present_any = ["task", "lesson"], conflicts_with = "task")]
     steps: Option<String>,
     /// Plan a lesson's steps in its scene instead: all of them, or with --segment one
     /// segment's, from where the segments before it leave the kitchen.
-    #[arg(long, conflicts_with_all = ["scene", "steps", "task"])]
+    #[arg(long, conflicts_with_all = ["steps", "task"])]
     lesson: Option<PathBuf>,
     /// The segment of --lesson (from 0, as `sous lesson info` lists them).
     #[arg(long, requires = "lesson")]
@@ -64,6 +65,7 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
                 args.segment,
                 vocab,
                 args.skills.as_deref(),
+                args.scene.as_deref(),
                 &crate::sim::SimOptions::default(),
             )?;
             warn_start_failure(lesson, args.segment, r.start_failure.as_ref());

@@ -19,8 +19,8 @@ Without --plan or --sim the robot stands at its home configuration. Headless mac
 Mesa's software Vulkan (Debian: mesa-vulkan-drivers); WGPU_BACKEND=vulkan|gl picks the backend."
 )]
 pub struct RenderArgs {
-    /// The scene (sous.scene/1).
-    #[arg(long)]
+    /// The scene (sous.scene/1), or `sous:kitchen` for the bundled kitchen.
+    #[arg(long, value_parser = super::scene_arg)]
     scene: PathBuf,
     /// Show a plan (`sous plan --out`) replayed without physics.
     #[arg(long, conflicts_with = "sim")]

@@ -12,7 +12,8 @@ pub enum SceneCommand {
     /// Check a scene (objects against the vocabulary, regions, tasks and goals) and list it.
     #[command(after_help = "Example:\n  sous scene info assets/scenes/kitchen.json --json")]
     Info {
-        /// The scene file (sous.scene/1).
+        /// The scene file (sous.scene/1), or `sous:kitchen` for the bundled kitchen.
+        #[arg(value_parser = super::scene_arg)]
         scene: PathBuf,
         #[command(flatten)]
         vocab: VocabArgs,
@@ -29,8 +30,9 @@ Objects keep their height, roll and pitch (they stand on the table as the scene 
 their place and heading from their tag. An object whose tag is not seen keeps its place and is\n\
 named on stderr; it is never guessed.")]
     Locate {
-        /// The scene (sous.scene/1) with tags on the table and on the objects.
-        #[arg(long)]
+        /// The scene (sous.scene/1) with tags on the table and on the objects, or
+        /// `sous:kitchen` for the bundled kitchen.
+        #[arg(long, value_parser = super::scene_arg)]
         scene: PathBuf,
         /// The photo of the workbench (PNG or JPEG).
         #[arg(long)]

@@ -19,8 +19,9 @@ sous simulate --scene assets/scenes/kitchen.json --plan plan.json --task cereal 
 sous simulate --lesson assets/lessons/cereal --segment 1"
 )]
 pub struct SimulateArgs {
-    /// The scene (sous.scene/1).
-    #[arg(long, required_unless_present = "lesson")]
+    /// The scene (sous.scene/1), or `sous:kitchen` for the bundled kitchen; with --lesson,
+    /// instead of the lesson's own.
+    #[arg(long, required_unless_present = "lesson", value_parser = super::scene_arg)]
     scene: Option<PathBuf>,
     /// The plan to play (written by `sous plan --out`).
     #[arg(long, required_unless_present = "lesson")]
@@ -28,7 +29,7 @@ pub struct SimulateArgs {
     /// Plan and play a lesson's steps in its scene instead: all of them (judged by the
     /// lesson's task), or with --segment one segment's, from where the segments before it
     /// leave the kitchen.
-    #[arg(long, conflicts_with_all = ["scene", "plan"])]
+    #[arg(long, conflicts_with = "plan")]
     lesson: Option<PathBuf>,
     /// The segment of --lesson (from 0, as `sous lesson info` lists them).
     #[arg(long, requires = "lesson")]
@@ -79,7 +80,14 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
     };
     let (scene_path, scene, robot, plan, lesson_task) = match &args.lesson {
         Some(lesson) => {
-            let r = rehearse_lesson(lesson, args.segment, Arc::new(vocab), None, &options)?;
+            let r = rehearse_lesson(
+                lesson,
+                args.segment,
+                Arc::new(vocab),
+                None,
+                args.scene.as_deref(),
+                &options,
+            )?;
             super::plan::warn_start_failure(lesson, args.segment, r.start_failure.as_ref());
             let plan = r
                 .workbench

@@ -294,6 +294,29 @@ impl Lesson {
                 return Err(invalid(name.into(), "the path is empty".into()));
             }
         }
+        if let Some(name) = self
+            .scene
+            .as_deref()
+            .and_then(crate::paths::bundled_scene_name)
+            && crate::paths::bundled_scene(name).is_none()
+        {
+            let shipped = crate::paths::bundled_scene_names();
+            return Err(invalid(
+                "scene".into(),
+                format!(
+                    "sous ships no scene '{name}' (it ships {}); name a scene file instead",
+                    if shipped.is_empty() {
+                        "none here".to_string()
+                    } else {
+                        shipped
+                            .iter()
+                            .map(|n| format!("{}{n}", crate::paths::BUNDLED_SCENE_PREFIX))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    }
+                ),
+            ));
+        }
         let max_chars = crate::limits::TEXT_CHARS;
         let too_long = |json_path: String, text: &str| {
             let n = text.chars().count();
@@ -413,6 +436,40 @@ impl Default for Lesson {
     }
 }
 
+/// What a lesson's scene becomes when it is read: `sous:NAME` where the path written is one
+/// of sous's bundled scenes, so the lesson keeps its workbench wherever it is copied; and
+/// where the path no longer resolves but was written as a bundled scene is (`../../scenes/
+/// kitchen.json` in a sample lesson copied out of sous's assets), that bundled scene, said
+/// in the log. `None`: the scene stays as written.
+fn migrated_scene(dir: &Path, written: &str) -> Option<String> {
+    use crate::paths::{
+        BUNDLED_SCENE_PREFIX, bundled_reference, bundled_scene, bundled_scene_name,
+    };
+    if bundled_scene_name(written).is_some() {
+        return None;
+    }
+    let file = dir.join(written);
+    if let Some(named) = bundled_reference(&file) {
+        return Some(named);
+    }
+    if std::fs::symlink_metadata(&file).is_ok() {
+        return None;
+    }
+    let as_written = Path::new(written);
+    let name = as_written.file_stem()?.to_str()?;
+    let in_scenes = as_written.extension()? == "json"
+        && as_written.parent()?.file_name()? == "scenes"
+        && bundled_scene(name).is_some();
+    in_scenes.then(|| {
+        let named = format!("{BUNDLED_SCENE_PREFIX}{name}");
+        tracing::warn!(
+            "{}: the scene {written} is not there; using sous's bundled {name} ({named}), which it was written as (the lesson says so once it is saved)",
+            dir.display()
+        );
+        named
+    })
+}
+
 /// A lesson together with the file it was read from.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LoadedLesson {
@@ -506,7 +563,12 @@ impl LoadedLesson {
         // What a save that was killed left beside the file goes, now that it is opened.
         crate::fsutil::remove_stale_temps(&path);
         let text = read_text(&path, crate::limits::LESSON)?;
-        let lesson = Lesson::from_json(&text, &path)?;
+        let mut lesson = Lesson::from_json(&text, &path)?;
+        let dir = crate::paths::folder_of(&path);
+        if let Some(named) = lesson.scene.as_deref().and_then(|s| migrated_scene(dir, s)) {
+            // Written on the next save.
+            lesson.scene = Some(named);
+        }
         Ok(Self {
             path,
             lesson,
@@ -574,6 +636,26 @@ impl LoadedLesson {
     /// A path of the lesson (video, subtitles, ...) made absolute against the lesson folder.
     pub fn resolve(&self, relative: &str) -> PathBuf {
         self.dir().join(relative)
+    }
+
+    /// The scene file the lesson names: a path against its folder, or for `sous:NAME` the
+    /// bundled scene NAME.
+    pub fn scene_path(&self) -> Option<PathBuf> {
+        let scene = self.lesson.scene.as_deref()?;
+        Some(match crate::paths::bundled_scene_name(scene) {
+            Some(_) => crate::paths::scene_file(Path::new(scene)),
+            None => self.resolve(scene),
+        })
+    }
+
+    /// A path the lesson names in `field` ("video", "audio", "subtitles", "scene"), made
+    /// absolute: [`Self::resolve`], and [`Self::scene_path`] for the scene.
+    pub fn resolve_field(&self, field: &str, written: &str) -> PathBuf {
+        if field == "scene" && crate::paths::bundled_scene_name(written).is_some() {
+            crate::paths::scene_file(Path::new(written))
+        } else {
+            self.resolve(written)
+        }
     }
 
     /// A name for the lesson: its folder's name, or the file stem for a loose file.
@@ -677,7 +759,7 @@ impl LoadedLesson {
         self.lesson
             .files()
             .into_iter()
-            .filter_map(|(field, rel)| rel.map(|r| (field, self.resolve(r))))
+            .filter_map(|(field, rel)| rel.map(|r| (field, self.resolve_field(field, r))))
             .filter(|(_, p)| !p.is_file())
             .collect()
     }

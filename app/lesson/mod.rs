@@ -4,6 +4,7 @@
 
 pub mod export;
 mod format;
+pub mod new;
 pub mod trust;
 
 pub use format::{

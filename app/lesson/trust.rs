@@ -72,7 +72,7 @@ fn outside_trees(loaded: &LoadedLesson, settings: &Settings) -> Vec<Outside> {
         .files()
         .into_iter()
         .filter_map(|(field, rel)| {
-            let path = placed(&loaded.resolve(rel?))?;
+            let path = placed(&loaded.resolve_field(field, rel?))?;
             let inside = roots.iter().any(|r| path.starts_with(r)) || allowed.contains(&path);
             (!inside).then_some(Outside { field, path })
         })

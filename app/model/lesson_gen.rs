@@ -260,7 +260,7 @@ pub fn parser_steps(
 
 /// The file task knowledge comes from by default: the lesson's scene, if it names one.
 pub fn lesson_scene(lesson: &LoadedLesson) -> Option<PathBuf> {
-    lesson.lesson.scene.as_ref().map(|s| lesson.resolve(s))
+    lesson.scene_path()
 }
 
 /// Where the task knowledge (the nouns of the objects on the workbench) comes from.

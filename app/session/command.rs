@@ -63,8 +63,16 @@ pub enum Command {
     Open(PathBuf),
     Save,
     SaveAs(PathBuf),
-    /// A new lesson beside a video, opened at once.
-    NewFromVideo(PathBuf),
+    /// A new lesson of a video, in a folder of its own made in `folder` (named after the
+    /// video), with the video and its subtitles copied in; opened at once.
+    NewLesson {
+        video: PathBuf,
+        folder: PathBuf,
+    },
+    /// The lesson's scene becomes this file (an undoable edit).
+    UseSceneFile(PathBuf),
+    /// The lesson's scene becomes the bundled scene of this name (`kitchen`).
+    UseBundledScene(String),
     Import(PathBuf, Annotations),
     ExportSteps(PathBuf, StepsFormat),
     ExportPlan(PathBuf, PlanFormat),

@@ -327,7 +327,11 @@ impl Document {
         let old_dir = self.loaded.dir();
         let new_dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
         let rebase = |p: &mut Option<String>| {
-            if let Some(rel) = p.as_mut() {
+            // A bundled scene's name (`sous:kitchen`) is the same from every folder.
+            if let Some(rel) = p
+                .as_mut()
+                .filter(|r| crate::paths::bundled_scene_name(r).is_none())
+            {
                 let abs = old_dir.join(&*rel);
                 *rel = relative_to(&abs, &new_dir).to_string_lossy().into_owned();
             }

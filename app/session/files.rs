@@ -6,7 +6,7 @@ use std::path::Path;
 use super::document::When;
 use super::{Session, StepsFormat};
 use crate::data::{Annotations, segments_of_video};
-use crate::lesson::{Lesson, LoadedLesson, export};
+use crate::lesson::export;
 
 impl Session {
     // ---- files -------------------------------------------------------------------------
@@ -51,32 +51,86 @@ impl Session {
         }
     }
 
-    /// A new lesson beside a video (`<video>.lesson.json`), opened at once.
-    pub fn new_from_video(&mut self, video: &Path) {
-        let stem = video.file_stem().unwrap_or_default().to_string_lossy();
-        let path = video.with_file_name(format!("{stem}.lesson.json"));
-        if path.exists() {
-            self.notices.warn(format!(
-                "{} exists: opened it instead of making a new lesson",
-                path.display()
-            ));
-            self.open_path(&path);
+    /// A new lesson of `video` in a folder of its own, `FOLDER/STEM/` (`STEM-2`, ... when that
+    /// is taken by something that is not its lesson), laid out as every command expects:
+    /// `lesson.json`, the video, and subtitles found beside the video (`STEM.srt` or
+    /// `STEM.vtt`), and the scene the studio previews lessons without one in (the bundled
+    /// kitchen, named `sous:kitchen`). Opened at once; a lesson already made there is
+    /// opened instead.
+    pub fn new_lesson(&mut self, video: &Path, folder: &Path) {
+        let dir = crate::lesson::new::lesson_folder_for(video, folder);
+        let scene = self.options.default_scene.as_deref().map(|s| {
+            crate::paths::bundled_reference(s).unwrap_or_else(|| {
+                crate::paths::relative_to(s, &dir)
+                    .to_string_lossy()
+                    .replace('\\', "/")
+            })
+        });
+        match crate::lesson::new::make_lesson_folder(video, &dir, scene.as_deref()) {
+            Ok(made) if made.existed => {
+                self.notices.warn(format!(
+                    "{} exists: opened it instead of making a new lesson",
+                    made.lesson.display()
+                ));
+                self.open_path(&made.lesson);
+            }
+            Ok(made) => {
+                self.open_path(&made.lesson);
+                let name = |p: &Path| {
+                    p.file_name()
+                        .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
+                };
+                self.notices.info(format!(
+                    "made the lesson {} in the folder {} with {}",
+                    name(&dir),
+                    name(folder),
+                    made.copied.join(" and ")
+                ));
+            }
+            Err(e) => self.notices.error(format!("cannot make the lesson: {e}")),
+        }
+    }
+
+    /// The lesson's scene becomes the scene file at `path`, as an undoable edit: named as
+    /// `sous:NAME` when it is one of sous's own, else relative to the lesson (and allowed,
+    /// since the user chose it).
+    pub fn use_scene_file(&mut self, path: &Path) {
+        if let Err(e) = crate::scene::Scene::load(path, &self.vocab) {
+            self.notices.error(format!("cannot use the scene: {e}"));
             return;
         }
-        let mut lesson = Lesson::new();
-        lesson.video = video.file_name().map(|n| n.to_string_lossy().into_owned());
-        for ext in ["srt", "vtt"] {
-            let subs = video.with_extension(ext);
-            if subs.is_file() {
-                lesson.subtitles = subs.file_name().map(|n| n.to_string_lossy().into_owned());
-                break;
+        let written = match crate::paths::bundled_reference(path) {
+            Some(named) => named,
+            None => {
+                let absolute = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
+                crate::lesson::trust::allow(
+                    self.options.settings_file.as_deref(),
+                    self.doc.path(),
+                    std::slice::from_ref(&absolute),
+                );
+                crate::paths::relative_to(&absolute, &self.doc.loaded.dir())
+                    .to_string_lossy()
+                    .replace('\\', "/")
             }
+        };
+        self.set_scene(written, &path.display().to_string());
+    }
+
+    /// The lesson's scene becomes the bundled scene `name`, as an undoable edit.
+    pub fn use_bundled_scene(&mut self, name: &str) {
+        if crate::paths::bundled_scene(name).is_none() {
+            self.notices.error(format!("sous ships no scene '{name}'"));
+            return;
         }
-        lesson.metadata.title = Some(stem.to_string());
-        let mut loaded = LoadedLesson::new(path, lesson);
-        match loaded.save() {
-            Ok(_) => self.open_path(&loaded.path),
-            Err(e) => self.notices.error(format!("cannot create the lesson: {e}")),
+        let named = format!("{}{name}", crate::paths::BUNDLED_SCENE_PREFIX);
+        self.set_scene(named.clone(), &format!("the bundled {name} ({named})"));
+    }
+
+    fn set_scene(&mut self, written: String, said: &str) {
+        self.edit("choose the scene", |l| l.scene = Some(written));
+        self.attach_workbench();
+        if self.workbench.is_some() {
+            self.notices.info(format!("scene: {said}"));
         }
     }
 
@@ -86,7 +140,12 @@ impl Session {
     pub fn open_dropped(&mut self, path: &Path) {
         match dropped_kind(path) {
             Some(Dropped::Lesson) => self.open_path(path),
-            Some(Dropped::Video) => self.new_from_video(path),
+            Some(Dropped::Video) => {
+                // No one to ask where: the lesson's folder is made beside the video (the
+                // studio asks before it sends a dropped video here).
+                let beside = crate::paths::folder_of(path).to_path_buf();
+                self.new_lesson(path, &beside)
+            }
             Some(Dropped::Subtitles) => self.use_subtitles(path),
             Some(Dropped::Annotations(format)) => self.import_segments(path, format),
             None => self.notices.error(format!(

@@ -1,4 +1,4 @@
-//! File > "Locate objects from a photo": the lesson's scene with its tagged objects moved to
+//! Scene > "Locate objects from a photo": the lesson's scene with its tagged objects moved to
 //! where a photo of the workbench shows them, written beside the lesson and made the
 //! lesson's scene in one undoable edit; what the photo showed, for the studio to draw.
 

@@ -114,7 +114,7 @@ pub struct Session {
     pub open_error: Option<String>,
     /// A lesson waiting for the user to allow the files it names outside its folder.
     pub confirm_outside: Option<(PathBuf, Vec<crate::lesson::trust::Outside>)>,
-    /// What the last photo of the workbench showed (File > "Locate objects from a photo").
+    /// What the last photo of the workbench showed (Scene > "Locate objects from a photo").
     pub located: Option<Arc<locate::LocatedPhoto>>,
 }
 
@@ -326,10 +326,7 @@ impl Session {
     pub(crate) fn attach_workbench(&mut self) {
         let loaded = &self.doc.loaded;
         let scene = loaded
-            .lesson
-            .scene
-            .as_ref()
-            .map(|s| loaded.resolve(s))
+            .scene_path()
             .or_else(|| self.options.default_scene.clone());
         self.workbench = match scene {
             Some(path) => match Workbench::load(&path, Arc::clone(&self.vocab), None) {
@@ -578,7 +575,9 @@ impl Session {
             Command::Open(path) => self.open_path(&path),
             Command::Save => self.save(),
             Command::SaveAs(path) => self.save_as(&path),
-            Command::NewFromVideo(path) => self.new_from_video(&path),
+            Command::NewLesson { video, folder } => self.new_lesson(&video, &folder),
+            Command::UseSceneFile(path) => self.use_scene_file(&path),
+            Command::UseBundledScene(name) => self.use_bundled_scene(&name),
             Command::Import(path, format) => self.import_segments(&path, format),
             Command::ExportSteps(path, format) => self.export_steps(&path, format),
             Command::ExportPlan(path, PlanFormat::Csv) => self.export_plan(&path),

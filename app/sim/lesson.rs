@@ -125,7 +125,9 @@ pub fn start_of_segment(
 pub enum RehearseError {
     #[error(transparent)]
     Lesson(#[from] crate::lesson::LessonError),
-    #[error("{0}: the lesson names no scene")]
+    #[error(
+        "{0}: the lesson names no scene: give --scene FILE (or --scene sous:kitchen, the bundled kitchen), or choose one in the studio's Scene menu"
+    )]
     NoScene(std::path::PathBuf),
     #[error(transparent)]
     Workbench(#[from] crate::motion::workbench::WorkbenchError),
@@ -163,16 +165,15 @@ pub fn rehearse_lesson(
     segment: Option<usize>,
     vocab: std::sync::Arc<Vocabulary>,
     skills_dir: Option<&std::path::Path>,
+    scene: Option<&std::path::Path>,
     options: &SimOptions,
 ) -> Result<LessonRehearsal, RehearseError> {
     let lesson = crate::lesson::LoadedLesson::load(path)?;
-    let scene_rel = lesson
-        .lesson
-        .scene
-        .as_deref()
+    let scene = scene
+        .map(crate::paths::scene_file)
+        .or_else(|| lesson.scene_path())
         .ok_or_else(|| RehearseError::NoScene(lesson.path.clone()))?;
-    let workbench =
-        crate::motion::workbench::Workbench::load(&lesson.resolve(scene_rel), vocab, skills_dir)?;
+    let workbench = crate::motion::workbench::Workbench::load(&scene, vocab, skills_dir)?;
     let segments: Vec<String> = lesson
         .lesson
         .segments

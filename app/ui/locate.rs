@@ -1,4 +1,4 @@
-//! The window of File > "Locate objects from a photo": the photo with the tags found in it
+//! The window of Scene > "Locate objects from a photo": the photo with the tags found in it
 //! drawn over it (the table's, the objects', and tags the scene does not know), and what
 //! moved where.
 

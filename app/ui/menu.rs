@@ -6,7 +6,7 @@ use super::shared::{Outbox, Pick, ViewOptions};
 use crate::session::rehearsal::Scope;
 use crate::session::{Command, Session};
 
-/// The menu bar: File, Edit, View, Model, Help.
+/// The menu bar: File, Scene, Edit, View, Model, Help.
 pub fn menu_ui(session: &Session, view: &mut ViewOptions, ui: &mut egui::Ui, out: &mut Outbox) {
     egui::MenuBar::new().ui(ui, |ui| {
         ui.menu_button("File", |ui| {
@@ -42,18 +42,6 @@ pub fn menu_ui(session: &Session, view: &mut ViewOptions, ui: &mut egui::Ui, out
                     out.pick(Pick::ImportYouCook);
                 }
             });
-            if ui
-                .add_enabled(
-                    session.workbench.is_some(),
-                    egui::Button::new("Locate objects from a photo…"),
-                )
-                .on_hover_text(
-                    "Moves the scene's tagged objects to where a photo of the workbench shows them",
-                )
-                .clicked()
-            {
-                out.pick(Pick::LocatePhoto);
-            }
             ui.menu_button("Export", |ui| {
                 if ui.button("Steps as CSV (EPIC columns)…").clicked() {
                     out.pick(Pick::ExportStepsCsv);
@@ -69,6 +57,7 @@ pub fn menu_ui(session: &Session, view: &mut ViewOptions, ui: &mut egui::Ui, out
                 }
             });
         });
+        ui.menu_button("Scene", |ui| scene_menu_ui(session, ui, out));
         ui.menu_button("Edit", |ui| {
             let undo = session
                 .doc
@@ -149,4 +138,48 @@ pub fn menu_ui(session: &Session, view: &mut ViewOptions, ui: &mut egui::Ui, out
             }
         });
     });
+}
+
+/// The Scene menu: the workbench the lesson is planned and previewed in (a scene file, one
+/// sous ships, or the scene moved to where a photo shows its objects).
+fn scene_menu_ui(session: &Session, ui: &mut egui::Ui, out: &mut Outbox) {
+    let current = session.doc.lesson().scene.as_deref();
+    ui.label(
+        RichText::new(match current {
+            Some(s) => format!("The lesson's scene: {s}"),
+            None => "The lesson names no scene".to_string(),
+        })
+        .weak(),
+    );
+    ui.separator();
+    for name in crate::paths::bundled_scene_names() {
+        let named = format!("{}{name}", crate::paths::BUNDLED_SCENE_PREFIX);
+        if ui
+            .radio(
+                current == Some(named.as_str()),
+                format!("The bundled {name}"),
+            )
+            .on_hover_text(format!("sous's own scene, named {named} in the lesson"))
+            .clicked()
+            && current != Some(named.as_str())
+        {
+            out.push(Command::UseBundledScene(name));
+        }
+    }
+    if ui.button("Choose a scene file…").clicked() {
+        out.pick(Pick::SceneFile);
+    }
+    ui.separator();
+    if ui
+        .add_enabled(
+            session.workbench.is_some(),
+            egui::Button::new("Locate objects from a photo…"),
+        )
+        .on_hover_text(
+            "Moves the scene's tagged objects to where a photo of the workbench shows them",
+        )
+        .clicked()
+    {
+        out.pick(Pick::LocatePhoto);
+    }
 }

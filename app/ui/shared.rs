@@ -12,6 +12,10 @@ pub enum Pick {
     OpenLesson,
     SaveLessonAs,
     NewFromVideo,
+    /// Where File > New lesson's folder goes (a folder named after the video is made in it).
+    NewLessonFolder,
+    /// A scene file to be the lesson's workbench.
+    SceneFile,
     ImportEpic,
     ImportYouCook,
     ExportStepsCsv,
@@ -31,6 +35,10 @@ impl Pick {
             Pick::OpenLesson => "Open a lesson",
             Pick::SaveLessonAs => "Save the lesson as",
             Pick::NewFromVideo => "New lesson from a video",
+            Pick::NewLessonFolder => {
+                "Where the new lesson goes (a folder named after the video is made in it)"
+            }
+            Pick::SceneFile => "The lesson's scene (sous.scene/1)",
             Pick::ImportEpic => "Import EPIC-KITCHENS segments (CSV)",
             Pick::ImportYouCook => "Import YouCookII segments (JSON)",
             Pick::ExportStepsCsv => "Export the steps (CSV)",
@@ -53,12 +61,13 @@ impl Pick {
             | Pick::NewFromVideo
             | Pick::ImportEpic
             | Pick::ImportYouCook
-            | Pick::LocatePhoto => Wants::File,
+            | Pick::LocatePhoto
+            | Pick::SceneFile => Wants::File,
             Pick::SaveLessonAs
             | Pick::ExportStepsCsv
             | Pick::ExportStepsJson
             | Pick::ExportPlanCsv => Wants::NewFile,
-            Pick::ExportPlanRobot | Pick::WhisperFolder => Wants::Folder,
+            Pick::ExportPlanRobot | Pick::WhisperFolder | Pick::NewLessonFolder => Wants::Folder,
         }
     }
 
@@ -76,12 +85,14 @@ impl Pick {
     /// The extensions of the files it lists (none: any).
     pub fn extensions(self) -> &'static [&'static str] {
         match self {
-            Pick::OpenLesson | Pick::SaveLessonAs | Pick::ImportYouCook => &["json"],
+            Pick::OpenLesson | Pick::SaveLessonAs | Pick::ImportYouCook | Pick::SceneFile => {
+                &["json"]
+            }
             Pick::NewFromVideo => &crate::session::files::VIDEO_EXTENSIONS,
             Pick::ImportEpic | Pick::ExportStepsCsv | Pick::ExportPlanCsv => &["csv"],
             Pick::ExportStepsJson => &["json"],
             Pick::LocatePhoto => &["png", "jpg", "jpeg"],
-            Pick::ExportPlanRobot | Pick::WhisperFolder => &[],
+            Pick::ExportPlanRobot | Pick::WhisperFolder | Pick::NewLessonFolder => &[],
         }
     }
 }

@@ -89,12 +89,13 @@ pub enum Closing {
     Discarded,
 }
 
-/// The command a path chosen in a file dialog gives.
-fn command_for(pick: Pick, path: PathBuf) -> Command {
-    match pick {
+/// The command a path chosen in a file dialog gives; `None` for the dialogs whose answer is
+/// a question of its own (see `Studio::picked`).
+fn command_for(pick: Pick, path: PathBuf) -> Option<Command> {
+    Some(match pick {
         Pick::OpenLesson => Command::Open(path),
         Pick::SaveLessonAs => Command::SaveAs(path),
-        Pick::NewFromVideo => Command::NewFromVideo(path),
+        Pick::NewFromVideo | Pick::NewLessonFolder => return None,
         Pick::ImportEpic => Command::Import(path, Annotations::EpicCsv),
         Pick::ImportYouCook => Command::Import(path, Annotations::YouCookJson),
         Pick::ExportStepsCsv => Command::ExportSteps(path, StepsFormat::EpicCsv),
@@ -103,7 +104,8 @@ fn command_for(pick: Pick, path: PathBuf) -> Command {
         Pick::ExportPlanRobot => Command::ExportPlan(path, PlanFormat::Robot),
         Pick::WhisperFolder => Command::SetWhisperDir(path),
         Pick::LocatePhoto => Command::LocateObjects(path),
-    }
+        Pick::SceneFile => Command::UseSceneFile(path),
+    })
 }
 
 /// The whole studio: the session and how it is shown.
@@ -129,6 +131,10 @@ pub struct Studio {
     /// Frame times of the last frames (seconds), for the status bar and `--bench-frames`.
     pub frame_secs: Vec<f64>,
     last_frame: Option<Instant>,
+    /// The video of File > New lesson, while where its lesson goes is asked.
+    new_from: Option<PathBuf>,
+    /// The window title last sent.
+    title_sent: Option<String>,
 }
 
 impl Studio {
@@ -156,6 +162,8 @@ impl Studio {
             gpu: None,
             frame_secs: Vec::new(),
             last_frame: None,
+            new_from: None,
+            title_sent: None,
         };
         studio.follow_media();
         studio
@@ -223,11 +231,18 @@ impl Studio {
     /// Asks for a path: the desktop's dialog, or the studio's own when there is none (it
     /// answers in a later frame).
     fn pick(&mut self, pick: Pick) -> Option<Command> {
-        let dir = self.session.doc.loaded.dir();
+        let dir = match (pick, &self.new_from) {
+            // The new lesson's folder is offered beside its video.
+            (Pick::NewLessonFolder, Some(video)) => crate::paths::folder_of(video).to_path_buf(),
+            _ => self.session.doc.loaded.dir(),
+        };
         if self.native_dialogs {
             match (self.picker)(pick, &dir) {
-                Picked::Chosen(path) => return Some(command_for(pick, path)),
-                Picked::Cancelled => return None,
+                Picked::Chosen(path) => return self.picked(pick, path),
+                Picked::Cancelled => {
+                    self.new_from = None;
+                    return None;
+                }
                 Picked::NoDialog => {
                     self.native_dialogs = false;
                     self.session.notices.info(
@@ -241,6 +256,41 @@ impl Studio {
         None
     }
 
+    /// What a path chosen in a dialog does: a command, or for File > New lesson's video the
+    /// next question (where the lesson's folder goes).
+    fn picked(&mut self, pick: Pick, path: PathBuf) -> Option<Command> {
+        match pick {
+            Pick::NewFromVideo => {
+                self.new_from = Some(path);
+                self.pick(Pick::NewLessonFolder)
+            }
+            Pick::NewLessonFolder => {
+                let video = self.new_from.take()?;
+                Some(Command::NewLesson {
+                    video,
+                    folder: path,
+                })
+            }
+            _ => command_for(pick, path),
+        }
+    }
+
+    /// The window's title: the open lesson's name and file, marked while it has unsaved
+    /// edits.
+    pub fn window_title(&self) -> String {
+        let loaded = &self.session.doc.loaded;
+        format!(
+            "{}{} ({}) - sous studio",
+            if self.session.doc.is_dirty() {
+                "* "
+            } else {
+                ""
+            },
+            loaded.name(),
+            loaded.path.display()
+        )
+    }
+
     /// The studio's own file dialog, while it is open; the path chosen becomes a command.
     fn builtin_dialog_ui(&mut self, ctx: &egui::Context, out: &mut Outbox) {
         let Some((pick, dialog)) = &mut self.builtin else {
@@ -250,12 +300,16 @@ impl Studio {
         match dialog.state() {
             egui_file::State::Open => {}
             egui_file::State::Selected => {
-                if let Some(path) = dialog.path() {
-                    out.push(command_for(*pick, path.to_path_buf()));
-                }
+                let (pick, path) = (*pick, dialog.path().map(Path::to_path_buf));
                 self.builtin = None;
+                if let Some(command) = path.and_then(|p| self.picked(pick, p)) {
+                    out.push(command);
+                }
             }
-            egui_file::State::Closed | egui_file::State::Cancelled => self.builtin = None,
+            egui_file::State::Closed | egui_file::State::Cancelled => {
+                self.builtin = None;
+                self.new_from = None;
+            }
         }
     }
 
@@ -294,7 +348,15 @@ impl Studio {
             )
         });
         for path in dropped {
-            out.push(Command::Dropped(path));
+            if crate::session::files::dropped_kind(&path)
+                == Some(crate::session::files::Dropped::Video)
+            {
+                // Where the new lesson's folder goes is asked, as File > New lesson does.
+                self.new_from = Some(path);
+                out.pick(Pick::NewLessonFolder);
+            } else {
+                out.push(Command::Dropped(path));
+            }
         }
         if !hovered.is_empty() {
             let names: Vec<String> = hovered
@@ -484,6 +546,11 @@ impl Studio {
         };
         self.session.begin_frame(dt);
         self.follow_media();
+        let title = self.window_title();
+        if self.title_sent.as_ref() != Some(&title) {
+            ctx.send_viewport_cmd(egui::ViewportCommand::Title(title.clone()));
+            self.title_sent = Some(title);
+        }
         let mut out = Outbox::default();
         self.drops(&ctx, &mut out);
         self.keys(&ctx, &mut out);
