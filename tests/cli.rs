@@ -385,7 +385,8 @@ fn sample_lessons_are_the_kitchen_tasks_with_the_bundled_models_steps_and_become
         let video = lesson.resolve(l.video.as_deref().unwrap());
         let probe = sous::media::probe(&video).unwrap();
         assert!(probe.audio.is_some(), "{name}: the video speaks");
-        let scene = lesson.resolve(l.scene.as_deref().unwrap());
+        assert_eq!(l.scene.as_deref(), Some("sous:kitchen"), "{name}");
+        let scene = lesson.scene_path().unwrap();
         assert_eq!(scene.canonicalize().unwrap(), kitchen, "{name}");
         for (k, seg) in l.segments.iter().enumerate() {
             assert!(seg.caption.is_some(), "{name} {k}");

@@ -191,7 +191,7 @@ fn every_segment_of_the_bundled_lessons_succeeds_from_where_the_segments_before_
     for name in ["cereal", "coffee", "drinks"] {
         let lesson =
             sous::lesson::LoadedLesson::load(&root.join("assets/lessons").join(name)).unwrap();
-        let scene_path = lesson.resolve(lesson.lesson.scene.as_deref().unwrap());
+        let scene_path = lesson.scene_path().unwrap();
         let scene = sous::scene::Scene::load(&scene_path, &vocab).unwrap();
         let robot = sous::motion::workbench::load_robot(&scene, &scene_path).unwrap();
         // The task's correct steps, one a segment as the sample lessons are cut.
