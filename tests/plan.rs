@@ -257,14 +257,19 @@ fn an_exported_trajectory_reads_back_in_the_ros_2_tools_value_for_value() {
         .windows(2)
         .filter(|w| w[1]["position"].as_f64().unwrap() < w[0]["position"].as_f64().unwrap());
     assert_eq!(closes.count(), 3);
-    // Joint names from the URDF, the root link as the frame, time running forward, at rest at
-    // both ends, and speeds within the URDF's velocity limits.
-    let names: Vec<&str> = robot
+    // The arm's joint names from the URDF (the fingers are the gripper's commands, which an
+    // arm controller would refuse), the root link as the frame, time running forward, at
+    // rest at both ends, and speeds within the URDF's velocity limits.
+    let arm: Vec<usize> = robot
         .active_joints()
         .iter()
-        .map(|&j| robot.joints[j].name.as_str())
+        .copied()
+        .filter(|&j| !robot.joints[j].name.starts_with("finger"))
         .collect();
+    let names: Vec<&str> = arm.iter().map(|&j| robot.joints[j].name.as_str()).collect();
+    assert_eq!(names.len(), 7);
     assert_eq!(ours["joint_names"], serde_json::json!(names));
+    assert_eq!(plan.gripper_joints, ["finger_joint1"]);
     assert_eq!(
         ours["header"]["frame_id"],
         robot.links[robot.root.unwrap()].name
@@ -307,7 +312,7 @@ fn an_exported_trajectory_reads_back_in_the_ros_2_tools_value_for_value() {
                 .all(|v| v == 0.0)
         );
     }
-    for (c, &j) in robot.active_joints().iter().enumerate() {
+    for (c, &j) in arm.iter().enumerate() {
         let Some(limit) = robot.joints[j].velocity_limit else {
             continue;
         };
@@ -342,6 +347,90 @@ fn an_exported_trajectory_reads_back_in_the_ros_2_tools_value_for_value() {
     assert_eq!(refused.status.code(), Some(1), "{err}");
     assert!(
         err.contains("the plan moves joints [joint1") && err.contains("has [q]"),
+        "{err}"
+    );
+}
+
+#[test]
+fn every_exported_trajectory_keeps_the_arms_velocity_acceleration_and_jerk_limits() {
+    use sous::motion::ros::JointTrajectory;
+    use sous::motion::timing::derivative;
+    let (robot, scene, skills, vocab) = kitchen();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    // The kitchen's tasks, and the sample lessons' steps (the bundled model's) as a whole.
+    let mut cases: Vec<(String, String)> = scene
+        .tasks
+        .iter()
+        .map(|t| (format!("task {}", t.name), t.steps.clone()))
+        .collect();
+    for name in ["cereal", "coffee", "drinks"] {
+        let lesson =
+            sous::lesson::LoadedLesson::load(&root.join("assets/lessons").join(name)).unwrap();
+        let steps: Vec<String> = lesson
+            .lesson
+            .segments
+            .iter()
+            .map(sous::lesson::Segment::steps_text)
+            .filter(|s| !s.is_empty())
+            .collect();
+        cases.push((format!("lesson {name}"), steps.join(", ")));
+    }
+    // The Franka Panda's published limits, which the bundled kitchen's robot section gives.
+    let panda_acc = [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0];
+    let panda_jerk = [7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0];
+    for (case, steps) in &cases {
+        let plan = plan_text(
+            &robot,
+            &scene,
+            &skills,
+            &vocab,
+            steps,
+            PlanOptions::default(),
+        )
+        .unwrap_or_else(|e| panic!("{case}: {e}"));
+        let msg = JointTrajectory::from_plan(&plan, &plan.frame_id);
+        assert_eq!(msg.joint_names.len(), 7, "{case}: the arm's joints only");
+        let t: Vec<f64> = msg
+            .points
+            .iter()
+            .map(|p| f64::from(p.time_from_start.sec) + f64::from(p.time_from_start.nanosec) * 1e-9)
+            .collect();
+        for (c, name) in msg.joint_names.iter().enumerate() {
+            let j = robot.joints.iter().position(|x| &x.name == name).unwrap();
+            let v_max = robot.joints[j].velocity_limit.unwrap();
+            let v: Vec<f64> = msg.points.iter().map(|p| p.velocities[c]).collect();
+            let a: Vec<f64> = msg.points.iter().map(|p| p.accelerations[c]).collect();
+            let jerk = derivative(&t, &a);
+            let worst = |x: &[f64]| x.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            // The times in the message are rounded to the nanosecond: a hair of room.
+            assert!(
+                worst(&v) <= v_max * 1.001,
+                "{case}: {name} at {} rad/s",
+                worst(&v)
+            );
+            assert!(
+                worst(&a) <= panda_acc[c] * 1.001,
+                "{case}: {name} at {} rad/s^2 (limit {})",
+                worst(&a),
+                panda_acc[c]
+            );
+            assert!(
+                worst(&jerk) <= panda_jerk[c] * 1.001,
+                "{case}: {name} at {} rad/s^3 (limit {})",
+                worst(&jerk),
+                panda_jerk[c]
+            );
+        }
+    }
+    // A scene's limits that are not numbers a robot could have are refused, naming the field.
+    let text = std::fs::read_to_string(root.join("assets/scenes/kitchen.json")).unwrap();
+    let bad = text.replace("\"max_acceleration\": 7.5", "\"max_acceleration\": -1");
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("scene.json");
+    std::fs::write(&file, bad).unwrap();
+    let err = Scene::load(&file, &vocab).unwrap_err().to_string();
+    assert!(
+        err.contains("robot.joint_limits.joint2.max_acceleration"),
         "{err}"
     );
 }

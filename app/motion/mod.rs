@@ -6,4 +6,5 @@ pub mod planner;
 pub mod robot;
 pub mod ros;
 pub mod skills;
+pub mod timing;
 pub mod workbench;

@@ -181,6 +181,11 @@ pub struct Plan {
     /// `header.frame_id`); empty in plans written before it was kept.
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub frame_id: String,
+    /// The joints of `joints` that move the gripper's fingers rather than the arm (not on the
+    /// chain to the grasp frame): an arm controller takes the others, the gripper these
+    /// (the `gripper` column). Empty in plans written before it was kept.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub gripper_joints: Vec<String>,
 }
 
 /// A plan file that cannot be used.
@@ -586,6 +591,15 @@ impl<'a> Planner<'a> {
             trajectory: state.samples,
             warnings,
             frame_id: self.robot.root_frame(),
+            gripper_joints: self
+                .finger
+                .map(|f| {
+                    self.robot.joints[self.robot.active_joints()[f]]
+                        .name
+                        .clone()
+                })
+                .into_iter()
+                .collect(),
         })
     }
 
@@ -1448,25 +1462,14 @@ impl<'a> Planner<'a> {
     /// Slows the trajectory where a joint would pass 90 % of its velocity limit: each sample
     /// interval is stretched as needed (the path stays the same), and skill call times follow.
     fn retime(&self, samples: &mut [Sample], calls: &mut [SkillCall]) {
-        let limits: Vec<Option<f64>> = self
-            .robot
-            .active_joints()
-            .iter()
-            .map(|&j| self.robot.joints[j].velocity_limit)
-            .collect();
+        let limits = self.joint_limits();
         let old: Vec<f64> = samples.iter().map(|s| s.t).collect();
-        let mut t = old.first().copied().unwrap_or(0.0);
-        for i in 1..samples.len() {
-            let dt = old[i] - old[i - 1];
-            let needed = samples[i]
-                .q
-                .iter()
-                .zip(&samples[i - 1].q)
-                .zip(&limits)
-                .filter_map(|((a, b), v)| v.map(|v| (a - b).abs() / (0.9 * v)))
-                .fold(dt, f64::max);
-            t += needed;
-            samples[i].t = t;
+        let columns: Vec<Vec<f64>> = (0..limits.len())
+            .map(|j| samples.iter().map(|s| s.q[j]).collect())
+            .collect();
+        let new = super::timing::parameterise(&old, &columns, &limits);
+        for (s, t) in samples.iter_mut().zip(new) {
+            s.t = t;
         }
         // Old time -> new time, piecewise linear through the samples.
         let map = |x: f64| {
@@ -1483,6 +1486,24 @@ impl<'a> Planner<'a> {
                 c.end_secs = map(c.end_secs);
             }
         }
+    }
+
+    /// The limits of the active joints: the URDF's velocity limit, and the acceleration and
+    /// jerk limits the scene's robot section gives (`robot.joint_limits`).
+    pub fn joint_limits(&self) -> Vec<super::timing::Limits> {
+        self.robot
+            .active_joints()
+            .iter()
+            .map(|&j| {
+                let joint = &self.robot.joints[j];
+                let extra = self.scene.robot.joint_limits.get(&joint.name);
+                super::timing::Limits {
+                    velocity: joint.velocity_limit,
+                    acceleration: extra.and_then(|l| l.max_acceleration),
+                    jerk: extra.and_then(|l| l.max_jerk),
+                }
+            })
+            .collect()
     }
 
     /// Warnings where a joint would move faster than its velocity limit.

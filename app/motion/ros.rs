@@ -77,36 +77,28 @@ pub struct GripperCommand {
     pub max_effort: f64,
 }
 
-/// Derivatives of `y(t)` at every sample: second-order differences on uneven spacing inside,
-/// `at_rest` ends (0).
-fn derivative(t: &[f64], y: &[f64]) -> Vec<f64> {
-    let n = y.len();
-    let mut d = vec![0.0; n];
-    for i in 1..n.saturating_sub(1) {
-        let (h0, h1) = (t[i] - t[i - 1], t[i + 1] - t[i]);
-        if h0 <= 0.0 || h1 <= 0.0 {
-            continue;
-        }
-        d[i] = (h0 * h0 * y[i + 1] - h1 * h1 * y[i - 1] + (h1 * h1 - h0 * h0) * y[i])
-            / (h0 * h1 * (h0 + h1));
-    }
-    d
-}
+use super::timing::derivative;
 
 impl JointTrajectory {
-    /// The plan's arm trajectory; `frame_id` is the robot's root link.
+    /// The plan's arm trajectory: the arm's joints only (an arm controller refuses joints it
+    /// does not drive; the fingers are the gripper's commands, [`gripper_commands`]);
+    /// `frame_id` is the robot's root link.
     pub fn from_plan(plan: &Plan, frame_id: &str) -> Self {
         let t: Vec<f64> = plan.trajectory.iter().map(|s| s.t).collect();
-        let joints = plan.joints.len();
-        let mut vel = vec![vec![0.0; joints]; t.len()];
-        let mut acc = vec![vec![0.0; joints]; t.len()];
-        for j in 0..joints {
+        let arm: Vec<usize> = (0..plan.joints.len())
+            .filter(|&j| !plan.gripper_joints.contains(&plan.joints[j]))
+            .collect();
+        let mut pos = vec![vec![0.0; arm.len()]; t.len()];
+        let mut vel = vec![vec![0.0; arm.len()]; t.len()];
+        let mut acc = vec![vec![0.0; arm.len()]; t.len()];
+        for (c, &j) in arm.iter().enumerate() {
             let y: Vec<f64> = plan.trajectory.iter().map(|s| s.q[j]).collect();
             let v = derivative(&t, &y);
             let a = derivative(&t, &v);
             for i in 0..t.len() {
-                vel[i][j] = v[i];
-                acc[i][j] = a[i];
+                pos[i][c] = y[i];
+                vel[i][c] = v[i];
+                acc[i][c] = a[i];
             }
         }
         let t0 = t.first().copied().unwrap_or(0.0);
@@ -115,13 +107,13 @@ impl JointTrajectory {
                 stamp: Stamp { sec: 0, nanosec: 0 },
                 frame_id: frame_id.into(),
             },
-            joint_names: plan.joints.clone(),
+            joint_names: arm.iter().map(|&j| plan.joints[j].clone()).collect(),
             points: plan
                 .trajectory
                 .iter()
                 .enumerate()
                 .map(|(i, s)| TrajectoryPoint {
-                    positions: s.q.clone(),
+                    positions: pos[i].clone(),
                     velocities: vel[i].clone(),
                     accelerations: acc[i].clone(),
                     effort: Vec::new(),
@@ -409,17 +401,6 @@ pub fn export(plan: &Plan, frame_id: &str, dir: &Path) -> Result<Exported, FileE
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn derivatives_are_exact_on_a_parabola_with_uneven_steps() {
-        let t = [0.0, 0.1, 0.25, 0.3, 0.6];
-        let y: Vec<f64> = t.iter().map(|t| 3.0 * t * t - t).collect();
-        let d = derivative(&t, &y);
-        for i in 1..4 {
-            assert!((d[i] - (6.0 * t[i] - 1.0)).abs() < 1e-12, "{i}: {}", d[i]);
-        }
-        assert_eq!((d[0], d[4]), (0.0, 0.0), "at rest at both ends");
-    }
 
     #[test]
     fn cdr_aligns_each_primitive_to_its_size() {

@@ -85,6 +85,21 @@ pub struct RobotPlacement {
     /// Joint values of the resting pose, `name -> value` (joints not named are 0).
     #[serde(default)]
     pub home: std::collections::BTreeMap<String, f64>,
+    /// Limits a URDF cannot hold, `joint name -> limits` (MoveIt's `joint_limits.yaml`
+    /// keys): the robot's published acceleration and jerk limits, which every plan keeps.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub joint_limits: std::collections::BTreeMap<String, JointLimits>,
+}
+
+/// A joint's acceleration and jerk limits (rad/s^2, rad/s^3; m/s^2, m/s^3 for a sliding
+/// joint), as MoveIt's `joint_limits.yaml` names them.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct JointLimits {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_acceleration: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_jerk: Option<f64>,
 }
 
 /// The rough shape of an object, for grasping, simulation and rendering.
@@ -533,6 +548,19 @@ impl Scene {
                     field.into(),
                     format!("{n} of them, more than a scene may have ({max})"),
                 );
+            }
+        }
+        for (name, l) in &self.robot.joint_limits {
+            for (key, v) in [
+                ("max_acceleration", l.max_acceleration),
+                ("max_jerk", l.max_jerk),
+            ] {
+                if v.is_some_and(|v| !(v.is_finite() && v > 0.0)) {
+                    return err(
+                        format!("robot.joint_limits.{name}.{key}"),
+                        "must be a positive number".into(),
+                    );
+                }
             }
         }
         let mut region_names = std::collections::HashSet::new();
