@@ -1377,3 +1377,64 @@ fn lesson_new_makes_a_folder_every_command_finds() {
 fn s_(p: &Path) -> String {
     p.to_string_lossy().into_owned()
 }
+
+#[test]
+fn completions_and_manual_pages_cover_every_command_and_every_option_has_help() {
+    let dir = tempfile::tempdir().unwrap();
+    for (shell, mark) in [
+        ("bash", "complete -F _sous"),
+        ("zsh", "#compdef sous"),
+        ("fish", "complete -c sous"),
+    ] {
+        let script = run_ok(&["completions", shell]);
+        assert!(script.contains(mark), "{shell}");
+        assert!(
+            script.contains("lesson") && script.contains("scene"),
+            "{shell}"
+        );
+        if shell == "bash" {
+            let file = dir.path().join("sous.bash");
+            std::fs::write(&file, &script).unwrap();
+            let ok = std::process::Command::new("bash")
+                .arg("-n")
+                .arg(&file)
+                .status()
+                .unwrap();
+            assert!(ok.success(), "the bash completion parses");
+        }
+    }
+    let out = dir.path().join("man1");
+    let said = run_ok(&["man", "--out", &s_(&out)]);
+    assert!(said.contains("manual pages"), "{said}");
+    let page = std::fs::read_to_string(out.join("sous-plan.1")).unwrap();
+    assert!(
+        page.starts_with(".ie") || page.contains(".TH sous-plan 1"),
+        "{}",
+        &page[..200]
+    );
+    assert!(
+        page.contains("sous plan") && page.contains("\\-\\-lesson"),
+        "{page}"
+    );
+    // Every command has its page, every option its help text.
+    let mut stack = vec![<sous::cli::Cli as clap::CommandFactory>::command()];
+    let mut pages = 0;
+    let mut blank = Vec::new();
+    while let Some(cmd) = stack.pop() {
+        pages += 1;
+        for arg in cmd.get_arguments() {
+            let id = arg.get_id().as_str();
+            if id != "help" && id != "version" && arg.get_help().is_none() {
+                blank.push(format!("{} {id}", cmd.get_name()));
+            }
+        }
+        stack.extend(
+            cmd.get_subcommands()
+                .filter(|s| s.get_name() != "help")
+                .cloned(),
+        );
+    }
+    assert!(blank.is_empty(), "options without help: {blank:?}");
+    let written = std::fs::read_dir(&out).unwrap().count();
+    assert_eq!(written, pages, "a page a command");
+}

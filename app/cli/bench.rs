@@ -25,6 +25,7 @@ Writes OUT/results.json, OUT/RESULTS.md and the models (OUT/models)."
         /// A `sous bench-data generate` folder.
         #[arg(long)]
         data: PathBuf,
+        /// The folder for the results (results.json, RESULTS.md) and the trained models.
         #[arg(long)]
         out: PathBuf,
         /// Training seeds (comma-separated); every number is the mean and std over them.
@@ -33,10 +34,13 @@ Writes OUT/results.json, OUT/RESULTS.md and the models (OUT/models)."
         /// paper, small, tiny, or a configuration JSON file.
         #[arg(long, default_value = "tiny")]
         config: String,
+        /// Training epochs of each model.
         #[arg(long, default_value_t = 60)]
         epochs: usize,
+        /// Clips a training batch.
         #[arg(long, default_value_t = 2)]
         batch_size: usize,
+        /// Learning rate (AdamW).
         #[arg(long, default_value_t = 1e-3)]
         lr: f64,
         /// A smaller run: half the epochs, no training-time ablations.
@@ -46,6 +50,7 @@ Writes OUT/results.json, OUT/RESULTS.md and the models (OUT/models)."
         /// end (its train.jsonl holds every epoch), train the others.
         #[arg(long)]
         resume: bool,
+        /// Print the results as JSON.
         #[arg(long)]
         json: bool,
     },
@@ -64,6 +69,7 @@ Writes OUT/epic.json, OUT/EPIC.md, the split's manifests (OUT/data) and the mode
         /// together by video.
         #[arg(long, required = true, value_delimiter = ',')]
         csv: Vec<PathBuf>,
+        /// The folder for the scores and the models of each seed.
         #[arg(long)]
         out: PathBuf,
         /// Consecutive steps per clip.
@@ -81,10 +87,13 @@ Writes OUT/epic.json, OUT/EPIC.md, the split's manifests (OUT/data) and the mode
         /// paper, small, tiny, or a configuration JSON file.
         #[arg(long, default_value = "tiny")]
         config: String,
+        /// Training epochs of each model.
         #[arg(long, default_value_t = 60)]
         epochs: usize,
+        /// Clips a training batch.
         #[arg(long, default_value_t = 16)]
         batch_size: usize,
+        /// Learning rate (AdamW).
         #[arg(long, default_value_t = 1e-3)]
         lr: f64,
         #[command(flatten)]
@@ -95,6 +104,7 @@ Writes OUT/epic.json, OUT/EPIC.md, the split's manifests (OUT/data) and the mode
         /// Also train without the clause positions, the copy head and the lexicon input.
         #[arg(long)]
         ablate_lexicon: bool,
+        /// Print the results as JSON.
         #[arg(long)]
         json: bool,
     },
@@ -114,6 +124,7 @@ run again into the same --out, it keeps the models already trained."
         /// The EPIC-100 annotation files (comma-separated; files that share no video).
         #[arg(long, required = true, value_delimiter = ',')]
         csv: Vec<PathBuf>,
+        /// The folder for the scores and the models of each seed.
         #[arg(long)]
         out: PathBuf,
         /// Training seeds (comma-separated).
@@ -148,14 +159,18 @@ run again into the same --out, it keeps the models already trained."
         /// paper, small, tiny, or a configuration JSON file.
         #[arg(long, default_value = "tiny")]
         config: String,
+        /// Training epochs of each model.
         #[arg(long, default_value_t = 8)]
         epochs: usize,
+        /// Clips a training batch.
         #[arg(long, default_value_t = 16)]
         batch_size: usize,
+        /// Learning rate (AdamW).
         #[arg(long, default_value_t = 1e-3)]
         lr: f64,
         #[command(flatten)]
         schedule: super::model::ScheduleArgs,
+        /// Print the results as JSON.
         #[arg(long)]
         json: bool,
     },
@@ -201,6 +216,7 @@ and the EPIC split's manifests under --work.")]
         /// --epochs more epochs instead of starting afresh.
         #[arg(long)]
         init: Option<PathBuf>,
+        /// The model folder to write (models/default for the bundled one), with its model card.
         #[arg(long)]
         out: PathBuf,
         /// Where the EPIC split's manifests are written (default OUT/../<name>-data).
@@ -209,14 +225,19 @@ and the EPIC split's manifests under --work.")]
         /// paper, small, tiny, or a configuration JSON file.
         #[arg(long, default_value = "tiny")]
         config: String,
+        /// Training epochs.
         #[arg(long, default_value_t = 8)]
         epochs: usize,
+        /// Clips a training batch.
         #[arg(long, default_value_t = 8)]
         batch_size: usize,
+        /// Learning rate (AdamW).
         #[arg(long, default_value_t = 1e-3)]
         lr: f64,
+        /// Training seed (parameters, batches, dropout).
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Print the model card as JSON.
         #[arg(long)]
         json: bool,
     },
@@ -232,16 +253,20 @@ and the EPIC split's manifests under --work.")]
         /// A configuration preset: paper, small or tiny.
         #[arg(long, default_value = "paper")]
         config: String,
+        /// Timed runs of each case (the median is reported).
         #[arg(long, default_value_t = 10)]
         reps: usize,
+        /// Untimed runs before them.
         #[arg(long, default_value_t = 3)]
         warmup: usize,
         /// Cases to run, comma-separated: matmul_768, infer_cached, encode_only, train_multitask,
         /// weak_step (all when left out).
         #[arg(long, value_delimiter = ',')]
         only: Vec<String>,
+        /// Seed of the parameters and the inputs.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Print the timings as JSON.
         #[arg(long)]
         json: bool,
     },
@@ -255,6 +280,7 @@ and the EPIC split's manifests under --work.")]
         /// A video: a lesson of --segments segments is written beside it and opened.
         #[arg(long, conflicts_with = "lesson", required_unless_present = "lesson")]
         video: Option<PathBuf>,
+        /// Segments of the lesson written beside --video.
         #[arg(long, default_value_t = 600)]
         segments: usize,
         /// A lesson to open instead.
@@ -263,14 +289,19 @@ and the EPIC split's manifests under --work.")]
         /// Frames played in each view.
         #[arg(long, default_value_t = 300)]
         frames: usize,
+        /// Seeks to random times, each timed.
         #[arg(long, default_value_t = 20)]
         seeks: usize,
+        /// Window width in logical pixels.
         #[arg(long, default_value_t = 1440)]
         width: u32,
+        /// Window height in logical pixels.
         #[arg(long, default_value_t = 900)]
         height: u32,
+        /// Seed of the seek times.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Print the measurements as JSON.
         #[arg(long)]
         json: bool,
     },
@@ -636,13 +667,16 @@ Writes OUT/bench-data.json, OUT/{ego,web,inhouse}.jsonl, OUT/videos, OUT/feature
 OUT/scenes and OUT/annotations (an EPIC-100 CSV and a YouCookII JSON)."
     )]
     Generate {
+        /// The folder to write kitchen-bench into.
         #[arg(long)]
         out: PathBuf,
+        /// Seed of the kitchens, tasks, wordings and voices.
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// Videos in all: about a third in-house (at most 30), the rest ego and web.
         #[arg(long, default_value_t = 90)]
         videos: usize,
+        /// Video size, WIDTHxHEIGHT.
         #[arg(long, default_value = "320x180")]
         size: String,
         /// Frames per second (the features take 2 rows per second).
@@ -654,6 +688,7 @@ OUT/scenes and OUT/annotations (an EPIC-100 CSV and a YouCookII JSON)."
         /// The espeak-ng program.
         #[arg(long, default_value = "espeak-ng")]
         espeak: PathBuf,
+        /// Print a summary as JSON.
         #[arg(long)]
         json: bool,
     },
@@ -666,12 +701,16 @@ sous generate --lesson assets/lessons/cereal --overwrite\n\n\
 Writes OUT/<task>/lesson.json, <task>.mp4 and subtitles.srt. Needs ffmpeg and espeak-ng."
     )]
     Lessons {
+        /// The folder the lessons are written into, one folder a task.
         #[arg(long)]
         out: PathBuf,
+        /// Seed of the narration wordings and voices.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Video size, WIDTHxHEIGHT.
         #[arg(long, default_value = "480x270")]
         size: String,
+        /// Frames per second of the videos.
         #[arg(long, default_value_t = 10.0)]
         fps: f64,
         /// The kitchen scene (default the bundled one).

@@ -62,8 +62,10 @@ EPIC CSV frames are counted at the lesson video's frame rate (--fps when it has 
     Export {
         /// The lesson.json file or the folder that holds it.
         lesson: PathBuf,
+        /// What to write.
         #[arg(long, value_enum, default_value = "epic-csv")]
         format: ExportFormat,
+        /// The file to write.
         #[arg(long)]
         out: PathBuf,
         /// The frame rate of the EPIC CSV's frames (default: the lesson video's, else 60).
@@ -110,6 +112,7 @@ The video is the one whose file name (without extension) is the annotation's vid
     Import {
         /// The annotation file.
         file: PathBuf,
+        /// What the annotation file is.
         #[arg(long, value_enum, default_value = "epic-csv")]
         format: ImportFormat,
         /// The video the annotations are of (its frames bound the rows).

@@ -12,18 +12,24 @@ pub enum MediaCommand {
     /// Duration, size, frame rate and count, codecs and audio of a video file.
     #[command(after_help = "Example:\n  sous media probe lesson.mp4 --json")]
     Probe {
+        /// The video file.
         file: PathBuf,
+        /// Print JSON.
         #[arg(long)]
         json: bool,
     },
     /// Write the frame shown at a time as a PNG (the last frame whose timestamp is <= SECS).
     #[command(after_help = "Example:\n  sous media frame lesson.mp4 --at 12.5 --out frame.png")]
     Frame {
+        /// The video file.
         file: PathBuf,
+        /// The time in seconds.
         #[arg(long)]
         at: f64,
+        /// The PNG to write.
         #[arg(long)]
         out: PathBuf,
+        /// Print what was written as JSON.
         #[arg(long)]
         json: bool,
     },
@@ -32,13 +38,18 @@ pub enum MediaCommand {
         after_help = "Example:\n  sous media audio lesson.mp4 --rate 16000 --channels 1 --out audio.wav"
     )]
     Audio {
+        /// The video or audio file.
         file: PathBuf,
+        /// Sample rate in Hz (the track is resampled).
         #[arg(long, default_value_t = 16000)]
         rate: u32,
+        /// Channels: 1 mixes the track down to mono.
         #[arg(long, default_value_t = 1)]
         channels: u16,
+        /// The WAV file to write.
         #[arg(long)]
         out: PathBuf,
+        /// Print what was written as JSON.
         #[arg(long)]
         json: bool,
     },

@@ -126,6 +126,22 @@ enum Command {
     Desktop(desktop::DesktopCommand),
     /// Where sous finds its bundled lessons and model, and where it keeps its own files.
     Paths(desktop::PathsArgs),
+    /// Print a shell's completion script for sous (bash, zsh, fish, elvish, powershell).
+    #[command(after_help = "Examples:
+  sous completions bash > ~/.local/share/bash-completion/completions/sous
+  sous completions zsh > ~/.zfunc/_sous
+  sous completions fish > ~/.config/fish/completions/sous.fish")]
+    Completions {
+        /// The shell.
+        shell: clap_complete::Shell,
+    },
+    /// Write sous's manual pages (roff): sous.1 and one a command, sous-plan.1, ...
+    #[command(after_help = "Example:\n  sous man --out ~/.local/share/man/man1 && man sous")]
+    Man {
+        /// The folder to write them into (made if needed).
+        #[arg(long)]
+        out: std::path::PathBuf,
+    },
 }
 
 /// Parses the arguments, runs the command and maps the outcome to an exit code.
@@ -183,6 +199,13 @@ pub fn run() -> ExitCode {
         Command::Simulate(args) => simulate::run(args),
         Command::Render(args) => render::run(args),
         Command::Export(cmd) => export::run(cmd),
+        Command::Completions { shell } => {
+            let mut cmd = <Cli as clap::CommandFactory>::command();
+            let mut script = Vec::new();
+            clap_complete::generate(shell, &mut cmd, "sous", &mut script);
+            write_stdout(&script)
+        }
+        Command::Man { out } => write_man_pages(&out),
     };
     finish(result)
 }
@@ -277,4 +300,46 @@ fn scene_arg(value: &str) -> Result<std::path::PathBuf, String> {
             }
         )
     })
+}
+
+/// Writes `sous.1` and a page for every command and subcommand (`sous-lesson-info.1`, ...)
+/// into `out`, each atomically.
+fn write_man_pages(out: &std::path::Path) -> anyhow::Result<()> {
+    let output = crate::fsutil::OutputDir::create(out)?;
+    let mut written = 0;
+    let mut root = <Cli as clap::CommandFactory>::command().display_name("sous");
+    // Global options and `sous plan`-style names reach every subcommand.
+    root.build();
+    let mut pending = vec![("sous".to_string(), root)];
+    while let Some((name, cmd)) = pending.pop() {
+        for sub in cmd.get_subcommands().filter(|s| s.get_name() != "help") {
+            let full = format!("{name}-{}", sub.get_name());
+            pending.push((full.clone(), sub.clone().display_name(full)));
+        }
+        let mut page = Vec::new();
+        clap_mangen::Man::new(cmd).render(&mut page)?;
+        crate::fsutil::write_atomic(
+            &out.join(format!("{name}.1")),
+            &page,
+            crate::fsutil::AtomicOptions::default(),
+        )?;
+        written += 1;
+    }
+    output.keep();
+    println!(
+        "wrote {} into {}",
+        crate::fsutil::counted(written, "manual page"),
+        out.display()
+    );
+    Ok(())
+}
+
+/// Writes `bytes` to standard output; a reader that stopped reading (`| head`) is not an error.
+fn write_stdout(bytes: &[u8]) -> anyhow::Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(bytes).and_then(|()| out.flush()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        other => Ok(other?),
+    }
 }

@@ -68,6 +68,7 @@ pub struct TrainArgs {
     /// Validation clips: the best epoch is the one with the highest METEOR on them.
     #[arg(long)]
     val: Option<PathBuf>,
+    /// baseline (actions only), multitask (actions and captions), or weak (through the frozen semantic classifier).
     #[arg(long, value_enum, default_value = "multitask")]
     mode: Mode,
     /// paper, small, tiny, or a configuration JSON file.
@@ -81,14 +82,18 @@ pub struct TrainArgs {
     resume: bool,
     #[command(flatten)]
     vocab: VocabArgs,
+    /// Training epochs.
     #[arg(long, default_value_t = 30)]
     epochs: usize,
+    /// Clips a training batch.
     #[arg(long, default_value_t = 32)]
     batch_size: usize,
+    /// Learning rate (AdamW).
     #[arg(long, default_value_t = 5e-5)]
     lr: f64,
     #[command(flatten)]
     schedule: ScheduleArgs,
+    /// Training seed (parameters, batches, dropout).
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Leave streams out: audio, video, subtitle (comma-separated).
@@ -118,10 +123,12 @@ pub struct TrainArgs {
     /// learned word table (clips without text feature files); see --text-encoder.
     #[arg(long)]
     text_states: bool,
+    /// The checkpoint folder to write.
     #[arg(long)]
     out: PathBuf,
     #[command(flatten)]
     device: DeviceArgs,
+    /// Print the training report as JSON.
     #[arg(long)]
     json: bool,
 }
@@ -326,18 +333,24 @@ pub struct TrainClassifierArgs {
     model: PathBuf,
     #[command(flatten)]
     vocab: VocabArgs,
+    /// Training epochs.
     #[arg(long, default_value_t = 20)]
     epochs: usize,
+    /// Clips a training batch.
     #[arg(long, default_value_t = 32)]
     batch_size: usize,
+    /// Learning rate (AdamW).
     #[arg(long, default_value_t = 1e-3)]
     lr: f64,
+    /// Training seed (batches and negatives).
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Where the model with its trained classifier is written (a checkpoint folder).
     #[arg(long)]
     out: PathBuf,
     #[command(flatten)]
     device: DeviceArgs,
+    /// Print the training report as JSON.
     #[arg(long)]
     json: bool,
 }

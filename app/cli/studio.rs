@@ -179,6 +179,7 @@ pub struct ScreenshotArgs {
     /// Window size, `WIDTHxHEIGHT` in logical pixels.
     #[arg(long, default_value = "1440x900")]
     size: String,
+    /// The PNG to write.
     #[arg(long)]
     out: PathBuf,
     #[command(flatten)]

@@ -35,8 +35,10 @@ black square in metres. `sous render --camera workbench --camera-out cam.json` w
     /// Draw a tag as a PNG, for printing: one cell `--cell` pixels wide, with a white margin.
     #[command(after_help = "Example:\n  sous tags draw --family tag36h11 --id 3 --out tag3.png")]
     Draw {
+        /// The tag family: tag36h11 or tagStandard41h12.
         #[arg(long, default_value = "tag36h11")]
         family: String,
+        /// The tag id within the family.
         #[arg(long)]
         id: u32,
         /// Pixels a cell.
