@@ -1197,7 +1197,7 @@ fn a_copied_sample_lesson_keeps_its_kitchen_and_scene_overrides_it() {
             "--json",
         ]);
         assert_eq!(plan["success"], true, "{scene}: {plan}");
-        let sim = json(&["simulate", "--lesson", &l, "--segment", "0", "--json"]);
+        let sim = json(&["simulate", "--lesson", &l, "--segment", "1", "--json"]);
         assert_eq!(sim["success"], true, "{scene}: {sim}");
         run_ok(&["generate", "--lesson", &l, "--dry-run"]);
         run_ok(&[
@@ -1243,6 +1243,25 @@ fn a_copied_sample_lesson_keeps_its_kitchen_and_scene_overrides_it() {
         "--json",
     ]);
     assert_eq!(plan["success"], true, "{plan}");
+    // A step that does not read is named where it came from, not against the scene.
+    let out = sous()
+        .args([
+            "plan",
+            "--scene",
+            "sous:kitchen",
+            "--steps",
+            "take flurb",
+            "--out",
+        ])
+        .arg(d.join("q.json"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.starts_with("error: --steps: step 1 'take flurb': unknown noun 'flurb'")
+            && !err.contains("did you mean"),
+        "{err}"
+    );
     // A bundled name sous does not ship, on the command line and in a lesson.
     let out = sous()
         .args([

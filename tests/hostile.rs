@@ -1743,7 +1743,7 @@ fn an_hour_long_lesson_and_a_two_hour_film_stay_within_the_limits() {
             "--lesson",
             &s(&lesson),
             "--segment",
-            "0",
+            "1",
             "--out",
             &s(&d.join("p.json")),
         ]),

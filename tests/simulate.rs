@@ -235,7 +235,7 @@ fn plan_and_simulate_take_a_lesson_segment_from_where_the_earlier_ones_leave_the
     let dir = tempfile::tempdir().unwrap();
     let sous = || std::process::Command::new(assert_cmd::cargo::cargo_bin!("sous"));
     let out = sous()
-        .args(["simulate", "--json", "--segment", "2", "--lesson"])
+        .args(["simulate", "--json", "--segment", "3", "--lesson"])
         .arg(&lesson)
         .output()
         .unwrap();
@@ -249,7 +249,7 @@ fn plan_and_simulate_take_a_lesson_segment_from_where_the_earlier_ones_leave_the
     assert_eq!(report["steps"][0]["step"], "pour milk bowl");
     let plan = dir.path().join("plan.json");
     let out = sous()
-        .args(["plan", "--segment", "1", "--lesson"])
+        .args(["plan", "--segment", "2", "--lesson"])
         .arg(&lesson)
         .arg("--out")
         .arg(&plan)
@@ -262,10 +262,25 @@ fn plan_and_simulate_take_a_lesson_segment_from_where_the_earlier_ones_leave_the
     );
     assert!(plan.is_file());
     let out = sous()
-        .args(["simulate", "--segment", "3", "--lesson"])
+        .args(["simulate", "--segment", "4", "--lesson"])
         .arg(&lesson)
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("has 3 segments (0 to 2)"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("has 3 segments (1 to 3)"));
+    // Segments are numbered from 1, as `sous lesson info` lists them and the studio shows them.
+    let out = sous()
+        .args(["plan", "--segment", "0", "--out", "x.json", "--lesson"])
+        .arg(&lesson)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("numbered from 1"));
+    let info = sous()
+        .args(["lesson", "info"])
+        .arg(&lesson)
+        .output()
+        .unwrap();
+    let info = String::from_utf8_lossy(&info.stdout);
+    assert!(info.contains("  1.    0.00-10.00"), "{info}");
 }

@@ -543,11 +543,14 @@ pub fn run(cmd: LessonCommand) -> anyhow::Result<()> {
             );
             for (i, seg) in out.segments.iter().enumerate() {
                 println!(
-                    "  [{i}] {:>7.2}-{:<7.2} {}",
-                    seg.start_secs, seg.end_secs, seg.steps
+                    "  {:>3}. {:>7.2}-{:<7.2} {}",
+                    i + 1,
+                    seg.start_secs,
+                    seg.end_secs,
+                    seg.steps
                 );
                 if let Some(sub) = &seg.subtitle {
-                    println!("      \"{}\"", printable(sub));
+                    println!("        \"{}\"", printable(sub));
                 }
             }
             for missing in &out.missing_files {

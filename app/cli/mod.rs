@@ -37,7 +37,9 @@ use serde::Serialize;
     about,
     long_about = None,
     propagate_version = true,
-    after_help = "Without a command, sous opens the studio on the bundled sample lesson."
+    after_help = "Without a command, sous opens the studio on the bundled sample lesson.\n\n\
+Segments and steps are numbered from 1 in what sous prints and in --segment, as the studio\n\
+numbers them; in JSON output, `index` and `segment` fields are positions from 0."
 )]
 pub struct Cli {
     /// More log output (-v info, -vv debug, -vvv trace); RUST_LOG overrides.
@@ -341,5 +343,14 @@ fn write_stdout(bytes: &[u8]) -> anyhow::Result<()> {
     match out.write_all(bytes).and_then(|()| out.flush()) {
         Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
         other => Ok(other?),
+    }
+}
+
+/// A number counted from 1 (`--segment 1` is the first), given as its position from 0.
+fn from_one(value: &str) -> Result<usize, String> {
+    match value.parse::<usize>() {
+        Ok(0) => Err("segments are numbered from 1, as `sous lesson info` lists them".into()),
+        Ok(n) => Ok(n - 1),
+        Err(e) => Err(e.to_string()),
     }
 }

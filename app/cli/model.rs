@@ -653,7 +653,8 @@ pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
         } else {
             "generated"
         };
-        println!("segment {}: {how}: {}", r["segment"], steps.join(", "));
+        let n = r["segment"].as_u64().map_or(0, |n| n + 1);
+        println!("segment {n}: {how}: {}", steps.join(", "));
     }
     if args.dry_run {
         println!(

@@ -28,8 +28,9 @@ pub struct PlanArgs {
     /// segment's, from where the segments before it leave the kitchen.
     #[arg(long, conflicts_with_all = ["steps", "task"])]
     lesson: Option<PathBuf>,
-    /// The segment of --lesson (from 0, as `sous lesson info` lists them).
-    #[arg(long, requires = "lesson")]
+    /// The segment of --lesson, numbered from 1 as `sous lesson info` and the studio number
+    /// them.
+    #[arg(long, requires = "lesson", value_parser = super::from_one)]
     segment: Option<usize>,
     /// Plan the correct steps of one of the scene's tasks.
     #[arg(long)]
@@ -106,7 +107,19 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
     };
     let plan = workbench
         .plan(&steps, Some(scene), PlanOptions { dt: args.dt })
-        .map_err(|e| anyhow::anyhow!("{}: {e}", scene_path.display()))?;
+        .map_err(|e| {
+            // A step that does not read is the steps' fault: named where they came from.
+            let from = match (&e, &args.lesson, &args.steps) {
+                (crate::motion::planner::PlanError::Steps(_), Some(lesson), _) => {
+                    lesson.display().to_string()
+                }
+                (crate::motion::planner::PlanError::Steps(_), None, Some(_)) => {
+                    "--steps".to_string()
+                }
+                _ => scene_path.display().to_string(),
+            };
+            anyhow::anyhow!("{from}: {e}")
+        })?;
     write_atomic(
         &args.out,
         (serde_json::to_string_pretty(&plan)? + "\n").as_bytes(),
@@ -129,8 +142,8 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
     } else {
         for s in &plan.steps {
             match &s.reason {
-                None => println!("  [{}] {}: ok", s.index, s.step),
-                Some(r) => println!("  [{}] {}: {r}", s.index, s.step),
+                None => println!("  {}. {}: ok", s.index + 1, s.step),
+                Some(r) => println!("  {}. {}: {r}", s.index + 1, s.step),
             }
         }
         for w in &plan.warnings {
@@ -167,10 +180,11 @@ pub(super) fn warn_start_failure(
 ) {
     if let (Some(n), Some(f)) = (segment, failure) {
         eprintln!(
-            "warning: {}: segment {} failed ({}); segment {n} starts from the state before it",
+            "warning: {}: segment {} failed ({}); segment {} starts from the state before it",
             lesson.display(),
-            f.segment,
-            f.reason
+            f.segment + 1,
+            f.reason,
+            n + 1
         );
     }
 }

@@ -31,8 +31,9 @@ pub struct SimulateArgs {
     /// leave the kitchen.
     #[arg(long, conflicts_with = "plan")]
     lesson: Option<PathBuf>,
-    /// The segment of --lesson (from 0, as `sous lesson info` lists them).
-    #[arg(long, requires = "lesson")]
+    /// The segment of --lesson, numbered from 1 as `sous lesson info` and the studio number
+    /// them.
+    #[arg(long, requires = "lesson", value_parser = super::from_one)]
     segment: Option<usize>,
     /// Judge success by this task's goals (default: every step must succeed).
     #[arg(long)]
@@ -134,8 +135,8 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
     } else {
         for s in &report.steps {
             match &s.reason {
-                None => println!("  [{}] {}: ok", s.index, s.step),
-                Some(r) => println!("  [{}] {}: {r}", s.index, s.step),
+                None => println!("  {}. {}: ok", s.index + 1, s.step),
+                Some(r) => println!("  {}. {}: {r}", s.index + 1, s.step),
             }
         }
         for g in &report.goals {

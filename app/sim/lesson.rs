@@ -131,13 +131,13 @@ pub enum RehearseError {
     NoScene(std::path::PathBuf),
     #[error(transparent)]
     Workbench(#[from] crate::motion::workbench::WorkbenchError),
-    #[error("--segment {segment}: {path} has {count} segments (0 to {})", count.saturating_sub(1))]
+    #[error("--segment {}: {path} has {count} segments (1 to {count})", segment + 1)]
     NoSegment {
         path: std::path::PathBuf,
         segment: usize,
         count: usize,
     },
-    #[error("{path}: segment {segment} has no steps")]
+    #[error("{path}: segment {} has no steps", segment + 1)]
     EmptySegment {
         path: std::path::PathBuf,
         segment: usize,

@@ -283,6 +283,16 @@ impl ClassList {
         ranked
     }
 
+    /// [`Self::nearest_keys`] that are only a slip of the keys away (about one edit in four
+    /// letters, at least one): a word like no class gets no suggestion rather than three
+    /// unrelated ones.
+    pub fn near_keys(&self, word: &str, count: usize) -> Vec<(usize, String)> {
+        let near = ((word.chars().count() + 2) / 4).max(1);
+        let mut keys = self.nearest_keys(word, count);
+        keys.retain(|(d, _)| *d <= near);
+        keys
+    }
+
     /// Counts of classes per category, sorted by category name.
     pub fn category_counts(&self) -> BTreeMap<String, usize> {
         let mut counts = BTreeMap::new();
@@ -430,7 +440,7 @@ impl Vocabulary {
     pub fn word(&self, kind: WordKind, word: &str) -> Result<WordMatch<'_>, UnknownWord> {
         let list = self.classes(kind);
         list.find(word)
-            .ok_or_else(|| self.unknown(word, Some(kind), list.nearest_keys(word, 3)))
+            .ok_or_else(|| self.unknown(word, Some(kind), list.near_keys(word, 3)))
     }
 
     /// Looks a word up as a verb and as a noun, by key, numeric id or synonym; verbs first.
@@ -462,13 +472,9 @@ impl Vocabulary {
             }
         }
         if found.is_empty() {
-            // Only names a slip of the keys away (about one edit in four letters, at least
-            // one): a word like no class gets no suggestion rather than three unrelated ones.
-            let near = (trimmed.chars().count() + 2) / 4;
             let mut suggestions: Vec<(usize, String)> = kinds
                 .iter()
-                .flat_map(|&k| self.classes(k).nearest_keys(trimmed, 3))
-                .filter(|(d, _)| *d <= near.max(1))
+                .flat_map(|&k| self.classes(k).near_keys(trimmed, 3))
                 .collect();
             suggestions.sort();
             suggestions.dedup_by(|a, b| a.1 == b.1);
@@ -555,6 +561,8 @@ mod tests {
         assert_eq!(err.suggestions[0], "kettle");
         // A word far from every name gets no suggestion.
         let err = v.lookup("flurb", None).unwrap_err();
+        assert!(err.suggestions.is_empty(), "{err}");
+        let err = v.noun("flurb").unwrap_err();
         assert!(err.suggestions.is_empty(), "{err}");
         assert!(!err.to_string().contains("did you mean"), "{err}");
     }
