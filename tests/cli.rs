@@ -1200,6 +1200,20 @@ fn a_copied_sample_lesson_keeps_its_kitchen_and_scene_overrides_it() {
         let sim = json(&["simulate", "--lesson", &l, "--segment", "1", "--json"]);
         assert_eq!(sim["success"], true, "{scene}: {sim}");
         run_ok(&["generate", "--lesson", &l, "--dry-run"]);
+        // -v says what each stage did.
+        let said = sous()
+            .args(["-v", "generate", "--lesson", &l, "--dry-run"])
+            .output()
+            .unwrap();
+        let log = String::from_utf8_lossy(&said.stderr);
+        for stage in [
+            "INFO model sous-default",
+            "features of 3 segments",
+            "task knowledge: ",
+            "segment 1: ",
+        ] {
+            assert!(log.contains(stage), "{stage}: {log}");
+        }
         run_ok(&[
             "data",
             "lessons",
@@ -1212,6 +1226,62 @@ fn a_copied_sample_lesson_keeps_its_kitchen_and_scene_overrides_it() {
         assert_eq!(lesson_of(&lesson).scene.as_deref(), Some("sous:kitchen"));
     }
     let lesson = s_(&copied_cereal(d, "sous:kitchen"));
+    // generate --out writes the lesson elsewhere, naming the same files; the one read stays.
+    let before = std::fs::read_to_string(Path::new(&lesson).join("lesson.json")).unwrap();
+    let config = d.join("config");
+    let other = d.join("generated/cereal");
+    let out = sous()
+        .env("XDG_CONFIG_HOME", &config)
+        .args([
+            "generate",
+            "--lesson",
+            &lesson,
+            "--overwrite",
+            "--json",
+            "--out",
+        ])
+        .arg(&other)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(
+        report["read"],
+        Value::from(format!("{lesson}/lesson.json")),
+        "{report}"
+    );
+    assert_eq!(report["segments"].as_array().unwrap().len(), 3, "{report}");
+    assert_eq!(
+        std::fs::read_to_string(Path::new(&lesson).join("lesson.json")).unwrap(),
+        before
+    );
+    let written = sous::lesson::LoadedLesson::load_unchecked(&other)
+        .unwrap()
+        .lesson;
+    assert_eq!(written.video.as_deref(), Some("../../copy-12/cereal.mp4"));
+    assert_eq!(written.scene.as_deref(), Some("sous:kitchen"));
+    let info = sous()
+        .env("XDG_CONFIG_HOME", &config)
+        .args(["lesson", "info", "--json"])
+        .arg(&other)
+        .output()
+        .unwrap();
+    assert!(
+        info.status.success(),
+        "{}",
+        String::from_utf8_lossy(&info.stderr)
+    );
+    // Not over another lesson.
+    let again = sous()
+        .args(["generate", "--lesson", &lesson, "--out"])
+        .arg(&other)
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&again.stderr).contains("a lesson is there already"));
     // --scene is used instead of the lesson's: a scene that cannot be read is named.
     let bad = d.join("broken.json");
     std::fs::write(&bad, "{ not a scene").unwrap();

@@ -554,8 +554,12 @@ pub struct GenerateArgs {
     #[arg(long)]
     overwrite: bool,
     /// Print the steps that would be written and leave the lesson as it is.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "out")]
     dry_run: bool,
+    /// Write the lesson with its new steps here instead (a lesson folder, or a .json file),
+    /// naming the same video, subtitles and scene; the lesson read stays as it was.
+    #[arg(long)]
+    out: Option<PathBuf>,
     /// The streams read: `all`, or `speech` (the narration or the video's sound and the
     /// subtitles, without the pictures: the paper's no-camera path).
     #[arg(long, value_enum, default_value_t = lesson_gen::Streams::All, conflicts_with = "features")]
@@ -623,46 +627,93 @@ pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
         }
         true
     })?;
-    let mut report = Vec::new();
+    let mut segments = Vec::new();
     for (i, steps) in generated {
-        match steps {
-            Some(steps) => {
-                lesson.lesson.segments[i].steps = lesson_gen::generated_entries(&steps, &by);
-                let text: Vec<String> = steps.iter().map(|s| s.to_string()).collect();
-                report.push(serde_json::json!({"segment": i, "kept": false, "steps": text}));
-            }
-            None => report.push(serde_json::json!({"segment": i, "kept": true, "steps": lesson.lesson.segments[i].steps.iter().map(|s| s.step.clone()).collect::<Vec<_>>()})),
+        let kept = steps.is_none();
+        if let Some(steps) = steps {
+            lesson.lesson.segments[i].steps = lesson_gen::generated_entries(&steps, &by);
         }
+        let steps = lesson.lesson.segments[i].steps.iter();
+        segments.push(GeneratedSegment {
+            segment: i,
+            kept,
+            steps: steps.map(|s| s.step.clone()).collect(),
+        });
     }
     progress.finish();
-    if !args.dry_run {
+    let read = lesson.path.clone();
+    if let Some(out) = &args.out {
+        let target = if out.extension().is_some_and(|e| e == "json") {
+            out.clone()
+        } else {
+            out.join(crate::lesson::LESSON_FILE)
+        };
+        if target.exists() {
+            anyhow::bail!(
+                "{}: a lesson is there already; choose another --out",
+                target.display()
+            );
+        }
+        lesson.relocate(&target);
+        let output = crate::fsutil::OutputDir::create(crate::paths::folder_of(&target))?;
+        lesson.save()?;
+        output.keep();
+        // Named on this command line: the files it shares with the lesson read are allowed.
+        crate::lesson::trust::allow_its_files(
+            crate::settings::default_settings_file().as_deref(),
+            &lesson,
+        );
+    } else if !args.dry_run {
         lesson.save()?;
     }
+    let report = GenerateReport {
+        lesson: lesson.path.clone(),
+        read: args.out.as_ref().map(|_| read),
+        model: by,
+        segments,
+        saved: !args.dry_run,
+    };
     if args.json {
-        return print_json(&serde_json::json!({
-            "lesson": lesson.path, "model": by, "segments": report, "saved": !args.dry_run
-        }));
+        return print_json(&report);
     }
-    for r in &report {
-        let steps: Vec<&str> = r["steps"]
-            .as_array()
-            .map(|a| a.iter().filter_map(|s| s.as_str()).collect())
-            .unwrap_or_default();
-        let how = if r["kept"] == true {
-            "kept"
-        } else {
-            "generated"
-        };
-        let n = r["segment"].as_u64().map_or(0, |n| n + 1);
-        println!("segment {n}: {how}: {}", steps.join(", "));
+    for s in &report.segments {
+        let how = if s.kept { "kept" } else { "generated" };
+        println!("segment {}: {how}: {}", s.segment + 1, s.steps.join(", "));
     }
-    if args.dry_run {
-        println!(
+    match (&report.read, args.dry_run) {
+        (_, true) => println!(
             "not saved (--dry-run): {} is as it was",
-            lesson.path.display()
-        );
-    } else {
-        println!("saved {}", lesson.path.display());
+            report.lesson.display()
+        ),
+        (Some(read), _) => println!(
+            "saved {} ({} is as it was)",
+            report.lesson.display(),
+            read.display()
+        ),
+        (None, false) => println!("saved {}", report.lesson.display()),
     }
     Ok(())
+}
+
+/// What `sous generate` did to one segment.
+#[derive(Debug, Serialize)]
+struct GeneratedSegment {
+    /// The segment's position (from 0).
+    segment: usize,
+    /// Its steps were a person's and were kept.
+    kept: bool,
+    steps: Vec<String>,
+}
+
+/// What `sous generate --json` prints.
+#[derive(Debug, Serialize)]
+struct GenerateReport {
+    /// The lesson written (or, with --dry-run, the one read).
+    lesson: PathBuf,
+    /// With --out: the lesson read, left as it was.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    read: Option<PathBuf>,
+    model: String,
+    segments: Vec<GeneratedSegment>,
+    saved: bool,
 }

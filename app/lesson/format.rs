@@ -628,6 +628,33 @@ impl LoadedLesson {
         Ok(kept)
     }
 
+    /// The lesson as it would be at `path`: the files it names (video, audio, subtitles, a
+    /// scene file) named relative to the new folder so they stay the same files (a bundled
+    /// scene's `sous:NAME` stays as it is), and no file there read yet (saving writes it).
+    pub fn relocate(&mut self, path: &Path) {
+        let old_dir = self.dir();
+        let new_dir = crate::paths::folder_of(path).to_path_buf();
+        let lesson = &mut self.lesson;
+        for p in [
+            &mut lesson.video,
+            &mut lesson.audio,
+            &mut lesson.subtitles,
+            &mut lesson.scene,
+        ] {
+            if let Some(rel) = p
+                .as_mut()
+                .filter(|r| crate::paths::bundled_scene_name(r).is_none())
+            {
+                let abs = old_dir.join(&*rel);
+                *rel = crate::paths::relative_to(&abs, &new_dir)
+                    .to_string_lossy()
+                    .replace('\\', "/");
+            }
+        }
+        self.path = path.to_path_buf();
+        self.on_disk = None;
+    }
+
     /// The folder the lesson's relative paths start from.
     pub fn dir(&self) -> PathBuf {
         crate::paths::folder_of(&self.path).to_path_buf()

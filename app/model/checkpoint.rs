@@ -116,8 +116,22 @@ pub fn load_for(
     device: &Device,
     vocab: &crate::steps::Vocabulary,
 ) -> Result<Model, CheckpointError> {
+    let started = std::time::Instant::now();
     let mut model = load(dir, device)?;
     model.vocab.attach_lexicon(vocab);
+    tracing::info!(
+        "model {} from {} ({}, {} action tokens{}), loaded in {:.0} ms",
+        model.id,
+        dir.display(),
+        model.config.name,
+        model.config.v_act,
+        if model.config.text_states.is_some() {
+            ", reads the pretrained text encoder"
+        } else {
+            ""
+        },
+        started.elapsed().as_secs_f64() * 1e3
+    );
     // A model that reads a pretrained text encoder gets the one installed; without it the
     // model loads, reading a subtitle says how to install it, and generating a lesson falls
     // back to the dictionary parser (`Model::missing_text_encoder`).

@@ -154,6 +154,18 @@ pub fn task_knowledge(
             "names no noun of the model's vocabulary",
         ));
     }
+    let mut named: Vec<&str> = Vec::new();
+    for c in &classes {
+        if !named.contains(&c.as_str()) {
+            named.push(c);
+        }
+    }
+    tracing::info!(
+        "task knowledge: {} nouns of {} may be generated ({})",
+        allowed.len(),
+        path.display(),
+        named.join(", ")
+    );
     Ok(allowed)
 }
 
@@ -361,12 +373,24 @@ pub fn generate_lesson(
     if !on_event(stage(0, "extracting features")) {
         return Ok(Ended::Cancelled);
     }
+    let started = std::time::Instant::now();
     let features = match (request.features, &fallback) {
         // The parser reads the subtitles alone.
         (_, Some(_)) => Vec::new(),
         (Some(dir), None) => load_feature_folder(dir)?,
         (None, None) => extract_stream_features(lesson, model, request.subtitles, request.streams)?,
     };
+    if !features.is_empty() {
+        tracing::info!(
+            "features of {} segments {} in {:.2} s",
+            features.len(),
+            match request.features {
+                Some(dir) => format!("read from {}", dir.display()),
+                None => format!("extracted ({:?} streams)", request.streams).to_lowercase(),
+            },
+            started.elapsed().as_secs_f64()
+        );
+    }
     if !features.is_empty() && features.len() != lesson.lesson.segments.len() {
         return Err(GenerateError::at(
             request.features.unwrap_or(&lesson.path),
@@ -433,6 +457,21 @@ pub fn generate_lesson(
                 },
             }
         };
+        match &event {
+            LessonEvent::Segment { steps, by, .. } => tracing::info!(
+                "segment {}: {} ({by})",
+                i + 1,
+                if steps.is_empty() {
+                    "no steps".to_string()
+                } else {
+                    crate::steps::format_steps(steps)
+                }
+            ),
+            LessonEvent::Kept { .. } => {
+                tracing::info!("segment {}: a person's steps, kept", i + 1)
+            }
+            _ => {}
+        }
         if !on_event(event) {
             return Ok(Ended::Cancelled);
         }

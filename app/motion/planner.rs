@@ -1468,6 +1468,13 @@ impl<'a> Planner<'a> {
             .map(|j| samples.iter().map(|s| s.q[j]).collect())
             .collect();
         let new = super::timing::parameterise(&old, &columns, &limits);
+        if let (Some(a), Some(b)) = (old.last(), new.last()) {
+            tracing::info!(
+                "time-parameterised to the joints' limits: {:.2} s of motion ({:+.2} s)",
+                b - new[0],
+                (b - new[0]) - (a - old[0])
+            );
+        }
         for (s, t) in samples.iter_mut().zip(new) {
             s.t = t;
         }

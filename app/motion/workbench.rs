@@ -59,6 +59,14 @@ impl Workbench {
         vocab: Arc<Vocabulary>,
     ) -> Result<Self, WorkbenchError> {
         let robot = load_robot(&scene, scene_path)?;
+        tracing::info!(
+            "workbench {}: {} objects, {} tasks; robot {} ({} joints it moves)",
+            scene_path.display(),
+            scene.objects.len(),
+            scene.tasks.len(),
+            robot.name,
+            robot.dof()
+        );
         Ok(Self {
             scene_path: scene_path.to_path_buf(),
             scene,
@@ -75,14 +83,24 @@ impl Workbench {
         start: Option<&Scene>,
         options: PlanOptions,
     ) -> Result<Plan, PlanError> {
-        plan_text(
+        let started = std::time::Instant::now();
+        let plan = plan_text(
             &self.robot,
             start.unwrap_or(&self.scene),
             &self.skills,
             &self.vocab,
             steps,
             options,
-        )
+        )?;
+        tracing::info!(
+            "planned {} steps ({} can be done) as {} skill calls, {} samples, in {:.0} ms",
+            plan.steps.len(),
+            plan.steps.iter().filter(|s| s.reason.is_none()).count(),
+            plan.skill_calls.len(),
+            plan.trajectory.len(),
+            started.elapsed().as_secs_f64() * 1e3
+        );
+        Ok(plan)
     }
 
     /// The name of the robot's root link (the frame its trajectories are in).

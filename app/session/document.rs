@@ -324,26 +324,9 @@ impl Document {
     /// Saves the lesson under a new path. Relative media paths are rewritten so that they
     /// still name the same files.
     pub fn save_as(&mut self, path: &Path) -> Result<Option<PathBuf>, LessonError> {
-        let old_dir = self.loaded.dir();
-        let new_dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
-        let rebase = |p: &mut Option<String>| {
-            // A bundled scene's name (`sous:kitchen`) is the same from every folder.
-            if let Some(rel) = p
-                .as_mut()
-                .filter(|r| crate::paths::bundled_scene_name(r).is_none())
-            {
-                let abs = old_dir.join(&*rel);
-                *rel = relative_to(&abs, &new_dir).to_string_lossy().into_owned();
-            }
-        };
-        let lesson = &mut self.loaded.lesson;
-        rebase(&mut lesson.video);
-        rebase(&mut lesson.audio);
-        rebase(&mut lesson.subtitles);
-        rebase(&mut lesson.scene);
-        let old = std::mem::replace(&mut self.loaded.path, path.to_path_buf());
+        let old = self.loaded.path.clone();
         // The file at the new path (if any) is what the user chose to replace.
-        self.loaded.on_disk = None;
+        self.loaded.relocate(path);
         let _ = std::fs::remove_file(autosave_path(&old));
         self.save()
     }
