@@ -718,3 +718,36 @@ fn the_scene_menu_chooses_the_bundled_kitchen_or_a_scene_file() {
         session(&h).notices.texts()
     );
 }
+
+#[test]
+fn quit_asks_about_unsaved_edits_and_about_names_the_version() {
+    let (_dir, lesson) = common::lesson_copy("cereal");
+    let mut h = open(&lesson);
+    // An edit: Ctrl+Q asks, as closing the window does.
+    h.state_mut().studio.session.apply(Command::Select(0));
+    h.key_press(Key::Backspace);
+    h.run_steps(1);
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Q);
+    h.run_steps(2);
+    assert_eq!(h.state().studio.closing, Closing::Asking);
+    h.get_by_label("Save the changes before closing?");
+    h.get_by_label("Cancel").click();
+    h.run_steps(2);
+    assert_eq!(h.state().studio.closing, Closing::No);
+    // Saved, File > Quit closes at once.
+    h.key_press_modifiers(Modifiers::COMMAND, Key::S);
+    h.run_steps(1);
+    h.get_by_label("File").click();
+    h.run_steps(2);
+    h.get_by_label("Quit  (Ctrl+Q)").click();
+    h.run_steps(2);
+    assert_eq!(h.state().studio.closing, Closing::Approved);
+    // Help > About: the version and where the manual is.
+    let mut h = open(&lesson);
+    h.get_by_label("Help").click();
+    h.run_steps(2);
+    h.get_by_label("About sous").click();
+    h.run_steps(2);
+    h.get_by_label(&format!("sous {}", env!("CARGO_PKG_VERSION")));
+    assert!(h.query_by_label_contains("man sous").is_some());
+}

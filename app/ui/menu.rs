@@ -56,6 +56,10 @@ pub fn menu_ui(session: &Session, view: &mut ViewOptions, ui: &mut egui::Ui, out
                     out.pick(Pick::ExportPlanRobot);
                 }
             });
+            ui.separator();
+            if ui.button("Quit  (Ctrl+Q)").clicked() {
+                view.quit = true;
+            }
         });
         ui.menu_button("Scene", |ui| scene_menu_ui(session, ui, out));
         ui.menu_button("Edit", |ui| {
@@ -135,6 +139,9 @@ pub fn menu_ui(session: &Session, view: &mut ViewOptions, ui: &mut egui::Ui, out
         ui.menu_button("Help", |ui| {
             if ui.button("Keyboard shortcuts  (F1)").clicked() {
                 view.show_help = true;
+            }
+            if ui.button("About sous").clicked() {
+                view.show_about = true;
             }
         });
     });

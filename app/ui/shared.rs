@@ -140,6 +140,10 @@ impl Outbox {
 pub struct ViewOptions {
     pub show_subtitles: bool,
     pub show_help: bool,
+    /// Help > About.
+    pub show_about: bool,
+    /// File > Quit was chosen (the studio asks about unsaved edits first).
+    pub quit: bool,
     /// Teacher mode: the right panel shows the teacher's tools and the timeline the cues.
     pub teacher_mode: bool,
 }
@@ -149,6 +153,8 @@ impl Default for ViewOptions {
         Self {
             show_subtitles: true,
             show_help: false,
+            show_about: false,
+            quit: false,
             teacher_mode: false,
         }
     }

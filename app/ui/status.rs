@@ -51,6 +51,44 @@ pub fn status_ui(session: &Session, ui: &mut egui::Ui) {
     });
 }
 
+/// Help > About: the version, what sous is, where its documentation and its bundled files
+/// are.
+pub fn about_ui(view: &mut ViewOptions, ctx: &egui::Context) {
+    let mut open = view.show_about;
+    egui::Window::new("About sous")
+        .open(&mut open)
+        .collapsible(false)
+        .resizable(false)
+        .anchor(egui::Align2::CENTER_CENTER, egui::Vec2::ZERO)
+        .show(ctx, |ui| {
+            ui.heading(format!("sous {}", env!("CARGO_PKG_VERSION")));
+            ui.label(env!("CARGO_PKG_DESCRIPTION"));
+            ui.add_space(6.0);
+            egui::Grid::new("about").num_columns(2).show(ui, |ui| {
+                ui.strong("Manual");
+                ui.label("`man sous` (scripts/install installs it), `sous --help`, `sous COMMAND --help`");
+                ui.end_row();
+                ui.strong("Documentation");
+                ui.label("README.md and docs/ in the source (lesson format, robots, model, results)");
+                ui.end_row();
+                if let Ok(bundle) = crate::bundle::get() {
+                    ui.strong("Sample lessons");
+                    ui.label(bundle.assets.join("lessons").display().to_string());
+                    ui.end_row();
+                    ui.strong("Bundled model");
+                    ui.label(bundle.model.display().to_string());
+                    ui.end_row();
+                }
+                ui.strong("Licence");
+                ui.label(
+                    "MIT; the EPIC-KITCHENS-100 class lists CC BY-NC 4.0 (assets/vocab/epic100)",
+                );
+                ui.end_row();
+            });
+        });
+    view.show_about = open;
+}
+
 /// The keyboard shortcuts (F1).
 pub fn help_ui(view: &mut ViewOptions, ctx: &egui::Context) {
     let mut open = view.show_help;
@@ -108,6 +146,7 @@ pub const SHORTCUTS: &[(&str, &str)] = &[
     ),
     ("Ctrl+Z / Ctrl+Shift+Z", "undo / redo"),
     ("Ctrl+S", "save"),
+    ("Ctrl+Q", "quit (asks first about unsaved edits)"),
     ("F1", "this help"),
 ];
 

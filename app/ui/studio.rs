@@ -387,6 +387,20 @@ impl Studio {
         }
     }
 
+    /// File > Quit and Ctrl+Q: with unsaved edits it asks first (save, discard or cancel),
+    /// as closing the window does; otherwise the window closes.
+    fn quit(&mut self, ctx: &egui::Context) {
+        if self.closing != Closing::No {
+            return;
+        }
+        if self.session.doc.is_dirty() {
+            self.closing = Closing::Asking;
+        } else {
+            self.closing = Closing::Approved;
+            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+        }
+    }
+
     /// Closing the window with unsaved edits asks first: save, discard or cancel.
     fn close_requests(&mut self, ctx: &egui::Context) {
         if ctx.input(|i| i.viewport().close_requested())
@@ -425,6 +439,10 @@ impl Studio {
         let undo = KeyboardShortcut::new(Modifiers::COMMAND, Key::Z);
         let redo = KeyboardShortcut::new(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z);
         let save = KeyboardShortcut::new(Modifiers::COMMAND, Key::S);
+        let quit = KeyboardShortcut::new(Modifiers::COMMAND, Key::Q);
+        if ctx.input_mut(|i| i.consume_shortcut(&quit)) {
+            self.view.quit = true;
+        }
         // The longer shortcut first: Ctrl+Shift+Z also matches Ctrl+Z.
         if ctx.input_mut(|i| i.consume_shortcut(&redo)) {
             out.push(Command::Redo);
@@ -607,10 +625,16 @@ impl Studio {
         if self.view.show_help {
             help_ui(&mut self.view, &ctx);
         }
+        if self.view.show_about {
+            super::status::about_ui(&mut self.view, &ctx);
+        }
         fine_tune_ui(session, &ctx, &mut out);
         locate_ui(session, &mut self.locate, &ctx, &mut out);
         outside_ui(session, &ctx, &mut out);
         self.builtin_dialog_ui(&ctx, &mut out);
+        if std::mem::take(&mut self.view.quit) {
+            self.quit(&ctx);
+        }
         self.close_requests(&ctx);
         if let Some(e) = self.preview.renderer_error.take() {
             self.session.notices.error(e);
