@@ -72,9 +72,10 @@ fn the_sample_lesson_opens_with_its_segments_steps_and_the_arm_preview() {
     h.get_by_label(
         "No model loaded: Generate needs one (`sous studio --model DIR`, a `sous train` output)",
     );
-    // The message's ✖ is the one in the central area (the steps panel has its own).
+    // The message's ✖ is the lowest on screen (the toasts are over the lower right of the
+    // central area; the steps panel has its own at the top).
     h.get_all_by_label("✖")
-        .min_by(|a, b| a.rect().top().total_cmp(&b.rect().top()))
+        .max_by(|a, b| a.rect().bottom().total_cmp(&b.rect().bottom()))
         .unwrap()
         .click();
     h.run_steps(2);

@@ -40,6 +40,11 @@ use crate::model::lesson_gen::{Ended, Keep, Streams};
 use crate::motion::workbench::Workbench;
 use crate::steps::Vocabulary;
 
+/// The message that offers an earlier session's unsaved edits; it goes once they are
+/// restored or discarded.
+pub const RESTORE_OFFER: &str =
+    "This lesson has unsaved edits from an earlier session: restore or discard them (top right)";
+
 /// What the studio is opened with.
 #[derive(Debug, Clone)]
 pub struct StudioOptions {
@@ -212,26 +217,24 @@ impl Session {
     }
 
     /// Opens a lesson that was read (its files' places checked or allowed).
+    ///
+    /// (The offer of an earlier session's edits is [`RESTORE_OFFER`].)
     fn open_loaded(&mut self, loaded: LoadedLesson) {
-        self.pending_restore = match pending_autosave(
-            &loaded,
-            self.options.settings_file.as_deref(),
-        ) {
-            Some(Ok(lesson)) => {
-                // The path is in the status bar; the message stays the same wherever the
-                // lesson lives.
-                self.notices.warn(
-                    "This lesson has unsaved edits from an earlier session: restore or discard them (top right)",
-                );
-                Some(lesson)
-            }
-            Some(Err(e)) => {
-                self.notices
-                    .warn(format!("an autosave was found but cannot be read: {e}"));
-                None
-            }
-            None => None,
-        };
+        self.pending_restore =
+            match pending_autosave(&loaded, self.options.settings_file.as_deref()) {
+                Some(Ok(lesson)) => {
+                    // The path is in the status bar; the message stays the same wherever the
+                    // lesson lives.
+                    self.notices.warn(RESTORE_OFFER);
+                    Some(lesson)
+                }
+                Some(Err(e)) => {
+                    self.notices
+                        .warn(format!("an autosave was found but cannot be read: {e}"));
+                    None
+                }
+                None => None,
+            };
         self.recent.add(&loaded.path);
         self.open_error = None;
         self.set_document(Document::new(loaded));
@@ -572,7 +575,11 @@ impl Session {
     /// the lesson.
     pub fn apply(&mut self, command: Command) {
         match command {
-            Command::Open(path) => self.open_path(&path),
+            Command::Open(path) => {
+                // Messages belong to their lesson.
+                self.notices.clear();
+                self.open_path(&path);
+            }
             Command::Save => self.save(),
             Command::SaveAs(path) => self.save_as(&path),
             Command::NewLesson { video, folder } => self.new_lesson(&video, &folder),
@@ -587,11 +594,15 @@ impl Session {
             Command::RestoreAutosave => {
                 if let Some(restore) = self.pending_restore.take() {
                     self.doc.restore(restore);
+                    self.notices.remove(RESTORE_OFFER);
+                    self.notices
+                        .info("Restored the unsaved edits (Ctrl+Z undoes it)");
                 }
             }
             Command::DiscardAutosave => {
                 if self.pending_restore.take().is_some() {
                     self.doc.discard_autosave();
+                    self.notices.remove(RESTORE_OFFER);
                 }
             }
             Command::Undo => self.undo(),
@@ -743,6 +754,7 @@ impl Session {
         }
         self.clock.tick(dt);
         self.rehearsal.tick(dt);
+        self.notices.tick(dt);
         self.request_preview();
     }
 

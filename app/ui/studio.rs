@@ -607,8 +607,7 @@ impl Studio {
                 }
             });
         let show_subtitles = self.view.show_subtitles;
-        egui::CentralPanel::default().show(ui, |ui| {
-            notices_ui(&session.notices, ui, &mut out);
+        let central = egui::CentralPanel::default().show(ui, |ui| {
             let avail = ui.available_size();
             ui.columns(2, |cols| {
                 player_ui(
@@ -622,6 +621,7 @@ impl Studio {
                 preview_ui(session, &mut self.preview, &mut cols[1], avail.y, &mut out);
             });
         });
+        notices_ui(&session.notices, central.response.rect, &ctx, &mut out);
         if self.view.show_help {
             help_ui(&mut self.view, &ctx);
         }
