@@ -66,6 +66,28 @@ fn the_sample_lesson_opens_with_its_segments_steps_and_the_arm_preview() {
     assert_eq!(plan.steps.len(), 2);
     assert!(s.rehearsal.sim.is_some(), "and simulated");
     h.get_by_label("Segment 1 of 3");
+    // The verdict says what it is of, and why a step fails is under that step.
+    let verdict = s
+        .rehearsal
+        .verdict(s.doc.lesson(), s.selected, 0, 1)
+        .unwrap();
+    assert_eq!(verdict.light, sous::session::rehearsal::Light::Failed);
+    let why = verdict.reason.clone().unwrap();
+    assert!(
+        h.query_by_label_contains("segment 1 of 3 fails in simulation")
+            .is_some()
+    );
+    assert!(
+        h.query_by_label(&format!("✖ {why}")).is_some(),
+        "the reason under 'put bowl top': {why}"
+    );
+    assert_eq!(
+        s.rehearsal
+            .verdict(s.doc.lesson(), s.selected, 0, 0)
+            .unwrap()
+            .light,
+        sous::session::rehearsal::Light::Ok
+    );
     assert!(s_video_none(&h));
     // The message about the missing model is dismissible.
     let before = studio(&h).notices.items().len();

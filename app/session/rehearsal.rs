@@ -290,6 +290,65 @@ impl Rehearsal {
     }
 }
 
+/// How one step of a segment fares in the preview.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepVerdict {
+    pub light: Light,
+    /// Why it failed, in words.
+    pub reason: Option<String>,
+    /// It failed after an earlier step of the same plan did (which may be why): that step's
+    /// text.
+    pub after: Option<String>,
+}
+
+impl Rehearsal {
+    /// How step `k` of segment `segment` fares in the preview, when the preview's plan holds
+    /// it: the selected segment's plan in segment scope, the whole lesson's in lesson scope.
+    /// `None` while it is not planned (or the plan is of other steps).
+    pub fn verdict(
+        &self,
+        lesson: &crate::lesson::Lesson,
+        selected: Option<usize>,
+        segment: usize,
+        k: usize,
+    ) -> Option<StepVerdict> {
+        let plan = self.plan.as_ref()?;
+        let offset = match self.scope {
+            Scope::Segment if selected == Some(segment) => 0,
+            Scope::Segment => return None,
+            Scope::Lesson => lesson.segments[..segment.min(lesson.segments.len())]
+                .iter()
+                .map(|s| s.steps.len())
+                .sum(),
+        };
+        let entry = lesson.segments.get(segment)?.steps.get(k)?;
+        let at = offset + k;
+        let same = |a: &str, b: &str| a.split_whitespace().eq(b.split_whitespace());
+        if !plan
+            .steps
+            .get(at)
+            .is_some_and(|s| same(&s.step, &entry.step))
+        {
+            return None;
+        }
+        let lights = self.lights();
+        let (_, light, reason) = lights.get(at)?.clone();
+        let after = (light == Light::Failed)
+            .then(|| {
+                lights[..at]
+                    .iter()
+                    .find(|(_, l, _)| *l == Light::Failed)
+                    .map(|(s, _, _)| s.clone())
+            })
+            .flatten();
+        Some(StepVerdict {
+            light,
+            reason,
+            after,
+        })
+    }
+}
+
 /// The grasp frame's world position along a plan, every 50 ms.
 fn trail(workbench: &Workbench, plan: &Plan) -> Vec<(f64, [f64; 3])> {
     let Some(link) = workbench.robot.link(&workbench.scene.robot.grasp_frame) else {

@@ -297,7 +297,7 @@ pub fn preview_ui(
     let Some(wb) = session.workbench.as_ref() else {
         ui.label(
             RichText::new(
-                "No scene: the lesson names no workbench, so there is nothing to preview.",
+                "No scene: the lesson names no workbench, so there is nothing to preview. Choose one in the Scene menu.",
             )
             .weak(),
         );
@@ -393,10 +393,26 @@ pub fn preview_ui(
         });
     }
     if let Some(report) = &p.sim {
+        // What the verdict is of: the selected segment, or the whole lesson's task.
+        let what = match (p.scope, session.selected) {
+            (Scope::Segment, Some(i)) => format!(
+                "segment {} of {}",
+                i + 1,
+                session.doc.lesson().segments.len()
+            ),
+            (Scope::Segment, None) => "the segment".to_string(),
+            (Scope::Lesson, _) => "the task".to_string(),
+        };
         let (text, color) = if report.success {
-            ("task succeeded in simulation", light_color(Light::Ok))
+            (
+                format!("{what} succeeds in simulation"),
+                light_color(Light::Ok),
+            )
         } else {
-            ("task failed in simulation", light_color(Light::Failed))
+            (
+                format!("{what} fails in simulation"),
+                light_color(Light::Failed),
+            )
         };
         ui.label(RichText::new(text).color(color).strong());
         for g in report.goals.iter().filter(|g| !g.success) {

@@ -286,6 +286,24 @@ pub fn steps_ui(session: &Session, ui: &mut egui::Ui, out: &mut Outbox) {
                         delete = Some(k);
                     }
                 });
+                // Why the step fails in the preview, under it.
+                if let Some(v) =
+                    session
+                        .rehearsal
+                        .verdict(session.doc.lesson(), session.selected, si, k)
+                    && v.light == crate::session::rehearsal::Light::Failed
+                {
+                    let why = v.reason.as_deref().unwrap_or("failed in simulation");
+                    let text = match &v.after {
+                        Some(earlier) => format!("⚠ fails after '{earlier}' failed: {why}"),
+                        None => format!("✖ {why}"),
+                    };
+                    ui.label(RichText::new(text).small().color(if v.after.is_some() {
+                        ui.visuals().warn_fg_color
+                    } else {
+                        ui.visuals().error_fg_color
+                    }));
+                }
                 if let Some(from) = row.response.dnd_release_payload::<usize>() {
                     let to = if *from < k { k + 1 } else { k };
                     moved = Some((*from, to));
