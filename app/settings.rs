@@ -19,6 +19,24 @@ pub struct Settings {
     /// Files outside a lesson's folder that the user allowed it to name, by lesson file
     /// (all paths canonical; see `lesson::trust`).
     pub outside_allowed: BTreeMap<PathBuf, BTreeSet<PathBuf>>,
+    /// The name a person's step changes are signed with (`by` in the lesson); default their
+    /// login name.
+    pub author: Option<String>,
+}
+
+/// Who a person's changes are signed with: `author` from the settings, else the login name
+/// (`USER`, `LOGNAME`, `USERNAME`), else "unknown".
+pub fn author_name(settings: &Settings) -> String {
+    settings
+        .author
+        .clone()
+        .filter(|a| !a.trim().is_empty())
+        .or_else(|| {
+            ["USER", "LOGNAME", "USERNAME"]
+                .iter()
+                .find_map(|k| std::env::var(k).ok().filter(|v| !v.trim().is_empty()))
+        })
+        .unwrap_or_else(|| "unknown".to_string())
 }
 
 /// The default place: `$XDG_CONFIG_HOME/sous/settings.json` (or the platform's equivalent).

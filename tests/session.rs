@@ -353,6 +353,35 @@ fn typed_steps_keep_the_entries_that_stay_and_mark_what_changed() {
             ("put milk".to_string(), Provenance::Generated),
         ]
     );
+    // Who changed a step and when: the person's new step is signed, the steps that stayed
+    // are as they were (a generated step, never touched, has no signature).
+    let entries = &s.doc.lesson().segments[2].steps;
+    let login = ["USER", "LOGNAME", "USERNAME"]
+        .iter()
+        .find_map(|k| std::env::var(k).ok().filter(|v| !v.trim().is_empty()))
+        .unwrap_or_else(|| "unknown".into());
+    assert_eq!(entries[0].by.as_deref(), Some(login.as_str()));
+    let at = entries[0].at.as_deref().unwrap();
+    assert!(
+        chrono::DateTime::parse_from_rfc3339(at).is_ok() && at.ends_with('Z'),
+        "{at}"
+    );
+    assert_eq!(
+        (entries[1].by.as_deref(), entries[1].at.as_deref()),
+        (None, None)
+    );
+    // Saved, the lesson is of the format that holds them; the test lesson was of the one
+    // before, which still loads.
+    let before = std::fs::read_to_string(lesson.join("lesson.json")).unwrap();
+    assert!(before.contains("\"sous.lesson/1\""));
+    s.apply(Command::Save);
+    let saved = std::fs::read_to_string(lesson.join("lesson.json")).unwrap();
+    assert!(saved.contains("\"format\": \"sous.lesson/2\""), "{saved}");
+    let again = LoadedLesson::load(&lesson).unwrap();
+    assert_eq!(
+        again.lesson.segments[2].steps[0].by.as_deref(),
+        Some(login.as_str())
+    );
 }
 
 #[test]

@@ -113,20 +113,16 @@ pub fn segments_from_rows(rows: &[&EpicRow]) -> Vec<Segment> {
                     subtitle: s.subtitle.clone(),
                 });
                 let provenance = provenance(&s.provenance);
-                segment.steps.push(StepEntry {
-                    step: r.action.clone(),
+                segment.steps.push(StepEntry::new(
+                    r.action.clone(),
                     provenance,
-                    model: s.model.clone().filter(|_| provenance != Provenance::Manual),
-                });
+                    s.model.clone().filter(|_| provenance != Provenance::Manual),
+                ));
             }
             None => single.push(Segment {
                 start_secs: r.start_secs,
                 end_secs: r.stop_secs.max(r.start_secs),
-                steps: vec![StepEntry {
-                    step: r.action.clone(),
-                    provenance: Provenance::Manual,
-                    model: None,
-                }],
+                steps: vec![StepEntry::new(r.action.clone(), Provenance::Manual, None)],
                 caption: None,
                 subtitle: Some(r.narration.clone()).filter(|n| !n.trim().is_empty()),
             }),
@@ -156,11 +152,7 @@ pub fn segments_from_clips(clips: &[&Clip]) -> Vec<Segment> {
                     a.split(',')
                         .map(str::trim)
                         .filter(|s| !s.is_empty())
-                        .map(|s| StepEntry {
-                            step: s.to_string(),
-                            provenance: Provenance::Manual,
-                            model: None,
-                        })
+                        .map(|s| StepEntry::new(s.to_string(), Provenance::Manual, None))
                         .collect()
                 })
                 .unwrap_or_default(),

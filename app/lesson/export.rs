@@ -302,11 +302,11 @@ mod tests {
         lesson.segments.push(Segment {
             start_secs: 1.0,
             end_secs: 2.5,
-            steps: vec![StepEntry {
-                step: "pour milk bowl".into(),
-                provenance: Provenance::Edited,
-                model: Some("m".into()),
-            }],
+            steps: vec![StepEntry::new(
+                "pour milk bowl".into(),
+                Provenance::Edited,
+                Some("m".into()),
+            )],
             caption: None,
             subtitle: None,
         });

@@ -9,8 +9,12 @@ use crate::fsutil::{AtomicOptions, FileError, parse_json, read_text, write_atomi
 use crate::media::subtitles::{self, SubtitleError, SubtitleTrack};
 use crate::steps::{Step, StepError, Vocabulary, format_steps, parse_steps};
 
-/// The `format` value of lessons this version reads and writes.
-pub const LESSON_FORMAT: &str = "sous.lesson/1";
+/// The `format` value of lessons this version writes: `sous.lesson/2` adds who changed a
+/// step and when (`by`, `at`).
+pub const LESSON_FORMAT: &str = "sous.lesson/2";
+/// The formats this version reads; a lesson of an earlier one is written as
+/// [`LESSON_FORMAT`] when it is saved.
+pub const LESSON_FORMATS_READ: [&str; 2] = ["sous.lesson/1", LESSON_FORMAT];
 /// The file name of a lesson inside its folder.
 pub const LESSON_FILE: &str = "lesson.json";
 
@@ -90,17 +94,43 @@ pub struct StepEntry {
     /// The model that generated the step (required for generated and edited steps).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub model: Option<String>,
+    /// Who last changed the step: the person (their name in the preferences, else their
+    /// login); for a generated step, none (the model says).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub by: Option<String>,
+    /// When the step was last written or changed (RFC 3339, UTC).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub at: Option<String>,
 }
 
 impl StepEntry {
     /// A step written by a person.
     pub fn manual(step: &Step) -> Self {
+        Self::new(step.to_string(), Provenance::Manual, None)
+    }
+
+    /// A step of `provenance` (by `model` for generated and edited ones), not yet stamped.
+    pub fn new(step: String, provenance: Provenance, model: Option<String>) -> Self {
         Self {
-            step: step.to_string(),
-            provenance: Provenance::Manual,
-            model: None,
+            step,
+            provenance,
+            model,
+            by: None,
+            at: None,
         }
     }
+
+    /// Records that `who` (a person; `None` for a model) changed the step now.
+    pub fn stamped(mut self, who: Option<&str>) -> Self {
+        self.by = who.map(str::to_string);
+        self.at = Some(now_rfc3339());
+        self
+    }
+}
+
+/// The time now as RFC 3339 in UTC, to the second (`2026-12-24T21:30:00Z`).
+pub fn now_rfc3339() -> String {
+    chrono::Utc::now().to_rfc3339_opts(chrono::SecondsFormat::Secs, true)
 }
 
 /// Who wrote a step.
@@ -269,8 +299,10 @@ impl Lesson {
             json_path,
             message,
         };
-        let lesson: Lesson = parse_json(text).map_err(|e| invalid(e.json_path, e.message))?;
+        let mut lesson: Lesson = parse_json(text).map_err(|e| invalid(e.json_path, e.message))?;
         lesson.check_structure(path)?;
+        // An earlier format is read as this one (written so when it is saved).
+        lesson.format = LESSON_FORMAT.to_string();
         Ok(lesson)
     }
 
@@ -280,12 +312,13 @@ impl Lesson {
             json_path,
             message,
         };
-        if self.format != LESSON_FORMAT {
+        if !LESSON_FORMATS_READ.contains(&self.format.as_str()) {
             return Err(invalid(
                 "format".into(),
                 format!(
-                    "unsupported lesson format '{}' (this version of sous reads '{LESSON_FORMAT}')",
-                    self.format
+                    "unsupported lesson format '{}' (this version of sous reads {})",
+                    self.format,
+                    LESSON_FORMATS_READ.map(|f| format!("'{f}'")).join(" and ")
                 ),
             ));
         }

@@ -1,4 +1,4 @@
-//! Lesson files (`sous.lesson/1`): a video with its segments and their steps.
+//! Lesson files (`sous.lesson/2`, and `/1`): a video with its segments and their steps.
 //!
 //! The format is documented in docs/lesson-format.md.
 

@@ -247,11 +247,7 @@ pub fn model_example(
 pub fn generated_entries(steps: &[Step], by: &str) -> Vec<StepEntry> {
     steps
         .iter()
-        .map(|s| StepEntry {
-            step: s.to_string(),
-            provenance: Provenance::Generated,
-            model: Some(by.to_string()),
-        })
+        .map(|s| StepEntry::new(s.to_string(), Provenance::Generated, Some(by.to_string())))
         .collect()
 }
 

@@ -383,6 +383,13 @@ impl Session {
         }
     }
 
+    /// Who this session's changes are signed with (the settings' `author`, else the login).
+    pub fn author(&self) -> String {
+        crate::settings::author_name(&crate::settings::Settings::load(
+            self.options.settings_file.as_deref(),
+        ))
+    }
+
     /// Sets the steps of a segment from the editor; a generated step that is changed
     /// becomes `edited` (the same step retyped, however it is spelled, changes nothing).
     pub fn set_step(&mut self, segment: usize, index: usize, text: String) {
@@ -396,6 +403,7 @@ impl Session {
         if unchanged {
             return;
         }
+        let who = self.author();
         self.edit("edit step", |l| {
             if let Some(e) = l
                 .segments
@@ -406,6 +414,7 @@ impl Session {
                 if e.provenance == Provenance::Generated {
                     e.provenance = Provenance::Edited;
                 }
+                *e = e.clone().stamped(Some(&who));
             }
         });
     }
@@ -446,21 +455,14 @@ impl Session {
             let replaced = old.get(k).filter(|e| {
                 !used[k] && matches!(e.provenance, Provenance::Generated | Provenance::Edited)
             });
-            entries[k] = Some(match replaced {
+            let entry = match replaced {
                 Some(e) => {
                     used[k] = true;
-                    StepEntry {
-                        step: text,
-                        provenance: Provenance::Edited,
-                        model: e.model.clone(),
-                    }
+                    StepEntry::new(text, Provenance::Edited, e.model.clone())
                 }
-                None => StepEntry {
-                    step: text,
-                    provenance: Provenance::Manual,
-                    model: None,
-                },
-            });
+                None => StepEntry::new(text, Provenance::Manual, None),
+            };
+            entries[k] = Some(entry.stamped(Some(&self.author())));
         }
         let entries: Vec<StepEntry> = entries.into_iter().flatten().collect();
         if entries == old {
@@ -470,13 +472,12 @@ impl Session {
     }
 
     pub fn add_step(&mut self, segment: usize, text: &str) {
+        let who = self.author();
         self.edit("add step", |l| {
             if let Some(s) = l.segments.get_mut(segment) {
-                s.steps.push(StepEntry {
-                    step: text.to_string(),
-                    provenance: Provenance::Manual,
-                    model: None,
-                });
+                s.steps.push(
+                    StepEntry::new(text.to_string(), Provenance::Manual, None).stamped(Some(&who)),
+                );
             }
         });
     }

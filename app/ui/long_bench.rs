@@ -86,11 +86,7 @@ pub fn write_long_lesson(video: &Path, segments: usize) -> anyhow::Result<PathBu
         "{segments} segments over {:.0} s",
         probe.duration_secs
     ));
-    let step = |s: &str| StepEntry {
-        step: s.into(),
-        provenance: Provenance::Manual,
-        model: None,
-    };
+    let step = |s: &str| StepEntry::new(s.into(), Provenance::Manual, None);
     lesson.segments = (0..segments)
         .map(|k| Segment {
             start_secs: k as f64 * every,
