@@ -1008,11 +1008,11 @@ fn an_epic_csv_export_imports_back_to_the_same_lesson() {
     let mut cereal = lesson_of(&root().join("assets/lessons/cereal"));
     (cereal.video, cereal.subtitles, cereal.scene) = (None, None, None);
     cereal.segments[0].caption = Some("the bowl goes on the mat".into());
-    cereal.segments[1].steps.push(sous::lesson::StepEntry {
-        step: "open cupboard".into(),
-        provenance: sous::lesson::Provenance::Manual,
-        model: None,
-    });
+    cereal.segments[1].steps.push(sous::lesson::StepEntry::new(
+        "open cupboard".into(),
+        sous::lesson::Provenance::Manual,
+        None,
+    ));
     let own = dir.path().join("own");
     std::fs::create_dir(&own).unwrap();
     let mut saved = sous::lesson::LoadedLesson::new(own.join("lesson.json"), cereal.clone());

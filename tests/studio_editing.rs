@@ -32,11 +32,7 @@ fn spans(h: &Harness<'static, StudioApp>) -> Vec<(f64, f64)> {
 }
 
 fn step(text: &str) -> StepEntry {
-    StepEntry {
-        step: text.into(),
-        provenance: Provenance::Manual,
-        model: None,
-    }
+    StepEntry::new(text.into(), Provenance::Manual, None)
 }
 
 /// A lesson of an hour: `n` segments of 4 s, one every 3600/n s, two steps each, in the
