@@ -269,7 +269,7 @@ fn skill_durations_and_demo_sizes_are_bounded() {
             "--out",
             &s(&out),
         ]),
-        &["steps the robot cannot do: 0 'take bowl'"],
+        &["steps the robot cannot do: 1. 'take bowl'"],
         dir.path(),
     );
     let plan = fs::read_to_string(&out).unwrap();

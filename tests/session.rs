@@ -437,3 +437,48 @@ fn dropped_files_are_taken_by_what_they_are() {
     std::fs::write(dir.path().join("lesson.json"), "{}").unwrap();
     assert_eq!(dropped_kind(dir.path()), Some(Dropped::Lesson));
 }
+
+#[test]
+fn the_plan_for_the_robot_is_the_whole_lessons_unless_a_segment_is_picked() {
+    let dir = tempfile::tempdir().unwrap();
+    let lesson = dir.path().join("cereal");
+    common::copy_dir(&common::root().join("assets/lessons/cereal"), &lesson);
+    let mut s = session(&lesson);
+    s.apply(Command::Select(0));
+    s.wait_background();
+    let whole = dir.path().join("whole");
+    let one = dir.path().join("one");
+    s.apply(Command::ExportPlan(
+        whole.clone(),
+        sous::session::PlanFormat::Robot,
+    ));
+    s.apply(Command::ExportPlan(
+        one.clone(),
+        sous::session::PlanFormat::RobotSegment,
+    ));
+    let seconds = |dir: &Path| {
+        let v: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join("joint_trajectory.json")).unwrap(),
+        )
+        .unwrap();
+        v["message"]["points"].as_array().unwrap().last().unwrap()["time_from_start"]["sec"]
+            .as_i64()
+            .unwrap()
+    };
+    // The cereal lesson's three segments, about 46 s; its first segment, the bowl, 5-10 s.
+    assert!(seconds(&whole) > 40, "{}", seconds(&whole));
+    assert!(seconds(&one) < 15, "{}", seconds(&one));
+    assert!(has_message(&s, Level::Info, "the plan of the whole lesson"));
+    assert!(has_message(&s, Level::Info, "the plan of segment 1 of 3"));
+    // The segment's export asks for the segment's preview.
+    s.apply(Command::SetScope(Scope::Lesson));
+    s.apply(Command::ExportPlan(
+        dir.path().join("none"),
+        sous::session::PlanFormat::RobotSegment,
+    ));
+    assert!(has_message(
+        &s,
+        Level::Error,
+        "there is no segment plan to export"
+    ));
+}

@@ -495,16 +495,21 @@ fn the_file_menu_exports_steps_and_the_plan_and_imports_epic_segments() {
         (Pick::ExportStepsJson, json.clone()),
         (Pick::ExportPlanCsv, plan.clone()),
         (Pick::ExportPlanRobot, dir.path().join("robot")),
+        (Pick::ExportSegmentRobot, dir.path().join("segment")),
         (Pick::ImportEpic, epic.clone()),
     ]));
     let mut studio_ = Studio::new(options(&lesson, None));
     studio_.picker = picker(answers.clone());
     let mut h = harness(studio_);
+    // The preview plans the first segment; the segment's export waits for it.
+    h.state_mut().studio.wait_background();
+    h.run_steps(2);
     for item in [
         "Steps as CSV (EPIC columns)…",
         "Steps as JSON…",
-        "Plan: joint trajectory CSV…",
-        "Plan for the robot (ROS 2, MCAP)…",
+        "Plan of the lesson: joint trajectory CSV…",
+        "Plan of the lesson for the robot (ROS 2, MCAP)…",
+        "Plan of segment 1 only, for the robot…",
     ] {
         h.get_by_label("File").click();
         h.run_steps(2);
@@ -559,6 +564,31 @@ fn the_file_menu_exports_steps_and_the_plan_and_imports_epic_segments() {
     assert_eq!(ros["message"]["joint_names"][0], "joint1");
     assert!(
         robot.join("trajectory.mcap").is_file() && robot.join("joint_trajectory.yaml").is_file()
+    );
+    // The lesson's export is the whole lesson (all its steps planned: here its second step
+    // fails and the arm, holding the bowl, does nothing after it, so the two are as long),
+    // the segment's only its own; each message says which.
+    let points = |dir: &Path| {
+        let v: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join("joint_trajectory.json")).unwrap(),
+        )
+        .unwrap();
+        v["message"]["points"].as_array().unwrap().len()
+    };
+    let segment = dir.path().join("segment");
+    assert!(points(&robot) >= points(&segment));
+    let texts = studio(&h).notices.texts();
+    assert!(
+        texts
+            .iter()
+            .any(|t| t.contains("the plan of the whole lesson")),
+        "{texts:?}"
+    );
+    assert!(
+        texts
+            .iter()
+            .any(|t| t.contains("the plan of segment 1 of 3")),
+        "{texts:?}"
     );
     h.get_by_label("File").click();
     h.run_steps(2);

@@ -160,11 +160,12 @@ pub fn run(args: PlanArgs) -> anyhow::Result<()> {
             .steps
             .iter()
             .filter(|s| !s.ok)
-            .map(|s| format!("{} '{}'", s.index, s.step))
+            .map(|s| format!("{}. '{}'", s.index + 1, s.step))
             .collect();
+        let from = args.lesson.as_deref().unwrap_or(scene_path);
         anyhow::bail!(
             "{}: steps the robot cannot do: {} (see {})",
-            scene_path.display(),
+            from.display(),
             failed.join(", "),
             args.out.display()
         );

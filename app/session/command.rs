@@ -22,6 +22,8 @@ pub enum PlanFormat {
     Csv,
     /// A folder for the robot: ROS 2 JointTrajectory (YAML, JSON), MCAP and CSV.
     Robot,
+    /// The same folder, of the selected segment's plan only (as the preview plays it).
+    RobotSegment,
 }
 
 /// A span on the timeline whose edges can be dragged.

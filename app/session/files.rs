@@ -228,40 +228,68 @@ impl Session {
         self.write_export(path, text);
     }
 
+    /// The joint trajectory of the whole lesson as CSV.
     pub fn export_plan(&mut self, path: &Path) {
-        let text = match &self.rehearsal.plan {
-            Some(plan) => Ok(plan.to_csv()),
-            None => Err("there is no plan to export: the preview has not planned any steps".into()),
-        };
+        let text = self.lesson_plan().map(|p| p.to_csv());
         self.write_export(path, text);
     }
 
-    /// The preview's plan for the robot: `trajectory.csv`, `joint_trajectory.yaml` and
-    /// `.json` (trajectory_msgs/msg/JointTrajectory) and `trajectory.mcap`, in `dir`.
-    pub fn export_plan_for_robot(&mut self, dir: &Path) {
-        let Some(plan) = &self.rehearsal.plan else {
-            self.notices.error(format!(
-                "{}: not exported: there is no plan to export: the preview has not planned any steps",
-                dir.display()
-            ));
-            return;
+    /// The plan of the whole lesson, from the kitchen as the scene has it (as `sous plan
+    /// --lesson` makes it): what an export holds unless the user picks one segment.
+    fn lesson_plan(&self) -> Result<crate::motion::planner::Plan, String> {
+        let wb = self.workbench.as_ref().ok_or_else(|| {
+            "there is no plan to export: the lesson names no scene (choose one in the Scene menu)"
+                .to_string()
+        })?;
+        let steps: Vec<String> = (self.doc.lesson().segments.iter())
+            .map(crate::lesson::Segment::steps_text)
+            .filter(|s| !s.is_empty())
+            .collect();
+        if steps.is_empty() {
+            return Err("there is no plan to export: the lesson has no steps".into());
+        }
+        wb.plan(&steps.join(", "), None, Default::default())
+            .map_err(|e| format!("the lesson cannot be planned: {e}"))
+    }
+
+    /// A plan for the robot: `trajectory.csv`, `joint_trajectory.yaml` and `.json`
+    /// (trajectory_msgs/msg/JointTrajectory) and `trajectory.mcap`, in `dir`: of the whole
+    /// lesson, or with `segment` of the selected segment as the preview planned it.
+    pub fn export_plan_for_robot(&mut self, dir: &Path, segment: bool) {
+        let (plan, what) = if segment {
+            match (&self.rehearsal.plan, self.rehearsal.scope, self.selected) {
+                (Some(plan), super::rehearsal::Scope::Segment, Some(i)) => (
+                    Ok(plan.clone()),
+                    format!("segment {} of {}", i + 1, self.doc.lesson().segments.len()),
+                ),
+                _ => (
+                    Err("there is no segment plan to export: select a segment and preview it (the preview's segment view)".to_string()),
+                    String::new(),
+                ),
+            }
+        } else {
+            (self.lesson_plan(), "the whole lesson".to_string())
         };
-        let frame = self
-            .workbench
-            .as_ref()
-            .map(|w| w.root_frame())
-            .unwrap_or_default();
-        // The preview plans one segment or the whole lesson; say which was exported.
-        let scope = match (self.rehearsal.scope, self.selected) {
-            (super::rehearsal::Scope::Segment, Some(i)) => format!(
-                " (the plan of segment {} only: preview the whole lesson to export all of it)",
-                i + 1
-            ),
-            _ => " (the whole lesson)".to_string(),
+        let plan = match plan {
+            Ok(p) => p,
+            Err(e) => {
+                self.notices
+                    .error(format!("{}: not exported: {e}", dir.display()));
+                return;
+            }
         };
-        match crate::motion::ros::export(plan, &frame, dir) {
+        let frame = if plan.frame_id.is_empty() {
+            self.workbench
+                .as_ref()
+                .map(|w| w.root_frame())
+                .unwrap_or_default()
+        } else {
+            plan.frame_id.clone()
+        };
+        match crate::motion::ros::export(&plan, &frame, dir) {
             Ok(done) => self.notices.info(format!(
-                "exported {} trajectory points and {} gripper commands into {}{scope}",
+                "exported the plan of {what} ({:.1} s, {} trajectory points, {} gripper commands) into {}",
+                plan.duration_secs(),
                 done.points,
                 done.gripper_commands,
                 dir.display()

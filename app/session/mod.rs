@@ -588,7 +588,10 @@ impl Session {
             Command::Import(path, format) => self.import_segments(&path, format),
             Command::ExportSteps(path, format) => self.export_steps(&path, format),
             Command::ExportPlan(path, PlanFormat::Csv) => self.export_plan(&path),
-            Command::ExportPlan(dir, PlanFormat::Robot) => self.export_plan_for_robot(&dir),
+            Command::ExportPlan(dir, PlanFormat::Robot) => self.export_plan_for_robot(&dir, false),
+            Command::ExportPlan(dir, PlanFormat::RobotSegment) => {
+                self.export_plan_for_robot(&dir, true)
+            }
             Command::Dropped(path) => self.open_dropped(&path),
             Command::AnswerOutside(open) => self.answer_outside(open),
             Command::RestoreAutosave => {

@@ -49,11 +49,33 @@ pub fn menu_ui(session: &Session, view: &mut ViewOptions, ui: &mut egui::Ui, out
                 if ui.button("Steps as JSON…").clicked() {
                     out.pick(Pick::ExportStepsJson);
                 }
-                if ui.button("Plan: joint trajectory CSV…").clicked() {
+                if ui
+                    .button("Plan of the lesson: joint trajectory CSV…")
+                    .clicked()
+                {
                     out.pick(Pick::ExportPlanCsv);
                 }
-                if ui.button("Plan for the robot (ROS 2, MCAP)…").clicked() {
+                if ui
+                    .button("Plan of the lesson for the robot (ROS 2, MCAP)…")
+                    .clicked()
+                {
                     out.pick(Pick::ExportPlanRobot);
+                }
+                let segment = session.selected.filter(|_| {
+                    session.rehearsal.scope == Scope::Segment && session.rehearsal.plan.is_some()
+                });
+                if ui
+                    .add_enabled(
+                        segment.is_some(),
+                        egui::Button::new(match segment {
+                            Some(i) => format!("Plan of segment {} only, for the robot…", i + 1),
+                            None => "Plan of the selected segment, for the robot…".into(),
+                        }),
+                    )
+                    .on_disabled_hover_text("Select a segment and preview it first")
+                    .clicked()
+                {
+                    out.pick(Pick::ExportSegmentRobot);
                 }
             });
             ui.separator();

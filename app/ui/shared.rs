@@ -23,6 +23,8 @@ pub enum Pick {
     ExportPlanCsv,
     /// A folder for the plan as ROS 2 plays it (JointTrajectory YAML/JSON, MCAP) and CSV.
     ExportPlanRobot,
+    /// The same, of the selected segment only.
+    ExportSegmentRobot,
     WhisperFolder,
     /// A photo of the workbench to locate the scene's tagged objects in.
     LocatePhoto,
@@ -45,7 +47,10 @@ impl Pick {
             Pick::ExportStepsJson => "Export the steps (JSON)",
             Pick::ExportPlanCsv => "Export the joint trajectory (CSV)",
             Pick::ExportPlanRobot => {
-                "A folder for the robot's trajectory (ROS 2 JointTrajectory, MCAP, CSV)"
+                "A folder for the whole lesson's trajectory (ROS 2 JointTrajectory, MCAP, CSV)"
+            }
+            Pick::ExportSegmentRobot => {
+                "A folder for the selected segment's trajectory (ROS 2 JointTrajectory, MCAP, CSV)"
             }
             Pick::WhisperFolder => {
                 "A folder with Whisper's config.json, model.safetensors and tokenizer.json"
@@ -67,7 +72,10 @@ impl Pick {
             | Pick::ExportStepsCsv
             | Pick::ExportStepsJson
             | Pick::ExportPlanCsv => Wants::NewFile,
-            Pick::ExportPlanRobot | Pick::WhisperFolder | Pick::NewLessonFolder => Wants::Folder,
+            Pick::ExportPlanRobot
+            | Pick::ExportSegmentRobot
+            | Pick::WhisperFolder
+            | Pick::NewLessonFolder => Wants::Folder,
         }
     }
 
@@ -92,7 +100,10 @@ impl Pick {
             Pick::ImportEpic | Pick::ExportStepsCsv | Pick::ExportPlanCsv => &["csv"],
             Pick::ExportStepsJson => &["json"],
             Pick::LocatePhoto => &["png", "jpg", "jpeg"],
-            Pick::ExportPlanRobot | Pick::WhisperFolder | Pick::NewLessonFolder => &[],
+            Pick::ExportPlanRobot
+            | Pick::ExportSegmentRobot
+            | Pick::WhisperFolder
+            | Pick::NewLessonFolder => &[],
         }
     }
 }

@@ -102,6 +102,7 @@ fn command_for(pick: Pick, path: PathBuf) -> Option<Command> {
         Pick::ExportStepsJson => Command::ExportSteps(path, StepsFormat::Json),
         Pick::ExportPlanCsv => Command::ExportPlan(path, PlanFormat::Csv),
         Pick::ExportPlanRobot => Command::ExportPlan(path, PlanFormat::Robot),
+        Pick::ExportSegmentRobot => Command::ExportPlan(path, PlanFormat::RobotSegment),
         Pick::WhisperFolder => Command::SetWhisperDir(path),
         Pick::LocatePhoto => Command::LocateObjects(path),
         Pick::SceneFile => Command::UseSceneFile(path),
