@@ -482,3 +482,29 @@ fn the_plan_for_the_robot_is_the_whole_lessons_unless_a_segment_is_picked() {
         "there is no segment plan to export"
     ));
 }
+
+#[test]
+fn the_preview_latency_bench_times_a_first_visit_and_an_edit_of_each_segment() {
+    let dir = tempfile::tempdir().unwrap();
+    let lesson = dir.path().join("cereal");
+    common::copy_dir(&common::root().join("assets/lessons/cereal"), &lesson);
+    // The first two segments: put the bowl, pour the cereal.
+    let mut loaded = LoadedLesson::load(&lesson).unwrap();
+    loaded.lesson.segments.truncate(2);
+    loaded.save().unwrap();
+    let report =
+        sous::session::latency::preview_latency(common::studio_options(&lesson, None)).unwrap();
+    let cases: Vec<(usize, &str)> = report.runs.iter().map(|r| (r.segment, r.case)).collect();
+    assert_eq!(
+        cases,
+        [
+            (1, "first visit"),
+            (1, "edit"),
+            (2, "first visit"),
+            (2, "edit")
+        ]
+    );
+    for r in &report.runs {
+        assert!(r.first_frame_ms <= r.verdict_ms, "{r:?}");
+    }
+}

@@ -270,6 +270,18 @@ and the EPIC split's manifests under --work.")]
         #[arg(long)]
         json: bool,
     },
+    /// How fast the studio's preview answers an edit: from the edit to the first plan it
+    /// draws (kinematic: the arm's motion, objects carried by the hand) and to the
+    /// simulation's verdict, each segment on its first visit and after an edit.
+    #[command(after_help = "Example:\n  sous bench preview --lesson assets/lessons/cereal --json")]
+    Preview {
+        /// The lesson (default the bundled cereal lesson).
+        #[arg(long)]
+        lesson: Option<PathBuf>,
+        /// Print the measurements as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// The studio on a long video, drawn offscreen at the pace of a 60 Hz display: time to
     /// open, frame times while playing (whole video and 10 s on the timeline), seek latency
     /// to random times, peak memory.
@@ -512,6 +524,35 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
             );
             if let Some(mb) = report.peak_rss_mb {
                 println!("peak RSS: {mb:.0} MB");
+            }
+            Ok(())
+        }
+        BenchCommand::Preview { lesson, json } => {
+            let b = super::studio::bundle()?;
+            let lesson = lesson.unwrap_or_else(|| b.sample_lesson());
+            let options = crate::session::StudioOptions {
+                lesson,
+                model: None,
+                audio: false,
+                epic_dir: None,
+                recent_file: None,
+                settings_file: None,
+                default_scene: Some(b.kitchen()),
+                whisper: None,
+                models_dir: None,
+                bundled_model: None,
+            };
+            let result = crate::session::latency::preview_latency(options)
+                .map_err(|e| anyhow::anyhow!(e))?;
+            if json {
+                return print_json(&result);
+            }
+            println!("{}", result.lesson);
+            for r in &result.runs {
+                println!(
+                    "segment {} ({}): first frame {:.0} ms, verdict {:.0} ms",
+                    r.segment, r.case, r.first_frame_ms, r.verdict_ms
+                );
             }
             Ok(())
         }

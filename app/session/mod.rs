@@ -12,6 +12,7 @@ pub mod files;
 pub mod finetune;
 pub mod generate;
 pub mod job;
+pub mod latency;
 pub mod locate;
 pub mod notices;
 pub mod recent;

@@ -10,7 +10,7 @@ use super::job::{Event, Handle, Job, Wait};
 use crate::motion::planner::{Plan, PlanOptions};
 use crate::motion::workbench::Workbench;
 use crate::scene::Scene;
-use crate::sim::lesson::{SegmentFailure, start_of_segment};
+use crate::sim::lesson::{Replay, SegmentFailure, start_of_segment, start_of_segment_by};
 use crate::sim::{SimOptions, SimReport, simulate};
 
 /// What the preview plays: one segment's steps or every step of the lesson.
@@ -134,6 +134,24 @@ impl Rehearsal {
                     let key = before.join("\u{2}");
                     let cached = starts.lock().ok().and_then(|m| m.get(&key).cloned());
                     cached.unwrap_or_else(|| {
+                        // First the world as the earlier segments' plans leave it without
+                        // physics (planning only): the preview draws this segment's plan from
+                        // it at once, and the simulated start replaces it when it is ready.
+                        let quick = start_of_segment_by(
+                            Replay::Kinematic,
+                            &wb.scene,
+                            &wb.robot,
+                            &wb.skills,
+                            &wb.vocab,
+                            &before,
+                            before.len(),
+                            &SimOptions::default(),
+                        );
+                        let scene = Arc::new(quick.scene);
+                        if let Ok(plan) = wb.plan(&steps, Some(&scene), PlanOptions::default()) {
+                            let _ = h.send(Message::Start((Arc::clone(&scene), quick.failure)))
+                                && h.send(Message::Planned(Ok(Box::new(plan))));
+                        }
                         let s = start_of_segment(
                             &wb.scene,
                             &wb.robot,

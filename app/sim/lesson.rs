@@ -45,6 +45,52 @@ pub fn scene_after(scene: &Scene, report: &SimReport) -> Scene {
     next
 }
 
+/// The scene with each object where a kinematic replay leaves it (see `replay::state_at`).
+fn scene_after_replay(scene: &Scene, state: &super::state::WorldState) -> Scene {
+    let mut next = scene.clone();
+    for (object, end) in next.objects.iter_mut().zip(&state.objects) {
+        let [x, y, z, w] = end.quat;
+        let q = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
+        let (roll, pitch, yaw) = q.euler_angles();
+        object.pose.xyz = end.xyz;
+        object.pose.rpy = [roll, pitch, yaw];
+    }
+    next
+}
+
+/// How the segments before one are played to find the world it starts in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Replay {
+    /// Simulated, as the arm and the objects really move (seconds a segment).
+    Physics,
+    /// Replayed without physics: each object where the hand put it (milliseconds; what the
+    /// preview shows first, until the simulation replaces it).
+    Kinematic,
+}
+
+/// Plans `steps` (one segment) in `scene` and replays the plan without physics; the scene
+/// it leaves, or why not.
+pub fn run_segment_kinematic(
+    scene: &Scene,
+    robot: &Robot,
+    skills: &SkillLibrary,
+    vocab: &Vocabulary,
+    steps: &str,
+    options: &SimOptions,
+) -> Result<Scene, String> {
+    let plan = plan_text(robot, scene, skills, vocab, steps, PlanOptions::default())
+        .map_err(|e| e.to_string())?;
+    if let Some(s) = plan.steps.iter().find(|s| !s.ok) {
+        return Err(format!(
+            "'{}' cannot be planned: {}",
+            s.step,
+            s.reason.as_deref().unwrap_or("no reason given")
+        ));
+    }
+    let state = super::replay::state_at(scene, robot, &plan, plan.duration_secs(), options.seed)?;
+    Ok(scene_after_replay(scene, &state))
+}
+
 /// Plans and simulates `steps` (one segment) in `scene`; the scene it leaves, or why not.
 pub fn run_segment(
     scene: &Scene,
@@ -85,6 +131,34 @@ pub fn start_of_segment(
     n: usize,
     options: &SimOptions,
 ) -> SegmentStart {
+    start_of_segment_by(
+        Replay::Physics,
+        scene,
+        robot,
+        skills,
+        vocab,
+        segments,
+        n,
+        options,
+    )
+}
+
+/// [`start_of_segment`], the earlier segments played as `replay` says.
+#[allow(clippy::too_many_arguments)]
+pub fn start_of_segment_by(
+    replay: Replay,
+    scene: &Scene,
+    robot: &Robot,
+    skills: &SkillLibrary,
+    vocab: &Vocabulary,
+    segments: &[String],
+    n: usize,
+    options: &SimOptions,
+) -> SegmentStart {
+    let run = match replay {
+        Replay::Physics => run_segment,
+        Replay::Kinematic => run_segment_kinematic,
+    };
     let mut current = scene.clone();
     let mut replayed = 0;
     for (i, steps) in segments.iter().take(n).enumerate() {
@@ -104,7 +178,7 @@ pub fn start_of_segment(
                 }),
             };
         }
-        match run_segment(&current, robot, skills, vocab, steps, options) {
+        match run(&current, robot, skills, vocab, steps, options) {
             Ok(next) => current = next,
             Err(reason) => {
                 return SegmentStart {
