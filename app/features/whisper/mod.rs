@@ -290,7 +290,9 @@ impl Whisper {
         t.push(&frames);
         self.run(&mut t, Some(content), progress)?;
         self.peak_frames = t.peak_frames;
-        Ok(finish_cues(t.cues, pcm.len()))
+        let mut loudness = Loudness::default();
+        loudness.push(pcm);
+        Ok(finish_cues(t.cues, pcm.len(), &loudness))
     }
 
     /// Transcribes the audio of any file FFmpeg reads, in 30 s windows as it is decoded:
@@ -312,10 +314,12 @@ impl Whisper {
         let mut stream = MelStream::new(&self.filters, n);
         let mut t = Transcription::new(n, first.max, self.options.seed);
         let mut samples = 0usize;
+        let mut loudness = Loudness::default();
         // A window that fails stops the decoding; its own error is the one reported.
         let mut failed: Option<WhisperError> = None;
         let decoded = crate::media::audio_stream(path, SAMPLE_RATE as u32, 1, &mut |chunk| {
             samples += chunk.len();
+            loudness.push(chunk);
             stream.push(chunk, &mut |f| t.push(f));
             self.run(&mut t, None, progress).map_err(|e| {
                 failed = Some(e);
@@ -329,15 +333,67 @@ impl Whisper {
         let content = stream.finish(&mut |f| t.push(f));
         self.run(&mut t, Some(content), progress)?;
         self.peak_frames = t.peak_frames;
-        Ok(finish_cues(t.cues, samples))
+        Ok(finish_cues(t.cues, samples, &loudness))
     }
 }
 
-/// Cues end within the audio, and empty ones go.
-fn finish_cues(mut cues: Vec<Cue>, samples: usize) -> Vec<Cue> {
+/// The audio's loudness in 10 ms frames (dB of the RMS, full scale 0), for trimming cues to
+/// the speech in them: Whisper's segment timestamps often run on over the silence after the
+/// words (0-10 s for 1.9 s of speech).
+#[derive(Debug, Default)]
+struct Loudness {
+    db: Vec<f32>,
+    sum: f64,
+    count: usize,
+}
+
+/// Samples a loudness frame (10 ms at 16 kHz).
+const LOUDNESS_FRAME: usize = SAMPLE_RATE / 100;
+/// A frame is speech when it is within this many dB of the loudest frame of the audio...
+const SPEECH_BELOW_PEAK_DB: f32 = 35.0;
+/// ...and louder than this (dBFS): near-silent audio has no speech to trim to.
+const SPEECH_FLOOR_DB: f32 = -55.0;
+/// Kept around the speech a cue is trimmed to (seconds).
+const SPEECH_PAD_SECS: f64 = 0.2;
+
+impl Loudness {
+    fn push(&mut self, samples: &[f32]) {
+        for &s in samples {
+            self.sum += f64::from(s) * f64::from(s);
+            self.count += 1;
+            if self.count == LOUDNESS_FRAME {
+                let rms = (self.sum / self.count as f64).sqrt();
+                self.db.push((20.0 * rms.max(1e-10).log10()) as f32);
+                self.sum = 0.0;
+                self.count = 0;
+            }
+        }
+    }
+
+    /// The first and last speech frame's times within `[start, end]`, if any.
+    fn speech_within(&self, start: f64, end: f64) -> Option<(f64, f64)> {
+        let peak = self.db.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        let threshold = (peak - SPEECH_BELOW_PEAK_DB).max(SPEECH_FLOOR_DB);
+        let frame_secs = LOUDNESS_FRAME as f64 / SAMPLE_RATE as f64;
+        let from = ((start / frame_secs).floor().max(0.0) as usize).min(self.db.len());
+        let to = ((end / frame_secs).ceil().max(0.0) as usize).min(self.db.len());
+        let loud = |i: &usize| self.db[*i] >= threshold;
+        let first = (from..to).find(loud)?;
+        let last = (from..to).rev().find(loud)?;
+        Some((first as f64 * frame_secs, (last + 1) as f64 * frame_secs))
+    }
+}
+
+/// Cues end within the audio, are trimmed to the speech in them (with a little room), and
+/// empty ones go. A cue with no loud frame at all keeps its times (its words are kept).
+fn finish_cues(mut cues: Vec<Cue>, samples: usize, loudness: &Loudness) -> Vec<Cue> {
     let end = samples as f64 / SAMPLE_RATE as f64;
     for c in &mut cues {
         c.end_secs = c.end_secs.min(end);
+        if let Some((first, last)) = loudness.speech_within(c.start_secs, c.end_secs) {
+            c.start_secs = c.start_secs.max(first - SPEECH_PAD_SECS);
+            c.end_secs = c.end_secs.min(last + SPEECH_PAD_SECS);
+        }
     }
     cues.retain(|c| c.end_secs > c.start_secs && !c.text.is_empty());
     cues
@@ -386,6 +442,36 @@ mod tests {
 
     fn load(dir: &Path) -> Result<Whisper, String> {
         Whisper::load(dir, &Device::Cpu).map_err(|e| e.to_string())
+    }
+
+    #[test]
+    fn cues_are_trimmed_to_the_speech_in_them() {
+        // 1.9 s of sound after 0.5 s of quiet, then quiet to 10 s; Whisper said 0-10 s.
+        let mut pcm = vec![0.0005f32; 8_000];
+        pcm.extend(tone(1.9));
+        pcm.resize(160_000, 0.0005);
+        let mut loudness = Loudness::default();
+        loudness.push(&pcm);
+        let cue = |a: f64, b: f64, text: &str| Cue {
+            start_secs: a,
+            end_secs: b,
+            text: text.into(),
+        };
+        let cues = finish_cues(
+            vec![cue(0.0, 10.0, "take the bowl"), cue(8.0, 12.0, "um")],
+            pcm.len(),
+            &loudness,
+        );
+        assert!((cues[0].start_secs - 0.3).abs() < 0.011, "{cues:?}");
+        assert!((cues[0].end_secs - 2.6).abs() < 0.011, "{cues:?}");
+        // A cue over quiet alone keeps its times (its words are not thrown away), within
+        // the audio.
+        assert_eq!((cues[1].start_secs, cues[1].end_secs), (8.0, 10.0));
+        // Silence throughout: nothing is speech, nothing is trimmed.
+        let mut quiet = Loudness::default();
+        quiet.push(&vec![0.0; 32_000]);
+        let kept = finish_cues(vec![cue(0.0, 2.0, "hello")], 32_000, &quiet);
+        assert_eq!((kept[0].start_secs, kept[0].end_secs), (0.0, 2.0));
     }
 
     fn max_diff(a: &[f32], b: &[f32]) -> f32 {
