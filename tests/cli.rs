@@ -778,7 +778,8 @@ fn plan_the_cereal_task_and_report_what_cannot_be_done() {
         .output()
         .unwrap();
     assert_eq!(run.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&run.stderr).contains("1 'wash cup'"));
+    // Numbered from 1, as the listing numbers steps.
+    assert!(String::from_utf8_lossy(&run.stderr).contains("2. 'wash cup'"));
     let plan: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&out2).unwrap()).unwrap();
     assert!(

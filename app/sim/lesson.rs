@@ -32,30 +32,26 @@ pub struct SegmentStart {
     pub failure: Option<SegmentFailure>,
 }
 
-/// The scene with each object at its pose at the end of a simulation.
-pub fn scene_after(scene: &Scene, report: &SimReport) -> Scene {
+/// The scene with its objects at these poses (centre, unit quaternion `[x, y, z, w]`), in
+/// the scene's order.
+fn scene_with_poses<'a>(
+    scene: &Scene,
+    poses: impl Iterator<Item = (&'a [f64; 3], &'a [f64; 4])>,
+) -> Scene {
     let mut next = scene.clone();
-    for (object, end) in next.objects.iter_mut().zip(&report.objects) {
-        let [x, y, z, w] = end.quat;
+    for (object, (xyz, quat)) in next.objects.iter_mut().zip(poses) {
+        let [x, y, z, w] = *quat;
         let q = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
         let (roll, pitch, yaw) = q.euler_angles();
-        object.pose.xyz = end.xyz;
+        object.pose.xyz = *xyz;
         object.pose.rpy = [roll, pitch, yaw];
     }
     next
 }
 
-/// The scene with each object where a kinematic replay leaves it (see `replay::state_at`).
-fn scene_after_replay(scene: &Scene, state: &super::state::WorldState) -> Scene {
-    let mut next = scene.clone();
-    for (object, end) in next.objects.iter_mut().zip(&state.objects) {
-        let [x, y, z, w] = end.quat;
-        let q = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
-        let (roll, pitch, yaw) = q.euler_angles();
-        object.pose.xyz = end.xyz;
-        object.pose.rpy = [roll, pitch, yaw];
-    }
-    next
+/// The scene with each object at its pose at the end of a simulation.
+pub fn scene_after(scene: &Scene, report: &SimReport) -> Scene {
+    scene_with_poses(scene, report.objects.iter().map(|o| (&o.xyz, &o.quat)))
 }
 
 /// How the segments before one are played to find the world it starts in.
@@ -68,6 +64,26 @@ pub enum Replay {
     Kinematic,
 }
 
+/// Plans `steps` (one segment) in `scene`, every step of it performable, or why not.
+fn plan_segment(
+    scene: &Scene,
+    robot: &Robot,
+    skills: &SkillLibrary,
+    vocab: &Vocabulary,
+    steps: &str,
+) -> Result<crate::motion::planner::Plan, String> {
+    let plan = plan_text(robot, scene, skills, vocab, steps, PlanOptions::default())
+        .map_err(|e| e.to_string())?;
+    if let Some(s) = plan.steps.iter().find(|s| !s.ok) {
+        return Err(format!(
+            "'{}' cannot be planned: {}",
+            s.step,
+            s.reason.as_deref().unwrap_or("no reason given")
+        ));
+    }
+    Ok(plan)
+}
+
 /// Plans `steps` (one segment) in `scene` and replays the plan without physics; the scene
 /// it leaves, or why not.
 pub fn run_segment_kinematic(
@@ -78,17 +94,12 @@ pub fn run_segment_kinematic(
     steps: &str,
     options: &SimOptions,
 ) -> Result<Scene, String> {
-    let plan = plan_text(robot, scene, skills, vocab, steps, PlanOptions::default())
-        .map_err(|e| e.to_string())?;
-    if let Some(s) = plan.steps.iter().find(|s| !s.ok) {
-        return Err(format!(
-            "'{}' cannot be planned: {}",
-            s.step,
-            s.reason.as_deref().unwrap_or("no reason given")
-        ));
-    }
+    let plan = plan_segment(scene, robot, skills, vocab, steps)?;
     let state = super::replay::state_at(scene, robot, &plan, plan.duration_secs(), options.seed)?;
-    Ok(scene_after_replay(scene, &state))
+    Ok(scene_with_poses(
+        scene,
+        state.objects.iter().map(|o| (&o.xyz, &o.quat)),
+    ))
 }
 
 /// Plans and simulates `steps` (one segment) in `scene`; the scene it leaves, or why not.
@@ -100,15 +111,7 @@ pub fn run_segment(
     steps: &str,
     options: &SimOptions,
 ) -> Result<Scene, String> {
-    let plan = plan_text(robot, scene, skills, vocab, steps, PlanOptions::default())
-        .map_err(|e| e.to_string())?;
-    if let Some(s) = plan.steps.iter().find(|s| !s.ok) {
-        return Err(format!(
-            "'{}' cannot be planned: {}",
-            s.step,
-            s.reason.as_deref().unwrap_or("no reason given")
-        ));
-    }
+    let plan = plan_segment(scene, robot, skills, vocab, steps)?;
     let report = simulate(scene, robot, &plan, None, options, None).map_err(|e| e.to_string())?;
     if let Some(s) = report.steps.iter().find(|s| !s.success) {
         return Err(format!(
@@ -244,7 +247,7 @@ pub fn rehearse_lesson(
 ) -> Result<LessonRehearsal, RehearseError> {
     let lesson = crate::lesson::LoadedLesson::load(path)?;
     let scene = scene
-        .map(crate::paths::scene_file)
+        .map(std::path::Path::to_path_buf)
         .or_else(|| lesson.scene_path())
         .ok_or_else(|| RehearseError::NoScene(lesson.path.clone()))?;
     let workbench = crate::motion::workbench::Workbench::load(&scene, vocab, skills_dir)?;
