@@ -1604,6 +1604,16 @@ fn the_narration_is_transcribed_into_cues_with_whisper_weights_in_the_background
         assert_eq!(studio(&h).doc.cues().unwrap().cues(), expected.as_slice());
         assert_eq!(studio(&h).doc.undo_label(), Some("transcribe"));
     }
+    // Cancel stops a transcription; the cues stay as they were.
+    let cues_before = studio(&h).doc.cues().cloned();
+    h.get_by_label("Transcribe").click();
+    h.run_steps(1);
+    assert!(studio(&h).teacher.transcription.is_some());
+    h.get_by_label("Cancel").click();
+    h.run_steps(2);
+    assert!(studio(&h).teacher.transcription.is_none());
+    assert_eq!(studio(&h).doc.cues().cloned(), cues_before);
+    h.get_by_label_contains("stopped transcribing");
     // A folder that is not Whisper's is refused with what a Whisper folder holds.
     h.state_mut()
         .studio

@@ -191,6 +191,8 @@ pub enum Command {
     },
     SegmentsFromCues,
     Transcribe,
+    /// Stops the running transcription (the cues stay as they are).
+    CancelTranscription,
     SetWhisperDir(PathBuf),
     // ---- fine-tuning
     OpenFineTune,

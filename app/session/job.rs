@@ -77,6 +77,12 @@ impl<M> Handle<M> {
         self.cancel.load(Ordering::Relaxed)
     }
 
+    /// The flag [`Job::cancel`] sets, for work that checks it on its own (Whisper between
+    /// its windows).
+    pub fn cancel_flag(&self) -> Arc<AtomicBool> {
+        Arc::clone(&self.cancel)
+    }
+
     pub fn progress(&self, done: usize, total: usize, what: impl Into<String>) {
         if let Ok(mut p) = self.progress.lock() {
             *p = Progress {

@@ -727,6 +727,7 @@ impl Session {
             Command::SetCueText { index, text } => self.set_cue_text(index, text),
             Command::SegmentsFromCues => self.segments_from_cues(),
             Command::Transcribe => self.transcribe(),
+            Command::CancelTranscription => self.cancel_transcription(),
             Command::SetWhisperDir(dir) => self.set_whisper_dir(dir),
             Command::OpenFineTune => self.finetune.open = true,
             Command::LocateObjects(photo) => self.locate_objects(&photo),

@@ -303,6 +303,7 @@ impl TranscribeJob {
                 let result = Whisper::load(&whisper_dir, &device)
                     .map_err(|e| transcribe_error(&whisper_dir, &source, &e))
                     .and_then(|mut model| {
+                        model.stop_when(h.cancel_flag());
                         model
                             .transcribe_file(&source, &mut |secs| {
                                 h.progress((secs * 1000.0) as usize, total_ms, "transcribing");
@@ -317,6 +318,11 @@ impl TranscribeJob {
             audio,
             total_secs,
         }
+    }
+
+    /// Asks the transcription to stop (before its next 30 s window).
+    pub fn cancel(&self) {
+        self.job.cancel();
     }
 
     /// Seconds of audio transcribed so far.
@@ -375,6 +381,17 @@ impl Session {
         };
         let audio = self.doc.loaded.resolve(source);
         self.teacher.transcription = Some(TranscribeJob::start(dir, audio));
+    }
+
+    /// Stops the running transcription; the cues stay as they are.
+    pub fn cancel_transcription(&mut self) {
+        if let Some(job) = self.teacher.transcription.take() {
+            job.cancel();
+            self.notices.info(format!(
+                "stopped transcribing {}; the cues are unchanged",
+                job.audio.display()
+            ));
+        }
     }
 
     /// Applies a finished transcription (an undoable edit of the cues).

@@ -212,6 +212,13 @@ fn transcribe_ui(session: &Session, ui: &mut egui::Ui, out: &mut Outbox) {
                     job.total_secs
                 ));
             }
+            if ui
+                .button("Cancel")
+                .on_hover_text("Stop transcribing; the cues stay as they are")
+                .clicked()
+            {
+                out.push(Command::CancelTranscription);
+            }
         }
     });
 }

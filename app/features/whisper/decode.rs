@@ -128,6 +128,8 @@ pub struct Decoder<'a> {
     pub suppress_begin: &'a [u32],
     pub options: &'a Options,
     pub text: &'a dyn Fn(&[u32]) -> Result<String, WhisperError>,
+    /// Set: stop before the next window.
+    pub stop: Option<&'a std::sync::atomic::AtomicBool>,
 }
 
 impl Decoder<'_> {
@@ -423,6 +425,12 @@ impl Transcription {
         progress: &mut dyn FnMut(f64),
     ) -> Result<(), WhisperError> {
         loop {
+            if decoder
+                .stop
+                .is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed))
+            {
+                return Err(WhisperError::Cancelled);
+            }
             let size = match content {
                 None if self.seek + N_FRAMES <= self.available() => N_FRAMES,
                 None => break,

@@ -23,6 +23,8 @@ mod tiny;
 pub mod weights;
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use candle_core::{Device, Tensor};
 use tokenizers::Tokenizer;
@@ -52,6 +54,8 @@ pub enum WhisperError {
     Media(#[from] MediaError),
     #[error("speech to text: {0}")]
     Failed(String),
+    #[error("speech to text was cancelled")]
+    Cancelled,
 }
 
 fn invalid(path: &Path, message: impl Into<String>) -> WhisperError {
@@ -98,6 +102,8 @@ pub struct Whisper {
     pub options: Options,
     /// The most spectrogram frames the last transcription held at once.
     pub peak_frames: usize,
+    /// Set from elsewhere to stop a transcription between two 30 s windows.
+    stop: Option<Arc<AtomicBool>>,
 }
 
 impl Whisper {
@@ -202,6 +208,7 @@ impl Whisper {
             },
             suppress,
             suppress_begin,
+            stop: None,
             options: Options::default(),
             peak_frames: 0,
         })
@@ -250,12 +257,27 @@ impl Whisper {
         }
     }
 
+    /// Transcriptions stop (with [`WhisperError::Cancelled`]) once `flag` is set: before the
+    /// next 30 s window, or while the audio is read.
+    pub fn stop_when(&mut self, flag: Arc<AtomicBool>) {
+        self.stop = Some(flag);
+    }
+
+    fn stopped(&self) -> bool {
+        self.stop
+            .as_ref()
+            .is_some_and(|s| s.load(Ordering::Relaxed))
+    }
+
     fn run(
         &self,
         t: &mut Transcription,
         content: Option<usize>,
         progress: &mut dyn FnMut(f64),
     ) -> Result<(), WhisperError> {
+        if self.stopped() {
+            return Err(WhisperError::Cancelled);
+        }
         let text = self.decoder_text();
         let decoder = Decoder {
             model: &self.model,
@@ -264,6 +286,7 @@ impl Whisper {
             suppress_begin: &self.suppress_begin,
             options: &self.options,
             text: &text,
+            stop: self.stop.as_deref(),
         };
         t.run(&decoder, content, progress)
     }
@@ -307,8 +330,18 @@ impl Whisper {
         let n = self.model.dims.n_mels;
         let mut first = MelStream::new(&self.filters, n);
         crate::media::audio_stream(path, SAMPLE_RATE as u32, 1, &mut |chunk| {
+            if self.stopped() {
+                return Err(MediaError::Argument("speech to text was cancelled".into()));
+            }
             first.push(chunk, &mut |_| {});
             Ok(())
+        })
+        .map_err(|e| {
+            if self.stopped() {
+                WhisperError::Cancelled
+            } else {
+                e.into()
+            }
         })?;
         first.finish(&mut |_| {});
         let mut stream = MelStream::new(&self.filters, n);
@@ -413,6 +446,9 @@ pub fn transcribe_error(dir: &Path, audio: &Path, e: &WhisperError) -> String {
             audio.display(),
             dir.display()
         ),
+        WhisperError::Cancelled => {
+            format!("the transcription of {} was cancelled", audio.display())
+        }
     }
 }
 
@@ -442,6 +478,21 @@ mod tests {
 
     fn load(dir: &Path) -> Result<Whisper, String> {
         Whisper::load(dir, &Device::Cpu).map_err(|e| e.to_string())
+    }
+
+    #[test]
+    fn a_stopped_transcription_ends_as_cancelled() {
+        let dir = tempfile::tempdir().unwrap();
+        write_tiny_random(dir.path()).unwrap();
+        let mut w = load(dir.path()).unwrap();
+        let stop = Arc::new(AtomicBool::new(true));
+        w.stop_when(Arc::clone(&stop));
+        assert!(matches!(
+            w.transcribe(&tone(2.0)),
+            Err(WhisperError::Cancelled)
+        ));
+        stop.store(false, Ordering::Relaxed);
+        assert!(w.transcribe(&tone(2.0)).is_ok());
     }
 
     #[test]
