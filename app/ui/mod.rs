@@ -216,6 +216,8 @@ impl eframe::App for StudioApp {
     }
 
     fn on_exit(&mut self, _gl: Option<&eframe::glow::Context>) {
+        tracing::info!("the window is closing");
+        let closing = Instant::now();
         if let Some(c) = &self.capture
             && let Ok(mut out) = c.out.lock()
             && out.is_none()
@@ -228,6 +230,10 @@ impl eframe::App for StudioApp {
         if self.studio.closing != Closing::Discarded {
             self.studio.session.autosave_now();
         }
+        tracing::info!(
+            "saved what needed saving in {:.0} ms",
+            closing.elapsed().as_secs_f64() * 1e3
+        );
     }
 }
 
@@ -326,6 +332,7 @@ pub fn run_window(
 software Vulkan (Debian: mesa-vulkan-drivers) on machines without one"
         )
     })?;
+    tracing::info!("the window closed");
     let capture = match captured.lock().ok().and_then(|mut g| g.take()) {
         Some(Ok(report)) => Some(report),
         Some(Err(e)) => return Err(format!("could not capture the window: {e}")),
