@@ -31,7 +31,11 @@ pub fn find_lessons(root: &Path) -> Result<Vec<PathBuf>, DataError> {
             let is_dir = entry.file_type().is_ok_and(|t| t.is_dir());
             if is_dir {
                 stack.push(path);
-            } else if path.file_name().is_some_and(|n| n == LESSON_FILE) {
+            } else if path.file_name().is_some_and(|n| {
+                // `lesson.json` in a lesson's folder, and the loose `VIDEO.lesson.json` that
+                // earlier versions of the studio made beside a video.
+                n == LESSON_FILE || n.to_string_lossy().ends_with(".lesson.json")
+            }) {
                 found.push(path);
             }
         }
@@ -40,7 +44,7 @@ pub fn find_lessons(root: &Path) -> Result<Vec<PathBuf>, DataError> {
     if found.is_empty() {
         return Err(DataError::Invalid {
             path: root.to_path_buf(),
-            message: format!("no {LESSON_FILE} in the folder or below it"),
+            message: format!("no {LESSON_FILE} (or NAME.lesson.json) in the folder or below it"),
         });
     }
     Ok(found)
@@ -105,4 +109,28 @@ pub fn lesson_clips(
             domain: "lesson".into(),
         })
         .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lessons_are_found_in_their_folders_and_as_loose_files() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        std::fs::create_dir_all(d.join("a")).unwrap();
+        std::fs::write(d.join("a/lesson.json"), "{}").unwrap();
+        std::fs::write(d.join("clip.lesson.json"), "{}").unwrap();
+        std::fs::write(d.join("clip.lesson.json.autosave"), "{}").unwrap();
+        std::fs::write(d.join("notes.json"), "{}").unwrap();
+        assert_eq!(
+            find_lessons(d).unwrap(),
+            [d.join("a/lesson.json"), d.join("clip.lesson.json")]
+        );
+        let empty = d.join("empty");
+        std::fs::create_dir_all(&empty).unwrap();
+        let err = find_lessons(&empty).unwrap_err().to_string();
+        assert!(err.contains("no lesson.json"), "{err}");
+    }
 }
