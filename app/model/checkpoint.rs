@@ -138,7 +138,10 @@ pub fn load_for(
     if model.config.text_states.is_some() {
         match crate::features::minilm::shared() {
             Ok(states) => model.vocab.attach_text_encoder(states),
-            Err(e) => tracing::info!("{}: {e}", dir.display()),
+            Err(e) => {
+                tracing::info!("{}: {e}", dir.display());
+                model.text_encoder_error = Some(e.to_string());
+            }
         }
     }
     Ok(model)

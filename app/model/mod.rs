@@ -103,6 +103,9 @@ pub struct Model {
     input_stats: InputStats,
     /// The narrations seen in training and their steps (`memory.json`), if the model has one.
     pub memory: Option<Arc<memory::NarrationMemory>>,
+    /// Why the pretrained text encoder a model reads could not be attached when it was
+    /// loaded (`checkpoint::load_for`), so it is not loaded again to say so.
+    pub(crate) text_encoder_error: Option<String>,
 }
 
 /// Decoding settings.
@@ -240,6 +243,7 @@ impl Model {
             classifier_trained: false,
             input_stats: InputStats::default(),
             memory: None,
+            text_encoder_error: None,
         })
     }
 
@@ -248,6 +252,9 @@ impl Model {
     pub fn missing_text_encoder(&self) -> Option<String> {
         if self.config.text_states.is_none() || self.vocab.text_states.is_some() {
             return None;
+        }
+        if let Some(why) = &self.text_encoder_error {
+            return Some(why.clone());
         }
         Some(match crate::features::minilm::shared() {
             Err(e) => e.to_string(),
