@@ -715,6 +715,21 @@ mod tests {
         }
     }
 
+    /// Processes blocks until the position is within 0.05 s of `target` (kira's streams take
+    /// the seek on their decoding thread, which a busy machine runs late), for at most 3 s;
+    /// the position then.
+    fn settle_at(out: &mut AudioOut<kira::backend::mock::MockBackend>, target: f64) -> f64 {
+        let started = std::time::Instant::now();
+        loop {
+            std::thread::sleep(std::time::Duration::from_millis(10));
+            process(out, 1);
+            let t = out.position_secs();
+            if (t - target).abs() < 0.05 || started.elapsed().as_secs_f64() > 3.0 {
+                return t;
+            }
+        }
+    }
+
     #[test]
     fn kira_streams_pauses_seeks_and_changes_speed_on_its_own_clock() {
         use kira::backend::mock::{MockBackend, MockBackendSettings};
@@ -754,13 +769,8 @@ mod tests {
         let t2 = out.position_secs();
         assert!((t2 - t1 - 1.0).abs() < 0.05, "twice as fast: {t1} -> {t2}");
         out.seek(5.0);
-        std::thread::sleep(std::time::Duration::from_millis(50));
-        process(&mut out, 3);
-        assert!(
-            (out.position_secs() - 5.0).abs() < 0.05,
-            "{}",
-            out.position_secs()
-        );
+        let at = settle_at(&mut out, 5.0);
+        assert!((at - 5.0).abs() < 0.05, "{at}");
         out.set_playing(false);
         process(&mut out, 50);
         let paused = out.position_secs();
@@ -769,15 +779,8 @@ mod tests {
         assert_eq!(out.take_error(), None);
         // Paused, a seek (scrubbing) moves the same stream.
         out.seek(2.0);
-        std::thread::sleep(std::time::Duration::from_millis(50));
-        process(&mut out, 3);
-        std::thread::sleep(std::time::Duration::from_millis(50));
-        process(&mut out, 3);
-        assert!(
-            (out.position_secs() - 2.0).abs() < 0.05,
-            "{}",
-            out.position_secs()
-        );
+        let at = settle_at(&mut out, 2.0);
+        assert!((at - 2.0).abs() < 0.05, "{at}");
     }
 
     #[test]
