@@ -434,6 +434,8 @@ impl Session {
             return;
         };
         let vocab = Arc::clone(&self.vocab);
+        // Read once: each changed step is signed by the same person.
+        let who = self.author();
         let canonical = |text: &str| canonical_step(&vocab, text);
         let old_keys: Vec<String> = old.iter().map(|e| canonical(&e.step)).collect();
         let mut used = vec![false; old.len()];
@@ -462,7 +464,7 @@ impl Session {
                 }
                 None => StepEntry::new(text, Provenance::Manual, None),
             };
-            entries[k] = Some(entry.stamped(Some(&self.author())));
+            entries[k] = Some(entry.stamped(Some(&who)));
         }
         let entries: Vec<StepEntry> = entries.into_iter().flatten().collect();
         if entries == old {
