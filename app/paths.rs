@@ -95,6 +95,22 @@ pub fn bundled_scene_names() -> Vec<String> {
     names
 }
 
+/// Why `sous:NAME` names no scene: what sous ships instead, for messages.
+pub fn no_bundled_scene(name: &str) -> String {
+    let shipped: Vec<String> = bundled_scene_names()
+        .iter()
+        .map(|n| format!("{BUNDLED_SCENE_PREFIX}{n}"))
+        .collect();
+    format!(
+        "sous ships no scene '{name}' (it ships {})",
+        if shipped.is_empty() {
+            "none here".to_string()
+        } else {
+            shipped.join(", ")
+        }
+    )
+}
+
 /// The file of the bundled scene `name` (`assets/scenes/NAME.json`), when sous ships one.
 pub fn bundled_scene(name: &str) -> Option<PathBuf> {
     let plain = !name.is_empty()

@@ -288,20 +288,7 @@ fn scene_arg(value: &str) -> Result<std::path::PathBuf, String> {
     let Some(name) = crate::paths::bundled_scene_name(value) else {
         return Ok(std::path::PathBuf::from(value));
     };
-    crate::paths::bundled_scene(name).ok_or_else(|| {
-        let shipped: Vec<String> = crate::paths::bundled_scene_names()
-            .iter()
-            .map(|n| format!("{}{n}", crate::paths::BUNDLED_SCENE_PREFIX))
-            .collect();
-        format!(
-            "sous ships no scene '{name}' (it ships {})",
-            if shipped.is_empty() {
-                "none here".to_string()
-            } else {
-                shipped.join(", ")
-            }
-        )
-    })
+    crate::paths::bundled_scene(name).ok_or_else(|| crate::paths::no_bundled_scene(name))
 }
 
 /// Writes `sous.1` and a page for every command and subcommand (`sous-lesson-info.1`, ...)

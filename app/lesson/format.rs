@@ -333,20 +333,11 @@ impl Lesson {
             .and_then(crate::paths::bundled_scene_name)
             && crate::paths::bundled_scene(name).is_none()
         {
-            let shipped = crate::paths::bundled_scene_names();
             return Err(invalid(
                 "scene".into(),
                 format!(
-                    "sous ships no scene '{name}' (it ships {}); name a scene file instead",
-                    if shipped.is_empty() {
-                        "none here".to_string()
-                    } else {
-                        shipped
-                            .iter()
-                            .map(|n| format!("{}{n}", crate::paths::BUNDLED_SCENE_PREFIX))
-                            .collect::<Vec<_>>()
-                            .join(", ")
-                    }
+                    "{}; name a scene file instead",
+                    crate::paths::no_bundled_scene(name)
                 ),
             ));
         }
