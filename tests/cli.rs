@@ -828,6 +828,176 @@ fn eval_and_generate_use_the_bundled_model_and_say_when_there_is_none() {
 }
 
 #[test]
+fn generated_steps_carry_their_probability_and_eval_chooses_the_unsure_threshold() {
+    let dir = tempfile::tempdir().unwrap();
+    let lesson = dir.path().join("coffee");
+    std::fs::create_dir_all(&lesson).unwrap();
+    for entry in std::fs::read_dir(root().join("assets/lessons/coffee")).unwrap() {
+        let entry = entry.unwrap();
+        std::fs::copy(entry.path(), lesson.join(entry.file_name())).unwrap();
+    }
+    let l = lesson.to_str().unwrap();
+    let report = json(&["generate", "--lesson", l, "--overwrite", "--json"]);
+    for seg in report["segments"].as_array().unwrap() {
+        let steps = seg["steps"].as_array().unwrap();
+        let probabilities = seg["confidence"].as_array().unwrap();
+        assert_eq!(steps.len(), probabilities.len(), "{seg}");
+        assert!(
+            probabilities
+                .iter()
+                .all(|p| p.as_f64().is_some_and(|p| p > 0.0 && p <= 1.0)),
+            "{seg}"
+        );
+    }
+    let saved = sous::lesson::LoadedLesson::load(&lesson).unwrap();
+    assert_eq!(saved.lesson.format, sous::lesson::LESSON_FORMAT);
+    for entry in saved.lesson.segments.iter().flat_map(|s| &s.steps) {
+        assert!(entry.confidence.is_some(), "{entry:?}");
+        assert_eq!(entry.alternatives.len(), 3, "{entry:?}");
+        assert!(entry.alternatives.iter().all(|a| a.step != entry.step));
+    }
+    run_ok(&[
+        "generate",
+        "--lesson",
+        l,
+        "--overwrite",
+        "--alternatives",
+        "0",
+    ]);
+    let saved = sous::lesson::LoadedLesson::load(&lesson).unwrap();
+    assert!(
+        saved
+            .lesson
+            .segments
+            .iter()
+            .flat_map(|s| &s.steps)
+            .all(|e| e.alternatives.is_empty())
+    );
+    for bad in ["9", "-1"] {
+        let out = sous()
+            .args(["generate", "--lesson", l, "--alternatives", bad])
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "--alternatives {bad}");
+    }
+
+    // Clips whose references are partly wrong for their subtitles: some steps are wrong, and
+    // the threshold that finds them best is chosen and kept beside the model.
+    let clips = dir.path().join("clips.jsonl");
+    let rows = [
+        ("pour the milk into the bowl", "pour milk bowl"),
+        ("take the cup", "take cup"),
+        ("open the fridge", "close fridge"),
+        ("put the bowl on the table", "wash bowl"),
+        ("wash the plate", "wash plate"),
+    ];
+    let lines: Vec<String> = rows
+        .iter()
+        .enumerate()
+        .map(|(i, (subtitle, actions))| {
+            serde_json::json!({
+                "id": format!("v{}_{i}", i % 2), "video_id": format!("v{}", i % 2),
+                "start_secs": 0.0, "end_secs": 2.0, "subtitle": subtitle, "actions": actions,
+                "split": "val", "domain": "epic"
+            })
+            .to_string()
+        })
+        .collect();
+    std::fs::write(&clips, lines.join("\n") + "\n").unwrap();
+    let model = dir.path().join("model");
+    std::fs::create_dir(&model).unwrap();
+    for entry in std::fs::read_dir(root().join("models/default")).unwrap() {
+        let entry = entry.unwrap();
+        if entry.file_name() != "confidence.json" {
+            std::fs::copy(entry.path(), model.join(entry.file_name())).unwrap();
+        }
+    }
+    let (m, c) = (model.to_str().unwrap(), clips.to_str().unwrap());
+    assert_eq!(
+        sous::session::unsure_below_for(&model),
+        sous::session::DEFAULT_UNSURE_BELOW
+    );
+    let report = json(&["eval", "--model", m, "--data", c, "--confidence", "--json"]);
+    let confidence = &report["confidence"];
+    let steps: usize = report["clips"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|clip| clip["confidence"].as_array().unwrap().len())
+        .sum();
+    assert_eq!(confidence["calibration"]["steps"], steps);
+    let binned: u64 = (confidence["calibration"]["bins"].as_array().unwrap().iter())
+        .map(|b| b["steps"].as_u64().unwrap())
+        .sum();
+    assert_eq!(binned as usize, steps);
+    assert!(confidence["calibration"]["accuracy"].as_f64().unwrap() < 1.0);
+    let chosen = confidence["chosen"].as_f64().unwrap() as f32;
+    run_ok(&[
+        "eval",
+        "--model",
+        m,
+        "--data",
+        c,
+        "--confidence",
+        "--save-threshold",
+    ]);
+    assert_eq!(sous::session::unsure_below_for(&model), chosen);
+    // The threshold from validation clips, scored on others.
+    let at = json(&[
+        "eval",
+        "--model",
+        m,
+        "--data",
+        c,
+        "--confidence",
+        "--unsure-below",
+        "0.3",
+        "--json",
+    ]);
+    assert_eq!(at["confidence"]["flagging"]["threshold"], 0.3);
+    assert!(at["confidence"]["chosen"].is_null());
+    for bad in ["1.5", "0", "x"] {
+        let out = sous()
+            .args([
+                "eval",
+                "--model",
+                m,
+                "--data",
+                c,
+                "--confidence",
+                "--unsure-below",
+                bad,
+            ])
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "--unsure-below {bad}");
+    }
+    // Nothing wrong: no threshold to choose, said so.
+    let right = dir.path().join("right.jsonl");
+    std::fs::write(&right, lines[0].clone() + "\n").unwrap();
+    let out = sous()
+        .args([
+            "eval",
+            "--model",
+            m,
+            "--data",
+            right.to_str().unwrap(),
+            "--confidence",
+            "--save-threshold",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no step is wrong"));
+    // A damaged threshold file is left unused, with the default in its place.
+    std::fs::write(model.join("confidence.json"), "{").unwrap();
+    assert_eq!(
+        sous::session::unsure_below_for(&model),
+        sous::session::DEFAULT_UNSURE_BELOW
+    );
+}
+
+#[test]
 fn generate_reads_speech_alone_with_streams_speech() {
     let dir = tempfile::tempdir().unwrap();
     let lesson = dir.path().join("coffee");

@@ -280,6 +280,110 @@ fn greedy_decoding_gives_each_token_its_probability_among_the_tokens_allowed_the
 }
 
 #[test]
+fn a_steps_confidence_is_its_probability_and_its_alternatives_agree_with_teacher_forcing() {
+    let (model, examples, _) = tiny_model(5);
+    let opts = DecodeOptions::default();
+    for e in &examples[..3] {
+        let inputs = inputs_of(&model, e).unwrap();
+        let memories = model.encode(&inputs).unwrap();
+        let scored = model.decode_greedy(&memories, &opts).unwrap();
+        let tokens: Vec<u32> = scored.iter().map(|&(t, _)| t).collect();
+        let scores = model.score_steps(&memories, &tokens, &opts, 3).unwrap();
+        let steps: Vec<&[u32]> = tokens.split(|&t| t == SEP).collect();
+        assert_eq!(scores.len(), steps.len(), "{}", e.id);
+        let mut at = 0;
+        for (k, (step, score)) in steps.iter().zip(&scores).enumerate() {
+            // The tokens' probabilities times the step's end (<sep> or </s>, at least <sep>).
+            let tokens_p: f32 = scored[at..at + step.len()].iter().map(|s| s.1).product();
+            let end_sep = scored.get(at + step.len()).map_or(0.0, |s| s.1);
+            assert!(score.probability <= tokens_p + 1e-5, "{}: step {k}", e.id);
+            assert!(
+                score.probability >= tokens_p * end_sep - 1e-5,
+                "{}: step {k}",
+                e.id
+            );
+            assert!(score.probability > 0.0 && score.probability <= 1.0);
+            let mut total = score.probability;
+            let mut last = f32::INFINITY;
+            for (alt, p) in &score.alternatives {
+                assert_ne!(alt.as_slice(), *step, "the step itself is no alternative");
+                assert!(*p > 0.0 && *p <= last, "most probable first");
+                last = *p;
+                total += p;
+                // Scored in its place by teacher forcing, the alternative has the beam's figure.
+                let mut forced = tokens[..at].to_vec();
+                forced.extend(alt);
+                let again = model.score_steps(&memories, &forced, &opts, 0).unwrap();
+                assert!(
+                    (again[k].probability - p).abs() < 1e-4 * p.max(1e-3),
+                    "{}: step {k}: {} vs {p}",
+                    e.id,
+                    again[k].probability
+                );
+            }
+            assert!(total <= 1.0 + 1e-4, "{}: step {k}: {total}", e.id);
+            at += step.len() + 1;
+        }
+    }
+}
+
+#[test]
+fn the_steps_allowed_in_one_place_have_probabilities_that_sum_to_one() {
+    let (model, examples, _) = tiny_model(6);
+    let actions = &model.vocab.actions;
+    let noun = |k: &str| actions.nouns.iter().position(|n| n == k).unwrap();
+    let (bowl, cup) = (noun("bowl"), noun("cup"));
+    // Two verbs and two nouns: 2 x ([bowl], [cup], [bowl cup], [cup bowl]) = 8 steps.
+    let opts = DecodeOptions {
+        allowed_verbs: Some(HashSet::from([0, 1])),
+        allowed_nouns: Some(HashSet::from([bowl, cup])),
+        ..DecodeOptions::default()
+    };
+    let inputs = inputs_of(&model, &examples[1]).unwrap();
+    let memories = model.encode(&inputs).unwrap();
+    let first = [actions.verb_token(0), actions.noun_token(bowl)];
+    let second = [actions.verb_token(1), actions.noun_token(cup)];
+    let tokens = [first.as_slice(), &[SEP], second.as_slice()].concat();
+    let scores = model.score_steps(&memories, &tokens, &opts, 20).unwrap();
+    assert_eq!(scores.len(), 2);
+    for score in &scores {
+        assert_eq!(score.alternatives.len(), 7, "{:?}", score.alternatives);
+        let total: f32 = score.probability + score.alternatives.iter().map(|a| a.1).sum::<f32>();
+        assert!((total - 1.0).abs() < 1e-4, "{total}");
+        for (alt, _) in &score.alternatives {
+            let nouns = &alt[1..];
+            assert!(!nouns.is_empty() && nouns.len() <= 2);
+            assert!(
+                nouns
+                    .iter()
+                    .all(|&t| t == actions.noun_token(bowl) || t == actions.noun_token(cup))
+            );
+        }
+    }
+    // A noun outside the task knowledge is a step decoding cannot write.
+    let plate = [actions.verb_token(0), actions.noun_token(noun("plate"))];
+    let outside = model.score_steps(&memories, &plate, &opts, 0).unwrap();
+    assert_eq!(outside[0].probability, 0.0);
+}
+
+#[test]
+fn generated_steps_come_with_one_score_a_step() {
+    let (model, examples, _) = tiny_model(5);
+    let opts = DecodeOptions::default();
+    let inputs = inputs_of(&model, &examples[2]).unwrap();
+    let (text, scores) = model.generate_scored(&inputs, None, &opts, 2).unwrap();
+    assert_eq!(text, model.generate(&inputs, &opts).unwrap());
+    assert_eq!(scores.len(), text.split(", ").count(), "{text}");
+    for (step, s) in text.split(", ").zip(&scores) {
+        assert!(s.alternatives.len() <= 2);
+        for (alt, p) in &s.alternatives {
+            assert!(!alt.is_empty() && alt != step, "{step}: {alt}");
+            assert!(*p > 0.0 && *p <= 1.0);
+        }
+    }
+}
+
+#[test]
 fn training_is_reproducible_for_a_seed() {
     let run = || {
         let (mut model, examples, _) = tiny_model(4);

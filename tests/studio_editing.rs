@@ -747,3 +747,96 @@ fn quit_asks_about_unsaved_edits_and_about_names_the_version() {
     h.get_by_label(&format!("sous {}", env!("CARGO_PKG_VERSION")));
     assert!(h.query_by_label_contains("man sous").is_some());
 }
+
+#[test]
+fn an_unsure_step_is_marked_and_its_alternatives_take_its_place_in_one_click() {
+    use sous::lesson::Alternative;
+    let dir = tempfile::tempdir().unwrap();
+    let alt = |step: &str, probability: f32| Alternative {
+        step: step.into(),
+        probability,
+    };
+    let generated =
+        |text: &str| StepEntry::new(text.into(), Provenance::Generated, Some("sous-test".into()));
+    let mut lesson = Lesson::new();
+    lesson.metadata.title = Some("Unsure steps".into());
+    lesson.segments = vec![Segment {
+        start_secs: 0.0,
+        end_secs: 4.0,
+        steps: vec![
+            generated("take bowl")
+                .scored(0.31, vec![alt("put bowl", 0.28), alt("insert bowl", 0.12)]),
+            generated("pour milk bowl").scored(0.9, vec![alt("pour milk cup", 0.04)]),
+        ],
+        caption: None,
+        subtitle: None,
+    }];
+    let path = dir.path().join("lesson.json");
+    LoadedLesson::new(path.clone(), lesson).save().unwrap();
+    let mut h = open(&path);
+    h.state_mut().studio.session.apply(Command::Select(0));
+    h.run_steps(2);
+    // No model with a chosen threshold here: the default, 0.5.
+    assert_eq!(
+        session(&h).unsure_below,
+        sous::session::DEFAULT_UNSURE_BELOW
+    );
+    assert!(
+        h.query_by_label("? 31 %").is_some(),
+        "the unsure step is marked"
+    );
+    assert!(
+        h.query_by_label("90 %").is_some(),
+        "a sure step shows its probability"
+    );
+    assert!(
+        h.query_by_label("pour milk cup · 4 %").is_none(),
+        "a sure step's alternatives stay in its menu"
+    );
+    h.get_by_label("put bowl · 28 %").click();
+    h.run_steps(2);
+    let entry = &session(&h).doc.lesson().segments[0].steps[0];
+    assert_eq!(entry.step, "put bowl");
+    assert_eq!(entry.provenance, Provenance::Edited);
+    assert_eq!(entry.confidence, Some(0.28));
+    assert!(
+        entry.by.is_some() && entry.at.is_some(),
+        "who picked it, and when"
+    );
+    let offered: Vec<&str> = entry.alternatives.iter().map(|a| a.step.as_str()).collect();
+    assert_eq!(offered, ["take bowl", "insert bowl"], "most probable first");
+    // The step it replaced is one click away, and one undo step brings it back too.
+    assert!(h.query_by_label("take bowl · 31 %").is_some());
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    h.run_steps(2);
+    let entry = &session(&h).doc.lesson().segments[0].steps[0];
+    assert_eq!(
+        (entry.step.as_str(), entry.provenance, entry.confidence),
+        ("take bowl", Provenance::Generated, Some(0.31))
+    );
+    // Editing a step into an alternative is picking it; into anything else, the model's
+    // probability goes (it was of the step the model wrote) and the alternatives stay.
+    h.state_mut().studio.session.apply(Command::SetStep {
+        segment: 0,
+        index: 1,
+        text: "pour milk cup".into(),
+    });
+    let entry = &session(&h).doc.lesson().segments[0].steps[1];
+    assert_eq!(entry.confidence, Some(0.04));
+    assert_eq!(entry.alternatives[0].step, "pour milk bowl");
+    h.state_mut().studio.session.apply(Command::SetStep {
+        segment: 0,
+        index: 1,
+        text: "pour milk glass".into(),
+    });
+    h.run_steps(2);
+    let entry = &session(&h).doc.lesson().segments[0].steps[1];
+    assert_eq!(entry.confidence, None);
+    assert_eq!(
+        entry.alternatives[0].step, "pour milk bowl",
+        "still on offer"
+    );
+    assert!(h.query_by_label("? 4 %").is_none());
+    settle(&mut h);
+    snapshot(&mut h, "steps_unsure");
+}

@@ -20,8 +20,8 @@ use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
 use std::path::{Path, PathBuf};
 
 use candle_core::Device;
+use rand::SeedableRng;
 use rand::seq::SliceRandom;
-use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
@@ -153,63 +153,7 @@ fn asr_rows(
 /// The steps of one row per clip, or of five.
 const WINDOW: usize = 5;
 const TRAIN_STRIDE: usize = 2;
-/// Resamples of whole videos for the intervals.
-const DRAWS: usize = 1000;
-
-/// A value with its 95 % interval.
-#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
-pub struct Interval {
-    pub value: f64,
-    pub low: f64,
-    pub high: f64,
-}
-
-impl std::fmt::Display for Interval {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{:.3} [{:.3}, {:.3}]", self.value, self.low, self.high)
-    }
-}
-
-/// The mean of per-clip values, with the 2.5th and 97.5th percentiles of the means over
-/// resamples of whole videos (each clip's `(video, value)`).
-pub fn video_interval(items: &[(String, f64)], seed: u64) -> Interval {
-    let mut by_video: BTreeMap<&str, (f64, usize)> = BTreeMap::new();
-    for (v, x) in items {
-        let e = by_video.entry(v.as_str()).or_default();
-        e.0 += x;
-        e.1 += 1;
-    }
-    let videos: Vec<(f64, usize)> = by_video.into_values().collect();
-    let mean = |draw: &[(f64, usize)]| {
-        let (s, n) = draw
-            .iter()
-            .fold((0.0, 0usize), |(s, n), (x, k)| (s + x, n + k));
-        if n == 0 { 0.0 } else { s / n as f64 }
-    };
-    let value = mean(&videos);
-    if videos.is_empty() {
-        return Interval {
-            value,
-            low: value,
-            high: value,
-        };
-    }
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut means: Vec<f64> = (0..DRAWS)
-        .map(|_| {
-            let draw: Vec<(f64, usize)> = (0..videos.len())
-                .map(|_| videos[rng.random_range(0..videos.len())])
-                .collect();
-            mean(&draw)
-        })
-        .collect();
-    means.sort_by(f64::total_cmp);
-    Interval {
-        value,
-        low: means[(DRAWS as f64 * 0.025) as usize],
-        high: means[(DRAWS as f64 * 0.975) as usize - 1],
-    }
-}
+pub use crate::metrics::interval::{Interval, video_interval};
 
 /// Steps as a list of trimmed steps, for exact comparison.
 fn steps_of(text: &str) -> Vec<String> {
@@ -955,33 +899,6 @@ pub fn markdown(r: &SpokenResults) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn intervals_resample_whole_videos() {
-        // Two videos: one all right, one all wrong; the interval spans both.
-        let items: Vec<(String, f64)> = (0..10)
-            .map(|i| (if i < 5 { "a" } else { "b" }.to_string(), f64::from(i < 5)))
-            .collect();
-        let iv = video_interval(&items, 0);
-        assert_eq!(iv.value, 0.5);
-        assert!(iv.low <= 0.0 + 1e-9 && iv.high >= 1.0 - 1e-9, "{iv}");
-        // 100 videos of 4 clips, three in four videos all right: about 0.75 +- 0.085.
-        let items: Vec<(String, f64)> = (0..400)
-            .map(|i| (format!("v{}", i / 4), f64::from((i / 4) % 4 != 0)))
-            .collect();
-        let iv = video_interval(&items, 0);
-        assert_eq!(iv.value, 0.75);
-        assert!(
-            iv.low > 0.6 && iv.low < 0.7 && iv.high > 0.8 && iv.high < 0.9,
-            "{iv}"
-        );
-        // The same clips, each video half right: no spread between videos.
-        let items: Vec<(String, f64)> = (0..400)
-            .map(|i| (format!("v{}", i / 4), f64::from(i % 2 == 0)))
-            .collect();
-        let even = video_interval(&items, 0);
-        assert_eq!((even.low, even.value, even.high), (0.5, 0.5, 0.5));
-    }
 
     #[test]
     fn steps_compare_whole_and_doubles_count() {

@@ -415,6 +415,28 @@ pub struct EvalArgs {
     /// Print the report (scores and every clip's output) as JSON.
     #[arg(long)]
     json: bool,
+    /// Also score how well the model's step probabilities tell right steps from wrong
+    /// ones: reliability bins, calibration error, and the threshold below which a step is
+    /// marked as unsure (the best F1 at finding wrong steps; choose it on validation clips).
+    #[arg(long)]
+    confidence: bool,
+    /// With --confidence: mark the steps below this probability (the threshold chosen on
+    /// validation clips, to report on test clips) instead of choosing one on these clips.
+    #[arg(long, requires = "confidence", value_parser = probability_arg)]
+    unsure_below: Option<f32>,
+    /// With --confidence: write the threshold chosen on these clips beside the model
+    /// (MODEL/confidence.json), where the studio reads it.
+    #[arg(long, requires = "confidence", conflicts_with = "unsure_below")]
+    save_threshold: bool,
+}
+
+/// A probability in (0, 1).
+fn probability_arg(text: &str) -> Result<f32, String> {
+    match text.parse::<f32>() {
+        Ok(p) if p > 0.0 && p < 1.0 => Ok(p),
+        Ok(p) => Err(format!("{p} is not a probability between 0 and 1")),
+        Err(e) => Err(format!("'{text}' is not a number: {e}")),
+    }
 }
 
 #[derive(Debug, Serialize)]
@@ -425,7 +447,113 @@ struct EvalReport {
     metrics: Scores,
     #[serde(skip_serializing_if = "Option::is_none")]
     metrics_without_task_knowledge: Option<Scores>,
+    /// With --confidence: of the steps scored by `metrics`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    confidence: Option<ConfidenceReport>,
     clips: Vec<ClipResult>,
+}
+
+/// What `sous eval --confidence` reports.
+#[derive(Debug, Serialize)]
+struct ConfidenceReport {
+    calibration: crate::metrics::calibration::Calibration,
+    /// The threshold chosen on these clips (without --unsure-below).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    chosen: Option<f32>,
+    /// Marking at --unsure-below, else at the threshold chosen.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    flagging: Option<crate::metrics::calibration::Flagging>,
+}
+
+/// Each hypothesis step of `clips` with its probability and whether it is right, by the
+/// video of its clip in the manifest `data`.
+fn scored_steps(
+    data: &std::path::Path,
+    clips: &[ClipResult],
+) -> anyhow::Result<Vec<crate::metrics::calibration::ScoredStep>> {
+    let videos: std::collections::HashMap<String, String> = crate::data::read_manifest(data)?
+        .into_iter()
+        .map(|c| (c.id, c.video_id))
+        .collect();
+    let mut out = Vec::new();
+    for clip in clips {
+        let hyp = crate::metrics::action_steps(&clip.hypothesis);
+        let reference = crate::metrics::action_steps(&clip.reference);
+        if hyp.len() != clip.confidence.len() {
+            anyhow::bail!(
+                "clip {}: {} steps but {} probabilities",
+                clip.id,
+                hyp.len(),
+                clip.confidence.len()
+            );
+        }
+        let video = videos
+            .get(&clip.id)
+            .cloned()
+            .unwrap_or_else(|| clip.id.clone());
+        for (correct, &confidence) in crate::metrics::matched(&hyp, &reference)
+            .into_iter()
+            .zip(&clip.confidence)
+        {
+            out.push(crate::metrics::calibration::ScoredStep {
+                video: video.clone(),
+                confidence,
+                correct,
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// The seed of the intervals of `sous eval --confidence`.
+const CONFIDENCE_SEED: u64 = 0;
+
+fn confidence_report(
+    args: &EvalArgs,
+    model_dir: &std::path::Path,
+    clips: &[ClipResult],
+) -> anyhow::Result<ConfidenceReport> {
+    use crate::metrics::calibration::{
+        ConfidenceThreshold, THRESHOLD_FORMAT, calibration, choose_threshold, flagging,
+    };
+    let steps = scored_steps(&args.data, clips)?;
+    let chosen = match args.unsure_below {
+        Some(_) => None,
+        None => choose_threshold(&steps),
+    };
+    let flagging = args
+        .unsure_below
+        .or(chosen)
+        .map(|t| flagging(&steps, t, CONFIDENCE_SEED));
+    if args.save_threshold {
+        let (Some(t), Some(f)) = (chosen, &flagging) else {
+            anyhow::bail!(
+                "{}: no step is wrong, so no threshold can be chosen on these clips",
+                args.data.display()
+            );
+        };
+        let saved = ConfidenceThreshold {
+            format: THRESHOLD_FORMAT.into(),
+            unsure_below: t,
+            chosen_on: args.data.file_name().map_or_else(
+                || args.data.display().to_string(),
+                |n| n.to_string_lossy().into(),
+            ),
+            steps: steps.len(),
+            precision: f.precision.value,
+            recall: f.recall.value,
+        };
+        let path = model_dir.join(crate::model::checkpoint::CONFIDENCE_FILE);
+        let mut text = serde_json::to_string_pretty(&saved)?;
+        text.push('\n');
+        crate::fsutil::write_atomic(&path, text.as_bytes(), Default::default())?;
+        eprintln!("wrote {}", path.display());
+    }
+    Ok(ConfidenceReport {
+        calibration: calibration(&steps, 10),
+        chosen,
+        flagging,
+    })
 }
 
 pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
@@ -458,7 +586,12 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
     };
     let scored = examples.iter().filter(|e| e.action_text.is_some()).count() as u64;
     let progress = |what: &str| crate::progress::Progress::new(what, scored, "clips");
-    let (without, clips_without) = evaluate_with(
+    let evaluate = if args.confidence {
+        crate::model::train::evaluate_scored
+    } else {
+        evaluate_with
+    };
+    let (without, clips_without) = evaluate(
         &model,
         &examples,
         &drop,
@@ -478,7 +611,7 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
                 max_len: plain.max_len,
                 ..DecodeOptions::within(&vocab, &model.vocab.actions, Some(task_nouns))
             };
-            let (with, clips) = evaluate_with(
+            let (with, clips) = evaluate(
                 &model,
                 &examples,
                 &drop,
@@ -491,6 +624,7 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
                 outside_vocabulary: outside,
                 metrics: with,
                 metrics_without_task_knowledge: Some(without),
+                confidence: None,
                 clips,
             }
         }
@@ -499,9 +633,14 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
             outside_vocabulary: outside,
             metrics: without,
             metrics_without_task_knowledge: None,
+            confidence: None,
             clips: clips_without,
         },
     };
+    let mut report = report;
+    if args.confidence {
+        report.confidence = Some(confidence_report(&args, &model_dir, &report.clips)?);
+    }
     if args.json {
         return print_json(&report);
     }
@@ -517,6 +656,41 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
             line("with task knowledge   ", &report.metrics);
         }
         None => line("scores", &report.metrics),
+    }
+    if let Some(c) = &report.confidence {
+        let k = &c.calibration;
+        println!(
+            "step confidence: {} steps, {:.1} % right, mean probability {:.3}, calibration error {:.3}, AUROC {:.3}",
+            k.steps,
+            k.accuracy * 100.0,
+            k.mean_confidence,
+            k.ece,
+            k.auroc
+        );
+        println!("  probability   steps   right");
+        for b in k.bins.iter().filter(|b| b.steps > 0) {
+            println!(
+                "  {:.1}-{:.1}   {:>7}   {:>5.1} %",
+                b.low,
+                b.high,
+                b.steps,
+                b.accuracy * 100.0
+            );
+        }
+        if let Some(f) = &c.flagging {
+            println!(
+                "unsure below {:.2}{}: {} of the steps marked; of those, wrong {}; of the wrong steps, marked {} (95 % intervals over videos)",
+                f.threshold,
+                if c.chosen.is_some() {
+                    " (chosen on these clips)"
+                } else {
+                    ""
+                },
+                f.flagged,
+                f.precision,
+                f.recall
+            );
+        }
     }
     Ok(())
 }
@@ -550,6 +724,11 @@ pub struct GenerateArgs {
     /// Beam width (1 = greedy).
     #[arg(long, default_value_t = 1)]
     beam: usize,
+    /// How many other steps each generated step offers in the studio (0-8), from a beam
+    /// over that step; every step also gets the model's probability of it.
+    #[arg(long, default_value_t = lesson_gen::DEFAULT_ALTERNATIVES as u8,
+          value_parser = clap::value_parser!(u8).range(0..=crate::lesson::MAX_ALTERNATIVES as i64))]
+    alternatives: u8,
     /// Replace steps a person wrote or edited too.
     #[arg(long)]
     overwrite: bool,
@@ -597,9 +776,10 @@ pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
             (None, false) => lesson_gen::TaskKnowledge::LessonScene,
         },
         beam: args.beam,
+        alternatives: usize::from(args.alternatives),
     };
     let progress = crate::progress::Progress::new("generating", subtitles.len() as u64, "segments");
-    let mut generated: Vec<(usize, Option<Vec<crate::steps::Step>>)> = Vec::new();
+    let mut generated: Vec<(usize, Option<Vec<lesson_gen::GeneratedStep>>)> = Vec::new();
     // What wrote the steps: the model, or the dictionary parser where the model cannot run.
     let mut by = model.id.clone();
     lesson_gen::generate_lesson(&model, &vocab, &device, &request, &mut |event| {
@@ -637,7 +817,8 @@ pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
         segments.push(GeneratedSegment {
             segment: i,
             kept,
-            steps: steps.map(|s| s.step.clone()).collect(),
+            steps: steps.clone().map(|s| s.step.clone()).collect(),
+            confidence: steps.map(|s| s.confidence).collect(),
         });
     }
     progress.finish();
@@ -703,6 +884,9 @@ struct GeneratedSegment {
     /// Its steps were a person's and were kept.
     kept: bool,
     steps: Vec<String>,
+    /// The model's probability of each step (null where none: a person's step, or the
+    /// dictionary parser's).
+    confidence: Vec<Option<f32>>,
 }
 
 /// What `sous generate --json` prints.

@@ -9,12 +9,15 @@ use crate::fsutil::{AtomicOptions, FileError, parse_json, read_text, write_atomi
 use crate::media::subtitles::{self, SubtitleError, SubtitleTrack};
 use crate::steps::{Step, StepError, Vocabulary, format_steps, parse_steps};
 
-/// The `format` value of lessons this version writes: `sous.lesson/2` adds who changed a
-/// step and when (`by`, `at`).
-pub const LESSON_FORMAT: &str = "sous.lesson/2";
+/// The `format` value of lessons this version writes: `sous.lesson/2` added who changed a
+/// step and when (`by`, `at`), `sous.lesson/3` a generated step's `confidence` and
+/// `alternatives`.
+pub const LESSON_FORMAT: &str = "sous.lesson/3";
 /// The formats this version reads; a lesson of an earlier one is written as
 /// [`LESSON_FORMAT`] when it is saved.
-pub const LESSON_FORMATS_READ: [&str; 2] = ["sous.lesson/1", LESSON_FORMAT];
+pub const LESSON_FORMATS_READ: [&str; 3] = ["sous.lesson/1", "sous.lesson/2", LESSON_FORMAT];
+/// The most alternatives a step keeps.
+pub const MAX_ALTERNATIVES: usize = 8;
 /// The file name of a lesson inside its folder.
 pub const LESSON_FILE: &str = "lesson.json";
 
@@ -101,6 +104,22 @@ pub struct StepEntry {
     /// When the step was last written or changed (RFC 3339, UTC).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub at: Option<String>,
+    /// The model's probability of the step as written, given the segment and the steps
+    /// before it (docs/model.md, "Confidence"): on steps a model wrote, and on an
+    /// alternative a person picked; gone once a person changes the step otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub confidence: Option<f32>,
+    /// Other steps the model would write in this place, most probable first.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub alternatives: Vec<Alternative>,
+}
+
+/// A step the model would write in another's place, and its probability there.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Alternative {
+    pub step: String,
+    pub probability: f32,
 }
 
 impl StepEntry {
@@ -117,7 +136,53 @@ impl StepEntry {
             model,
             by: None,
             at: None,
+            confidence: None,
+            alternatives: Vec::new(),
         }
+    }
+
+    /// With the model's probability of the step and its alternatives (at most
+    /// [`MAX_ALTERNATIVES`], most probable first).
+    pub fn scored(mut self, confidence: f32, mut alternatives: Vec<Alternative>) -> Self {
+        // Four decimals: what a person reads, and lessons that diff well.
+        let round = |p: f32| (p * 1e4).round() / 1e4;
+        for a in &mut alternatives {
+            a.probability = round(a.probability);
+        }
+        alternatives.sort_by(|a, b| b.probability.total_cmp(&a.probability));
+        alternatives.truncate(MAX_ALTERNATIVES);
+        self.confidence = Some(round(confidence));
+        self.alternatives = alternatives;
+        self
+    }
+
+    /// The step with `alternatives[index]` put in its place by a person (`who`): the
+    /// step it replaces becomes an alternative (so a second click brings it back), its
+    /// provenance `edited` for a model's step. `None` when there is no such alternative.
+    pub fn with_alternative(&self, index: usize, who: Option<&str>) -> Option<Self> {
+        let chosen = self.alternatives.get(index)?;
+        let mut alternatives: Vec<Alternative> = self
+            .alternatives
+            .iter()
+            .enumerate()
+            .filter(|&(i, _)| i != index)
+            .map(|(_, a)| a.clone())
+            .collect();
+        if let Some(p) = self.confidence {
+            alternatives.push(Alternative {
+                step: self.step.clone(),
+                probability: p,
+            });
+        }
+        let provenance = match self.provenance {
+            Provenance::Generated | Provenance::Edited => Provenance::Edited,
+            Provenance::Manual => Provenance::Manual,
+        };
+        Some(
+            Self::new(chosen.step.clone(), provenance, self.model.clone())
+                .scored(chosen.probability, alternatives)
+                .stamped(who),
+        )
     }
 
     /// Records that `who` (a person; `None` for a model) changed the step now.
@@ -421,6 +486,35 @@ impl Lesson {
             for (j, entry) in seg.steps.iter().enumerate() {
                 if let Some(e) = too_long(format!("segments[{i}].steps[{j}].step"), &entry.step) {
                     return Err(e);
+                }
+                let field = |name: &str| format!("segments[{i}].steps[{j}].{name}");
+                let unit = |p: f32| p.is_finite() && (0.0..=1.0).contains(&p);
+                if let Some(p) = entry.confidence.filter(|&p| !unit(p)) {
+                    return Err(invalid(
+                        field("confidence"),
+                        format!("a probability is between 0 and 1, got {p}"),
+                    ));
+                }
+                if entry.alternatives.len() > MAX_ALTERNATIVES {
+                    return Err(invalid(
+                        field("alternatives"),
+                        format!(
+                            "{} alternatives, more than a step keeps ({MAX_ALTERNATIVES})",
+                            entry.alternatives.len()
+                        ),
+                    ));
+                }
+                for (k, alt) in entry.alternatives.iter().enumerate() {
+                    let at = field(&format!("alternatives[{k}]"));
+                    if let Some(e) = too_long(format!("{at}.step"), &alt.step) {
+                        return Err(e);
+                    }
+                    if !unit(alt.probability) {
+                        return Err(invalid(
+                            format!("{at}.probability"),
+                            format!("a probability is between 0 and 1, got {}", alt.probability),
+                        ));
+                    }
                 }
                 let needs_model =
                     matches!(entry.provenance, Provenance::Generated | Provenance::Edited);
@@ -882,6 +976,81 @@ mod tests {
         );
         assert_eq!(lesson.metadata.extra["rating"], 5);
         assert_eq!(load(&lesson.to_json().unwrap()).unwrap(), lesson);
+    }
+
+    #[test]
+    fn a_steps_probability_and_alternatives_round_trip_and_are_checked() {
+        let scored = GOOD.replace(
+            r#"{"step": "put bowl", "provenance": "generated", "model": "m1"}"#,
+            r#"{"step": "put bowl", "provenance": "generated", "model": "m1", "confidence": 0.41,
+               "alternatives": [{"step": "insert bowl", "probability": 0.3}]}"#,
+        );
+        let lesson = load(&scored).unwrap();
+        let entry = &lesson.segments[0].steps[1];
+        assert_eq!(entry.confidence, Some(0.41));
+        assert_eq!(entry.alternatives[0].step, "insert bowl");
+        let again = load(&lesson.to_json().unwrap()).unwrap();
+        assert_eq!(again, lesson);
+        assert!(lesson.to_json().unwrap().contains(LESSON_FORMAT));
+        // Picking the alternative, then the step it replaced: back where it was, edited.
+        let picked = entry.with_alternative(0, Some("ana")).unwrap();
+        assert_eq!(
+            (picked.step.as_str(), picked.provenance, picked.confidence),
+            ("insert bowl", Provenance::Edited, Some(0.3))
+        );
+        assert_eq!(picked.by.as_deref(), Some("ana"));
+        let back = picked.with_alternative(0, Some("ana")).unwrap();
+        assert_eq!(
+            (back.step.as_str(), back.confidence),
+            ("put bowl", Some(0.41))
+        );
+        assert_eq!(back.alternatives, entry.alternatives);
+        assert!(entry.with_alternative(1, None).is_none());
+        // Out of range, named by field.
+        for (bad, at) in [
+            (
+                scored.replace("0.41", "1.5"),
+                "segments[0].steps[1].confidence",
+            ),
+            (
+                scored.replace("0.41", "-0.1"),
+                "segments[0].steps[1].confidence",
+            ),
+            (
+                scored.replace("0.3}", "7}"),
+                "segments[0].steps[1].alternatives[0].probability",
+            ),
+            (
+                scored.replace("\"probability\": 0.3", "\"p\": 0.3"),
+                "segments[0].steps[1].alternatives[0]",
+            ),
+        ] {
+            let e = load(&bad).unwrap_err().to_string();
+            assert!(e.contains(at), "{e}");
+        }
+        let many: Vec<String> = (0..MAX_ALTERNATIVES + 1)
+            .map(|_| r#"{"step": "insert bowl", "probability": 0.01}"#.to_string())
+            .collect();
+        let e = load(&scored.replace(
+            r#"[{"step": "insert bowl", "probability": 0.3}]"#,
+            &format!("[{}]", many.join(",")),
+        ))
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("more than a step keeps"), "{e}");
+        // Scores keep four decimals, the alternatives most probable first and at most 8.
+        let e = StepEntry::new("take cup".into(), Provenance::Generated, Some("m".into())).scored(
+            0.123456,
+            (0..10)
+                .map(|i| Alternative {
+                    step: format!("take cup{i}"),
+                    probability: i as f32 / 100.0,
+                })
+                .collect(),
+        );
+        assert_eq!(e.confidence, Some(0.1235));
+        assert_eq!(e.alternatives.len(), MAX_ALTERNATIVES);
+        assert_eq!(e.alternatives[0].probability, 0.09);
     }
 
     #[test]

@@ -8,6 +8,7 @@ pub mod new;
 pub mod trust;
 
 pub use format::{
-    Fingerprint, LESSON_FILE, LESSON_FORMAT, Lesson, LessonError, LoadedLesson, Metadata,
-    Provenance, Segment, StepEntry, resolve_lesson_path, segments_from_cues,
+    Alternative, Fingerprint, LESSON_FILE, LESSON_FORMAT, Lesson, LessonError, LoadedLesson,
+    MAX_ALTERNATIVES, Metadata, Provenance, Segment, StepEntry, resolve_lesson_path,
+    segments_from_cues,
 };

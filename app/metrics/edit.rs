@@ -16,6 +16,58 @@ pub fn edit_distance<T: PartialEq>(hyp: &[T], reference: &[T]) -> usize {
     prev[reference.len()]
 }
 
+/// For each symbol of `hyp`, whether an alignment with the fewest edits keeps it as a
+/// match of `reference` (neither substituted nor inserted): a hypothesis step that is
+/// right in its place. Among alignments with the fewest edits, the one with the most
+/// matches.
+pub fn matched<T: PartialEq>(hyp: &[T], reference: &[T]) -> Vec<bool> {
+    let (n, m) = (hyp.len(), reference.len());
+    // (edits, -matches) from (i, j) to the end, compared lexicographically.
+    let mut cost = vec![vec![(0usize, 0isize); m + 1]; n + 1];
+    for i in (0..=n).rev() {
+        for j in (0..=m).rev() {
+            cost[i][j] = match (i < n, j < m) {
+                (false, false) => (0, 0),
+                (true, false) => (cost[i + 1][j].0 + 1, cost[i + 1][j].1),
+                (false, true) => (cost[i][j + 1].0 + 1, cost[i][j + 1].1),
+                (true, true) => {
+                    let same = hyp[i] == reference[j];
+                    let diag = cost[i + 1][j + 1];
+                    let diag = if same {
+                        (diag.0, diag.1 - 1)
+                    } else {
+                        (diag.0 + 1, diag.1)
+                    };
+                    let del = (cost[i + 1][j].0 + 1, cost[i + 1][j].1);
+                    let ins = (cost[i][j + 1].0 + 1, cost[i][j + 1].1);
+                    diag.min(del).min(ins)
+                }
+            };
+        }
+    }
+    let mut out = vec![false; n];
+    let (mut i, mut j) = (0, 0);
+    while i < n && j < m {
+        let same = hyp[i] == reference[j];
+        let diag = cost[i + 1][j + 1];
+        let diag = if same {
+            (diag.0, diag.1 - 1)
+        } else {
+            (diag.0 + 1, diag.1)
+        };
+        if diag == cost[i][j] {
+            out[i] = same;
+            i += 1;
+            j += 1;
+        } else if (cost[i + 1][j].0 + 1, cost[i + 1][j].1) == cost[i][j] {
+            i += 1;
+        } else {
+            j += 1;
+        }
+    }
+    out
+}
+
 /// Summed errors over a corpus: for each line, the reference with the fewest edits (ties to
 /// the shorter reference) gives the edits and the reference length.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -51,6 +103,23 @@ impl ErrorStats {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn matches_are_the_steps_kept_in_a_cheapest_alignment() {
+        let m = |h: &[&str], r: &[&str]| matched(h, r);
+        assert_eq!(m(&["a", "b", "c"], &["a", "b", "c"]), [true, true, true]);
+        assert_eq!(m(&["a", "x", "c"], &["a", "b", "c"]), [true, false, true]);
+        // An inserted step is not right; the others keep their places.
+        assert_eq!(m(&["a", "x", "b"], &["a", "b"]), [true, false, true]);
+        // A dropped step costs nothing to the steps written.
+        assert_eq!(m(&["a", "c"], &["a", "b", "c"]), [true, true]);
+        assert_eq!(
+            m(&["b", "a"], &["a", "b"]).iter().filter(|&&x| x).count(),
+            1
+        );
+        assert!(m(&[], &["a"]).is_empty());
+        assert_eq!(m(&["a"], &[]), [false]);
+    }
 
     #[test]
     fn distances() {

@@ -5,8 +5,11 @@
 //! Inputs are raw lines; they are tokenised as coco-caption does ([`tokenize`]).
 
 mod bleu;
+pub mod calibration;
 mod edit;
+
 mod input;
+pub mod interval;
 pub mod jar;
 pub mod meteor;
 mod synonyms;
@@ -15,7 +18,7 @@ mod tokenize;
 use serde::Serialize;
 
 pub use bleu::BleuStats;
-pub use edit::{ErrorStats, edit_distance};
+pub use edit::{ErrorStats, edit_distance, matched};
 pub use input::{MetricsInputError, read_corpus};
 pub use meteor::{Meteor, MeteorModules, MeteorStats};
 pub use tokenize::{tokenize, tokenize_line};

@@ -109,6 +109,41 @@ fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), CheckpointErro
     Ok(())
 }
 
+/// The file beside a model's weights that says below which probability the studio marks a
+/// generated step as unsure (`sous eval --confidence --save-threshold`).
+pub const CONFIDENCE_FILE: &str = "confidence.json";
+
+/// The threshold kept beside the model in `dir`, if one was chosen for it.
+pub fn unsure_below(dir: &Path) -> Option<f32> {
+    let path = dir.join(CONFIDENCE_FILE);
+    if !path.is_file() {
+        return None;
+    }
+    let read = crate::fsutil::read_text(&path, crate::limits::CONFIG)
+        .map_err(|e| e.to_string())
+        .and_then(|text| {
+            serde_json::from_str::<crate::metrics::calibration::ConfidenceThreshold>(&text)
+                .map_err(|e| format!("{}: {e}", path.display()))
+        });
+    match read {
+        Ok(t) if t.unsure_below.is_finite() && (0.0..=1.0).contains(&t.unsure_below) => {
+            Some(t.unsure_below)
+        }
+        Ok(t) => {
+            tracing::warn!(
+                "{}: unsure_below {} is no probability; not used",
+                path.display(),
+                t.unsure_below
+            );
+            None
+        }
+        Err(e) => {
+            tracing::warn!("{e}; steps are not marked as unsure");
+            None
+        }
+    }
+}
+
 /// Loads a checkpoint to run with a step vocabulary: subtitle words are read through its
 /// instance lists where the model was trained so (`text_lexicon`).
 pub fn load_for(

@@ -187,13 +187,15 @@ pub struct Generator<'a> {
 
 impl Generator<'_> {
     /// Generates the steps of segment `index`: its subtitle and its features (None for
-    /// subtitles alone).
+    /// subtitles alone), each step with its probability and up to `alternatives` other
+    /// steps the model would write in its place.
     pub fn segment(
         &self,
         index: usize,
         subtitle: Option<String>,
         features: Option<&LoadedFeatures>,
-    ) -> Result<Vec<Step>, GenerateError> {
+        alternatives: usize,
+    ) -> Result<Vec<GeneratedStep>, GenerateError> {
         let model = self.model;
         let example = model_example(model, format!("segment-{index}"), subtitle, features);
         check_widths(std::slice::from_ref(&example), &model.config, self.source)?;
@@ -204,10 +206,64 @@ impl Generator<'_> {
             &HashSet::new(),
             self.device,
         )?;
-        let text = model.generate_for(&inputs, example.subtitle.as_deref(), self.opts)?;
-        Ok(parse_steps(&text, self.vocab)?)
+        let (text, scores) = model.generate_scored(
+            &inputs,
+            example.subtitle.as_deref(),
+            self.opts,
+            alternatives,
+        )?;
+        let steps = parse_steps(&text, self.vocab)?;
+        if steps.len() != scores.len() {
+            // Not expected: the model's text and its steps are the same list.
+            tracing::warn!(
+                "segment {}: {} steps but {} scores; the steps are kept without confidence",
+                index + 1,
+                steps.len(),
+                scores.len()
+            );
+            return Ok(steps.into_iter().map(GeneratedStep::plain).collect());
+        }
+        Ok(steps
+            .into_iter()
+            .zip(scores)
+            .map(|(step, score)| GeneratedStep {
+                step,
+                confidence: Some(score.probability),
+                alternatives: score
+                    .alternatives
+                    .iter()
+                    .filter_map(|(text, p)| {
+                        let mut parsed = parse_steps(text, self.vocab).ok()?;
+                        (parsed.len() == 1).then(|| (parsed.remove(0), *p))
+                    })
+                    .collect(),
+            })
+            .collect())
     }
 }
+
+/// A generated step, with the model's probability of it and the other steps it would write
+/// in its place (none from the dictionary parser).
+#[derive(Debug, Clone, PartialEq)]
+pub struct GeneratedStep {
+    pub step: Step,
+    pub confidence: Option<f32>,
+    pub alternatives: Vec<(Step, f32)>,
+}
+
+impl GeneratedStep {
+    /// A step with no probability (the dictionary parser's).
+    pub fn plain(step: Step) -> Self {
+        Self {
+            step,
+            confidence: None,
+            alternatives: Vec::new(),
+        }
+    }
+}
+
+/// How many alternatives a generated step keeps by default.
+pub const DEFAULT_ALTERNATIVES: usize = 3;
 
 /// A segment's inputs as `model` reads them: its subtitle and the streams of `features` the
 /// model was trained on. A stream the model was not trained on is left out: one it has no
@@ -243,11 +299,30 @@ pub fn model_example(
 }
 
 /// Generated steps as lesson entries marked with what made them (a model's id, or
-/// [`PARSER_ID`]).
-pub fn generated_entries(steps: &[Step], by: &str) -> Vec<StepEntry> {
+/// [`PARSER_ID`]), with their probabilities and alternatives.
+pub fn generated_entries(steps: &[GeneratedStep], by: &str) -> Vec<StepEntry> {
     steps
         .iter()
-        .map(|s| StepEntry::new(s.to_string(), Provenance::Generated, Some(by.to_string())))
+        .map(|s| {
+            let entry = StepEntry::new(
+                s.step.to_string(),
+                Provenance::Generated,
+                Some(by.to_string()),
+            );
+            match s.confidence {
+                Some(p) => entry.scored(
+                    p,
+                    s.alternatives
+                        .iter()
+                        .map(|(step, probability)| crate::lesson::Alternative {
+                            step: step.to_string(),
+                            probability: *probability,
+                        })
+                        .collect(),
+                ),
+                None => entry,
+            }
+        })
         .collect()
 }
 
@@ -307,6 +382,8 @@ pub struct LessonRequest<'a> {
     pub task_knowledge: TaskKnowledge,
     /// Beam width (1: greedy).
     pub beam: usize,
+    /// How many other steps each generated step offers (0: none, only its probability).
+    pub alternatives: usize,
 }
 
 /// What generating reports as it goes.
@@ -325,7 +402,7 @@ pub enum LessonEvent {
     /// New steps for segment `index`, written by `by` (the model's id, or [`PARSER_ID`]).
     Segment {
         index: usize,
-        steps: Vec<Step>,
+        steps: Vec<GeneratedStep>,
         by: String,
     },
     /// Segment `index` kept: a person wrote or edited its steps.
@@ -443,12 +520,15 @@ pub fn generate_lesson(
             match &parser {
                 Some(parser) => LessonEvent::Segment {
                     index: i,
-                    steps: parser_steps(parser, vocab, subtitle.as_deref())?,
+                    steps: parser_steps(parser, vocab, subtitle.as_deref())?
+                        .into_iter()
+                        .map(GeneratedStep::plain)
+                        .collect(),
                     by: PARSER_ID.to_string(),
                 },
                 None => LessonEvent::Segment {
                     index: i,
-                    steps: generator.segment(i, subtitle, features.get(i))?,
+                    steps: generator.segment(i, subtitle, features.get(i), request.alternatives)?,
                     by: model.id.clone(),
                 },
             }
@@ -460,7 +540,14 @@ pub fn generate_lesson(
                 if steps.is_empty() {
                     "no steps".to_string()
                 } else {
-                    crate::steps::format_steps(steps)
+                    steps
+                        .iter()
+                        .map(|s| match s.confidence {
+                            Some(p) => format!("{} ({:.0} %)", s.step, p * 100.0),
+                            None => s.step.to_string(),
+                        })
+                        .collect::<Vec<_>>()
+                        .join(", ")
                 }
             ),
             LessonEvent::Kept { .. } => {

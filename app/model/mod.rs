@@ -3,6 +3,7 @@
 //! masks), checkpoints, training and evaluation.
 
 pub mod checkpoint;
+pub mod confidence;
 pub mod config;
 pub mod cpu;
 pub mod data;
@@ -470,14 +471,25 @@ impl Model {
         subtitle: Option<&str>,
         opts: &DecodeOptions,
     ) -> Result<String> {
+        let memories = self.encode(inputs)?;
+        self.write_steps(&memories, subtitle, opts)
+    }
+
+    /// [`Model::generate_for`] of an encoded clip.
+    pub fn write_steps(
+        &self,
+        memories: &Memories,
+        subtitle: Option<&str>,
+        opts: &DecodeOptions,
+    ) -> Result<String> {
         let Some(memory) = &self.memory else {
-            return self.generate(inputs, opts);
+            let tokens = self.decode_actions(memories, opts)?;
+            return Ok(self.vocab.actions.decode(&tokens));
         };
         let subtitle = subtitle.map(data::model_text);
-        let memories = self.encode(inputs)?;
         // With greedy decoding, how sure the network was of each step's verb.
         let (tokens, verb_confidence): (Vec<u32>, Vec<f32>) = if opts.beam <= 1 {
-            let scored = self.decode_greedy(&memories, opts)?;
+            let scored = self.decode_greedy(memories, opts)?;
             let verbs = scored
                 .iter()
                 .filter(|(t, _)| matches!(self.vocab.actions.kind(*t), ActionToken::Verb(_)))
@@ -485,7 +497,7 @@ impl Model {
                 .collect();
             (scored.into_iter().map(|(t, _)| t).collect(), verbs)
         } else {
-            (self.decode_actions(&memories, opts)?, Vec::new())
+            (self.decode_actions(memories, opts)?, Vec::new())
         };
         let written = self.vocab.actions.decode(&tokens);
         Ok(memory.apply(

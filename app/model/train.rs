@@ -440,6 +440,9 @@ pub struct ClipResult {
     pub id: String,
     pub hypothesis: String,
     pub reference: String,
+    /// The model's probability of each hypothesis step (`evaluate_scored`).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub confidence: Vec<f32>,
 }
 
 /// Greedy action decoding and scoring of examples with actions.
@@ -462,17 +465,51 @@ pub fn evaluate_with(
     meteor: &Meteor,
     progress: &Progress,
 ) -> CandleResult<(Scores, Vec<ClipResult>)> {
+    evaluate_clips(model, examples, drop, opts, meteor, progress, false)
+}
+
+/// [`evaluate_with`], with the model's probability of each step written
+/// ([`ClipResult::confidence`], `sous eval --confidence`).
+pub fn evaluate_scored(
+    model: &Model,
+    examples: &[Example],
+    drop: &HashSet<Modality>,
+    opts: &DecodeOptions,
+    meteor: &Meteor,
+    progress: &Progress,
+) -> CandleResult<(Scores, Vec<ClipResult>)> {
+    evaluate_clips(model, examples, drop, opts, meteor, progress, true)
+}
+
+fn evaluate_clips(
+    model: &Model,
+    examples: &[Example],
+    drop: &HashSet<Modality>,
+    opts: &DecodeOptions,
+    meteor: &Meteor,
+    progress: &Progress,
+    scored: bool,
+) -> CandleResult<(Scores, Vec<ClipResult>)> {
     let mut hyps = Vec::new();
     let mut refs = Vec::new();
     let mut rows = Vec::new();
     for e in examples.iter().filter(|e| e.action_text.is_some()) {
         let inputs = batch_inputs(&[e], &model.config, &model.vocab, drop, model.device())?;
-        let hyp = model.generate_for(&inputs, e.subtitle.as_deref(), opts)?;
+        let (hyp, confidence) = if scored {
+            let (hyp, scores) = model.generate_scored(&inputs, e.subtitle.as_deref(), opts, 0)?;
+            (hyp, scores.iter().map(|s| s.probability).collect())
+        } else {
+            (
+                model.generate_for(&inputs, e.subtitle.as_deref(), opts)?,
+                Vec::new(),
+            )
+        };
         let reference = e.action_text.clone().unwrap_or_default();
         rows.push(ClipResult {
             id: e.id.clone(),
             hypothesis: hyp.clone(),
             reference: reference.clone(),
+            confidence,
         });
         hyps.push(hyp);
         refs.push(vec![reference]);

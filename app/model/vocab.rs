@@ -113,6 +113,38 @@ impl ActionVocab {
         out
     }
 
+    /// The tokens of action text in this vocabulary's class keys (as [`ActionVocab::decode`]
+    /// writes it), `<sep>` between steps and no `</s>`; a word that is no key is `<unk>`.
+    pub fn tokens_of(&self, text: &str) -> Vec<u32> {
+        let verb_index: HashMap<&str, usize> = self
+            .verbs
+            .iter()
+            .enumerate()
+            .map(|(i, k)| (k.as_str(), i))
+            .collect();
+        let noun_index: HashMap<&str, usize> = self
+            .nouns
+            .iter()
+            .enumerate()
+            .map(|(i, k)| (k.as_str(), i))
+            .collect();
+        let mut out = Vec::new();
+        for step in text.split(',').filter(|s| !s.trim().is_empty()) {
+            if !out.is_empty() {
+                out.push(SEP);
+            }
+            for (i, word) in step.split_whitespace().enumerate() {
+                let token = if i == 0 {
+                    verb_index.get(word).map(|&v| self.verb_token(v))
+                } else {
+                    noun_index.get(word).map(|&n| self.noun_token(n))
+                };
+                out.push(token.unwrap_or(UNK));
+            }
+        }
+        out
+    }
+
     /// Parses action text against the step vocabulary and encodes it.
     pub fn encode_text(&self, text: &str, vocab: &Vocabulary) -> Result<Vec<u32>, String> {
         let steps = parse_steps(text, vocab).map_err(|e| e.to_string())?;

@@ -130,6 +130,13 @@ pub enum Command {
         segment: usize,
         text: String,
     },
+    /// Puts the step's alternative `alternative` in its place (the step becomes one of its
+    /// alternatives).
+    ChooseAlternative {
+        segment: usize,
+        index: usize,
+        alternative: usize,
+    },
     DeleteStep {
         segment: usize,
         index: usize,

@@ -403,6 +403,21 @@ impl Session {
         if unchanged {
             return;
         }
+        // A step changed into one of its alternatives is that alternative chosen.
+        let alternative = self
+            .doc
+            .lesson()
+            .segments
+            .get(segment)
+            .and_then(|s| s.steps.get(index))
+            .and_then(|e| {
+                e.alternatives
+                    .iter()
+                    .position(|a| same_step(&self.vocab, &a.step, &text))
+            });
+        if let Some(alternative) = alternative {
+            return self.choose_alternative(segment, index, alternative);
+        }
         let who = self.author();
         self.edit("edit step", |l| {
             if let Some(e) = l
@@ -414,8 +429,29 @@ impl Session {
                 if e.provenance == Provenance::Generated {
                     e.provenance = Provenance::Edited;
                 }
+                // The model's probability was of the step it wrote; its alternatives stay
+                // on offer.
+                e.confidence = None;
                 *e = e.clone().stamped(Some(&who));
             }
+        });
+    }
+
+    /// Puts alternative `alternative` of a step in its place (one undo step).
+    pub fn choose_alternative(&mut self, segment: usize, index: usize, alternative: usize) {
+        let who = self.author();
+        let Some(chosen) = self
+            .doc
+            .lesson()
+            .segments
+            .get(segment)
+            .and_then(|s| s.steps.get(index))
+            .and_then(|e| e.with_alternative(alternative, Some(&who)))
+        else {
+            return;
+        };
+        self.edit("choose an alternative", |l| {
+            l.segments[segment].steps[index] = chosen;
         });
     }
 

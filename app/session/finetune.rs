@@ -253,6 +253,7 @@ impl Session {
             self.notices
                 .warn(format!("the model in use is not remembered: {e}"));
         }
+        self.unsure_below = super::unsure_below_for(&dir);
         self.model_dir = Some(dir);
     }
 }

@@ -83,6 +83,7 @@ fn run(
         features: None,
         task_knowledge: TaskKnowledge::LessonScene,
         beam: 1,
+        alternatives: lesson_gen::DEFAULT_ALTERNATIVES,
     };
     lesson_gen::generate_lesson(&model, vocab, &device, &lesson_request, &mut |event| {
         let sent = match event {

@@ -106,6 +106,9 @@ pub struct Session {
     pub media_generation: u64,
     pub notices: Notices,
     pub model_dir: Option<PathBuf>,
+    /// Generated steps with a lower probability are marked as unsure: the threshold chosen
+    /// for the model in use (its `confidence.json`), else [`DEFAULT_UNSURE_BELOW`].
+    pub unsure_below: f32,
     /// The model in use and its scores, for the status bar.
     pub model_summary: Option<String>,
     pub generation: Option<GenJob>,
@@ -122,6 +125,15 @@ pub struct Session {
     pub confirm_outside: Option<(PathBuf, Vec<crate::lesson::trust::Outside>)>,
     /// What the last photo of the workbench showed (Scene > "Locate objects from a photo").
     pub located: Option<Arc<locate::LocatedPhoto>>,
+}
+
+/// The probability below which a generated step is marked as unsure when its model has no
+/// threshold chosen on validation clips (`sous eval --confidence --save-threshold`).
+pub const DEFAULT_UNSURE_BELOW: f32 = 0.5;
+
+/// The unsure threshold of the model in `dir`.
+pub fn unsure_below_for(dir: &std::path::Path) -> f32 {
+    crate::model::checkpoint::unsure_below(dir).unwrap_or(DEFAULT_UNSURE_BELOW)
 }
 
 impl Session {
@@ -156,6 +168,7 @@ impl Session {
             located: None,
             notices,
             model_summary: None,
+            unsure_below: DEFAULT_UNSURE_BELOW,
             model_dir,
             generation: None,
             teacher: Teacher::default(),
@@ -187,7 +200,10 @@ impl Session {
             None => session.notices.info(
                 "No model loaded: Generate needs one (`sous studio --model DIR`, a `sous train` output)",
             ),
-            Some(dir) => session.model_summary = crate::model::finetune::model_summary(dir),
+            Some(dir) => {
+                session.model_summary = crate::model::finetune::model_summary(dir);
+                session.unsure_below = unsure_below_for(dir);
+            }
         }
         session
     }
@@ -640,6 +656,11 @@ impl Session {
                 text,
             } => self.set_step(segment, index, text),
             Command::AddStep { segment, text } => self.add_step(segment, &text),
+            Command::ChooseAlternative {
+                segment,
+                index,
+                alternative,
+            } => self.choose_alternative(segment, index, alternative),
             Command::DeleteStep { segment, index } => self.delete_step(segment, index),
             Command::MoveStep { segment, from, to } => self.move_step(segment, from, to),
             Command::SetPlaying(playing) => self.clock.set_playing(playing),

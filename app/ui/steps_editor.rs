@@ -4,7 +4,7 @@
 use egui::{Color32, RichText};
 
 use super::shared::{Outbox, clock_text, parse_clock};
-use crate::lesson::Provenance;
+use crate::lesson::{Provenance, StepEntry};
 use crate::model::lesson_gen::Streams;
 use crate::session::{Command, Session};
 use crate::steps::{Step, VocabClass, Vocabulary, WordKind, complete, parse_steps};
@@ -87,6 +87,65 @@ fn word_combo(
     };
     super::shared::name_combo(&combo.response, &format!("{name} {current}"), current);
     picked
+}
+
+/// The alternatives shown under an unsure step (the rest are in its … menu).
+const SHOWN_ALTERNATIVES: usize = 3;
+
+/// A probability as a whole percentage, `41 %`.
+fn percent(p: f32) -> String {
+    format!("{:.0} %", p * 100.0)
+}
+
+/// Whether a step's probability is below the model's threshold.
+fn unsure(entry: &StepEntry, below: f32) -> bool {
+    entry.confidence.is_some_and(|p| p < below)
+}
+
+/// The model's probability of a step (marked where it is below `below`) and a menu of its
+/// alternatives; a pick is `(step, alternative)` in `chosen`.
+fn confidence_ui(
+    ui: &mut egui::Ui,
+    entry: &StepEntry,
+    below: f32,
+    k: usize,
+    chosen: &mut Option<(usize, usize)>,
+) {
+    if let Some(p) = entry.confidence {
+        let text = if unsure(entry, below) {
+            RichText::new(format!("? {}", percent(p)))
+                .strong()
+                .color(ui.visuals().warn_fg_color)
+        } else {
+            RichText::new(percent(p)).small().weak()
+        };
+        let about = if unsure(entry, below) {
+            format!(
+                "unsure: the model gives this step {}, below {} (the threshold chosen for it); check it",
+                percent(p),
+                percent(below)
+            )
+        } else {
+            format!("the model gives this step {}", percent(p))
+        };
+        ui.label(text).on_hover_text(about);
+    }
+    if entry.alternatives.is_empty() {
+        return;
+    }
+    ui.menu_button("…", |ui| {
+        ui.label(RichText::new("the model would also write").weak());
+        for (a, alt) in entry.alternatives.iter().enumerate() {
+            if ui
+                .button(format!("{}  {}", alt.step, percent(alt.probability)))
+                .clicked()
+            {
+                *chosen = Some((k, a));
+            }
+        }
+    })
+    .response
+    .on_hover_text("other steps the model would write here");
 }
 
 fn badge(p: Provenance) -> (&'static str, Color32, &'static str) {
@@ -177,6 +236,7 @@ pub fn steps_ui(session: &Session, ui: &mut egui::Ui, out: &mut Outbox) {
     let mut change: Option<(usize, String)> = None;
     let mut delete: Option<usize> = None;
     let mut moved: Option<(usize, usize)> = None;
+    let mut chosen: Option<(usize, usize)> = None;
     egui::ScrollArea::vertical()
         .max_height(ui.available_height() - 110.0)
         .show(ui, |ui| {
@@ -193,6 +253,7 @@ pub fn steps_ui(session: &Session, ui: &mut egui::Ui, out: &mut Outbox) {
                             Some(m) => format!("{what} ({m})"),
                             None => what.to_string(),
                         });
+                    confidence_ui(ui, entry, session.unsure_below, k, &mut chosen);
                     match Step::parse(&entry.step, vocab) {
                         Ok(step) => {
                             // A valid step the arm cannot perform here: say why.
@@ -286,6 +347,30 @@ pub fn steps_ui(session: &Session, ui: &mut egui::Ui, out: &mut Outbox) {
                         delete = Some(k);
                     }
                 });
+                // An unsure step's alternatives, one click each, under it.
+                if unsure(entry, session.unsure_below) && !entry.alternatives.is_empty() {
+                    ui.horizontal_wrapped(|ui| {
+                        ui.label(RichText::new("or:").small().weak());
+                        for (a, alt) in entry
+                            .alternatives
+                            .iter()
+                            .enumerate()
+                            .take(SHOWN_ALTERNATIVES)
+                        {
+                            if ui
+                                .small_button(format!(
+                                    "{} · {}",
+                                    alt.step,
+                                    percent(alt.probability)
+                                ))
+                                .on_hover_text("put this step in its place (Ctrl+Z undoes)")
+                                .clicked()
+                            {
+                                chosen = Some((k, a));
+                            }
+                        }
+                    });
+                }
                 // Why the step fails in the preview, under it.
                 if let Some(v) =
                     session
@@ -329,6 +414,13 @@ pub fn steps_ui(session: &Session, ui: &mut egui::Ui, out: &mut Outbox) {
     }
     if let Some(index) = delete {
         out.push(Command::DeleteStep { segment: si, index });
+    }
+    if let Some((index, alternative)) = chosen {
+        out.push(Command::ChooseAlternative {
+            segment: si,
+            index,
+            alternative,
+        });
     }
     if let Some((from, to)) = moved {
         out.push(Command::MoveStep {
