@@ -78,20 +78,38 @@ impl Settings {
 
     /// Writes `file` atomically; a failure is logged, not fatal.
     pub fn save(&self, file: Option<&Path>) {
-        let Some(file) = file else { return };
+        if let Some(file) = file
+            && let Err(e) = self.write(file)
+        {
+            tracing::warn!("settings not remembered: {e}");
+        }
+    }
+
+    /// Writes `file` atomically (its folder made if need be).
+    pub fn write(&self, file: &Path) -> Result<(), String> {
         if let Some(dir) = file.parent() {
-            let _ = std::fs::create_dir_all(dir);
+            std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         }
-        match serde_json::to_string_pretty(self) {
-            Ok(json) => {
-                if let Err(e) =
-                    crate::fsutil::write_atomic(file, json.as_bytes(), Default::default())
-                {
-                    tracing::warn!("settings not remembered: {e}");
-                }
-            }
-            Err(e) => tracing::warn!("settings not remembered: {e}"),
-        }
+        let json = serde_json::to_string_pretty(self).map_err(|e| e.to_string())?;
+        crate::fsutil::write_atomic(file, json.as_bytes(), Default::default())
+            .map_err(|e| e.to_string())
+    }
+
+    /// Sets the name a person's step changes are signed with in `file` (`None` or blank:
+    /// their login name again). Refused, naming the file, when it exists but cannot be
+    /// read: writing over it would lose what it holds.
+    pub fn set_author(file: &Path, name: Option<&str>) -> Result<(), String> {
+        let Some(mut settings) = Self::load_existing(Some(file)) else {
+            return Err(format!(
+                "{}: the settings file cannot be read, so it is not written over; mend or remove it",
+                file.display()
+            ));
+        };
+        settings.author = name
+            .map(str::trim)
+            .filter(|n| !n.is_empty())
+            .map(str::to_string);
+        settings.write(file)
     }
 }
 

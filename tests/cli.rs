@@ -1206,7 +1206,18 @@ fn an_epic_csv_export_imports_back_to_the_same_lesson() {
         .collect();
     assert_eq!(back.segments.len(), with_steps.len());
     for (b, c) in back.segments.iter().zip(with_steps) {
-        assert_eq!(b.steps, c.steps);
+        // The CSV holds the steps and where they came from, not the model's probabilities.
+        let plain = |steps: &[sous::lesson::StepEntry]| -> Vec<sous::lesson::StepEntry> {
+            steps
+                .iter()
+                .map(|e| sous::lesson::StepEntry {
+                    confidence: None,
+                    alternatives: Vec::new(),
+                    ..e.clone()
+                })
+                .collect()
+        };
+        assert_eq!(b.steps, plain(&c.steps));
         assert_eq!((&b.caption, &b.subtitle), (&c.caption, &c.subtitle));
         assert!(
             (b.start_secs - c.start_secs).abs() <= 0.005,

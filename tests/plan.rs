@@ -245,6 +245,27 @@ fn an_exported_trajectory_reads_back_in_the_ros_2_tools_value_for_value() {
         &read["yaml"], ours,
         "the YAML equals the JSON, value for value"
     );
+    // rosbags, a reader of its own, with the message types the file defines: the same
+    // messages, value for value.
+    let other = common::python::run_reference(
+        "rosbags_read.py",
+        &serde_json::json!({ "mcap": out.join("trajectory.mcap") }),
+    );
+    assert_eq!(
+        other["connections"],
+        serde_json::json!([
+            {"topic": "/joint_trajectory", "msgtype": "trajectory_msgs/msg/JointTrajectory"},
+            {"topic": "/gripper_command", "msgtype": "control_msgs/msg/GripperCommand"},
+        ])
+    );
+    let theirs = other["messages"].as_array().unwrap();
+    assert_eq!(theirs.len(), messages.len());
+    for (a, b) in theirs.iter().zip(messages) {
+        assert_eq!(
+            (&a["topic"], &a["log_time"], &a["message"]),
+            (&b["topic"], &b["log_time"], &b["message"])
+        );
+    }
     let gripper: Vec<&serde_json::Value> = messages[1..].iter().map(|m| &m["message"]).collect();
     let commands = exported["gripper"]["commands"].as_array().unwrap();
     assert_eq!(gripper.len(), commands.len());

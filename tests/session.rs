@@ -376,7 +376,10 @@ fn typed_steps_keep_the_entries_that_stay_and_mark_what_changed() {
     assert!(before.contains("\"sous.lesson/1\""));
     s.apply(Command::Save);
     let saved = std::fs::read_to_string(lesson.join("lesson.json")).unwrap();
-    assert!(saved.contains("\"format\": \"sous.lesson/2\""), "{saved}");
+    assert!(
+        saved.contains(&format!("\"format\": \"{}\"", sous::lesson::LESSON_FORMAT)),
+        "{saved}"
+    );
     let again = LoadedLesson::load(&lesson).unwrap();
     assert_eq!(
         again.lesson.segments[2].steps[0].by.as_deref(),

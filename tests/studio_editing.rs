@@ -840,3 +840,120 @@ fn an_unsure_step_is_marked_and_its_alternatives_take_its_place_in_one_click() {
     settle(&mut h);
     snapshot(&mut h, "steps_unsure");
 }
+
+#[test]
+fn the_name_in_the_preferences_signs_the_steps_a_person_changes() {
+    let (dir, lesson) = common::lesson_copy("cereal");
+    let settings = dir.path().join("config/settings.json");
+    let options = sous::session::StudioOptions {
+        settings_file: Some(settings.clone()),
+        ..common::studio_options(&lesson, None)
+    };
+    let mut h = harness(Studio::new(options));
+    assert_eq!(
+        session(&h).author,
+        None,
+        "no name chosen yet: the login name"
+    );
+    h.get_by_label("Edit").click();
+    h.run_steps(2);
+    h.get_by_label("Preferences…").click();
+    h.run_steps(2);
+    h.get_by_label("your name").click();
+    h.run_steps(1);
+    h.get_by_label("your name").type_text("Ana Teacher");
+    h.run_steps(1);
+    h.get_by_label("Save").click();
+    h.run_steps(2);
+    assert_eq!(session(&h).author.as_deref(), Some("Ana Teacher"));
+    assert!(h.query_by_label("your name").is_none(), "the window closed");
+    let saved: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&settings).unwrap()).unwrap();
+    assert_eq!(saved["author"], "Ana Teacher");
+    h.state_mut().studio.session.apply(Command::SetStep {
+        segment: 0,
+        index: 0,
+        text: "take cup".into(),
+    });
+    let entry = &session(&h).doc.lesson().segments[0].steps[0];
+    assert_eq!(entry.by.as_deref(), Some("Ana Teacher"));
+    // The next studio reads it; an empty name is the login name again.
+    let options = sous::session::StudioOptions {
+        settings_file: Some(settings.clone()),
+        ..common::studio_options(&lesson, None)
+    };
+    let mut h = harness(Studio::new(options));
+    assert_eq!(session(&h).author.as_deref(), Some("Ana Teacher"));
+    h.state_mut()
+        .studio
+        .session
+        .apply(Command::SetAuthor(Some("  ".into())));
+    h.run_steps(1);
+    assert_eq!(session(&h).author, None);
+    let saved: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&settings).unwrap()).unwrap();
+    assert!(saved["author"].is_null());
+    // A settings file that cannot be read is not written over; the error says which.
+    std::fs::write(&settings, "{ not json").unwrap();
+    h.state_mut()
+        .studio
+        .session
+        .apply(Command::SetAuthor(Some("Bo".into())));
+    assert_eq!(session(&h).author, None);
+    assert_eq!(std::fs::read_to_string(&settings).unwrap(), "{ not json");
+    assert!(
+        session(&h)
+            .notices
+            .texts()
+            .iter()
+            .any(|t| t.contains("settings.json: the settings file cannot be read")),
+        "{:?}",
+        session(&h).notices.texts()
+    );
+}
+
+#[test]
+fn a_lesson_that_cannot_be_opened_leaves_the_open_one_and_its_messages() {
+    let (dir, lesson) = common::lesson_copy("cereal");
+    let mut h = open(&lesson);
+    h.state_mut()
+        .studio
+        .session
+        .apply(Command::SetAuthor(Some("Ana".into())));
+    let said = "the steps you change are signed 'Ana'";
+    let shown = |h: &Harness<'static, StudioApp>| {
+        session(h)
+            .notices
+            .items()
+            .iter()
+            .map(|n| n.text.clone())
+            .collect::<Vec<_>>()
+    };
+    assert!(
+        shown(&h).iter().any(|t| t.starts_with(said)),
+        "{:?}",
+        shown(&h)
+    );
+    let missing = dir.path().join("nowhere/lesson.json");
+    h.state_mut()
+        .studio
+        .session
+        .apply(Command::Open(missing.clone()));
+    h.run_steps(1);
+    let texts = shown(&h);
+    assert!(texts.iter().any(|t| t.starts_with(said)), "{texts:?}");
+    assert!(
+        texts.iter().any(|t| t.contains("cannot open the lesson")),
+        "{texts:?}"
+    );
+    assert_eq!(session(&h).doc.path(), lesson.join("lesson.json").as_path());
+    // Another lesson opened: its own messages only.
+    let (_other_dir, other) = common::lesson_copy("coffee");
+    h.state_mut().studio.session.apply(Command::Open(other));
+    h.run_steps(1);
+    assert!(
+        !shown(&h)
+            .iter()
+            .any(|t| t.starts_with(said) || t.contains("cannot open"))
+    );
+}

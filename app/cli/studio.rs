@@ -138,7 +138,7 @@ pub fn run_studio(args: Option<StudioArgs>, started: Instant) -> anyhow::Result<
             print_json(&s)?;
         } else {
             println!(
-                "{} frames on {}: p50 {:.1} ms, p90 {:.1} ms, p99 {:.1} ms, max {:.1} ms ({:.1} fps); first frame after {:.0} ms",
+                "{} frames on {}: p50 {:.1} ms, p90 {:.1} ms, p99 {:.1} ms, max {:.1} ms ({:.1} fps); first frame after {:.0} ms; the preview played {:.2}x real time",
                 s.frames,
                 s.adapter,
                 s.p50_ms,
@@ -146,7 +146,8 @@ pub fn run_studio(args: Option<StudioArgs>, started: Instant) -> anyhow::Result<
                 s.p99_ms,
                 s.max_ms,
                 s.fps_mean,
-                s.startup_to_first_frame_ms
+                s.startup_to_first_frame_ms,
+                s.preview_real_time
             );
         }
     }

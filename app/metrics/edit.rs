@@ -24,24 +24,17 @@ pub fn matched<T: PartialEq>(hyp: &[T], reference: &[T]) -> Vec<bool> {
     let (n, m) = (hyp.len(), reference.len());
     // (edits, -matches) from (i, j) to the end, compared lexicographically.
     let mut cost = vec![vec![(0usize, 0isize); m + 1]; n + 1];
+    let skip = |c: (usize, isize)| (c.0 + 1, c.1);
+    let pair = |c: (usize, isize), same: bool| if same { (c.0, c.1 - 1) } else { skip(c) };
     for i in (0..=n).rev() {
         for j in (0..=m).rev() {
             cost[i][j] = match (i < n, j < m) {
                 (false, false) => (0, 0),
-                (true, false) => (cost[i + 1][j].0 + 1, cost[i + 1][j].1),
-                (false, true) => (cost[i][j + 1].0 + 1, cost[i][j + 1].1),
-                (true, true) => {
-                    let same = hyp[i] == reference[j];
-                    let diag = cost[i + 1][j + 1];
-                    let diag = if same {
-                        (diag.0, diag.1 - 1)
-                    } else {
-                        (diag.0 + 1, diag.1)
-                    };
-                    let del = (cost[i + 1][j].0 + 1, cost[i + 1][j].1);
-                    let ins = (cost[i][j + 1].0 + 1, cost[i][j + 1].1);
-                    diag.min(del).min(ins)
-                }
+                (true, false) => skip(cost[i + 1][j]),
+                (false, true) => skip(cost[i][j + 1]),
+                (true, true) => pair(cost[i + 1][j + 1], hyp[i] == reference[j])
+                    .min(skip(cost[i + 1][j]))
+                    .min(skip(cost[i][j + 1])),
             };
         }
     }
@@ -49,17 +42,11 @@ pub fn matched<T: PartialEq>(hyp: &[T], reference: &[T]) -> Vec<bool> {
     let (mut i, mut j) = (0, 0);
     while i < n && j < m {
         let same = hyp[i] == reference[j];
-        let diag = cost[i + 1][j + 1];
-        let diag = if same {
-            (diag.0, diag.1 - 1)
-        } else {
-            (diag.0 + 1, diag.1)
-        };
-        if diag == cost[i][j] {
+        if pair(cost[i + 1][j + 1], same) == cost[i][j] {
             out[i] = same;
             i += 1;
             j += 1;
-        } else if (cost[i + 1][j].0 + 1, cost[i + 1][j].1) == cost[i][j] {
+        } else if skip(cost[i + 1][j]) == cost[i][j] {
             i += 1;
         } else {
             j += 1;

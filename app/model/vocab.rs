@@ -76,21 +76,21 @@ impl ActionVocab {
         }
     }
 
+    /// The position of each verb key and of each noun key.
+    fn key_indices(&self) -> (HashMap<&str, usize>, HashMap<&str, usize>) {
+        fn index(keys: &[String]) -> HashMap<&str, usize> {
+            keys.iter()
+                .enumerate()
+                .map(|(i, k)| (k.as_str(), i))
+                .collect()
+        }
+        (index(&self.verbs), index(&self.nouns))
+    }
+
     /// `take plate, put plate` -> `take plate <sep> put plate </s>` (class keys; the
     /// steps must be checked against the same vocabulary first).
     pub fn encode(&self, steps: &[Step]) -> Vec<u32> {
-        let verb_index: HashMap<&str, usize> = self
-            .verbs
-            .iter()
-            .enumerate()
-            .map(|(i, k)| (k.as_str(), i))
-            .collect();
-        let noun_index: HashMap<&str, usize> = self
-            .nouns
-            .iter()
-            .enumerate()
-            .map(|(i, k)| (k.as_str(), i))
-            .collect();
+        let (verb_index, noun_index) = self.key_indices();
         let mut out = Vec::new();
         for (i, step) in steps.iter().enumerate() {
             if i > 0 {
@@ -116,18 +116,7 @@ impl ActionVocab {
     /// The tokens of action text in this vocabulary's class keys (as [`ActionVocab::decode`]
     /// writes it), `<sep>` between steps and no `</s>`; a word that is no key is `<unk>`.
     pub fn tokens_of(&self, text: &str) -> Vec<u32> {
-        let verb_index: HashMap<&str, usize> = self
-            .verbs
-            .iter()
-            .enumerate()
-            .map(|(i, k)| (k.as_str(), i))
-            .collect();
-        let noun_index: HashMap<&str, usize> = self
-            .nouns
-            .iter()
-            .enumerate()
-            .map(|(i, k)| (k.as_str(), i))
-            .collect();
+        let (verb_index, noun_index) = self.key_indices();
         let mut out = Vec::new();
         for step in text.split(',').filter(|s| !s.trim().is_empty()) {
             if !out.is_empty() {

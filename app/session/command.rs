@@ -130,6 +130,9 @@ pub enum Command {
         segment: usize,
         text: String,
     },
+    /// Signs the person's step changes with this name (Edit > Preferences; `None`: their
+    /// login name).
+    SetAuthor(Option<String>),
     /// Puts the step's alternative `alternative` in its place (the step becomes one of its
     /// alternatives).
     ChooseAlternative {

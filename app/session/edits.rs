@@ -385,36 +385,55 @@ impl Session {
 
     /// Who this session's changes are signed with (the settings' `author`, else the login).
     pub fn author(&self) -> String {
-        crate::settings::author_name(&crate::settings::Settings::load(
-            self.options.settings_file.as_deref(),
-        ))
+        crate::settings::author_name(&crate::settings::Settings {
+            author: self.author.clone(),
+            ..Default::default()
+        })
+    }
+
+    /// The name step changes are signed with when none is set in the preferences.
+    pub fn login_name(&self) -> String {
+        crate::settings::author_name(&crate::settings::Settings::default())
+    }
+
+    /// Signs this person's step changes with `name` from now on, remembered in the settings
+    /// file (`None` or blank: their login name).
+    pub fn set_author(&mut self, name: Option<String>) {
+        let name = name.map(|n| n.trim().to_string()).filter(|n| !n.is_empty());
+        if let Some(file) = self.options.settings_file.clone()
+            && let Err(e) = crate::settings::Settings::set_author(&file, name.as_deref())
+        {
+            self.notices
+                .error(format!("your name is not remembered: {e}"));
+            return;
+        }
+        self.author = name;
+        let remembered = if self.options.settings_file.is_some() {
+            ""
+        } else {
+            " (for this session: there is no settings file)"
+        };
+        self.notices.info(format!(
+            "the steps you change are signed '{}'{remembered}",
+            self.author()
+        ));
     }
 
     /// Sets the steps of a segment from the editor; a generated step that is changed
     /// becomes `edited` (the same step retyped, however it is spelled, changes nothing).
     pub fn set_step(&mut self, segment: usize, index: usize, text: String) {
         let unchanged = self
-            .doc
-            .lesson()
-            .segments
-            .get(segment)
-            .and_then(|s| s.steps.get(index))
+            .step_entry(segment, index)
             .is_none_or(|e| same_step(&self.vocab, &e.step, &text));
         if unchanged {
             return;
         }
         // A step changed into one of its alternatives is that alternative chosen.
-        let alternative = self
-            .doc
-            .lesson()
-            .segments
-            .get(segment)
-            .and_then(|s| s.steps.get(index))
-            .and_then(|e| {
-                e.alternatives
-                    .iter()
-                    .position(|a| same_step(&self.vocab, &a.step, &text))
-            });
+        let alternative = self.step_entry(segment, index).and_then(|e| {
+            e.alternatives
+                .iter()
+                .position(|a| same_step(&self.vocab, &a.step, &text))
+        });
         if let Some(alternative) = alternative {
             return self.choose_alternative(segment, index, alternative);
         }
@@ -437,15 +456,20 @@ impl Session {
         });
     }
 
-    /// Puts alternative `alternative` of a step in its place (one undo step).
-    pub fn choose_alternative(&mut self, segment: usize, index: usize, alternative: usize) {
-        let who = self.author();
-        let Some(chosen) = self
-            .doc
+    /// Step `index` of segment `segment`, if there is one.
+    fn step_entry(&self, segment: usize, index: usize) -> Option<&StepEntry> {
+        self.doc
             .lesson()
             .segments
             .get(segment)
             .and_then(|s| s.steps.get(index))
+    }
+
+    /// Puts alternative `alternative` of a step in its place (one undo step).
+    pub fn choose_alternative(&mut self, segment: usize, index: usize, alternative: usize) {
+        let who = self.author();
+        let Some(chosen) = self
+            .step_entry(segment, index)
             .and_then(|e| e.with_alternative(alternative, Some(&who)))
         else {
             return;

@@ -109,6 +109,9 @@ pub struct Session {
     /// Generated steps with a lower probability are marked as unsure: the threshold chosen
     /// for the model in use (its `confidence.json`), else [`DEFAULT_UNSURE_BELOW`].
     pub unsure_below: f32,
+    /// The name in the preferences that a person's step changes are signed with (`None`:
+    /// their login name; [`Session::author`]).
+    pub author: Option<String>,
     /// The model in use and its scores, for the status bar.
     pub model_summary: Option<String>,
     pub generation: Option<GenJob>,
@@ -125,6 +128,13 @@ pub struct Session {
     pub confirm_outside: Option<(PathBuf, Vec<crate::lesson::trust::Outside>)>,
     /// What the last photo of the workbench showed (Scene > "Locate objects from a photo").
     pub located: Option<Arc<locate::LocatedPhoto>>,
+}
+
+/// What opening a lesson does with the messages shown.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Messages {
+    Keep,
+    Clear,
 }
 
 /// The probability below which a generated step is marked as unsure when its model has no
@@ -169,6 +179,7 @@ impl Session {
             notices,
             model_summary: None,
             unsure_below: DEFAULT_UNSURE_BELOW,
+            author: crate::settings::Settings::load(options.settings_file.as_deref()).author,
             model_dir,
             generation: None,
             teacher: Teacher::default(),
@@ -211,11 +222,23 @@ impl Session {
     /// Opens a lesson, replacing the current one (which is autosaved first, with a take
     /// being recorded stopped and kept as its narration).
     pub fn open_path(&mut self, path: &Path) {
+        self.open_path_with(path, Messages::Keep);
+    }
+
+    /// [`Session::open_path`]; with [`Messages::Clear`] the messages of the lesson open
+    /// before go once the new one is read (they belong to their lesson; when it cannot be
+    /// read, the lesson open before stays, and so do its messages).
+    pub fn open_path_with(&mut self, path: &Path, messages: Messages) {
         self.stop_recording();
         self.autosave_now();
         self.confirm_outside = None;
         match LoadedLesson::load_with_settings(path, self.options.settings_file.as_deref()) {
-            Ok(loaded) => self.open_loaded(loaded),
+            Ok(loaded) => {
+                if messages == Messages::Clear {
+                    self.notices.clear();
+                }
+                self.open_loaded(loaded)
+            }
             Err(e) => {
                 let message = e.to_string();
                 if let LessonError::Outside { path, files } = e {
@@ -592,11 +615,7 @@ impl Session {
     /// the lesson.
     pub fn apply(&mut self, command: Command) {
         match command {
-            Command::Open(path) => {
-                // Messages belong to their lesson.
-                self.notices.clear();
-                self.open_path(&path);
-            }
+            Command::Open(path) => self.open_path_with(&path, Messages::Clear),
             Command::Save => self.save(),
             Command::SaveAs(path) => self.save_as(&path),
             Command::NewLesson { video, folder } => self.new_lesson(&video, &folder),
@@ -656,6 +675,7 @@ impl Session {
                 text,
             } => self.set_step(segment, index, text),
             Command::AddStep { segment, text } => self.add_step(segment, &text),
+            Command::SetAuthor(name) => self.set_author(name),
             Command::ChooseAlternative {
                 segment,
                 index,

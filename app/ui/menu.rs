@@ -124,6 +124,10 @@ pub fn menu_ui(session: &Session, view: &mut ViewOptions, ui: &mut egui::Ui, out
             if ui.button("Delete segment  (Backspace)").clicked() {
                 out.push(Command::DeleteSegment);
             }
+            ui.separator();
+            if ui.button("Preferences…").clicked() {
+                view.preferences = Some(session.author.clone().unwrap_or_default());
+            }
         });
         ui.menu_button("View", |ui| {
             ui.checkbox(&mut view.show_subtitles, "Subtitles on the video");

@@ -40,6 +40,9 @@ pub struct FrameStats {
     pub p99_ms: f64,
     pub max_ms: f64,
     pub fps_mean: f64,
+    /// Seconds of the preview played (at 1x) per second of wall-clock time while it played:
+    /// 1 at real time.
+    pub preview_real_time: f64,
     pub adapter: String,
     /// The studio's messages when the run ended.
     pub messages: Vec<String>,
@@ -78,6 +81,7 @@ pub fn frame_stats(frame_secs: &[f64], startup_ms: f64, adapter: String) -> Fram
         } else {
             0.0
         },
+        preview_real_time: 0.0,
         adapter,
         messages: Vec::new(),
     }
@@ -192,6 +196,7 @@ impl eframe::App for StudioApp {
             b.first_frame_ms = Some(b.started.elapsed().as_secs_f64() * 1e3);
             // The benchmark plays the video with the preview open, from the start.
             self.studio.frame_secs.clear();
+            self.studio.preview_clock = (0.0, 0.0);
             self.studio.session.clock.seek(0.0);
             self.studio.session.clock.set_playing(true);
             self.studio.session.rehearsal.playing = true;
@@ -208,6 +213,8 @@ impl eframe::App for StudioApp {
                         self.adapter.clone(),
                     );
                     stats.messages = self.studio.session.notices.texts();
+                    let (played, wall) = self.studio.preview_clock;
+                    stats.preview_real_time = if wall > 0.0 { played / wall } else { 0.0 };
                     *out = Some(stats);
                 }
                 ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
@@ -362,6 +369,17 @@ fn wgpu_adapter_available() -> bool {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_clocks_follow_slow_frames_in_full_and_do_not_jump_over_stalls() {
+        use super::studio::{MAX_FRAME_SECS, playback_dt};
+        // Software rendering draws a frame in 0.1-0.2 s: the clocks move as much.
+        for frame in [1.0f32 / 60.0, 0.11, 0.193, 0.45] {
+            assert_eq!(playback_dt(frame), f64::from(frame));
+        }
+        assert_eq!(playback_dt(3.0), MAX_FRAME_SECS);
+        assert_eq!(playback_dt(-1.0), 0.0);
+    }
+
     #[test]
     fn frame_stats_are_percentiles_in_ms() {
         let secs: Vec<f64> = (1..=100).map(|i| f64::from(i) / 1000.0).collect();

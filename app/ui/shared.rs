@@ -153,6 +153,8 @@ pub struct ViewOptions {
     pub show_help: bool,
     /// Help > About.
     pub show_about: bool,
+    /// Edit > Preferences is open, with the name being typed.
+    pub preferences: Option<String>,
     /// File > Quit was chosen (the studio asks about unsaved edits first).
     pub quit: bool,
     /// Teacher mode: the right panel shows the teacher's tools and the timeline the cues.
@@ -165,6 +167,7 @@ impl Default for ViewOptions {
             show_subtitles: true,
             show_help: false,
             show_about: false,
+            preferences: None,
             quit: false,
             teacher_mode: false,
         }

@@ -89,6 +89,73 @@ pub fn about_ui(view: &mut ViewOptions, ctx: &egui::Context) {
     view.show_about = open;
 }
 
+/// Edit > Preferences: the name a person's step changes are signed with (`by` in the
+/// lesson), remembered in the settings file.
+pub fn preferences_ui(
+    session: &Session,
+    view: &mut ViewOptions,
+    ctx: &egui::Context,
+    out: &mut Outbox,
+) {
+    let Some(mut name) = view.preferences.take() else {
+        return;
+    };
+    let mut open = true;
+    let mut done = false;
+    egui::Window::new("Preferences")
+        .open(&mut open)
+        .collapsible(false)
+        .resizable(false)
+        .anchor(egui::Align2::CENTER_CENTER, egui::Vec2::ZERO)
+        .show(ctx, |ui| {
+            ui.horizontal(|ui| {
+                ui.label("Your name");
+                let login = session.login_name();
+                let field = ui.add(
+                    egui::TextEdit::singleline(&mut name)
+                        .char_limit(crate::limits::TEXT_CHARS)
+                        .hint_text(login)
+                        .desired_width(220.0),
+                );
+                field.widget_info(|| {
+                    let mut info = egui::WidgetInfo::text_edit(true, "", &name, "");
+                    info.label = Some("your name".into());
+                    info
+                });
+                if field.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter)) {
+                    out.push(Command::SetAuthor(Some(name.clone())));
+                    done = true;
+                }
+            });
+            ui.label(
+                egui::RichText::new(
+                    "signs the steps you change (`by` in the lesson); empty: your login name",
+                )
+                .small()
+                .weak(),
+            );
+            ui.horizontal(|ui| {
+                if ui.button("Save").clicked() {
+                    out.push(Command::SetAuthor(Some(name.clone())));
+                    done = true;
+                }
+                if ui.button("Cancel").clicked() {
+                    done = true;
+                }
+            });
+            if let Some(file) = &session.options.settings_file {
+                ui.label(
+                    egui::RichText::new(format!("kept in {}", file.display()))
+                        .small()
+                        .weak(),
+                );
+            }
+        });
+    if open && !done {
+        view.preferences = Some(name);
+    }
+}
+
 /// The keyboard shortcuts (F1).
 pub fn help_ui(view: &mut ViewOptions, ctx: &egui::Context) {
     let mut open = view.show_help;

@@ -132,6 +132,9 @@ pub struct Studio {
     /// Frame times of the last frames (seconds), for the status bar and `--bench-frames`.
     pub frame_secs: Vec<f64>,
     last_frame: Option<Instant>,
+    /// While the preview played: its seconds at 1x, and the wall-clock seconds they took
+    /// (`--bench-frames` reports the ratio, 1 at real time).
+    pub preview_clock: (f64, f64),
     /// The video of File > New lesson, while where its lesson goes is asked.
     new_from: Option<PathBuf>,
     /// The window title last sent.
@@ -163,6 +166,7 @@ impl Studio {
             gpu: None,
             frame_secs: Vec::new(),
             last_frame: None,
+            preview_clock: (0.0, 0.0),
             new_from: None,
             title_sent: None,
         };
@@ -549,8 +553,10 @@ impl Studio {
         // A second pass of the same frame (after commands) draws again; time does not move.
         let first_pass = ctx.current_pass_index() == 0;
         let now = Instant::now();
+        let mut wall = None;
         if first_pass {
             if let Some(last) = self.last_frame {
+                wall = Some(now.duration_since(last).as_secs_f64());
                 self.frame_secs.push(now.duration_since(last).as_secs_f64());
                 if self.frame_secs.len() > 100_000 {
                     self.frame_secs.drain(..50_000);
@@ -559,11 +565,23 @@ impl Studio {
             self.last_frame = Some(now);
         }
         let dt = if first_pass {
-            f64::from(ctx.input(|i| i.stable_dt)).clamp(0.0, 0.1)
+            playback_dt(ctx.input(|i| i.stable_dt))
         } else {
             0.0
         };
+        let (was_playing, was_at) = (
+            self.session.rehearsal.playing,
+            self.session.rehearsal.time_secs,
+        );
         self.session.begin_frame(dt);
+        if let Some(wall) = wall
+            && was_playing
+            && self.session.rehearsal.playing
+        {
+            let r = &self.session.rehearsal;
+            self.preview_clock.0 += (r.time_secs - was_at) / r.speed.max(1e-6);
+            self.preview_clock.1 += wall;
+        }
         self.follow_media();
         let title = self.window_title();
         if self.title_sent.as_ref() != Some(&title) {
@@ -629,6 +647,7 @@ impl Studio {
         if self.view.show_about {
             super::status::about_ui(&mut self.view, &ctx);
         }
+        super::status::preferences_ui(session, &mut self.view, &ctx, &mut out);
         fine_tune_ui(session, &ctx, &mut out);
         locate_ui(session, &mut self.locate, &ctx, &mut out);
         outside_ui(session, &ctx, &mut out);
@@ -651,3 +670,14 @@ impl Studio {
         }
     }
 }
+
+/// How far the clocks move in a frame: the frame's time, so the video (without sound) and
+/// the preview play at real time however slowly the frames are drawn (under software
+/// rendering a frame takes about 0.1-0.2 s), up to half a second, beyond which a stall (the
+/// window hidden, the machine busy) is not jumped over.
+pub fn playback_dt(stable_dt: f32) -> f64 {
+    f64::from(stable_dt).clamp(0.0, MAX_FRAME_SECS)
+}
+
+/// The longest frame the clocks follow in full ([`playback_dt`]).
+pub const MAX_FRAME_SECS: f64 = 0.5;

@@ -10,6 +10,8 @@ pub fn harness(studio: Studio) -> Harness<'static, StudioApp> {
     let mut h = Harness::builder()
         .with_size(Vec2::new(1440.0, 900.0))
         .with_max_steps(50)
+        // A frame is a tenth of a second of the studio's clocks (video, preview, messages).
+        .with_step_dt(0.1)
         .wgpu()
         .build_eframe(move |cc| StudioApp::new(cc, studio));
     settle(&mut h);
