@@ -199,7 +199,14 @@ impl eframe::App for StudioApp {
             self.studio.preview_clock = (0.0, 0.0);
             self.studio.session.clock.seek(0.0);
             self.studio.session.clock.set_playing(true);
-            self.studio.session.rehearsal.playing = true;
+        }
+        if self.bench.is_some() {
+            // The preview plays whenever it has a plan, from the start again at its end.
+            let r = &mut self.studio.session.rehearsal;
+            if !r.playing && r.duration_secs() > 0.0 {
+                r.time_secs = 0.0;
+                r.playing = true;
+            }
         }
         self.studio.ui(ui);
         self.capture_frame(ui.ctx());
