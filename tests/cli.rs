@@ -989,6 +989,26 @@ fn generated_steps_carry_their_probability_and_eval_chooses_the_unsure_threshold
         .unwrap();
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no step is wrong"));
+    // Text output names the steps below the model's threshold, with their alternatives.
+    let mut kept: Value =
+        serde_json::from_str(&std::fs::read_to_string(model.join("confidence.json")).unwrap())
+            .unwrap();
+    kept["unsure_below"] = serde_json::json!(0.99);
+    std::fs::write(model.join("confidence.json"), kept.to_string()).unwrap();
+    let said = run_ok(&[
+        "generate",
+        "--model",
+        m,
+        "--lesson",
+        l,
+        "--overwrite",
+        "--dry-run",
+    ]);
+    assert!(
+        said.contains("  unsure: step 1 'pour coffee cup' at ")
+            && said.contains("(below 99 %); or "),
+        "{said}"
+    );
     // A damaged threshold file is left unused, with the default in its place.
     std::fs::write(model.join("confidence.json"), "{").unwrap();
     assert_eq!(

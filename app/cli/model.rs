@@ -857,9 +857,33 @@ pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
     if args.json {
         return print_json(&report);
     }
+    let below = checkpoint::unsure_below_for(&model_dir);
     for s in &report.segments {
         let how = if s.kept { "kept" } else { "generated" };
         println!("segment {}: {how}: {}", s.segment + 1, s.steps.join(", "));
+        // The steps to check first: the model's probability below its threshold.
+        for (k, entry) in lesson.lesson.segments[s.segment].steps.iter().enumerate() {
+            let Some(p) = entry.confidence.filter(|&p| p < below) else {
+                continue;
+            };
+            let others: Vec<String> = entry
+                .alternatives
+                .iter()
+                .map(|a| format!("{} {:.0} %", a.step, a.probability * 100.0))
+                .collect();
+            println!(
+                "  unsure: step {} '{}' at {:.0} % (below {:.0} %){}",
+                k + 1,
+                entry.step,
+                p * 100.0,
+                below * 100.0,
+                if others.is_empty() {
+                    String::new()
+                } else {
+                    format!("; or {}", others.join(", "))
+                }
+            );
+        }
     }
     match (&report.read, args.dry_run) {
         (_, true) => println!(

@@ -113,6 +113,15 @@ fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), CheckpointErro
 /// generated step as unsure (`sous eval --confidence --save-threshold`).
 pub const CONFIDENCE_FILE: &str = "confidence.json";
 
+/// The probability below which a generated step is marked as unsure when its model has no
+/// threshold chosen on validation clips (`sous eval --confidence --save-threshold`).
+pub const DEFAULT_UNSURE_BELOW: f32 = 0.5;
+
+/// The unsure threshold of the model in `dir`: the one chosen for it, else the default.
+pub fn unsure_below_for(dir: &Path) -> f32 {
+    unsure_below(dir).unwrap_or(DEFAULT_UNSURE_BELOW)
+}
+
 /// The threshold kept beside the model in `dir`, if one was chosen for it.
 pub fn unsure_below(dir: &Path) -> Option<f32> {
     let path = dir.join(CONFIDENCE_FILE);

@@ -137,14 +137,7 @@ pub enum Messages {
     Clear,
 }
 
-/// The probability below which a generated step is marked as unsure when its model has no
-/// threshold chosen on validation clips (`sous eval --confidence --save-threshold`).
-pub const DEFAULT_UNSURE_BELOW: f32 = 0.5;
-
-/// The unsure threshold of the model in `dir`.
-pub fn unsure_below_for(dir: &std::path::Path) -> f32 {
-    crate::model::checkpoint::unsure_below(dir).unwrap_or(DEFAULT_UNSURE_BELOW)
-}
+pub use crate::model::checkpoint::{DEFAULT_UNSURE_BELOW, unsure_below_for};
 
 impl Session {
     /// Opens a session on `options.lesson`. Never fails: what cannot be opened becomes a
