@@ -24,13 +24,18 @@ pub struct Settings {
     pub author: Option<String>,
 }
 
-/// Who a person's changes are signed with: `author` from the settings, else the login name
+/// The `author` setting for a name typed in the preferences: trimmed, `None` when blank
+/// (the login name then).
+pub fn author_setting(name: Option<&str>) -> Option<String> {
+    name.map(str::trim)
+        .filter(|n| !n.is_empty())
+        .map(str::to_string)
+}
+
+/// Who a person's changes are signed with: the `author` setting, else the login name
 /// (`USER`, `LOGNAME`, `USERNAME`), else "unknown".
-pub fn author_name(settings: &Settings) -> String {
-    settings
-        .author
-        .clone()
-        .filter(|a| !a.trim().is_empty())
+pub fn author_name(author: Option<&str>) -> String {
+    author_setting(author)
         .or_else(|| {
             ["USER", "LOGNAME", "USERNAME"]
                 .iter()
@@ -105,10 +110,7 @@ impl Settings {
                 file.display()
             ));
         };
-        settings.author = name
-            .map(str::trim)
-            .filter(|n| !n.is_empty())
-            .map(str::to_string);
+        settings.author = author_setting(name);
         settings.write(file)
     }
 }

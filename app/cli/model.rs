@@ -543,10 +543,7 @@ fn confidence_report(
             precision: f.precision.value,
             recall: f.recall.value,
         };
-        let path = model_dir.join(crate::model::checkpoint::CONFIDENCE_FILE);
-        let mut text = serde_json::to_string_pretty(&saved)?;
-        text.push('\n');
-        crate::fsutil::write_atomic(&path, text.as_bytes(), Default::default())?;
+        let path = checkpoint::save_unsure_below(model_dir, &saved)?;
         eprintln!("wrote {}", path.display());
     }
     Ok(ConfidenceReport {
@@ -603,7 +600,7 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
             "scoring"
         }),
     )?;
-    let report = match &args.task_knowledge {
+    let mut report = match &args.task_knowledge {
         Some(path) => {
             let task_nouns = lesson_gen::task_knowledge(path, &vocab, &model.vocab.actions)?;
             let opts = DecodeOptions {
@@ -637,7 +634,6 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
             clips: clips_without,
         },
     };
-    let mut report = report;
     if args.confidence {
         report.confidence = Some(confidence_report(&args, &model_dir, &report.clips)?);
     }
@@ -863,7 +859,7 @@ pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
         println!("segment {}: {how}: {}", s.segment + 1, s.steps.join(", "));
         // The steps to check first: the model's probability below its threshold.
         for (k, entry) in lesson.lesson.segments[s.segment].steps.iter().enumerate() {
-            let Some(p) = entry.confidence.filter(|&p| p < below) else {
+            let Some(p) = entry.confidence.filter(|_| entry.is_unsure(below)) else {
                 continue;
             };
             let others: Vec<String> = entry

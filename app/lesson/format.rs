@@ -185,6 +185,12 @@ impl StepEntry {
         )
     }
 
+    /// Whether the model's probability of the step is below `below` (a model's unsure
+    /// threshold).
+    pub fn is_unsure(&self, below: f32) -> bool {
+        self.confidence.is_some_and(|p| p < below)
+    }
+
     /// Records that `who` (a person; `None` for a model) changed the step now.
     pub fn stamped(mut self, who: Option<&str>) -> Self {
         self.by = who.map(str::to_string);
@@ -488,12 +494,19 @@ impl Lesson {
                     return Err(e);
                 }
                 let field = |name: &str| format!("segments[{i}].steps[{j}].{name}");
-                let unit = |p: f32| p.is_finite() && (0.0..=1.0).contains(&p);
-                if let Some(p) = entry.confidence.filter(|&p| !unit(p)) {
-                    return Err(invalid(
-                        field("confidence"),
-                        format!("a probability is between 0 and 1, got {p}"),
-                    ));
+                let probability = |json_path: String, p: f32| {
+                    (!(p.is_finite() && (0.0..=1.0).contains(&p))).then(|| {
+                        invalid(
+                            json_path,
+                            format!("a probability is between 0 and 1, got {p}"),
+                        )
+                    })
+                };
+                if let Some(e) = entry
+                    .confidence
+                    .and_then(|p| probability(field("confidence"), p))
+                {
+                    return Err(e);
                 }
                 if entry.alternatives.len() > MAX_ALTERNATIVES {
                     return Err(invalid(
@@ -509,11 +522,8 @@ impl Lesson {
                     if let Some(e) = too_long(format!("{at}.step"), &alt.step) {
                         return Err(e);
                     }
-                    if !unit(alt.probability) {
-                        return Err(invalid(
-                            format!("{at}.probability"),
-                            format!("a probability is between 0 and 1, got {}", alt.probability),
-                        ));
+                    if let Some(e) = probability(format!("{at}.probability"), alt.probability) {
+                        return Err(e);
                     }
                 }
                 let needs_model =

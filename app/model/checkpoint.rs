@@ -122,6 +122,16 @@ pub fn unsure_below_for(dir: &Path) -> f32 {
     unsure_below(dir).unwrap_or(DEFAULT_UNSURE_BELOW)
 }
 
+/// Keeps `threshold` beside the model in `dir` (its `confidence.json`, written atomically).
+pub fn save_unsure_below(
+    dir: &Path,
+    threshold: &crate::metrics::calibration::ConfidenceThreshold,
+) -> Result<PathBuf, CheckpointError> {
+    let path = dir.join(CONFIDENCE_FILE);
+    write_json(&path, threshold)?;
+    Ok(path)
+}
+
 /// The threshold kept beside the model in `dir`, if one was chosen for it.
 pub fn unsure_below(dir: &Path) -> Option<f32> {
     let path = dir.join(CONFIDENCE_FILE);

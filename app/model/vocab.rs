@@ -77,38 +77,38 @@ impl ActionVocab {
     }
 
     /// The position of each verb key and of each noun key.
-    fn key_indices(&self) -> (HashMap<&str, usize>, HashMap<&str, usize>) {
+    /// The tokens of steps given as (verb key, noun keys), `<sep>` between steps and no
+    /// `</s>`; a key this vocabulary lacks is `<unk>`.
+    fn key_tokens<'a>(&self, steps: impl Iterator<Item = (&'a str, Vec<&'a str>)>) -> Vec<u32> {
         fn index(keys: &[String]) -> HashMap<&str, usize> {
             keys.iter()
                 .enumerate()
                 .map(|(i, k)| (k.as_str(), i))
                 .collect()
         }
-        (index(&self.verbs), index(&self.nouns))
+        let (verbs, nouns) = (index(&self.verbs), index(&self.nouns));
+        let mut out = Vec::new();
+        for (i, (verb, step_nouns)) in steps.enumerate() {
+            if i > 0 {
+                out.push(SEP);
+            }
+            out.push(verbs.get(verb).map_or(UNK, |&v| self.verb_token(v)));
+            for noun in step_nouns {
+                out.push(nouns.get(noun).map_or(UNK, |&n| self.noun_token(n)));
+            }
+        }
+        out
     }
 
     /// `take plate, put plate` -> `take plate <sep> put plate </s>` (class keys; the
     /// steps must be checked against the same vocabulary first).
     pub fn encode(&self, steps: &[Step]) -> Vec<u32> {
-        let (verb_index, noun_index) = self.key_indices();
-        let mut out = Vec::new();
-        for (i, step) in steps.iter().enumerate() {
-            if i > 0 {
-                out.push(SEP);
-            }
-            out.push(
-                verb_index
-                    .get(step.verb.key.as_str())
-                    .map_or(UNK, |&v| self.verb_token(v)),
-            );
-            for noun in &step.nouns {
-                out.push(
-                    noun_index
-                        .get(noun.key.as_str())
-                        .map_or(UNK, |&n| self.noun_token(n)),
-                );
-            }
-        }
+        let mut out = self.key_tokens(steps.iter().map(|s| {
+            (
+                s.verb.key.as_str(),
+                s.nouns.iter().map(|n| n.key.as_str()).collect(),
+            )
+        }));
         out.push(EOS);
         out
     }
@@ -116,22 +116,10 @@ impl ActionVocab {
     /// The tokens of action text in this vocabulary's class keys (as [`ActionVocab::decode`]
     /// writes it), `<sep>` between steps and no `</s>`; a word that is no key is `<unk>`.
     pub fn tokens_of(&self, text: &str) -> Vec<u32> {
-        let (verb_index, noun_index) = self.key_indices();
-        let mut out = Vec::new();
-        for step in text.split(',').filter(|s| !s.trim().is_empty()) {
-            if !out.is_empty() {
-                out.push(SEP);
-            }
-            for (i, word) in step.split_whitespace().enumerate() {
-                let token = if i == 0 {
-                    verb_index.get(word).map(|&v| self.verb_token(v))
-                } else {
-                    noun_index.get(word).map(|&n| self.noun_token(n))
-                };
-                out.push(token.unwrap_or(UNK));
-            }
-        }
-        out
+        self.key_tokens(text.split(',').filter_map(|step| {
+            let mut words = step.split_whitespace();
+            Some((words.next()?, words.collect()))
+        }))
     }
 
     /// Parses action text against the step vocabulary and encodes it.

@@ -385,21 +385,18 @@ impl Session {
 
     /// Who this session's changes are signed with (the settings' `author`, else the login).
     pub fn author(&self) -> String {
-        crate::settings::author_name(&crate::settings::Settings {
-            author: self.author.clone(),
-            ..Default::default()
-        })
+        crate::settings::author_name(self.author.as_deref())
     }
 
     /// The name step changes are signed with when none is set in the preferences.
     pub fn login_name(&self) -> String {
-        crate::settings::author_name(&crate::settings::Settings::default())
+        crate::settings::author_name(None)
     }
 
     /// Signs this person's step changes with `name` from now on, remembered in the settings
     /// file (`None` or blank: their login name).
     pub fn set_author(&mut self, name: Option<String>) {
-        let name = name.map(|n| n.trim().to_string()).filter(|n| !n.is_empty());
+        let name = crate::settings::author_setting(name.as_deref());
         if let Some(file) = self.options.settings_file.clone()
             && let Err(e) = crate::settings::Settings::set_author(&file, name.as_deref())
         {

@@ -51,41 +51,45 @@ pub fn status_ui(session: &Session, ui: &mut egui::Ui) {
     });
 }
 
+/// A window in the middle of the studio, of fixed size, closed by its ✖.
+fn dialog<'a>(title: &'a str, open: &'a mut bool) -> egui::Window<'a> {
+    egui::Window::new(title)
+        .open(open)
+        .collapsible(false)
+        .resizable(false)
+        .anchor(egui::Align2::CENTER_CENTER, egui::Vec2::ZERO)
+}
+
 /// Help > About: the version, what sous is, where its documentation and its bundled files
 /// are.
 pub fn about_ui(view: &mut ViewOptions, ctx: &egui::Context) {
     let mut open = view.show_about;
-    egui::Window::new("About sous")
-        .open(&mut open)
-        .collapsible(false)
-        .resizable(false)
-        .anchor(egui::Align2::CENTER_CENTER, egui::Vec2::ZERO)
-        .show(ctx, |ui| {
-            ui.heading(format!("sous {}", env!("CARGO_PKG_VERSION")));
-            ui.label(env!("CARGO_PKG_DESCRIPTION"));
-            ui.add_space(6.0);
-            egui::Grid::new("about").num_columns(2).show(ui, |ui| {
-                ui.strong("Manual");
-                ui.label("`man sous` (scripts/install installs it), `sous --help`, `sous COMMAND --help`");
+    dialog("About sous", &mut open).show(ctx, |ui| {
+        ui.heading(format!("sous {}", env!("CARGO_PKG_VERSION")));
+        ui.label(env!("CARGO_PKG_DESCRIPTION"));
+        ui.add_space(6.0);
+        egui::Grid::new("about").num_columns(2).show(ui, |ui| {
+            ui.strong("Manual");
+            ui.label(
+                "`man sous` (scripts/install installs it), `sous --help`, `sous COMMAND --help`",
+            );
+            ui.end_row();
+            ui.strong("Documentation");
+            ui.label("README.md and docs/ in the source (lesson format, robots, model, results)");
+            ui.end_row();
+            if let Ok(bundle) = crate::bundle::get() {
+                ui.strong("Sample lessons");
+                ui.label(bundle.assets.join("lessons").display().to_string());
                 ui.end_row();
-                ui.strong("Documentation");
-                ui.label("README.md and docs/ in the source (lesson format, robots, model, results)");
+                ui.strong("Bundled model");
+                ui.label(bundle.model.display().to_string());
                 ui.end_row();
-                if let Ok(bundle) = crate::bundle::get() {
-                    ui.strong("Sample lessons");
-                    ui.label(bundle.assets.join("lessons").display().to_string());
-                    ui.end_row();
-                    ui.strong("Bundled model");
-                    ui.label(bundle.model.display().to_string());
-                    ui.end_row();
-                }
-                ui.strong("Licence");
-                ui.label(
-                    "MIT; the EPIC-KITCHENS-100 class lists CC BY-NC 4.0 (assets/vocab/epic100)",
-                );
-                ui.end_row();
-            });
+            }
+            ui.strong("Licence");
+            ui.label("MIT; the EPIC-KITCHENS-100 class lists CC BY-NC 4.0 (assets/vocab/epic100)");
+            ui.end_row();
         });
+    });
     view.show_about = open;
 }
 
@@ -102,55 +106,50 @@ pub fn preferences_ui(
     };
     let mut open = true;
     let mut done = false;
-    egui::Window::new("Preferences")
-        .open(&mut open)
-        .collapsible(false)
-        .resizable(false)
-        .anchor(egui::Align2::CENTER_CENTER, egui::Vec2::ZERO)
-        .show(ctx, |ui| {
-            ui.horizontal(|ui| {
-                ui.label("Your name");
-                let login = session.login_name();
-                let field = ui.add(
-                    egui::TextEdit::singleline(&mut name)
-                        .char_limit(crate::limits::TEXT_CHARS)
-                        .hint_text(login)
-                        .desired_width(220.0),
-                );
-                field.widget_info(|| {
-                    let mut info = egui::WidgetInfo::text_edit(true, "", &name, "");
-                    info.label = Some("your name".into());
-                    info
-                });
-                if field.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter)) {
-                    out.push(Command::SetAuthor(Some(name.clone())));
-                    done = true;
-                }
-            });
-            ui.label(
-                egui::RichText::new(
-                    "signs the steps you change (`by` in the lesson); empty: your login name",
-                )
-                .small()
-                .weak(),
+    dialog("Preferences", &mut open).show(ctx, |ui| {
+        ui.horizontal(|ui| {
+            ui.label("Your name");
+            let login = session.login_name();
+            let field = ui.add(
+                egui::TextEdit::singleline(&mut name)
+                    .char_limit(crate::limits::TEXT_CHARS)
+                    .hint_text(login)
+                    .desired_width(220.0),
             );
-            ui.horizontal(|ui| {
-                if ui.button("Save").clicked() {
-                    out.push(Command::SetAuthor(Some(name.clone())));
-                    done = true;
-                }
-                if ui.button("Cancel").clicked() {
-                    done = true;
-                }
+            field.widget_info(|| {
+                let mut info = egui::WidgetInfo::text_edit(true, "", &name, "");
+                info.label = Some("your name".into());
+                info
             });
-            if let Some(file) = &session.options.settings_file {
-                ui.label(
-                    egui::RichText::new(format!("kept in {}", file.display()))
-                        .small()
-                        .weak(),
-                );
+            if field.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter)) {
+                out.push(Command::SetAuthor(Some(name.clone())));
+                done = true;
             }
         });
+        ui.label(
+            egui::RichText::new(
+                "signs the steps you change (`by` in the lesson); empty: your login name",
+            )
+            .small()
+            .weak(),
+        );
+        ui.horizontal(|ui| {
+            if ui.button("Save").clicked() {
+                out.push(Command::SetAuthor(Some(name.clone())));
+                done = true;
+            }
+            if ui.button("Cancel").clicked() {
+                done = true;
+            }
+        });
+        if let Some(file) = &session.options.settings_file {
+            ui.label(
+                egui::RichText::new(format!("kept in {}", file.display()))
+                    .small()
+                    .weak(),
+            );
+        }
+    });
     if open && !done {
         view.preferences = Some(name);
     }
@@ -159,20 +158,15 @@ pub fn preferences_ui(
 /// The keyboard shortcuts (F1).
 pub fn help_ui(view: &mut ViewOptions, ctx: &egui::Context) {
     let mut open = view.show_help;
-    egui::Window::new("Keyboard shortcuts")
-        .open(&mut open)
-        .collapsible(false)
-        .resizable(false)
-        .anchor(egui::Align2::CENTER_CENTER, egui::Vec2::ZERO)
-        .show(ctx, |ui| {
-            egui::Grid::new("keys").striped(true).show(ui, |ui| {
-                for (k, what) in SHORTCUTS {
-                    ui.strong(*k);
-                    ui.label(*what);
-                    ui.end_row();
-                }
-            });
+    dialog("Keyboard shortcuts", &mut open).show(ctx, |ui| {
+        egui::Grid::new("keys").striped(true).show(ui, |ui| {
+            for (k, what) in SHORTCUTS {
+                ui.strong(*k);
+                ui.label(*what);
+                ui.end_row();
+            }
         });
+    });
     view.show_help = open;
 }
 

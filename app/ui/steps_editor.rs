@@ -97,11 +97,6 @@ fn percent(p: f32) -> String {
     format!("{:.0} %", p * 100.0)
 }
 
-/// Whether a step's probability is below the model's threshold.
-fn unsure(entry: &StepEntry, below: f32) -> bool {
-    entry.confidence.is_some_and(|p| p < below)
-}
-
 /// The model's probability of a step (marked where it is below `below`) and a menu of its
 /// alternatives; a pick is `(step, alternative)` in `chosen`.
 fn confidence_ui(
@@ -112,14 +107,15 @@ fn confidence_ui(
     chosen: &mut Option<(usize, usize)>,
 ) {
     if let Some(p) = entry.confidence {
-        let text = if unsure(entry, below) {
+        let unsure = entry.is_unsure(below);
+        let text = if unsure {
             RichText::new(format!("? {}", percent(p)))
                 .strong()
                 .color(ui.visuals().warn_fg_color)
         } else {
             RichText::new(percent(p)).small().weak()
         };
-        let about = if unsure(entry, below) {
+        let about = if unsure {
             format!(
                 "unsure: the model gives this step {}, below {} (the threshold chosen for it); check it",
                 percent(p),
@@ -348,7 +344,7 @@ pub fn steps_ui(session: &Session, ui: &mut egui::Ui, out: &mut Outbox) {
                     }
                 });
                 // An unsure step's alternatives, one click each, under it.
-                if unsure(entry, session.unsure_below) && !entry.alternatives.is_empty() {
+                if entry.is_unsure(session.unsure_below) && !entry.alternatives.is_empty() {
                     ui.horizontal_wrapped(|ui| {
                         ui.label(RichText::new("or:").small().weak());
                         for (a, alt) in entry

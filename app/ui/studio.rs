@@ -556,8 +556,9 @@ impl Studio {
         let mut wall = None;
         if first_pass {
             if let Some(last) = self.last_frame {
-                wall = Some(now.duration_since(last).as_secs_f64());
-                self.frame_secs.push(now.duration_since(last).as_secs_f64());
+                let secs = now.duration_since(last).as_secs_f64();
+                wall = Some(secs);
+                self.frame_secs.push(secs);
                 if self.frame_secs.len() > 100_000 {
                     self.frame_secs.drain(..50_000);
                 }
