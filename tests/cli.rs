@@ -810,6 +810,21 @@ fn eval_and_generate_use_the_bundled_model_and_say_when_there_is_none() {
     .unwrap()["id"]
         .clone();
     assert_eq!(report["model"], id);
+    // Who wrote each step (the bundled model keeps a narration memory): every step counted.
+    let steps: usize = report["clips"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["sources"].as_array().map_or(0, Vec::len))
+        .sum();
+    let counted: u64 = report["sources"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|n| n.as_u64().unwrap())
+        .sum();
+    assert!(steps > 0);
+    assert_eq!(counted as usize, steps, "{}", report["sources"]);
     // Assets elsewhere, without a models/default beside them.
     let assets = dir.path().join("elsewhere/assets");
     std::fs::create_dir_all(&assets).unwrap();

@@ -76,8 +76,15 @@ fn epic_narrations_train_evaluate_and_cross_validate_as_text_only_clips() {
                 "--lr",
                 "1e-3",
             ])
-            // The text path's additions: the lexicon input, the copy head, clause positions.
-            .args(["--lexicon", "--copy", "--clauses"])
+            // The text path's additions: the lexicon input, the copy head, clause positions
+            // (found at the verbs, as for speech).
+            .args([
+                "--lexicon",
+                "--copy",
+                "--clauses",
+                "--clause-split",
+                "verbs",
+            ])
             .args(["--warmup", "2", "--cosine"])
             .args(["--epic-dir", &s(&epic), "--out", &s(&out), "--json"])
             .assert()
@@ -94,6 +101,7 @@ fn epic_narrations_train_evaluate_and_cross_validate_as_text_only_clips() {
     for flag in ["text_lexicon", "copy_lexicon", "clause_positions"] {
         assert_eq!(config["config"][flag], true, "{flag}");
     }
+    assert_eq!(config["config"]["clause_split"], "verbs");
     assert!(report["val"]["meteor"].as_f64().unwrap() >= 0.0);
     for f in [
         "model.safetensors",

@@ -11,12 +11,14 @@ use sous::features::npy::Matrix;
 use sous::metrics::Meteor;
 use sous::model::data::{Example, batch_inputs};
 use sous::model::layers::Ctx;
+use sous::model::memory::{MemoryRule, NarrationMemory, VERB_CONFIDENCE, VERB_THRESHOLDS};
 use sous::model::net::Inputs;
 use sous::model::net::Memories;
-use sous::model::train::{Mode, TrainOptions, evaluate, train, train_classifier};
+use sous::model::train::{Mode, TrainOptions, choose_memory, evaluate, train, train_classifier};
 use sous::model::vocab::{ActionVocab, BOS, SEP, WordVocab};
 use sous::model::{
-    DecodeOptions, Model, ModelConfig, Vocabularies, checkpoint, grammar_mask, smoothed_ce,
+    ClauseSplit, DecodeOptions, Model, ModelConfig, Vocabularies, checkpoint, grammar_mask,
+    smoothed_ce,
 };
 use sous::steps::Vocabulary;
 
@@ -930,6 +932,100 @@ fn clause_positions_tell_the_decoder_which_step_it_writes() {
     let loaded = checkpoint::load_for(dir.path(), &Device::Cpu, &vocab).unwrap();
     assert!(loaded.config.clause_positions);
     assert_eq!(max_abs_diff(&text(&loaded, two), &text(&m, two)), 0.0);
+}
+
+#[test]
+fn clauses_split_at_verbs_do_not_read_punctuation() {
+    let (model, examples, vocab) = tiny_model(8);
+    let mut c = model.config.clone();
+    c.clause_positions = true;
+    c.clause_split = ClauseSplit::Verbs;
+    let err = c.check().unwrap_err();
+    assert!(err.contains("needs text_lexicon"), "{err}");
+    c.text_lexicon = true;
+    c.check().unwrap();
+    let mut v = model.vocab.clone();
+    v.attach_lexicon(&vocab);
+    let verbs = Model::new(c.clone(), v.clone(), 8, &Device::Cpu).unwrap();
+    let mut p = c.clone();
+    p.clause_split = ClauseSplit::Punctuation;
+    let punctuation = Model::new(p, v, 8, &Device::Cpu).unwrap();
+    let text = |m: &Model, subtitle: &str| {
+        let e = Example {
+            subtitle: Some(subtitle.into()),
+            ..examples[0].clone()
+        };
+        let inputs = inputs_of(m, &e).unwrap();
+        m.net.encode(&inputs, &Ctx::eval()).unwrap().text.unwrap().x
+    };
+    // A transcriber's comma inside a step changes nothing.
+    let (spoken, cut) = ("take the cup wash the cup", "take the, cup wash the cup");
+    assert_eq!(max_abs_diff(&text(&verbs, spoken), &text(&verbs, cut)), 0.0);
+    assert!(max_abs_diff(&text(&punctuation, spoken), &text(&punctuation, cut)) > 1e-3);
+    // Without a comma, the punctuation split sees one clause and the verbs two.
+    assert!(max_abs_diff(&text(&verbs, spoken), &text(&punctuation, spoken)) > 1e-3);
+    // The split is kept with the checkpoint; one written before it reads as punctuation.
+    let dir = tempfile::tempdir().unwrap();
+    checkpoint::save(&verbs, dir.path()).unwrap();
+    let loaded = checkpoint::load_for(dir.path(), &Device::Cpu, &vocab).unwrap();
+    assert_eq!(loaded.config.clause_split, ClauseSplit::Verbs);
+    let json: serde_json::Value = serde_json::to_value(&punctuation.config).unwrap();
+    assert!(json.get("clause_split").is_none(), "{json}");
+}
+
+#[test]
+fn the_memorys_rule_and_verb_threshold_are_chosen_on_validation_as_evaluation_scores_them() {
+    let (mut model, examples, vocab) = tiny_model(3);
+    model.vocab.attach_lexicon(&vocab);
+    let lexicon = sous::steps::Lexicon::new(&vocab);
+    let table = NarrationMemory::from_pairs(
+        [("the cup", "take cup"), ("wash the plate", "wash plate")],
+        Some(&lexicon),
+    );
+    let val: Vec<Example> = examples
+        .iter()
+        .filter(|e| e.action_text.is_some())
+        .cloned()
+        .collect();
+    let opts = DecodeOptions::within(&vocab, &model.vocab.actions, None);
+    let meteor = Meteor::english();
+    let (chosen, candidates) = choose_memory(
+        &model,
+        &table,
+        &val,
+        &opts,
+        &meteor,
+        &sous::progress::Progress::hidden(),
+    )
+    .unwrap();
+    // The defaults first, every threshold under `parts`, then `whole`.
+    assert_eq!(candidates.len(), VERB_THRESHOLDS.len() + 1);
+    assert_eq!(
+        (candidates[0].rule, candidates[0].verb_below),
+        (MemoryRule::Parts, VERB_CONFIDENCE)
+    );
+    assert_eq!(candidates.last().unwrap().rule, MemoryRule::Whole);
+    let best = candidates
+        .iter()
+        .map(|c| c.scores.task_success)
+        .fold(f64::MIN, f64::max);
+    let pick = candidates
+        .iter()
+        .find(|c| c.rule == chosen.rule() && c.verb_below == chosen.verb_below())
+        .unwrap();
+    assert_eq!(pick.scores.task_success, best);
+    // What the choice scored is what the model with that memory writes.
+    for c in [pick, &candidates[0], candidates.last().unwrap()] {
+        model.memory = Some(std::sync::Arc::new(
+            table
+                .clone()
+                .with_rule(c.rule)
+                .with_verb_below(c.verb_below),
+        ));
+        let (scores, _) = evaluate(&model, &val, &HashSet::new(), &opts, &meteor).unwrap();
+        assert_eq!(scores.task_success, c.scores.task_success);
+        assert!((scores.meteor - c.scores.meteor).abs() < 1e-12);
+    }
 }
 
 #[test]

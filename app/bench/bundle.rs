@@ -24,12 +24,13 @@ use crate::fsutil;
 use crate::lesson::LoadedLesson;
 use crate::metrics::{Meteor, Scores};
 use crate::model::data::{Example, load_examples};
-use crate::model::memory::MemoryRule;
+use crate::model::memory::StepSource;
 use crate::model::train::{
-    FreshModel, LrSchedule, Mode, TrainOptions, evaluate, evaluate_with, train,
+    FreshModel, LrSchedule, Mode, TrainOptions, choose_memory, evaluate, evaluate_with,
+    source_counts, train,
 };
 use crate::model::vocab::ActionVocab;
-use crate::model::{DecodeOptions, ModelConfig, checkpoint};
+use crate::model::{ClauseSplit, DecodeOptions, ModelConfig, checkpoint};
 use crate::motion::skills::SkillLibrary;
 use crate::progress::Progress;
 use crate::steps::Vocabulary;
@@ -82,6 +83,9 @@ pub struct TestScores {
     pub name: String,
     pub clips: usize,
     pub scores: Scores,
+    /// With a narration memory: how many of the steps written came from each source.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub sources: BTreeMap<StepSource, usize>,
 }
 
 /// card.json.
@@ -109,6 +113,12 @@ pub struct ModelCard {
     /// validation clips.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub memory_rule: Option<String>,
+    /// Below this probability of the network's verb, the parser's verb (chosen with the rule).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub memory_verb_below: Option<f32>,
+    /// Each rule and threshold tried, with its validation scores.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub memory_choice: Vec<MemoryChoice>,
     /// Whether the EPIC training text was said as people talk (`--spoken`).
     pub spoken: bool,
     /// Training, validation and test clips per source.
@@ -121,6 +131,15 @@ pub struct ModelCard {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub epic: Option<EpicCard>,
     pub command: String,
+}
+
+/// One way of combining the memory with the network, on the EPIC validation clips.
+#[derive(Debug, Clone, Serialize)]
+pub struct MemoryChoice {
+    pub rule: String,
+    pub verb_below: f32,
+    pub meteor: f64,
+    pub task_success: f64,
 }
 
 /// What the card says of the EPIC part.
@@ -431,8 +450,14 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
     // parser (docs/results.md): the copy head and clause positions, with the lexicon input.
     let mut config = opts.config.clone();
     config.copy_lexicon = true;
-    // Commas mark the steps only where every subtitle is comma-joined narrations.
-    config.clause_positions = !opts.spoken;
+    // Commas mark the steps only where every subtitle is comma-joined narrations; speech's
+    // clauses are found at its verbs.
+    config.clause_positions = true;
+    config.clause_split = if opts.spoken {
+        ClauseSplit::Verbs
+    } else {
+        ClauseSplit::Punctuation
+    };
     if opts.text_states {
         config.text_states = Some(
             crate::features::minilm::shared()
@@ -520,33 +545,35 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
             .0,
         )
     };
-    // The memory's rule: the one whose EPIC validation clips come out right most often.
+    // The memory's rule and verb threshold: those under which the most EPIC validation clips
+    // come out right.
+    let mut memory_choice = Vec::new();
     let memory_rule = match memory {
         Some(table) if !epic_val.is_empty() => {
-            let mut chosen = (MemoryRule::Parts, f64::MIN);
-            for rule in MemoryRule::ALL {
-                best.memory = Some(std::sync::Arc::new(table.clone().with_rule(rule)));
-                let (s, _) = evaluate_with(
-                    &best,
-                    &epic_val,
-                    &none,
-                    &plain,
-                    &meteor,
-                    &progress(
-                        &format!("validation, memory rule {}", rule.name()),
-                        epic_val.len(),
-                    ),
-                )?;
-                if s.task_success > chosen.1 {
-                    chosen = (rule, s.task_success);
-                }
-            }
-            best.memory = Some(std::sync::Arc::new(table.with_rule(chosen.0)));
-            Some(chosen.0)
+            let (chosen, candidates) = choose_memory(
+                &best,
+                &table,
+                &epic_val,
+                &plain,
+                &meteor,
+                &progress("validation, the memory's rule", epic_val.len()),
+            )?;
+            memory_choice = candidates
+                .into_iter()
+                .map(|c| MemoryChoice {
+                    rule: c.rule.name().to_string(),
+                    verb_below: c.verb_below,
+                    meteor: c.scores.meteor,
+                    task_success: c.scores.task_success,
+                })
+                .collect();
+            let rule = (chosen.rule(), chosen.verb_below());
+            best.memory = Some(std::sync::Arc::new(chosen));
+            Some(rule)
         }
         table => {
             best.memory = table.map(std::sync::Arc::new);
-            best.memory.as_ref().map(|m| m.rule())
+            best.memory.as_ref().map(|m| (m.rule(), m.verb_below()))
         }
     };
     checkpoint::save(&best, &opts.out)?;
@@ -560,18 +587,21 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
             name: "kitchen-bench in-house".into(),
             clips: in_test.len(),
             scores: rows["plain"][0],
+            sources: BTreeMap::new(),
         },
         TestScores {
             name: "kitchen-bench in-house + task knowledge".into(),
             clips: in_test.len(),
             scores: rows["knowledge"][0],
+            sources: BTreeMap::new(),
         },
     ];
-    let (scores, _) = evaluate(&best, &steps_test, &none, &plain, &meteor)?;
+    let (scores, clip_rows) = evaluate(&best, &steps_test, &none, &plain, &meteor)?;
     tests.push(TestScores {
         name: "kitchen-bench in-house steps (one a clip, as lesson segments)".into(),
         clips: steps_test.len(),
         scores,
+        sources: source_counts(&clip_rows),
     });
     let skills = std::sync::Arc::new(
         SkillLibrary::bundled().map_err(|e| BenchError::Invalid(e.to_string()))?,
@@ -586,7 +616,7 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
         })
         .count();
     if let Some(alone) = network_alone {
-        let (scores, _) = evaluate_with(
+        let (scores, clip_rows) = evaluate_with(
             &best,
             &epic_test,
             &none,
@@ -598,16 +628,18 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
             name: "EPIC-100 held-out videos (5-step clips)".into(),
             clips: epic_test.len(),
             scores,
+            sources: source_counts(&clip_rows),
         });
         if best.memory.is_some() {
             tests.push(TestScores {
                 name: "EPIC-100 held-out videos, the network alone (no narration memory)".into(),
                 clips: epic_test.len(),
                 scores: alone,
+                sources: BTreeMap::new(),
             });
         }
         for (name, set) in &spoken_examples {
-            let (scores, _) = evaluate_with(
+            let (scores, clip_rows) = evaluate_with(
                 &best,
                 set,
                 &none,
@@ -619,6 +651,7 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
                 name: name.clone(),
                 clips: set.len(),
                 scores,
+                sources: source_counts(&clip_rows),
             });
         }
     }
@@ -637,7 +670,9 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
         best_epoch: logs.iter().rfind(|l| l.1).map(|l| l.0),
         memory_narrations: best.memory.as_ref().map(|m| m.len()),
         memory_templates: best.memory.as_ref().map(|m| m.templates()),
-        memory_rule: memory_rule.map(|r| r.name().to_string()),
+        memory_rule: memory_rule.map(|r| r.0.name().to_string()),
+        memory_verb_below: memory_rule.map(|r| r.1),
+        memory_choice,
         spoken: opts.spoken,
         batch_size: opts.batch_size,
         lr: opts.lr,
@@ -675,7 +710,9 @@ pub fn markdown(c: &ModelCard) -> String {
             t = c.memory_templates.unwrap_or(0),
             min = crate::model::memory::TEMPLATE_MIN_COUNT,
             share = crate::model::memory::TEMPLATE_MIN_SHARE * 100.0,
-            sure = crate::model::memory::VERB_CONFIDENCE,
+            sure = c
+                .memory_verb_below
+                .unwrap_or(crate::model::memory::VERB_CONFIDENCE),
         ),
         None => String::new(),
     };
@@ -705,10 +742,15 @@ pub fn markdown(c: &ModelCard) -> String {
          {batch}, learning rate {lr}, seed {seed}.\n\n\
          ## Data\n\n| source | training | validation | test |\n|---|---|---|---|\n",
         id = c.id,
-        clause = if c.config.clause_positions {
-            " and the index of its clause"
-        } else {
-            ""
+        clause = match (c.config.clause_positions, c.config.clause_split) {
+            (false, _) => "",
+            (true, ClauseSplit::Punctuation) => {
+                " and the index of its clause (clauses end at punctuation)"
+            }
+            (true, ClauseSplit::Verbs) => {
+                " and the index of its clause (a clause begins where a word names a verb \
+                 after a verb and a noun; punctuation is not read)"
+            }
         },
         name = c.config.name,
         params = c.parameters,
@@ -752,7 +794,11 @@ pub fn markdown(c: &ModelCard) -> String {
             },
             match &c.memory_rule {
                 Some(rule) => format!(
-                    " The memory's rule (`{rule}`) was chosen on the EPIC validation clips."
+                    " The memory's rule (`{rule}`) and verb threshold ({}) were chosen on the \
+                     EPIC validation clips, of {} tried, by task success.",
+                    c.memory_verb_below
+                        .unwrap_or(crate::model::memory::VERB_CONFIDENCE),
+                    c.memory_choice.len().max(1)
                 ),
                 None => String::new(),
             }
@@ -800,6 +846,32 @@ pub fn markdown(c: &ModelCard) -> String {
             clips,
             &e.baselines.narrations,
         ));
+    }
+    let traced: Vec<&TestScores> = c.tests.iter().filter(|t| !t.sources.is_empty()).collect();
+    if c.memory_narrations.is_some() && !traced.is_empty() {
+        out.push_str(
+            "\nWho wrote the steps (the share of the steps written): the network, the narration \
+             memory (a training narration remembered whole, or a template), the dictionary \
+             parser (its whole step), or the network's verb with the parser's nouns.\n\n\
+             | test set | steps | network | remembered | template | parser | network's verb, parser's nouns |\n\
+             |---|---|---|---|---|---|---|\n",
+        );
+        for t in traced {
+            let total: usize = t.sources.values().sum();
+            let share = |s: StepSource| {
+                let n = t.sources.get(&s).copied().unwrap_or(0);
+                format!("{:.1} %", 100.0 * n as f64 / total.max(1) as f64)
+            };
+            out.push_str(&format!(
+                "| {} | {total} | {} | {} | {} | {} | {} |\n",
+                t.name,
+                share(StepSource::Network),
+                share(StepSource::Remembered),
+                share(StepSource::Template),
+                share(StepSource::Parser),
+                share(StepSource::ParserNouns)
+            ));
+        }
     }
     if let Some(s) = c.simulated_success {
         out.push_str(&format!(

@@ -1,3 +1,4 @@
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::bail;
@@ -10,11 +11,13 @@ use crate::bundle::model_or_bundled;
 use crate::lesson::LoadedLesson;
 use crate::metrics::{Meteor, Scores};
 use crate::model::data::{Example, Modality, check_widths, load_examples, load_examples_to_score};
+use crate::model::memory::StepSource;
 use crate::model::train::{
-    ClipResult, FreshModel, LrSchedule, Mode, TrainOptions, evaluate_with, train, train_classifier,
+    ClipResult, FreshModel, LrSchedule, Mode, TrainOptions, evaluate_with, source_counts, train,
+    train_classifier,
 };
 use crate::model::vocab::ActionVocab;
-use crate::model::{DecodeOptions, Model, ModelConfig, checkpoint, lesson_gen, net};
+use crate::model::{ClauseSplit, DecodeOptions, Model, ModelConfig, checkpoint, lesson_gen, net};
 use crate::steps::Vocabulary;
 
 /// Options shared by the commands that run a model.
@@ -114,6 +117,11 @@ pub struct TrainArgs {
     /// decoder finds the words of the step it writes (`clause_positions`; not in the paper).
     #[arg(long)]
     clauses: bool,
+    /// With --clauses: where a subtitle's clauses end: at punctuation (EPIC's comma-joined
+    /// narrations), or at the verbs the vocabulary's instance lists name (speech, whose
+    /// commas fall anywhere; needs --lexicon).
+    #[arg(long, value_enum, requires = "clauses", default_value = "punctuation")]
+    clause_split: ClauseSplitArg,
     /// Layer-norm the audio and visual encoder outputs (`memory_norm`; not in BMT): small
     /// models on little data learn from the subtitles and the features only with it.
     #[arg(long)]
@@ -157,6 +165,13 @@ pub(super) fn load_config(name: &str) -> anyhow::Result<ModelConfig> {
     Ok(c)
 }
 
+/// `--clause-split`.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum ClauseSplitArg {
+    Punctuation,
+    Verbs,
+}
+
 fn new_model(
     args: &TrainArgs,
     vocab: &Vocabulary,
@@ -167,6 +182,12 @@ fn new_model(
     config.memory_norm |= args.memory_norm;
     config.copy_lexicon |= args.copy;
     config.clause_positions |= args.clauses;
+    if args.clauses {
+        config.clause_split = match args.clause_split {
+            ClauseSplitArg::Punctuation => ClauseSplit::Punctuation,
+            ClauseSplitArg::Verbs => ClauseSplit::Verbs,
+        };
+    }
     if args.text_states {
         config.text_states = Some(crate::features::minilm::shared()?.encoder.dim());
     }
@@ -450,6 +471,10 @@ struct EvalReport {
     /// With --confidence: of the steps scored by `metrics`.
     #[serde(skip_serializing_if = "Option::is_none")]
     confidence: Option<ConfidenceReport>,
+    /// How many of the steps of `metrics` came from the network, the narration memory
+    /// (remembered narrations, templates) and the dictionary parser (not with --confidence).
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    sources: BTreeMap<StepSource, usize>,
     clips: Vec<ClipResult>,
 }
 
@@ -622,6 +647,7 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
                 metrics: with,
                 metrics_without_task_knowledge: Some(without),
                 confidence: None,
+                sources: source_counts(&clips),
                 clips,
             }
         }
@@ -631,6 +657,7 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
             metrics: without,
             metrics_without_task_knowledge: None,
             confidence: None,
+            sources: source_counts(&clips_without),
             clips: clips_without,
         },
     };
@@ -652,6 +679,17 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
             line("with task knowledge   ", &report.metrics);
         }
         None => line("scores", &report.metrics),
+    }
+    let steps: usize = report.sources.values().sum();
+    if model.memory.is_some() && steps > 0 {
+        let shares: Vec<String> = StepSource::ALL
+            .iter()
+            .map(|s| {
+                let n = report.sources.get(s).copied().unwrap_or(0);
+                format!("{} {:.1} %", s.name(), 100.0 * n as f64 / steps as f64)
+            })
+            .collect();
+        println!("steps written by: {} ({steps} steps)", shares.join(", "));
     }
     if let Some(c) = &report.confidence {
         let k = &c.calibration;

@@ -49,6 +49,10 @@ pub struct ModelConfig {
     /// paper; needs `d_t == d_c`.
     #[serde(default)]
     pub clause_positions: bool,
+    /// With `clause_positions`: where a subtitle's clauses end (at punctuation, or where the
+    /// step vocabulary reads a new step's verb, for speech whose commas fall anywhere).
+    #[serde(default, skip_serializing_if = "ClauseSplit::is_punctuation")]
+    pub clause_split: ClauseSplit,
     /// A layer norm on the audio and visual encoder outputs (not in BMT, whose stacks end
     /// without one). Without it the bi-modal cross-attention's un-normalised sums grow until
     /// they drown the decoder's own tokens and the subtitles in the bridge's layer norm, and
@@ -68,6 +72,25 @@ pub struct ModelConfig {
     pub max_len: usize,
     /// Label smoothing of the cross-entropy (BMT's 0.7).
     pub label_smoothing: f32,
+}
+
+/// Where the clauses of `clause_positions` end.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ClauseSplit {
+    /// At commas, semicolons, `!`, `?`, line breaks and sentence ends: EPIC clips, whose
+    /// narrations are joined with `, ` (one clause a step).
+    #[default]
+    Punctuation,
+    /// Where a word names a verb once the clause has named a verb and a noun
+    /// (`Lexicon::step_indices`); punctuation is not read.
+    Verbs,
+}
+
+impl ClauseSplit {
+    fn is_punctuation(&self) -> bool {
+        *self == ClauseSplit::Punctuation
+    }
 }
 
 impl ModelConfig {
@@ -99,6 +122,7 @@ impl ModelConfig {
             text_lexicon: false,
             copy_lexicon: false,
             clause_positions: false,
+            clause_split: ClauseSplit::Punctuation,
             memory_norm: false,
             text_states: None,
             v_act: 402,
@@ -183,6 +207,11 @@ impl ModelConfig {
                 "clause_positions needs a learned word table and d_t = d_c (here {} and {})",
                 self.d_t, self.d_c
             ));
+        }
+        if self.clause_positions && self.clause_split == ClauseSplit::Verbs && !self.text_lexicon {
+            return Err(
+                "clause_split \"verbs\" needs text_lexicon (the verbs the words name)".into(),
+            );
         }
         if self.copy_lexicon && !self.text_lexicon {
             return Err("copy_lexicon needs text_lexicon (the classes the words name)".into());

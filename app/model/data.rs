@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use candle_core::{Device, Result as CandleResult, Tensor};
 
 use super::Vocabularies;
-use super::config::ModelConfig;
+use super::config::{ClauseSplit, ModelConfig};
 use super::layers::{pad_batch, pad_tokens};
 use super::net::{Inputs, LexiconInput, MAX_CLAUSES, Stream, TextInput};
 use super::vocab::{ActionVocab, PAD, UNK};
@@ -370,7 +370,16 @@ pub fn batch_inputs(
                         classes.push(c);
                     }
                     if config.clause_positions {
-                        let mut c: Vec<u32> = clause_indices(text)
+                        let split = match (config.clause_split, &vocab.lexicon) {
+                            (ClauseSplit::Punctuation, _) => clause_indices(text),
+                            (ClauseSplit::Verbs, Some(lexicon)) => lexicon.step_indices(text),
+                            (ClauseSplit::Verbs, None) => {
+                                return Err(candle_core::Error::Msg(
+                                    "the model finds a subtitle's clauses through the step vocabulary's instance lists, and none was attached".into(),
+                                ));
+                            }
+                        };
+                        let mut c: Vec<u32> = split
                             .into_iter()
                             .map(|i| i.min(MAX_CLAUSES - 1) as u32)
                             .collect();

@@ -50,6 +50,11 @@ pub struct NarrationMemory {
     /// When the memory's steps replace the network's.
     #[serde(default, skip_serializing_if = "MemoryRule::is_parts")]
     rule: MemoryRule,
+    /// Below this probability of the network's verb, a part neither remembered nor templated
+    /// takes the dictionary parser's verb (chosen on validation clips); `VERB_CONFIDENCE`
+    /// when not given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    verb_below: Option<f32>,
 }
 
 /// When a memory's steps replace the network's (chosen on validation clips).
@@ -99,8 +104,55 @@ impl<'a> Written<'a> {
 }
 
 /// Below this probability of the network's verb, a part that neither the memory nor a
-/// template reads takes the dictionary parser's verb (measured on the validation clips).
+/// template reads takes the dictionary parser's verb, unless the memory was given its own
+/// ([`NarrationMemory::with_verb_below`]; measured on the validation clips of the bundled
+/// model of 2026-12-18).
 pub const VERB_CONFIDENCE: f32 = 0.8;
+
+/// The verb thresholds a memory's validation may choose from (0: the network's verb always
+/// stands, above 1: the parser's verb always).
+pub const VERB_THRESHOLDS: [f32; 8] = [0.0, 0.3, 0.5, 0.6, 0.7, 0.8, 0.9, 1.01];
+
+/// Where a step the model wrote came from (`NarrationMemory::apply_traced`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StepSource {
+    /// The network's own step.
+    Network,
+    /// A training narration remembered whole.
+    Remembered,
+    /// A template of training narrations.
+    Template,
+    /// The dictionary parser's step.
+    Parser,
+    /// The network's verb with the dictionary parser's nouns.
+    ParserNouns,
+}
+
+impl StepSource {
+    pub const ALL: [StepSource; 5] = [
+        StepSource::Network,
+        StepSource::Remembered,
+        StepSource::Template,
+        StepSource::Parser,
+        StepSource::ParserNouns,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            StepSource::Network => "network",
+            StepSource::Remembered => "remembered",
+            StepSource::Template => "template",
+            StepSource::Parser => "parser",
+            StepSource::ParserNouns => "parser-nouns",
+        }
+    }
+}
+
+/// The steps of a text (`take cup, wash cup`), trimmed, empty ones left out.
+fn split_steps(steps: &str) -> impl Iterator<Item = &str> {
+    steps.split(',').map(str::trim).filter(|s| !s.is_empty())
+}
 
 /// A memory that could not be read.
 #[derive(Debug, thiserror::Error)]
@@ -246,6 +298,7 @@ impl NarrationMemory {
                 total >= TEMPLATE_MIN_COUNT && best as f64 >= TEMPLATE_MIN_SHARE * total as f64
             }),
             rule: MemoryRule::Parts,
+            verb_below: None,
         }
     }
 
@@ -261,6 +314,17 @@ impl NarrationMemory {
 
     pub fn rule(&self) -> MemoryRule {
         self.rule
+    }
+
+    /// This memory with its own verb threshold (see [`VERB_CONFIDENCE`]).
+    pub fn with_verb_below(mut self, p: f32) -> Self {
+        self.verb_below = Some(p);
+        self
+    }
+
+    /// Below this probability of the network's verb the parser's verb is taken.
+    pub fn verb_below(&self) -> f32 {
+        self.verb_below.unwrap_or(VERB_CONFIDENCE)
     }
 
     /// The remembered steps of one narration (a single part), whatever decoding allows.
@@ -313,15 +377,16 @@ impl NarrationMemory {
         actions: &ActionVocab,
         opts: &DecodeOptions,
         lexicon: Option<&Lexicon>,
-    ) -> Option<String> {
-        let steps = match self.entries.get(part) {
-            Some(steps) => steps.clone(),
+    ) -> Option<(String, StepSource)> {
+        let (steps, source) = match self.entries.get(part) {
+            Some(steps) => (steps.clone(), StepSource::Remembered),
             None => {
                 let (template, nouns) = template_of(part, lexicon?)?;
-                fill(self.templates.get(&template)?, &nouns)?
+                let steps = fill(self.templates.get(&template)?, &nouns)?;
+                (steps, StepSource::Template)
             }
         };
-        Self::allowed(&steps, actions, opts).then_some(steps)
+        Self::allowed(&steps, actions, opts).then_some((steps, source))
     }
 
     /// The steps for a subtitle with no network: each part (split at punctuation) as the
@@ -338,7 +403,7 @@ impl NarrationMemory {
             .iter()
             .map(|part| {
                 self.recall(part, actions, opts, Some(lexicon))
-                    .unwrap_or_else(|| format_class_steps(&lexicon.parse(part)))
+                    .map_or_else(|| format_class_steps(&lexicon.parse(part)), |(s, _)| s)
             })
             .filter(|s| !s.is_empty())
             .collect::<Vec<_>>()
@@ -362,33 +427,46 @@ impl NarrationMemory {
         opts: &DecodeOptions,
         lexicon: Option<&Lexicon>,
     ) -> String {
+        let steps = self.apply_traced(subtitle, written, actions, opts, lexicon);
+        steps
+            .into_iter()
+            .map(|(step, _)| step)
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
+    /// [`NarrationMemory::apply`], step by step, with where each step came from.
+    pub fn apply_traced(
+        &self,
+        subtitle: Option<&str>,
+        written: &Written,
+        actions: &ActionVocab,
+        opts: &DecodeOptions,
+        lexicon: Option<&Lexicon>,
+    ) -> Vec<(String, StepSource)> {
+        let network = || -> Vec<(String, StepSource)> {
+            split_steps(written.steps)
+                .map(|s| (s.to_string(), StepSource::Network))
+                .collect()
+        };
         let Some(subtitle) = subtitle else {
-            return written.steps.to_string();
+            return network();
         };
         let parts = parts(subtitle);
         if parts.is_empty() {
-            return written.steps.to_string();
+            return network();
         }
-        let recalled: Vec<Option<String>> = parts
+        let recalled: Vec<Option<(String, StepSource)>> = parts
             .iter()
             .map(|p| self.recall(p, actions, opts, lexicon))
             .collect();
         if recalled.iter().all(Option::is_some) {
-            return recalled
-                .into_iter()
-                .flatten()
-                .collect::<Vec<_>>()
-                .join(", ");
+            return recalled.into_iter().flatten().collect();
         }
         if self.rule == MemoryRule::Whole {
-            return written.steps.to_string();
+            return network();
         }
-        let steps: Vec<&str> = written
-            .steps
-            .split(',')
-            .map(str::trim)
-            .filter(|s| !s.is_empty())
-            .collect();
+        let steps: Vec<&str> = split_steps(written.steps).collect();
         if steps.len() == parts.len() {
             return steps
                 .iter()
@@ -399,35 +477,49 @@ impl NarrationMemory {
                     Some(r) => r.clone(),
                     None => {
                         let sure = written.verb_confidence.get(i).copied();
+                        let sure = sure.map(|p| p >= self.verb_below());
                         Self::read_or(part, step, sure, actions, opts, lexicon)
                     }
                 })
-                .collect::<Vec<_>>()
-                .join(", ");
+                .collect();
         }
         if let Some(parser) = lexicon.filter(|_| recalled.iter().any(Option::is_some)) {
-            let read: Vec<String> = parts
+            let read: Vec<(String, StepSource)> = parts
                 .iter()
-                .zip(&recalled)
-                .map(|(part, r)| match r {
-                    Some(steps) => steps.clone(),
-                    None => format_class_steps(&parser.parse(part)),
+                .zip(recalled)
+                .flat_map(|(part, r)| match r {
+                    Some(step) => vec![step],
+                    None => parser
+                        .parse(part)
+                        .iter()
+                        .map(|s| {
+                            (
+                                format_class_steps(std::slice::from_ref(s)),
+                                StepSource::Parser,
+                            )
+                        })
+                        .collect(),
                 })
-                .filter(|s| !s.is_empty())
+                .filter(|(s, _)| !s.is_empty())
                 .collect();
-            let read = read.join(", ");
-            if !read.is_empty() && Self::allowed(&read, actions, opts) {
+            let text = read
+                .iter()
+                .map(|(s, _)| s.as_str())
+                .collect::<Vec<_>>()
+                .join(", ");
+            if !read.is_empty() && Self::allowed(&text, actions, opts) {
                 return read;
             }
         }
-        written.steps.to_string()
+        network()
     }
 
     /// A part neither remembered nor templated, for which the network wrote `step`, where the
     /// dictionary parser reads the part as one step that names every noun the network wrote
     /// (else the network's step: the parts the parser cannot read, and nouns the words do not
     /// name, as `fill a bowl with the milk carton` stays `pour milk bowl`):
-    /// - the network gave its verb a probability below `VERB_CONFIDENCE`: the parser's step;
+    /// - the network was not `sure` of its verb (its probability below the memory's
+    ///   threshold): the parser's step;
     /// - the parser's nouns hold the network's in the same order: the network's verb with the
     ///   parser's nouns (the network tends to drop a narration's later nouns: `cut lettuce
     ///   into colander` -> `cut lettuce`);
@@ -440,31 +532,33 @@ impl NarrationMemory {
     fn read_or(
         part: &str,
         step: &str,
-        verb_confidence: Option<f32>,
+        sure: Option<bool>,
         actions: &ActionVocab,
         opts: &DecodeOptions,
         lexicon: Option<&Lexicon>,
-    ) -> String {
+    ) -> (String, StepSource) {
+        let network = || (step.to_string(), StepSource::Network);
         let mut written = step.split_whitespace();
         let (Some(lexicon), Some(verb)) = (lexicon, written.next()) else {
-            return step.to_string();
+            return network();
         };
         let written: Vec<&str> = written.collect();
         let parsed = lexicon.parse(part);
         let [read] = parsed.as_slice() else {
-            return step.to_string();
+            return network();
         };
         let nouns: Vec<&str> = read.nouns.iter().map(|n| n.key.as_str()).collect();
         if !written.iter().all(|n| nouns.contains(n)) {
-            return step.to_string();
+            return network();
         }
-        let verb = if verb_confidence.is_some_and(|p| p < VERB_CONFIDENCE) {
+        let parser_verb = sure == Some(false);
+        let verb = if parser_verb {
             read.verb.key.as_str()
         } else {
             // The network's nouns as a subsequence of the parser's.
             let mut rest = nouns.iter();
             if !written.iter().all(|n| rest.any(|m| m == n)) {
-                return step.to_string();
+                return network();
             }
             verb
         };
@@ -472,10 +566,12 @@ impl NarrationMemory {
             .chain(nouns)
             .collect::<Vec<_>>()
             .join(" ");
-        if Self::allowed(&read, actions, opts) {
-            read
+        if read == step || !Self::allowed(&read, actions, opts) {
+            network()
+        } else if parser_verb {
+            (read, StepSource::Parser)
         } else {
-            step.to_string()
+            (read, StepSource::ParserNouns)
         }
     }
 
@@ -681,6 +777,52 @@ mod tests {
         assert_eq!(m.templates(), 2, "{:?}", m.templates);
         assert_eq!(m.templates["take # from #"], "take $0 $1");
         assert_eq!(m.templates["turn on #"], "turn-on $0");
+        // Where each step came from.
+        let traced = |sub: &str, written: &str, verbs: &[f32]| {
+            m.apply_traced(
+                Some(sub),
+                &Written {
+                    steps: written,
+                    verb_confidence: verbs,
+                },
+                &actions,
+                &opts,
+                Some(&lexicon),
+            )
+        };
+        let own = |s: &str, source| (s.to_string(), source);
+        assert_eq!(
+            traced(
+                "turn on hob, take the knife from the drawer, cut lettuce into colander, wash up, stir pan",
+                "turn-on hob, take knife, cut lettuce, wash plate, mix pan",
+                &[0.95, 0.95, 0.95, 0.95, 0.2]
+            ),
+            [
+                own("turn-on hob", StepSource::Remembered),
+                own("take knife drawer", StepSource::Template),
+                own("cut lettuce colander", StepSource::ParserNouns),
+                own("wash plate", StepSource::Remembered),
+                // The parser agrees with the network (`stir` is a `mix`): the network's step.
+                own("mix pan", StepSource::Network),
+            ]
+        );
+        // The parser's verb where the network was unsure; the parser's steps where the
+        // network lost its place.
+        assert_eq!(
+            traced("move the juice over to the tray", "put juice", &[0.5]),
+            [own("move juice tray", StepSource::Parser)]
+        );
+        assert_eq!(
+            traced("turn on tap, cut lettuce", "turn-on tap", &[]),
+            [
+                own("turn-on tap", StepSource::Remembered),
+                own("cut lettuce", StepSource::Parser)
+            ]
+        );
+        assert_eq!(
+            traced("stir pan, cut lettuce", "", &[]),
+            Vec::<(String, StepSource)>::new()
+        );
         let apply = |sub: &str, written: &str, lexicon: Option<&Lexicon>| {
             m.apply(
                 Some(sub),
@@ -777,6 +919,26 @@ mod tests {
         };
         assert_eq!(unsure(0.5), "move juice tray");
         assert_eq!(unsure(0.95), "put juice tray");
+        // A memory's own threshold, chosen on validation, and kept when saved.
+        let sure_at_half = m.clone().with_verb_below(0.4);
+        assert_eq!(
+            sure_at_half.apply(
+                Some("move the juice over to the tray"),
+                &Written {
+                    steps: "put juice",
+                    verb_confidence: &[0.5],
+                },
+                &actions,
+                &opts,
+                Some(&lexicon),
+            ),
+            "put juice tray"
+        );
+        let dir = tempfile::tempdir().unwrap();
+        sure_at_half.save(dir.path()).unwrap();
+        let back = NarrationMemory::load(dir.path()).unwrap().unwrap();
+        assert_eq!(back.verb_below(), 0.4);
+        assert_eq!(m.verb_below(), VERB_CONFIDENCE);
         // The order of the nouns belongs to the verb.
         assert_eq!(
             apply(

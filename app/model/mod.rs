@@ -26,7 +26,7 @@ use candle_core::{D, Device, Result, Tensor};
 use serde::{Deserialize, Serialize};
 
 use crate::steps::Vocabulary;
-pub use config::ModelConfig;
+pub use config::{ClauseSplit, ModelConfig};
 use layers::{Ctx, ParamStore};
 use net::{InputStats, Inputs, Memories, Network};
 use vocab::{ActionToken, ActionVocab, BOS, EOS, PAD, SEP, TokenLexicon, WordVocab};
@@ -475,19 +475,13 @@ impl Model {
         self.write_steps(&memories, subtitle, opts)
     }
 
-    /// [`Model::generate_for`] of an encoded clip.
-    pub fn write_steps(
+    /// What the network alone writes for an encoded clip, and with greedy decoding how sure it
+    /// was of each step's verb (empty with beam search): what a narration memory is applied to.
+    pub fn network_steps(
         &self,
         memories: &Memories,
-        subtitle: Option<&str>,
         opts: &DecodeOptions,
-    ) -> Result<String> {
-        let Some(memory) = &self.memory else {
-            let tokens = self.decode_actions(memories, opts)?;
-            return Ok(self.vocab.actions.decode(&tokens));
-        };
-        let subtitle = subtitle.map(data::model_text);
-        // With greedy decoding, how sure the network was of each step's verb.
+    ) -> Result<(String, Vec<f32>)> {
         let (tokens, verb_confidence): (Vec<u32>, Vec<f32>) = if opts.beam <= 1 {
             let scored = self.decode_greedy(memories, opts)?;
             let verbs = scored
@@ -499,9 +493,23 @@ impl Model {
         } else {
             (self.decode_actions(memories, opts)?, Vec::new())
         };
-        let written = self.vocab.actions.decode(&tokens);
+        Ok((self.vocab.actions.decode(&tokens), verb_confidence))
+    }
+
+    /// [`Model::generate_for`] of an encoded clip.
+    pub fn write_steps(
+        &self,
+        memories: &Memories,
+        subtitle: Option<&str>,
+        opts: &DecodeOptions,
+    ) -> Result<String> {
+        let Some(memory) = &self.memory else {
+            let tokens = self.decode_actions(memories, opts)?;
+            return Ok(self.vocab.actions.decode(&tokens));
+        };
+        let (written, verb_confidence) = self.network_steps(memories, opts)?;
         Ok(memory.apply(
-            subtitle,
+            subtitle.map(data::model_text),
             &memory::Written {
                 steps: &written,
                 verb_confidence: &verb_confidence,
@@ -510,6 +518,37 @@ impl Model {
             opts,
             self.vocab.lexicon.as_deref().map(|l| l.parser()),
         ))
+    }
+
+    /// [`Model::write_steps`], step by step, with where each step came from (the network's
+    /// own, without a narration memory).
+    pub fn write_steps_traced(
+        &self,
+        memories: &Memories,
+        subtitle: Option<&str>,
+        opts: &DecodeOptions,
+    ) -> Result<Vec<(String, memory::StepSource)>> {
+        let (written, verb_confidence) = self.network_steps(memories, opts)?;
+        let written = memory::Written {
+            steps: &written,
+            verb_confidence: &verb_confidence,
+        };
+        Ok(match &self.memory {
+            Some(memory) => memory.apply_traced(
+                subtitle.map(data::model_text),
+                &written,
+                &self.vocab.actions,
+                opts,
+                self.vocab.lexicon.as_deref().map(|l| l.parser()),
+            ),
+            None => memory::NarrationMemory::default().apply_traced(
+                None,
+                &written,
+                &self.vocab.actions,
+                opts,
+                None,
+            ),
+        })
     }
 }
 

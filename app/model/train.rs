@@ -17,6 +17,9 @@ pub use super::epoch::{EpochLog, Mode};
 
 use super::data::{Example, Modality, batch_inputs, input_widths, teacher_forcing};
 use super::layers::Ctx;
+use super::memory::{
+    MemoryRule, NarrationMemory, StepSource, VERB_CONFIDENCE, VERB_THRESHOLDS, Written,
+};
 use super::net::{FeatureStats, InputStats, Memories};
 use super::vocab::{ActionVocab, BOS, PAD, WordVocab};
 use super::{DecodeOptions, Model, ModelConfig, Vocabularies, checkpoint, smoothed_ce};
@@ -443,6 +446,18 @@ pub struct ClipResult {
     /// The model's probability of each hypothesis step (`evaluate_scored`).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub confidence: Vec<f32>,
+    /// Where each hypothesis step came from (not with `evaluate_scored`).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub sources: Vec<StepSource>,
+}
+
+/// How many of the steps of `rows` came from each source.
+pub fn source_counts(rows: &[ClipResult]) -> std::collections::BTreeMap<StepSource, usize> {
+    let mut counts = std::collections::BTreeMap::new();
+    for source in rows.iter().flat_map(|r| &r.sources) {
+        *counts.entry(*source).or_insert(0) += 1;
+    }
+    counts
 }
 
 /// Greedy action decoding and scoring of examples with actions.
@@ -495,14 +510,22 @@ fn evaluate_clips(
     let mut rows = Vec::new();
     for e in examples.iter().filter(|e| e.action_text.is_some()) {
         let inputs = batch_inputs(&[e], &model.config, &model.vocab, drop, model.device())?;
-        let (hyp, confidence) = if scored {
+        let (hyp, confidence, sources) = if scored {
             let (hyp, scores) = model.generate_scored(&inputs, e.subtitle.as_deref(), opts, 0)?;
-            (hyp, scores.iter().map(|s| s.probability).collect())
-        } else {
             (
-                model.generate_for(&inputs, e.subtitle.as_deref(), opts)?,
+                hyp,
+                scores.iter().map(|s| s.probability).collect(),
                 Vec::new(),
             )
+        } else {
+            let memories = model.encode(&inputs)?;
+            let steps = model.write_steps_traced(&memories, e.subtitle.as_deref(), opts)?;
+            let hyp = steps
+                .iter()
+                .map(|(s, _)| s.as_str())
+                .collect::<Vec<_>>()
+                .join(", ");
+            (hyp, Vec::new(), steps.into_iter().map(|(_, s)| s).collect())
         };
         let reference = e.action_text.clone().unwrap_or_default();
         rows.push(ClipResult {
@@ -510,6 +533,7 @@ fn evaluate_clips(
             hypothesis: hyp.clone(),
             reference: reference.clone(),
             confidence,
+            sources,
         });
         hyps.push(hyp);
         refs.push(vec![reference]);
@@ -517,6 +541,90 @@ fn evaluate_clips(
     }
     progress.finish();
     Ok((score_corpus(meteor, &hyps, &refs), rows))
+}
+
+/// A way of combining a narration memory with the network, scored on validation clips.
+#[derive(Debug, Clone)]
+pub struct MemoryCandidate {
+    pub rule: MemoryRule,
+    pub verb_below: f32,
+    pub scores: Scores,
+}
+
+/// The rule and verb threshold of `table` under which the most `val` clips come out right
+/// (task success; ties go to the earlier candidate, and the first is the defaults: `parts`
+/// below [`VERB_CONFIDENCE`]), with every candidate's scores. The network writes each clip
+/// once; the candidates are applied to what it wrote.
+pub fn choose_memory(
+    model: &Model,
+    table: &NarrationMemory,
+    val: &[Example],
+    opts: &DecodeOptions,
+    meteor: &Meteor,
+    progress: &Progress,
+) -> CandleResult<(NarrationMemory, Vec<MemoryCandidate>)> {
+    let mut written = Vec::new();
+    let mut refs = Vec::new();
+    for e in val.iter().filter(|e| e.action_text.is_some()) {
+        let inputs = batch_inputs(
+            &[e],
+            &model.config,
+            &model.vocab,
+            &HashSet::new(),
+            model.device(),
+        )?;
+        let memories = model.encode(&inputs)?;
+        written.push((e, model.network_steps(&memories, opts)?));
+        refs.push(vec![e.action_text.clone().unwrap_or_default()]);
+        progress.inc(1);
+    }
+    progress.finish();
+    let lexicon = model.vocab.lexicon.as_deref().map(|l| l.parser());
+    let candidates = std::iter::once((MemoryRule::Parts, VERB_CONFIDENCE))
+        .chain(
+            VERB_THRESHOLDS
+                .into_iter()
+                .filter(|&t| t != VERB_CONFIDENCE)
+                .map(|t| (MemoryRule::Parts, t)),
+        )
+        .chain(std::iter::once((MemoryRule::Whole, VERB_CONFIDENCE)));
+    let mut scored: Vec<MemoryCandidate> = Vec::new();
+    for (rule, verb_below) in candidates {
+        let memory = table.clone().with_rule(rule).with_verb_below(verb_below);
+        let hyps: Vec<String> = written
+            .iter()
+            .map(|(e, (steps, verbs))| {
+                memory.apply(
+                    e.subtitle.as_deref().map(super::data::model_text),
+                    &Written {
+                        steps,
+                        verb_confidence: verbs,
+                    },
+                    &model.vocab.actions,
+                    opts,
+                    lexicon,
+                )
+            })
+            .collect();
+        scored.push(MemoryCandidate {
+            rule,
+            verb_below,
+            scores: score_corpus(meteor, &hyps, &refs),
+        });
+    }
+    let best = scored
+        .iter()
+        .fold(None::<&MemoryCandidate>, |best, c| match best {
+            Some(b) if b.scores.task_success >= c.scores.task_success => Some(b),
+            _ => Some(c),
+        })
+        .map_or((MemoryRule::Parts, VERB_CONFIDENCE), |c| {
+            (c.rule, c.verb_below)
+        });
+    Ok((
+        table.clone().with_rule(best.0).with_verb_below(best.1),
+        scored,
+    ))
 }
 
 /// The progress line of a finished epoch: its losses, validation scores and the time left.

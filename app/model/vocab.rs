@@ -196,6 +196,12 @@ impl TokenLexicon {
         }
     }
 
+    /// Per subtitle word (as `WordVocab::encode` splits the text), the step it belongs to as
+    /// the words say it, punctuation left aside (`Lexicon::step_indices`).
+    pub fn step_indices(&self, text: &str) -> Vec<usize> {
+        self.lexicon.step_indices(&tokenize(text))
+    }
+
     /// Per subtitle word (as `WordVocab::encode` splits the text), the verb and the noun
     /// token it names in its context (`Lexicon::read_words`: `pick up`, `slow cooker`),
     /// `PAD` for none.

@@ -170,6 +170,29 @@ impl Lexicon {
         verbs.into_iter().zip(nouns).collect()
     }
 
+    /// Per word of `words`, the step it belongs to as the words alone say it, punctuation
+    /// left aside: a step begins at a word that names a verb on its own (not a particle, not
+    /// a word of a noun) once the step before has named a verb and a noun. `open the fridge
+    /// and take out the milk` -> `[0, 0, 0, 0, 1, 1, 1, 1]`; a frame's verb before the real
+    /// one (`go ahead and fill the mug`) starts no step of its own.
+    pub fn step_indices(&self, words: &[String]) -> Vec<usize> {
+        let read = self.read_words(words);
+        let mut out = Vec::with_capacity(words.len());
+        let (mut step, mut verb, mut noun) = (0usize, false, false);
+        for (word, (_, n)) in words.iter().zip(&read) {
+            let starts_verb =
+                n.is_none() && !PARTICLES.contains(&word.as_str()) && self.verb(word).is_some();
+            if starts_verb && verb && noun {
+                step += 1;
+                noun = false;
+            }
+            verb |= starts_verb;
+            noun |= n.is_some();
+            out.push(step);
+        }
+        out
+    }
+
     /// The phrases of `words` that name a noun, in order: from each word, the longest phrase
     /// of three, two or one words that names one (`chopping board`, `slow cooker`, `cup`).
     pub fn noun_spans(&self, words: &[String]) -> Vec<(std::ops::Range<usize>, &NounRef)> {
@@ -268,6 +291,28 @@ mod tests {
         assert_eq!(lexicon.noun("bowls").unwrap().key, "bowl");
         assert!(lexicon.noun("the").is_none());
         assert!(lexicon.parse("").is_empty());
+    }
+
+    #[test]
+    fn steps_are_found_at_verbs_whatever_the_punctuation() {
+        let vocab = Vocabulary::epic100();
+        let lexicon = Lexicon::new(&vocab);
+        let steps = |t: &str| lexicon.step_indices(&words(t));
+        assert_eq!(
+            steps("open the fridge and take out the milk"),
+            [0, 0, 0, 0, 1, 1, 1, 1]
+        );
+        // Commas neither make nor need a step: a transcriber's fall anywhere.
+        assert_eq!(steps("take cup wash cup"), [0, 0, 1, 1]);
+        assert_eq!(steps("take cup, wash cup"), steps("take cup wash cup"));
+        assert_eq!(steps("right, now grate cheese"), [0, 0, 0, 0]);
+        // A particle, a later particle and a second noun stay in their step.
+        assert_eq!(steps("turn on tap"), [0, 0, 0]);
+        assert_eq!(steps("put potatoes in cupboard"), [0, 0, 0, 0]);
+        assert_eq!(steps("pour water from kettle into pan"), [0; 6]);
+        // A frame's verb before the step's own starts nothing.
+        assert_eq!(steps("go ahead and fill the mug"), [0; 6]);
+        assert!(steps("").is_empty());
     }
 
     #[test]
