@@ -405,6 +405,21 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
                 );
                 spoken_tests.push((format!("EPIC-100 held-out videos: {name}"), file, clips));
             }
+            // The rows whose narration no training row has: what the memory cannot recall
+            // whole (templates still may).
+            if let (Some(table), Some((_, _, rows))) = (&memory, spoken_tests.first()) {
+                let unseen: Vec<Clip> = rows
+                    .iter()
+                    .filter(|c| c.subtitle.as_deref().is_none_or(|s| table.get(s).is_none()))
+                    .cloned()
+                    .collect();
+                spoken_tests.push((
+                    "EPIC-100 held-out videos: one row a clip, narrations never seen in training"
+                        .into(),
+                    "rows-unseen",
+                    unseen,
+                ));
+            }
             (w, count, v)
         } else {
             let w: Vec<Clip> = read(Some(stride))?
