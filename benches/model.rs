@@ -85,7 +85,77 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+/// Ten spoken instructions, as a teacher's lesson says them.
+const LESSON: [&str; 10] = [
+    "okay so first you wanna grab a bowl and set it down right here",
+    "then um pour in some of the cereal, not too much",
+    "and now the milk goes on top of that",
+    "put the chicken in the oven for twenty minutes",
+    "you want to open the fridge and take out the milk",
+    "right, now grate the cheese over the pasta",
+    "take the knife and cut the onion into small pieces",
+    "turn on the tap and wash the tomatoes",
+    "stir the soup with the wooden spoon",
+    "finally put the plate back in the cupboard",
+];
+
+/// The bundled model writing the steps of a lesson of ten 20 s segments (40 visual and audio
+/// rows each, the built-in extractors' rate), each step scored with 3 alternatives, as `sous
+/// generate` and the studio's Generate do once the features are extracted.
+fn lesson(c: &mut Criterion) {
+    let dev = Device::Cpu;
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/default");
+    let vocab = sous::steps::Vocabulary::epic100();
+    let model = sous::model::checkpoint::load_for(&dir, &dev, &vocab).expect("the bundled model");
+    if let Some(why) = model.missing_text_encoder() {
+        eprintln!("lesson_10_segments_bundled: skipped, {why}");
+        return;
+    }
+    let opts = sous::model::DecodeOptions::within(&vocab, &model.vocab.actions, None);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let mut matrix = |rows: usize, cols: usize| {
+        use rand::Rng;
+        sous::features::npy::Matrix {
+            rows,
+            cols,
+            data: (0..rows * cols).map(|_| rng.random_range(-1.0f32..1.0)).collect(),
+        }
+    };
+    let features: Vec<sous::features::LoadedFeatures> = (0..LESSON.len())
+        .map(|_| sous::features::LoadedFeatures {
+            visual: Some(matrix(40, model.config.visual_in)),
+            audio: matrix(40, model.config.audio_in),
+            text: sous::features::npy::Matrix::zeros(1, 300),
+            tokens: Vec::new(),
+        })
+        .collect();
+    let generator = sous::model::lesson_gen::Generator {
+        model: &model,
+        vocab: &vocab,
+        opts: &opts,
+        device: &dev,
+        source: &dir,
+    };
+    let mut g = c.benchmark_group("lesson");
+    g.sample_size(10);
+    g.bench_function("lesson_10_segments_bundled", |bench| {
+        bench.iter(|| {
+            for (i, (text, f)) in LESSON.iter().zip(&features).enumerate() {
+                generator
+                    .segment(
+                        i,
+                        Some(text.to_string()),
+                        Some(f),
+                        sous::model::lesson_gen::DEFAULT_ALTERNATIVES,
+                    )
+                    .expect("steps");
+            }
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench, lesson);
 // criterion_main!, with the thread and memory settings of the sous binary first.
 fn main() {
     sous::model::cpu::configure_threads();

@@ -348,7 +348,6 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
                 "train",
                 &mix,
             );
-            let count = w.len();
             w.extend(spoken_windows(
                 &rows,
                 &set(&chunks),
@@ -358,6 +357,10 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
                 "train",
                 &mix,
             ));
+            // kitchen-bench keeps its share of an epoch against all these text-only clips
+            // (counted against the 5-row windows alone, it fell from a third to a seventh and
+            // the audio-visual path learned less: docs/results.md).
+            let count = w.len();
             let v = spoken_windows(&rows, &set(&val), 1, 3, "r", "val", &mix);
             // Test wording from seeds training never used.
             let said = |style: SpokenStyle, seed: u64| {
@@ -447,8 +450,8 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
             [e_train.len(), e_val.len(), epic_test.len()],
         );
         // kitchen-bench's few videos are repeated, as wholes, to a quarter of the EPIC
-        // windows of 5 steps (their steps as often), so the audio-visual path is not drowned
-        // by the text-only clips.
+        // training clips (their steps as often), so the audio-visual path is not drowned by
+        // the text-only clips.
         let whole = train_set.len() - steps_train.len();
         let repeat = (window_count / (4 * whole.max(1))).max(1);
         let kitchen = std::mem::take(&mut train_set);
@@ -823,7 +826,7 @@ pub fn markdown(c: &ModelCard) -> String {
     out.push_str(&format!(
         "\nkitchen-bench: `sous bench-data generate` with seed {}; in-house videos split as \
          fold 0 of `sous bench run`; each kitchen-bench training clip is seen {} times an epoch \
-         (the whole videos a quarter of the EPIC windows, their steps as many again).{epic_text}\
+         (the whole videos a quarter of the EPIC training clips, their steps as many again).{epic_text}\
          \n\n## Licence\n\nThe weights and the narration memory are learned from EPIC-KITCHENS-100 \
          annotations, which are CC BY-NC 4.0, and are shared under the same licence: CC BY-NC \
          4.0, for non-commercial use, attributing EPIC-KITCHENS-100 (Damen et al., IJCV 2022). \
