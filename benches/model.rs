@@ -118,7 +118,9 @@ fn lesson(c: &mut Criterion) {
         sous::features::npy::Matrix {
             rows,
             cols,
-            data: (0..rows * cols).map(|_| rng.random_range(-1.0f32..1.0)).collect(),
+            data: (0..rows * cols)
+                .map(|_| rng.random_range(-1.0f32..1.0))
+                .collect(),
         }
     };
     let features: Vec<sous::features::LoadedFeatures> = (0..LESSON.len())

@@ -825,6 +825,15 @@ fn eval_and_generate_use_the_bundled_model_and_say_when_there_is_none() {
         .sum();
     assert!(steps > 0);
     assert_eq!(counted as usize, steps, "{}", report["sources"]);
+    // Task success with its interval over the lessons' videos.
+    let i = &report["task_success_interval"];
+    let (low, value, high) = (
+        i["low"].as_f64().unwrap(),
+        i["value"].as_f64().unwrap(),
+        i["high"].as_f64().unwrap(),
+    );
+    assert_eq!(value, report["metrics"]["task_success"].as_f64().unwrap());
+    assert!(low <= value && value <= high, "{i}");
     // Assets elsewhere, without a models/default beside them.
     let assets = dir.path().join("elsewhere/assets");
     std::fs::create_dir_all(&assets).unwrap();

@@ -733,6 +733,7 @@ fn measured(args: &[String], dir: &Path, limit: f64) -> Measured {
         .current_dir(root())
         .env("XDG_CONFIG_HOME", dir.join("config"))
         .env("XDG_DATA_HOME", dir.join("data"))
+        .env("SOUS_TEXT_ENCODER", common::text_encoder())
         .stdin(std::process::Stdio::null())
         .stdout(fs::File::create(&o).unwrap())
         .stderr(fs::File::create(&e).unwrap())

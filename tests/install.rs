@@ -2,6 +2,8 @@
 //! the copy inside it), and its desktop entry and lesson file type pass the freedesktop.org
 //! tools.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -17,6 +19,8 @@ fn sous_at(bin: &Path, home: &Path) -> Command {
     cmd.env("HOME", home.join("home"))
         .env("XDG_DATA_HOME", home.join("data"))
         .env("XDG_CONFIG_HOME", home.join("config"))
+        // The text encoder as scripts/setup installed it on this machine.
+        .env("SOUS_TEXT_ENCODER", common::text_encoder())
         .env_remove("SOUS_ASSETS")
         .env_remove("DISPLAY")
         .env_remove("WAYLAND_DISPLAY")

@@ -890,6 +890,7 @@ fn the_quick_start_ends_in_the_studio_window_on_the_cereal_lesson() {
         .env("HOME", home.path())
         .env("XDG_CONFIG_HOME", home.path().join("config"))
         .env("XDG_DATA_HOME", home.path().join("data"))
+        .env("SOUS_TEXT_ENCODER", common::text_encoder())
         .env_remove("XDG_RUNTIME_DIR")
         .output()
         .expect("xvfb-run (scripts/setup installs xvfb)");

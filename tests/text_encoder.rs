@@ -11,13 +11,7 @@ use sous::features::minilm::{TextEncoder, default_dir};
 
 /// The encoder scripts/setup installs.
 fn installed() -> PathBuf {
-    let dir = default_dir(None).expect("a data folder");
-    assert!(
-        dir.join("model.safetensors").is_file(),
-        "{} is missing: run scripts/setup to install the text encoder",
-        dir.display()
-    );
-    dir
+    common::text_encoder()
 }
 
 fn words(text: &str) -> Vec<String> {

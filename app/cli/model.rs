@@ -9,7 +9,8 @@ use super::print_json;
 use super::vocab::VocabArgs;
 use crate::bundle::model_or_bundled;
 use crate::lesson::LoadedLesson;
-use crate::metrics::{Meteor, Scores};
+use crate::metrics::interval::{Interval, video_interval};
+use crate::metrics::{Meteor, Scores, clip_success};
 use crate::model::data::{Example, Modality, check_widths, load_examples, load_examples_to_score};
 use crate::model::memory::StepSource;
 use crate::model::train::{
@@ -471,6 +472,9 @@ struct EvalReport {
     /// With --confidence: of the steps scored by `metrics`.
     #[serde(skip_serializing_if = "Option::is_none")]
     confidence: Option<ConfidenceReport>,
+    /// `metrics.task_success` with its 95 % interval over 1,000 resamples of whole videos
+    /// (the manifest's `video_id`).
+    task_success_interval: Interval,
     /// How many of the steps of `metrics` came from the network, the narration memory
     /// (remembered narrations, templates) and the dictionary parser (not with --confidence).
     #[serde(skip_serializing_if = "BTreeMap::is_empty")]
@@ -578,6 +582,27 @@ fn confidence_report(
     })
 }
 
+/// Each clip's video, from a manifest.
+fn videos_of(data: &Path) -> anyhow::Result<BTreeMap<String, String>> {
+    Ok(crate::data::read_manifest(data)?
+        .into_iter()
+        .map(|c| (c.id, c.video_id))
+        .collect())
+}
+
+/// The task success of `clips` with its interval over resampled videos (seed 0).
+fn success_interval(videos: &BTreeMap<String, String>, clips: &[ClipResult]) -> Interval {
+    let items: Vec<(String, f64)> = clips
+        .iter()
+        .map(|c| {
+            let video = videos.get(&c.id).cloned().unwrap_or_else(|| c.id.clone());
+            let right = clip_success(&c.hypothesis, std::slice::from_ref(&c.reference));
+            (video, f64::from(u8::from(right)))
+        })
+        .collect();
+    video_interval(&items, 0)
+}
+
 pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
     let vocab = args.vocab.load()?;
     let device = args.device.device()?;
@@ -599,6 +624,7 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
             args.data.display()
         );
     }
+    let videos = videos_of(&args.data)?;
     let drop = Modality::parse_list(&args.drop).map_err(|e| anyhow::anyhow!("--drop: {e}"))?;
     let meteor = Meteor::english();
     let plain = DecodeOptions {
@@ -647,6 +673,7 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
                 metrics: with,
                 metrics_without_task_knowledge: Some(without),
                 confidence: None,
+                task_success_interval: success_interval(&videos, &clips),
                 sources: source_counts(&clips),
                 clips,
             }
@@ -657,6 +684,7 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
             metrics: without,
             metrics_without_task_knowledge: None,
             confidence: None,
+            task_success_interval: success_interval(&videos, &clips_without),
             sources: source_counts(&clips_without),
             clips: clips_without,
         },
@@ -680,6 +708,14 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
         }
         None => line("scores", &report.metrics),
     }
+    println!(
+        "task success {} (95 % interval over {} videos)",
+        report.task_success_interval,
+        videos
+            .values()
+            .collect::<std::collections::BTreeSet<_>>()
+            .len()
+    );
     let steps: usize = report.sources.values().sum();
     if model.memory.is_some() && steps > 0 {
         let shares: Vec<String> = StepSource::ALL

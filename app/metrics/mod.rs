@@ -175,6 +175,12 @@ pub fn score_corpus(meteor: &Meteor, hyps: &[String], refs: &[Vec<String>]) -> S
     }
 }
 
+/// Whether a hypothesis's steps are all right: equal to one reference's steps (a clip's share
+/// of [`Scores::task_success`]).
+pub fn clip_success(hyp: &str, refs: &[String]) -> bool {
+    Prepared::new(hyp, refs).success()
+}
+
 /// Scores each hypothesis on its own (BLEU per sentence as coco-caption reports it).
 pub fn score_sentences(
     meteor: &Meteor,

@@ -9,6 +9,18 @@ pub mod python;
 use std::fs;
 use std::path::Path;
 
+/// The text encoder scripts/setup installs (where this machine's sous finds it), for a
+/// `sous` run with a data folder of its own (`SOUS_TEXT_ENCODER`).
+pub fn text_encoder() -> std::path::PathBuf {
+    let dir = sous::features::minilm::default_dir(None).expect("a data folder");
+    assert!(
+        dir.join("model.safetensors").is_file(),
+        "{} is missing: run scripts/setup to install the text encoder",
+        dir.display()
+    );
+    dir
+}
+
 /// Copies a folder with everything in it.
 pub fn copy_dir(from: &Path, to: &Path) {
     fs::create_dir_all(to).unwrap();
