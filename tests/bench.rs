@@ -326,11 +326,23 @@ fn kitchen_bench_is_made_in_the_real_layouts_and_the_benchmark_runs_on_it() {
     );
     assert_eq!(spoken["spoken"], true, "{spoken}");
     assert_eq!(spoken["config"]["text_states"], 384, "{spoken}");
-    assert_eq!(spoken["config"]["clause_positions"], false, "{spoken}");
+    // Clauses found at the verbs: speech's commas do not mark its steps.
+    assert_eq!(spoken["config"]["clause_positions"], true, "{spoken}");
+    assert_eq!(spoken["config"]["clause_split"], "verbs", "{spoken}");
     assert!(
         ["parts", "whole"].contains(&spoken["memory_rule"].as_str().unwrap()),
         "{spoken}"
     );
+    // The rule and the verb threshold chosen together on validation: the best of the nine.
+    let choice = spoken["memory_choice"].as_array().unwrap();
+    assert_eq!(choice.len(), 9, "{spoken}");
+    let best = choice
+        .iter()
+        .map(|c| c["task_success"].as_f64().unwrap())
+        .fold(f64::MIN, f64::max);
+    assert!(choice.iter().any(|c| c["rule"] == spoken["memory_rule"]
+        && c["verb_below"] == spoken["memory_verb_below"]
+        && c["task_success"].as_f64() == Some(best)));
     let sets: Vec<(String, u64)> = spoken["tests"]
         .as_array()
         .unwrap()
@@ -359,6 +371,23 @@ fn kitchen_bench_is_made_in_the_real_layouts_and_the_benchmark_runs_on_it() {
         clips("5-step clips run on"),
         card["clips"]["EPIC-100 narrations"][2].as_u64().unwrap()
     );
+    // The rows whose narration no training row has, a part of the rows.
+    let unseen = clips("one row a clip, narrations never seen in training");
+    assert!(unseen > 0 && unseen <= rows);
+    // Who wrote the steps, counted for each set with the memory.
+    let epic = spoken["tests"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["name"] == "EPIC-100 held-out videos (5-step clips)")
+        .unwrap();
+    let written: u64 = epic["sources"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|n| n.as_u64().unwrap())
+        .sum();
+    assert!(written > 0, "{epic}");
     // More training clips than the comma windows alone: every row on its own too.
     assert!(
         spoken["clips"]["EPIC-100 narrations"][0].as_u64().unwrap()
