@@ -7,7 +7,7 @@ mod common;
 use std::path::{Path, PathBuf};
 
 use serde_json::{Value, json};
-use sous::features::minilm::{TextEncoder, default_dir};
+use sous::features::minilm::TextEncoder;
 
 /// The encoder scripts/setup installs.
 fn installed() -> PathBuf {
