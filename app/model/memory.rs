@@ -149,6 +149,15 @@ impl StepSource {
     }
 }
 
+/// Steps as one text (`take cup, wash cup`), whoever wrote them.
+pub fn join_steps(steps: &[(String, StepSource)]) -> String {
+    steps
+        .iter()
+        .map(|(step, _)| step.as_str())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// The steps of a text (`take cup, wash cup`), trimmed, empty ones left out.
 fn split_steps(steps: &str) -> impl Iterator<Item = &str> {
     steps.split(',').map(str::trim).filter(|s| !s.is_empty())
@@ -427,12 +436,7 @@ impl NarrationMemory {
         opts: &DecodeOptions,
         lexicon: Option<&Lexicon>,
     ) -> String {
-        let steps = self.apply_traced(subtitle, written, actions, opts, lexicon);
-        steps
-            .into_iter()
-            .map(|(step, _)| step)
-            .collect::<Vec<_>>()
-            .join(", ")
+        join_steps(&self.apply_traced(subtitle, written, actions, opts, lexicon))
     }
 
     /// [`NarrationMemory::apply`], step by step, with where each step came from.

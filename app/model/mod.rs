@@ -503,20 +503,8 @@ impl Model {
         subtitle: Option<&str>,
         opts: &DecodeOptions,
     ) -> Result<String> {
-        let Some(memory) = &self.memory else {
-            let tokens = self.decode_actions(memories, opts)?;
-            return Ok(self.vocab.actions.decode(&tokens));
-        };
-        let (written, verb_confidence) = self.network_steps(memories, opts)?;
-        Ok(memory.apply(
-            subtitle.map(data::model_text),
-            &memory::Written {
-                steps: &written,
-                verb_confidence: &verb_confidence,
-            },
-            &self.vocab.actions,
-            opts,
-            self.vocab.lexicon.as_deref().map(|l| l.parser()),
+        Ok(memory::join_steps(
+            &self.write_steps_traced(memories, subtitle, opts)?,
         ))
     }
 

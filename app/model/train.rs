@@ -520,11 +520,7 @@ fn evaluate_clips(
         } else {
             let memories = model.encode(&inputs)?;
             let steps = model.write_steps_traced(&memories, e.subtitle.as_deref(), opts)?;
-            let hyp = steps
-                .iter()
-                .map(|(s, _)| s.as_str())
-                .collect::<Vec<_>>()
-                .join(", ");
+            let hyp = super::memory::join_steps(&steps);
             (hyp, Vec::new(), steps.into_iter().map(|(_, s)| s).collect())
         };
         let reference = e.action_text.clone().unwrap_or_default();
