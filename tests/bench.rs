@@ -32,7 +32,11 @@ fn run_json(args: &[&str]) -> Value {
 }
 
 fn generate(out: &Path, videos: &str, seed: &str) -> Value {
-    run_json(&[
+    generate_with(out, videos, seed, &[])
+}
+
+fn generate_with(out: &Path, videos: &str, seed: &str, more: &[&str]) -> Value {
+    let mut args = vec![
         "bench-data",
         "generate",
         "--out",
@@ -44,7 +48,9 @@ fn generate(out: &Path, videos: &str, seed: &str) -> Value {
         "--size",
         "160x90",
         "--json",
-    ])
+    ];
+    args.extend(more);
+    run_json(&args)
 }
 
 #[test]
@@ -443,6 +449,33 @@ fn the_same_seed_makes_the_same_kitchen_bench() {
     }
     let other = generate(&dir.path().join("c"), "3", "10");
     assert_ne!(other["videos"], a["videos"], "another seed, other videos");
+
+    // Spoken subtitles change the web and in-house videos' words, nothing else: the ego
+    // videos, the steps and the captions are as without them.
+    let spoken = generate_with(&dir.path().join("s"), "3", "9", &["--spoken"]);
+    assert_eq!(spoken["spoken"], true, "{spoken}");
+    assert!(a.get("spoken").is_none(), "{a}");
+    let read = |d: &str, f: &str| std::fs::read_to_string(dir.path().join(d).join(f)).unwrap();
+    assert_eq!(read("s", "ego.jsonl"), read("a", "ego.jsonl"));
+    let clips = |d: &str, f: &str| read_manifest(&dir.path().join(d).join(f)).unwrap();
+    for file in ["inhouse.jsonl", "web.jsonl"] {
+        let (plain, said) = (clips("a", file), clips("s", file));
+        assert_eq!(plain.len(), said.len(), "{file}");
+        for (p, s) in plain.iter().zip(&said) {
+            assert_eq!(
+                (&p.actions, &p.caption),
+                (&s.actions, &s.caption),
+                "{}",
+                p.id
+            );
+            let text = s.subtitle.as_deref().unwrap();
+            assert_ne!(p.subtitle.as_deref(), Some(text), "{}: {text}", p.id);
+            let lower = text.to_lowercase();
+            for frame in ["going to", "want to", "let's", "go ahead and", "gonna"] {
+                assert!(!lower.contains(frame), "the held-out family: {text}");
+            }
+        }
+    }
 }
 
 /// The class lists sous ships.

@@ -12,11 +12,14 @@ use std::collections::{BTreeMap, BTreeSet, HashSet};
 use std::path::{Path, PathBuf};
 
 use candle_core::Device;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use super::epic::{Baselines, baselines, file_names, read_epic_files, training_memory};
 use super::run::{Scorer, simulate_steps};
 use super::spoken::{by_video, mixed, windows as spoken_windows};
+use super::tasks::{caption, narration};
 use super::{BenchError, KitchenClips, VideoSplit, split_by_video};
 use crate::data::spoken::{HELD_OUT, SpokenStyle};
 use crate::data::{Clip, ClipText, EpicOptions, FeaturePaths, epic_clips, write_manifest};
@@ -213,6 +216,38 @@ fn step_examples(
     let path = work.join(format!("{name}.jsonl"));
     write_manifest(&path, &clips)?;
     Ok(load_examples(&path, vocab, actions)?)
+}
+
+/// A kitchen-bench clip with its subtitle said again, for one repeat of an epoch: kept as the
+/// video has it (a third), its steps as new free captions (a third), or its steps' short
+/// narrations in the `style` of speech (a third). A clip without action labels (web) keeps
+/// its own.
+fn said_again(example: &Example, style: &SpokenStyle, rng: &mut impl Rng) -> Example {
+    let mut out = example.clone();
+    let Some(actions) = example.action_text.as_deref() else {
+        return out;
+    };
+    let steps: Vec<&str> = crate::model::memory::split_steps(actions).collect();
+    if steps.is_empty() || example.subtitle.is_none() {
+        return out;
+    }
+    out.subtitle = match rng.random_range(0..3) {
+        0 => return out,
+        1 => Some(
+            steps
+                .iter()
+                .enumerate()
+                .map(|(k, step)| caption(step, k.checked_sub(1).map(|p| steps[p]), rng))
+                .collect::<Vec<_>>()
+                .join(" "),
+        ),
+        _ => {
+            let narrations: Vec<String> = steps.iter().map(|step| narration(step, rng)).collect();
+            let narrations: Vec<&str> = narrations.iter().map(String::as_str).collect();
+            Some(style.speak(&narrations, rng))
+        }
+    };
+    out
 }
 
 /// The (epoch, best) of each epoch of a finished run's train.jsonl.
@@ -455,8 +490,20 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
         let whole = train_set.len() - steps_train.len();
         let repeat = (window_count / (4 * whole.max(1))).max(1);
         let kitchen = std::mem::take(&mut train_set);
-        for _ in 0..repeat {
-            train_set.extend(kitchen.iter().cloned());
+        let training_style = SpokenStyle::training();
+        for r in 0..repeat {
+            if opts.spoken && r > 0 {
+                // Each repeat's wording of its own, so the kitchen's few subtitles are not
+                // learned by heart (the first repeat keeps the videos' own).
+                let mut rng = ChaCha8Rng::seed_from_u64(opts.seed.wrapping_mul(7919) ^ r as u64);
+                train_set.extend(
+                    kitchen
+                        .iter()
+                        .map(|e| said_again(e, &training_style, &mut rng)),
+                );
+            } else {
+                train_set.extend(kitchen.iter().cloned());
+            }
         }
         kitchen_repeat = repeat;
         train_set.extend(e_train);
@@ -826,14 +873,21 @@ pub fn markdown(c: &ModelCard) -> String {
     out.push_str(&format!(
         "\nkitchen-bench: `sous bench-data generate` with seed {}; in-house videos split as \
          fold 0 of `sous bench run`; each kitchen-bench training clip is seen {} times an epoch \
-         (the whole videos a quarter of the EPIC training clips, their steps as many again).{epic_text}\
+         (the whole videos a quarter of the EPIC training clips, their steps as many again){}.{epic_text}\
          \n\n## Licence\n\nThe weights and the narration memory are learned from EPIC-KITCHENS-100 \
          annotations, which are CC BY-NC 4.0, and are shared under the same licence: CC BY-NC \
          4.0, for non-commercial use, attributing EPIC-KITCHENS-100 (Damen et al., IJCV 2022). \
          sous's code is MIT.\n\n## Scores\n\n| test set | clips | BLEU-1 | BLEU-2 | METEOR | WER | action error | task success |\n|---|---|---|---|---|---|---|---|\n",
         c.kitchen_bench_seed
             .map_or_else(|| "unknown".to_string(), |s| s.to_string()),
-        c.kitchen_repeat
+        c.kitchen_repeat,
+        if c.spoken {
+            "; after the first time, a labelled clip's subtitle is said again each time: kept \
+             (a third), as new free captions of its steps (a third) or as its steps' \
+             narrations in the spoken-style families (a third)"
+        } else {
+            ""
+        }
     ));
     let row = |name: &str, clips: usize, s: &Scores| {
         format!(
@@ -903,4 +957,65 @@ pub fn markdown(c: &ModelCard) -> String {
         c.command
     ));
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::steps::{Lexicon, format_class_steps};
+
+    fn clip(subtitle: &str, actions: Option<&str>) -> Example {
+        Example {
+            id: "kb_inhouse_000".into(),
+            visual: None,
+            audio: None,
+            text_vectors: None,
+            subtitle: Some(subtitle.into()),
+            actions: None,
+            action_text: actions.map(str::to_string),
+            caption: None,
+        }
+    }
+
+    #[test]
+    fn kitchen_subtitles_said_again_still_name_their_steps() {
+        let vocab = Vocabulary::kitchen();
+        let lexicon = Lexicon::new(&vocab);
+        let style = SpokenStyle::training();
+        let original =
+            "put the cereal bowl on the counter now fill the cereal bowl with the cereal";
+        let example = clip(original, Some("put bowl, pour cereal bowl"));
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut kept = 0;
+        let mut said = BTreeSet::new();
+        for _ in 0..60 {
+            let again = said_again(&example, &style, &mut rng);
+            let text = again.subtitle.clone().unwrap();
+            assert_eq!(
+                again.action_text, example.action_text,
+                "the labels are kept"
+            );
+            if text == original {
+                kept += 1;
+                continue;
+            }
+            // Each step's verb and objects are still said.
+            for word in ["bowl", "cereal"] {
+                assert!(text.contains(word), "{word} lost: {text}");
+            }
+            said.insert(text);
+        }
+        assert!((10..=30).contains(&kept), "about a third kept: {kept}");
+        assert!(said.len() >= 20, "many wordings: {}", said.len());
+        // The parser reads the step a third of the new wordings name (free captions may say
+        // `fill` for a pour, as people do), so at least some of them read back exactly.
+        let exact = said
+            .iter()
+            .filter(|t| format_class_steps(&lexicon.parse(t)) == "put bowl, pour cereal bowl")
+            .count();
+        assert!(exact > 0, "{said:?}");
+        // A web clip has no labels to say again: kept as it is.
+        let web = clip("pour some milk", None);
+        assert_eq!(said_again(&web, &style, &mut rng).subtitle, web.subtitle);
+    }
 }

@@ -27,6 +27,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use super::tasks::{Style, TEMPLATES, TaskTemplate, caption, narration};
+use crate::data::spoken::SpokenStyle;
 use crate::data::{Clip, FeaturePaths, write_manifest};
 use crate::features::text::{HASH_DIM, HashEmbedder, TextEmbedder};
 use crate::features::{DEFAULT_RATE_HZ, Extractor, write_folder};
@@ -63,6 +64,8 @@ pub struct GenerateOptions {
     /// Physics steps per second, and particles per container, of the simulation.
     pub physics_hz: f64,
     pub particles: u32,
+    /// Web and in-house subtitles in spoken style ([`spoken_cue`]) instead of free captions.
+    pub spoken: bool,
 }
 
 /// A failure to make the data.
@@ -82,6 +85,29 @@ pub enum GenerateError {
 fn stage(what: impl Into<String>) -> impl FnOnce(String) -> GenerateError {
     let what = what.into();
     move |message| GenerateError::Stage { what, message }
+}
+
+/// Mixed into a video's seed for its spoken-style generator.
+const SPOKEN_SEED: u64 = 0x5b0_4e11;
+
+/// A step's subtitle cue as a person says it: its short narration in `speech`, joined to
+/// the step before (`previous`, unsaid) as speech runs on. A cue that says nothing keeps the
+/// narration.
+pub fn spoken_cue(
+    speech: &SpokenStyle,
+    previous: Option<&str>,
+    narration: &str,
+    rng: &mut impl Rng,
+) -> String {
+    let said = match previous {
+        Some(p) => speech.speak_last(&[p, narration], rng),
+        None => speech.speak(&[narration], rng),
+    };
+    if said.split_whitespace().next().is_none() {
+        narration.to_string()
+    } else {
+        said
+    }
 }
 
 /// One generated video, as bench-data.json lists it.
@@ -110,6 +136,9 @@ pub struct Summary {
     pub width: u32,
     pub height: u32,
     pub fps: f64,
+    /// Whether web and in-house subtitles were said in spoken style (`--spoken`).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub spoken: bool,
 }
 
 /// The styles of the videos, in order: in-house first (about a third, at most 30), then
@@ -326,6 +355,8 @@ struct Maker<'v> {
     physics_hz: f64,
     /// Particles per container (`None`: the scene's own).
     particles: Option<u32>,
+    /// Web and in-house videos speak in this style ([`spoken_cue`]); else their captions.
+    speech: Option<SpokenStyle>,
 }
 
 impl<'v> Maker<'v> {
@@ -369,6 +400,7 @@ impl<'v> Maker<'v> {
             espeak: espeak.to_path_buf(),
             physics_hz,
             particles,
+            speech: None,
         })
     }
 
@@ -468,13 +500,21 @@ impl<'v> Maker<'v> {
         let mut speech: Vec<(usize, Vec<f32>)> = Vec::new();
         let (mut narrations, mut captions) = (Vec::new(), Vec::new());
         let mut free_for = 0.0f64;
+        // Spoken style draws from a generator of its own, so the rest of the video (and any
+        // video made without it) is as it would be.
+        let mut srng = ChaCha8Rng::seed_from_u64(vrng.clone().random::<u64>() ^ SPOKEN_SEED);
+        let mut previous: Option<String> = None;
         for (k, step) in job.steps.iter().enumerate() {
             let short = narration(step, vrng);
             let free = caption(step, k.checked_sub(1).map(|p| job.steps[p]), vrng);
-            let spoken = match style {
-                Style::Ego => short.clone(),
-                Style::Web | Style::Inhouse => free.clone(),
+            let spoken = match (style, &self.speech) {
+                (Style::Ego, _) => short.clone(),
+                (Style::Web | Style::Inhouse, None) => free.clone(),
+                (Style::Web | Style::Inhouse, Some(speech)) => {
+                    spoken_cue(speech, previous.as_deref(), &short, &mut srng)
+                }
             };
+            previous = Some(short.clone());
             let samples = speak(&self.espeak, &spoken, voice, wpm)?;
             let start = spans[k].0.max(free_for);
             let end = start + samples.len() as f64 / f64::from(AUDIO_RATE);
@@ -649,6 +689,7 @@ pub fn generate(vocab: &Vocabulary, opts: &GenerateOptions) -> Result<Summary, G
         opts.physics_hz,
         Some(opts.particles),
     )?;
+    maker.speech = opts.spoken.then(SpokenStyle::training);
 
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
     // Every template in turn, in a seeded order, so a small set still covers them all.
@@ -834,6 +875,7 @@ pub fn generate(vocab: &Vocabulary, opts: &GenerateOptions) -> Result<Summary, G
         width: opts.width,
         height: opts.height,
         fps: opts.fps,
+        spoken: opts.spoken,
     };
     let text = serde_json::to_string_pretty(&summary)
         .map_err(|e| stage("bench-data.json")(e.to_string()))?
@@ -1058,6 +1100,53 @@ fn write_epic_csv(path: &Path, rows: &[EpicRow]) -> Result<(), GenerateError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn spoken_cues_say_each_step_in_the_training_families_only() {
+        use crate::steps::Lexicon;
+        let speech = SpokenStyle::training();
+        let vocab = Vocabulary::kitchen();
+        let lexicon = Lexicon::new(&vocab);
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let (mut cues, mut read_back) = (0, 0);
+        for t in TEMPLATES {
+            let mut previous: Option<String> = None;
+            for step in t.steps {
+                let short = narration(step, &mut rng);
+                let cue = spoken_cue(&speech, previous.as_deref(), &short, &mut rng);
+                let plain: String = cue
+                    .to_lowercase()
+                    .chars()
+                    .filter(|c| !matches!(c, ',' | '.'))
+                    .collect();
+                for frame in ["going to", "want to", "let's", "go ahead and", "gonna"] {
+                    assert!(!plain.contains(frame), "the held-out family: {cue}");
+                }
+                assert!(
+                    plain.split_whitespace().next().is_some(),
+                    "{step}: an empty cue"
+                );
+                cues += 1;
+                let want = format_class_steps(&parse_steps(step, &vocab).unwrap());
+                if format_class_steps(&lexicon.parse(&plain)) == want {
+                    read_back += 1;
+                }
+                previous = Some(short);
+            }
+        }
+        // Pronouns and quantities change some nouns; most cues still read back whole.
+        assert!(read_back * 2 > cues, "{read_back} of {cues} cues read back");
+        // The same seed says the same.
+        let say = |seed| {
+            spoken_cue(
+                &speech,
+                Some("put bowl down"),
+                "pour milk into bowl",
+                &mut ChaCha8Rng::seed_from_u64(seed),
+            )
+        };
+        assert_eq!(say(4), say(4));
+    }
 
     #[test]
     fn a_lesson_names_the_kitchen_relative_to_itself() {

@@ -729,6 +729,13 @@ OUT/scenes and OUT/annotations (an EPIC-100 CSV and a YouCookII JSON)."
         /// The espeak-ng program.
         #[arg(long, default_value = "espeak-ng")]
         espeak: PathBuf,
+        /// Web and in-house videos speak as people talk: each step's short narration said
+        /// in the training families of spoken style (fillers, tense and person, articles,
+        /// quantities, joins, restarts, afterthoughts, punctuation; the held-out family,
+        /// frames, never), instead of a free caption. Ego videos keep their narrations and
+        /// every caption stays as it is.
+        #[arg(long)]
+        spoken: bool,
         /// Print a summary as JSON.
         #[arg(long)]
         json: bool,
@@ -780,11 +787,13 @@ pub fn run_data(cmd: BenchDataCommand) -> anyhow::Result<()> {
             fps,
             kitchen,
             espeak,
+            spoken,
             json,
         } => {
             let (width, height) = super::render::parse_size(&size)?;
             check_fps(fps)?;
             let opts = GenerateOptions {
+                spoken,
                 out,
                 seed,
                 videos,

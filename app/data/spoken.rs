@@ -158,18 +158,36 @@ impl SpokenStyle {
 
     /// The narrations of consecutive steps said as one run of speech.
     pub fn speak(&self, narrations: &[&str], rng: &mut impl Rng) -> String {
+        self.speak_from(narrations, 0, rng)
+    }
+
+    /// The last of `narrations` said as it follows the others in a run of speech (joined
+    /// to them, its pronouns referring back to them), the others left unsaid: a step's own
+    /// subtitle cue.
+    pub fn speak_last(&self, narrations: &[&str], rng: &mut impl Rng) -> String {
+        self.speak_from(narrations, narrations.len().saturating_sub(1), rng)
+    }
+
+    /// `narrations` from the one at `from` said as one run of speech, the ones before only
+    /// heard (for the join and what pronouns refer to).
+    fn speak_from(&self, narrations: &[&str], from: usize, rng: &mut impl Rng) -> String {
         let mut said: Vec<String> = Vec::new();
         let mut previous_nouns: Vec<String> = Vec::new();
         for (k, narration) in narrations.iter().enumerate() {
             let mut phrase = Phrase::parse(narration);
             let nouns = phrase.head_nouns();
+            if k < from {
+                previous_nouns = nouns;
+                continue;
+            }
             let words = self.say(&mut phrase, k, &previous_nouns, rng);
             previous_nouns = nouns;
             if words.is_empty() {
                 continue;
             }
             let text = words.join(" ");
-            if said.is_empty() {
+            let joined_to_unsaid = said.is_empty() && k == from && from > 0;
+            if said.is_empty() && !joined_to_unsaid {
                 said.push(text);
             } else {
                 said.push(self.join(rng));
@@ -340,26 +358,26 @@ impl SpokenStyle {
 
     fn join(&self, rng: &mut impl Rng) -> String {
         if self.on(Family::Joins, rng) {
-            [
-                "and then",
-                "after that",
-                "next",
-                "now",
-                "okay now",
-                "so then",
-                "once that's done",
-                "and now",
-                "and once you've done that",
-                "then what we do is",
-            ]
-            .choose(rng)
-            .unwrap()
-            .to_string()
+            JOINS.choose(rng).unwrap().to_string()
         } else {
             ["and", "then", "", "and"].choose(rng).unwrap().to_string()
         }
     }
 }
+
+/// What the joins family says between two steps.
+const JOINS: &[&str] = &[
+    "and then",
+    "after that",
+    "next",
+    "now",
+    "okay now",
+    "so then",
+    "once that's done",
+    "and now",
+    "and once you've done that",
+    "then what we do is",
+];
 
 /// The verb forms [`inflect`] makes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -825,6 +843,32 @@ mod tests {
         assert!(text.ends_with("rinse them"), "{text}");
         let text = style.speak(&["take knife", "put down knife"], &mut rng(3));
         assert!(text.ends_with("put it down"), "{text}");
+    }
+
+    #[test]
+    fn the_last_step_alone_is_said_joined_to_the_one_before() {
+        let style = SpokenStyle::new(&[Family::Pronouns, Family::Joins], 1.0);
+        let joins = JOINS;
+        for seed in 0..20 {
+            let text = style.speak_last(&["take celery", "wash celery"], &mut rng(seed));
+            assert!(
+                !text.contains("take"),
+                "the step before is not said: {text}"
+            );
+            assert!(text.ends_with("wash it"), "{text}");
+            assert!(joins.iter().any(|j| text.starts_with(j)), "{text}");
+        }
+        // Without joins a plain connective or none; one narration is said as `speak` says it.
+        let plain = SpokenStyle::new(&[], 0.0);
+        let text = plain.speak_last(&["take celery", "wash celery"], &mut rng(1));
+        assert!(
+            text.ends_with("wash celery") && !text.contains("take"),
+            "{text}"
+        );
+        assert_eq!(
+            plain.speak_last(&["wash celery"], &mut rng(2)),
+            plain.speak(&["wash celery"], &mut rng(2))
+        );
     }
 
     #[test]

@@ -159,7 +159,7 @@ pub fn join_steps(steps: &[(String, StepSource)]) -> String {
 }
 
 /// The steps of a text (`take cup, wash cup`), trimmed, empty ones left out.
-fn split_steps(steps: &str) -> impl Iterator<Item = &str> {
+pub fn split_steps(steps: &str) -> impl Iterator<Item = &str> {
     steps.split(',').map(str::trim).filter(|s| !s.is_empty())
 }
 
