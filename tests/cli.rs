@@ -834,6 +834,23 @@ fn eval_and_generate_use_the_bundled_model_and_say_when_there_is_none() {
     );
     assert_eq!(value, report["metrics"]["task_success"].as_f64().unwrap());
     assert!(low <= value && value <= high, "{i}");
+    // Clips whose steps stutter beyond their reference, counted from the clips themselves.
+    let doubled = |text: &str| {
+        let steps: Vec<&str> = text.split(',').map(str::trim).collect();
+        steps
+            .windows(2)
+            .filter(|w| w[0] == w[1] && !w[0].is_empty())
+            .count()
+    };
+    let repeated = report["clips"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|c| {
+            doubled(c["hypothesis"].as_str().unwrap()) > doubled(c["reference"].as_str().unwrap())
+        })
+        .count();
+    assert_eq!(report["repeated_clips"].as_u64(), Some(repeated as u64));
     // Assets elsewhere, without a models/default beside them.
     let assets = dir.path().join("elsewhere/assets");
     std::fs::create_dir_all(&assets).unwrap();

@@ -14,8 +14,8 @@ use crate::metrics::{Meteor, Scores, clip_success};
 use crate::model::data::{Example, Modality, check_widths, load_examples, load_examples_to_score};
 use crate::model::memory::StepSource;
 use crate::model::train::{
-    ClipResult, FreshModel, LrSchedule, Mode, TrainOptions, evaluate_with, source_counts, train,
-    train_classifier,
+    ClipResult, FreshModel, LrSchedule, Mode, TrainOptions, evaluate_with, repeated_clips,
+    source_counts, train, train_classifier,
 };
 use crate::model::vocab::ActionVocab;
 use crate::model::{ClauseSplit, DecodeOptions, Model, ModelConfig, checkpoint, lesson_gen, net};
@@ -479,6 +479,9 @@ struct EvalReport {
     /// (remembered narrations, templates) and the dictionary parser (not with --confidence).
     #[serde(skip_serializing_if = "BTreeMap::is_empty")]
     sources: BTreeMap<StepSource, usize>,
+    /// Clips of `metrics` whose steps repeat a step right after itself more often than their
+    /// reference does.
+    repeated_clips: usize,
     clips: Vec<ClipResult>,
 }
 
@@ -675,6 +678,7 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
                 confidence: None,
                 task_success_interval: success_interval(&videos, &clips),
                 sources: source_counts(&clips),
+                repeated_clips: repeated_clips(&clips),
                 clips,
             }
         }
@@ -686,6 +690,7 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
             confidence: None,
             task_success_interval: success_interval(&videos, &clips_without),
             sources: source_counts(&clips_without),
+            repeated_clips: repeated_clips(&clips_without),
             clips: clips_without,
         },
     };
@@ -715,6 +720,11 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
             .values()
             .collect::<std::collections::BTreeSet<_>>()
             .len()
+    );
+    println!(
+        "a step repeated beyond the reference: {} of {} clips",
+        report.repeated_clips,
+        report.clips.len()
     );
     let steps: usize = report.sources.values().sum();
     if model.memory.is_some() && steps > 0 {

@@ -451,6 +451,20 @@ pub struct ClipResult {
     pub sources: Vec<StepSource>,
 }
 
+/// How many of `rows` repeat a step right after itself more often than their reference does
+/// (`take lid, take lid` where the reference has one): a decoder's stutter, or a filler read
+/// as a step of its own.
+pub fn repeated_clips(rows: &[ClipResult]) -> usize {
+    // Steps read as the metrics read them.
+    fn doubled(steps: &str) -> usize {
+        let steps = crate::metrics::action_steps(steps);
+        steps.windows(2).filter(|w| w[0] == w[1]).count()
+    }
+    rows.iter()
+        .filter(|r| doubled(&r.hypothesis) > doubled(&r.reference))
+        .count()
+}
+
 /// How many of the steps of `rows` came from each source.
 pub fn source_counts(rows: &[ClipResult]) -> std::collections::BTreeMap<StepSource, usize> {
     let mut counts = std::collections::BTreeMap::new();
@@ -879,6 +893,28 @@ pub fn train_classifier(
 #[cfg(test)]
 mod tests {
     use super::LrSchedule;
+
+    #[test]
+    fn a_clip_counts_as_repeated_only_beyond_its_reference() {
+        let row = |hypothesis: &str, reference: &str| super::ClipResult {
+            id: "c".into(),
+            hypothesis: hypothesis.into(),
+            reference: reference.into(),
+            confidence: Vec::new(),
+            sources: Vec::new(),
+        };
+        let rows = [
+            row("move glass, move glass", "move glass"),
+            // A real repeat in the reference is not a stutter.
+            row("take plate, take plate", "take plate, take plate"),
+            // The same step apart from itself is not a repeat.
+            row("take lid, close pan, take lid", "take lid, close pan"),
+            row("take lid , take lid", "take lid, take bowl"),
+            row("", "wash cup"),
+        ];
+        assert_eq!(super::repeated_clips(&rows), 2);
+        assert_eq!(super::repeated_clips(&rows[1..3]), 0);
+    }
 
     #[test]
     fn the_schedule_warms_up_linearly_then_stays_or_falls_along_a_cosine() {
