@@ -594,6 +594,10 @@ fn a_lesson_from_speech_alone_is_transcribed_generated_planned_and_succeeds() {
                 .unwrap(),
             "transcribe",
         );
+        eprintln!(
+            "{task}: heard {:?}",
+            std::fs::read_to_string(&srt).unwrap_or_default()
+        );
         ok(
             sous()
                 .args(["lesson", "import", "--format", "cues"])

@@ -724,7 +724,9 @@ mod tests {
             std::thread::sleep(std::time::Duration::from_millis(10));
             process(out, 1);
             let t = out.position_secs();
-            if (t - target).abs() < 0.05 || started.elapsed().as_secs_f64() > 3.0 {
+            // Generous: kira's decoder thread refills after a seek, and a loaded machine
+            // (the whole test suite at once) can keep it waiting for seconds.
+            if (t - target).abs() < 0.05 || started.elapsed().as_secs_f64() > 20.0 {
                 return t;
             }
         }
