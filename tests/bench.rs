@@ -339,15 +339,17 @@ fn kitchen_bench_is_made_in_the_real_layouts_and_the_benchmark_runs_on_it() {
         ["parts", "whole"].contains(&spoken["memory_rule"].as_str().unwrap()),
         "{spoken}"
     );
-    // The rule and the verb threshold chosen together on validation: the best of the nine.
+    // The rule, the verb threshold and the repeats chosen together on validation: the best
+    // of the eighteen.
     let choice = spoken["memory_choice"].as_array().unwrap();
-    assert_eq!(choice.len(), 9, "{spoken}");
+    assert_eq!(choice.len(), 18, "{spoken}");
     let best = choice
         .iter()
         .map(|c| c["task_success"].as_f64().unwrap())
         .fold(f64::MIN, f64::max);
     assert!(choice.iter().any(|c| c["rule"] == spoken["memory_rule"]
         && c["verb_below"] == spoken["memory_verb_below"]
+        && c["repeats"] == spoken["memory_repeats"]
         && c["task_success"].as_f64() == Some(best)));
     let sets: Vec<(String, u64)> = spoken["tests"]
         .as_array()

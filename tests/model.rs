@@ -11,7 +11,7 @@ use sous::features::npy::Matrix;
 use sous::metrics::Meteor;
 use sous::model::data::{Example, batch_inputs};
 use sous::model::layers::Ctx;
-use sous::model::memory::{MemoryRule, NarrationMemory, VERB_CONFIDENCE, VERB_THRESHOLDS};
+use sous::model::memory::{MemoryRule, NarrationMemory, Repeats, VERB_CONFIDENCE, VERB_THRESHOLDS};
 use sous::model::net::Inputs;
 use sous::model::net::Memories;
 use sous::model::train::{Mode, TrainOptions, choose_memory, evaluate, train, train_classifier};
@@ -998,12 +998,20 @@ fn the_memorys_rule_and_verb_threshold_are_chosen_on_validation_as_evaluation_sc
         &sous::progress::Progress::hidden(),
     )
     .unwrap();
-    // The defaults first, every threshold under `parts`, then `whole`.
-    assert_eq!(candidates.len(), VERB_THRESHOLDS.len() + 1);
+    // The defaults first, every threshold under `parts`, then `whole`; steps written again
+    // kept, then only as said.
+    let per_repeats = VERB_THRESHOLDS.len() + 1;
+    assert_eq!(candidates.len(), 2 * per_repeats);
     assert_eq!(
-        (candidates[0].rule, candidates[0].verb_below),
-        (MemoryRule::Parts, VERB_CONFIDENCE)
+        (
+            candidates[0].rule,
+            candidates[0].verb_below,
+            candidates[0].repeats
+        ),
+        (MemoryRule::Parts, VERB_CONFIDENCE, Repeats::Kept)
     );
+    assert_eq!(candidates[per_repeats - 1].rule, MemoryRule::Whole);
+    assert_eq!(candidates[per_repeats].repeats, Repeats::AsSaid);
     assert_eq!(candidates.last().unwrap().rule, MemoryRule::Whole);
     let best = candidates
         .iter()
@@ -1011,7 +1019,11 @@ fn the_memorys_rule_and_verb_threshold_are_chosen_on_validation_as_evaluation_sc
         .fold(f64::MIN, f64::max);
     let pick = candidates
         .iter()
-        .find(|c| c.rule == chosen.rule() && c.verb_below == chosen.verb_below())
+        .find(|c| {
+            c.rule == chosen.rule()
+                && c.verb_below == chosen.verb_below()
+                && c.repeats == chosen.repeats()
+        })
         .unwrap();
     assert_eq!(pick.scores.task_success, best);
     // What the choice scored is what the model with that memory writes.
@@ -1020,7 +1032,8 @@ fn the_memorys_rule_and_verb_threshold_are_chosen_on_validation_as_evaluation_sc
             table
                 .clone()
                 .with_rule(c.rule)
-                .with_verb_below(c.verb_below),
+                .with_verb_below(c.verb_below)
+                .with_repeats(c.repeats),
         ));
         let (scores, _) = evaluate(&model, &val, &HashSet::new(), &opts, &meteor).unwrap();
         assert_eq!(scores.task_success, c.scores.task_success);

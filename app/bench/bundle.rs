@@ -119,6 +119,9 @@ pub struct ModelCard {
     /// Below this probability of the network's verb, the parser's verb (chosen with the rule).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub memory_verb_below: Option<f32>,
+    /// Whether a step written again is kept (`kept` or `as-said`; chosen with the rule).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub memory_repeats: Option<String>,
     /// Each rule and threshold tried, with its validation scores.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub memory_choice: Vec<MemoryChoice>,
@@ -141,6 +144,7 @@ pub struct ModelCard {
 pub struct MemoryChoice {
     pub rule: String,
     pub verb_below: f32,
+    pub repeats: String,
     pub meteor: f64,
     pub task_success: f64,
 }
@@ -628,17 +632,20 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
                 .map(|c| MemoryChoice {
                     rule: c.rule.name().to_string(),
                     verb_below: c.verb_below,
+                    repeats: c.repeats.name().to_string(),
                     meteor: c.scores.meteor,
                     task_success: c.scores.task_success,
                 })
                 .collect();
-            let rule = (chosen.rule(), chosen.verb_below());
+            let rule = (chosen.rule(), chosen.verb_below(), chosen.repeats());
             best.memory = Some(std::sync::Arc::new(chosen));
             Some(rule)
         }
         table => {
             best.memory = table.map(std::sync::Arc::new);
-            best.memory.as_ref().map(|m| (m.rule(), m.verb_below()))
+            best.memory
+                .as_ref()
+                .map(|m| (m.rule(), m.verb_below(), m.repeats()))
         }
     };
     checkpoint::save(&best, &opts.out)?;
@@ -737,6 +744,7 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
         memory_templates: best.memory.as_ref().map(|m| m.templates()),
         memory_rule: memory_rule.map(|r| r.0.name().to_string()),
         memory_verb_below: memory_rule.map(|r| r.1),
+        memory_repeats: memory_rule.map(|r| r.2.name().to_string()),
         memory_choice,
         spoken: opts.spoken,
         batch_size: opts.batch_size,
@@ -859,10 +867,13 @@ pub fn markdown(c: &ModelCard) -> String {
             },
             match &c.memory_rule {
                 Some(rule) => format!(
-                    " The memory's rule (`{rule}`) and verb threshold ({}) were chosen on the \
-                     EPIC validation clips, of {} tried, by task success.",
+                    " The memory's rule (`{rule}`), verb threshold ({}) and steps written \
+                     again (`{}`: kept, or dropped while a clip has more steps than its subtitle \
+                     says verbs) were \
+                     chosen on the EPIC validation clips, of {} tried, by task success.",
                     c.memory_verb_below
                         .unwrap_or(crate::model::memory::VERB_CONFIDENCE),
+                    c.memory_repeats.as_deref().unwrap_or("kept"),
                     c.memory_choice.len().max(1)
                 ),
                 None => String::new(),

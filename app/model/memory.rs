@@ -55,6 +55,9 @@ pub struct NarrationMemory {
     /// when not given.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     verb_below: Option<f32>,
+    /// Whether a step written again is kept (chosen on validation clips with the rule).
+    #[serde(default, skip_serializing_if = "Repeats::is_kept")]
+    repeats: Repeats,
 }
 
 /// When a memory's steps replace the network's (chosen on validation clips).
@@ -83,6 +86,58 @@ impl MemoryRule {
             MemoryRule::Whole => "whole",
         }
     }
+}
+
+/// Whether a step the model writes again is kept (chosen on validation clips).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Repeats {
+    /// Every step as written.
+    #[default]
+    Kept,
+    /// A step the clip already holds is dropped while the clip has more steps than its
+    /// subtitle says verbs (at least one): `alright, move the glass` is one `move glass`,
+    /// where a decoder trained on comma-joined narrations writes one step a comma, and a long
+    /// run of speech is not stuttered (`wash carrot, peel carrot, wash carrot` for "wash the
+    /// carrots and then peel them"); `take plate, take plate` stays two. Verbs are counted,
+    /// not matched to the steps', as annotators' conventions differ from the words (`open
+    /// tap` is `turn-on tap`). Steps unlike each other always stay.
+    AsSaid,
+}
+
+impl Repeats {
+    pub const ALL: [Repeats; 2] = [Repeats::Kept, Repeats::AsSaid];
+
+    fn is_kept(&self) -> bool {
+        *self == Repeats::Kept
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Repeats::Kept => "kept",
+            Repeats::AsSaid => "as-said",
+        }
+    }
+}
+
+/// `steps` with the steps written again dropped, first to last, while there are more steps
+/// than verbs `subtitle` says (at least one): [`Repeats::AsSaid`].
+fn as_said(
+    steps: Vec<(String, StepSource)>,
+    subtitle: &str,
+    lexicon: &Lexicon,
+) -> Vec<(String, StepSource)> {
+    let said = lexicon.verbs_said(&words(subtitle)).len().max(1);
+    let mut excess = steps.len().saturating_sub(said);
+    let mut kept: Vec<(String, StepSource)> = Vec::with_capacity(steps.len());
+    for (step, source) in steps {
+        if excess > 0 && kept.iter().any(|(s, _)| *s == step) {
+            excess -= 1;
+            continue;
+        }
+        kept.push((step, source));
+    }
+    kept
 }
 
 /// What the network wrote for a clip: its steps, and with greedy decoding the probability of
@@ -308,6 +363,7 @@ impl NarrationMemory {
             }),
             rule: MemoryRule::Parts,
             verb_below: None,
+            repeats: Repeats::Kept,
         }
     }
 
@@ -334,6 +390,16 @@ impl NarrationMemory {
     /// Below this probability of the network's verb the parser's verb is taken.
     pub fn verb_below(&self) -> f32 {
         self.verb_below.unwrap_or(VERB_CONFIDENCE)
+    }
+
+    /// This memory with `repeats` for the steps written again.
+    pub fn with_repeats(mut self, repeats: Repeats) -> Self {
+        self.repeats = repeats;
+        self
+    }
+
+    pub fn repeats(&self) -> Repeats {
+        self.repeats
     }
 
     /// The remembered steps of one narration (a single part), whatever decoding allows.
@@ -439,8 +505,25 @@ impl NarrationMemory {
         join_steps(&self.apply_traced(subtitle, written, actions, opts, lexicon))
     }
 
-    /// [`NarrationMemory::apply`], step by step, with where each step came from.
+    /// [`NarrationMemory::apply`], step by step, with where each step came from; then the
+    /// steps written again, as the memory's [`Repeats`] says.
     pub fn apply_traced(
+        &self,
+        subtitle: Option<&str>,
+        written: &Written,
+        actions: &ActionVocab,
+        opts: &DecodeOptions,
+        lexicon: Option<&Lexicon>,
+    ) -> Vec<(String, StepSource)> {
+        let steps = self.read_traced(subtitle, written, actions, opts, lexicon);
+        match (self.repeats, subtitle, lexicon) {
+            (Repeats::AsSaid, Some(subtitle), Some(lexicon)) => as_said(steps, subtitle, lexicon),
+            _ => steps,
+        }
+    }
+
+    /// The memory's steps for a clip, before [`Repeats`].
+    fn read_traced(
         &self,
         subtitle: Option<&str>,
         written: &Written,
@@ -678,6 +761,100 @@ mod tests {
         memory().save(dir.path()).unwrap();
         let text = std::fs::read_to_string(dir.path().join("memory.json")).unwrap();
         assert!(!text.contains("rule"), "the default is not written");
+    }
+
+    #[test]
+    fn a_step_written_again_is_kept_only_as_often_as_its_verb_is_said() {
+        let vocab = Vocabulary::epic100();
+        let actions = ActionVocab::from_vocabulary(&vocab);
+        let lexicon = Lexicon::new(&vocab);
+        let opts = DecodeOptions::within(&vocab, &actions, None);
+        let empty = NarrationMemory::from_pairs([], None);
+        let apply = |m: &NarrationMemory, sub: &str, written: &str| {
+            m.apply(
+                Some(sub),
+                &Written::plain(written),
+                &actions,
+                &opts,
+                Some(&lexicon),
+            )
+        };
+        let said = empty.clone().with_repeats(Repeats::AsSaid);
+        // A filler before a comma read as a step of its own.
+        assert_eq!(
+            apply(&said, "alright, move the glass", "move glass, move glass"),
+            "move glass"
+        );
+        assert_eq!(
+            apply(&empty, "alright, move the glass", "move glass, move glass"),
+            "move glass, move glass",
+            "kept by default"
+        );
+        // Said twice, written twice; said with another verb than the step's (EPIC's
+        // convention), still counted.
+        assert_eq!(
+            apply(&said, "take plate, take plate", "take plate, take plate"),
+            "take plate, take plate"
+        );
+        assert_eq!(
+            apply(
+                &said,
+                "open tap, wash knife, open tap",
+                "turn-on tap, wash knife, turn-on tap"
+            ),
+            "turn-on tap, wash knife, turn-on tap"
+        );
+        assert_eq!(
+            apply(
+                &said,
+                "close drawer, close drawer",
+                "close drawer, close drawer"
+            ),
+            "close drawer, close drawer"
+        );
+        // A decoder's stutter on speech; steps unlike each other all stay.
+        assert_eq!(
+            apply(
+                &said,
+                "okay next we wash the carrots and then peel them",
+                "wash carrot, peel carrot, wash carrot, peel carrot, peel carrot"
+            ),
+            "wash carrot, peel carrot"
+        );
+        assert_eq!(
+            apply(
+                &said,
+                "um, pick up the bag of breadsticks",
+                "take bag, take bag breadstick"
+            ),
+            "take bag, take bag breadstick"
+        );
+        // A verb the words do not say (a pronoun's step) is still written once.
+        assert_eq!(
+            apply(&said, "and the lid", "close lid, close lid"),
+            "close lid"
+        );
+        // Without a subtitle nothing is said, and nothing is dropped.
+        assert_eq!(
+            said.apply(
+                None,
+                &Written::plain("take cup, take cup"),
+                &actions,
+                &opts,
+                Some(&lexicon)
+            ),
+            "take cup, take cup"
+        );
+        // Kept in memory.json; the default is not written.
+        let dir = tempfile::tempdir().unwrap();
+        said.save(dir.path()).unwrap();
+        let text = std::fs::read_to_string(dir.path().join(MEMORY_FILE)).unwrap();
+        assert!(text.contains("\"repeats\": \"as-said\""), "{text}");
+        let back = NarrationMemory::load(dir.path()).unwrap().unwrap();
+        assert_eq!(back.repeats(), Repeats::AsSaid);
+        empty.save(dir.path()).unwrap();
+        let text = std::fs::read_to_string(dir.path().join(MEMORY_FILE)).unwrap();
+        assert!(!text.contains("repeats"), "{text}");
     }
 
     #[test]

@@ -18,7 +18,7 @@ pub use super::epoch::{EpochLog, Mode};
 use super::data::{Example, Modality, batch_inputs, input_widths, teacher_forcing};
 use super::layers::Ctx;
 use super::memory::{
-    MemoryRule, NarrationMemory, StepSource, VERB_CONFIDENCE, VERB_THRESHOLDS, Written,
+    MemoryRule, NarrationMemory, Repeats, StepSource, VERB_CONFIDENCE, VERB_THRESHOLDS, Written,
 };
 use super::net::{FeatureStats, InputStats, Memories};
 use super::vocab::{ActionVocab, BOS, PAD, WordVocab};
@@ -558,12 +558,13 @@ fn evaluate_clips(
 pub struct MemoryCandidate {
     pub rule: MemoryRule,
     pub verb_below: f32,
+    pub repeats: Repeats,
     pub scores: Scores,
 }
 
-/// The rule and verb threshold of `table` under which the most `val` clips come out right
-/// (task success; ties go to the earlier candidate, and the first is the defaults: `parts`
-/// below [`VERB_CONFIDENCE`]), with every candidate's scores. The network writes each clip
+/// The rule, verb threshold and [`Repeats`] of `table` under which the most `val` clips come
+/// out right (task success; ties go to the earlier candidate, and the first is the defaults:
+/// `parts` below [`VERB_CONFIDENCE`], repeats kept), with every candidate's scores. The network writes each clip
 /// once; the candidates are applied to what it wrote.
 pub fn choose_memory(
     model: &Model,
@@ -597,10 +598,20 @@ pub fn choose_memory(
                 .filter(|&t| t != VERB_CONFIDENCE)
                 .map(|t| (MemoryRule::Parts, t)),
         )
-        .chain(std::iter::once((MemoryRule::Whole, VERB_CONFIDENCE)));
+        .chain(std::iter::once((MemoryRule::Whole, VERB_CONFIDENCE)))
+        .collect::<Vec<_>>();
+    let candidates = Repeats::ALL.into_iter().flat_map(|repeats| {
+        candidates
+            .iter()
+            .map(move |&(rule, verb_below)| (rule, verb_below, repeats))
+    });
     let mut scored: Vec<MemoryCandidate> = Vec::new();
-    for (rule, verb_below) in candidates {
-        let memory = table.clone().with_rule(rule).with_verb_below(verb_below);
+    for (rule, verb_below, repeats) in candidates {
+        let memory = table
+            .clone()
+            .with_rule(rule)
+            .with_verb_below(verb_below)
+            .with_repeats(repeats);
         let hyps: Vec<String> = written
             .iter()
             .map(|(e, (steps, verbs))| {
@@ -619,6 +630,7 @@ pub fn choose_memory(
         scored.push(MemoryCandidate {
             rule,
             verb_below,
+            repeats,
             scores: score_corpus(meteor, &hyps, &refs),
         });
     }
@@ -628,11 +640,15 @@ pub fn choose_memory(
             Some(b) if b.scores.task_success >= c.scores.task_success => Some(b),
             _ => Some(c),
         })
-        .map_or((MemoryRule::Parts, VERB_CONFIDENCE), |c| {
-            (c.rule, c.verb_below)
+        .map_or((MemoryRule::Parts, VERB_CONFIDENCE, Repeats::Kept), |c| {
+            (c.rule, c.verb_below, c.repeats)
         });
     Ok((
-        table.clone().with_rule(best.0).with_verb_below(best.1),
+        table
+            .clone()
+            .with_rule(best.0)
+            .with_verb_below(best.1)
+            .with_repeats(best.2),
         scored,
     ))
 }

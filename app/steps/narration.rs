@@ -4,6 +4,8 @@
 
 use std::collections::HashMap;
 
+use rust_stemmers::{Algorithm, Stemmer};
+
 use super::step::{NounRef, Step, VerbRef};
 use super::vocabulary::{VocabClass, Vocabulary};
 
@@ -22,11 +24,20 @@ const PARTICLES: &[&str] = &[
     "around", "under", "through", "with",
 ];
 
+/// Words after which a verb's name is a noun (`the tap`, `your peeler`).
+const DETERMINERS: &[&str] = &[
+    "a", "an", "the", "some", "this", "that", "these", "those", "my", "your", "his", "her", "its",
+    "our", "their",
+];
+
 /// The verb and noun classes words and phrases name, from a vocabulary's keys and instances.
 #[derive(Debug, Clone)]
 pub struct Lexicon {
     verbs: HashMap<String, VerbRef>,
     nouns: HashMap<String, NounRef>,
+    /// The one-word verb names by their Snowball stem (`stirring` is `stir`'s), for
+    /// counting the verbs a text says in any inflection ([`Lexicon::verbs_said`]).
+    verb_stems: HashMap<String, VerbRef>,
 }
 
 /// Lower-case words of a text: letters, digits, hyphens and apostrophes; anything else splits.
@@ -91,7 +102,23 @@ impl Lexicon {
                 });
             }
         }
-        Self { verbs, nouns }
+        let stemmer = Stemmer::create(Algorithm::English);
+        let mut verb_stems = HashMap::new();
+        for class in vocab.verbs().classes() {
+            for name in names(class).filter(|n| !n.contains(['-', ' ', ':'])) {
+                verb_stems
+                    .entry(stemmer.stem(&name).into_owned())
+                    .or_insert_with(|| VerbRef {
+                        id: class.id,
+                        key: class.key.clone(),
+                    });
+            }
+        }
+        Self {
+            verbs,
+            nouns,
+            verb_stems,
+        }
     }
 
     /// The verb class a single word names.
@@ -191,6 +218,42 @@ impl Lexicon {
             out.push(step);
         }
         out
+    }
+
+    /// The verbs `words` say, in order, once each: a phrasal verb (`pick up`, `turn the tap
+    /// off`) at its first word; a verb inside a phrase that names a noun counts too (`close
+    /// drawer` is EPIC's noun `drawer:close`, and `peel` a noun of its own), and so does a
+    /// verb in another inflection (`continue stirring`), but not a word after an article or a
+    /// possessive (`the tap` is no `pat`, `the cutting board` no `cut`), and a verb said again
+    /// before a noun is named is a restart, said once (`open um, open the cupboard`). For
+    /// counting, not parsing.
+    /// `okay so turn on the tap and wash it then turn it off` -> `turn-on, wash, turn-off`.
+    pub fn verbs_said(&self, words: &[String]) -> Vec<&VerbRef> {
+        let stemmer = Stemmer::create(Algorithm::English);
+        let mut said: Vec<&VerbRef> = Vec::new();
+        // Whether a noun was named since the last verb: a verb said again before one is a
+        // restart (`open um, open the cupboard`), said once.
+        let mut noun_since = true;
+        let read = self.read_words(words);
+        for (i, ((verb, noun), word)) in read.into_iter().zip(words).enumerate() {
+            if PARTICLES.contains(&word.as_str()) {
+                continue;
+            }
+            let after_determiner = i > 0 && DETERMINERS.contains(&words[i - 1].as_str());
+            // Another inflection of a verb's name (`stirring`).
+            let verb = verb
+                .or_else(|| self.verb_stems.get(stemmer.stem(word).as_ref()))
+                .filter(|_| !after_determiner);
+            match verb {
+                Some(v) if noun_since || said.last().is_none_or(|last| last.id != v.id) => {
+                    said.push(v);
+                    noun_since = false;
+                }
+                Some(_) => {}
+                None => noun_since |= noun.is_some(),
+            }
+        }
+        said
     }
 
     /// The phrases of `words` that name a noun, in order: from each word, the longest phrase
@@ -313,6 +376,38 @@ mod tests {
         // A frame's verb before the step's own starts nothing.
         assert_eq!(steps("go ahead and fill the mug"), [0; 6]);
         assert!(steps("").is_empty());
+    }
+
+    #[test]
+    fn each_verb_said_counts_once_however_it_is_split() {
+        let vocab = Vocabulary::epic100();
+        let lexicon = Lexicon::new(&vocab);
+        let said = |t: &str| {
+            lexicon
+                .verbs_said(&words(t))
+                .iter()
+                .map(|v| v.key.as_str())
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
+        assert_eq!(
+            said("okay so turn on the tap and wash the celery then turn it off"),
+            "turn-on wash turn-off"
+        );
+        assert_eq!(said("pick up the plate, pick up the plate"), "take take");
+        assert_eq!(said("right, now grate cheese"), "grate");
+        assert_eq!(
+            said("close drawer, peel potato, peel potato"),
+            "close peel peel"
+        );
+        assert_eq!(said("stir food, continue stirring food"), "mix mix");
+        // A restart says its verb once; the same verb after a noun is said again.
+        assert_eq!(said("open um, open the cupboard"), "open");
+        assert_eq!(said("close cereal sorry close cereal"), "close close");
+        assert_eq!(said("the cheese"), "");
+        // A verb's name after an article or a possessive is a noun.
+        assert_eq!(said("put the peel in your bin"), "put");
+        assert_eq!(said("wipe the cutting board"), "wash");
     }
 
     #[test]
