@@ -2,6 +2,8 @@
 //! epic`, training in all three modes, evaluation with and without task knowledge, generating
 //! a lesson's steps, cross-validation, and bad input.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 
 use assert_cmd::cargo::cargo_bin_cmd;
@@ -576,4 +578,85 @@ fn bad_model_input_is_a_clear_error() {
     );
     candle_core::safetensors::save(&tensors, &weights).unwrap();
     assert!(eval(&good).contains("has shape [3]"));
+}
+
+/// `models/spoken`, trained on speech, on what a teacher says (issue 37's sentences): a filler
+/// before a comma does not double a step, and a sentence of two actions gives both, where the
+/// bundled comma-trained model writes `grate cheese, grate cheese` and `remove milk fridge`.
+#[test]
+fn the_spoken_model_reads_a_teachers_sentences_without_doubling_steps() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = tempfile::tempdir().unwrap();
+    let said = [
+        ("right, now grate cheese", "grate cheese"),
+        ("alright, move bread", "move bread"),
+        ("um, pick up the bag of breadsticks", "take bag"),
+        ("alright, move the glass", "move glass"),
+        ("okay, so, open the fridge", "open fridge"),
+        (
+            "you want to open the fridge and take out the milk",
+            "open fridge, remove milk fridge",
+        ),
+        (
+            "put the chicken in the oven for twenty minutes",
+            "insert chicken oven",
+        ),
+    ];
+    let srt: String = said
+        .iter()
+        .enumerate()
+        .map(|(i, (text, _))| {
+            format!(
+                "{}\n00:00:{:02},000 --> 00:00:{:02},000\n{text}\n\n",
+                i + 1,
+                i * 5,
+                i * 5 + 4
+            )
+        })
+        .collect();
+    let lesson = dir.path().join("lesson");
+    std::fs::create_dir_all(&lesson).unwrap();
+    std::fs::write(lesson.join("said.srt"), srt).unwrap();
+    sous()
+        .args(["lesson", "import", "-q", "--format", "cues"])
+        .arg(lesson.join("said.srt"))
+        .arg("--out")
+        .arg(&lesson)
+        .assert()
+        .success();
+    let out = sous()
+        .args([
+            "generate",
+            "-q",
+            "--streams",
+            "speech",
+            "--dry-run",
+            "--json",
+        ])
+        .arg("--model")
+        .arg(root.join("models/spoken"))
+        .arg("--text-encoder")
+        .arg(common::text_encoder())
+        .arg("--lesson")
+        .arg(&lesson)
+        .assert()
+        .success();
+    let report = json_of(&out.get_output().stdout);
+    assert_eq!(report["model"], "sous-spoken", "{report}");
+    let written: Vec<String> = report["segments"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| {
+            s["steps"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_str().unwrap())
+                .collect::<Vec<_>>()
+                .join(", ")
+        })
+        .collect();
+    let want: Vec<&str> = said.iter().map(|(_, steps)| *steps).collect();
+    assert_eq!(written, want);
 }
