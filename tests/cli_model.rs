@@ -580,6 +580,42 @@ fn bad_model_input_is_a_clear_error() {
     assert!(eval(&good).contains("has shape [3]"));
 }
 
+/// `sous generate` on a subtitle-only lesson, read as speech, with the text encoder.
+fn generate_speech(lesson: &Path, extra: &[&str]) -> assert_cmd::Command {
+    let mut cmd = sous();
+    cmd.args(["generate", "-q", "--streams", "speech", "--text-encoder"])
+        .arg(common::text_encoder())
+        .arg("--lesson")
+        .arg(lesson)
+        .args(extra);
+    cmd
+}
+
+/// `--dry-run --json` of [`generate_speech`]: the model's id and each segment's steps.
+fn dry_run_steps(lesson: &Path, extra: &[&str]) -> (String, Vec<Vec<String>>) {
+    let out = generate_speech(lesson, &[&["--dry-run", "--json"], extra].concat())
+        .assert()
+        .success();
+    let report = json_of(&out.get_output().stdout);
+    let segments = report["segments"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| {
+            s["steps"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_str().unwrap().to_string())
+                .collect()
+        })
+        .collect();
+    (
+        report["model"].as_str().unwrap_or_default().to_string(),
+        segments,
+    )
+}
+
 /// `models/spoken`, trained on speech, on what a teacher says (issue 37's sentences): a filler
 /// before a comma does not double a step, and a sentence of two actions gives both, where the
 /// bundled comma-trained model writes `grate cheese, grate cheese` and `remove milk fridge`.
@@ -624,39 +660,75 @@ fn the_spoken_model_reads_a_teachers_sentences_without_doubling_steps() {
         .arg(&lesson)
         .assert()
         .success();
-    let out = sous()
-        .args([
-            "generate",
-            "-q",
-            "--streams",
-            "speech",
-            "--dry-run",
-            "--json",
-        ])
-        .arg("--model")
-        .arg(root.join("models/spoken"))
-        .arg("--text-encoder")
-        .arg(common::text_encoder())
-        .arg("--lesson")
+    let (model, segments) = dry_run_steps(
+        &lesson,
+        &["--model", root.join("models/spoken").to_str().unwrap()],
+    );
+    assert_eq!(model, "sous-spoken");
+    let written: Vec<String> = segments.iter().map(|s| s.join(", ")).collect();
+    let want: Vec<&str> = said.iter().map(|(_, steps)| *steps).collect();
+    assert_eq!(written, want);
+}
+
+#[test]
+fn only_the_verbs_the_robot_has_skills_for_are_written_when_asked() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = tempfile::tempdir().unwrap();
+    let lesson = dir.path().join("lesson");
+    std::fs::create_dir_all(&lesson).unwrap();
+    std::fs::write(
+        lesson.join("said.srt"),
+        "1\n00:00:00,000 --> 00:00:04,000\nwash the cup under the tap\n\n\
+         2\n00:00:05,000 --> 00:00:09,000\nput the bowl on the tray\n",
+    )
+    .unwrap();
+    sous()
+        .args(["lesson", "import", "-q", "--format", "cues"])
+        .arg(lesson.join("said.srt"))
+        .arg("--scene")
+        .arg(root.join("assets/scenes/kitchen.json"))
+        .arg("--out")
         .arg(&lesson)
         .assert()
         .success();
-    let report = json_of(&out.get_output().stdout);
-    assert_eq!(report["model"], "sous-spoken", "{report}");
-    let written: Vec<String> = report["segments"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|s| {
-            s["steps"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|x| x.as_str().unwrap())
-                .collect::<Vec<_>>()
-                .join(", ")
-        })
-        .collect();
-    let want: Vec<&str> = said.iter().map(|(_, steps)| *steps).collect();
-    assert_eq!(written, want);
+    let generate = |extra: &[&str]| dry_run_steps(&lesson, extra).1;
+    let verb = |step: &str| step.split(' ').next().unwrap().to_string();
+    let skill_verbs: Value = serde_json::from_str(
+        &std::fs::read_to_string(root.join("assets/skills/verbs.json")).unwrap(),
+    )
+    .unwrap();
+    let can = |step: &str| skill_verbs["verbs"].get(verb(step)).is_some();
+    // As said, the wash is written though the arm has no skill for it.
+    let free = generate(&[]);
+    assert_eq!(free[0], ["wash cup"], "{free:?}");
+    let only = generate(&["--only-skill-verbs"]);
+    assert!(only.iter().flatten().all(|s| can(s)), "{only:?}");
+    assert_eq!(only[1], free[1], "a step the arm can do stays as it was");
+    // Another library's verb table: here only pouring.
+    let skills = dir.path().join("skills");
+    common::copy_dir(&root.join("assets/skills"), &skills);
+    let table = |verbs: &str| {
+        std::fs::write(
+            skills.join("verbs.json"),
+            format!("{{\"format\": \"sous.verbs/1\", \"verbs\": {{{verbs}}}}}"),
+        )
+        .unwrap();
+    };
+    table("\"pour\": \"pour\"");
+    let skills_arg = skills.to_str().unwrap();
+    let pour = generate(&["--only-skill-verbs", "--skills", skills_arg]);
+    assert!(pour.iter().flatten().all(|s| verb(s) == "pour"), "{pour:?}");
+    // A table with no verb the model writes: a clear error naming the file, the lesson kept.
+    table("\"levitate\": \"pick\"");
+    let before = std::fs::read(lesson.join("lesson.json")).unwrap();
+    let out = generate_speech(&lesson, &["--only-skill-verbs", "--skills", skills_arg])
+        .assert()
+        .failure()
+        .code(1);
+    let err = String::from_utf8_lossy(&out.get_output().stderr).to_string();
+    assert!(
+        err.contains("verbs.json") && err.contains("names no verb the model writes"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(lesson.join("lesson.json")).unwrap(), before);
 }

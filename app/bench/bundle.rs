@@ -761,6 +761,32 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
     Ok(card)
 }
 
+/// What the card's memory rule (`parts`, the default, or `whole`) does, in words.
+fn memory_rule_prose(c: &ModelCard) -> String {
+    let exact = "so annotators' conventions that the words do not give (`close tap` is \
+                 `turn-off tap`) are kept exactly";
+    if c.memory_rule.as_deref() == Some("whole") {
+        return format!(
+            "Where every part of a subtitle (split at punctuation) is a remembered narration \
+             or reads through a template, their steps replace the network's, {exact}; \
+             anywhere else the network's steps stand (the `whole` rule, chosen on validation \
+             over `parts`, which also replaces the network's step of each part recalled)."
+        );
+    }
+    let sure = c
+        .memory_verb_below
+        .unwrap_or(crate::model::memory::VERB_CONFIDENCE);
+    format!(
+        "Where a subtitle's parts (split at punctuation) are remembered narrations or read \
+         through a template, their steps replace the network's (all of them, or one step a \
+         part when the network wrote as many), {exact}. For the other parts, where the \
+         dictionary parser reads a part as one step that names every noun the network wrote, \
+         its step replaces the network's where the network gave its verb a probability below \
+         {sure}, and otherwise its nouns do where they hold the network's in the same order \
+         (the network keeps its verb)."
+    )
+}
+
 /// The model card as Markdown.
 pub fn markdown(c: &ModelCard) -> String {
     let memory = match c.memory_narrations {
@@ -770,22 +796,12 @@ pub fn markdown(c: &ModelCard) -> String {
              {t} templates: narrations with the phrases that name a noun left open and the \
              other words stemmed (`take # from #` -> `take $0 $1`), each kept where at least \
              {min} training narrations read through it and {share:.0}% of them have the same \
-             steps. Where a subtitle's parts (split \
-             at punctuation) are remembered narrations or read through a template, their steps \
-             replace the network's (all of them, or one step a part when the network wrote as \
-             many), so annotators' conventions that the words do not give (`close tap` is \
-             `turn-off tap`) are kept exactly. For the other parts, where the dictionary \
-             parser reads a part as one step that names every noun the network wrote, its \
-             step replaces the network's where the network gave its verb a probability below \
-             {sure}, and otherwise its nouns do where they hold the network's in the same \
-             order (the network keeps its verb). The scores below are the model with its memory, \
-             and the network alone on the EPIC clips.",
+             steps. {rule} The scores below are the model with its memory, and the network \
+             alone on the EPIC clips.",
             t = c.memory_templates.unwrap_or(0),
             min = crate::model::memory::TEMPLATE_MIN_COUNT,
             share = crate::model::memory::TEMPLATE_MIN_SHARE * 100.0,
-            sure = c
-                .memory_verb_below
-                .unwrap_or(crate::model::memory::VERB_CONFIDENCE),
+            rule = memory_rule_prose(c),
         ),
         None => String::new(),
     };
@@ -1028,5 +1044,44 @@ mod tests {
         // A web clip has no labels to say again: kept as it is.
         let web = clip("pour some milk", None);
         assert_eq!(said_again(&web, &style, &mut rng).subtitle, web.subtitle);
+    }
+    #[test]
+    fn the_card_says_what_the_memory_rule_chosen_does() {
+        let card = |rule: Option<&str>| ModelCard {
+            format: "sous.model-card/1",
+            id: "sous-test".into(),
+            config: ModelConfig::preset("tiny").unwrap(),
+            parameters: 1,
+            seed: 1,
+            epochs: 1,
+            best_epoch: Some(1),
+            batch_size: 8,
+            lr: 1e-3,
+            kitchen_bench_seed: Some(1),
+            kitchen_repeat: 1,
+            memory_narrations: Some(10),
+            memory_templates: Some(2),
+            memory_rule: rule.map(str::to_string),
+            memory_verb_below: Some(0.7),
+            memory_repeats: Some("kept".into()),
+            memory_choice: Vec::new(),
+            spoken: true,
+            clips: BTreeMap::new(),
+            tests: Vec::new(),
+            simulated_success: None,
+            epic: None,
+            command: "sous bench model".into(),
+        };
+        let whole = markdown(&card(Some("whole")));
+        assert!(
+            whole.contains("the network's steps stand (the `whole` rule"),
+            "{whole}"
+        );
+        assert!(!whole.contains("For the other parts"), "{whole}");
+        for parts in [markdown(&card(Some("parts"))), markdown(&card(None))] {
+            assert!(parts.contains("For the other parts"), "{parts}");
+            assert!(parts.contains("a probability below 0.7"), "{parts}");
+            assert!(!parts.contains("`whole` rule"), "{parts}");
+        }
     }
 }

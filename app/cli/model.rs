@@ -19,6 +19,7 @@ use crate::model::train::{
 };
 use crate::model::vocab::ActionVocab;
 use crate::model::{ClauseSplit, DecodeOptions, Model, ModelConfig, checkpoint, lesson_gen, net};
+use crate::motion::skills::SkillLibrary;
 use crate::steps::Vocabulary;
 
 /// Options shared by the commands that run a model.
@@ -780,7 +781,9 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
     after_help = "Example:\n  sous generate --model models/mt --lesson assets/lessons/cereal --features feats/cereal
 
 Segments whose steps a person wrote or edited are kept unless --overwrite. Task knowledge
-comes from the lesson's scene unless --task-knowledge names another or --no-task-knowledge."
+comes from the lesson's scene unless --task-knowledge names another or --no-task-knowledge:
+only the nouns of the objects on the workbench. --only-skill-verbs writes only the verbs the
+robot has a skill for."
 )]
 pub struct GenerateArgs {
     /// The checkpoint folder; default the bundled model (models/default).
@@ -801,6 +804,14 @@ pub struct GenerateArgs {
     /// No masking: every noun the model knows may be written.
     #[arg(long, conflicts_with = "task_knowledge")]
     no_task_knowledge: bool,
+    /// Write only the verbs the robot has a skill for (steps the preview can plan): those of
+    /// the bundled skills' verb table, or of --skills.
+    #[arg(long)]
+    only_skill_verbs: bool,
+    /// The skill library whose verbs.json --only-skill-verbs keeps to (a folder as
+    /// `sous plan --skills` takes); default: the bundled one.
+    #[arg(long, requires = "only_skill_verbs")]
+    skills: Option<PathBuf>,
     /// Beam width (1 = greedy).
     #[arg(long, default_value_t = 1)]
     beam: usize,
@@ -839,6 +850,18 @@ pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
     let model = checkpoint::load_for(&model_dir, &device, &vocab)?;
     let mut lesson = LoadedLesson::load(&args.lesson)?;
     let subtitles = lesson.segment_subtitles()?;
+    let skill_verbs: Option<(PathBuf, Vec<String>)> = if args.only_skill_verbs {
+        let (library, source) = match &args.skills {
+            Some(dir) => (SkillLibrary::load(dir)?, dir.join("verbs.json")),
+            None => (
+                SkillLibrary::bundled()?,
+                PathBuf::from("assets/skills/verbs.json"),
+            ),
+        };
+        Some((source, library.verbs.into_keys().collect()))
+    } else {
+        None
+    };
     let request = lesson_gen::LessonRequest {
         lesson: &lesson,
         subtitles: &subtitles,
@@ -855,6 +878,9 @@ pub fn run_generate(args: GenerateArgs) -> anyhow::Result<()> {
             (None, true) => lesson_gen::TaskKnowledge::Off,
             (None, false) => lesson_gen::TaskKnowledge::LessonScene,
         },
+        skill_verbs: skill_verbs
+            .as_ref()
+            .map(|(source, verbs)| lesson_gen::SkillVerbs { source, verbs }),
         beam: args.beam,
         alternatives: usize::from(args.alternatives),
     };

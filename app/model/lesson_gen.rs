@@ -169,6 +169,37 @@ pub fn task_knowledge(
     Ok(allowed)
 }
 
+/// The model's verb ids among a skill library's verbs (class keys, as its verb table names
+/// them): decoding may only use these verbs. An error naming the
+/// library's file when none of them is a verb the model writes.
+pub fn skill_knowledge(
+    skills: SkillVerbs<'_>,
+    actions: &ActionVocab,
+) -> Result<HashSet<usize>, GenerateError> {
+    let allowed: HashSet<usize> = (0..actions.verbs.len())
+        .filter(|&i| skills.verbs.contains(&actions.verbs[i]))
+        .collect();
+    if allowed.is_empty() {
+        return Err(GenerateError::at(
+            skills.source,
+            format!(
+                "names no verb the model writes ({}); generate without --only-skill-verbs",
+                skills.verbs.join(", ")
+            ),
+        ));
+    }
+    let mut named: Vec<&str> = allowed.iter().map(|&i| actions.verbs[i].as_str()).collect();
+    named.sort_unstable();
+    tracing::info!(
+        "skill knowledge: {} verbs of {} may be generated, those of {} ({})",
+        allowed.len(),
+        actions.verbs.len(),
+        skills.source.display(),
+        named.join(", ")
+    );
+    Ok(allowed)
+}
+
 /// Whether a person wrote or edited any step of a segment (generation keeps those).
 pub fn has_person_steps(steps: &[StepEntry]) -> bool {
     steps.iter().any(|s| s.provenance != Provenance::Generated)
@@ -357,6 +388,14 @@ pub enum TaskKnowledge {
     Off,
 }
 
+/// The keys of a skill library's verb table (`SkillLibrary::verbs`) and the file they were
+/// read from (what an error names).
+#[derive(Debug, Clone, Copy)]
+pub struct SkillVerbs<'a> {
+    pub source: &'a Path,
+    pub verbs: &'a [String],
+}
+
 /// Whether segments whose steps a person wrote or edited are generated again.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Keep {
@@ -380,6 +419,9 @@ pub struct LessonRequest<'a> {
     /// are extracted now with the built-in extractors.
     pub features: Option<&'a Path>,
     pub task_knowledge: TaskKnowledge,
+    /// The verbs the robot has a skill for: decoding writes only these (a step of any other
+    /// verb cannot be planned). `None`: any verb.
+    pub skill_verbs: Option<SkillVerbs<'a>>,
     /// Beam width (1: greedy).
     pub beam: usize,
     /// How many other steps each generated step offers (0: none, only its probability).
@@ -479,12 +521,16 @@ pub fn generate_lesson(
         TaskKnowledge::Scene(p) => Some(p.clone()),
         TaskKnowledge::Off => None,
     };
+    let verbs = request
+        .skill_verbs
+        .map(|skills| skill_knowledge(skills, &model.vocab.actions))
+        .transpose()?;
     let allowed = scene
         .map(|p| task_knowledge(&p, vocab, &model.vocab.actions))
         .transpose()?;
     let opts = DecodeOptions {
         beam: request.beam.max(1),
-        ..DecodeOptions::within(vocab, &model.vocab.actions, allowed)
+        ..DecodeOptions::within(vocab, &model.vocab.actions, allowed).with_verbs(verbs)
     };
     let parser = fallback.as_ref().map(|_| crate::steps::Lexicon::new(vocab));
     let generator = Generator {

@@ -149,6 +149,18 @@ impl DecodeOptions {
             allowed_verbs: known(&actions.verbs, vocab.verbs()),
         }
     }
+
+    /// Only `verbs` (verb ids) too, among those already allowed; `None` leaves the verbs as
+    /// they are.
+    pub fn with_verbs(mut self, verbs: Option<HashSet<usize>>) -> Self {
+        if let Some(v) = verbs {
+            self.allowed_verbs = Some(match self.allowed_verbs {
+                Some(a) => a.intersection(&v).copied().collect(),
+                None => v,
+            });
+        }
+        self
+    }
 }
 
 /// BMT's label-smoothed cross-entropy: `s/(V-2)` on every class but the target and the pad
@@ -582,5 +594,57 @@ mod tests {
         assert_eq!(mask[SEP as usize], 0.0);
         grammar_mask(&actions, &[take, bowl, SEP, take], &opts, &mut mask);
         assert_eq!(mask[bowl as usize], 0.0);
+    }
+
+    #[test]
+    fn the_verbs_of_the_robots_skills_narrow_what_decoding_may_start_a_step_with() {
+        let vocab = Vocabulary::epic100();
+        let actions = ActionVocab::from_vocabulary(&vocab);
+        let verb = |k: &str| actions.verbs.iter().position(|v| v == k).unwrap();
+        let (pour, take, turn_on) = (verb("pour"), verb("take"), verb("turn-on"));
+        let skills: Vec<String> = ["pour", "take", "levitate"].map(String::from).into();
+        let source = std::path::Path::new("skills/verbs.json");
+        let of = |verbs| lesson_gen::SkillVerbs { source, verbs };
+        let allowed = lesson_gen::skill_knowledge(of(&skills), &actions).unwrap();
+        assert_eq!(allowed, HashSet::from([pour, take]));
+        let opts = DecodeOptions::within(&vocab, &actions, None).with_verbs(Some(allowed));
+        let mut mask = vec![0.0; actions.len()];
+        grammar_mask(&actions, &[], &opts, &mut mask);
+        assert_eq!(mask[actions.verb_token(pour) as usize], 0.0);
+        assert_eq!(
+            mask[actions.verb_token(turn_on) as usize],
+            f32::NEG_INFINITY
+        );
+        // After a step, the next one starts with an allowed verb too.
+        let bowl = actions.noun_token(actions.nouns.iter().position(|n| n == "bowl").unwrap());
+        grammar_mask(
+            &actions,
+            &[actions.verb_token(take), bowl, SEP],
+            &opts,
+            &mut mask,
+        );
+        assert_eq!(
+            mask[actions.verb_token(turn_on) as usize],
+            f32::NEG_INFINITY
+        );
+        assert_eq!(mask[actions.verb_token(take) as usize], 0.0);
+        // Narrowing what is already narrowed keeps the intersection; None leaves it.
+        let narrower = opts
+            .clone()
+            .with_verbs(Some(HashSet::from([take, turn_on])));
+        assert_eq!(narrower.allowed_verbs, Some(HashSet::from([take])));
+        assert_eq!(
+            opts.clone().with_verbs(None).allowed_verbs,
+            opts.allowed_verbs
+        );
+        // Skills that name no verb of the model: an error naming the file and the way out.
+        let none: Vec<String> = vec!["levitate".into()];
+        let err = lesson_gen::skill_knowledge(of(&none), &actions)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("skills/verbs.json") && err.contains("--only-skill-verbs"),
+            "{err}"
+        );
     }
 }

@@ -82,6 +82,7 @@ fn run(
         streams: request.streams,
         features: None,
         task_knowledge: TaskKnowledge::LessonScene,
+        skill_verbs: None,
         beam: 1,
         alternatives: lesson_gen::DEFAULT_ALTERNATIVES,
     };
