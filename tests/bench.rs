@@ -689,7 +689,10 @@ fn the_spoken_bench_holds_out_participants_and_a_style_family_and_resumes() {
     let model = out.join("models/spoken-seed1/model.safetensors");
     assert!(out.join("models/spoken-seed1/outputs.json").is_file());
     let rules = &r["systems"][4]["memory_rules"];
-    assert!(rules[0] == "parts" || rules[0] == "whole", "{rules}");
+    assert!(
+        ["parts", "whole", "recalled"].contains(&rules[0].as_str().unwrap()),
+        "{rules}"
+    );
     let cache = out.join("data/asr-cache.jsonl");
     let before = std::fs::metadata(&model).unwrap().modified().unwrap();
     let heard_at = std::fs::metadata(&cache).unwrap().modified().unwrap();

@@ -998,9 +998,9 @@ fn the_memorys_rule_and_verb_threshold_are_chosen_on_validation_as_evaluation_sc
         &sous::progress::Progress::hidden(),
     )
     .unwrap();
-    // The defaults first, every threshold under `parts`, then `whole`; steps written again
-    // kept, then only as said.
-    let per_repeats = VERB_THRESHOLDS.len() + 1;
+    // The defaults first, every threshold under `parts`, then `whole` and `recalled`; steps
+    // written again kept, then only as said.
+    let per_repeats = VERB_THRESHOLDS.len() + 2;
     assert_eq!(candidates.len(), 2 * per_repeats);
     assert_eq!(
         (
@@ -1010,9 +1010,10 @@ fn the_memorys_rule_and_verb_threshold_are_chosen_on_validation_as_evaluation_sc
         ),
         (MemoryRule::Parts, VERB_CONFIDENCE, Repeats::Kept)
     );
-    assert_eq!(candidates[per_repeats - 1].rule, MemoryRule::Whole);
+    assert_eq!(candidates[per_repeats - 2].rule, MemoryRule::Whole);
+    assert_eq!(candidates[per_repeats - 1].rule, MemoryRule::Recalled);
     assert_eq!(candidates[per_repeats].repeats, Repeats::AsSaid);
-    assert_eq!(candidates.last().unwrap().rule, MemoryRule::Whole);
+    assert_eq!(candidates.last().unwrap().rule, MemoryRule::Recalled);
     let best = candidates
         .iter()
         .map(|c| c.scores.task_success)

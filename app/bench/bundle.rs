@@ -765,6 +765,16 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
 fn memory_rule_prose(c: &ModelCard) -> String {
     let exact = "so annotators' conventions that the words do not give (`close tap` is \
                  `turn-off tap`) are kept exactly";
+    if c.memory_rule.as_deref() == Some("recalled") {
+        return format!(
+            "Where every part of a subtitle (split at punctuation) is a remembered narration \
+             or reads through a template, their steps replace the network's, {exact}; where \
+             the network wrote one step a part, each part recalled replaces its step and the \
+             others keep the network's; anywhere else the network's steps stand (the \
+             `recalled` rule, chosen on validation over `parts`, which also reads the other \
+             parts with the dictionary parser, and `whole`)."
+        );
+    }
     if c.memory_rule.as_deref() == Some("whole") {
         return format!(
             "Where every part of a subtitle (split at punctuation) is a remembered narration \
@@ -1078,6 +1088,9 @@ mod tests {
             "{whole}"
         );
         assert!(!whole.contains("For the other parts"), "{whole}");
+        let recalled = markdown(&card(Some("recalled")));
+        assert!(recalled.contains("the `recalled` rule"), "{recalled}");
+        assert!(!recalled.contains("For the other parts"), "{recalled}");
         for parts in [markdown(&card(Some("parts"))), markdown(&card(None))] {
             assert!(parts.contains("For the other parts"), "{parts}");
             assert!(parts.contains("a probability below 0.7"), "{parts}");

@@ -71,10 +71,15 @@ pub enum MemoryRule {
     /// Only where every part of the subtitle is recalled; otherwise the network's steps
     /// stand. Speech, whose punctuation falls anywhere, is then left to the network.
     Whole,
+    /// Where every part is recalled, as `Whole`; where the network wrote one step a part, each
+    /// part recalled replaces its step and the others keep the network's; nothing else (no
+    /// dictionary parser: on speech its nouns take in quantities and durations, `pour oil
+    /// for a minute` -> `pour oil alarm`).
+    Recalled,
 }
 
 impl MemoryRule {
-    pub const ALL: [MemoryRule; 2] = [MemoryRule::Parts, MemoryRule::Whole];
+    pub const ALL: [MemoryRule; 3] = [MemoryRule::Parts, MemoryRule::Whole, MemoryRule::Recalled];
 
     fn is_parts(&self) -> bool {
         *self == MemoryRule::Parts
@@ -84,6 +89,7 @@ impl MemoryRule {
         match self {
             MemoryRule::Parts => "parts",
             MemoryRule::Whole => "whole",
+            MemoryRule::Recalled => "recalled",
         }
     }
 }
@@ -562,6 +568,9 @@ impl NarrationMemory {
                 .enumerate()
                 .map(|(i, ((step, r), part))| match r {
                     Some(r) => r.clone(),
+                    None if self.rule == MemoryRule::Recalled => {
+                        (step.to_string(), StepSource::Network)
+                    }
                     None => {
                         let sure = written.verb_confidence.get(i).copied();
                         let sure = sure.map(|p| p >= self.verb_below());
@@ -569,6 +578,9 @@ impl NarrationMemory {
                     }
                 })
                 .collect();
+        }
+        if self.rule == MemoryRule::Recalled {
+            return network();
         }
         if let Some(parser) = lexicon.filter(|_| recalled.iter().any(Option::is_some)) {
             let read: Vec<(String, StepSource)> = parts
@@ -761,6 +773,61 @@ mod tests {
         memory().save(dir.path()).unwrap();
         let text = std::fs::read_to_string(dir.path().join("memory.json")).unwrap();
         assert!(!text.contains("rule"), "the default is not written");
+    }
+
+    #[test]
+    fn the_recalled_rule_replaces_the_parts_recalled_and_leaves_the_rest_to_the_network() {
+        let vocab = Vocabulary::epic100();
+        let actions = ActionVocab::from_vocabulary(&vocab);
+        let lexicon = Lexicon::new(&vocab);
+        let opts = DecodeOptions::within(&vocab, &actions, None);
+        let apply = |rule: MemoryRule, sub: &str, written: &str| {
+            memory().with_rule(rule).apply(
+                Some(sub),
+                &Written::plain(written),
+                &actions,
+                &opts,
+                Some(&lexicon),
+            )
+        };
+        // Every part recalled: the memory's steps, whatever the rule.
+        for rule in MemoryRule::ALL {
+            assert_eq!(
+                apply(rule, "close tap, take plate", "close tap"),
+                "turn-off tap, take plate"
+            );
+        }
+        // One step a part: the part recalled replaces its step; the parser reads the other
+        // only under `parts`, and takes in the speaker's duration.
+        let said = "close tap, pour the olive oil for a minute";
+        assert_eq!(
+            apply(MemoryRule::Recalled, said, "close tap, pour oil"),
+            "turn-off tap, pour oil"
+        );
+        assert_eq!(
+            apply(MemoryRule::Parts, said, "close tap, pour oil"),
+            "turn-off tap, pour oil alarm"
+        );
+        assert_eq!(
+            apply(MemoryRule::Whole, said, "close tap, pour oil"),
+            "close tap, pour oil"
+        );
+        // Another number of steps than parts: the network's steps.
+        assert_eq!(
+            apply(MemoryRule::Recalled, "close tap, wash cup", "turn-off tap"),
+            "turn-off tap"
+        );
+        assert_eq!(
+            apply(MemoryRule::Parts, "close tap, wash cup", "turn-off tap"),
+            "turn-off tap, wash cup"
+        );
+        let dir = tempfile::tempdir().unwrap();
+        memory()
+            .with_rule(MemoryRule::Recalled)
+            .save(dir.path())
+            .unwrap();
+        let back = NarrationMemory::load(dir.path()).unwrap().unwrap();
+        assert_eq!(back.rule(), MemoryRule::Recalled);
     }
 
     #[test]

@@ -598,7 +598,7 @@ pub fn choose_memory(
                 .filter(|&t| t != VERB_CONFIDENCE)
                 .map(|t| (MemoryRule::Parts, t)),
         )
-        .chain(std::iter::once((MemoryRule::Whole, VERB_CONFIDENCE)))
+        .chain([MemoryRule::Whole, MemoryRule::Recalled].map(|r| (r, VERB_CONFIDENCE)))
         .collect::<Vec<_>>();
     let candidates = Repeats::ALL.into_iter().flat_map(|repeats| {
         candidates
