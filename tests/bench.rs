@@ -328,21 +328,22 @@ fn kitchen_bench_is_made_in_the_real_layouts_and_the_benchmark_runs_on_it() {
     let spoken = bench_model(
         &dir.path().join("spoken"),
         "1",
-        &["--spoken", "--text-states"],
+        &["--spoken", "--sentences", "--text-states"],
     );
     assert_eq!(spoken["spoken"], true, "{spoken}");
+    assert_eq!(spoken["sentences"], true, "{spoken}");
     assert_eq!(spoken["config"]["text_states"], 384, "{spoken}");
     // Clauses found at the verbs: speech's commas do not mark its steps.
     assert_eq!(spoken["config"]["clause_positions"], true, "{spoken}");
     assert_eq!(spoken["config"]["clause_split"], "verbs", "{spoken}");
     assert!(
-        ["parts", "whole"].contains(&spoken["memory_rule"].as_str().unwrap()),
+        ["parts", "whole", "recalled"].contains(&spoken["memory_rule"].as_str().unwrap()),
         "{spoken}"
     );
     // The rule, the verb threshold and the repeats chosen together on validation: the best
-    // of the eighteen.
+    // of the twenty.
     let choice = spoken["memory_choice"].as_array().unwrap();
-    assert_eq!(choice.len(), 18, "{spoken}");
+    assert_eq!(choice.len(), 20, "{spoken}");
     let best = choice
         .iter()
         .map(|c| c["task_success"].as_f64().unwrap())
@@ -379,6 +380,43 @@ fn kitchen_bench_is_made_in_the_real_layouts_and_the_benchmark_runs_on_it() {
         clips("5-step clips run on"),
         card["clips"]["EPIC-100 narrations"][2].as_u64().unwrap()
     );
+    // A teacher's sentence: clips of 2 and 3 rows, said as one, each of that many steps at
+    // most (fewer at a video's end), and the same kind of clips in training and validation.
+    let spoken_data = dir.path().join("spoken-data");
+    for (k, name) in [(2, "clips-2-spoken"), (3, "clips-3-spoken")] {
+        let steps = if k == 2 { "2-step" } else { "3-step" };
+        let n = clips(&format!("{steps} clips, spoken as one sentence"));
+        let text =
+            std::fs::read_to_string(spoken_data.join(format!("epic-test-{name}.jsonl"))).unwrap();
+        assert_eq!(text.lines().count() as u64, n);
+        let lens: Vec<usize> = text
+            .lines()
+            .map(|l| {
+                let c: Value = serde_json::from_str(l).unwrap();
+                c["actions"].as_str().unwrap().split(", ").count()
+            })
+            .collect();
+        assert!(
+            lens.iter().all(|&l| l <= k) && lens.contains(&k),
+            "{lens:?}"
+        );
+    }
+    for (split, tag) in [
+        ("train", "_b"),
+        ("train", "_t"),
+        ("val", "_b"),
+        ("val", "_t"),
+    ] {
+        let text =
+            std::fs::read_to_string(spoken_data.join(format!("epic-{split}.jsonl"))).unwrap();
+        assert!(
+            text.lines().any(|l| {
+                let c: Value = serde_json::from_str(l).unwrap();
+                c["id"].as_str().unwrap().contains(tag)
+            }),
+            "{split} {tag}"
+        );
+    }
     // The rows whose narration no training row has, a part of the rows.
     let unseen = clips("one row a clip, narrations never seen in training");
     assert!(unseen > 0 && unseen <= rows);
@@ -401,7 +439,6 @@ fn kitchen_bench_is_made_in_the_real_layouts_and_the_benchmark_runs_on_it() {
         spoken["clips"]["EPIC-100 narrations"][0].as_u64().unwrap()
             > card["clips"]["EPIC-100 narrations"][0].as_u64().unwrap()
     );
-    let spoken_data = dir.path().join("spoken-data");
     let said = std::fs::read_to_string(spoken_data.join("epic-test-rows-spoken.jsonl")).unwrap();
     let narrated =
         std::fs::read_to_string(spoken_data.join("epic-test-rows-narrated.jsonl")).unwrap();

@@ -40,6 +40,8 @@ use crate::steps::Vocabulary;
 
 /// Steps per EPIC clip.
 const EPIC_CLIP_STEPS: usize = 5;
+/// With `--sentences`: the clips of a few rows said as one sentence, and their ids' tags.
+const SENTENCE_STEPS: [(usize, &str); 2] = [(2, "b"), (3, "t")];
 
 /// What to train.
 #[derive(Debug, Clone)]
@@ -67,6 +69,12 @@ pub struct BundleOptions {
     /// training families of spoken style; the held-out videos are also scored as rows as
     /// narrated, rows spoken, rows in the held-out family and 5-step clips run on.
     pub spoken: bool,
+    /// With `spoken`: also clips of 2 and 3 consecutive rows, said in the same mix, in
+    /// training (starting every 4 and 6 rows) and validation (every 6 and 9), and scored on
+    /// the held-out videos in the training families with new seeds: what a teacher says in
+    /// one sentence ("open the fridge and take out the milk"), where training on 5-row windows
+    /// and single rows alone teaches the decoder that several clauses are five steps.
+    pub sentences: bool,
     /// Read subtitles through the pretrained text encoder too (`text_states`).
     pub text_states: bool,
     /// Reuse the model an earlier run trained to the end in `out` (its train.jsonl holds
@@ -127,6 +135,9 @@ pub struct ModelCard {
     pub memory_choice: Vec<MemoryChoice>,
     /// Whether the EPIC training text was said as people talk (`--spoken`).
     pub spoken: bool,
+    /// Whether clips of 2 and 3 rows said as one sentence were trained on too (`--sentences`).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub sentences: bool,
     /// Training, validation and test clips per source.
     pub clips: BTreeMap<String, [usize; 3]>,
     pub tests: Vec<TestScores>,
@@ -396,11 +407,37 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
                 "train",
                 &mix,
             ));
+            if opts.sentences {
+                for (k, tag) in SENTENCE_STEPS {
+                    w.extend(spoken_windows(
+                        &rows,
+                        &set(&chunks),
+                        k,
+                        2 * k,
+                        tag,
+                        "train",
+                        &mix,
+                    ));
+                }
+            }
             // kitchen-bench keeps its share of an epoch against all these text-only clips
             // (counted against the 5-row windows alone, it fell from a third to a seventh and
             // the audio-visual path learned less: docs/results.md).
             let count = w.len();
-            let v = spoken_windows(&rows, &set(&val), 1, 3, "r", "val", &mix);
+            let mut v = spoken_windows(&rows, &set(&val), 1, 3, "r", "val", &mix);
+            if opts.sentences {
+                for (k, tag) in SENTENCE_STEPS {
+                    v.extend(spoken_windows(
+                        &rows,
+                        &set(&val),
+                        k,
+                        3 * k,
+                        tag,
+                        "val",
+                        &mix,
+                    ));
+                }
+            }
             // Test wording from seeds training never used.
             let said = |style: SpokenStyle, seed: u64| {
                 move |_: &str| ClipText::Spoken {
@@ -435,7 +472,25 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
                     Box::new(said(SpokenStyle::new(&[], 0.0), 1003)),
                 ),
             ];
-            for (file, name, k, text) in sets {
+            let sentences: Vec<(&str, &str, usize, SaidAs)> = if opts.sentences {
+                vec![
+                    (
+                        "clips-2-spoken",
+                        "2-step clips, spoken as one sentence",
+                        2,
+                        Box::new(said(training.clone(), 1004)),
+                    ),
+                    (
+                        "clips-3-spoken",
+                        "3-step clips, spoken as one sentence",
+                        3,
+                        Box::new(said(training.clone(), 1005)),
+                    ),
+                ]
+            } else {
+                Vec::new()
+            };
+            for (file, name, k, text) in sets.into_iter().chain(sentences) {
                 let clips = spoken_windows(
                     &rows,
                     &set(&test),
@@ -747,6 +802,7 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
         memory_repeats: memory_rule.map(|r| r.2.name().to_string()),
         memory_choice,
         spoken: opts.spoken,
+        sentences: opts.spoken && opts.sentences,
         batch_size: opts.batch_size,
         lr: opts.lr,
         kitchen_bench_seed,
@@ -884,12 +940,20 @@ pub fn markdown(c: &ModelCard) -> String {
             e.files,
             e.stride,
             if c.spoken {
-                " and on every row alone, each clip said, by its id, as the comma-joined \
-                 narrations (a quarter), one run of speech with plain joins (a quarter) or in \
-                 the spoken-style families of `sous bench spoken` (half; the held-out family, \
-                 frames, never)"
+                format!(
+                    " and on every row alone{}, each clip said, by its id, as the comma-joined \
+                     narrations (a quarter), one run of speech with plain joins (a quarter) or \
+                     in the spoken-style families of `sous bench spoken` (half; the held-out \
+                     family, frames, never)",
+                    if c.sentences {
+                        " and on clips of 2 and 3 rows starting every 4 and 6 rows (a \
+                         teacher's sentence)"
+                    } else {
+                        ""
+                    }
+                )
             } else {
-                ""
+                String::new()
             },
             match &c.memory_rule {
                 Some(rule) => format!(
@@ -1076,6 +1140,7 @@ mod tests {
             memory_repeats: Some("kept".into()),
             memory_choice: Vec::new(),
             spoken: true,
+            sentences: false,
             clips: BTreeMap::new(),
             tests: Vec::new(),
             simulated_success: None,

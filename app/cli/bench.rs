@@ -204,6 +204,10 @@ and the EPIC split's manifests under --work.")]
         /// scored as spoken rows, rows in the held-out family and run-on clips.
         #[arg(long)]
         spoken: bool,
+        /// With --spoken: also clips of 2 and 3 rows said as one sentence, in training,
+        /// validation and as test sets of their own.
+        #[arg(long, requires = "spoken")]
+        sentences: bool,
         /// Read subtitles through the pretrained text encoder too (all-MiniLM-L6-v2, frozen;
         /// installed by scripts/setup, or --text-encoder DIR).
         #[arg(long)]
@@ -622,6 +626,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
             epic_stride,
             no_memory,
             spoken,
+            sentences,
             text_states,
             resume,
             init,
@@ -661,6 +666,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
                 config_arg,
             ) + if no_memory { " --no-memory" } else { "" }
                 + if spoken { " --spoken" } else { "" }
+                + if sentences { " --sentences" } else { "" }
                 + if text_states { " --text-states" } else { "" }
                 + &init
                     .as_ref()
@@ -672,6 +678,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
                 epic_stride,
                 memory: !no_memory,
                 spoken,
+                sentences,
                 text_states,
                 resume,
                 init: init.clone(),
