@@ -617,8 +617,9 @@ fn dry_run_steps(lesson: &Path, extra: &[&str]) -> (String, Vec<Vec<String>>) {
 }
 
 /// `models/spoken`, trained on speech, on what a teacher says (issue 37's sentences): a filler
-/// before a comma does not double a step, and a sentence of two actions gives both, where the
-/// bundled comma-trained model writes `grate cheese, grate cheese` and `remove milk fridge`.
+/// before a comma does not double a step, and a sentence of two or three actions gives each
+/// once, where the bundled comma-trained model writes `grate cheese, grate cheese` and `remove
+/// milk fridge`.
 #[test]
 fn the_spoken_model_reads_a_teachers_sentences_without_doubling_steps() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -636,6 +637,19 @@ fn the_spoken_model_reads_a_teachers_sentences_without_doubling_steps() {
         (
             "put the chicken in the oven for twenty minutes",
             "insert chicken oven",
+        ),
+        // A sentence of several clauses, as many steps as it says.
+        (
+            "okay so first you wanna grab a bowl and set it down right here",
+            "take bowl, put bowl",
+        ),
+        (
+            "okay next we wash the carrots and then peel them",
+            "wash carrot, peel carrot",
+        ),
+        (
+            "okay so first you turn on the tap and wash the celery then turn it off",
+            "turn-on tap, wash celery, turn-off tap",
         ),
     ];
     let srt: String = said
