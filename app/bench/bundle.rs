@@ -389,9 +389,24 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
             };
             let training = SpokenStyle::training();
             let mix = mixed(&training, 1);
+            let (train_videos, val_videos) = (set(&chunks), set(&val));
+            // With `sentences`: the 2- and 3-row clips of `videos`, one starting every
+            // `every` times its rows.
+            let sentence_clips =
+                |videos: &BTreeSet<String>, every: usize, split: &str| -> Vec<Clip> {
+                    if !opts.sentences {
+                        return Vec::new();
+                    }
+                    SENTENCE_STEPS
+                        .iter()
+                        .flat_map(|&(k, tag)| {
+                            spoken_windows(&rows, videos, k, every * k, tag, split, &mix)
+                        })
+                        .collect()
+                };
             let mut w = spoken_windows(
                 &rows,
-                &set(&chunks),
+                &train_videos,
                 EPIC_CLIP_STEPS,
                 stride,
                 "w",
@@ -400,44 +415,20 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
             );
             w.extend(spoken_windows(
                 &rows,
-                &set(&chunks),
+                &train_videos,
                 1,
                 1,
                 "r",
                 "train",
                 &mix,
             ));
-            if opts.sentences {
-                for (k, tag) in SENTENCE_STEPS {
-                    w.extend(spoken_windows(
-                        &rows,
-                        &set(&chunks),
-                        k,
-                        2 * k,
-                        tag,
-                        "train",
-                        &mix,
-                    ));
-                }
-            }
+            w.extend(sentence_clips(&train_videos, 2, "train"));
             // kitchen-bench keeps its share of an epoch against all these text-only clips
             // (counted against the 5-row windows alone, it fell from a third to a seventh and
             // the audio-visual path learned less: docs/results.md).
             let count = w.len();
-            let mut v = spoken_windows(&rows, &set(&val), 1, 3, "r", "val", &mix);
-            if opts.sentences {
-                for (k, tag) in SENTENCE_STEPS {
-                    v.extend(spoken_windows(
-                        &rows,
-                        &set(&val),
-                        k,
-                        3 * k,
-                        tag,
-                        "val",
-                        &mix,
-                    ));
-                }
-            }
+            let mut v = spoken_windows(&rows, &val_videos, 1, 3, "r", "val", &mix);
+            v.extend(sentence_clips(&val_videos, 3, "val"));
             // Test wording from seeds training never used.
             let said = |style: SpokenStyle, seed: u64| {
                 move |_: &str| ClipText::Spoken {
@@ -472,7 +463,7 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
                     Box::new(said(SpokenStyle::new(&[], 0.0), 1003)),
                 ),
             ];
-            let sentences: Vec<(&str, &str, usize, SaidAs)> = if opts.sentences {
+            let sentence_sets: Vec<(&str, &str, usize, SaidAs)> = if opts.sentences {
                 vec![
                     (
                         "clips-2-spoken",
@@ -490,10 +481,11 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
             } else {
                 Vec::new()
             };
-            for (file, name, k, text) in sets.into_iter().chain(sentences) {
+            let test_videos = set(&test);
+            for (file, name, k, text) in sets.into_iter().chain(sentence_sets) {
                 let clips = spoken_windows(
                     &rows,
-                    &set(&test),
+                    &test_videos,
                     k,
                     k,
                     if k == 1 { "r" } else { "w" },
@@ -817,7 +809,7 @@ pub fn run(vocab: &Vocabulary, opts: &BundleOptions) -> Result<ModelCard, BenchE
     Ok(card)
 }
 
-/// What the card's memory rule (`parts`, the default, or `whole`) does, in words.
+/// What the card's memory rule (`parts`, the default, `whole` or `recalled`) does, in words.
 fn memory_rule_prose(c: &ModelCard) -> String {
     let exact = "so annotators' conventions that the words do not give (`close tap` is \
                  `turn-off tap`) are kept exactly";

@@ -170,8 +170,8 @@ pub fn task_knowledge(
 }
 
 /// The model's verb ids among a skill library's verbs (class keys, as its verb table names
-/// them): decoding may only use these verbs. An error naming the
-/// library's file when none of them is a verb the model writes.
+/// them): decoding may only use these verbs. An error naming the library's file when none of
+/// them is a verb the model writes.
 pub fn skill_knowledge(
     skills: SkillVerbs<'_>,
     actions: &ActionVocab,
